@@ -1,0 +1,168 @@
+//! The rigid-body forward model of the instrument (seed eq. 1, 2 and 5, in the notes' frames).
+//!
+//! `S = e_x · (C(γ, ε) · W(E, F, K) · Ry(β) · M(M) · G(G) · Rz(φ) · T(A, B) · Ω) + S0`
+//!
+//! Every small-angle matrix of the seed is `I − [w]×` for a rotation vector `w`; here each is
+//! the exact rotation `Rotation3::from_scaled_axis(w).transpose()`, so the chain is a real
+//! rigid body for any size of error.
+
+use nalgebra::{Matrix3, Rotation3, Vector3};
+
+/// Where the instrument stands at one reading: encoder angles and vertical-axis tilt (radians).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Pose {
+    /// Vertical-axis (azimuth) angle φ, as true azimuth of the sensor at β = 0.
+    pub phi: f64,
+    /// Horizontal-axis angle β; positive raises the sensor.
+    pub beta: f64,
+    /// Vertical-axis tilt A (rotation about the base y axis).
+    pub tilt_a: f64,
+    /// Vertical-axis tilt B (rotation about the base x axis).
+    pub tilt_b: f64,
+}
+
+/// Error parameters of the instrument that the four-position method does not observe directly.
+///
+/// γ, ε and S0 are estimated by the exact reduction; the others are kept by the simulator so
+/// that the reduction is tested against errors it does not model.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct InstrumentErrors {
+    /// Collimation γ: the magnetic axis out of the horizontal-axis frame's x axis in azimuth.
+    pub gamma: f64,
+    /// Collimation ε: the magnetic axis out of the x axis in elevation.
+    pub epsilon: f64,
+    /// Fluxgate zero offset S0 (nT).
+    pub offset_nt: f64,
+    /// Horizontal-axis wobble E (rotation about the horizontal-axis frame's z axis).
+    pub wobble_e: f64,
+    /// Horizontal-axis wobble F (rotation about the horizontal-axis frame's y axis).
+    pub wobble_f: f64,
+    /// Horizontal-axis encoder error K (rotation about the horizontal-axis frame's x axis).
+    pub encoder_k: f64,
+    /// Horizontal-axis tilt M: the trunnion axis not perpendicular to the vertical axis
+    /// (rotation about the alidade's x axis).
+    pub axis_tilt_m: f64,
+    /// Vertical-axis encoder error G (rotation about the alidade's z axis).
+    pub encoder_g: f64,
+}
+
+impl InstrumentErrors {
+    /// An instrument with only collimation and offset (the parameters the reduction estimates).
+    pub fn collimation(gamma: f64, epsilon: f64, offset_nt: f64) -> Self {
+        Self {
+            gamma,
+            epsilon,
+            offset_nt,
+            ..Self::default()
+        }
+    }
+}
+
+/// The passive rotation for the small-angle matrix `I − [w]×` of rotation vector `w`, exactly.
+pub fn small_rotation(w: Vector3<f64>) -> Matrix3<f64> {
+    Rotation3::from_scaled_axis(w).transpose().into_inner()
+}
+
+/// Passive rotation about z by φ: `[[c, s, 0], [−s, c, 0], [0, 0, 1]]`.
+pub fn rz(phi: f64) -> Matrix3<f64> {
+    let (s, c) = phi.sin_cos();
+    Matrix3::new(c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0)
+}
+
+/// Passive rotation about y by β: `[[c, 0, −s], [0, 1, 0], [s, 0, c]]`.
+pub fn ry(beta: f64) -> Matrix3<f64> {
+    let (s, c) = beta.sin_cos();
+    Matrix3::new(c, 0.0, -s, 0.0, 1.0, 0.0, s, 0.0, c)
+}
+
+/// Vertical-axis tilt T(A, B), exact.
+pub fn tilt(a: f64, b: f64) -> Matrix3<f64> {
+    small_rotation(Vector3::new(b, a, 0.0))
+}
+
+/// Collimation C(γ, ε), exact.
+pub fn collimation(gamma: f64, epsilon: f64) -> Matrix3<f64> {
+    small_rotation(Vector3::new(0.0, epsilon, gamma))
+}
+
+/// The chain from the base frame to the horizontal-axis frame, without the collimation C:
+/// `W(E, F, K) · Ry(β) · M · G · Rz(φ) · T(A, B)`.
+///
+/// The reduction precomputes this per reading, since only C depends on its unknowns.
+pub fn frame_without_collimation(pose: &Pose, err: &InstrumentErrors) -> Matrix3<f64> {
+    let t = tilt(pose.tilt_a, pose.tilt_b);
+    let g = small_rotation(Vector3::new(0.0, 0.0, err.encoder_g));
+    let m = small_rotation(Vector3::new(err.axis_tilt_m, 0.0, 0.0));
+    let w = small_rotation(Vector3::new(err.encoder_k, err.wobble_f, err.wobble_e));
+    w * ry(pose.beta) * m * g * rz(pose.phi) * t
+}
+
+/// The sensor's magnetic axis in base coordinates, `u = (C·…·T)ᵀ e_x` (a unit vector).
+pub fn sensor_axis(pose: &Pose, err: &InstrumentErrors) -> Vector3<f64> {
+    let chain = collimation(err.gamma, err.epsilon) * frame_without_collimation(pose, err);
+    chain.row(0).transpose()
+}
+
+/// The fluxgate output S (nT) for field vector `omega` (base frame, nT).
+pub fn sensor_output(omega: &Vector3<f64>, pose: &Pose, err: &InstrumentErrors) -> f64 {
+    sensor_axis(pose, err).dot(omega) + err.offset_nt
+}
+
+/// The first-order expansion of the forward model (seed eq. 6), for checks only.
+pub fn sensor_output_first_order(
+    h: f64,
+    z: f64,
+    d: f64,
+    pose: &Pose,
+    gamma: f64,
+    epsilon: f64,
+    offset_nt: f64,
+) -> f64 {
+    let Pose {
+        phi,
+        beta,
+        tilt_a: a,
+        tilt_b: b,
+    } = *pose;
+    let (sb, cb) = beta.sin_cos();
+    -h * gamma * (phi - d).sin() + h * (cb - epsilon * sb) * (phi - d).cos()
+        - h * (sb + epsilon * cb) * (a * d.cos() - b * d.sin())
+        + z * gamma * (a * phi.sin() + b * phi.cos())
+        + z * (-a * phi.cos() + b * phi.sin()) * (cb - epsilon * sb)
+        - z * (sb + epsilon * cb)
+        + offset_nt
+}
+
+/// The downward dip of the alidade's x axis at azimuth φ for tilt (A, B): `−A cos φ + B sin φ`.
+pub fn alidade_dip(phi: f64, a: f64, b: f64) -> f64 {
+    -a * phi.cos() + b * phi.sin()
+}
+
+/// Dips (along, across) that an inclinometer on the alidade sees, without its zero offsets.
+pub fn inclinometer_dips(phi: f64, a: f64, b: f64) -> (f64, f64) {
+    let (s, c) = phi.sin_cos();
+    (b * s - a * c, a * s + b * c)
+}
+
+/// Tilt (A, B) and inclinometer zero offsets (o_x, o_y) from dips at φ and at φ + 180°.
+///
+/// Returns `((a, b), (o_x, o_y))`.
+pub fn tilt_from_dip_pair(
+    phi: f64,
+    along: f64,
+    across: f64,
+    along_opposite: f64,
+    across_opposite: f64,
+) -> ((f64, f64), (f64, f64)) {
+    // At φ+180° the tilt part of each dip changes sign while the offsets stay.
+    let t_along = (along - along_opposite) / 2.0;
+    let t_across = (across - across_opposite) / 2.0;
+    let (s, c) = phi.sin_cos();
+    // Invert along = B s − A c, across = A s + B c.
+    let a = -t_along * c + t_across * s;
+    let b = t_along * s + t_across * c;
+    (
+        (a, b),
+        ((along + along_opposite) / 2.0, (across + across_opposite) / 2.0),
+    )
+}

@@ -1,0 +1,5 @@
+//! difluxd: station daemon for the automatic fluxgate theodolite.
+
+fn main() {
+    println!("difluxd");
+}
