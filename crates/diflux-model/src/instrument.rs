@@ -163,6 +163,9 @@ pub fn tilt_from_dip_pair(
     let b = t_along * s + t_across * c;
     (
         (a, b),
-        ((along + along_opposite) / 2.0, (across + across_opposite) / 2.0),
+        (
+            (along + along_opposite) / 2.0,
+            (across + across_opposite) / 2.0,
+        ),
     )
 }

@@ -1,0 +1,326 @@
+//! The exact reduction: nonlinear least squares of the full forward model over every reading
+//! of a set, started from the first-order answer.
+//!
+//! Unknowns: the field (D, I, F) or, with a variometer, the three baselines; the sensor offset
+//! S0; the collimations γ and ε. Observations: every fluxgate reading (S, nT) and every scalar
+//! value (F, nT), both in nT so that they weigh alike. Each reading's field comes from its own
+//! variometer values; its sensor axis from its own angles and tilt, with exact rotations.
+
+use crate::angles::wrap_pi;
+use crate::baseline::Baseline;
+use crate::error::ReduceError;
+use crate::field::Field;
+use crate::first_order::reduce_first_order;
+use crate::instrument::{InstrumentErrors, collimation, frame_without_collimation};
+use crate::lm::{Fit, jacobian, solve};
+use crate::positions::Kind;
+use crate::prepare::prepare;
+use crate::result::{HalfEstimate, Method, Reduction, Uncertainty};
+use crate::set::{Orientation, ReadingSet};
+use nalgebra::{Matrix3, Vector3};
+
+const ANGLE_STEP: f64 = 1e-7;
+const NT_STEP: f64 = 1e-3;
+
+/// How the fit's unknowns are laid out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Layout {
+    /// `[field × 3, S0, γ, ε]`.
+    Joint,
+    /// `[field × 3, S0_D, γ, ε_D, S0_I, ε_I]`: each half its own offset and elevation.
+    Halves,
+}
+
+/// The precomputed, parameter-free part of the problem.
+struct Problem {
+    /// Per reading: base-to-horizontal-axis frame without collimation.
+    frames: Vec<Matrix3<f64>>,
+    kinds: Vec<Kind>,
+    observed: Vec<f64>,
+    variometer: Vec<[f64; 3]>,
+    /// (reading index, F at the DI pier).
+    scalars: Vec<(usize, f64)>,
+    orientation: Option<Orientation>,
+}
+
+impl Problem {
+    fn residual_count(&self) -> usize {
+        self.observed.len() + self.scalars.len()
+    }
+
+    fn field_vector(&self, p: &[f64], k: usize) -> Vector3<f64> {
+        match self.orientation {
+            None => Field {
+                declination: p[0],
+                inclination: p[1],
+                intensity: p[2],
+            }
+            .vector(),
+            Some(o) => {
+                Baseline::from_params(o, [p[0], p[1], p[2]]).field_vector(self.variometer[k])
+            }
+        }
+    }
+
+    /// Residuals, fitted minus observed (nT).
+    fn residuals(&self, layout: Layout, p: &[f64], out: &mut [f64]) {
+        let (s0_d, eps_d, s0_i, eps_i) = match layout {
+            Layout::Joint => (p[3], p[5], p[3], p[5]),
+            Layout::Halves => (p[3], p[5], p[6], p[7]),
+        };
+        let gamma = p[4];
+        let axis_d: Vector3<f64> = collimation(gamma, eps_d).row(0).transpose();
+        let axis_i: Vector3<f64> = if layout == Layout::Joint {
+            axis_d
+        } else {
+            collimation(gamma, eps_i).row(0).transpose()
+        };
+        let n = self.observed.len();
+        for (k, slot) in out[..n].iter_mut().enumerate() {
+            let (c, s0) = match self.kinds[k] {
+                Kind::Declination => (&axis_d, s0_d),
+                Kind::Inclination => (&axis_i, s0_i),
+            };
+            let u = self.frames[k].transpose() * c;
+            *slot = u.dot(&self.field_vector(p, k)) + s0 - self.observed[k];
+        }
+        for (j, &(k, f)) in self.scalars.iter().enumerate() {
+            out[n + j] = self.field_vector(p, k).norm() - f;
+        }
+    }
+}
+
+fn steps(orientation: Option<Orientation>, layout: Layout) -> Vec<f64> {
+    let mut s = match orientation {
+        None => vec![ANGLE_STEP, ANGLE_STEP, NT_STEP],
+        Some(Orientation::Hez) => vec![NT_STEP, ANGLE_STEP, NT_STEP],
+        Some(Orientation::Xyz) => vec![NT_STEP, NT_STEP, NT_STEP],
+    };
+    s.extend([NT_STEP, ANGLE_STEP, ANGLE_STEP]);
+    if layout == Layout::Halves {
+        s.extend([NT_STEP, ANGLE_STEP]);
+    }
+    s
+}
+
+/// Reduces a set with the exact forward model.
+pub fn reduce_exact(set: &ReadingSet) -> Result<Reduction, ReduceError> {
+    let prep = prepare(set)?;
+    let start = reduce_first_order(set)?;
+    let none = InstrumentErrors::default();
+    let problem = Problem {
+        frames: set
+            .readings
+            .iter()
+            .map(|r| frame_without_collimation(&r.pose, &none))
+            .collect(),
+        kinds: set.readings.iter().map(|r| r.kind).collect(),
+        observed: set.readings.iter().map(|r| r.s_nt).collect(),
+        variometer: set
+            .readings
+            .iter()
+            .map(|r| r.variometer.unwrap_or([0.0; 3]))
+            .collect(),
+        scalars: set
+            .readings
+            .iter()
+            .enumerate()
+            .filter_map(|(k, r)| Some((k, r.scalar_nt?)))
+            .collect(),
+        orientation: set.orientation,
+    };
+    let m = problem.residual_count();
+    let field_start = match start.baseline {
+        Some(b) => b.params(),
+        None => [
+            start.field.declination,
+            start.field.inclination,
+            start.field.intensity,
+        ],
+    };
+    let finite_or_zero = |v: f64| if v.is_finite() { v } else { 0.0 };
+    let x0 = vec![
+        field_start[0],
+        field_start[1],
+        field_start[2],
+        finite_or_zero(start.sensor_offset_nt),
+        finite_or_zero(start.gamma),
+        finite_or_zero(start.epsilon),
+    ];
+    let joint_steps = steps(set.orientation, Layout::Joint);
+    let fit = solve(
+        |p: &[f64], r: &mut [f64]| problem.residuals(Layout::Joint, p, r),
+        &x0,
+        &joint_steps,
+        m,
+    )
+    .map_err(|e| ReduceError::NoConvergence {
+        iterations: e.iterations,
+    })?;
+
+    check_residuals(set, &prep.positions, &problem, &fit)?;
+
+    let var_ref = prep.var_ref;
+    let derived = |p: &[f64], out: &mut [f64]| {
+        let field = field_at_reference(set.orientation, p, var_ref);
+        out[0] = field.declination;
+        out[1] = field.inclination;
+        out[2] = field.intensity;
+        out[3] = field.horizontal();
+        out[4] = field.vertical();
+        out[5] = p[3];
+        out[6] = p[4] * field.horizontal();
+        out[7] = p[5] * field.vertical();
+        out[8] = p[0];
+        out[9] = p[1];
+        out[10] = p[2];
+    };
+    let mut values = [0.0; 11];
+    derived(&fit.params, &mut values);
+    let field = field_at_reference(set.orientation, &fit.params, var_ref);
+    let uncertainty = uncertainty(&fit, &joint_steps, &derived, set.orientation.is_some());
+
+    let halves = fit_halves(&problem, set.orientation, &fit.params);
+    let z_ref = field.vertical();
+    let (d_half, i_half) = match halves {
+        Some(p) => (
+            HalfEstimate {
+                sensor_offset_nt: p[3],
+                epsilon_z_nt: p[5] * z_ref,
+            },
+            HalfEstimate {
+                sensor_offset_nt: p[6],
+                epsilon_z_nt: p[7] * z_ref,
+            },
+        ),
+        None => (start.d_half, start.i_half),
+    };
+    let n = set.readings.len();
+    let residuals: Vec<f64> = fit.residuals[..n].iter().map(|r| -r).collect();
+    let rms = (residuals.iter().map(|r| r * r).sum::<f64>() / n as f64).sqrt();
+    Ok(Reduction {
+        method: Method::Exact,
+        reference_time: prep.reference_time,
+        field,
+        baseline: set.orientation.map(|o| {
+            let mut p = [fit.params[0], fit.params[1], fit.params[2]];
+            if o == Orientation::Hez {
+                p[1] = wrap_pi(p[1]);
+            }
+            Baseline::from_params(o, p)
+        }),
+        sensor_offset_nt: values[5],
+        gamma: fit.params[4],
+        epsilon: fit.params[5],
+        delta_h_nt: values[6],
+        epsilon_z_nt: values[7],
+        d_half,
+        i_half,
+        positions: prep.positions,
+        residuals_nt: Some(residuals),
+        residual_rms_nt: Some(rms),
+        uncertainty,
+        iterations: fit.iterations,
+    })
+}
+
+fn field_at_reference(
+    orientation: Option<Orientation>,
+    p: &[f64],
+    var_ref: Option<[f64; 3]>,
+) -> Field {
+    let mut field = match orientation {
+        None => Field {
+            declination: p[0],
+            inclination: p[1],
+            intensity: p[2],
+        },
+        Some(o) => Field::from_vector(
+            &Baseline::from_params(o, [p[0], p[1], p[2]]).field_vector(var_ref.unwrap_or([0.0; 3])),
+        ),
+    };
+    field.declination = wrap_pi(field.declination);
+    field
+}
+
+/// Refuses a fit in which one reading or scalar value disagrees with the rest.
+fn check_residuals(
+    set: &ReadingSet,
+    positions: &[crate::positions::Position],
+    problem: &Problem,
+    fit: &Fit,
+) -> Result<(), ReduceError> {
+    let n = set.readings.len();
+    let limit = set.limits.max_residual_nt;
+    let worst = (0..n).max_by(|&a, &b| fit.residuals[a].abs().total_cmp(&fit.residuals[b].abs()));
+    if let Some(k) = worst
+        && fit.residuals[k].abs() > limit
+    {
+        return Err(ReduceError::ReadingDoesNotFit {
+            index: k,
+            position: positions[k],
+            residual_nt: -fit.residuals[k],
+            limit_nt: limit,
+        });
+    }
+    for (j, &(k, _)) in problem.scalars.iter().enumerate() {
+        let r = fit.residuals[n + j];
+        if r.abs() > limit {
+            return Err(ReduceError::ScalarDoesNotFit {
+                index: k,
+                residual_nt: -r,
+                limit_nt: limit,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// One-sigma uncertainties of the derived quantities, when the set has redundant readings.
+fn uncertainty<G>(fit: &Fit, steps: &[f64], derived: &G, with_baseline: bool) -> Option<Uncertainty>
+where
+    G: Fn(&[f64], &mut [f64]),
+{
+    let (m, n) = fit.jacobian.shape();
+    if m <= n {
+        return None;
+    }
+    let rss: f64 = fit.residuals.iter().map(|r| r * r).sum();
+    let variance = rss / (m - n) as f64;
+    let jtj = fit.jacobian.transpose() * &fit.jacobian;
+    let cov = jtj.try_inverse()? * variance;
+    let g = jacobian(derived, &fit.params, steps, 11);
+    let cov_g = &g * cov * g.transpose();
+    let sigma = |i: usize| cov_g[(i, i)].max(0.0).sqrt();
+    Some(Uncertainty {
+        declination: sigma(0),
+        inclination: sigma(1),
+        intensity_nt: sigma(2),
+        horizontal_nt: sigma(3),
+        vertical_nt: sigma(4),
+        sensor_offset_nt: sigma(5),
+        delta_h_nt: sigma(6),
+        epsilon_z_nt: sigma(7),
+        baseline: with_baseline.then(|| [sigma(8), sigma(9), sigma(10)]),
+    })
+}
+
+/// Refits with a separate offset and elevation collimation for each half (the observers'
+/// check that S0 and ε·Z agree between the D and the I readings).
+fn fit_halves(
+    problem: &Problem,
+    orientation: Option<Orientation>,
+    joint: &[f64],
+) -> Option<Vec<f64>> {
+    let mut x0 = joint.to_vec();
+    x0.extend([joint[3], joint[5]]);
+    let steps = steps(orientation, Layout::Halves);
+    solve(
+        |p: &[f64], r: &mut [f64]| problem.residuals(Layout::Halves, p, r),
+        &x0,
+        &steps,
+        problem.residual_count(),
+    )
+    .ok()
+    .map(|fit| fit.params)
+}

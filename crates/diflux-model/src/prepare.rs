@@ -1,0 +1,242 @@
+//! Checks a set, finds the field's approximate direction and assigns each reading a position.
+//! Shared by both reduction methods so that they refuse exactly the same sets.
+
+use crate::angles::{circular_mean, wrap_pi};
+use crate::error::ReduceError;
+use crate::instrument::{InstrumentErrors, frame_without_collimation};
+use crate::positions::{Kind, Position};
+use crate::set::{Reading, ReadingSet};
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+
+/// A checked set with a position for every reading.
+#[derive(Debug, Clone)]
+pub(crate) struct Prepared<'a> {
+    /// The set as given.
+    pub set: &'a ReadingSet,
+    /// Position of each reading, same order as `set.readings`.
+    pub positions: Vec<Position>,
+    /// Approximate declination and inclination used to assign positions.
+    pub d_est: f64,
+    pub i_est: f64,
+    /// Mean scalar F of the readings that carry one.
+    pub f_mean: f64,
+    /// Mean time of the readings: the time the results refer to.
+    pub reference_time: f64,
+    /// Variometer values interpolated at the reference time.
+    pub var_ref: Option<[f64; 3]>,
+}
+
+fn check_finite(index: usize, r: &Reading) -> Result<(), ReduceError> {
+    let mut values = vec![
+        ("time", r.time),
+        ("phi", r.pose.phi),
+        ("beta", r.pose.beta),
+        ("tilt A", r.pose.tilt_a),
+        ("tilt B", r.pose.tilt_b),
+        ("fluxgate S", r.s_nt),
+    ];
+    if let Some(f) = r.scalar_nt {
+        values.push(("scalar F", f));
+    }
+    if let Some(v) = r.variometer {
+        values.extend([
+            ("variometer 1", v[0]),
+            ("variometer 2", v[1]),
+            ("variometer 3", v[2]),
+        ]);
+    }
+    match values.into_iter().find(|(_, v)| !v.is_finite()) {
+        Some((quantity, _)) => Err(ReduceError::NotFinite { index, quantity }),
+        None => Ok(()),
+    }
+}
+
+/// Checks the set and assigns positions.
+pub(crate) fn prepare(set: &ReadingSet) -> Result<Prepared<'_>, ReduceError> {
+    for (index, r) in set.readings.iter().enumerate() {
+        check_finite(index, r)?;
+        if set.orientation.is_some() && r.variometer.is_none() {
+            return Err(ReduceError::MissingVariometer { index });
+        }
+    }
+    let scalars: Vec<f64> = set.readings.iter().filter_map(|r| r.scalar_nt).collect();
+    if scalars.is_empty() {
+        return Err(ReduceError::NoScalar);
+    }
+    let f_mean = scalars.iter().sum::<f64>() / scalars.len() as f64;
+    for kind in [Kind::Declination, Kind::Inclination] {
+        if !set.readings.iter().any(|r| r.kind == kind) {
+            let position = if kind == Kind::Declination {
+                Position::D1
+            } else {
+                Position::I1
+            };
+            return Err(ReduceError::MissingPosition {
+                position,
+                description: position.describe(),
+            });
+        }
+    }
+
+    let (d_est, i_est) = if set.readings.iter().all(|r| r.position.is_some()) {
+        direction_from_labels(set)
+    } else {
+        direction_from_geometry(set, f_mean)?
+    };
+
+    let mut positions = Vec::with_capacity(set.readings.len());
+    for (index, r) in set.readings.iter().enumerate() {
+        let position = r
+            .position
+            .unwrap_or_else(|| Position::nearest(r.kind, r.pose.phi, r.pose.beta, d_est, i_est));
+        let (dp, db) = position.deviation(r.pose.phi, r.pose.beta, d_est, i_est);
+        let deviation = dp.abs().max(db.abs());
+        if deviation > set.limits.max_stop_deviation || position.kind() != r.kind {
+            return Err(ReduceError::OffPosition {
+                index,
+                position,
+                deviation_deg: deviation.to_degrees(),
+                limit_deg: set.limits.max_stop_deviation.to_degrees(),
+            });
+        }
+        positions.push(position);
+    }
+    for position in Position::ALL {
+        if !positions.contains(&position) {
+            return Err(ReduceError::MissingPosition {
+                position,
+                description: position.describe(),
+            });
+        }
+    }
+
+    let reference_time =
+        set.readings.iter().map(|r| r.time).sum::<f64>() / set.readings.len() as f64;
+    let var_ref = set
+        .orientation
+        .map(|_| interpolate_variometer(&set.readings, reference_time));
+    Ok(Prepared {
+        set,
+        positions,
+        d_est,
+        i_est,
+        f_mean,
+        reference_time,
+        var_ref,
+    })
+}
+
+/// D and I from the labelled positions' nominal angles.
+fn direction_from_labels(set: &ReadingSet) -> (f64, f64) {
+    let d = circular_mean(set.readings.iter().filter_map(|r| {
+        let p = r.position?;
+        (p.kind() == Kind::Declination).then(|| r.pose.phi - p.nominal(0.0, 0.0).0)
+    }));
+    let d = if set.readings.iter().any(|r| r.kind == Kind::Declination) {
+        d
+    } else {
+        0.0
+    };
+    // I from each I reading: its nominal β is a function of I alone (given φ in its face).
+    let i = circular_mean(set.readings.iter().filter_map(|r| {
+        let p = r.position?;
+        let beta = r.pose.beta;
+        match p {
+            Position::I1 => Some(std::f64::consts::FRAC_PI_2 - beta),
+            Position::I2 => Some(3.0 * std::f64::consts::FRAC_PI_2 - beta),
+            Position::I3 => Some(beta + std::f64::consts::FRAC_PI_2),
+            Position::I4 => Some(beta - std::f64::consts::FRAC_PI_2),
+            _ => None,
+        }
+    }));
+    (wrap_pi(d), wrap_pi(i))
+}
+
+/// The field's direction as the axis most nearly perpendicular to every sensor axis, with its
+/// sense taken from the sign of the fluxgate residuals.
+fn direction_from_geometry(set: &ReadingSet, f_mean: f64) -> Result<(f64, f64), ReduceError> {
+    let none = InstrumentErrors::default();
+    let axes: Vec<Vector3<f64>> = set
+        .readings
+        .iter()
+        .map(|r| frame_without_collimation(&r.pose, &none).row(0).transpose())
+        .collect();
+    let m: Matrix3<f64> = axes.iter().map(|u| u * u.transpose()).sum();
+    let eig = SymmetricEigen::new(m);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let w = eig.eigenvectors.column(order[0]).into_owned();
+    let n = eig.eigenvectors.column(order[1]).into_owned();
+    let p = eig.eigenvectors.column(order[2]).into_owned();
+
+    // Fit S = u·(σ F w + a n + b p) + S0 for σ = ±1 and keep the sense that fits.
+    let rss = |sigma: f64| -> f64 {
+        let mut ata = nalgebra::Matrix3::<f64>::zeros();
+        let mut atb = Vector3::<f64>::zeros();
+        let rows: Vec<(Vector3<f64>, f64)> = set
+            .readings
+            .iter()
+            .zip(&axes)
+            .map(|(r, u)| {
+                (
+                    Vector3::new(u.dot(&n), u.dot(&p), 1.0),
+                    r.s_nt - sigma * f_mean * u.dot(&w),
+                )
+            })
+            .collect();
+        for (a, y) in &rows {
+            ata += a * a.transpose();
+            atb += a * *y;
+        }
+        let x = ata
+            .try_inverse()
+            .map(|inv| inv * atb)
+            .unwrap_or_else(Vector3::zeros);
+        rows.iter().map(|(a, y)| (y - a.dot(&x)).powi(2)).sum()
+    };
+    let (plus, minus) = (rss(1.0), rss(-1.0));
+    let (best, worst, sigma) = if plus <= minus {
+        (plus, minus, 1.0)
+    } else {
+        (minus, plus, -1.0)
+    };
+    let floor = set.readings.len() as f64 * 0.5_f64.powi(2);
+    if worst < 10.0 * best || worst < floor {
+        return Err(ReduceError::AmbiguousSense);
+    }
+    let dir = w * sigma;
+    Ok((dir.y.atan2(dir.x), dir.z.atan2(dir.x.hypot(dir.y))))
+}
+
+/// Linear interpolation of the readings' variometer values at `time`.
+pub(crate) fn interpolate_variometer(readings: &[Reading], time: f64) -> [f64; 3] {
+    let mut samples: Vec<(f64, [f64; 3])> = readings
+        .iter()
+        .filter_map(|r| Some((r.time, r.variometer?)))
+        .collect();
+    samples.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let after = samples.iter().position(|s| s.0 >= time);
+    match after {
+        Some(0) | None => {
+            // All samples on one side of `time` (equal times): average them.
+            let n = samples.len() as f64;
+            let mut sum = [0.0; 3];
+            for (_, v) in &samples {
+                for c in 0..3 {
+                    sum[c] += v[c] / n;
+                }
+            }
+            sum
+        }
+        Some(j) => {
+            let (t0, v0) = samples[j - 1];
+            let (t1, v1) = samples[j];
+            let w = if t1 > t0 {
+                (time - t0) / (t1 - t0)
+            } else {
+                0.5
+            };
+            [0, 1, 2].map(|c| v0[c] + w * (v1[c] - v0[c]))
+        }
+    }
+}
