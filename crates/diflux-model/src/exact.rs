@@ -178,7 +178,13 @@ pub fn reduce_exact(set: &ReadingSet) -> Result<Reduction, ReduceError> {
     let mut values = [0.0; 11];
     derived(&fit.params, &mut values);
     let field = field_at_reference(set.orientation, &fit.params, var_ref);
-    let uncertainty = uncertainty(&fit, &joint_steps, &derived, set.orientation.is_some());
+    let uncertainty = uncertainty(
+        &fit,
+        set.readings.len(),
+        &joint_steps,
+        &derived,
+        set.orientation.is_some(),
+    );
 
     let halves = fit_halves(&problem, set.orientation, &fit.params);
     let z_ref = field.vertical();
@@ -277,18 +283,48 @@ fn check_residuals(
 }
 
 /// One-sigma uncertainties of the derived quantities, when the set has redundant readings.
-fn uncertainty<G>(fit: &Fit, steps: &[f64], derived: &G, with_baseline: bool) -> Option<Uncertainty>
+///
+/// The fit weighs fluxgate and scalar residuals alike, but their noise differs (a fluxgate
+/// reads to tenths of a nT, an Overhauser to hundredths), so each group gets its own variance:
+/// the fluxgate's from its residuals with five unknowns (two angles, S0, γ, ε) spent on them,
+/// the scalar's from its residuals with one (the intensity) spent, floored at
+/// [`SCALAR_NOISE_FLOOR_NT`]. The covariance is the sandwich form for an unweighted fit.
+fn uncertainty<G>(
+    fit: &Fit,
+    n_fluxgate: usize,
+    steps: &[f64],
+    derived: &G,
+    with_baseline: bool,
+) -> Option<Uncertainty>
 where
     G: Fn(&[f64], &mut [f64]),
 {
     let (m, n) = fit.jacobian.shape();
-    if m <= n {
+    if n_fluxgate <= 5 {
         return None;
     }
-    let rss: f64 = fit.residuals.iter().map(|r| r * r).sum();
-    let variance = rss / (m - n) as f64;
-    let jtj = fit.jacobian.transpose() * &fit.jacobian;
-    let cov = jtj.try_inverse()? * variance;
+    let rss = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
+    let fluxgate_var = rss(&fit.residuals[..n_fluxgate]) / (n_fluxgate - 5) as f64;
+    let n_scalar = m - n_fluxgate;
+    let scalar_var = if n_scalar > 1 {
+        rss(&fit.residuals[n_fluxgate..]) / (n_scalar - 1) as f64
+    } else {
+        0.0
+    }
+    .max(SCALAR_NOISE_FLOOR_NT * SCALAR_NOISE_FLOOR_NT);
+    let jt = fit.jacobian.transpose();
+    let bread = (&jt * &fit.jacobian).try_inverse()?;
+    let mut meat = nalgebra::DMatrix::<f64>::zeros(n, n);
+    for i in 0..m {
+        let w = if i < n_fluxgate {
+            fluxgate_var
+        } else {
+            scalar_var
+        };
+        let row = fit.jacobian.row(i);
+        meat += row.transpose() * row * w;
+    }
+    let cov = &bread * meat * &bread;
     let g = jacobian(derived, &fit.params, steps, 11);
     let cov_g = &g * cov * g.transpose();
     let sigma = |i: usize| cov_g[(i, i)].max(0.0).sqrt();
@@ -304,6 +340,9 @@ where
         baseline: with_baseline.then(|| [sigma(8), sigma(9), sigma(10)]),
     })
 }
+
+/// Smallest standard deviation assumed for a scalar value (nT): an Overhauser's resolution.
+pub const SCALAR_NOISE_FLOOR_NT: f64 = 0.01;
 
 /// Refits with a separate offset and elevation collimation for each half (the observers'
 /// check that S0 and ε·Z agree between the D and the I readings).

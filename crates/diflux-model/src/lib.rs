@@ -20,6 +20,7 @@ pub mod positions;
 mod prepare;
 pub mod result;
 pub mod set;
+pub mod synthetic;
 
 pub use baseline::Baseline;
 pub use error::ReduceError;

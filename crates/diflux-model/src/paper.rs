@@ -4,10 +4,10 @@
 use crate::angles::{ARCMIN, to_arcsec, wrap_pi};
 use crate::error::ReduceError;
 use crate::field::Field;
-use crate::instrument::{InstrumentErrors, Pose, sensor_output};
-use crate::positions::Position;
+use crate::instrument::InstrumentErrors;
 use crate::result::Method;
-use crate::set::{Limits, Reading, ReadingSet};
+use crate::set::ReadingSet;
+pub use crate::synthetic::{SetErrors, synthetic_set};
 
 /// The field of the seed's Table 3 (Shexian station, 2017-12-01).
 pub fn table3_field() -> Field {
@@ -15,53 +15,6 @@ pub fn table3_field() -> Field {
         declination: -322.070 * ARCMIN,
         inclination: 3312.850 * ARCMIN,
         intensity: 53154.6,
-    }
-}
-
-/// Deviations of one synthetic set from its nominal positions (radians), in the order of
-/// [`Position::ALL`], plus the instrument's errors.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct SetErrors {
-    /// Stop error of the vertical axis at each position.
-    pub dphi: [f64; 8],
-    /// Stop error of the horizontal axis at each position.
-    pub dbeta: [f64; 8],
-    /// Vertical-axis tilt (A, B) at each position.
-    pub tilt: [(f64, f64); 8],
-    /// Collimation, offset and the unmodelled terms.
-    pub instrument: InstrumentErrors,
-}
-
-/// A set of eight labelled readings, one per position, made with the exact forward model for a
-/// constant `field`, with scalar F on every reading and readings one minute apart.
-pub fn synthetic_set(field: &Field, errors: &SetErrors) -> ReadingSet {
-    let omega = field.vector();
-    let readings = Position::ALL
-        .iter()
-        .map(|&position| {
-            let k = position.index();
-            let (phi0, beta0) = position.nominal(field.declination, field.inclination);
-            let pose = Pose {
-                phi: phi0 + errors.dphi[k],
-                beta: beta0 + errors.dbeta[k],
-                tilt_a: errors.tilt[k].0,
-                tilt_b: errors.tilt[k].1,
-            };
-            Reading {
-                kind: position.kind(),
-                position: Some(position),
-                time: 60.0 * k as f64,
-                pose,
-                s_nt: sensor_output(&omega, &pose, &errors.instrument),
-                scalar_nt: Some(field.intensity),
-                variometer: None,
-            }
-        })
-        .collect();
-    ReadingSet {
-        readings,
-        orientation: None,
-        limits: Limits::default(),
     }
 }
 

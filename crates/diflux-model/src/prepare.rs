@@ -4,6 +4,7 @@
 use crate::angles::{circular_mean, wrap_pi};
 use crate::error::ReduceError;
 use crate::instrument::{InstrumentErrors, frame_without_collimation};
+use crate::linalg::least_squares;
 use crate::positions::{Kind, Position};
 use crate::set::{Reading, ReadingSet};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
@@ -169,30 +170,42 @@ fn direction_from_geometry(set: &ReadingSet, f_mean: f64) -> Result<(f64, f64), 
     let n = eig.eigenvectors.column(order[1]).into_owned();
     let p = eig.eigenvectors.column(order[2]).into_owned();
 
-    // Fit S = u·(σ F w + a n + b p) + S0 for σ = ±1 and keep the sense that fits.
+    // Fit S = u·(σ F w + a n + b p) + S0 + collimation terms, linearised, for σ = ±1, and keep
+    // the sense that fits. Columns: u·n, u·p, 1, and the first-order effect of γ and ε
+    // (rows 1 and 2 of each reading's frame against w); σ F u·w moves to the left side.
+    let frames: Vec<Matrix3<f64>> = set
+        .readings
+        .iter()
+        .map(|r| frame_without_collimation(&r.pose, &none))
+        .collect();
     let rss = |sigma: f64| -> f64 {
-        let mut ata = nalgebra::Matrix3::<f64>::zeros();
-        let mut atb = Vector3::<f64>::zeros();
-        let rows: Vec<(Vector3<f64>, f64)> = set
+        let rows: Vec<(Vec<f64>, f64)> = set
             .readings
             .iter()
             .zip(&axes)
-            .map(|(r, u)| {
+            .zip(&frames)
+            .map(|((r, u), frame)| {
+                let r1 = frame.row(1).transpose();
+                let r2 = frame.row(2).transpose();
                 (
-                    Vector3::new(u.dot(&n), u.dot(&p), 1.0),
+                    vec![
+                        u.dot(&n),
+                        u.dot(&p),
+                        1.0,
+                        f_mean * r1.dot(&w),
+                        f_mean * r2.dot(&w),
+                    ],
                     r.s_nt - sigma * f_mean * u.dot(&w),
                 )
             })
             .collect();
-        for (a, y) in &rows {
-            ata += a * a.transpose();
-            atb += a * *y;
+        match least_squares(&rows) {
+            Some(x) => rows
+                .iter()
+                .map(|(a, y)| (y - a.iter().zip(&x).map(|(c, v)| c * v).sum::<f64>()).powi(2))
+                .sum(),
+            None => 0.0,
         }
-        let x = ata
-            .try_inverse()
-            .map(|inv| inv * atb)
-            .unwrap_or_else(Vector3::zeros);
-        rows.iter().map(|(a, y)| (y - a.dot(&x)).powi(2)).sum()
     };
     let (plus, minus) = (rss(1.0), rss(-1.0));
     let (best, worst, sigma) = if plus <= minus {
