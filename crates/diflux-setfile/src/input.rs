@@ -405,3 +405,76 @@ impl VarValues {
         Ok(out)
     }
 }
+
+/// How a model set is written out as a set file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WriteOptions {
+    /// Mark azimuth and the mark readings (raw circle, degrees), if the set is written with raw
+    /// circle readings; `circle_offset` is then subtracted from every φ.
+    pub mark: Option<MarkFile>,
+    /// The mark's circle offset (true azimuth = raw circle + offset, radians), subtracted from
+    /// every reading's true azimuth to write raw circle readings.
+    pub circle_offset: f64,
+    /// Pier difference (nT), subtracted from each reading's F at the DI pier.
+    pub delta_f_nt: f64,
+}
+
+impl SetFile {
+    /// Writes a model set in the file format (the inverse of [`SetFile::to_reading_set`]).
+    pub fn from_reading_set(set: &ReadingSet, options: &WriteOptions) -> SetFile {
+        let readings = set
+            .readings
+            .iter()
+            .map(|r| {
+                let nanos = (r.time * 1e9).round() as i128;
+                let time = jiff::Timestamp::from_nanosecond(nanos)
+                    .unwrap_or(jiff::Timestamp::UNIX_EPOCH)
+                    .to_string();
+                let var = match (set.orientation, r.variometer) {
+                    (Some(Orientation::Hez), Some(v)) => Some(VarValues {
+                        h: Some(v[0]),
+                        e: Some(v[1]),
+                        z: Some(v[2]),
+                        ..VarValues::default()
+                    }),
+                    (Some(Orientation::Xyz), Some(v)) => Some(VarValues {
+                        x: Some(v[0]),
+                        y: Some(v[1]),
+                        z: Some(v[2]),
+                        ..VarValues::default()
+                    }),
+                    _ => None,
+                };
+                ReadingFile {
+                    kind: match r.kind {
+                        Kind::Declination => "D".into(),
+                        Kind::Inclination => "I".into(),
+                    },
+                    position: r.position.map(|p| p.to_string()),
+                    time,
+                    phi_deg: wrap_tau(r.pose.phi - options.circle_offset) / DEG,
+                    beta_deg: r.pose.beta / DEG,
+                    s_nt: r.s_nt,
+                    tilt_a_arcsec: r.pose.tilt_a / ARCSEC,
+                    tilt_b_arcsec: r.pose.tilt_b / ARCSEC,
+                    f_nt: r.scalar_nt.map(|f| f - options.delta_f_nt),
+                    var,
+                }
+            })
+            .collect();
+        SetFile {
+            method: None,
+            mark: options.mark.clone(),
+            delta_f_nt: options.delta_f_nt,
+            variometer: set.orientation.map(|o| VariometerFile {
+                orientation: match o {
+                    Orientation::Hez => "HEZ".into(),
+                    Orientation::Xyz => "XYZ".into(),
+                },
+            }),
+            max_residual_nt: None,
+            max_stop_deviation_deg: None,
+            readings,
+        }
+    }
+}

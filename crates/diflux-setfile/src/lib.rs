@@ -9,6 +9,7 @@ mod output;
 
 pub use input::{
     MarkFile, MarkReadingFile, MethodName, ReadingFile, SetFile, VarValues, VariometerFile,
+    WriteOptions,
 };
 pub use output::{render_result, result_json};
 

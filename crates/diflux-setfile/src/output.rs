@@ -9,7 +9,10 @@ fn time_text(seconds: f64) -> String {
     match jiff::Timestamp::from_nanosecond(nanos) {
         Ok(t) => t
             .round(jiff::Unit::Millisecond)
-            .map(|t| t.to_string())
+            .map(|t| {
+                let whole = t.strftime("%Y-%m-%dT%H:%M:%S");
+                format!("{whole}.{:03}Z", t.subsec_millisecond())
+            })
             .unwrap_or_default(),
         Err(_) => format!("{seconds}"),
     }
