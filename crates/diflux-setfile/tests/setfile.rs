@@ -162,7 +162,8 @@ fn error_of(v: &serde_json::Value) -> String {
 
 #[test]
 fn malformed_files_name_the_field() {
-    let cases: Vec<(Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
+    type Mutation = Box<dyn Fn(&mut serde_json::Value)>;
+    let cases: Vec<(Mutation, &str)> = vec![
         (
             Box::new(|v| v["readings"][2]["phi_deg"] = 400.0.into()),
             "readings[2].phi_deg: 400 is out of range",
