@@ -1,7 +1,7 @@
 //! `difluxd paper`: the seed paper's simulation experiments, both methods side by side.
 
 use anyhow::Result;
-use diflux_model::angles::{ARCMIN, to_arcsec};
+use diflux_model::angles::ARCMIN;
 use diflux_model::paper::{
     SweptStops, errors_arcsec, random_sweep, sweep_two_stops, synthetic_set, table3_field,
     table5_errors,
@@ -38,7 +38,7 @@ pub fn run(grid: usize, sets: usize, seed: u64) -> Result<()> {
             .map(|r| format!("{:.3}", r.s_nt))
             .collect();
         println!(
-            "| {label} | {} | {fo:+.3}″ | {ex:+.6}″ | {paper} |",
+            "| {label} | {} | {fo:+.3}″ | {ex:+.1e}″ | {paper} |",
             s.join(", ")
         );
     }
@@ -54,7 +54,7 @@ pub fn run(grid: usize, sets: usize, seed: u64) -> Result<()> {
     ] {
         let r = sweep_two_stops(which, 30.0 * ARCMIN, grid)?;
         println!(
-            "| {label} | {:.1}″ | {:.3}″ | {:.6}″ |",
+            "| {label} | {:.1}″ | {:.3}″ | {:.1e}″ |",
             r.uncompensated, r.first_order, r.exact
         );
     }
@@ -67,10 +67,9 @@ pub fn run(grid: usize, sets: usize, seed: u64) -> Result<()> {
     for (k, bound) in [10.0, 30.0, 60.0].into_iter().enumerate() {
         let r = random_sweep(bound * ARCMIN, sets, seed.wrapping_add(k as u64))?;
         println!(
-            "| ±{bound:.0}′ | {:.2}″ | {:.2}″ | {:.6}″ | {:.6}″ |",
+            "| ±{bound:.0}′ | {:.2}″ | {:.2}″ | {:.1e}″ | {:.1e}″ |",
             r.first_order.0, r.first_order.1, r.exact.0, r.exact.1
         );
     }
-    let _ = to_arcsec(0.0);
     Ok(())
 }

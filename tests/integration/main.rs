@@ -1,0 +1,5 @@
+//! End-to-end tests of the `difluxd` binary: one test binary, one module per command.
+
+mod helpers;
+mod paper;
+mod reduce;
