@@ -14,13 +14,22 @@ pub fn difluxd(args: &[&str], stdin: Option<&str>) -> Output {
     let mut child = Command::new(env!("CARGO_BIN_EXE_difluxd"))
         .args(args)
         .current_dir(root())
-        .stdin(if stdin.is_some() { Stdio::piped() } else { Stdio::null() })
+        .stdin(if stdin.is_some() {
+            Stdio::piped()
+        } else {
+            Stdio::null()
+        })
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("difluxd starts");
     if let Some(text) = stdin {
-        child.stdin.take().unwrap().write_all(text.as_bytes()).unwrap();
+        child
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(text.as_bytes())
+            .unwrap();
     }
     child.wait_with_output().expect("difluxd finishes")
 }
@@ -39,6 +48,10 @@ pub fn success(out: &Output) -> String {
 /// Standard error as text, asserting failure with nothing on standard output.
 pub fn failure(out: &Output) -> String {
     assert!(!out.status.success(), "difluxd unexpectedly succeeded");
-    assert!(out.stdout.is_empty(), "output on failure: {}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        out.stdout.is_empty(),
+        "output on failure: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
     String::from_utf8(out.stderr.clone()).unwrap()
 }

@@ -23,7 +23,13 @@ fn nightly_sets(count: usize) -> Vec<ReadingSet> {
             let errors = random_errors(&mut rng, 10.0 * ARCMIN);
             synthetic_set_with_variometer(
                 &baseline,
-                |t| [20.0 * (t / 7000.0).sin(), 5.0 * (t / 3000.0).cos(), 0.001 * t],
+                |t| {
+                    [
+                        20.0 * (t / 7000.0).sin(),
+                        5.0 * (t / 3000.0).cos(),
+                        0.001 * t,
+                    ]
+                },
                 &errors,
                 t0,
                 45.0,
@@ -37,7 +43,10 @@ fn bench(c: &mut Criterion) {
     let sets = nightly_sets(256);
     let mut group = c.benchmark_group("reduce one set (8 readings, HEZ variometer)");
     group.throughput(Throughput::Elements(1));
-    for (name, method) in [("exact", Method::Exact), ("first-order", Method::FirstOrder)] {
+    for (name, method) in [
+        ("exact", Method::Exact),
+        ("first-order", Method::FirstOrder),
+    ] {
         let mut k = 0;
         group.bench_function(name, |b| {
             b.iter(|| {
@@ -52,7 +61,10 @@ fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("re-reduce ten years of nightly sets (3653 sets)");
     group.sample_size(10);
     group.throughput(Throughput::Elements(archive.len() as u64));
-    for (name, method) in [("exact", Method::Exact), ("first-order", Method::FirstOrder)] {
+    for (name, method) in [
+        ("exact", Method::Exact),
+        ("first-order", Method::FirstOrder),
+    ] {
         group.bench_function(name, |b| {
             b.iter(|| {
                 for set in &archive {

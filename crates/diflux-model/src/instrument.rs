@@ -169,3 +169,51 @@ pub fn tilt_from_dip_pair(
         ),
     )
 }
+
+/// Tilt (A, B) and inclinometer zero offsets (o_x, o_y) by least squares from dips
+/// `(φ, along, across)` at several azimuths; `None` unless the azimuths span both senses
+/// of at least one direction (the offsets and the tilt are then separable).
+pub fn tilt_from_dips(samples: &[(f64, f64, f64)]) -> Option<((f64, f64), (f64, f64))> {
+    // Unknowns (A, B, o_x, o_y); along = −A c + B s + o_x, across = A s + B c + o_y.
+    let mut rows = Vec::with_capacity(2 * samples.len());
+    for &(phi, along, across) in samples {
+        let (s, c) = phi.sin_cos();
+        rows.push((vec![-c, s, 1.0, 0.0], along));
+        rows.push((vec![s, c, 0.0, 1.0], across));
+    }
+    let x = crate::linalg::least_squares(&rows)?;
+    Some(((x[0], x[1]), (x[2], x[3])))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::angles::{ARCSEC, DEG};
+
+    #[test]
+    fn tilt_and_offsets_separate_from_opposite_azimuths() {
+        let (a, b, ox, oy) = (37.0 * ARCSEC, -12.0 * ARCSEC, 5.0 * ARCSEC, -8.0 * ARCSEC);
+        let samples: Vec<(f64, f64, f64)> = [10.0, 190.0, 100.0, 280.0]
+            .iter()
+            .map(|&deg| {
+                let phi = deg * DEG;
+                let (along, across) = inclinometer_dips(phi, a, b);
+                (phi, along + ox, across + oy)
+            })
+            .collect();
+        let ((fa, fb), (fox, foy)) = tilt_from_dips(&samples).unwrap();
+        for (got, want) in [(fa, a), (fb, b), (fox, ox), (foy, oy)] {
+            assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+        }
+        let ((pa, pb), _) = tilt_from_dip_pair(
+            samples[0].0,
+            samples[0].1,
+            samples[0].2,
+            samples[1].1,
+            samples[1].2,
+        );
+        assert!((pa - a).abs() < 1e-12 && (pb - b).abs() < 1e-12);
+        // One azimuth alone cannot separate tilt from offsets.
+        assert!(tilt_from_dips(&samples[..1]).is_none());
+    }
+}

@@ -1,0 +1,78 @@
+//! What the sequence is asked to do.
+
+use std::f64::consts::PI;
+
+/// How each position is approached.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Strategy {
+    /// One move to the predicted null; read where the axes are and what the fluxgate sees.
+    NearZero,
+    /// Conventional: move, read, correct, until |S| is below `tolerance_nt`.
+    IterateToNull {
+        /// Residual accepted as null (nT).
+        tolerance_nt: f64,
+        /// Corrections allowed per position before giving up.
+        max_iterations: usize,
+    },
+}
+
+/// The azimuth mark and how to find it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarkPlan {
+    /// True azimuth of the mark (radians).
+    pub azimuth: f64,
+    /// Raw circle reading where the mark is expected in the upright face (radians).
+    pub expected_circle: f64,
+    /// Half width of the scan either side of the expected reading (radians).
+    pub half_width: f64,
+    /// Points per scan (odd numbers centre one on the expected reading).
+    pub steps: usize,
+    /// Weakest return signal accepted as the mark (detector units).
+    pub min_signal: f64,
+}
+
+/// One night's plan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plan {
+    /// Complete D+I sets.
+    pub sets: usize,
+    /// Readings taken at each position without moving.
+    pub readings_per_position: usize,
+    /// Fluxgate linear range (nT): beyond it the reading is not used and the axis re-points.
+    pub linear_range_nt: f64,
+    /// Re-points allowed per position in the near-zero strategy.
+    pub max_repoints: usize,
+    /// The strategy.
+    pub strategy: Strategy,
+    /// The mark.
+    pub mark: MarkPlan,
+    /// Where to park (raw circle φ, β), radians.
+    pub park: (f64, f64),
+}
+
+impl Plan {
+    /// A plan with the project's defaults around a mark plan.
+    pub fn with_mark(mark: MarkPlan) -> Self {
+        Self {
+            sets: 1,
+            readings_per_position: 1,
+            linear_range_nt: 1000.0,
+            max_repoints: 2,
+            strategy: Strategy::NearZero,
+            mark,
+            park: (0.0, PI / 2.0),
+        }
+    }
+}
+
+/// The field expected at observation time: last night's baselines plus the variometer now,
+/// or the configured values on the very first night.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prediction {
+    /// Declination (radians).
+    pub declination: f64,
+    /// Inclination (radians).
+    pub inclination: f64,
+    /// Total intensity (nT).
+    pub intensity: f64,
+}

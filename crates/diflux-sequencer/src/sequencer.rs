@@ -1,0 +1,552 @@
+//! The state machine.
+
+use crate::mark::fit_mark_peak;
+use crate::plan::{Plan, Prediction, Strategy};
+use crate::record::{Measurement, Observation, PositionReading, SetRecord};
+use diflux_model::angles::{circular_mean, wrap_pi, wrap_tau};
+use diflux_model::instrument::{InstrumentErrors, Pose, sensor_output};
+use diflux_model::{Field, Kind, Position};
+use std::f64::consts::PI;
+
+/// What the daemon must do next.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// Move both axes (raw circle φ, β; radians), settle, then report [`Event::Arrived`].
+    Move {
+        /// Target of the vertical axis (raw circle).
+        phi: f64,
+        /// Target of the horizontal axis.
+        beta: f64,
+    },
+    /// Read the laser return signal here; report [`Event::MarkSignal`].
+    ReadMark,
+    /// Take an averaged fluxgate reading with both encoders, the inclinometer and the scalar
+    /// magnetometer; report [`Event::Measured`].
+    Measure {
+        /// Position the reading is for (for progress messages).
+        position: Position,
+        /// Set index, from 0.
+        set: usize,
+    },
+    /// Move to the park position; report [`Event::Parked`].
+    Park {
+        /// Park φ (raw circle).
+        phi: f64,
+        /// Park β.
+        beta: f64,
+    },
+    /// The observation is complete and parked.
+    Finished(Box<Observation>),
+    /// The observation failed; the instrument is parked. What was measured is kept.
+    Aborted(SequenceError, Box<Observation>),
+}
+
+/// What happened since the last action.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// Begin the observation.
+    Start,
+    /// The axes stopped and settled; the encoders read (raw circle φ, β).
+    Arrived {
+        /// Vertical-axis encoder.
+        phi: f64,
+        /// Horizontal-axis encoder.
+        beta: f64,
+    },
+    /// The laser return signal at the current stop.
+    MarkSignal(f64),
+    /// An averaged reading.
+    Measured(Measurement),
+    /// The instrument is parked.
+    Parked,
+}
+
+/// Why an observation ended early.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SequenceError {
+    /// No return-signal peak inside the scan.
+    #[error(
+        "mark not found in the {face} face: no return-signal peak above {min_signal} inside the scan"
+    )]
+    MarkNotFound {
+        /// "upright" or "inverted".
+        face: &'static str,
+        /// Weakest accepted signal.
+        min_signal: f64,
+    },
+    /// The two faces' mark readings disagree.
+    #[error("mark readings of the two faces disagree by {arcmin:.2}′")]
+    MarkFacesDisagree {
+        /// The disagreement.
+        arcmin: f64,
+    },
+    /// The fluxgate stayed out of its linear range after the allowed re-points.
+    #[error(
+        "{position}: fluxgate still at {s_nt:.1} nT after {repoints} re-points (linear range ±{range_nt} nT)"
+    )]
+    OutOfLinearRange {
+        /// Position.
+        position: Position,
+        /// Last reading.
+        s_nt: f64,
+        /// Re-points made.
+        repoints: usize,
+        /// Linear range.
+        range_nt: f64,
+    },
+    /// The iterate-to-null strategy did not reach the null.
+    #[error("{position}: no null within {iterations} corrections (last {s_nt:.2} nT)")]
+    NoNull {
+        /// Position.
+        position: Position,
+        /// Corrections made.
+        iterations: usize,
+        /// Last reading.
+        s_nt: f64,
+    },
+    /// The daemon stopped the observation (device failure, shutdown).
+    #[error("{0}")]
+    Stopped(String),
+    /// An event that does not fit the sequence (a bug in the caller).
+    #[error("unexpected {event} while {state}")]
+    Unexpected {
+        /// The event.
+        event: String,
+        /// What the sequencer was waiting for.
+        state: &'static str,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Face {
+    Upright,
+    Inverted,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Phase {
+    Idle,
+    MarkScan {
+        face: Face,
+        index: usize,
+        at: (f64, f64),
+    },
+    Position {
+        set: usize,
+        index: usize,
+        taken: usize,
+        corrections: usize,
+        moves: usize,
+        target: (f64, f64),
+    },
+    Parking(Option<SequenceError>),
+    Done,
+}
+
+/// One observation's sequence.
+#[derive(Debug, Clone)]
+pub struct Sequencer {
+    plan: Plan,
+    prediction: Prediction,
+    phase: Phase,
+    observation: Observation,
+    current: SetRecord,
+}
+
+impl Sequencer {
+    /// A sequence for `plan`, pointing with `prediction` until the set itself says better.
+    pub fn new(plan: Plan, prediction: Prediction) -> Self {
+        Self {
+            plan,
+            prediction,
+            phase: Phase::Idle,
+            observation: Observation::default(),
+            current: SetRecord::default(),
+        }
+    }
+
+    /// The observation so far.
+    pub fn observation(&self) -> &Observation {
+        &self.observation
+    }
+
+    /// Ends the observation early: the next action parks the instrument.
+    pub fn stop(&mut self, reason: impl Into<String>) -> Action {
+        self.phase = Phase::Parking(Some(SequenceError::Stopped(reason.into())));
+        self.park()
+    }
+
+    fn park(&self) -> Action {
+        Action::Park {
+            phi: self.plan.park.0,
+            beta: self.plan.park.1,
+        }
+    }
+
+    fn move_to(&mut self, phi: f64, beta: f64) -> Action {
+        self.observation.moves += 1;
+        Action::Move {
+            phi: wrap_tau(phi),
+            beta: wrap_tau(beta),
+        }
+    }
+
+    fn fail(&mut self, error: SequenceError) -> Action {
+        self.phase = Phase::Parking(Some(error));
+        self.park()
+    }
+
+    fn scan_point(&self, face: Face, index: usize) -> (f64, f64) {
+        let m = &self.plan.mark;
+        let step = if m.steps > 1 {
+            2.0 * m.half_width / (m.steps - 1) as f64
+        } else {
+            0.0
+        };
+        let centre = match face {
+            Face::Upright => m.expected_circle,
+            Face::Inverted => m.expected_circle + PI,
+        };
+        let beta = if face == Face::Upright { 0.0 } else { PI };
+        (centre - m.half_width + step * index as f64, beta)
+    }
+
+    /// Raw circle (φ, β) of the predicted null of position `index` (0..8 in D1..I4 order).
+    fn target(&self, index: usize) -> (f64, f64) {
+        let p = Position::ALL[index];
+        let (phi_true, beta) = p.nominal(self.prediction.declination, self.prediction.inclination);
+        (phi_true - self.observation.circle_offset, beta)
+    }
+
+    /// Feeds one event; returns the next action.
+    pub fn next(&mut self, event: Event) -> Action {
+        let phase = std::mem::replace(&mut self.phase, Phase::Done);
+        match (phase, event) {
+            (Phase::Idle, Event::Start) => {
+                let (phi, beta) = self.scan_point(Face::Upright, 0);
+                self.phase = Phase::MarkScan {
+                    face: Face::Upright,
+                    index: 0,
+                    at: (phi, beta),
+                };
+                self.move_to(phi, beta)
+            }
+            (Phase::MarkScan { face, index, .. }, Event::Arrived { phi, beta }) => {
+                self.phase = Phase::MarkScan {
+                    face,
+                    index,
+                    at: (phi, beta),
+                };
+                Action::ReadMark
+            }
+            (Phase::MarkScan { face, index, at }, Event::MarkSignal(level)) => {
+                self.on_mark_signal(face, index, at, level)
+            }
+            (
+                Phase::Position {
+                    set,
+                    index,
+                    taken,
+                    corrections,
+                    moves,
+                    target,
+                },
+                Event::Arrived { .. },
+            ) => {
+                self.phase = Phase::Position {
+                    set,
+                    index,
+                    taken,
+                    corrections,
+                    moves,
+                    target,
+                };
+                Action::Measure {
+                    position: Position::ALL[index],
+                    set,
+                }
+            }
+            (
+                Phase::Position {
+                    set,
+                    index,
+                    taken,
+                    corrections,
+                    moves,
+                    target,
+                },
+                Event::Measured(m),
+            ) => self.on_measured(set, index, taken, corrections, moves, target, m),
+            (Phase::Parking(error), Event::Parked) => {
+                self.phase = Phase::Done;
+                let observation = Box::new(std::mem::take(&mut self.observation));
+                match error {
+                    None => Action::Finished(observation),
+                    Some(e) => Action::Aborted(e, observation),
+                }
+            }
+            (phase, event) => {
+                let state = match phase {
+                    Phase::Idle => "idle",
+                    Phase::MarkScan { .. } => "scanning the mark",
+                    Phase::Position { .. } => "at a position",
+                    Phase::Parking(_) => "parking",
+                    Phase::Done => "done",
+                };
+                self.fail(SequenceError::Unexpected {
+                    event: format!("{event:?}"),
+                    state,
+                })
+            }
+        }
+    }
+
+    fn on_mark_signal(&mut self, face: Face, index: usize, at: (f64, f64), level: f64) -> Action {
+        let scan = match face {
+            Face::Upright => &mut self.observation.mark_upright,
+            Face::Inverted => &mut self.observation.mark_inverted,
+        };
+        scan.points.push((at.0, at.1, level));
+        if index + 1 < self.plan.mark.steps {
+            let (phi, beta) = self.scan_point(face, index + 1);
+            self.phase = Phase::MarkScan {
+                face,
+                index: index + 1,
+                at: (phi, beta),
+            };
+            return self.move_to(phi, beta);
+        }
+        let points: Vec<(f64, f64)> = scan.points.iter().map(|p| (p.0, p.2)).collect();
+        let Some(fit) = fit_mark_peak(&points, self.plan.mark.min_signal) else {
+            let face = if face == Face::Upright {
+                "upright"
+            } else {
+                "inverted"
+            };
+            return self.fail(SequenceError::MarkNotFound {
+                face,
+                min_signal: self.plan.mark.min_signal,
+            });
+        };
+        scan.peak_circle = fit.circle;
+        match face {
+            Face::Upright => {
+                let (phi, beta) = self.scan_point(Face::Inverted, 0);
+                self.phase = Phase::MarkScan {
+                    face: Face::Inverted,
+                    index: 0,
+                    at: (phi, beta),
+                };
+                self.move_to(phi, beta)
+            }
+            Face::Inverted => {
+                let up = self.observation.mark_upright.peak_circle;
+                let down = self.observation.mark_inverted.peak_circle - PI;
+                let spread = wrap_pi(up - down);
+                if spread.abs() > 30.0 * diflux_model::angles::ARCMIN {
+                    return self.fail(SequenceError::MarkFacesDisagree {
+                        arcmin: spread.abs() / diflux_model::angles::ARCMIN,
+                    });
+                }
+                self.observation.circle_offset =
+                    wrap_pi(self.plan.mark.azimuth - circular_mean([up, down]));
+                self.start_position(0, 0)
+            }
+        }
+    }
+
+    fn start_position(&mut self, set: usize, index: usize) -> Action {
+        let target = self.target(index);
+        self.phase = Phase::Position {
+            set,
+            index,
+            taken: 0,
+            corrections: 0,
+            moves: 1,
+            target,
+        };
+        self.move_to(target.0, target.1)
+    }
+
+    /// The axis correction that would bring `m` to the null, from the predicted field.
+    fn correction(&self, index: usize, m: &Measurement) -> (f64, f64) {
+        let field = Field {
+            declination: self.prediction.declination,
+            inclination: self.prediction.inclination,
+            intensity: self.prediction.intensity,
+        };
+        let omega = field.vector();
+        let pose = |phi: f64, beta: f64| Pose {
+            phi: phi + self.observation.circle_offset,
+            beta,
+            tilt_a: 0.0,
+            tilt_b: 0.0,
+        };
+        let none = InstrumentErrors::default();
+        let h = 1e-5;
+        match Position::ALL[index].kind() {
+            Kind::Declination => {
+                let slope = (sensor_output(&omega, &pose(m.phi + h, m.beta), &none)
+                    - sensor_output(&omega, &pose(m.phi - h, m.beta), &none))
+                    / (2.0 * h);
+                (-m.s_nt / slope, 0.0)
+            }
+            Kind::Inclination => {
+                let slope = (sensor_output(&omega, &pose(m.phi, m.beta + h), &none)
+                    - sensor_output(&omega, &pose(m.phi, m.beta - h), &none))
+                    / (2.0 * h);
+                (0.0, -m.s_nt / slope)
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn on_measured(
+        &mut self,
+        set: usize,
+        index: usize,
+        taken: usize,
+        corrections: usize,
+        moves: usize,
+        target: (f64, f64),
+        m: Measurement,
+    ) -> Action {
+        let position = Position::ALL[index];
+        let out_of_range =
+            m.saturated || !m.s_nt.is_finite() || m.s_nt.abs() > self.plan.linear_range_nt;
+        let (limit, needs_correction) = match self.plan.strategy {
+            Strategy::NearZero => (self.plan.max_repoints, out_of_range),
+            Strategy::IterateToNull {
+                tolerance_nt,
+                max_iterations,
+            } => (max_iterations, out_of_range || m.s_nt.abs() > tolerance_nt),
+        };
+        if needs_correction {
+            if out_of_range {
+                self.observation.rejected_readings += 1;
+            }
+            if corrections >= limit {
+                return self.fail(match self.plan.strategy {
+                    Strategy::IterateToNull { .. } if !out_of_range => SequenceError::NoNull {
+                        position,
+                        iterations: corrections,
+                        s_nt: m.s_nt,
+                    },
+                    _ => SequenceError::OutOfLinearRange {
+                        position,
+                        s_nt: m.s_nt,
+                        repoints: corrections,
+                        range_nt: self.plan.linear_range_nt,
+                    },
+                });
+            }
+            let (dphi, dbeta) = if out_of_range && m.saturated {
+                // A saturated reading says nothing about the residual: go back to the target.
+                (wrap_pi(target.0 - m.phi), wrap_pi(target.1 - m.beta))
+            } else {
+                self.correction(index, &m)
+            };
+            self.phase = Phase::Position {
+                set,
+                index,
+                taken,
+                corrections: corrections + 1,
+                moves: moves + 1,
+                target,
+            };
+            return self.move_to(m.phi + dphi, m.beta + dbeta);
+        }
+        self.current.readings.push(PositionReading {
+            position,
+            measurement: m,
+            moves,
+        });
+        if taken + 1 < self.plan.readings_per_position {
+            self.phase = Phase::Position {
+                set,
+                index,
+                taken: taken + 1,
+                corrections,
+                moves: 0,
+                target,
+            };
+            return Action::Measure { position, set };
+        }
+        if index == 3 {
+            self.update_declination();
+        }
+        if index + 1 < Position::ALL.len() {
+            return self.start_position(set, index + 1);
+        }
+        self.update_inclination();
+        self.observation
+            .sets
+            .push(std::mem::take(&mut self.current));
+        if set + 1 < self.plan.sets {
+            return self.start_position(set + 1, 0);
+        }
+        self.phase = Phase::Parking(None);
+        self.park()
+    }
+
+    /// Points the I half into the meridian the D half just found.
+    fn update_declination(&mut self) {
+        let h = self.prediction.intensity * self.prediction.inclination.cos();
+        let readings: Vec<&PositionReading> = self
+            .current
+            .readings
+            .iter()
+            .filter(|r| r.position.kind() == Kind::Declination)
+            .collect();
+        let offset = self.observation.circle_offset;
+        let mean = circular_mean(
+            readings
+                .iter()
+                .map(|r| r.measurement.phi + offset - r.position.nominal(0.0, 0.0).0),
+        );
+        let sign = |p: Position| match p {
+            Position::D1 | Position::D3 => 1.0,
+            _ => -1.0,
+        };
+        let s_term: f64 = readings
+            .iter()
+            .map(|r| sign(r.position) * r.measurement.s_nt)
+            .sum::<f64>()
+            / readings.len() as f64
+            / h;
+        self.prediction.declination = wrap_pi(mean + s_term);
+    }
+
+    /// Refines the predicted inclination from the I half, for the next set.
+    fn update_inclination(&mut self) {
+        let f = self.prediction.intensity;
+        let i0 = self.prediction.inclination;
+        let d = self.prediction.declination;
+        let readings: Vec<&PositionReading> = self
+            .current
+            .readings
+            .iter()
+            .filter(|r| r.position.kind() == Kind::Inclination)
+            .collect();
+        let sign = |p: Position| match p {
+            Position::I1 | Position::I4 => 1.0,
+            _ => -1.0,
+        };
+        let n = readings.len() as f64;
+        let mut di = 0.0;
+        for r in &readings {
+            let (_, dbeta) = r.position.deviation(
+                r.measurement.phi + self.observation.circle_offset,
+                r.measurement.beta,
+                d,
+                i0,
+            );
+            let beta_sign = match r.position {
+                Position::I1 | Position::I2 => -1.0,
+                _ => 1.0,
+            };
+            di += beta_sign * dbeta / n - sign(r.position) * r.measurement.s_nt / (n * f);
+        }
+        self.prediction.inclination = i0 + di;
+    }
+}

@@ -1,0 +1,85 @@
+//! A recorded set as the reduction's input: true azimuth from the mark, tilt from the
+//! inclinometer dips, the variometer and scalar values at each reading's own time.
+
+use crate::record::SetRecord;
+use diflux_model::angles::wrap_tau;
+use diflux_model::instrument::tilt_from_dips;
+use diflux_model::{Limits, Orientation, Pose, Reading, ReadingSet};
+
+/// Why a recorded set cannot be turned into the reduction's input.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InputError {
+    /// The variometer has no value at a reading's time.
+    #[error("no variometer value at {time} (reading {index})")]
+    NoVariometer {
+        /// Reading index.
+        index: usize,
+        /// Its Unix time.
+        time: f64,
+    },
+    /// The inclinometer dips cannot separate tilt from the sensor's offsets.
+    #[error("the inclinometer dips of the set do not determine the tilt")]
+    TiltUndetermined,
+}
+
+/// How a recorded set is completed for the reduction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InputOptions {
+    /// Raw circle + offset = true azimuth (radians).
+    pub circle_offset: f64,
+    /// Variometer orientation; `None` to reduce with a constant field.
+    pub orientation: Option<Orientation>,
+    /// F(DI pier) − F(scalar pier), nT.
+    pub delta_f_nt: f64,
+    /// When to refuse the set.
+    pub limits: Limits,
+}
+
+/// Builds the reduction's set from a recorded one; `variometer(t)` gives the components at
+/// Unix time t. The tilt is one (A, B) for the set, fitted with the inclinometer's zero
+/// offsets from every reading's dips (each D and I pair is 180° apart, which separates them).
+pub fn reading_set(
+    record: &SetRecord,
+    options: &InputOptions,
+    variometer: impl Fn(f64) -> Option<[f64; 3]>,
+) -> Result<ReadingSet, InputError> {
+    let dips: Vec<(f64, f64, f64)> = record
+        .readings
+        .iter()
+        .map(|r| {
+            let m = &r.measurement;
+            (m.phi + options.circle_offset, m.dip_along, m.dip_across)
+        })
+        .collect();
+    let ((a, b), _offsets) = tilt_from_dips(&dips).ok_or(InputError::TiltUndetermined)?;
+    let mut readings = Vec::with_capacity(record.readings.len());
+    for (index, r) in record.readings.iter().enumerate() {
+        let m = &r.measurement;
+        let var = match options.orientation {
+            None => None,
+            Some(_) => Some(variometer(m.time).ok_or(InputError::NoVariometer {
+                index,
+                time: m.time,
+            })?),
+        };
+        readings.push(Reading {
+            kind: r.position.kind(),
+            position: Some(r.position),
+            time: m.time,
+            pose: Pose {
+                phi: wrap_tau(m.phi + options.circle_offset),
+                beta: m.beta,
+                tilt_a: a,
+                tilt_b: b,
+            },
+            s_nt: m.s_nt,
+            scalar_nt: m.scalar_nt.map(|f| f + options.delta_f_nt),
+            variometer: var,
+        });
+    }
+    Ok(ReadingSet {
+        readings,
+        orientation: options.orientation,
+        limits: options.limits,
+    })
+}
