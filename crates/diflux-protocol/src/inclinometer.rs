@@ -1,0 +1,246 @@
+//! The two-axis inclinometer on the alidade: ASCII query/response with checksum.
+//!
+//! Query `$TLT?*73\r\n`; reply `$TLT,<x>,<y>,<temp>,<status>*HH\r\n` with x (along the sensor
+//! azimuth) and y (across) in seconds of arc, `%+08.2f`, temperature in °C `%+05.1f`, status
+//! two hex digits.
+
+use serde::{Deserialize, Serialize};
+
+use crate::ascii::{frame, in_range, parse_hex2, parse_num, reply_fields};
+use crate::error::ProtocolError;
+use crate::serial::SerialSettings;
+
+/// Status bit: x beyond the measuring range (the value is clamped to the range).
+pub const STATUS_X_RANGE: u8 = 0x01;
+/// Status bit: y beyond the measuring range.
+pub const STATUS_Y_RANGE: u8 = 0x02;
+/// Status bit: sensor fault.
+pub const STATUS_FAULT: u8 = 0x04;
+
+/// Range and line settings of the inclinometer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InclinometerProfile {
+    /// Serial line.
+    pub serial: SerialSettings,
+    /// Measuring range ± (seconds of arc) of each axis.
+    pub range_arcsec: f64,
+    /// Plausible sensor temperature range (°C).
+    pub temperature_min_c: f64,
+    /// Plausible sensor temperature range (°C).
+    pub temperature_max_c: f64,
+}
+
+impl Default for InclinometerProfile {
+    fn default() -> Self {
+        Self {
+            serial: SerialSettings::ascii(),
+            range_arcsec: 1800.0,
+            temperature_min_c: -40.0,
+            temperature_max_c: 85.0,
+        }
+    }
+}
+
+/// One inclinometer reading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TiltReading {
+    /// Dip along the sensor azimuth (alidade x axis), positive when the x end is down (arcsec).
+    pub x_arcsec: f64,
+    /// Dip across (alidade y axis), positive when the y end is down (arcsec).
+    pub y_arcsec: f64,
+    /// Sensor temperature (°C).
+    pub temperature_c: f64,
+    /// Status byte (`STATUS_*` bits).
+    pub status: u8,
+}
+
+/// The tilt query line.
+pub fn encode_query() -> String {
+    frame("TLT?")
+}
+
+impl TiltReading {
+    /// The reply line.
+    pub fn encode(&self) -> String {
+        frame(&format!(
+            "TLT,{:+08.2},{:+08.2},{:+05.1},{:02X}",
+            self.x_arcsec, self.y_arcsec, self.temperature_c, self.status
+        ))
+    }
+
+    /// Parses a reply line, rejecting garbled lines and values outside the profile's ranges.
+    pub fn parse(line: &[u8], profile: &InclinometerProfile) -> Result<Self, ProtocolError> {
+        let f = reply_fields(line, "TLT", 4)?;
+        let r = profile.range_arcsec;
+        Ok(Self {
+            x_arcsec: in_range(
+                "inclinometer x (arcsec)",
+                parse_num("inclinometer x", f[0])?,
+                -r,
+                r,
+            )?,
+            y_arcsec: in_range(
+                "inclinometer y (arcsec)",
+                parse_num("inclinometer y", f[1])?,
+                -r,
+                r,
+            )?,
+            temperature_c: in_range(
+                "inclinometer temperature (degC)",
+                parse_num("inclinometer temperature", f[2])?,
+                profile.temperature_min_c,
+                profile.temperature_max_c,
+            )?,
+            status: parse_hex2("inclinometer status", f[3])?,
+        })
+    }
+
+    /// This reading, or an error if its status flags an axis out of range or a fault.
+    pub fn checked(self, profile: &InclinometerProfile) -> Result<Self, ProtocolError> {
+        let r = profile.range_arcsec;
+        if self.status & STATUS_X_RANGE != 0 {
+            return Err(ProtocolError::OutOfRange {
+                quantity: "inclinometer x (flagged)",
+                value: self.x_arcsec,
+                min: -r,
+                max: r,
+            });
+        }
+        if self.status & STATUS_Y_RANGE != 0 {
+            return Err(ProtocolError::OutOfRange {
+                quantity: "inclinometer y (flagged)",
+                value: self.y_arcsec,
+                min: -r,
+                max: r,
+            });
+        }
+        if self.status & STATUS_FAULT != 0 {
+            return Err(ProtocolError::DeviceError {
+                code: crate::ascii::ERR_HARDWARE,
+            });
+        }
+        Ok(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ascii::encode_error;
+
+    #[test]
+    fn exact_lines() {
+        assert_eq!(encode_query(), "$TLT?*73\r\n");
+        let r = TiltReading {
+            x_arcsec: 12.345,
+            y_arcsec: -3.2,
+            temperature_c: 21.5,
+            status: 0,
+        };
+        let line = r.encode();
+        assert!(
+            line.starts_with("$TLT,+0012.35,-0003.20,+21.5,00*"),
+            "{line}"
+        );
+        let back = TiltReading::parse(line.as_bytes(), &InclinometerProfile::default()).unwrap();
+        assert_eq!(back.x_arcsec, 12.35);
+        assert_eq!(back.y_arcsec, -3.2);
+        assert_eq!(back.temperature_c, 21.5);
+        assert_eq!(back.status, 0);
+    }
+
+    #[test]
+    fn rejections() {
+        let p = InclinometerProfile::default();
+        let ok = TiltReading {
+            x_arcsec: 1.0,
+            y_arcsec: 2.0,
+            temperature_c: 20.0,
+            status: 0,
+        }
+        .encode();
+        // Truncated (no terminator), bad checksum, garbled field, wrong count, out of range.
+        assert!(matches!(
+            TiltReading::parse(&ok.as_bytes()[..ok.len() - 2], &p),
+            Err(ProtocolError::Truncated { .. })
+        ));
+        let mut bad = ok.clone().into_bytes();
+        bad[6] = b'9';
+        assert!(matches!(
+            TiltReading::parse(&bad, &p),
+            Err(ProtocolError::BadChecksum { .. })
+        ));
+        assert!(matches!(
+            TiltReading::parse(frame("TLT,+1.0x,+2.0,+20.0,00").as_bytes(), &p),
+            Err(ProtocolError::Garbled { .. })
+        ));
+        assert!(matches!(
+            TiltReading::parse(frame("TLT,+1.0,+2.0,+20.0").as_bytes(), &p),
+            Err(ProtocolError::Garbled { .. })
+        ));
+        assert!(matches!(
+            TiltReading::parse(frame("TLT,+1900.00,+2.0,+20.0,00").as_bytes(), &p),
+            Err(ProtocolError::OutOfRange { .. })
+        ));
+        assert!(matches!(
+            TiltReading::parse(frame("TLT,+1.0,+2.0,+99.0,00").as_bytes(), &p),
+            Err(ProtocolError::OutOfRange { .. })
+        ));
+        assert!(matches!(
+            TiltReading::parse(frame("TLT,+1.0,+2.0,+20.0,0G").as_bytes(), &p),
+            Err(ProtocolError::Garbled { .. })
+        ));
+        assert!(matches!(
+            TiltReading::parse(frame("FLX,+1.0,+2.0,+20.0,00").as_bytes(), &p),
+            Err(ProtocolError::Mismatch(_))
+        ));
+        assert_eq!(
+            TiltReading::parse(encode_error(3).as_bytes(), &p),
+            Err(ProtocolError::DeviceError { code: 3 })
+        );
+    }
+
+    #[test]
+    fn flags_checked() {
+        let p = InclinometerProfile::default();
+        let r = TiltReading {
+            x_arcsec: 1800.0,
+            y_arcsec: 2.0,
+            temperature_c: 20.0,
+            status: STATUS_X_RANGE,
+        };
+        let parsed = TiltReading::parse(r.encode().as_bytes(), &p).unwrap();
+        assert!(matches!(
+            parsed.checked(&p),
+            Err(ProtocolError::OutOfRange { .. })
+        ));
+        let r = TiltReading {
+            status: STATUS_Y_RANGE,
+            ..r
+        };
+        assert!(matches!(
+            r.checked(&p),
+            Err(ProtocolError::OutOfRange { .. })
+        ));
+        let r = TiltReading {
+            status: STATUS_FAULT,
+            ..r
+        };
+        assert!(matches!(
+            r.checked(&p),
+            Err(ProtocolError::DeviceError { .. })
+        ));
+        let r = TiltReading { status: 0, ..r };
+        assert!(r.checked(&p).is_ok());
+    }
+
+    #[test]
+    fn toml_override() {
+        let p: InclinometerProfile =
+            toml::from_str("range_arcsec = 3600.0\n[serial]\nbaud = 38400\n").unwrap();
+        assert_eq!(p.range_arcsec, 3600.0);
+        assert_eq!(p.serial.baud, 38400);
+        assert!(toml::from_str::<InclinometerProfile>("range = 1.0\n").is_err());
+    }
+}

@@ -1,0 +1,138 @@
+//! The laser mark detector: ASCII query of the laser return signal level.
+//!
+//! Query `$MRK?*HH\r\n`; reply `$MRK,<level>,<status>*HH\r\n` with level an integer
+//! 0..=full scale (ADC counts, proportional to the returned light) and status two hex digits.
+
+use serde::{Deserialize, Serialize};
+
+use crate::ascii::{frame, in_range, parse_hex2, parse_num, reply_fields};
+use crate::error::ProtocolError;
+use crate::serial::SerialSettings;
+
+/// Status bit: laser fault (no emission).
+pub const STATUS_LASER_FAULT: u8 = 0x01;
+/// Status bit: detector saturated (the level is clipped at full scale).
+pub const STATUS_SATURATED: u8 = 0x02;
+
+/// Scale and line settings of the mark detector.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MarkProfile {
+    /// Serial line.
+    pub serial: SerialSettings,
+    /// Full-scale level (ADC counts).
+    pub full_scale: u16,
+}
+
+impl Default for MarkProfile {
+    fn default() -> Self {
+        Self {
+            serial: SerialSettings::ascii(),
+            full_scale: 4095,
+        }
+    }
+}
+
+/// The level query line.
+pub fn encode_query() -> String {
+    frame("MRK?")
+}
+
+/// One reading of the return signal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MarkReading {
+    /// Return signal level (ADC counts).
+    pub level: u16,
+    /// Status byte (`STATUS_*` bits).
+    pub status: u8,
+}
+
+impl MarkReading {
+    /// The reply line.
+    pub fn encode(&self) -> String {
+        frame(&format!("MRK,{},{:02X}", self.level, self.status))
+    }
+
+    /// Parses a reply line, rejecting levels above full scale.
+    pub fn parse(line: &[u8], profile: &MarkProfile) -> Result<Self, ProtocolError> {
+        let f = reply_fields(line, "MRK", 2)?;
+        let level: u32 = parse_num("mark level", f[0])?;
+        in_range(
+            "mark level",
+            f64::from(level),
+            0.0,
+            f64::from(profile.full_scale),
+        )?;
+        Ok(Self {
+            level: level as u16,
+            status: parse_hex2("mark status", f[1])?,
+        })
+    }
+
+    /// This reading, or an error if the laser is flagged faulty.
+    pub fn checked(self) -> Result<Self, ProtocolError> {
+        if self.status & STATUS_LASER_FAULT != 0 {
+            return Err(ProtocolError::DeviceError {
+                code: crate::ascii::ERR_HARDWARE,
+            });
+        }
+        Ok(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exact_lines() {
+        assert_eq!(encode_query(), "$MRK?*6B\r\n");
+        let r = MarkReading {
+            level: 3012,
+            status: 0,
+        };
+        assert_eq!(r.encode(), frame("MRK,3012,00"));
+        assert_eq!(
+            MarkReading::parse(r.encode().as_bytes(), &MarkProfile::default()).unwrap(),
+            r
+        );
+    }
+
+    #[test]
+    fn rejections() {
+        let p = MarkProfile::default();
+        assert!(matches!(
+            MarkReading::parse(frame("MRK,4096,00").as_bytes(), &p),
+            Err(ProtocolError::OutOfRange { .. })
+        ));
+        assert!(matches!(
+            MarkReading::parse(frame("MRK,-1,00").as_bytes(), &p),
+            Err(ProtocolError::Garbled { .. })
+        ));
+        assert!(matches!(
+            MarkReading::parse(frame("MRK,12").as_bytes(), &p),
+            Err(ProtocolError::Garbled { .. })
+        ));
+        assert!(matches!(
+            MarkReading::parse(b"$MRK,12,00*00\r\n", &p),
+            Err(ProtocolError::BadChecksum { .. })
+        ));
+        assert!(matches!(
+            MarkReading::parse(b"$MRK,12,0", &p),
+            Err(ProtocolError::Truncated { .. })
+        ));
+        let f = MarkReading {
+            level: 0,
+            status: STATUS_LASER_FAULT,
+        };
+        assert!(f.checked().is_err());
+        assert!(
+            MarkReading {
+                level: 0,
+                status: STATUS_SATURATED
+            }
+            .checked()
+            .is_ok()
+        );
+    }
+}
