@@ -1,0 +1,258 @@
+//! The instrument's devices as trait objects, built from a [`DevicesConfig`]: one task per
+//! RS-485 bus, per Modbus TCP server and per serial line.
+
+use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+
+use crate::axis::Axis;
+use crate::config::{ConfigError, DevicesConfig, ModbusAt, SerialTarget};
+use crate::drivers::encoder::ModbusEncoder;
+use crate::drivers::fluxgate::AsciiFluxgate;
+use crate::drivers::inclinometer::AsciiInclinometer;
+use crate::drivers::mark::AsciiMarkDetector;
+use crate::drivers::motor::ModbusMotor;
+use crate::drivers::scalar::StreamScalar;
+use crate::drivers::{AsciiUnit, ModbusUnit};
+use crate::traits::{Device, Fluxgate, Inclinometer, MarkDetector, ScalarMagnetometer};
+use crate::transport::line::{AsciiLine, LineOptions};
+use crate::transport::modbus::{ModbusEndpoint, ModbusLink, ModbusLinkOptions};
+use diflux_protocol::serial::SerialSettings;
+
+/// Every device of the instrument.
+#[derive(Clone)]
+pub struct Devices {
+    /// Azimuth axis (vertical axis, φ): motor and encoder.
+    pub azimuth: Axis,
+    /// Elevation axis (horizontal axis, β): motor and encoder.
+    pub elevation: Axis,
+    /// Inclinometer on the alidade.
+    pub inclinometer: Arc<dyn Inclinometer>,
+    /// Fluxgate electronics.
+    pub fluxgate: Arc<dyn Fluxgate>,
+    /// Laser mark detector.
+    pub mark_detector: Option<Arc<dyn MarkDetector>>,
+    /// Scalar magnetometer.
+    pub scalar: Option<Arc<dyn ScalarMagnetometer>>,
+    links: Vec<ModbusLink>,
+}
+
+impl std::fmt::Debug for Devices {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list()
+            .entries(self.all().iter().map(|d| d.name().to_string()))
+            .finish()
+    }
+}
+
+impl Devices {
+    /// Builds the set from trait objects (drivers or fakes).
+    pub fn new(
+        azimuth: Axis,
+        elevation: Axis,
+        inclinometer: Arc<dyn Inclinometer>,
+        fluxgate: Arc<dyn Fluxgate>,
+        mark_detector: Option<Arc<dyn MarkDetector>>,
+        scalar: Option<Arc<dyn ScalarMagnetometer>>,
+    ) -> Self {
+        Self {
+            azimuth,
+            elevation,
+            inclinometer,
+            fluxgate,
+            mark_detector,
+            scalar,
+            links: Vec::new(),
+        }
+    }
+
+    /// Every device, in configuration order.
+    pub fn all(&self) -> Vec<Arc<dyn Device>> {
+        let mut v: Vec<Arc<dyn Device>> = vec![
+            self.azimuth.motor.clone(),
+            self.elevation.motor.clone(),
+            self.azimuth.encoder.clone(),
+            self.elevation.encoder.clone(),
+            self.inclinometer.clone(),
+            self.fluxgate.clone(),
+        ];
+        if let Some(m) = &self.mark_detector {
+            v.push(m.clone());
+        }
+        if let Some(s) = &self.scalar {
+            v.push(s.clone());
+        }
+        v
+    }
+
+    /// The Modbus links (buses and TCP connections) the drivers use, for diagnostics.
+    pub fn modbus_links(&self) -> &[ModbusLink] {
+        &self.links
+    }
+}
+
+fn line(t: &SerialTarget, settings: SerialSettings) -> AsciiLine {
+    AsciiLine::spawn(
+        t.port.clone(),
+        settings,
+        LineOptions {
+            backoff: t.backoff,
+            ..LineOptions::default()
+        },
+    )
+}
+
+/// Validates `config` and starts the drivers' tasks on the current tokio runtime. Ports
+/// are opened in the background; an unreachable device shows up as errors of its calls.
+pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
+    let r = config.resolve()?;
+    let scale = r.time_scale;
+    let mut buses: HashMap<String, ModbusLink> = HashMap::new();
+    let mut tcp: HashMap<SocketAddr, ModbusLink> = HashMap::new();
+    let mut link_for = |at: &ModbusAt| -> ModbusLink {
+        match at {
+            ModbusAt::Rtu { bus, .. } => buses
+                .entry(bus.clone())
+                .or_insert_with(|| {
+                    let b = &r.buses[bus];
+                    ModbusLink::spawn(
+                        ModbusEndpoint::Rtu {
+                            port: b.port.clone(),
+                            settings: b.settings.settings(),
+                        },
+                        ModbusLinkOptions {
+                            backoff: b.backoff,
+                            drain_quiet: Duration::from_millis(b.drain_ms),
+                            ..ModbusLinkOptions::default()
+                        },
+                    )
+                })
+                .clone(),
+            ModbusAt::Tcp { addr, .. } => tcp
+                .entry(*addr)
+                .or_insert_with(|| {
+                    ModbusLink::spawn(
+                        ModbusEndpoint::Tcp { addr: *addr },
+                        ModbusLinkOptions::default(),
+                    )
+                })
+                .clone(),
+        }
+    };
+    let unit = |name: &str, at: &ModbusAt, link: ModbusLink, timeout_ms: u64| ModbusUnit {
+        name: name.to_string(),
+        link,
+        unit: at.unit(),
+        timeout: Duration::from_millis(timeout_ms),
+    };
+
+    let motor = |name: &str, (at, prof): &(ModbusAt, _), c: &crate::config::MotorConfig, link| {
+        Arc::new(ModbusMotor::new(
+            unit(name, at, link, c.timeout_ms),
+            Clone::clone(prof),
+            Duration::from_secs_f64(c.poll_ms as f64 / 1000.0 / scale),
+            c.speed_deg_s,
+            c.accel_deg_s2,
+        ))
+    };
+    let encoder =
+        |name: &str, (at, prof): &(ModbusAt, _), c: &crate::config::EncoderConfig, link| {
+            Arc::new(ModbusEncoder::new(
+                unit(name, at, link, c.timeout_ms),
+                Clone::clone(prof),
+                c.max_rate_deg_s.to_radians() * scale,
+            ))
+        };
+    let axis = |m: Arc<ModbusMotor>,
+                e: Arc<ModbusEncoder>,
+                mc: &crate::config::MotorConfig,
+                ec: &crate::config::EncoderConfig| Axis {
+        motor: m,
+        encoder: e,
+        agreement: ec.motor_agreement_deg.to_radians(),
+        move_timeout: Duration::from_secs_f64(mc.move_timeout_ms as f64 / 1000.0 / scale),
+    };
+
+    let c = config;
+    let ma = motor(
+        "motor_azimuth",
+        &r.motor_azimuth,
+        &c.motor_azimuth,
+        link_for(&r.motor_azimuth.0),
+    );
+    let me = motor(
+        "motor_elevation",
+        &r.motor_elevation,
+        &c.motor_elevation,
+        link_for(&r.motor_elevation.0),
+    );
+    let ea = encoder(
+        "encoder_azimuth",
+        &r.encoder_azimuth,
+        &c.encoder_azimuth,
+        link_for(&r.encoder_azimuth.0),
+    );
+    let ee = encoder(
+        "encoder_elevation",
+        &r.encoder_elevation,
+        &c.encoder_elevation,
+        link_for(&r.encoder_elevation.0),
+    );
+
+    let ascii = |name: &str, t: &SerialTarget, settings, timeout_ms| AsciiUnit {
+        name: name.to_string(),
+        line: line(t, settings),
+        timeout: Duration::from_millis(timeout_ms),
+    };
+    let inclinometer = Arc::new(AsciiInclinometer::new(
+        ascii(
+            "inclinometer",
+            &c.inclinometer.serial,
+            r.inclinometer.serial,
+            c.inclinometer.timeout_ms,
+        ),
+        r.inclinometer.clone(),
+    ));
+    let fluxgate = Arc::new(AsciiFluxgate::new(
+        ascii(
+            "fluxgate",
+            &c.fluxgate.serial,
+            r.fluxgate.serial,
+            c.fluxgate.timeout_ms,
+        ),
+        r.fluxgate.clone(),
+        scale,
+        c.fluxgate.polarity,
+        c.fluxgate.probe_samples,
+    ));
+    let mark_detector = match (&c.mark_detector, &r.mark_detector) {
+        (Some(mc), Some(p)) => Some(Arc::new(AsciiMarkDetector::new(
+            ascii("mark_detector", &mc.serial, p.serial, mc.timeout_ms),
+            p.clone(),
+            mc.threshold,
+        )) as Arc<dyn MarkDetector>),
+        _ => None,
+    };
+    let scalar = match (&c.scalar, &r.scalar) {
+        (Some(sc), Some(p)) => Some(Arc::new(StreamScalar::new(
+            "scalar".into(),
+            line(&sc.serial, p.serial),
+            p.clone(),
+            scale,
+            Duration::from_millis(sc.timeout_ms),
+        )) as Arc<dyn ScalarMagnetometer>),
+        _ => None,
+    };
+    let mut links: Vec<ModbusLink> = buses.into_values().collect();
+    links.extend(tcp.into_values());
+    Ok(Devices {
+        azimuth: axis(ma, ea, &c.motor_azimuth, &c.encoder_azimuth),
+        elevation: axis(me, ee, &c.motor_elevation, &c.encoder_elevation),
+        inclinometer,
+        fluxgate,
+        mark_detector,
+        scalar,
+        links,
+    })
+}

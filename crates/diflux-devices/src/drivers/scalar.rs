@@ -1,0 +1,187 @@
+//! Scalar magnetometer streaming GSM-90-style lines (`ScalarProfile`).
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use async_trait::async_trait;
+use diflux_protocol::scalar::{ScalarProfile, ScalarSample};
+use tokio::sync::broadcast;
+use tokio::task::JoinHandle;
+use tokio::time::Instant;
+
+use super::protocol_kind;
+use crate::error::{DeviceError, DeviceErrorKind, DeviceResult, LinkError};
+use crate::traits::{Device, DeviceKind, Identity, Location, ScalarMagnetometer, ScalarReading};
+use crate::transport::line::AsciiLine;
+
+/// A streaming scalar magnetometer; a task decodes every line as it arrives.
+#[derive(Debug)]
+pub struct StreamScalar {
+    name: String,
+    line: AsciiLine,
+    interval: Duration,
+    timeout: Duration,
+    latest: Arc<Mutex<Option<ScalarReading>>>,
+    readings: broadcast::Sender<Result<ScalarReading, DeviceError>>,
+    task: JoinHandle<()>,
+}
+
+impl Drop for StreamScalar {
+    fn drop(&mut self) {
+        self.task.abort();
+    }
+}
+
+/// Decodes one stream line.
+pub(crate) fn decode(
+    line: &[u8],
+    profile: &ScalarProfile,
+    at: Instant,
+) -> Result<ScalarReading, DeviceErrorKind> {
+    let s = ScalarSample::parse(line, profile).map_err(protocol_kind)?;
+    let s = s
+        .checked(profile)
+        .map_err(|e| DeviceErrorKind::InvalidReading(e.to_string()))?;
+    Ok(ScalarReading {
+        field_nt: s.field_nt,
+        device_time_ms: Some(s.unix_ms),
+        at,
+    })
+}
+
+impl StreamScalar {
+    /// Must be called inside a tokio runtime: starts the decoding task.
+    pub(crate) fn new(
+        name: String,
+        line: AsciiLine,
+        profile: ScalarProfile,
+        time_scale: f64,
+        timeout: Duration,
+    ) -> Self {
+        let latest = Arc::new(Mutex::new(None));
+        let (readings, _) = broadcast::channel(64);
+        let task = tokio::spawn(Self::decode_task(
+            name.clone(),
+            line.subscribe(),
+            profile.clone(),
+            latest.clone(),
+            readings.clone(),
+        ));
+        Self {
+            name,
+            line,
+            interval: Duration::from_secs_f64(profile.interval_s / time_scale),
+            timeout,
+            latest,
+            readings,
+            task,
+        }
+    }
+
+    async fn decode_task(
+        name: String,
+        mut lines: broadcast::Receiver<Result<crate::transport::line::ReceivedLine, LinkError>>,
+        profile: ScalarProfile,
+        latest: Arc<Mutex<Option<ScalarReading>>>,
+        out: broadcast::Sender<Result<ScalarReading, DeviceError>>,
+    ) {
+        loop {
+            let item = match lines.recv().await {
+                Ok(item) => item,
+                Err(broadcast::error::RecvError::Lagged(n)) => {
+                    tracing::warn!(device = %name, lost = n, "scalar lines dropped");
+                    continue;
+                }
+                Err(broadcast::error::RecvError::Closed) => return,
+            };
+            let result = item.map_err(|e| DeviceError::new(&name, e)).and_then(|l| {
+                decode(&l.bytes, &profile, l.at).map_err(|k| DeviceError::new(&name, k))
+            });
+            if let Ok(r) = &result {
+                *latest.lock().unwrap_or_else(|e| e.into_inner()) = Some(*r);
+            }
+            let _ = out.send(result);
+        }
+    }
+}
+
+#[async_trait]
+impl Device for StreamScalar {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn kind(&self) -> DeviceKind {
+        DeviceKind::Scalar
+    }
+
+    fn location(&self) -> Location {
+        Location {
+            port: self.line.endpoint().to_string(),
+            address: "-".into(),
+        }
+    }
+
+    /// The stream has no identity query: the identity says what the line carries.
+    async fn identify(&self) -> DeviceResult<Identity> {
+        Ok(Identity {
+            model: "GSM-90-style stream".into(),
+            firmware: "n/a".into(),
+            serial: None,
+        })
+    }
+
+    async fn check(&self) -> DeviceResult<String> {
+        let r = self.next_reading(self.interval + self.timeout).await?;
+        Ok(format!("F = {:.2} nT", r.field_nt))
+    }
+}
+
+#[async_trait]
+impl ScalarMagnetometer for StreamScalar {
+    async fn next_reading(&self, timeout: Duration) -> DeviceResult<ScalarReading> {
+        let mut rx = self.readings.subscribe();
+        let deadline = Instant::now() + timeout;
+        loop {
+            match tokio::time::timeout_at(deadline, rx.recv()).await {
+                Err(_) => {
+                    return Err(DeviceError::new(&self.name, LinkError::Timeout(timeout)));
+                }
+                Ok(Ok(r)) => return r,
+                Ok(Err(broadcast::error::RecvError::Lagged(_))) => continue,
+                Ok(Err(broadcast::error::RecvError::Closed)) => {
+                    return Err(DeviceError::new(
+                        &self.name,
+                        LinkError::Closed(self.line.endpoint().to_string()),
+                    ));
+                }
+            }
+        }
+    }
+
+    fn latest(&self) -> Option<ScalarReading> {
+        *self.latest.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decodes_and_rejects_low_quality() {
+        let p = ScalarProfile::default();
+        let now = Instant::now();
+        let r = decode(b"20261212 081530.5 50012.35 99\r\n", &p, now).unwrap();
+        assert_eq!(r.field_nt, 50012.35);
+        assert_eq!(r.device_time_ms, Some(1_797_063_330_500));
+        assert!(matches!(
+            decode(b"20261212 081530.5 50012.35 20\r\n", &p, now),
+            Err(DeviceErrorKind::InvalidReading(_))
+        ));
+        assert!(matches!(
+            decode(b"20261212 081530.5 5001x.35 99\r\n", &p, now),
+            Err(DeviceErrorKind::BadReply(_))
+        ));
+    }
+}

@@ -1,0 +1,144 @@
+//! Typed errors: transport failures ([`LinkError`]) and device failures ([`DeviceError`]),
+//! the latter always naming the configured device.
+
+use std::time::Duration;
+
+use diflux_protocol::{ExceptionCode, ProtocolError};
+
+/// A failure of one transport request, before it is attributed to a device.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LinkError {
+    /// No complete reply arrived within the request's timeout.
+    #[error("no reply within {} ms", .0.as_millis())]
+    Timeout(Duration),
+    /// The port or connection could not be opened (or is in its reconnect backoff).
+    #[error("{endpoint} unavailable: {reason}")]
+    Unavailable {
+        /// Serial device path or TCP address.
+        endpoint: String,
+        /// What the operating system or the backoff said.
+        reason: String,
+    },
+    /// The port or connection failed during the request and will be reopened.
+    #[error("{endpoint} lost: {reason}")]
+    Lost {
+        /// Serial device path or TCP address.
+        endpoint: String,
+        /// What the operating system said.
+        reason: String,
+    },
+    /// The device answered with a Modbus exception response.
+    #[error("Modbus exception {0}")]
+    Exception(ExceptionCode),
+    /// The reply was not a well-formed answer to the request (framing, CRC, header, length).
+    #[error("malformed reply: {0}")]
+    Malformed(String),
+    /// The task owning the bus or line has stopped.
+    #[error("{0} is shut down")]
+    Closed(String),
+}
+
+impl LinkError {
+    /// Whether the request may succeed if simply repeated.
+    pub fn is_transient(&self) -> bool {
+        !matches!(self, LinkError::Closed(_))
+    }
+}
+
+/// What went wrong with a device.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DeviceErrorKind {
+    /// The transport failed.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// A reply could not be decoded with the device's profile (framing, checksum, fields).
+    #[error("bad reply: {0}")]
+    BadReply(ProtocolError),
+    /// The device answered with its error reply.
+    #[error("device error {code} ({})", diflux_protocol::ascii::device_error_text(*.code))]
+    DeviceReported {
+        /// The device's error code.
+        code: u8,
+    },
+    /// A decoded value is physically implausible (out of range, a jump, a frozen value).
+    #[error("implausible reply: {0}")]
+    Implausible(String),
+    /// The motor controller reports a stall.
+    #[error("motor stalled at {position_deg:.4} deg")]
+    MotorStall {
+        /// Actual position when the stall was reported, degrees.
+        position_deg: f64,
+    },
+    /// The motor controller reports a fault.
+    #[error("motor fault (status {status:#06x})")]
+    MotorFault {
+        /// Raw status word.
+        status: u16,
+    },
+    /// A move did not reach its target in time.
+    #[error("move not finished within {} ms", .0.as_millis())]
+    MoveTimeout(Duration),
+    /// The encoder value did not change while the axis was moving.
+    #[error("encoder stuck at {counts} counts while the axis moved")]
+    EncoderStuck {
+        /// The frozen raw count.
+        counts: u32,
+    },
+    /// The fluxgate electronics report saturation: the field is outside its linear range.
+    #[error("fluxgate saturated")]
+    Saturated,
+    /// The inclinometer reports a tilt outside its measuring range.
+    #[error("inclinometer out of range")]
+    OutOfRange,
+    /// The scalar magnetometer reports an invalid (low signal or bad gradient) reading.
+    #[error("scalar reading flagged invalid: {0}")]
+    InvalidReading(String),
+    /// The device refused a parameter before anything was sent.
+    #[error("invalid argument: {0}")]
+    InvalidArgument(String),
+}
+
+/// A device failure, naming the configured device.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{device}: {kind}")]
+pub struct DeviceError {
+    /// Configured device name (its key in the `[devices]` table).
+    pub device: String,
+    /// What happened.
+    pub kind: DeviceErrorKind,
+}
+
+impl DeviceError {
+    /// Builds an error for the named device.
+    pub fn new(device: impl Into<String>, kind: impl Into<DeviceErrorKind>) -> Self {
+        Self {
+            device: device.into(),
+            kind: kind.into(),
+        }
+    }
+}
+
+/// Result of a device operation.
+pub type DeviceResult<T> = Result<T, DeviceError>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn device_error_names_the_device() {
+        let e = DeviceError::new(
+            "encoder_azimuth",
+            LinkError::Timeout(Duration::from_millis(200)),
+        );
+        assert_eq!(e.to_string(), "encoder_azimuth: no reply within 200 ms");
+        let e = DeviceError::new(
+            "motor_azimuth",
+            LinkError::Exception(ExceptionCode::IllegalDataAddress),
+        );
+        assert_eq!(
+            e.to_string(),
+            "motor_azimuth: Modbus exception 0x02 (illegal data address)"
+        );
+    }
+}

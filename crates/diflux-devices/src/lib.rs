@@ -1,0 +1,20 @@
+//! Device drivers of the automatic fluxgate theodolite: one trait per device kind
+//! ([`traits`]), drivers speaking the profiles of `diflux-protocol` ([`drivers`]) over
+//! Modbus RTU/TCP and ASCII serial lines ([`transport`]), in-memory fakes ([`fake`]), the
+//! `[devices]` configuration ([`config`]) and the commissioning probe ([`probe()`]).
+
+pub mod axis;
+pub mod config;
+pub mod devices;
+pub mod drivers;
+pub mod error;
+pub mod fake;
+pub mod probe;
+pub mod traits;
+pub mod transport;
+
+pub use axis::{Axis, AxisStop};
+pub use config::{ConfigError, ConfigIssue, DevicesConfig};
+pub use devices::{Devices, connect};
+pub use error::{DeviceError, DeviceErrorKind, DeviceResult, LinkError};
+pub use probe::{ProbeReport, ProbeRow, probe, probe_devices};
