@@ -1,0 +1,574 @@
+//! The simulator's configuration: the built-in simulated station by default, every field
+//! overridable from TOML (unknown keys are rejected).
+
+use std::path::Path;
+
+use diflux_protocol::DeviceProfiles;
+use diflux_protocol::civil::CivilTime;
+use serde::{Deserialize, Serialize};
+
+use crate::SimError;
+
+/// Everything the simulator needs; `Default` is the built-in simulated station.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Seed of every random draw (noise, stop scatter, field variation).
+    pub seed: u64,
+    /// The instrument clock.
+    pub clock: ClockConfig,
+    /// The geomagnetic field at the DI pier.
+    pub field: FieldConfig,
+    /// The station's variometer and its IAGA-2002 files.
+    pub variometer: VariometerConfig,
+    /// The scalar magnetometer.
+    pub scalar: ScalarConfig,
+    /// The theodolite: error terms, tilt, axes.
+    pub instrument: InstrumentConfig,
+    /// The fluxgate sensor and electronics.
+    pub fluxgate: FluxgateConfig,
+    /// The inclinometer.
+    pub inclinometer: InclinometerConfig,
+    /// The azimuth mark and laser detector.
+    pub mark: MarkConfig,
+    /// Where devices are served.
+    pub endpoints: EndpointsConfig,
+    /// Protocol profiles the simulated devices speak.
+    pub profiles: DeviceProfiles,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            seed: 2026,
+            clock: ClockConfig::default(),
+            field: FieldConfig::default(),
+            variometer: VariometerConfig::default(),
+            scalar: ScalarConfig::default(),
+            instrument: InstrumentConfig::default(),
+            fluxgate: FluxgateConfig::default(),
+            inclinometer: InclinometerConfig::default(),
+            mark: MarkConfig::default(),
+            endpoints: EndpointsConfig::default(),
+            profiles: DeviceProfiles::default(),
+        }
+    }
+}
+
+/// The instrument clock.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ClockConfig {
+    /// Instrument seconds per real second.
+    pub speed: f64,
+    /// Instrument time at start, `YYYY-MM-DDTHH:MM:SSZ`; absent = now.
+    pub start: Option<String>,
+}
+
+impl Default for ClockConfig {
+    fn default() -> Self {
+        Self {
+            speed: 1.0,
+            start: None,
+        }
+    }
+}
+
+/// The field at the DI pier: a mean field, a diurnal variation and a smooth irregular part.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FieldConfig {
+    /// Mean declination (degrees, east positive).
+    pub declination_deg: f64,
+    /// Mean inclination (degrees, down positive).
+    pub inclination_deg: f64,
+    /// Mean total intensity (nT).
+    pub intensity_nt: f64,
+    /// Diurnal (24 h) amplitude of X, Y, Z (nT); the extremum is at `diurnal_peak_hour_utc`.
+    pub diurnal_amplitude_nt: [f64; 3],
+    /// UTC hour of the diurnal extremum.
+    pub diurnal_peak_hour_utc: f64,
+    /// RMS of the irregular variation of each component (nT), periods of minutes to hours.
+    pub irregular_nt: f64,
+}
+
+impl Default for FieldConfig {
+    fn default() -> Self {
+        Self {
+            declination_deg: -5.0,
+            inclination_deg: 57.0,
+            intensity_nt: 50_000.0,
+            diurnal_amplitude_nt: [-20.0, 12.0, 8.0],
+            diurnal_peak_hour_utc: 11.0,
+            irregular_nt: 1.5,
+        }
+    }
+}
+
+/// Orientation of the variometer's components.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Orientation {
+    /// h, e, z: along and across the variometer's reference meridian D0, and down.
+    Hez,
+    /// x, y, z: geographic north, east, down.
+    Xyz,
+}
+
+/// The variometer: its baselines, their drift, its noise and its files.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VariometerConfig {
+    /// Component orientation.
+    pub orientation: Orientation,
+    /// IAGA code (three letters) in the file header and name.
+    pub iaga_code: String,
+    /// Station name in the file header.
+    pub station_name: String,
+    /// Geodetic latitude (degrees).
+    pub latitude_deg: f64,
+    /// Geodetic longitude (degrees east).
+    pub longitude_deg: f64,
+    /// Elevation (m).
+    pub elevation_m: f64,
+    /// HEZ baseline N0 (nT) at start.
+    pub n0_nt: f64,
+    /// HEZ baseline D0 (degrees) at start.
+    pub d0_deg: f64,
+    /// XYZ baseline X0 (nT) at start.
+    pub x0_nt: f64,
+    /// XYZ baseline Y0 (nT) at start.
+    pub y0_nt: f64,
+    /// Baseline Z0 (nT) at start, both orientations.
+    pub z0_nt: f64,
+    /// Drift of N0 or X0 (nT per day).
+    pub drift1_nt_per_day: f64,
+    /// Drift of D0 (arcsec per day) or Y0 (nT per day).
+    pub drift2_per_day: f64,
+    /// Drift of Z0 (nT per day).
+    pub drift_z_nt_per_day: f64,
+    /// White noise of each recorded component (nT).
+    pub noise_nt: f64,
+    /// Write the day's file from 00:00:00 up to the start time when starting.
+    pub backfill: bool,
+}
+
+impl Default for VariometerConfig {
+    fn default() -> Self {
+        Self {
+            orientation: Orientation::Hez,
+            iaga_code: "SIM".into(),
+            station_name: "Simulated Station".into(),
+            latitude_deg: 48.265,
+            longitude_deg: 16.318,
+            elevation_m: 1045.0,
+            n0_nt: 27_100.0,
+            d0_deg: -4.9,
+            x0_nt: 27_000.0,
+            y0_nt: -2_300.0,
+            z0_nt: 41_800.0,
+            drift1_nt_per_day: 0.4,
+            drift2_per_day: 0.5,
+            drift_z_nt_per_day: -0.3,
+            noise_nt: 0.02,
+            backfill: true,
+        }
+    }
+}
+
+/// The scalar magnetometer on its own pier.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScalarConfig {
+    /// Pier difference ΔF = F(DI pier) − F(scalar pier) (nT).
+    pub pier_difference_nt: f64,
+    /// White noise (nT).
+    pub noise_nt: f64,
+    /// Signal quality reported (0..=99).
+    pub quality: u8,
+}
+
+impl Default for ScalarConfig {
+    fn default() -> Self {
+        Self {
+            pier_difference_nt: 1.8,
+            noise_nt: 0.01,
+            quality: 99,
+        }
+    }
+}
+
+/// The theodolite's mechanics (angles in arcsec unless named otherwise).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InstrumentConfig {
+    /// Collimation γ.
+    pub gamma_arcsec: f64,
+    /// Collimation ε.
+    pub epsilon_arcsec: f64,
+    /// Horizontal-axis wobble E.
+    pub wobble_e_arcsec: f64,
+    /// Horizontal-axis wobble F.
+    pub wobble_f_arcsec: f64,
+    /// Horizontal-axis encoder error K.
+    pub encoder_k_arcsec: f64,
+    /// Horizontal-axis tilt M.
+    pub axis_tilt_m_arcsec: f64,
+    /// Vertical-axis encoder error G.
+    pub encoder_g_arcsec: f64,
+    /// Vertical-axis tilt A.
+    pub tilt_a_arcsec: f64,
+    /// Vertical-axis tilt B.
+    pub tilt_b_arcsec: f64,
+    /// True azimuth (degrees) at azimuth encoder count 0.
+    pub azimuth_zero_deg: f64,
+    /// True β at elevation encoder count 0.
+    pub elevation_zero_arcsec: f64,
+    /// Half-width of the uniform stop scatter of the circle around the commanded angle (arcmin).
+    pub stop_scatter_arcmin: f64,
+    /// Settle time after a move (s).
+    pub settle_s: f64,
+    /// Initial azimuth (encoder degrees).
+    pub initial_azimuth_deg: f64,
+    /// Initial elevation (encoder degrees).
+    pub initial_elevation_deg: f64,
+}
+
+impl Default for InstrumentConfig {
+    fn default() -> Self {
+        Self {
+            gamma_arcsec: 95.0,
+            epsilon_arcsec: -60.0,
+            wobble_e_arcsec: 4.0,
+            wobble_f_arcsec: -3.0,
+            encoder_k_arcsec: 2.0,
+            axis_tilt_m_arcsec: 6.0,
+            encoder_g_arcsec: 1.5,
+            tilt_a_arcsec: 25.0,
+            tilt_b_arcsec: -40.0,
+            azimuth_zero_deg: 123.4567,
+            elevation_zero_arcsec: 20.0,
+            stop_scatter_arcmin: 10.0,
+            settle_s: 0.5,
+            initial_azimuth_deg: 0.0,
+            initial_elevation_deg: 0.0,
+        }
+    }
+}
+
+/// The fluxgate sensor and electronics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FluxgateConfig {
+    /// Scale factor of the field part of the output (1 = exact).
+    pub scale: f64,
+    /// Zero offset S0 at start (nT).
+    pub offset_nt: f64,
+    /// Offset drift (nT per hour).
+    pub offset_drift_nt_per_hour: f64,
+    /// White noise of one sample (nT).
+    pub noise_nt: f64,
+}
+
+impl Default for FluxgateConfig {
+    fn default() -> Self {
+        Self {
+            scale: 1.002,
+            offset_nt: 3.2,
+            offset_drift_nt_per_hour: 0.05,
+            noise_nt: 0.1,
+        }
+    }
+}
+
+/// The inclinometer on the alidade.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InclinometerConfig {
+    /// Zero offset of x (arcsec).
+    pub offset_x_arcsec: f64,
+    /// Zero offset of y (arcsec).
+    pub offset_y_arcsec: f64,
+    /// White noise (arcsec).
+    pub noise_arcsec: f64,
+    /// Sensor temperature (°C).
+    pub temperature_c: f64,
+    /// Reply latency (instrument ms).
+    pub latency_ms: f64,
+}
+
+impl Default for InclinometerConfig {
+    fn default() -> Self {
+        Self {
+            offset_x_arcsec: 12.0,
+            offset_y_arcsec: -7.0,
+            noise_arcsec: 0.3,
+            temperature_c: 21.5,
+            latency_ms: 20.0,
+        }
+    }
+}
+
+/// The azimuth mark and the laser return signal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MarkConfig {
+    /// True azimuth of the mark (degrees).
+    pub azimuth_deg: f64,
+    /// Elevation of the mark (degrees).
+    pub elevation_deg: f64,
+    /// Gaussian width (σ) of the return signal in azimuth (arcsec).
+    pub width_arcsec: f64,
+    /// Gaussian width (σ) in elevation (arcsec).
+    pub width_elevation_arcsec: f64,
+    /// Peak level above background (counts).
+    pub peak: f64,
+    /// Background level (counts).
+    pub background: f64,
+    /// Level noise (counts).
+    pub noise: f64,
+}
+
+impl Default for MarkConfig {
+    fn default() -> Self {
+        Self {
+            azimuth_deg: 7.965,
+            elevation_deg: 0.0,
+            width_arcsec: 60.0,
+            width_elevation_arcsec: 1800.0,
+            peak: 3500.0,
+            background: 40.0,
+            noise: 5.0,
+        }
+    }
+}
+
+/// Unit IDs and the TCP port.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EndpointsConfig {
+    /// Modbus TCP port on 127.0.0.1 (0 = any free port).
+    pub tcp_port: u16,
+    /// Unit ID of the azimuth motor.
+    pub motor_azimuth_unit: u8,
+    /// Unit ID of the elevation motor.
+    pub motor_elevation_unit: u8,
+    /// Unit ID of the azimuth encoder.
+    pub encoder_azimuth_unit: u8,
+    /// Unit ID of the elevation encoder.
+    pub encoder_elevation_unit: u8,
+    /// Modbus reply latency (instrument ms).
+    pub modbus_latency_ms: f64,
+}
+
+impl Default for EndpointsConfig {
+    fn default() -> Self {
+        use diflux_protocol::profiles::*;
+        Self {
+            tcp_port: 1502,
+            motor_azimuth_unit: UNIT_MOTOR_AZIMUTH,
+            motor_elevation_unit: UNIT_MOTOR_ELEVATION,
+            encoder_azimuth_unit: UNIT_ENCODER_AZIMUTH,
+            encoder_elevation_unit: UNIT_ENCODER_ELEVATION,
+            modbus_latency_ms: 2.0,
+        }
+    }
+}
+
+impl SimConfig {
+    /// Reads a TOML file.
+    pub fn load(path: &Path) -> Result<Self, SimError> {
+        let text = std::fs::read_to_string(path).map_err(|e| SimError::Io {
+            context: format!("reading config {}", path.display()),
+            source: e,
+        })?;
+        Self::from_toml(&text).map_err(|e| match e {
+            SimError::Config(m) => SimError::Config(format!("{}: {m}", path.display())),
+            other => other,
+        })
+    }
+
+    /// Parses TOML text and validates it.
+    pub fn from_toml(text: &str) -> Result<Self, SimError> {
+        let c: Self = toml::from_str(text).map_err(|e| SimError::Config(e.to_string()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// The same station without any random part: no noise, no stop scatter, no irregular
+    /// field variation (systematic errors, diurnal variation and drifts stay).
+    pub fn noiseless(mut self) -> Self {
+        self.field.irregular_nt = 0.0;
+        self.variometer.noise_nt = 0.0;
+        self.scalar.noise_nt = 0.0;
+        self.instrument.stop_scatter_arcmin = 0.0;
+        self.fluxgate.noise_nt = 0.0;
+        self.inclinometer.noise_arcsec = 0.0;
+        self.mark.noise = 0.0;
+        self
+    }
+
+    /// Instrument time at start (Unix seconds), `now` if the config gives none.
+    pub fn start_unix_s(&self, now: f64) -> Result<f64, SimError> {
+        match &self.clock.start {
+            None => Ok(now),
+            Some(s) => parse_utc(s).map(|ms| ms as f64 / 1000.0).ok_or_else(|| {
+                SimError::Config(format!("clock.start '{s}' is not YYYY-MM-DDTHH:MM:SSZ"))
+            }),
+        }
+    }
+
+    /// Rejects values the simulator cannot run with, naming the field.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let bad = |m: &str| Err(SimError::Config(m.to_string()));
+        if !(self.clock.speed.is_finite() && self.clock.speed > 0.0 && self.clock.speed <= 10_000.0)
+        {
+            return bad("clock.speed must be in (0, 10000]");
+        }
+        self.start_unix_s(0.0)?;
+        if !(self.field.intensity_nt > 1000.0 && self.field.intensity_nt < 100_000.0) {
+            return bad("field.intensity_nt must be in (1000, 100000)");
+        }
+        if self.field.inclination_deg.abs() >= 90.0 {
+            return bad("field.inclination_deg must be within (-90, 90)");
+        }
+        let code = &self.variometer.iaga_code;
+        if code.len() != 3 || !code.bytes().all(|b| b.is_ascii_alphanumeric()) {
+            return bad("variometer.iaga_code must be three letters or digits");
+        }
+        if self.variometer.station_name.len() > 45 || !self.variometer.station_name.is_ascii() {
+            return bad("variometer.station_name must be ASCII, at most 45 characters");
+        }
+        if self.scalar.quality > 99 {
+            return bad("scalar.quality must be 0..=99");
+        }
+        if self.profiles.scalar.interval_s < 0.1 {
+            return bad("profiles.scalar.interval_s must be at least 0.1");
+        }
+        if self.profiles.fluxgate.sample_rate_hz.is_nan()
+            || self.profiles.fluxgate.sample_rate_hz <= 0.0
+        {
+            return bad("profiles.fluxgate.sample_rate_hz must be positive");
+        }
+        if !(self.fluxgate.scale > 0.5 && self.fluxgate.scale < 1.5) {
+            return bad("fluxgate.scale must be in (0.5, 1.5)");
+        }
+        if self.instrument.stop_scatter_arcmin < 0.0 || self.instrument.settle_s < 0.0 {
+            return bad("instrument.stop_scatter_arcmin and settle_s must not be negative");
+        }
+        for (n, v) in [
+            (
+                "profiles.motor.counts_per_rev",
+                self.profiles.motor.counts_per_rev,
+            ),
+            (
+                "profiles.encoder.counts_per_rev",
+                self.profiles.encoder.counts_per_rev,
+            ),
+        ] {
+            if !(360..=i32::MAX as u32).contains(&v) {
+                return bad(&format!("{n} must be in 360..=2^31-1"));
+            }
+        }
+        let e = &self.endpoints;
+        let units = [
+            e.motor_azimuth_unit,
+            e.motor_elevation_unit,
+            e.encoder_azimuth_unit,
+            e.encoder_elevation_unit,
+        ];
+        if units.iter().any(|&u| u == 0 || u > 247) {
+            return bad("endpoints: unit IDs must be in 1..=247");
+        }
+        for i in 0..4 {
+            for j in i + 1..4 {
+                if units[i] == units[j] {
+                    return bad("endpoints: unit IDs must differ");
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Parses `YYYY-MM-DDTHH:MM:SSZ` into Unix milliseconds.
+pub fn parse_utc(s: &str) -> Option<i64> {
+    let b = s.as_bytes();
+    if b.len() != 20
+        || b[4] != b'-'
+        || b[7] != b'-'
+        || b[10] != b'T'
+        || b[13] != b':'
+        || b[16] != b':'
+        || b[19] != b'Z'
+    {
+        return None;
+    }
+    let n = |r: std::ops::Range<usize>| -> Option<u32> {
+        let t = &s[r];
+        t.bytes()
+            .all(|c| c.is_ascii_digit())
+            .then(|| t.parse().ok())
+            .flatten()
+    };
+    CivilTime {
+        year: n(0..4)? as i32,
+        month: n(5..7)? as u8,
+        day: n(8..10)? as u8,
+        hour: n(11..13)? as u8,
+        minute: n(14..16)? as u8,
+        second: n(17..19)? as u8,
+        millis: 0,
+    }
+    .to_unix_ms()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_is_valid_and_round_trips_through_toml() {
+        let c = SimConfig::default();
+        c.validate().unwrap();
+        let parsed = SimConfig::from_toml("seed = 7\n[clock]\nspeed = 50.0\nstart = \"2026-12-12T00:00:00Z\"\n[variometer]\norientation = \"xyz\"\n[profiles.motor]\ntarget_position = 16\n").unwrap();
+        assert_eq!(parsed.seed, 7);
+        assert_eq!(parsed.clock.speed, 50.0);
+        assert_eq!(parsed.variometer.orientation, Orientation::Xyz);
+        assert_eq!(parsed.profiles.motor.target_position, 16);
+        assert_eq!(parsed.field, FieldConfig::default());
+        assert_eq!(parsed.start_unix_s(0.0).unwrap(), 1_797_033_600.0);
+    }
+
+    #[test]
+    fn typos_and_bad_values_are_named() {
+        let e = SimConfig::from_toml("[field]\ndeclination = 3.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("declination"), "{e}");
+        let e = SimConfig::from_toml("[clock]\nspeed = 0.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("clock.speed"), "{e}");
+        let e = SimConfig::from_toml("[clock]\nstart = \"2026-13-01T00:00:00Z\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("clock.start"), "{e}");
+        let e = SimConfig::from_toml("[variometer]\niaga_code = \"TOOLONG\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("iaga_code"), "{e}");
+        let e = SimConfig::from_toml("[endpoints]\nmotor_azimuth_unit = 11\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("differ"), "{e}");
+        assert!(SimConfig::from_toml("[variometer]\norientation = \"hdz\"\n").is_err());
+    }
+
+    #[test]
+    fn utc_parsing() {
+        assert_eq!(parse_utc("1970-01-01T00:00:01Z"), Some(1000));
+        assert_eq!(parse_utc("1970-01-01 00:00:01Z"), None);
+        assert_eq!(parse_utc("1970-02-30T00:00:01Z"), None);
+    }
+}

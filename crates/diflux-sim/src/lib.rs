@@ -1,0 +1,416 @@
+//! The simulated automatic fluxgate theodolite and its station.
+//!
+//! `Simulator::start` serves every device over the protocols of `docs/devices.md`: the motor
+//! controllers and encoders as Modbus RTU slaves on a pseudo-terminal (the RS-485 bus) and
+//! over Modbus TCP on 127.0.0.1, the inclinometer, fluxgate electronics and mark detector as
+//! ASCII devices on pseudo-terminals, and the scalar magnetometer streaming on its own. It
+//! writes the station's variometer record as daily IAGA-2002 files and its truth to
+//! `truth.json`. The physics is `diflux_model`'s forward model with every error term, plus
+//! what a real night adds (stop scatter, settle time, quantisation, noise, drift,
+//! saturation). The clock may run faster than real time; faults are injected through
+//! `SimHandle::faults`.
+
+pub mod axis;
+pub mod clock;
+pub mod config;
+pub mod faults;
+pub mod rng;
+pub mod station;
+pub mod transport;
+pub mod truth;
+pub mod world;
+
+use std::fmt;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use tokio::sync::watch;
+use tokio::task::JoinHandle;
+
+pub use clock::SimClock;
+pub use config::SimConfig;
+pub use faults::{DeviceId, Faults, LinkFault, Port};
+pub use truth::Truth;
+pub use world::{AxisId, ReadingTruth};
+
+use station::iaga_writer::IagaWriter;
+use transport::pty::Pty;
+use world::World;
+
+/// Default directory of `run_standalone`'s links and files.
+pub const DEFAULT_DIR: &str = "/tmp/diflux-sim";
+
+/// Why the simulator could not start or run.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// A configuration value is invalid (the message names it).
+    #[error("simulator configuration: {0}")]
+    Config(String),
+    /// An I/O operation failed.
+    #[error("{context}: {source}")]
+    Io {
+        /// What was being done.
+        context: String,
+        /// The error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> SimError {
+    let context = context.into();
+    move |source| SimError::Io { context, source }
+}
+
+/// Shared state of the serving tasks.
+#[derive(Clone)]
+pub(crate) struct Ctx {
+    pub world: Arc<Mutex<World>>,
+    pub clock: SimClock,
+    pub cfg: Arc<SimConfig>,
+}
+
+impl Ctx {
+    pub fn world(&self) -> std::sync::MutexGuard<'_, World> {
+        self.world.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+/// Where each simulated device is.
+#[derive(Debug, Clone)]
+pub struct DeviceTable {
+    /// The simulator's directory.
+    pub dir: PathBuf,
+    /// Symlink to the RS-485 bus pseudo-terminal.
+    pub rs485: PathBuf,
+    /// Modbus TCP address.
+    pub tcp: SocketAddr,
+    /// Symlink to the inclinometer.
+    pub inclinometer: PathBuf,
+    /// Symlink to the fluxgate electronics.
+    pub fluxgate: PathBuf,
+    /// Symlink to the mark detector.
+    pub mark: PathBuf,
+    /// Symlink to the scalar magnetometer.
+    pub scalar: PathBuf,
+    /// Directory of the IAGA-2002 variometer files.
+    pub variometer_dir: PathBuf,
+    /// The truth file.
+    pub truth_file: PathBuf,
+    /// Unit IDs: azimuth motor, elevation motor, azimuth encoder, elevation encoder.
+    pub units: [u8; 4],
+}
+
+impl fmt::Display for DeviceTable {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let [ma, me, ea, ee] = self.units;
+        let rows = [
+            (
+                "azimuth motor",
+                format!("{} / tcp {}", self.rs485.display(), self.tcp),
+                format!("unit {ma}"),
+            ),
+            (
+                "elevation motor",
+                format!("{} / tcp {}", self.rs485.display(), self.tcp),
+                format!("unit {me}"),
+            ),
+            (
+                "azimuth encoder",
+                format!("{} / tcp {}", self.rs485.display(), self.tcp),
+                format!("unit {ea}"),
+            ),
+            (
+                "elevation encoder",
+                format!("{} / tcp {}", self.rs485.display(), self.tcp),
+                format!("unit {ee}"),
+            ),
+            (
+                "inclinometer",
+                self.inclinometer.display().to_string(),
+                "ascii".into(),
+            ),
+            (
+                "fluxgate",
+                self.fluxgate.display().to_string(),
+                "ascii".into(),
+            ),
+            (
+                "mark detector",
+                self.mark.display().to_string(),
+                "ascii".into(),
+            ),
+            (
+                "scalar magnetometer",
+                self.scalar.display().to_string(),
+                "stream".into(),
+            ),
+            (
+                "variometer files",
+                self.variometer_dir.display().to_string(),
+                "IAGA-2002".into(),
+            ),
+            (
+                "truth",
+                self.truth_file.display().to_string(),
+                "json".into(),
+            ),
+        ];
+        writeln!(f, "{:<20} {:<56} address", "device", "port")?;
+        for (d, p, a) in rows {
+            writeln!(f, "{d:<20} {p:<56} {a}")?;
+        }
+        Ok(())
+    }
+}
+
+/// The simulated instrument and station.
+pub struct Simulator;
+
+/// A running simulator; dropping it stops every task and removes the links.
+pub struct SimHandle {
+    devices: DeviceTable,
+    faults: Faults,
+    truth: Truth,
+    clock: SimClock,
+    tasks: Vec<JoinHandle<()>>,
+}
+
+impl Simulator {
+    /// Starts serving every device in `dir` (created if missing) and returns where they are.
+    /// Must be called within a tokio runtime.
+    pub async fn start(config: SimConfig, dir: &Path) -> Result<SimHandle, SimError> {
+        config.validate()?;
+        std::fs::create_dir_all(dir).map_err(io(format!("creating {}", dir.display())))?;
+        let wall = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs_f64())
+            .unwrap_or(0.0);
+        let t_start = config.start_unix_s(wall)?;
+        let clock = SimClock::new(t_start, config.clock.speed);
+        let world = Arc::new(Mutex::new(World::new(config.clone(), t_start)));
+        let cfg = Arc::new(config);
+        let ctx = Ctx {
+            world: world.clone(),
+            clock: clock.clone(),
+            cfg: cfg.clone(),
+        };
+
+        let mut senders = std::collections::HashMap::new();
+        let mut receivers = std::collections::HashMap::new();
+        for p in Port::ALL {
+            let (tx, rx) = watch::channel(true);
+            senders.insert(p, tx);
+            receivers.insert(p, rx);
+        }
+        let faults = Faults {
+            world: world.clone(),
+            clock: clock.clone(),
+            ports: Arc::new(senders),
+        };
+        let truth = Truth {
+            world: world.clone(),
+            path: dir.join("truth.json"),
+        };
+
+        let link = |p: Port| dir.join(p.link_name().expect("serial port"));
+        let mut tasks = Vec::new();
+        // Open every pseudo-terminal and the listener before returning, so the table is valid.
+        let pty =
+            |name: &str| Pty::open().map_err(io(format!("opening a pseudo-terminal for {name}")));
+        let bus = pty("the RS-485 bus")?;
+        transport::pty::relink(bus.path(), &link(Port::Rs485)).map_err(io("linking rs485"))?;
+        tasks.push(tokio::spawn(transport::rtu::serve(
+            ctx.clone(),
+            link(Port::Rs485),
+            receivers[&Port::Rs485].clone(),
+            bus,
+        )));
+        for (port, dev) in [
+            (Port::Inclinometer, DeviceId::Inclinometer),
+            (Port::Fluxgate, DeviceId::Fluxgate),
+            (Port::Mark, DeviceId::Mark),
+        ] {
+            let p = pty(port.link_name().unwrap_or_default())?;
+            transport::pty::relink(p.path(), &link(port))
+                .map_err(io(format!("linking {port:?}")))?;
+            tasks.push(tokio::spawn(transport::ascii_port::serve(
+                ctx.clone(),
+                dev,
+                link(port),
+                receivers[&port].clone(),
+                p,
+            )));
+        }
+        let sp = pty("the scalar magnetometer")?;
+        transport::pty::relink(sp.path(), &link(Port::Scalar)).map_err(io("linking scalar"))?;
+        tasks.push(tokio::spawn(transport::scalar::serve(
+            ctx.clone(),
+            link(Port::Scalar),
+            receivers[&Port::Scalar].clone(),
+            sp,
+        )));
+
+        let addr = SocketAddr::from(([127, 0, 0, 1], cfg.endpoints.tcp_port));
+        let listener =
+            transport::tcp::bind(addr).map_err(io(format!("binding Modbus TCP on {addr}")))?;
+        let tcp = listener.local_addr().map_err(io("Modbus TCP address"))?;
+        tasks.push(tokio::spawn(transport::tcp::serve(
+            ctx.clone(),
+            listener,
+            receivers[&Port::Tcp].clone(),
+        )));
+
+        let variometer_dir = dir.join("variometer");
+        let writer = IagaWriter::new(&variometer_dir, cfg.variometer.clone())
+            .map_err(io(format!("creating {}", variometer_dir.display())))?;
+        truth
+            .write(t_start)
+            .map_err(io(format!("writing {}", truth.path().display())))?;
+        tasks.push(tokio::spawn(station_task(
+            ctx.clone(),
+            writer,
+            truth.clone(),
+        )));
+
+        let units = world.lock().unwrap_or_else(|p| p.into_inner()).units();
+        let devices = DeviceTable {
+            dir: dir.to_path_buf(),
+            rs485: link(Port::Rs485),
+            tcp,
+            inclinometer: link(Port::Inclinometer),
+            fluxgate: link(Port::Fluxgate),
+            mark: link(Port::Mark),
+            scalar: link(Port::Scalar),
+            variometer_dir,
+            truth_file: truth.path().to_path_buf(),
+            units,
+        };
+        std::fs::write(dir.join("devices.txt"), devices.to_string())
+            .map_err(io("writing devices.txt"))?;
+        Ok(SimHandle {
+            devices,
+            faults,
+            truth,
+            clock,
+            tasks,
+        })
+    }
+}
+
+/// Writes the variometer seconds up to the instrument's now and refreshes `truth.json`.
+async fn station_task(ctx: Ctx, mut writer: IagaWriter, truth: Truth) {
+    let t0 = ctx.clock.start_s();
+    let mut next = if ctx.cfg.variometer.backfill {
+        (t0 / 86_400.0).floor() * 86_400.0
+    } else {
+        t0.ceil()
+    };
+    let mut readings_written = 0;
+    loop {
+        let now = ctx.clock.now_s();
+        while next <= now {
+            let values = ctx.world().variometer_sample(next);
+            if let Err(e) = writer.write((next * 1000.0).round() as i64, values) {
+                eprintln!("diflux-sim: writing the variometer file: {e}");
+                return;
+            }
+            next += 1.0;
+        }
+        let _ = writer.flush();
+        let n = ctx.world().readings.len();
+        if n != readings_written {
+            readings_written = n;
+            let _ = truth.write(now);
+        }
+        tokio::time::sleep(
+            Duration::from_millis(50)
+                .min(ctx.clock.real(1.0))
+                .max(Duration::from_millis(5)),
+        )
+        .await;
+    }
+}
+
+impl SimHandle {
+    /// Where each device is.
+    pub fn devices(&self) -> &DeviceTable {
+        &self.devices
+    }
+
+    /// The fault injection handle.
+    pub fn faults(&self) -> Faults {
+        self.faults.clone()
+    }
+
+    /// The truth handle.
+    pub fn truth(&self) -> Truth {
+        self.truth.clone()
+    }
+
+    /// The instrument clock (the daemon's clock when it runs with the simulator in-process).
+    pub fn clock(&self) -> SimClock {
+        self.clock.clone()
+    }
+
+    /// Stops every task, writes the final truth and removes the device links.
+    pub fn shutdown(mut self) {
+        self.stop();
+    }
+
+    fn stop(&mut self) {
+        for t in self.tasks.drain(..) {
+            t.abort();
+        }
+        let _ = self.truth.write(self.clock.now_s());
+        for p in [
+            &self.devices.rs485,
+            &self.devices.inclinometer,
+            &self.devices.fluxgate,
+            &self.devices.mark,
+            &self.devices.scalar,
+        ] {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
+
+impl Drop for SimHandle {
+    fn drop(&mut self) {
+        if !self.tasks.is_empty() {
+            self.stop();
+        }
+    }
+}
+
+/// Runs the simulator until Ctrl-C, printing the device table: `difluxd sim`.
+pub async fn run_standalone(config: SimConfig, dir: &Path) -> Result<(), SimError> {
+    let handle = Simulator::start(config, dir).await?;
+    println!("{}", handle.devices());
+    println!(
+        "instrument clock at {:.0} x real time; Ctrl-C stops",
+        handle.clock().speed()
+    );
+    tokio::signal::ctrl_c()
+        .await
+        .map_err(io("waiting for Ctrl-C"))?;
+    handle.shutdown();
+    Ok(())
+}
+
+/// Loads an optional TOML config (default station without one) and runs `run_standalone`
+/// on a new multi-threaded runtime.
+pub fn run_standalone_blocking(config: Option<&Path>, dir: &Path) -> Result<(), SimError> {
+    let cfg = match config {
+        Some(p) => SimConfig::load(p)?,
+        None => SimConfig::default(),
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(io("starting the runtime"))?;
+    rt.block_on(run_standalone(cfg, dir))
+}

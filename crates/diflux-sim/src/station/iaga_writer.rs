@@ -1,0 +1,220 @@
+//! IAGA-2002 one-second files: the exact layout (every line 70 characters plus CR LF) as pure
+//! functions, and a writer that appends seconds to daily files.
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use diflux_protocol::civil::CivilTime;
+
+use crate::config::{Orientation, VariometerConfig};
+
+/// The value IAGA-2002 uses for a missing sample.
+pub const MISSING: f64 = 99_999.0;
+
+/// One header line: label in columns 2-24, value from column 25, `|` in column 70.
+pub fn header_line(label: &str, value: &str) -> String {
+    format!(" {label:<23}{value:<45}|\r\n")
+}
+
+/// One comment line ` # text`, padded, `|` in column 70.
+pub fn comment_line(text: &str) -> String {
+    format!(" # {text:<66}|\r\n")
+}
+
+/// The letters of the four columns.
+pub fn components(orientation: Orientation) -> &'static str {
+    match orientation {
+        Orientation::Hez => "HEZF",
+        Orientation::Xyz => "XYZF",
+    }
+}
+
+/// The file header, the comment lines and the column header.
+pub fn header(cfg: &VariometerConfig) -> String {
+    let comps = components(cfg.orientation);
+    let mut s = String::new();
+    for (label, value) in [
+        ("Format", "IAGA-2002".to_string()),
+        ("Source of Data", "diflux-sim".to_string()),
+        ("Station Name", cfg.station_name.clone()),
+        ("IAGA Code", cfg.iaga_code.to_uppercase()),
+        ("Geodetic Latitude", format!("{:.3}", cfg.latitude_deg)),
+        (
+            "Geodetic Longitude",
+            format!("{:.3}", cfg.longitude_deg.rem_euclid(360.0)),
+        ),
+        ("Elevation", format!("{:.0}", cfg.elevation_m)),
+        ("Reported", comps.to_string()),
+        ("Sensor Orientation", comps[..3].to_string()),
+        ("Digital Sampling", "0.1 second".to_string()),
+        ("Data Interval Type", "1-second (instantaneous)".to_string()),
+        ("Data Type", "variation".to_string()),
+    ] {
+        s.push_str(&header_line(label, &value));
+    }
+    s.push_str(&comment_line(
+        "Simulated variometer; its baselines are in truth.json.",
+    ));
+    s.push_str(&comment_line(
+        "F is the scalar magnetometer at its own pier.",
+    ));
+    let code = cfg.iaga_code.to_uppercase();
+    let c: Vec<String> = comps.chars().map(|ch| format!("{code}{ch}")).collect();
+    s.push_str(&format!(
+        "DATE       TIME         DOY     {:<10}{:<10}{:<10}{:<7}|\r\n",
+        c[0], c[1], c[2], c[3]
+    ));
+    s
+}
+
+/// One data line: `YYYY-MM-DD HH:MM:SS.sss DDD` and four values 1X,F9.2 (NaN = missing).
+pub fn data_line(unix_ms: i64, values: [f64; 4]) -> String {
+    let t = CivilTime::from_unix_ms(unix_ms);
+    let mut s = format!(
+        "{:04}-{:02}-{:02} {:02}:{:02}:{:02}.{:03} {:03}   ",
+        t.year,
+        t.month,
+        t.day,
+        t.hour,
+        t.minute,
+        t.second,
+        t.millis,
+        t.day_of_year()
+    );
+    for v in values {
+        let v = if v.is_finite() && v.abs() < 88_888.0 {
+            v
+        } else {
+            MISSING
+        };
+        s.push_str(&format!(" {v:9.2}"));
+    }
+    s.push_str("\r\n");
+    s
+}
+
+/// The daily file name, e.g. `sim20261212vsec.sec`.
+pub fn file_name(code: &str, unix_ms: i64) -> String {
+    let t = CivilTime::from_unix_ms(unix_ms);
+    format!(
+        "{}{:04}{:02}{:02}vsec.sec",
+        code.to_lowercase(),
+        t.year,
+        t.month,
+        t.day
+    )
+}
+
+/// Appends one-second lines to the day's file, starting a new file at each UTC midnight.
+pub struct IagaWriter {
+    dir: PathBuf,
+    cfg: VariometerConfig,
+    day: i64,
+    out: Option<BufWriter<File>>,
+}
+
+impl IagaWriter {
+    /// A writer into `dir` (created if missing).
+    pub fn new(dir: &Path, cfg: VariometerConfig) -> std::io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            cfg,
+            day: i64::MIN,
+            out: None,
+        })
+    }
+
+    /// Writes the line of second `unix_ms` (a multiple of 1000), opening the day's file (with
+    /// its header) when needed. Seconds must come in increasing order.
+    pub fn write(&mut self, unix_ms: i64, values: [f64; 4]) -> std::io::Result<()> {
+        let day = unix_ms.div_euclid(86_400_000);
+        if day != self.day || self.out.is_none() {
+            self.flush()?;
+            let path = self.dir.join(file_name(&self.cfg.iaga_code, unix_ms));
+            let exists = path.exists();
+            let f = OpenOptions::new().create(true).append(true).open(&path)?;
+            let mut w = BufWriter::new(f);
+            if !exists {
+                w.write_all(header(&self.cfg).as_bytes())?;
+            }
+            self.out = Some(w);
+            self.day = day;
+        }
+        let w = self.out.as_mut().expect("file opened above");
+        w.write_all(data_line(unix_ms, values).as_bytes())
+    }
+
+    /// Flushes buffered lines to the file.
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        if let Some(w) = self.out.as_mut() {
+            w.flush()?;
+        }
+        Ok(())
+    }
+
+    /// The path of the file that holds `unix_ms`.
+    pub fn path_for(&self, unix_ms: i64) -> PathBuf {
+        self.dir.join(file_name(&self.cfg.iaga_code, unix_ms))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DAY: i64 = 1_797_033_600_000; // 2026-12-12
+
+    #[test]
+    fn header_lines_are_70_characters() {
+        let h = header(&VariometerConfig::default());
+        let lines: Vec<&str> = h.split_inclusive("\r\n").collect();
+        assert_eq!(lines.len(), 15);
+        for l in &lines {
+            assert_eq!(l.len(), 72, "{l:?}");
+            assert_eq!(&l[69..], "|\r\n", "{l:?}");
+        }
+        assert_eq!(
+            lines[0],
+            " Format                 IAGA-2002                                    |\r\n"
+        );
+        assert_eq!(
+            lines[14],
+            "DATE       TIME         DOY     SIMH      SIME      SIMZ      SIMF   |\r\n"
+        );
+        assert!(lines[3].starts_with(" IAGA Code              SIM "));
+    }
+
+    #[test]
+    fn data_lines_match_the_layout() {
+        let l = data_line(DAY + 1000, [220.04, 297.6, -67.76, 50_001.234]);
+        assert_eq!(
+            l,
+            "2026-12-12 00:00:01.000 346       220.04    297.60    -67.76  50001.23\r\n"
+        );
+        assert_eq!(l.len(), 72);
+        let m = data_line(DAY, [f64::NAN, 1.0, 2.0, 3.0]);
+        assert_eq!(&m[27..40], "     99999.00");
+        assert_eq!(file_name("SIM", DAY + 5), "sim20261212vsec.sec");
+    }
+
+    #[test]
+    fn writer_starts_a_file_per_day() {
+        let dir = std::env::temp_dir().join(format!("diflux-iaga-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut w = IagaWriter::new(&dir, VariometerConfig::default()).unwrap();
+        w.write(DAY - 1000, [1.0; 4]).unwrap();
+        w.write(DAY, [2.0; 4]).unwrap();
+        w.write(DAY + 1000, [3.0; 4]).unwrap();
+        w.flush().unwrap();
+        let prev = std::fs::read_to_string(dir.join("sim20261211vsec.sec")).unwrap();
+        let cur = std::fs::read_to_string(dir.join("sim20261212vsec.sec")).unwrap();
+        assert_eq!(prev.lines().count(), 16);
+        assert_eq!(cur.lines().count(), 17);
+        assert!(cur.ends_with(
+            "2026-12-12 00:00:01.000 346         3.00      3.00      3.00      3.00\r\n"
+        ));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,119 @@
+//! Modbus TCP on 127.0.0.1: a gateway serving the instrument's unit IDs.
+
+use std::net::SocketAddr;
+
+use diflux_protocol::ExceptionCode;
+use diflux_protocol::modbus::{self, Response};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpSocket, TcpStream};
+use tokio::sync::watch;
+
+use super::{apply_fault, decode, tcp_bytes};
+use crate::Ctx;
+
+/// Binds the listener (address reuse on, so it can come back on the same port).
+pub(crate) fn bind(addr: SocketAddr) -> std::io::Result<TcpListener> {
+    let s = TcpSocket::new_v4()?;
+    s.set_reuseaddr(true)?;
+    s.bind(addr)?;
+    s.listen(16)
+}
+
+/// Serves connections while the port is present; rebinds the same address when it returns.
+pub(crate) async fn serve(ctx: Ctx, first: TcpListener, mut present: watch::Receiver<bool>) {
+    let addr = match first.local_addr() {
+        Ok(a) => a,
+        Err(_) => return,
+    };
+    let mut listener = Some(first);
+    loop {
+        let l = match listener.take() {
+            Some(l) => l,
+            None => match bind(addr) {
+                Ok(l) => l,
+                Err(e) => {
+                    eprintln!("diflux-sim: cannot rebind Modbus TCP {addr}: {e}");
+                    return;
+                }
+            },
+        };
+        loop {
+            tokio::select! {
+                r = l.accept() => {
+                    if let Ok((stream, _)) = r {
+                        let _ = stream.set_nodelay(true);
+                        tokio::spawn(connection(ctx.clone(), stream, present.clone()));
+                    }
+                }
+                r = present.changed() => {
+                    if r.is_err() { return; }
+                    if !*present.borrow() { break; }
+                }
+            }
+        }
+        drop(l);
+        if present.wait_for(|v| *v).await.is_err() {
+            return;
+        }
+    }
+}
+
+async fn connection(ctx: Ctx, mut stream: TcpStream, mut present: watch::Receiver<bool>) {
+    let mut buf: Vec<u8> = Vec::new();
+    let mut rd = [0u8; 512];
+    loop {
+        tokio::select! {
+            r = stream.read(&mut rd) => {
+                match r {
+                    Ok(0) | Err(_) => return,
+                    Ok(n) => buf.extend_from_slice(&rd[..n]),
+                }
+                loop {
+                    match modbus::tcp_frame_len(&buf) {
+                        None => break,
+                        Some(Err(_)) => return, // not Modbus TCP: drop the connection
+                        Some(Ok(len)) if buf.len() < len => break,
+                        Some(Ok(len)) => {
+                            let frame: Vec<u8> = buf.drain(..len).collect();
+                            if let Some((bytes, extra)) = answer(&ctx, &frame) {
+                                let latency = ctx.cfg.endpoints.modbus_latency_ms / 1000.0;
+                                tokio::time::sleep(ctx.clock.real(latency) + extra).await;
+                                if stream.write_all(&bytes).await.is_err() {
+                                    return;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            r = present.changed() => {
+                if r.is_err() || !*present.borrow() { return; }
+            }
+        }
+    }
+}
+
+fn answer(ctx: &Ctx, frame: &[u8]) -> Option<(Vec<u8>, std::time::Duration)> {
+    let (header, pdu) = modbus::tcp_decode(frame).ok()?;
+    let function = pdu.first().copied().unwrap_or(0) & 0x7F;
+    let now = ctx.clock.now_s();
+    let mut w = ctx.world();
+    let Some(dev) = w.unit_device(header.unit) else {
+        // Gateway: target device failed to respond.
+        let r = Response::Exception {
+            function,
+            code: ExceptionCode::Other(0x0B),
+        };
+        return Some((
+            modbus::tcp_encode(header, &r.encode()),
+            std::time::Duration::ZERO,
+        ));
+    };
+    let resp = match decode(pdu) {
+        Ok(req) => w.modbus(header.unit, &req, now)?,
+        Err(exc) => exc?,
+    };
+    let fault = w.take_link_fault(dev);
+    let outcome = apply_fault(resp, fault, function, &mut w.rng);
+    tcp_bytes(header, outcome, &mut w.rng)
+}
