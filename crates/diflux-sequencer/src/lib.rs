@@ -17,5 +17,5 @@ mod to_set;
 pub use mark::{MarkFit, fit_mark_peak};
 pub use plan::{MarkPlan, Plan, Prediction, Strategy};
 pub use record::{MarkScan, Measurement, Observation, PositionReading, SetRecord};
-pub use sequencer::{Action, Event, SequenceError, Sequencer};
+pub use sequencer::{Action, Event, Note, SequenceError, Sequencer};
 pub use to_set::{InputError, InputOptions, reading_set};

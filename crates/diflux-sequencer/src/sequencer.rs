@@ -61,6 +61,32 @@ pub enum Event {
     Parked,
 }
 
+/// Something worth telling the operator, noted by the sequencer as it happens.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Note {
+    /// The mark's peak was found in one face.
+    MarkFound {
+        /// "upright" or "inverted".
+        face: &'static str,
+        /// Fitted circle reading (radians).
+        circle: f64,
+    },
+    /// A reading was kept.
+    Reading {
+        /// Set index, from 0.
+        set: usize,
+        /// The reading.
+        reading: PositionReading,
+    },
+    /// A reading was outside the linear range (or saturated) and the axis re-points.
+    Repoint {
+        /// Position.
+        position: Position,
+        /// The rejected residual (NaN when saturated).
+        s_nt: f64,
+    },
+}
+
 /// Why an observation ended early.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SequenceError {
@@ -151,6 +177,7 @@ pub struct Sequencer {
     phase: Phase,
     observation: Observation,
     current: SetRecord,
+    notes: Vec<Note>,
 }
 
 impl Sequencer {
@@ -162,7 +189,13 @@ impl Sequencer {
             phase: Phase::Idle,
             observation: Observation::default(),
             current: SetRecord::default(),
+            notes: Vec::new(),
         }
+    }
+
+    /// What happened since the last call, oldest first.
+    pub fn take_notes(&mut self) -> Vec<Note> {
+        std::mem::take(&mut self.notes)
     }
 
     /// The observation so far.
@@ -329,6 +362,14 @@ impl Sequencer {
             });
         };
         scan.peak_circle = fit.circle;
+        self.notes.push(Note::MarkFound {
+            face: if face == Face::Upright {
+                "upright"
+            } else {
+                "inverted"
+            },
+            circle: fit.circle,
+        });
         match face {
             Face::Upright => {
                 let (phi, beta) = self.scan_point(Face::Inverted, 0);
@@ -424,6 +465,10 @@ impl Sequencer {
         if needs_correction {
             if out_of_range {
                 self.observation.rejected_readings += 1;
+                self.notes.push(Note::Repoint {
+                    position,
+                    s_nt: if m.saturated { f64::NAN } else { m.s_nt },
+                });
             }
             if corrections >= limit {
                 return self.fail(match self.plan.strategy {

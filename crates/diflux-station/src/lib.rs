@@ -1,0 +1,10 @@
+//! The station side of difluxd: carries out an observation's sequence on the instrument's
+//! devices ([`runner`]), turns its sets into reductions with the station's variometer and
+//! scalar data, judges them, and stores them.
+
+pub mod clock;
+pub mod quality;
+pub mod runner;
+
+pub use clock::{Clock, SystemClock};
+pub use runner::{Progress, RunOutcome, RunSettings, run_sequence};

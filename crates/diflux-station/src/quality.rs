@@ -1,0 +1,179 @@
+//! Quality checks of one reduced set: a set that fails one is stored flagged, never silently
+//! as good.
+
+use diflux_model::angles::ARCSEC;
+use diflux_model::{Baseline, Reduction};
+
+/// Limits of the quality checks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QualityLimits {
+    /// Largest fluxgate residual RMS of the exact fit (nT).
+    pub max_residual_rms_nt: f64,
+    /// Largest difference between the D half's and the I half's S0 (nT).
+    pub max_offset_difference_nt: f64,
+    /// Largest difference between the D half's and the I half's ε·Z (nT).
+    pub max_epsilon_z_difference_nt: f64,
+    /// Largest departure of a field baseline from the median of recent nights (nT; D0 is
+    /// compared as D0·H).
+    pub max_baseline_jump_nt: f64,
+}
+
+impl Default for QualityLimits {
+    fn default() -> Self {
+        Self {
+            max_residual_rms_nt: 1.0,
+            max_offset_difference_nt: 2.0,
+            max_epsilon_z_difference_nt: 3.0,
+            max_baseline_jump_nt: 5.0,
+        }
+    }
+}
+
+/// One failed check.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Flag {
+    /// Short machine name, e.g. `residual_rms`.
+    pub code: &'static str,
+    /// What was found, for people.
+    pub message: String,
+}
+
+/// Checks a reduced set against the limits and the recent nights' baselines (newest last).
+pub fn check(r: &Reduction, recent: &[Baseline], limits: &QualityLimits) -> Vec<Flag> {
+    let mut flags = Vec::new();
+    if let Some(rms) = r.residual_rms_nt
+        && rms > limits.max_residual_rms_nt
+    {
+        flags.push(Flag {
+            code: "residual_rms",
+            message: format!(
+                "fluxgate residual RMS {rms:.2} nT exceeds {:.2} nT",
+                limits.max_residual_rms_nt
+            ),
+        });
+    }
+    let ds0 = r.d_half.sensor_offset_nt - r.i_half.sensor_offset_nt;
+    if !(ds0.abs() <= limits.max_offset_difference_nt) {
+        flags.push(Flag {
+            code: "offset_halves",
+            message: format!(
+                "S0 of the D half ({:.2} nT) and of the I half ({:.2} nT) differ by {:.2} nT (limit {:.2})",
+                r.d_half.sensor_offset_nt, r.i_half.sensor_offset_nt, ds0.abs(), limits.max_offset_difference_nt
+            ),
+        });
+    }
+    let dez = r.d_half.epsilon_z_nt - r.i_half.epsilon_z_nt;
+    if !(dez.abs() <= limits.max_epsilon_z_difference_nt) {
+        flags.push(Flag {
+            code: "epsilon_z_halves",
+            message: format!(
+                "ε·Z of the D half ({:.2} nT) and of the I half ({:.2} nT) differ by {:.2} nT (limit {:.2})",
+                r.d_half.epsilon_z_nt, r.i_half.epsilon_z_nt, dez.abs(), limits.max_epsilon_z_difference_nt
+            ),
+        });
+    }
+    if let Some(b) = r.baseline {
+        let comparable: Vec<[f64; 3]> = recent
+            .iter()
+            .filter(|x| x.orientation() == b.orientation())
+            .map(|x| x.params())
+            .collect();
+        if comparable.len() >= 3 {
+            let h = r.field.horizontal();
+            let names = match b {
+                Baseline::Hez { .. } => ["N0", "D0", "Z0"],
+                Baseline::Xyz { .. } => ["X0", "Y0", "Z0"],
+            };
+            let p = b.params();
+            for k in 0..3 {
+                let mut values: Vec<f64> = comparable.iter().map(|c| c[k]).collect();
+                values.sort_by(f64::total_cmp);
+                let median = values[values.len() / 2];
+                let is_angle = matches!(b, Baseline::Hez { .. }) && k == 1;
+                let jump_nt = if is_angle {
+                    (p[k] - median) * h
+                } else {
+                    p[k] - median
+                };
+                if jump_nt.abs() > limits.max_baseline_jump_nt {
+                    let shown = if is_angle {
+                        format!("{:.1}″", (p[k] - median) / ARCSEC)
+                    } else {
+                        format!("{:.2} nT", p[k] - median)
+                    };
+                    flags.push(Flag {
+                        code: "baseline_jump",
+                        message: format!(
+                            "{} is {shown} from the median of the last {} nights ({:.2} nT equivalent, limit {:.2} nT)",
+                            names[k],
+                            comparable.len(),
+                            jump_nt.abs(),
+                            limits.max_baseline_jump_nt
+                        ),
+                    });
+                }
+            }
+        }
+    }
+    flags
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diflux_model::angles::{ARCMIN, DEG};
+    use diflux_model::paper::{SplitMix64, random_errors};
+    use diflux_model::synthetic::synthetic_set_with_variometer;
+    use diflux_model::{InstrumentErrors, Method, reduce};
+
+    fn reduced(b: &Baseline) -> Reduction {
+        let mut errors = random_errors(&mut SplitMix64::new(1), 10.0 * ARCMIN);
+        errors.instrument = InstrumentErrors::collimation(1.0 * ARCMIN, 2.0 * ARCMIN, 10.0);
+        let set =
+            synthetic_set_with_variometer(b, |t| [0.001 * t, 0.0, 0.0], &errors, 0.0, 30.0, 1);
+        reduce(&set, Method::Exact).unwrap()
+    }
+
+    fn hez(d0_deg: f64) -> Baseline {
+        Baseline::Hez {
+            n0: 20_000.0,
+            d0: d0_deg * DEG,
+            z0: 45_000.0,
+        }
+    }
+
+    #[test]
+    fn a_consistent_set_passes() {
+        let r = reduced(&hez(-3.0));
+        assert_eq!(
+            check(
+                &r,
+                &[hez(-3.0), hez(-3.0), hez(-3.0)],
+                &QualityLimits::default()
+            ),
+            vec![]
+        );
+    }
+
+    #[test]
+    fn a_baseline_jump_and_disagreeing_halves_are_flagged() {
+        let mut r = reduced(&hez(-3.0));
+        let recent = [hez(-3.02), hez(-3.02), hez(-3.02)];
+        let flags = check(&r, &recent, &QualityLimits::default());
+        assert_eq!(flags.len(), 1, "{flags:?}");
+        assert_eq!(flags[0].code, "baseline_jump");
+        assert!(
+            flags[0].message.starts_with("D0 is 72.0″"),
+            "{}",
+            flags[0].message
+        );
+
+        r.i_half.sensor_offset_nt += 5.0;
+        r.residual_rms_nt = Some(2.5);
+        let codes: Vec<&str> = check(&r, &[], &QualityLimits::default())
+            .iter()
+            .map(|f| f.code)
+            .collect();
+        assert_eq!(codes, ["residual_rms", "offset_halves"]);
+    }
+}

@@ -1,0 +1,177 @@
+//! Carries out a [`Sequencer`]'s actions on the devices. Any device failure stops the sequence,
+//! which parks the instrument (best effort) and reports what was measured so far.
+
+use crate::clock::Clock;
+use diflux_devices::{DeviceError, DeviceErrorKind, Devices};
+use diflux_sequencer::{Action, Event, Measurement, Note, Observation, SequenceError, Sequencer};
+use tokio::sync::watch;
+
+/// How the runner talks to the devices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunSettings {
+    /// Wait after every move before reading (instrument seconds).
+    pub settle_s: f64,
+    /// Fluxgate samples averaged per reading.
+    pub fluxgate_samples: u16,
+}
+
+/// What the runner reports while it works.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Progress {
+    /// A note from the sequence (mark found, reading kept, re-point).
+    Sequence(Note),
+    /// The instrument is parking.
+    Parking,
+}
+
+/// The end of a run.
+#[derive(Debug)]
+pub struct RunOutcome {
+    /// Everything measured (complete or not).
+    pub observation: Observation,
+    /// Why it stopped early, if it did.
+    pub error: Option<SequenceError>,
+    /// Instrument time from start to parked (seconds of the clock).
+    pub instrument_time_s: f64,
+    /// Unix time of the start.
+    pub started: f64,
+}
+
+/// Runs `sequencer` to its end on `devices`. `stop` becoming true ends the observation safely
+/// (park, record) at the next step.
+pub async fn run_sequence<C: Clock>(
+    mut sequencer: Sequencer,
+    devices: &Devices,
+    clock: &C,
+    settings: RunSettings,
+    mut stop: watch::Receiver<bool>,
+    mut progress: impl FnMut(Progress),
+) -> RunOutcome {
+    let started = clock.now();
+    let mut action = sequencer.next(Event::Start);
+    loop {
+        if *stop.borrow_and_update()
+            && !matches!(
+                action,
+                Action::Park { .. } | Action::Finished(_) | Action::Aborted(..)
+            )
+        {
+            action = sequencer.stop("shutdown requested: observation ended safely");
+        }
+        let event = match &action {
+            Action::Finished(_) | Action::Aborted(..) => break,
+            Action::Park { phi, beta } => {
+                progress(Progress::Parking);
+                // Parking is best effort: a failing axis must not hide the original error.
+                let (a, b) = tokio::join!(
+                    devices.azimuth.move_to(*phi),
+                    devices.elevation.move_to(*beta)
+                );
+                if let Err(e) = a.and(b) {
+                    tracing::error!("parking failed: {e}");
+                }
+                Ok(Event::Parked)
+            }
+            Action::Move { phi, beta } => {
+                move_and_settle(devices, clock, settings, *phi, *beta).await
+            }
+            Action::ReadMark => read_mark(devices).await,
+            Action::Measure { .. } => measure(devices, clock, settings).await,
+        };
+        action = match event {
+            Ok(event) => sequencer.next(event),
+            Err(e) => {
+                tracing::error!("{e}");
+                sequencer.stop(e.to_string())
+            }
+        };
+        for note in sequencer.take_notes() {
+            progress(Progress::Sequence(note));
+        }
+    }
+    let instrument_time_s = clock.now() - started;
+    match action {
+        Action::Finished(observation) => RunOutcome {
+            observation: *observation,
+            error: None,
+            instrument_time_s,
+            started,
+        },
+        Action::Aborted(error, observation) => RunOutcome {
+            observation: *observation,
+            error: Some(error),
+            instrument_time_s,
+            started,
+        },
+        _ => unreachable!("the loop ends only on Finished or Aborted"),
+    }
+}
+
+async fn move_and_settle<C: Clock>(
+    devices: &Devices,
+    clock: &C,
+    settings: RunSettings,
+    phi: f64,
+    beta: f64,
+) -> Result<Event, DeviceError> {
+    let (a, b) = tokio::join!(
+        devices.azimuth.move_to(phi),
+        devices.elevation.move_to(beta)
+    );
+    a?;
+    b?;
+    clock.sleep(settings.settle_s).await;
+    let (pa, pb) = tokio::join!(
+        devices.azimuth.encoder.read(),
+        devices.elevation.encoder.read()
+    );
+    Ok(Event::Arrived {
+        phi: pa?.angle,
+        beta: pb?.angle,
+    })
+}
+
+async fn read_mark(devices: &Devices) -> Result<Event, DeviceError> {
+    let detector = devices.mark_detector.as_ref().ok_or_else(|| DeviceError {
+        device: "mark_detector".into(),
+        kind: DeviceErrorKind::InvalidArgument("no mark detector is configured".into()),
+    })?;
+    Ok(Event::MarkSignal(detector.read().await?.level))
+}
+
+async fn measure<C: Clock>(
+    devices: &Devices,
+    clock: &C,
+    settings: RunSettings,
+) -> Result<Event, DeviceError> {
+    let t0 = clock.now();
+    let (fluxgate, saturated) = match devices.fluxgate.measure(settings.fluxgate_samples).await {
+        Ok(r) => (Some(r), false),
+        Err(e) if matches!(e.kind, DeviceErrorKind::Saturated) => (None, true),
+        Err(e) => return Err(e),
+    };
+    let t1 = clock.now();
+    let (pa, pb, tilt) = tokio::join!(
+        devices.azimuth.encoder.read(),
+        devices.elevation.encoder.read(),
+        devices.inclinometer.read()
+    );
+    let (pa, pb, tilt) = (pa?, pb?, tilt?);
+    let scalar_nt = devices
+        .scalar
+        .as_ref()
+        .and_then(|s| s.latest())
+        .map(|r| r.field_nt);
+    Ok(Event::Measured(Measurement {
+        time: 0.5 * (t0 + t1),
+        phi: pa.angle,
+        beta: pb.angle,
+        s_nt: fluxgate.map_or(f64::NAN, |f| f.mean_nt),
+        s_std_nt: fluxgate.map_or(f64::NAN, |f| f.std_nt),
+        samples: fluxgate.map_or(0, |f| u32::from(f.samples)),
+        saturated,
+        dip_along: tilt.along,
+        dip_across: tilt.across,
+        scalar_nt,
+    }))
+}
