@@ -53,7 +53,7 @@ pub fn check(r: &Reduction, recent: &[Baseline], limits: &QualityLimits) -> Vec<
         });
     }
     let ds0 = r.d_half.sensor_offset_nt - r.i_half.sensor_offset_nt;
-    if !(ds0.abs() <= limits.max_offset_difference_nt) {
+    if ds0.is_nan() || ds0.abs() > limits.max_offset_difference_nt {
         flags.push(Flag {
             code: "offset_halves",
             message: format!(
@@ -63,7 +63,7 @@ pub fn check(r: &Reduction, recent: &[Baseline], limits: &QualityLimits) -> Vec<
         });
     }
     let dez = r.d_half.epsilon_z_nt - r.i_half.epsilon_z_nt;
-    if !(dez.abs() <= limits.max_epsilon_z_difference_nt) {
+    if dez.is_nan() || dez.abs() > limits.max_epsilon_z_difference_nt {
         flags.push(Flag {
             code: "epsilon_z_halves",
             message: format!(
