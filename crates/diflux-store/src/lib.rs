@@ -1,0 +1,1004 @@
+//! The station's SQLite database: every observation with its plan, raw readings, per-set
+//! results, quality flags and the configuration and software version it ran with, and every
+//! attempt that did not produce one.
+//!
+//! Crash safety rests on two rules. An observation is first recorded as `running`
+//! ([`Store::begin_observation`]); everything it measured is then written together with the
+//! change to `complete` in one transaction ([`Store::finish_observation`]). So after a crash
+//! the database holds either the whole observation or a `running` row without readings,
+//! which [`Store::recover`] (called at start-up) turns into an explicit `aborted` record.
+//!
+//! The schema lives in `migrations/` at the repository root, is compiled into the binary and
+//! applied by [`Store::open`]. The database runs in WAL mode with `synchronous = FULL`.
+//! Queries are plain runtime SQL; building needs no database.
+
+mod types;
+
+// Lets the unit tests share the integration tests' fixtures, which name the crate.
+#[cfg(test)]
+extern crate self as diflux_store;
+
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::time::Duration;
+
+use jiff::Timestamp;
+use sqlx::migrate::{Migration, MigrationType, Migrator};
+use sqlx::sqlite::{
+    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow,
+    SqliteSynchronous,
+};
+use sqlx::{Row, SqlSafeStr, Sqlite, Transaction};
+
+pub use types::*;
+
+/// The migrations compiled into the binary, in order (files of `migrations/`).
+pub const MIGRATIONS: &[(i64, &str, &str)] = &[(
+    1,
+    "initial",
+    include_str!("../../../migrations/0001_initial.sql"),
+)];
+
+/// Why a database operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// The database file could not be opened or created.
+    #[error("cannot open the database {path}: {source}")]
+    Open {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: sqlx::Error,
+    },
+    /// The schema could not be brought up to date (or the file is from a newer version).
+    #[error("cannot bring the database {path} to the current schema: {source}")]
+    Migrate {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: sqlx::migrate::MigrateError,
+    },
+    /// A query failed.
+    #[error("database error while {context}: {source}")]
+    Sql {
+        /// What was being done.
+        context: &'static str,
+        /// The cause.
+        source: sqlx::Error,
+    },
+    /// The observation is not in the `running` state (finished, or already recovered).
+    #[error("observation {id} is {status}, not running")]
+    NotRunning {
+        /// The observation.
+        id: ObservationId,
+        /// Its state.
+        status: Status,
+    },
+    /// No observation has this id.
+    #[error("observation {0} does not exist")]
+    NoSuchObservation(ObservationId),
+    /// No set has this id.
+    #[error("set {0} does not exist")]
+    NoSuchSet(i64),
+    /// A result with this method and version already exists for the set.
+    #[error("set {set_id} already has a {method} result of algorithm version {version}")]
+    DuplicateResult {
+        /// The set.
+        set_id: i64,
+        /// The method.
+        method: String,
+        /// The version.
+        version: String,
+    },
+    /// A value in the database could not be understood.
+    #[error("unexpected value in the database: {0}")]
+    Corrupt(String),
+    /// A value to be written cannot be stored (e.g. a non-finite number).
+    #[error("cannot store {0}")]
+    Invalid(String),
+}
+
+type Result<T> = std::result::Result<T, StoreError>;
+
+macro_rules! summary_select {
+    () => {
+        "SELECT id, scheduled_at, trigger, attempt, started_at, ended_at, status, reason, \
+         station, software_version, instrument_time_s, moves, config_text FROM observations"
+    };
+}
+
+macro_rules! result_select {
+    () => {
+        "SELECT r.*, s.observation_id AS observation_id FROM results r \
+         JOIN sets s ON s.id = r.set_id JOIN observations o ON o.id = s.observation_id"
+    };
+}
+
+trait Ctx<T> {
+    fn ctx(self, context: &'static str) -> Result<T>;
+}
+
+impl<T> Ctx<T> for std::result::Result<T, sqlx::Error> {
+    fn ctx(self, context: &'static str) -> Result<T> {
+        self.map_err(|source| StoreError::Sql { context, source })
+    }
+}
+
+/// Reason written into observations found `running` at start-up.
+pub const RECOVERED_REASON: &str =
+    "the daemon stopped during the observation (found running at start-up)";
+
+/// Formats an instant as stored: UTC, six fractional digits, so text order is time order.
+pub fn format_ts(t: Timestamp) -> String {
+    jiff::fmt::temporal::DateTimePrinter::new()
+        .precision(Some(6))
+        .timestamp_to_string(&t)
+}
+
+fn parse_ts(s: &str) -> Result<Timestamp> {
+    Timestamp::from_str(s).map_err(|e| StoreError::Corrupt(format!("instant {s:?}: {e}")))
+}
+
+fn opt_ts(s: Option<String>) -> Result<Option<Timestamp>> {
+    s.as_deref().map(parse_ts).transpose()
+}
+
+fn finite(what: &str, v: f64) -> Result<f64> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(StoreError::Invalid(format!("{what} = {v}")))
+    }
+}
+
+fn finite_opt(what: &str, v: Option<f64>) -> Result<Option<f64>> {
+    v.map(|v| finite(what, v)).transpose()
+}
+
+/// Reads one column, turning a missing or mistyped value into [`StoreError::Corrupt`].
+fn col<'r, T>(r: &'r SqliteRow, name: &str) -> Result<T>
+where
+    T: sqlx::Decode<'r, Sqlite> + sqlx::Type<Sqlite>,
+{
+    r.try_get(name)
+        .map_err(|e| StoreError::Corrupt(format!("column {name}: {e}")))
+}
+
+fn parse_enum<T>(what: &str, s: &str, f: fn(&str) -> Option<T>) -> Result<T> {
+    f(s).ok_or_else(|| StoreError::Corrupt(format!("{what} {s:?}")))
+}
+
+/// Test-only fault injection inside [`Store::finish_observation`].
+#[cfg(test)]
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Fault {
+    /// Wait forever after this many readings, so a timeout drops the future mid-transaction.
+    HangAfterReadings(usize),
+    /// Kill the process (no destructors, no rollback) after this many readings.
+    AbortAfterReadings(usize),
+}
+
+/// The open database.
+#[derive(Debug, Clone)]
+pub struct Store {
+    pool: SqlitePool,
+    path: PathBuf,
+    #[cfg(test)]
+    fault: Option<Fault>,
+}
+
+impl Store {
+    /// Opens (creating if needed) the database at `path` and applies pending migrations.
+    pub async fn open(path: &Path) -> Result<Store> {
+        let open_err = |source| StoreError::Open {
+            path: path.to_path_buf(),
+            source,
+        };
+        let options = SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            // FULL: a committed observation survives a power cut, not just a process crash.
+            .synchronous(SqliteSynchronous::Full)
+            .foreign_keys(true)
+            .busy_timeout(Duration::from_secs(10));
+        let pool = SqlitePoolOptions::new()
+            .max_connections(4)
+            .connect_with(options)
+            .await
+            .map_err(open_err)?;
+        migrator()
+            .run(&pool)
+            .await
+            .map_err(|source| StoreError::Migrate {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        Ok(Store {
+            pool,
+            path: path.to_path_buf(),
+            #[cfg(test)]
+            fault: None,
+        })
+    }
+
+    /// The database file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Closes every connection (after checkpointing nothing is left pending).
+    pub async fn close(self) {
+        self.pool.close().await;
+    }
+
+    /// Marks every observation still `running` as `aborted` (it was interrupted by a crash or
+    /// kill) and records an aborted attempt for each; call once at start-up, before any
+    /// observation begins. Returns the ids it changed.
+    pub async fn recover(&self, now: Timestamp) -> Result<Vec<ObservationId>> {
+        let mut tx = self.pool.begin().await.ctx("starting recovery")?;
+        let rows = sqlx::query(
+            "SELECT id, scheduled_at FROM observations WHERE status = 'running' ORDER BY id",
+        )
+        .fetch_all(&mut *tx)
+        .await
+        .ctx("finding running observations")?;
+        let mut ids = Vec::new();
+        for row in rows {
+            let id: i64 = col(&row, "id")?;
+            let scheduled: Option<String> = col(&row, "scheduled_at")?;
+            // Leftovers of a partial write cannot exist (one transaction), but an aborted
+            // record must never carry readings, so make sure.
+            sqlx::query("DELETE FROM sets WHERE observation_id = ?")
+                .bind(id)
+                .execute(&mut *tx)
+                .await
+                .ctx("clearing an interrupted observation")?;
+            sqlx::query("UPDATE observations SET status = 'aborted', reason = ? WHERE id = ?")
+                .bind(RECOVERED_REASON)
+                .bind(id)
+                .execute(&mut *tx)
+                .await
+                .ctx("marking an observation aborted")?;
+            sqlx::query(
+                "INSERT INTO attempts (scheduled_at, at, outcome, stage, reason, observation_id) \
+                 VALUES (?, ?, 'aborted', 'observation', ?, ?)",
+            )
+            .bind(scheduled)
+            .bind(format_ts(now))
+            .bind(RECOVERED_REASON)
+            .bind(id)
+            .execute(&mut *tx)
+            .await
+            .ctx("recording an aborted attempt")?;
+            ids.push(id);
+        }
+        tx.commit().await.ctx("committing recovery")?;
+        Ok(ids)
+    }
+
+    /// Records the start of an observation as `running` and returns its id. Fails if another
+    /// observation is running (there is one instrument).
+    pub async fn begin_observation(&self, obs: &NewObservation) -> Result<ObservationId> {
+        let id = sqlx::query(
+            "INSERT INTO observations (scheduled_at, trigger, attempt, started_at, status, \
+             station, config_text, software_version) VALUES (?, ?, ?, ?, 'running', ?, ?, ?)",
+        )
+        .bind(obs.scheduled_at.map(format_ts))
+        .bind(obs.trigger.as_str())
+        .bind(i64::from(obs.attempt.max(1)))
+        .bind(format_ts(obs.started_at))
+        .bind(&obs.station)
+        .bind(&obs.config_text)
+        .bind(&obs.software_version)
+        .execute(&self.pool)
+        .await
+        .ctx("recording the start of an observation")?
+        .last_insert_rowid();
+        Ok(id)
+    }
+
+    async fn status_of(tx: &mut Transaction<'_, Sqlite>, id: ObservationId) -> Result<Status> {
+        let row = sqlx::query("SELECT status FROM observations WHERE id = ?")
+            .bind(id)
+            .fetch_optional(&mut **tx)
+            .await
+            .ctx("reading an observation's state")?
+            .ok_or(StoreError::NoSuchObservation(id))?;
+        parse_enum("status", col::<&str>(&row, "status")?, Status::parse)
+    }
+
+    /// Writes a finished observation (plan, sets, readings, results, flags) and marks it
+    /// `complete`, all in one transaction: on any error, or if the task is cancelled or the
+    /// process dies, nothing of it is stored and the observation stays `running`.
+    pub async fn finish_observation(
+        &self,
+        id: ObservationId,
+        obs: &CompletedObservation,
+    ) -> Result<()> {
+        let mut tx = self
+            .pool
+            .begin()
+            .await
+            .ctx("starting to store an observation")?;
+        let status = Self::status_of(&mut tx, id).await?;
+        if status != Status::Running {
+            return Err(StoreError::NotRunning { id, status });
+        }
+        let p = &obs.plan;
+        sqlx::query(
+            "INSERT INTO plans (observation_id, basis, predicted_d_rad, predicted_i_rad, sets, \
+             readings_per_position) VALUES (?, ?, ?, ?, ?, ?)",
+        )
+        .bind(id)
+        .bind(p.basis.as_str())
+        .bind(finite("plan.predicted_d_rad", p.predicted_d_rad)?)
+        .bind(finite("plan.predicted_i_rad", p.predicted_i_rad)?)
+        .bind(i64::from(p.sets))
+        .bind(i64::from(p.readings_per_position))
+        .execute(&mut *tx)
+        .await
+        .ctx("storing the plan")?;
+        for (seq, pos) in p.positions.iter().enumerate() {
+            sqlx::query(
+                "INSERT INTO plan_positions (observation_id, set_index, seq, position, phi_rad, \
+                 beta_rad) VALUES (?, ?, ?, ?, ?, ?)",
+            )
+            .bind(id)
+            .bind(i64::from(pos.set_index))
+            .bind(seq as i64)
+            .bind(&pos.position)
+            .bind(finite("planned phi", pos.phi_rad)?)
+            .bind(finite("planned beta", pos.beta_rad)?)
+            .execute(&mut *tx)
+            .await
+            .ctx("storing the planned positions")?;
+        }
+        let mut written = 0usize;
+        for set in &obs.sets {
+            let set_id = sqlx::query(
+                "INSERT INTO sets (observation_id, set_index, started_at, ended_at) \
+                 VALUES (?, ?, ?, ?)",
+            )
+            .bind(id)
+            .bind(i64::from(set.set_index))
+            .bind(format_ts(set.started_at))
+            .bind(format_ts(set.ended_at))
+            .execute(&mut *tx)
+            .await
+            .ctx("storing a set")?
+            .last_insert_rowid();
+            for (seq, r) in set.readings.iter().enumerate() {
+                insert_reading(&mut tx, set_id, seq, r).await?;
+                written += 1;
+                #[cfg(test)]
+                match self.fault {
+                    Some(Fault::HangAfterReadings(n)) if n == written => {
+                        std::future::pending::<()>().await
+                    }
+                    Some(Fault::AbortAfterReadings(n)) if n == written => std::process::abort(),
+                    _ => {}
+                }
+            }
+            for res in &set.results {
+                insert_result(&mut tx, set_id, res).await?;
+            }
+        }
+        let _ = written;
+        let done = sqlx::query(
+            "UPDATE observations SET status = 'complete', ended_at = ?, instrument_time_s = ?, \
+             moves = ? WHERE id = ? AND status = 'running'",
+        )
+        .bind(format_ts(obs.ended_at))
+        .bind(finite("instrument_time_s", obs.instrument_time_s)?)
+        .bind(i64::from(obs.moves))
+        .bind(id)
+        .execute(&mut *tx)
+        .await
+        .ctx("marking the observation complete")?;
+        if done.rows_affected() != 1 {
+            return Err(StoreError::NotRunning { id, status });
+        }
+        tx.commit().await.ctx("committing the observation")?;
+        Ok(())
+    }
+
+    async fn end_unsuccessfully(
+        &self,
+        id: ObservationId,
+        at: Timestamp,
+        outcome: Outcome,
+        stage: &str,
+        reason: &str,
+    ) -> Result<()> {
+        let status = match outcome {
+            Outcome::Failed => Status::Failed,
+            _ => Status::Aborted,
+        };
+        let mut tx = self
+            .pool
+            .begin()
+            .await
+            .ctx("starting to end an observation")?;
+        let current = Self::status_of(&mut tx, id).await?;
+        if current != Status::Running {
+            return Err(StoreError::NotRunning {
+                id,
+                status: current,
+            });
+        }
+        let row = sqlx::query(
+            "UPDATE observations SET status = ?, ended_at = ?, reason = ? WHERE id = ? \
+             RETURNING scheduled_at",
+        )
+        .bind(status.as_str())
+        .bind(format_ts(at))
+        .bind(reason)
+        .bind(id)
+        .fetch_one(&mut *tx)
+        .await
+        .ctx("ending an observation")?;
+        let scheduled: Option<String> = col(&row, "scheduled_at")?;
+        sqlx::query(
+            "INSERT INTO attempts (scheduled_at, at, outcome, stage, reason, observation_id) \
+             VALUES (?, ?, ?, ?, ?, ?)",
+        )
+        .bind(scheduled)
+        .bind(format_ts(at))
+        .bind(outcome.as_str())
+        .bind(stage)
+        .bind(reason)
+        .bind(id)
+        .execute(&mut *tx)
+        .await
+        .ctx("recording the attempt")?;
+        tx.commit()
+            .await
+            .ctx("committing the end of an observation")?;
+        Ok(())
+    }
+
+    /// Marks a running observation `failed` (a device, data or reduction problem at `stage`)
+    /// and records the failed attempt; nothing it measured is kept.
+    pub async fn fail_observation(
+        &self,
+        id: ObservationId,
+        at: Timestamp,
+        stage: &str,
+        reason: &str,
+    ) -> Result<()> {
+        self.end_unsuccessfully(id, at, Outcome::Failed, stage, reason)
+            .await
+    }
+
+    /// Marks a running observation `aborted` (e.g. SIGTERM: parked and stopped) and records
+    /// the aborted attempt; nothing it measured is kept.
+    pub async fn abort_observation(
+        &self,
+        id: ObservationId,
+        at: Timestamp,
+        stage: &str,
+        reason: &str,
+    ) -> Result<()> {
+        self.end_unsuccessfully(id, at, Outcome::Aborted, stage, reason)
+            .await
+    }
+
+    /// Records an attempt that started no observation (bad config, failed pre-check, skipped
+    /// or postponed run). Returns its id.
+    pub async fn record_attempt(&self, a: &Attempt) -> Result<i64> {
+        Ok(sqlx::query(
+            "INSERT INTO attempts (scheduled_at, at, outcome, stage, reason, observation_id) \
+             VALUES (?, ?, ?, ?, ?, ?)",
+        )
+        .bind(a.scheduled_at.map(format_ts))
+        .bind(format_ts(a.at))
+        .bind(a.outcome.as_str())
+        .bind(&a.stage)
+        .bind(&a.reason)
+        .bind(a.observation_id)
+        .execute(&self.pool)
+        .await
+        .ctx("recording an attempt")?
+        .last_insert_rowid())
+    }
+
+    /// Attempts with `from <= at < to`, oldest first.
+    pub async fn attempts_between(&self, from: Timestamp, to: Timestamp) -> Result<Vec<Attempt>> {
+        let rows = sqlx::query(
+            "SELECT scheduled_at, at, outcome, stage, reason, observation_id FROM attempts \
+             WHERE at >= ? AND at < ? ORDER BY at, id",
+        )
+        .bind(format_ts(from))
+        .bind(format_ts(to))
+        .fetch_all(&self.pool)
+        .await
+        .ctx("listing attempts")?;
+        rows.iter()
+            .map(|r| {
+                Ok(Attempt {
+                    scheduled_at: opt_ts(col(r, "scheduled_at")?)?,
+                    at: parse_ts(col(r, "at")?)?,
+                    outcome: parse_enum("outcome", col(r, "outcome")?, Outcome::parse)?,
+                    stage: col(r, "stage")?,
+                    reason: col(r, "reason")?,
+                    observation_id: col(r, "observation_id")?,
+                })
+            })
+            .collect()
+    }
+
+    /// The latest scheduled time the daemon dealt with in any way (an observation of any
+    /// state, or an attempt): the `last_handled` of the missed-run policy.
+    pub async fn last_handled_schedule(&self) -> Result<Option<Timestamp>> {
+        let row = sqlx::query(
+            "SELECT max(t) AS t FROM (SELECT max(scheduled_at) AS t FROM observations \
+             UNION ALL SELECT max(scheduled_at) FROM attempts)",
+        )
+        .fetch_one(&self.pool)
+        .await
+        .ctx("finding the last handled scheduled run")?;
+        opt_ts(col(&row, "t")?)
+    }
+
+    /// Observations that started in `[from, to)`, oldest first.
+    pub async fn observations_between(
+        &self,
+        from: Timestamp,
+        to: Timestamp,
+    ) -> Result<Vec<ObservationSummary>> {
+        let rows = sqlx::query(concat!(
+            summary_select!(),
+            " WHERE started_at >= ? AND started_at < ? ORDER BY started_at, id"
+        ))
+        .bind(format_ts(from))
+        .bind(format_ts(to))
+        .fetch_all(&self.pool)
+        .await
+        .ctx("listing observations")?;
+        rows.iter().map(summary_from_row).collect()
+    }
+
+    /// The most recently started observation, whatever its state.
+    pub async fn last_observation(&self) -> Result<Option<ObservationSummary>> {
+        let row = sqlx::query(concat!(
+            summary_select!(),
+            " ORDER BY started_at DESC, id DESC LIMIT 1"
+        ))
+        .fetch_optional(&self.pool)
+        .await
+        .ctx("finding the last observation")?;
+        row.as_ref().map(summary_from_row).transpose()
+    }
+
+    /// The current result (newest row per set) of the most recent set that has no `bad`
+    /// flag: the baseline the next observation predicts its null from.
+    pub async fn last_good_result(&self) -> Result<Option<StoredResult>> {
+        let rows = sqlx::query(concat!(
+            result_select!(),
+            " WHERE r.id IN (SELECT max(id) FROM results GROUP BY set_id) \
+             AND NOT EXISTS (SELECT 1 FROM quality_flags q WHERE q.result_id = r.id \
+             AND q.severity = 'bad') AND o.status = 'complete' \
+             ORDER BY r.reference_time DESC, r.id DESC LIMIT 1"
+        ))
+        .fetch_all(&self.pool)
+        .await
+        .ctx("finding the last good result")?;
+        let mut out = self.results_from_rows(&rows).await?;
+        Ok(out.pop())
+    }
+
+    /// A whole observation: row, configuration, plan, sets with readings and all results.
+    pub async fn observation(&self, id: ObservationId) -> Result<Option<ObservationRecord>> {
+        let Some(row) = sqlx::query(concat!(summary_select!(), " WHERE id = ?"))
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await
+            .ctx("reading an observation")?
+        else {
+            return Ok(None);
+        };
+        let summary = summary_from_row(&row)?;
+        let config_text: String = col(&row, "config_text")?;
+        let plan = self.plan(id).await?;
+        let sets = self.sets(id).await?;
+        Ok(Some(ObservationRecord {
+            summary,
+            config_text,
+            plan,
+            sets,
+        }))
+    }
+
+    async fn plan(&self, id: ObservationId) -> Result<Option<Plan>> {
+        let Some(p) = sqlx::query("SELECT * FROM plans WHERE observation_id = ?")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await
+            .ctx("reading a plan")?
+        else {
+            return Ok(None);
+        };
+        let rows = sqlx::query(
+            "SELECT * FROM plan_positions WHERE observation_id = ? ORDER BY set_index, seq",
+        )
+        .bind(id)
+        .fetch_all(&self.pool)
+        .await
+        .ctx("reading planned positions")?;
+        let positions = rows
+            .iter()
+            .map(|r| {
+                Ok(PlannedPosition {
+                    set_index: col::<i64>(r, "set_index")? as u32,
+                    position: col(r, "position")?,
+                    phi_rad: col(r, "phi_rad")?,
+                    beta_rad: col(r, "beta_rad")?,
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Some(Plan {
+            basis: parse_enum("plan basis", col(&p, "basis")?, PlanBasis::parse)?,
+            predicted_d_rad: col(&p, "predicted_d_rad")?,
+            predicted_i_rad: col(&p, "predicted_i_rad")?,
+            sets: col::<i64>(&p, "sets")? as u32,
+            readings_per_position: col::<i64>(&p, "readings_per_position")? as u32,
+            positions,
+        }))
+    }
+
+    /// The sets of an observation with their raw readings and all results (for reprocessing).
+    pub async fn sets(&self, observation_id: ObservationId) -> Result<Vec<StoredSet>> {
+        let set_rows =
+            sqlx::query("SELECT * FROM sets WHERE observation_id = ? ORDER BY set_index")
+                .bind(observation_id)
+                .fetch_all(&self.pool)
+                .await
+                .ctx("reading sets")?;
+        let mut out = Vec::with_capacity(set_rows.len());
+        for s in &set_rows {
+            let set_id: i64 = col(s, "id")?;
+            let readings = sqlx::query("SELECT * FROM readings WHERE set_id = ? ORDER BY seq")
+                .bind(set_id)
+                .fetch_all(&self.pool)
+                .await
+                .ctx("reading raw readings")?
+                .iter()
+                .map(reading_from_row)
+                .collect::<Result<Vec<_>>>()?;
+            let results = self.results_for_set(set_id).await?;
+            out.push(StoredSet {
+                id: set_id,
+                set_index: col::<i64>(s, "set_index")? as u32,
+                started_at: parse_ts(col(s, "started_at")?)?,
+                ended_at: parse_ts(col(s, "ended_at")?)?,
+                readings,
+                results,
+            });
+        }
+        Ok(out)
+    }
+
+    /// Every result of a set, oldest first (the last is current).
+    pub async fn results_for_set(&self, set_id: i64) -> Result<Vec<StoredResult>> {
+        let rows = sqlx::query(concat!(
+            result_select!(),
+            " WHERE r.set_id = ? ORDER BY r.id"
+        ))
+        .bind(set_id)
+        .fetch_all(&self.pool)
+        .await
+        .ctx("reading results")?;
+        self.results_from_rows(&rows).await
+    }
+
+    /// Adds a result to an existing set (reprocessing with a newer algorithm); earlier
+    /// results are kept. Returns the new result's id.
+    pub async fn add_result(&self, set_id: i64, result: &SetResult) -> Result<i64> {
+        let mut tx = self.pool.begin().await.ctx("starting to add a result")?;
+        let exists = sqlx::query("SELECT 1 FROM sets WHERE id = ?")
+            .bind(set_id)
+            .fetch_optional(&mut *tx)
+            .await
+            .ctx("finding the set")?;
+        if exists.is_none() {
+            return Err(StoreError::NoSuchSet(set_id));
+        }
+        let dup = sqlx::query(
+            "SELECT 1 FROM results WHERE set_id = ? AND method = ? AND algorithm_version = ?",
+        )
+        .bind(set_id)
+        .bind(&result.method)
+        .bind(&result.algorithm_version)
+        .fetch_optional(&mut *tx)
+        .await
+        .ctx("checking for an existing result")?;
+        if dup.is_some() {
+            return Err(StoreError::DuplicateResult {
+                set_id,
+                method: result.method.clone(),
+                version: result.algorithm_version.clone(),
+            });
+        }
+        let id = insert_result(&mut tx, set_id, result).await?;
+        tx.commit().await.ctx("committing a result")?;
+        Ok(id)
+    }
+
+    async fn results_from_rows(&self, rows: &[SqliteRow]) -> Result<Vec<StoredResult>> {
+        let mut out = Vec::with_capacity(rows.len());
+        for r in rows {
+            let id: i64 = col(r, "id")?;
+            let flags = sqlx::query("SELECT * FROM quality_flags WHERE result_id = ? ORDER BY id")
+                .bind(id)
+                .fetch_all(&self.pool)
+                .await
+                .ctx("reading quality flags")?
+                .iter()
+                .map(|f| {
+                    Ok(QualityFlag {
+                        code: col(f, "code")?,
+                        severity: parse_enum("severity", col(f, "severity")?, Severity::parse)?,
+                        message: col(f, "message")?,
+                        value: col(f, "value")?,
+                        limit: col(f, "limit_value")?,
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?;
+            out.push(StoredResult {
+                id,
+                set_id: col(r, "set_id")?,
+                observation_id: col(r, "observation_id")?,
+                result: result_from_row(r, flags)?,
+            });
+        }
+        Ok(out)
+    }
+}
+
+fn migrator() -> Migrator {
+    Migrator::with_migrations(
+        MIGRATIONS
+            .iter()
+            .map(|(version, name, sql)| {
+                Migration::new(
+                    *version,
+                    (*name).into(),
+                    MigrationType::Simple,
+                    sql.into_sql_str(),
+                    false,
+                )
+            })
+            .collect(),
+    )
+}
+
+fn summary_from_row(r: &SqliteRow) -> Result<ObservationSummary> {
+    Ok(ObservationSummary {
+        id: col(r, "id")?,
+        scheduled_at: opt_ts(col(r, "scheduled_at")?)?,
+        trigger: parse_enum("trigger", col(r, "trigger")?, Trigger::parse)?,
+        attempt: col::<i64>(r, "attempt")? as u32,
+        started_at: parse_ts(col(r, "started_at")?)?,
+        ended_at: opt_ts(col(r, "ended_at")?)?,
+        status: parse_enum("status", col(r, "status")?, Status::parse)?,
+        reason: col(r, "reason")?,
+        station: col(r, "station")?,
+        software_version: col(r, "software_version")?,
+        instrument_time_s: col(r, "instrument_time_s")?,
+        moves: col::<Option<i64>>(r, "moves")?.map(|m| m as u32),
+    })
+}
+
+async fn insert_reading(
+    tx: &mut Transaction<'_, Sqlite>,
+    set_id: i64,
+    seq: usize,
+    r: &Reading,
+) -> Result<()> {
+    let what = |f: &str| format!("reading {} {f}", r.position);
+    sqlx::query(
+        "INSERT INTO readings (set_id, seq, position, kind, started_at, ended_at, phi_rad, \
+         beta_rad, fluxgate_mean_nt, fluxgate_std_nt, fluxgate_n, dip_along_rad, dip_across_rad, \
+         tilt_a_rad, tilt_b_rad, var_orientation, var_h_x_nt, var_e_y_nt, var_z_nt, scalar_f_nt, \
+         repointed, detail) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+    )
+    .bind(set_id)
+    .bind(seq as i64)
+    .bind(&r.position)
+    .bind(r.kind.as_str())
+    .bind(format_ts(r.started_at))
+    .bind(format_ts(r.ended_at))
+    .bind(finite(&what("phi"), r.phi_rad)?)
+    .bind(finite(&what("beta"), r.beta_rad)?)
+    .bind(finite_opt(&what("fluxgate mean"), r.fluxgate.map(|f| f.mean_nt))?)
+    .bind(finite_opt(&what("fluxgate std"), r.fluxgate.map(|f| f.std_nt))?)
+    .bind(r.fluxgate.map(|f| i64::from(f.n)))
+    .bind(finite_opt(&what("dip along"), r.dip_along_rad)?)
+    .bind(finite_opt(&what("dip across"), r.dip_across_rad)?)
+    .bind(finite_opt(&what("tilt A"), r.tilt_rad.map(|t| t.0))?)
+    .bind(finite_opt(&what("tilt B"), r.tilt_rad.map(|t| t.1))?)
+    .bind(r.variometer.map(|v| v.orientation.as_str()))
+    .bind(finite_opt(&what("variometer"), r.variometer.map(|v| v.h_x_nt))?)
+    .bind(finite_opt(&what("variometer"), r.variometer.map(|v| v.e_y_nt))?)
+    .bind(finite_opt(&what("variometer"), r.variometer.map(|v| v.z_nt))?)
+    .bind(finite_opt(&what("scalar F"), r.scalar_f_nt)?)
+    .bind(r.repointed)
+    .bind(r.detail.as_deref())
+    .execute(&mut **tx)
+    .await
+    .ctx("storing a reading")?;
+    Ok(())
+}
+
+fn reading_from_row(r: &SqliteRow) -> Result<Reading> {
+    let mean: Option<f64> = col(r, "fluxgate_mean_nt")?;
+    let fluxgate = match mean {
+        Some(mean_nt) => Some(FluxgateStats {
+            mean_nt,
+            std_nt: col::<Option<f64>>(r, "fluxgate_std_nt")?.unwrap_or(f64::NAN),
+            n: col::<Option<i64>>(r, "fluxgate_n")?.unwrap_or(0) as u32,
+        }),
+        None => None,
+    };
+    let orientation: Option<String> = col(r, "var_orientation")?;
+    let variometer = match orientation {
+        Some(o) => Some(VariometerSample {
+            orientation: parse_enum("variometer orientation", &o, VarOrientation::parse)?,
+            h_x_nt: col(r, "var_h_x_nt")?,
+            e_y_nt: col(r, "var_e_y_nt")?,
+            z_nt: col(r, "var_z_nt")?,
+        }),
+        None => None,
+    };
+    let tilt = match (
+        col::<Option<f64>>(r, "tilt_a_rad")?,
+        col::<Option<f64>>(r, "tilt_b_rad")?,
+    ) {
+        (Some(a), Some(b)) => Some((a, b)),
+        _ => None,
+    };
+    Ok(Reading {
+        position: col(r, "position")?,
+        kind: parse_enum("reading kind", col(r, "kind")?, ReadingKind::parse)?,
+        started_at: parse_ts(col(r, "started_at")?)?,
+        ended_at: parse_ts(col(r, "ended_at")?)?,
+        phi_rad: col(r, "phi_rad")?,
+        beta_rad: col(r, "beta_rad")?,
+        fluxgate,
+        dip_along_rad: col(r, "dip_along_rad")?,
+        dip_across_rad: col(r, "dip_across_rad")?,
+        tilt_rad: tilt,
+        variometer,
+        scalar_f_nt: col(r, "scalar_f_nt")?,
+        repointed: col(r, "repointed")?,
+        detail: col(r, "detail")?,
+    })
+}
+
+async fn insert_result(
+    tx: &mut Transaction<'_, Sqlite>,
+    set_id: i64,
+    res: &SetResult,
+) -> Result<i64> {
+    let (orientation, bh, bd, bx, by, bz) = match res.baselines {
+        Baselines::Hez { h_nt, d_rad, z_nt } => ("HEZ", Some(h_nt), Some(d_rad), None, None, z_nt),
+        Baselines::Xyz { x_nt, y_nt, z_nt } => ("XYZ", None, None, Some(x_nt), Some(y_nt), z_nt),
+    };
+    let id = sqlx::query(
+        "INSERT INTO results (set_id, method, algorithm_version, computed_at, reference_time, \
+         d_rad, i_rad, f_nt, h_nt, z_nt, orientation, baseline_h_nt, baseline_d_rad, \
+         baseline_x_nt, baseline_y_nt, baseline_z_nt, baseline_f_nt, s0_nt, delta_h_nt, \
+         epsilon_z_nt, s0_d_nt, s0_i_nt, epsilon_z_d_nt, epsilon_z_i_nt, residual_rms_nt, \
+         tilt_a_rad, tilt_b_rad, sigma_d_rad, sigma_i_rad, sigma_s0_nt, sigma_delta_h_nt, \
+         sigma_epsilon_z_nt) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, \
+         ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+    )
+    .bind(set_id)
+    .bind(&res.method)
+    .bind(&res.algorithm_version)
+    .bind(format_ts(res.computed_at))
+    .bind(format_ts(res.reference_time))
+    .bind(finite("D", res.d_rad)?)
+    .bind(finite("I", res.i_rad)?)
+    .bind(finite("F", res.f_nt)?)
+    .bind(finite("H", res.h_nt)?)
+    .bind(finite("Z", res.z_nt)?)
+    .bind(orientation)
+    .bind(finite_opt("baseline H0", bh)?)
+    .bind(finite_opt("baseline D0", bd)?)
+    .bind(finite_opt("baseline X0", bx)?)
+    .bind(finite_opt("baseline Y0", by)?)
+    .bind(finite("baseline Z0", bz)?)
+    .bind(finite_opt("scalar baseline", res.baseline_f_nt)?)
+    .bind(finite_opt("S0", res.s0_nt)?)
+    .bind(finite_opt("delta H", res.delta_h_nt)?)
+    .bind(finite_opt("epsilon Z", res.epsilon_z_nt)?)
+    .bind(finite_opt("S0 (D half)", res.s0_d_nt)?)
+    .bind(finite_opt("S0 (I half)", res.s0_i_nt)?)
+    .bind(finite_opt("epsilon Z (D half)", res.epsilon_z_d_nt)?)
+    .bind(finite_opt("epsilon Z (I half)", res.epsilon_z_i_nt)?)
+    .bind(finite_opt("residual RMS", res.residual_rms_nt)?)
+    .bind(finite_opt("tilt A", res.tilt_rad.map(|t| t.0))?)
+    .bind(finite_opt("tilt B", res.tilt_rad.map(|t| t.1))?)
+    .bind(finite_opt("sigma D", res.sigma_d_rad)?)
+    .bind(finite_opt("sigma I", res.sigma_i_rad)?)
+    .bind(finite_opt("sigma S0", res.sigma_s0_nt)?)
+    .bind(finite_opt("sigma delta H", res.sigma_delta_h_nt)?)
+    .bind(finite_opt("sigma epsilon Z", res.sigma_epsilon_z_nt)?)
+    .execute(&mut **tx)
+    .await
+    .ctx("storing a result")?
+    .last_insert_rowid();
+    for f in &res.flags {
+        sqlx::query(
+            "INSERT INTO quality_flags (result_id, code, severity, message, value, limit_value) \
+             VALUES (?, ?, ?, ?, ?, ?)",
+        )
+        .bind(id)
+        .bind(&f.code)
+        .bind(f.severity.as_str())
+        .bind(&f.message)
+        .bind(f.value)
+        .bind(f.limit)
+        .execute(&mut **tx)
+        .await
+        .ctx("storing a quality flag")?;
+    }
+    Ok(id)
+}
+
+fn result_from_row(r: &SqliteRow, flags: Vec<QualityFlag>) -> Result<SetResult> {
+    let orientation: &str = col(r, "orientation")?;
+    let baselines = match orientation {
+        "HEZ" => Baselines::Hez {
+            h_nt: col(r, "baseline_h_nt")?,
+            d_rad: col(r, "baseline_d_rad")?,
+            z_nt: col(r, "baseline_z_nt")?,
+        },
+        "XYZ" => Baselines::Xyz {
+            x_nt: col(r, "baseline_x_nt")?,
+            y_nt: col(r, "baseline_y_nt")?,
+            z_nt: col(r, "baseline_z_nt")?,
+        },
+        o => return Err(StoreError::Corrupt(format!("result orientation {o:?}"))),
+    };
+    let tilt = match (
+        col::<Option<f64>>(r, "tilt_a_rad")?,
+        col::<Option<f64>>(r, "tilt_b_rad")?,
+    ) {
+        (Some(a), Some(b)) => Some((a, b)),
+        _ => None,
+    };
+    Ok(SetResult {
+        method: col(r, "method")?,
+        algorithm_version: col(r, "algorithm_version")?,
+        computed_at: parse_ts(col(r, "computed_at")?)?,
+        reference_time: parse_ts(col(r, "reference_time")?)?,
+        d_rad: col(r, "d_rad")?,
+        i_rad: col(r, "i_rad")?,
+        f_nt: col(r, "f_nt")?,
+        h_nt: col(r, "h_nt")?,
+        z_nt: col(r, "z_nt")?,
+        baselines,
+        baseline_f_nt: col(r, "baseline_f_nt")?,
+        s0_nt: col(r, "s0_nt")?,
+        delta_h_nt: col(r, "delta_h_nt")?,
+        epsilon_z_nt: col(r, "epsilon_z_nt")?,
+        s0_d_nt: col(r, "s0_d_nt")?,
+        s0_i_nt: col(r, "s0_i_nt")?,
+        epsilon_z_d_nt: col(r, "epsilon_z_d_nt")?,
+        epsilon_z_i_nt: col(r, "epsilon_z_i_nt")?,
+        residual_rms_nt: col(r, "residual_rms_nt")?,
+        tilt_rad: tilt,
+        sigma_d_rad: col(r, "sigma_d_rad")?,
+        sigma_i_rad: col(r, "sigma_i_rad")?,
+        sigma_s0_nt: col(r, "sigma_s0_nt")?,
+        sigma_delta_h_nt: col(r, "sigma_delta_h_nt")?,
+        sigma_epsilon_z_nt: col(r, "sigma_epsilon_z_nt")?,
+        flags,
+    })
+}
+
+#[cfg(test)]
+mod crash_tests;
