@@ -167,3 +167,16 @@ CREATE TABLE attempts (
 );
 CREATE INDEX attempts_at ON attempts (at);
 CREATE INDEX attempts_scheduled ON attempts (scheduled_at);
+
+-- What the daemon is doing, for `difluxd status`: one row, rewritten by the daemon whenever
+-- its state changes and at every watchdog ping. A stale heartbeat means it is not running.
+CREATE TABLE daemon_state (
+    id               INTEGER PRIMARY KEY CHECK (id = 1),
+    pid              INTEGER NOT NULL,
+    software_version TEXT NOT NULL,
+    started_at       TEXT NOT NULL,        -- when this daemon process started
+    heartbeat_at     TEXT NOT NULL,        -- its last sign of life
+    state            TEXT NOT NULL,        -- e.g. idle, observing, postponed, stopping, stopped
+    detail           TEXT,                 -- e.g. the position being measured
+    next_run_at      TEXT                  -- next scheduled observation
+);

@@ -58,6 +58,19 @@ pub enum StoreError {
         /// The cause.
         source: sqlx::migrate::MigrateError,
     },
+    /// A read-only open found a schema this version does not match.
+    #[error(
+        "the database {path} has schema version {found}, this difluxd expects {expected} \
+         (start the daemon once to migrate it, or use the matching difluxd version)"
+    )]
+    SchemaVersion {
+        /// The file.
+        path: PathBuf,
+        /// Its newest applied migration (0: none).
+        found: i64,
+        /// This version's newest migration.
+        expected: i64,
+    },
     /// A query failed.
     #[error("database error while {context}: {source}")]
     Sql {
@@ -220,6 +233,85 @@ impl Store {
             #[cfg(test)]
             fault: None,
         })
+    }
+
+    /// Opens an existing database for reading only (for `difluxd status` and exports while
+    /// the daemon runs): creates nothing and migrates nothing, and refuses a database whose
+    /// schema is older or newer than this version's.
+    pub async fn open_read_only(path: &Path) -> Result<Store> {
+        let open_err = |source| StoreError::Open {
+            path: path.to_path_buf(),
+            source,
+        };
+        let options = SqliteConnectOptions::new()
+            .filename(path)
+            .read_only(true)
+            .busy_timeout(Duration::from_secs(10));
+        let pool = SqlitePoolOptions::new()
+            .max_connections(2)
+            .connect_with(options)
+            .await
+            .map_err(open_err)?;
+        let version: Option<i64> =
+            sqlx::query_scalar("SELECT max(version) FROM _sqlx_migrations WHERE success")
+                .fetch_one(&pool)
+                .await
+                .map_err(open_err)?;
+        let ours = MIGRATIONS.last().map_or(0, |m| m.0);
+        let version = version.unwrap_or(0);
+        if version != ours {
+            pool.close().await;
+            return Err(StoreError::SchemaVersion {
+                path: path.to_path_buf(),
+                found: version,
+                expected: ours,
+            });
+        }
+        Ok(Store {
+            pool,
+            path: path.to_path_buf(),
+            #[cfg(test)]
+            fault: None,
+        })
+    }
+
+    /// Records what the daemon is doing (one row, replaced each time).
+    pub async fn set_daemon_state(&self, s: &DaemonState) -> Result<()> {
+        sqlx::query(
+            "INSERT OR REPLACE INTO daemon_state (id, pid, software_version, started_at, \
+             heartbeat_at, state, detail, next_run_at) VALUES (1, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(i64::from(s.pid))
+        .bind(&s.software_version)
+        .bind(format_ts(s.started_at))
+        .bind(format_ts(s.heartbeat_at))
+        .bind(&s.state)
+        .bind(s.detail.as_deref())
+        .bind(s.next_run_at.map(format_ts))
+        .execute(&self.pool)
+        .await
+        .ctx("recording the daemon's state")?;
+        Ok(())
+    }
+
+    /// What the daemon last reported about itself (`None` if it never ran on this database).
+    pub async fn daemon_state(&self) -> Result<Option<DaemonState>> {
+        let Some(r) = sqlx::query("SELECT * FROM daemon_state WHERE id = 1")
+            .fetch_optional(&self.pool)
+            .await
+            .ctx("reading the daemon's state")?
+        else {
+            return Ok(None);
+        };
+        Ok(Some(DaemonState {
+            pid: col::<i64>(&r, "pid")? as u32,
+            software_version: col(&r, "software_version")?,
+            started_at: parse_ts(col(&r, "started_at")?)?,
+            heartbeat_at: parse_ts(col(&r, "heartbeat_at")?)?,
+            state: col(&r, "state")?,
+            detail: col(&r, "detail")?,
+            next_run_at: opt_ts(col(&r, "next_run_at")?)?,
+        }))
     }
 
     /// The database file.

@@ -452,3 +452,29 @@ pub struct Attempt {
     /// The observation row, when one was started.
     pub observation_id: Option<ObservationId>,
 }
+
+/// What the daemon reports about itself, for `difluxd status`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DaemonState {
+    /// Process id.
+    pub pid: u32,
+    /// Its version.
+    pub software_version: String,
+    /// When the process started.
+    pub started_at: Timestamp,
+    /// Its last sign of life.
+    pub heartbeat_at: Timestamp,
+    /// Short state word (`idle`, `observing`, `postponed`, `stopping`, `stopped`).
+    pub state: String,
+    /// More about it (e.g. the position being measured).
+    pub detail: Option<String>,
+    /// The next scheduled observation.
+    pub next_run_at: Option<Timestamp>,
+}
+
+impl DaemonState {
+    /// Whether the heartbeat is recent enough at `now` for the daemon to count as running.
+    pub fn is_alive(&self, now: Timestamp, max_silence: jiff::SignedDuration) -> bool {
+        self.state != "stopped" && now.duration_since(self.heartbeat_at) <= max_silence
+    }
+}

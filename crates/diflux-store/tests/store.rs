@@ -539,3 +539,80 @@ async fn last_good_result_skips_bad_sets() {
         sets[1].id
     );
 }
+
+#[tokio::test]
+async fn daemon_state_and_read_only_access() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db.sqlite");
+    // A read-only open never creates a database.
+    let err = Store::open_read_only(&path).await.unwrap_err();
+    assert!(matches!(err, StoreError::Open { .. }), "{err}");
+    assert!(!path.exists());
+
+    let store = Store::open(&path).await.unwrap();
+    assert!(store.daemon_state().await.unwrap().is_none());
+    let mut state = DaemonState {
+        pid: 4242,
+        software_version: "0.1.0".into(),
+        started_at: ts("2026-12-12T08:00Z"),
+        heartbeat_at: ts("2026-12-12T08:00:30Z"),
+        state: "idle".into(),
+        detail: None,
+        next_run_at: Some(ts("2026-12-12T17:00Z")),
+    };
+    store.set_daemon_state(&state).await.unwrap();
+    state.state = "observing".into();
+    state.detail = Some("set 1, D3".into());
+    state.heartbeat_at = ts("2026-12-12T17:01:00Z");
+    store.set_daemon_state(&state).await.unwrap();
+    let id = store
+        .begin_observation(&new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z"))
+        .await
+        .unwrap();
+
+    // A second, read-only handle (as `difluxd status` uses) sees it while the daemon runs.
+    let ro = Store::open_read_only(&path).await.unwrap();
+    let seen = ro.daemon_state().await.unwrap().unwrap();
+    assert_eq!(seen, state);
+    assert!(seen.is_alive(
+        ts("2026-12-12T17:01:30Z"),
+        jiff::SignedDuration::from_secs(90)
+    ));
+    assert!(!seen.is_alive(
+        ts("2026-12-12T17:05:00Z"),
+        jiff::SignedDuration::from_secs(90)
+    ));
+    assert_eq!(ro.last_observation().await.unwrap().unwrap().id, id);
+    let err = ro
+        .begin_observation(&new_observation("2026-12-12T19:00Z", "2026-12-12T19:00Z"))
+        .await
+        .unwrap_err();
+    assert!(
+        err.to_string().contains("readonly") || err.to_string().contains("read-only"),
+        "{err}"
+    );
+}
+
+#[tokio::test]
+async fn read_only_refuses_a_schema_it_does_not_know() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db.sqlite");
+    Store::open(&path).await.unwrap().close().await;
+    let pool = sqlx::sqlite::SqlitePool::connect(&format!("sqlite://{}", path.display()))
+        .await
+        .unwrap();
+    sqlx::query(
+        "INSERT INTO _sqlx_migrations (version, description, success, checksum, execution_time) \
+         VALUES (99, 'future', 1, x'00', 0)",
+    )
+    .execute(&pool)
+    .await
+    .unwrap();
+    pool.close().await;
+    let err = Store::open_read_only(&path).await.unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("has schema version 99, this difluxd expects 1"),
+        "{err}"
+    );
+}
