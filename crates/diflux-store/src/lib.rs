@@ -87,6 +87,9 @@ pub enum StoreError {
         /// Its state.
         status: Status,
     },
+    /// Another observation is still running (the instrument is one; see [`Store::recover`]).
+    #[error("observation {0} is still running")]
+    AlreadyRunning(ObservationId),
     /// No observation has this id.
     #[error("observation {0} does not exist")]
     NoSuchObservation(ObservationId),
@@ -372,6 +375,19 @@ impl Store {
     /// Records the start of an observation as `running` and returns its id. Fails if another
     /// observation is running (there is one instrument).
     pub async fn begin_observation(&self, obs: &NewObservation) -> Result<ObservationId> {
+        let mut tx = self
+            .pool
+            .begin()
+            .await
+            .ctx("starting an observation record")?;
+        let running: Option<i64> =
+            sqlx::query_scalar("SELECT id FROM observations WHERE status = 'running'")
+                .fetch_optional(&mut *tx)
+                .await
+                .ctx("looking for a running observation")?;
+        if let Some(other) = running {
+            return Err(StoreError::AlreadyRunning(other));
+        }
         let id = sqlx::query(
             "INSERT INTO observations (scheduled_at, trigger, attempt, started_at, status, \
              station, config_text, software_version) VALUES (?, ?, ?, ?, 'running', ?, ?, ?)",
@@ -383,10 +399,13 @@ impl Store {
         .bind(&obs.station)
         .bind(&obs.config_text)
         .bind(&obs.software_version)
-        .execute(&self.pool)
+        .execute(&mut *tx)
         .await
         .ctx("recording the start of an observation")?
         .last_insert_rowid();
+        tx.commit()
+            .await
+            .ctx("committing the start of an observation")?;
         Ok(id)
     }
 

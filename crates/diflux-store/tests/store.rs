@@ -220,11 +220,7 @@ async fn only_one_observation_runs_at_a_time() {
         .begin_observation(&new_observation("2026-12-12T19:00Z", "2026-12-12T19:00Z"))
         .await
         .unwrap_err();
-    assert!(
-        err.to_string()
-            .contains("recording the start of an observation"),
-        "{err}"
-    );
+    assert!(matches!(err, StoreError::AlreadyRunning(1)), "{err}");
 }
 
 #[tokio::test]
@@ -584,7 +580,14 @@ async fn daemon_state_and_read_only_access() {
     ));
     assert_eq!(ro.last_observation().await.unwrap().unwrap().id, id);
     let err = ro
-        .begin_observation(&new_observation("2026-12-12T19:00Z", "2026-12-12T19:00Z"))
+        .record_attempt(&Attempt {
+            scheduled_at: None,
+            at: ts("2026-12-12T17:02Z"),
+            outcome: Outcome::Skipped,
+            stage: "schedule".into(),
+            reason: "test".into(),
+            observation_id: None,
+        })
         .await
         .unwrap_err();
     assert!(
