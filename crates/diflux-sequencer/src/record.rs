@@ -7,6 +7,8 @@ use diflux_model::Position;
 pub struct Measurement {
     /// Time of the reading's midpoint (seconds, Unix time).
     pub time: f64,
+    /// Length of the fluxgate's averaging (seconds).
+    pub duration_s: f64,
     /// Vertical-axis encoder: raw circle (radians).
     pub phi: f64,
     /// Horizontal-axis encoder (radians).
@@ -48,6 +50,8 @@ pub struct SetRecord {
 /// One face's mark scan: the circle readings and the return signal at each.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct MarkScan {
+    /// Unix time of the first and the last scan point.
+    pub times: (f64, f64),
     /// (raw circle φ, β, signal) at each scan point.
     pub points: Vec<(f64, f64, f64)>,
     /// The fitted peak's circle reading (radians).

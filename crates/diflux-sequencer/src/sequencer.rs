@@ -53,8 +53,13 @@ pub enum Event {
         /// Horizontal-axis encoder.
         beta: f64,
     },
-    /// The laser return signal at the current stop.
-    MarkSignal(f64),
+    /// The laser return signal at the current stop, and the Unix time it was read.
+    MarkSignal {
+        /// Signal level (detector units).
+        level: f64,
+        /// When.
+        time: f64,
+    },
     /// An averaged reading.
     Measured(Measurement),
     /// The instrument is parked.
@@ -272,8 +277,8 @@ impl Sequencer {
                 };
                 Action::ReadMark
             }
-            (Phase::MarkScan { face, index, at }, Event::MarkSignal(level)) => {
-                self.on_mark_signal(face, index, at, level)
+            (Phase::MarkScan { face, index, at }, Event::MarkSignal { level, time }) => {
+                self.on_mark_signal(face, index, at, level, time)
             }
             (
                 Phase::Position {
@@ -334,11 +339,22 @@ impl Sequencer {
         }
     }
 
-    fn on_mark_signal(&mut self, face: Face, index: usize, at: (f64, f64), level: f64) -> Action {
+    fn on_mark_signal(
+        &mut self,
+        face: Face,
+        index: usize,
+        at: (f64, f64),
+        level: f64,
+        time: f64,
+    ) -> Action {
         let scan = match face {
             Face::Upright => &mut self.observation.mark_upright,
             Face::Inverted => &mut self.observation.mark_inverted,
         };
+        if scan.points.is_empty() {
+            scan.times.0 = time;
+        }
+        scan.times.1 = time;
         scan.points.push((at.0, at.1, level));
         if index + 1 < self.plan.mark.steps {
             let (phi, beta) = self.scan_point(face, index + 1);

@@ -78,9 +78,11 @@ impl ModelInstrument {
                     self.at.0
                 };
                 let off = wrap_pi(los + self.circle_offset - self.mark_azimuth);
-                Some(Event::MarkSignal(
-                    1000.0 * (-off * off / (2.0 * (0.05 * DEG).powi(2))).exp(),
-                ))
+                let level = 1000.0 * (-off * off / (2.0 * (0.05 * DEG).powi(2))).exp();
+                Some(Event::MarkSignal {
+                    level,
+                    time: self.time,
+                })
             }
             Action::Measure { .. } => {
                 self.time += 10.0;
@@ -88,6 +90,7 @@ impl ModelInstrument {
                 let (along, across) = inclinometer_dips(pose.phi, self.tilt.0, self.tilt.1);
                 Some(Event::Measured(Measurement {
                     time: self.time,
+                    duration_s: 10.0,
                     phi: self.at.0,
                     beta: self.at.1,
                     s_nt: sensor_output(&self.field.vector(), &pose, &self.errors),

@@ -75,7 +75,7 @@ pub async fn run_sequence<C: Clock>(
             Action::Move { phi, beta } => {
                 move_and_settle(devices, clock, settings, *phi, *beta).await
             }
-            Action::ReadMark => read_mark(devices).await,
+            Action::ReadMark => read_mark(devices, clock).await,
             Action::Measure { .. } => measure(devices, clock, settings).await,
         };
         action = match event {
@@ -131,12 +131,16 @@ async fn move_and_settle<C: Clock>(
     })
 }
 
-async fn read_mark(devices: &Devices) -> Result<Event, DeviceError> {
+async fn read_mark<C: Clock>(devices: &Devices, clock: &C) -> Result<Event, DeviceError> {
     let detector = devices.mark_detector.as_ref().ok_or_else(|| DeviceError {
         device: "mark_detector".into(),
         kind: DeviceErrorKind::InvalidArgument("no mark detector is configured".into()),
     })?;
-    Ok(Event::MarkSignal(detector.read().await?.level))
+    let level = detector.read().await?.level;
+    Ok(Event::MarkSignal {
+        level,
+        time: clock.now(),
+    })
 }
 
 async fn measure<C: Clock>(
@@ -164,6 +168,7 @@ async fn measure<C: Clock>(
         .map(|r| r.field_nt);
     Ok(Event::Measured(Measurement {
         time: 0.5 * (t0 + t1),
+        duration_s: t1 - t0,
         phi: pa.angle,
         beta: pb.angle,
         s_nt: fluxgate.map_or(f64::NAN, |f| f.mean_nt),

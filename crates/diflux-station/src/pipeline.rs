@@ -1,0 +1,300 @@
+//! From a recorded observation to stored results: each set completed with the variometer and
+//! scalar values at its readings' own times, reduced by both methods, judged, and laid out as
+//! the store's records.
+
+use crate::quality::{self, Flag, QualityLimits};
+use diflux_model::{Baseline, Limits, Method, Orientation, ReduceError, Reduction, reduce};
+use diflux_sequencer::{InputError, InputOptions, MarkScan, Observation, SetRecord, reading_set};
+use diflux_store as store;
+use jiff::Timestamp;
+
+/// Version of the reduction recorded with every result, so that `reprocess` can tell old
+/// results from new.
+pub const ALGORITHM_VERSION: &str = concat!("diflux-model ", env!("CARGO_PKG_VERSION"));
+
+/// How an observation's sets are reduced and judged.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReduceSettings {
+    /// Variometer orientation.
+    pub orientation: Orientation,
+    /// F(DI pier) − F(scalar pier), nT.
+    pub delta_f_nt: f64,
+    /// When the reduction refuses a set.
+    pub limits: Limits,
+    /// Quality checks.
+    pub quality: QualityLimits,
+}
+
+/// One set after reduction.
+#[derive(Debug, Clone)]
+pub struct ReducedSet {
+    /// The set as recorded.
+    pub record: SetRecord,
+    /// The tilt (A, B) fitted from the inclinometer, radians, when it could be.
+    pub tilt: Option<(f64, f64)>,
+    /// The variometer values used, per reading.
+    pub variometer: Vec<Option<[f64; 3]>>,
+    /// The exact reduction, or why the set could not be completed or reduced.
+    pub exact: Result<Reduction, SetError>,
+    /// The first-order reduction, for comparison.
+    pub first_order: Result<Reduction, SetError>,
+    /// Quality flags of the exact result.
+    pub flags: Vec<Flag>,
+}
+
+/// Why a set has no result.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SetError {
+    /// The set could not be completed (variometer, tilt).
+    #[error(transparent)]
+    Input(#[from] InputError),
+    /// The reduction refused it.
+    #[error(transparent)]
+    Reduce(#[from] ReduceError),
+}
+
+/// Reduces every set of `observation`. `variometer(t)` gives the components at Unix time t;
+/// `recent` are the last nights' baselines (newest last) for the agreement check.
+pub fn reduce_observation(
+    observation: &Observation,
+    settings: &ReduceSettings,
+    variometer: &dyn Fn(f64) -> Option<[f64; 3]>,
+    recent: &[Baseline],
+) -> Vec<ReducedSet> {
+    let options = InputOptions {
+        circle_offset: observation.circle_offset,
+        orientation: Some(settings.orientation),
+        delta_f_nt: settings.delta_f_nt,
+        limits: settings.limits,
+    };
+    observation
+        .sets
+        .iter()
+        .map(|record| {
+            let input = reading_set(record, &options, variometer);
+            let (tilt, var) = match &input {
+                Ok(set) => (
+                    set.readings.first().map(|r| (r.pose.tilt_a, r.pose.tilt_b)),
+                    set.readings.iter().map(|r| r.variometer).collect(),
+                ),
+                Err(_) => (
+                    None,
+                    record
+                        .readings
+                        .iter()
+                        .map(|r| variometer(r.measurement.time))
+                        .collect(),
+                ),
+            };
+            let run = |method| -> Result<Reduction, SetError> {
+                let set = input.clone()?;
+                Ok(reduce(&set, method)?)
+            };
+            let exact = run(Method::Exact);
+            let first_order = run(Method::FirstOrder);
+            let flags = match &exact {
+                Ok(r) => quality::check(r, recent, &settings.quality),
+                Err(_) => Vec::new(),
+            };
+            ReducedSet {
+                record: record.clone(),
+                tilt,
+                variometer: var,
+                exact,
+                first_order,
+                flags,
+            }
+        })
+        .collect()
+}
+
+/// Unix seconds to an instant (to the nanosecond).
+pub fn timestamp(seconds: f64) -> Timestamp {
+    Timestamp::from_nanosecond((seconds * 1e9).round() as i128).unwrap_or(Timestamp::UNIX_EPOCH)
+}
+
+fn store_orientation(o: Orientation) -> store::VarOrientation {
+    match o {
+        Orientation::Hez => store::VarOrientation::Hez,
+        Orientation::Xyz => store::VarOrientation::Xyz,
+    }
+}
+
+/// The store's result row for a reduction.
+pub fn result_row(
+    r: &Reduction,
+    flags: &[Flag],
+    tilt: Option<(f64, f64)>,
+    computed_at: Timestamp,
+) -> store::SetResult {
+    let baselines = match r.baseline {
+        Some(Baseline::Hez { n0, d0, z0 }) => store::Baselines::Hez {
+            h_nt: n0,
+            d_rad: d0,
+            z_nt: z0,
+        },
+        Some(Baseline::Xyz { x0, y0, z0 }) => store::Baselines::Xyz {
+            x_nt: x0,
+            y_nt: y0,
+            z_nt: z0,
+        },
+        None => store::Baselines::Xyz {
+            x_nt: f64::NAN,
+            y_nt: f64::NAN,
+            z_nt: f64::NAN,
+        },
+    };
+    let u = r.uncertainty;
+    store::SetResult {
+        method: match r.method {
+            Method::Exact => "exact".into(),
+            Method::FirstOrder => "first-order".into(),
+        },
+        algorithm_version: ALGORITHM_VERSION.into(),
+        computed_at,
+        reference_time: timestamp(r.reference_time),
+        d_rad: r.field.declination,
+        i_rad: r.field.inclination,
+        f_nt: r.field.intensity,
+        h_nt: r.field.horizontal(),
+        z_nt: r.field.vertical(),
+        baselines,
+        baseline_f_nt: None,
+        s0_nt: Some(r.sensor_offset_nt),
+        delta_h_nt: Some(r.delta_h_nt),
+        epsilon_z_nt: Some(r.epsilon_z_nt),
+        s0_d_nt: Some(r.d_half.sensor_offset_nt),
+        s0_i_nt: Some(r.i_half.sensor_offset_nt),
+        epsilon_z_d_nt: Some(r.d_half.epsilon_z_nt),
+        epsilon_z_i_nt: Some(r.i_half.epsilon_z_nt),
+        residual_rms_nt: r.residual_rms_nt,
+        tilt_rad: tilt,
+        sigma_d_rad: u.map(|u| u.declination),
+        sigma_i_rad: u.map(|u| u.inclination),
+        sigma_s0_nt: u.map(|u| u.sensor_offset_nt),
+        sigma_delta_h_nt: u.map(|u| u.delta_h_nt),
+        sigma_epsilon_z_nt: u.map(|u| u.epsilon_z_nt),
+        flags: flags
+            .iter()
+            .map(|f| store::QualityFlag {
+                code: f.code.to_string(),
+                severity: if f.code == "baseline_jump" {
+                    store::Severity::Warning
+                } else {
+                    store::Severity::Bad
+                },
+                message: f.message.clone(),
+                value: None,
+                limit: None,
+            })
+            .collect(),
+    }
+}
+
+fn mark_reading(name: &str, scan: &MarkScan) -> store::Reading {
+    let detail = serde_json::json!({
+        "scan": scan.points.iter().map(|p| [p.0, p.1, p.2]).collect::<Vec<_>>(),
+        "peak_circle_rad": scan.peak_circle,
+    });
+    store::Reading {
+        position: name.into(),
+        kind: store::ReadingKind::Mark,
+        started_at: timestamp(scan.times.0),
+        ended_at: timestamp(scan.times.1),
+        phi_rad: scan.peak_circle,
+        beta_rad: scan.points.first().map_or(0.0, |p| p.1),
+        fluxgate: None,
+        dip_along_rad: None,
+        dip_across_rad: None,
+        tilt_rad: None,
+        variometer: None,
+        scalar_f_nt: None,
+        repointed: false,
+        detail: Some(detail.to_string()),
+    }
+}
+
+/// Lays out a reduced observation as the store's completed observation. The mark scans go
+/// with the first set; a set that could not be reduced is kept with its readings and no result.
+pub fn completed_observation(
+    observation: &Observation,
+    reduced: &[ReducedSet],
+    plan: store::Plan,
+    settings: &ReduceSettings,
+    ended_at: Timestamp,
+    instrument_time_s: f64,
+) -> store::CompletedObservation {
+    let sets = reduced
+        .iter()
+        .enumerate()
+        .map(|(k, set)| {
+            let mut readings = Vec::new();
+            if k == 0 {
+                readings.push(mark_reading("MarkUp", &observation.mark_upright));
+                readings.push(mark_reading("MarkDown", &observation.mark_inverted));
+            }
+            for (r, var) in set.record.readings.iter().zip(&set.variometer) {
+                let m = &r.measurement;
+                // The reading's averaging interval is centred on its time.
+                let half = 0.5 * m.duration_s;
+                readings.push(store::Reading {
+                    position: r.position.to_string(),
+                    kind: match r.position.kind() {
+                        diflux_model::Kind::Declination => store::ReadingKind::Declination,
+                        diflux_model::Kind::Inclination => store::ReadingKind::Inclination,
+                    },
+                    started_at: timestamp(m.time - half),
+                    ended_at: timestamp(m.time + half),
+                    phi_rad: m.phi,
+                    beta_rad: m.beta,
+                    fluxgate: Some(store::FluxgateStats {
+                        mean_nt: m.s_nt,
+                        std_nt: m.s_std_nt,
+                        n: m.samples,
+                    }),
+                    dip_along_rad: Some(m.dip_along),
+                    dip_across_rad: Some(m.dip_across),
+                    tilt_rad: set.tilt,
+                    variometer: var.map(|v| store::VariometerSample {
+                        orientation: store_orientation(settings.orientation),
+                        h_x_nt: v[0],
+                        e_y_nt: v[1],
+                        z_nt: v[2],
+                    }),
+                    scalar_f_nt: m.scalar_nt,
+                    repointed: r.moves > 1,
+                    detail: None,
+                });
+            }
+            let mut results = Vec::new();
+            if let Ok(r) = &set.exact {
+                results.push(result_row(r, &set.flags, set.tilt, ended_at));
+            }
+            if let Ok(r) = &set.first_order {
+                results.push(result_row(r, &[], set.tilt, ended_at));
+            }
+            let times: Vec<f64> = set
+                .record
+                .readings
+                .iter()
+                .map(|r| r.measurement.time)
+                .collect();
+            let first = times.iter().copied().fold(f64::INFINITY, f64::min);
+            let last = times.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            store::SetRecord {
+                set_index: k as u32,
+                started_at: timestamp(if first.is_finite() { first } else { 0.0 }),
+                ended_at: timestamp(if last.is_finite() { last } else { 0.0 }),
+                readings,
+                results,
+            }
+        })
+        .collect();
+    store::CompletedObservation {
+        ended_at,
+        instrument_time_s,
+        moves: observation.moves as u32,
+        plan,
+        sets,
+    }
+}
