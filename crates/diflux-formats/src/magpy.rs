@@ -1,0 +1,751 @@
+//! MagPy's DI text format for manual measurements, and its conversion to a set of the reduce
+//! format v1 (`diflux_setfile::SetFile`) with every reading's position labelled.
+//!
+//! A file has `#` header lines (`# Abs-Key: value`), `Miren:` and one line of eight mark
+//! readings, `Positions:` and one line per reading (`YYYY-MM-DD_HH:MM:SS horizontal vertical
+//! residual`: eight D readings, eight I readings, an optional scale-value reading), `PPM:` and
+//! optional F readings with times, and `Result:`. Angles are in the unit of `Abs-TheoUnit`
+//! (`deg` or `gon`); vertical angles are zenith distances. The conventions of the conversion
+//! are in `docs/formats.md`.
+
+use crate::variometer::{VariometerError, VariometerSource};
+use diflux_model::angles::{DEG, circular_mean, wrap_pi};
+use diflux_model::{Field, Method, Orientation, Position, reduce};
+use diflux_setfile::{MarkFile, MarkReadingFile, ReadingFile, SetFile, VarValues, VariometerFile};
+use jiff::Timestamp;
+
+/// Angle unit of a file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AngleUnit {
+    /// Degrees.
+    Deg,
+    /// Gon (grad): 400 to the circle.
+    Gon,
+}
+
+impl AngleUnit {
+    /// Degrees per unit.
+    pub fn to_deg(self) -> f64 {
+        match self {
+            AngleUnit::Deg => 1.0,
+            AngleUnit::Gon => 0.9,
+        }
+    }
+}
+
+/// One line of the `Positions:` section, angles in the file's unit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiReading {
+    /// 1-based line in the file.
+    pub line: usize,
+    /// Time (UTC).
+    pub time: Timestamp,
+    /// Horizontal circle.
+    pub horizontal: f64,
+    /// Vertical circle, as zenith distance.
+    pub vertical: f64,
+    /// Fluxgate residual (nT).
+    pub residual: f64,
+}
+
+/// One line of the `PPM:` section.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PpmReading {
+    /// 1-based line in the file.
+    pub line: usize,
+    /// Time (UTC).
+    pub time: Timestamp,
+    /// Total intensity (nT).
+    pub f_nt: f64,
+}
+
+/// A parsed DI file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MagpyDi {
+    /// Header items `Abs-Key` → value, in file order.
+    pub header: Vec<(String, String)>,
+    /// Angle unit.
+    pub unit: AngleUnit,
+    /// True azimuth of the mark, in the file's unit.
+    pub azimuth_mark: f64,
+    /// `Abs-DeltaF`, if given as a number.
+    pub delta_f_nt: Option<f64>,
+    /// The eight mark readings, in the file's unit.
+    pub mark: [f64; 8],
+    /// The readings: eight D, eight I, optionally a scale-value reading.
+    pub positions: Vec<DiReading>,
+    /// F readings.
+    pub ppm: Vec<PpmReading>,
+    /// Lines after `Result:`.
+    pub result: Vec<String>,
+}
+
+impl MagpyDi {
+    /// A header value by key (without `Abs-`).
+    pub fn header_value(&self, key: &str) -> Option<&str> {
+        let full = format!("Abs-{key}");
+        self.header
+            .iter()
+            .find(|(k, _)| *k == full)
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+/// A file that does not parse, with where and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}:{line}: {reason}")]
+pub struct ParseError {
+    /// File name as given.
+    pub file: String,
+    /// 1-based line (0 for the file as a whole).
+    pub line: usize,
+    /// What is wrong.
+    pub reason: String,
+}
+
+fn parse_time(s: &str) -> Result<Timestamp, String> {
+    let (d, t) = s
+        .split_once('_')
+        .ok_or_else(|| format!("time \"{s}\" is not YYYY-MM-DD_HH:MM:SS"))?;
+    let date: jiff::civil::Date = d
+        .parse()
+        .map_err(|e| format!("date \"{d}\" is not YYYY-MM-DD: {e}"))?;
+    let time: jiff::civil::Time = t
+        .parse()
+        .map_err(|e| format!("time \"{t}\" is not HH:MM:SS: {e}"))?;
+    jiff::tz::TimeZone::UTC
+        .to_timestamp(jiff::civil::DateTime::from_parts(date, time))
+        .map_err(|e| format!("{s}: {e}"))
+}
+
+fn number(s: &str, what: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .parse()
+        .map_err(|_| format!("{what} \"{s}\" is not a number"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("{what} \"{s}\" is not a finite number"))
+    }
+}
+
+#[derive(PartialEq)]
+enum Section {
+    Header,
+    Mark,
+    Positions,
+    Ppm,
+    Result,
+}
+
+/// Parses the text of a DI file; `file` names it in errors.
+pub fn parse(text: &str, file: &str) -> Result<MagpyDi, ParseError> {
+    let err = |line: usize, reason: String| ParseError {
+        file: file.to_string(),
+        line,
+        reason,
+    };
+    let mut header = Vec::new();
+    let mut mark: Option<[f64; 8]> = None;
+    let mut mark_line = 0;
+    let mut positions = Vec::new();
+    let mut ppm = Vec::new();
+    let mut result = Vec::new();
+    let mut section = Section::Header;
+    let mut seen = [false; 4];
+    for (k, raw) in text.lines().enumerate() {
+        let n = k + 1;
+        let line = raw.trim_end_matches('\r');
+        let trimmed = line.trim();
+        match trimmed {
+            "Miren:" | "Positions:" | "PPM:" | "Result:" => {
+                let (next, idx, prev) = match trimmed {
+                    "Miren:" => (Section::Mark, 0, Section::Header),
+                    "Positions:" => (Section::Positions, 1, Section::Mark),
+                    "PPM:" => (Section::Ppm, 2, Section::Positions),
+                    _ => (Section::Result, 3, Section::Ppm),
+                };
+                if seen[idx] || section != prev {
+                    return Err(err(
+                        n,
+                        format!(
+                            "\"{trimmed}\" out of place: sections are Miren:, Positions:, PPM:, Result: in this order, once each"
+                        ),
+                    ));
+                }
+                seen[idx] = true;
+                section = next;
+                continue;
+            }
+            _ => {}
+        }
+        if trimmed.is_empty() && section != Section::Result {
+            continue;
+        }
+        match section {
+            Section::Header => {
+                let Some(body) = trimmed.strip_prefix('#') else {
+                    return Err(err(
+                        n,
+                        format!("expected a \"#\" header line or \"Miren:\", found \"{trimmed}\""),
+                    ));
+                };
+                let body = body.trim();
+                if let Some((key, value)) = body.split_once(':') {
+                    header.push((key.trim().to_string(), value.trim().to_string()));
+                } else if !body.is_empty() {
+                    header.push((body.to_string(), String::new()));
+                }
+            }
+            Section::Mark => {
+                if mark.is_some() {
+                    return Err(err(n, "Miren: has one line of eight mark readings".into()));
+                }
+                let values: Vec<&str> = trimmed.split_whitespace().collect();
+                if values.len() != 8 {
+                    return Err(err(
+                        n,
+                        format!(
+                            "Miren: needs eight mark readings (two per face, before and after), found {}",
+                            values.len()
+                        ),
+                    ));
+                }
+                let mut m = [0.0; 8];
+                for (j, v) in values.iter().enumerate() {
+                    m[j] = number(v, &format!("mark reading {}", j + 1)).map_err(|e| err(n, e))?;
+                }
+                mark = Some(m);
+                mark_line = n;
+            }
+            Section::Positions => {
+                let t: Vec<&str> = trimmed.split_whitespace().collect();
+                if t.len() != 4 {
+                    return Err(err(
+                        n,
+                        format!(
+                            "a reading is: time horizontal vertical residual; found {} fields",
+                            t.len()
+                        ),
+                    ));
+                }
+                positions.push(DiReading {
+                    line: n,
+                    time: parse_time(t[0]).map_err(|e| err(n, e))?,
+                    horizontal: number(t[1], "horizontal angle").map_err(|e| err(n, e))?,
+                    vertical: number(t[2], "vertical angle").map_err(|e| err(n, e))?,
+                    residual: number(t[3], "residual").map_err(|e| err(n, e))?,
+                });
+            }
+            Section::Ppm => {
+                let t: Vec<&str> = trimmed.split_whitespace().collect();
+                if t.len() != 2 {
+                    return Err(err(
+                        n,
+                        format!("an F reading is: time value; found {} fields", t.len()),
+                    ));
+                }
+                let f = number(t[1], "F").map_err(|e| err(n, e))?;
+                if !(10_000.0..=100_000.0).contains(&f) {
+                    return Err(err(n, format!("F {f} nT is outside 10000-100000 nT")));
+                }
+                ppm.push(PpmReading {
+                    line: n,
+                    time: parse_time(t[0]).map_err(|e| err(n, e))?,
+                    f_nt: f,
+                });
+            }
+            Section::Result => result.push(line.to_string()),
+        }
+    }
+    let missing = ["Miren:", "Positions:", "PPM:", "Result:"];
+    if let Some(idx) = seen.iter().position(|s| !s) {
+        // PPM: and Result: close the file; a file without them is cut short.
+        return Err(err(
+            text.lines().count(),
+            format!("section \"{}\" is missing", missing[idx]),
+        ));
+    }
+    let get = |key: &str| {
+        header
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v): &(String, String)| v.clone())
+    };
+    let unit = match get("Abs-TheoUnit").as_deref() {
+        Some("deg") => AngleUnit::Deg,
+        Some("gon") => AngleUnit::Gon,
+        Some(other) => {
+            return Err(err(
+                0,
+                format!("Abs-TheoUnit \"{other}\" is neither \"deg\" nor \"gon\""),
+            ));
+        }
+        None => {
+            return Err(err(
+                0,
+                "no \"# Abs-TheoUnit:\" line: the angle unit is not known".into(),
+            ));
+        }
+    };
+    let azimuth_mark = match get("Abs-AzimuthMark") {
+        Some(v) => number(&v, "Abs-AzimuthMark").map_err(|e| err(0, e))?,
+        None => {
+            return Err(err(
+                0,
+                "no \"# Abs-AzimuthMark:\" line: the mark's azimuth is needed".into(),
+            ));
+        }
+    };
+    let delta_f_nt = get("Abs-DeltaF").and_then(|v| v.parse::<f64>().ok());
+    let mark = mark.ok_or_else(|| err(mark_line.max(1), "Miren: has no mark readings".into()))?;
+    if positions.len() < 16 || positions.len() > 17 {
+        return Err(err(
+            positions.last().map(|p| p.line).unwrap_or(0),
+            format!(
+                "{} readings: a set has eight D and eight I readings and optionally a scale-value reading",
+                positions.len()
+            ),
+        ));
+    }
+    Ok(MagpyDi {
+        header,
+        unit,
+        azimuth_mark,
+        delta_f_nt,
+        mark,
+        positions,
+        ppm,
+        result,
+    })
+}
+
+/// Which mark readings were taken in the face of the D readings with zenith distance 90°.
+///
+/// The file does not say: `Miren:` holds two readings per face, before (1-4) and after (5-8)
+/// the D readings, as `f f g g f f g g`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MarkFace {
+    /// Readings 1, 2, 5, 6 are in that face.
+    FirstPair,
+    /// Readings 3, 4, 7, 8 are in that face.
+    SecondPair,
+    /// The face that puts D within ±90° of north: MagPy's own rule.
+    DeclinationWithin90,
+}
+
+/// Where F comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScalarSource {
+    /// The file's `PPM:` readings if there are any, else the variometer's F column.
+    Auto,
+    /// The file's `PPM:` readings, carried to each reading's time with the variometer.
+    DiFile,
+    /// The variometer files' F column at each reading's time.
+    Variometer,
+}
+
+/// How the variometer's three vector columns are taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VarioOrientation {
+    /// By the column letters: H, E, Z is HEZ and X, Y, Z is XYZ.
+    AsNamed,
+    /// As h, e, z whatever the letters.
+    Hez,
+    /// As x, y, z whatever the letters.
+    Xyz,
+}
+
+/// Choices of an import.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImportOptions {
+    /// S = sign × residual: +1 when a positive residual means the field has a positive
+    /// component along the telescope's line of sight (MagPy's default `residualsign`).
+    pub residual_sign: f64,
+    /// Mark face.
+    pub mark_face: MarkFace,
+    /// Source of F.
+    pub scalar: ScalarSource,
+    /// Variometer orientation.
+    pub orientation: VarioOrientation,
+    /// Pier difference; `None` takes `Abs-DeltaF` from the file (0 when absent).
+    pub delta_f_nt: Option<f64>,
+    /// Keep the scale-value reading in the set (it is an I reading off the null).
+    pub include_scale_reading: bool,
+    /// `max_residual_nT` of the set; `None` keeps the format's default.
+    pub max_residual_nt: Option<f64>,
+}
+
+impl Default for ImportOptions {
+    fn default() -> Self {
+        Self {
+            residual_sign: 1.0,
+            mark_face: MarkFace::DeclinationWithin90,
+            scalar: ScalarSource::Auto,
+            orientation: VarioOrientation::AsNamed,
+            delta_f_nt: None,
+            include_scale_reading: false,
+            max_residual_nt: None,
+        }
+    }
+}
+
+/// Why a file cannot become a set.
+#[derive(Debug, thiserror::Error)]
+pub enum ImportError {
+    /// A reading that is not where the format puts it.
+    #[error("line {line}: {reason}")]
+    Reading {
+        /// 1-based line of the DI file.
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The variometer cannot give a value.
+    #[error("variometer at line {line}: {source}")]
+    Variometer {
+        /// DI file line whose time needed it.
+        line: usize,
+        /// Why.
+        source: VariometerError,
+    },
+    /// No F anywhere.
+    #[error("no F: the file has no PPM: readings and the variometer no F column")]
+    NoScalar,
+    /// Variometer columns that do not name an orientation.
+    #[error("variometer columns {0} are neither H E Z nor X Y Z: choose the orientation")]
+    Orientation(String),
+    /// The intermediate set does not reduce.
+    #[error("the set does not reduce: {0}")]
+    Reduce(#[from] diflux_setfile::SetFileError),
+    /// The model refuses the intermediate set.
+    #[error("the set does not reduce: {0}")]
+    Model(#[from] diflux_model::ReduceError),
+}
+
+/// What the import decided, for the report of a manual set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImportReport {
+    /// The mark face used (never `DeclinationWithin90`: the one that rule chose).
+    pub mark_face: MarkFace,
+    /// Circle offset: true azimuth minus circle reading (degrees).
+    pub circle_offset_deg: f64,
+    /// Circle reading of magnetic north from the D readings, first estimate (degrees).
+    pub meridian_circle_deg: f64,
+    /// Whether the I readings' horizontal angles were relative to the magnetic meridian.
+    pub i_relative_to_meridian: bool,
+    /// Where F came from (never `Auto`).
+    pub scalar: ScalarSource,
+    /// Orientation given to the variometer values.
+    pub orientation: Orientation,
+    /// The scale-value reading, as a reading of the set (not in the set unless asked).
+    pub scale_reading: Option<ReadingFile>,
+}
+
+/// A DI reading with everything the set needs, angles in degrees.
+struct Prepared {
+    line: usize,
+    time: Timestamp,
+    circle: f64,
+    beta: f64,
+    s_nt: f64,
+    var: [f64; 3],
+    kind: char,
+}
+
+fn face_inverted(beta: f64, line: usize) -> Result<bool, ImportError> {
+    let b = wrap_pi(beta * DEG) / DEG;
+    if b.abs() < 30.0 {
+        Ok(false)
+    } else if b.abs() > 150.0 {
+        Ok(true)
+    } else {
+        Err(ImportError::Reading {
+            line,
+            reason: format!(
+                "a D reading's zenith distance is 90° or 270°; this one gives {:.3}° of elevation",
+                b
+            ),
+        })
+    }
+}
+
+fn wrap360(x: f64) -> f64 {
+    x.rem_euclid(360.0)
+}
+
+fn label_d(readings: &[Prepared], residual_sign: f64) -> Result<Vec<Position>, ImportError> {
+    // The sensor axis' azimuth on the circle: the line of sight, turned 180° when inverted.
+    let axes: Vec<(f64, bool)> = readings
+        .iter()
+        .map(|r| {
+            let inv = face_inverted(r.beta, r.line)?;
+            Ok((r.circle + if inv { 180.0 } else { 0.0 }, inv))
+        })
+        .collect::<Result<_, ImportError>>()?;
+    // MagPy gives the first two D readings the sign +1 in asin(res/H): with S = +res they
+    // point magnetic east (see docs/formats.md).
+    let east = axes[0].0 + if residual_sign > 0.0 { 0.0 } else { 180.0 };
+    Ok(axes
+        .iter()
+        .map(|&(a, inv)| {
+            let is_east = wrap_pi((a - east) * DEG).abs() < std::f64::consts::FRAC_PI_2;
+            match (is_east, inv) {
+                (true, false) => Position::D1,
+                (false, false) => Position::D2,
+                (true, true) => Position::D3,
+                (false, true) => Position::D4,
+            }
+        })
+        .collect())
+}
+
+fn label_i(phi_rel_deg: f64, beta_deg: f64) -> Position {
+    let north = wrap_pi(phi_rel_deg * DEG).abs() < std::f64::consts::FRAC_PI_2;
+    let b = wrap360(beta_deg);
+    match (north, b < 180.0) {
+        (true, true) => Position::I1,
+        (true, false) => Position::I2,
+        (false, false) => Position::I3,
+        (false, true) => Position::I4,
+    }
+}
+
+fn var_values(o: Orientation, v: [f64; 3]) -> VarValues {
+    match o {
+        Orientation::Hez => VarValues {
+            h: Some(v[0]),
+            e: Some(v[1]),
+            z: Some(v[2]),
+            ..VarValues::default()
+        },
+        Orientation::Xyz => VarValues {
+            x: Some(v[0]),
+            y: Some(v[1]),
+            z: Some(v[2]),
+            ..VarValues::default()
+        },
+    }
+}
+
+/// Converts a parsed file into a set of the reduce format v1, with the variometer values at
+/// each reading's time from `vario`. Returns the set and what was decided.
+///
+/// The I readings' azimuths (when the file gives them relative to the meridian) and F carried
+/// from the `PPM:` times need the field; the conversion reduces a first set to get it and
+/// returns the second.
+pub fn to_set_file(
+    di: &MagpyDi,
+    vario: &mut dyn VariometerSource,
+    options: &ImportOptions,
+) -> Result<(SetFile, ImportReport), ImportError> {
+    let u = di.unit.to_deg();
+    let vario_err = |line: usize| move |source| ImportError::Variometer { line, source };
+    let mut orientation = None;
+    let mut prepared = Vec::with_capacity(di.positions.len());
+    for (k, p) in di.positions.iter().enumerate() {
+        let values = vario.vector_at(p.time).map_err(vario_err(p.line))?;
+        let o = match options.orientation {
+            VarioOrientation::Hez => Orientation::Hez,
+            VarioOrientation::Xyz => Orientation::Xyz,
+            VarioOrientation::AsNamed => match values.elements {
+                ['H', 'E', 'Z'] => Orientation::Hez,
+                ['X', 'Y', 'Z'] => Orientation::Xyz,
+                e => return Err(ImportError::Orientation(e.iter().collect())),
+            },
+        };
+        orientation = Some(o);
+        prepared.push(Prepared {
+            line: p.line,
+            time: p.time,
+            circle: p.horizontal * u,
+            // Zenith distance z: elevation β = 90° − z (z = 90° upright, 270° inverted).
+            beta: 90.0 - p.vertical * u,
+            s_nt: options.residual_sign * p.residual,
+            var: values.vector,
+            kind: if k < 8 { 'D' } else { 'I' },
+        });
+    }
+    let orientation = orientation.expect("at least 16 readings");
+
+    // D half: labels and the circle reading of magnetic north.
+    let d_labels = label_d(&prepared[..8], options.residual_sign)?;
+    for p in Position::ALL[..4].iter() {
+        if !d_labels.contains(p) {
+            return Err(ImportError::Reading {
+                line: prepared[0].line,
+                reason: format!(
+                    "no D reading in position {p} ({}): the eight D readings are not two per position",
+                    p.describe()
+                ),
+            });
+        }
+    }
+    let meridian = circular_mean(prepared[..8].iter().zip(&d_labels).map(|(r, p)| {
+        let axis = r.circle
+            + if matches!(p, Position::D3 | Position::D4) {
+                180.0
+            } else {
+                0.0
+            };
+        let east = matches!(p, Position::D1 | Position::D3);
+        (axis + if east { -90.0 } else { 90.0 }) * DEG
+    })) / DEG;
+
+    // Mark faces: readings 1, 2, 5, 6 and 3, 4, 7, 8.
+    let first = [0usize, 1, 4, 5];
+    let mark_for = |face: MarkFace| -> MarkFile {
+        let readings = (0..8)
+            .map(|j| {
+                let in_first = first.contains(&j);
+                let upright = in_first == (face == MarkFace::FirstPair);
+                MarkReadingFile {
+                    phi_deg: di.mark[j] * u,
+                    beta_deg: if upright { 0.0 } else { 180.0 },
+                }
+            })
+            .collect();
+        MarkFile {
+            azimuth_deg: di.azimuth_mark * u,
+            readings,
+        }
+    };
+    let offset_of = |mark: &MarkFile| -> Result<f64, ImportError> {
+        let r: Vec<(f64, f64)> = mark
+            .readings
+            .iter()
+            .map(|m| (m.phi_deg * DEG, m.beta_deg * DEG))
+            .collect();
+        Ok(diflux_model::mark::circle_offset(mark.azimuth_deg * DEG, &r)? / DEG)
+    };
+    let face = match options.mark_face {
+        MarkFace::DeclinationWithin90 => {
+            let off = offset_of(&mark_for(MarkFace::FirstPair))?;
+            if wrap_pi((meridian + off) * DEG).abs() < std::f64::consts::FRAC_PI_2 {
+                MarkFace::FirstPair
+            } else {
+                MarkFace::SecondPair
+            }
+        }
+        f => f,
+    };
+    let mark = mark_for(face);
+    let offset = offset_of(&mark)?;
+
+    // I half: horizontal angles relative to the meridian when they are exactly 0 and 180°.
+    let i_relative = prepared[8..16]
+        .iter()
+        .all(|r| r.circle == 0.0 || (r.circle - 180.0).abs() < 1e-9);
+
+    let scalar = match options.scalar {
+        ScalarSource::Auto if di.ppm.is_empty() => ScalarSource::Variometer,
+        ScalarSource::Auto => ScalarSource::DiFile,
+        s => s,
+    };
+    let mut f_at_reading = vec![0.0; prepared.len()];
+    let mut ppm_var = Vec::new();
+    match scalar {
+        ScalarSource::Variometer => {
+            for (k, r) in prepared.iter().enumerate() {
+                f_at_reading[k] = vario
+                    .scalar_at(r.time)
+                    .map_err(vario_err(r.line))?
+                    .ok_or(ImportError::NoScalar)?;
+            }
+        }
+        _ => {
+            if di.ppm.is_empty() {
+                return Err(ImportError::NoScalar);
+            }
+            for p in &di.ppm {
+                ppm_var.push(vario.vector_at(p.time).map_err(vario_err(p.line))?.vector);
+            }
+            let mean = di.ppm.iter().map(|p| p.f_nt).sum::<f64>() / di.ppm.len() as f64;
+            f_at_reading.fill(mean);
+        }
+    }
+    let delta_f = options.delta_f_nt.or(di.delta_f_nt).unwrap_or(0.0);
+
+    let build = |meridian_at: &dyn Fn(usize) -> f64, f: &[f64]| -> SetFile {
+        let mut readings = Vec::new();
+        for (k, r) in prepared.iter().enumerate() {
+            let (circle, position) = if r.kind == 'D' {
+                (r.circle, d_labels[k])
+            } else {
+                let circle = if i_relative {
+                    wrap360(r.circle + meridian_at(k))
+                } else {
+                    r.circle
+                };
+                (circle, label_i(circle - meridian_at(k), r.beta))
+            };
+            readings.push(ReadingFile {
+                kind: r.kind.to_string(),
+                position: Some(position.to_string()),
+                time: r.time.to_string(),
+                phi_deg: wrap360(circle),
+                beta_deg: r.beta,
+                s_nt: r.s_nt,
+                tilt_a_arcsec: 0.0,
+                tilt_b_arcsec: 0.0,
+                f_nt: Some(f[k]),
+                var: Some(var_values(orientation, r.var)),
+            });
+        }
+        SetFile {
+            method: Some(diflux_setfile::MethodName::Exact),
+            mark: Some(mark.clone()),
+            delta_f_nt: delta_f,
+            variometer: Some(VariometerFile {
+                orientation: match orientation {
+                    Orientation::Hez => "HEZ".into(),
+                    Orientation::Xyz => "XYZ".into(),
+                },
+            }),
+            max_residual_nt: options.max_residual_nt,
+            max_stop_deviation_deg: None,
+            readings,
+        }
+    };
+    let split = |set: SetFile| -> (SetFile, Option<ReadingFile>) {
+        let mut set = set;
+        let scale = (set.readings.len() > 16).then(|| set.readings[16].clone());
+        if !options.include_scale_reading {
+            set.readings.truncate(16);
+        }
+        (set, scale)
+    };
+
+    // First pass: I readings on the mean meridian, F constant.
+    let (first_set, _) = split(build(&|_| meridian, &f_at_reading));
+    let first = reduce(&first_set.to_reading_set()?, Method::Exact)?;
+    let baseline = first.baseline.expect("the set has a variometer");
+    let field_at = |v: [f64; 3]| Field::from_vector(&baseline.field_vector(v));
+
+    // Second pass: each I reading on the meridian of its own time; PPM F carried over.
+    let meridians: Vec<f64> = prepared
+        .iter()
+        .map(|r| field_at(r.var).declination / DEG - offset)
+        .collect();
+    if scalar == ScalarSource::DiFile {
+        let n = di.ppm.len() as f64;
+        let f_mean = di.ppm.iter().map(|p| p.f_nt).sum::<f64>() / n;
+        let model_mean = ppm_var.iter().map(|v| field_at(*v).intensity).sum::<f64>() / n;
+        for (k, r) in prepared.iter().enumerate() {
+            f_at_reading[k] = f_mean + field_at(r.var).intensity - model_mean;
+        }
+    }
+    let (set, scale_reading) = split(build(&|k| meridians[k], &f_at_reading));
+    Ok((
+        set,
+        ImportReport {
+            mark_face: face,
+            circle_offset_deg: offset,
+            meridian_circle_deg: wrap360(meridian),
+            i_relative_to_meridian: i_relative,
+            scalar,
+            orientation,
+            scale_reading,
+        },
+    ))
+}

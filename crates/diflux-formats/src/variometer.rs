@@ -1,0 +1,567 @@
+//! Variometer values at any time, from IAGA-2002 daily files: linear interpolation between
+//! samples, never across a gap longer than a configured limit; freshness and activity figures.
+//!
+//! [`Series`] is the pure part (samples in memory); [`Variometer`] finds and reads the daily
+//! files of a directory and keeps them cached, re-reading a file when it changes on disk (the
+//! file of the current day grows while the daemon runs).
+
+use crate::iaga2002::{self, IagaFile, ParseError};
+use jiff::Timestamp;
+use jiff::civil::Date;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::SystemTime;
+
+/// Seconds since the Unix epoch, as the model counts time.
+pub fn unix_seconds(t: Timestamp) -> f64 {
+    t.as_nanosecond() as f64 * 1e-9
+}
+
+/// Why a value cannot be given.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum VariometerError {
+    /// A daily file that does not parse.
+    #[error(transparent)]
+    Parse(#[from] ParseError),
+    /// No daily file for a day that is needed.
+    #[error("no variometer file {path} for {day}")]
+    NoFile {
+        /// The day.
+        day: Date,
+        /// The path the pattern gives.
+        path: String,
+    },
+    /// The samples either side of the time are too far apart.
+    #[error(
+        "variometer {element}: gap of {length_s:.0} s from {from} to {to} around {at} (limit {limit_s:.0} s)"
+    )]
+    Gap {
+        /// Element (column letter).
+        element: char,
+        /// Time asked for.
+        at: Timestamp,
+        /// Last valid sample before.
+        from: Timestamp,
+        /// First valid sample after.
+        to: Timestamp,
+        /// Its length (s).
+        length_s: f64,
+        /// The limit (s).
+        limit_s: f64,
+    },
+    /// No valid sample on one side of the time within the limit.
+    #[error("variometer {element}: no valid sample {side} {at} within {limit_s:.0} s")]
+    NoData {
+        /// Element.
+        element: char,
+        /// Time asked for.
+        at: Timestamp,
+        /// `"before"` or `"after"`.
+        side: &'static str,
+        /// The limit (s).
+        limit_s: f64,
+    },
+    /// The files do not have the element asked for.
+    #[error("variometer files have no {element} column (columns {columns})")]
+    NoElement {
+        /// Element asked for.
+        element: char,
+        /// What the files have.
+        columns: String,
+    },
+    /// Consecutive daily files with different columns.
+    #[error("{file}: columns {found} differ from {expected} of the other days")]
+    ColumnsDiffer {
+        /// The file.
+        file: String,
+        /// Its columns.
+        found: String,
+        /// The others'.
+        expected: String,
+    },
+    /// A file name pattern with an unknown placeholder.
+    #[error("file name pattern \"{pattern}\": unknown placeholder {{{name}}}")]
+    Pattern {
+        /// The pattern.
+        pattern: String,
+        /// The placeholder.
+        name: String,
+    },
+    /// A window that is empty or reversed.
+    #[error("window from {from} to {to} is empty")]
+    Window {
+        /// Start.
+        from: Timestamp,
+        /// End.
+        to: Timestamp,
+    },
+}
+
+/// Largest accepted distance between the valid samples either side of an interpolated time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GapLimits {
+    /// For the three vector components (s).
+    pub vector_s: f64,
+    /// For the scalar F column, often sampled more sparsely (s).
+    pub scalar_s: f64,
+}
+
+impl Default for GapLimits {
+    fn default() -> Self {
+        // One-second data: a few lost samples are bridged, a real outage is not. Scalar
+        // magnetometers often sample every 5-10 s.
+        Self {
+            vector_s: 5.0,
+            scalar_s: 30.0,
+        }
+    }
+}
+
+/// Samples of one or more consecutive files, in memory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    /// Element of each column.
+    pub elements: [char; 4],
+    /// Sample times (Unix seconds), increasing.
+    pub times: Vec<f64>,
+    /// Values; `None` for missing or not observed.
+    pub values: Vec<[Option<f64>; 4]>,
+}
+
+/// Activity over a window, for the scheduler's disturbance check.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Activity {
+    /// Range (max − min) of each of the first three columns (nT or arcmin).
+    pub range: [f64; 3],
+    /// Largest |Δ/Δt| between consecutive valid samples, per column (units per second).
+    pub max_rate_per_s: [f64; 3],
+    /// Largest of the first two columns' rates: the horizontal components (nT/s).
+    pub max_horizontal_rate_per_s: f64,
+    /// Valid samples used.
+    pub samples: usize,
+}
+
+impl Series {
+    /// The samples of a parsed file.
+    pub fn from_file(f: &IagaFile) -> Series {
+        Series {
+            elements: f.elements,
+            times: f.samples.iter().map(|s| unix_seconds(s.time)).collect(),
+            values: f
+                .samples
+                .iter()
+                .map(|s| s.values.map(|v| v.number()))
+                .collect(),
+        }
+    }
+
+    /// Column of an element.
+    pub fn column_of(&self, element: char) -> Option<usize> {
+        self.elements
+            .iter()
+            .position(|&e| e == element.to_ascii_uppercase())
+    }
+
+    /// Time of the last sample with all three vector components valid.
+    pub fn latest_vector_time(&self) -> Option<f64> {
+        self.times
+            .iter()
+            .zip(&self.values)
+            .rev()
+            .find(|(_, v)| v[..3].iter().all(Option::is_some))
+            .map(|(t, _)| *t)
+    }
+}
+
+fn ts(t: f64) -> Timestamp {
+    Timestamp::from_nanosecond((t * 1e9).round() as i128).unwrap_or(Timestamp::UNIX_EPOCH)
+}
+
+/// Linear interpolation of column `c` at time `t` over consecutive series (in time order).
+pub fn interpolate(
+    parts: &[&Series],
+    c: usize,
+    t: f64,
+    limit_s: f64,
+) -> Result<f64, VariometerError> {
+    let element = parts.first().map(|s| s.elements[c]).unwrap_or('?');
+    // Last valid sample at or before t, searching back no further than the limit.
+    let mut before: Option<(f64, f64)> = None;
+    'back: for s in parts.iter().rev() {
+        let end = s.times.partition_point(|&x| x <= t);
+        for k in (0..end).rev() {
+            if s.times[k] < t - limit_s {
+                break 'back;
+            }
+            if let Some(v) = s.values[k][c] {
+                before = Some((s.times[k], v));
+                break 'back;
+            }
+        }
+    }
+    if let Some((tb, v)) = before
+        && tb == t
+    {
+        return Ok(v);
+    }
+    let mut after: Option<(f64, f64)> = None;
+    'fwd: for s in parts {
+        let start = s.times.partition_point(|&x| x <= t);
+        for k in start..s.times.len() {
+            if s.times[k] > t + limit_s {
+                break 'fwd;
+            }
+            if let Some(v) = s.values[k][c] {
+                after = Some((s.times[k], v));
+                break 'fwd;
+            }
+        }
+    }
+    match (before, after) {
+        (Some((t0, v0)), Some((t1, v1))) => {
+            if t1 - t0 > limit_s {
+                return Err(VariometerError::Gap {
+                    element,
+                    at: ts(t),
+                    from: ts(t0),
+                    to: ts(t1),
+                    length_s: t1 - t0,
+                    limit_s,
+                });
+            }
+            Ok(v0 + (v1 - v0) * (t - t0) / (t1 - t0))
+        }
+        (None, _) => Err(VariometerError::NoData {
+            element,
+            at: ts(t),
+            side: "before",
+            limit_s,
+        }),
+        (_, None) => Err(VariometerError::NoData {
+            element,
+            at: ts(t),
+            side: "after",
+            limit_s,
+        }),
+    }
+}
+
+/// Activity of the first three columns between `from` and `to` (Unix seconds).
+pub fn activity(parts: &[&Series], from: f64, to: f64) -> Option<Activity> {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    let mut rate = [0.0f64; 3];
+    let mut prev: [Option<(f64, f64)>; 3] = [None; 3];
+    let mut n = 0;
+    for s in parts {
+        let start = s.times.partition_point(|&x| x < from);
+        for k in start..s.times.len() {
+            let t = s.times[k];
+            if t > to {
+                break;
+            }
+            let v = &s.values[k];
+            if v[..3].iter().all(Option::is_some) {
+                n += 1;
+            }
+            for c in 0..3 {
+                if let Some(x) = v[c] {
+                    lo[c] = lo[c].min(x);
+                    hi[c] = hi[c].max(x);
+                    if let Some((tp, xp)) = prev[c]
+                        && t > tp
+                    {
+                        rate[c] = rate[c].max(((x - xp) / (t - tp)).abs());
+                    }
+                    prev[c] = Some((t, x));
+                }
+            }
+        }
+    }
+    (n > 0).then(|| Activity {
+        range: [0, 1, 2].map(|c| hi[c] - lo[c]),
+        max_rate_per_s: rate,
+        max_horizontal_rate_per_s: rate[0].max(rate[1]),
+        samples: n,
+    })
+}
+
+/// Variometer values at one time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VarioValues {
+    /// Elements of the three vector columns, e.g. `['H', 'E', 'Z']`.
+    pub elements: [char; 3],
+    /// The three vector components at the time.
+    pub vector: [f64; 3],
+}
+
+/// Where to find the daily files and how far to interpolate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VariometerConfig {
+    /// Directory of the daily files.
+    pub dir: PathBuf,
+    /// File name pattern: `{iaga}` (lower case), `{IAGA}`, `{yyyy}`, `{mm}`, `{dd}`,
+    /// `{yyyymmdd}`, `{doy}` (3 digits). E.g. `{iaga}{yyyymmdd}vsec.sec`.
+    pub pattern: String,
+    /// The station's IAGA code.
+    pub iaga: String,
+    /// Interpolation limits.
+    pub gaps: GapLimits,
+}
+
+#[derive(Debug)]
+struct Cached {
+    modified: Option<SystemTime>,
+    len: u64,
+    series: Arc<Series>,
+}
+
+/// A source of variometer values over a directory of daily IAGA-2002 files (plain text).
+#[derive(Debug)]
+pub struct Variometer {
+    config: VariometerConfig,
+    cache: HashMap<Date, Cached>,
+}
+
+/// Expands a file name pattern for one day.
+pub fn expand_pattern(pattern: &str, iaga: &str, day: Date) -> Result<String, VariometerError> {
+    let mut out = String::new();
+    let mut rest = pattern;
+    while let Some(open) = rest.find('{') {
+        out.push_str(&rest[..open]);
+        let close =
+            rest[open..]
+                .find('}')
+                .map(|c| open + c)
+                .ok_or_else(|| VariometerError::Pattern {
+                    pattern: pattern.into(),
+                    name: rest[open + 1..].into(),
+                })?;
+        let name = &rest[open + 1..close];
+        let piece = match name {
+            "iaga" => iaga.to_ascii_lowercase(),
+            "IAGA" => iaga.to_ascii_uppercase(),
+            "yyyy" => format!("{:04}", day.year()),
+            "mm" => format!("{:02}", day.month()),
+            "dd" => format!("{:02}", day.day()),
+            "yyyymmdd" => format!("{:04}{:02}{:02}", day.year(), day.month(), day.day()),
+            "doy" => format!("{:03}", day.day_of_year()),
+            other => {
+                return Err(VariometerError::Pattern {
+                    pattern: pattern.into(),
+                    name: other.into(),
+                });
+            }
+        };
+        out.push_str(&piece);
+        rest = &rest[close + 1..];
+    }
+    out.push_str(rest);
+    Ok(out)
+}
+
+fn day_of(t: f64) -> Date {
+    jiff::tz::TimeZone::UTC.to_datetime(ts(t)).date()
+}
+
+impl Variometer {
+    /// A source over `config.dir`; checks the pattern, reads nothing yet.
+    pub fn new(config: VariometerConfig) -> Result<Self, VariometerError> {
+        expand_pattern(&config.pattern, &config.iaga, Date::constant(2000, 1, 1))?;
+        Ok(Self {
+            config,
+            cache: HashMap::new(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &VariometerConfig {
+        &self.config
+    }
+
+    /// Path of the file for `day`.
+    pub fn path_for(&self, day: Date) -> Result<PathBuf, VariometerError> {
+        Ok(self.config.dir.join(expand_pattern(
+            &self.config.pattern,
+            &self.config.iaga,
+            day,
+        )?))
+    }
+
+    /// The samples of `day`, read or re-read as needed; `None` when there is no file.
+    pub fn day(&mut self, day: Date) -> Result<Option<Arc<Series>>, VariometerError> {
+        let path = self.path_for(day)?;
+        let meta = match std::fs::metadata(&path) {
+            Ok(m) => m,
+            Err(_) => {
+                self.cache.remove(&day);
+                return Ok(None);
+            }
+        };
+        let modified = meta.modified().ok();
+        if let Some(c) = self.cache.get(&day)
+            && c.modified == modified
+            && c.len == meta.len()
+        {
+            return Ok(Some(c.series.clone()));
+        }
+        let file = iaga2002::read(&path)?;
+        let series = Arc::new(Series::from_file(&file));
+        if let Some(other) = self.cache.values().next()
+            && other.series.elements != series.elements
+        {
+            return Err(VariometerError::ColumnsDiffer {
+                file: path.display().to_string(),
+                found: series.elements.iter().collect(),
+                expected: other.series.elements.iter().collect(),
+            });
+        }
+        self.cache.insert(
+            day,
+            Cached {
+                modified,
+                len: meta.len(),
+                series: series.clone(),
+            },
+        );
+        Ok(Some(series))
+    }
+
+    /// The series covering `from − limit` to `to + limit`, in time order.
+    fn parts(
+        &mut self,
+        from: f64,
+        to: f64,
+        limit: f64,
+    ) -> Result<Vec<Arc<Series>>, VariometerError> {
+        let first = day_of(from - limit);
+        let last = day_of(to + limit);
+        let mut parts = Vec::new();
+        let mut d = first;
+        while d <= last {
+            match self.day(d)? {
+                Some(s) => parts.push(s),
+                None if d == day_of(from) || d == day_of(to) => {
+                    return Err(VariometerError::NoFile {
+                        day: d,
+                        path: self.path_for(d)?.display().to_string(),
+                    });
+                }
+                None => {}
+            }
+            d = d.tomorrow().map_err(|_| VariometerError::Window {
+                from: ts(from),
+                to: ts(to),
+            })?;
+        }
+        Ok(parts)
+    }
+
+    /// The three vector components at `t`.
+    pub fn vector_at(&mut self, t: Timestamp) -> Result<VarioValues, VariometerError> {
+        let x = unix_seconds(t);
+        let limit = self.config.gaps.vector_s;
+        let parts = self.parts(x, x, limit)?;
+        let refs: Vec<&Series> = parts.iter().map(|p| p.as_ref()).collect();
+        let mut vector = [0.0; 3];
+        for (c, slot) in vector.iter_mut().enumerate() {
+            *slot = interpolate(&refs, c, x, limit)?;
+        }
+        let e = refs[0].elements;
+        Ok(VarioValues {
+            elements: [e[0], e[1], e[2]],
+            vector,
+        })
+    }
+
+    /// The value of `element` (e.g. `'F'`) at `t`, with the scalar limit for F and the vector
+    /// limit otherwise.
+    pub fn element_at(&mut self, element: char, t: Timestamp) -> Result<f64, VariometerError> {
+        let x = unix_seconds(t);
+        let limit = if element.eq_ignore_ascii_case(&'F') || element.eq_ignore_ascii_case(&'G') {
+            self.config.gaps.scalar_s
+        } else {
+            self.config.gaps.vector_s
+        };
+        let parts = self.parts(x, x, limit)?;
+        let refs: Vec<&Series> = parts.iter().map(|p| p.as_ref()).collect();
+        let c = refs[0]
+            .column_of(element)
+            .ok_or_else(|| VariometerError::NoElement {
+                element,
+                columns: refs[0].elements.iter().collect(),
+            })?;
+        interpolate(&refs, c, x, limit)
+    }
+
+    /// Time of the newest sample with all vector components, looking back from `now` over at
+    /// most `days` daily files; `None` when there is none.
+    pub fn latest_sample(
+        &mut self,
+        now: Timestamp,
+        days: u32,
+    ) -> Result<Option<Timestamp>, VariometerError> {
+        let mut d = jiff::tz::TimeZone::UTC.to_datetime(now).date();
+        for _ in 0..days.max(1) {
+            if let Some(s) = self.day(d)?
+                && let Some(t) = s.latest_vector_time()
+            {
+                return Ok(Some(ts(t)));
+            }
+            match d.yesterday() {
+                Ok(y) => d = y,
+                Err(_) => break,
+            }
+        }
+        Ok(None)
+    }
+
+    /// Activity between `from` and `to`.
+    pub fn activity(
+        &mut self,
+        from: Timestamp,
+        to: Timestamp,
+    ) -> Result<Activity, VariometerError> {
+        let (a, b) = (unix_seconds(from), unix_seconds(to));
+        if b <= a {
+            return Err(VariometerError::Window { from, to });
+        }
+        let parts = self.parts(a, b, 0.0)?;
+        let refs: Vec<&Series> = parts.iter().map(|p| p.as_ref()).collect();
+        activity(&refs, a, b).ok_or(VariometerError::NoData {
+            element: refs.first().map(|s| s.elements[0]).unwrap_or('?'),
+            at: from,
+            side: "after",
+            limit_s: b - a,
+        })
+    }
+}
+
+/// Where an import takes variometer values from: a trait so that tests and other sources
+/// (a database, a live stream) can stand in for the files.
+pub trait VariometerSource {
+    /// The three vector components at `t`.
+    fn vector_at(&mut self, t: Timestamp) -> Result<VarioValues, VariometerError>;
+    /// The scalar F column at `t`, if the source has one.
+    fn scalar_at(&mut self, t: Timestamp) -> Result<Option<f64>, VariometerError>;
+}
+
+impl VariometerSource for Variometer {
+    fn vector_at(&mut self, t: Timestamp) -> Result<VarioValues, VariometerError> {
+        Variometer::vector_at(self, t)
+    }
+
+    fn scalar_at(&mut self, t: Timestamp) -> Result<Option<f64>, VariometerError> {
+        match self.element_at('F', t) {
+            Ok(v) => Ok(Some(v)),
+            Err(VariometerError::NoElement { .. }) => Ok(None),
+            Err(e) => Err(e),
+        }
+    }
+}
+
+/// Reads one daily file as a source, without a directory.
+pub fn series_from_path(path: &Path) -> Result<Series, VariometerError> {
+    Ok(Series::from_file(&iaga2002::read(path)?))
+}

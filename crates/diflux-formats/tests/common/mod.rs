@@ -1,0 +1,38 @@
+//! Shared test helpers: the MagPy test data, unzipped once per test binary.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+/// `/work/shared/data/magpy` or `$DIFLUX_TEST_DATA/magpy`.
+pub fn magpy_dir() -> PathBuf {
+    let root = std::env::var("DIFLUX_TEST_DATA").unwrap_or_else(|_| "/work/shared/data".into());
+    Path::new(&root).join("magpy")
+}
+
+/// A directory holding the unzipped one-second variometer files (needs Debian's `unzip`).
+pub fn variometer_dir() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("magpy-variometer");
+        std::fs::create_dir_all(&out).expect("temp dir");
+        for zip in ["NXY20150204vsec.zip", "SXY20200303vsec.zip"] {
+            let sec = out.join(zip.replace(".zip", ".sec"));
+            if sec.exists() {
+                continue;
+            }
+            let status = Command::new("unzip")
+                .arg("-o")
+                .arg("-q")
+                .arg(magpy_dir().join("variometer").join(zip))
+                .arg("-d")
+                .arg(&out)
+                .status()
+                .expect("the tests need Debian's unzip");
+            assert!(status.success(), "unzip {zip} failed");
+        }
+        out
+    })
+}

@@ -1,0 +1,384 @@
+//! MagPy's DI text format: parsing, every error class, and the cross-check against MagPy's own
+//! results for its public test files (`/work/shared/data/magpy/EXPECTED.md`).
+
+mod common;
+
+use diflux_formats::magpy::{self, ImportError, ImportOptions, MarkFace, VarioOrientation};
+use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
+use diflux_model::angles::DEG;
+use diflux_model::{Field, Method, Position, Reduction, reduce};
+
+fn vario(iaga: &str) -> Variometer {
+    Variometer::new(VariometerConfig {
+        dir: common::variometer_dir().to_path_buf(),
+        pattern: "{IAGA}{yyyymmdd}vsec.sec".into(),
+        iaga: iaga.into(),
+        gaps: GapLimits {
+            vector_s: 5.0,
+            scalar_s: 30.0,
+        },
+    })
+    .unwrap()
+}
+
+fn di_text(file: &str) -> String {
+    std::fs::read_to_string(common::magpy_dir().join("difiles").join(file)).unwrap()
+}
+
+/// MagPy's variometer assumption for these files: the X, Y, Z columns taken as H, E, Z.
+fn magpy_options() -> ImportOptions {
+    ImportOptions {
+        orientation: VarioOrientation::Hez,
+        ..ImportOptions::default()
+    }
+}
+
+/// Our values in MagPy's terms: D, I, F at the time of the first reading (MagPy's
+/// `determinationindex` 0), S0 and ε·Z of each half, δ·H; ε·Z with MagPy's sign.
+struct Compared {
+    d: f64,
+    i: f64,
+    f: f64,
+    s0_d: f64,
+    dh: f64,
+    ez_d: f64,
+    s0_i: f64,
+    ez_i: f64,
+}
+
+fn import_and_reduce(file: &str, iaga: &str) -> (Reduction, Compared) {
+    let di = magpy::parse(&di_text(file), file).unwrap();
+    let mut v = vario(iaga);
+    let (set, _) = magpy::to_set_file(&di, &mut v, &magpy_options()).unwrap();
+    let rs = set.to_reading_set().unwrap();
+    let r = reduce(&rs, Method::Exact).unwrap();
+    let first = rs.readings[0].variometer.unwrap();
+    let f0 = Field::from_vector(&r.baseline.unwrap().field_vector(first));
+    let c = Compared {
+        d: f0.declination / DEG,
+        i: f0.inclination / DEG,
+        f: f0.intensity,
+        s0_d: r.d_half.sensor_offset_nt,
+        dh: r.delta_h_nt,
+        ez_d: -r.d_half.epsilon_z_nt,
+        s0_i: r.i_half.sensor_offset_nt,
+        ez_i: -r.i_half.epsilon_z_nt,
+    };
+    (r, c)
+}
+
+fn wrap180(x: f64) -> f64 {
+    (x + 180.0).rem_euclid(360.0) - 180.0
+}
+
+fn check(name: &str, c: &Compared, expected: [f64; 8], tol: [f64; 8]) {
+    let ours = [c.d, c.i, c.f, c.s0_d, c.dh, c.ez_d, c.s0_i, c.ez_i];
+    let names = ["D", "I", "F", "S0 D", "dH", "eZ D", "S0 I", "eZ I"];
+    let mut failures = Vec::new();
+    for k in 0..8 {
+        let diff = if k == 0 {
+            wrap180(ours[k] - expected[k])
+        } else {
+            ours[k] - expected[k]
+        };
+        println!(
+            "{name} {:>5}: ours {:>12.5}  MagPy {:>12.5}  diff {:+.5}",
+            names[k], ours[k], expected[k], diff
+        );
+        if diff.abs() > tol[k] {
+            failures.push(format!("{}: {diff:+.5} (tolerance {})", names[k], tol[k]));
+        }
+    }
+    assert!(failures.is_empty(), "{name}: {failures:?}");
+}
+
+const MAGPY_TOL: f64 = 0.04;
+
+#[test]
+fn nxy_matches_magpy() {
+    let (r, c) = import_and_reduce("2015-02-04_19-02-00_2_NXY.txt", "NXY");
+    assert_eq!(
+        r.positions,
+        [
+            Position::D1,
+            Position::D1,
+            Position::D2,
+            Position::D2,
+            Position::D3,
+            Position::D3,
+            Position::D4,
+            Position::D4,
+            Position::I1,
+            Position::I1,
+            Position::I2,
+            Position::I2,
+            Position::I4,
+            Position::I4,
+            Position::I3,
+            Position::I3
+        ]
+    );
+    // ε·Z of this high-latitude set (H = 4116 nT, ε·Z/H = 2.3 %) differs from MagPy's by
+    // 0.09 and 0.08 nT: see docs/formats.md, "Where the results differ".
+    let mut tol = [MAGPY_TOL; 8];
+    tol[5] = 0.1;
+    tol[7] = 0.1;
+    check(
+        "NXY",
+        &c,
+        [
+            311.27127, 85.80933, 56326.961, 16.815, -19.762, -93.382, 15.972, -93.267,
+        ],
+        tol,
+    );
+    assert!(r.residual_rms_nt.unwrap() < 1.0);
+}
+
+#[test]
+fn sxy_matches_magpy() {
+    let (r, c) = import_and_reduce("2020-03-03_18-17-00_A_SXY.txt", "SXY");
+    check(
+        "SXY",
+        &c,
+        [
+            15.68170, -57.19036, 37820.98, 5.123, 3.826, 0.778, 6.046, 1.916,
+        ],
+        [MAGPY_TOL; 8],
+    );
+    assert!(r.residual_rms_nt.unwrap() < 1.0);
+}
+
+#[test]
+fn null_technique_variant_agrees_with_the_residual_set() {
+    // Same set read at the nulls: D, I, F as the residual set; S0 as MagPy found for it,
+    // which the S0-as-residual file records (15.791 nT D half, 14.109 nT I half).
+    let (_, c) = import_and_reduce("2015-02-04_19-02-01_2_NXY.txt", "NXY");
+    let (_, full) = import_and_reduce("2015-02-04_19-02-00_2_NXY.txt", "NXY");
+    println!(
+        "null: D {:.5} I {:.5} F {:.3} S0 D {:.3} S0 I {:.3}",
+        c.d, c.i, c.f, c.s0_d, c.s0_i
+    );
+    assert!(wrap180(c.d - 311.27127).abs() < 0.05, "D {}", c.d);
+    assert!((c.i - full.i).abs() < 0.01, "I {} vs {}", c.i, full.i);
+    assert!((c.s0_d - 15.791).abs() < 0.1, "S0 D {}", c.s0_d);
+    assert!((c.s0_i - 14.109).abs() < MAGPY_TOL, "S0 I {}", c.s0_i);
+}
+
+#[test]
+fn s0_as_residual_variants_give_zero_offset() {
+    for (file, iaga) in [
+        ("2015-02-04_19-02-02_2_NXY.txt", "NXY"),
+        ("2020-03-03_18-17-01_A_SXY.txt", "SXY"),
+    ] {
+        let (r, c) = import_and_reduce(file, iaga);
+        println!("{file}: S0 D {:.4} S0 I {:.4}", c.s0_d, c.s0_i);
+        assert!(c.s0_d.abs() < 0.1, "{file}: S0 D {}", c.s0_d);
+        assert!(c.s0_i.abs() < 0.1, "{file}: S0 I {}", c.s0_i);
+        assert!(r.sensor_offset_nt.abs() < 0.1);
+    }
+}
+
+#[test]
+fn the_mark_face_rule_decides_only_the_sense_of_d() {
+    let file = "2015-02-04_19-02-00_2_NXY.txt";
+    let di = magpy::parse(&di_text(file), file).unwrap();
+    let mut v = vario("NXY");
+    let mut results = Vec::new();
+    for face in [MarkFace::FirstPair, MarkFace::SecondPair] {
+        let opts = ImportOptions {
+            mark_face: face,
+            ..magpy_options()
+        };
+        let (set, report) = magpy::to_set_file(&di, &mut v, &opts).unwrap();
+        assert_eq!(report.mark_face, face);
+        results.push(reduce(&set.to_reading_set().unwrap(), Method::Exact).unwrap());
+    }
+    let dd = wrap180((results[0].field.declination - results[1].field.declination) / DEG);
+    assert!((dd.abs() - 180.0).abs() < 0.01, "faces differ by {dd}°");
+    assert!((results[0].field.inclination - results[1].field.inclination).abs() < 1e-6);
+    assert!((results[0].d_half.sensor_offset_nt - results[1].d_half.sensor_offset_nt).abs() < 0.01);
+}
+
+#[test]
+fn the_residual_sign_reverses_the_field() {
+    // With S = −residual every reading is read the other way round: the same fit with the
+    // field reversed, which the position labels then contradict (the I readings no longer sit
+    // on the nulls of positive inclination), so the set is refused or gives I of the other sign.
+    let file = "2020-03-03_18-17-00_A_SXY.txt";
+    let di = magpy::parse(&di_text(file), file).unwrap();
+    let mut v = vario("SXY");
+    let opts = ImportOptions {
+        residual_sign: -1.0,
+        ..magpy_options()
+    };
+    let (set, _) = magpy::to_set_file(&di, &mut v, &opts).unwrap();
+    let labels: Vec<_> = set
+        .readings
+        .iter()
+        .map(|r| r.position.clone().unwrap())
+        .collect();
+    assert_eq!(&labels[..2], ["D2", "D2"]);
+    if let Ok(r) = reduce(&set.to_reading_set().unwrap(), Method::Exact) {
+        assert!(r.field.inclination > 0.0, "I {}", r.field.inclination / DEG);
+    }
+}
+
+#[test]
+fn parsed_file_has_every_section() {
+    let file = "2015-02-04_19-02-00_2_NXY.txt";
+    let di = magpy::parse(&di_text(file), file).unwrap();
+    assert_eq!(di.unit, magpy::AngleUnit::Gon);
+    assert_eq!(di.azimuth_mark, 122.3519);
+    assert_eq!(di.delta_f_nt, Some(-0.8));
+    assert_eq!(di.mark[2], 207.7137);
+    assert_eq!(di.positions.len(), 17);
+    assert_eq!(di.positions[16].residual, 178.2);
+    assert_eq!(di.positions[0].line, 15);
+    assert_eq!(di.ppm.len(), 5);
+    assert_eq!(di.header_value("Pillar"), Some("2"));
+    assert_eq!(di.header_value("Observer"), Some(""));
+    let sxy = magpy::parse(&di_text("2020-03-03_18-17-00_A_SXY.txt"), "s").unwrap();
+    assert_eq!(sxy.unit, magpy::AngleUnit::Deg);
+    assert!(sxy.ppm.is_empty());
+    assert_eq!(sxy.delta_f_nt, None);
+}
+
+fn parse_err(text: &str) -> magpy::ParseError {
+    magpy::parse(text, "bad.txt").unwrap_err()
+}
+
+fn good() -> String {
+    di_text("2015-02-04_19-02-00_2_NXY.txt")
+}
+
+#[test]
+fn every_parse_error_names_file_line_and_reason() {
+    let g = good();
+    let cases: Vec<(String, usize, &str)> = vec![
+        (
+            g.replace("Miren:\n", "Mirren:\n"),
+            12,
+            "expected a \"#\" header line",
+        ),
+        (
+            g.replace("207.7131  7.7206", "207.7131"),
+            13,
+            "eight mark readings",
+        ),
+        (g.replace("7.7215", "7.72x5"), 13, "mark reading 2"),
+        (
+            g.replace("130.3222  100  1.8", "130.3222  100"),
+            16,
+            "found 3 fields",
+        ),
+        (
+            g.replace("2015-02-04_19:02:30", "2015-02-04 19:02:30"),
+            16,
+            "found 5 fields",
+        ),
+        (
+            g.replace("2015-02-04_19:02:30", "2015-02-31_19:02:30"),
+            16,
+            "date",
+        ),
+        (
+            g.replace("2015-02-04_19:02:30", "2015-02-04_25:02:30"),
+            16,
+            "time",
+        ),
+        (
+            g.replace("332.7773  100  1.2", "332.7773  1OO  1.2"),
+            17,
+            "vertical angle",
+        ),
+        (
+            g.replace("332.7773  100  1.2", "332.7773  100  nan"),
+            17,
+            "residual",
+        ),
+        (g.replace("56327.9", "5632.79"), 34, "outside 10000-100000"),
+        (g.replace("PPM:\n", ""), 32, "found 2 fields"),
+        (
+            g.replace("Positions:\n", "PPM:\nPositions:\n"),
+            14,
+            "out of place",
+        ),
+        (
+            g.replace("Result:\n", ""),
+            37,
+            "section \"Result:\" is missing",
+        ),
+        (
+            g.replace("# Abs-TheoUnit: gon\n", "# Abs-TheoUnit: mil\n"),
+            0,
+            "neither \"deg\" nor \"gon\"",
+        ),
+        (
+            g.replace("# Abs-TheoUnit: gon\n", ""),
+            0,
+            "angle unit is not known",
+        ),
+        (
+            g.replace("# Abs-AzimuthMark: 122.3519\n", ""),
+            0,
+            "mark's azimuth",
+        ),
+        (
+            g.replace("2015-02-04_19:17:00  200  104.9447  178.2\n", "")
+                .replace("2015-02-04_19:16:30  200  104.7447  1.7\n", ""),
+            29,
+            "15 readings",
+        ),
+    ];
+    for (text, line, reason) in cases {
+        let e = parse_err(&text);
+        assert_eq!(e.file, "bad.txt");
+        if line > 0 {
+            assert_eq!(e.line, line, "{e}");
+        }
+        assert!(
+            e.to_string().contains(reason),
+            "expected \"{reason}\" in: {e}"
+        );
+    }
+}
+
+#[test]
+fn import_errors_name_the_problem() {
+    // D readings not in four positions.
+    let g = good()
+        .replace("332.702  300", "130.702  300")
+        .replace("332.7017  300", "130.7017  300");
+    let di = magpy::parse(&g, "x").unwrap();
+    let e = magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap_err();
+    assert!(matches!(e, ImportError::Reading { .. }), "{e}");
+    assert!(e.to_string().contains("position D"), "{e}");
+    // A D reading neither upright nor inverted.
+    let g = good().replace("130.3228  100  1.4", "130.3228  150  1.4");
+    let di = magpy::parse(&g, "x").unwrap();
+    let e = magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap_err();
+    assert!(e.to_string().contains("line 15"), "{e}");
+    // A reading outside the variometer files.
+    let g = good().replace("2015-02-04_19:02:00", "2015-02-06_19:02:00");
+    let di = magpy::parse(&g, "x").unwrap();
+    let e = magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap_err();
+    assert!(matches!(e, ImportError::Variometer { line: 15, .. }), "{e}");
+    assert!(e.to_string().contains("no variometer file"), "{e}");
+    // Columns that name no orientation when asked to go by the names: X, Y, Z is XYZ, fine;
+    // so check the refusal of a set whose reading does not fit.
+    let g = good().replace("129.2762  300  3.1", "129.2762  300  60.1");
+    let di = magpy::parse(&g, "x").unwrap();
+    let e = magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap_err();
+    assert!(e.to_string().contains("does not fit"), "{e}");
+    // No F: no PPM lines and a variometer without F data near the readings.
+    let g = good();
+    let start = g.find("PPM:\n").unwrap() + 5;
+    let end = g.find("Result:").unwrap();
+    let g = format!("{}{}", &g[..start], &g[end..]);
+    let di = magpy::parse(&g, "x").unwrap();
+    let e = magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap_err();
+    assert!(
+        e.to_string().contains("variometer F: no valid sample"),
+        "{e}"
+    );
+}
