@@ -51,7 +51,9 @@ pub enum VariometerError {
         limit_s: f64,
     },
     /// No valid sample on one side of the time within the limit.
-    #[error("variometer {element}: no valid sample {side} {at} within {limit_s:.0} s")]
+    #[error(
+        "variometer {element}: no valid sample {side} {at} in the files read (limit {limit_s:.0} s)"
+    )]
     NoData {
         /// Element.
         element: char,
@@ -186,14 +188,12 @@ pub fn interpolate(
     limit_s: f64,
 ) -> Result<f64, VariometerError> {
     let element = parts.first().map(|s| s.elements[c]).unwrap_or('?');
-    // Last valid sample at or before t, searching back no further than the limit.
+    // Last valid sample at or before t and first after: searched beyond the limit, within
+    // the files given, so that an error can name both ends of the gap.
     let mut before: Option<(f64, f64)> = None;
     'back: for s in parts.iter().rev() {
         let end = s.times.partition_point(|&x| x <= t);
         for k in (0..end).rev() {
-            if s.times[k] < t - limit_s {
-                break 'back;
-            }
             if let Some(v) = s.values[k][c] {
                 before = Some((s.times[k], v));
                 break 'back;
@@ -209,9 +209,6 @@ pub fn interpolate(
     'fwd: for s in parts {
         let start = s.times.partition_point(|&x| x <= t);
         for k in start..s.times.len() {
-            if s.times[k] > t + limit_s {
-                break 'fwd;
-            }
             if let Some(v) = s.values[k][c] {
                 after = Some((s.times[k], v));
                 break 'fwd;

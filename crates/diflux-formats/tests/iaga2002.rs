@@ -1,0 +1,508 @@
+//! IAGA-2002: the real one-second files, every error class, truncated files, the codes,
+//! the writer's fixed widths and a write → read round trip; the variometer source over a
+//! directory of daily files (interpolation, gaps, midnight, freshness, activity).
+
+mod common;
+
+use diflux_formats::iaga2002::{self, Header, IagaFile, MANDATORY_LABELS, Sample, Value};
+use diflux_formats::variometer::{
+    self, GapLimits, Series, Variometer, VariometerConfig, VariometerError,
+};
+use jiff::Timestamp;
+use proptest::prelude::*;
+use std::path::PathBuf;
+
+fn t(s: &str) -> Timestamp {
+    s.parse().unwrap()
+}
+
+#[test]
+fn reads_the_magpy_one_second_files() {
+    let dir = common::variometer_dir();
+    let nxy = iaga2002::read(&dir.join("NXY20150204vsec.sec")).unwrap();
+    assert_eq!(nxy.samples.len(), 86400);
+    assert_eq!(nxy.elements, ['X', 'Y', 'Z', 'F']);
+    assert_eq!(nxy.header.reported(), "XYZF");
+    assert_eq!(nxy.header.get("Sensor Orientation"), Some("HDZ"));
+    assert_eq!(nxy.header.interval_seconds(), Some(1.0));
+    assert_eq!(nxy.header.comments, ["File created by      MagPy 0.9.5"]);
+    // The first line is all 99999.00; F is never observed in that file.
+    assert_eq!(nxy.samples[0].values, [Value::Missing; 4]);
+    assert_eq!(nxy.samples[1].values[0], Value::Number(220.04));
+    assert_eq!(nxy.samples[1].values[3], Value::Missing);
+    assert!(nxy.truncated.is_none());
+
+    let sxy = iaga2002::read(&dir.join("SXY20200303vsec.sec")).unwrap();
+    assert_eq!(sxy.header.iaga_code(), "SXY");
+    assert_eq!(sxy.columns[0], "AIAX");
+    assert_eq!(sxy.column_of('F'), Some(3));
+    // This writer codes missing F as 99999.99: still missing, never a number.
+    assert_eq!(sxy.samples[1].values[3], Value::Missing);
+    assert_eq!(sxy.samples[0].values[3], Value::Number(37834.46));
+    assert_eq!(sxy.samples[10].values[3], Value::Number(37834.85));
+}
+
+fn header() -> Header {
+    let mut h = Header::default();
+    let values = [
+        "IAGA-2002",
+        "Test",
+        "Testing",
+        "TST",
+        "48.200",
+        "16.300",
+        "200",
+        "HEZF",
+        "HEZ",
+        "1-second",
+        "1-second (instantaneous)",
+        "variation",
+    ];
+    for (k, v) in values.iter().enumerate() {
+        h.mandatory[k] = v.to_string();
+    }
+    h.comments = vec!["test data".into()];
+    h
+}
+
+fn file(samples: Vec<Sample>) -> IagaFile {
+    IagaFile {
+        header: header(),
+        columns: ["TSTH".into(), "TSTE".into(), "TSTZ".into(), "TSTF".into()],
+        elements: ['H', 'E', 'Z', 'F'],
+        samples,
+        truncated: None,
+    }
+}
+
+fn sample(at: &str, v: [f64; 4]) -> Sample {
+    Sample {
+        time: t(at),
+        values: v.map(Value::from_file),
+    }
+}
+
+fn text() -> String {
+    iaga2002::write(&file(vec![
+        sample("2026-01-01T00:00:00Z", [10.0, -2.5, 33.0, 48000.12]),
+        sample("2026-01-01T00:00:01Z", [10.5, 88888.0, 33.5, 99999.0]),
+        sample("2026-01-01T00:00:02Z", [11.0, -3.5, 34.0, 48000.5]),
+    ]))
+    .unwrap()
+}
+
+#[test]
+fn writer_has_fixed_widths_and_crlf() {
+    let s = text();
+    assert!(s.ends_with("\r\n"));
+    for line in s.split_terminator("\r\n") {
+        assert_eq!(line.len(), 70, "{line:?}");
+        assert!(!line.contains('\n'));
+    }
+    let lines: Vec<&str> = s.split_terminator("\r\n").collect();
+    assert_eq!(lines[0], format!(" {:<23}{:<45}|", "Format", "IAGA-2002"));
+    assert_eq!(
+        lines[13],
+        "DATE       TIME         DOY     TSTH      TSTE      TSTZ      TSTF   |"
+    );
+    assert_eq!(
+        lines[15],
+        "2026-01-01 00:00:01.000 001        10.50  88888.00     33.50  99999.00"
+    );
+    let back = iaga2002::parse(&s, "w").unwrap();
+    assert_eq!(back.samples[1].values[1], Value::NotObserved);
+    assert_eq!(back.samples[1].values[3], Value::Missing);
+}
+
+#[test]
+fn writer_refuses_what_the_format_cannot_hold() {
+    let too_big = file(vec![sample("2026-01-01T00:00:00Z", [1e7, 0.0, 0.0, 0.0])]);
+    assert!(matches!(
+        iaga2002::write(&too_big),
+        Err(iaga2002::WriteError::ValueOutOfRange { column: 1, .. })
+    ));
+    let code_like = file(vec![Sample {
+        time: t("2026-01-01T00:00:00Z"),
+        values: [
+            Value::Number(99999.0),
+            Value::Missing,
+            Value::Missing,
+            Value::Missing,
+        ],
+    }]);
+    assert!(iaga2002::write(&code_like).is_err());
+    let order = file(vec![
+        sample("2026-01-01T00:00:01Z", [0.0; 4]),
+        sample("2026-01-01T00:00:00Z", [0.0; 4]),
+    ]);
+    assert_eq!(iaga2002::write(&order), Err(iaga2002::WriteError::Order(1)));
+    let mut long = file(vec![]);
+    long.header.mandatory[2] = "x".repeat(46);
+    assert!(matches!(
+        iaga2002::write(&long),
+        Err(iaga2002::WriteError::HeaderTooLong { .. })
+    ));
+}
+
+#[test]
+fn a_file_being_written_ignores_and_reports_its_cut_last_line() {
+    let s = text();
+    let cut = &s[..s.len() - 30];
+    let f = iaga2002::parse(cut, "today.sec").unwrap();
+    assert_eq!(f.samples.len(), 2);
+    let tr = f.truncated.unwrap();
+    assert_eq!(tr.line, 17);
+    assert!(tr.text.starts_with("2026-01-01 00:00:02.000"));
+    // Cut right after a complete line: nothing truncated.
+    let whole_lines = &s[..s.rfind("2026-01-01 00:00:02").unwrap()];
+    let f = iaga2002::parse(whole_lines, "today.sec").unwrap();
+    assert_eq!(f.samples.len(), 2);
+    assert!(f.truncated.is_none());
+    // A complete last line without its line end is data, not a truncation.
+    let f = iaga2002::parse(s.trim_end(), "today.sec").unwrap();
+    assert_eq!(f.samples.len(), 3);
+    assert!(f.truncated.is_none());
+}
+
+#[test]
+fn lf_only_files_read_like_crlf() {
+    let s = text().replace("\r\n", "\n");
+    assert_eq!(iaga2002::parse(&s, "x").unwrap().samples.len(), 3);
+}
+
+#[test]
+fn every_error_names_file_line_and_reason() {
+    let good = text();
+    let line = |n: usize| {
+        good.split_terminator("\r\n")
+            .nth(n - 1)
+            .unwrap()
+            .to_string()
+    };
+    let cases: Vec<(String, usize, &str)> = vec![
+        (
+            good.replacen(" Format", " Formt ", 1),
+            14,
+            "\"Format\" is missing",
+        ),
+        (good.replace(&line(4), ""), 4, "empty line in the header"),
+        (good.replace(&line(5), &line(4)), 5, "appears twice"),
+        (
+            good.replace(" Station Name", "Station Name "),
+            3,
+            "start with a space",
+        ),
+        (
+            good.replace(&line(3), &format!("{}  ", line(3))),
+            3,
+            "72 characters",
+        ),
+        (good.replace("IAGA-2002", "IAGA-2000"), 0, "not IAGA-2002"),
+        (
+            good.replace("TSTZ      TSTF", "TSTZ      TSTG"),
+            14,
+            "do not match Reported",
+        ),
+        (good.replace("DOY ", "DAY "), 14, "column header"),
+        (
+            good.replace("00:00:01.000 001", "00:00:01.000 002"),
+            16,
+            "day of year 2",
+        ),
+        (
+            good.replace("00:00:01.000", "00:00:00.000"),
+            16,
+            "not after the previous",
+        ),
+        (good.replace("00:00:01.000", "00:00:61.000"), 16, "time"),
+        (
+            good.replace("2026-01-01 00:00:01", "2026-13-01 00:00:01"),
+            16,
+            "date",
+        ),
+        (good.replace("     10.50", "     1O.50"), 16, "value 1"),
+        (
+            good.replace("     10.50", "       NaN"),
+            16,
+            "not a finite number",
+        ),
+        (
+            good.replace("  88888.00", "          "),
+            16,
+            "found 6 fields",
+        ),
+        (
+            good.replace(&line(16), &format!("{}\r\n", line(16))),
+            17,
+            "empty line among",
+        ),
+        (
+            good[..good.find("DATE").unwrap()].to_string(),
+            13,
+            "no column header",
+        ),
+    ];
+    for (text, n, reason) in cases {
+        let e = iaga2002::parse(&text, "bad.sec").unwrap_err();
+        assert_eq!(e.file, "bad.sec");
+        assert_eq!(e.line, n, "{e}");
+        assert!(
+            e.to_string().contains(reason),
+            "expected \"{reason}\" in: {e}"
+        );
+    }
+    let e = iaga2002::read(std::path::Path::new("/nonexistent/x.sec")).unwrap_err();
+    assert!(e.to_string().contains("cannot read"), "{e}");
+}
+
+#[test]
+fn mandatory_labels_are_all_checked() {
+    for label in MANDATORY_LABELS {
+        let s = text();
+        let line = s
+            .split_terminator("\r\n")
+            .find(|l| l[1..24].trim() == label)
+            .unwrap()
+            .to_string();
+        let e = iaga2002::parse(&s.replace(&format!("{line}\r\n"), ""), "m").unwrap_err();
+        assert!(e.reason.contains(label), "{label}: {e}");
+    }
+}
+
+fn value_strategy() -> impl Strategy<Value = Value> {
+    prop_oneof![
+        8 => (-999_999i64..9_999_999).prop_map(|c| Value::Number(c as f64 / 100.0))
+            .prop_filter("not a code", |v| matches!(Value::from_file(v.to_file()), Value::Number(_))),
+        1 => Just(Value::Missing),
+        1 => Just(Value::NotObserved),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    #[test]
+    fn write_then_read_round_trips(
+        start in 0i64..4_000_000_000,
+        steps in proptest::collection::vec(1i64..120, 0..60),
+        values in proptest::collection::vec([value_strategy(), value_strategy(), value_strategy(), value_strategy()], 60),
+        millis in 0i64..1000,
+    ) {
+        let mut time = Timestamp::from_millisecond(start * 1000 + millis).unwrap();
+        let mut samples = Vec::new();
+        for (k, step) in steps.iter().enumerate() {
+            samples.push(Sample { time, values: values[k] });
+            time = time.checked_add(jiff::SignedDuration::from_secs(*step)).unwrap();
+        }
+        let f = file(samples);
+        let s = iaga2002::write(&f).unwrap();
+        for line in s.split_terminator("\r\n") {
+            prop_assert_eq!(line.len(), 70);
+        }
+        let back = iaga2002::parse(&s, "p").unwrap();
+        prop_assert_eq!(back, f);
+    }
+}
+
+// ---- the variometer source ----
+
+fn write_day(dir: &std::path::Path, name: &str, samples: Vec<Sample>) {
+    std::fs::write(dir.join(name), iaga2002::write(&file(samples)).unwrap()).unwrap();
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn source(dir: PathBuf, gaps: GapLimits) -> Variometer {
+    Variometer::new(VariometerConfig {
+        dir,
+        pattern: "{iaga}{yyyymmdd}vsec.sec".into(),
+        iaga: "TST".into(),
+        gaps,
+    })
+    .unwrap()
+}
+
+#[test]
+fn interpolates_linearly_and_across_midnight() {
+    let dir = scratch("vario-midnight");
+    write_day(
+        &dir,
+        "tst20251231vsec.sec",
+        vec![
+            sample("2025-12-31T23:59:58Z", [0.0, 0.0, 0.0, 48000.0]),
+            sample("2025-12-31T23:59:59Z", [1.0, 10.0, -1.0, 99999.0]),
+        ],
+    );
+    write_day(
+        &dir,
+        "tst20260101vsec.sec",
+        vec![sample("2026-01-01T00:00:01Z", [3.0, 30.0, -3.0, 48010.0])],
+    );
+    let mut v = source(dir, GapLimits::default());
+    let at = v.vector_at(t("2026-01-01T00:00:00Z")).unwrap();
+    assert_eq!(at.elements, ['H', 'E', 'Z']);
+    assert_eq!(at.vector, [2.0, 20.0, -2.0]);
+    let at = v.vector_at(t("2025-12-31T23:59:58.5Z")).unwrap();
+    assert_eq!(at.vector, [0.5, 5.0, -0.5]);
+    // F: valid at 23:59:58 and 00:00:01, missing between.
+    let f = v.element_at('F', t("2026-01-01T00:00:00Z")).unwrap();
+    assert!((f - (48000.0 + 10.0 * 2.0 / 3.0)).abs() < 1e-9);
+    assert_eq!(
+        v.latest_sample(t("2026-01-01T12:00:00Z"), 2).unwrap(),
+        Some(t("2026-01-01T00:00:01Z"))
+    );
+}
+
+#[test]
+fn refuses_to_interpolate_across_a_long_gap() {
+    let dir = scratch("vario-gap");
+    write_day(
+        &dir,
+        "tst20260102vsec.sec",
+        vec![
+            sample("2026-01-02T10:00:00Z", [0.0, 0.0, 0.0, 48000.0]),
+            sample("2026-01-02T10:00:01Z", [1.0, 88888.0, 0.0, 48000.0]),
+            sample("2026-01-02T10:00:09Z", [1.0, 2.0, 0.0, 48000.0]),
+            sample("2026-01-02T10:00:10Z", [1.0, 2.0, 0.0, 48000.0]),
+        ],
+    );
+    let mut v = source(
+        dir.clone(),
+        GapLimits {
+            vector_s: 5.0,
+            scalar_s: 30.0,
+        },
+    );
+    // Absent lines 10:00:02-08 and a not-observed E at 10:00:01.
+    let e = v.vector_at(t("2026-01-02T10:00:05Z")).unwrap_err();
+    assert!(
+        matches!(e, VariometerError::Gap { element: 'H', .. }),
+        "{e}"
+    );
+    let msg = e.to_string();
+    assert!(
+        msg.contains("2026-01-02T10:00:01Z") && msg.contains("2026-01-02T10:00:09Z"),
+        "{msg}"
+    );
+    let e = v.vector_at(t("2026-01-02T10:00:00.5Z")).unwrap_err();
+    assert!(
+        matches!(e, VariometerError::Gap { element: 'E', length_s, .. } if length_s == 9.0),
+        "{e}"
+    );
+    // A longer limit bridges it; the F column has its own.
+    let mut wide = source(
+        dir,
+        GapLimits {
+            vector_s: 10.0,
+            scalar_s: 30.0,
+        },
+    );
+    let at = wide.vector_at(t("2026-01-02T10:00:05Z")).unwrap();
+    assert_eq!(at.vector[0], 1.0);
+    assert!((at.vector[1] - 2.0 * 5.0 / 9.0).abs() < 1e-12);
+    // Before the first sample of the only file.
+    let e = wide.vector_at(t("2026-01-02T09:00:00Z")).unwrap_err();
+    assert!(
+        matches!(e, VariometerError::NoData { side: "before", .. }),
+        "{e}"
+    );
+    let e = wide.vector_at(t("2026-01-05T09:00:00Z")).unwrap_err();
+    assert!(e.to_string().contains("tst20260105vsec.sec"), "{e}");
+    let e = wide.element_at('G', t("2026-01-02T10:00:05Z")).unwrap_err();
+    assert!(
+        matches!(e, VariometerError::NoElement { element: 'G', .. }),
+        "{e}"
+    );
+}
+
+#[test]
+fn rereads_a_growing_file_and_reports_freshness() {
+    let dir = scratch("vario-growing");
+    let mut samples = vec![sample("2026-01-03T00:00:00Z", [0.0, 0.0, 0.0, 48000.0])];
+    write_day(&dir, "tst20260103vsec.sec", samples.clone());
+    let mut v = source(dir.clone(), GapLimits::default());
+    let now = t("2026-01-03T00:05:00Z");
+    assert_eq!(
+        v.latest_sample(now, 1).unwrap(),
+        Some(t("2026-01-03T00:00:00Z"))
+    );
+    samples.push(sample("2026-01-03T00:00:01Z", [1.0, 1.0, 1.0, 48000.0]));
+    samples.push(sample("2026-01-03T00:00:02Z", [2.0, 1.0, 1.0, 99999.0]));
+    // Still being written: the last line cut in half.
+    let mut text = iaga2002::write(&file(samples)).unwrap();
+    text.truncate(text.len() - 20);
+    std::fs::write(dir.join("tst20260103vsec.sec"), text).unwrap();
+    assert_eq!(
+        v.latest_sample(now, 1).unwrap(),
+        Some(t("2026-01-03T00:00:01Z"))
+    );
+    assert_eq!(v.latest_sample(t("2026-01-09T00:00:00Z"), 3).unwrap(), None);
+}
+
+#[test]
+fn activity_over_a_window() {
+    let s = Series {
+        elements: ['H', 'E', 'Z', 'F'],
+        times: vec![0.0, 1.0, 2.0, 3.0, 10.0],
+        values: vec![
+            [Some(0.0), Some(0.0), Some(0.0), None],
+            [Some(2.0), Some(-1.0), Some(0.5), None],
+            [Some(1.0), None, Some(0.5), None],
+            [Some(1.5), Some(3.0), Some(0.0), None],
+            [Some(100.0), Some(0.0), Some(0.0), None],
+        ],
+    };
+    let a = variometer::activity(&[&s], 0.0, 3.0).unwrap();
+    assert_eq!(a.range, [2.0, 4.0, 0.5]);
+    assert_eq!(a.max_rate_per_s, [2.0, 2.0, 0.5]);
+    assert_eq!(a.max_horizontal_rate_per_s, 2.0);
+    assert_eq!(a.samples, 3);
+    assert!(variometer::activity(&[&s], 4.0, 9.0).is_none());
+}
+
+#[test]
+fn activity_and_values_from_the_real_one_second_file() {
+    let mut v = Variometer::new(VariometerConfig {
+        dir: common::variometer_dir().to_path_buf(),
+        pattern: "{IAGA}{yyyymmdd}vsec.sec".into(),
+        iaga: "NXY".into(),
+        gaps: GapLimits::default(),
+    })
+    .unwrap();
+    let at = v.vector_at(t("2015-02-04T00:00:01.5Z")).unwrap();
+    assert!((at.vector[0] - 220.26).abs() < 1e-9);
+    let a = v
+        .activity(t("2015-02-04T19:00:00Z"), t("2015-02-04T19:20:00Z"))
+        .unwrap();
+    assert_eq!(a.samples, 1201);
+    assert!(a.max_horizontal_rate_per_s > 0.0 && a.range[0] > 0.0);
+    let e = v.element_at('F', t("2015-02-04T19:00:00Z")).unwrap_err();
+    assert!(e.to_string().contains("no valid sample"), "{e}");
+    assert!(
+        v.activity(t("2015-02-04T19:20:00Z"), t("2015-02-04T19:00:00Z"))
+            .is_err()
+    );
+}
+
+#[test]
+fn file_name_patterns() {
+    let d = jiff::civil::date(2026, 3, 7);
+    assert_eq!(
+        variometer::expand_pattern("{iaga}{yyyymmdd}vsec.sec", "WIC", d).unwrap(),
+        "wic20260307vsec.sec"
+    );
+    assert_eq!(
+        variometer::expand_pattern("{IAGA}/{yyyy}/{doy}.min", "wic", d).unwrap(),
+        "WIC/2026/066.min"
+    );
+    assert_eq!(
+        variometer::expand_pattern("{yyyy}-{mm}-{dd}", "x", d).unwrap(),
+        "2026-03-07"
+    );
+    assert!(variometer::expand_pattern("{iaga}{date}.sec", "x", d).is_err());
+    assert!(variometer::expand_pattern("{iaga", "x", d).is_err());
+}
