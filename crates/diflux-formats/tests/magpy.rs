@@ -382,3 +382,142 @@ fn import_errors_name_the_problem() {
         "{e}"
     );
 }
+
+/// MagPy's linear D-half estimator (pair means of φ + σ·asin(S/H) − variometer declination,
+/// combined as in its `_calcdec`), applied to readings from our forward model with our
+/// fitted parameters: tells whether a difference is the estimator or the data.
+fn linear_d_half(set: &diflux_model::ReadingSet, r: &Reduction, s: &[f64]) -> [f64; 3] {
+    let b = r.baseline.unwrap();
+    let diflux_model::Baseline::Hez { n0, .. } = b else {
+        panic!("HEZ")
+    };
+    let mut dl = Vec::new();
+    for (k, rd) in set.readings[..8].iter().enumerate() {
+        let v = rd.variometer.unwrap();
+        let h = (n0 + v[0]).hypot(v[1]);
+        let sg = if [0, 1, 4, 5].contains(&k) { 1.0 } else { -1.0 };
+        dl.push(rd.pose.phi + sg * (s[k] / h).asin() - v[1].atan2(n0 + v[0]));
+    }
+    let d: Vec<f64> = (0..4).map(|j| (dl[2 * j] + dl[2 * j + 1]) / 2.0).collect();
+    let w = |x: f64| diflux_model::angles::wrap_pi(x);
+    let h0 = Field::from_vector(&b.field_vector(set.readings[0].variometer.unwrap())).horizontal();
+    [
+        w(d[0] - d[1] + d[2] - d[3]) / 4.0 * h0,
+        w(-d[0] - d[1] + d[2] + d[3]) / 4.0 * h0,
+        w(d[0] - d[1] - d[2] + d[3]) / 4.0 * h0,
+    ]
+}
+
+/// MagPy's linear I-half estimator (its `_calcinc` combinations of zenith distances corrected
+/// by asin(S/F), with the variometer x and z differences), returning [S0, ε·Z].
+fn linear_i_half(set: &diflux_model::ReadingSet, r: &Reduction, s: &[f64]) -> [f64; 2] {
+    use std::f64::consts::PI;
+    let b = r.baseline.unwrap();
+    let (mut s01, mut s02, mut s03, mut ez1, mut ez2, mut ez3) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut i0s = Vec::new();
+    let mut fs = Vec::new();
+    let southern = r.field.inclination < 0.0;
+    for (cnt, rd) in set.readings[8..16].iter().enumerate() {
+        let v = rd.variometer.unwrap();
+        let f = b.field_vector(v).norm();
+        fs.push(f);
+        let rc = (s[8 + cnt] / f).asin();
+        // Zenith distance from our β = 90° − z.
+        let z = PI / 2.0 - rd.pose.beta;
+        let mut s2 = if [0, 1, 6, 7].contains(&cnt) {
+            1.0
+        } else {
+            -1.0
+        };
+        let s3 = s2;
+        if southern {
+            s2 = -s2;
+        }
+        let c = z - s2 * rc;
+        let (i0, sigdf) = match cnt {
+            0 | 1 => (c, 1.0),
+            2 | 3 => (c - PI, -1.0),
+            4 | 5 => (2.0 * PI - c, 1.0),
+            _ => (PI - c, -1.0),
+        };
+        i0s.push(i0);
+        s01 += sigdf * i0 / 2.0;
+        s02 += sigdf * v[0] / 2.0;
+        s03 += sigdf * v[2] / 2.0;
+        ez1 += -s3 * sigdf * i0 / 2.0;
+        ez2 += s3 * sigdf * v[0] / 2.0;
+        ez3 += s3 * sigdf * v[2] / 2.0;
+    }
+    let mut inc = i0s.iter().sum::<f64>() / 8.0;
+    if inc > PI / 2.0 {
+        inc -= PI;
+    }
+    if inc < 0.0 {
+        s01 = -s01;
+    }
+    let f = fs.iter().sum::<f64>() / 8.0;
+    let s0 = -s01 / 4.0 * f - (s02 * inc.sin() - s03 * inc.cos()) / 4.0;
+    let ez = (ez1 / 4.0 - (ez2 * inc.sin() - ez3 * inc.cos()) / (4.0 * f)) * f * inc.sin();
+    [s0, ez]
+}
+
+#[test]
+fn nxy_epsilon_z_difference_is_in_the_linear_estimator() {
+    let file = "2015-02-04_19-02-00_2_NXY.txt";
+    let di = magpy::parse(&di_text(file), file).unwrap();
+    let (set, _) = magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap();
+    let rs = set.to_reading_set().unwrap();
+    let r = reduce(&rs, Method::Exact).unwrap();
+    // On the real readings MagPy's estimator gives MagPy's published figures.
+    let observed: Vec<f64> = rs.readings.iter().map(|x| x.s_nt).collect();
+    let real = linear_d_half(&rs, &r, &observed);
+    println!(
+        "linear on real readings: S0 {:.3} dH {:.3} eZ {:.3}",
+        real[0], real[1], real[2]
+    );
+    // On readings our model predicts from our own fit (ε·Z = joint value).
+    let errs = diflux_model::InstrumentErrors::collimation(r.gamma, r.epsilon, r.sensor_offset_nt);
+    let b = r.baseline.unwrap();
+    let model: Vec<f64> = rs
+        .readings
+        .iter()
+        .map(|x| {
+            diflux_model::sensor_output(&b.field_vector(x.variometer.unwrap()), &x.pose, &errs)
+        })
+        .collect();
+    let synth = linear_d_half(&rs, &r, &model);
+    println!(
+        "linear on model readings: S0 {:.3} dH {:.3} eZ {:.3}; the model has S0 {:.3} dH {:.3} eZ {:.3}",
+        synth[0], synth[1], synth[2], r.sensor_offset_nt, r.delta_h_nt, -r.epsilon_z_nt
+    );
+    let real_i = linear_i_half(&rs, &r, &observed);
+    let synth_i = linear_i_half(&rs, &r, &model);
+    println!(
+        "I half, linear on real readings: S0 {:.3} eZ {:.3}",
+        real_i[0], real_i[1]
+    );
+    println!(
+        "I half, linear on model readings: S0 {:.3} eZ {:.3}",
+        synth_i[0], synth_i[1]
+    );
+    // MagPy's estimators on our imported readings give MagPy's figures: same inputs.
+    assert!((real[0] - 16.815).abs() < 0.005, "{real:?}");
+    assert!((real[1] - -19.762).abs() < 0.005, "{real:?}");
+    assert!((real[2] - -93.382).abs() < 0.005, "{real:?}");
+    assert!((real_i[0] - 15.972).abs() < 0.005, "{real_i:?}");
+    assert!((real_i[1] - -93.267).abs() < 0.005, "{real_i:?}");
+    // On exact readings of our own fit they are off by what separates us from MagPy: our
+    // difference from MagPy plus the estimators' bias is zero within 0.01 nT.
+    let truth_ez = -r.epsilon_z_nt;
+    let bias_d = synth[2] - truth_ez;
+    let bias_i = synth_i[1] - truth_ez;
+    let ours_minus_magpy_d = -r.d_half.epsilon_z_nt - -93.382;
+    let ours_minus_magpy_i = -r.i_half.epsilon_z_nt - -93.267;
+    println!(
+        "eZ D: ours − MagPy {ours_minus_magpy_d:+.3}, estimator bias {bias_d:+.3}; \
+         eZ I: ours − MagPy {ours_minus_magpy_i:+.3}, estimator bias {bias_i:+.3}"
+    );
+    assert!(bias_d.abs() > 0.05 && bias_i.abs() > 0.05);
+    assert!((ours_minus_magpy_d + bias_d).abs() < 0.01);
+    assert!((ours_minus_magpy_i + bias_i).abs() < 0.01);
+}
