@@ -117,6 +117,31 @@ pub struct BlvFile {
     pub comments: Vec<String>,
 }
 
+impl Observed {
+    /// The observed line of a reduced set: the baseline in the file's units (D0 in minutes of
+    /// arc for HDZF) and the scalar baseline F_abs − F_scalar, `None` when F was not observed.
+    pub fn from_baseline(
+        day: u16,
+        baseline: &diflux_model::Baseline,
+        scalar_baseline_nt: Option<f64>,
+    ) -> Self {
+        let p = baseline.params();
+        let first = match baseline {
+            diflux_model::Baseline::Hez { .. } => [p[0], p[1].to_degrees() * 60.0, p[2]],
+            diflux_model::Baseline::Xyz { .. } => p,
+        };
+        Observed {
+            day,
+            values: [
+                Value::Number(first[0]),
+                Value::Number(first[1]),
+                Value::Number(first[2]),
+                scalar_baseline_nt.map_or(Value::NotObserved, Value::Number),
+            ],
+        }
+    }
+}
+
 /// Why a baseline file cannot be written.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BlvError {

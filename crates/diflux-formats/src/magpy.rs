@@ -320,6 +320,17 @@ pub fn parse(text: &str, file: &str) -> Result<MagpyDi, ParseError> {
     })
 }
 
+/// Reads and parses a DI file.
+pub fn read(path: &std::path::Path) -> Result<MagpyDi, ParseError> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| ParseError {
+        file: name.clone(),
+        line: 0,
+        reason: format!("cannot read: {e}"),
+    })?;
+    parse(&text, &name)
+}
+
 /// Which mark readings were taken in the face of the D readings with zenith distance 90°.
 ///
 /// The file does not say: `Miren:` holds two readings per face, before (1-4) and after (5-8)

@@ -309,3 +309,27 @@ fn the_checker_refuses_each_malformed_file_with_its_line() {
             .contains("how the adopted")
     );
 }
+
+#[test]
+fn observed_lines_from_reduced_baselines() {
+    let hez = diflux_model::Baseline::Hez {
+        n0: 20_912.46,
+        d0: (-12.84f64 / 60.0).to_radians(),
+        z0: -43_021.72,
+    };
+    let o = Observed::from_baseline(3, &hez, Some(1.65));
+    assert_eq!(o.values[0], Value::Number(20_912.46));
+    assert!(
+        (o.values[1].number().unwrap() - -12.84).abs() < 1e-9,
+        "D0 in minutes"
+    );
+    assert_eq!(o.values[3], Value::Number(1.65));
+    let xyz = diflux_model::Baseline::Xyz {
+        x0: 1.0,
+        y0: 2.0,
+        z0: 3.0,
+    };
+    let o = Observed::from_baseline(4, &xyz, None);
+    assert_eq!(o.values[1], Value::Number(2.0));
+    assert_eq!(o.values[3], Value::NotObserved);
+}

@@ -506,3 +506,69 @@ fn file_name_patterns() {
     assert!(variometer::expand_pattern("{iaga}{date}.sec", "x", d).is_err());
     assert!(variometer::expand_pattern("{iaga", "x", d).is_err());
 }
+
+#[test]
+fn one_minute_hdzf_file() {
+    // D in minutes of arc; a definitive one-minute file with a Publication Date line.
+    let mut f = file(vec![
+        sample(
+            "2026-02-01T00:00:00Z",
+            [20_950.1, 245.37, 43_020.5, 48_200.3],
+        ),
+        sample(
+            "2026-02-01T00:02:00Z",
+            [20_950.4, 245.41, 43_020.2, 88888.0],
+        ),
+    ]);
+    f.header.mandatory[7] = "HDZF".into();
+    f.header.mandatory[10] = "1-minute (00:15-01:45)".into();
+    f.header.mandatory[11] = "definitive".into();
+    f.header.other = vec![("Publication Date".into(), "2027-06-01".into())];
+    f.columns = ["TSTH".into(), "TSTD".into(), "TSTZ".into(), "TSTF".into()];
+    f.elements = ['H', 'D', 'Z', 'F'];
+    let back = iaga2002::parse(&iaga2002::write(&f).unwrap(), "tst20260201dmin.min").unwrap();
+    assert_eq!(back, f);
+    assert_eq!(back.header.interval_seconds(), Some(60.0));
+    assert_eq!(back.header.get("Publication Date"), Some("2027-06-01"));
+    assert_eq!(back.column_of('d'), Some(1));
+    // The missing minute between the two lines is a gap for the source.
+    let s = Series::from_file(&back);
+    let e = variometer::interpolate(&[&s], 0, s.times[0] + 60.0, 90.0).unwrap_err();
+    assert!(
+        matches!(e, VariometerError::Gap { length_s, .. } if length_s == 120.0),
+        "{e}"
+    );
+    assert!(
+        (variometer::interpolate(&[&s], 1, s.times[0] + 60.0, 120.0).unwrap() - 245.39).abs()
+            < 1e-9
+    );
+}
+
+#[test]
+fn a_malformed_or_different_daily_file_is_an_error_of_the_source() {
+    let dir = scratch("vario-bad");
+    write_day(
+        &dir,
+        "tst20260104vsec.sec",
+        vec![sample("2026-01-04T12:00:00Z", [0.0; 4])],
+    );
+    let mut other = file(vec![sample("2026-01-05T12:00:00Z", [0.0; 4])]);
+    other.header.mandatory[7] = "XYZF".into();
+    other.columns = ["TSTX".into(), "TSTY".into(), "TSTZ".into(), "TSTF".into()];
+    other.elements = ['X', 'Y', 'Z', 'F'];
+    std::fs::write(
+        dir.join("tst20260105vsec.sec"),
+        iaga2002::write(&other).unwrap(),
+    )
+    .unwrap();
+    std::fs::write(dir.join("tst20260106vsec.sec"), "not an IAGA file\n").unwrap();
+    let mut v = source(dir, GapLimits::default());
+    v.vector_at(t("2026-01-04T12:00:00Z")).unwrap();
+    let e = v.vector_at(t("2026-01-05T12:00:00Z")).unwrap_err();
+    assert!(matches!(e, VariometerError::ColumnsDiffer { .. }), "{e}");
+    let e = v.vector_at(t("2026-01-06T12:00:00Z")).unwrap_err();
+    assert!(
+        matches!(&e, VariometerError::Parse(p) if p.line == 1 && p.file.ends_with("tst20260106vsec.sec")),
+        "{e}"
+    );
+}

@@ -521,3 +521,94 @@ fn nxy_epsilon_z_difference_is_in_the_linear_estimator() {
     assert!((ours_minus_magpy_d + bias_d).abs() < 0.01);
     assert!((ours_minus_magpy_i + bias_i).abs() < 0.01);
 }
+
+/// A variometer that is not a directory of files: fixed values, with or without F, columns
+/// named as given.
+struct Fixed {
+    elements: [char; 3],
+    f: Option<f64>,
+}
+
+impl diflux_formats::variometer::VariometerSource for Fixed {
+    fn vector_at(
+        &mut self,
+        _: jiff::Timestamp,
+    ) -> Result<diflux_formats::variometer::VarioValues, diflux_formats::variometer::VariometerError>
+    {
+        Ok(diflux_formats::variometer::VarioValues {
+            elements: self.elements,
+            vector: [200.0, 290.0, 55.0],
+        })
+    }
+    fn scalar_at(
+        &mut self,
+        _: jiff::Timestamp,
+    ) -> Result<Option<f64>, diflux_formats::variometer::VariometerError> {
+        Ok(self.f)
+    }
+}
+
+#[test]
+fn import_refuses_unknown_orientation_and_missing_f() {
+    let sxy = magpy::parse(&di_text("2020-03-03_18-17-00_A_SXY.txt"), "s").unwrap();
+    let mut hdz = Fixed {
+        elements: ['H', 'D', 'Z'],
+        f: Some(37_820.0),
+    };
+    let e = magpy::to_set_file(&sxy, &mut hdz, &ImportOptions::default()).unwrap_err();
+    assert!(
+        matches!(e, ImportError::Orientation(ref c) if c == "HDZ"),
+        "{e}"
+    );
+    let mut no_f = Fixed {
+        elements: ['H', 'E', 'Z'],
+        f: None,
+    };
+    let e = magpy::to_set_file(&sxy, &mut no_f, &ImportOptions::default()).unwrap_err();
+    assert!(matches!(e, ImportError::NoScalar), "{e}");
+    let opts = ImportOptions {
+        scalar: magpy::ScalarSource::DiFile,
+        ..ImportOptions::default()
+    };
+    let e = magpy::to_set_file(&sxy, &mut no_f, &opts).unwrap_err();
+    assert!(matches!(e, ImportError::NoScalar), "{e}");
+    let e = magpy::read(std::path::Path::new("/nonexistent/di.txt")).unwrap_err();
+    assert!(e.to_string().contains("cannot read"), "{e}");
+}
+
+#[test]
+fn xyz_as_named_gives_xyz_baselines_and_the_same_field() {
+    let file = "2015-02-04_19-02-00_2_NXY.txt";
+    let di = magpy::read(&common::magpy_dir().join("difiles").join(file)).unwrap();
+    let (set, report) =
+        magpy::to_set_file(&di, &mut vario("NXY"), &ImportOptions::default()).unwrap();
+    assert_eq!(report.orientation, diflux_model::Orientation::Xyz);
+    assert_eq!(set.variometer.as_ref().unwrap().orientation, "XYZ");
+    let rs = set.to_reading_set().unwrap();
+    let r = reduce(&rs, Method::Exact).unwrap();
+    assert!(matches!(
+        r.baseline,
+        Some(diflux_model::Baseline::Xyz { .. })
+    ));
+    let (hez, _) = import_and_reduce(file, "NXY");
+    let (a, b) = (&r.field, &hez.field);
+    println!(
+        "XYZ vs HEZ at the mean time: dD {:.5}° dI {:.5}° dF {:.3} nT",
+        wrap180((a.declination - b.declination) / DEG),
+        (a.inclination - b.inclination) / DEG,
+        a.intensity - b.intensity
+    );
+    // Both interpretations fit the same readings; they differ in how the variations between
+    // readings are projected (H = 4116 nT here, so 1 nT of E is 0.014° of D).
+    assert!(wrap180((a.declination - b.declination) / DEG).abs() < 0.05);
+    assert!(((a.inclination - b.inclination) / DEG).abs() < 0.005);
+    assert!((a.intensity - b.intensity).abs() < 0.5);
+    println!(
+        "residual RMS: XYZ {:.3} nT, HEZ {:.3} nT",
+        r.residual_rms_nt.unwrap(),
+        hez.residual_rms_nt.unwrap()
+    );
+    // The file's own header says "Sensor Orientation HDZ": the HEZ reading fits better.
+    assert!(r.residual_rms_nt.unwrap() < 2.0);
+    assert!(hez.residual_rms_nt.unwrap() < r.residual_rms_nt.unwrap());
+}
