@@ -760,3 +760,56 @@ pub fn to_set_file(
         },
     ))
 }
+
+/// The fluxgate's scale value from the scale-value reading: the change of S that the model
+/// predicts between it and the I reading it was turned from (0.03° to 0.5° away in β),
+/// divided by the change observed. 1 for a perfect probe; MagPy computes the same ratio.
+pub fn scale_value(
+    set: &SetFile,
+    scale: &ReadingFile,
+    reduction: &diflux_model::Reduction,
+) -> Result<f64, ImportError> {
+    let baseline = reduction.baseline.ok_or(ImportError::NoScalar)?;
+    let mut with_scale = set.clone();
+    with_scale.readings.push(scale.clone());
+    let rs = with_scale.to_reading_set()?;
+    let (scale_reading, others) = rs.readings.split_last().expect("pushed above");
+    let reference = others
+        .iter()
+        .filter(|r| r.kind == diflux_model::Kind::Inclination)
+        .filter(|r| {
+            let d = wrap_pi(r.pose.beta - scale_reading.pose.beta).abs() / DEG;
+            (0.03..0.5).contains(&d)
+        })
+        .min_by(|a, b| {
+            let da = wrap_pi(a.pose.beta - scale_reading.pose.beta).abs();
+            let db = wrap_pi(b.pose.beta - scale_reading.pose.beta).abs();
+            da.total_cmp(&db)
+        })
+        .ok_or_else(|| ImportError::Reading {
+            line: 0,
+            reason: "no I reading 0.03° to 0.5° from the scale-value reading".into(),
+        })?;
+    let errs = diflux_model::InstrumentErrors::collimation(
+        reduction.gamma,
+        reduction.epsilon,
+        reduction.sensor_offset_nt,
+    );
+    let predict = |r: &diflux_model::Reading| {
+        diflux_model::sensor_output(
+            &baseline.field_vector(r.variometer.unwrap_or([0.0; 3])),
+            &r.pose,
+            &errs,
+        )
+    };
+    let observed = scale_reading.s_nt - reference.s_nt;
+    if observed.abs() < 1.0 {
+        return Err(ImportError::Reading {
+            line: 0,
+            reason: format!(
+                "the scale-value reading changes S by {observed:.2} nT only: no scale value"
+            ),
+        });
+    }
+    Ok((predict(scale_reading) - predict(reference)) / observed)
+}

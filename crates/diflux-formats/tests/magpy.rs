@@ -201,14 +201,14 @@ fn the_mark_face_rule_decides_only_the_sense_of_d() {
 
 #[test]
 fn the_residual_sign_reverses_the_field() {
-    // With S = −residual every reading is read the other way round: the same fit with the
-    // field reversed, which the position labels then contradict (the I readings no longer sit
-    // on the nulls of positive inclination), so the set is refused or gives I of the other sign.
+    // With S = −residual every reading is read the other way round: the first D readings
+    // point west, and the fit is the same with the field reversed.
     let file = "2020-03-03_18-17-00_A_SXY.txt";
     let di = magpy::parse(&di_text(file), file).unwrap();
     let mut v = vario("SXY");
     let opts = ImportOptions {
         residual_sign: -1.0,
+        mark_face: MarkFace::FirstPair,
         ..magpy_options()
     };
     let (set, _) = magpy::to_set_file(&di, &mut v, &opts).unwrap();
@@ -218,9 +218,15 @@ fn the_residual_sign_reverses_the_field() {
         .map(|r| r.position.clone().unwrap())
         .collect();
     assert_eq!(&labels[..2], ["D2", "D2"]);
-    if let Ok(r) = reduce(&set.to_reading_set().unwrap(), Method::Exact) {
-        assert!(r.field.inclination > 0.0, "I {}", r.field.inclination / DEG);
-    }
+    let r = reduce(&set.to_reading_set().unwrap(), Method::Exact).unwrap();
+    // The reversed field: D + 180°, −I, −S0.
+    assert!(
+        (r.field.inclination / DEG - 57.1879).abs() < 0.01,
+        "I {}",
+        r.field.inclination / DEG
+    );
+    assert!(wrap180(r.field.declination / DEG - 195.684).abs() < 0.01);
+    assert!((r.d_half.sensor_offset_nt + 5.123).abs() < 0.01);
 }
 
 #[test]
@@ -611,4 +617,24 @@ fn xyz_as_named_gives_xyz_baselines_and_the_same_field() {
     // The file's own header says "Sensor Orientation HDZ": the HEZ reading fits better.
     assert!(r.residual_rms_nt.unwrap() < 2.0);
     assert!(hez.residual_rms_nt.unwrap() < r.residual_rms_nt.unwrap());
+}
+
+#[test]
+fn scale_value_from_the_scale_reading() {
+    let file = "2015-02-04_19-02-00_2_NXY.txt";
+    let di = magpy::parse(&di_text(file), file).unwrap();
+    let (set, report) = magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap();
+    let r = reduce(&set.to_reading_set().unwrap(), Method::Exact).unwrap();
+    let scale = report.scale_reading.unwrap();
+    assert_eq!(scale.s_nt, 178.2);
+    let k = magpy::scale_value(&set, &scale, &r).unwrap();
+    println!("NXY scale value {k:.4}");
+    assert!((k - 1.0).abs() < 0.02, "scale value {k}");
+    // SXY's last reading repeats an I position with the same residual: no scale value.
+    let file = "2020-03-03_18-17-00_A_SXY.txt";
+    let di = magpy::parse(&di_text(file), file).unwrap();
+    let (set, report) = magpy::to_set_file(&di, &mut vario("SXY"), &magpy_options()).unwrap();
+    let r = reduce(&set.to_reading_set().unwrap(), Method::Exact).unwrap();
+    let e = magpy::scale_value(&set, &report.scale_reading.unwrap(), &r).unwrap_err();
+    assert!(e.to_string().contains("0.03° to 0.5°"), "{e}");
 }
