@@ -550,6 +550,15 @@ pub fn to_set_file(
     vario: &mut dyn VariometerSource,
     options: &ImportOptions,
 ) -> Result<(SetFile, ImportReport), ImportError> {
+    if di.positions.len() < 16 {
+        return Err(ImportError::Reading {
+            line: di.positions.last().map_or(0, |p| p.line),
+            reason: format!(
+                "{} readings: a set needs eight D and eight I readings",
+                di.positions.len()
+            ),
+        });
+    }
     let u = di.unit.to_deg();
     let vario_err = |line: usize| move |source| ImportError::Variometer { line, source };
     let mut orientation = None;
@@ -577,7 +586,7 @@ pub fn to_set_file(
             kind: if k < 8 { 'D' } else { 'I' },
         });
     }
-    let orientation = orientation.expect("at least 16 readings");
+    let orientation = orientation.expect("checked: at least 16 readings");
 
     // D half: labels and the circle reading of magnetic north.
     let d_labels = label_d(&prepared[..8], options.residual_sign)?;

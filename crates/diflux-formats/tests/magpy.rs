@@ -578,6 +578,10 @@ fn import_refuses_unknown_orientation_and_missing_f() {
     };
     let e = magpy::to_set_file(&sxy, &mut no_f, &opts).unwrap_err();
     assert!(matches!(e, ImportError::NoScalar), "{e}");
+    let mut short = sxy.clone();
+    short.positions.truncate(12);
+    let e = magpy::to_set_file(&short, &mut hdz, &ImportOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("12 readings"), "{e}");
     let e = magpy::read(std::path::Path::new("/nonexistent/di.txt")).unwrap_err();
     assert!(e.to_string().contains("cannot read"), "{e}");
 }
