@@ -23,15 +23,20 @@ pub fn variometer_dir() -> &'static Path {
             if sec.exists() {
                 continue;
             }
+            // Unzip beside and rename, so that an interrupted run never leaves half a file.
+            let tmp = out.join(format!("tmp-{}", std::process::id()));
+            std::fs::create_dir_all(&tmp).expect("temp dir");
             let status = Command::new("unzip")
                 .arg("-o")
                 .arg("-q")
                 .arg(magpy_dir().join("variometer").join(zip))
                 .arg("-d")
-                .arg(&out)
+                .arg(&tmp)
                 .status()
                 .expect("the tests need Debian's unzip");
             assert!(status.success(), "unzip {zip} failed");
+            std::fs::rename(tmp.join(sec.file_name().unwrap()), &sec).expect("unzipped file");
+            let _ = std::fs::remove_dir_all(&tmp);
         }
         out
     })
