@@ -6,10 +6,15 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-/// `/work/shared/data/magpy` or `$DIFLUX_TEST_DATA/magpy`.
+/// `$DIFLUX_TEST_DATA/magpy`, or `shared/data/magpy` beside the repository (where a clone
+/// of the project finds the observatory data it is tested with).
 pub fn magpy_dir() -> PathBuf {
-    let root = std::env::var("DIFLUX_TEST_DATA").unwrap_or_else(|_| "/work/shared/data".into());
-    Path::new(&root).join("magpy")
+    let root = std::env::var_os("DIFLUX_TEST_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
+    let dir = root.join("magpy");
+    assert!(dir.join("EXPECTED.md").exists(), "MagPy test data not found at {}", dir.display());
+    dir
 }
 
 /// A directory holding the unzipped one-second variometer files (needs Debian's `unzip`).
