@@ -2,14 +2,13 @@
 //! both (a frozen encoder, or one that disagrees with the motor, is caught here).
 
 use std::f64::consts::{PI, TAU};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use crate::error::{DeviceErrorKind, DeviceResult};
 use crate::traits::{Encoder, EncoderReading, MotorAxis, MotorState};
 
 /// Motor and encoder of one axis.
-#[derive(Clone)]
 pub struct Axis {
     /// The motor controller.
     pub motor: Arc<dyn MotorAxis>,
@@ -19,6 +18,24 @@ pub struct Axis {
     pub agreement: f64,
     /// Longest a move may take (wall clock).
     pub move_timeout: Duration,
+    /// Encoder minus motor angle seen at recent stops; their mean is the fixed offset
+    /// between the two zeros, the scatter of single stops averaged out.
+    offsets: Mutex<Vec<f64>>,
+}
+
+/// Stops remembered for the offset estimate.
+const OFFSET_MEMORY: usize = 32;
+
+impl Clone for Axis {
+    fn clone(&self) -> Self {
+        Self {
+            motor: self.motor.clone(),
+            encoder: self.encoder.clone(),
+            agreement: self.agreement,
+            move_timeout: self.move_timeout,
+            offsets: Mutex::new(self.lock_offsets().clone()),
+        }
+    }
 }
 
 /// Where an axis stopped.
@@ -68,13 +85,48 @@ pub(crate) fn check_follow(
 }
 
 impl Axis {
-    /// Turns the axis until the encoder reads about `target` radians (within the motor's
-    /// stop scatter), then checks that the encoder followed the motor.
+    /// An axis of `motor` and `encoder`.
+    pub fn new(
+        motor: Arc<dyn MotorAxis>,
+        encoder: Arc<dyn Encoder>,
+        agreement: f64,
+        move_timeout: Duration,
+    ) -> Self {
+        Self {
+            motor,
+            encoder,
+            agreement,
+            move_timeout,
+            offsets: Mutex::new(Vec::new()),
+        }
+    }
+
+    fn lock_offsets(&self) -> std::sync::MutexGuard<'_, Vec<f64>> {
+        self.offsets.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Records an encoder-minus-motor offset and returns the mean of those remembered.
+    fn offset(&self, seen: f64) -> f64 {
+        let mut v = self.lock_offsets();
+        if v.len() == OFFSET_MEMORY {
+            v.remove(0);
+        }
+        v.push(seen);
+        // Mean on the circle, relative to the first so that wrapping cannot bias it.
+        let r = v[0];
+        r + v.iter().map(|o| wrap_pi(o - r)).sum::<f64>() / v.len() as f64
+    }
+
+    /// Turns the axis until the encoder reads `target` radians, then checks that the
+    /// encoder followed the motor. The landing error is the stop's scatter minus the mean
+    /// scatter of the remembered stops: within twice the scatter at first, approaching the
+    /// scatter as stops accumulate.
     pub async fn move_to(&self, target: f64) -> DeviceResult<AxisStop> {
         let e0 = self.encoder.read().await?;
         let m0 = self.motor.state().await?;
         // The motor's zero is not the encoder's: command the motor by the offset still to go.
-        let to_go = wrap_pi(target - e0.angle);
+        let offset = self.offset(wrap_pi(e0.angle - m0.position));
+        let to_go = wrap_pi(target - offset - m0.position);
         let m1 = self
             .motor
             .move_to(m0.position + to_go, self.move_timeout)
@@ -102,12 +154,12 @@ mod tests {
     use crate::fake::{FakeEncoder, FakeMotor};
 
     fn axis(m: &Arc<FakeMotor>, e: &Arc<FakeEncoder>) -> Axis {
-        Axis {
-            motor: m.clone(),
-            encoder: e.clone(),
-            agreement: 1f64.to_radians(),
-            move_timeout: Duration::from_secs(1),
-        }
+        Axis::new(
+            m.clone(),
+            e.clone(),
+            1f64.to_radians(),
+            Duration::from_secs(1),
+        )
     }
 
     #[tokio::test]

@@ -151,7 +151,8 @@ pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
         Arc::new(ModbusMotor::new(
             unit(name, at, link, c.timeout_ms),
             Clone::clone(prof),
-            Duration::from_secs_f64(c.poll_ms as f64 / 1000.0 / scale),
+            Duration::from_secs_f64(c.poll_ms as f64 / 1000.0 / scale)
+                .max(Duration::from_millis(2)),
             c.speed_deg_s,
             c.accel_deg_s2,
         ))
@@ -167,11 +168,13 @@ pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
     let axis = |m: Arc<ModbusMotor>,
                 e: Arc<ModbusEncoder>,
                 mc: &crate::config::MotorConfig,
-                ec: &crate::config::EncoderConfig| Axis {
-        motor: m,
-        encoder: e,
-        agreement: ec.motor_agreement_deg.to_radians(),
-        move_timeout: Duration::from_secs_f64(mc.move_timeout_ms as f64 / 1000.0 / scale),
+                ec: &crate::config::EncoderConfig| {
+        Axis::new(
+            m,
+            e,
+            ec.motor_agreement_deg.to_radians(),
+            Duration::from_secs_f64(mc.move_timeout_ms as f64 / 1000.0 / scale),
+        )
     };
 
     let c = config;

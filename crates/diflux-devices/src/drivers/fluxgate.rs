@@ -78,12 +78,18 @@ impl Device for AsciiFluxgate {
         self.unit.identity().await
     }
 
+    /// Saturation is healthy here: away from a field null the sensor is always saturated.
     async fn check(&self) -> DeviceResult<String> {
-        let r = self.measure(self.probe_samples).await?;
-        Ok(format!(
-            "{:+.3} nT (sd {:.3}, n {})",
-            r.mean_nt, r.std_nt, r.samples
-        ))
+        match self.measure(self.probe_samples).await {
+            Ok(r) => Ok(format!(
+                "{:+.3} nT (sd {:.3}, n {})",
+                r.mean_nt, r.std_nt, r.samples
+            )),
+            Err(e) if e.kind == DeviceErrorKind::Saturated => {
+                Ok("saturated (sensor not near a field null)".into())
+            }
+            Err(e) => Err(e),
+        }
     }
 }
 

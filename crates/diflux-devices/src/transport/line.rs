@@ -4,6 +4,8 @@
 //! A line is everything up to and including LF, handed over raw (terminator included) so
 //! that the profile's parser judges framing, checksum and content. Before a query is sent, bytes already
 //! received are discarded, so the tail of a late reply is not taken for the new answer.
+//! After a query times out, the line is held for the same time again and whatever arrives
+//! in that window is discarded, so a late reply cannot answer the next query.
 //! The port is kept open; when it is lost it is reopened with exponential backoff.
 
 use std::fmt;
@@ -111,6 +113,7 @@ impl AsciiLine {
             last_error: None,
             buf: Vec::new(),
             pending: None,
+            hold_until: None,
             stream: stream.clone(),
             stats: stats.clone(),
         };
@@ -210,6 +213,7 @@ struct Actor {
     last_error: Option<String>,
     buf: Vec<u8>,
     pending: Option<Pending>,
+    hold_until: Option<Instant>,
     stream: broadcast::Sender<Result<ReceivedLine, LinkError>>,
     stats: Arc<LineStats>,
 }
@@ -223,8 +227,12 @@ impl Actor {
             }
             let reopen_at = self.backoff.next_attempt(Instant::now());
             let deadline = self.pending.as_ref().map(|p| p.deadline);
+            let hold = self.hold_until.filter(|t| *t > Instant::now());
+            if hold.is_none() {
+                self.hold_until = None;
+            }
             tokio::select! {
-                job = rx.recv(), if self.pending.is_none() => match job {
+                job = rx.recv(), if self.pending.is_none() && hold.is_none() => match job {
                     None => break,
                     Some(job) => self.start(job).await,
                 },
@@ -245,6 +253,7 @@ impl Actor {
                 _ = tokio::time::sleep_until(deadline.unwrap_or_else(Instant::now)),
                     if deadline.is_some() => self.timed_out(),
                 _ = tokio::time::sleep_until(reopen_at), if self.port.is_none() => {}
+                _ = tokio::time::sleep_until(hold.unwrap_or_else(Instant::now)), if hold.is_some() => {}
             }
         }
     }
@@ -389,6 +398,7 @@ impl Actor {
         if let Some(p) = self.pending.take() {
             self.stats.timeouts.fetch_add(1, Ordering::Relaxed);
             self.buf.clear();
+            self.hold_until = Some(Instant::now() + p.timeout);
             let err = if p.got.is_empty() {
                 LinkError::Timeout(p.timeout)
             } else {

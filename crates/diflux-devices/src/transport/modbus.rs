@@ -3,7 +3,10 @@
 //!
 //! The task owns the port. Every request has a timeout. After an RTU timeout or error the
 //! tokio-modbus context is rebuilt and the line drained, because the RTU client has no
-//! transaction ids and would otherwise take a late reply for the answer to the next request.
+//! transaction ids and would otherwise take a late reply for the answer to the next request:
+//! after a timeout the bus stays silent for the late-reply window (the request's timeout
+//! again) and everything arriving in it is discarded; before every request the OS input
+//! buffer is cleared.
 //! Reply lengths and echoes are checked here, so a driver only sees well-formed replies.
 //! A lost port or connection is reopened on the next request, with exponential backoff
 //! between failed attempts.
@@ -151,10 +154,10 @@ impl LinkStats {
 pub struct ModbusLinkOptions {
     /// Reopen policy.
     pub backoff: BackoffConfig,
-    /// After a timeout or garbled reply the line must be quiet this long before the next
-    /// request (RTU only), so that the rest of a late reply is not taken for the next one.
+    /// After a garbled reply the line must be quiet this long before the next request
+    /// (RTU only), so that the rest of the reply is not taken for the next one.
     pub drain_quiet: Duration,
-    /// Upper bound of the drain.
+    /// Upper bound of a drain beyond its minimum (a device that never stops talking).
     pub drain_max: Duration,
 }
 
@@ -291,8 +294,11 @@ impl Session {
 enum Recovery {
     /// The reply was a complete frame (an exception): start afresh without draining.
     Rebuild,
-    /// The line may still carry (part of) a reply: rebuild and drain.
+    /// The line may still carry the rest of a garbled reply: drain until quiet, rebuild.
     Resync,
+    /// No reply in time: one may still come. Discard everything for the late-reply window
+    /// (the request's timeout again), then rebuild.
+    AwaitLate(Duration),
 }
 
 struct Actor {
@@ -343,7 +349,7 @@ impl Actor {
         let (err, recovery) = match outcome {
             Err(_) => {
                 self.stats.timeouts.fetch_add(1, Ordering::Relaxed);
-                (LinkError::Timeout(timeout), Recovery::Resync)
+                (LinkError::Timeout(timeout), Recovery::AwaitLate(timeout))
             }
             Ok(Ok(Ok(response))) => match check(request, response) {
                 Ok(reply) => return Ok(reply),
@@ -386,19 +392,24 @@ impl Actor {
     async fn recover(&mut self, recovery: Recovery) {
         match (recovery, self.session.take()) {
             (_, None) => {}
-            (Recovery::Rebuild | Recovery::Resync, Some(Session::Tcp { mut ctx })) => {
-                // A TCP stream cut mid-frame cannot be resynchronised: reconnect.
-                if matches!(recovery, Recovery::Resync) {
-                    let _ = ctx.disconnect().await;
-                } else {
-                    self.session = Some(Session::Tcp { ctx });
-                }
+            (Recovery::Rebuild, Some(session @ Session::Tcp { .. })) => {
+                self.session = Some(session);
+            }
+            (_, Some(Session::Tcp { mut ctx })) => {
+                // A TCP stream cut mid-frame cannot be resynchronised: reconnect. Transaction
+                // ids already keep late replies from being taken for later answers.
+                let _ = ctx.disconnect().await;
             }
             (recovery, Some(Session::Rtu { port, ctx })) => {
                 drop(ctx);
-                if matches!(recovery, Recovery::Resync) {
+                let min = match recovery {
+                    Recovery::Rebuild => None,
+                    Recovery::Resync => Some(Duration::ZERO),
+                    Recovery::AwaitLate(window) => Some(window),
+                };
+                if let Some(min) = min {
                     match port
-                        .drain(self.options.drain_quiet, self.options.drain_max)
+                        .drain(min, self.options.drain_quiet, min + self.options.drain_max)
                         .await
                     {
                         Ok(n) => {

@@ -60,11 +60,17 @@ impl SharedPort {
             .map_err(io::Error::from)
     }
 
-    /// Reads and discards bytes until the line has been quiet for `quiet`, for at most `max`.
-    /// Returns the number of bytes discarded.
-    pub(crate) async fn drain(&self, quiet: Duration, max: Duration) -> io::Result<usize> {
+    /// Reads and discards bytes for at least `min`, then until the line has been quiet for
+    /// `quiet`, for at most `max` in all. Returns the number of bytes discarded.
+    pub(crate) async fn drain(
+        &self,
+        min: Duration,
+        quiet: Duration,
+        max: Duration,
+    ) -> io::Result<usize> {
         self.clear_input()?;
-        let deadline = tokio::time::Instant::now() + max;
+        let start = tokio::time::Instant::now();
+        let (earliest, deadline) = (start + min, start + max.max(min));
         let mut reader = self.clone();
         let mut buf = [0u8; 256];
         let mut dropped = 0;
@@ -73,9 +79,10 @@ impl SharedPort {
             if now >= deadline {
                 return Ok(dropped);
             }
-            let wait = quiet.min(deadline - now);
-            match tokio::time::timeout(wait, reader.read(&mut buf)).await {
-                Err(_) => return Ok(dropped),
+            let wake = (now + quiet).max(earliest).min(deadline);
+            match tokio::time::timeout_at(wake, reader.read(&mut buf)).await {
+                Err(_) if tokio::time::Instant::now() >= earliest => return Ok(dropped),
+                Err(_) => {}
                 Ok(Ok(0)) => return Err(io::ErrorKind::UnexpectedEof.into()),
                 Ok(Ok(n)) => dropped += n,
                 Ok(Err(e)) => return Err(e),

@@ -1,0 +1,7 @@
+//! The drivers against the simulated instrument over pseudo-terminals and loopback TCP:
+//! normal operation, every injected fault, and the simulator's registers read by mbpoll.
+
+mod faults;
+mod mbpoll;
+mod normal;
+mod support;

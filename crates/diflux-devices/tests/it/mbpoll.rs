@@ -1,0 +1,1 @@
+//! The simulator's registers read with Debian's mbpoll.

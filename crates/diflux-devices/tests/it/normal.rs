@@ -1,0 +1,193 @@
+//! Normal operation over the RS-485 pseudo-terminal and Modbus TCP.
+
+use std::time::Duration;
+
+use diflux_devices::config::ModbusVia;
+use diflux_devices::probe_devices;
+use diflux_devices::traits::DeviceKind;
+
+use crate::support;
+
+/// Where a move may land: the circle stops within ±10′ of the motor's count (the
+/// simulator's stop scatter), and the encoder-to-motor offset the axis estimates from past
+/// stops carries their scatter too, so up to twice that, plus margin. Radians.
+const LANDING: f64 = 21.0 / 60.0 * std::f64::consts::PI / 180.0;
+
+fn angle_diff(a: f64, b: f64) -> f64 {
+    (a - b + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+async fn probe_over(via: ModbusVia) {
+    let sim = support::start().await;
+    let devices = sim.devices(via);
+    let report = probe_devices(&devices).await;
+    assert!(report.ok(), "{report}");
+    assert_eq!(report.rows.len(), 8);
+    let row = |name: &str| report.rows.iter().find(|r| r.device == name).unwrap();
+    // Identities as docs/devices.md gives them for the simulator.
+    assert_eq!(
+        row("motor_azimuth").identity.as_ref().unwrap().model,
+        "0x0a01"
+    );
+    assert_eq!(
+        row("motor_azimuth").identity.as_ref().unwrap().firmware,
+        "1.02"
+    );
+    assert_eq!(
+        row("encoder_elevation").identity.as_ref().unwrap().model,
+        "0x0e18"
+    );
+    assert_eq!(
+        row("encoder_elevation").identity.as_ref().unwrap().firmware,
+        "2.00"
+    );
+    assert_eq!(row("encoder_elevation").address, "unit 12");
+    assert_eq!(
+        row("inclinometer").identity.as_ref().unwrap().model,
+        "DFX-TLT2"
+    );
+    assert_eq!(row("fluxgate").identity.as_ref().unwrap().model, "DFX-FGE1");
+    assert_eq!(
+        row("mark_detector").identity.as_ref().unwrap().model,
+        "DFX-MRK1"
+    );
+    for r in &report.rows {
+        if r.kind != DeviceKind::Scalar {
+            assert!(r.round_trip.is_some(), "{} has no round trip", r.device);
+        }
+    }
+    let table = report.to_string();
+    for name in [
+        "motor_elevation",
+        "encoder_azimuth",
+        "scalar",
+        "all 8 devices ok",
+    ] {
+        assert!(table.contains(name), "{name} missing from\n{table}");
+    }
+    match via {
+        ModbusVia::Rtu => assert!(table.contains(&sim.endpoints().rs485.display().to_string())),
+        ModbusVia::Tcp => assert!(table.contains(&format!("tcp://{}", sim.endpoints().tcp))),
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn probe_reports_every_device_over_rtu() {
+    probe_over(ModbusVia::Rtu).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn probe_reports_every_device_over_tcp() {
+    probe_over(ModbusVia::Tcp).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn probe_from_config_validates_first() {
+    let sim = support::start().await;
+    let mut cfg = sim.config(ModbusVia::Rtu);
+    let report = diflux_devices::probe(&cfg).await.unwrap();
+    assert!(report.ok(), "{report}");
+    cfg.encoder_azimuth.timeout_ms = 0;
+    let err = diflux_devices::probe(&cfg).await.unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("devices.encoder_azimuth.timeout_ms: must be > 0"),
+        "{err}"
+    );
+}
+
+async fn axes_move(via: ModbusVia) {
+    let sim = support::start().await;
+    let d = sim.devices(via);
+    for (axis, targets) in [
+        (&d.azimuth, [1.0, 4.0, 0.2]),
+        (&d.elevation, [0.1, 3.0, 1.5]),
+    ] {
+        for target in targets {
+            let stop = axis.move_to(target).await.unwrap();
+            assert!(stop.motor.in_position && !stop.motor.moving);
+            let off = angle_diff(stop.encoder.angle, target);
+            assert!(off.abs() < LANDING, "landed {off} rad from {target}");
+            // The encoder resolves the landing to a count: 2^24 per turn.
+            assert!(stop.encoder.counts < 1 << 24);
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn axes_move_to_encoder_angles_over_rtu() {
+    axes_move(ModbusVia::Rtu).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn axes_move_to_encoder_angles_over_tcp() {
+    axes_move(ModbusVia::Tcp).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ascii_devices_and_scalar_stream() {
+    let sim = support::start_with(|c| {
+        c.instrument.azimuth_zero_deg = 0.0;
+        c.instrument.elevation_zero_arcsec = 0.0;
+        c.field.declination_deg = 3.0;
+    })
+    .await;
+    let d = sim.devices(ModbusVia::Rtu);
+    // Pointing north the sensor sees H and saturates; magnetic east (D1) is a null.
+    assert_eq!(
+        d.fluxgate.measure(5).await.unwrap_err().kind,
+        diflux_devices::DeviceErrorKind::Saturated
+    );
+    d.elevation.move_to(0.0).await.unwrap();
+    d.azimuth.move_to(93f64.to_radians()).await.unwrap();
+    let tilt = d.inclinometer.read().await.unwrap();
+    let range = 1800.0 / 206_264.806;
+    assert!(tilt.along.abs() < range && tilt.across.abs() < range);
+    assert!(tilt.temperature_c.is_some());
+    let f = d.fluxgate.measure(20).await.unwrap();
+    assert_eq!(f.samples, 20);
+    // Within ±12′ of the null: |S| ≲ H·sin(12′) ≈ 100 nT, plus tilt and collimation terms.
+    assert!(f.mean_nt.abs() < 300.0 && f.std_nt >= 0.0, "{f:?}");
+    let m = d.mark_detector.as_ref().unwrap().read().await.unwrap();
+    assert!((0.0..=1.0).contains(&m.level));
+    let s = d.scalar.as_ref().unwrap();
+    let r = s.next_reading(Duration::from_secs(1)).await.unwrap();
+    assert!((15_000.0..80_000.0).contains(&r.field_nt));
+    let t = r.device_time_ms.unwrap();
+    let now_ms = sim.handle().clock().now_ms();
+    assert!(
+        (now_ms - t).abs() < 5_000,
+        "stamped {t}, instrument clock {now_ms}"
+    );
+    let r2 = s.next_reading(Duration::from_secs(1)).await.unwrap();
+    // One line per instrument second.
+    assert!(r2.device_time_ms.unwrap() > t);
+    assert_eq!(s.latest().map(|l| l.at), Some(r2.at));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_task_serialises_all_units_on_the_bus() {
+    let sim = support::start().await;
+    let d = sim.devices(ModbusVia::Rtu);
+    let mut tasks = tokio::task::JoinSet::new();
+    for _ in 0..10 {
+        let (ea, ee) = (d.azimuth.encoder.clone(), d.elevation.encoder.clone());
+        let (ma, me) = (d.azimuth.motor.clone(), d.elevation.motor.clone());
+        tasks.spawn(async move {
+            ea.read().await?;
+            ee.read().await?;
+            ma.state().await?;
+            me.state().await.map(|_| ())
+        });
+    }
+    for r in tasks.join_all().await {
+        r.unwrap();
+    }
+    let links = d.modbus_links();
+    assert_eq!(links.len(), 1, "one bus, one task");
+    let stats = links[0].stats();
+    use diflux_devices::transport::modbus::LinkStats;
+    assert_eq!(LinkStats::get(&stats.requests), 40);
+    assert_eq!(LinkStats::get(&stats.timeouts), 0);
+    assert_eq!(LinkStats::get(&stats.opens), 1);
+}

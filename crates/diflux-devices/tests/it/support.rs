@@ -1,0 +1,130 @@
+//! Running the simulator for a test and pointing the drivers at it.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::Duration;
+
+use diflux_devices::config::{DevicesConfig, Endpoints, ModbusVia};
+use diflux_devices::transport::BackoffConfig;
+use diflux_devices::{DeviceError, Devices};
+use diflux_sim::{SimConfig, SimHandle, Simulator};
+
+/// Instrument seconds per real second in these tests: a 180° turn at 10 °/s takes 0.18 s.
+pub const SPEED: f64 = 100.0;
+
+/// A simulator in its own directory, removed when dropped.
+pub struct Sim {
+    pub handle: Option<SimHandle>,
+    pub dir: PathBuf,
+}
+
+impl Sim {
+    pub fn handle(&self) -> &SimHandle {
+        self.handle.as_ref().expect("running")
+    }
+
+    pub fn faults(&self) -> diflux_sim::Faults {
+        self.handle().faults()
+    }
+
+    pub fn endpoints(&self) -> Endpoints {
+        let t = self.handle().devices();
+        Endpoints {
+            rs485: t.rs485.clone(),
+            tcp: t.tcp,
+            inclinometer: t.inclinometer.clone(),
+            fluxgate: t.fluxgate.clone(),
+            mark: t.mark.clone(),
+            scalar: t.scalar.clone(),
+            units: t.units,
+        }
+    }
+
+    /// The drivers' configuration for this simulator, with short timeouts and backoff so
+    /// that fault tests run quickly.
+    pub fn config(&self, via: ModbusVia) -> DevicesConfig {
+        let profiles = diflux_protocol::DeviceProfiles::default();
+        let mut c = DevicesConfig::for_endpoints(&self.endpoints(), &profiles, SPEED, via);
+        let fast = BackoffConfig {
+            initial_ms: 20,
+            max_ms: 200,
+        };
+        for b in c.buses.values_mut() {
+            b.backoff = fast;
+        }
+        for m in [&mut c.motor_azimuth, &mut c.motor_elevation] {
+            m.timeout_ms = 100;
+        }
+        for e in [&mut c.encoder_azimuth, &mut c.encoder_elevation] {
+            e.timeout_ms = 100;
+        }
+        c.inclinometer.timeout_ms = 200;
+        c.inclinometer.serial.backoff = fast;
+        c.fluxgate.timeout_ms = 200;
+        c.fluxgate.serial.backoff = fast;
+        if let Some(m) = c.mark_detector.as_mut() {
+            m.timeout_ms = 200;
+            m.serial.backoff = fast;
+        }
+        if let Some(s) = c.scalar.as_mut() {
+            s.timeout_ms = 200;
+            s.serial.backoff = fast;
+        }
+        c
+    }
+
+    pub fn devices(&self, via: ModbusVia) -> Devices {
+        diflux_devices::connect(&self.config(via)).expect("valid configuration")
+    }
+}
+
+impl Drop for Sim {
+    fn drop(&mut self) {
+        if let Some(h) = self.handle.take() {
+            h.shutdown();
+        }
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// Starts a simulator at [`SPEED`] with its TCP server on a free port.
+pub async fn start() -> Sim {
+    start_with(|_| {}).await
+}
+
+/// Starts a simulator after `tweak` has adjusted its configuration.
+pub async fn start_with(tweak: impl FnOnce(&mut SimConfig)) -> Sim {
+    static N: AtomicU32 = AtomicU32::new(0);
+    let dir = std::env::temp_dir().join(format!(
+        "diflux-devices-it-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut cfg = SimConfig::default();
+    cfg.clock.speed = SPEED;
+    cfg.endpoints.tcp_port = 0;
+    cfg.variometer.backfill = false;
+    tweak(&mut cfg);
+    let handle = Simulator::start(cfg, &dir).await.expect("simulator starts");
+    Sim {
+        handle: Some(handle),
+        dir,
+    }
+}
+
+/// Retries `f` until it succeeds or `within` has passed; returns the last error otherwise.
+pub async fn eventually<T, F, Fut>(within: Duration, mut f: F) -> Result<T, DeviceError>
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = Result<T, DeviceError>>,
+{
+    let deadline = tokio::time::Instant::now() + within;
+    loop {
+        match f().await {
+            Ok(v) => return Ok(v),
+            Err(e) if tokio::time::Instant::now() >= deadline => return Err(e),
+            Err(_) => tokio::time::sleep(Duration::from_millis(10)).await,
+        }
+    }
+}
