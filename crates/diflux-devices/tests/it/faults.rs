@@ -71,10 +71,10 @@ async fn late_rtu_reply_is_not_taken_for_the_next_answer() {
     let sim = support::start().await;
     let d = sim.devices(ModbusVia::Rtu);
     let before = d.azimuth.encoder.read().await.unwrap();
-    // The encoder answers 150 ms after the driver's 100 ms timeout has expired.
+    // The encoder answers 150 ms after the driver's timeout has expired.
     sim.faults().link(
         DeviceId::EncoderAzimuth,
-        LinkFault::LateReply(Duration::from_millis(150)),
+        LinkFault::LateReply(Duration::from_millis(support::MODBUS_TIMEOUT_MS + 150)),
         Some(1),
     );
     let err = d.azimuth.encoder.read().await.unwrap_err();
@@ -102,7 +102,7 @@ async fn late_ascii_reply_is_not_taken_for_the_next_answer() {
     let d = sim.devices(ModbusVia::Rtu);
     sim.faults().link(
         DeviceId::Inclinometer,
-        LinkFault::LateReply(Duration::from_millis(300)),
+        LinkFault::LateReply(Duration::from_millis(support::ASCII_TIMEOUT_MS + 200)),
         Some(1),
     );
     let err = d.inclinometer.identify().await.unwrap_err();
@@ -381,7 +381,7 @@ async fn stuck_encoder_is_caught_by_the_axis() {
     let d = sim.devices(ModbusVia::Rtu);
     d.azimuth.move_to(1.0).await.unwrap();
     sim.faults().encoder_stuck(AxisId::Azimuth, true);
-    let err = d.azimuth.move_to(2.0).await.unwrap_err();
+    let err = d.azimuth.move_to(4.0).await.unwrap_err();
     named(&err, "encoder_azimuth");
     assert!(
         matches!(err.kind, DeviceErrorKind::EncoderStuck { .. }),

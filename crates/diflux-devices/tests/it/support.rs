@@ -12,6 +12,11 @@ use diflux_sim::{SimConfig, SimHandle, Simulator};
 /// Instrument seconds per real second in these tests: a 180° turn at 10 °/s takes 0.18 s.
 pub const SPEED: f64 = 100.0;
 
+/// Request timeout of the Modbus devices in these tests.
+pub const MODBUS_TIMEOUT_MS: u64 = 250;
+/// Query timeout of the ASCII devices in these tests.
+pub const ASCII_TIMEOUT_MS: u64 = 400;
+
 /// A simulator in its own directory, removed when dropped.
 pub struct Sim {
     pub handle: Option<SimHandle>,
@@ -40,8 +45,8 @@ impl Sim {
         }
     }
 
-    /// The drivers' configuration for this simulator, with short timeouts and backoff so
-    /// that fault tests run quickly.
+    /// The drivers' configuration for this simulator, with short backoff and timeouts short
+    /// enough for fault tests to run quickly, long enough for a loaded 2-core machine.
     pub fn config(&self, via: ModbusVia) -> DevicesConfig {
         let profiles = diflux_protocol::DeviceProfiles::default();
         let mut c = DevicesConfig::for_endpoints(&self.endpoints(), &profiles, SPEED, via);
@@ -53,21 +58,23 @@ impl Sim {
             b.backoff = fast;
         }
         for m in [&mut c.motor_azimuth, &mut c.motor_elevation] {
-            m.timeout_ms = 100;
+            m.timeout_ms = MODBUS_TIMEOUT_MS;
         }
         for e in [&mut c.encoder_azimuth, &mut c.encoder_elevation] {
-            e.timeout_ms = 100;
+            e.timeout_ms = MODBUS_TIMEOUT_MS;
+            // Just above the simulated motors' 10 °/s, so that a leaping count is a jump.
+            e.max_rate_deg_s = 12.0;
         }
-        c.inclinometer.timeout_ms = 200;
+        c.inclinometer.timeout_ms = ASCII_TIMEOUT_MS;
         c.inclinometer.serial.backoff = fast;
-        c.fluxgate.timeout_ms = 200;
+        c.fluxgate.timeout_ms = ASCII_TIMEOUT_MS;
         c.fluxgate.serial.backoff = fast;
         if let Some(m) = c.mark_detector.as_mut() {
-            m.timeout_ms = 200;
+            m.timeout_ms = ASCII_TIMEOUT_MS;
             m.serial.backoff = fast;
         }
         if let Some(s) = c.scalar.as_mut() {
-            s.timeout_ms = 200;
+            s.timeout_ms = ASCII_TIMEOUT_MS;
             s.serial.backoff = fast;
         }
         c
