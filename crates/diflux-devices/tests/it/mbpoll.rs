@@ -60,23 +60,20 @@ async fn read(via: Via<'_>, unit: u8, table: u8, start: u16, count: u16) -> (boo
         .map(String::from)
         .to_vec(),
     };
-    args.extend(
-        [
-            "-a".to_string(),
-            unit.to_string(),
-            "-t".into(),
-            table.to_string(),
-            "-0".into(),
-            "-r".into(),
-            start.to_string(),
-            "-c".into(),
-            count.to_string(),
-            "-1".into(),
-            "-o".into(),
-            "1".into(),
-        ]
-        .into_iter(),
-    );
+    args.extend([
+        "-a".to_string(),
+        unit.to_string(),
+        "-t".into(),
+        table.to_string(),
+        "-0".into(),
+        "-r".into(),
+        start.to_string(),
+        "-c".into(),
+        count.to_string(),
+        "-1".into(),
+        "-o".into(),
+        "1".into(),
+    ]);
     args.push(match via {
         Via::Tcp(_) => "127.0.0.1".into(),
         Via::Rtu(path) => path.into(),
