@@ -885,6 +885,30 @@ impl ScalarConfig {
     }
 }
 
+impl DevicesConfig {
+    /// Reads the `[devices]` section of a whole daemon configuration file, ignoring the
+    /// other sections. Syntax and unknown keys are errors (with line and column); values
+    /// are checked by [`DevicesConfig::validate`].
+    pub fn from_toml_section(text: &str) -> Result<Self, ConfigError> {
+        #[derive(Deserialize)]
+        struct Document {
+            devices: Option<DevicesConfig>,
+        }
+        let doc: Document = toml::from_str(text).map_err(|e| {
+            ConfigError(vec![ConfigIssue {
+                path: "devices".into(),
+                message: e.to_string().trim_end().to_string(),
+            }])
+        })?;
+        doc.devices.ok_or_else(|| {
+            ConfigError(vec![ConfigIssue {
+                path: "devices".into(),
+                message: "no [devices] section".into(),
+            }])
+        })
+    }
+}
+
 /// Where a set of devices is served, as the simulator reports it (`diflux_sim::DeviceTable`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Endpoints {
@@ -990,6 +1014,8 @@ pub fn profile_table<P: Serialize>(profile: &P) -> toml::Table {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const SIM_SAMPLE: &str = include_str!("../config/sim-devices.toml");
 
     const EXAMPLE: &str = r#"
         [buses.rs485]
@@ -1122,6 +1148,50 @@ mod tests {
             )),
             "{p:#?}"
         );
+    }
+
+    #[test]
+    fn section_of_a_daemon_file() {
+        let doc = format!(
+            "[daemon]\nschedule = \"0 2 * * *\"\n\n{}",
+            EXAMPLE
+                .lines()
+                .map(|l| match l.trim().strip_prefix('[') {
+                    Some(rest) => format!("[devices.{rest}"),
+                    None => l.to_string(),
+                })
+                .collect::<Vec<_>>()
+                .join("\n")
+        );
+        let c = DevicesConfig::from_toml_section(&doc).unwrap();
+        assert_eq!(c, parse(EXAMPLE));
+        let e = DevicesConfig::from_toml_section("[daemon]\n").unwrap_err();
+        assert_eq!(e.0[0].to_string(), "devices: no [devices] section");
+        let typo = doc.replace(
+            "[devices.inclinometer]",
+            "[devices.inclinometer]\ntimeout = 1",
+        );
+        let e = DevicesConfig::from_toml_section(&typo).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("timeout") && msg.contains("line"), "{msg}");
+    }
+
+    #[test]
+    fn sample_configuration_for_the_standalone_simulator_is_valid() {
+        let c = DevicesConfig::from_toml_section(SIM_SAMPLE).unwrap();
+        let r = c.resolve().unwrap();
+        assert_eq!(
+            r.buses["rs485"].port,
+            PathBuf::from("/tmp/diflux-sim/rs485")
+        );
+        assert_eq!(
+            r.motor_elevation.0,
+            ModbusAt::Rtu {
+                bus: "rs485".into(),
+                unit: 2
+            }
+        );
+        assert_eq!(r.scalar, Some(ScalarProfile::default()));
     }
 
     #[test]

@@ -191,3 +191,17 @@ async fn one_task_serialises_all_units_on_the_bus() {
     assert_eq!(LinkStats::get(&stats.timeouts), 0);
     assert_eq!(LinkStats::get(&stats.opens), 1);
 }
+
+/// The commissioning flow of the README: the sample configuration for `difluxd sim`,
+/// pointed at this test's simulator directory, probes clean.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sample_configuration_probes_the_simulator() {
+    let sim = support::start().await;
+    let text = include_str!("../../config/sim-devices.toml")
+        .replace("/tmp/diflux-sim", &sim.dir.display().to_string())
+        .replace("time_scale = 1.0", &format!("time_scale = {:.1}", support::SPEED));
+    let cfg = diflux_devices::DevicesConfig::from_toml_section(&text).unwrap();
+    let report = diflux_devices::probe(&cfg).await.unwrap();
+    assert!(report.ok(), "{report}");
+    assert_eq!(report.rows.len(), 8);
+}
