@@ -53,6 +53,14 @@ impl SimClock {
         Duration::from_secs_f64((sim_s / self.inner.speed).max(0.0))
     }
 
+    /// Sleeps for a real duration, skipping waits below the timer's millisecond resolution
+    /// (a fast clock would otherwise round every microsecond latency up to a millisecond).
+    pub async fn sleep_real(d: Duration) {
+        if d >= Duration::from_micros(500) {
+            tokio::time::sleep(d).await;
+        }
+    }
+
     /// Sleeps until the instrument clock reads `unix_s`.
     pub async fn sleep_until(&self, unix_s: f64) {
         let d = unix_s - self.now_s();

@@ -266,6 +266,15 @@ impl Simulator {
         let variometer_dir = dir.join("variometer");
         let writer = IagaWriter::new(&variometer_dir, cfg.variometer.clone())
             .map_err(io(format!("creating {}", variometer_dir.display())))?;
+        if cfg.variometer.backfill {
+            // The day is regenerated from midnight with this run's truth: an older file of the
+            // same day (another run, another seed) must not be mixed into it.
+            let today = writer.path_for((t_start * 1000.0) as i64);
+            if today.exists() {
+                std::fs::remove_file(&today)
+                    .map_err(io(format!("replacing {}", today.display())))?;
+            }
+        }
         truth
             .write(t_start)
             .map_err(io(format!("writing {}", truth.path().display())))?;

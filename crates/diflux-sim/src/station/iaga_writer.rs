@@ -94,6 +94,25 @@ pub fn data_line(unix_ms: i64, values: [f64; 4]) -> String {
     s
 }
 
+/// The time (Unix ms) of the last data line of a file's text.
+fn last_time(text: &str) -> Option<i64> {
+    let l = text
+        .lines()
+        .rev()
+        .find(|l| l.len() >= 23 && l.as_bytes()[0].is_ascii_digit())?;
+    let n = |r: std::ops::Range<usize>| l.get(r)?.parse::<u32>().ok();
+    CivilTime {
+        year: n(0..4)? as i32,
+        month: n(5..7)? as u8,
+        day: n(8..10)? as u8,
+        hour: n(11..13)? as u8,
+        minute: n(14..16)? as u8,
+        second: n(17..19)? as u8,
+        millis: n(20..23)? as u16,
+    }
+    .to_unix_ms()
+}
+
 /// The daily file name, e.g. `sim20261212vsec.sec`.
 pub fn file_name(code: &str, unix_ms: i64) -> String {
     let t = CivilTime::from_unix_ms(unix_ms);
@@ -112,6 +131,8 @@ pub struct IagaWriter {
     cfg: VariometerConfig,
     day: i64,
     out: Option<BufWriter<File>>,
+    /// Seconds up to this instant (Unix ms) are already in the open file.
+    written_until: i64,
 }
 
 impl IagaWriter {
@@ -123,16 +144,23 @@ impl IagaWriter {
             cfg,
             day: i64::MIN,
             out: None,
+            written_until: i64::MIN,
         })
     }
 
     /// Writes the line of second `unix_ms` (a multiple of 1000), opening the day's file (with
-    /// its header) when needed. Seconds must come in increasing order.
+    /// its header) when needed. Seconds must come in increasing order; a second the file
+    /// already holds (a restart on the same day) is skipped, so the file stays monotonic.
     pub fn write(&mut self, unix_ms: i64, values: [f64; 4]) -> std::io::Result<()> {
         let day = unix_ms.div_euclid(86_400_000);
         if day != self.day || self.out.is_none() {
             self.flush()?;
             let path = self.dir.join(file_name(&self.cfg.iaga_code, unix_ms));
+            self.written_until = match std::fs::read_to_string(&path) {
+                Ok(text) => last_time(&text).unwrap_or(i64::MIN),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => i64::MIN,
+                Err(e) => return Err(e),
+            };
             let exists = path.exists();
             let f = OpenOptions::new().create(true).append(true).open(&path)?;
             let mut w = BufWriter::new(f);
@@ -141,6 +169,9 @@ impl IagaWriter {
             }
             self.out = Some(w);
             self.day = day;
+        }
+        if unix_ms <= self.written_until {
+            return Ok(());
         }
         let w = self.out.as_mut().expect("file opened above");
         w.write_all(data_line(unix_ms, values).as_bytes())

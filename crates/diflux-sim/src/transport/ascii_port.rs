@@ -102,7 +102,7 @@ async fn run(ctx: &Ctx, dev: DeviceId, pty: &Pty, present: &mut watch::Receiver<
 
 async fn sleep_until(d: Option<Instant>) {
     match d {
-        Some(d) => tokio::time::sleep_until(d).await,
+        Some(d) => crate::SimClock::sleep_real(d.saturating_duration_since(Instant::now())).await,
         None => std::future::pending().await,
     }
 }

@@ -114,7 +114,7 @@ async fn handle(ctx: &Ctx, pty: &Pty, frame: &[u8]) -> bool {
     if let Some((bytes, extra)) = reply {
         let char_s = ctx.cfg.profiles.rtu_bus.settings().char_time_s();
         let latency = ctx.cfg.endpoints.modbus_latency_ms / 1000.0 + char_s * bytes.len() as f64;
-        tokio::time::sleep(ctx.clock.real(latency) + extra).await;
+        crate::SimClock::sleep_real(ctx.clock.real(latency) + extra).await;
         let _ = pty.write_all(&bytes).await;
     }
     true

@@ -77,7 +77,7 @@ async fn connection(ctx: Ctx, mut stream: TcpStream, mut present: watch::Receive
                             let frame: Vec<u8> = buf.drain(..len).collect();
                             if let Some((bytes, extra)) = answer(&ctx, &frame) {
                                 let latency = ctx.cfg.endpoints.modbus_latency_ms / 1000.0;
-                                tokio::time::sleep(ctx.clock.real(latency) + extra).await;
+                                crate::SimClock::sleep_real(ctx.clock.real(latency) + extra).await;
                                 if stream.write_all(&bytes).await.is_err() {
                                     return;
                                 }

@@ -1,0 +1,49 @@
+//! Round trip of one Modbus request (read two input registers) to the simulator over the
+//! RS-485 pseudo-terminal and over TCP, and of one inclinometer query. The simulated device
+//! latency is scaled away (clock at 1000×), so this measures transport and simulator
+//! overhead: the floor under what a driver can reach. Run: `cargo bench -p diflux-sim`.
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use std::time::Duration;
+
+use common::{Serial, Tcp};
+use criterion::{Criterion, criterion_group, criterion_main};
+use diflux_protocol::inclinometer;
+use diflux_protocol::modbus::Request;
+
+fn roundtrip(c: &mut Criterion) {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    let mut cfg = common::fast_config();
+    cfg.clock.speed = 1000.0;
+    let (h, _dir) = rt.block_on(common::start("bench", cfg));
+    let bus = rt.block_on(async { Serial::open(&h.devices().rs485).unwrap() });
+    let mut tcp = rt.block_on(Tcp::connect(h.devices().tcp)).unwrap();
+    let tilt = rt.block_on(async { Serial::open(&h.devices().inclinometer).unwrap() });
+    let req = Request::ReadInput {
+        address: 0,
+        count: 2,
+    };
+    let mut g = c.benchmark_group("simulator round trip");
+    g.measurement_time(Duration::from_secs(3));
+    g.bench_function("modbus rtu on pty, read 2 input registers", |b| {
+        b.iter(|| rt.block_on(bus.rtu(11, &req)).unwrap())
+    });
+    g.bench_function("modbus tcp, read 2 input registers", |b| {
+        b.iter(|| rt.block_on(tcp.req(11, &req)).unwrap())
+    });
+    let q = inclinometer::encode_query();
+    g.bench_function("inclinometer query on pty", |b| {
+        b.iter(|| rt.block_on(tilt.query(&q, Duration::from_secs(1))).unwrap())
+    });
+    g.finish();
+    drop(h);
+}
+
+criterion_group!(benches, roundtrip);
+criterion_main!(benches);
