@@ -168,7 +168,61 @@ impl fmt::Display for ProbeReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::axis::Axis;
     use crate::error::LinkError;
+    use crate::fake::*;
+    use crate::traits::Tilt;
+
+    fn fake_devices() -> (Devices, std::sync::Arc<FakeFluxgate>) {
+        let axis = |m: &str, e: &str| {
+            let motor = FakeMotor::new(m, Duration::from_millis(1));
+            let encoder = FakeEncoder::following(e, motor.clone(), 1 << 24);
+            Axis::new(motor, encoder, 0.01, Duration::from_secs(1))
+        };
+        let fluxgate = FakeFluxgate::new("fluxgate", 2000.0, || 5.0);
+        let d = Devices::new(
+            axis("motor_azimuth", "encoder_azimuth"),
+            axis("motor_elevation", "encoder_elevation"),
+            FakeInclinometer::new("inclinometer", || Tilt {
+                along: 0.0,
+                across: 0.0,
+                temperature_c: None,
+            }),
+            fluxgate.clone(),
+            None,
+            Some(FakeScalar::new("scalar", Duration::from_millis(1), || {
+                48_000.0
+            })),
+        );
+        (d, fluxgate)
+    }
+
+    #[tokio::test]
+    async fn probe_of_fakes_lists_each_device_in_order() {
+        let (d, fluxgate) = fake_devices();
+        let report = probe_devices(&d).await;
+        assert!(report.ok(), "{report}");
+        let names: Vec<&str> = report.rows.iter().map(|r| r.device.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "motor_azimuth",
+                "motor_elevation",
+                "encoder_azimuth",
+                "encoder_elevation",
+                "inclinometer",
+                "fluxgate",
+                "scalar"
+            ]
+        );
+        fluxgate
+            .faults()
+            .push(LinkError::Timeout(Duration::from_millis(7)).into());
+        let report = probe_devices(&d).await;
+        let failed: Vec<&str> = report.failures().map(|r| r.device.as_str()).collect();
+        assert_eq!(failed, ["fluxgate"]);
+        assert!(report.to_string().contains("FAIL no reply within 7 ms"));
+    }
 
     #[test]
     fn table_lists_failures() {

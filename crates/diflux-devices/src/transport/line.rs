@@ -261,10 +261,11 @@ impl Actor {
     fn open(&mut self) {
         match serial::open(&self.path, &self.settings) {
             Ok(port) => {
-                self.stats.opens.fetch_add(1, Ordering::Relaxed);
+                if self.stats.opens.fetch_add(1, Ordering::Relaxed) > 0 {
+                    tracing::info!(line = %self.name, "serial line reopened");
+                }
                 self.port = Some(port);
                 self.buf.clear();
-                tracing::debug!(line = %self.name, "opened");
             }
             Err(e) => {
                 self.backoff.failed(Instant::now());
@@ -286,6 +287,14 @@ impl Actor {
     }
 
     async fn start(&mut self, job: Job) {
+        // A caller that gave up before its turn came must not have its command sent.
+        let gone = match &job {
+            Job::Query { reply, .. } => reply.is_closed(),
+            Job::Send { reply, .. } => reply.is_closed(),
+        };
+        if gone {
+            return;
+        }
         match job {
             Job::Query {
                 command,
@@ -419,7 +428,7 @@ impl Actor {
         self.buf.clear();
         self.backoff.failed(Instant::now());
         self.last_error = Some(e.to_string());
-        tracing::debug!(line = %self.name, error = %e, "lost");
+        tracing::warn!(line = %self.name, error = %e, "serial line lost; reopening with backoff");
         let err = LinkError::Lost {
             endpoint: self.name.to_string(),
             reason: e.to_string(),

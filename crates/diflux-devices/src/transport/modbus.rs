@@ -315,6 +315,11 @@ struct Actor {
 impl Actor {
     async fn run(mut self, mut rx: mpsc::Receiver<Job>) {
         while let Some(job) = rx.recv().await {
+            // A caller that gave up before its turn came must not have its write executed
+            // later, out of context.
+            if job.reply.is_closed() {
+                continue;
+            }
             let result = self.handle(job.unit, &job.request, job.timeout).await;
             // The caller may have given up waiting; nothing to do then.
             let _ = job.reply.send(result);
@@ -432,6 +437,7 @@ impl Actor {
 
     /// Closes the session after an I/O error and returns the error to report.
     fn lost(&mut self, e: io::Error) -> LinkError {
+        tracing::warn!(link = %self.name, error = %e, "Modbus link lost; reopening on the next request");
         self.session = None;
         self.last_error = Some(e.to_string());
         LinkError::Lost {
@@ -485,11 +491,14 @@ impl Actor {
                 self.last_error = None;
                 self.last_frame_end = None;
                 self.session = Some(session);
-                tracing::debug!(link = %self.name, "opened");
+                if self.stats.opens.load(Ordering::Relaxed) > 1 {
+                    tracing::info!(link = %self.name, "Modbus link reopened");
+                }
                 Ok(())
             }
             Err(e) => {
                 self.backoff.failed(Instant::now());
+                tracing::debug!(link = %self.name, error = %e, "cannot open");
                 self.last_error = Some(e.to_string());
                 Err(LinkError::Unavailable {
                     endpoint: self.name.to_string(),
