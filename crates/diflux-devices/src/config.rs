@@ -885,6 +885,126 @@ impl ScalarConfig {
     }
 }
 
+impl DevicesConfig {
+    /// Reads the `[devices]` section of a whole daemon configuration file, ignoring the
+    /// other sections. Syntax and unknown keys are errors (with line and column); values
+    /// are checked by [`DevicesConfig::validate`].
+    pub fn from_toml_section(text: &str) -> Result<Self, ConfigError> {
+        #[derive(Deserialize)]
+        struct Document {
+            devices: Option<DevicesConfig>,
+        }
+        let doc: Document = toml::from_str(text).map_err(|e| {
+            ConfigError(vec![ConfigIssue {
+                path: "devices".into(),
+                message: e.to_string().trim_end().to_string(),
+            }])
+        })?;
+        doc.devices.ok_or_else(|| {
+            ConfigError(vec![ConfigIssue {
+                path: "devices".into(),
+                message: "no [devices] section".into(),
+            }])
+        })
+    }
+}
+
+/// Where a set of devices is served, as the simulator reports it (`diflux_sim::DeviceTable`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Endpoints {
+    /// The RS-485 bus.
+    pub rs485: PathBuf,
+    /// The Modbus TCP server.
+    pub tcp: SocketAddr,
+    /// Inclinometer line.
+    pub inclinometer: PathBuf,
+    /// Fluxgate line.
+    pub fluxgate: PathBuf,
+    /// Mark detector line.
+    pub mark: PathBuf,
+    /// Scalar magnetometer line.
+    pub scalar: PathBuf,
+    /// Unit ids: azimuth motor, elevation motor, azimuth encoder, elevation encoder.
+    pub units: [u8; 4],
+}
+
+/// Which link the Modbus devices are reached over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModbusVia {
+    /// The RS-485 bus (RTU).
+    Rtu,
+    /// Modbus TCP.
+    Tcp,
+}
+
+/// Name of the bus [`DevicesConfig::for_endpoints`] defines.
+pub const ENDPOINT_BUS: &str = "rs485";
+
+impl DevicesConfig {
+    /// A configuration for devices served at `endpoints` with `profiles` (the simulator's
+    /// own, so that both sides agree), its clock running `time_scale` times real time.
+    pub fn for_endpoints(
+        endpoints: &Endpoints,
+        profiles: &diflux_protocol::DeviceProfiles,
+        time_scale: f64,
+        via: ModbusVia,
+    ) -> Self {
+        let at = |unit| match via {
+            ModbusVia::Rtu => ModbusAt::Rtu {
+                bus: ENDPOINT_BUS.into(),
+                unit,
+            },
+            ModbusVia::Tcp => ModbusAt::Tcp {
+                addr: endpoints.tcp,
+                unit,
+            },
+        };
+        let [ma, me, ea, ee] = endpoints.units;
+        let motor = |unit| MotorConfig {
+            profile: profile_table(&profiles.motor),
+            ..MotorConfig::new(&at(unit))
+        };
+        let encoder = |unit| EncoderConfig {
+            profile: profile_table(&profiles.encoder),
+            ..EncoderConfig::new(&at(unit))
+        };
+        let mut buses = BTreeMap::new();
+        buses.insert(
+            ENDPOINT_BUS.to_string(),
+            BusConfig {
+                port: endpoints.rs485.clone(),
+                settings: profiles.rtu_bus,
+                backoff: BackoffConfig::default(),
+                drain_ms: default_drain_ms(),
+            },
+        );
+        Self {
+            buses,
+            time_scale,
+            motor_azimuth: motor(ma),
+            motor_elevation: motor(me),
+            encoder_azimuth: encoder(ea),
+            encoder_elevation: encoder(ee),
+            inclinometer: InclinometerConfig {
+                profile: profile_table(&profiles.inclinometer),
+                ..InclinometerConfig::new(&endpoints.inclinometer)
+            },
+            fluxgate: FluxgateConfig {
+                profile: profile_table(&profiles.fluxgate),
+                ..FluxgateConfig::new(&endpoints.fluxgate)
+            },
+            mark_detector: Some(MarkConfig {
+                profile: profile_table(&profiles.mark),
+                ..MarkConfig::new(&endpoints.mark)
+            }),
+            scalar: Some(ScalarConfig {
+                profile: profile_table(&profiles.scalar),
+                ..ScalarConfig::new(&endpoints.scalar)
+            }),
+        }
+    }
+}
+
 /// Serialises a profile as override table (every field set), for configurations generated
 /// from a known profile (the simulator's).
 pub fn profile_table<P: Serialize>(profile: &P) -> toml::Table {
@@ -894,6 +1014,8 @@ pub fn profile_table<P: Serialize>(profile: &P) -> toml::Table {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const SIM_SAMPLE: &str = include_str!("../config/sim-devices.toml");
 
     const EXAMPLE: &str = r#"
         [buses.rs485]
@@ -1026,6 +1148,50 @@ mod tests {
             )),
             "{p:#?}"
         );
+    }
+
+    #[test]
+    fn section_of_a_daemon_file() {
+        let doc = format!(
+            "[daemon]\nschedule = \"0 2 * * *\"\n\n{}",
+            EXAMPLE
+                .lines()
+                .map(|l| match l.trim().strip_prefix('[') {
+                    Some(rest) => format!("[devices.{rest}"),
+                    None => l.to_string(),
+                })
+                .collect::<Vec<_>>()
+                .join("\n")
+        );
+        let c = DevicesConfig::from_toml_section(&doc).unwrap();
+        assert_eq!(c, parse(EXAMPLE));
+        let e = DevicesConfig::from_toml_section("[daemon]\n").unwrap_err();
+        assert_eq!(e.0[0].to_string(), "devices: no [devices] section");
+        let typo = doc.replace(
+            "[devices.inclinometer]",
+            "[devices.inclinometer]\ntimeout = 1",
+        );
+        let e = DevicesConfig::from_toml_section(&typo).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("timeout") && msg.contains("line"), "{msg}");
+    }
+
+    #[test]
+    fn sample_configuration_for_the_standalone_simulator_is_valid() {
+        let c = DevicesConfig::from_toml_section(SIM_SAMPLE).unwrap();
+        let r = c.resolve().unwrap();
+        assert_eq!(
+            r.buses["rs485"].port,
+            PathBuf::from("/tmp/diflux-sim/rs485")
+        );
+        assert_eq!(
+            r.motor_elevation.0,
+            ModbusAt::Rtu {
+                bus: "rs485".into(),
+                unit: 2
+            }
+        );
+        assert_eq!(r.scalar, Some(ScalarProfile::default()));
     }
 
     #[test]
