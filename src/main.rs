@@ -1,6 +1,7 @@
 //! difluxd: station daemon for the automatic fluxgate theodolite (DI-flux).
 
 mod commands;
+mod settings;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -24,6 +25,26 @@ enum Command {
         #[arg(long, value_enum)]
         method: Option<commands::reduce::MethodArg>,
     },
+    /// Check a configuration file: every problem, naming the key, or a summary.
+    CheckConfig {
+        /// The configuration file.
+        file: PathBuf,
+    },
+    /// Connect to every configured device, read identity and status, print a table.
+    Probe {
+        /// The configuration file (its `[devices]` section).
+        #[arg(long)]
+        config: PathBuf,
+    },
+    /// Run the simulated instrument standalone and print where each device is.
+    Sim {
+        /// A configuration file whose `[sim]` section configures the simulator.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Directory of the device links, variometer files and truth.
+        #[arg(long, default_value = diflux_sim::DEFAULT_DIR)]
+        dir: PathBuf,
+    },
     /// Reproduce the seed paper's simulation experiments (Table 5, Figs. 4 and 5).
     Paper {
         /// Grid points per axis of the two-stop sweeps.
@@ -38,10 +59,32 @@ enum Command {
     },
 }
 
+/// A tokio runtime for the commands that talk to devices (two workers: the machines are small).
+pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?)
+}
+
+/// Logs to standard error as readable text; `RUST_LOG` overrides the level.
+fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    init_logging();
     let result = match cli.command {
         Command::Reduce { file, method } => commands::reduce::run(&file, method),
+        Command::CheckConfig { file } => commands::check_config::run(&file),
+        Command::Probe { config } => commands::probe::run(&config),
+        Command::Sim { config, dir } => commands::sim::run(config.as_deref(), &dir),
         Command::Paper { grid, sets, seed } => commands::paper::run(grid, sets, seed),
     };
     match result {

@@ -199,7 +199,10 @@ async fn sample_configuration_probes_the_simulator() {
     let sim = support::start().await;
     let text = include_str!("../../config/sim-devices.toml")
         .replace("/tmp/diflux-sim", &sim.dir.display().to_string())
-        .replace("time_scale = 1.0", &format!("time_scale = {:.1}", support::SPEED));
+        .replace(
+            "time_scale = 1.0",
+            &format!("time_scale = {:.1}", support::SPEED),
+        );
     let cfg = diflux_devices::DevicesConfig::from_toml_section(&text).unwrap();
     let report = diflux_devices::probe(&cfg).await.unwrap();
     assert!(report.ok(), "{report}");

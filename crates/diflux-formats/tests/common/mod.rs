@@ -13,7 +13,11 @@ pub fn magpy_dir() -> PathBuf {
         .map(PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
     let dir = root.join("magpy");
-    assert!(dir.join("EXPECTED.md").exists(), "MagPy test data not found at {}", dir.display());
+    assert!(
+        dir.join("EXPECTED.md").exists(),
+        "MagPy test data not found at {}",
+        dir.display()
+    );
     dir
 }
 

@@ -1,0 +1,24 @@
+//! `difluxd probe`: the commissioning check of every configured device.
+
+use crate::settings;
+use anyhow::{Context, Result, bail};
+use std::path::Path;
+
+/// Probes every device of the configuration's `[devices]`, prints the table, fails if any
+/// device fails.
+pub fn run(path: &Path) -> Result<()> {
+    let s = settings::load_or_fail(path)?;
+    let devices = s
+        .devices
+        .with_context(|| format!("{}: no [devices] section", path.display()))?;
+    let rt = crate::runtime()?;
+    let report = rt
+        .block_on(diflux_devices::probe(&devices))
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    print!("{report}");
+    let failed: Vec<String> = report.failures().map(|r| r.device.clone()).collect();
+    if !failed.is_empty() {
+        bail!("{} device(s) failed: {}", failed.len(), failed.join(", "));
+    }
+    Ok(())
+}
