@@ -74,7 +74,8 @@ pub(crate) fn check_follow(
             counts: after.counts,
         });
     }
-    if (motor_moved - encoder_moved).abs() > agreement {
+    // Compare modulo a turn: a half-turn move reads as +180° on one and −180° on the other.
+    if wrap_pi(motor_moved - encoder_moved).abs() > agreement {
         return Err(DeviceErrorKind::Implausible(format!(
             "encoder moved {:.4} deg while the motor moved {:.4} deg",
             encoder_moved.to_degrees(),

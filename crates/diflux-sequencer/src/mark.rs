@@ -9,11 +9,13 @@ pub struct MarkFit {
     pub peak: f64,
 }
 
-/// Fits the return-signal peak of `(circle, signal)` points: a least-squares parabola through
-/// the logarithm of the points above a tenth of the highest (exact for the Gaussian profile of a
-/// laser return, and indifferent to uneven spacing of the stops). `None` when the highest point
-/// is at an end of the scan (the mark is outside it), weaker than `min_signal`, or when fewer
-/// than three points carry the peak.
+/// Fits the return-signal peak of `(circle, signal)` points: the background (the median level)
+/// is removed, then a weighted least-squares parabola goes through the logarithm of the
+/// highest point, its two neighbours and every other point above a tenth of the peak (exact
+/// for the Gaussian profile of a laser return, and indifferent to uneven spacing of the
+/// stops). `None` when the highest point is at an end of the scan (the mark is outside it),
+/// weaker than `min_signal`, or its neighbours carry no signal above the background (the scan
+/// is too coarse for the beam).
 pub fn fit_mark_peak(points: &[(f64, f64)], min_signal: f64) -> Option<MarkFit> {
     let mut sorted: Vec<(f64, f64)> = points
         .iter()
@@ -28,27 +30,31 @@ pub fn fit_mark_peak(points: &[(f64, f64)], min_signal: f64) -> Option<MarkFit> 
     if k == 0 || k + 1 == sorted.len() || top < min_signal {
         return None;
     }
-    let used: Vec<(f64, f64)> = sorted.iter().copied().filter(|p| p.1 > 0.1 * top).collect();
+    let mut levels: Vec<f64> = sorted.iter().map(|p| p.1).collect();
+    levels.sort_by(f64::total_cmp);
+    let background = levels[levels.len() / 2];
+    let height = top - background;
+    let used: Vec<(f64, f64)> = sorted
+        .iter()
+        .enumerate()
+        .filter(|&(j, p)| j + 1 >= k && j <= k + 1 || p.1 - background > 0.1 * height)
+        .map(|(_, p)| (p.0, p.1 - background))
+        .filter(|p| p.1 > 0.0)
+        .collect();
     if used.len() < 3 {
         return None;
     }
     // ln y = a + b u + c u², u = x − x_top (centred for conditioning), weighted by y² because
     // the logarithm magnifies the noise of weak points.
-    let mut ata = [[0.0f64; 3]; 3];
-    let mut atb = [0.0f64; 3];
+    let mut ata = nalgebra::Matrix3::<f64>::zeros();
+    let mut atb = nalgebra::Vector3::<f64>::zeros();
     for &(x, y) in &used {
         let u = x - x_top;
-        let row = [1.0, u, u * u];
-        let w = y * y;
-        for i in 0..3 {
-            atb[i] += w * row[i] * y.ln();
-            for j in 0..3 {
-                ata[i][j] += w * row[i] * row[j];
-            }
-        }
+        let row = nalgebra::Vector3::new(1.0, u, u * u);
+        ata += row * row.transpose() * (y * y);
+        atb += row * (y * y * y.ln());
     }
-    let m = nalgebra::Matrix3::from_fn(|i, j| ata[i][j]);
-    let coef = m.try_inverse()? * nalgebra::Vector3::from(atb);
+    let coef = ata.try_inverse()? * atb;
     if coef[2] >= 0.0 {
         return None;
     }
@@ -64,22 +70,33 @@ pub fn fit_mark_peak(points: &[(f64, f64)], min_signal: f64) -> Option<MarkFit> 
 mod tests {
     use super::*;
 
-    #[test]
-    fn fits_a_sampled_parabola_exactly_and_refuses_edges() {
-        let centre = 0.0123;
-        let pts: Vec<(f64, f64)> = (0..9)
+    fn scan(centre: f64, sigma: f64, step: f64, n: usize) -> Vec<(f64, f64)> {
+        (0..n)
             .map(|k| {
-                let x = -0.04 + 0.01 * k as f64;
+                let x = step * (k as f64 - (n / 2) as f64);
                 (
                     x,
-                    100.0 * (-(x - centre).powi(2) / (2.0 * 0.015f64.powi(2))).exp(),
+                    7.0 + 100.0 * (-(x - centre).powi(2) / (2.0 * sigma * sigma)).exp(),
                 )
             })
-            .collect();
-        let fit = fit_mark_peak(&pts, 10.0).unwrap();
-        assert!((fit.circle - centre).abs() < 1e-12);
+            .collect()
+    }
+
+    #[test]
+    fn fits_a_gaussian_return_on_a_background() {
+        // Step half the beam width: exact.
+        let fit = fit_mark_peak(&scan(0.0123, 0.01, 0.005, 41), 50.0).unwrap();
+        assert!((fit.circle - 0.0123).abs() < 1e-9, "{fit:?}");
+        // Step 2.4 beam widths, as a coarse scan: still within a tenth of the width.
+        let fit = fit_mark_peak(&scan(0.0123, 0.01, 0.024, 21), 50.0).unwrap();
+        assert!((fit.circle - 0.0123).abs() < 1e-3, "{fit:?}");
+    }
+
+    #[test]
+    fn refuses_a_peak_outside_the_scan_or_too_weak() {
+        let pts = scan(0.0123, 0.01, 0.005, 41);
         // The peak at the end of a scan: the mark is outside it.
-        assert!(fit_mark_peak(&pts[..3], 10.0).is_none());
+        assert!(fit_mark_peak(&pts[..20], 50.0).is_none());
         assert!(fit_mark_peak(&pts, 1000.0).is_none());
     }
 }

@@ -19,8 +19,13 @@ pub struct AxisParams {
     pub accel_unit_deg_s2: f64,
     /// Settle time after a move (s).
     pub settle_s: f64,
-    /// Half-width of the uniform stop scatter (radians).
+    /// Half-width of the uniform stop scatter of a long move (radians).
     pub scatter_rad: f64,
+    /// Stop scatter per radian moved, for short moves (a correction of a few arcminutes
+    /// stops much closer than a slew across the circle).
+    pub scatter_per_rad: f64,
+    /// Stop scatter of the shortest move (radians).
+    pub scatter_floor_rad: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -237,8 +242,12 @@ impl AxisSim {
                     self.homed = false;
                 }
                 let to_c = f64::from(target);
-                let scatter = if self.params.scatter_rad > 0.0 {
-                    rng.range(-self.params.scatter_rad, self.params.scatter_rad)
+                let band = self.params.scatter_rad.min(
+                    self.params.scatter_floor_rad
+                        + self.params.scatter_per_rad * self.counts_to_rad((to_c - c).abs()),
+                );
+                let scatter = if band > 0.0 {
+                    rng.range(-band, band)
                 } else {
                     0.0
                 };
@@ -308,6 +317,9 @@ mod tests {
             accel_unit_deg_s2: 0.01,
             settle_s: 0.5,
             scatter_rad: scatter,
+            // Every move of these tests is long enough for the full band.
+            scatter_per_rad: 1e12,
+            scatter_floor_rad: 0.0,
         }
     }
 

@@ -224,8 +224,14 @@ pub struct InstrumentConfig {
     pub azimuth_zero_deg: f64,
     /// True β at elevation encoder count 0.
     pub elevation_zero_arcsec: f64,
-    /// Half-width of the uniform stop scatter of the circle around the commanded angle (arcmin).
+    /// Half-width of the uniform stop scatter of the circle around the commanded angle, for
+    /// long moves (arcmin).
     pub stop_scatter_arcmin: f64,
+    /// Growth of the stop scatter with the length of the move (arcsec per degree moved), up to
+    /// `stop_scatter_arcmin`: short corrections stop close.
+    pub stop_scatter_per_degree_arcsec: f64,
+    /// Stop scatter of the shortest move (arcsec).
+    pub stop_scatter_floor_arcsec: f64,
     /// Settle time after a move (s).
     pub settle_s: f64,
     /// Initial azimuth (encoder degrees).
@@ -249,6 +255,8 @@ impl Default for InstrumentConfig {
             azimuth_zero_deg: 123.4567,
             elevation_zero_arcsec: 20.0,
             stop_scatter_arcmin: 10.0,
+            stop_scatter_per_degree_arcsec: 120.0,
+            stop_scatter_floor_arcsec: 2.0,
             settle_s: 0.5,
             initial_azimuth_deg: 0.0,
             initial_elevation_deg: 0.0,
@@ -453,8 +461,14 @@ impl SimConfig {
         if !(self.fluxgate.scale > 0.5 && self.fluxgate.scale < 1.5) {
             return bad("fluxgate.scale must be in (0.5, 1.5)");
         }
-        if self.instrument.stop_scatter_arcmin < 0.0 || self.instrument.settle_s < 0.0 {
-            return bad("instrument.stop_scatter_arcmin and settle_s must not be negative");
+        if self.instrument.stop_scatter_arcmin < 0.0
+            || self.instrument.stop_scatter_per_degree_arcsec < 0.0
+            || self.instrument.stop_scatter_floor_arcsec < 0.0
+            || self.instrument.settle_s < 0.0
+        {
+            return bad(
+                "instrument.stop_scatter_arcmin, stop_scatter_per_degree_arcsec, stop_scatter_floor_arcsec and settle_s must not be negative",
+            );
         }
         for (n, v) in [
             (

@@ -137,6 +137,12 @@ impl World {
             accel_unit_deg_s2: m.accel_unit_deg_s2,
             settle_s: i.settle_s,
             scatter_rad: i.stop_scatter_arcmin * ARCMIN,
+            scatter_per_rad: i.stop_scatter_per_degree_arcsec * ARCSEC / DEG,
+            scatter_floor_rad: if i.stop_scatter_arcmin > 0.0 {
+                i.stop_scatter_floor_arcsec * ARCSEC
+            } else {
+                0.0
+            },
         };
         let axes = [
             AxisSim::new(params.clone(), i.initial_azimuth_deg * DEG, t_start),

@@ -2,8 +2,9 @@
 
 use diflux_devices::config::{Endpoints, ModbusVia};
 use diflux_devices::{DevicesConfig, connect};
+use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_pi};
-use diflux_model::{Limits, Method, reduce};
+use diflux_model::{Limits, Method, Orientation, reduce};
 use diflux_sequencer::{InputOptions, MarkPlan, Plan, Prediction, Sequencer, reading_set};
 use diflux_sim::{SimConfig, Simulator};
 use diflux_station::{Clock, Progress, RunSettings, run_sequence};
@@ -27,6 +28,7 @@ async fn one_observation_on_the_simulator() {
     let dir = std::env::temp_dir().join(format!("diflux-station-sim-{}", std::process::id()));
     let mut cfg = SimConfig::default();
     cfg.clock.speed = 20.0;
+    cfg.endpoints.tcp_port = 0;
     let sim = Simulator::start(cfg.clone(), &dir).await.unwrap();
     let t = sim.devices();
     let endpoints = Endpoints {
@@ -46,8 +48,8 @@ async fn one_observation_on_the_simulator() {
     let mark = MarkPlan {
         azimuth: truth.mark_azimuth(),
         expected_circle: truth.mark_azimuth() - truth.azimuth_zero(),
-        half_width: 40.0 * ARCMIN,
-        steps: 33,
+        half_width: 12.0 * ARCMIN,
+        steps: 25,
         min_signal: 0.05,
     };
     let plan = Plan::with_mark(mark);
@@ -76,6 +78,11 @@ async fn one_observation_on_the_simulator() {
         },
     )
     .await;
+    if outcome.error.is_some() {
+        for p in &outcome.observation.mark_upright.points {
+            eprintln!("{:.4} {:.4} {:.4}", p.0 / DEG, p.1 / DEG, p.2);
+        }
+    }
     assert!(outcome.error.is_none(), "{:?}", outcome.error);
     let obs = outcome.observation;
     assert!(
@@ -83,20 +90,56 @@ async fn one_observation_on_the_simulator() {
         "circle offset {}",
         obs.circle_offset / DEG
     );
+    let variometer = std::cell::RefCell::new(
+        Variometer::new(VariometerConfig {
+            dir: t.variometer_dir.clone(),
+            pattern: "{iaga}{yyyymmdd}vsec.sec".into(),
+            iaga: "SIM".into(),
+            gaps: GapLimits::default(),
+        })
+        .unwrap(),
+    );
+    let var_at = |time: f64| {
+        variometer
+            .borrow_mut()
+            .vector_at(diflux_station::pipeline::timestamp(time))
+            .ok()
+            .map(|v| v.vector)
+    };
     let options = InputOptions {
         circle_offset: obs.circle_offset,
-        orientation: None,
+        orientation: Some(Orientation::Hez),
         delta_f_nt: truth.pier_difference_nt(),
         limits: Limits::default(),
     };
-    let set = reading_set(&obs.sets[0], &options, |_| None).unwrap();
-    let r = reduce(&set, Method::Exact).unwrap();
-    let f = truth.field_at(r.reference_time);
-    eprintln!(
-        "D error {:.2}″, I error {:.2}″, instrument time {:.0} s",
-        wrap_pi(r.field.declination - f.declination) / ARCSEC,
-        (r.field.inclination - f.inclination) / ARCSEC,
-        outcome.instrument_time_s
-    );
+    let set = reading_set(&obs.sets[0], &options, var_at).unwrap();
+    for method in [Method::Exact, Method::FirstOrder] {
+        let r = reduce(&set, method).unwrap();
+        let f = truth.field_at(r.reference_time);
+        let d_err = wrap_pi(r.field.declination - f.declination) / ARCSEC;
+        let i_err = (r.field.inclination - f.inclination) / ARCSEC;
+        let b = r.baseline.unwrap().params();
+        let tb = match truth.baseline_at(r.reference_time) {
+            diflux_sim::station::variometer::Baseline::Hez {
+                n0_nt,
+                d0_rad,
+                z0_nt,
+            } => [n0_nt, d0_rad, z0_nt],
+            diflux_sim::station::variometer::Baseline::Xyz {
+                x0_nt,
+                y0_nt,
+                z0_nt,
+            } => [x0_nt, y0_nt, z0_nt],
+        };
+        eprintln!(
+            "{method:?}: D error {d_err:.2}″, I error {i_err:.2}″, ΔN0 {:.2} nT, ΔD0 {:.2}″, ΔZ0 {:.2} nT, rms {:?}, instrument time {:.0} s",
+            b[0] - tb[0],
+            (b[1] - tb[1]) / ARCSEC,
+            b[2] - tb[2],
+            r.residual_rms_nt,
+            outcome.instrument_time_s
+        );
+        assert!(d_err.abs() < 3.0 && i_err.abs() < 3.0);
+    }
     sim.shutdown();
 }
