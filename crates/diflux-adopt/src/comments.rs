@@ -55,7 +55,7 @@ pub fn describe(components: &[ComponentFit<'_>]) -> Vec<String> {
             })
             .collect();
         paragraphs.push(format!(
-            "Segments split at declared discontinuities: {}; baseline flag d on those days.",
+            "Segments split at declared discontinuities: {}; flag d on those days.",
             list.join(", ")
         ));
     }
@@ -72,12 +72,9 @@ pub fn describe(components: &[ComponentFit<'_>]) -> Vec<String> {
                 continue;
             }
             let mut text = format!(
-                "{label}: {} sets used, {} rejected, {} flagged",
+                "{label}: {} used, {} rejected, {} flagged",
                 seg.used, seg.rejected, seg.flagged
             );
-            if seg.other_source > 0 {
-                text.push_str(&format!(", {} other instrument", seg.other_source));
-            }
             if let Some(d) = seg.degree
                 && (c.fit.config.method == Method::Spline || d != c.fit.config.degree)
             {
@@ -108,11 +105,11 @@ fn method_sentence(cfg: &AdoptConfig) -> String {
         },
         Method::Spline => {
             let smoothing = match cfg.smoothing {
-                Smoothing::Fixed(l) => format!("smoothing {l}"),
+                Smoothing::Fixed(l) => format!("smoothing {}", trim_number(l)),
                 Smoothing::Auto(_) => "smoothing by GCV".to_string(),
             };
             format!(
-                "robust penalised cubic spline, knots every {} d, {smoothing}",
+                "robust cubic smoothing spline (knots every {} d, {smoothing})",
                 trim_number(cfg.knot_spacing_days)
             )
         }
@@ -120,7 +117,7 @@ fn method_sentence(cfg: &AdoptConfig) -> String {
     let weights = match cfg.weight {
         crate::WeightFunction::None => "least squares".to_string(),
         w => format!(
-            "reweighted least squares ({}, c={})",
+            "reweighted least squares, {} c={}",
             w.name(),
             trim_number(cfg.tuning_constant())
         ),
@@ -136,14 +133,14 @@ fn method_sentence(cfg: &AdoptConfig) -> String {
     let sources = if cfg.sources.is_empty() {
         String::new()
     } else {
-        format!(" Only sets of {} fitted.", cfg.sources.join(", "))
+        format!(" Fitted: sets of {} only.", cfg.sources.join(", "))
     };
     let ends = match cfg.extrapolation {
-        Extrapolation::Hold => "held constant beyond a segment's first and last set",
-        Extrapolation::Extend => "extrapolated beyond a segment's first and last set",
+        Extrapolation::Hold => "held constant outside a segment's first and last set",
+        Extrapolation::Extend => "extrapolated outside a segment's first and last set",
     };
     format!(
-        "{curve} per segment by {weights}; {rejection}; flagged sets excluded; {ends}.{sources}"
+        "{curve}, fitted per segment by {weights}; {rejection}; flagged sets excluded; {ends}.{sources}"
     )
 }
 

@@ -446,7 +446,7 @@ fn comments_describe_the_adoption_within_53_characters() {
     assert!(text.contains("3 robust sigma rejected"), "{text}");
     assert!(text.contains("2026-06-01 (fluxgate replaced)"), "{text}");
     assert!(
-        text.contains("H segment 1: 149 sets used, 1 rejected, 1 flagged"),
+        text.contains("H segment 1: 149 used, 1 rejected, 1 flagged"),
         "{text}"
     );
     assert!(text.contains("D segment 2:"), "{text}");
