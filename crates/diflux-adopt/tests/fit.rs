@@ -355,6 +355,8 @@ fn configuration_from_toml() {
     assert_eq!(cfg.degree, 1);
     let cfg: AdoptConfig = toml::from_str("smoothing = 3.5").unwrap();
     assert_eq!(cfg.smoothing, Smoothing::Fixed(3.5));
+    let never: AdoptConfig = toml::from_str("reject_sigma = inf").unwrap();
+    never.validate().unwrap();
     let empty: AdoptConfig = toml::from_str("").unwrap();
     assert_eq!(empty, AdoptConfig::default());
 
