@@ -361,7 +361,12 @@ impl BaselinePlot {
             panels.push(Panel {
                 id: "health".into(),
                 title: "Instrument health: sensor offset and collimation".into(),
-                axis: "S0, δ·H, ε·Z".into(),
+                axis: self
+                    .health
+                    .iter()
+                    .map(|h| h.label.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
                 unit: "nT".into(),
                 zero_line: true,
                 series,

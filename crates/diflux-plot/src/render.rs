@@ -171,8 +171,8 @@ pub fn render_figure(fig: &Figure, layout: &Layout) -> Result<String, PlotError>
     Ok(doc.out)
 }
 
-/// Vertical range of a panel: the range-setting series decide; others widen it unless far
-/// outside (they are then drawn as off-scale arrows).
+/// Vertical range of a panel: the range-setting series decide; others widen it when within
+/// that range's width beyond it, else they are drawn as off-scale arrows.
 fn value_range(panel: &Panel, from: f64, to: f64, target: usize) -> ValueTicks {
     let in_time = |s: &Series| -> Vec<f64> {
         s.lines
@@ -199,7 +199,7 @@ fn value_range(panel: &Panel, from: f64, to: f64, target: usize) -> ValueTicks {
         min_max(if core.is_empty() { &others } else { &core }).unwrap_or((-1.0, 1.0));
     if !core.is_empty() {
         let span = (hi - lo).max(1e-9);
-        let (wlo, whi) = (lo - 0.5 * span, hi + 0.5 * span);
+        let (wlo, whi) = (lo - span, hi + span);
         for &v in &others {
             if v >= wlo && v <= whi {
                 lo = lo.min(v);
