@@ -18,9 +18,10 @@ pub struct AdoptConfig {
     pub degree: u8,
     /// Spacing of the spline's knots in days (method `spline`).
     pub knot_spacing_days: f64,
-    /// Penalty on the spline's second differences (method `spline`); 0 = unpenalised
-    /// regression spline. Relative to the data's total weight, so the same value smooths
-    /// nightly and weekly series alike.
+    /// Penalty on the spline's second differences (method `spline`); 0 = regression spline
+    /// (a floor of 10⁻⁶ still bridges knot intervals without data by a straight line).
+    /// Relative to the data's total weight, so the same value smooths nightly and weekly
+    /// series alike.
     pub smoothing: Smoothing,
     /// Robust weight function of the iteratively reweighted least squares.
     pub weight: WeightFunction,

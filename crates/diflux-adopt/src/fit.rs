@@ -6,6 +6,9 @@ use crate::AdoptError;
 use crate::basis::Basis;
 use crate::config::{AdoptConfig, Smoothing};
 
+/// Smallest relative spline penalty actually applied (see `Smoothing::Fixed`).
+const MIN_SMOOTHING: f64 = 1e-6;
+
 /// Normal-distribution consistency factor of the median absolute deviation.
 const MAD_TO_SIGMA: f64 = 1.482_602_218_505_602;
 
@@ -15,7 +18,7 @@ pub(crate) struct RobustFit {
     pub coefficients: Vec<f64>,
     /// Per usable observation: still used (true) or rejected (false).
     pub kept: Vec<bool>,
-    /// Robust sigma (scaled MAD) of the residuals, corrected for the fitted parameters.
+    /// Robust sigma (1.4826 × median |residual|), corrected for the fitted parameters.
     pub robust_sigma: f64,
     /// Effective number of fitted parameters (trace of the hat matrix).
     pub effective_parameters: f64,
@@ -76,7 +79,10 @@ pub(crate) fn robust_fit(
         let (new_beta, new_edf, new_lambda) = if has_penalty {
             match config.smoothing {
                 Smoothing::Fixed(l) => {
-                    let (b, e) = solve(&x, &y, &w, &penalty, l * lambda_unit, segment)?;
+                    // A floor of 1e-6 keeps knot intervals without data solvable: there the
+                    // penalty alone decides, and it bridges them with a straight line.
+                    let l_eff = l.max(MIN_SMOOTHING);
+                    let (b, e) = solve(&x, &y, &w, &penalty, l_eff * lambda_unit, segment)?;
                     (b, e, l)
                 }
                 Smoothing::Auto(_) => gcv(&x, &y, &w, &penalty, lambda_unit, segment)?,
@@ -99,7 +105,9 @@ pub(crate) fn robust_fit(
             converged = true;
             break;
         }
-        sigma = mad_sigma(&resid) * (n as f64 / dof).sqrt();
+        // Scale about zero, not about the residuals' median: residuals sharing an offset
+        // (an early fit pulled by outliers) must not look like a perfect fit.
+        sigma = MAD_TO_SIGMA * median_abs(&resid) * (n as f64 / dof).sqrt();
         let s = sigma.max(1e-9 * y_scale);
         let new_kept: Vec<bool> = resid
             .iter()
@@ -111,10 +119,14 @@ pub(crate) fn robust_fit(
         } else {
             vec![true; n]
         };
-        let new_w: Vec<f64> = resid
+        let mut new_w: Vec<f64> = resid
             .iter()
             .map(|r| config.weight.weight(r / s, c))
             .collect();
+        if new_w.iter().zip(&new_kept).all(|(w, k)| !k || *w == 0.0) {
+            // Every kept point beyond Tukey's c: start over from least squares.
+            new_w.fill(1.0);
+        }
         let stable = new_kept == kept && change <= 1e-10 * (1.0 + size);
         kept = new_kept;
         robust_w = new_w;
@@ -162,16 +174,7 @@ fn solve(
             }
         }
     }
-    let mut a = &xtwx + penalty * lambda;
-    if lambda > 0.0 || penalty.iter().any(|&v| v != 0.0) {
-        // A whisper of ridge keeps splines with empty knot intervals solvable; it is 1e-10
-        // of the mean diagonal, far below any effect on the fitted values. Polynomials need
-        // none: their degree never exceeds the distinct times minus one.
-        let ridge = 1e-10 * (a.trace() / p as f64).max(f64::MIN_POSITIVE);
-        for j in 0..p {
-            a[(j, j)] += ridge;
-        }
-    }
+    let a = &xtwx + penalty * lambda;
     let chol = a.cholesky().ok_or(AdoptError::Singular { segment })?;
     let beta = chol.solve(&xtwy);
     let hat = chol.solve(&xtwx);
@@ -225,14 +228,13 @@ pub(crate) fn median(v: &[f64]) -> f64 {
     }
 }
 
-/// Scaled median absolute deviation from the median.
-pub(crate) fn mad_sigma(v: &[f64]) -> f64 {
+/// Median of the absolute values (0 for an empty slice).
+pub(crate) fn median_abs(v: &[f64]) -> f64 {
     if v.is_empty() {
         return 0.0;
     }
-    let m = median(v);
-    let dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
-    MAD_TO_SIGMA * median(&dev)
+    let a: Vec<f64> = v.iter().map(|x| x.abs()).collect();
+    median(&a)
 }
 
 #[cfg(test)]
@@ -243,7 +245,7 @@ mod tests {
     fn median_and_mad() {
         assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
         assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
-        let s = mad_sigma(&[1.0, 2.0, 3.0, 4.0, 100.0]);
-        assert!((s - MAD_TO_SIGMA).abs() < 1e-12);
+        assert_eq!(median_abs(&[-3.0, 1.0, 2.0, -100.0, 0.5]), 2.0);
+        assert_eq!(median_abs(&[]), 0.0);
     }
 }

@@ -208,7 +208,7 @@ pub struct SegmentFit {
     pub other_source: usize,
     /// Root mean square of the used observations' residuals (0 if none).
     pub rms: f64,
-    /// Robust sigma of the residuals: scaled MAD, corrected for the fitted parameters
+    /// Robust sigma of the residuals: 1.4826 × median |residual|, corrected for the fitted parameters
     /// (0 when there are no more observations than parameters).
     pub robust_sigma: f64,
     /// Effective number of fitted parameters (degree + 1 for polynomials, the trace of the

@@ -145,6 +145,32 @@ fn spline_recovers_a_seasonal_curve() {
 }
 
 #[test]
+fn spline_bridges_a_gap_even_unpenalised() {
+    // Two months without sets: knots there have no data of their own. Unpenalised, the
+    // bridge hangs on the poorly determined end coefficients (an error of about 1 nT here);
+    // any real penalty bridges it well.
+    let mut obs = nightly(1..100, |t| 20_000.0 + 0.01 * doy_of(t), 0.1, 31);
+    obs.extend(nightly(170..366, |t| 20_000.0 + 0.01 * doy_of(t), 0.1, 32));
+    for (smoothing, tolerance) in [(0.0, 3.0), (1.0, 0.15), (100.0, 0.15)] {
+        let cfg = AdoptConfig {
+            method: Method::Spline,
+            knot_spacing_days: 10.0,
+            smoothing: Smoothing::Fixed(smoothing),
+            ..AdoptConfig::default()
+        };
+        let a = fit(&obs, &[], &cfg).unwrap();
+        for d in [100.0, 120.0, 135.0, 150.0, 169.0] {
+            let v = a.value_at(unix_from_doy(YEAR, d)).unwrap();
+            let truth = 20_000.0 + 0.01 * d;
+            assert!(
+                (v - truth).abs() < tolerance,
+                "smoothing {smoothing}, day {d}: {v}"
+            );
+        }
+    }
+}
+
+#[test]
 fn discontinuity_splits_segments_and_gives_a_jump() {
     let change = unix_from_doy(YEAR, 152.5); // instrument change at noon, day 152
     let truth = move |t: f64| {
@@ -332,6 +358,29 @@ fn exact_data_with_one_outlier() {
     assert_eq!(a.residuals[10].status, Status::Rejected);
     assert_eq!(a.rejected().count(), 1);
     assert!(a.segments[0].rms < 1e-9);
+
+    // Exact zeros with outliers either side: the first least-squares fit leaves every good
+    // residual at the same offset, which must not pass for a perfect fit.
+    let mut obs: Vec<Observation> = (0..120)
+        .map(|i| Observation::at_doy(YEAR, 1.0 + 3.0 * f64::from(i), 0.0, "auto"))
+        .collect();
+    let outliers = [9usize, 20, 21, 30, 47, 61, 90];
+    for (k, &i) in outliers.iter().enumerate() {
+        obs[i].value = if k % 2 == 0 { 20.0 } else { -20.0 };
+    }
+    for weight in [
+        WeightFunction::Tukey,
+        WeightFunction::Huber,
+        WeightFunction::None,
+    ] {
+        let cfg = AdoptConfig {
+            weight,
+            ..AdoptConfig::default()
+        };
+        let a = fit(&obs, &[], &cfg).unwrap();
+        assert_eq!(a.rejected().count(), outliers.len(), "{weight:?}");
+        assert!(a.value_at(unix_from_doy(YEAR, 100.0)).unwrap().abs() < 1e-9);
+    }
 }
 
 #[test]
