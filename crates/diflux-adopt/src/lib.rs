@@ -4,6 +4,8 @@
 //!
 //! Times are Unix seconds (UTC); [`calendar`] converts from and to day of year.
 
+#![warn(missing_docs)]
+
 mod basis;
 pub mod calendar;
 mod comments;
@@ -25,28 +27,47 @@ pub enum AdoptError {
     /// A configuration field is out of range.
     #[error("adopt configuration: {field} = {value} is invalid, expected {expected}")]
     InvalidConfig {
+        /// Configuration key.
         field: &'static str,
+        /// The value given.
         value: String,
+        /// What would be accepted.
         expected: &'static str,
     },
     /// An observation's time or value is NaN or infinite.
     #[error("observation {index}: {field} is not a finite number")]
-    NonFinite { index: usize, field: &'static str },
+    NonFinite {
+        /// Index in the observation slice.
+        index: usize,
+        /// "time" or "value".
+        field: &'static str,
+    },
     /// A discontinuity's time is NaN or infinite.
     #[error("discontinuity {index} ({reason}): time is not a finite number")]
-    NonFiniteDiscontinuity { index: usize, reason: String },
+    NonFiniteDiscontinuity {
+        /// Index in the discontinuity slice.
+        index: usize,
+        /// Its stated reason.
+        reason: String,
+    },
     /// After excluding flagged sets and other instruments, nothing is left to fit.
     #[error(
         "no usable observation: {total} given, {flagged} flagged, {other_source} from instruments not selected for the fit"
     )]
     NoUsableObservations {
+        /// Observations given.
         total: usize,
+        /// Of which flagged.
         flagged: usize,
+        /// Of which unflagged but from instruments not selected.
         other_source: usize,
     },
     /// The least-squares system of a segment could not be solved.
     #[error("segment {segment}: the least-squares system is singular")]
-    Singular { segment: usize },
+    Singular {
+        /// Segment index.
+        segment: usize,
+    },
 }
 
 /// One observed baseline value of one component.

@@ -6,6 +6,8 @@
 //! Input is plain data ([`BaselinePlot`]); output is the SVG document as a string. Times are
 //! Unix seconds (UTC).
 
+#![warn(missing_docs)]
+
 mod adopted;
 mod axis;
 mod render;
@@ -115,7 +117,12 @@ pub struct BaselinePlot {
 pub enum PlotError {
     /// The time axis is empty, reversed or not finite.
     #[error("plot time range {from} .. {to} is empty or not finite")]
-    BadRange { from: f64, to: f64 },
+    BadRange {
+        /// Start given.
+        from: f64,
+        /// End given.
+        to: f64,
+    },
     /// Nothing to draw at all.
     #[error("nothing to plot: no component, difference or health series")]
     Empty,
