@@ -53,12 +53,43 @@ pub enum Event {
         /// Horizontal-axis encoder.
         beta: f64,
     },
-    /// The laser return signal at the current stop.
-    MarkSignal(f64),
+    /// The laser return signal at the current stop, and the Unix time it was read.
+    MarkSignal {
+        /// Signal level (detector units).
+        level: f64,
+        /// When.
+        time: f64,
+    },
     /// An averaged reading.
     Measured(Measurement),
     /// The instrument is parked.
     Parked,
+}
+
+/// Something worth telling the operator, noted by the sequencer as it happens.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Note {
+    /// The mark's peak was found in one face.
+    MarkFound {
+        /// "upright" or "inverted".
+        face: &'static str,
+        /// Fitted circle reading (radians).
+        circle: f64,
+    },
+    /// A reading was kept.
+    Reading {
+        /// Set index, from 0.
+        set: usize,
+        /// The reading.
+        reading: PositionReading,
+    },
+    /// A reading was outside the linear range (or saturated) and the axis re-points.
+    Repoint {
+        /// Position.
+        position: Position,
+        /// The rejected residual (NaN when saturated).
+        s_nt: f64,
+    },
 }
 
 /// Why an observation ended early.
@@ -151,6 +182,7 @@ pub struct Sequencer {
     phase: Phase,
     observation: Observation,
     current: SetRecord,
+    notes: Vec<Note>,
 }
 
 impl Sequencer {
@@ -162,7 +194,13 @@ impl Sequencer {
             phase: Phase::Idle,
             observation: Observation::default(),
             current: SetRecord::default(),
+            notes: Vec::new(),
         }
+    }
+
+    /// What happened since the last call, oldest first.
+    pub fn take_notes(&mut self) -> Vec<Note> {
+        std::mem::take(&mut self.notes)
     }
 
     /// The observation so far.
@@ -239,8 +277,8 @@ impl Sequencer {
                 };
                 Action::ReadMark
             }
-            (Phase::MarkScan { face, index, at }, Event::MarkSignal(level)) => {
-                self.on_mark_signal(face, index, at, level)
+            (Phase::MarkScan { face, index, at }, Event::MarkSignal { level, time }) => {
+                self.on_mark_signal(face, index, at, level, time)
             }
             (
                 Phase::Position {
@@ -301,11 +339,22 @@ impl Sequencer {
         }
     }
 
-    fn on_mark_signal(&mut self, face: Face, index: usize, at: (f64, f64), level: f64) -> Action {
+    fn on_mark_signal(
+        &mut self,
+        face: Face,
+        index: usize,
+        at: (f64, f64),
+        level: f64,
+        time: f64,
+    ) -> Action {
         let scan = match face {
             Face::Upright => &mut self.observation.mark_upright,
             Face::Inverted => &mut self.observation.mark_inverted,
         };
+        if scan.points.is_empty() {
+            scan.times.0 = time;
+        }
+        scan.times.1 = time;
         scan.points.push((at.0, at.1, level));
         if index + 1 < self.plan.mark.steps {
             let (phi, beta) = self.scan_point(face, index + 1);
@@ -329,6 +378,14 @@ impl Sequencer {
             });
         };
         scan.peak_circle = fit.circle;
+        self.notes.push(Note::MarkFound {
+            face: if face == Face::Upright {
+                "upright"
+            } else {
+                "inverted"
+            },
+            circle: fit.circle,
+        });
         match face {
             Face::Upright => {
                 let (phi, beta) = self.scan_point(Face::Inverted, 0);
@@ -424,6 +481,10 @@ impl Sequencer {
         if needs_correction {
             if out_of_range {
                 self.observation.rejected_readings += 1;
+                self.notes.push(Note::Repoint {
+                    position,
+                    s_nt: if m.saturated { f64::NAN } else { m.s_nt },
+                });
             }
             if corrections >= limit {
                 return self.fail(match self.plan.strategy {
