@@ -19,7 +19,7 @@ pub struct ConfigError {
 }
 
 impl ConfigError {
-    /// A problem at `path`, without a location (see [`locate_all`] to add one).
+    /// A problem at `path`, without a location (filled in when parsing from text).
     pub fn new(path: impl Into<String>, reason: impl Into<String>) -> Self {
         ConfigError {
             path: path.into(),

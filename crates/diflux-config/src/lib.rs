@@ -546,6 +546,21 @@ impl Config {
         Config::from_toml(&text).map_err(with_file)
     }
 
+    /// What `difluxd check-config FILE` and `difluxd run` check: [`Config::load`], then
+    /// [`Config::check_paths`]; every problem is returned, each naming the file.
+    pub fn load_checked(path: &Path) -> Result<Config, ConfigErrors> {
+        let config = Config::load(path)?;
+        let mut errors = config.check_paths();
+        if errors.is_empty() {
+            return Ok(config);
+        }
+        error::locate_all(config.source_text(), &mut errors);
+        Err(ConfigErrors {
+            file: Some(path.to_path_buf()),
+            errors,
+        })
+    }
+
     /// The built-in simulated station (`config/simulated.toml`), needing no file on disk.
     pub fn simulated() -> Config {
         Config::from_toml(SIMULATED_TOML)

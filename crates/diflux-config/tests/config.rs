@@ -300,6 +300,24 @@ fn load_names_the_file() {
         )),
         "{msg}"
     );
+    // load_checked adds the file-system checks, located in the file.
+    let missing_dir = dir.join("missing-variometer");
+    let cfg = dir.join("paths.toml");
+    std::fs::write(
+        &cfg,
+        edit(
+            "directory = \"difluxd-sim/variometer\"",
+            &format!("directory = {:?}", missing_dir.display().to_string()),
+        ),
+    )
+    .unwrap();
+    let e = Config::load_checked(&cfg).unwrap_err();
+    assert_eq!(e.paths(), ["variometer.directory"]);
+    assert!(
+        e.to_string()
+            .starts_with(&format!("{}: variometer.directory: ", cfg.display()))
+    );
+    assert_eq!(e.errors[0].location.map(|l| l.0), Some(32));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
