@@ -341,9 +341,9 @@ fn derived_policies() {
     let c = Config::simulated();
     let s = c.schedule().unwrap();
     assert_eq!(s.exprs().len(), 2);
-    // 01:00 Asia/Shanghai is 17:00 UTC the day before.
+    // 01:00 Europe/Vienna (CET in December) is 00:00 UTC.
     let next = s.next_after("2026-12-12T08:00Z".parse().unwrap()).unwrap();
-    assert_eq!(next, "2026-12-12T17:00Z".parse().unwrap());
+    assert_eq!(next, "2026-12-13T00:00Z".parse().unwrap());
     let r = c.retry_policy();
     assert_eq!(
         (r.interval.as_secs(), r.window.as_secs(), r.max_attempts),
@@ -387,4 +387,20 @@ fn file_patterns() {
         let e = FilePattern::parse(bad).unwrap_err().to_string();
         assert!(e.contains(why), "{bad:?}: {e}");
     }
+}
+
+#[test]
+fn raw_sections_are_valid_for_their_owners() {
+    let example = Config::from_toml(EXAMPLE_TOML).unwrap();
+    let devices: diflux_devices::config::DevicesConfig =
+        toml::Value::Table(example.devices.clone())
+            .try_into()
+            .unwrap_or_else(|e| panic!("{e}"));
+    devices.validate().unwrap_or_else(|e| panic!("{e}"));
+    assert!(devices.mark_detector.is_some());
+    assert!(example.sim.is_none());
+
+    let sim = Config::simulated();
+    let text = toml::to_string(sim.sim.as_ref().unwrap()).unwrap();
+    diflux_sim::SimConfig::from_toml(&text).unwrap_or_else(|e| panic!("{e}"));
 }
