@@ -370,6 +370,10 @@ impl SimHandle {
     }
 
     fn stop(&mut self) {
+        // Connection tasks are not in `tasks`: closing every port ends them too.
+        for p in Port::ALL {
+            self.faults.disappear(p);
+        }
         for t in self.tasks.drain(..) {
             t.abort();
         }

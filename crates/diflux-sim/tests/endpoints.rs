@@ -341,3 +341,32 @@ async fn a_full_observation_takes_instrument_minutes_in_real_seconds() {
     // Moves of 180° at 10°/s take > 19 s each on the instrument clock.
     assert!(sim > 40.0, "instrument time {sim}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shutdown_closes_connections_and_removes_links() {
+    let (h, dir) = start("shutdown", fast_config()).await;
+    let mut c = Tcp::connect(h.devices().tcp).await.unwrap();
+    let r = Request::ReadInput {
+        address: 3,
+        count: 2,
+    };
+    assert!(c.req(11, &r).await.is_ok());
+    let links = [
+        h.devices().rs485.clone(),
+        h.devices().fluxgate.clone(),
+        h.devices().scalar.clone(),
+    ];
+    h.shutdown();
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    assert!(
+        c.raw(11, &r, Duration::from_millis(300)).await.is_none(),
+        "connection closed"
+    );
+    for l in links {
+        assert!(!l.exists(), "{} removed", l.display());
+    }
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json")).unwrap()).unwrap();
+    assert_eq!(truth["mark_azimuth_deg"], 7.965);
+    assert!(truth["readings"].as_array().unwrap().is_empty());
+}

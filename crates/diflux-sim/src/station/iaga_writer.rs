@@ -218,6 +218,20 @@ mod tests {
     }
 
     #[test]
+    fn xyz_header_names_its_components() {
+        let cfg = VariometerConfig {
+            orientation: Orientation::Xyz,
+            iaga_code: "abc".into(),
+            ..VariometerConfig::default()
+        };
+        let h = header(&cfg);
+        assert!(h.contains(" Reported               XYZF "));
+        assert!(h.contains(" Sensor Orientation     XYZ "));
+        assert!(h.contains("DOY     ABCX      ABCY      ABCZ      ABCF   |\r\n"));
+        assert_eq!(file_name("abc", 0), "abc19700101vsec.sec");
+    }
+
+    #[test]
     fn data_lines_match_the_layout() {
         let l = data_line(DAY + 1000, [220.04, 297.6, -67.76, 50_001.234]);
         assert_eq!(
