@@ -437,3 +437,72 @@ impl Actor {
         err
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tokio_serial::SerialPort;
+
+    /// A device on the master side of a pseudo-terminal pair answering each line with
+    /// `n\r\n`, n its sequence number, the first answer `late` late.
+    fn scripted_device(late: Duration) -> (PathBuf, tokio_serial::SerialStream) {
+        let (mut master, slave) = tokio_serial::SerialStream::pair().expect("pty pair");
+        let path = PathBuf::from(slave.name().expect("pty name"));
+        tokio::spawn(async move {
+            let mut chunk = [0u8; 64];
+            let mut seq = 0u32;
+            loop {
+                let Ok(n) = master.read(&mut chunk).await else {
+                    return;
+                };
+                for _ in chunk[..n].iter().filter(|&&b| b == b'\n') {
+                    seq += 1;
+                    if seq == 1 {
+                        tokio::time::sleep(late).await;
+                    }
+                    let _ = master.write_all(format!("{seq}\r\n").as_bytes()).await;
+                }
+            }
+        });
+        (path, slave)
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_late_line_within_the_window_never_answers_the_next_query() {
+        let timeout = Duration::from_millis(100);
+        let (path, _slave) = scripted_device(Duration::from_millis(160));
+        let line = AsciiLine::spawn(path, SerialSettings::ascii(), LineOptions::default());
+        let mut late = line.subscribe();
+        assert_eq!(
+            line.query_line("Q\r\n", timeout).await,
+            Err(LinkError::Timeout(timeout))
+        );
+        assert_eq!(line.query_line("Q\r\n", timeout).await.unwrap(), b"2\r\n");
+        assert_eq!(line.query_line("Q\r\n", timeout).await.unwrap(), b"3\r\n");
+        // The late answer arrived while no query was pending.
+        assert_eq!(late.recv().await.unwrap().unwrap().bytes, b"1\r\n");
+        assert_eq!(line.stats().timeouts.load(Ordering::Relaxed), 1);
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn overlong_garbage_is_reported_to_the_pending_query() {
+        let (mut master, slave) = tokio_serial::SerialStream::pair().expect("pty pair");
+        let path = PathBuf::from(slave.name().expect("pty name"));
+        let line = AsciiLine::spawn(path, SerialSettings::ascii(), LineOptions::default());
+        tokio::spawn(async move {
+            let mut chunk = [0u8; 64];
+            if master.read(&mut chunk).await.is_ok() {
+                let _ = master.write_all(&[b'x'; 600]).await;
+            }
+            std::future::pending::<()>().await;
+        });
+        let err = line
+            .query_line("Q\r\n", Duration::from_millis(500))
+            .await
+            .unwrap_err();
+        assert!(
+            matches!(err, LinkError::Malformed(ref m) if m.contains("512")),
+            "{err}"
+        );
+    }
+}

@@ -512,6 +512,77 @@ impl Actor {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use diflux_protocol::modbus::{Response as Pdu, rtu_decode, rtu_encode};
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    use tokio_serial::SerialPort;
+
+    /// A slave on the master side of a pseudo-terminal pair: answers every read with two
+    /// registers holding the request's sequence number, the first reply `late` late.
+    /// Returns the slave side's path and the slave end (kept open for the test's duration).
+    fn scripted_slave(late: Duration) -> (PathBuf, tokio_serial::SerialStream) {
+        let (mut master, slave) = tokio_serial::SerialStream::pair().expect("pty pair");
+        let path = PathBuf::from(slave.name().expect("pty name"));
+        tokio::spawn(async move {
+            let mut buf = Vec::new();
+            let mut chunk = [0u8; 64];
+            let mut seq = 0u16;
+            loop {
+                let Ok(n) = master.read(&mut chunk).await else {
+                    return;
+                };
+                buf.extend_from_slice(&chunk[..n]);
+                while let Some(Ok(len)) = ModbusRequest::rtu_frame_len(&buf) {
+                    if buf.len() < len {
+                        break;
+                    }
+                    let frame: Vec<u8> = buf.drain(..len).collect();
+                    let (unit, pdu) = rtu_decode(&frame).expect("valid frame");
+                    let req = ModbusRequest::decode(pdu).expect("valid request");
+                    seq += 1;
+                    if seq == 1 {
+                        tokio::time::sleep(late).await;
+                    }
+                    let reply = Pdu::Registers {
+                        function: req.function(),
+                        values: vec![seq, seq],
+                    };
+                    let _ = master.write_all(&rtu_encode(unit, &reply.encode())).await;
+                }
+            }
+        });
+        (path, slave)
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_late_rtu_reply_within_the_window_never_answers_the_next_request() {
+        let timeout = Duration::from_millis(100);
+        let (path, _slave) = scripted_slave(Duration::from_millis(160));
+        let link = ModbusLink::spawn(
+            ModbusEndpoint::Rtu {
+                port: path,
+                settings: SerialSettings::modbus_rtu(),
+            },
+            ModbusLinkOptions::default(),
+        );
+        let read = ModbusRequest::ReadInput {
+            address: 0,
+            count: 2,
+        };
+        assert_eq!(
+            link.read(11, read.clone(), timeout).await,
+            Err(LinkError::Timeout(timeout))
+        );
+        // Same unit, same registers: only the sequence number tells the replies apart.
+        assert_eq!(link.read(11, read.clone(), timeout).await, Ok(vec![2, 2]));
+        assert_eq!(link.read(11, read, timeout).await, Ok(vec![3, 3]));
+        let st = link.stats();
+        assert_eq!(LinkStats::get(&st.timeouts), 1);
+        assert_eq!(LinkStats::get(&st.rebuilds), 1);
+        assert!(
+            LinkStats::get(&st.drained_bytes) >= 9,
+            "the late reply was drained"
+        );
+    }
 
     #[test]
     fn reply_length_is_checked() {
