@@ -566,6 +566,12 @@ mod tests {
     }
 
     #[test]
+    fn the_sample_file_is_the_default() {
+        let c = SimConfig::from_toml(include_str!("../config/sim.toml")).unwrap();
+        assert_eq!(c, SimConfig::default());
+    }
+
+    #[test]
     fn utc_parsing() {
         assert_eq!(parse_utc("1970-01-01T00:00:01Z"), Some(1000));
         assert_eq!(parse_utc("1970-01-01 00:00:01Z"), None);
