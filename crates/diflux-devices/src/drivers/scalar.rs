@@ -122,8 +122,12 @@ impl Device for StreamScalar {
         }
     }
 
-    /// The stream has no identity query: the identity says what the line carries.
+    /// The stream has no identity query: the identity says what the line carries, once
+    /// the port is open.
     async fn identify(&self) -> DeviceResult<Identity> {
+        if let Some(e) = self.line.unavailable() {
+            return Err(DeviceError::new(&self.name, e));
+        }
         Ok(Identity {
             model: "GSM-90-style stream".into(),
             firmware: "n/a".into(),
@@ -145,7 +149,12 @@ impl ScalarMagnetometer for StreamScalar {
         loop {
             match tokio::time::timeout_at(deadline, rx.recv()).await {
                 Err(_) => {
-                    return Err(DeviceError::new(&self.name, LinkError::Timeout(timeout)));
+                    // Silence on a port that is not even open is the port's fault.
+                    let e = self
+                        .line
+                        .unavailable()
+                        .unwrap_or(LinkError::Timeout(timeout));
+                    return Err(DeviceError::new(&self.name, e));
                 }
                 Ok(Ok(r)) => return r,
                 Ok(Err(broadcast::error::RecvError::Lagged(_))) => continue,

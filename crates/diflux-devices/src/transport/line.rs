@@ -83,6 +83,7 @@ enum Job {
 pub struct AsciiLine {
     endpoint: Arc<str>,
     tx: mpsc::Sender<Job>,
+    closed_because: Arc<std::sync::Mutex<Option<String>>>,
     stream: broadcast::Sender<Result<ReceivedLine, LinkError>>,
     stats: Arc<LineStats>,
 }
@@ -103,7 +104,9 @@ impl AsciiLine {
         let (stream, _) = broadcast::channel(256);
         let stats = Arc::new(LineStats::default());
         let endpoint: Arc<str> = port.display().to_string().into();
+        let closed_because = Arc::new(std::sync::Mutex::new(Some("not opened yet".into())));
         let actor = Actor {
+            closed_because: closed_because.clone(),
             name: endpoint.clone(),
             path: port,
             settings,
@@ -121,9 +124,23 @@ impl AsciiLine {
         Self {
             endpoint,
             tx,
+            closed_because,
             stream,
             stats,
         }
+    }
+
+    /// Why the port is not open right now (`None` while it is open).
+    pub fn unavailable(&self) -> Option<LinkError> {
+        let reason = self
+            .closed_because
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()?;
+        Some(LinkError::Unavailable {
+            endpoint: self.endpoint.to_string(),
+            reason,
+        })
     }
 
     /// The port path, for messages.
@@ -205,6 +222,7 @@ struct Pending {
 
 struct Actor {
     name: Arc<str>,
+    closed_because: Arc<std::sync::Mutex<Option<String>>>,
     path: PathBuf,
     settings: SerialSettings,
     options: LineOptions,
@@ -266,12 +284,21 @@ impl Actor {
                 }
                 self.port = Some(port);
                 self.buf.clear();
+                self.set_closed(None);
             }
             Err(e) => {
                 self.backoff.failed(Instant::now());
                 self.last_error = Some(e.to_string());
+                self.set_closed(Some(e.to_string()));
             }
         }
+    }
+
+    fn set_closed(&self, reason: Option<String>) {
+        *self
+            .closed_because
+            .lock()
+            .unwrap_or_else(|e| e.into_inner()) = reason;
     }
 
     fn unavailable(&self) -> LinkError {
@@ -428,6 +455,7 @@ impl Actor {
         self.buf.clear();
         self.backoff.failed(Instant::now());
         self.last_error = Some(e.to_string());
+        self.set_closed(Some(e.to_string()));
         tracing::warn!(line = %self.name, error = %e, "serial line lost; reopening with backoff");
         let err = LinkError::Lost {
             endpoint: self.name.to_string(),

@@ -447,3 +447,29 @@ async fn probe_names_the_failing_device() {
     assert!(row.contains("FAIL no reply within"), "{table}");
     assert!(table.ends_with("1 of 8 devices FAILED"), "{table}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn scalar_stream_that_stops_is_a_timeout() {
+    let sim = support::start().await;
+    let d = sim.devices(ModbusVia::Rtu);
+    let s = d.scalar.as_ref().unwrap();
+    s.next_reading(Duration::from_secs(1)).await.unwrap();
+    sim.faults()
+        .link(DeviceId::Scalar, LinkFault::NoReply, None);
+    // Lines already on their way may still arrive; then the stream is silent.
+    let err = eventually(RECOVERY, || async {
+        match s.next_reading(Duration::from_millis(100)).await {
+            Ok(_) => Err(DeviceError::new(
+                "-",
+                DeviceErrorKind::InvalidArgument("still streaming".into()),
+            )),
+            Err(e) => Ok(e),
+        }
+    })
+    .await
+    .unwrap();
+    named(&err, "scalar");
+    is_timeout(&err);
+    sim.faults().clear_link(DeviceId::Scalar);
+    s.next_reading(Duration::from_secs(1)).await.unwrap();
+}

@@ -199,9 +199,37 @@ async fn sample_configuration_probes_the_simulator() {
     let sim = support::start().await;
     let text = include_str!("../../config/sim-devices.toml")
         .replace("/tmp/diflux-sim", &sim.dir.display().to_string())
-        .replace("time_scale = 1.0", &format!("time_scale = {:.1}", support::SPEED));
+        .replace(
+            "time_scale = 1.0",
+            &format!("time_scale = {:.1}", support::SPEED),
+        );
     let cfg = diflux_devices::DevicesConfig::from_toml_section(&text).unwrap();
     let report = diflux_devices::probe(&cfg).await.unwrap();
     assert!(report.ok(), "{report}");
     assert_eq!(report.rows.len(), 8);
+}
+
+/// Probing with nothing behind the configured ports: every device fails, each row says
+/// which port could not be opened and why.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn probe_without_a_simulator_names_every_missing_port() {
+    let dir = std::env::temp_dir().join(format!("diflux-devices-none-{}", std::process::id()));
+    let text = include_str!("../../config/sim-devices.toml")
+        .replace("/tmp/diflux-sim", &dir.display().to_string());
+    let cfg = diflux_devices::DevicesConfig::from_toml_section(&text).unwrap();
+    let report = diflux_devices::probe(&cfg).await.unwrap();
+    assert_eq!(report.failures().count(), 8, "{report}");
+    let table = report.to_string();
+    for (device, port) in [
+        ("motor_azimuth", "rs485"),
+        ("encoder_elevation", "rs485"),
+        ("inclinometer", "inclinometer"),
+        ("scalar", "scalar"),
+    ] {
+        let row = table.lines().find(|l| l.starts_with(device)).unwrap();
+        let path = dir.join(port).display().to_string();
+        assert!(row.contains(&format!("FAIL {path} unavailable")), "{row}");
+        assert!(row.contains("No such file or directory"), "{row}");
+    }
+    assert!(table.ends_with("8 of 8 devices FAILED"), "{table}");
 }
