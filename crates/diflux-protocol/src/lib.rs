@@ -10,6 +10,8 @@
 //! Every profile is a serde struct with `Default` = the default hardware profile; a station
 //! overrides single fields in TOML (unknown fields are rejected).
 
+#![warn(missing_docs)]
+
 pub mod ascii;
 pub mod civil;
 pub mod encoder;

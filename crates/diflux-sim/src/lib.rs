@@ -10,6 +10,8 @@
 //! saturation). The clock may run faster than real time; faults are injected through
 //! `SimHandle::faults`.
 
+#![warn(missing_docs)]
+
 pub mod axis;
 pub mod clock;
 pub mod config;
