@@ -27,7 +27,8 @@ pub struct ProbeRow {
     pub identity: Result<Identity, DeviceError>,
     /// Status summary, or the error that makes the device fail.
     pub status: Result<String, DeviceError>,
-    /// Duration of the identity request (one request and its reply), if it succeeded.
+    /// Duration of one identity request and its reply (after the port is open), if it
+    /// succeeded; none for a stream without requests.
     pub round_trip: Option<Duration>,
 }
 
@@ -64,13 +65,29 @@ pub async fn probe(config: &DevicesConfig) -> Result<ProbeReport, ConfigError> {
     Ok(probe_devices(&devices).await)
 }
 
-/// Probes an already connected set of devices.
+/// Probes an already connected set of devices: ports concurrently, the devices sharing a
+/// port one after the other, so that each round trip is the device's own and not its wait
+/// behind the others on the bus.
 pub async fn probe_devices(devices: &Devices) -> ProbeReport {
-    let mut tasks = tokio::task::JoinSet::new();
+    let mut by_port: Vec<(String, Vec<(usize, Arc<dyn Device>)>)> = Vec::new();
     for (i, d) in devices.all().into_iter().enumerate() {
-        tasks.spawn(async move { (i, probe_one(d).await) });
+        let port = d.location().port;
+        match by_port.iter_mut().find(|(p, _)| *p == port) {
+            Some((_, group)) => group.push((i, d)),
+            None => by_port.push((port, vec![(i, d)])),
+        }
     }
-    let mut rows: Vec<(usize, ProbeRow)> = tasks.join_all().await.into_iter().collect();
+    let mut tasks = tokio::task::JoinSet::new();
+    for (_, group) in by_port {
+        tasks.spawn(async move {
+            let mut rows = Vec::with_capacity(group.len());
+            for (i, d) in group {
+                rows.push((i, probe_one(d).await));
+            }
+            rows
+        });
+    }
+    let mut rows: Vec<(usize, ProbeRow)> = tasks.join_all().await.into_iter().flatten().collect();
     rows.sort_by_key(|(i, _)| *i);
     ProbeReport {
         rows: rows.into_iter().map(|(_, r)| r).collect(),
@@ -79,9 +96,14 @@ pub async fn probe_devices(devices: &Devices) -> ProbeReport {
 
 async fn probe_one(d: Arc<dyn Device>) -> ProbeRow {
     let loc = d.location();
-    let t0 = Instant::now();
     let identity = d.identify().await;
-    let round_trip = (identity.is_ok() && d.kind() != DeviceKind::Scalar).then(|| t0.elapsed());
+    // Timed on a second request: the first one may include opening the port.
+    let round_trip = if identity.is_ok() && d.kind() != DeviceKind::Scalar {
+        let t0 = Instant::now();
+        d.identify().await.ok().map(|_| t0.elapsed())
+    } else {
+        None
+    };
     let status = d.check().await;
     ProbeRow {
         device: d.name().to_string(),
