@@ -400,17 +400,20 @@ impl Drop for SimHandle {
     }
 }
 
-/// Runs the simulator until Ctrl-C, printing the device table: `difluxd sim`.
+/// Runs the simulator until Ctrl-C or SIGTERM, printing the device table: `difluxd sim`.
 pub async fn run_standalone(config: SimConfig, dir: &Path) -> Result<(), SimError> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let mut term = signal(SignalKind::terminate()).map_err(io("installing the SIGTERM handler"))?;
     let handle = Simulator::start(config, dir).await?;
     println!("{}", handle.devices());
     println!(
-        "instrument clock at {:.0} x real time; Ctrl-C stops",
+        "instrument clock at {} x real time; Ctrl-C stops",
         handle.clock().speed()
     );
-    tokio::signal::ctrl_c()
-        .await
-        .map_err(io("waiting for Ctrl-C"))?;
+    tokio::select! {
+        r = tokio::signal::ctrl_c() => r.map_err(io("waiting for Ctrl-C"))?,
+        _ = term.recv() => {}
+    }
     handle.shutdown();
     Ok(())
 }
