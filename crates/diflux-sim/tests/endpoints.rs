@@ -370,3 +370,23 @@ async fn shutdown_closes_connections_and_removes_links() {
     assert_eq!(truth["mark_azimuth_deg"], 7.965);
     assert!(truth["readings"].as_array().unwrap().is_empty());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restart_on_the_same_day_keeps_the_file_monotonic() {
+    let mut cfg = fast_config();
+    cfg.clock.speed = 200.0;
+    let (h, dir) = start("restart", cfg.clone()).await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    h.shutdown();
+    let h = diflux_sim::Simulator::start(cfg, &dir).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let text =
+        std::fs::read_to_string(h.devices().variometer_dir.join("sim20261212vsec.sec")).unwrap();
+    assert_eq!(text.matches(" Format ").count(), 1, "one header");
+    let times: Vec<&str> = text.lines().skip(15).map(|l| &l[..23]).collect();
+    assert!(
+        times.windows(2).all(|w| w[0] < w[1]),
+        "seconds strictly increasing"
+    );
+    assert!(times.len() > 8 * 3600);
+}
