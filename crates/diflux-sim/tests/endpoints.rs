@@ -390,3 +390,78 @@ async fn a_restart_on_the_same_day_keeps_the_file_monotonic() {
     );
     assert!(times.len() > 8 * 3600);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_simulator_speaks_an_overridden_profile() {
+    let text = "[clock]\nspeed = 50.0\n[endpoints]\ntcp_port = 0\n\
+                [profiles.motor]\ntarget_position = 0x10\nword_order = \"low_first\"\n\
+                status = { table = \"holding\", address = 0x20 }\n\
+                [profiles.encoder]\ncounts_per_rev = 8388608\n";
+    let cfg = diflux_sim::SimConfig::from_toml(text).unwrap().noiseless();
+    let (h, _dir) = start("override", cfg.clone()).await;
+    let mut c = Tcp::connect(h.devices().tcp).await.unwrap();
+    let p = &cfg.profiles.motor;
+    // The documented default registers are no longer mapped where they were moved from.
+    assert!(
+        c.req(
+            1,
+            &Request::ReadInput {
+                address: 2,
+                count: 1
+            }
+        )
+        .await
+        .unwrap_err()
+        .contains("illegal data address")
+    );
+    let target = p.angle_to_counts(90.0 * DEG);
+    c.req(1, &p.write_target(target)).await.unwrap();
+    let regs = c
+        .req(
+            1,
+            &Request::ReadHolding {
+                address: 0x10,
+                count: 2,
+            },
+        )
+        .await
+        .unwrap()
+        .into_registers()
+        .unwrap();
+    assert_eq!(regs, vec![0x9400, 0x0011], "low word first");
+    c.req(1, &p.write_command(MotorCommand::MoveAbsolute))
+        .await
+        .unwrap();
+    loop {
+        let w = c
+            .req(1, &p.status.read(1))
+            .await
+            .unwrap()
+            .into_registers()
+            .unwrap()[0];
+        if !p.decode_status(w).moving {
+            assert!(p.decode_status(w).in_position);
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    let e = &cfg.profiles.encoder;
+    let regs = c
+        .req(11, &e.read_position())
+        .await
+        .unwrap()
+        .into_registers()
+        .unwrap();
+    assert_eq!(
+        e.decode_position(&regs).unwrap(),
+        1 << 21,
+        "90° of 2^23 counts"
+    );
+    let cpr = c
+        .req(11, &e.counts_per_rev_readback.read(2))
+        .await
+        .unwrap()
+        .into_registers()
+        .unwrap();
+    assert_eq!(e.check_counts_per_rev(&cpr).unwrap(), 1 << 23);
+}
