@@ -69,7 +69,8 @@ pub async fn probe(config: &DevicesConfig) -> Result<ProbeReport, ConfigError> {
 /// port one after the other, so that each round trip is the device's own and not its wait
 /// behind the others on the bus.
 pub async fn probe_devices(devices: &Devices) -> ProbeReport {
-    let mut by_port: Vec<(String, Vec<(usize, Arc<dyn Device>)>)> = Vec::new();
+    type Group = Vec<(usize, Arc<dyn Device>)>;
+    let mut by_port: Vec<(String, Group)> = Vec::new();
     for (i, d) in devices.all().into_iter().enumerate() {
         let port = d.location().port;
         match by_port.iter_mut().find(|(p, _)| *p == port) {

@@ -441,7 +441,7 @@ async fn probe_names_the_failing_device() {
     let report = probe_devices(&d).await;
     assert!(!report.ok());
     let failed: Vec<&str> = report.failures().map(|r| r.device.as_str()).collect();
-    assert_eq!(failed, ["fluxgate"]);
+    assert_eq!(failed, ["fluxgate"], "{report}");
     let table = report.to_string();
     let row = table.lines().find(|l| l.starts_with("fluxgate")).unwrap();
     assert!(row.contains("FAIL no reply within"), "{table}");
