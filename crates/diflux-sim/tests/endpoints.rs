@@ -341,3 +341,127 @@ async fn a_full_observation_takes_instrument_minutes_in_real_seconds() {
     // Moves of 180° at 10°/s take > 19 s each on the instrument clock.
     assert!(sim > 40.0, "instrument time {sim}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shutdown_closes_connections_and_removes_links() {
+    let (h, dir) = start("shutdown", fast_config()).await;
+    let mut c = Tcp::connect(h.devices().tcp).await.unwrap();
+    let r = Request::ReadInput {
+        address: 3,
+        count: 2,
+    };
+    assert!(c.req(11, &r).await.is_ok());
+    let links = [
+        h.devices().rs485.clone(),
+        h.devices().fluxgate.clone(),
+        h.devices().scalar.clone(),
+    ];
+    h.shutdown();
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    assert!(
+        c.raw(11, &r, Duration::from_millis(300)).await.is_none(),
+        "connection closed"
+    );
+    for l in links {
+        assert!(!l.exists(), "{} removed", l.display());
+    }
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json")).unwrap()).unwrap();
+    assert_eq!(truth["mark_azimuth_deg"], 7.965);
+    assert!(truth["readings"].as_array().unwrap().is_empty());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restart_on_the_same_day_keeps_the_file_monotonic() {
+    let mut cfg = fast_config();
+    cfg.clock.speed = 200.0;
+    let (h, dir) = start("restart", cfg.clone()).await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    h.shutdown();
+    let h = diflux_sim::Simulator::start(cfg, &dir).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let text =
+        std::fs::read_to_string(h.devices().variometer_dir.join("sim20261212vsec.sec")).unwrap();
+    assert_eq!(text.matches(" Format ").count(), 1, "one header");
+    let times: Vec<&str> = text.lines().skip(15).map(|l| &l[..23]).collect();
+    assert!(
+        times.windows(2).all(|w| w[0] < w[1]),
+        "seconds strictly increasing"
+    );
+    assert!(times.len() > 8 * 3600);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_simulator_speaks_an_overridden_profile() {
+    let text = "[clock]\nspeed = 50.0\n[endpoints]\ntcp_port = 0\n\
+                [profiles.motor]\ntarget_position = 0x10\nword_order = \"low_first\"\n\
+                status = { table = \"holding\", address = 0x20 }\n\
+                [profiles.encoder]\ncounts_per_rev = 8388608\n";
+    let cfg = diflux_sim::SimConfig::from_toml(text).unwrap().noiseless();
+    let (h, _dir) = start("override", cfg.clone()).await;
+    let mut c = Tcp::connect(h.devices().tcp).await.unwrap();
+    let p = &cfg.profiles.motor;
+    // The documented default registers are no longer mapped where they were moved from.
+    assert!(
+        c.req(
+            1,
+            &Request::ReadInput {
+                address: 2,
+                count: 1
+            }
+        )
+        .await
+        .unwrap_err()
+        .contains("illegal data address")
+    );
+    let target = p.angle_to_counts(90.0 * DEG);
+    c.req(1, &p.write_target(target)).await.unwrap();
+    let regs = c
+        .req(
+            1,
+            &Request::ReadHolding {
+                address: 0x10,
+                count: 2,
+            },
+        )
+        .await
+        .unwrap()
+        .into_registers()
+        .unwrap();
+    assert_eq!(regs, vec![0x9400, 0x0011], "low word first");
+    c.req(1, &p.write_command(MotorCommand::MoveAbsolute))
+        .await
+        .unwrap();
+    loop {
+        let w = c
+            .req(1, &p.status.read(1))
+            .await
+            .unwrap()
+            .into_registers()
+            .unwrap()[0];
+        if !p.decode_status(w).moving {
+            assert!(p.decode_status(w).in_position);
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    let e = &cfg.profiles.encoder;
+    let regs = c
+        .req(11, &e.read_position())
+        .await
+        .unwrap()
+        .into_registers()
+        .unwrap();
+    assert_eq!(
+        e.decode_position(&regs).unwrap(),
+        1 << 21,
+        "90° of 2^23 counts"
+    );
+    let cpr = c
+        .req(11, &e.counts_per_rev_readback.read(2))
+        .await
+        .unwrap()
+        .into_registers()
+        .unwrap();
+    assert_eq!(e.check_counts_per_rev(&cpr).unwrap(), 1 << 23);
+}

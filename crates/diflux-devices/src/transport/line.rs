@@ -83,6 +83,7 @@ enum Job {
 pub struct AsciiLine {
     endpoint: Arc<str>,
     tx: mpsc::Sender<Job>,
+    closed_because: Arc<std::sync::Mutex<Option<String>>>,
     stream: broadcast::Sender<Result<ReceivedLine, LinkError>>,
     stats: Arc<LineStats>,
 }
@@ -103,7 +104,9 @@ impl AsciiLine {
         let (stream, _) = broadcast::channel(256);
         let stats = Arc::new(LineStats::default());
         let endpoint: Arc<str> = port.display().to_string().into();
+        let closed_because = Arc::new(std::sync::Mutex::new(Some("not opened yet".into())));
         let actor = Actor {
+            closed_because: closed_because.clone(),
             name: endpoint.clone(),
             path: port,
             settings,
@@ -121,9 +124,23 @@ impl AsciiLine {
         Self {
             endpoint,
             tx,
+            closed_because,
             stream,
             stats,
         }
+    }
+
+    /// Why the port is not open right now (`None` while it is open).
+    pub fn unavailable(&self) -> Option<LinkError> {
+        let reason = self
+            .closed_because
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()?;
+        Some(LinkError::Unavailable {
+            endpoint: self.endpoint.to_string(),
+            reason,
+        })
     }
 
     /// The port path, for messages.
@@ -205,6 +222,7 @@ struct Pending {
 
 struct Actor {
     name: Arc<str>,
+    closed_because: Arc<std::sync::Mutex<Option<String>>>,
     path: PathBuf,
     settings: SerialSettings,
     options: LineOptions,
@@ -266,12 +284,21 @@ impl Actor {
                 }
                 self.port = Some(port);
                 self.buf.clear();
+                self.set_closed(None);
             }
             Err(e) => {
                 self.backoff.failed(Instant::now());
                 self.last_error = Some(e.to_string());
+                self.set_closed(Some(e.to_string()));
             }
         }
+    }
+
+    fn set_closed(&self, reason: Option<String>) {
+        *self
+            .closed_because
+            .lock()
+            .unwrap_or_else(|e| e.into_inner()) = reason;
     }
 
     fn unavailable(&self) -> LinkError {
@@ -428,6 +455,7 @@ impl Actor {
         self.buf.clear();
         self.backoff.failed(Instant::now());
         self.last_error = Some(e.to_string());
+        self.set_closed(Some(e.to_string()));
         tracing::warn!(line = %self.name, error = %e, "serial line lost; reopening with backoff");
         let err = LinkError::Lost {
             endpoint: self.name.to_string(),
@@ -435,5 +463,74 @@ impl Actor {
         };
         self.fail(err.clone());
         err
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tokio_serial::SerialPort;
+
+    /// A device on the master side of a pseudo-terminal pair answering each line with
+    /// `n\r\n`, n its sequence number, the first answer `late` late.
+    fn scripted_device(late: Duration) -> (PathBuf, tokio_serial::SerialStream) {
+        let (mut master, slave) = tokio_serial::SerialStream::pair().expect("pty pair");
+        let path = PathBuf::from(slave.name().expect("pty name"));
+        tokio::spawn(async move {
+            let mut chunk = [0u8; 64];
+            let mut seq = 0u32;
+            loop {
+                let Ok(n) = master.read(&mut chunk).await else {
+                    return;
+                };
+                for _ in chunk[..n].iter().filter(|&&b| b == b'\n') {
+                    seq += 1;
+                    if seq == 1 {
+                        tokio::time::sleep(late).await;
+                    }
+                    let _ = master.write_all(format!("{seq}\r\n").as_bytes()).await;
+                }
+            }
+        });
+        (path, slave)
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_late_line_within_the_window_never_answers_the_next_query() {
+        let timeout = Duration::from_millis(100);
+        let (path, _slave) = scripted_device(Duration::from_millis(160));
+        let line = AsciiLine::spawn(path, SerialSettings::ascii(), LineOptions::default());
+        let mut late = line.subscribe();
+        assert_eq!(
+            line.query_line("Q\r\n", timeout).await,
+            Err(LinkError::Timeout(timeout))
+        );
+        assert_eq!(line.query_line("Q\r\n", timeout).await.unwrap(), b"2\r\n");
+        assert_eq!(line.query_line("Q\r\n", timeout).await.unwrap(), b"3\r\n");
+        // The late answer arrived while no query was pending.
+        assert_eq!(late.recv().await.unwrap().unwrap().bytes, b"1\r\n");
+        assert_eq!(line.stats().timeouts.load(Ordering::Relaxed), 1);
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn overlong_garbage_is_reported_to_the_pending_query() {
+        let (mut master, slave) = tokio_serial::SerialStream::pair().expect("pty pair");
+        let path = PathBuf::from(slave.name().expect("pty name"));
+        let line = AsciiLine::spawn(path, SerialSettings::ascii(), LineOptions::default());
+        tokio::spawn(async move {
+            let mut chunk = [0u8; 64];
+            if master.read(&mut chunk).await.is_ok() {
+                let _ = master.write_all(&[b'x'; 600]).await;
+            }
+            std::future::pending::<()>().await;
+        });
+        let err = line
+            .query_line("Q\r\n", Duration::from_millis(500))
+            .await
+            .unwrap_err();
+        assert!(
+            matches!(err, LinkError::Malformed(ref m) if m.contains("512")),
+            "{err}"
+        );
     }
 }
