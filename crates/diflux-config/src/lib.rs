@@ -119,6 +119,11 @@ pub struct Mark {
     /// Number of laser readings across the scan.
     #[serde(default = "defaults::scan_steps")]
     pub scan_steps: u32,
+    /// Raw azimuth circle reading (degrees) at which the upright line of sight points at the
+    /// mark, as found at installation; used for the very first night, later nights scan
+    /// around the last night's mark reading.
+    #[serde(default)]
+    pub expected_circle_deg: Option<f64>,
 }
 
 /// The pier difference: F at the DI pier = F from the scalar magnetometer + `delta_f_nt`.
@@ -640,6 +645,14 @@ impl Config {
         }
         c.positive("mark.scan_width_arcmin", m.scan_width_arcmin, 600.0, "′");
         c.int_range("mark.scan_steps", m.scan_steps, 3, 1001, "");
+        if let Some(circle) = m.expected_circle_deg
+            && !(circle.is_finite() && (0.0..360.0).contains(&circle))
+        {
+            c.errors.push(ConfigError::new(
+                "mark.expected_circle_deg",
+                format!("{circle} is outside [0, 360)"),
+            ));
+        }
 
         c.range(
             "pier.delta_f_nt",

@@ -177,7 +177,7 @@ fn bad_schedule_time_is_reported_with_index_and_line() {
     ));
     assert_eq!(
         e.to_string(),
-        "schedule.times[1]: \"25:00\" is not a valid time: hour 25 is outside 0-23 (line 42, column 19)"
+        "schedule.times[1]: \"25:00\" is not a valid time: hour 25 is outside 0-23 (line 45, column 19)"
     );
     let e = errors(&edit(
         "times = [\"01:00\", \"03:00\"]",
@@ -317,7 +317,7 @@ fn load_names_the_file() {
         e.to_string()
             .starts_with(&format!("{}: variometer.directory: ", cfg.display()))
     );
-    assert_eq!(e.errors[0].location.map(|l| l.0), Some(32));
+    assert_eq!(e.errors[0].location.map(|l| l.0), Some(35));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
