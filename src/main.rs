@@ -2,6 +2,7 @@
 
 mod commands;
 mod settings;
+mod sim_clock;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -45,6 +46,22 @@ enum Command {
         #[arg(long, default_value = diflux_sim::DEFAULT_DIR)]
         dir: PathBuf,
     },
+    /// Run one observation now and store it: on the instrument of `--config`, or with
+    /// `--simulate` on the built-in simulated station (no file needed).
+    Observe {
+        /// Use the built-in simulated station and instrument.
+        #[arg(long)]
+        simulate: bool,
+        /// Configuration file.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Database file (default: the configuration's `database.path`).
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// Simulator clock speed: instrument seconds per real second.
+        #[arg(long, default_value_t = 20.0)]
+        speed: f64,
+    },
     /// Reproduce the seed paper's simulation experiments (Table 5, Figs. 4 and 5).
     Paper {
         /// Grid points per axis of the two-stop sweeps.
@@ -73,6 +90,7 @@ fn init_logging() {
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_writer(std::io::stderr)
         .try_init();
 }
@@ -83,6 +101,17 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Reduce { file, method } => commands::reduce::run(&file, method),
         Command::CheckConfig { file } => commands::check_config::run(&file),
+        Command::Observe {
+            simulate,
+            config,
+            db,
+            speed,
+        } => commands::observe::run(commands::observe::Options {
+            simulate,
+            config,
+            db,
+            speed,
+        }),
         Command::Probe { config } => commands::probe::run(&config),
         Command::Sim { config, dir } => commands::sim::run(config.as_deref(), &dir),
         Command::Paper { grid, sets, seed } => commands::paper::run(grid, sets, seed),

@@ -79,7 +79,6 @@ pub fn load(path: &Path) -> Result<Settings, Problems> {
 }
 
 /// The built-in simulated station.
-#[allow(dead_code)] // used by `observe --simulate`, wired next
 pub fn simulated() -> Settings {
     parse_sections(Config::simulated(), "built-in config/simulated.toml")
         .unwrap_or_else(|p| panic!("the built-in configuration is invalid:\n{}", p.join("\n")))

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 pub mod check_config;
+pub mod observe;
 pub mod paper;
 pub mod probe;
 pub mod reduce;

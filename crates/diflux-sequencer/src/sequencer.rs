@@ -517,11 +517,13 @@ impl Sequencer {
             };
             return self.move_to(m.phi + dphi, m.beta + dbeta);
         }
-        self.current.readings.push(PositionReading {
+        let reading = PositionReading {
             position,
             measurement: m,
             moves,
-        });
+        };
+        self.current.readings.push(reading);
+        self.notes.push(Note::Reading { set, reading });
         if taken + 1 < self.plan.readings_per_position {
             self.phase = Phase::Position {
                 set,

@@ -6,7 +6,7 @@ use diflux_model::instrument::{InstrumentErrors, Pose, inclinometer_dips, sensor
 use diflux_model::paper::SplitMix64;
 use diflux_model::{Field, Limits, Method, reduce};
 use diflux_sequencer::{
-    Action, Event, InputOptions, MarkPlan, Measurement, Observation, Plan, Prediction,
+    Action, Event, InputOptions, MarkPlan, Measurement, Note, Observation, Plan, Prediction,
     SequenceError, Sequencer, Strategy, reading_set,
 };
 use std::f64::consts::PI;
@@ -267,4 +267,25 @@ fn a_stop_request_parks_and_keeps_what_was_measured() {
         }
         other => panic!("{other:?}"),
     }
+}
+
+#[test]
+fn notes_report_both_marks_and_every_kept_reading() {
+    let mut inst = ModelInstrument::new(6);
+    let mut seq = Sequencer::new(plan(Strategy::NearZero), prediction());
+    let mut notes = Vec::new();
+    let mut action = seq.next(Event::Start);
+    while let Some(event) = inst.respond(&action) {
+        action = seq.next(event);
+        notes.extend(seq.take_notes());
+    }
+    let readings = notes
+        .iter()
+        .filter(|n| matches!(n, Note::Reading { .. }))
+        .count();
+    let marks = notes
+        .iter()
+        .filter(|n| matches!(n, Note::MarkFound { .. }))
+        .count();
+    assert_eq!((readings, marks), (8, 2), "{notes:?}");
 }

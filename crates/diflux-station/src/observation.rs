@@ -1,0 +1,439 @@
+//! One observation, start to finish: pre-checks, prediction, the sequence on the instrument,
+//! reduction with the station's data, and one transaction in the store. Whatever happens, the
+//! store ends with either the whole observation or an explicit failed or aborted record.
+
+use crate::clock::Clock;
+use crate::pipeline::{self, ReduceSettings, ReducedSet, timestamp};
+use crate::quality::QualityLimits;
+use crate::runner::{Progress, RunSettings, run_sequence};
+use diflux_config::{Config, Orientation as ConfigOrientation, ScalarSource};
+use diflux_devices::Devices;
+use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
+use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_tau};
+use diflux_model::{Baseline, Field, Limits, Orientation, Position};
+use diflux_sequencer::{MarkPlan, Plan, Prediction, SequenceError, Sequencer, Strategy};
+use diflux_store::{self as store, Store};
+use jiff::Timestamp;
+use std::f64::consts::PI;
+use std::sync::Mutex;
+use tokio::sync::watch;
+
+/// Everything an observation needs from the station.
+pub struct Station<'a, C: Clock> {
+    /// The configuration it runs with.
+    pub config: &'a Config,
+    /// The instrument.
+    pub devices: &'a Devices,
+    /// The database.
+    pub store: &'a Store,
+    /// The variometer files.
+    pub variometer: &'a Mutex<Variometer>,
+    /// Instrument time.
+    pub clock: &'a C,
+    /// Recorded with every observation.
+    pub software_version: &'a str,
+}
+
+/// Why the observation runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Run {
+    /// Schedule, retry, manual...
+    pub trigger: store::Trigger,
+    /// The scheduled run it serves.
+    pub scheduled_at: Option<Timestamp>,
+    /// 1 for the first attempt.
+    pub attempt: u32,
+}
+
+/// How an observation ended.
+#[derive(Debug)]
+pub enum Outcome {
+    /// Stored complete.
+    Complete {
+        /// Its id.
+        id: store::ObservationId,
+        /// Its sets and their reductions.
+        sets: Vec<ReducedSet>,
+        /// Instrument time (s).
+        instrument_time_s: f64,
+        /// Motor moves.
+        moves: usize,
+        /// Where the field was predicted.
+        prediction: Prediction,
+    },
+    /// Refused before the instrument moved, or failed during the run; recorded as an attempt.
+    Failed {
+        /// Where: `pre-check`, `config`, `sequence`...
+        stage: String,
+        /// Why.
+        reason: String,
+    },
+    /// Stopped on request (shutdown); recorded as aborted.
+    Aborted {
+        /// Why.
+        reason: String,
+    },
+}
+
+/// A station failure that is not the observation's: the database itself.
+pub type StoreResult<T> = Result<T, store::StoreError>;
+
+/// The variometer source a configuration describes.
+pub fn variometer_source(config: &Config) -> Result<Variometer, String> {
+    let v = &config.variometer;
+    let pattern = v
+        .file_pattern
+        .clone()
+        .unwrap_or_else(|| v.cadence.default_pattern().to_string());
+    // The configuration writes dates strftime-style; the reader takes braces.
+    let pattern = pattern
+        .replace("%Y", "{yyyy}")
+        .replace("%m", "{mm}")
+        .replace("%d", "{dd}")
+        .replace("%j", "{doy}");
+    Variometer::new(VariometerConfig {
+        dir: v.directory.clone(),
+        pattern,
+        iaga: config.station.iaga_code.clone(),
+        gaps: GapLimits::default(),
+    })
+    .map_err(|e| format!("variometer: {e}"))
+}
+
+fn orientation(config: &Config) -> Orientation {
+    match config.variometer.orientation {
+        ConfigOrientation::Hez => Orientation::Hez,
+        ConfigOrientation::Xyz => Orientation::Xyz,
+    }
+}
+
+impl<C: Clock> Station<'_, C> {
+    fn now(&self) -> Timestamp {
+        timestamp(self.clock.now())
+    }
+
+    fn variometer_at(&self, t: f64) -> Option<[f64; 3]> {
+        let mut v = self.variometer.lock().unwrap_or_else(|p| p.into_inner());
+        v.vector_at(timestamp(t)).ok().map(|x| x.vector)
+    }
+
+    async fn fail(&self, stage: &str, reason: String, run: &Run) -> StoreResult<Outcome> {
+        tracing::error!(stage, "{reason}");
+        self.store
+            .record_attempt(&store::Attempt {
+                scheduled_at: run.scheduled_at,
+                at: self.now(),
+                outcome: store::Outcome::Failed,
+                stage: stage.into(),
+                reason: reason.clone(),
+                observation_id: None,
+            })
+            .await?;
+        Ok(Outcome::Failed {
+            stage: stage.into(),
+            reason,
+        })
+    }
+
+    /// Devices answer, the instrument is level enough, the variometer record is fresh.
+    async fn pre_check(&self) -> Result<(), String> {
+        let now = self.now();
+        let staleness = self.config.variometer.max_staleness_s;
+        let latest = {
+            let mut v = self.variometer.lock().unwrap_or_else(|p| p.into_inner());
+            v.latest_sample(now, 2)
+                .map_err(|e| format!("variometer: {e}"))?
+        };
+        match latest {
+            None => {
+                return Err(format!(
+                    "variometer: no data in {} for today or yesterday",
+                    self.config.variometer.directory.display()
+                ));
+            }
+            Some(t) if (now - t).as_secs_f64() > staleness => {
+                return Err(format!(
+                    "variometer: newest sample at {t} is {:.0} s old (limit {staleness} s)",
+                    (now - t).as_secs_f64()
+                ));
+            }
+            Some(_) => {}
+        }
+        let report = diflux_devices::probe_devices(self.devices).await;
+        if !report.ok() {
+            let failed: Vec<String> = report.failures().map(|r| r.device.clone()).collect();
+            return Err(format!(
+                "devices not answering or reporting faults: {}\n{report}",
+                failed.join(", ")
+            ));
+        }
+        let tilt = self
+            .devices
+            .inclinometer
+            .read()
+            .await
+            .map_err(|e| e.to_string())?;
+        let limit = self.config.instrument.max_tilt_arcsec * ARCSEC;
+        if tilt.along.abs() > limit || tilt.across.abs() > limit {
+            return Err(format!(
+                "tilt {:.0}″ along, {:.0}″ across exceeds {:.0}″: level the instrument",
+                tilt.along / ARCSEC,
+                tilt.across / ARCSEC,
+                limit / ARCSEC
+            ));
+        }
+        Ok(())
+    }
+
+    /// The field expected now: last good baseline plus the variometer, else the first night.
+    async fn prediction(&self) -> StoreResult<(Prediction, store::PlanBasis, Vec<Baseline>)> {
+        let now = self.clock.now();
+        let f_guess = match self.config.scalar.source {
+            ScalarSource::Device => self
+                .devices
+                .scalar
+                .as_ref()
+                .and_then(|s| s.latest())
+                .map(|r| r.field_nt + self.config.pier.delta_f_nt),
+            _ => None,
+        };
+        let recent = self.recent_baselines().await?;
+        if let (Some(b), Some(var)) = (recent.last(), self.variometer_at(now)) {
+            let field = Field::from_vector(&b.field_vector(var));
+            return Ok((
+                Prediction {
+                    declination: field.declination,
+                    inclination: field.inclination,
+                    intensity: field.intensity,
+                },
+                store::PlanBasis::LastBaseline,
+                recent,
+            ));
+        }
+        let first = &self.config.plan.first_night;
+        let inclination = first.inclination_deg * DEG;
+        Ok((
+            Prediction {
+                declination: first.declination_deg * DEG,
+                inclination,
+                intensity: f_guess.unwrap_or(50_000.0),
+            },
+            store::PlanBasis::Configured,
+            recent,
+        ))
+    }
+
+    /// Exact baselines of the last fortnight, oldest first.
+    async fn recent_baselines(&self) -> StoreResult<Vec<Baseline>> {
+        let now = self.now();
+        let from = now - jiff::SignedDuration::from_hours(14 * 24);
+        let mut out = Vec::new();
+        for obs in self.store.observations_between(from, now).await? {
+            if obs.status != store::Status::Complete {
+                continue;
+            }
+            for set in self.store.sets(obs.id).await? {
+                if let Some(r) = set
+                    .results
+                    .iter()
+                    .rev()
+                    .find(|r| r.result.method == "exact")
+                {
+                    out.push(match r.result.baselines {
+                        store::Baselines::Hez { h_nt, d_rad, z_nt } => Baseline::Hez {
+                            n0: h_nt,
+                            d0: d_rad,
+                            z0: z_nt,
+                        },
+                        store::Baselines::Xyz { x_nt, y_nt, z_nt } => Baseline::Xyz {
+                            x0: x_nt,
+                            y0: y_nt,
+                            z0: z_nt,
+                        },
+                    });
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Where the upright line of sight met the mark last time, else the configured value.
+    async fn expected_mark_circle(&self) -> StoreResult<Option<f64>> {
+        if let Some(last) = self.store.last_good_result().await?
+            && let Some(set) = self.store.sets(last.observation_id).await?.first()
+            && let Some(mark) = set.readings.iter().find(|r| r.position == "MarkUp")
+        {
+            return Ok(Some(mark.phi_rad));
+        }
+        Ok(self.config.mark.expected_circle_deg.map(|d| d * DEG))
+    }
+
+    fn plan(&self, expected_circle: f64) -> Plan {
+        let c = self.config;
+        Plan {
+            sets: c.plan.sets_per_observation as usize,
+            readings_per_position: c.plan.readings_per_position as usize,
+            linear_range_nt: c.instrument.fluxgate_linear_range_nt,
+            max_repoints: 3,
+            strategy: Strategy::NearZero,
+            mark: MarkPlan {
+                azimuth: c.mark.azimuth_deg * DEG,
+                expected_circle,
+                half_width: 0.5 * c.mark.scan_width_arcmin * ARCMIN,
+                steps: c.mark.scan_steps as usize,
+                min_signal: 0.05,
+            },
+            park: (wrap_tau(expected_circle), PI / 2.0),
+        }
+    }
+
+    fn stored_plan(
+        &self,
+        plan: &Plan,
+        prediction: &Prediction,
+        basis: store::PlanBasis,
+    ) -> store::Plan {
+        let mut positions = Vec::new();
+        for set in 0..plan.sets {
+            for p in Position::ALL {
+                let (phi, beta) = p.nominal(prediction.declination, prediction.inclination);
+                positions.push(store::PlannedPosition {
+                    set_index: set as u32,
+                    position: p.to_string(),
+                    phi_rad: wrap_tau(phi),
+                    beta_rad: beta,
+                });
+            }
+        }
+        store::Plan {
+            basis,
+            predicted_d_rad: prediction.declination,
+            predicted_i_rad: prediction.inclination,
+            sets: plan.sets as u32,
+            readings_per_position: plan.readings_per_position as u32,
+            positions,
+        }
+    }
+
+    /// Runs one observation. Errors are only the database's; everything else is an outcome.
+    pub async fn observe(
+        &self,
+        run: Run,
+        stop: watch::Receiver<bool>,
+        progress: impl FnMut(Progress),
+    ) -> StoreResult<Outcome> {
+        if let Err(reason) = self.pre_check().await {
+            return self.fail("pre-check", reason, &run).await;
+        }
+        let (prediction, basis, recent) = self.prediction().await?;
+        let Some(expected_circle) = self.expected_mark_circle().await? else {
+            return self
+                .fail(
+                    "config",
+                    "mark.expected_circle_deg is needed for the first observation".into(),
+                    &run,
+                )
+                .await;
+        };
+        let plan = self.plan(expected_circle);
+        let id = self
+            .store
+            .begin_observation(&store::NewObservation {
+                scheduled_at: run.scheduled_at,
+                trigger: run.trigger,
+                attempt: run.attempt,
+                started_at: self.now(),
+                station: self.config.station.iaga_code.clone(),
+                config_text: self.config.source_text().to_string(),
+                software_version: self.software_version.to_string(),
+            })
+            .await?;
+        let sample_rate_hz = 10.0;
+        let settings = RunSettings {
+            settle_s: self.config.instrument.settle_time_s,
+            fluxgate_samples: (self.config.plan.fluxgate_average_s * sample_rate_hz)
+                .round()
+                .clamp(1.0, 1000.0) as u16,
+        };
+        let outcome = run_sequence(
+            Sequencer::new(plan, prediction),
+            self.devices,
+            self.clock,
+            settings,
+            stop,
+            progress,
+        )
+        .await;
+        if let Some(error) = outcome.error {
+            let reason = error.to_string();
+            return match error {
+                SequenceError::Stopped(r) if r.starts_with("shutdown") => {
+                    self.store
+                        .abort_observation(id, self.now(), "sequence", &reason)
+                        .await?;
+                    Ok(Outcome::Aborted { reason })
+                }
+                _ => {
+                    self.store
+                        .fail_observation(id, self.now(), "sequence", &reason)
+                        .await?;
+                    Ok(Outcome::Failed {
+                        stage: "sequence".into(),
+                        reason,
+                    })
+                }
+            };
+        }
+        let reduce_settings = ReduceSettings {
+            orientation: orientation(self.config),
+            delta_f_nt: self.config.pier.delta_f_nt,
+            limits: Limits::default(),
+            quality: QualityLimits::default(),
+        };
+        let mut observation = outcome.observation;
+        if self.config.scalar.source == ScalarSource::Variometer {
+            let mut v = self.variometer.lock().unwrap_or_else(|p| p.into_inner());
+            for set in &mut observation.sets {
+                for r in &mut set.readings {
+                    r.measurement.scalar_nt = v.element_at('F', timestamp(r.measurement.time)).ok();
+                }
+            }
+        }
+        let sets = pipeline::reduce_observation(
+            &observation,
+            &reduce_settings,
+            &|t| self.variometer_at(t),
+            &recent,
+        );
+        let completed = pipeline::completed_observation(
+            &observation,
+            &sets,
+            self.stored_plan(&self.plan(expected_circle), &prediction, basis),
+            &reduce_settings,
+            self.now(),
+            outcome.instrument_time_s,
+        );
+        self.store.finish_observation(id, &completed).await?;
+        if let Some(e) = sets.iter().find_map(|s| s.exact.as_ref().err()) {
+            self.store
+                .record_attempt(&store::Attempt {
+                    scheduled_at: run.scheduled_at,
+                    at: self.now(),
+                    outcome: store::Outcome::Failed,
+                    stage: "reduction".into(),
+                    reason: format!(
+                        "a set could not be reduced (raw readings kept for reprocess): {e}"
+                    ),
+                    observation_id: Some(id),
+                })
+                .await?;
+        }
+        Ok(Outcome::Complete {
+            id,
+            sets,
+            instrument_time_s: outcome.instrument_time_s,
+            moves: observation.moves,
+            prediction,
+        })
+    }
+}

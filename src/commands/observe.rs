@@ -1,0 +1,308 @@
+//! `difluxd observe`: one observation now, on the configured instrument or on the built-in
+//! simulated one, stored in the database, with progress and results printed.
+
+use crate::settings::{self, Settings};
+use crate::sim_clock::{SimulatedClock, devices_for};
+use anyhow::{Context, Result, bail};
+use diflux_model::angles::{ARCSEC, DEG, wrap_pi};
+use diflux_model::{Baseline, Reduction};
+use diflux_sequencer::Note;
+use diflux_station::observation::{Outcome, Run, Station, variometer_source};
+use diflux_station::{Clock, Progress, SystemClock};
+use diflux_store::{Store, Trigger};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// What `observe` was asked for.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Use the built-in simulated station and instrument.
+    pub simulate: bool,
+    /// A configuration file (real instrument, or with `--simulate` a station to simulate).
+    pub config: Option<PathBuf>,
+    /// Database file, overriding the configuration's.
+    pub db: Option<PathBuf>,
+    /// Simulator clock speed (instrument seconds per real second).
+    pub speed: f64,
+}
+
+fn print_progress(p: Progress) {
+    match p {
+        Progress::Sequence(Note::MarkFound { face, circle }) => {
+            println!("  mark      {face:<9} circle {:>10.4}°", circle / DEG);
+        }
+        Progress::Sequence(Note::Reading { set, reading }) => {
+            let m = reading.measurement;
+            println!(
+                "  set {}  {}  φ {:>9.4}°  β {:>9.4}°  S {:>8.2} nT  ({} move{})",
+                set + 1,
+                reading.position,
+                m.phi / DEG,
+                m.beta / DEG,
+                m.s_nt,
+                reading.moves,
+                if reading.moves == 1 { "" } else { "s" }
+            );
+        }
+        Progress::Sequence(Note::Repoint { position, s_nt }) => {
+            println!("  {position}  outside the linear range ({s_nt:.1} nT): re-pointing");
+        }
+        Progress::Parking => println!("  parking"),
+    }
+}
+
+fn baseline_text(b: &Baseline) -> String {
+    match *b {
+        Baseline::Hez { n0, d0, z0 } => format!(
+            "N0 {n0:.2} nT  D0 {:.4}° ({:.2}′)  Z0 {z0:.2} nT",
+            d0 / DEG,
+            d0 / DEG * 60.0
+        ),
+        Baseline::Xyz { x0, y0, z0 } => format!("X0 {x0:.2} nT  Y0 {y0:.2} nT  Z0 {z0:.2} nT"),
+    }
+}
+
+fn print_result(label: &str, r: &Reduction) {
+    println!(
+        "  {label:<11} D {:>10.5}°  I {:>9.5}°  F {:>9.2} nT  H {:>9.2} nT  Z {:>9.2} nT",
+        r.field.declination / DEG,
+        r.field.inclination / DEG,
+        r.field.intensity,
+        r.field.horizontal(),
+        r.field.vertical()
+    );
+    if let Some(b) = &r.baseline {
+        println!("              {}", baseline_text(b));
+    }
+    println!(
+        "              S0 {:.2} nT (D half {:.2}, I half {:.2})  δ·H {:.2} nT  ε·Z {:.2} nT (D {:.2}, I {:.2}){}",
+        r.sensor_offset_nt,
+        r.d_half.sensor_offset_nt,
+        r.i_half.sensor_offset_nt,
+        r.delta_h_nt,
+        r.epsilon_z_nt,
+        r.d_half.epsilon_z_nt,
+        r.i_half.epsilon_z_nt,
+        r.residual_rms_nt
+            .map(|x| format!("  residual RMS {x:.3} nT"))
+            .unwrap_or_default()
+    );
+    if let Some(u) = &r.uncertainty {
+        println!(
+            "              σ(D) {:.2}″  σ(I) {:.2}″  σ(F) {:.2} nT",
+            u.declination / ARCSEC,
+            u.inclination / ARCSEC,
+            u.intensity_nt
+        );
+    }
+}
+
+/// Runs the command.
+pub fn run(options: Options) -> Result<()> {
+    let settings = match (&options.config, options.simulate) {
+        (Some(path), _) => settings::load_or_fail(path)?,
+        (None, true) => settings::simulated(),
+        (None, false) => {
+            bail!("give --config FILE, or --simulate for the built-in simulated station")
+        }
+    };
+    let rt = crate::runtime()?;
+    rt.block_on(async move {
+        if options.simulate {
+            observe_simulated(settings, options).await
+        } else {
+            observe_real(settings, options).await
+        }
+    })
+}
+
+async fn open_store(settings: &Settings, db: Option<&Path>) -> Result<Store> {
+    let path = db
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| settings.config.database.path.clone());
+    let store = Store::open(&path)
+        .await
+        .with_context(|| format!("cannot open the database {}", path.display()))?;
+    let recovered = store.recover(jiff::Timestamp::now()).await?;
+    if !recovered.is_empty() {
+        println!(
+            "recorded {} interrupted observation(s) as aborted",
+            recovered.len()
+        );
+    }
+    println!("database  {}", path.display());
+    Ok(store)
+}
+
+async fn observe_real(settings: Settings, options: Options) -> Result<()> {
+    let devices_config = settings
+        .devices
+        .clone()
+        .context("the configuration has no [devices] section")?;
+    let devices = diflux_devices::connect(&devices_config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let store = open_store(&settings, options.db.as_deref()).await?;
+    let variometer = Mutex::new(variometer_source(&settings.config).map_err(anyhow::Error::msg)?);
+    let clock = SystemClock;
+    let outcome = observe_once(&settings, &devices, &store, &variometer, &clock).await?;
+    report(&outcome, None, &clock)
+}
+
+async fn observe_simulated(mut settings: Settings, options: Options) -> Result<()> {
+    let mut sim_config = settings.sim.clone().unwrap_or_default();
+    sim_config.clock.speed = options.speed;
+    sim_config.endpoints.tcp_port = 0;
+    let dir = settings
+        .config
+        .variometer
+        .directory
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("difluxd-sim"));
+    println!(
+        "simulated instrument in {} (clock ×{})",
+        dir.display(),
+        options.speed
+    );
+    let sim = diflux_sim::Simulator::start(sim_config.clone(), &dir).await?;
+    settings.config.variometer.directory = sim.devices().variometer_dir.clone();
+    let devices = diflux_devices::connect(&devices_for(&sim, &sim_config))
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let store = open_store(&settings, options.db.as_deref()).await?;
+    let variometer = Mutex::new(variometer_source(&settings.config).map_err(anyhow::Error::msg)?);
+    let clock = SimulatedClock(sim.clock());
+    // The simulator writes today's variometer record from midnight on start: wait until it
+    // has caught up with the instrument's clock, as a station's data logger would have.
+    let limit = settings.config.variometer.max_staleness_s;
+    for _ in 0..600 {
+        let now = diflux_station::pipeline::timestamp(clock.now());
+        let latest = variometer
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .latest_sample(now, 1)
+            .ok()
+            .flatten();
+        if latest.is_some_and(|t| (now - t).as_secs_f64() < limit / 2.0) {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+    let outcome = observe_once(&settings, &devices, &store, &variometer, &clock).await?;
+    let truth = sim.truth();
+    let result = report(&outcome, Some(&truth), &clock);
+    // Close the links before the simulator goes, so that no driver sees its devices vanish.
+    drop(devices);
+    sim.shutdown();
+    result
+}
+
+async fn observe_once<C: Clock>(
+    settings: &Settings,
+    devices: &diflux_devices::Devices,
+    store: &Store,
+    variometer: &Mutex<diflux_formats::variometer::Variometer>,
+    clock: &C,
+) -> Result<Outcome> {
+    let station = Station {
+        config: &settings.config,
+        devices,
+        store,
+        variometer,
+        clock,
+        software_version: env!("CARGO_PKG_VERSION"),
+    };
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    tokio::spawn(async move {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            eprintln!("interrupted: ending the observation safely");
+            let _ = stop_tx.send(true);
+        }
+    });
+    println!("observing");
+    let run = Run {
+        trigger: Trigger::Manual,
+        scheduled_at: None,
+        attempt: 1,
+    };
+    Ok(station.observe(run, stop_rx, print_progress).await?)
+}
+
+fn report<C: Clock>(
+    outcome: &Outcome,
+    truth: Option<&diflux_sim::Truth>,
+    _clock: &C,
+) -> Result<()> {
+    match outcome {
+        Outcome::Complete {
+            id,
+            sets,
+            instrument_time_s,
+            moves,
+            ..
+        } => {
+            println!(
+                "observation {id} stored: {} set(s), {moves} moves, instrument time {:.1} min",
+                sets.len(),
+                instrument_time_s / 60.0
+            );
+            for (k, set) in sets.iter().enumerate() {
+                println!("set {}", k + 1);
+                match &set.exact {
+                    Ok(r) => print_result("exact", r),
+                    Err(e) => println!("  exact       not reduced: {e}"),
+                }
+                match &set.first_order {
+                    Ok(r) => print_result("first-order", r),
+                    Err(e) => println!("  first-order not reduced: {e}"),
+                }
+                if set.flags.is_empty() {
+                    println!("  quality     ok");
+                }
+                for f in &set.flags {
+                    println!("  quality     FLAG {}: {}", f.code, f.message);
+                }
+                if let (Some(truth), Ok(r)) = (truth, &set.exact) {
+                    let f = truth.field_at(r.reference_time);
+                    println!(
+                        "  vs truth    D {:+.2}″  I {:+.2}″  F {:+.2} nT{}",
+                        wrap_pi(r.field.declination - f.declination) / ARCSEC,
+                        (r.field.inclination - f.inclination) / ARCSEC,
+                        r.field.intensity - f.intensity,
+                        match (r.baseline, truth.baseline_at(r.reference_time)) {
+                            (
+                                Some(Baseline::Hez { n0, d0, z0 }),
+                                diflux_sim::station::variometer::Baseline::Hez {
+                                    n0_nt,
+                                    d0_rad,
+                                    z0_nt,
+                                },
+                            ) => format!(
+                                "  N0 {:+.2} nT  D0 {:+.2}″  Z0 {:+.2} nT",
+                                n0 - n0_nt,
+                                wrap_pi(d0 - d0_rad) / ARCSEC,
+                                z0 - z0_nt
+                            ),
+                            (
+                                Some(Baseline::Xyz { x0, y0, z0 }),
+                                diflux_sim::station::variometer::Baseline::Xyz {
+                                    x0_nt,
+                                    y0_nt,
+                                    z0_nt,
+                                },
+                            ) => format!(
+                                "  X0 {:+.2} nT  Y0 {:+.2} nT  Z0 {:+.2} nT",
+                                x0 - x0_nt,
+                                y0 - y0_nt,
+                                z0 - z0_nt
+                            ),
+                            _ => String::new(),
+                        }
+                    );
+                }
+            }
+            Ok(())
+        }
+        Outcome::Failed { stage, reason } => bail!("observation failed at {stage}: {reason}"),
+        Outcome::Aborted { reason } => bail!("observation aborted: {reason}"),
+    }
+}
