@@ -97,15 +97,15 @@ impl fmt::Debug for AsciiLine {
 }
 
 impl AsciiLine {
-    /// Starts the task owning `port` on the current tokio runtime; it opens the port at
-    /// once and stops when the last handle is dropped.
+    /// Opens `port` (a failure is kept and retried by the task) and starts the task owning
+    /// it on the current tokio runtime; the task stops when the last handle is dropped.
     pub fn spawn(port: PathBuf, settings: SerialSettings, options: LineOptions) -> Self {
         let (tx, rx) = mpsc::channel(16);
         let (stream, _) = broadcast::channel(256);
         let stats = Arc::new(LineStats::default());
         let endpoint: Arc<str> = port.display().to_string().into();
-        let closed_because = Arc::new(std::sync::Mutex::new(Some("not opened yet".into())));
-        let actor = Actor {
+        let closed_because = Arc::new(std::sync::Mutex::new(None));
+        let mut actor = Actor {
             closed_because: closed_because.clone(),
             name: endpoint.clone(),
             path: port,
@@ -120,6 +120,8 @@ impl AsciiLine {
             stream: stream.clone(),
             stats: stats.clone(),
         };
+        // Opened here, not in the task, so that the first call already knows the outcome.
+        actor.open();
         tokio::spawn(actor.run(rx));
         Self {
             endpoint,

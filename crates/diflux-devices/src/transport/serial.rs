@@ -11,8 +11,9 @@ use diflux_protocol::serial::{Parity as ProtocolParity, SerialSettings};
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, ReadBuf};
 use tokio_serial::{ClearBuffer, DataBits, Parity, SerialPort, SerialPortBuilderExt, StopBits};
 
-/// Opens a serial port (or pseudo-terminal) for async I/O, not exclusively: a station may
-/// keep a monitor attached, and a pty's other end may hold the slave open across reopens.
+/// Opens a serial port (or pseudo-terminal) for async I/O, exclusively (`TIOCEXCL` and an
+/// exclusive `flock`): a second program on the same bus would corrupt its traffic, so it
+/// gets a clear error instead.
 pub(crate) fn open(
     path: &Path,
     settings: &SerialSettings,
@@ -32,10 +33,18 @@ pub(crate) fn open(
             _ => StopBits::One,
         })
         .timeout(Duration::from_millis(10));
-    let mut port = builder.open_native_async().map_err(io::Error::from)?;
-    #[cfg(unix)]
-    port.set_exclusive(false).map_err(io::Error::from)?;
-    Ok(port)
+    builder.open_native_async().map_err(|e| {
+        let in_use = e.description.contains("exclusive lock");
+        let e = io::Error::from(e);
+        if in_use {
+            io::Error::new(
+                e.kind(),
+                format!("in use by another program or driver ({e})"),
+            )
+        } else {
+            e
+        }
+    })
 }
 
 /// A serial port shared between a Modbus context and the code that drains the line, so
@@ -68,12 +77,18 @@ impl SharedPort {
         quiet: Duration,
         max: Duration,
     ) -> io::Result<usize> {
-        self.clear_input()?;
+        // Bytes already received count as drained too.
+        let flushed = {
+            let mut port = self.lock();
+            let n = port.bytes_to_read().map_err(io::Error::from)?;
+            port.clear(ClearBuffer::Input).map_err(io::Error::from)?;
+            n as usize
+        };
         let start = tokio::time::Instant::now();
         let (earliest, deadline) = (start + min, start + max.max(min));
         let mut reader = self.clone();
         let mut buf = [0u8; 256];
-        let mut dropped = 0;
+        let mut dropped = flushed;
         loop {
             let now = tokio::time::Instant::now();
             if now >= deadline {

@@ -162,7 +162,8 @@ async fn ascii_devices_and_scalar_stream() {
     let r2 = s.next_reading(Duration::from_secs(1)).await.unwrap();
     // One line per instrument second.
     assert!(r2.device_time_ms.unwrap() > t);
-    assert_eq!(s.latest().map(|l| l.at), Some(r2.at));
+    // The latest reading is that one or a newer line.
+    assert!(s.latest().unwrap().at >= r2.at);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -232,4 +233,57 @@ async fn probe_without_a_simulator_names_every_missing_port() {
         assert!(row.contains("No such file or directory"), "{row}");
     }
     assert!(table.ends_with("8 of 8 devices FAILED"), "{table}");
+}
+
+/// A station whose controllers keep the target elsewhere and swap the words of 32-bit
+/// values: the simulator is configured to speak that profile, the drivers get the same
+/// overrides through their configuration, and everything works as before.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn overridden_register_maps_work_end_to_end() {
+    use diflux_protocol::modbus::{RegRef, WordOrder};
+    let sim = support::start_with(|c| {
+        c.profiles.motor.target_position = 0x0010;
+        c.profiles.motor.word_order = WordOrder::LowFirst;
+        c.profiles.motor.status = RegRef::holding(0x0020);
+        c.profiles.encoder.word_order = WordOrder::LowFirst;
+        c.profiles.encoder.counts_per_rev = 1 << 23;
+    })
+    .await;
+    let cfg = sim.config(ModbusVia::Rtu);
+    let r = cfg.resolve().unwrap();
+    assert_eq!(r.motor_azimuth.1.target_position, 0x0010);
+    assert_eq!(r.encoder_elevation.1.counts_per_rev, 1 << 23);
+    let d = diflux_devices::connect(&cfg).unwrap();
+    let stop = d.azimuth.move_to(2.0).await.unwrap();
+    assert!(angle_diff(stop.encoder.angle, 2.0).abs() < LANDING);
+    assert!(stop.encoder.counts < 1 << 23);
+    assert!(probe_devices(&d).await.ok());
+    // Ports are opened exclusively: a second set of drivers is refused while `d` holds them.
+    let again = diflux_devices::probe(&cfg).await.unwrap();
+    assert_eq!(again.failures().count(), 8, "{again}");
+    assert!(
+        again
+            .to_string()
+            .contains("in use by another program or driver"),
+        "{again}"
+    );
+    drop(d);
+    // The default profile against this simulator: the encoder's counts-per-revolution
+    // readback disagrees, and the probe says so (once `d`'s tasks have released the ports).
+    let mut wrong = sim.config(ModbusVia::Rtu);
+    wrong.encoder_azimuth.profile = toml::Table::new();
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(3);
+    let report = loop {
+        let report = diflux_devices::probe(&wrong).await.unwrap();
+        if report.failures().count() <= 1 || tokio::time::Instant::now() > deadline {
+            break report;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    let failed: Vec<&str> = report.failures().map(|r| r.device.as_str()).collect();
+    assert_eq!(failed, ["encoder_azimuth"], "{report}");
+    assert!(
+        report.to_string().contains("counts per revolution"),
+        "{report}"
+    );
 }

@@ -21,6 +21,8 @@ pub const ASCII_TIMEOUT_MS: u64 = 400;
 pub struct Sim {
     pub handle: Option<SimHandle>,
     pub dir: PathBuf,
+    /// The profiles the simulator speaks.
+    pub profiles: diflux_protocol::DeviceProfiles,
 }
 
 impl Sim {
@@ -48,8 +50,7 @@ impl Sim {
     /// The drivers' configuration for this simulator, with short backoff and timeouts short
     /// enough for fault tests to run quickly, long enough for a loaded 2-core machine.
     pub fn config(&self, via: ModbusVia) -> DevicesConfig {
-        let profiles = diflux_protocol::DeviceProfiles::default();
-        let mut c = DevicesConfig::for_endpoints(&self.endpoints(), &profiles, SPEED, via);
+        let mut c = DevicesConfig::for_endpoints(&self.endpoints(), &self.profiles, SPEED, via);
         let fast = BackoffConfig {
             initial_ms: 20,
             max_ms: 200,
@@ -113,10 +114,12 @@ pub async fn start_with(tweak: impl FnOnce(&mut SimConfig)) -> Sim {
     cfg.endpoints.tcp_port = 0;
     cfg.variometer.backfill = false;
     tweak(&mut cfg);
+    let profiles = cfg.profiles.clone();
     let handle = Simulator::start(cfg, &dir).await.expect("simulator starts");
     Sim {
         handle: Some(handle),
         dir,
+        profiles,
     }
 }
 
