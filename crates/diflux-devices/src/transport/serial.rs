@@ -79,7 +79,7 @@ impl SharedPort {
     ) -> io::Result<usize> {
         // Bytes already received count as drained too.
         let flushed = {
-            let mut port = self.lock();
+            let port = self.lock();
             let n = port.bytes_to_read().map_err(io::Error::from)?;
             port.clear(ClearBuffer::Input).map_err(io::Error::from)?;
             n as usize
