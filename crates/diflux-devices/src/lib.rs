@@ -3,6 +3,8 @@
 //! Modbus RTU/TCP and ASCII serial lines ([`transport`]), in-memory fakes ([`fake`]), the
 //! `[devices]` configuration ([`config`]) and the commissioning probe ([`probe()`]).
 
+#![warn(missing_docs)]
+
 pub mod axis;
 pub mod config;
 pub mod devices;
