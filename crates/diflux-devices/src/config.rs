@@ -13,10 +13,20 @@
 //! tcp = { address = "192.168.1.20:502", unit = 11 }
 //! profile = { counts_per_rev = 8388608 }
 //!
+//! [devices.motor_elevation]
+//! rtu = { bus = "rs485", unit = 2 }
+//! [devices.motor_elevation.profile]
+//! name = "default"                  # base profile (the only one built in: docs/devices.md)
+//! target_position = 0x0010          # then any field of diflux_protocol::motor::MotorProfile
+//! word_order = "low_first"
+//!
 //! [devices.fluxgate]
-//! serial = { port = "/dev/ttyS1" }
-//! timeout_ms = 500
+//! serial = { port = "/dev/ttyS1", baud = 19200 }   # baud overrides profile.serial.baud
+//! timeout_ms = 500                  # beyond the averaging time
 //! ```
+//!
+//! Timeouts are wall-clock milliseconds; `time_scale` (a simulator running faster than real
+//! time) scales only what the instrument does: averaging, moves, axis speeds, the stream.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;
