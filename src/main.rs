@@ -62,6 +62,30 @@ enum Command {
         #[arg(long, default_value_t = 20.0)]
         speed: f64,
     },
+    /// Run the station daemon: scheduled observations until SIGTERM.
+    Run {
+        /// Configuration file.
+        #[arg(long)]
+        config: PathBuf,
+        /// Database file (default: the configuration's `database.path`).
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// Observe the built-in simulator (its `[sim]` section) instead of `[devices]`.
+        #[arg(long)]
+        simulate: bool,
+        /// Simulator clock speed: instrument seconds per real second.
+        #[arg(long)]
+        speed: Option<f64>,
+    },
+    /// Show the daemon's state, the last observation and the next scheduled one.
+    Status {
+        /// Configuration file.
+        #[arg(long)]
+        config: PathBuf,
+        /// Database file (default: the configuration's `database.path`).
+        #[arg(long)]
+        db: Option<PathBuf>,
+    },
     /// Reproduce the seed paper's simulation experiments (Table 5, Figs. 4 and 5).
     Paper {
         /// Grid points per axis of the two-stop sweeps.
@@ -101,6 +125,13 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Reduce { file, method } => commands::reduce::run(&file, method),
         Command::CheckConfig { file } => commands::check_config::run(&file),
+        Command::Run {
+            config,
+            db,
+            simulate,
+            speed,
+        } => commands::run::run(&config, db, simulate, speed),
+        Command::Status { config, db } => commands::status::run(&config, db),
         Command::Observe {
             simulate,
             config,

@@ -15,6 +15,10 @@ impl Clock for SimulatedClock {
     fn sleep(&self, seconds: f64) -> Pin<Box<dyn Future<Output = ()> + Send + '_>> {
         Box::pin(tokio::time::sleep(self.0.real(seconds.max(0.0))))
     }
+
+    fn real_duration(&self, seconds: f64) -> std::time::Duration {
+        self.0.real(seconds.max(0.0))
+    }
 }
 
 /// The drivers' configuration for wherever a running simulator serves its devices.

@@ -5,4 +5,6 @@ pub mod observe;
 pub mod paper;
 pub mod probe;
 pub mod reduce;
+pub mod run;
 pub mod sim;
+pub mod status;

@@ -11,6 +11,10 @@ pub trait Clock: Send + Sync {
     fn now(&self) -> f64;
     /// Waits `seconds` of this clock's time.
     fn sleep(&self, seconds: f64) -> Pin<Box<dyn Future<Output = ()> + Send + '_>>;
+    /// The real time that `seconds` of this clock's time take.
+    fn real_duration(&self, seconds: f64) -> Duration {
+        Duration::from_secs_f64(seconds.max(0.0))
+    }
 }
 
 /// The system clock.

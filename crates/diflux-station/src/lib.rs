@@ -3,6 +3,7 @@
 //! scalar data, judges them, and stores them.
 
 pub mod clock;
+pub mod daemon;
 pub mod observation;
 pub mod pipeline;
 pub mod quality;

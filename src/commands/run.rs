@@ -1,0 +1,147 @@
+//! `difluxd run`: the station daemon. Under systemd it reports readiness and signs of life
+//! (`Type=notify`, watchdog); SIGTERM ends the current observation safely before it exits.
+
+use crate::settings::{self, Settings};
+use crate::sim_clock::{SimulatedClock, devices_for};
+use anyhow::{Context, Result};
+use diflux_station::daemon::{self, Supervisor};
+use diflux_station::observation::{Station, variometer_source};
+use diflux_station::{Clock, Progress, SystemClock};
+use diflux_store::Store;
+use sd_notify::NotifyState;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// systemd's notification socket (a no-op without `NOTIFY_SOCKET`).
+struct Systemd;
+
+impl Supervisor for Systemd {
+    fn ready(&self) {
+        let _ = sd_notify::notify(&[NotifyState::Ready, NotifyState::Status("running")]);
+    }
+
+    fn alive(&self, status: &str) {
+        let _ = sd_notify::notify(&[NotifyState::Watchdog, NotifyState::Status(status)]);
+    }
+
+    fn stopping(&self) {
+        let _ = sd_notify::notify(&[NotifyState::Stopping]);
+    }
+}
+
+/// Sends a sign of life every [`daemon::HEARTBEAT`] while an observation runs (the daemon's
+/// loop only pings between observations, and one can take longer than the watchdog).
+fn spawn_watchdog() -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async {
+        loop {
+            tokio::time::sleep(daemon::HEARTBEAT).await;
+            let _ = sd_notify::notify(&[NotifyState::Watchdog]);
+        }
+    })
+}
+
+fn log_progress(p: Progress) {
+    if let Progress::Sequence(diflux_sequencer::Note::Reading { set, reading }) = p {
+        tracing::info!(
+            set = set + 1,
+            position = %reading.position,
+            s_nt = reading.measurement.s_nt,
+            moves = reading.moves,
+            "reading"
+        );
+    }
+}
+
+/// Runs the daemon with the configuration at `path`; with `simulate`, on a built-in simulator
+/// started in the same process (its `[sim]` section, its clock speed `speed`).
+pub fn run(path: &Path, db: Option<PathBuf>, simulate: bool, speed: Option<f64>) -> Result<()> {
+    let mut settings = settings::load_or_fail(path)?;
+    if let Some(db) = db {
+        settings.config.database.path = db;
+    }
+    let rt = crate::runtime()?;
+    rt.block_on(async move {
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        tokio::spawn(async move {
+            let mut term =
+                tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+                    .expect("SIGTERM handler");
+            tokio::select! {
+                _ = term.recv() => {}
+                _ = tokio::signal::ctrl_c() => {}
+            }
+            tracing::info!("stop requested: ending safely");
+            let _ = stop_tx.send(true);
+        });
+        let watchdog = spawn_watchdog();
+        let result = if simulate {
+            run_simulated(settings, stop_rx, speed).await
+        } else {
+            run_real(settings, stop_rx).await
+        };
+        watchdog.abort();
+        result
+    })
+}
+
+async fn serve<C: Clock>(
+    settings: &Settings,
+    devices: &diflux_devices::Devices,
+    clock: &C,
+    stop: tokio::sync::watch::Receiver<bool>,
+) -> Result<()> {
+    let path = &settings.config.database.path;
+    let store = Store::open(path)
+        .await
+        .with_context(|| format!("cannot open the database {}", path.display()))?;
+    let variometer = Mutex::new(variometer_source(&settings.config).map_err(anyhow::Error::msg)?);
+    let station = Station {
+        config: &settings.config,
+        devices,
+        store: &store,
+        variometer: &variometer,
+        clock,
+        software_version: env!("CARGO_PKG_VERSION"),
+    };
+    tracing::info!(database = %path.display(), "difluxd running");
+    daemon::run(&station, &Systemd, stop, log_progress).await?;
+    store.close().await;
+    Ok(())
+}
+
+async fn run_real(settings: Settings, stop: tokio::sync::watch::Receiver<bool>) -> Result<()> {
+    let devices_config = settings
+        .devices
+        .clone()
+        .context("the configuration has no [devices] section")?;
+    let devices = diflux_devices::connect(&devices_config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    serve(&settings, &devices, &SystemClock, stop).await
+}
+
+async fn run_simulated(
+    mut settings: Settings,
+    stop: tokio::sync::watch::Receiver<bool>,
+    speed: Option<f64>,
+) -> Result<()> {
+    let mut sim_config = settings.sim.clone().unwrap_or_default();
+    if let Some(speed) = speed {
+        sim_config.clock.speed = speed;
+    }
+    sim_config.endpoints.tcp_port = 0;
+    let dir = settings
+        .config
+        .variometer
+        .directory
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("difluxd-sim"));
+    let sim = diflux_sim::Simulator::start(sim_config.clone(), &dir).await?;
+    settings.config.variometer.directory = sim.devices().variometer_dir.clone();
+    let devices = diflux_devices::connect(&devices_for(&sim, &sim_config))
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let clock = SimulatedClock(sim.clock());
+    let result = serve(&settings, &devices, &clock, stop).await;
+    drop(devices);
+    sim.shutdown();
+    result
+}
