@@ -86,6 +86,21 @@ enum Command {
         #[arg(long)]
         db: Option<PathBuf>,
     },
+    /// Re-reduce stored observations from their raw readings with this version's reduction.
+    Reprocess {
+        /// Configuration file.
+        #[arg(long)]
+        config: PathBuf,
+        /// Database file (default: the configuration's `database.path`).
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// First day (YYYY-MM-DD, UTC).
+        #[arg(long)]
+        from: String,
+        /// Last day (YYYY-MM-DD, UTC), included.
+        #[arg(long)]
+        to: String,
+    },
     /// Reproduce the seed paper's simulation experiments (Table 5, Figs. 4 and 5).
     Paper {
         /// Grid points per axis of the two-stop sweeps.
@@ -132,6 +147,12 @@ fn main() -> ExitCode {
             speed,
         } => commands::run::run(&config, db, simulate, speed),
         Command::Status { config, db } => commands::status::run(&config, db),
+        Command::Reprocess {
+            config,
+            db,
+            from,
+            to,
+        } => commands::reprocess::run(&config, db, &from, &to),
         Command::Observe {
             simulate,
             config,

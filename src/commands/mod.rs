@@ -5,6 +5,7 @@ pub mod observe;
 pub mod paper;
 pub mod probe;
 pub mod reduce;
+pub mod reprocess;
 pub mod run;
 pub mod sim;
 pub mod status;

@@ -7,6 +7,7 @@ pub mod daemon;
 pub mod observation;
 pub mod pipeline;
 pub mod quality;
+pub mod reprocess;
 pub mod runner;
 
 pub use clock::{Clock, SystemClock};

@@ -1,0 +1,142 @@
+//! Re-reducing stored observations from their raw readings, with the reduction of this
+//! version: results are added beside the old ones, never replacing them.
+
+use crate::pipeline::{ALGORITHM_VERSION, result_row};
+use diflux_config::Config;
+use diflux_model::angles::{DEG, circular_mean, wrap_pi, wrap_tau};
+use diflux_model::{
+    Kind, Limits, Method, Orientation, Pose, Position, Reading, ReadingSet, reduce,
+};
+use diflux_store::{self as store, Store, StoreError, StoredSet};
+use jiff::Timestamp;
+use std::f64::consts::PI;
+
+fn seconds(t: Timestamp) -> f64 {
+    t.as_nanosecond() as f64 * 1e-9
+}
+
+/// Raw circle + offset = true azimuth, from an observation's stored mark readings.
+pub fn circle_offset(mark_set: &StoredSet, mark_azimuth: f64) -> Option<f64> {
+    let up = mark_set
+        .readings
+        .iter()
+        .find(|r| r.position == "MarkUp")?
+        .phi_rad;
+    let down = mark_set
+        .readings
+        .iter()
+        .find(|r| r.position == "MarkDown")?
+        .phi_rad;
+    Some(wrap_pi(mark_azimuth - circular_mean([up, down - PI])))
+}
+
+/// The reduction's set rebuilt from a stored set: angles, fluxgate, tilt, variometer and
+/// scalar values exactly as recorded, the pier difference of the configuration it ran with.
+pub fn reading_set(set: &StoredSet, offset: f64, delta_f_nt: f64) -> Result<ReadingSet, String> {
+    let mut readings = Vec::new();
+    let mut orientation = None;
+    for r in &set.readings {
+        let kind = match r.kind {
+            store::ReadingKind::Declination => Kind::Declination,
+            store::ReadingKind::Inclination => Kind::Inclination,
+            _ => continue,
+        };
+        let position = Position::parse(&r.position)
+            .ok_or_else(|| format!("reading {}: unknown position", r.position))?;
+        let f = r
+            .fluxgate
+            .ok_or_else(|| format!("{}: no fluxgate value", r.position))?;
+        let (a, b) = r
+            .tilt_rad
+            .ok_or_else(|| format!("{}: no tilt", r.position))?;
+        let var = r.variometer.map(|v| {
+            orientation = Some(match v.orientation {
+                store::VarOrientation::Hez => Orientation::Hez,
+                store::VarOrientation::Xyz => Orientation::Xyz,
+            });
+            [v.h_x_nt, v.e_y_nt, v.z_nt]
+        });
+        readings.push(Reading {
+            kind,
+            position: Some(position),
+            time: 0.5 * (seconds(r.started_at) + seconds(r.ended_at)),
+            pose: Pose {
+                phi: wrap_tau(r.phi_rad + offset),
+                beta: r.beta_rad,
+                tilt_a: a,
+                tilt_b: b,
+            },
+            s_nt: f.mean_nt,
+            scalar_nt: r.scalar_f_nt.map(|x| x + delta_f_nt),
+            variometer: var,
+        });
+    }
+    Ok(ReadingSet {
+        readings,
+        orientation,
+        limits: Limits::default(),
+    })
+}
+
+/// What a reprocessing pass did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Summary {
+    /// Sets looked at.
+    pub sets: usize,
+    /// New results written.
+    pub added: usize,
+    /// Sets that already had a result of this version.
+    pub current: usize,
+    /// Sets that could not be re-reduced, with why.
+    pub refused: Vec<(i64, String)>,
+}
+
+/// Re-reduces every complete observation that started in `[from, to)`.
+pub async fn reprocess(
+    store: &Store,
+    from: Timestamp,
+    to: Timestamp,
+    fallback: &Config,
+) -> Result<Summary, StoreError> {
+    let mut summary = Summary::default();
+    for obs in store.observations_between(from, to).await? {
+        if obs.status != store::Status::Complete {
+            continue;
+        }
+        let Some(record) = store.observation(obs.id).await? else {
+            continue;
+        };
+        // Each observation is re-reduced with the station constants it ran with.
+        let config = Config::from_toml(&record.config_text).unwrap_or_else(|_| fallback.clone());
+        let Some(offset) = record
+            .sets
+            .first()
+            .and_then(|s| circle_offset(s, config.mark.azimuth_deg * DEG))
+        else {
+            summary.refused.push((obs.id, "no mark readings".into()));
+            continue;
+        };
+        for set in &record.sets {
+            summary.sets += 1;
+            if set.results.iter().any(|r| {
+                r.result.method == "exact" && r.result.algorithm_version == ALGORITHM_VERSION
+            }) {
+                summary.current += 1;
+                continue;
+            }
+            let result = reading_set(set, offset, config.pier.delta_f_nt)
+                .and_then(|input| reduce(&input, Method::Exact).map_err(|e| e.to_string()));
+            match result {
+                Ok(r) => {
+                    let tilt = set.readings.iter().find_map(|x| x.tilt_rad);
+                    store
+                        .add_result(set.id, &result_row(&r, &[], tilt, Timestamp::now()))
+                        .await?;
+                    summary.added += 1;
+                }
+                Err(e) => summary.refused.push((set.id, e)),
+            }
+        }
+    }
+    Ok(summary)
+}
