@@ -1,50 +1,20 @@
 //! One observation on the simulated instrument over the real protocol links.
 
-use diflux_devices::config::{Endpoints, ModbusVia};
-use diflux_devices::{DevicesConfig, connect};
+mod common;
+
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_pi};
 use diflux_model::{Limits, Method, Orientation, reduce};
 use diflux_sequencer::{InputOptions, MarkPlan, Plan, Prediction, Sequencer, reading_set};
-use diflux_sim::{SimConfig, Simulator};
 use diflux_station::{Clock, Progress, RunSettings, run_sequence};
-use std::future::Future;
-use std::pin::Pin;
-
-struct Sim(diflux_sim::SimClock);
-
-impl Clock for Sim {
-    fn now(&self) -> f64 {
-        self.0.now_s()
-    }
-    fn sleep(&self, seconds: f64) -> Pin<Box<dyn Future<Output = ()> + Send + '_>> {
-        let d = self.0.real(seconds);
-        Box::pin(tokio::time::sleep(d))
-    }
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_observation_on_the_simulator() {
-    let dir = std::env::temp_dir().join(format!("diflux-station-sim-{}", std::process::id()));
-    let mut cfg = SimConfig::default();
-    cfg.clock.speed = 20.0;
-    cfg.endpoints.tcp_port = 0;
-    let sim = Simulator::start(cfg.clone(), &dir).await.unwrap();
+    let bench = common::start("observation", 20.0).await;
+    let (sim, devices) = (&bench.sim, &bench.devices);
     let t = sim.devices();
-    let endpoints = Endpoints {
-        rs485: t.rs485.clone(),
-        tcp: t.tcp,
-        inclinometer: t.inclinometer.clone(),
-        fluxgate: t.fluxgate.clone(),
-        mark: t.mark.clone(),
-        scalar: t.scalar.clone(),
-        units: t.units,
-    };
-    let dc =
-        DevicesConfig::for_endpoints(&endpoints, &cfg.profiles, cfg.clock.speed, ModbusVia::Rtu);
-    let devices = connect(&dc).unwrap();
     let truth = sim.truth();
-    let clock = Sim(sim.clock());
+    let clock = common::Sim(sim.clock());
     let mark = MarkPlan {
         azimuth: truth.mark_azimuth(),
         expected_circle: truth.mark_azimuth() - truth.azimuth_zero(),
@@ -141,5 +111,4 @@ async fn one_observation_on_the_simulator() {
         );
         assert!(d_err.abs() < 3.0 && i_err.abs() < 3.0);
     }
-    sim.shutdown();
 }
