@@ -37,7 +37,7 @@ async fn one_observation_on_the_simulator() {
     };
     let outcome = run_sequence(
         Sequencer::new(plan, prediction),
-        &devices,
+        devices,
         &clock,
         settings,
         rx,
