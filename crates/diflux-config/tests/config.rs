@@ -45,7 +45,11 @@ fn simulated_config_is_valid_and_built_in() {
     assert_eq!(c.scalar.source, ScalarSource::Device);
     assert_eq!(c.source_text(), SIMULATED_TOML);
     // The raw sections are carried for their owners.
-    assert!(c.devices.is_empty());
+    // Its [devices] are those of the standalone simulator, for `difluxd probe`.
+    assert!(!c.devices.is_empty());
+    diflux_devices::DevicesConfig::from_toml_section(SIMULATED_TOML)
+        .and_then(|d| d.validate())
+        .unwrap_or_else(|e| panic!("{e}"));
     assert!(c.sim.is_some());
     // Written back out, it parses to the same configuration.
     let again = Config::from_toml(&c.to_toml()).unwrap();
