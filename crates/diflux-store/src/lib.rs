@@ -12,6 +12,7 @@
 //! applied by [`Store::open`]. The database runs in WAL mode with `synchronous = FULL`.
 //! Queries are plain runtime SQL; building needs no database.
 
+mod instrument;
 mod types;
 
 // Lets the unit tests share the integration tests' fixtures, which name the crate.
@@ -30,14 +31,22 @@ use sqlx::sqlite::{
 };
 use sqlx::{Row, SqlSafeStr, Sqlite, Transaction};
 
+pub use instrument::AUTOMATIC;
 pub use types::*;
 
 /// The migrations compiled into the binary, in order (files of `migrations/`).
-pub const MIGRATIONS: &[(i64, &str, &str)] = &[(
-    1,
-    "initial",
-    include_str!("../../../migrations/0001_initial.sql"),
-)];
+pub const MIGRATIONS: &[(i64, &str, &str)] = &[
+    (
+        1,
+        "initial",
+        include_str!("../../../migrations/0001_initial.sql"),
+    ),
+    (
+        2,
+        "instrument",
+        include_str!("../../../migrations/0002_instrument.sql"),
+    ),
+];
 
 /// Why a database operation failed.
 #[derive(Debug, thiserror::Error)]

@@ -614,8 +614,10 @@ async fn read_only_refuses_a_schema_it_does_not_know() {
     pool.close().await;
     let err = Store::open_read_only(&path).await.unwrap_err();
     assert!(
-        err.to_string()
-            .contains("has schema version 99, this difluxd expects 1"),
+        err.to_string().contains(&format!(
+            "has schema version 99, this difluxd expects {}",
+            MIGRATIONS.last().unwrap().0
+        )),
         "{err}"
     );
 }
