@@ -1,0 +1,220 @@
+//! The stored series, loaded for a date range: every set of a complete observation with its
+//! raw readings and its latest exact result.
+
+use diflux_store::{Reading, SetResult, Status, Store, VarOrientation};
+use jiff::Timestamp;
+use jiff::civil::Date;
+
+use crate::ReportError;
+
+/// Method whose results the exports, fits and plots use.
+pub const EXPORT_METHOD: &str = "exact";
+
+/// An inclusive range of UTC dates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DateRange {
+    /// First day.
+    pub from: Date,
+    /// Last day (included).
+    pub to: Date,
+}
+
+/// Parses a `YYYY-MM-DD` date, refusing anything else (times, other layouts).
+pub fn parse_date(text: &str) -> Result<Date, ReportError> {
+    let bad = |reason: &str| ReportError::BadDate {
+        text: text.to_string(),
+        reason: reason.to_string(),
+    };
+    let b = text.as_bytes();
+    let shape = b.len() == 10
+        && b[4] == b'-'
+        && b[7] == b'-'
+        && b.iter()
+            .enumerate()
+            .all(|(k, c)| k == 4 || k == 7 || c.is_ascii_digit());
+    if !shape {
+        return Err(bad("not of the form YYYY-MM-DD"));
+    }
+    text.parse::<Date>().map_err(|e| bad(&e.to_string()))
+}
+
+impl DateRange {
+    /// The range from two `YYYY-MM-DD` dates, both included.
+    pub fn parse(from: &str, to: &str) -> Result<Self, ReportError> {
+        let range = DateRange {
+            from: parse_date(from)?,
+            to: parse_date(to)?,
+        };
+        if range.to < range.from {
+            return Err(ReportError::ReversedRange {
+                from: from.to_string(),
+                to: to.to_string(),
+            });
+        }
+        Ok(range)
+    }
+
+    /// 00:00 UTC of the first day.
+    pub fn start(&self) -> Timestamp {
+        midnight(self.from)
+    }
+
+    /// 00:00 UTC of the day after the last (exclusive end).
+    pub fn end(&self) -> Timestamp {
+        midnight(self.to.tomorrow().unwrap_or(self.to))
+    }
+
+    /// Whether the range is exactly one calendar year.
+    pub fn is_whole_year(&self) -> bool {
+        self.from.year() == self.to.year()
+            && self.from.day_of_year() == 1
+            && self.to.day_of_year() == self.to.days_in_year()
+    }
+}
+
+/// 00:00 UTC of a date.
+pub fn midnight(d: Date) -> Timestamp {
+    let days = diflux_adopt::calendar::days_from_civil(
+        i32::from(d.year()),
+        d.month() as u32,
+        d.day() as u32,
+    );
+    Timestamp::from_second(days * 86_400).unwrap_or(Timestamp::UNIX_EPOCH)
+}
+
+/// Unix seconds of an instant (the time axis of fits and plots).
+pub fn unix(t: Timestamp) -> f64 {
+    t.as_nanosecond() as f64 * 1e-9
+}
+
+/// One stored set with the result the exports use.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SetRow {
+    /// Observation id.
+    pub observation_id: i64,
+    /// Instrument that made it (`automatic`, `manual`, ...).
+    pub instrument: String,
+    /// IAGA code of the station.
+    pub station: String,
+    /// Set id.
+    pub set_id: i64,
+    /// Index of the set within its observation.
+    pub set_index: u32,
+    /// First reading's start.
+    pub started_at: Timestamp,
+    /// Last reading's end.
+    pub ended_at: Timestamp,
+    /// Id of the result used.
+    pub result_id: i64,
+    /// The latest exact result of the set.
+    pub result: SetResult,
+    /// The raw readings (for ΔF and the report).
+    pub readings: Vec<Reading>,
+}
+
+impl SetRow {
+    /// Whether no quality flag marks the result bad.
+    pub fn is_good(&self) -> bool {
+        self.result.is_good()
+    }
+
+    /// Orientation of the result's baselines.
+    pub fn orientation(&self) -> VarOrientation {
+        match self.result.baselines {
+            diflux_store::Baselines::Hez { .. } => VarOrientation::Hez,
+            diflux_store::Baselines::Xyz { .. } => VarOrientation::Xyz,
+        }
+    }
+
+    /// Reference time of the result, Unix seconds.
+    pub fn time(&self) -> f64 {
+        unix(self.result.reference_time)
+    }
+}
+
+/// Every set of the complete observations started in `range` that has an exact result,
+/// oldest first, with its latest exact result; also the number of observations of any state
+/// in the range (for the message when nothing is usable).
+pub async fn load_sets(
+    store: &Store,
+    range: &DateRange,
+) -> Result<(Vec<SetRow>, usize), ReportError> {
+    let observations = store
+        .observations_between(range.start(), range.end())
+        .await?;
+    let instruments = store
+        .instruments_between(range.start(), range.end())
+        .await?;
+    let mut rows = Vec::new();
+    for obs in &observations {
+        if obs.status != Status::Complete {
+            continue;
+        }
+        let instrument = instruments
+            .iter()
+            .find(|(id, _)| *id == obs.id)
+            .map_or(diflux_store::AUTOMATIC.to_string(), |(_, i)| i.clone());
+        for set in store.sets(obs.id).await? {
+            let Some(latest) = set
+                .results
+                .iter()
+                .rev()
+                .find(|r| r.result.method == EXPORT_METHOD)
+            else {
+                continue;
+            };
+            rows.push(SetRow {
+                observation_id: obs.id,
+                instrument: instrument.clone(),
+                station: obs.station.clone(),
+                set_id: set.id,
+                set_index: set.set_index,
+                started_at: set.started_at,
+                ended_at: set.ended_at,
+                result_id: latest.id,
+                result: latest.result.clone(),
+                readings: set.readings,
+            });
+        }
+    }
+    rows.sort_by(|a, b| {
+        a.result
+            .reference_time
+            .cmp(&b.result.reference_time)
+            .then(a.set_id.cmp(&b.set_id))
+    });
+    Ok((rows, observations.len()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dates_are_strict_and_ranges_inclusive() {
+        let r = DateRange::parse("2026-01-01", "2026-12-31").unwrap();
+        assert!(r.is_whole_year());
+        assert_eq!(r.start().to_string(), "2026-01-01T00:00:00Z");
+        assert_eq!(r.end().to_string(), "2027-01-01T00:00:00Z");
+        assert!(
+            !DateRange::parse("2026-01-02", "2026-12-31")
+                .unwrap()
+                .is_whole_year()
+        );
+        for bad in [
+            "2026-13-01",
+            "2026-1-01",
+            "2026-01-01T00:00",
+            "yesterday",
+            "",
+        ] {
+            let e = parse_date(bad).unwrap_err().to_string();
+            assert!(
+                e.contains("bad date") && e.contains("YYYY-MM-DD"),
+                "{bad}: {e}"
+            );
+        }
+        let e = DateRange::parse("2026-02-01", "2026-01-01").unwrap_err();
+        assert!(e.to_string().contains("reversed"), "{e}");
+    }
+}
