@@ -57,6 +57,14 @@ enum Command {
         #[arg(long, default_value_t = 2020)]
         seed: u64,
     },
+    /// Export the baselines of a date range: IBFV2.00 (BLV), CSV or JSON.
+    Export(commands::export::Args),
+    /// Plot the baseline series, adopted baseline, manual checks and health as SVG.
+    Plot(commands::plot::Args),
+    /// Print one night's observations in full: readings, reductions, quality checks.
+    Report(commands::report::Args),
+    /// Import manual DI measurements (MagPy DI text) as the `manual` instrument.
+    ImportMagpy(commands::import_magpy::Args),
 }
 
 /// A tokio runtime for the commands that talk to devices (two workers: the machines are small).
@@ -86,6 +94,10 @@ fn main() -> ExitCode {
         Command::Probe { config } => commands::probe::run(&config),
         Command::Sim { config, dir } => commands::sim::run(config.as_deref(), &dir),
         Command::Paper { grid, sets, seed } => commands::paper::run(grid, sets, seed),
+        Command::Export(args) => commands::export::run(&args),
+        Command::Plot(args) => commands::plot::run(&args),
+        Command::Report(args) => commands::report::run(&args),
+        Command::ImportMagpy(args) => commands::import_magpy::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,5 +1,6 @@
 //! End-to-end tests of the `difluxd` binary: one test binary, one module per command.
 
+mod exports;
 mod helpers;
 mod paper;
 mod reduce;

@@ -82,6 +82,12 @@ pub fn midnight(d: Date) -> Timestamp {
     Timestamp::from_second(days * 86_400).unwrap_or(Timestamp::UNIX_EPOCH)
 }
 
+/// The UTC date of an instant.
+pub fn utc_date(t: Timestamp) -> Date {
+    let (y, m, d) = diflux_adopt::calendar::civil_from_days(t.as_second().div_euclid(86_400));
+    jiff::civil::date(y as i16, m as i8, d as i8)
+}
+
 /// Unix seconds of an instant (the time axis of fits and plots).
 pub fn unix(t: Timestamp) -> f64 {
     t.as_nanosecond() as f64 * 1e-9
@@ -124,6 +130,11 @@ impl SetRow {
             diflux_store::Baselines::Hez { .. } => VarOrientation::Hez,
             diflux_store::Baselines::Xyz { .. } => VarOrientation::Xyz,
         }
+    }
+
+    /// Day of year (1-366, UTC) of the result's reference time.
+    pub fn day_of_year(&self) -> u16 {
+        utc_date(self.result.reference_time).day_of_year() as u16
     }
 
     /// Reference time of the result, Unix seconds.

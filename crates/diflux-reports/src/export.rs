@@ -96,10 +96,9 @@ pub fn blv_file(rows: &[SetRow], a: &Adoption, range: &DateRange) -> Result<BlvF
     let observed = good
         .iter()
         .map(|r| {
-            let (_, doy) = diflux_adopt::calendar::doy_from_unix(r.time());
             let v = |k| number(component_value(r, k), Value::Missing);
             Observed {
-                day: doy.floor() as u16,
+                day: r.day_of_year(),
                 values: [
                     v(0),
                     v(1),

@@ -1,0 +1,110 @@
+//! `difluxd export`: the baselines of a date range as an IBFV2.00 file, CSV or JSON.
+
+use anyhow::{Context, Result, bail};
+use diflux_reports::{AdoptFile, DateRange, ReportError, adopt, export, load_sets};
+use diflux_store::Store;
+use std::path::{Path, PathBuf};
+
+/// Export format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    /// INTERMAGNET baseline file IBFV2.00 (one year at most).
+    Blv,
+    /// Every per-set quantity, one line per set.
+    Csv,
+    /// Every per-set quantity and the quality flags, one object per set.
+    Json,
+}
+
+/// Arguments of `difluxd export`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// The station database.
+    #[arg(long)]
+    pub db: PathBuf,
+    /// What to write.
+    #[arg(long, value_enum)]
+    pub format: Format,
+    /// First day (YYYY-MM-DD, UTC).
+    #[arg(long)]
+    pub from: String,
+    /// Last day, included (YYYY-MM-DD, UTC).
+    #[arg(long)]
+    pub to: String,
+    /// Output file; default standard output.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Adoption configuration (TOML: `[adopt]` and `[[discontinuity]]`); default a robust
+    /// straight line fitted to the automatic instrument's sets.
+    #[arg(long)]
+    pub adopt_config: Option<PathBuf>,
+}
+
+/// Opens an existing database read-only, with a clear message when it is not there.
+pub fn open(db: &Path) -> Result<(tokio::runtime::Runtime, Store)> {
+    if !db.is_file() {
+        bail!("database {} does not exist", db.display());
+    }
+    let rt = crate::runtime()?;
+    let store = rt.block_on(Store::open_read_only(db))?;
+    Ok((rt, store))
+}
+
+/// Writes `text` to `out` (whole, through a temporary file) or to standard output.
+pub fn write_output(out: Option<&Path>, text: &str) -> Result<()> {
+    match out {
+        None => {
+            use std::io::Write;
+            std::io::stdout()
+                .write_all(text.as_bytes())
+                .context("cannot write to standard output")
+        }
+        Some(path) => {
+            let tmp = path.with_extension("partial");
+            std::fs::write(&tmp, text)
+                .with_context(|| format!("cannot write {}", tmp.display()))?;
+            std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
+        }
+    }
+}
+
+/// Loads the range, refusing an empty one.
+pub fn load(
+    rt: &tokio::runtime::Runtime,
+    store: &Store,
+    range: &DateRange,
+) -> Result<Vec<diflux_reports::SetRow>> {
+    let (rows, observations) = rt.block_on(load_sets(store, range))?;
+    if rows.is_empty() {
+        return Err(ReportError::EmptyRange {
+            from: range.from.to_string(),
+            to: range.to.to_string(),
+            db: store.path().display().to_string(),
+            observations,
+        }
+        .into());
+    }
+    Ok(rows)
+}
+
+/// The adoption configuration file, or the defaults.
+pub fn adopt_file(path: Option<&Path>) -> Result<AdoptFile> {
+    Ok(match path {
+        Some(p) => AdoptFile::read(p)?,
+        None => AdoptFile::default(),
+    })
+}
+
+/// Runs the export.
+pub fn run(args: &Args) -> Result<()> {
+    let range = DateRange::parse(&args.from, &args.to)?;
+    let config = adopt_file(args.adopt_config.as_deref())?;
+    let (rt, store) = open(&args.db)?;
+    let rows = load(&rt, &store, &range)?;
+    let text = match args.format {
+        Format::Blv => export::blv(&rows, &adopt(&rows, &config)?, &range)?,
+        Format::Csv => export::csv(&rows),
+        Format::Json => export::json(&rows, &range),
+    };
+    write_output(args.out.as_deref(), &text)
+}

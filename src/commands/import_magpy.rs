@@ -1,0 +1,164 @@
+//! `difluxd import-magpy`: manual DI measurements (MagPy's DI text) reduced and stored as the
+//! `manual` instrument, beside the automatic one.
+
+use anyhow::{Result, bail};
+use diflux_formats::magpy::{ImportOptions, MarkFace, ScalarSource, VarioOrientation};
+use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
+use diflux_reports::manual;
+use diflux_store::Store;
+use std::path::PathBuf;
+
+/// Which `Miren:` readings are in the D readings' upright face.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum MarkFaceArg {
+    /// Readings 1, 2, 5, 6.
+    FirstPair,
+    /// Readings 3, 4, 7, 8.
+    SecondPair,
+    /// The face that puts D within ±90° of north (MagPy's rule).
+    Auto,
+}
+
+/// Where F comes from.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum ScalarArg {
+    /// The file's PPM: readings if any, else the variometer's F column.
+    Auto,
+    /// The file's PPM: readings.
+    DiFile,
+    /// The variometer's F column.
+    Variometer,
+}
+
+/// How the variometer's vector columns are taken.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum OrientationArg {
+    /// By the column letters (H E Z or X Y Z).
+    AsNamed,
+    /// As H, E, Z.
+    Hez,
+    /// As X, Y, Z.
+    Xyz,
+}
+
+/// Arguments of `difluxd import-magpy`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// MagPy DI files.
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    /// The station database (created if missing).
+    #[arg(long)]
+    pub db: PathBuf,
+    /// Directory of the daily IAGA-2002 variometer files.
+    #[arg(long)]
+    pub variometer_dir: PathBuf,
+    /// IAGA code of the variometer files (and of the stored observations).
+    #[arg(long)]
+    pub iaga: String,
+    /// File name pattern of the variometer files ({iaga}, {IAGA}, {yyyy}, {mm}, {dd},
+    /// {yyyymmdd}, {doy}).
+    #[arg(long, default_value = "{iaga}{yyyymmdd}vsec.sec")]
+    pub pattern: String,
+    /// S = sign × residual (+1: a positive residual is a positive field along the sight line).
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    pub residual_sign: f64,
+    /// Mark face of the D readings.
+    #[arg(long, value_enum, default_value_t = MarkFaceArg::Auto)]
+    pub mark_face: MarkFaceArg,
+    /// Source of F.
+    #[arg(long, value_enum, default_value_t = ScalarArg::Auto)]
+    pub scalar: ScalarArg,
+    /// Variometer orientation.
+    #[arg(long, value_enum, default_value_t = OrientationArg::AsNamed)]
+    pub orientation: OrientationArg,
+    /// Pier difference F(DI) − F(scalar) in nT; default the file's Abs-DeltaF.
+    #[arg(long, allow_hyphen_values = true)]
+    pub delta_f: Option<f64>,
+    /// Keep the scale-value reading in the set.
+    #[arg(long)]
+    pub include_scale_reading: bool,
+    /// Largest accepted residual of the exact fit (nT).
+    #[arg(long)]
+    pub max_residual: Option<f64>,
+    /// Largest gap the vector variometer values are interpolated across (s).
+    #[arg(long, default_value_t = 5.0)]
+    pub max_gap: f64,
+    /// Largest gap the scalar values are interpolated across (s).
+    #[arg(long, default_value_t = 30.0)]
+    pub max_scalar_gap: f64,
+}
+
+impl Args {
+    fn options(&self) -> ImportOptions {
+        ImportOptions {
+            residual_sign: self.residual_sign,
+            mark_face: match self.mark_face {
+                MarkFaceArg::FirstPair => MarkFace::FirstPair,
+                MarkFaceArg::SecondPair => MarkFace::SecondPair,
+                MarkFaceArg::Auto => MarkFace::DeclinationWithin90,
+            },
+            scalar: match self.scalar {
+                ScalarArg::Auto => ScalarSource::Auto,
+                ScalarArg::DiFile => ScalarSource::DiFile,
+                ScalarArg::Variometer => ScalarSource::Variometer,
+            },
+            orientation: match self.orientation {
+                OrientationArg::AsNamed => VarioOrientation::AsNamed,
+                OrientationArg::Hez => VarioOrientation::Hez,
+                OrientationArg::Xyz => VarioOrientation::Xyz,
+            },
+            delta_f_nt: self.delta_f,
+            include_scale_reading: self.include_scale_reading,
+            max_residual_nt: self.max_residual,
+        }
+    }
+}
+
+/// Imports every file (all are reduced before any is stored) and prints their results.
+pub fn run(args: &Args) -> Result<()> {
+    if args.residual_sign.abs() != 1.0 {
+        bail!(
+            "--residual-sign must be 1 or -1, not {}",
+            args.residual_sign
+        );
+    }
+    if !args.variometer_dir.is_dir() {
+        bail!(
+            "variometer directory {} does not exist",
+            args.variometer_dir.display()
+        );
+    }
+    let mut vario = Variometer::new(VariometerConfig {
+        dir: args.variometer_dir.clone(),
+        pattern: args.pattern.clone(),
+        iaga: args.iaga.clone(),
+        gaps: GapLimits {
+            vector_s: args.max_gap,
+            scalar_s: args.max_scalar_gap,
+        },
+    })?;
+    let options = args.options();
+    let now = jiff::Timestamp::now();
+    let sets = args
+        .files
+        .iter()
+        .map(|f| manual::read(f, &mut vario, &options, &args.iaga.to_uppercase(), now))
+        .collect::<Result<Vec<_>, _>>()?;
+    let rt = crate::runtime()?;
+    let store = rt.block_on(Store::open(&args.db))?;
+    let mut imported = Vec::new();
+    for set in &sets {
+        let id = rt.block_on(manual::store(&store, set))?;
+        let mut doc = diflux_setfile::result_json(&set.exact, set.circle_offset);
+        doc["file"] = set.file.display().to_string().into();
+        doc["observation_id"] = id.into();
+        doc["instrument"] = manual::MANUAL.into();
+        doc["station"] = set.station.clone().into();
+        imported.push(doc);
+    }
+    rt.block_on(store.close());
+    let text = serde_json::to_string_pretty(&serde_json::json!({ "imported": imported }))?;
+    println!("{text}");
+    Ok(())
+}

@@ -1,0 +1,581 @@
+//! `difluxd export`, `plot`, `report` and `import-magpy` on a simulated year written through
+//! the store's API, and a real MagPy DI file imported beside it.
+
+use crate::helpers::{difluxd, failure, success};
+use diflux_formats::blv::{self, CheckOptions};
+use diflux_formats::iaga2002::Value;
+use diflux_reports::adoption::component_value;
+use diflux_reports::synthetic::{self, YearSpec};
+use diflux_reports::{DateRange, load_sets};
+use diflux_store::Store;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("exports")
+        .join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// `$DIFLUX_TEST_DATA/magpy`, or `shared/data/magpy` beside the repository.
+fn magpy_dir() -> PathBuf {
+    let root = std::env::var_os("DIFLUX_TEST_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    let dir = root.join("magpy");
+    assert!(
+        dir.join("EXPECTED.md").exists(),
+        "MagPy test data not found at {}",
+        dir.display()
+    );
+    dir
+}
+
+/// The NXY one-second variometer file, unzipped once (needs Debian's `unzip`).
+fn variometer_dir() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("exports-variometer");
+        std::fs::create_dir_all(&out).unwrap();
+        let sec = out.join("NXY20150204vsec.sec");
+        if !sec.exists() {
+            let tmp = out.join(format!("tmp-{}", std::process::id()));
+            std::fs::create_dir_all(&tmp).unwrap();
+            let status = Command::new("unzip")
+                .args(["-o", "-q"])
+                .arg(magpy_dir().join("variometer/NXY20150204vsec.zip"))
+                .arg("-d")
+                .arg(&tmp)
+                .status()
+                .expect("the tests need Debian's unzip");
+            assert!(status.success(), "unzip failed");
+            std::fs::rename(tmp.join("NXY20150204vsec.sec"), &sec).unwrap();
+            let _ = std::fs::remove_dir_all(&tmp);
+        }
+        out
+    })
+}
+
+fn nxy_file() -> PathBuf {
+    magpy_dir().join("difiles/2015-02-04_19-02-00_2_NXY.txt")
+}
+
+/// A simulated year 2026 (TST, HEZ, two sets a night, a few flagged), built once.
+fn year_db() -> &'static Path {
+    static DB: OnceLock<PathBuf> = OnceLock::new();
+    DB.get_or_init(|| {
+        let db = tmp("year").join("year.sqlite");
+        runtime().block_on(async {
+            let store = Store::open(&db).await.unwrap();
+            synthetic::write_year(&store, &YearSpec::default(), 0..365)
+                .await
+                .unwrap();
+            store.close().await;
+        });
+        db
+    })
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn blv_of_a_simulated_year_passes_the_strict_check_and_matches_the_database() {
+    let db = year_db();
+    let dir = tmp("blv");
+    let out = dir.join("TST2026.BLV");
+    let config = dir.join("adopt.toml");
+    std::fs::write(
+        &config,
+        "[adopt]\nmethod = \"spline\"\nknot_spacing_days = 45\n\n[[discontinuity]]\n\
+         at = \"2026-07-14T10:00:00Z\"\nreason = \"fluxgate replaced\"\n",
+    )
+    .unwrap();
+    let args = [
+        "export",
+        "--db",
+        s(db),
+        "--format",
+        "blv",
+        "--from",
+        "2026-01-01",
+        "--to",
+        "2026-12-31",
+        "--out",
+        s(&out),
+        "--adopt-config",
+        s(&config),
+    ];
+    assert_eq!(success(&difluxd(&args, None)), "");
+    let text = std::fs::read_to_string(&out).unwrap();
+    let file = blv::check(&text, CheckOptions { full_year: true }).unwrap();
+    assert_eq!(file.components, blv::Components::Hdzf);
+    assert_eq!((file.iaga.as_str(), file.year), ("TST", 2026));
+    assert_eq!(file.adopted.len(), 365);
+    assert_eq!(file.adopted[194].continuity, blv::Continuity::Discontinuity);
+    assert!(
+        file.comments
+            .join(" ")
+            .contains("2026-07-14 (fluxgate replaced)")
+    );
+
+    let range = DateRange::parse("2026-01-01", "2026-12-31").unwrap();
+    let rt = runtime();
+    let rows = rt.block_on(async {
+        let store = Store::open_read_only(db).await.unwrap();
+        load_sets(&store, &range).await.unwrap().0
+    });
+    let good: Vec<_> = rows.iter().filter(|r| r.is_good()).collect();
+    assert!(good.len() < rows.len(), "some sets are flagged");
+    assert_eq!(file.observed.len(), good.len());
+    for (line, row) in file.observed.iter().zip(&good) {
+        assert_eq!(line.day, row.day_of_year());
+        for k in 0..4 {
+            let v = component_value(row, k).unwrap();
+            assert_eq!(
+                line.values[k],
+                Value::Number(format!("{v:.2}").parse().unwrap())
+            );
+        }
+    }
+    // Standard output when no --out is given: the same file.
+    let args = [
+        "export",
+        "--db",
+        s(db),
+        "--format",
+        "blv",
+        "--from",
+        "2026-01-01",
+        "--to",
+        "2026-12-31",
+        "--adopt-config",
+        s(&config),
+    ];
+    assert_eq!(success(&difluxd(&args, None)), text);
+}
+
+#[test]
+fn csv_and_json_hold_every_set() {
+    let db = year_db();
+    let range = ["--from", "2026-02-01", "--to", "2026-02-28"];
+    let csv = success(&difluxd(
+        &[
+            &["export", "--db", s(db), "--format", "csv"][..],
+            &range[..],
+        ]
+        .concat(),
+        None,
+    ));
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 1 + 28 * 2);
+    assert!(lines[0].starts_with("observation_id,instrument,station,set_id"));
+    for col in [
+        "D_deg",
+        "S0_nT",
+        "delta_H_nT",
+        "epsilon_Z_nT",
+        "residual_rms_nT",
+        "flags",
+    ] {
+        assert!(lines[0].split(',').any(|c| c == col), "{col}");
+    }
+    let json = success(&difluxd(
+        &[
+            &["export", "--db", s(db), "--format", "json"][..],
+            &range[..],
+        ]
+        .concat(),
+        None,
+    ));
+    let doc: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let sets = doc["sets"].as_array().unwrap();
+    assert_eq!(sets.len(), 56);
+    assert!(
+        sets.iter()
+            .all(|s| s["method"] == "exact" && s["instrument"] == "automatic")
+    );
+    // Night index 55 (2026-02-25) is flagged in the simulated year.
+    assert!(
+        sets.iter()
+            .any(|s| s["good"] == false && s["flags"][0]["code"] == "residual_rms")
+    );
+}
+
+#[test]
+fn plot_has_every_panel_and_series() {
+    let db = year_db();
+    let out = tmp("plot").join("year.svg");
+    success(&difluxd(&["plot", "--db", s(db), "--out", s(&out)], None));
+    let svg = std::fs::read_to_string(&out).unwrap();
+    assert!(svg.starts_with("<svg") || svg.starts_with("<?xml"));
+    for id in [
+        "panel-N0",
+        "panel-D0",
+        "panel-Z0",
+        "panel-F0",
+        "panel-health",
+        "N0-observed",
+        "N0-flagged",
+        "N0-adopted",
+        "D0-observed",
+        "Z0-adopted",
+        "health-s0",
+        "health-delta-h",
+        "health-eps-z",
+    ] {
+        assert!(svg.contains(&format!("id=\"{id}\"")), "{id}");
+    }
+    assert!(svg.contains("TST baselines, 2026-01-01 to 2026-12-31"));
+    assert!(!svg.contains("id=\"diff-"));
+}
+
+#[test]
+fn report_prints_every_reading_of_the_night() {
+    let db = year_db();
+    let text = success(&difluxd(
+        &["report", "--db", s(db), "--night", "2026-05-02"],
+        None,
+    ));
+    let rows: Vec<&str> = text
+        .lines()
+        .filter(|l| {
+            let mut w = l.split_whitespace();
+            let (p, t) = (w.next().unwrap_or(""), w.next().unwrap_or(""));
+            p.len() == 2
+                && (p.starts_with('D') || p.starts_with('I'))
+                && t.len() == 12
+                && t.as_bytes()[2] == b':'
+        })
+        .collect();
+    assert_eq!(rows.len(), 16, "{text}");
+    for l in &rows {
+        // time, φ, β, S, std, n, dips, tilts, variometer, scalar
+        assert!(l.split_whitespace().count() >= 15, "{l}");
+    }
+    for needle in [
+        "Observation",
+        "instrument automatic",
+        "Set 1",
+        "Set 2",
+        "D [deg]",
+        "S0 [nT]",
+        "exact (diflux-model 0.1.0)",
+        "first-order",
+        "quality",
+    ] {
+        assert!(text.contains(needle), "{needle} not in\n{text}");
+    }
+}
+
+#[test]
+fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
+    let dir = tmp("manual");
+    // The manual set's baselines, to simulate an automatic year around them.
+    let mut vario =
+        diflux_formats::variometer::Variometer::new(diflux_formats::variometer::VariometerConfig {
+            dir: variometer_dir().to_path_buf(),
+            pattern: "{IAGA}{yyyymmdd}vsec.sec".into(),
+            iaga: "NXY".into(),
+            gaps: Default::default(),
+        })
+        .unwrap();
+    let options = diflux_formats::magpy::ImportOptions {
+        orientation: diflux_formats::magpy::VarioOrientation::Hez,
+        ..Default::default()
+    };
+    let m = diflux_reports::manual::read(
+        &nxy_file(),
+        &mut vario,
+        &options,
+        "NXY",
+        jiff::Timestamp::now(),
+    )
+    .unwrap();
+    let manual_baseline = m.exact.baseline.unwrap().params();
+    let db = dir.join("nxy.sqlite");
+    let spec = YearSpec {
+        year: 2015,
+        station: "NXY".into(),
+        baseline: [
+            manual_baseline[0] + 0.8,
+            manual_baseline[1],
+            manual_baseline[2] - 0.5,
+        ],
+        ..YearSpec::default()
+    };
+    runtime().block_on(async {
+        let store = Store::open(&db).await.unwrap();
+        synthetic::write_year(&store, &spec, 0..90).await.unwrap();
+        store.close().await;
+    });
+
+    let out = success(&difluxd(
+        &[
+            "import-magpy",
+            s(&nxy_file()),
+            "--db",
+            s(&db),
+            "--variometer-dir",
+            s(variometer_dir()),
+            "--iaga",
+            "NXY",
+            "--pattern",
+            "{IAGA}{yyyymmdd}vsec.sec",
+            "--orientation",
+            "hez",
+        ],
+        None,
+    ));
+    let doc: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let imported = &doc["imported"][0];
+    assert_eq!(imported["instrument"], "manual");
+    assert_eq!(imported["method"], "exact");
+    // MagPy's result for this file (EXPECTED.md), at the mean time of the readings.
+    let d = imported["D_deg"].as_f64().unwrap();
+    let i = imported["I_deg"].as_f64().unwrap();
+    assert!(
+        ((d - 311.27 + 180.0).rem_euclid(360.0) - 180.0).abs() < 0.02,
+        "D {d}"
+    );
+    assert!((i - 85.809).abs() < 0.005, "I {i}");
+
+    let json = success(&difluxd(
+        &[
+            "export",
+            "--db",
+            s(&db),
+            "--format",
+            "json",
+            "--from",
+            "2015-01-01",
+            "--to",
+            "2015-03-31",
+        ],
+        None,
+    ));
+    let doc: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let sets = doc["sets"].as_array().unwrap();
+    assert_eq!(sets.len(), 90 * 2 + 1);
+    let manual: Vec<_> = sets
+        .iter()
+        .filter(|s| s["instrument"] == "manual")
+        .collect();
+    assert_eq!(manual.len(), 1);
+    assert_eq!(manual[0]["station"], "NXY");
+    assert!((manual[0]["N0_nT"].as_f64().unwrap() - manual_baseline[0]).abs() < 1e-6);
+
+    // The BLV lists the automatic sets only; the manual one is compared, not fitted.
+    let blv_text = success(&difluxd(
+        &[
+            "export",
+            "--db",
+            s(&db),
+            "--format",
+            "blv",
+            "--from",
+            "2015-01-01",
+            "--to",
+            "2015-03-31",
+        ],
+        None,
+    ));
+    let file = blv::check(&blv_text, CheckOptions::default()).unwrap();
+    assert_eq!(
+        file.observed.len(),
+        sets.iter()
+            .filter(|s| s["instrument"] == "automatic" && s["good"] == true)
+            .count()
+    );
+
+    let svg_path = dir.join("nxy.svg");
+    success(&difluxd(
+        &[
+            "plot",
+            "--db",
+            s(&db),
+            "--out",
+            s(&svg_path),
+            "--from",
+            "2015-01-01",
+            "--to",
+            "2015-03-31",
+        ],
+        None,
+    ));
+    let svg = std::fs::read_to_string(&svg_path).unwrap();
+    for id in [
+        "N0-manual",
+        "D0-manual",
+        "Z0-manual",
+        "panel-diff-nT",
+        "panel-diff-arcsec",
+        "diff-nT-N0",
+        "diff-nT-Z0",
+        "diff-arcsec-D0",
+        "N0-observed",
+    ] {
+        assert!(svg.contains(&format!("id=\"{id}\"")), "{id}");
+    }
+    assert!(svg.contains("Automatic minus manual DI"));
+
+    let report = success(&difluxd(
+        &["report", "--db", s(&db), "--night", "2015-02-04"],
+        None,
+    ));
+    assert!(report.contains("instrument manual"), "{report}");
+    assert!(
+        report.contains("Automatic minus manual baselines"),
+        "{report}"
+    );
+    assert!(report.contains("MarkUp"), "{report}");
+}
+
+#[test]
+fn errors_are_clear() {
+    let db = year_db();
+    let missing = tmp("errors").join("none.sqlite");
+    let e = failure(&difluxd(
+        &[
+            "export",
+            "--db",
+            s(&missing),
+            "--format",
+            "csv",
+            "--from",
+            "2026-01-01",
+            "--to",
+            "2026-01-31",
+        ],
+        None,
+    ));
+    assert!(
+        e.contains("does not exist") && e.contains("none.sqlite"),
+        "{e}"
+    );
+    assert!(!missing.exists(), "a missing database is not created");
+    let e = failure(&difluxd(
+        &[
+            "export",
+            "--db",
+            s(db),
+            "--format",
+            "csv",
+            "--from",
+            "2026-02-30",
+            "--to",
+            "2026-03-31",
+        ],
+        None,
+    ));
+    assert!(e.contains("bad date \"2026-02-30\""), "{e}");
+    let e = failure(&difluxd(
+        &[
+            "export",
+            "--db",
+            s(db),
+            "--format",
+            "blv",
+            "--from",
+            "2030-01-01",
+            "--to",
+            "2030-12-31",
+        ],
+        None,
+    ));
+    assert!(
+        e.contains("no complete observation with an exact result from 2030-01-01 to 2030-12-31"),
+        "{e}"
+    );
+    let e = failure(&difluxd(
+        &[
+            "export",
+            "--db",
+            s(db),
+            "--format",
+            "blv",
+            "--from",
+            "2026-01-01",
+            "--to",
+            "2025-12-31",
+        ],
+        None,
+    ));
+    assert!(e.contains("reversed"), "{e}");
+    let e = failure(&difluxd(
+        &["report", "--db", s(db), "--night", "2027-01-01"],
+        None,
+    ));
+    assert!(e.contains("no observation started on 2027-01-01"), "{e}");
+    let e = failure(&difluxd(
+        &["report", "--db", s(db), "--night", "01/02/2026"],
+        None,
+    ));
+    assert!(e.contains("bad date"), "{e}");
+    let e = failure(&difluxd(&["plot", "--db", s(db), "--out", "x.png"], None));
+    assert!(e.contains("SVG"), "{e}");
+    let bad_config = tmp("errors-config").join("adopt.toml");
+    std::fs::write(&bad_config, "[adopt]\ndegre = 2\n").unwrap();
+    let e = failure(&difluxd(
+        &[
+            "export",
+            "--db",
+            s(db),
+            "--format",
+            "blv",
+            "--from",
+            "2026-01-01",
+            "--to",
+            "2026-12-31",
+            "--adopt-config",
+            s(&bad_config),
+        ],
+        None,
+    ));
+    assert!(e.contains("adopt.toml") && e.contains("degre"), "{e}");
+    let e = failure(&difluxd(
+        &[
+            "import-magpy",
+            s(&nxy_file()),
+            "--db",
+            s(&missing),
+            "--variometer-dir",
+            "/nonexistent",
+            "--iaga",
+            "NXY",
+        ],
+        None,
+    ));
+    assert!(
+        e.contains("variometer directory /nonexistent does not exist"),
+        "{e}"
+    );
+    let e = failure(&difluxd(
+        &[
+            "import-magpy",
+            s(&nxy_file()),
+            "--db",
+            s(&missing),
+            "--variometer-dir",
+            s(variometer_dir()),
+            "--iaga",
+            "NXY",
+        ],
+        None,
+    ));
+    // The default pattern names lower-case files; the message names the file it looked for.
+    assert!(e.contains("nxy20150204vsec.sec"), "{e}");
+    assert!(!missing.exists(), "a failed import stores nothing");
+}
