@@ -3,9 +3,13 @@
 pub mod check_config;
 pub mod export;
 pub mod import_magpy;
+pub mod observe;
 pub mod paper;
 pub mod plot;
 pub mod probe;
 pub mod reduce;
 pub mod report;
+pub mod reprocess;
+pub mod run;
 pub mod sim;
+pub mod status;

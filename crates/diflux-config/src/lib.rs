@@ -119,6 +119,11 @@ pub struct Mark {
     /// Number of laser readings across the scan.
     #[serde(default = "defaults::scan_steps")]
     pub scan_steps: u32,
+    /// Raw azimuth circle reading (degrees) at which the upright line of sight points at the
+    /// mark, as found at installation; used for the very first night, later nights scan
+    /// around the last night's mark reading.
+    #[serde(default)]
+    pub expected_circle_deg: Option<f64>,
 }
 
 /// The pier difference: F at the DI pier = F from the scalar magnetometer + `delta_f_nt`.
@@ -546,6 +551,21 @@ impl Config {
         Config::from_toml(&text).map_err(with_file)
     }
 
+    /// What `difluxd check-config FILE` and `difluxd run` check: [`Config::load`], then
+    /// [`Config::check_paths`]; every problem is returned, each naming the file.
+    pub fn load_checked(path: &Path) -> Result<Config, ConfigErrors> {
+        let config = Config::load(path)?;
+        let mut errors = config.check_paths();
+        if errors.is_empty() {
+            return Ok(config);
+        }
+        error::locate_all(config.source_text(), &mut errors);
+        Err(ConfigErrors {
+            file: Some(path.to_path_buf()),
+            errors,
+        })
+    }
+
     /// The built-in simulated station (`config/simulated.toml`), needing no file on disk.
     pub fn simulated() -> Config {
         Config::from_toml(SIMULATED_TOML)
@@ -625,6 +645,14 @@ impl Config {
         }
         c.positive("mark.scan_width_arcmin", m.scan_width_arcmin, 600.0, "′");
         c.int_range("mark.scan_steps", m.scan_steps, 3, 1001, "");
+        if let Some(circle) = m.expected_circle_deg
+            && !(circle.is_finite() && (0.0..360.0).contains(&circle))
+        {
+            c.errors.push(ConfigError::new(
+                "mark.expected_circle_deg",
+                format!("{circle} is outside [0, 360)"),
+            ));
+        }
 
         c.range(
             "pier.delta_f_nt",

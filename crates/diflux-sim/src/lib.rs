@@ -10,6 +10,8 @@
 //! saturation). The clock may run faster than real time; faults are injected through
 //! `SimHandle::faults`.
 
+#![warn(missing_docs)]
+
 pub mod axis;
 pub mod clock;
 pub mod config;
@@ -370,6 +372,10 @@ impl SimHandle {
     }
 
     fn stop(&mut self) {
+        // Connection tasks are not in `tasks`: closing every port ends them too.
+        for p in Port::ALL {
+            self.faults.disappear(p);
+        }
         for t in self.tasks.drain(..) {
             t.abort();
         }
@@ -394,17 +400,20 @@ impl Drop for SimHandle {
     }
 }
 
-/// Runs the simulator until Ctrl-C, printing the device table: `difluxd sim`.
+/// Runs the simulator until Ctrl-C or SIGTERM, printing the device table: `difluxd sim`.
 pub async fn run_standalone(config: SimConfig, dir: &Path) -> Result<(), SimError> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let mut term = signal(SignalKind::terminate()).map_err(io("installing the SIGTERM handler"))?;
     let handle = Simulator::start(config, dir).await?;
     println!("{}", handle.devices());
     println!(
-        "instrument clock at {:.0} x real time; Ctrl-C stops",
+        "instrument clock at {} x real time; Ctrl-C stops",
         handle.clock().speed()
     );
-    tokio::signal::ctrl_c()
-        .await
-        .map_err(io("waiting for Ctrl-C"))?;
+    tokio::select! {
+        r = tokio::signal::ctrl_c() => r.map_err(io("waiting for Ctrl-C"))?,
+        _ = term.recv() => {}
+    }
     handle.shutdown();
     Ok(())
 }

@@ -3,8 +3,11 @@
 //! scalar data, judges them, and stores them.
 
 pub mod clock;
+pub mod daemon;
+pub mod observation;
 pub mod pipeline;
 pub mod quality;
+pub mod reprocess;
 pub mod runner;
 
 pub use clock::{Clock, SystemClock};
