@@ -20,7 +20,9 @@ pub struct YearSpec {
     pub year: i16,
     /// IAGA code.
     pub station: String,
-    /// N0 (nT), D0 (radians), Z0 (nT) on January 1st (HEZ variometer).
+    /// Variometer orientation of the results.
+    pub orientation: VarOrientation,
+    /// N0 (nT), D0 (radians), Z0 (nT) on January 1st for HEZ; X0, Y0, Z0 (nT) for XYZ.
     pub baseline: [f64; 3],
     /// Scalar baseline F(DI) − F(scalar) (nT).
     pub scalar_baseline_nt: f64,
@@ -39,6 +41,7 @@ impl Default for YearSpec {
         Self {
             year: 2026,
             station: "TST".into(),
+            orientation: VarOrientation::Hez,
             baseline: [20_880.0, (-12.5f64 / 60.0).to_radians(), 43_200.0],
             scalar_baseline_nt: -1.2,
             drift_nt: [3.0, -2.0],
@@ -52,9 +55,13 @@ impl Default for YearSpec {
 /// The true baselines of the simulated year at a day (fraction of the year 0..1).
 pub fn true_baseline(spec: &YearSpec, fraction: f64) -> [f64; 3] {
     let season = (2.0 * std::f64::consts::PI * fraction).sin();
+    let second = match spec.orientation {
+        VarOrientation::Hez => (0.02f64 / 60.0).to_radians(),
+        VarOrientation::Xyz => 0.2,
+    };
     [
         spec.baseline[0] + spec.drift_nt[0] * fraction + 0.4 * season,
-        spec.baseline[1] + (0.02f64 / 60.0).to_radians() * season,
+        spec.baseline[1] + second * season,
         spec.baseline[2] + spec.drift_nt[1] * fraction - 0.3 * season,
     ]
 }
@@ -98,16 +105,24 @@ fn night(spec: &YearSpec, day: u32, noise: &mut Noise) -> (NewObservation, Compl
     for s in 0..spec.sets_per_night {
         let t0 = start + SignedDuration::from_mins(6 * i64::from(s));
         let truth = true_baseline(spec, f64::from(day) / days);
+        let second_noise = match spec.orientation {
+            VarOrientation::Hez => (0.05f64 / 60.0).to_radians(),
+            VarOrientation::Xyz => 0.3,
+        };
         let mut b = [
             truth[0] + 0.3 * noise.normal(),
-            truth[1] + (0.05f64 / 60.0).to_radians() * noise.normal(),
+            truth[1] + second_noise * noise.normal(),
             truth[2] + 0.3 * noise.normal(),
         ];
         if flagged {
             b[0] += 8.0;
         }
         let f0 = spec.scalar_baseline_nt + 0.1 * noise.normal();
-        let baseline = Baseline::from_params(Orientation::Hez, b);
+        let model_orientation = match spec.orientation {
+            VarOrientation::Hez => Orientation::Hez,
+            VarOrientation::Xyz => Orientation::Xyz,
+        };
+        let baseline = Baseline::from_params(model_orientation, b);
         let mut readings = Vec::new();
         for (k, (name, phi, beta)) in POSITIONS.iter().enumerate() {
             let t = t0 + SignedDuration::from_secs(30 * k as i64);
@@ -137,7 +152,7 @@ fn night(spec: &YearSpec, day: u32, noise: &mut Noise) -> (NewObservation, Compl
                 dip_across_rad: Some(-2.5e-3),
                 tilt_rad: Some((1.8e-5, -2.6e-5)),
                 variometer: Some(VariometerSample {
-                    orientation: VarOrientation::Hez,
+                    orientation: spec.orientation,
                     h_x_nt: var[0],
                     e_y_nt: var[1],
                     z_nt: var[2],
@@ -164,10 +179,17 @@ fn night(spec: &YearSpec, day: u32, noise: &mut Noise) -> (NewObservation, Compl
             f_nt: field.intensity,
             h_nt: field.horizontal(),
             z_nt: field.vertical(),
-            baselines: Baselines::Hez {
-                h_nt: b[0] + extra,
-                d_rad: b[1],
-                z_nt: b[2] - extra,
+            baselines: match spec.orientation {
+                VarOrientation::Hez => Baselines::Hez {
+                    h_nt: b[0] + extra,
+                    d_rad: b[1],
+                    z_nt: b[2] - extra,
+                },
+                VarOrientation::Xyz => Baselines::Xyz {
+                    x_nt: b[0] + extra,
+                    y_nt: b[1],
+                    z_nt: b[2] - extra,
+                },
             },
             baseline_f_nt: Some(f0),
             s0_nt: Some(health[0]),

@@ -243,3 +243,42 @@ async fn flagged_sets_are_reported_and_ranges_checked() {
     let bad = AdoptFile::parse("[[discontinuity]]\nat = \"soon\"\n", "d.toml").unwrap_err();
     assert!(bad.to_string().contains("discontinuity 1"), "{bad}");
 }
+
+#[tokio::test]
+async fn an_xyz_series_writes_xyzf_in_nanotesla() {
+    let spec = YearSpec {
+        orientation: diflux_store::VarOrientation::Xyz,
+        baseline: [20_870.0, -75.0, 43_210.0],
+        sets_per_night: 1,
+        ..YearSpec::default()
+    };
+    let (_dir, store) = year_db(&spec).await;
+    let range = DateRange::parse("2026-01-01", "2026-12-31").unwrap();
+    let (rows, _) = load_sets(&store, &range).await.unwrap();
+    let a = adopt(&rows, &AdoptFile::default()).unwrap();
+    let file = blv::check(
+        &export::blv(&rows, &a, &range).unwrap(),
+        CheckOptions { full_year: true },
+    )
+    .unwrap();
+    assert_eq!(file.components, blv::Components::Xyzf);
+    let good: Vec<_> = rows.iter().filter(|r| r.is_good()).collect();
+    assert_eq!(file.observed.len(), good.len());
+    for (line, row) in file.observed.iter().zip(&good) {
+        let diflux_store::Baselines::Xyz { y_nt, .. } = row.result.baselines else {
+            panic!("not XYZ")
+        };
+        // Y0 in nT as stored, not converted to an angle.
+        assert_eq!(line.values[1], Value::Number(round2(y_nt)));
+    }
+    let svg = plot::svg(&rows, &a, &range).unwrap();
+    for id in [
+        "panel-X0",
+        "panel-Y0",
+        "panel-Z0",
+        "X0-adopted",
+        "Y0-observed",
+    ] {
+        assert!(svg.contains(&format!("id=\"{id}\"")), "{id}");
+    }
+}
