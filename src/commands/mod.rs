@@ -1,10 +1,14 @@
 //! One module per subcommand.
 
 pub mod check_config;
+pub mod export;
+pub mod import_magpy;
 pub mod observe;
 pub mod paper;
+pub mod plot;
 pub mod probe;
 pub mod reduce;
+pub mod report;
 pub mod reprocess;
 pub mod run;
 pub mod sim;

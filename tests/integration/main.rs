@@ -1,6 +1,7 @@
 //! End-to-end tests of the `difluxd` binary: one test binary, one module per command.
 
 mod daemon;
+mod exports;
 mod helpers;
 mod paper;
 mod reduce;
