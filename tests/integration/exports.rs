@@ -441,6 +441,19 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
         "{report}"
     );
     assert!(report.contains("MarkUp"), "{report}");
+    // The simulated series sits 0.8 nT above the manual N0 and 0.5 nT below its Z0, plus
+    // its seasonal term and 0.3 nT noise.
+    let diff: Vec<f64> = report
+        .lines()
+        .find(|l| l.trim_start().starts_with("manual ") && l.contains("2015-02-04T19:"))
+        .unwrap()
+        .split_whitespace()
+        .skip(3)
+        .take(3)
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!((diff[0] - 0.8).abs() < 1.5, "dN0 {diff:?}");
+    assert!((diff[2] + 0.5).abs() < 1.5, "dZ0 {diff:?}");
 }
 
 #[test]

@@ -71,7 +71,7 @@ fn deg(rad: f64) -> f64 {
 fn readings_table(out: &mut String, readings: &[Reading]) {
     let _ = writeln!(
         out,
-        "  {:<8} {:<12} {:>11} {:>11} {:>9} {:>6} {:>4} {:>7} {:>7} {:>7} {:>7} {:>10} {:>10} {:>10} {:>10}",
+        "  {:<9} {:<12} {:>11} {:>11} {:>9} {:>6} {:>4} {:>7} {:>7} {:>7} {:>7} {:>10} {:>10} {:>10} {:>10}",
         "position",
         "time",
         "phi [deg]",
@@ -265,8 +265,8 @@ fn differences(out: &mut String, obs: &[NightObservation]) {
     );
     let _ = writeln!(
         out,
-        "  {:<10} {:<24} {:>8} {:>10} {:>10} {:>10} {:>10}",
-        "instrument", "manual set at", "dt [min]", "dN0|dX0", "dD0'|dY0", "dZ0 [nT]", "dF [nT]"
+        "  {:<10} {:<27} {:>8} {:>10} {:>10} {:>10} {:>10}",
+        "instrument", "manual set at", "dt [min]", "dN0|dX0", "dD0'|dY0", "dZ0 [nT]", "dF0 [nT]"
     );
     for (instrument, m) in manual {
         let nearest = auto
@@ -282,7 +282,7 @@ fn differences(out: &mut String, obs: &[NightObservation]) {
         let Some(a) = nearest else {
             let _ = writeln!(
                 out,
-                "  {instrument:<10} {:<24} no automatic set of this night to compare",
+                "  {instrument:<10} {:<27} no automatic set of this night to compare",
                 format_ts(m.reference_time)
             );
             continue;
@@ -308,13 +308,16 @@ fn differences(out: &mut String, obs: &[NightObservation]) {
         };
         let _ = writeln!(
             out,
-            "  {instrument:<10} {:<24} {:>8.1} {:>10.2} {:>10.3} {:>10.2} {:>10.2}",
+            "  {instrument:<10} {:<27} {:>8.1} {:>10.2} {:>10.3} {:>10.2} {}",
             format_ts(m.reference_time),
             (unix(a.reference_time) - unix(m.reference_time)) / 60.0,
             d0,
             d1,
             d2,
-            a.f_nt - m.f_nt
+            match (a.baseline_f_nt, m.baseline_f_nt) {
+                (Some(x), Some(y)) => format!("{:>10.2}", x - y),
+                _ => format!("{:>10}", "-"),
+            }
         );
     }
 }
