@@ -266,12 +266,27 @@ pub fn completed_observation(
                     detail: None,
                 });
             }
+            // INTERMAGNET's scalar baseline: F at the DI pier from the reduction minus the
+            // scalar magnetometer's own reading over the set.
+            let scalars: Vec<f64> = set
+                .record
+                .readings
+                .iter()
+                .filter_map(|r| r.measurement.scalar_nt)
+                .collect();
+            let scalar_mean =
+                (!scalars.is_empty()).then(|| scalars.iter().sum::<f64>() / scalars.len() as f64);
+            let row = |r: &Reduction, flags: &[Flag]| {
+                let mut row = result_row(r, flags, set.tilt, ended_at);
+                row.baseline_f_nt = scalar_mean.map(|f| r.field.intensity - f);
+                row
+            };
             let mut results = Vec::new();
             if let Ok(r) = &set.exact {
-                results.push(result_row(r, &set.flags, set.tilt, ended_at));
+                results.push(row(r, &set.flags));
             }
             if let Ok(r) = &set.first_order {
-                results.push(result_row(r, &[], set.tilt, ended_at));
+                results.push(row(r, &[]));
             }
             let times: Vec<f64> = set
                 .record

@@ -150,6 +150,10 @@ async fn reprocessing_rebuilds_the_stored_set_exactly() {
     assert_eq!(exact.len(), 2, "old and new side by side");
     let (old, new) = (exact[0], exact[1]);
     assert_eq!(new.algorithm_version, pipeline::ALGORITHM_VERSION);
+    // The stored scalar baseline is F at the DI pier minus the scalar reading: the pier
+    // difference (to the field's variation over the set).
+    let f0 = old.baseline_f_nt.expect("scalar baseline stored");
+    assert!((f0 - config.pier.delta_f_nt).abs() < 0.05, "{f0}");
     assert!(
         ((old.d_rad - new.d_rad) / ARCSEC).abs() < 1e-3,
         "{} vs {}",
