@@ -18,13 +18,24 @@ pub struct Axis {
     pub agreement: f64,
     /// Longest a move may take (wall clock).
     pub move_timeout: Duration,
-    /// Encoder minus motor angle seen at recent stops; their mean is the fixed offset
-    /// between the two zeros, the scatter of single stops averaged out.
-    offsets: Mutex<Vec<f64>>,
+    /// Encoder minus motor angle seen at recent stops, each with its weight; their weighted
+    /// mean is the fixed offset between the two zeros, the scatter of single stops averaged
+    /// out.
+    offsets: Mutex<Vec<(f64, f64)>>,
 }
 
 /// Stops remembered for the offset estimate.
 const OFFSET_MEMORY: usize = 32;
+
+/// Move length (radians) at which a stop's offset counts a quarter of a short move's: a
+/// drive stops the closer to its count the shorter the move, so the long moves' scatter must
+/// not swamp the offset that short corrections rely on.
+const OFFSET_WEIGHT_LENGTH: f64 = 0.1 * PI / 180.0;
+
+/// Weight of the offset seen after a move of `distance` radians.
+fn offset_weight(distance: f64) -> f64 {
+    1.0 / (1.0 + distance.abs() / OFFSET_WEIGHT_LENGTH).powi(2)
+}
 
 impl Clone for Axis {
     fn clone(&self) -> Self {
@@ -102,26 +113,37 @@ impl Axis {
         }
     }
 
-    fn lock_offsets(&self) -> std::sync::MutexGuard<'_, Vec<f64>> {
+    fn lock_offsets(&self) -> std::sync::MutexGuard<'_, Vec<(f64, f64)>> {
         self.offsets.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Records an encoder-minus-motor offset and returns the mean of those remembered.
-    fn offset(&self, seen: f64) -> f64 {
+    /// Records the encoder-minus-motor offset seen after a move of `distance` radians.
+    fn remember(&self, seen: f64, distance: f64) {
         let mut v = self.lock_offsets();
         if v.len() == OFFSET_MEMORY {
             v.remove(0);
         }
-        v.push(seen);
+        v.push((seen, offset_weight(distance)));
+    }
+
+    /// The weighted mean of the remembered offsets; `seen` when none is remembered yet.
+    fn offset(&self, seen: f64) -> f64 {
+        let v = self.lock_offsets();
+        let Some(&(r, _)) = v.first() else {
+            return seen;
+        };
         // Mean on the circle, relative to the first so that wrapping cannot bias it.
-        let r = v[0];
-        r + v.iter().map(|o| wrap_pi(o - r)).sum::<f64>() / v.len() as f64
+        let (sum, weights) = v.iter().fold((0.0, 0.0), |(s, w), &(o, k)| {
+            (s + k * wrap_pi(o - r), w + k)
+        });
+        r + sum / weights
     }
 
     /// Turns the axis until the encoder reads `target` radians, then checks that the
-    /// encoder followed the motor. The landing error is the stop's scatter minus the mean
-    /// scatter of the remembered stops: within twice the scatter at first, approaching the
-    /// scatter as stops accumulate.
+    /// encoder followed the motor. The landing error is the stop's scatter minus the
+    /// weighted mean scatter of the remembered stops (short moves weigh most): within twice
+    /// the scatter at first, approaching the scatter as stops accumulate, and short
+    /// corrections after a long move land close.
     pub async fn move_to(&self, target: f64) -> DeviceResult<AxisStop> {
         let e0 = self.encoder.read().await?;
         let m0 = self.motor.state().await?;
@@ -133,6 +155,7 @@ impl Axis {
             .move_to(m0.position + to_go, self.move_timeout)
             .await?;
         let e1 = self.encoder.read().await?;
+        self.remember(wrap_pi(e1.angle - m1.position), to_go);
         let motor_moved = wrap_pi(m1.position - m0.position);
         check_follow(
             motor_moved,
@@ -181,6 +204,32 @@ mod tests {
         let err = axis(&m, &e).move_to(1.0).await.unwrap_err();
         assert_eq!(err.device, "encoder_azimuth");
         assert!(matches!(err.kind, DeviceErrorKind::EncoderStuck { .. }));
+    }
+
+    #[test]
+    fn offset_estimate_follows_the_short_moves() {
+        let m = FakeMotor::new("motor_azimuth", Duration::from_millis(2));
+        let e = FakeEncoder::following("encoder_azimuth", m.clone(), 1 << 24);
+        let a = axis(&m, &e);
+        let zero = 0.3;
+        let arcsec = PI / 180.0 / 3600.0;
+        // Mark-scan-like short stops close to the count, then two long moves 10′ off.
+        for k in 0..20 {
+            let s = if k % 2 == 0 { 2.0 } else { -2.0 };
+            a.remember(zero + s * arcsec, 60.0 * arcsec);
+        }
+        a.remember(zero + 600.0 * arcsec, PI / 2.0);
+        a.remember(zero - 550.0 * arcsec, PI);
+        let est = a.offset(0.0);
+        // An unweighted mean would be 2.3″ off; the long moves barely count.
+        assert!(
+            (est - zero).abs() < 0.05 * arcsec,
+            "{}",
+            (est - zero) / arcsec
+        );
+        // With nothing remembered the current stop's offset is the estimate.
+        let b = axis(&m, &e);
+        assert_eq!(b.offset(0.7), 0.7);
     }
 
     #[test]
