@@ -2,7 +2,8 @@
 //! which parks the instrument (best effort) and reports what was measured so far.
 
 use crate::clock::Clock;
-use diflux_devices::{DeviceError, DeviceErrorKind, Devices};
+use diflux_devices::{Axis, DeviceError, DeviceErrorKind, Devices};
+use diflux_model::angles::wrap_pi;
 use diflux_sequencer::{Action, Event, Measurement, Note, Observation, SequenceError, Sequencer};
 use tokio::sync::watch;
 
@@ -115,8 +116,8 @@ async fn move_and_settle<C: Clock>(
     beta: f64,
 ) -> Result<Event, DeviceError> {
     let (a, b) = tokio::join!(
-        devices.azimuth.move_to(phi),
-        devices.elevation.move_to(beta)
+        move_unless_there(&devices.azimuth, phi),
+        move_unless_there(&devices.elevation, beta)
     );
     a?;
     b?;
@@ -129,6 +130,16 @@ async fn move_and_settle<C: Clock>(
         phi: pa?.angle,
         beta: pb?.angle,
     })
+}
+
+/// Moves `axis` to `target` unless its encoder already reads it: a correction of one axis
+/// must not send the other one off again (every stop lands with its own scatter).
+async fn move_unless_there(axis: &Axis, target: f64) -> Result<(), DeviceError> {
+    let here = axis.encoder.read().await?;
+    if wrap_pi(target - here.angle).abs() <= axis.encoder.resolution() {
+        return Ok(());
+    }
+    axis.move_to(target).await.map(|_| ())
 }
 
 async fn read_mark<C: Clock>(devices: &Devices, clock: &C) -> Result<Event, DeviceError> {
