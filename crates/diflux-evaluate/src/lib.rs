@@ -1,0 +1,573 @@
+//! Benchmarks of difluxd on the simulated instrument.
+//!
+//! Each simulated night starts a fresh [`diflux_sim::Simulator`] (its own seed and start time,
+//! so the field, the stop scatter and every noise differ), connects the real drivers over the
+//! protocol links, runs one full observation with [`diflux_station::run_sequence`], reduces it
+//! with the station's IAGA-2002 variometer files by the exact and the first-order method, and
+//! compares D, I and the baselines with the simulator's truth at the reduction's reference
+//! time. The same nights are observed with the near-zero and the iterate-to-null strategy.
+
+pub mod stats;
+
+use std::future::Future;
+use std::path::{Path, PathBuf};
+use std::pin::Pin;
+
+use diflux_devices::config::{Endpoints, ModbusVia};
+use diflux_devices::{DevicesConfig, connect};
+use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
+use diflux_model::angles::{ARCMIN, ARCSEC, wrap_pi};
+use diflux_model::{Limits, Orientation, Reduction};
+use diflux_sequencer::{MarkPlan, Plan, Prediction, SequenceError, Sequencer, Strategy};
+use diflux_sim::station::variometer::Baseline as TrueBaseline;
+use diflux_sim::{SimConfig, Simulator};
+use diflux_station::pipeline::{ReduceSettings, reduce_observation};
+use diflux_station::quality::QualityLimits;
+use diflux_station::{Clock, RunSettings, run_sequence};
+
+/// Why a night could not be evaluated.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// The simulator did not start.
+    #[error("night {night}: simulator: {source}")]
+    Simulator {
+        /// Night index.
+        night: usize,
+        /// The simulator's error.
+        #[source]
+        source: diflux_sim::SimError,
+    },
+    /// The drivers could not be set up.
+    #[error("night {night}: devices: {message}")]
+    Devices {
+        /// Night index.
+        night: usize,
+        /// What failed.
+        message: String,
+    },
+    /// The variometer files could not be opened.
+    #[error("night {night}: variometer: {message}")]
+    Variometer {
+        /// Night index.
+        night: usize,
+        /// What failed.
+        message: String,
+    },
+}
+
+/// One simulated night: its seed and the instrument time it starts at.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Night {
+    /// Index (0-based) in the run.
+    pub index: usize,
+    /// The simulator's seed.
+    pub seed: u64,
+    /// Start, `YYYY-MM-DDTHH:MM:SSZ`.
+    pub start: String,
+    /// Error of the pointing prediction in D and I (radians): last night's baseline is not
+    /// exact, and the first night starts from configured values.
+    pub prediction_error: (f64, f64),
+}
+
+/// `n` nights: one a day from 2026-03-01, starting between 01:00 and 04:59 UTC, each with its
+/// own seed and a prediction error within ±3′ in D and ±2′ in I.
+pub fn nights(n: usize) -> Vec<Night> {
+    // 2026-03-01T00:00:00Z.
+    const BASE: i64 = 1_772_323_200;
+    (0..n)
+        .map(|k| {
+            let seed = 10_007 + 7919 * k as u64;
+            let minutes = 60 + (k as i64 * 37) % 240;
+            let start = BASE + 86_400 * k as i64 + 60 * minutes;
+            let (u1, u2) = (unit(seed, 1), unit(seed, 2));
+            Night {
+                index: k,
+                seed,
+                start: format_utc(start),
+                prediction_error: (
+                    (2.0 * u1 - 1.0) * 3.0 * ARCMIN,
+                    (2.0 * u2 - 1.0) * 2.0 * ARCMIN,
+                ),
+            }
+        })
+        .collect()
+}
+
+/// A deterministic uniform number in [0, 1) from a seed and a stream (splitmix64).
+fn unit(seed: u64, stream: u64) -> f64 {
+    let mut z = seed
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(stream.wrapping_mul(0xBF58_476D_1CE4_E5B9));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// Unix seconds as `YYYY-MM-DDTHH:MM:SSZ` (proleptic Gregorian calendar).
+pub fn format_utc(unix_s: i64) -> String {
+    let days = unix_s.div_euclid(86_400);
+    let secs = unix_s.rem_euclid(86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        secs / 3600,
+        secs % 3600 / 60,
+        secs % 60
+    )
+}
+
+/// Which of the simulator's error sources are on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sources {
+    /// The simulator's defaults: everything on.
+    All,
+    /// No random part: no noise anywhere, no stop scatter, no irregular field variation.
+    Noiseless,
+    /// Fluxgate scale factor exactly 1.
+    NoScaleError,
+    /// The terms the reduction does not model (wobble E, F, encoder errors K, G, axis tilt M)
+    /// are zero.
+    NoUnmodelled,
+    /// No horizontal-axis wobble (E, F).
+    NoWobble,
+    /// No encoder errors (K, G).
+    NoEncoderErrors,
+    /// No horizontal-axis tilt (M).
+    NoAxisTilt,
+    /// No noise on the mark detector's level.
+    NoMarkNoise,
+    /// The inclinometer without noise.
+    NoInclinometerNoise,
+    /// The fluxgate without noise.
+    NoFluxgateNoise,
+    /// The motors stop exactly where commanded.
+    NoStopScatter,
+    /// No irregular field variation and no variometer noise.
+    NoFieldNoise,
+    /// Noiseless, scale 1 and no unmodelled terms: what remains is the method itself.
+    Ideal,
+}
+
+impl Sources {
+    /// Every variant, in table order.
+    pub const ALL: [Sources; 13] = [
+        Sources::All,
+        Sources::Noiseless,
+        Sources::NoScaleError,
+        Sources::NoUnmodelled,
+        Sources::NoWobble,
+        Sources::NoEncoderErrors,
+        Sources::NoAxisTilt,
+        Sources::NoMarkNoise,
+        Sources::NoInclinometerNoise,
+        Sources::NoFluxgateNoise,
+        Sources::NoStopScatter,
+        Sources::NoFieldNoise,
+        Sources::Ideal,
+    ];
+
+    /// Short label for tables.
+    pub fn label(self) -> &'static str {
+        match self {
+            Sources::All => "all sources (defaults)",
+            Sources::Noiseless => "noiseless()",
+            Sources::NoScaleError => "fluxgate scale = 1",
+            Sources::NoUnmodelled => "no E, F, K, G, M",
+            Sources::NoWobble => "no wobble E, F",
+            Sources::NoEncoderErrors => "no encoder errors K, G",
+            Sources::NoAxisTilt => "no axis tilt M",
+            Sources::NoMarkNoise => "no mark noise",
+            Sources::NoInclinometerNoise => "no inclinometer noise",
+            Sources::NoFluxgateNoise => "no fluxgate noise",
+            Sources::NoStopScatter => "no stop scatter",
+            Sources::NoFieldNoise => "no irregular field, no variometer noise",
+            Sources::Ideal => "ideal (noiseless, scale 1, no E..M)",
+        }
+    }
+
+    /// The simulator configuration with this variant's sources turned off.
+    pub fn apply(self, mut cfg: SimConfig) -> SimConfig {
+        let unmodelled = |c: &mut SimConfig| {
+            let i = &mut c.instrument;
+            i.wobble_e_arcsec = 0.0;
+            i.wobble_f_arcsec = 0.0;
+            i.encoder_k_arcsec = 0.0;
+            i.encoder_g_arcsec = 0.0;
+            i.axis_tilt_m_arcsec = 0.0;
+        };
+        match self {
+            Sources::All => {}
+            Sources::Noiseless => cfg = cfg.noiseless(),
+            Sources::NoScaleError => cfg.fluxgate.scale = 1.0,
+            Sources::NoUnmodelled => unmodelled(&mut cfg),
+            Sources::NoWobble => {
+                cfg.instrument.wobble_e_arcsec = 0.0;
+                cfg.instrument.wobble_f_arcsec = 0.0;
+            }
+            Sources::NoEncoderErrors => {
+                cfg.instrument.encoder_k_arcsec = 0.0;
+                cfg.instrument.encoder_g_arcsec = 0.0;
+            }
+            Sources::NoAxisTilt => cfg.instrument.axis_tilt_m_arcsec = 0.0,
+            Sources::NoMarkNoise => cfg.mark.noise = 0.0,
+            Sources::NoInclinometerNoise => cfg.inclinometer.noise_arcsec = 0.0,
+            Sources::NoFluxgateNoise => cfg.fluxgate.noise_nt = 0.0,
+            Sources::NoStopScatter => {
+                cfg.instrument.stop_scatter_arcmin = 0.0;
+                cfg.instrument.stop_scatter_floor_arcsec = 0.0;
+                cfg.instrument.stop_scatter_per_degree_arcsec = 0.0;
+            }
+            Sources::NoFieldNoise => {
+                cfg.field.irregular_nt = 0.0;
+                cfg.variometer.noise_nt = 0.0;
+            }
+            Sources::Ideal => {
+                cfg = cfg.noiseless();
+                cfg.fluxgate.scale = 1.0;
+                unmodelled(&mut cfg);
+            }
+        }
+        cfg
+    }
+}
+
+/// How each night is run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunOptions {
+    /// Instrument seconds per real second.
+    pub speed: f64,
+    /// The Modbus link of motors and encoders.
+    pub via: ModbusVia,
+    /// Directory under which each night's simulator gets its own directory.
+    pub dir: PathBuf,
+    /// Settle time after each move (instrument seconds).
+    pub settle_s: f64,
+    /// Fluxgate samples averaged per reading.
+    pub fluxgate_samples: u16,
+}
+
+impl RunOptions {
+    /// The benchmark's defaults: 1 s settle, 10 samples (the station's defaults), RTU.
+    pub fn new(speed: f64, dir: &Path) -> Self {
+        Self {
+            speed,
+            via: ModbusVia::Rtu,
+            dir: dir.to_path_buf(),
+            settle_s: 1.0,
+            fluxgate_samples: 10,
+        }
+    }
+}
+
+/// The conventional strategy the benchmark compares with: correct until |S| ≤ 0.5 nT (≈2″ in
+/// I, ≈4″ in D at this station), at most 10 corrections per position.
+pub const CONVENTIONAL: Strategy = Strategy::IterateToNull {
+    tolerance_nt: 0.5,
+    max_iterations: 10,
+};
+
+/// Errors of one reduction against the truth (observed − true).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Errors {
+    /// Declination (arcsec).
+    pub d_arcsec: f64,
+    /// Inclination (arcsec).
+    pub i_arcsec: f64,
+    /// Total intensity (nT).
+    pub f_nt: f64,
+    /// N0 (nT).
+    pub n0_nt: f64,
+    /// D0 (arcsec).
+    pub d0_arcsec: f64,
+    /// Z0 (nT).
+    pub z0_nt: f64,
+}
+
+/// What one night gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NightResult {
+    /// The night.
+    pub night: Night,
+    /// Attempts it took (more than 1 after a device timeout).
+    pub attempts: usize,
+    /// Instrument time from start to parked (s).
+    pub instrument_time_s: f64,
+    /// Instrument time from the last mark-scan point to parked (s): the D and I positions.
+    pub positions_time_s: f64,
+    /// Move commands of the whole observation (mark scans included).
+    pub moves: usize,
+    /// Move commands after the mark scans: those of the D and I positions.
+    pub position_moves: usize,
+    /// Readings rejected as out of the linear range.
+    pub rejected: usize,
+    /// Error of the circle offset found from the mark (arcsec): it enters D one to one.
+    pub circle_offset_arcsec: f64,
+    /// Error of the fitted tilt A, B against the truth (arcsec).
+    pub tilt_arcsec: (f64, f64),
+    /// Exact reduction's errors; `Err` says why the set has none.
+    pub exact: Result<Errors, String>,
+    /// First-order reduction's errors.
+    pub first_order: Result<Errors, String>,
+}
+
+/// Why a night's observation stopped early.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NightFailure {
+    /// The sequence's error.
+    pub reason: String,
+    /// A device stopped answering (a timeout on a loaded host, not the method): such a night
+    /// is run again.
+    pub device: bool,
+    /// Attempts made.
+    pub attempts: usize,
+}
+
+impl std::fmt::Display for NightFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} (attempt {})", self.reason, self.attempts)
+    }
+}
+
+/// A night that ran, or why the sequence stopped.
+pub type NightOutcome = Result<NightResult, NightFailure>;
+
+/// Attempts per night when a device stops answering.
+pub const ATTEMPTS: usize = 3;
+
+struct Sim(diflux_sim::SimClock);
+
+impl Clock for Sim {
+    fn now(&self) -> f64 {
+        self.0.now_s()
+    }
+    fn sleep(&self, seconds: f64) -> Pin<Box<dyn Future<Output = ()> + Send + '_>> {
+        let d = self.0.real(seconds);
+        Box::pin(tokio::time::sleep(d))
+    }
+}
+
+/// Runs one night with `strategy` and the given error sources, again (up to [`ATTEMPTS`])
+/// when a device stopped answering; `Ok(Err(..))` when the observation failed, which the
+/// tables count.
+pub async fn run_night(
+    night: &Night,
+    strategy: Strategy,
+    sources: Sources,
+    options: &RunOptions,
+) -> Result<NightOutcome, EvalError> {
+    let mut attempt = 1;
+    loop {
+        match run_once(night, strategy, sources, options, attempt).await? {
+            Err(f) if f.device && attempt < ATTEMPTS => attempt += 1,
+            other => return Ok(other),
+        }
+    }
+}
+
+async fn run_once(
+    night: &Night,
+    strategy: Strategy,
+    sources: Sources,
+    options: &RunOptions,
+    attempt: usize,
+) -> Result<NightOutcome, EvalError> {
+    let mut cfg = sources.apply(SimConfig::default());
+    cfg.seed = night.seed;
+    cfg.clock.speed = options.speed;
+    cfg.clock.start = Some(night.start.clone());
+    cfg.endpoints.tcp_port = 0;
+    let tag = match strategy {
+        Strategy::NearZero => "nz",
+        Strategy::IterateToNull { .. } => "it",
+    };
+    let dir = options.dir.join(format!(
+        "night-{:04}-{tag}-{sources:?}-{attempt}",
+        night.index
+    ));
+    let sim = Simulator::start(cfg.clone(), &dir)
+        .await
+        .map_err(|source| EvalError::Simulator {
+            night: night.index,
+            source,
+        })?;
+    let t = sim.devices();
+    let endpoints = Endpoints {
+        rs485: t.rs485.clone(),
+        tcp: t.tcp,
+        inclinometer: t.inclinometer.clone(),
+        fluxgate: t.fluxgate.clone(),
+        mark: t.mark.clone(),
+        scalar: t.scalar.clone(),
+        units: t.units,
+    };
+    let dc = DevicesConfig::for_endpoints(&endpoints, &cfg.profiles, cfg.clock.speed, options.via);
+    let devices = connect(&dc).map_err(|e| EvalError::Devices {
+        night: night.index,
+        message: e.to_string(),
+    })?;
+    let truth = sim.truth();
+    let clock = Sim(sim.clock());
+    let mark = MarkPlan {
+        azimuth: truth.mark_azimuth(),
+        expected_circle: truth.mark_azimuth() - truth.azimuth_zero(),
+        half_width: 12.0 * ARCMIN,
+        steps: 25,
+        min_signal: 0.05,
+    };
+    let mut plan = Plan::with_mark(mark);
+    plan.strategy = strategy;
+    let field = truth.field_at(clock.now());
+    let prediction = Prediction {
+        declination: field.declination + night.prediction_error.0,
+        inclination: field.inclination + night.prediction_error.1,
+        intensity: field.intensity,
+    };
+    let (_tx, rx) = tokio::sync::watch::channel(false);
+    let settings = RunSettings {
+        settle_s: options.settle_s,
+        fluxgate_samples: options.fluxgate_samples,
+    };
+    let outcome = run_sequence(
+        Sequencer::new(plan, prediction),
+        &devices,
+        &clock,
+        settings,
+        rx,
+        |_| {},
+    )
+    .await;
+    if let Some(e) = outcome.error {
+        drop(devices);
+        sim.shutdown();
+        let _ = std::fs::remove_dir_all(&dir);
+        return Ok(Err(NightFailure {
+            device: matches!(e, SequenceError::Stopped(_)),
+            reason: e.to_string(),
+            attempts: attempt,
+        }));
+    }
+    let obs = outcome.observation;
+    let mark_moves = obs.mark_upright.points.len() + obs.mark_inverted.points.len();
+    // The variometer file is written every few instrument seconds: make sure it covers the
+    // last reading before it is read.
+    clock.sleep(5.0).await;
+    drop(devices);
+    let mut variometer = Variometer::new(VariometerConfig {
+        dir: t.variometer_dir.clone(),
+        pattern: "{iaga}{yyyymmdd}vsec.sec".into(),
+        iaga: cfg.variometer.iaga_code.clone(),
+        gaps: GapLimits::default(),
+    })
+    .map_err(|e| EvalError::Variometer {
+        night: night.index,
+        message: e.to_string(),
+    })?;
+    let cell = std::cell::RefCell::new(&mut variometer);
+    let var_at = |time: f64| {
+        cell.borrow_mut()
+            .vector_at(diflux_station::pipeline::timestamp(time))
+            .ok()
+            .map(|v| v.vector)
+    };
+    let settings = ReduceSettings {
+        orientation: Orientation::Hez,
+        delta_f_nt: truth.pier_difference_nt(),
+        limits: Limits::default(),
+        quality: QualityLimits::default(),
+    };
+    let reduced = reduce_observation(&obs, &settings, &var_at, &[]);
+    let set = &reduced[0];
+    let against_truth = |r: &Result<Reduction, diflux_station::pipeline::SetError>| match r {
+        Err(e) => Err(e.to_string()),
+        Ok(r) => Ok(errors(r, &truth)),
+    };
+    let true_a = cfg.instrument.tilt_a_arcsec;
+    let true_b = cfg.instrument.tilt_b_arcsec;
+    let result = NightResult {
+        night: night.clone(),
+        attempts: attempt,
+        instrument_time_s: outcome.instrument_time_s,
+        positions_time_s: outcome.started + outcome.instrument_time_s - obs.mark_inverted.times.1,
+        moves: obs.moves,
+        position_moves: obs.moves - mark_moves,
+        rejected: obs.rejected_readings,
+        circle_offset_arcsec: wrap_pi(obs.circle_offset - truth.azimuth_zero()) / ARCSEC,
+        tilt_arcsec: set.tilt.map_or((f64::NAN, f64::NAN), |(a, b)| {
+            (a / ARCSEC - true_a, b / ARCSEC - true_b)
+        }),
+        exact: against_truth(&set.exact),
+        first_order: against_truth(&set.first_order),
+    };
+    sim.shutdown();
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(Ok(result))
+}
+
+/// Observed minus true at the reduction's reference time.
+fn errors(r: &Reduction, truth: &diflux_sim::Truth) -> Errors {
+    let f = truth.field_at(r.reference_time);
+    let b = r.baseline.map_or([f64::NAN; 3], |b| b.params());
+    let tb = match truth.baseline_at(r.reference_time) {
+        TrueBaseline::Hez {
+            n0_nt,
+            d0_rad,
+            z0_nt,
+        } => [n0_nt, d0_rad, z0_nt],
+        TrueBaseline::Xyz {
+            x0_nt,
+            y0_nt,
+            z0_nt,
+        } => [x0_nt, y0_nt, z0_nt],
+    };
+    Errors {
+        d_arcsec: wrap_pi(r.field.declination - f.declination) / ARCSEC,
+        i_arcsec: (r.field.inclination - f.inclination) / ARCSEC,
+        f_nt: r.field.intensity - f.intensity,
+        n0_nt: b[0] - tb[0],
+        d0_arcsec: wrap_pi(b[1] - tb[1]) / ARCSEC,
+        z0_nt: b[2] - tb[2],
+    }
+}
+
+/// Runs every night with `strategy` and `sources`, at most `jobs` at once; results in night
+/// order.
+pub async fn run_nights(
+    nights: &[Night],
+    strategy: Strategy,
+    sources: Sources,
+    options: &RunOptions,
+    jobs: usize,
+) -> Result<Vec<NightOutcome>, EvalError> {
+    let mut out = Vec::with_capacity(nights.len());
+    for chunk in nights.chunks(jobs.max(1)) {
+        let mut set = tokio::task::JoinSet::new();
+        for n in chunk {
+            let (n, o) = (n.clone(), options.clone());
+            set.spawn(async move {
+                let r = run_night(&n, strategy, sources, &o).await;
+                (n.index, r)
+            });
+        }
+        let mut done = Vec::with_capacity(chunk.len());
+        while let Some(j) = set.join_next().await {
+            let (i, r) = j.map_err(|e| EvalError::Devices {
+                night: usize::MAX,
+                message: format!("a night's task failed: {e}"),
+            })?;
+            done.push((i, r?));
+        }
+        done.sort_by_key(|(i, _)| *i);
+        out.extend(done.into_iter().map(|(_, r)| r));
+    }
+    Ok(out)
+}

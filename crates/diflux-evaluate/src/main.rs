@@ -1,0 +1,205 @@
+//! `diflux-evaluate`: runs the benchmark nights on the simulated instrument and prints the
+//! accuracy and observation-time tables (Markdown).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use diflux_devices::config::ModbusVia;
+use diflux_evaluate::stats::{Which, accuracy_table, mean_time, pointing_table, time_table};
+use diflux_evaluate::{CONVENTIONAL, NightOutcome, RunOptions, Sources, nights, run_nights};
+use diflux_sequencer::Strategy;
+
+const USAGE: &str = "usage: diflux-evaluate [--nights N] [--breakdown N] [--speed S] [--jobs J] [--via rtu|tcp] [--dir DIR]
+  --nights N     nights observed with each strategy (default 100)
+  --breakdown N  also run the first N nights with each error source turned off (default 0)
+  --speed S      instrument seconds per real second (default 100)
+  --jobs J       nights run at once, each on its own simulator (default 2)
+  --via          Modbus link of motors and encoders (default rtu)
+  --dir DIR      where the simulators put their links and files (default a temporary dir)";
+
+struct Args {
+    nights: usize,
+    breakdown: usize,
+    speed: f64,
+    jobs: usize,
+    via: ModbusVia,
+    dir: PathBuf,
+}
+
+fn parse() -> Result<Args, String> {
+    let mut a = Args {
+        nights: 100,
+        breakdown: 0,
+        speed: 100.0,
+        jobs: 2,
+        via: ModbusVia::Rtu,
+        dir: std::env::temp_dir().join(format!("diflux-evaluate-{}", std::process::id())),
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(k) = it.next() {
+        if k == "-h" || k == "--help" {
+            println!("{USAGE}");
+            std::process::exit(0);
+        }
+        let v = it
+            .next()
+            .ok_or_else(|| format!("{k} needs a value\n{USAGE}"))?;
+        let num = |what: &str| -> Result<f64, String> {
+            v.parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .ok_or_else(|| format!("{what}: '{v}' is not a positive number"))
+        };
+        match k.as_str() {
+            "--nights" => a.nights = num("--nights")? as usize,
+            "--breakdown" => {
+                a.breakdown = v
+                    .parse()
+                    .map_err(|_| format!("--breakdown: '{v}' is not a count"))?
+            }
+            "--speed" => a.speed = num("--speed")?,
+            "--jobs" => a.jobs = num("--jobs")? as usize,
+            "--via" => {
+                a.via = match v.as_str() {
+                    "rtu" => ModbusVia::Rtu,
+                    "tcp" => ModbusVia::Tcp,
+                    _ => return Err(format!("--via: '{v}' is neither rtu nor tcp")),
+                }
+            }
+            "--dir" => a.dir = PathBuf::from(v),
+            _ => return Err(format!("unknown option {k}\n{USAGE}")),
+        }
+    }
+    Ok(a)
+}
+
+fn failures(label: &str, outcomes: &[NightOutcome]) {
+    for (k, o) in outcomes.iter().enumerate() {
+        match o {
+            Err(e) => eprintln!("{label}, night {k}: failed: {e}"),
+            Ok(r) if r.attempts > 1 => eprintln!(
+                "{label}, night {k}: completed at attempt {} after device timeouts",
+                r.attempts
+            ),
+            Ok(_) => {}
+        }
+    }
+}
+
+fn main() {
+    let args = match parse() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("diflux-evaluate: {e}");
+            std::process::exit(2);
+        }
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("starting the tokio runtime");
+    if let Err(e) = rt.block_on(run(&args)) {
+        eprintln!("diflux-evaluate: {e}");
+        std::process::exit(1);
+    }
+}
+
+async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
+    let mut options = RunOptions::new(args.speed, &args.dir);
+    options.via = args.via;
+    let all = nights(args.nights);
+    let wall = Instant::now();
+    eprintln!(
+        "{} nights per strategy at {}× real time, {} at once",
+        args.nights, args.speed, args.jobs
+    );
+    let nz = run_nights(&all, Strategy::NearZero, Sources::All, &options, args.jobs).await?;
+    eprintln!("near-zero done after {:.0} s", wall.elapsed().as_secs_f64());
+    let it = run_nights(&all, CONVENTIONAL, Sources::All, &options, args.jobs).await?;
+    eprintln!(
+        "iterate-to-null done after {:.0} s",
+        wall.elapsed().as_secs_f64()
+    );
+    failures("near-zero", &nz);
+    failures("iterate-to-null", &it);
+
+    let mut breakdown: Vec<(Sources, Vec<NightOutcome>)> = Vec::new();
+    if args.breakdown > 0 {
+        let few = &all[..args.breakdown.min(all.len())];
+        for s in Sources::ALL.into_iter().skip(1) {
+            let o = run_nights(few, Strategy::NearZero, s, &options, args.jobs).await?;
+            failures(s.label(), &o);
+            breakdown.push((s, o));
+        }
+    }
+    let wall_s = wall.elapsed().as_secs_f64();
+
+    println!("## Accuracy: near-zero, all error sources (observed − true)\n");
+    println!("Cells: RMS / max |error| (mean).\n");
+    println!(
+        "{}",
+        accuracy_table(&[
+            ("near-zero, exact".into(), &nz, Which::Exact),
+            ("near-zero, first-order".into(), &nz, Which::FirstOrder),
+            ("iterate-to-null, exact".into(), &it, Which::Exact),
+            (
+                "iterate-to-null, first-order".into(),
+                &it,
+                Which::FirstOrder
+            ),
+        ])
+    );
+    println!("## Observation time per observation\n");
+    println!("Cells: mean (min–max).\n");
+    println!(
+        "{}",
+        time_table(&[
+            ("near-zero".into(), &nz),
+            (
+                "iterate-to-null (|S| ≤ 0.5 nT, ≤ 10 corrections)".into(),
+                &it
+            ),
+        ])
+    );
+    let ((tn, pn), (ti, pi)) = (mean_time(&nz), mean_time(&it));
+    println!(
+        "Near-zero / iterate-to-null mean instrument time: whole observation {tn:.0} s / {ti:.0} s = {:.2}; D+I positions alone {pn:.0} s / {pi:.0} s = {:.2}\n",
+        tn / ti,
+        pn / pi
+    );
+    let mut pointing: Vec<(String, &[NightOutcome])> = vec![
+        ("near-zero, all sources".into(), &nz),
+        ("iterate-to-null, all sources".into(), &it),
+    ];
+    if !breakdown.is_empty() {
+        let few = args.breakdown.min(nz.len());
+        println!(
+            "## Error sources: near-zero, exact reduction, first {few} nights, one source off at a time\n"
+        );
+        let mut rows: Vec<(String, &[NightOutcome], Which)> =
+            vec![(Sources::All.label().into(), &nz[..few], Which::Exact)];
+        for (s, o) in &breakdown {
+            rows.push((s.label().into(), o, Which::Exact));
+        }
+        println!("{}", accuracy_table(&rows));
+        for (s, o) in &breakdown {
+            pointing.push((s.label().into(), o));
+        }
+    }
+    println!("## Pointing: circle offset from the mark and fitted tilt (fitted − true)\n");
+    println!("{}", pointing_table(&pointing));
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    println!(
+        "Wall time {wall_s:.0} s at {}× real time, {} nights at once, {} cores, Modbus over {}.",
+        args.speed,
+        args.jobs,
+        cores,
+        match args.via {
+            ModbusVia::Rtu => "RTU",
+            ModbusVia::Tcp => "TCP",
+        }
+    );
+    let _ = std::fs::remove_dir_all(&args.dir);
+    Ok(())
+}

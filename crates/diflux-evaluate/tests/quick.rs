@@ -1,0 +1,44 @@
+//! The benchmark's quick mode: three nights with each strategy, on the real protocol links.
+
+use diflux_evaluate::stats::{Which, column, completed};
+use diflux_evaluate::{CONVENTIONAL, RunOptions, Sources, nights, run_nights};
+use diflux_sequencer::Strategy;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn three_nights_with_each_strategy() {
+    let dir = std::env::temp_dir().join(format!("diflux-evaluate-test-{}", std::process::id()));
+    let options = RunOptions::new(50.0, &dir);
+    let all = nights(3);
+    let nz = run_nights(&all, Strategy::NearZero, Sources::All, &options, 3)
+        .await
+        .unwrap();
+    let it = run_nights(&all, CONVENTIONAL, Sources::All, &options, 3)
+        .await
+        .unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    for (name, o) in [("near-zero", &nz), ("iterate-to-null", &it)] {
+        for r in o {
+            assert!(r.is_ok(), "{name}: {r:?}");
+        }
+        for which in [Which::Exact, Which::FirstOrder] {
+            let d = column(o, which, |e| e.d_arcsec);
+            let i = column(o, which, |e| e.i_arcsec);
+            let z0 = column(o, which, |e| e.z0_nt);
+            assert_eq!(d.n, 3, "{name} {which:?}: every night reduced");
+            // Sane bounds: a few arcsec, a nT or so (the real figures are the benchmark's).
+            assert!(
+                d.max_abs < 6.0 && i.max_abs < 6.0,
+                "{name} {which:?}: D {d:?} I {i:?}"
+            );
+            assert!(z0.max_abs < 2.0, "{name} {which:?}: Z0 {z0:?}");
+        }
+    }
+    let (a, b) = (completed(&nz), completed(&it));
+    for (n, c) in a.iter().zip(&b) {
+        // 25 mark-scan stops in each face, then one move to each of the 8 positions.
+        assert_eq!((n.moves, n.position_moves), (58, 8), "{n:?}");
+        // Iterating to a null costs corrections: the stops scatter by up to 10′.
+        assert!(c.position_moves > n.position_moves, "{c:?} vs {n:?}");
+        assert!(n.positions_time_s > 0.0 && n.positions_time_s < n.instrument_time_s);
+    }
+}
