@@ -157,7 +157,7 @@ async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
         time_table(&[
             ("near-zero".into(), &nz),
             (
-                "iterate-to-null (|S| ≤ 0.5 nT, ≤ 10 corrections)".into(),
+                "iterate-to-null (S within ±0.5 nT, ≤ 10 corrections)".into(),
                 &it
             ),
         ])
