@@ -2,10 +2,12 @@
 //! answer, evaluated at instrument time. Transports call into it with the clock's `now`.
 
 use std::collections::HashMap;
-use std::f64::consts::{PI, TAU};
+use std::f64::consts::TAU;
 
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_pi, wrap_tau};
-use diflux_model::instrument::{InstrumentErrors, Pose, inclinometer_dips, sensor_axis};
+use diflux_model::instrument::{
+    InstrumentErrors, Pose, frame_without_collimation, inclinometer_dips, sensor_axis,
+};
 use diflux_protocol::ExceptionCode;
 use diflux_protocol::ascii::{self, Identity};
 use diflux_protocol::encoder::EncoderStatus;
@@ -563,13 +565,13 @@ impl World {
     /// in either face) points at the mark.
     pub fn mark_level_true(&self, t: f64) -> f64 {
         let m = &self.cfg.mark;
-        let pose = self.pose_at(t);
-        let (az, el) = if pose.beta.cos() >= 0.0 {
-            (pose.phi, pose.beta)
-        } else {
-            (pose.phi + PI, PI - pose.beta)
-        };
-        let el = wrap_pi(el);
+        // The laser sits on the horizontal-axis frame with the fluxgate: its line of sight is
+        // that frame's x axis, through the same rigid-body chain (tilt, encoder errors,
+        // trunnion tilt, wobble), without the fluxgate's own collimation.
+        let frame = frame_without_collimation(&self.pose_at(t), &self.errors_at(t));
+        let los = frame.row(0);
+        let az = los[1].atan2(los[0]);
+        let el = (-los[2]).asin();
         let daz = wrap_pi(az - m.azimuth_deg * DEG) * el.cos() / (m.width_arcsec * ARCSEC);
         let del = wrap_pi(el - m.elevation_deg * DEG) / (m.width_elevation_arcsec * ARCSEC);
         m.background + m.peak * (-0.5 * (daz * daz + del * del)).exp()
