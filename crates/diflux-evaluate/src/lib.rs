@@ -436,6 +436,7 @@ async fn run_once(
     let settings = RunSettings {
         settle_s: options.settle_s,
         fluxgate_samples: options.fluxgate_samples,
+        residual_sign: 1.0,
     };
     let outcome = run_sequence(
         Sequencer::new(plan, prediction),

@@ -351,6 +351,7 @@ impl<C: Clock> Station<'_, C> {
         let sample_rate_hz = 10.0;
         let settings = RunSettings {
             settle_s: self.config.instrument.settle_time_s,
+            residual_sign: self.config.instrument.residual_sign as f64,
             fluxgate_samples: (self.config.plan.fluxgate_average_s * sample_rate_hz)
                 .round()
                 .clamp(1.0, 1000.0) as u16,

@@ -14,6 +14,9 @@ pub struct RunSettings {
     pub settle_s: f64,
     /// Fluxgate samples averaged per reading.
     pub fluxgate_samples: u16,
+    /// Sign of the probe's residual as mounted (`instrument.residual_sign`, +1 or −1), applied
+    /// to every fluxgate reading on top of the electronics' own polarity.
+    pub residual_sign: f64,
 }
 
 /// What the runner reports while it works.
@@ -182,7 +185,7 @@ async fn measure<C: Clock>(
         duration_s: t1 - t0,
         phi: pa.angle,
         beta: pb.angle,
-        s_nt: fluxgate.map_or(f64::NAN, |f| f.mean_nt),
+        s_nt: fluxgate.map_or(f64::NAN, |f| settings.residual_sign * f.mean_nt),
         s_std_nt: fluxgate.map_or(f64::NAN, |f| f.std_nt),
         samples: fluxgate.map_or(0, |f| u32::from(f.samples)),
         saturated,

@@ -34,6 +34,7 @@ async fn one_observation_on_the_simulator() {
     let settings = RunSettings {
         settle_s: 1.0,
         fluxgate_samples: 10,
+        residual_sign: 1.0,
     };
     let outcome = run_sequence(
         Sequencer::new(plan, prediction),
