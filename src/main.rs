@@ -2,7 +2,6 @@
 
 mod commands;
 mod settings;
-mod sim_clock;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;

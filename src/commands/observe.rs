@@ -2,12 +2,12 @@
 //! simulated one, stored in the database, with progress and results printed.
 
 use crate::settings::{self, Settings};
-use crate::sim_clock::{SimulatedClock, devices_for};
 use anyhow::{Context, Result, bail};
 use diflux_model::angles::{ARCSEC, DEG, wrap_pi};
 use diflux_model::{Baseline, Reduction};
 use diflux_sequencer::Note;
 use diflux_station::observation::{Outcome, Run, Station, variometer_source};
+use diflux_station::simulated::{SimulatedClock, devices_config};
 use diflux_station::{Clock, Progress, SystemClock};
 use diflux_store::{Store, Trigger};
 use std::path::{Path, PathBuf};
@@ -166,8 +166,12 @@ async fn observe_simulated(mut settings: Settings, options: Options) -> Result<(
     );
     let sim = diflux_sim::Simulator::start(sim_config.clone(), &dir).await?;
     settings.config.variometer.directory = sim.devices().variometer_dir.clone();
-    let devices = diflux_devices::connect(&devices_for(&sim, &sim_config))
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let devices = diflux_devices::connect(&devices_config(
+        &sim,
+        &sim_config,
+        diflux_devices::config::ModbusVia::Rtu,
+    ))
+    .map_err(|e| anyhow::anyhow!("{e}"))?;
     let store = open_store(&settings, options.db.as_deref()).await?;
     let variometer = Mutex::new(variometer_source(&settings.config).map_err(anyhow::Error::msg)?);
     let clock = SimulatedClock(sim.clock());

@@ -2,10 +2,10 @@
 //! (`Type=notify`, watchdog); SIGTERM ends the current observation safely before it exits.
 
 use crate::settings::{self, Settings};
-use crate::sim_clock::{SimulatedClock, devices_for};
 use anyhow::{Context, Result};
 use diflux_station::daemon::{self, Supervisor};
 use diflux_station::observation::{Station, variometer_source};
+use diflux_station::simulated::{SimulatedClock, devices_config};
 use diflux_station::{Clock, Progress, SystemClock};
 use diflux_store::Store;
 use sd_notify::NotifyState;
@@ -137,8 +137,12 @@ async fn run_simulated(
         .unwrap_or_else(|| PathBuf::from("difluxd-sim"));
     let sim = diflux_sim::Simulator::start(sim_config.clone(), &dir).await?;
     settings.config.variometer.directory = sim.devices().variometer_dir.clone();
-    let devices = diflux_devices::connect(&devices_for(&sim, &sim_config))
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let devices = diflux_devices::connect(&devices_config(
+        &sim,
+        &sim_config,
+        diflux_devices::config::ModbusVia::Rtu,
+    ))
+    .map_err(|e| anyhow::anyhow!("{e}"))?;
     let clock = SimulatedClock(sim.clock());
     let result = serve(&settings, &devices, &clock, stop).await;
     drop(devices);

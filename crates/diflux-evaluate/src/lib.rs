@@ -9,12 +9,10 @@
 
 pub mod stats;
 
-use std::future::Future;
 use std::path::{Path, PathBuf};
-use std::pin::Pin;
 
-use diflux_devices::config::{Endpoints, ModbusVia};
-use diflux_devices::{DevicesConfig, connect};
+use diflux_devices::config::ModbusVia;
+use diflux_devices::connect;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::{ARCMIN, ARCSEC, wrap_pi};
 use diflux_model::{Limits, Orientation, Reduction};
@@ -23,6 +21,7 @@ use diflux_sim::station::variometer::Baseline as TrueBaseline;
 use diflux_sim::{SimConfig, Simulator};
 use diflux_station::pipeline::{ReduceSettings, reduce_observation};
 use diflux_station::quality::QualityLimits;
+use diflux_station::simulated::{SimulatedClock, devices_config};
 use diflux_station::{Clock, RunSettings, run_sequence};
 
 /// Why a night could not be evaluated.
@@ -344,18 +343,6 @@ pub type NightOutcome = Result<NightResult, NightFailure>;
 /// Attempts per night when a device stops answering.
 pub const ATTEMPTS: usize = 3;
 
-struct Sim(diflux_sim::SimClock);
-
-impl Clock for Sim {
-    fn now(&self) -> f64 {
-        self.0.now_s()
-    }
-    fn sleep(&self, seconds: f64) -> Pin<Box<dyn Future<Output = ()> + Send + '_>> {
-        let d = self.0.real(seconds);
-        Box::pin(tokio::time::sleep(d))
-    }
-}
-
 /// Runs one night with `strategy` and the given error sources, again (up to [`ATTEMPTS`])
 /// when a device stopped answering; `Ok(Err(..))` when the observation failed, which the
 /// tables count.
@@ -400,23 +387,13 @@ async fn run_once(
             night: night.index,
             source,
         })?;
-    let t = sim.devices();
-    let endpoints = Endpoints {
-        rs485: t.rs485.clone(),
-        tcp: t.tcp,
-        inclinometer: t.inclinometer.clone(),
-        fluxgate: t.fluxgate.clone(),
-        mark: t.mark.clone(),
-        scalar: t.scalar.clone(),
-        units: t.units,
-    };
-    let dc = DevicesConfig::for_endpoints(&endpoints, &cfg.profiles, cfg.clock.speed, options.via);
-    let devices = connect(&dc).map_err(|e| EvalError::Devices {
-        night: night.index,
-        message: e.to_string(),
-    })?;
+    let devices =
+        connect(&devices_config(&sim, &cfg, options.via)).map_err(|e| EvalError::Devices {
+            night: night.index,
+            message: e.to_string(),
+        })?;
     let truth = sim.truth();
-    let clock = Sim(sim.clock());
+    let clock = SimulatedClock(sim.clock());
     let mark = MarkPlan {
         azimuth: truth.mark_azimuth(),
         expected_circle: truth.mark_azimuth() - truth.azimuth_zero(),
@@ -464,7 +441,7 @@ async fn run_once(
     clock.sleep(5.0).await;
     drop(devices);
     let mut variometer = Variometer::new(VariometerConfig {
-        dir: t.variometer_dir.clone(),
+        dir: sim.devices().variometer_dir.clone(),
         pattern: "{iaga}{yyyymmdd}vsec.sec".into(),
         iaga: cfg.variometer.iaga_code.clone(),
         gaps: GapLimits::default(),

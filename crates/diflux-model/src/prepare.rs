@@ -157,11 +157,12 @@ fn direction_from_labels(set: &ReadingSet) -> (f64, f64) {
 /// sense taken from the sign of the fluxgate residuals.
 fn direction_from_geometry(set: &ReadingSet, f_mean: f64) -> Result<(f64, f64), ReduceError> {
     let none = InstrumentErrors::default();
-    let axes: Vec<Vector3<f64>> = set
+    let frames: Vec<Matrix3<f64>> = set
         .readings
         .iter()
-        .map(|r| frame_without_collimation(&r.pose, &none).row(0).transpose())
+        .map(|r| frame_without_collimation(&r.pose, &none))
         .collect();
+    let axes: Vec<Vector3<f64>> = frames.iter().map(|f| f.row(0).transpose()).collect();
     let m: Matrix3<f64> = axes.iter().map(|u| u * u.transpose()).sum();
     let eig = SymmetricEigen::new(m);
     let mut order = [0usize, 1, 2];
@@ -173,11 +174,6 @@ fn direction_from_geometry(set: &ReadingSet, f_mean: f64) -> Result<(f64, f64), 
     // Fit S = u·(σ F w + a n + b p) + S0 + collimation terms, linearised, for σ = ±1, and keep
     // the sense that fits. Columns: u·n, u·p, 1, and the first-order effect of γ and ε
     // (rows 1 and 2 of each reading's frame against w); σ F u·w moves to the left side.
-    let frames: Vec<Matrix3<f64>> = set
-        .readings
-        .iter()
-        .map(|r| frame_without_collimation(&r.pose, &none))
-        .collect();
     let rss = |sigma: f64| -> f64 {
         let rows: Vec<(Vec<f64>, f64)> = set
             .readings

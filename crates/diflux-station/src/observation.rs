@@ -336,6 +336,7 @@ impl<C: Clock> Station<'_, C> {
                 .await;
         };
         let plan = self.plan(expected_circle);
+        let stored_plan = self.stored_plan(&plan, &prediction, basis);
         let id = self
             .store
             .begin_observation(&store::NewObservation {
@@ -409,7 +410,7 @@ impl<C: Clock> Station<'_, C> {
         let completed = pipeline::completed_observation(
             &observation,
             &sets,
-            self.stored_plan(&self.plan(expected_circle), &prediction, basis),
+            stored_plan,
             &reduce_settings,
             self.now(),
             outcome.instrument_time_s,

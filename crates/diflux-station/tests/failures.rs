@@ -12,7 +12,7 @@ async fn attempt(bench: &common::Bench, config: &Config, db: &str) -> (Outcome, 
     let path = bench.dir.join(db);
     let store = Store::open(&path).await.unwrap();
     let variometer = Mutex::new(variometer_source(config).unwrap());
-    let clock = common::Sim(bench.sim.clock());
+    let clock = diflux_station::simulated::SimulatedClock(bench.sim.clock());
     // Let the simulator's variometer record catch up with its clock.
     tokio::time::sleep(std::time::Duration::from_millis(1500)).await;
     let station = Station {

@@ -14,7 +14,7 @@ async fn one_observation_on_the_simulator() {
     let (sim, devices) = (&bench.sim, &bench.devices);
     let t = sim.devices();
     let truth = sim.truth();
-    let clock = common::Sim(sim.clock());
+    let clock = diflux_station::simulated::SimulatedClock(sim.clock());
     let mark = MarkPlan {
         azimuth: truth.mark_azimuth(),
         expected_circle: truth.mark_azimuth() - truth.azimuth_zero(),

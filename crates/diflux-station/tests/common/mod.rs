@@ -2,29 +2,11 @@
 
 #![allow(dead_code)]
 
-use diflux_devices::config::{Endpoints, ModbusVia};
-use diflux_devices::{Devices, DevicesConfig, connect};
+use diflux_devices::config::ModbusVia;
+use diflux_devices::{Devices, connect};
 use diflux_sim::{SimConfig, SimHandle, Simulator};
-use diflux_station::Clock;
-use std::future::Future;
+use diflux_station::simulated::devices_config;
 use std::path::PathBuf;
-use std::pin::Pin;
-
-/// The simulator's clock.
-pub struct Sim(pub diflux_sim::SimClock);
-
-impl Clock for Sim {
-    fn now(&self) -> f64 {
-        self.0.now_s()
-    }
-    fn sleep(&self, seconds: f64) -> Pin<Box<dyn Future<Output = ()> + Send + '_>> {
-        let d = self.0.real(seconds);
-        Box::pin(tokio::time::sleep(d))
-    }
-    fn real_duration(&self, seconds: f64) -> std::time::Duration {
-        self.0.real(seconds.max(0.0))
-    }
-}
 
 /// A running simulator (default station, clock ×`speed`, a free TCP port) and its drivers.
 pub struct Bench {
@@ -41,23 +23,7 @@ pub async fn start(name: &str, speed: f64) -> Bench {
     config.clock.speed = speed;
     config.endpoints.tcp_port = 0;
     let sim = Simulator::start(config.clone(), &dir).await.unwrap();
-    let t = sim.devices();
-    let endpoints = Endpoints {
-        rs485: t.rs485.clone(),
-        tcp: t.tcp,
-        inclinometer: t.inclinometer.clone(),
-        fluxgate: t.fluxgate.clone(),
-        mark: t.mark.clone(),
-        scalar: t.scalar.clone(),
-        units: t.units,
-    };
-    let dc = DevicesConfig::for_endpoints(
-        &endpoints,
-        &config.profiles,
-        config.clock.speed,
-        ModbusVia::Rtu,
-    );
-    let devices = connect(&dc).unwrap();
+    let devices = connect(&devices_config(&sim, &config, ModbusVia::Rtu)).unwrap();
     Bench {
         dir,
         config,
