@@ -272,33 +272,38 @@ fn report<C: Clock>(
                         wrap_pi(r.field.declination - f.declination) / ARCSEC,
                         (r.field.inclination - f.inclination) / ARCSEC,
                         r.field.intensity - f.intensity,
-                        match (r.baseline, truth.baseline_at(r.reference_time)) {
+                        match (
+                            r.baseline,
+                            Baseline::from(truth.baseline_at(r.reference_time))
+                        ) {
                             (
                                 Some(Baseline::Hez { n0, d0, z0 }),
-                                diflux_sim::station::variometer::Baseline::Hez {
-                                    n0_nt,
-                                    d0_rad,
-                                    z0_nt,
+                                Baseline::Hez {
+                                    n0: tn,
+                                    d0: td,
+                                    z0: tz,
                                 },
                             ) => format!(
                                 "  N0 {:+.2} nT  D0 {:+.2}″  Z0 {:+.2} nT",
-                                n0 - n0_nt,
-                                wrap_pi(d0 - d0_rad) / ARCSEC,
-                                z0 - z0_nt
+                                n0 - tn,
+                                wrap_pi(d0 - td) / ARCSEC,
+                                z0 - tz
                             ),
                             (
                                 Some(Baseline::Xyz { x0, y0, z0 }),
-                                diflux_sim::station::variometer::Baseline::Xyz {
-                                    x0_nt,
-                                    y0_nt,
-                                    z0_nt,
+                                Baseline::Xyz {
+                                    x0: tx,
+                                    y0: ty,
+                                    z0: tz,
                                 },
-                            ) => format!(
-                                "  X0 {:+.2} nT  Y0 {:+.2} nT  Z0 {:+.2} nT",
-                                x0 - x0_nt,
-                                y0 - y0_nt,
-                                z0 - z0_nt
-                            ),
+                            ) => {
+                                format!(
+                                    "  X0 {:+.2} nT  Y0 {:+.2} nT  Z0 {:+.2} nT",
+                                    x0 - tx,
+                                    y0 - ty,
+                                    z0 - tz
+                                )
+                            }
                             _ => String::new(),
                         }
                     );

@@ -17,7 +17,6 @@ use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::{ARCMIN, ARCSEC, wrap_pi};
 use diflux_model::{Limits, Orientation, Reduction};
 use diflux_sequencer::{MarkPlan, Plan, Prediction, SequenceError, Sequencer, Strategy};
-use diflux_sim::station::variometer::Baseline as TrueBaseline;
 use diflux_sim::{SimConfig, Simulator};
 use diflux_station::pipeline::{ReduceSettings, reduce_observation};
 use diflux_station::quality::QualityLimits;
@@ -495,18 +494,7 @@ async fn run_once(
 fn errors(r: &Reduction, truth: &diflux_sim::Truth) -> Errors {
     let f = truth.field_at(r.reference_time);
     let b = r.baseline.map_or([f64::NAN; 3], |b| b.params());
-    let tb = match truth.baseline_at(r.reference_time) {
-        TrueBaseline::Hez {
-            n0_nt,
-            d0_rad,
-            z0_nt,
-        } => [n0_nt, d0_rad, z0_nt],
-        TrueBaseline::Xyz {
-            x0_nt,
-            y0_nt,
-            z0_nt,
-        } => [x0_nt, y0_nt, z0_nt],
-    };
+    let tb = diflux_model::Baseline::from(truth.baseline_at(r.reference_time)).params();
     Errors {
         d_arcsec: wrap_pi(r.field.declination - f.declination) / ARCSEC,
         i_arcsec: (r.field.inclination - f.inclination) / ARCSEC,

@@ -90,18 +90,7 @@ async fn one_observation_on_the_simulator() {
         let d_err = wrap_pi(r.field.declination - f.declination) / ARCSEC;
         let i_err = (r.field.inclination - f.inclination) / ARCSEC;
         let b = r.baseline.unwrap().params();
-        let tb = match truth.baseline_at(r.reference_time) {
-            diflux_sim::station::variometer::Baseline::Hez {
-                n0_nt,
-                d0_rad,
-                z0_nt,
-            } => [n0_nt, d0_rad, z0_nt],
-            diflux_sim::station::variometer::Baseline::Xyz {
-                x0_nt,
-                y0_nt,
-                z0_nt,
-            } => [x0_nt, y0_nt, z0_nt],
-        };
+        let tb = diflux_model::Baseline::from(truth.baseline_at(r.reference_time)).params();
         eprintln!(
             "{method:?}: D error {d_err:.2}″, I error {i_err:.2}″, ΔN0 {:.2} nT, ΔD0 {:.2}″, ΔZ0 {:.2} nT, rms {:?}, instrument time {:.0} s",
             b[0] - tb[0],

@@ -85,6 +85,32 @@ impl Variometer {
     }
 }
 
+impl From<Baseline> for diflux_model::Baseline {
+    /// The model's baseline (the reduction's units) of the truth's baseline.
+    fn from(b: Baseline) -> Self {
+        match b {
+            Baseline::Hez {
+                n0_nt,
+                d0_rad,
+                z0_nt,
+            } => Self::Hez {
+                n0: n0_nt,
+                d0: d0_rad,
+                z0: z0_nt,
+            },
+            Baseline::Xyz {
+                x0_nt,
+                y0_nt,
+                z0_nt,
+            } => Self::Xyz {
+                x0: x0_nt,
+                y0: y0_nt,
+                z0: z0_nt,
+            },
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
