@@ -34,14 +34,20 @@ fn print_progress(p: Progress) {
         Progress::Sequence(Note::Reading { set, reading }) => {
             let m = reading.measurement;
             println!(
-                "  set {}  {}  φ {:>9.4}°  β {:>9.4}°  S {:>8.2} nT  ({} move{})",
+                "  set {}  {}{} φ {:>9.4}°  β {:>9.4}°  S {:>8.2} nT  ({} move{})",
                 set + 1,
                 reading.position,
+                if reading.scale { "s" } else { " " },
                 m.phi / DEG,
                 m.beta / DEG,
                 m.s_nt,
                 reading.moves,
                 if reading.moves == 1 { "" } else { "s" }
+            );
+        }
+        Progress::Sequence(Note::ScaleReadingSkipped { position, s_nt }) => {
+            println!(
+                "  {position}s outside the linear range ({s_nt:.1} nT): no scale reading in this set"
             );
         }
         Progress::Sequence(Note::Repoint { position, s_nt }) => {
@@ -86,6 +92,19 @@ fn print_result(label: &str, r: &Reduction) {
         r.residual_rms_nt
             .map(|x| format!("  residual RMS {x:.3} nT"))
             .unwrap_or_default()
+    );
+    let scale = r.fluxgate_scale;
+    let sigma = match (&r.uncertainty, scale.readings) {
+        (Some(u), n) if n > 0 => format!(" ± {:.5}", u.fluxgate_scale),
+        _ => String::new(),
+    };
+    println!(
+        "              fluxgate scale {:.5}{sigma} ({})",
+        scale.value,
+        match scale.readings {
+            0 => "assumed".to_string(),
+            n => format!("from {n} scale reading{}", if n == 1 { "" } else { "s" }),
+        }
     );
     if let Some(u) = &r.uncertainty {
         println!(

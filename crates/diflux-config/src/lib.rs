@@ -105,6 +105,10 @@ pub struct Instrument {
     /// arcminutes.
     #[serde(default = "defaults::stop_band_arcmin")]
     pub stop_band_arcmin: f64,
+    /// Scale value of the fluxgate (output per nT along its axis), assumed for sets without
+    /// scale readings: 1, or the value of a calibration.
+    #[serde(default = "defaults::fluxgate_scale")]
+    pub fluxgate_scale: f64,
 }
 
 /// The azimuth mark and how it is found.
@@ -306,6 +310,10 @@ pub struct Plan {
     /// Averaging time of one fluxgate reading, seconds.
     #[serde(default = "defaults::fluxgate_average_s")]
     pub fluxgate_average_s: f64,
+    /// Turn of the working axis for the extra reading after D1 and after I1 that measures the
+    /// fluxgate's scale value, arcminutes; 0 takes none.
+    #[serde(default = "defaults::scale_offset_arcmin")]
+    pub scale_offset_arcmin: f64,
     /// Predicted field for the very first observation, before any baseline exists.
     pub first_night: FirstNight,
 }
@@ -444,6 +452,14 @@ pub mod defaults {
     }
     /// `plan.fluxgate_average_s`.
     pub fn fluxgate_average_s() -> f64 {
+        1.0
+    }
+    /// `plan.scale_offset_arcmin`.
+    pub fn scale_offset_arcmin() -> f64 {
+        30.0
+    }
+    /// `instrument.fluxgate_scale`.
+    pub fn fluxgate_scale() -> f64 {
         1.0
     }
     /// `database.path`.
@@ -635,6 +651,7 @@ impl Config {
         c.range("instrument.settle_time_s", i.settle_time_s, 0.0, 600.0, "s");
         c.positive("instrument.max_tilt_arcsec", i.max_tilt_arcsec, 3600.0, "″");
         c.positive("instrument.stop_band_arcmin", i.stop_band_arcmin, 60.0, "′");
+        c.range("instrument.fluxgate_scale", i.fluxgate_scale, 0.9, 1.1, "");
 
         let m = &self.mark;
         if !(m.azimuth_deg.is_finite() && (0.0..360.0).contains(&m.azimuth_deg)) {
@@ -818,6 +835,17 @@ impl Config {
             "",
         );
         c.positive("plan.fluxgate_average_s", p.fluxgate_average_s, 60.0, "s");
+        if p.scale_offset_arcmin != 0.0 {
+            // Closer than 5′ the change of S is too small to measure the scale (the reduction
+            // refuses such a reading); beyond 2° the reading leaves the near-zero regime.
+            c.range(
+                "plan.scale_offset_arcmin",
+                p.scale_offset_arcmin,
+                5.0,
+                120.0,
+                "′ (or 0 for no scale readings)",
+            );
+        }
         c.range(
             "plan.first_night.declination_deg",
             p.first_night.declination_deg,

@@ -252,26 +252,32 @@ pub struct RunOptions {
     pub settle_s: f64,
     /// Fluxgate samples averaged per reading.
     pub fluxgate_samples: u16,
+    /// Turn across the null for the scale readings after D1 and I1 (radians; 0 for none).
+    pub scale_offset: f64,
 }
 
 impl RunOptions {
-    /// The benchmark's defaults: 1 s settle, 10 samples (the station's defaults), RTU.
+    /// The built-in simulated station's observation settings (`config/simulated.toml`: settle
+    /// time, averaging at the simulated fluxgate's 10 samples/s, scale offset), over RTU.
     pub fn new(speed: f64, dir: &Path) -> Self {
+        let station = diflux_config::Config::simulated();
         Self {
             speed,
             via: ModbusVia::Rtu,
             dir: dir.to_path_buf(),
-            settle_s: 1.0,
-            fluxgate_samples: 10,
+            settle_s: station.instrument.settle_time_s,
+            fluxgate_samples: (station.plan.fluxgate_average_s * 10.0).round() as u16,
+            scale_offset: station.plan.scale_offset_arcmin * ARCMIN,
         }
     }
 }
 
-/// The conventional strategy the benchmark compares with: correct until |S| ≤ 0.5 nT (≈2″ in
-/// I, ≈4″ in D at this station), at most 10 corrections per position.
+/// The conventional strategy the benchmark compares with: the zero method, which neglects the
+/// residual and must therefore null to the accuracy it is to reach: 0.5″ (|S| ≤ 0.066 nT in D,
+/// 0.12 nT in I at this station), at most 30 corrections per position.
 pub const CONVENTIONAL: Strategy = Strategy::IterateToNull {
-    tolerance_nt: 0.5,
-    max_iterations: 10,
+    tolerance: 0.5 * ARCSEC,
+    max_iterations: 30,
 };
 
 /// Errors of one reduction against the truth (observed − true).
@@ -402,6 +408,10 @@ async fn run_once(
     };
     let mut plan = Plan::with_mark(mark);
     plan.strategy = strategy;
+    // The conventional zero method has no use for scale readings: its residuals are nulled.
+    if strategy == Strategy::NearZero {
+        plan.scale_offset = options.scale_offset;
+    }
     let field = truth.field_at(clock.now());
     let prediction = Prediction {
         declination: field.declination + night.prediction_error.0,
@@ -461,6 +471,7 @@ async fn run_once(
         delta_f_nt: truth.pier_difference_nt(),
         limits: Limits::default(),
         quality: QualityLimits::default(),
+        fluxgate_scale: 1.0,
     };
     let reduced = reduce_observation(&obs, &settings, &var_at, &[]);
     let set = &reduced[0];

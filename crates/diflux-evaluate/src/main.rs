@@ -73,6 +73,20 @@ fn parse() -> Result<Args, String> {
     Ok(a)
 }
 
+/// The conventional strategy's row label, from its parameters.
+fn conventional_label() -> String {
+    match CONVENTIONAL {
+        Strategy::IterateToNull {
+            tolerance,
+            max_iterations,
+        } => format!(
+            "iterate-to-null (within {:.1}″ of the null, ≤ {max_iterations} corrections)",
+            tolerance / diflux_model::angles::ARCSEC
+        ),
+        Strategy::NearZero => "near-zero".into(),
+    }
+}
+
 fn failures(label: &str, outcomes: &[NightOutcome]) {
     for (k, o) in outcomes.iter().enumerate() {
         match o {
@@ -154,13 +168,7 @@ async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
     println!("Cells: mean (min–max).\n");
     println!(
         "{}",
-        time_table(&[
-            ("near-zero".into(), &nz),
-            (
-                "iterate-to-null (S within ±0.5 nT, ≤ 10 corrections)".into(),
-                &it
-            ),
-        ])
+        time_table(&[("near-zero".into(), &nz), (conventional_label(), &it),])
     );
     let ((tn, pn), (ti, pi)) = (mean_time(&nz), mean_time(&it));
     println!(

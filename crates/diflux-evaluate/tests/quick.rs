@@ -35,8 +35,10 @@ async fn three_nights_with_each_strategy() {
     }
     let (a, b) = (completed(&nz), completed(&it));
     for (n, c) in a.iter().zip(&b) {
-        // 25 mark-scan stops in each face, then one move to each of the 8 positions.
-        assert_eq!((n.moves, n.position_moves), (58, 8), "{n:?}");
+        // 25 mark-scan stops in each face.
+        assert_eq!(n.moves - n.position_moves, 50, "{n:?}");
+        // One move to each of the 8 positions, and one to each of the 2 scale readings.
+        assert_eq!(n.position_moves, 10, "{n:?}");
         // Iterating to a null costs corrections: the stops scatter by up to 10′.
         assert!(c.position_moves > n.position_moves, "{c:?} vs {n:?}");
         assert!(n.positions_time_s > 0.0 && n.positions_time_s < n.instrument_time_s);

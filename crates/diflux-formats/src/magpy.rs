@@ -710,6 +710,7 @@ pub fn to_set_file(
                 tilt_b_arcsec: 0.0,
                 f_nt: Some(f[k]),
                 var: Some(var_values(orientation, r.var)),
+                scale_reading: false,
             });
         }
         SetFile {
@@ -724,6 +725,7 @@ pub fn to_set_file(
             }),
             max_residual_nt: options.max_residual_nt,
             max_stop_deviation_deg: None,
+            fluxgate_scale: None,
             readings,
         }
     };

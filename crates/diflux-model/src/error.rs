@@ -82,6 +82,14 @@ pub enum ReduceError {
         /// Iterations done.
         iterations: usize,
     },
+    /// A scale reading that cannot measure the fluxgate's scale value.
+    #[error("scale reading {index}: {reason}")]
+    BadScaleReading {
+        /// Index among the set's scale readings.
+        index: usize,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The mark readings cannot give an azimuth.
     #[error("mark: {0}")]
     Mark(String),

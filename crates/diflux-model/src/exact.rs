@@ -2,8 +2,9 @@
 //! of a set, started from the first-order answer.
 //!
 //! Unknowns: the field (D, I, F) or, with a variometer, the three baselines; the sensor offset
-//! S0; the collimations γ and ε. Observations: every fluxgate reading (S, nT) and every scalar
-//! value (F, nT), both in nT so that they weigh alike. Each reading's field comes from its own
+//! S0; the collimations γ and ε; the fluxgate's scale value when the set has scale readings.
+//! Observations: every fluxgate reading (S, nT) and every scalar value (F, nT), both in nT so
+//! that they weigh alike. Each reading's field comes from its own
 //! variometer values; its sensor axis from its own angles and tilt, with exact rotations.
 
 use crate::angles::wrap_pi;
@@ -15,12 +16,31 @@ use crate::instrument::{InstrumentErrors, collimation, frame_without_collimation
 use crate::lm::{Fit, jacobian, solve};
 use crate::positions::Kind;
 use crate::prepare::prepare;
-use crate::result::{HalfEstimate, Method, Reduction, Uncertainty};
+use crate::result::{HalfEstimate, Method, Reduction, ScaleValue, Uncertainty};
 use crate::set::{Orientation, ReadingSet};
 use nalgebra::{Matrix3, Vector3};
 
 const ANGLE_STEP: f64 = 1e-7;
 const NT_STEP: f64 = 1e-3;
+const SCALE_STEP: f64 = 1e-7;
+
+/// Where the fluxgate scale value comes from in a fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Scale {
+    /// Held at this value.
+    Fixed(f64),
+    /// The unknown at this index of the parameter vector.
+    Fitted(usize),
+}
+
+impl Scale {
+    fn value(self, p: &[f64]) -> f64 {
+        match self {
+            Scale::Fixed(k) => k,
+            Scale::Fitted(i) => p[i],
+        }
+    }
+}
 
 /// How the fit's unknowns are laid out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -31,9 +51,10 @@ enum Layout {
     Halves,
 }
 
-/// The precomputed, parameter-free part of the problem.
+/// The precomputed, parameter-free part of the problem. Fluxgate observations are the set's
+/// readings followed by its scale readings.
 struct Problem {
-    /// Per reading: base-to-horizontal-axis frame without collimation.
+    /// Per fluxgate observation: base-to-horizontal-axis frame without collimation.
     frames: Vec<Matrix3<f64>>,
     kinds: Vec<Kind>,
     observed: Vec<f64>,
@@ -63,7 +84,8 @@ impl Problem {
     }
 
     /// Residuals, fitted minus observed (nT).
-    fn residuals(&self, layout: Layout, p: &[f64], out: &mut [f64]) {
+    fn residuals(&self, layout: Layout, scale: Scale, p: &[f64], out: &mut [f64]) {
+        let k_scale = scale.value(p);
         let (s0_d, eps_d, s0_i, eps_i) = match layout {
             Layout::Joint => (p[3], p[5], p[3], p[5]),
             Layout::Halves => (p[3], p[5], p[6], p[7]),
@@ -82,7 +104,7 @@ impl Problem {
                 Kind::Inclination => (&axis_i, s0_i),
             };
             let u = self.frames[k].transpose() * c;
-            *slot = u.dot(&self.field_vector(p, k)) + s0 - self.observed[k];
+            *slot = k_scale * u.dot(&self.field_vector(p, k)) + s0 - self.observed[k];
         }
         for (j, &(k, f)) in self.scalars.iter().enumerate() {
             out[n + j] = self.field_vector(p, k).norm() - f;
@@ -108,17 +130,14 @@ pub fn reduce_exact(set: &ReadingSet) -> Result<Reduction, ReduceError> {
     let prep = prepare(set)?;
     let start = reduce_first_order(set)?;
     let none = InstrumentErrors::default();
+    let fluxgate = || set.readings.iter().chain(&set.scale_readings);
     let problem = Problem {
-        frames: set
-            .readings
-            .iter()
+        frames: fluxgate()
             .map(|r| frame_without_collimation(&r.pose, &none))
             .collect(),
-        kinds: set.readings.iter().map(|r| r.kind).collect(),
-        observed: set.readings.iter().map(|r| r.s_nt).collect(),
-        variometer: set
-            .readings
-            .iter()
+        kinds: fluxgate().map(|r| r.kind).collect(),
+        observed: fluxgate().map(|r| r.s_nt).collect(),
+        variometer: fluxgate()
             .map(|r| r.variometer.unwrap_or([0.0; 3]))
             .collect(),
         scalars: set
@@ -139,7 +158,7 @@ pub fn reduce_exact(set: &ReadingSet) -> Result<Reduction, ReduceError> {
         ],
     };
     let finite_or_zero = |v: f64| if v.is_finite() { v } else { 0.0 };
-    let x0 = vec![
+    let mut x0 = vec![
         field_start[0],
         field_start[1],
         field_start[2],
@@ -147,9 +166,16 @@ pub fn reduce_exact(set: &ReadingSet) -> Result<Reduction, ReduceError> {
         finite_or_zero(start.gamma),
         finite_or_zero(start.epsilon),
     ];
-    let joint_steps = steps(set.orientation, Layout::Joint);
+    let mut joint_steps = steps(set.orientation, Layout::Joint);
+    let scale = if set.scale_readings.is_empty() {
+        Scale::Fixed(set.fluxgate_scale)
+    } else {
+        x0.push(start.fluxgate_scale.value);
+        joint_steps.push(SCALE_STEP);
+        Scale::Fitted(x0.len() - 1)
+    };
     let fit = solve(
-        |p: &[f64], r: &mut [f64]| problem.residuals(Layout::Joint, p, r),
+        |p: &[f64], r: &mut [f64]| problem.residuals(Layout::Joint, scale, p, r),
         &x0,
         &joint_steps,
         m,
@@ -158,7 +184,7 @@ pub fn reduce_exact(set: &ReadingSet) -> Result<Reduction, ReduceError> {
         iterations: e.iterations,
     })?;
 
-    check_residuals(set, &prep.positions, &problem, &fit)?;
+    check_residuals(set, &prep.positions, &prep.scale_positions, &problem, &fit)?;
 
     let var_ref = prep.var_ref;
     let derived = |p: &[f64], out: &mut [f64]| {
@@ -174,19 +200,21 @@ pub fn reduce_exact(set: &ReadingSet) -> Result<Reduction, ReduceError> {
         out[8] = p[0];
         out[9] = p[1];
         out[10] = p[2];
+        out[11] = scale.value(p);
     };
-    let mut values = [0.0; 11];
+    let mut values = [0.0; DERIVED];
     derived(&fit.params, &mut values);
     let field = field_at_reference(set.orientation, &fit.params, var_ref);
     let uncertainty = uncertainty(
         &fit,
-        set.readings.len(),
+        problem.observed.len(),
         &joint_steps,
         &derived,
         set.orientation.is_some(),
     );
 
-    let halves = fit_halves(&problem, set.orientation, &fit.params);
+    let scale_value = scale.value(&fit.params);
+    let halves = fit_halves(&problem, set.orientation, &fit.params, scale_value);
     let z_ref = field.vertical();
     let (d_half, i_half) = match halves {
         Some(p) => (
@@ -220,6 +248,10 @@ pub fn reduce_exact(set: &ReadingSet) -> Result<Reduction, ReduceError> {
         epsilon: fit.params[5],
         delta_h_nt: values[6],
         epsilon_z_nt: values[7],
+        fluxgate_scale: ScaleValue {
+            value: scale_value,
+            readings: set.scale_readings.len(),
+        },
         d_half,
         i_half,
         positions: prep.positions,
@@ -253,6 +285,7 @@ fn field_at_reference(
 fn check_residuals(
     set: &ReadingSet,
     positions: &[crate::positions::Position],
+    scale_positions: &[crate::positions::Position],
     problem: &Problem,
     fit: &Fit,
 ) -> Result<(), ReduceError> {
@@ -269,8 +302,21 @@ fn check_residuals(
             limit_nt: limit,
         });
     }
-    for (j, &(k, _)) in problem.scalars.iter().enumerate() {
+    for (j, &position) in scale_positions.iter().enumerate() {
         let r = fit.residuals[n + j];
+        if r.abs() > limit {
+            return Err(ReduceError::BadScaleReading {
+                index: j,
+                reason: format!(
+                    "({position}) does not fit the others: fluxgate residual {:.2} nT (limit {limit:.2} nT)",
+                    -r
+                ),
+            });
+        }
+    }
+    let n_fluxgate = problem.observed.len();
+    for (j, &(k, _)) in problem.scalars.iter().enumerate() {
+        let r = fit.residuals[n_fluxgate + j];
         if r.abs() > limit {
             return Err(ReduceError::ScalarDoesNotFit {
                 index: k,
@@ -300,11 +346,13 @@ where
     G: Fn(&[f64], &mut [f64]),
 {
     let (m, n) = fit.jacobian.shape();
-    if n_fluxgate <= 5 {
+    // Every unknown but the field's intensity is spent on the fluxgate readings.
+    let spent = n - 1;
+    if n_fluxgate <= spent {
         return None;
     }
     let rss = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
-    let fluxgate_var = rss(&fit.residuals[..n_fluxgate]) / (n_fluxgate - 5) as f64;
+    let fluxgate_var = rss(&fit.residuals[..n_fluxgate]) / (n_fluxgate - spent) as f64;
     let n_scalar = m - n_fluxgate;
     let scalar_var = if n_scalar > 1 {
         rss(&fit.residuals[n_fluxgate..]) / (n_scalar - 1) as f64
@@ -325,7 +373,7 @@ where
         meat += row.transpose() * row * w;
     }
     let cov = &bread * meat * &bread;
-    let g = jacobian(derived, &fit.params, steps, 11);
+    let g = jacobian(derived, &fit.params, steps, DERIVED);
     let cov_g = &g * cov * g.transpose();
     let sigma = |i: usize| cov_g[(i, i)].max(0.0).sqrt();
     Some(Uncertainty {
@@ -338,8 +386,12 @@ where
         delta_h_nt: sigma(6),
         epsilon_z_nt: sigma(7),
         baseline: with_baseline.then(|| [sigma(8), sigma(9), sigma(10)]),
+        fluxgate_scale: sigma(11),
     })
 }
+
+/// Quantities derived from the fit's parameters for the result and its uncertainties.
+const DERIVED: usize = 12;
 
 /// Smallest standard deviation assumed for a scalar value (nT): an Overhauser's resolution.
 pub const SCALAR_NOISE_FLOOR_NT: f64 = 0.01;
@@ -350,12 +402,13 @@ fn fit_halves(
     problem: &Problem,
     orientation: Option<Orientation>,
     joint: &[f64],
+    scale: f64,
 ) -> Option<Vec<f64>> {
-    let mut x0 = joint.to_vec();
+    let mut x0 = joint[..6].to_vec();
     x0.extend([joint[3], joint[5]]);
     let steps = steps(orientation, Layout::Halves);
     solve(
-        |p: &[f64], r: &mut [f64]| problem.residuals(Layout::Halves, p, r),
+        |p: &[f64], r: &mut [f64]| problem.residuals(Layout::Halves, Scale::Fixed(scale), p, r),
         &x0,
         &steps,
         problem.residual_count(),

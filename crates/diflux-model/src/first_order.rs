@@ -5,12 +5,12 @@ use crate::angles::wrap_pi;
 use crate::baseline::Baseline;
 use crate::error::ReduceError;
 use crate::field::Field;
-use crate::instrument::alidade_dip;
+use crate::instrument::{InstrumentErrors, alidade_dip, sensor_output};
 use crate::linalg::least_squares;
 use crate::positions::{Kind, Position};
 use crate::prepare::{Prepared, prepare};
-use crate::result::{HalfEstimate, Method, Reduction};
-use crate::set::ReadingSet;
+use crate::result::{HalfEstimate, Method, Reduction, ScaleValue};
+use crate::set::{Reading, ReadingSet};
 
 /// Per-position means of what the formulas need.
 #[derive(Debug, Clone, Copy, Default)]
@@ -43,24 +43,10 @@ pub fn reduce_first_order(set: &ReadingSet) -> Result<Reduction, ReduceError> {
     let (mut d, mut i, mut f) = (prep.d_est, prep.i_est, prep.f_mean);
     let mut baseline: Option<Baseline> = None;
     let mut poses = Vec::new();
+    let mut scale = set.fluxgate_scale;
     for _pass in 0..3 {
-        let changes = field_changes(&prep, baseline.as_ref());
-        poses = readings
-            .iter()
-            .zip(&prep.positions)
-            .zip(&changes)
-            .map(|((r, &pos), &(dd, di, _))| {
-                let beta_shift = match pos {
-                    Position::I1 | Position::I2 => di,
-                    Position::I3 | Position::I4 => -di,
-                    _ => 0.0,
-                };
-                ReducedPose {
-                    phi: r.pose.phi - dd,
-                    beta: r.pose.beta + beta_shift,
-                }
-            })
-            .collect::<Vec<_>>();
+        let changes = field_changes(&prep, readings, baseline.as_ref());
+        poses = reduced_poses(readings, &prep.positions, &changes);
         let mut means = [PositionMeans::default(); 8];
         for ((r, &pos), pose) in readings.iter().zip(&prep.positions).zip(&poses) {
             let (dphi, dbeta) = pos.deviation(pose.phi, pose.beta, d, i);
@@ -88,6 +74,18 @@ pub fn reduce_first_order(set: &ReadingSet) -> Result<Reduction, ReduceError> {
             ] {
                 *v /= n;
             }
+        }
+        let estimate = Field {
+            declination: d,
+            inclination: i,
+            intensity: f,
+        };
+        scale = match estimate_scale(&prep, baseline.as_ref(), &estimate)? {
+            Some(k) => k,
+            None => set.fluxgate_scale,
+        };
+        for m in &mut means {
+            m.s /= scale;
         }
         let scalars: Vec<f64> = readings
             .iter()
@@ -131,7 +129,7 @@ pub fn reduce_first_order(set: &ReadingSet) -> Result<Reduction, ReduceError> {
         inclination: i,
         intensity: f,
     };
-    let terms = instrument_terms(&prep, &poses, &field);
+    let terms = instrument_terms(&prep, &poses, &field, scale);
     Ok(Reduction {
         method: Method::FirstOrder,
         reference_time: prep.reference_time,
@@ -142,6 +140,10 @@ pub fn reduce_first_order(set: &ReadingSet) -> Result<Reduction, ReduceError> {
         epsilon: terms.epsilon,
         delta_h_nt: terms.gamma * field.horizontal(),
         epsilon_z_nt: terms.epsilon * field.vertical(),
+        fluxgate_scale: ScaleValue {
+            value: scale,
+            readings: set.scale_readings.len(),
+        },
         d_half: terms.d_half,
         i_half: terms.i_half,
         positions: prep.positions.clone(),
@@ -152,10 +154,103 @@ pub fn reduce_first_order(set: &ReadingSet) -> Result<Reduction, ReduceError> {
     })
 }
 
+/// Each reading's angles moved to the reference time by the field's change since then.
+fn reduced_poses(
+    readings: &[Reading],
+    positions: &[Position],
+    changes: &[(f64, f64, f64)],
+) -> Vec<ReducedPose> {
+    readings
+        .iter()
+        .zip(positions)
+        .zip(changes)
+        .map(|((r, &pos), &(dd, di, _))| {
+            let beta_shift = match pos {
+                Position::I1 | Position::I2 => di,
+                Position::I3 | Position::I4 => -di,
+                _ => 0.0,
+            };
+            ReducedPose {
+                phi: r.pose.phi - dd,
+                beta: r.pose.beta + beta_shift,
+            }
+        })
+        .collect()
+}
+
+/// Smallest offset of a scale reading from its position's readings: closer, the change of S
+/// is too small to measure the scale value.
+pub const MIN_SCALE_OFFSET: f64 = 5.0 * crate::angles::ARCMIN;
+
+/// The scale value from the scale readings: each one's change of S from the reading of its
+/// position nearest in time, against the change the forward model of an ideal probe (no
+/// collimation, the set's tilt, the current field estimate at each reading's own time)
+/// predicts between the two poses, combined by least squares. The model is needed because
+/// the change is not ∓H·Δφ alone: a tilted vertical axis adds Z/H times the tilt to the slope,
+/// a few parts in 10⁴, as much as the scale error itself. `None` without scale readings.
+fn estimate_scale(
+    prep: &Prepared<'_>,
+    baseline: Option<&Baseline>,
+    field: &Field,
+) -> Result<Option<f64>, ReduceError> {
+    let set = prep.set;
+    if set.scale_readings.is_empty() {
+        return Ok(None);
+    }
+    let none = InstrumentErrors::default();
+    let field_at = |r: &Reading| match (baseline, r.variometer) {
+        (Some(b), Some(v)) => b.field_vector(v),
+        _ => field.vector(),
+    };
+    let ideal = |r: &Reading| sensor_output(&field_at(r), &r.pose, &none);
+    let (mut num, mut den) = (0.0, 0.0);
+    for (index, (r, &pos)) in set
+        .scale_readings
+        .iter()
+        .zip(&prep.scale_positions)
+        .enumerate()
+    {
+        let Some(null) = set
+            .readings
+            .iter()
+            .zip(&prep.positions)
+            .filter(|&(_, &p)| p == pos)
+            .map(|(n, _)| n)
+            .min_by(|a, b| (a.time - r.time).abs().total_cmp(&(b.time - r.time).abs()))
+        else {
+            return Err(ReduceError::BadScaleReading {
+                index,
+                reason: format!("no reading of {pos} to compare it with"),
+            });
+        };
+        let offset = match pos.kind() {
+            Kind::Declination => wrap_pi(r.pose.phi - null.pose.phi),
+            Kind::Inclination => wrap_pi(r.pose.beta - null.pose.beta),
+        };
+        if offset.abs() < MIN_SCALE_OFFSET {
+            return Err(ReduceError::BadScaleReading {
+                index,
+                reason: format!(
+                    "only {:.2}′ from the reading of {pos}; at least {:.0}′ are needed to measure the scale",
+                    offset.abs() / crate::angles::ARCMIN,
+                    MIN_SCALE_OFFSET / crate::angles::ARCMIN
+                ),
+            });
+        }
+        let a = ideal(r) - ideal(null);
+        num += (r.s_nt - null.s_nt) * a;
+        den += a * a;
+    }
+    Ok(Some(num / den))
+}
+
 /// Change of (D, I, F) at each reading relative to the reference time, from the variometer
 /// and the current baseline; zeros without either.
-fn field_changes(prep: &Prepared<'_>, baseline: Option<&Baseline>) -> Vec<(f64, f64, f64)> {
-    let readings = &prep.set.readings;
+fn field_changes(
+    prep: &Prepared<'_>,
+    readings: &[Reading],
+    baseline: Option<&Baseline>,
+) -> Vec<(f64, f64, f64)> {
     match (baseline, prep.var_ref) {
         (Some(b), Some(var_ref)) => {
             let at_ref = Field::from_vector(&b.field_vector(var_ref));
@@ -184,7 +279,12 @@ struct InstrumentTerms {
     i_half: HalfEstimate,
 }
 
-fn instrument_terms(prep: &Prepared<'_>, poses: &[ReducedPose], field: &Field) -> InstrumentTerms {
+fn instrument_terms(
+    prep: &Prepared<'_>,
+    poses: &[ReducedPose],
+    field: &Field,
+    scale: f64,
+) -> InstrumentTerms {
     let (h, z, d) = (field.horizontal(), field.vertical(), field.declination);
     // Per reading: (kind, ∂S/∂γ, ∂S/∂ε, S minus the model without γ, ε, S0).
     let rows: Vec<(Kind, f64, f64, f64)> = prep
@@ -201,7 +301,7 @@ fn instrument_terms(prep: &Prepared<'_>, poses: &[ReducedPose], field: &Field) -
             let model = h * cb * (phi - d).cos() - h * sb * tilt_d + z * dip * cb - z * sb;
             let d_gamma = -h * (phi - d).sin() + z * (a * phi.sin() + b * phi.cos());
             let d_eps = -h * sb * (phi - d).cos() - h * cb * tilt_d - z * dip * sb - z * cb;
-            (r.kind, d_gamma, d_eps, r.s_nt - model)
+            (r.kind, d_gamma, d_eps, r.s_nt / scale - model)
         })
         .collect();
     let fit = |kind: Option<Kind>| {
@@ -221,16 +321,17 @@ fn instrument_terms(prep: &Prepared<'_>, poses: &[ReducedPose], field: &Field) -
         .map(|&(_, g, e, y)| (vec![e, 1.0], y - joint[0] * g))
         .collect();
     let ih = least_squares(&ih_eqs).unwrap_or_else(|| vec![f64::NAN; 2]);
+    // S was divided by the scale: the offsets are the sensor's own again once multiplied back.
     InstrumentTerms {
-        offset: joint[2],
+        offset: joint[2] * scale,
         gamma: joint[0],
         epsilon: joint[1],
         d_half: HalfEstimate {
-            sensor_offset_nt: dh[2],
+            sensor_offset_nt: dh[2] * scale,
             epsilon_z_nt: dh[1] * z,
         },
         i_half: HalfEstimate {
-            sensor_offset_nt: ih[1],
+            sensor_offset_nt: ih[1] * scale,
             epsilon_z_nt: ih[0] * z,
         },
     }

@@ -29,7 +29,7 @@ pub use field::Field;
 pub use first_order::reduce_first_order;
 pub use instrument::{InstrumentErrors, Pose, sensor_axis, sensor_output};
 pub use positions::{Kind, Position};
-pub use result::{HalfEstimate, Method, Reduction, Uncertainty};
+pub use result::{HalfEstimate, Method, Reduction, ScaleValue, Uncertainty};
 pub use set::{Limits, Orientation, Reading, ReadingSet};
 
 /// Reduces a set with the chosen method.

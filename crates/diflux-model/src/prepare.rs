@@ -16,6 +16,8 @@ pub(crate) struct Prepared<'a> {
     pub set: &'a ReadingSet,
     /// Position of each reading, same order as `set.readings`.
     pub positions: Vec<Position>,
+    /// Position each scale reading is offset from, same order as `set.scale_readings`.
+    pub scale_positions: Vec<Position>,
     /// Approximate declination and inclination used to assign positions.
     pub d_est: f64,
     pub i_est: f64,
@@ -111,20 +113,75 @@ pub(crate) fn prepare(set: &ReadingSet) -> Result<Prepared<'_>, ReduceError> {
         }
     }
 
-    let reference_time =
-        set.readings.iter().map(|r| r.time).sum::<f64>() / set.readings.len() as f64;
-    let var_ref = set
-        .orientation
-        .map(|_| interpolate_variometer(&set.readings, reference_time));
+    let scale_positions = scale_positions(set, d_est, i_est)?;
+
+    // The results refer to the reading nearest the middle of the set (the earlier of two
+    // equally near), whose variometer values are measured, not interpolated: between readings
+    // minutes apart the field varies irregularly by tenths of a nT, and an interpolated
+    // reference would put that error into D, I and F (the baselines are not affected).
+    let mean_time = set.readings.iter().map(|r| r.time).sum::<f64>() / set.readings.len() as f64;
+    let middle = set
+        .readings
+        .iter()
+        .min_by(|a, b| {
+            (a.time - mean_time)
+                .abs()
+                .total_cmp(&(b.time - mean_time).abs())
+                .then(a.time.total_cmp(&b.time))
+        })
+        .expect("the set has readings");
+    let reference_time = middle.time;
+    let var_ref = set.orientation.and(middle.variometer);
     Ok(Prepared {
         set,
         positions,
+        scale_positions,
         d_est,
         i_est,
         f_mean,
         reference_time,
         var_ref,
     })
+}
+
+/// Checks the scale readings and finds the position each is offset from.
+fn scale_positions(set: &ReadingSet, d_est: f64, i_est: f64) -> Result<Vec<Position>, ReduceError> {
+    let bad = |index: usize, reason: String| ReduceError::BadScaleReading { index, reason };
+    if !(set.fluxgate_scale.is_finite() && set.fluxgate_scale > 0.0) {
+        return Err(ReduceError::NotFinite {
+            index: 0,
+            quantity: "assumed fluxgate scale",
+        });
+    }
+    let mut out = Vec::with_capacity(set.scale_readings.len());
+    for (index, r) in set.scale_readings.iter().enumerate() {
+        if let Err(ReduceError::NotFinite { quantity, .. }) = check_finite(index, r) {
+            return Err(bad(index, format!("{quantity} is not a finite number")));
+        }
+        if set.orientation.is_some() && r.variometer.is_none() {
+            return Err(bad(
+                index,
+                "no variometer values although the set has a variometer".into(),
+            ));
+        }
+        let position = r
+            .position
+            .unwrap_or_else(|| Position::nearest(r.kind, r.pose.phi, r.pose.beta, d_est, i_est));
+        let (dp, db) = position.deviation(r.pose.phi, r.pose.beta, d_est, i_est);
+        let deviation = dp.abs().max(db.abs());
+        if position.kind() != r.kind || deviation > set.limits.max_stop_deviation {
+            return Err(bad(
+                index,
+                format!(
+                    "{:.3}° from {position}'s nominal angles (limit {:.3}°)",
+                    deviation.to_degrees(),
+                    set.limits.max_stop_deviation.to_degrees()
+                ),
+            ));
+        }
+        out.push(position);
+    }
+    Ok(out)
 }
 
 /// D and I from the labelled positions' nominal angles.
@@ -215,37 +272,4 @@ fn direction_from_geometry(set: &ReadingSet, f_mean: f64) -> Result<(f64, f64), 
     }
     let dir = w * sigma;
     Ok((dir.y.atan2(dir.x), dir.z.atan2(dir.x.hypot(dir.y))))
-}
-
-/// Linear interpolation of the readings' variometer values at `time`.
-pub(crate) fn interpolate_variometer(readings: &[Reading], time: f64) -> [f64; 3] {
-    let mut samples: Vec<(f64, [f64; 3])> = readings
-        .iter()
-        .filter_map(|r| Some((r.time, r.variometer?)))
-        .collect();
-    samples.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let after = samples.iter().position(|s| s.0 >= time);
-    match after {
-        Some(0) | None => {
-            // All samples on one side of `time` (equal times): average them.
-            let n = samples.len() as f64;
-            let mut sum = [0.0; 3];
-            for (_, v) in &samples {
-                for c in 0..3 {
-                    sum[c] += v[c] / n;
-                }
-            }
-            sum
-        }
-        Some(j) => {
-            let (t0, v0) = samples[j - 1];
-            let (t1, v1) = samples[j];
-            let w = if t1 > t0 {
-                (time - t0) / (t1 - t0)
-            } else {
-                0.5
-            };
-            [0, 1, 2].map(|c| v0[c] + w * (v1[c] - v0[c]))
-        }
-    }
 }

@@ -43,6 +43,17 @@ pub struct Uncertainty {
     pub epsilon_z_nt: f64,
     /// Of the three baseline parameters, in the baseline's units (nT, radians for D0).
     pub baseline: Option<[f64; 3]>,
+    /// Of the fluxgate scale value (0 when it was not estimated).
+    pub fluxgate_scale: f64,
+}
+
+/// The fluxgate scale value a reduction used.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScaleValue {
+    /// Output per nT along the sensor axis (1 = ideal).
+    pub value: f64,
+    /// Scale readings it was estimated from; 0 when it is the set's assumed value.
+    pub readings: usize,
 }
 
 /// The reduced set.
@@ -50,7 +61,8 @@ pub struct Uncertainty {
 pub struct Reduction {
     /// Method used.
     pub method: Method,
-    /// Time (same epoch as the readings) that D, I, F, H, Z refer to: the mean reading time.
+    /// Time (same epoch as the readings) that D, I, F, H, Z refer to: that of the reading
+    /// nearest the middle of the set.
     pub reference_time: f64,
     /// The absolute field at the reference time.
     pub field: Field,
@@ -66,6 +78,8 @@ pub struct Reduction {
     pub delta_h_nt: f64,
     /// ε·Z (nT).
     pub epsilon_z_nt: f64,
+    /// The fluxgate scale value: estimated from the scale readings, or the assumed one.
+    pub fluxgate_scale: ScaleValue,
     /// S0 and ε·Z from the declination half alone.
     pub d_half: HalfEstimate,
     /// S0 and ε·Z from the inclination half alone.

@@ -55,6 +55,12 @@ impl Default for Limits {
 pub struct ReadingSet {
     /// The readings, in any order.
     pub readings: Vec<Reading>,
+    /// Readings taken at a deliberate offset from a position's null (tens of arcminutes),
+    /// which measure the fluxgate's scale value; may be empty.
+    pub scale_readings: Vec<Reading>,
+    /// Scale value of the fluxgate (output per nT along its axis) assumed when the set has no
+    /// scale readings: 1 for an ideal probe, or a calibrated value.
+    pub fluxgate_scale: f64,
     /// Orientation of the variometer values; `None` when the field is taken as constant.
     pub orientation: Option<Orientation>,
     /// When to refuse the set.

@@ -50,6 +50,8 @@ pub fn synthetic_set(field: &Field, errors: &SetErrors) -> ReadingSet {
             .iter()
             .map(|&p| reading(p, 60.0 * p.index() as f64, field, errors))
             .collect(),
+        scale_readings: Vec::new(),
+        fluxgate_scale: 1.0,
         orientation: None,
         limits: Limits::default(),
     }
@@ -79,7 +81,49 @@ pub fn synthetic_set_with_variometer(
     }
     ReadingSet {
         readings,
+        scale_readings: Vec::new(),
+        fluxgate_scale: 1.0,
         orientation: Some(baseline.orientation()),
         limits: Limits::default(),
     }
+}
+
+/// Makes the set's probe have scale value `scale` (its output's field part multiplied by it,
+/// the offset `offset_nt` unchanged), and adds one scale reading per entry of `offsets`: a copy
+/// of the first reading of that position with its working axis (φ for D, β for I) turned by
+/// the given angle and `dt` seconds later, its output from the exact model in `field_at(t)`.
+pub fn with_scale(
+    mut set: ReadingSet,
+    scale: f64,
+    offset_nt: f64,
+    offsets: &[(Position, f64)],
+    dt: f64,
+    errors: &InstrumentErrors,
+    field_at: impl Fn(f64) -> (Field, Option<[f64; 3]>),
+) -> ReadingSet {
+    let rescale = |s: f64| scale * (s - offset_nt) + offset_nt;
+    for r in &mut set.readings {
+        r.s_nt = rescale(r.s_nt);
+    }
+    for &(position, angle) in offsets {
+        let Some(base) = set
+            .readings
+            .iter()
+            .find(|r| r.position == Some(position))
+            .cloned()
+        else {
+            continue;
+        };
+        let mut r = base;
+        match position.kind() {
+            crate::positions::Kind::Declination => r.pose.phi += angle,
+            crate::positions::Kind::Inclination => r.pose.beta += angle,
+        }
+        r.time += dt;
+        let (field, variometer) = field_at(r.time);
+        r.s_nt = rescale(sensor_output(&field.vector(), &r.pose, errors));
+        r.variometer = variometer.or(r.variometer);
+        set.scale_readings.push(r);
+    }
+    set
 }

@@ -44,8 +44,9 @@ fn exact_recovers_hez_baselines_in_a_changing_field() {
     assert!((r.sensor_offset_nt - errors.instrument.offset_nt).abs() < 1e-5);
     assert!(arcsec(r.gamma - errors.instrument.gamma).abs() < 1e-3);
     assert!(arcsec(r.epsilon - errors.instrument.epsilon).abs() < 1e-3);
-    // D, I, F refer to the mean time, from the interpolated variometer.
-    assert!((r.reference_time - 7.0 * 45.0 / 2.0).abs() < 1e-9);
+    // D, I, F refer to the reading nearest the mean time (the earlier of the two middle ones),
+    // with its own variometer values.
+    assert!((r.reference_time - 3.0 * 45.0).abs() < 1e-9);
 }
 
 #[test]

@@ -206,6 +206,8 @@ fn night(spec: &YearSpec, day: u32, noise: &mut Noise) -> (NewObservation, Compl
             sigma_s0_nt: Some(0.1),
             sigma_delta_h_nt: Some(0.15),
             sigma_epsilon_z_nt: Some(0.2),
+            fluxgate_scale: Some(1.002),
+            sigma_fluxgate_scale: Some(1e-4),
             flags: if flagged && method == "exact" {
                 vec![QualityFlag {
                     code: "residual_rms".into(),

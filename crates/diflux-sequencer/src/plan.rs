@@ -7,10 +7,12 @@ use std::f64::consts::PI;
 pub enum Strategy {
     /// One move to the predicted null; read where the axes are and what the fluxgate sees.
     NearZero,
-    /// Conventional: move, read, correct, until |S| is below `tolerance_nt`.
+    /// Conventional: move, read, correct, until the residual says the sensor is within
+    /// `tolerance` of the null (|S| ≤ H·sin(tolerance) in D, F·sin(tolerance) in I, with the
+    /// predicted field), as the zero method needs when it neglects the residual.
     IterateToNull {
-        /// Residual accepted as null (nT).
-        tolerance_nt: f64,
+        /// Angle from the null accepted as null (radians).
+        tolerance: f64,
         /// Corrections allowed per position before giving up.
         max_iterations: usize,
     },
@@ -42,6 +44,9 @@ pub struct Plan {
     pub linear_range_nt: f64,
     /// Re-points allowed per position in the near-zero strategy.
     pub max_repoints: usize,
+    /// Turn of the working axis (φ in D, β in I; radians) for one extra reading after D1 and
+    /// after I1 of every set, which measures the fluxgate's scale value; 0 for none.
+    pub scale_offset: f64,
     /// The strategy.
     pub strategy: Strategy,
     /// The mark.
@@ -58,6 +63,7 @@ impl Plan {
             readings_per_position: 1,
             linear_range_nt: 1000.0,
             max_repoints: 2,
+            scale_offset: 0.0,
             strategy: Strategy::NearZero,
             mark,
             park: (0.0, PI / 2.0),

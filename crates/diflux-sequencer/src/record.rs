@@ -38,6 +38,9 @@ pub struct PositionReading {
     pub measurement: Measurement,
     /// Moves made to reach this stop (1 for a direct stop, more after re-points).
     pub moves: usize,
+    /// Taken at the plan's scale offset from this position's null, to measure the fluxgate's
+    /// scale value, not at the null itself.
+    pub scale: bool,
 }
 
 /// One complete D+I set.

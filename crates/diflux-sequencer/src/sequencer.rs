@@ -83,6 +83,14 @@ pub enum Note {
         /// The reading.
         reading: PositionReading,
     },
+    /// The scale reading was outside the linear range (or saturated) and is left out: the set
+    /// is reduced with the assumed scale value.
+    ScaleReadingSkipped {
+        /// Position it was offset from.
+        position: Position,
+        /// The rejected residual (NaN when saturated).
+        s_nt: f64,
+    },
     /// A reading was outside the linear range (or saturated) and the axis re-points.
     Repoint {
         /// Position.
@@ -169,6 +177,11 @@ enum Phase {
         corrections: usize,
         moves: usize,
         target: (f64, f64),
+    },
+    /// The extra reading at the scale offset from position `index`'s null.
+    ScaleReading {
+        set: usize,
+        index: usize,
     },
     Parking(Option<SequenceError>),
     Done,
@@ -315,6 +328,16 @@ impl Sequencer {
                 },
                 Event::Measured(m),
             ) => self.on_measured(set, index, taken, corrections, moves, target, m),
+            (Phase::ScaleReading { set, index }, Event::Arrived { .. }) => {
+                self.phase = Phase::ScaleReading { set, index };
+                Action::Measure {
+                    position: Position::ALL[index],
+                    set,
+                }
+            }
+            (Phase::ScaleReading { set, index }, Event::Measured(m)) => {
+                self.on_scale_measured(set, index, m)
+            }
             (Phase::Parking(error), Event::Parked) => {
                 self.phase = Phase::Done;
                 let observation = Box::new(std::mem::take(&mut self.observation));
@@ -328,6 +351,7 @@ impl Sequencer {
                     Phase::Idle => "idle",
                     Phase::MarkScan { .. } => "scanning the mark",
                     Phase::Position { .. } => "at a position",
+                    Phase::ScaleReading { .. } => "at a scale reading",
                     Phase::Parking(_) => "parking",
                     Phase::Done => "done",
                 };
@@ -474,9 +498,17 @@ impl Sequencer {
         let (limit, needs_correction) = match self.plan.strategy {
             Strategy::NearZero => (self.plan.max_repoints, out_of_range),
             Strategy::IterateToNull {
-                tolerance_nt,
+                tolerance,
                 max_iterations,
-            } => (max_iterations, out_of_range || m.s_nt.abs() > tolerance_nt),
+            } => {
+                let f = self.prediction.intensity;
+                let scale = match position.kind() {
+                    Kind::Declination => f * self.prediction.inclination.cos().abs(),
+                    Kind::Inclination => f,
+                };
+                let tolerance_nt = scale * tolerance.sin();
+                (max_iterations, out_of_range || m.s_nt.abs() > tolerance_nt)
+            }
         };
         if needs_correction {
             if out_of_range {
@@ -521,6 +553,7 @@ impl Sequencer {
             position,
             measurement: m,
             moves,
+            scale: false,
         };
         self.current.readings.push(reading);
         self.notes.push(Note::Reading { set, reading });
@@ -535,6 +568,48 @@ impl Sequencer {
             };
             return Action::Measure { position, set };
         }
+        if self.plan.scale_offset != 0.0 && matches!(position, Position::D1 | Position::I1) {
+            // Turn the working axis only (the other one stays where it stopped), towards the
+            // null and across it: the offset reading is then never farther from the null than
+            // the offset itself, which keeps it inside the linear range.
+            let (dphi, dbeta) = self.correction(index, &m);
+            let toward = |c: f64| if c < 0.0 { -1.0 } else { 1.0 };
+            let delta = self.plan.scale_offset.abs();
+            let (phi, beta) = match position.kind() {
+                Kind::Declination => (m.phi + toward(dphi) * delta, m.beta),
+                Kind::Inclination => (m.phi, m.beta + toward(dbeta) * delta),
+            };
+            self.phase = Phase::ScaleReading { set, index };
+            return self.move_to(phi, beta);
+        }
+        self.next_position(set, index)
+    }
+
+    /// Keeps the scale reading (unless the fluxgate left its linear range there: the set is
+    /// then reduced with the assumed scale value) and goes on.
+    fn on_scale_measured(&mut self, set: usize, index: usize, m: Measurement) -> Action {
+        let position = Position::ALL[index];
+        if m.saturated || !m.s_nt.is_finite() || m.s_nt.abs() > self.plan.linear_range_nt {
+            self.observation.rejected_readings += 1;
+            self.notes.push(Note::ScaleReadingSkipped {
+                position,
+                s_nt: if m.saturated { f64::NAN } else { m.s_nt },
+            });
+        } else {
+            let reading = PositionReading {
+                position,
+                measurement: m,
+                moves: 1,
+                scale: true,
+            };
+            self.current.readings.push(reading);
+            self.notes.push(Note::Reading { set, reading });
+        }
+        self.next_position(set, index)
+    }
+
+    /// After the last reading of position `index`: the next position, set or the end.
+    fn next_position(&mut self, set: usize, index: usize) -> Action {
         if index == 3 {
             self.update_declination();
         }
@@ -559,7 +634,7 @@ impl Sequencer {
             .current
             .readings
             .iter()
-            .filter(|r| r.position.kind() == Kind::Declination)
+            .filter(|r| r.position.kind() == Kind::Declination && !r.scale)
             .collect();
         let offset = self.observation.circle_offset;
         let mean = circular_mean(
@@ -589,7 +664,7 @@ impl Sequencer {
             .current
             .readings
             .iter()
-            .filter(|r| r.position.kind() == Kind::Inclination)
+            .filter(|r| r.position.kind() == Kind::Inclination && !r.scale)
             .collect();
         let sign = |p: Position| match p {
             Position::I1 | Position::I4 => 1.0,

@@ -33,6 +33,8 @@ pub struct InputOptions {
     pub delta_f_nt: f64,
     /// When to refuse the set.
     pub limits: Limits,
+    /// The fluxgate's scale value assumed when the set has no scale readings.
+    pub fluxgate_scale: f64,
 }
 
 /// Builds the reduction's set from a recorded one; `variometer(t)` gives the components at
@@ -53,6 +55,7 @@ pub fn reading_set(
         .collect();
     let ((a, b), _offsets) = tilt_from_dips(&dips).ok_or(InputError::TiltUndetermined)?;
     let mut readings = Vec::with_capacity(record.readings.len());
+    let mut scale_readings = Vec::new();
     for (index, r) in record.readings.iter().enumerate() {
         let m = &r.measurement;
         let var = match options.orientation {
@@ -62,7 +65,12 @@ pub fn reading_set(
                 time: m.time,
             })?),
         };
-        readings.push(Reading {
+        let target = if r.scale {
+            &mut scale_readings
+        } else {
+            &mut readings
+        };
+        target.push(Reading {
             kind: r.position.kind(),
             position: Some(r.position),
             time: m.time,
@@ -79,6 +87,8 @@ pub fn reading_set(
     }
     Ok(ReadingSet {
         readings,
+        scale_readings,
+        fluxgate_scale: options.fluxgate_scale,
         orientation: options.orientation,
         limits: options.limits,
     })

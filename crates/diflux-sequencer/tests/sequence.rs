@@ -21,6 +21,8 @@ struct ModelInstrument {
     tilt: (f64, f64),
     inclinometer_offsets: (f64, f64),
     errors: InstrumentErrors,
+    /// Scale value of the fluxgate's field part.
+    scale: f64,
     rng: SplitMix64,
     at: (f64, f64),
     time: f64,
@@ -40,6 +42,7 @@ impl ModelInstrument {
             tilt: (40.0 * ARCSEC, -25.0 * ARCSEC),
             inclinometer_offsets: (12.0 * ARCSEC, -7.0 * ARCSEC),
             errors: InstrumentErrors::collimation(2.0 * ARCMIN, -3.0 * ARCMIN, 14.0),
+            scale: 1.0,
             rng: SplitMix64::new(seed),
             at: (0.0, 0.0),
             time: 1_556_748_000.0,
@@ -93,7 +96,10 @@ impl ModelInstrument {
                     duration_s: 10.0,
                     phi: self.at.0,
                     beta: self.at.1,
-                    s_nt: sensor_output(&self.field.vector(), &pose, &self.errors),
+                    s_nt: self.scale
+                        * (sensor_output(&self.field.vector(), &pose, &self.errors)
+                            - self.errors.offset_nt)
+                        + self.errors.offset_nt,
                     s_std_nt: 0.0,
                     samples: 10,
                     saturated: false,
@@ -187,6 +193,7 @@ fn near_zero_reaches_every_position_in_one_move_and_reduces_exactly() {
         orientation: None,
         delta_f_nt: 0.0,
         limits: Limits::default(),
+        fluxgate_scale: 1.0,
     };
     let set = reading_set(&obs.sets[0], &options, |_| None).unwrap();
     let r = reduce(&set, Method::Exact).unwrap();
@@ -199,7 +206,7 @@ fn near_zero_reaches_every_position_in_one_move_and_reduces_exactly() {
 fn iterate_to_null_needs_several_moves_per_position() {
     let mut inst = ModelInstrument::new(2);
     let strategy = Strategy::IterateToNull {
-        tolerance_nt: 2.0,
+        tolerance: 15.0 * ARCSEC,
         max_iterations: 20,
     };
     let mut seq = Sequencer::new(plan(strategy), prediction());
@@ -207,13 +214,17 @@ fn iterate_to_null_needs_several_moves_per_position() {
     let position_moves: usize = obs.sets[0].readings.iter().map(|r| r.moves).sum();
     assert!(position_moves > 16, "{position_moves}");
     // The stop scatter (±10′ ≈ ±150 nT) is larger than the tolerance, so nulls come only by luck
-    // within the scatter; every kept reading is at the null.
-    assert!(
-        obs.sets[0]
-            .readings
-            .iter()
-            .all(|r| r.measurement.s_nt.abs() <= 2.0)
-    );
+    // within the scatter; every kept reading is within the tolerance of the null (in nT: H or
+    // F of the prediction times the angle).
+    let f = prediction().intensity;
+    let h = f * prediction().inclination.cos();
+    for r in &obs.sets[0].readings {
+        let limit = match r.position.kind() {
+            diflux_model::Kind::Declination => h,
+            diflux_model::Kind::Inclination => f,
+        } * (15.0 * ARCSEC).sin();
+        assert!(r.measurement.s_nt.abs() <= limit, "{:?}", r);
+    }
 }
 
 #[test]
@@ -288,4 +299,72 @@ fn notes_report_both_marks_and_every_kept_reading() {
         .filter(|n| matches!(n, Note::MarkFound { .. }))
         .count();
     assert_eq!((readings, marks), (8, 2), "{notes:?}");
+}
+
+#[test]
+fn scale_readings_turn_across_the_null_and_measure_the_scale() {
+    let mut inst = ModelInstrument::new(4);
+    inst.scale = 1.002;
+    let mut p = plan(Strategy::NearZero);
+    p.scale_offset = 30.0 * ARCMIN;
+    let mut seq = Sequencer::new(p, prediction());
+    let (last, _) = run(&mut seq, &mut inst, None);
+    let obs = finished(last);
+    assert_eq!(
+        obs.moves,
+        2 * 41 + 8 + 2,
+        "one extra move after D1 and after I1"
+    );
+    let readings = &obs.sets[0].readings;
+    assert_eq!(readings.len(), 10);
+    let scale: Vec<_> = readings.iter().filter(|r| r.scale).collect();
+    assert_eq!(
+        scale.iter().map(|r| r.position).collect::<Vec<_>>(),
+        [diflux_model::Position::D1, diflux_model::Position::I1]
+    );
+    for s in &scale {
+        let null = readings
+            .iter()
+            .find(|r| r.position == s.position && !r.scale)
+            .unwrap();
+        let (dphi, dbeta) = (
+            wrap_pi(s.measurement.phi - null.measurement.phi),
+            wrap_pi(s.measurement.beta - null.measurement.beta),
+        );
+        let turn = if s.position == diflux_model::Position::D1 {
+            assert!(dbeta.abs() < 5.0 * ARCSEC, "the other axis stays");
+            dphi
+        } else {
+            assert!(dphi.abs() < 5.0 * ARCSEC, "the other axis stays");
+            dbeta
+        };
+        assert!(
+            (turn.abs() / ARCMIN - 30.0).abs() < 2.0,
+            "{}′",
+            turn / ARCMIN
+        );
+        // Across the null: the residual changes sign or at least shrinks towards it first.
+        assert!(
+            s.measurement.s_nt.abs() <= inst.field.intensity * (31.0 * ARCMIN).sin(),
+            "{} nT",
+            s.measurement.s_nt
+        );
+    }
+    let options = InputOptions {
+        circle_offset: inst.circle_offset,
+        orientation: None,
+        delta_f_nt: 0.0,
+        limits: Limits::default(),
+        fluxgate_scale: 1.0,
+    };
+    let set = reading_set(&obs.sets[0], &options, |_| None).unwrap();
+    assert_eq!((set.readings.len(), set.scale_readings.len()), (8, 2));
+    let r = reduce(&set, Method::Exact).unwrap();
+    assert!(
+        (r.fluxgate_scale.value - 1.002).abs() < 1e-9,
+        "{:?}",
+        r.fluxgate_scale
+    );
+    assert!((wrap_pi(r.field.declination - inst.field.declination) / ARCSEC).abs() < 1e-3);
+    assert!(((r.field.inclination - inst.field.inclination) / ARCSEC).abs() < 1e-3);
 }

@@ -50,6 +50,9 @@ pub struct SetFile {
     /// Largest accepted distance of a reading from its nominal position (degrees, default 5).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_stop_deviation_deg: Option<f64>,
+    /// The fluxgate's scale value assumed when no reading is a scale reading (default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fluxgate_scale: Option<f64>,
     /// The fluxgate readings.
     pub readings: Vec<ReadingFile>,
 }
@@ -133,6 +136,10 @@ pub struct ReadingFile {
     /// Variometer values at this time.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub var: Option<VarValues>,
+    /// Taken at a deliberate offset from its position's null to measure the fluxgate's scale
+    /// value (the position is then the one it is offset from).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub scale_reading: bool,
 }
 
 /// Largest accepted |angle| in a set file (degrees).
@@ -187,6 +194,9 @@ impl SetFile {
         }
         if let Some(v) = self.max_stop_deviation_deg {
             check_range("max_stop_deviation_deg", v, 1e-6, 45.0)?;
+        }
+        if let Some(v) = self.fluxgate_scale {
+            check_range("fluxgate_scale", v, 0.5, 1.5)?;
         }
         if let Some(mark) = &self.mark {
             check_range(
@@ -290,6 +300,12 @@ impl SetFile {
                 (None, None) => {}
             }
         }
+        if self.readings.iter().all(|r| r.scale_reading) {
+            return Err(invalid(
+                "readings",
+                "every reading is a scale reading: the set needs its position readings",
+            ));
+        }
         if self.readings.iter().all(|r| r.f_nt.is_none()) {
             return Err(invalid(
                 "readings",
@@ -321,34 +337,34 @@ impl SetFile {
         if let Some(v) = self.max_stop_deviation_deg {
             limits.max_stop_deviation = v * DEG;
         }
-        let readings = self
-            .readings
-            .iter()
-            .map(|r| {
-                let time: jiff::Timestamp = r.time.parse().expect("checked");
-                Reading {
-                    kind: if r.kind == "D" {
-                        Kind::Declination
-                    } else {
-                        Kind::Inclination
-                    },
-                    position: r.position.as_deref().and_then(Position::parse),
-                    time: time.as_nanosecond() as f64 * 1e-9,
-                    pose: Pose {
-                        phi: wrap_tau(r.phi_deg * DEG + offset),
-                        beta: r.beta_deg * DEG,
-                        tilt_a: r.tilt_a_arcsec * ARCSEC,
-                        tilt_b: r.tilt_b_arcsec * ARCSEC,
-                    },
-                    s_nt: r.s_nt,
-                    scalar_nt: r.f_nt.map(|f| f + self.delta_f_nt),
-                    variometer: orientation
-                        .and_then(|o| r.var.as_ref().and_then(|v| v.components(o).ok())),
-                }
-            })
-            .collect();
+        let to_model = |r: &ReadingFile| {
+            let time: jiff::Timestamp = r.time.parse().expect("checked");
+            Reading {
+                kind: if r.kind == "D" {
+                    Kind::Declination
+                } else {
+                    Kind::Inclination
+                },
+                position: r.position.as_deref().and_then(Position::parse),
+                time: time.as_nanosecond() as f64 * 1e-9,
+                pose: Pose {
+                    phi: wrap_tau(r.phi_deg * DEG + offset),
+                    beta: r.beta_deg * DEG,
+                    tilt_a: r.tilt_a_arcsec * ARCSEC,
+                    tilt_b: r.tilt_b_arcsec * ARCSEC,
+                },
+                s_nt: r.s_nt,
+                scalar_nt: r.f_nt.map(|f| f + self.delta_f_nt),
+                variometer: orientation
+                    .and_then(|o| r.var.as_ref().and_then(|v| v.components(o).ok())),
+            }
+        };
+        let (scale, readings): (Vec<&ReadingFile>, Vec<&ReadingFile>) =
+            self.readings.iter().partition(|r| r.scale_reading);
         Ok(ReadingSet {
-            readings,
+            readings: readings.into_iter().map(to_model).collect(),
+            scale_readings: scale.into_iter().map(to_model).collect(),
+            fluxgate_scale: self.fluxgate_scale.unwrap_or(1.0),
             orientation,
             limits,
         })
@@ -425,7 +441,9 @@ impl SetFile {
         let readings = set
             .readings
             .iter()
-            .map(|r| {
+            .map(|r| (r, false))
+            .chain(set.scale_readings.iter().map(|r| (r, true)))
+            .map(|(r, scale_reading)| {
                 let nanos = (r.time * 1e9).round() as i128;
                 let time = jiff::Timestamp::from_nanosecond(nanos)
                     .unwrap_or(jiff::Timestamp::UNIX_EPOCH)
@@ -459,6 +477,7 @@ impl SetFile {
                     tilt_b_arcsec: r.pose.tilt_b / ARCSEC,
                     f_nt: r.scalar_nt.map(|f| f - options.delta_f_nt),
                     var,
+                    scale_reading,
                 }
             })
             .collect();
@@ -474,6 +493,7 @@ impl SetFile {
             }),
             max_residual_nt: None,
             max_stop_deviation_deg: None,
+            fluxgate_scale: (set.fluxgate_scale != 1.0).then_some(set.fluxgate_scale),
             readings,
         }
     }

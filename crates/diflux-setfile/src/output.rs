@@ -47,6 +47,7 @@ pub fn result_json(r: &Reduction, circle_offset: Option<f64>) -> Value {
         "residuals_nT": r.residuals_nt,
         "positions": r.positions.iter().map(|p| p.to_string()).collect::<Vec<_>>(),
         "iterations": r.iterations,
+        "fluxgate_scale": {"value": r.fluxgate_scale.value, "scale_readings": r.fluxgate_scale.readings},
     });
     let map = out.as_object_mut().expect("object");
     map.insert(
@@ -64,6 +65,9 @@ pub fn result_json(r: &Reduction, circle_offset: Option<f64>) -> Value {
                     "delta_h_nT": u.delta_h_nt,
                     "epsilon_z_nT": u.epsilon_z_nt,
                 });
+                if r.fluxgate_scale.readings > 0 {
+                    v["fluxgate_scale"] = json!(u.fluxgate_scale);
+                }
                 if let (Some(s), Some(b)) = (u.baseline, r.baseline) {
                     v["baseline"] = match b {
                         Baseline::Hez { .. } => {

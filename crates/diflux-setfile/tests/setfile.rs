@@ -288,5 +288,61 @@ fn result_json_has_the_documented_fields() {
     for key in ["N0_nT", "D0_deg", "Z0_nT"] {
         assert!(v["baseline"][key].is_number(), "baseline.{key}");
     }
-    assert_eq!(v["reference_time"], "2019-05-01T22:03:26.500Z");
+    // The reading nearest the mean time (22:03:26.5) of the set.
+    assert_eq!(v["reference_time"], "2019-05-01T22:03:06.000Z");
+}
+
+#[test]
+fn scale_readings_round_trip_and_are_checked() {
+    let b = Baseline::Hez {
+        n0: 27_100.0,
+        d0: -5.0 * DEG,
+        z0: 41_900.0,
+    };
+    let errors = random_errors(&mut SplitMix64::new(21), 10.0 * ARCMIN);
+    let set = synthetic_set_with_variometer(&b, variometer, &errors, NIGHT, 40.0, 1);
+    let set = diflux_model::synthetic::with_scale(
+        set,
+        1.002,
+        errors.instrument.offset_nt,
+        &[(diflux_model::Position::I1, -30.0 * ARCMIN)],
+        8.0,
+        &errors.instrument,
+        |t| {
+            let v = variometer(t);
+            (
+                diflux_model::Field::from_vector(&b.field_vector(v)),
+                Some(v),
+            )
+        },
+    );
+    let options = WriteOptions {
+        mark: None,
+        circle_offset: 0.0,
+        delta_f_nt: 0.0,
+    };
+    let file = SetFile::from_reading_set(&set, &options);
+    assert_eq!(file.readings.iter().filter(|r| r.scale_reading).count(), 1);
+    let text = serde_json::to_string_pretty(&file).unwrap();
+    assert!(text.contains("\"scale_reading\": true"), "{text}");
+    let back = parse(&text).unwrap().to_reading_set().unwrap();
+    assert_eq!((back.readings.len(), back.scale_readings.len()), (8, 1));
+    let r = reduce(&back, Method::Exact).unwrap();
+    assert!(
+        (r.fluxgate_scale.value - 1.002).abs() < 1e-6,
+        "{:?}",
+        r.fluxgate_scale
+    );
+
+    // An assumed scale out of range, and a file of scale readings only, are refused by name.
+    let mut bad = file.clone();
+    bad.fluxgate_scale = Some(2.0);
+    let e = bad.to_reading_set().unwrap_err().to_string();
+    assert!(e.contains("fluxgate_scale"), "{e}");
+    let mut bad = file;
+    for r in &mut bad.readings {
+        r.scale_reading = true;
+    }
+    let e = bad.to_reading_set().unwrap_err().to_string();
+    assert!(e.contains("scale reading"), "{e}");
 }

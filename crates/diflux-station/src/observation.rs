@@ -275,6 +275,7 @@ impl<C: Clock> Station<'_, C> {
             readings_per_position: c.plan.readings_per_position as usize,
             linear_range_nt: c.instrument.fluxgate_linear_range_nt,
             max_repoints: 3,
+            scale_offset: c.plan.scale_offset_arcmin * ARCMIN,
             strategy: Strategy::NearZero,
             mark: MarkPlan {
                 azimuth: c.mark.azimuth_deg * DEG,
@@ -391,6 +392,7 @@ impl<C: Clock> Station<'_, C> {
             delta_f_nt: self.config.pier.delta_f_nt,
             limits: Limits::default(),
             quality: QualityLimits::default(),
+            fluxgate_scale: self.config.instrument.fluxgate_scale,
         };
         let mut observation = outcome.observation;
         if self.config.scalar.source == ScalarSource::Variometer {

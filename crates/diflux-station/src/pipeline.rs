@@ -23,6 +23,8 @@ pub struct ReduceSettings {
     pub limits: Limits,
     /// Quality checks.
     pub quality: QualityLimits,
+    /// The fluxgate's scale value assumed for sets without scale readings.
+    pub fluxgate_scale: f64,
 }
 
 /// One set after reduction.
@@ -66,6 +68,7 @@ pub fn reduce_observation(
         orientation: Some(settings.orientation),
         delta_f_nt: settings.delta_f_nt,
         limits: settings.limits,
+        fluxgate_scale: settings.fluxgate_scale,
     };
     observation
         .sets
@@ -174,6 +177,10 @@ pub fn result_row(
         sigma_s0_nt: u.map(|u| u.sensor_offset_nt),
         sigma_delta_h_nt: u.map(|u| u.delta_h_nt),
         sigma_epsilon_z_nt: u.map(|u| u.epsilon_z_nt),
+        fluxgate_scale: Some(r.fluxgate_scale.value),
+        sigma_fluxgate_scale: u
+            .filter(|_| r.fluxgate_scale.readings > 0)
+            .map(|u| u.fluxgate_scale),
         flags: flags
             .iter()
             .map(|f| store::QualityFlag {
@@ -240,6 +247,7 @@ pub fn completed_observation(
                 readings.push(store::Reading {
                     position: r.position.to_string(),
                     kind: match r.position.kind() {
+                        _ if r.scale => store::ReadingKind::Scale,
                         diflux_model::Kind::Declination => store::ReadingKind::Declination,
                         diflux_model::Kind::Inclination => store::ReadingKind::Inclination,
                     },
@@ -267,18 +275,22 @@ pub fn completed_observation(
                 });
             }
             // INTERMAGNET's scalar baseline: F at the DI pier from the reduction minus the
-            // scalar magnetometer's own reading over the set.
-            let scalars: Vec<f64> = set
-                .record
-                .readings
-                .iter()
-                .filter_map(|r| r.measurement.scalar_nt)
-                .collect();
-            let scalar_mean =
-                (!scalars.is_empty()).then(|| scalars.iter().sum::<f64>() / scalars.len() as f64);
+            // scalar magnetometer's own reading at the same time (the reference reading's).
+            let scalar_at = |t: f64| {
+                set.record
+                    .readings
+                    .iter()
+                    .filter(|r| r.measurement.scalar_nt.is_some())
+                    .min_by(|a, b| {
+                        (a.measurement.time - t)
+                            .abs()
+                            .total_cmp(&(b.measurement.time - t).abs())
+                    })
+                    .and_then(|r| r.measurement.scalar_nt)
+            };
             let row = |r: &Reduction, flags: &[Flag]| {
                 let mut row = result_row(r, flags, set.tilt, ended_at);
-                row.baseline_f_nt = scalar_mean.map(|f| r.field.intensity - f);
+                row.baseline_f_nt = scalar_at(r.reference_time).map(|f| r.field.intensity - f);
                 row
             };
             let mut results = Vec::new();

@@ -32,17 +32,28 @@ pub fn circle_offset(mark_set: &StoredSet, mark_azimuth: f64) -> Option<f64> {
 
 /// The reduction's set rebuilt from a stored set: angles, fluxgate, tilt, variometer and
 /// scalar values exactly as recorded, the pier difference of the configuration it ran with.
-pub fn reading_set(set: &StoredSet, offset: f64, delta_f_nt: f64) -> Result<ReadingSet, String> {
+pub fn reading_set(
+    set: &StoredSet,
+    offset: f64,
+    delta_f_nt: f64,
+    fluxgate_scale: f64,
+) -> Result<ReadingSet, String> {
     let mut readings = Vec::new();
+    let mut scale_readings = Vec::new();
     let mut orientation = None;
     for r in &set.readings {
-        let kind = match r.kind {
-            store::ReadingKind::Declination => Kind::Declination,
-            store::ReadingKind::Inclination => Kind::Inclination,
-            _ => continue,
-        };
+        let is_scale = r.kind == store::ReadingKind::Scale;
+        if !matches!(
+            r.kind,
+            store::ReadingKind::Declination
+                | store::ReadingKind::Inclination
+                | store::ReadingKind::Scale
+        ) {
+            continue;
+        }
         let position = Position::parse(&r.position)
             .ok_or_else(|| format!("reading {}: unknown position", r.position))?;
+        let kind: Kind = position.kind();
         let f = r
             .fluxgate
             .ok_or_else(|| format!("{}: no fluxgate value", r.position))?;
@@ -56,7 +67,12 @@ pub fn reading_set(set: &StoredSet, offset: f64, delta_f_nt: f64) -> Result<Read
             });
             [v.h_x_nt, v.e_y_nt, v.z_nt]
         });
-        readings.push(Reading {
+        let target = if is_scale {
+            &mut scale_readings
+        } else {
+            &mut readings
+        };
+        target.push(Reading {
             kind,
             position: Some(position),
             time: 0.5 * (seconds(r.started_at) + seconds(r.ended_at)),
@@ -73,6 +89,8 @@ pub fn reading_set(set: &StoredSet, offset: f64, delta_f_nt: f64) -> Result<Read
     }
     Ok(ReadingSet {
         readings,
+        scale_readings,
+        fluxgate_scale,
         orientation,
         limits: Limits::default(),
     })
@@ -124,14 +142,33 @@ pub async fn reprocess(
                 summary.current += 1;
                 continue;
             }
-            let result = reading_set(set, offset, config.pier.delta_f_nt)
-                .and_then(|input| reduce(&input, Method::Exact).map_err(|e| e.to_string()));
+            let result = reading_set(
+                set,
+                offset,
+                config.pier.delta_f_nt,
+                config.instrument.fluxgate_scale,
+            )
+            .and_then(|input| reduce(&input, Method::Exact).map_err(|e| e.to_string()));
             match result {
                 Ok(r) => {
                     let tilt = set.readings.iter().find_map(|x| x.tilt_rad);
-                    store
-                        .add_result(set.id, &result_row(&r, &[], tilt, Timestamp::now()))
-                        .await?;
+                    let mut row = result_row(&r, &[], tilt, Timestamp::now());
+                    // The scalar baseline as the observation stored it: F at the DI pier minus
+                    // the scalar reading nearest the reference time.
+                    row.baseline_f_nt = set
+                        .readings
+                        .iter()
+                        .filter_map(|x| {
+                            let t = 0.5 * (seconds(x.started_at) + seconds(x.ended_at));
+                            Some((t, x.scalar_f_nt?))
+                        })
+                        .min_by(|a, b| {
+                            (a.0 - r.reference_time)
+                                .abs()
+                                .total_cmp(&(b.0 - r.reference_time).abs())
+                        })
+                        .map(|(_, f)| r.field.intensity - f);
+                    store.add_result(set.id, &row).await?;
                     summary.added += 1;
                 }
                 Err(e) => summary.refused.push((set.id, e)),

@@ -37,6 +37,7 @@ async fn reprocessing_rebuilds_the_stored_set_exactly() {
             PositionReading {
                 position: r.position.unwrap(),
                 moves: 1,
+                scale: false,
                 measurement: Measurement {
                     time: r.time,
                     duration_s: 1.0,
@@ -79,6 +80,7 @@ async fn reprocessing_rebuilds_the_stored_set_exactly() {
         delta_f_nt: config.pier.delta_f_nt,
         limits: Limits::default(),
         quality: QualityLimits::default(),
+        fluxgate_scale: 1.0,
     };
     let sets = pipeline::reduce_observation(&observation, &settings, &|t| Some(variometer(t)), &[]);
     let first = sets[0].exact.as_ref().expect("reduces").clone();
@@ -154,6 +156,10 @@ async fn reprocessing_rebuilds_the_stored_set_exactly() {
     // difference (to the field's variation over the set).
     let f0 = old.baseline_f_nt.expect("scalar baseline stored");
     assert!((f0 - config.pier.delta_f_nt).abs() < 0.05, "{f0}");
+    let f1 = new
+        .baseline_f_nt
+        .expect("reprocessing keeps the scalar baseline");
+    assert!((f1 - f0).abs() < 1e-3, "{f1} vs {f0}");
     assert!(
         ((old.d_rad - new.d_rad) / ARCSEC).abs() < 1e-3,
         "{} vs {}",

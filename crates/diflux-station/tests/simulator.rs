@@ -82,6 +82,7 @@ async fn one_observation_on_the_simulator() {
         orientation: Some(Orientation::Hez),
         delta_f_nt: truth.pier_difference_nt(),
         limits: Limits::default(),
+        fluxgate_scale: 1.0,
     };
     let set = reading_set(&obs.sets[0], &options, var_at).unwrap();
     for method in [Method::Exact, Method::FirstOrder] {

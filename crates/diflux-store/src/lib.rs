@@ -46,6 +46,11 @@ pub const MIGRATIONS: &[(i64, &str, &str)] = &[
         "instrument",
         include_str!("../../../migrations/0002_instrument.sql"),
     ),
+    (
+        3,
+        "fluxgate_scale",
+        include_str!("../../../migrations/0003_fluxgate_scale.sql"),
+    ),
 ];
 
 /// Why a database operation failed.
@@ -1011,8 +1016,8 @@ async fn insert_result(
          baseline_x_nt, baseline_y_nt, baseline_z_nt, baseline_f_nt, s0_nt, delta_h_nt, \
          epsilon_z_nt, s0_d_nt, s0_i_nt, epsilon_z_d_nt, epsilon_z_i_nt, residual_rms_nt, \
          tilt_a_rad, tilt_b_rad, sigma_d_rad, sigma_i_rad, sigma_s0_nt, sigma_delta_h_nt, \
-         sigma_epsilon_z_nt) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, \
-         ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+         sigma_epsilon_z_nt, fluxgate_scale, sigma_fluxgate_scale) VALUES (?, ?, ?, ?, ?, ?, ?, \
+         ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
     )
     .bind(set_id)
     .bind(&res.method)
@@ -1046,6 +1051,11 @@ async fn insert_result(
     .bind(finite_opt("sigma S0", res.sigma_s0_nt)?)
     .bind(finite_opt("sigma delta H", res.sigma_delta_h_nt)?)
     .bind(finite_opt("sigma epsilon Z", res.sigma_epsilon_z_nt)?)
+    .bind(finite_opt("fluxgate scale", res.fluxgate_scale)?)
+    .bind(finite_opt(
+        "sigma fluxgate scale",
+        res.sigma_fluxgate_scale,
+    )?)
     .execute(&mut **tx)
     .await
     .ctx("storing a result")?
@@ -1116,6 +1126,8 @@ fn result_from_row(r: &SqliteRow, flags: Vec<QualityFlag>) -> Result<SetResult> 
         sigma_s0_nt: col(r, "sigma_s0_nt")?,
         sigma_delta_h_nt: col(r, "sigma_delta_h_nt")?,
         sigma_epsilon_z_nt: col(r, "sigma_epsilon_z_nt")?,
+        fluxgate_scale: col(r, "fluxgate_scale")?,
+        sigma_fluxgate_scale: col(r, "sigma_fluxgate_scale")?,
         flags,
     })
 }

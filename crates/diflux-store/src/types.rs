@@ -353,6 +353,10 @@ pub struct SetResult {
     pub sigma_delta_h_nt: Option<f64>,
     /// Standard uncertainty of ε·Z, nT.
     pub sigma_epsilon_z_nt: Option<f64>,
+    /// Fluxgate scale value the reduction used (`None` in results older than schema 3).
+    pub fluxgate_scale: Option<f64>,
+    /// Its standard uncertainty, when the set's scale readings measured it.
+    pub sigma_fluxgate_scale: Option<f64>,
     /// Quality flags raised on this result.
     pub flags: Vec<QualityFlag>,
 }

@@ -107,6 +107,8 @@ pub fn result(
         sigma_s0_nt: Some(0.1),
         sigma_delta_h_nt: Some(0.2),
         sigma_epsilon_z_nt: None,
+        fluxgate_scale: Some(1.0),
+        sigma_fluxgate_scale: None,
         flags: vec![QualityFlag {
             code: "s0-halves".into(),
             severity: Severity::Warning,
