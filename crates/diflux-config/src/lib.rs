@@ -94,7 +94,7 @@ pub struct Instrument {
     /// Largest |residual| (nT) the fluxgate electronics measure linearly; beyond it, re-point.
     pub fluxgate_linear_range_nt: f64,
     /// Sign of the fluxgate output for a field along the sensor's positive axis: +1 or −1,
-    /// fixed by how the probe is wired.
+    /// fixed by how the probe is wired and mounted. The only sign applied to the readings.
     pub residual_sign: i64,
     /// Wait after a move before reading, seconds.
     #[serde(default = "defaults::settle_time_s")]
@@ -632,6 +632,9 @@ impl Config {
                 ),
             );
         }
+        if let Some(e) = removed_polarity(&self.devices, i.residual_sign) {
+            c.errors.push(e);
+        }
         c.range("instrument.settle_time_s", i.settle_time_s, 0.0, 600.0, "s");
         c.positive("instrument.max_tilt_arcsec", i.max_tilt_arcsec, 3600.0, "″");
         c.positive("instrument.stop_band_arcmin", i.stop_band_arcmin, 60.0, "′");
@@ -914,6 +917,33 @@ impl Config {
             minutes(d.window_min),
         )
     }
+}
+
+/// `devices.fluxgate.polarity` was a second sign of the fluxgate output, multiplied with
+/// `instrument.residual_sign`. It was merged into that key, and an old file that still has it
+/// must not lose a sign flip silently: the message says which `residual_sign` gives the sign
+/// that was applied before. (The `[devices]` section would reject it too, but only as an
+/// unknown field.)
+fn removed_polarity(devices: &toml::Table, residual_sign: i64) -> Option<ConfigError> {
+    let polarity = devices.get("fluxgate")?.as_table()?.get("polarity")?;
+    let what_to_do = match polarity.as_integer() {
+        Some(p @ (1 | -1)) if residual_sign == 1 || residual_sign == -1 => format!(
+            "remove it and set instrument.residual_sign = {} (instrument.residual_sign {} \
+             times polarity {}: the sign that was applied)",
+            p * residual_sign,
+            residual_sign,
+            p
+        ),
+        _ => "remove it and set instrument.residual_sign to the sign of the probe as mounted"
+            .to_string(),
+    };
+    Some(ConfigError::new(
+        "devices.fluxgate.polarity",
+        format!(
+            "is no longer a key: the sign of the fluxgate output is instrument.residual_sign \
+             alone; {what_to_do}"
+        ),
+    ))
 }
 
 fn minutes(m: u32) -> SignedDuration {

@@ -139,6 +139,46 @@ fn unknown_keys_are_errors_at_every_level() {
 }
 
 #[test]
+fn the_merged_fluxgate_polarity_is_refused_with_the_sign_to_use() {
+    let fluxgate = "serial = { port = \"/tmp/diflux-sim/fluxgate\" }\n";
+    let e = errors(&edit(fluxgate, &format!("{fluxgate}polarity = -1\n")));
+    assert_eq!(e.paths(), ["devices.fluxgate.polarity"]);
+    let msg = e.to_string();
+    assert!(
+        msg.contains("the sign of the fluxgate output is instrument.residual_sign alone")
+            && msg.contains(
+                "set instrument.residual_sign = -1 (instrument.residual_sign 1 times polarity -1"
+            ),
+        "{msg}"
+    );
+    let line = SIMULATED_TOML[..SIMULATED_TOML.find(fluxgate).unwrap()]
+        .matches('\n')
+        .count()
+        + 2;
+    assert_eq!(e.errors[0].location.map(|l| l.0), Some(line), "{e}");
+
+    // Two flips cancel; a polarity of 1 is still refused (the key is gone).
+    let text = edit(fluxgate, &format!("{fluxgate}polarity = -1\n")).replacen(
+        "residual_sign = 1",
+        "residual_sign = -1",
+        1,
+    );
+    let msg = errors(&text).to_string();
+    assert!(msg.contains("set instrument.residual_sign = 1 "), "{msg}");
+    let msg = errors(&edit(fluxgate, &format!("{fluxgate}polarity = 1\n"))).to_string();
+    assert!(msg.contains("set instrument.residual_sign = 1 "), "{msg}");
+    let msg = errors(&edit(
+        fluxgate,
+        &format!("{fluxgate}polarity = \"reversed\"\n"),
+    ))
+    .to_string();
+    assert!(
+        msg.contains("set instrument.residual_sign to the sign of the probe as mounted"),
+        "{msg}"
+    );
+}
+
+#[test]
 fn wrong_types_and_missing_keys_name_the_key() {
     let e = errors(&edit("times = [\"01:00\", \"03:00\"]", "times = \"01:00\""));
     assert_eq!(e.paths(), ["schedule.times"]);

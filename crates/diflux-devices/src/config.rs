@@ -222,9 +222,6 @@ pub struct FluxgateConfig {
     /// Samples the probe averages.
     #[serde(default = "default_probe_samples")]
     pub probe_samples: u16,
-    /// Sign of the output: -1 for a probe wired the other way round.
-    #[serde(default = "default_polarity")]
-    pub polarity: i8,
 }
 
 /// The laser mark detector.
@@ -284,9 +281,6 @@ fn default_agreement() -> f64 {
 }
 fn default_probe_samples() -> u16 {
     10
-}
-fn default_polarity() -> i8 {
-    1
 }
 fn default_threshold() -> f64 {
     0.5
@@ -656,9 +650,6 @@ impl DevicesConfig {
             let c = &self.fluxgate;
             let p = format!("{root}.fluxgate");
             let pp = format!("{p}.profile");
-            if c.polarity != 1 && c.polarity != -1 {
-                is.push(format!("{p}.polarity"), "must be 1 or -1");
-            }
             resolve_profile::<FluxgateProfile>(&pp, &c.profile, &mut is).map(|mut pr| {
                 serial(&mut is, "fluxgate", &c.serial, c.timeout_ms, &mut pr.serial);
                 positive(&mut is, format!("{pp}.range_nt"), pr.range_nt);
@@ -867,7 +858,6 @@ impl FluxgateConfig {
             profile: toml::Table::new(),
             timeout_ms: default_ascii_timeout_ms(),
             probe_samples: default_probe_samples(),
-            polarity: default_polarity(),
         }
     }
 }
@@ -1092,6 +1082,11 @@ mod tests {
         assert!(e.to_string().contains("timeout"), "{e}");
         let bad = EXAMPLE.replace("[scalar]", "[scalr]");
         assert!(toml::from_str::<DevicesConfig>(&bad).is_err());
+        // The sign of the output is the instrument's (`instrument.residual_sign`), not the
+        // driver's.
+        let bad = EXAMPLE.replace("timeout_ms = 800", "timeout_ms = 800\npolarity = -1");
+        let e = toml::from_str::<DevicesConfig>(&bad).unwrap_err();
+        assert!(e.to_string().contains("unknown field `polarity`"), "{e}");
     }
 
     #[test]

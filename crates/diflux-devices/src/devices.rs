@@ -226,7 +226,6 @@ pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
         ),
         r.fluxgate.clone(),
         scale,
-        c.fluxgate.polarity,
         c.fluxgate.probe_samples,
     ));
     let mark_detector = match (&c.mark_detector, &r.mark_detector) {

@@ -15,7 +15,7 @@ pub struct RunSettings {
     /// Fluxgate samples averaged per reading.
     pub fluxgate_samples: u16,
     /// Sign of the probe's residual as mounted (`instrument.residual_sign`, +1 or −1), applied
-    /// to every fluxgate reading on top of the electronics' own polarity.
+    /// to every fluxgate reading; the driver passes the electronics' value on unchanged.
     pub residual_sign: f64,
 }
 

@@ -16,7 +16,6 @@ pub struct AsciiFluxgate {
     unit: AsciiUnit,
     profile: FluxgateProfile,
     time_scale: f64,
-    polarity: f64,
     probe_samples: u16,
 }
 
@@ -25,14 +24,12 @@ impl AsciiFluxgate {
         unit: AsciiUnit,
         profile: FluxgateProfile,
         time_scale: f64,
-        polarity: i8,
         probe_samples: u16,
     ) -> Self {
         Self {
             unit,
             profile,
             time_scale,
-            polarity: f64::from(polarity),
             probe_samples,
         }
     }
@@ -106,7 +103,7 @@ impl Fluxgate for AsciiFluxgate {
         let line = self.unit.query(&request, self.timeout_for(samples)).await?;
         let r = decode(&line, samples, &self.profile).map_err(|k| self.error(k))?;
         Ok(FluxgateReading {
-            mean_nt: self.polarity * r.mean_nt,
+            mean_nt: r.mean_nt,
             std_nt: r.std_nt,
             samples: r.samples,
         })
