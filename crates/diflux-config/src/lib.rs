@@ -52,6 +52,9 @@ pub struct Config {
     pub schedule: ScheduleConfig,
     /// What one observation consists of.
     pub plan: Plan,
+    /// Limits of the quality checks of every reduced set.
+    #[serde(default)]
+    pub quality: Quality,
     /// The SQLite database.
     #[serde(default)]
     pub database: Database,
@@ -232,6 +235,37 @@ pub struct Scalar {
     /// The newest F value may be at most this old when an observation starts, seconds.
     #[serde(default = "defaults::max_staleness_s")]
     pub max_staleness_s: f64,
+}
+
+/// Limits of the quality checks: a reduced set beyond one is stored flagged, never silently
+/// as good.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Quality {
+    /// Largest fluxgate residual RMS of the exact fit, nT.
+    #[serde(default = "defaults::max_residual_rms_nt")]
+    pub max_residual_rms_nt: f64,
+    /// Largest difference between the sensor offset S0 of the D half and of the I half, nT.
+    #[serde(default = "defaults::max_offset_difference_nt")]
+    pub max_offset_difference_nt: f64,
+    /// Largest difference between ε·Z of the D half and of the I half, nT.
+    #[serde(default = "defaults::max_epsilon_z_difference_nt")]
+    pub max_epsilon_z_difference_nt: f64,
+    /// Largest departure of a baseline from the median of the last fortnight's, nT (D0 as
+    /// D0·H).
+    #[serde(default = "defaults::max_baseline_jump_nt")]
+    pub max_baseline_jump_nt: f64,
+}
+
+impl Default for Quality {
+    fn default() -> Self {
+        Quality {
+            max_residual_rms_nt: defaults::max_residual_rms_nt(),
+            max_offset_difference_nt: defaults::max_offset_difference_nt(),
+            max_epsilon_z_difference_nt: defaults::max_epsilon_z_difference_nt(),
+            max_baseline_jump_nt: defaults::max_baseline_jump_nt(),
+        }
+    }
 }
 
 /// When observations run.
@@ -457,6 +491,22 @@ pub mod defaults {
     /// `logging.format`.
     pub fn log_format() -> LogFormat {
         LogFormat::Auto
+    }
+    /// `quality.max_residual_rms_nt`.
+    pub fn max_residual_rms_nt() -> f64 {
+        1.0
+    }
+    /// `quality.max_offset_difference_nt`.
+    pub fn max_offset_difference_nt() -> f64 {
+        2.0
+    }
+    /// `quality.max_epsilon_z_difference_nt`.
+    pub fn max_epsilon_z_difference_nt() -> f64 {
+        3.0
+    }
+    /// `quality.max_baseline_jump_nt`.
+    pub fn max_baseline_jump_nt() -> f64 {
+        5.0
     }
 }
 
@@ -725,6 +775,32 @@ impl Config {
             }
         }
         c.positive("scalar.max_staleness_s", sc.max_staleness_s, 86_400.0, "s");
+
+        let q = &self.quality;
+        c.positive(
+            "quality.max_residual_rms_nt",
+            q.max_residual_rms_nt,
+            100.0,
+            "nT",
+        );
+        c.positive(
+            "quality.max_offset_difference_nt",
+            q.max_offset_difference_nt,
+            1000.0,
+            "nT",
+        );
+        c.positive(
+            "quality.max_epsilon_z_difference_nt",
+            q.max_epsilon_z_difference_nt,
+            1000.0,
+            "nT",
+        );
+        c.positive(
+            "quality.max_baseline_jump_nt",
+            q.max_baseline_jump_nt,
+            10_000.0,
+            "nT",
+        );
 
         let sch = &self.schedule;
         if sch.times.is_empty() {

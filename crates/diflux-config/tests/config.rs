@@ -1,7 +1,7 @@
 //! Parsing and checking the daemon configuration: every error class names its key.
 
 use diflux_config::{
-    Cadence, Config, ConfigErrors, FilePattern, Orientation, SIMULATED_TOML, ScalarSource,
+    Cadence, Config, ConfigErrors, FilePattern, Orientation, Quality, SIMULATED_TOML, ScalarSource,
 };
 use diflux_schedule::{DisturbanceAction, MissedRunPolicy};
 use jiff::civil::date;
@@ -94,6 +94,72 @@ fn defaults_fill_optional_keys() {
     assert_eq!(c.logging.level, "info");
     assert!(c.devices.is_empty());
     assert!(c.sim.is_none());
+}
+
+#[test]
+fn quality_limits_are_keys_with_todays_defaults_and_checked_ranges() {
+    let defaults = Quality {
+        max_residual_rms_nt: 1.0,
+        max_offset_difference_nt: 2.0,
+        max_epsilon_z_difference_nt: 3.0,
+        max_baseline_jump_nt: 5.0,
+    };
+    assert_eq!(Quality::default(), defaults);
+    assert_eq!(Config::simulated().quality, defaults);
+    let c = Config::from_toml(&with_table(|t| {
+        t.remove("quality");
+    }))
+    .unwrap();
+    assert_eq!(c.quality, defaults);
+    let c = Config::from_toml(&with_table(|t| {
+        let q = section(t, "quality");
+        q.clear();
+        q.insert("max_baseline_jump_nt".into(), 8.into());
+    }))
+    .unwrap();
+    assert_eq!(
+        c.quality,
+        Quality {
+            max_baseline_jump_nt: 8.0,
+            ..defaults
+        }
+    );
+
+    let e = errors(&edit("max_baseline_jump_nt", "max_baseline_jump"));
+    assert_eq!(e.paths(), ["quality.max_baseline_jump"]);
+    assert!(
+        e.to_string()
+            .contains("unknown field `max_baseline_jump`, expected one of `max_residual_rms_nt`"),
+        "{e}"
+    );
+
+    let e = errors(&with_table(|t| {
+        let q = section(t, "quality");
+        q.insert("max_residual_rms_nt".into(), 0.into());
+        q.insert("max_offset_difference_nt".into(), f64::NAN.into());
+        q.insert("max_epsilon_z_difference_nt".into(), (-3.0).into());
+        q.insert("max_baseline_jump_nt".into(), 1e6.into());
+    }));
+    assert_eq!(
+        e.paths(),
+        [
+            "quality.max_residual_rms_nt",
+            "quality.max_offset_difference_nt",
+            "quality.max_epsilon_z_difference_nt",
+            "quality.max_baseline_jump_nt",
+        ],
+        "{e}"
+    );
+    let msg = e.to_string();
+    for want in [
+        "quality.max_residual_rms_nt: 0 nT must be greater than 0 and at most 100 nT",
+        "quality.max_offset_difference_nt: NaN is not a finite number",
+        "quality.max_epsilon_z_difference_nt: -3 nT must be greater than 0 and at most 1000 nT",
+        "quality.max_baseline_jump_nt: 1000000 nT must be greater than 0 and at most 10000 nT",
+    ] {
+        assert!(msg.contains(want), "missing {want:?} in:\n{msg}");
+    }
+    assert!(e.errors.iter().all(|x| x.location.is_some()), "{e}");
 }
 
 #[test]

@@ -100,6 +100,16 @@ pub fn variometer_source(config: &Config) -> Result<Variometer, String> {
     .map_err(|e| format!("variometer: {e}"))
 }
 
+/// How a configuration has the sets of its observations reduced and judged.
+pub fn reduce_settings(config: &Config) -> ReduceSettings {
+    ReduceSettings {
+        orientation: orientation(config),
+        delta_f_nt: config.pier.delta_f_nt,
+        limits: Limits::default(),
+        quality: QualityLimits::from(&config.quality),
+    }
+}
+
 fn orientation(config: &Config) -> Orientation {
     match config.variometer.orientation {
         ConfigOrientation::Hez => Orientation::Hez,
@@ -386,12 +396,7 @@ impl<C: Clock> Station<'_, C> {
                 }
             };
         }
-        let reduce_settings = ReduceSettings {
-            orientation: orientation(self.config),
-            delta_f_nt: self.config.pier.delta_f_nt,
-            limits: Limits::default(),
-            quality: QualityLimits::default(),
-        };
+        let reduce_settings = reduce_settings(self.config);
         let mut observation = outcome.observation;
         if self.config.scalar.source == ScalarSource::Variometer {
             let mut v = self.variometer.lock().unwrap_or_else(|p| p.into_inner());

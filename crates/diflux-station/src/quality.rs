@@ -4,7 +4,7 @@
 use diflux_model::angles::ARCSEC;
 use diflux_model::{Baseline, Reduction};
 
-/// Limits of the quality checks.
+/// Limits of the quality checks (the configuration's `[quality]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct QualityLimits {
     /// Largest fluxgate residual RMS of the exact fit (nT).
@@ -18,14 +18,22 @@ pub struct QualityLimits {
     pub max_baseline_jump_nt: f64,
 }
 
+impl From<&diflux_config::Quality> for QualityLimits {
+    fn from(q: &diflux_config::Quality) -> Self {
+        Self {
+            max_residual_rms_nt: q.max_residual_rms_nt,
+            max_offset_difference_nt: q.max_offset_difference_nt,
+            max_epsilon_z_difference_nt: q.max_epsilon_z_difference_nt,
+            max_baseline_jump_nt: q.max_baseline_jump_nt,
+        }
+    }
+}
+
+/// The defaults of the `[quality]` keys, so that code without a configuration (manual imports,
+/// evaluations) judges sets as the daemon does by default.
 impl Default for QualityLimits {
     fn default() -> Self {
-        Self {
-            max_residual_rms_nt: 1.0,
-            max_offset_difference_nt: 2.0,
-            max_epsilon_z_difference_nt: 3.0,
-            max_baseline_jump_nt: 5.0,
-        }
+        Self::from(&diflux_config::Quality::default())
     }
 }
 

@@ -1,13 +1,12 @@
 //! Raw readings stored by the pipeline rebuild the same set: reprocessing adds a result equal
 //! to the stored one, beside it.
 
+mod common;
+
+use common::synthetic;
 use diflux_config::Config;
-use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_tau};
-use diflux_model::instrument::inclinometer_dips;
-use diflux_model::paper::{SplitMix64, random_errors};
-use diflux_model::synthetic::synthetic_set_with_variometer;
-use diflux_model::{Baseline, Limits, Orientation};
-use diflux_sequencer::{MarkScan, Measurement, Observation, PositionReading, SetRecord};
+use diflux_model::angles::{ARCSEC, DEG};
+use diflux_model::{Limits, Orientation};
 use diflux_station::pipeline::{self, ReduceSettings};
 use diflux_station::quality::QualityLimits;
 use diflux_station::reprocess::reprocess;
@@ -16,64 +15,9 @@ use diflux_store::{self as store, Store};
 #[tokio::test]
 async fn reprocessing_rebuilds_the_stored_set_exactly() {
     let config = Config::simulated();
-    let mark_azimuth = config.mark.azimuth_deg * DEG;
-    let offset = 123.4567 * DEG; // true azimuth = raw circle + offset
-    let baseline = Baseline::Hez {
-        n0: 27_100.0,
-        d0: -4.9 * DEG,
-        z0: 41_800.0,
-    };
-    let t0 = 1_796_000_000.0;
-    let variometer = |t: f64| [3.0 * ((t - t0) / 300.0).sin(), 1.5, -2.0 + 0.001 * (t - t0)];
-    let mut errors = random_errors(&mut SplitMix64::new(9), 10.0 * ARCMIN);
-    let tilt = (25.0 * ARCSEC, -40.0 * ARCSEC);
-    errors.tilt = [tilt; 8];
-    let set = synthetic_set_with_variometer(&baseline, variometer, &errors, t0, 40.0, 1);
-    let readings = set
-        .readings
-        .iter()
-        .map(|r| {
-            let (along, across) = inclinometer_dips(r.pose.phi, tilt.0, tilt.1);
-            PositionReading {
-                position: r.position.unwrap(),
-                moves: 1,
-                measurement: Measurement {
-                    time: r.time,
-                    duration_s: 1.0,
-                    phi: wrap_tau(r.pose.phi - offset),
-                    beta: r.pose.beta,
-                    s_nt: r.s_nt,
-                    s_std_nt: 0.1,
-                    samples: 10,
-                    saturated: false,
-                    dip_along: along + 5.0 * ARCSEC,
-                    dip_across: across - 3.0 * ARCSEC,
-                    scalar_nt: r.scalar_nt.map(|f| f - config.pier.delta_f_nt),
-                },
-            }
-        })
-        .collect();
-    let up = wrap_tau(mark_azimuth - offset);
-    let observation = Observation {
-        mark_upright: MarkScan {
-            times: (t0 - 100.0, t0 - 90.0),
-            points: vec![(up, 0.0, 0.9)],
-            peak_circle: up,
-        },
-        mark_inverted: MarkScan {
-            times: (t0 - 80.0, t0 - 70.0),
-            points: vec![(
-                wrap_tau(up + std::f64::consts::PI),
-                std::f64::consts::PI,
-                0.9,
-            )],
-            peak_circle: wrap_tau(up + std::f64::consts::PI),
-        },
-        circle_offset: offset,
-        sets: vec![SetRecord { readings }],
-        moves: 8,
-        rejected_readings: 0,
-    };
+    let observation = synthetic::observation(&config);
+    let variometer = synthetic::variometer;
+    let t0 = synthetic::T0;
     let settings = ReduceSettings {
         orientation: Orientation::Hez,
         delta_f_nt: config.pier.delta_f_nt,

@@ -1,6 +1,9 @@
-//! A simulator and the drivers connected to it, for the station's integration tests.
+//! A simulator and the drivers connected to it, and recorded observations without an
+//! instrument ([`synthetic`]), for the station's integration tests.
 
 #![allow(dead_code)]
+
+pub mod synthetic;
 
 use diflux_devices::config::ModbusVia;
 use diflux_devices::{Devices, connect};
