@@ -174,6 +174,16 @@ impl Series {
             .find(|(_, v)| v[..3].iter().all(Option::is_some))
             .map(|(t, _)| *t)
     }
+
+    /// Time of the last sample with a valid value in column `c`.
+    pub fn latest_time_in(&self, c: usize) -> Option<f64> {
+        self.times
+            .iter()
+            .zip(&self.values)
+            .rev()
+            .find(|(_, v)| v[c].is_some())
+            .map(|(t, _)| *t)
+    }
 }
 
 fn ts(t: f64) -> Timestamp {
@@ -298,7 +308,7 @@ pub struct VarioValues {
 pub struct VariometerConfig {
     /// Directory of the daily files.
     pub dir: PathBuf,
-    /// File name pattern: `{iaga}` (lower case), `{IAGA}`, `{yyyy}`, `{mm}`, `{dd}`,
+    /// File name pattern: `{iaga}` (lower case), `{IAGA}`, `{yyyy}`, `{yy}`, `{mm}`, `{dd}`,
     /// `{yyyymmdd}`, `{doy}` (3 digits). E.g. `{iaga}{yyyymmdd}vsec.sec`.
     pub pattern: String,
     /// The station's IAGA code.
@@ -340,6 +350,7 @@ pub fn expand_pattern(pattern: &str, iaga: &str, day: Date) -> Result<String, Va
             "iaga" => iaga.to_ascii_lowercase(),
             "IAGA" => iaga.to_ascii_uppercase(),
             "yyyy" => format!("{:04}", day.year()),
+            "yy" => format!("{:02}", day.year().rem_euclid(100)),
             "mm" => format!("{:02}", day.month()),
             "dd" => format!("{:02}", day.day()),
             "yyyymmdd" => format!("{:04}{:02}{:02}", day.year(), day.month(), day.day()),
@@ -505,6 +516,36 @@ impl Variometer {
                 && let Some(t) = s.latest_vector_time()
             {
                 return Ok(Some(ts(t)));
+            }
+            match d.yesterday() {
+                Ok(y) => d = y,
+                Err(_) => break,
+            }
+        }
+        Ok(None)
+    }
+
+    /// Time of the newest valid value of `element` (e.g. `'F'` in a scalar magnetometer's
+    /// files), looking back from `now` over at most `days` daily files; `None` when there is
+    /// none. Files without that element are an error.
+    pub fn latest_element_sample(
+        &mut self,
+        element: char,
+        now: Timestamp,
+        days: u32,
+    ) -> Result<Option<Timestamp>, VariometerError> {
+        let mut d = jiff::tz::TimeZone::UTC.to_datetime(now).date();
+        for _ in 0..days.max(1) {
+            if let Some(s) = self.day(d)? {
+                let c = s
+                    .column_of(element)
+                    .ok_or_else(|| VariometerError::NoElement {
+                        element,
+                        columns: s.elements.iter().collect(),
+                    })?;
+                if let Some(t) = s.latest_time_in(c) {
+                    return Ok(Some(ts(t)));
+                }
             }
             match d.yesterday() {
                 Ok(y) => d = y,

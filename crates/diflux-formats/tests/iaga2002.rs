@@ -444,6 +444,40 @@ fn rereads_a_growing_file_and_reports_freshness() {
 }
 
 #[test]
+fn freshness_of_one_element() {
+    // A scalar magnetometer's record: F until 10:00:01, then missing; no vector.
+    let dir = scratch("vario-element");
+    write_day(
+        &dir,
+        "tst20260104vsec.sec",
+        vec![
+            sample("2026-01-04T10:00:00Z", [88888.0, 88888.0, 88888.0, 48000.0]),
+            sample("2026-01-04T10:00:01Z", [88888.0, 88888.0, 88888.0, 48001.0]),
+            sample("2026-01-04T10:00:02Z", [88888.0, 88888.0, 88888.0, 99999.0]),
+        ],
+    );
+    let mut v = source(dir, GapLimits::default());
+    let now = t("2026-01-04T10:05:00Z");
+    assert_eq!(
+        v.latest_element_sample('F', now, 1).unwrap(),
+        Some(t("2026-01-04T10:00:01Z"))
+    );
+    assert_eq!(v.latest_sample(now, 1).unwrap(), None);
+    // Yesterday's file is looked at only when asked for.
+    let tomorrow = t("2026-01-05T00:10:00Z");
+    assert_eq!(v.latest_element_sample('F', tomorrow, 1).unwrap(), None);
+    assert_eq!(
+        v.latest_element_sample('F', tomorrow, 2).unwrap(),
+        Some(t("2026-01-04T10:00:01Z"))
+    );
+    let e = v.latest_element_sample('G', now, 1).unwrap_err();
+    assert!(
+        matches!(e, VariometerError::NoElement { element: 'G', .. }),
+        "{e}"
+    );
+}
+
+#[test]
 fn activity_over_a_window() {
     let s = Series {
         elements: ['H', 'E', 'Z', 'F'],
@@ -502,6 +536,10 @@ fn file_name_patterns() {
     assert_eq!(
         variometer::expand_pattern("{yyyy}-{mm}-{dd}", "x", d).unwrap(),
         "2026-03-07"
+    );
+    assert_eq!(
+        variometer::expand_pattern("{iaga}{yy}{doy}.sec", "WIC", d).unwrap(),
+        "wic26066.sec"
     );
     assert!(variometer::expand_pattern("{iaga}{date}.sec", "x", d).is_err());
     assert!(variometer::expand_pattern("{iaga", "x", d).is_err());

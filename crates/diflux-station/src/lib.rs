@@ -9,6 +9,7 @@ pub mod pipeline;
 pub mod quality;
 pub mod reprocess;
 pub mod runner;
+pub mod scalar;
 pub mod simulated;
 
 pub use clock::{Clock, SystemClock};

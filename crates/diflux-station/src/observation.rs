@@ -6,12 +6,15 @@ use crate::clock::Clock;
 use crate::pipeline::{self, ReduceSettings, ReducedSet, timestamp};
 use crate::quality::QualityLimits;
 use crate::runner::{Progress, RunSettings, run_sequence};
+use crate::scalar::ScalarFiles;
 use diflux_config::{Config, Orientation as ConfigOrientation, ScalarSource};
 use diflux_devices::Devices;
-use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
+use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig, unix_seconds};
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_tau};
 use diflux_model::{Baseline, Field, Limits, Orientation, Position};
-use diflux_sequencer::{MarkPlan, Plan, Prediction, SequenceError, Sequencer, Strategy};
+use diflux_sequencer::{
+    MarkPlan, Observation, Plan, Prediction, SequenceError, Sequencer, Strategy,
+};
 use diflux_store::{self as store, Store};
 use jiff::Timestamp;
 use std::f64::consts::PI;
@@ -63,7 +66,7 @@ pub enum Outcome {
     },
     /// Refused before the instrument moved, or failed during the run; recorded as an attempt.
     Failed {
-        /// Where: `pre-check`, `config`, `sequence`...
+        /// Where: `pre-check`, `config`, `sequence`, `scalar`...
         stage: String,
         /// Why.
         reason: String,
@@ -83,21 +86,43 @@ pub fn variometer_source(config: &Config) -> Result<Variometer, String> {
     let v = &config.variometer;
     let pattern = v
         .file_pattern
-        .clone()
-        .unwrap_or_else(|| v.cadence.default_pattern().to_string());
-    // The configuration writes dates strftime-style; the reader takes braces.
-    let pattern = pattern
-        .replace("%Y", "{yyyy}")
-        .replace("%m", "{mm}")
-        .replace("%d", "{dd}")
-        .replace("%j", "{doy}");
+        .as_deref()
+        .unwrap_or(v.cadence.default_pattern());
     Variometer::new(VariometerConfig {
         dir: v.directory.clone(),
-        pattern,
+        pattern: reader_pattern(pattern),
         iaga: config.station.iaga_code.clone(),
         gaps: GapLimits::default(),
     })
     .map_err(|e| format!("variometer: {e}"))
+}
+
+/// A file name pattern of the configuration (`%Y`, `%y`, `%m`, `%d`, `%j`, `%%`: see
+/// [`diflux_config::FilePattern`]) in the placeholders of the IAGA-2002 reader.
+pub fn reader_pattern(pattern: &str) -> String {
+    let mut out = String::with_capacity(pattern.len() + 8);
+    let mut chars = pattern.chars();
+    while let Some(ch) = chars.next() {
+        if ch != '%' {
+            out.push(ch);
+            continue;
+        }
+        match chars.next() {
+            Some('Y') => out.push_str("{yyyy}"),
+            Some('y') => out.push_str("{yy}"),
+            Some('m') => out.push_str("{mm}"),
+            Some('d') => out.push_str("{dd}"),
+            Some('j') => out.push_str("{doy}"),
+            Some('%') => out.push('%'),
+            // The configuration's check refuses anything else; kept as written.
+            Some(other) => {
+                out.push('%');
+                out.push(other);
+            }
+            None => out.push('%'),
+        }
+    }
+    out
 }
 
 /// How a configuration has the sets of its observations reduced and judged.
@@ -145,8 +170,9 @@ impl<C: Clock> Station<'_, C> {
         })
     }
 
-    /// Devices answer, the instrument is level enough, the variometer record is fresh.
-    async fn pre_check(&self) -> Result<(), String> {
+    /// Devices answer, the instrument is level enough, the variometer record (and the scalar
+    /// files, when F comes from them) are fresh.
+    async fn pre_check(&self, scalar: Option<&mut ScalarFiles>) -> Result<(), String> {
         let now = self.now();
         let staleness = self.config.variometer.max_staleness_s;
         let latest = {
@@ -168,6 +194,9 @@ impl<C: Clock> Station<'_, C> {
                 ));
             }
             Some(_) => {}
+        }
+        if let Some(files) = scalar {
+            files.check_fresh(now)?;
         }
         let report = diflux_devices::probe_devices(self.devices).await;
         if !report.ok() {
@@ -325,6 +354,50 @@ impl<C: Clock> Station<'_, C> {
         }
     }
 
+    /// Waits until the scalar files hold F at or after the last reading of `observation`, for as
+    /// long as it may still arrive (`scalar.max_staleness_s` after that reading): the file of
+    /// the current day is written with a delay, one-minute files by up to a minute. False
+    /// when a stop was requested meanwhile.
+    async fn await_scalar(
+        &self,
+        files: &mut ScalarFiles,
+        observation: &Observation,
+        stop: watch::Receiver<bool>,
+    ) -> bool {
+        const POLL_S: f64 = 5.0;
+        let Some(last) = observation
+            .sets
+            .iter()
+            .flat_map(|s| &s.readings)
+            .map(|r| r.measurement.time)
+            .reduce(f64::max)
+        else {
+            return true;
+        };
+        let mut told = false;
+        loop {
+            let now = self.clock.now();
+            match files.latest(timestamp(now)) {
+                Ok(Some(t)) if unix_seconds(t) >= last => return true,
+                // Waiting would not mend a file that does not read; the lookups name it.
+                Err(_) => return true,
+                _ if !files.may_still_arrive(last, now) => return true,
+                _ => {}
+            }
+            if *stop.borrow() {
+                return false;
+            }
+            if !told {
+                tracing::info!(
+                    "waiting for the scalar files to reach {} (the last reading)",
+                    timestamp(last)
+                );
+                told = true;
+            }
+            self.clock.sleep(POLL_S).await;
+        }
+    }
+
     /// Runs one observation. Errors are only the database's; everything else is an outcome.
     pub async fn observe(
         &self,
@@ -332,7 +405,11 @@ impl<C: Clock> Station<'_, C> {
         stop: watch::Receiver<bool>,
         progress: impl FnMut(Progress),
     ) -> StoreResult<Outcome> {
-        if let Err(reason) = self.pre_check().await {
+        let mut scalar_files = match ScalarFiles::from_config(self.config) {
+            Ok(files) => files,
+            Err(reason) => return self.fail("config", reason, &run).await,
+        };
+        if let Err(reason) = self.pre_check(scalar_files.as_mut()).await {
             return self.fail("pre-check", reason, &run).await;
         }
         let (prediction, basis, recent) = self.prediction().await?;
@@ -367,6 +444,7 @@ impl<C: Clock> Station<'_, C> {
                 .round()
                 .clamp(1.0, 1000.0) as u16,
         };
+        let stop_after_sequence = stop.clone();
         let outcome = run_sequence(
             Sequencer::new(plan, prediction),
             self.devices,
@@ -398,6 +476,30 @@ impl<C: Clock> Station<'_, C> {
         }
         let reduce_settings = reduce_settings(self.config);
         let mut observation = outcome.observation;
+        if let Some(files) = scalar_files.as_mut() {
+            if !self
+                .await_scalar(files, &observation, stop_after_sequence)
+                .await
+            {
+                let reason = "shutdown requested while waiting for the scalar files".to_string();
+                self.store
+                    .abort_observation(id, self.now(), "scalar", &reason)
+                    .await?;
+                return Ok(Outcome::Aborted { reason });
+            }
+            // Every reading needs its F: a set reduced with some of them missing would store a
+            // baseline the station's own record does not support.
+            if let Err(reason) = pipeline::scalar_from(&mut observation, &mut |t| files.f_at(t)) {
+                tracing::error!(stage = "scalar", "{reason}");
+                self.store
+                    .fail_observation(id, self.now(), "scalar", &reason)
+                    .await?;
+                return Ok(Outcome::Failed {
+                    stage: "scalar".into(),
+                    reason,
+                });
+            }
+        }
         if self.config.scalar.source == ScalarSource::Variometer {
             let mut v = self.variometer.lock().unwrap_or_else(|p| p.into_inner());
             for set in &mut observation.sets {

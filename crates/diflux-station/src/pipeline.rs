@@ -108,6 +108,23 @@ pub fn reduce_observation(
         .collect()
 }
 
+/// Sets every reading's scalar F to `scalar(t)` at the reading's own time (replacing what the
+/// runner recorded). The first reading without one is an error naming its set and position,
+/// after `scalar`'s own reason: no set is reduced with F from another source or none.
+pub fn scalar_from(
+    observation: &mut Observation,
+    scalar: &mut dyn FnMut(f64) -> Result<f64, String>,
+) -> Result<(), String> {
+    for (k, set) in observation.sets.iter_mut().enumerate() {
+        for r in &mut set.readings {
+            let f = scalar(r.measurement.time)
+                .map_err(|e| format!("{e} (set {}, reading {})", k + 1, r.position))?;
+            r.measurement.scalar_nt = Some(f);
+        }
+    }
+    Ok(())
+}
+
 /// Unix seconds to an instant (to the nanosecond).
 pub fn timestamp(seconds: f64) -> Timestamp {
     Timestamp::from_nanosecond((seconds * 1e9).round() as i128).unwrap_or(Timestamp::UNIX_EPOCH)

@@ -3,59 +3,9 @@
 
 mod common;
 
-use diflux_config::Config;
-use diflux_station::observation::{Outcome, Run, Station, variometer_source};
-use diflux_store::{Status, Store, Trigger};
-use std::sync::Mutex;
-
-async fn attempt(bench: &common::Bench, config: &Config, db: &str) -> (Outcome, Store) {
-    let path = bench.dir.join(db);
-    let store = Store::open(&path).await.unwrap();
-    let variometer = Mutex::new(variometer_source(config).unwrap());
-    let clock = diflux_station::simulated::SimulatedClock(bench.sim.clock());
-    // Let the simulator's variometer record catch up with its clock.
-    tokio::time::sleep(std::time::Duration::from_millis(1500)).await;
-    let station = Station {
-        config,
-        devices: &bench.devices,
-        store: &store,
-        variometer: &variometer,
-        clock: &clock,
-        software_version: "test",
-    };
-    let (_tx, rx) = tokio::sync::watch::channel(false);
-    let outcome = station
-        .observe(
-            Run {
-                trigger: Trigger::Manual,
-                scheduled_at: None,
-                attempt: 1,
-            },
-            rx,
-            |_| {},
-        )
-        .await
-        .unwrap();
-    (outcome, store)
-}
-
-fn config_for(bench: &common::Bench) -> Config {
-    let mut config = Config::simulated();
-    config.variometer.directory = bench.sim.devices().variometer_dir.clone();
-    config
-}
-
-async fn nothing_stored(store: &Store) -> usize {
-    let from = jiff::Timestamp::from_second(0).unwrap();
-    let to = jiff::Timestamp::from_second(4_000_000_000).unwrap();
-    let obs = store.observations_between(from, to).await.unwrap();
-    assert!(
-        store.last_good_result().await.unwrap().is_none(),
-        "a baseline was stored"
-    );
-    assert!(obs.iter().all(|o| o.status != Status::Complete), "{obs:?}");
-    store.attempts_between(from, to).await.unwrap().len()
-}
+use common::{attempt, config_for, nothing_stored};
+use diflux_station::observation::Outcome;
+use diflux_store::Status;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_silent_device_fails_the_pre_check() {
