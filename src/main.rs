@@ -1,6 +1,7 @@
 //! difluxd: station daemon for the automatic fluxgate theodolite (DI-flux).
 
 mod commands;
+mod logging;
 mod settings;
 
 use clap::{Parser, Subcommand};
@@ -130,20 +131,12 @@ pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
         .build()?)
 }
 
-/// Logs to standard error as readable text; `RUST_LOG` overrides the level.
-fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_writer(std::io::stderr)
-        .try_init();
-}
-
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_logging();
+    // `run` and `observe` log as their configuration's [logging] says, once it is read.
+    if !matches!(cli.command, Command::Run { .. } | Command::Observe { .. }) {
+        logging::init_default();
+    }
     let result = match cli.command {
         Command::Reduce { file, method } => commands::reduce::run(&file, method),
         Command::CheckConfig { file } => commands::check_config::run(&file),

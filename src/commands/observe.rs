@@ -106,6 +106,7 @@ pub fn run(options: Options) -> Result<()> {
             bail!("give --config FILE, or --simulate for the built-in simulated station")
         }
     };
+    crate::logging::init(&settings.config.logging);
     let rt = crate::runtime()?;
     rt.block_on(async move {
         if options.simulate {

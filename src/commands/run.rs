@@ -56,6 +56,7 @@ fn log_progress(p: Progress) {
 /// started in the same process (its `[sim]` section, its clock speed `speed`).
 pub fn run(path: &Path, db: Option<PathBuf>, simulate: bool, speed: Option<f64>) -> Result<()> {
     let mut settings = settings::load_or_fail(path)?;
+    crate::logging::init(&settings.config.logging);
     if let Some(db) = db {
         settings.config.database.path = db;
     }

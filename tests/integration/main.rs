@@ -3,5 +3,6 @@
 mod daemon;
 mod exports;
 mod helpers;
+mod logging;
 mod paper;
 mod reduce;

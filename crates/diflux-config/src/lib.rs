@@ -379,7 +379,8 @@ pub enum LogFormat {
     Auto,
     /// Readable text on stderr.
     Text,
-    /// Structured records to the systemd journal.
+    /// Structured records to the systemd journal (text on stderr, with a warning, when the
+    /// journal cannot be reached).
     Journald,
 }
 
