@@ -52,6 +52,9 @@ pub struct Config {
     pub schedule: ScheduleConfig,
     /// What one observation consists of.
     pub plan: Plan,
+    /// Limits of the quality checks of every reduced set.
+    #[serde(default)]
+    pub quality: Quality,
     /// The SQLite database.
     #[serde(default)]
     pub database: Database,
@@ -94,7 +97,7 @@ pub struct Instrument {
     /// Largest |residual| (nT) the fluxgate electronics measure linearly; beyond it, re-point.
     pub fluxgate_linear_range_nt: f64,
     /// Sign of the fluxgate output for a field along the sensor's positive axis: +1 or −1,
-    /// fixed by how the probe is wired.
+    /// fixed by how the probe is wired and mounted. The only sign applied to the readings.
     pub residual_sign: i64,
     /// Wait after a move before reading, seconds.
     #[serde(default = "defaults::settle_time_s")]
@@ -238,6 +241,37 @@ pub struct Scalar {
     pub max_staleness_s: f64,
 }
 
+/// Limits of the quality checks: a reduced set beyond one is stored flagged, never silently
+/// as good.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Quality {
+    /// Largest fluxgate residual RMS of the exact fit, nT.
+    #[serde(default = "defaults::max_residual_rms_nt")]
+    pub max_residual_rms_nt: f64,
+    /// Largest difference between the sensor offset S0 of the D half and of the I half, nT.
+    #[serde(default = "defaults::max_offset_difference_nt")]
+    pub max_offset_difference_nt: f64,
+    /// Largest difference between ε·Z of the D half and of the I half, nT.
+    #[serde(default = "defaults::max_epsilon_z_difference_nt")]
+    pub max_epsilon_z_difference_nt: f64,
+    /// Largest departure of a baseline from the median of the last fortnight's, nT (D0 as
+    /// D0·H).
+    #[serde(default = "defaults::max_baseline_jump_nt")]
+    pub max_baseline_jump_nt: f64,
+}
+
+impl Default for Quality {
+    fn default() -> Self {
+        Quality {
+            max_residual_rms_nt: defaults::max_residual_rms_nt(),
+            max_offset_difference_nt: defaults::max_offset_difference_nt(),
+            max_epsilon_z_difference_nt: defaults::max_epsilon_z_difference_nt(),
+            max_baseline_jump_nt: defaults::max_baseline_jump_nt(),
+        }
+    }
+}
+
 /// When observations run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -353,7 +387,8 @@ pub enum LogFormat {
     Auto,
     /// Readable text on stderr.
     Text,
-    /// Structured records to the systemd journal.
+    /// Structured records to the systemd journal (text on stderr, with a warning, when the
+    /// journal cannot be reached).
     Journald,
 }
 
@@ -473,6 +508,22 @@ pub mod defaults {
     /// `logging.format`.
     pub fn log_format() -> LogFormat {
         LogFormat::Auto
+    }
+    /// `quality.max_residual_rms_nt`.
+    pub fn max_residual_rms_nt() -> f64 {
+        1.0
+    }
+    /// `quality.max_offset_difference_nt`.
+    pub fn max_offset_difference_nt() -> f64 {
+        2.0
+    }
+    /// `quality.max_epsilon_z_difference_nt`.
+    pub fn max_epsilon_z_difference_nt() -> f64 {
+        3.0
+    }
+    /// `quality.max_baseline_jump_nt`.
+    pub fn max_baseline_jump_nt() -> f64 {
+        5.0
     }
 }
 
@@ -648,6 +699,9 @@ impl Config {
                 ),
             );
         }
+        if let Some(e) = removed_polarity(&self.devices, i.residual_sign) {
+            c.errors.push(e);
+        }
         c.range("instrument.settle_time_s", i.settle_time_s, 0.0, 600.0, "s");
         c.positive("instrument.max_tilt_arcsec", i.max_tilt_arcsec, 3600.0, "″");
         c.positive("instrument.stop_band_arcmin", i.stop_band_arcmin, 60.0, "′");
@@ -739,6 +793,32 @@ impl Config {
             }
         }
         c.positive("scalar.max_staleness_s", sc.max_staleness_s, 86_400.0, "s");
+
+        let q = &self.quality;
+        c.positive(
+            "quality.max_residual_rms_nt",
+            q.max_residual_rms_nt,
+            100.0,
+            "nT",
+        );
+        c.positive(
+            "quality.max_offset_difference_nt",
+            q.max_offset_difference_nt,
+            1000.0,
+            "nT",
+        );
+        c.positive(
+            "quality.max_epsilon_z_difference_nt",
+            q.max_epsilon_z_difference_nt,
+            1000.0,
+            "nT",
+        );
+        c.positive(
+            "quality.max_baseline_jump_nt",
+            q.max_baseline_jump_nt,
+            10_000.0,
+            "nT",
+        );
 
         let sch = &self.schedule;
         if sch.times.is_empty() {
@@ -942,6 +1022,33 @@ impl Config {
             minutes(d.window_min),
         )
     }
+}
+
+/// `devices.fluxgate.polarity` was a second sign of the fluxgate output, multiplied with
+/// `instrument.residual_sign`. It was merged into that key, and an old file that still has it
+/// must not lose a sign flip silently: the message says which `residual_sign` gives the sign
+/// that was applied before. (The `[devices]` section would reject it too, but only as an
+/// unknown field.)
+fn removed_polarity(devices: &toml::Table, residual_sign: i64) -> Option<ConfigError> {
+    let polarity = devices.get("fluxgate")?.as_table()?.get("polarity")?;
+    let what_to_do = match polarity.as_integer() {
+        Some(p @ (1 | -1)) if residual_sign == 1 || residual_sign == -1 => format!(
+            "remove it and set instrument.residual_sign = {} (instrument.residual_sign {} \
+             times polarity {}: the sign that was applied)",
+            p * residual_sign,
+            residual_sign,
+            p
+        ),
+        _ => "remove it and set instrument.residual_sign to the sign of the probe as mounted"
+            .to_string(),
+    };
+    Some(ConfigError::new(
+        "devices.fluxgate.polarity",
+        format!(
+            "is no longer a key: the sign of the fluxgate output is instrument.residual_sign \
+             alone; {what_to_do}"
+        ),
+    ))
 }
 
 fn minutes(m: u32) -> SignedDuration {

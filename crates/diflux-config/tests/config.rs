@@ -1,7 +1,7 @@
 //! Parsing and checking the daemon configuration: every error class names its key.
 
 use diflux_config::{
-    Cadence, Config, ConfigErrors, FilePattern, Orientation, SIMULATED_TOML, ScalarSource,
+    Cadence, Config, ConfigErrors, FilePattern, Orientation, Quality, SIMULATED_TOML, ScalarSource,
 };
 use diflux_schedule::{DisturbanceAction, MissedRunPolicy};
 use jiff::civil::date;
@@ -97,6 +97,72 @@ fn defaults_fill_optional_keys() {
 }
 
 #[test]
+fn quality_limits_are_keys_with_todays_defaults_and_checked_ranges() {
+    let defaults = Quality {
+        max_residual_rms_nt: 1.0,
+        max_offset_difference_nt: 2.0,
+        max_epsilon_z_difference_nt: 3.0,
+        max_baseline_jump_nt: 5.0,
+    };
+    assert_eq!(Quality::default(), defaults);
+    assert_eq!(Config::simulated().quality, defaults);
+    let c = Config::from_toml(&with_table(|t| {
+        t.remove("quality");
+    }))
+    .unwrap();
+    assert_eq!(c.quality, defaults);
+    let c = Config::from_toml(&with_table(|t| {
+        let q = section(t, "quality");
+        q.clear();
+        q.insert("max_baseline_jump_nt".into(), 8.into());
+    }))
+    .unwrap();
+    assert_eq!(
+        c.quality,
+        Quality {
+            max_baseline_jump_nt: 8.0,
+            ..defaults
+        }
+    );
+
+    let e = errors(&edit("max_baseline_jump_nt", "max_baseline_jump"));
+    assert_eq!(e.paths(), ["quality.max_baseline_jump"]);
+    assert!(
+        e.to_string()
+            .contains("unknown field `max_baseline_jump`, expected one of `max_residual_rms_nt`"),
+        "{e}"
+    );
+
+    let e = errors(&with_table(|t| {
+        let q = section(t, "quality");
+        q.insert("max_residual_rms_nt".into(), 0.into());
+        q.insert("max_offset_difference_nt".into(), f64::NAN.into());
+        q.insert("max_epsilon_z_difference_nt".into(), (-3.0).into());
+        q.insert("max_baseline_jump_nt".into(), 1e6.into());
+    }));
+    assert_eq!(
+        e.paths(),
+        [
+            "quality.max_residual_rms_nt",
+            "quality.max_offset_difference_nt",
+            "quality.max_epsilon_z_difference_nt",
+            "quality.max_baseline_jump_nt",
+        ],
+        "{e}"
+    );
+    let msg = e.to_string();
+    for want in [
+        "quality.max_residual_rms_nt: 0 nT must be greater than 0 and at most 100 nT",
+        "quality.max_offset_difference_nt: NaN is not a finite number",
+        "quality.max_epsilon_z_difference_nt: -3 nT must be greater than 0 and at most 1000 nT",
+        "quality.max_baseline_jump_nt: 1000000 nT must be greater than 0 and at most 10000 nT",
+    ] {
+        assert!(msg.contains(want), "missing {want:?} in:\n{msg}");
+    }
+    assert!(e.errors.iter().all(|x| x.location.is_some()), "{e}");
+}
+
+#[test]
 fn toml_syntax_errors_give_line_and_column() {
     let e = errors(&edit("[instrument]\n", "[instrument\n"));
     assert_eq!(e.errors.len(), 1);
@@ -136,6 +202,46 @@ fn unknown_keys_are_errors_at_every_level() {
 
     let e = errors(&edit("declination_deg", "declination = 1\ndeclination_deg"));
     assert_eq!(e.paths(), ["plan.first_night.declination"]);
+}
+
+#[test]
+fn the_merged_fluxgate_polarity_is_refused_with_the_sign_to_use() {
+    let fluxgate = "serial = { port = \"/tmp/diflux-sim/fluxgate\" }\n";
+    let e = errors(&edit(fluxgate, &format!("{fluxgate}polarity = -1\n")));
+    assert_eq!(e.paths(), ["devices.fluxgate.polarity"]);
+    let msg = e.to_string();
+    assert!(
+        msg.contains("the sign of the fluxgate output is instrument.residual_sign alone")
+            && msg.contains(
+                "set instrument.residual_sign = -1 (instrument.residual_sign 1 times polarity -1"
+            ),
+        "{msg}"
+    );
+    let line = SIMULATED_TOML[..SIMULATED_TOML.find(fluxgate).unwrap()]
+        .matches('\n')
+        .count()
+        + 2;
+    assert_eq!(e.errors[0].location.map(|l| l.0), Some(line), "{e}");
+
+    // Two flips cancel; a polarity of 1 is still refused (the key is gone).
+    let text = edit(fluxgate, &format!("{fluxgate}polarity = -1\n")).replacen(
+        "residual_sign = 1",
+        "residual_sign = -1",
+        1,
+    );
+    let msg = errors(&text).to_string();
+    assert!(msg.contains("set instrument.residual_sign = 1 "), "{msg}");
+    let msg = errors(&edit(fluxgate, &format!("{fluxgate}polarity = 1\n"))).to_string();
+    assert!(msg.contains("set instrument.residual_sign = 1 "), "{msg}");
+    let msg = errors(&edit(
+        fluxgate,
+        &format!("{fluxgate}polarity = \"reversed\"\n"),
+    ))
+    .to_string();
+    assert!(
+        msg.contains("set instrument.residual_sign to the sign of the probe as mounted"),
+        "{msg}"
+    );
 }
 
 #[test]

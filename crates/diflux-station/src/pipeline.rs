@@ -34,7 +34,7 @@ pub struct ReducedSet {
     pub record: SetRecord,
     /// The tilt (A, B) fitted from the inclinometer, radians, when it could be.
     pub tilt: Option<(f64, f64)>,
-    /// The variometer values used, per reading.
+    /// The variometer values used, one per recorded reading in the record's order.
     pub variometer: Vec<Option<[f64; 3]>>,
     /// The exact reduction, or why the set could not be completed or reduced.
     pub exact: Result<Reduction, SetError>,
@@ -75,20 +75,18 @@ pub fn reduce_observation(
         .iter()
         .map(|record| {
             let input = reading_set(record, &options, variometer);
-            let (tilt, var) = match &input {
-                Ok(set) => (
-                    set.readings.first().map(|r| (r.pose.tilt_a, r.pose.tilt_b)),
-                    set.readings.iter().map(|r| r.variometer).collect(),
-                ),
-                Err(_) => (
-                    None,
-                    record
-                        .readings
-                        .iter()
-                        .map(|r| variometer(r.measurement.time))
-                        .collect(),
-                ),
-            };
+            let tilt = input
+                .as_ref()
+                .ok()
+                .and_then(|set| set.readings.first())
+                .map(|r| (r.pose.tilt_a, r.pose.tilt_b));
+            // One value per recorded reading, in the record's order (scale readings included),
+            // as the store keeps them beside the raw readings.
+            let var = record
+                .readings
+                .iter()
+                .map(|r| variometer(r.measurement.time))
+                .collect();
             let run = |method| -> Result<Reduction, SetError> {
                 let set = input.clone()?;
                 Ok(reduce(&set, method)?)
@@ -109,6 +107,23 @@ pub fn reduce_observation(
             }
         })
         .collect()
+}
+
+/// Sets every reading's scalar F to `scalar(t)` at the reading's own time (replacing what the
+/// runner recorded). The first reading without one is an error naming its set and position,
+/// after `scalar`'s own reason: no set is reduced with F from another source or none.
+pub fn scalar_from(
+    observation: &mut Observation,
+    scalar: &mut dyn FnMut(f64) -> Result<f64, String>,
+) -> Result<(), String> {
+    for (k, set) in observation.sets.iter_mut().enumerate() {
+        for r in &mut set.readings {
+            let f = scalar(r.measurement.time)
+                .map_err(|e| format!("{e} (set {}, reading {})", k + 1, r.position))?;
+            r.measurement.scalar_nt = Some(f);
+        }
+    }
+    Ok(())
 }
 
 /// Unix seconds to an instant (to the nanosecond).
@@ -240,7 +255,9 @@ pub fn completed_observation(
                 readings.push(mark_reading("MarkUp", &observation.mark_upright));
                 readings.push(mark_reading("MarkDown", &observation.mark_inverted));
             }
-            for (r, var) in set.record.readings.iter().zip(&set.variometer) {
+            // Every recorded reading is stored, whatever the variometer had for it.
+            for (k, r) in set.record.readings.iter().enumerate() {
+                let var = set.variometer.get(k).copied().flatten();
                 let m = &r.measurement;
                 // The reading's averaging interval is centred on its time.
                 let half = 0.5 * m.duration_s;
