@@ -14,7 +14,7 @@ mod record;
 mod sequencer;
 mod to_set;
 
-pub use mark::{MarkFit, fit_mark_peak};
+pub use mark::{MarkFit, MarkFitError, fit_mark_peak, try_fit_mark_peak};
 pub use plan::{MarkPlan, Plan, Prediction, Strategy};
 pub use record::{MarkScan, Measurement, Observation, PositionReading, SetRecord};
 pub use sequencer::{Action, Event, Note, SequenceError, Sequencer};

@@ -9,30 +9,71 @@ pub struct MarkFit {
     pub peak: f64,
 }
 
-/// Fits the return-signal peak of `(circle, signal)` points: the background (the median level)
-/// is removed, then a weighted least-squares parabola goes through the logarithm of the
+/// Why a scan gave no peak.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum MarkFitError {
+    /// Fewer than three usable points.
+    #[error("too few scan points")]
+    TooFewPoints,
+    /// The strongest return is at an end of the scan: the mark is at or beyond it.
+    #[error("strongest return at the end of the scan (the mark is outside it)")]
+    PeakAtEnd,
+    /// The strongest return is weaker than the accepted minimum.
+    #[error("strongest return {peak:.3} is below {min_signal}")]
+    TooWeak {
+        /// The strongest return.
+        peak: f64,
+        /// Weakest return accepted as the mark.
+        min_signal: f64,
+    },
+    /// The peak's neighbours carry no signal above the background, or the points do not
+    /// form a peak: the stops are too coarse for the beam.
+    #[error("no peak shape around the strongest return (stops too coarse for the beam)")]
+    NoPeakShape,
+}
+
+/// Fits the return-signal peak of `(circle, signal)` points: the background (the mean of the
+/// lowest quarter of the levels) is removed, then a weighted least-squares parabola goes through the logarithm of the
 /// highest point, its two neighbours and every other point above a tenth of the peak (exact
 /// for the Gaussian profile of a laser return, and indifferent to uneven spacing of the
 /// stops). `None` when the highest point is at an end of the scan (the mark is outside it),
 /// weaker than `min_signal`, or its neighbours carry no signal above the background (the scan
-/// is too coarse for the beam).
+/// is too coarse for the beam); [`try_fit_mark_peak`] says which.
 pub fn fit_mark_peak(points: &[(f64, f64)], min_signal: f64) -> Option<MarkFit> {
+    try_fit_mark_peak(points, min_signal).ok()
+}
+
+/// [`fit_mark_peak`], with the reason when there is no peak.
+pub fn try_fit_mark_peak(points: &[(f64, f64)], min_signal: f64) -> Result<MarkFit, MarkFitError> {
     let mut sorted: Vec<(f64, f64)> = points
         .iter()
         .copied()
         .filter(|p| p.0.is_finite() && p.1.is_finite())
         .collect();
+    if sorted.len() < 3 {
+        return Err(MarkFitError::TooFewPoints);
+    }
     sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
     let (k, &(x_top, top)) = sorted
         .iter()
         .enumerate()
-        .max_by(|a, b| a.1.1.total_cmp(&b.1.1))?;
-    if k == 0 || k + 1 == sorted.len() || top < min_signal {
-        return None;
+        .max_by(|a, b| a.1.1.total_cmp(&b.1.1))
+        .ok_or(MarkFitError::TooFewPoints)?;
+    if top < min_signal {
+        return Err(MarkFitError::TooWeak {
+            peak: top,
+            min_signal,
+        });
     }
+    if k == 0 || k + 1 == sorted.len() {
+        return Err(MarkFitError::PeakAtEnd);
+    }
+    // The lowest quarter, not the median: a fine scan spans only a few beam widths, so most of
+    // its stops see the beam and the median level would be part of the peak.
     let mut levels: Vec<f64> = sorted.iter().map(|p| p.1).collect();
     levels.sort_by(f64::total_cmp);
-    let background = levels[levels.len() / 2];
+    let lowest = (levels.len() / 4).max(1);
+    let background = levels[..lowest].iter().sum::<f64>() / lowest as f64;
     let height = top - background;
     let used: Vec<(f64, f64)> = sorted
         .iter()
@@ -42,7 +83,7 @@ pub fn fit_mark_peak(points: &[(f64, f64)], min_signal: f64) -> Option<MarkFit> 
         .filter(|p| p.1 > 0.0)
         .collect();
     if used.len() < 3 {
-        return None;
+        return Err(MarkFitError::NoPeakShape);
     }
     // ln y = a + b u + c u², u = x − x_top (centred for conditioning), weighted by y² because
     // the logarithm magnifies the noise of weak points.
@@ -54,13 +95,13 @@ pub fn fit_mark_peak(points: &[(f64, f64)], min_signal: f64) -> Option<MarkFit> 
         ata += row * row.transpose() * (y * y);
         atb += row * (y * y * y.ln());
     }
-    let coef = ata.try_inverse()? * atb;
+    let coef = ata.try_inverse().ok_or(MarkFitError::NoPeakShape)? * atb;
     if coef[2] >= 0.0 {
-        return None;
+        return Err(MarkFitError::NoPeakShape);
     }
     let centre = -coef[1] / (2.0 * coef[2]);
     let (lo, hi) = (used[0].0 - x_top, used[used.len() - 1].0 - x_top);
-    Some(MarkFit {
+    Ok(MarkFit {
         circle: x_top + centre.clamp(lo, hi),
         peak: top,
     })
@@ -93,10 +134,37 @@ mod tests {
     }
 
     #[test]
+    fn fits_a_fine_scan_that_sees_the_beam_at_most_stops() {
+        // ±3 beam widths in 13 stops, the mark a third of a width off centre: the median level
+        // is on the beam's flank, so taking it as the background would shift the peak by
+        // 3·10⁻³ widths; the lowest quarter is close to the background.
+        let fit = fit_mark_peak(&scan(0.0033, 0.01, 0.005, 13), 50.0).unwrap();
+        assert!((fit.circle - 0.0033).abs() < 1e-5, "{fit:?}");
+    }
+
+    #[test]
     fn refuses_a_peak_outside_the_scan_or_too_weak() {
         let pts = scan(0.0123, 0.01, 0.005, 41);
         // The peak at the end of a scan: the mark is outside it.
         assert!(fit_mark_peak(&pts[..20], 50.0).is_none());
         assert!(fit_mark_peak(&pts, 1000.0).is_none());
+        // The reasons, as the operator is told them.
+        assert_eq!(
+            try_fit_mark_peak(&pts[..20], 10.0),
+            Err(MarkFitError::PeakAtEnd)
+        );
+        assert!(matches!(
+            try_fit_mark_peak(&pts, 1000.0),
+            Err(MarkFitError::TooWeak { .. })
+        ));
+        assert_eq!(
+            try_fit_mark_peak(&pts[..2], 50.0),
+            Err(MarkFitError::TooFewPoints)
+        );
+        // Stops ten beam widths apart: the neighbours of the peak see only background.
+        assert_eq!(
+            try_fit_mark_peak(&scan(0.0, 0.01, 0.1, 7), 50.0),
+            Err(MarkFitError::NoPeakShape)
+        );
     }
 }
