@@ -119,6 +119,17 @@ pub struct Mark {
     /// Number of laser readings across the scan.
     #[serde(default = "defaults::scan_steps")]
     pub scan_steps: u32,
+    /// Total width of the fine scan around the expected reading, arcminutes; the wide scan
+    /// (`scan_width_arcmin`) follows only when it shows no peak.
+    #[serde(default = "defaults::fine_scan_width_arcmin")]
+    pub fine_scan_width_arcmin: f64,
+    /// Number of laser readings across the fine scan.
+    #[serde(default = "defaults::fine_scan_steps")]
+    pub fine_scan_steps: u32,
+    /// Wait after each mark-scan move before the laser reading, seconds (the laser needs only
+    /// the pointing still, not the fluxgate's `instrument.settle_time_s`).
+    #[serde(default = "defaults::mark_settle_time_s")]
+    pub settle_time_s: f64,
     /// Raw azimuth circle reading (degrees) at which the upright line of sight points at the
     /// mark, as found at installation; used for the very first night, later nights scan
     /// around the last night's mark reading.
@@ -390,6 +401,20 @@ pub mod defaults {
     pub fn scan_steps() -> u32 {
         31
     }
+    /// `mark.fine_scan_width_arcmin`: ±3′, six beam widths of a 60″ laser return, which holds
+    /// the mark when last night's reading is within about ±2.7′ of tonight's.
+    pub fn fine_scan_width_arcmin() -> f64 {
+        6.0
+    }
+    /// `mark.fine_scan_steps`: 30″ apart with the default width, half the beam's σ, so seven
+    /// stops or more see the beam.
+    pub fn fine_scan_steps() -> u32 {
+        13
+    }
+    /// `mark.settle_time_s`.
+    pub fn mark_settle_time_s() -> f64 {
+        0.5
+    }
     /// `variometer.max_staleness_s` and `scalar.max_staleness_s`.
     pub fn max_staleness_s() -> f64 {
         300.0
@@ -645,6 +670,26 @@ impl Config {
         }
         c.positive("mark.scan_width_arcmin", m.scan_width_arcmin, 600.0, "′");
         c.int_range("mark.scan_steps", m.scan_steps, 3, 1001, "");
+        c.positive(
+            "mark.fine_scan_width_arcmin",
+            m.fine_scan_width_arcmin,
+            600.0,
+            "′",
+        );
+        if m.fine_scan_width_arcmin.is_finite()
+            && m.scan_width_arcmin.is_finite()
+            && m.fine_scan_width_arcmin >= m.scan_width_arcmin
+        {
+            c.err(
+                "mark.fine_scan_width_arcmin",
+                format!(
+                    "{} ′ must be narrower than mark.scan_width_arcmin ({} ′): the wide scan is the fallback when the fine one misses the mark",
+                    m.fine_scan_width_arcmin, m.scan_width_arcmin
+                ),
+            );
+        }
+        c.int_range("mark.fine_scan_steps", m.fine_scan_steps, 3, 1001, "");
+        c.range("mark.settle_time_s", m.settle_time_s, 0.0, 600.0, "s");
         if let Some(circle) = m.expected_circle_deg
             && !(circle.is_finite() && (0.0..360.0).contains(&circle))
         {

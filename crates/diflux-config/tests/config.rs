@@ -174,6 +174,62 @@ fn wrong_types_and_missing_keys_name_the_key() {
 }
 
 #[test]
+fn mark_scan_keys_have_defaults_and_ranges() {
+    let c = Config::from_toml(&with_table(|t| {
+        let m = section(t, "mark");
+        for key in ["fine_scan_width_arcmin", "fine_scan_steps", "settle_time_s"] {
+            m.remove(key);
+        }
+    }))
+    .unwrap();
+    assert_eq!(
+        (
+            c.mark.fine_scan_width_arcmin,
+            c.mark.fine_scan_steps,
+            c.mark.settle_time_s
+        ),
+        (6.0, 13, 0.5)
+    );
+    assert_eq!(
+        c.mark,
+        Config::simulated().mark,
+        "simulated.toml sets the defaults"
+    );
+
+    let e = errors(&with_table(|t| {
+        let m = section(t, "mark");
+        m.insert("fine_scan_width_arcmin".into(), 0.0.into());
+        m.insert("fine_scan_steps".into(), 2.into());
+        m.insert("settle_time_s".into(), (-1.0).into());
+    }));
+    assert_eq!(
+        e.paths(),
+        [
+            "mark.fine_scan_width_arcmin",
+            "mark.fine_scan_steps",
+            "mark.settle_time_s"
+        ]
+    );
+    let msg = e.to_string();
+    assert!(
+        msg.contains("mark.settle_time_s: -1 s is outside the allowed range 0 to 600 s"),
+        "{msg}"
+    );
+
+    // The fine window must be narrower than the wide scan it falls back to.
+    let e = errors(&edit(
+        "fine_scan_width_arcmin = 6.0",
+        "fine_scan_width_arcmin = 30.0",
+    ));
+    assert_eq!(e.paths(), ["mark.fine_scan_width_arcmin"]);
+    assert!(
+        e.to_string()
+            .contains("narrower than mark.scan_width_arcmin"),
+        "{e}"
+    );
+}
+
+#[test]
 fn bad_schedule_time_is_reported_with_index_and_line() {
     let e = errors(&edit(
         "times = [\"01:00\", \"03:00\"]",
@@ -181,7 +237,7 @@ fn bad_schedule_time_is_reported_with_index_and_line() {
     ));
     assert_eq!(
         e.to_string(),
-        "schedule.times[1]: \"25:00\" is not a valid time: hour 25 is outside 0-23 (line 45, column 19)"
+        "schedule.times[1]: \"25:00\" is not a valid time: hour 25 is outside 0-23 (line 48, column 19)"
     );
     let e = errors(&edit(
         "times = [\"01:00\", \"03:00\"]",
@@ -321,7 +377,7 @@ fn load_names_the_file() {
         e.to_string()
             .starts_with(&format!("{}: variometer.directory: ", cfg.display()))
     );
-    assert_eq!(e.errors[0].location.map(|l| l.0), Some(35));
+    assert_eq!(e.errors[0].location.map(|l| l.0), Some(38));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
