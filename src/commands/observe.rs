@@ -31,6 +31,9 @@ fn print_progress(p: Progress) {
         Progress::Sequence(Note::MarkFound { face, circle }) => {
             println!("  mark      {face:<9} circle {:>10.4}°", circle / DEG);
         }
+        Progress::Sequence(Note::MarkWideScan { face, reason }) => {
+            println!("  mark      {face:<9} not in the fine scan ({reason}): wide scan");
+        }
         Progress::Sequence(Note::Reading { set, reading }) => {
             let m = reading.measurement;
             println!(

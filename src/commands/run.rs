@@ -49,6 +49,9 @@ fn log_progress(p: Progress) {
             moves = reading.moves,
             "reading"
         );
+    } else if let Progress::Sequence(diflux_sequencer::Note::MarkWideScan { face, reason }) = p {
+        // Worth a look when it recurs: the mark reading moved since the last observation.
+        tracing::warn!(face, %reason, "mark not in the fine scan: wide scan");
     }
 }
 

@@ -396,6 +396,9 @@ async fn run_once(
     let mark = MarkPlan {
         azimuth: truth.mark_azimuth(),
         expected_circle: truth.mark_azimuth() - truth.azimuth_zero(),
+        expected_inverted: None,
+        fine_half_width: 0.0,
+        fine_steps: 0,
         half_width: 12.0 * ARCMIN,
         steps: 25,
         min_signal: 0.05,
@@ -411,6 +414,7 @@ async fn run_once(
     let (_tx, rx) = tokio::sync::watch::channel(false);
     let settings = RunSettings {
         settle_s: options.settle_s,
+        mark_settle_s: options.settle_s,
         fluxgate_samples: options.fluxgate_samples,
         residual_sign: 1.0,
     };

@@ -16,16 +16,25 @@ pub enum Strategy {
     },
 }
 
-/// The azimuth mark and how to find it.
+/// The azimuth mark and how to find it. Each face is scanned first across the narrow fine
+/// window around the expected reading; only when that scan shows no peak does the wide scan
+/// follow.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MarkPlan {
     /// True azimuth of the mark (radians).
     pub azimuth: f64,
     /// Raw circle reading where the mark is expected in the upright face (radians).
     pub expected_circle: f64,
-    /// Half width of the scan either side of the expected reading (radians).
+    /// Raw circle reading where the mark is expected in the inverted face (radians), when
+    /// known (last night's); otherwise `expected_circle + π`.
+    pub expected_inverted: Option<f64>,
+    /// Half width of the fine scan either side of the expected reading (radians).
+    pub fine_half_width: f64,
+    /// Points of the fine scan; 0 goes straight to the wide scan.
+    pub fine_steps: usize,
+    /// Half width of the wide scan either side of the expected reading (radians).
     pub half_width: f64,
-    /// Points per scan (odd numbers centre one on the expected reading).
+    /// Points per wide scan (odd numbers centre one on the expected reading).
     pub steps: usize,
     /// Weakest return signal accepted as the mark (detector units).
     pub min_signal: f64,

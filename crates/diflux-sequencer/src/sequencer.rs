@@ -1,12 +1,23 @@
 //! The state machine.
 
-use crate::mark::fit_mark_peak;
+use crate::mark::{MarkFitError, try_fit_mark_peak};
 use crate::plan::{Plan, Prediction, Strategy};
 use crate::record::{Measurement, Observation, PositionReading, SetRecord};
 use diflux_model::angles::{circular_mean, wrap_pi, wrap_tau};
 use diflux_model::instrument::{InstrumentErrors, Pose, sensor_output};
 use diflux_model::{Field, Kind, Position};
 use std::f64::consts::PI;
+
+/// Which wait applies after a move before the next reading.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Settle {
+    /// A D or I position: the fluxgate's settle time, for the probe and the mounting to come
+    /// to rest before an averaged field reading.
+    Fluxgate,
+    /// A mark-scan stop: the laser reading only needs the pointing still, so a much shorter
+    /// wait does.
+    Mark,
+}
 
 /// What the daemon must do next.
 #[derive(Debug, Clone, PartialEq)]
@@ -17,6 +28,8 @@ pub enum Action {
         phi: f64,
         /// Target of the horizontal axis.
         beta: f64,
+        /// The wait after the move.
+        settle: Settle,
     },
     /// Read the laser return signal here; report [`Event::MarkSignal`].
     ReadMark,
@@ -75,6 +88,13 @@ pub enum Note {
         face: &'static str,
         /// Fitted circle reading (radians).
         circle: f64,
+    },
+    /// The fine scan around the expected reading showed no peak: the wide scan follows.
+    MarkWideScan {
+        /// "upright" or "inverted".
+        face: &'static str,
+        /// Why the fine scan gave no peak.
+        reason: MarkFitError,
     },
     /// A reading was kept.
     Reading {
@@ -154,11 +174,28 @@ enum Face {
     Inverted,
 }
 
+impl Face {
+    fn name(self) -> &'static str {
+        match self {
+            Face::Upright => "upright",
+            Face::Inverted => "inverted",
+        }
+    }
+}
+
+/// The two scans of one face: the fine window first, the wide one only if that failed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Stage {
+    Fine,
+    Wide,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 enum Phase {
     Idle,
     MarkScan {
         face: Face,
+        stage: Stage,
         index: usize,
         at: (f64, f64),
     },
@@ -222,10 +259,15 @@ impl Sequencer {
     }
 
     fn move_to(&mut self, phi: f64, beta: f64) -> Action {
+        self.move_settling(phi, beta, Settle::Fluxgate)
+    }
+
+    fn move_settling(&mut self, phi: f64, beta: f64, settle: Settle) -> Action {
         self.observation.moves += 1;
         Action::Move {
             phi: wrap_tau(phi),
             beta: wrap_tau(beta),
+            settle,
         }
     }
 
@@ -234,19 +276,60 @@ impl Sequencer {
         self.park()
     }
 
-    fn scan_point(&self, face: Face, index: usize) -> (f64, f64) {
+    fn stage_scan(&self, stage: Stage) -> (f64, usize) {
         let m = &self.plan.mark;
-        let step = if m.steps > 1 {
-            2.0 * m.half_width / (m.steps - 1) as f64
-        } else {
-            0.0
-        };
-        let centre = match face {
+        match stage {
+            Stage::Fine => (m.fine_half_width, m.fine_steps),
+            Stage::Wide => (m.half_width, m.steps),
+        }
+    }
+
+    /// Where the mark is expected in `face`. The inverted face's expectation moves by as much
+    /// as the upright mark was found away from its own: a shift common to both faces (the
+    /// instrument turned on its pier, a rough first-night reading) then costs only the
+    /// upright face its wide scan.
+    fn mark_centre(&self, face: Face) -> f64 {
+        let m = &self.plan.mark;
+        match face {
             Face::Upright => m.expected_circle,
-            Face::Inverted => m.expected_circle + PI,
+            Face::Inverted => {
+                let shift = wrap_pi(self.observation.mark_upright.peak_circle - m.expected_circle);
+                m.expected_inverted.unwrap_or(m.expected_circle + PI) + shift
+            }
+        }
+    }
+
+    fn scan_point(&self, face: Face, stage: Stage, index: usize) -> (f64, f64) {
+        let (half_width, steps) = self.stage_scan(stage);
+        let centre = self.mark_centre(face);
+        let phi = if steps > 1 {
+            centre - half_width + 2.0 * half_width / (steps - 1) as f64 * index as f64
+        } else {
+            centre
         };
         let beta = if face == Face::Upright { 0.0 } else { PI };
-        (centre - m.half_width + step * index as f64, beta)
+        (phi, beta)
+    }
+
+    /// Moves to the first stop of `stage` in `face`; a stage of no stops is passed over.
+    fn start_mark_stage(&mut self, face: Face, stage: Stage) -> Action {
+        if self.stage_scan(stage).1 == 0 {
+            return match stage {
+                Stage::Fine => self.start_mark_stage(face, Stage::Wide),
+                Stage::Wide => self.fail(SequenceError::MarkNotFound {
+                    face: face.name(),
+                    min_signal: self.plan.mark.min_signal,
+                }),
+            };
+        }
+        let (phi, beta) = self.scan_point(face, stage, 0);
+        self.phase = Phase::MarkScan {
+            face,
+            stage,
+            index: 0,
+            at: (phi, beta),
+        };
+        self.move_settling(phi, beta, Settle::Mark)
     }
 
     /// Raw circle (φ, β) of the predicted null of position `index` (0..8 in D1..I4 order).
@@ -260,26 +343,30 @@ impl Sequencer {
     pub fn next(&mut self, event: Event) -> Action {
         let phase = std::mem::replace(&mut self.phase, Phase::Done);
         match (phase, event) {
-            (Phase::Idle, Event::Start) => {
-                let (phi, beta) = self.scan_point(Face::Upright, 0);
-                self.phase = Phase::MarkScan {
-                    face: Face::Upright,
-                    index: 0,
-                    at: (phi, beta),
-                };
-                self.move_to(phi, beta)
-            }
-            (Phase::MarkScan { face, index, .. }, Event::Arrived { phi, beta }) => {
+            (Phase::Idle, Event::Start) => self.start_mark_stage(Face::Upright, Stage::Fine),
+            (
+                Phase::MarkScan {
+                    face, stage, index, ..
+                },
+                Event::Arrived { phi, beta },
+            ) => {
                 self.phase = Phase::MarkScan {
                     face,
+                    stage,
                     index,
                     at: (phi, beta),
                 };
                 Action::ReadMark
             }
-            (Phase::MarkScan { face, index, at }, Event::MarkSignal { level, time }) => {
-                self.on_mark_signal(face, index, at, level, time)
-            }
+            (
+                Phase::MarkScan {
+                    face,
+                    stage,
+                    index,
+                    at,
+                },
+                Event::MarkSignal { level, time },
+            ) => self.on_mark_signal(face, stage, index, at, level, time),
             (
                 Phase::Position {
                     set,
@@ -342,11 +429,13 @@ impl Sequencer {
     fn on_mark_signal(
         &mut self,
         face: Face,
+        stage: Stage,
         index: usize,
         at: (f64, f64),
         level: f64,
         time: f64,
     ) -> Action {
+        let steps = self.stage_scan(stage).1;
         let scan = match face {
             Face::Upright => &mut self.observation.mark_upright,
             Face::Inverted => &mut self.observation.mark_inverted,
@@ -356,46 +445,42 @@ impl Sequencer {
         }
         scan.times.1 = time;
         scan.points.push((at.0, at.1, level));
-        if index + 1 < self.plan.mark.steps {
-            let (phi, beta) = self.scan_point(face, index + 1);
+        if index + 1 < steps {
+            let (phi, beta) = self.scan_point(face, stage, index + 1);
             self.phase = Phase::MarkScan {
                 face,
+                stage,
                 index: index + 1,
                 at: (phi, beta),
             };
-            return self.move_to(phi, beta);
+            return self.move_settling(phi, beta, Settle::Mark);
         }
+        // Every point of the face so far: after the fine scan those are its own; after the wide
+        // scan the fine points add to it (the encoders give every stop's exact reading).
         let points: Vec<(f64, f64)> = scan.points.iter().map(|p| (p.0, p.2)).collect();
-        let Some(fit) = fit_mark_peak(&points, self.plan.mark.min_signal) else {
-            let face = if face == Face::Upright {
-                "upright"
-            } else {
-                "inverted"
-            };
-            return self.fail(SequenceError::MarkNotFound {
-                face,
-                min_signal: self.plan.mark.min_signal,
-            });
+        let fit = match try_fit_mark_peak(&points, self.plan.mark.min_signal) {
+            Ok(fit) => fit,
+            Err(reason) if stage == Stage::Fine => {
+                self.notes.push(Note::MarkWideScan {
+                    face: face.name(),
+                    reason,
+                });
+                return self.start_mark_stage(face, Stage::Wide);
+            }
+            Err(_) => {
+                return self.fail(SequenceError::MarkNotFound {
+                    face: face.name(),
+                    min_signal: self.plan.mark.min_signal,
+                });
+            }
         };
         scan.peak_circle = fit.circle;
         self.notes.push(Note::MarkFound {
-            face: if face == Face::Upright {
-                "upright"
-            } else {
-                "inverted"
-            },
+            face: face.name(),
             circle: fit.circle,
         });
         match face {
-            Face::Upright => {
-                let (phi, beta) = self.scan_point(Face::Inverted, 0);
-                self.phase = Phase::MarkScan {
-                    face: Face::Inverted,
-                    index: 0,
-                    at: (phi, beta),
-                };
-                self.move_to(phi, beta)
-            }
+            Face::Upright => self.start_mark_stage(Face::Inverted, Stage::Fine),
             Face::Inverted => {
                 let up = self.observation.mark_upright.peak_circle;
                 let down = self.observation.mark_inverted.peak_circle - PI;

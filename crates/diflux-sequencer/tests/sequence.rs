@@ -6,8 +6,8 @@ use diflux_model::instrument::{InstrumentErrors, Pose, inclinometer_dips, sensor
 use diflux_model::paper::SplitMix64;
 use diflux_model::{Field, Limits, Method, reduce};
 use diflux_sequencer::{
-    Action, Event, InputOptions, MarkPlan, Measurement, Note, Observation, Plan, Prediction,
-    SequenceError, Sequencer, Strategy, reading_set,
+    Action, Event, InputOptions, MarkFitError, MarkPlan, Measurement, Note, Observation, Plan,
+    Prediction, SequenceError, Sequencer, Settle, Strategy, reading_set,
 };
 use std::f64::consts::PI;
 
@@ -17,6 +17,11 @@ struct ModelInstrument {
     /// True azimuth = raw circle + this.
     circle_offset: f64,
     mark_azimuth: f64,
+    /// Gaussian σ of the laser return across the mark.
+    mark_width: f64,
+    /// The laser's line of sight is this far clockwise of the circle reading in the upright
+    /// face, and as far anticlockwise in the inverted one.
+    laser_collimation: f64,
     stop_scatter: f64,
     tilt: (f64, f64),
     inclinometer_offsets: (f64, f64),
@@ -36,6 +41,8 @@ impl ModelInstrument {
             },
             circle_offset: -179.1557 * DEG,
             mark_azimuth: 7.965 * DEG,
+            mark_width: 0.05 * DEG,
+            laser_collimation: 0.0,
             stop_scatter: 10.0 * ARCMIN,
             tilt: (40.0 * ARCSEC, -25.0 * ARCSEC),
             inclinometer_offsets: (12.0 * ARCSEC, -7.0 * ARCSEC),
@@ -57,7 +64,7 @@ impl ModelInstrument {
 
     fn respond(&mut self, action: &Action) -> Option<Event> {
         match *action {
-            Action::Move { phi, beta } => {
+            Action::Move { phi, beta, .. } => {
                 // A long move stops within the band; a short correction much closer.
                 let scatter = |from: f64, to: f64| {
                     self.stop_scatter
@@ -73,12 +80,12 @@ impl ModelInstrument {
             }
             Action::ReadMark => {
                 let los = if wrap_pi(self.at.1 - PI).abs() < 0.5 {
-                    self.at.0 + PI
+                    self.at.0 + PI - self.laser_collimation
                 } else {
-                    self.at.0
+                    self.at.0 + self.laser_collimation
                 };
                 let off = wrap_pi(los + self.circle_offset - self.mark_azimuth);
-                let level = 1000.0 * (-off * off / (2.0 * (0.05 * DEG).powi(2))).exp();
+                let level = 1000.0 * (-off * off / (2.0 * self.mark_width.powi(2))).exp();
                 Some(Event::MarkSignal {
                     level,
                     time: self.time,
@@ -109,9 +116,13 @@ impl ModelInstrument {
 }
 
 fn plan(strategy: Strategy) -> Plan {
+    // The wide scan only: these tests are about the positions.
     let mut plan = Plan::with_mark(MarkPlan {
         azimuth: 7.965 * DEG,
         expected_circle: 187.0 * DEG,
+        expected_inverted: None,
+        fine_half_width: 0.0,
+        fine_steps: 0,
         half_width: 0.5 * DEG,
         steps: 41,
         min_signal: 50.0,
@@ -288,4 +299,186 @@ fn notes_report_both_marks_and_every_kept_reading() {
         .filter(|n| matches!(n, Note::MarkFound { .. }))
         .count();
     assert_eq!((readings, marks), (8, 2), "{notes:?}");
+}
+
+/// Raw circle reading of the model instrument's mark in the upright face, without laser
+/// collimation: mark azimuth minus the circle offset.
+const MARK_CIRCLE: f64 = (7.965 + 179.1557) * DEG;
+
+/// The model instrument with a 60″ beam, as the simulator's.
+fn narrow_beam(seed: u64) -> ModelInstrument {
+    let mut inst = ModelInstrument::new(seed);
+    inst.mark_width = 60.0 * ARCSEC;
+    inst
+}
+
+/// A two-stage mark plan: ±3′ in 13 stops around `expected` (upright raw circle), then ±15′ in
+/// 31 stops if that shows no peak.
+fn two_stage(expected: f64) -> Plan {
+    let mut plan = plan(Strategy::NearZero);
+    plan.mark.expected_circle = expected;
+    plan.mark.fine_half_width = 3.0 * ARCMIN;
+    plan.mark.fine_steps = 13;
+    plan.mark.half_width = 15.0 * ARCMIN;
+    plan.mark.steps = 31;
+    plan
+}
+
+/// Runs to the end, collecting the notes.
+fn run_with_notes(
+    seq: &mut Sequencer,
+    inst: &mut ModelInstrument,
+) -> (Action, Vec<Action>, Vec<Note>) {
+    let mut actions = Vec::new();
+    let mut notes = Vec::new();
+    let mut action = seq.next(Event::Start);
+    loop {
+        actions.push(action.clone());
+        notes.extend(seq.take_notes());
+        match inst.respond(&action) {
+            Some(event) => action = seq.next(event),
+            None => return (action, actions, notes),
+        }
+    }
+}
+
+fn wide_scans(notes: &[Note]) -> Vec<(&'static str, MarkFitError)> {
+    notes
+        .iter()
+        .filter_map(|n| match n {
+            Note::MarkWideScan { face, reason } => Some((*face, *reason)),
+            _ => None,
+        })
+        .collect()
+}
+
+fn circle_offset_error(obs: &Observation, inst: &ModelInstrument) -> f64 {
+    wrap_pi(obs.circle_offset - inst.circle_offset) / ARCSEC
+}
+
+#[test]
+fn the_fine_scan_finds_the_mark_near_the_expected_reading() {
+    let mut inst = narrow_beam(11);
+    // Last night's reading, 20″ from tonight's.
+    let mut seq = Sequencer::new(two_stage(MARK_CIRCLE + 20.0 * ARCSEC), prediction());
+    let (last, _, notes) = run_with_notes(&mut seq, &mut inst);
+    let obs = finished(last);
+    assert_eq!(obs.mark_upright.points.len(), 13);
+    assert_eq!(obs.mark_inverted.points.len(), 13);
+    assert_eq!(
+        obs.moves,
+        2 * 13 + 8,
+        "fine scans plus one move per position"
+    );
+    assert!(wide_scans(&notes).is_empty(), "{notes:?}");
+    let err = circle_offset_error(&obs, &inst);
+    assert!(err.abs() < 0.5, "circle offset off by {err}″");
+}
+
+#[test]
+fn a_mark_outside_the_fine_window_is_found_by_the_wide_scan() {
+    let mut inst = narrow_beam(12);
+    // The mark 4′ from where it was expected: beyond the ±3′ window (whose end sees the
+    // beam's flank), inside ±15′.
+    let mut seq = Sequencer::new(two_stage(MARK_CIRCLE - 4.0 * ARCMIN), prediction());
+    let (last, _, notes) = run_with_notes(&mut seq, &mut inst);
+    let obs = finished(last);
+    assert_eq!(
+        wide_scans(&notes),
+        [("upright", MarkFitError::PeakAtEnd)],
+        "{notes:?}"
+    );
+    // Both stages' points are kept; the inverted face is expected where the upright shift
+    // says, so its fine scan finds it.
+    assert_eq!(obs.mark_upright.points.len(), 13 + 31);
+    assert_eq!(obs.mark_inverted.points.len(), 13);
+    assert_eq!(obs.moves, 13 + 31 + 13 + 8);
+    let err = circle_offset_error(&obs, &inst);
+    assert!(err.abs() < 0.5, "circle offset off by {err}″");
+}
+
+#[test]
+fn the_inverted_face_is_scanned_around_its_own_expected_reading() {
+    // A laser 2.5′ off the line of sight: the faces read the mark 5′ apart beyond the 180°.
+    let collimation = 2.5 * ARCMIN;
+    let upright = MARK_CIRCLE - collimation;
+    let inverted = MARK_CIRCLE + PI + collimation;
+
+    let mut inst = narrow_beam(13);
+    inst.laser_collimation = collimation;
+    let mut seq = Sequencer::new(two_stage(upright), prediction());
+    let (last, _, notes) = run_with_notes(&mut seq, &mut inst);
+    let obs = finished(last);
+    assert_eq!(
+        wide_scans(&notes),
+        [("inverted", MarkFitError::PeakAtEnd)],
+        "upright + 180° misses it: {notes:?}"
+    );
+    assert!(circle_offset_error(&obs, &inst).abs() < 0.5);
+
+    let mut inst = narrow_beam(13);
+    inst.laser_collimation = collimation;
+    let mut plan = two_stage(upright);
+    plan.mark.expected_inverted = Some(inverted);
+    let mut seq = Sequencer::new(plan, prediction());
+    let (last, _, notes) = run_with_notes(&mut seq, &mut inst);
+    let obs = finished(last);
+    assert!(wide_scans(&notes).is_empty(), "{notes:?}");
+    assert_eq!(obs.moves, 2 * 13 + 8);
+    assert!(circle_offset_error(&obs, &inst).abs() < 0.5);
+}
+
+#[test]
+fn no_mark_in_either_scan_aborts_with_mark_not_found() {
+    let mut inst = narrow_beam(14);
+    inst.mark_azimuth += 3.0 * DEG;
+    let mut seq = Sequencer::new(two_stage(MARK_CIRCLE), prediction());
+    let (last, actions, notes) = run_with_notes(&mut seq, &mut inst);
+    assert_eq!(
+        wide_scans(&notes),
+        [(
+            "upright",
+            MarkFitError::TooWeak {
+                peak: 0.0,
+                min_signal: 50.0
+            }
+        )]
+    );
+    assert!(matches!(actions[actions.len() - 2], Action::Park { .. }));
+    match last {
+        Action::Aborted(
+            SequenceError::MarkNotFound {
+                face: "upright", ..
+            },
+            obs,
+        ) => {
+            assert_eq!(obs.mark_upright.points.len(), 13 + 31);
+            assert_eq!(obs.moves, 13 + 31);
+            assert!(obs.mark_inverted.points.is_empty() && obs.sets.is_empty());
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn mark_stops_settle_for_the_laser_and_positions_for_the_fluxgate() {
+    for expected in [MARK_CIRCLE, MARK_CIRCLE + 8.0 * ARCMIN] {
+        let mut inst = narrow_beam(15);
+        let mut seq = Sequencer::new(two_stage(expected), prediction());
+        let (last, actions, _) = run_with_notes(&mut seq, &mut inst);
+        let obs = finished(last);
+        let mark_stops = obs.mark_upright.points.len() + obs.mark_inverted.points.len();
+        let settles: Vec<Settle> = actions
+            .iter()
+            .filter_map(|a| match a {
+                Action::Move { settle, .. } => Some(*settle),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(settles.len(), obs.moves);
+        // The mark scans come first, every stop of them read by the laser; then the positions.
+        assert!(settles[..mark_stops].iter().all(|s| *s == Settle::Mark));
+        assert!(settles[mark_stops..].iter().all(|s| *s == Settle::Fluxgate));
+        assert_eq!(settles.len() - mark_stops, 8);
+    }
 }

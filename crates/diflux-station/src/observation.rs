@@ -100,6 +100,31 @@ pub fn variometer_source(config: &Config) -> Result<Variometer, String> {
     .map_err(|e| format!("variometer: {e}"))
 }
 
+/// Raw circle readings where the mark is expected tonight (radians).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExpectedMark {
+    /// Upright face.
+    pub upright: f64,
+    /// Inverted face, when known; otherwise the upright reading + 180° is used.
+    pub inverted: Option<f64>,
+}
+
+/// The mark plan of a `[mark]` configuration: the fine scan around the expected readings,
+/// the wide scan as the fallback.
+pub fn mark_plan(mark: &diflux_config::Mark, expected: ExpectedMark) -> MarkPlan {
+    MarkPlan {
+        azimuth: mark.azimuth_deg * DEG,
+        expected_circle: expected.upright,
+        expected_inverted: expected.inverted,
+        fine_half_width: 0.5 * mark.fine_scan_width_arcmin * ARCMIN,
+        fine_steps: mark.fine_scan_steps as usize,
+        half_width: 0.5 * mark.scan_width_arcmin * ARCMIN,
+        steps: mark.scan_steps as usize,
+        // Detector levels are fractions of full scale.
+        min_signal: 0.05,
+    }
+}
+
 fn orientation(config: &Config) -> Orientation {
     match config.variometer.orientation {
         ConfigOrientation::Hez => Orientation::Hez,
@@ -257,18 +282,31 @@ impl<C: Clock> Station<'_, C> {
         Ok(out)
     }
 
-    /// Where the upright line of sight met the mark last time, else the configured value.
-    async fn expected_mark_circle(&self) -> StoreResult<Option<f64>> {
+    /// Where the line of sight met the mark last time, upright and (when stored) inverted,
+    /// else the configured upright value.
+    async fn expected_mark_circle(&self) -> StoreResult<Option<ExpectedMark>> {
         if let Some(last) = self.store.last_good_result().await?
             && let Some(set) = self.store.sets(last.observation_id).await?.first()
-            && let Some(mark) = set.readings.iter().find(|r| r.position == "MarkUp")
+            && let Some(up) = set.readings.iter().find(|r| r.position == "MarkUp")
         {
-            return Ok(Some(mark.phi_rad));
+            let down = set
+                .readings
+                .iter()
+                .find(|r| r.position == "MarkDown")
+                .map(|r| r.phi_rad)
+                .filter(|phi| phi.is_finite());
+            return Ok(Some(ExpectedMark {
+                upright: up.phi_rad,
+                inverted: down,
+            }));
         }
-        Ok(self.config.mark.expected_circle_deg.map(|d| d * DEG))
+        Ok(self.config.mark.expected_circle_deg.map(|d| ExpectedMark {
+            upright: d * DEG,
+            inverted: None,
+        }))
     }
 
-    fn plan(&self, expected_circle: f64) -> Plan {
+    fn plan(&self, expected: ExpectedMark) -> Plan {
         let c = self.config;
         Plan {
             sets: c.plan.sets_per_observation as usize,
@@ -276,14 +314,8 @@ impl<C: Clock> Station<'_, C> {
             linear_range_nt: c.instrument.fluxgate_linear_range_nt,
             max_repoints: 3,
             strategy: Strategy::NearZero,
-            mark: MarkPlan {
-                azimuth: c.mark.azimuth_deg * DEG,
-                expected_circle,
-                half_width: 0.5 * c.mark.scan_width_arcmin * ARCMIN,
-                steps: c.mark.scan_steps as usize,
-                min_signal: 0.05,
-            },
-            park: (wrap_tau(expected_circle), PI / 2.0),
+            mark: mark_plan(&c.mark, expected),
+            park: (wrap_tau(expected.upright), PI / 2.0),
         }
     }
 
@@ -326,7 +358,7 @@ impl<C: Clock> Station<'_, C> {
             return self.fail("pre-check", reason, &run).await;
         }
         let (prediction, basis, recent) = self.prediction().await?;
-        let Some(expected_circle) = self.expected_mark_circle().await? else {
+        let Some(expected_mark) = self.expected_mark_circle().await? else {
             return self
                 .fail(
                     "config",
@@ -335,7 +367,7 @@ impl<C: Clock> Station<'_, C> {
                 )
                 .await;
         };
-        let plan = self.plan(expected_circle);
+        let plan = self.plan(expected_mark);
         let stored_plan = self.stored_plan(&plan, &prediction, basis);
         let id = self
             .store
@@ -352,6 +384,7 @@ impl<C: Clock> Station<'_, C> {
         let sample_rate_hz = 10.0;
         let settings = RunSettings {
             settle_s: self.config.instrument.settle_time_s,
+            mark_settle_s: self.config.mark.settle_time_s,
             residual_sign: self.config.instrument.residual_sign as f64,
             fluxgate_samples: (self.config.plan.fluxgate_average_s * sample_rate_hz)
                 .round()

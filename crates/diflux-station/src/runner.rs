@@ -4,14 +4,19 @@
 use crate::clock::Clock;
 use diflux_devices::{Axis, DeviceError, DeviceErrorKind, Devices};
 use diflux_model::angles::wrap_pi;
-use diflux_sequencer::{Action, Event, Measurement, Note, Observation, SequenceError, Sequencer};
+use diflux_sequencer::{
+    Action, Event, Measurement, Note, Observation, SequenceError, Sequencer, Settle,
+};
 use tokio::sync::watch;
 
 /// How the runner talks to the devices.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunSettings {
-    /// Wait after every move before reading (instrument seconds).
+    /// Wait after a move to a D or I position before the fluxgate reading (instrument
+    /// seconds).
     pub settle_s: f64,
+    /// Wait after a mark-scan move before the laser reading (instrument seconds).
+    pub mark_settle_s: f64,
     /// Fluxgate samples averaged per reading.
     pub fluxgate_samples: u16,
     /// Sign of the probe's residual as mounted (`instrument.residual_sign`, +1 or −1), applied
@@ -76,8 +81,12 @@ pub async fn run_sequence<C: Clock>(
                 }
                 Ok(Event::Parked)
             }
-            Action::Move { phi, beta } => {
-                move_and_settle(devices, clock, settings, *phi, *beta).await
+            Action::Move { phi, beta, settle } => {
+                let settle_s = match settle {
+                    Settle::Fluxgate => settings.settle_s,
+                    Settle::Mark => settings.mark_settle_s,
+                };
+                move_and_settle(devices, clock, settle_s, *phi, *beta).await
             }
             Action::ReadMark => read_mark(devices, clock).await,
             Action::Measure { .. } => measure(devices, clock, settings).await,
@@ -114,7 +123,7 @@ pub async fn run_sequence<C: Clock>(
 async fn move_and_settle<C: Clock>(
     devices: &Devices,
     clock: &C,
-    settings: RunSettings,
+    settle_s: f64,
     phi: f64,
     beta: f64,
 ) -> Result<Event, DeviceError> {
@@ -124,7 +133,7 @@ async fn move_and_settle<C: Clock>(
     );
     a?;
     b?;
-    clock.sleep(settings.settle_s).await;
+    clock.sleep(settle_s).await;
     let (pa, pb) = tokio::join!(
         devices.azimuth.encoder.read(),
         devices.elevation.encoder.read()

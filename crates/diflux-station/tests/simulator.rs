@@ -2,10 +2,12 @@
 
 mod common;
 
+use diflux_config::Config;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_pi};
 use diflux_model::{Limits, Method, Orientation, reduce};
-use diflux_sequencer::{InputOptions, MarkPlan, Plan, Prediction, Sequencer, reading_set};
+use diflux_sequencer::{InputOptions, Note, Plan, Prediction, Sequencer, reading_set};
+use diflux_station::observation::{ExpectedMark, mark_plan};
 use diflux_station::{Clock, Progress, RunSettings, run_sequence};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -15,13 +17,16 @@ async fn one_observation_on_the_simulator() {
     let t = sim.devices();
     let truth = sim.truth();
     let clock = diflux_station::simulated::SimulatedClock(sim.clock());
-    let mark = MarkPlan {
-        azimuth: truth.mark_azimuth(),
-        expected_circle: truth.mark_azimuth() - truth.azimuth_zero(),
-        half_width: 12.0 * ARCMIN,
-        steps: 25,
-        min_signal: 0.05,
-    };
+    // The station's mark scans, around where the mark is.
+    let station = Config::simulated();
+    let mut mark = mark_plan(
+        &station.mark,
+        ExpectedMark {
+            upright: truth.mark_azimuth() - truth.azimuth_zero(),
+            inverted: None,
+        },
+    );
+    mark.azimuth = truth.mark_azimuth();
     let plan = Plan::with_mark(mark);
     let now = clock.now();
     let field = truth.field_at(now);
@@ -31,8 +36,10 @@ async fn one_observation_on_the_simulator() {
         intensity: field.intensity,
     };
     let (_tx, rx) = tokio::sync::watch::channel(false);
+    let mut wide_scans = 0;
     let settings = RunSettings {
         settle_s: 1.0,
+        mark_settle_s: station.mark.settle_time_s,
         fluxgate_samples: 10,
         residual_sign: 1.0,
     };
@@ -44,6 +51,7 @@ async fn one_observation_on_the_simulator() {
         rx,
         |p| {
             if let Progress::Sequence(n) = p {
+                wide_scans += usize::from(matches!(n, Note::MarkWideScan { .. }));
                 eprintln!("{n:?}");
             }
         },
@@ -56,6 +64,16 @@ async fn one_observation_on_the_simulator() {
     }
     assert!(outcome.error.is_none(), "{:?}", outcome.error);
     let obs = outcome.observation;
+    // The mark is where it was expected: the fine scans find it in both faces.
+    assert_eq!(wide_scans, 0);
+    let fine = station.mark.fine_scan_steps as usize;
+    assert_eq!(
+        (
+            obs.mark_upright.points.len(),
+            obs.mark_inverted.points.len()
+        ),
+        (fine, fine)
+    );
     assert!(
         (wrap_pi(obs.circle_offset - truth.azimuth_zero()) / ARCSEC).abs() < 30.0,
         "circle offset {}",
