@@ -16,8 +16,9 @@ use diflux_devices::connect;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::{ARCMIN, ARCSEC, wrap_pi};
 use diflux_model::{Limits, Orientation, Reduction};
-use diflux_sequencer::{MarkPlan, Plan, Prediction, SequenceError, Sequencer, Strategy};
+use diflux_sequencer::{Plan, Prediction, SequenceError, Sequencer, Strategy};
 use diflux_sim::{SimConfig, Simulator};
+use diflux_station::observation::{ExpectedMark, mark_plan};
 use diflux_station::pipeline::{ReduceSettings, reduce_observation};
 use diflux_station::quality::QualityLimits;
 use diflux_station::simulated::{SimulatedClock, devices_config};
@@ -248,20 +249,24 @@ pub struct RunOptions {
     pub via: ModbusVia,
     /// Directory under which each night's simulator gets its own directory.
     pub dir: PathBuf,
-    /// Settle time after each move (instrument seconds).
+    /// Settle time after each move to a D or I position (instrument seconds).
     pub settle_s: f64,
+    /// Settle time after each mark-scan move (instrument seconds).
+    pub mark_settle_s: f64,
     /// Fluxgate samples averaged per reading.
     pub fluxgate_samples: u16,
 }
 
 impl RunOptions {
-    /// The benchmark's defaults: 1 s settle, 10 samples (the station's defaults), RTU.
+    /// The benchmark's defaults: 1 s settle at the positions, the simulated station's mark
+    /// settle, 10 samples, RTU.
     pub fn new(speed: f64, dir: &Path) -> Self {
         Self {
             speed,
             via: ModbusVia::Rtu,
             dir: dir.to_path_buf(),
             settle_s: 1.0,
+            mark_settle_s: diflux_config::Config::simulated().mark.settle_time_s,
             fluxgate_samples: 10,
         }
     }
@@ -393,16 +398,16 @@ async fn run_once(
         })?;
     let truth = sim.truth();
     let clock = SimulatedClock(sim.clock());
-    let mark = MarkPlan {
-        azimuth: truth.mark_azimuth(),
-        expected_circle: truth.mark_azimuth() - truth.azimuth_zero(),
-        expected_inverted: None,
-        fine_half_width: 0.0,
-        fine_steps: 0,
-        half_width: 12.0 * ARCMIN,
-        steps: 25,
-        min_signal: 0.05,
-    };
+    // The station's two-stage mark scan, centred where the upright line of sight meets the
+    // mark (as last night's reading would be); the inverted face at that + 180°.
+    let mut mark = mark_plan(
+        &diflux_config::Config::simulated().mark,
+        ExpectedMark {
+            upright: truth.mark_azimuth() - truth.azimuth_zero(),
+            inverted: None,
+        },
+    );
+    mark.azimuth = truth.mark_azimuth();
     let mut plan = Plan::with_mark(mark);
     plan.strategy = strategy;
     let field = truth.field_at(clock.now());
@@ -414,7 +419,7 @@ async fn run_once(
     let (_tx, rx) = tokio::sync::watch::channel(false);
     let settings = RunSettings {
         settle_s: options.settle_s,
-        mark_settle_s: options.settle_s,
+        mark_settle_s: options.mark_settle_s,
         fluxgate_samples: options.fluxgate_samples,
         residual_sign: 1.0,
     };

@@ -34,9 +34,11 @@ async fn three_nights_with_each_strategy() {
         }
     }
     let (a, b) = (completed(&nz), completed(&it));
+    let fine = diflux_config::Config::simulated().mark.fine_scan_steps as usize;
     for (n, c) in a.iter().zip(&b) {
-        // 25 mark-scan stops in each face, then one move to each of the 8 positions.
-        assert_eq!((n.moves, n.position_moves), (58, 8), "{n:?}");
+        // The fine mark scan in each face finds the mark, then one move to each of the 8
+        // positions.
+        assert_eq!((n.moves, n.position_moves), (2 * fine + 8, 8), "{n:?}");
         // Iterating to a null costs corrections: the stops scatter by up to 10′.
         assert!(c.position_moves > n.position_moves, "{c:?} vs {n:?}");
         assert!(n.positions_time_s > 0.0 && n.positions_time_s < n.instrument_time_s);
