@@ -32,7 +32,7 @@ fn print_progress(p: Progress) {
             println!("  mark      {face:<9} circle {:>10.4}°", circle / DEG);
         }
         Progress::Sequence(Note::MarkWideScan { face, reason }) => {
-            println!("  mark      {face:<9} not in the fine scan ({reason}): wide scan");
+            println!("  mark      {face:<9} fine scan: {reason}; wide scan follows");
         }
         Progress::Sequence(Note::Reading { set, reading }) => {
             let m = reading.measurement;

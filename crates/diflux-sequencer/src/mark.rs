@@ -16,7 +16,7 @@ pub enum MarkFitError {
     #[error("too few scan points")]
     TooFewPoints,
     /// The strongest return is at an end of the scan: the mark is at or beyond it.
-    #[error("strongest return at the end of the scan (the mark is outside it)")]
+    #[error("strongest return at an end of the scan, so the mark is beyond it")]
     PeakAtEnd,
     /// The strongest return is weaker than the accepted minimum.
     #[error("strongest return {peak:.3} is below {min_signal}")]
