@@ -31,6 +31,9 @@ fn print_progress(p: Progress) {
         Progress::Sequence(Note::MarkFound { face, circle }) => {
             println!("  mark      {face:<9} circle {:>10.4}°", circle / DEG);
         }
+        Progress::Sequence(Note::MarkWideScan { face, reason }) => {
+            println!("  mark      {face:<9} fine scan: {reason}; wide scan follows");
+        }
         Progress::Sequence(Note::Reading { set, reading }) => {
             let m = reading.measurement;
             println!(

@@ -16,8 +16,9 @@ use diflux_devices::connect;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::{ARCMIN, ARCSEC, wrap_pi};
 use diflux_model::{Limits, Orientation, Reduction};
-use diflux_sequencer::{MarkPlan, Plan, Prediction, SequenceError, Sequencer, Strategy};
+use diflux_sequencer::{Plan, Prediction, SequenceError, Sequencer, Strategy};
 use diflux_sim::{SimConfig, Simulator};
+use diflux_station::observation::{ExpectedMark, mark_plan};
 use diflux_station::pipeline::{ReduceSettings, reduce_observation};
 use diflux_station::quality::QualityLimits;
 use diflux_station::simulated::{SimulatedClock, devices_config};
@@ -248,8 +249,10 @@ pub struct RunOptions {
     pub via: ModbusVia,
     /// Directory under which each night's simulator gets its own directory.
     pub dir: PathBuf,
-    /// Settle time after each move (instrument seconds).
+    /// Settle time after each move to a D or I position (instrument seconds).
     pub settle_s: f64,
+    /// Settle time after each mark-scan move (instrument seconds).
+    pub mark_settle_s: f64,
     /// Fluxgate samples averaged per reading.
     pub fluxgate_samples: u16,
     /// Turn across the null for the scale readings after D1 and I1 (radians; 0 for none).
@@ -258,7 +261,8 @@ pub struct RunOptions {
 
 impl RunOptions {
     /// The built-in simulated station's observation settings (`config/simulated.toml`: settle
-    /// time, averaging at the simulated fluxgate's 10 samples/s, scale offset), over RTU.
+    /// times at the positions and the mark, averaging at the simulated fluxgate's 10 samples/s,
+    /// scale offset), over RTU.
     pub fn new(speed: f64, dir: &Path) -> Self {
         let station = diflux_config::Config::simulated();
         Self {
@@ -266,6 +270,7 @@ impl RunOptions {
             via: ModbusVia::Rtu,
             dir: dir.to_path_buf(),
             settle_s: station.instrument.settle_time_s,
+            mark_settle_s: station.mark.settle_time_s,
             fluxgate_samples: (station.plan.fluxgate_average_s * 10.0).round() as u16,
             scale_offset: station.plan.scale_offset_arcmin * ARCMIN,
         }
@@ -399,13 +404,16 @@ async fn run_once(
         })?;
     let truth = sim.truth();
     let clock = SimulatedClock(sim.clock());
-    let mark = MarkPlan {
-        azimuth: truth.mark_azimuth(),
-        expected_circle: truth.mark_azimuth() - truth.azimuth_zero(),
-        half_width: 12.0 * ARCMIN,
-        steps: 25,
-        min_signal: 0.05,
-    };
+    // The station's two-stage mark scan, centred where the upright line of sight meets the
+    // mark (as last night's reading would be); the inverted face at that + 180°.
+    let mut mark = mark_plan(
+        &diflux_config::Config::simulated().mark,
+        ExpectedMark {
+            upright: truth.mark_azimuth() - truth.azimuth_zero(),
+            inverted: None,
+        },
+    );
+    mark.azimuth = truth.mark_azimuth();
     let mut plan = Plan::with_mark(mark);
     plan.strategy = strategy;
     // The conventional zero method has no use for scale readings: its residuals are nulled.
@@ -421,6 +429,7 @@ async fn run_once(
     let (_tx, rx) = tokio::sync::watch::channel(false);
     let settings = RunSettings {
         settle_s: options.settle_s,
+        mark_settle_s: options.mark_settle_s,
         fluxgate_samples: options.fluxgate_samples,
         residual_sign: 1.0,
     };

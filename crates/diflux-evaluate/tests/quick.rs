@@ -34,9 +34,10 @@ async fn three_nights_with_each_strategy() {
         }
     }
     let (a, b) = (completed(&nz), completed(&it));
+    let fine = diflux_config::Config::simulated().mark.fine_scan_steps as usize;
     for (n, c) in a.iter().zip(&b) {
-        // 25 mark-scan stops in each face.
-        assert_eq!(n.moves - n.position_moves, 50, "{n:?}");
+        // The fine mark scan in each face finds the mark.
+        assert_eq!(n.moves - n.position_moves, 2 * fine, "{n:?}");
         // One move to each of the 8 positions, and one to each of the 2 scale readings.
         assert_eq!(n.position_moves, 10, "{n:?}");
         // Iterating to a null costs corrections: the stops scatter by up to 10′.
