@@ -99,7 +99,7 @@ pub struct Instrument {
     /// Sign of the fluxgate output for a field along the sensor's positive axis: +1 or −1,
     /// fixed by how the probe is wired and mounted. The only sign applied to the readings.
     pub residual_sign: i64,
-    /// Wait after a move before reading, seconds.
+    /// Wait after a move to a D or I position before the fluxgate reading, seconds.
     #[serde(default = "defaults::settle_time_s")]
     pub settle_time_s: f64,
     /// Largest acceptable tilt of the vertical axis, arcseconds.

@@ -257,6 +257,9 @@ pub struct RunOptions {
     pub fluxgate_samples: u16,
     /// Turn across the null for the scale readings after D1 and I1 (radians; 0 for none).
     pub scale_offset: f64,
+    /// Slew speed of both axes (°/s), with the acceleration that reaches it in 2 s; `None`
+    /// for the drivers' default (10 °/s, 5 °/s²).
+    pub slew_deg_s: Option<f64>,
 }
 
 impl RunOptions {
@@ -273,6 +276,7 @@ impl RunOptions {
             mark_settle_s: station.mark.settle_time_s,
             fluxgate_samples: (station.plan.fluxgate_average_s * 10.0).round() as u16,
             scale_offset: station.plan.scale_offset_arcmin * ARCMIN,
+            slew_deg_s: None,
         }
     }
 }
@@ -397,11 +401,17 @@ async fn run_once(
             night: night.index,
             source,
         })?;
-    let devices =
-        connect(&devices_config(&sim, &cfg, options.via)).map_err(|e| EvalError::Devices {
-            night: night.index,
-            message: e.to_string(),
-        })?;
+    let mut drivers = devices_config(&sim, &cfg, options.via);
+    if let Some(speed) = options.slew_deg_s {
+        for motor in [&mut drivers.motor_azimuth, &mut drivers.motor_elevation] {
+            motor.speed_deg_s = speed;
+            motor.accel_deg_s2 = speed / 2.0;
+        }
+    }
+    let devices = connect(&drivers).map_err(|e| EvalError::Devices {
+        night: night.index,
+        message: e.to_string(),
+    })?;
     let truth = sim.truth();
     let clock = SimulatedClock(sim.clock());
     // The station's two-stage mark scan, centred where the upright line of sight meets the

@@ -9,12 +9,13 @@ use diflux_evaluate::stats::{Which, accuracy_table, mean_time, pointing_table, t
 use diflux_evaluate::{CONVENTIONAL, NightOutcome, RunOptions, Sources, nights, run_nights};
 use diflux_sequencer::Strategy;
 
-const USAGE: &str = "usage: diflux-evaluate [--nights N] [--breakdown N] [--speed S] [--jobs J] [--via rtu|tcp] [--dir DIR]
+const USAGE: &str = "usage: diflux-evaluate [--nights N] [--breakdown N] [--speed S] [--jobs J] [--via rtu|tcp] [--slew DEG_S] [--dir DIR]
   --nights N     nights observed with each strategy (default 100)
   --breakdown N  also run the first N nights with each error source turned off (default 0)
   --speed S      instrument seconds per real second (default 100)
   --jobs J       nights run at once, each on its own simulator (default 2)
   --via          Modbus link of motors and encoders (default rtu)
+  --slew DEG_S   slew speed of both axes (°/s, reached in 2 s; default the drivers' 10 °/s)
   --dir DIR      where the simulators put their links and files (default a temporary dir)";
 
 struct Args {
@@ -23,6 +24,7 @@ struct Args {
     speed: f64,
     jobs: usize,
     via: ModbusVia,
+    slew: Option<f64>,
     dir: PathBuf,
 }
 
@@ -33,6 +35,7 @@ fn parse() -> Result<Args, String> {
         speed: 100.0,
         jobs: 2,
         via: ModbusVia::Rtu,
+        slew: None,
         dir: std::env::temp_dir().join(format!("diflux-evaluate-{}", std::process::id())),
     };
     let mut it = std::env::args().skip(1);
@@ -67,6 +70,7 @@ fn parse() -> Result<Args, String> {
                 }
             }
             "--dir" => a.dir = PathBuf::from(v),
+            "--slew" => a.slew = Some(num("--slew")?),
             _ => return Err(format!("unknown option {k}\n{USAGE}")),
         }
     }
@@ -122,6 +126,7 @@ fn main() {
 async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
     let mut options = RunOptions::new(args.speed, &args.dir);
     options.via = args.via;
+    options.slew_deg_s = args.slew;
     let all = nights(args.nights);
     let wall = Instant::now();
     eprintln!(
@@ -199,14 +204,16 @@ async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
     println!("{}", pointing_table(&pointing));
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
     println!(
-        "Wall time {wall_s:.0} s at {}× real time, {} nights at once, {} cores, Modbus over {}.",
+        "Wall time {wall_s:.0} s at {}× real time, {} nights at once, {} cores, Modbus over {}, slews at {}.",
         args.speed,
         args.jobs,
         cores,
         match args.via {
             ModbusVia::Rtu => "RTU",
             ModbusVia::Tcp => "TCP",
-        }
+        },
+        args.slew
+            .map_or("the drivers' 10 °/s".to_string(), |v| format!("{v} °/s"))
     );
     let _ = std::fs::remove_dir_all(&args.dir);
     Ok(())

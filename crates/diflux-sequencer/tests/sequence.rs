@@ -167,6 +167,17 @@ fn run(
     }
 }
 
+/// How the model instrument's sets are completed: its true circle offset, a constant field.
+fn constant_field(inst: &ModelInstrument) -> InputOptions {
+    InputOptions {
+        circle_offset: inst.circle_offset,
+        orientation: None,
+        delta_f_nt: 0.0,
+        limits: Limits::default(),
+        fluxgate_scale: 1.0,
+    }
+}
+
 fn finished(action: Action) -> Observation {
     match action {
         Action::Finished(o) => *o,
@@ -199,14 +210,7 @@ fn near_zero_reaches_every_position_in_one_move_and_reduces_exactly() {
         wrap_pi(obs.circle_offset - inst.circle_offset) / ARCSEC
     );
 
-    let options = InputOptions {
-        circle_offset: inst.circle_offset,
-        orientation: None,
-        delta_f_nt: 0.0,
-        limits: Limits::default(),
-        fluxgate_scale: 1.0,
-    };
-    let set = reading_set(&obs.sets[0], &options, |_| None).unwrap();
+    let set = reading_set(&obs.sets[0], &constant_field(&inst), |_| None).unwrap();
     let r = reduce(&set, Method::Exact).unwrap();
     assert!((wrap_pi(r.field.declination - inst.field.declination) / ARCSEC).abs() < 1e-3);
     assert!(((r.field.inclination - inst.field.inclination) / ARCSEC).abs() < 1e-3);
@@ -361,14 +365,7 @@ fn scale_readings_turn_across_the_null_and_measure_the_scale() {
             s.measurement.s_nt
         );
     }
-    let options = InputOptions {
-        circle_offset: inst.circle_offset,
-        orientation: None,
-        delta_f_nt: 0.0,
-        limits: Limits::default(),
-        fluxgate_scale: 1.0,
-    };
-    let set = reading_set(&obs.sets[0], &options, |_| None).unwrap();
+    let set = reading_set(&obs.sets[0], &constant_field(&inst), |_| None).unwrap();
     assert_eq!((set.readings.len(), set.scale_readings.len()), (8, 2));
     let r = reduce(&set, Method::Exact).unwrap();
     assert!(

@@ -110,6 +110,20 @@ async fn reprocessing_rebuilds_the_stored_set_exactly() {
         new.d_rad
     );
     assert!(((old.i_rad - new.i_rad) / ARCSEC).abs() < 1e-3);
+    // The scale readings are stored as such and measure the probe again.
+    assert_eq!(
+        stored[0]
+            .readings
+            .iter()
+            .filter(|r| r.kind == store::ReadingKind::Scale)
+            .count(),
+        2
+    );
+    for r in [old, new] {
+        let k = r.fluxgate_scale.expect("scale stored");
+        assert!((k - synthetic::FLUXGATE_SCALE).abs() < 1e-6, "{k}");
+        assert!(r.sigma_fluxgate_scale.is_some());
+    }
     match (old.baselines, new.baselines) {
         (
             store::Baselines::Hez {

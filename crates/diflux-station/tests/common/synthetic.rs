@@ -6,7 +6,8 @@ use diflux_model::Baseline;
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_tau};
 use diflux_model::instrument::inclinometer_dips;
 use diflux_model::paper::{SplitMix64, random_errors};
-use diflux_model::synthetic::synthetic_set_with_variometer;
+use diflux_model::synthetic::{synthetic_set_with_variometer, with_scale};
+use diflux_model::{Field, Position};
 use diflux_sequencer::{MarkScan, Measurement, Observation, PositionReading, SetRecord};
 
 /// Raw circle + this = true azimuth.
@@ -28,23 +29,48 @@ pub fn variometer(t: f64) -> [f64; 3] {
     [3.0 * ((t - T0) / 300.0).sin(), 1.5, -2.0 + 0.001 * (t - T0)]
 }
 
+/// Scale value of the synthetic probe.
+pub const FLUXGATE_SCALE: f64 = 1.002;
+
 /// One complete set of [`baseline`] as recorded with `config`'s mark azimuth and pier
-/// difference, with a tilted vertical axis and inclinometer zero offsets.
+/// difference, with a tilted vertical axis, inclinometer zero offsets, a probe of scale
+/// [`FLUXGATE_SCALE`] and scale readings 30′ from D1 and I1, 8 s after them.
 pub fn observation(config: &Config) -> Observation {
     let mark_azimuth = config.mark.azimuth_deg * DEG;
     let mut errors = random_errors(&mut SplitMix64::new(9), 10.0 * ARCMIN);
     let tilt = (25.0 * ARCSEC, -40.0 * ARCSEC);
     errors.tilt = [tilt; 8];
     let set = synthetic_set_with_variometer(&baseline(), variometer, &errors, T0, 40.0, 1);
-    let readings = set
+    let set = with_scale(
+        set,
+        FLUXGATE_SCALE,
+        errors.instrument.offset_nt,
+        &[
+            (Position::D1, 30.0 * ARCMIN),
+            (Position::I1, -30.0 * ARCMIN),
+        ],
+        8.0,
+        &errors.instrument,
+        |t| {
+            let v = variometer(t);
+            (Field::from_vector(&baseline().field_vector(v)), Some(v))
+        },
+    );
+    let mut all: Vec<(&diflux_model::Reading, bool)> = set
         .readings
         .iter()
-        .map(|r| {
+        .map(|r| (r, false))
+        .chain(set.scale_readings.iter().map(|r| (r, true)))
+        .collect();
+    all.sort_by(|a, b| a.0.time.total_cmp(&b.0.time));
+    let readings = all
+        .into_iter()
+        .map(|(r, scale)| {
             let (along, across) = inclinometer_dips(r.pose.phi, tilt.0, tilt.1);
             PositionReading {
                 position: r.position.unwrap(),
                 moves: 1,
-                scale: false,
+                scale,
                 measurement: Measurement {
                     time: r.time,
                     duration_s: 1.0,
@@ -76,7 +102,7 @@ pub fn observation(config: &Config) -> Observation {
         },
         circle_offset: CIRCLE_OFFSET,
         sets: vec![SetRecord { readings }],
-        moves: 8,
+        moves: 10,
         rejected_readings: 0,
     }
 }
