@@ -120,6 +120,23 @@ impl Default for GapLimits {
     }
 }
 
+impl GapLimits {
+    /// The limits for files sampled every `interval_s` seconds: one-second data as
+    /// [`GapLimits::default`]; sparser data (one-minute files) bridges one lost sample, two
+    /// intervals, never less than the one-second limits.
+    pub fn for_interval(interval_s: f64) -> Self {
+        let one_second = Self::default();
+        if interval_s <= 1.0 {
+            return one_second;
+        }
+        let lost_one = 2.0 * interval_s;
+        Self {
+            vector_s: lost_one.max(one_second.vector_s),
+            scalar_s: lost_one.max(one_second.scalar_s),
+        }
+    }
+}
+
 /// Samples of one or more consecutive files, in memory.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Series {

@@ -610,3 +610,38 @@ fn a_malformed_or_different_daily_file_is_an_error_of_the_source() {
         "{e}"
     );
 }
+
+#[test]
+fn one_minute_data_bridges_one_lost_minute_and_no_more() {
+    let limits = GapLimits::for_interval(60.0);
+    assert_eq!((limits.vector_s, limits.scalar_s), (120.0, 120.0));
+    assert_eq!(GapLimits::for_interval(1.0), GapLimits::default());
+    let dir = scratch("vario-minute");
+    let vals = |h: f64| [h, 2.0, 3.0, 48000.0];
+    std::fs::write(
+        dir.join("tst20260103vmin.min"),
+        iaga2002::write(&file(vec![
+            sample("2026-01-03T10:00:00Z", vals(0.0)),
+            sample("2026-01-03T10:01:00Z", vals(6.0)),
+            // 10:02 lost: bridged.
+            sample("2026-01-03T10:03:00Z", vals(12.0)),
+            // 10:04-10:06 lost: not bridged.
+            sample("2026-01-03T10:07:00Z", vals(0.0)),
+        ]))
+        .unwrap(),
+    )
+    .unwrap();
+    let mut v = Variometer::new(VariometerConfig {
+        dir,
+        pattern: "{iaga}{yyyymmdd}vmin.min".into(),
+        iaga: "TST".into(),
+        gaps: limits,
+    })
+    .unwrap();
+    let at = v.vector_at(t("2026-01-03T10:00:30Z")).unwrap();
+    assert!((at.vector[0] - 3.0).abs() < 1e-9, "{:?}", at.vector);
+    let at = v.vector_at(t("2026-01-03T10:02:00Z")).unwrap();
+    assert!((at.vector[0] - 9.0).abs() < 1e-9, "{:?}", at.vector);
+    let e = v.vector_at(t("2026-01-03T10:05:00Z")).unwrap_err();
+    assert!(matches!(e, VariometerError::Gap { .. }), "{e}");
+}

@@ -92,7 +92,8 @@ pub fn variometer_source(config: &Config) -> Result<Variometer, String> {
         dir: v.directory.clone(),
         pattern: reader_pattern(pattern),
         iaga: config.station.iaga_code.clone(),
-        gaps: GapLimits::default(),
+        // One-minute variometer files bridge one lost minute, one-second files a few seconds.
+        gaps: GapLimits::for_interval(v.cadence.interval().as_secs_f64()),
     })
     .map_err(|e| format!("variometer: {e}"))
 }

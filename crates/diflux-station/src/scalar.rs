@@ -21,10 +21,7 @@ pub struct ScalarFiles {
 /// one-second files a magnetometer sampling every 5-10 s, or a few lost samples; in one-minute
 /// files one lost sample.
 fn gap_limit_s(cadence: Cadence) -> f64 {
-    match cadence {
-        Cadence::Second => GapLimits::default().scalar_s,
-        Cadence::Minute => 120.0,
-    }
+    GapLimits::for_interval(cadence.interval().as_secs_f64()).scalar_s
 }
 
 impl ScalarFiles {
