@@ -289,38 +289,8 @@ impl<C: Clock> Station<'_, C> {
         ))
     }
 
-    /// Exact baselines of the last fortnight, oldest first.
     async fn recent_baselines(&self) -> StoreResult<Vec<Baseline>> {
-        let now = self.now();
-        let from = now - jiff::SignedDuration::from_hours(14 * 24);
-        let mut out = Vec::new();
-        for obs in self.store.observations_between(from, now).await? {
-            if obs.status != store::Status::Complete {
-                continue;
-            }
-            for set in self.store.sets(obs.id).await? {
-                if let Some(r) = set
-                    .results
-                    .iter()
-                    .rev()
-                    .find(|r| r.result.method == "exact")
-                {
-                    out.push(match r.result.baselines {
-                        store::Baselines::Hez { h_nt, d_rad, z_nt } => Baseline::Hez {
-                            n0: h_nt,
-                            d0: d_rad,
-                            z0: z_nt,
-                        },
-                        store::Baselines::Xyz { x_nt, y_nt, z_nt } => Baseline::Xyz {
-                            x0: x_nt,
-                            y0: y_nt,
-                            z0: z_nt,
-                        },
-                    });
-                }
-            }
-        }
-        Ok(out)
+        pipeline::recent_baselines(self.store, self.now()).await
     }
 
     /// Where the line of sight met the mark last time, upright and (when stored) inverted,

@@ -126,6 +126,46 @@ pub fn scalar_from(
     Ok(())
 }
 
+/// How far back the agreement check looks for earlier baselines.
+pub const RECENT_DAYS: i64 = 14;
+
+/// The exact baselines of the complete observations in the [`RECENT_DAYS`] before `until`,
+/// oldest first: what a new set is compared with.
+pub async fn recent_baselines(
+    store: &store::Store,
+    until: Timestamp,
+) -> Result<Vec<Baseline>, store::StoreError> {
+    let from = until - jiff::SignedDuration::from_hours(RECENT_DAYS * 24);
+    let mut out = Vec::new();
+    for obs in store.observations_between(from, until).await? {
+        if obs.status != store::Status::Complete {
+            continue;
+        }
+        for set in store.sets(obs.id).await? {
+            if let Some(r) = set
+                .results
+                .iter()
+                .rev()
+                .find(|r| r.result.method == "exact")
+            {
+                out.push(match r.result.baselines {
+                    store::Baselines::Hez { h_nt, d_rad, z_nt } => Baseline::Hez {
+                        n0: h_nt,
+                        d0: d_rad,
+                        z0: z_nt,
+                    },
+                    store::Baselines::Xyz { x_nt, y_nt, z_nt } => Baseline::Xyz {
+                        x0: x_nt,
+                        y0: y_nt,
+                        z0: z_nt,
+                    },
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// Unix seconds to an instant (to the nanosecond).
 pub fn timestamp(seconds: f64) -> Timestamp {
     Timestamp::from_nanosecond((seconds * 1e9).round() as i128).unwrap_or(Timestamp::UNIX_EPOCH)

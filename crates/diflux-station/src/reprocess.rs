@@ -1,7 +1,8 @@
 //! Re-reducing stored observations from their raw readings, with the reduction of this
 //! version: results are added beside the old ones, never replacing them.
 
-use crate::pipeline::{ALGORITHM_VERSION, result_row};
+use crate::pipeline::{ALGORITHM_VERSION, recent_baselines, result_row};
+use crate::quality::{self, QualityLimits};
 use diflux_config::Config;
 use diflux_model::angles::{DEG, circular_mean, wrap_pi, wrap_tau};
 use diflux_model::{
@@ -152,7 +153,10 @@ pub async fn reprocess(
             match result {
                 Ok(r) => {
                     let tilt = set.readings.iter().find_map(|x| x.tilt_rad);
-                    let mut row = result_row(&r, &[], tilt, Timestamp::now());
+                    // Judged as the observation was: its own limits, the nights before it.
+                    let recent = recent_baselines(store, obs.started_at).await?;
+                    let flags = quality::check(&r, &recent, &QualityLimits::from(&config.quality));
+                    let mut row = result_row(&r, &flags, tilt, Timestamp::now());
                     // The scalar baseline as the observation stored it: F at the DI pier minus
                     // the scalar reading nearest the reference time.
                     row.baseline_f_nt = set

@@ -110,6 +110,8 @@ async fn reprocessing_rebuilds_the_stored_set_exactly() {
         new.d_rad
     );
     assert!(((old.i_rad - new.i_rad) / ARCSEC).abs() < 1e-3);
+    // Judged again by the same checks: a clean set stays clean.
+    assert_eq!(new.flags, old.flags);
     // The scale readings are stored as such and measure the probe again.
     assert_eq!(
         stored[0]
@@ -137,6 +139,94 @@ async fn reprocessing_rebuilds_the_stored_set_exactly() {
         }
         other => panic!("{other:?}"),
     }
+    store.close().await;
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test]
+async fn reprocessing_judges_a_set_against_the_nights_before_it() {
+    let config = Config::simulated();
+    let observation = synthetic::observation(&config);
+    let settings = diflux_station::observation::reduce_settings(&config);
+    let sets = pipeline::reduce_observation(
+        &observation,
+        &settings,
+        &|t| Some(synthetic::variometer(t)),
+        &[],
+    );
+    let plan = || store::Plan {
+        basis: store::PlanBasis::Configured,
+        predicted_d_rad: 0.0,
+        predicted_i_rad: 1.0,
+        sets: 1,
+        readings_per_position: 1,
+        positions: vec![],
+    };
+    let t0 = synthetic::T0;
+    let dir = std::env::temp_dir().join(format!("difluxd-rejudge-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let db = dir.join("test.sqlite");
+    let _ = std::fs::remove_file(&db);
+    let store = Store::open(&db).await.unwrap();
+    // The three nights before (the check needs three): the same set, its stored N0 8 nT
+    // higher (over the 5 nT jump limit). Tonight: stored by an older reduction, no flags.
+    let mut ids = Vec::new();
+    let nights = [
+        (t0 - 3.0 * 86_400.0, 8.0),
+        (t0 - 2.0 * 86_400.0, 8.0),
+        (t0 - 86_400.0, 8.0),
+        (t0 - 120.0, 0.0),
+    ];
+    for (started, dn0) in nights {
+        let mut completed = pipeline::completed_observation(
+            &observation,
+            &sets,
+            plan(),
+            &settings,
+            pipeline::timestamp(started + 500.0),
+            400.0,
+        );
+        for s in &mut completed.sets {
+            for r in &mut s.results {
+                r.algorithm_version = "diflux-model 0.0.0".into();
+                if let store::Baselines::Hez { h_nt, .. } = &mut r.baselines {
+                    *h_nt += dn0;
+                }
+            }
+        }
+        let id = store
+            .begin_observation(&store::NewObservation {
+                scheduled_at: None,
+                trigger: store::Trigger::Manual,
+                attempt: 1,
+                started_at: pipeline::timestamp(started),
+                station: "SIM".into(),
+                config_text: config.source_text().into(),
+                software_version: "test".into(),
+            })
+            .await
+            .unwrap();
+        store.finish_observation(id, &completed).await.unwrap();
+        ids.push(id);
+    }
+    let summary = reprocess(
+        &store,
+        pipeline::timestamp(t0 - 3600.0),
+        pipeline::timestamp(t0 + 3600.0),
+        &config,
+    )
+    .await
+    .unwrap();
+    assert_eq!(summary.added, 1, "{summary:?}");
+    let tonight = store.sets(ids[3]).await.unwrap();
+    let new = tonight[0]
+        .results
+        .iter()
+        .map(|r| &r.result)
+        .rfind(|r| r.method == "exact" && r.algorithm_version == pipeline::ALGORITHM_VERSION)
+        .expect("a new result");
+    let codes: Vec<&str> = new.flags.iter().map(|f| f.code.as_str()).collect();
+    assert_eq!(codes, ["baseline_jump"], "{:?}", new.flags);
     store.close().await;
     let _ = std::fs::remove_dir_all(&dir);
 }
