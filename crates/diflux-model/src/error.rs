@@ -82,6 +82,12 @@ pub enum ReduceError {
         /// Iterations done.
         iterations: usize,
     },
+    /// The assumed fluxgate scale value is not usable.
+    #[error("the assumed fluxgate scale {value} is not a positive finite number")]
+    BadAssumedScale {
+        /// The value given.
+        value: f64,
+    },
     /// A scale reading that cannot measure the fluxgate's scale value.
     #[error("scale reading {index}: {reason}")]
     BadScaleReading {

@@ -148,9 +148,8 @@ pub(crate) fn prepare(set: &ReadingSet) -> Result<Prepared<'_>, ReduceError> {
 fn scale_positions(set: &ReadingSet, d_est: f64, i_est: f64) -> Result<Vec<Position>, ReduceError> {
     let bad = |index: usize, reason: String| ReduceError::BadScaleReading { index, reason };
     if !(set.fluxgate_scale.is_finite() && set.fluxgate_scale > 0.0) {
-        return Err(ReduceError::NotFinite {
-            index: 0,
-            quantity: "assumed fluxgate scale",
+        return Err(ReduceError::BadAssumedScale {
+            value: set.fluxgate_scale,
         });
     }
     let mut out = Vec::with_capacity(set.scale_readings.len());

@@ -153,5 +153,8 @@ fn bad_scale_readings_are_named() {
 
     let mut set = good;
     set.fluxgate_scale = 0.0;
-    assert!(reduce(&set, Method::Exact).is_err());
+    assert_eq!(
+        reduce(&set, Method::Exact).unwrap_err(),
+        ReduceError::BadAssumedScale { value: 0.0 }
+    );
 }
