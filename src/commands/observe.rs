@@ -102,12 +102,16 @@ fn print_result(label: &str, r: &Reduction) {
         _ => String::new(),
     };
     println!(
-        "              fluxgate scale {:.5}{sigma} ({})",
+        "              fluxgate scale {:.5}{sigma} ({}{})",
         scale.value,
         match scale.readings {
             0 => "assumed".to_string(),
             n => format!("from {n} scale reading{}", if n == 1 { "" } else { "s" }),
-        }
+        },
+        scale
+            .spread
+            .map(|d| format!(", which agree within {d:.5}"))
+            .unwrap_or_default()
     );
     if let Some(u) = &r.uncertainty {
         println!(

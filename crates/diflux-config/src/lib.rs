@@ -270,6 +270,10 @@ pub struct Quality {
     /// D0·H).
     #[serde(default = "defaults::max_baseline_jump_nt")]
     pub max_baseline_jump_nt: f64,
+    /// Largest difference between the fluxgate scale values the set's scale readings give one
+    /// by one (0.001 = 0.1 %).
+    #[serde(default = "defaults::max_scale_difference")]
+    pub max_scale_difference: f64,
 }
 
 impl Default for Quality {
@@ -279,6 +283,7 @@ impl Default for Quality {
             max_offset_difference_nt: defaults::max_offset_difference_nt(),
             max_epsilon_z_difference_nt: defaults::max_epsilon_z_difference_nt(),
             max_baseline_jump_nt: defaults::max_baseline_jump_nt(),
+            max_scale_difference: defaults::max_scale_difference(),
         }
     }
 }
@@ -550,6 +555,20 @@ pub mod defaults {
     pub fn max_baseline_jump_nt() -> f64 {
         5.0
     }
+    /// `quality.max_scale_difference`: about five times the difference the readings' noise
+    /// gives at a 30′ offset (0.03 nT on 240 and 440 nT).
+    pub fn max_scale_difference() -> f64 {
+        0.001
+    }
+}
+
+/// A number with its unit, if it has one.
+fn with_unit(value: f64, unit: &str) -> String {
+    if unit.is_empty() {
+        value.to_string()
+    } else {
+        format!("{value} {unit}")
+    }
 }
 
 /// Collects semantic problems with their key paths.
@@ -569,7 +588,11 @@ impl Checker {
         } else if value < lo || value > hi {
             self.err(
                 path,
-                format!("{value} {unit} is outside the allowed range {lo} to {hi} {unit}"),
+                format!(
+                    "{} is outside the allowed range {lo} to {}",
+                    with_unit(value, unit),
+                    with_unit(hi, unit)
+                ),
             );
         }
     }
@@ -581,7 +604,11 @@ impl Checker {
         } else if value <= 0.0 || value > hi {
             self.err(
                 path,
-                format!("{value} {unit} must be greater than 0 and at most {hi} {unit}"),
+                format!(
+                    "{} must be greater than 0 and at most {}",
+                    with_unit(value, unit),
+                    with_unit(hi, unit)
+                ),
             );
         }
     }
@@ -864,6 +891,12 @@ impl Config {
             10_000.0,
             "nT",
         );
+        c.positive(
+            "quality.max_scale_difference",
+            q.max_scale_difference,
+            0.5,
+            "",
+        );
 
         let sch = &self.schedule;
         if sch.times.is_empty() {
@@ -960,15 +993,13 @@ impl Config {
             "",
         );
         c.positive("plan.fluxgate_average_s", p.fluxgate_average_s, 60.0, "s");
-        if p.scale_offset_arcmin != 0.0 {
-            // Closer than 5′ the change of S is too small to measure the scale (the reduction
-            // refuses such a reading); beyond 2° the reading leaves the near-zero regime.
-            c.range(
+        // Closer than 5′ the change of S is too small to measure the scale (the reduction
+        // refuses such a reading); beyond 2° the reading leaves the near-zero regime.
+        let offset = p.scale_offset_arcmin;
+        if !(offset == 0.0 || (5.0..=120.0).contains(&offset)) {
+            c.err(
                 "plan.scale_offset_arcmin",
-                p.scale_offset_arcmin,
-                5.0,
-                120.0,
-                "′ (or 0 for no scale readings)",
+                format!("{offset} ′ must be 0 (no scale readings) or from 5 to 120 ′"),
             );
         }
         c.range(

@@ -103,6 +103,7 @@ fn quality_limits_are_keys_with_todays_defaults_and_checked_ranges() {
         max_offset_difference_nt: 2.0,
         max_epsilon_z_difference_nt: 3.0,
         max_baseline_jump_nt: 5.0,
+        max_scale_difference: 0.001,
     };
     assert_eq!(Quality::default(), defaults);
     assert_eq!(Config::simulated().quality, defaults);
@@ -139,6 +140,7 @@ fn quality_limits_are_keys_with_todays_defaults_and_checked_ranges() {
         q.insert("max_offset_difference_nt".into(), f64::NAN.into());
         q.insert("max_epsilon_z_difference_nt".into(), (-3.0).into());
         q.insert("max_baseline_jump_nt".into(), 1e6.into());
+        q.insert("max_scale_difference".into(), 0.0.into());
     }));
     assert_eq!(
         e.paths(),
@@ -147,6 +149,7 @@ fn quality_limits_are_keys_with_todays_defaults_and_checked_ranges() {
             "quality.max_offset_difference_nt",
             "quality.max_epsilon_z_difference_nt",
             "quality.max_baseline_jump_nt",
+            "quality.max_scale_difference",
         ],
         "{e}"
     );
@@ -156,6 +159,7 @@ fn quality_limits_are_keys_with_todays_defaults_and_checked_ranges() {
         "quality.max_offset_difference_nt: NaN is not a finite number",
         "quality.max_epsilon_z_difference_nt: -3 nT must be greater than 0 and at most 1000 nT",
         "quality.max_baseline_jump_nt: 1000000 nT must be greater than 0 and at most 10000 nT",
+        "quality.max_scale_difference: 0 must be greater than 0 and at most 0.5",
     ] {
         assert!(msg.contains(want), "missing {want:?} in:\n{msg}");
     }
@@ -569,4 +573,23 @@ fn raw_sections_are_valid_for_their_owners() {
     let sim = Config::simulated();
     let text = toml::to_string(sim.sim.as_ref().unwrap()).unwrap();
     diflux_sim::SimConfig::from_toml(&text).unwrap_or_else(|e| panic!("{e}"));
+}
+
+#[test]
+fn scale_offset_is_zero_or_within_its_range() {
+    let key = "scale_offset_arcmin = 30.0";
+    let e = errors(&edit(key, "scale_offset_arcmin = 3.0"));
+    assert_eq!(e.paths(), ["plan.scale_offset_arcmin"]);
+    assert!(
+        e.to_string()
+            .contains("3 ′ must be 0 (no scale readings) or from 5 to 120 ′"),
+        "{e}"
+    );
+    let off = Config::from_toml(&edit(key, "scale_offset_arcmin = 0.0")).unwrap();
+    assert_eq!(off.plan.scale_offset_arcmin, 0.0);
+    let e = errors(&edit(
+        "[instrument]\n",
+        "[instrument]\nfluxgate_scale = 1.5\n",
+    ));
+    assert_eq!(e.paths(), ["instrument.fluxgate_scale"]);
 }

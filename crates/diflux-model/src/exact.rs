@@ -251,6 +251,7 @@ pub fn reduce_exact(set: &ReadingSet) -> Result<Reduction, ReduceError> {
         fluxgate_scale: ScaleValue {
             value: scale_value,
             readings: set.scale_readings.len(),
+            spread: start.fluxgate_scale.spread,
         },
         d_half,
         i_half,

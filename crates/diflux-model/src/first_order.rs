@@ -43,7 +43,7 @@ pub fn reduce_first_order(set: &ReadingSet) -> Result<Reduction, ReduceError> {
     let (mut d, mut i, mut f) = (prep.d_est, prep.i_est, prep.f_mean);
     let mut baseline: Option<Baseline> = None;
     let mut poses = Vec::new();
-    let mut scale = set.fluxgate_scale;
+    let (mut scale, mut spread) = (set.fluxgate_scale, None);
     for _pass in 0..3 {
         let changes = field_changes(&prep, readings, baseline.as_ref());
         poses = reduced_poses(readings, &prep.positions, &changes);
@@ -80,9 +80,9 @@ pub fn reduce_first_order(set: &ReadingSet) -> Result<Reduction, ReduceError> {
             inclination: i,
             intensity: f,
         };
-        scale = match estimate_scale(&prep, baseline.as_ref(), &estimate)? {
+        (scale, spread) = match estimate_scale(&prep, baseline.as_ref(), &estimate)? {
             Some(k) => k,
-            None => set.fluxgate_scale,
+            None => (set.fluxgate_scale, None),
         };
         for m in &mut means {
             m.s /= scale;
@@ -143,6 +143,7 @@ pub fn reduce_first_order(set: &ReadingSet) -> Result<Reduction, ReduceError> {
         fluxgate_scale: ScaleValue {
             value: scale,
             readings: set.scale_readings.len(),
+            spread,
         },
         d_half: terms.d_half,
         i_half: terms.i_half,
@@ -187,12 +188,13 @@ pub const MIN_SCALE_OFFSET: f64 = 5.0 * crate::angles::ARCMIN;
 /// collimation, the set's tilt, the current field estimate at each reading's own time)
 /// predicts between the two poses, combined by least squares. The model is needed because
 /// the change is not ∓H·Δφ alone: a tilted vertical axis adds Z/H times the tilt to the slope,
-/// a few parts in 10⁴, as much as the scale error itself. `None` without scale readings.
+/// a few parts in 10⁴, as much as the scale error itself. Also the spread of the readings'
+/// single estimates, with two or more. `None` without scale readings.
 fn estimate_scale(
     prep: &Prepared<'_>,
     baseline: Option<&Baseline>,
     field: &Field,
-) -> Result<Option<f64>, ReduceError> {
+) -> Result<Option<(f64, Option<f64>)>, ReduceError> {
     let set = prep.set;
     if set.scale_readings.is_empty() {
         return Ok(None);
@@ -204,6 +206,7 @@ fn estimate_scale(
     };
     let ideal = |r: &Reading| sensor_output(&field_at(r), &r.pose, &none);
     let (mut num, mut den) = (0.0, 0.0);
+    let mut single = Vec::with_capacity(set.scale_readings.len());
     for (index, (r, &pos)) in set
         .scale_readings
         .iter()
@@ -240,8 +243,17 @@ fn estimate_scale(
         let a = ideal(r) - ideal(null);
         num += (r.s_nt - null.s_nt) * a;
         den += a * a;
+        single.push((r.s_nt - null.s_nt) / a);
     }
-    Ok(Some(num / den))
+    let spread = (single.len() >= 2).then(|| {
+        let (lo, hi) = single
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &k| {
+                (lo.min(k), hi.max(k))
+            });
+        hi - lo
+    });
+    Ok(Some((num / den, spread)))
 }
 
 /// Change of (D, I, F) at each reading relative to the reference time, from the variometer

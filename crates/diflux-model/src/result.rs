@@ -54,6 +54,9 @@ pub struct ScaleValue {
     pub value: f64,
     /// Scale readings it was estimated from; 0 when it is the set's assumed value.
     pub readings: usize,
+    /// Largest minus smallest of the scale values the scale readings give one by one (linear
+    /// estimate), with two or more of them: they should agree to the readings' noise.
+    pub spread: Option<f64>,
 }
 
 /// The reduced set.

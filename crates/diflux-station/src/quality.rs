@@ -16,6 +16,8 @@ pub struct QualityLimits {
     /// Largest departure of a field baseline from the median of recent nights (nT; D0 is
     /// compared as D0·H).
     pub max_baseline_jump_nt: f64,
+    /// Largest disagreement of the set's scale readings about the fluxgate scale value.
+    pub max_scale_difference: f64,
 }
 
 impl From<&diflux_config::Quality> for QualityLimits {
@@ -25,6 +27,7 @@ impl From<&diflux_config::Quality> for QualityLimits {
             max_offset_difference_nt: q.max_offset_difference_nt,
             max_epsilon_z_difference_nt: q.max_epsilon_z_difference_nt,
             max_baseline_jump_nt: q.max_baseline_jump_nt,
+            max_scale_difference: q.max_scale_difference,
         }
     }
 }
@@ -67,6 +70,17 @@ pub fn check(r: &Reduction, recent: &[Baseline], limits: &QualityLimits) -> Vec<
             message: format!(
                 "S0 of the D half ({:.2} nT) and of the I half ({:.2} nT) differ by {:.2} nT (limit {:.2})",
                 r.d_half.sensor_offset_nt, r.i_half.sensor_offset_nt, ds0.abs(), limits.max_offset_difference_nt
+            ),
+        });
+    }
+    if let Some(spread) = r.fluxgate_scale.spread
+        && (spread.is_nan() || spread > limits.max_scale_difference)
+    {
+        flags.push(Flag {
+            code: "scale_readings",
+            message: format!(
+                "the {} scale readings give scale values {spread:.5} apart (limit {:.5}): one of them was disturbed",
+                r.fluxgate_scale.readings, limits.max_scale_difference
             ),
         });
     }
@@ -183,5 +197,43 @@ mod tests {
             .map(|f| f.code)
             .collect();
         assert_eq!(codes, ["residual_rms", "offset_halves"]);
+    }
+
+    #[test]
+    fn scale_readings_that_disagree_are_flagged() {
+        let b = hez(-3.0);
+        let variometer = |t: f64| [0.001 * t, 0.0, 0.0];
+        let errors = random_errors(&mut SplitMix64::new(2), 10.0 * ARCMIN);
+        let set = synthetic_set_with_variometer(&b, variometer, &errors, 0.0, 30.0, 1);
+        let set = diflux_model::synthetic::with_scale(
+            set,
+            1.002,
+            errors.instrument.offset_nt,
+            &[
+                (diflux_model::Position::D1, 30.0 * ARCMIN),
+                (diflux_model::Position::I1, -30.0 * ARCMIN),
+            ],
+            8.0,
+            &errors.instrument,
+            |t| {
+                let v = variometer(t);
+                (
+                    diflux_model::Field::from_vector(&b.field_vector(v)),
+                    Some(v),
+                )
+            },
+        );
+        let codes = |set: &diflux_model::ReadingSet| -> Vec<&'static str> {
+            let r = reduce(set, Method::Exact).unwrap();
+            check(&r, &[], &QualityLimits::default())
+                .iter()
+                .map(|f| f.code)
+                .collect()
+        };
+        assert_eq!(codes(&set), Vec::<&str>::new());
+        // Half a nT of disturbance on the D scale reading: 0.2 % of its 240 nT change.
+        let mut disturbed = set;
+        disturbed.scale_readings[0].s_nt += 0.5;
+        assert_eq!(codes(&disturbed), ["scale_readings"]);
     }
 }
