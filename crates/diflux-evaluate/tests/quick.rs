@@ -1,8 +1,17 @@
 //! The benchmark's quick mode: three nights with each strategy, on the real protocol links.
 
 use diflux_evaluate::stats::{Which, column, completed};
-use diflux_evaluate::{CONVENTIONAL, RunOptions, Sources, nights, run_nights};
+use diflux_evaluate::{RunOptions, Sources, nights, run_nights};
+use diflux_model::angles::ARCSEC;
 use diflux_sequencer::Strategy;
+
+/// The conventional strategy with a null of 3″: the benchmark's 0.5″ (`CONVENTIONAL`) is a
+/// hunt that fails now and then (1 night in 100: the field moves the null while it hunts),
+/// which the benchmark counts; this test checks the machinery, so every night must complete.
+const CONVENTIONAL_3_ARCSEC: Strategy = Strategy::IterateToNull {
+    tolerance: 3.0 * ARCSEC,
+    max_iterations: 30,
+};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn three_nights_with_each_strategy() {
@@ -12,7 +21,7 @@ async fn three_nights_with_each_strategy() {
     let nz = run_nights(&all, Strategy::NearZero, Sources::All, &options, 3)
         .await
         .unwrap();
-    let it = run_nights(&all, CONVENTIONAL, Sources::All, &options, 3)
+    let it = run_nights(&all, CONVENTIONAL_3_ARCSEC, Sources::All, &options, 3)
         .await
         .unwrap();
     let _ = std::fs::remove_dir_all(&dir);
