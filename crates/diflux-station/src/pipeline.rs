@@ -166,6 +166,18 @@ pub async fn recent_baselines(
     Ok(out)
 }
 
+/// INTERMAGNET's scalar baseline of a result: F at the DI pier from the reduction minus the
+/// scalar magnetometer's own reading nearest the reference time, from `(time, F)` readings.
+pub fn scalar_baseline(r: &Reduction, scalar: impl Iterator<Item = (f64, f64)>) -> Option<f64> {
+    scalar
+        .min_by(|a, b| {
+            (a.0 - r.reference_time)
+                .abs()
+                .total_cmp(&(b.0 - r.reference_time).abs())
+        })
+        .map(|(_, f)| r.field.intensity - f)
+}
+
 /// Unix seconds to an instant (to the nanosecond).
 pub fn timestamp(seconds: f64) -> Timestamp {
     Timestamp::from_nanosecond((seconds * 1e9).round() as i128).unwrap_or(Timestamp::UNIX_EPOCH)
@@ -331,23 +343,15 @@ pub fn completed_observation(
                     detail: None,
                 });
             }
-            // INTERMAGNET's scalar baseline: F at the DI pier from the reduction minus the
-            // scalar magnetometer's own reading at the same time (the reference reading's).
-            let scalar_at = |t: f64| {
-                set.record
-                    .readings
-                    .iter()
-                    .filter(|r| r.measurement.scalar_nt.is_some())
-                    .min_by(|a, b| {
-                        (a.measurement.time - t)
-                            .abs()
-                            .total_cmp(&(b.measurement.time - t).abs())
-                    })
-                    .and_then(|r| r.measurement.scalar_nt)
-            };
             let row = |r: &Reduction, flags: &[Flag]| {
                 let mut row = result_row(r, flags, set.tilt, ended_at);
-                row.baseline_f_nt = scalar_at(r.reference_time).map(|f| r.field.intensity - f);
+                row.baseline_f_nt = scalar_baseline(
+                    r,
+                    set.record
+                        .readings
+                        .iter()
+                        .filter_map(|x| Some((x.measurement.time, x.measurement.scalar_nt?))),
+                );
                 row
             };
             let mut results = Vec::new();

@@ -1,7 +1,7 @@
 //! Re-reducing stored observations from their raw readings, with the reduction of this
 //! version: results are added beside the old ones, never replacing them.
 
-use crate::pipeline::{ALGORITHM_VERSION, recent_baselines, result_row};
+use crate::pipeline::{ALGORITHM_VERSION, recent_baselines, result_row, scalar_baseline};
 use crate::quality::{self, QualityLimits};
 use diflux_config::Config;
 use diflux_model::angles::{DEG, circular_mean, wrap_pi, wrap_tau};
@@ -157,21 +157,14 @@ pub async fn reprocess(
                     let recent = recent_baselines(store, obs.started_at).await?;
                     let flags = quality::check(&r, &recent, &QualityLimits::from(&config.quality));
                     let mut row = result_row(&r, &flags, tilt, Timestamp::now());
-                    // The scalar baseline as the observation stored it: F at the DI pier minus
-                    // the scalar reading nearest the reference time.
-                    row.baseline_f_nt = set
-                        .readings
-                        .iter()
-                        .filter_map(|x| {
+                    // The scalar baseline as the observation stored it.
+                    row.baseline_f_nt = scalar_baseline(
+                        &r,
+                        set.readings.iter().filter_map(|x| {
                             let t = 0.5 * (seconds(x.started_at) + seconds(x.ended_at));
                             Some((t, x.scalar_f_nt?))
-                        })
-                        .min_by(|a, b| {
-                            (a.0 - r.reference_time)
-                                .abs()
-                                .total_cmp(&(b.0 - r.reference_time).abs())
-                        })
-                        .map(|(_, f)| r.field.intensity - f);
+                        }),
+                    );
                     store.add_result(set.id, &row).await?;
                     summary.added += 1;
                 }
