@@ -89,24 +89,26 @@ pub fn synthetic_set_with_variometer(
 }
 
 /// Makes the set's probe have scale value `scale` (its output's field part multiplied by it,
-/// the offset `offset_nt` unchanged), and adds one scale reading per entry of `offsets`: a copy
+/// the offset of `errors` unchanged), and adds one scale reading per entry of `offsets`: a copy
 /// of the first reading of that position with its working axis (φ for D, β for I) turned by
-/// the given angle and `dt` seconds later, its output from the exact model in `field_at(t)`.
+/// the given angle and `dt` seconds later, its output from the exact model in the field
+/// `baseline.field_vector(variometer(t))`, carrying those variometer values.
 pub fn with_scale(
     mut set: ReadingSet,
     scale: f64,
-    offset_nt: f64,
     offsets: &[(Position, f64)],
     dt: f64,
-    errors: &InstrumentErrors,
-    field_at: impl Fn(f64) -> (Field, Option<[f64; 3]>),
+    errors: &SetErrors,
+    baseline: &Baseline,
+    variometer: impl Fn(f64) -> [f64; 3],
 ) -> ReadingSet {
+    let offset_nt = errors.instrument.offset_nt;
     let rescale = |s: f64| scale * (s - offset_nt) + offset_nt;
     for r in &mut set.readings {
         r.s_nt = rescale(r.s_nt);
     }
     for &(position, angle) in offsets {
-        let Some(base) = set
+        let Some(mut r) = set
             .readings
             .iter()
             .find(|r| r.position == Some(position))
@@ -114,15 +116,18 @@ pub fn with_scale(
         else {
             continue;
         };
-        let mut r = base;
         match position.kind() {
             crate::positions::Kind::Declination => r.pose.phi += angle,
             crate::positions::Kind::Inclination => r.pose.beta += angle,
         }
         r.time += dt;
-        let (field, variometer) = field_at(r.time);
-        r.s_nt = rescale(sensor_output(&field.vector(), &r.pose, errors));
-        r.variometer = variometer.or(r.variometer);
+        let var = variometer(r.time);
+        r.s_nt = rescale(sensor_output(
+            &baseline.field_vector(var),
+            &r.pose,
+            &errors.instrument,
+        ));
+        r.variometer = Some(var);
         set.scale_readings.push(r);
     }
     set

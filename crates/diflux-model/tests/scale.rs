@@ -33,18 +33,7 @@ fn scaled_set(scale: f64, with_readings: bool) -> (diflux_model::ReadingSet, Bas
     } else {
         &[]
     };
-    let set = with_scale(
-        set,
-        scale,
-        errors.instrument.offset_nt,
-        offsets,
-        8.0,
-        &errors.instrument,
-        |t| {
-            let v = variometer(t);
-            (Field::from_vector(&b.field_vector(v)), Some(v))
-        },
-    );
+    let set = with_scale(set, scale, offsets, 8.0, &errors, &b, variometer);
     (set, b)
 }
 

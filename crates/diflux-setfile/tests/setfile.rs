@@ -304,17 +304,11 @@ fn scale_readings_round_trip_and_are_checked() {
     let set = diflux_model::synthetic::with_scale(
         set,
         1.002,
-        errors.instrument.offset_nt,
         &[(diflux_model::Position::I1, -30.0 * ARCMIN)],
         8.0,
-        &errors.instrument,
-        |t| {
-            let v = variometer(t);
-            (
-                diflux_model::Field::from_vector(&b.field_vector(v)),
-                Some(v),
-            )
-        },
+        &errors,
+        &b,
+        variometer,
     );
     let options = WriteOptions {
         mark: None,

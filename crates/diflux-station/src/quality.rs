@@ -208,20 +208,14 @@ mod tests {
         let set = diflux_model::synthetic::with_scale(
             set,
             1.002,
-            errors.instrument.offset_nt,
             &[
                 (diflux_model::Position::D1, 30.0 * ARCMIN),
                 (diflux_model::Position::I1, -30.0 * ARCMIN),
             ],
             8.0,
-            &errors.instrument,
-            |t| {
-                let v = variometer(t);
-                (
-                    diflux_model::Field::from_vector(&b.field_vector(v)),
-                    Some(v),
-                )
-            },
+            &errors,
+            &b,
+            variometer,
         );
         let codes = |set: &diflux_model::ReadingSet| -> Vec<&'static str> {
             let r = reduce(set, Method::Exact).unwrap();

@@ -3,11 +3,11 @@
 
 use diflux_config::Config;
 use diflux_model::Baseline;
+use diflux_model::Position;
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_tau};
 use diflux_model::instrument::inclinometer_dips;
 use diflux_model::paper::{SplitMix64, random_errors};
 use diflux_model::synthetic::{synthetic_set_with_variometer, with_scale};
-use diflux_model::{Field, Position};
 use diflux_sequencer::{MarkScan, Measurement, Observation, PositionReading, SetRecord};
 
 /// Raw circle + this = true azimuth.
@@ -44,17 +44,14 @@ pub fn observation(config: &Config) -> Observation {
     let set = with_scale(
         set,
         FLUXGATE_SCALE,
-        errors.instrument.offset_nt,
         &[
             (Position::D1, 30.0 * ARCMIN),
             (Position::I1, -30.0 * ARCMIN),
         ],
         8.0,
-        &errors.instrument,
-        |t| {
-            let v = variometer(t);
-            (Field::from_vector(&baseline().field_vector(v)), Some(v))
-        },
+        &errors,
+        &baseline(),
+        variometer,
     );
     let mut all: Vec<(&diflux_model::Reading, bool)> = set
         .readings
