@@ -180,12 +180,8 @@ pub enum BlvError {
 
 /// Days in `year` (Gregorian).
 pub fn days_in_year(year: i16) -> u16 {
-    let y = i32::from(year);
-    if (y % 4 == 0 && y % 100 != 0) || y % 400 == 0 {
-        366
-    } else {
-        365
-    }
+    let y = year.clamp(-9999, 9999);
+    jiff::civil::date(y, 1, 1).days_in_year().unsigned_abs()
 }
 
 fn field(

@@ -4,6 +4,7 @@
 use diflux_store::{Reading, SetResult, Status, Store, VarOrientation};
 use jiff::Timestamp;
 use jiff::civil::Date;
+use jiff::tz::TimeZone;
 
 use crate::ReportError;
 
@@ -74,18 +75,14 @@ impl DateRange {
 
 /// 00:00 UTC of a date.
 pub fn midnight(d: Date) -> Timestamp {
-    let days = diflux_adopt::calendar::days_from_civil(
-        i32::from(d.year()),
-        d.month() as u32,
-        d.day() as u32,
-    );
-    Timestamp::from_second(days * 86_400).unwrap_or(Timestamp::UNIX_EPOCH)
+    TimeZone::UTC
+        .to_timestamp(d.to_datetime(jiff::civil::Time::midnight()))
+        .unwrap_or(Timestamp::UNIX_EPOCH)
 }
 
 /// The UTC date of an instant.
 pub fn utc_date(t: Timestamp) -> Date {
-    let (y, m, d) = diflux_adopt::calendar::civil_from_days(t.as_second().div_euclid(86_400));
-    jiff::civil::date(y as i16, m as i8, d as i8)
+    TimeZone::UTC.to_datetime(t).date()
 }
 
 /// Unix seconds of an instant (the time axis of fits and plots).
