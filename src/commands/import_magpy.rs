@@ -5,6 +5,7 @@ use anyhow::{Result, bail};
 use diflux_formats::magpy::{ImportOptions, MarkFace, ScalarSource, VarioOrientation};
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_reports::manual;
+use diflux_station::quality::QualityLimits;
 use diflux_store::Store;
 use std::path::PathBuf;
 
@@ -87,6 +88,9 @@ pub struct Args {
     /// Largest gap the scalar values are interpolated across (s).
     #[arg(long, default_value_t = 30.0)]
     pub max_scalar_gap: f64,
+    /// The station's configuration, for its `[quality]` limits (default: the built-in ones).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
 }
 
 impl Args {
@@ -138,6 +142,10 @@ pub fn run(args: &Args) -> Result<()> {
             scalar_s: args.max_scalar_gap,
         },
     })?;
+    let limits = match &args.config {
+        Some(path) => QualityLimits::from(&crate::settings::load_or_fail(path)?.config.quality),
+        None => QualityLimits::default(),
+    };
     let options = args.options();
     let now = jiff::Timestamp::now();
     let sets = args
@@ -149,12 +157,17 @@ pub fn run(args: &Args) -> Result<()> {
     let store = rt.block_on(Store::open(&args.db))?;
     let mut imported = Vec::new();
     for set in &sets {
-        let id = rt.block_on(manual::store(&store, set))?;
+        let (id, flags) = rt.block_on(manual::store(&store, set, &limits))?;
         let mut doc = diflux_setfile::result_json(&set.exact, set.circle_offset);
         doc["file"] = set.file.display().to_string().into();
         doc["observation_id"] = id.into();
         doc["instrument"] = manual::MANUAL.into();
         doc["station"] = set.station.clone().into();
+        doc["quality_flags"] = flags
+            .iter()
+            .map(|f| serde_json::json!({ "code": f.code, "message": f.message }))
+            .collect::<Vec<_>>()
+            .into();
         imported.push(doc);
     }
     rt.block_on(store.close());

@@ -1,7 +1,7 @@
 //! `difluxd export`, `plot`, `report` and `import-magpy` on a simulated year written through
 //! the store's API, and a real MagPy DI file imported beside it.
 
-use crate::helpers::{difluxd, failure, success};
+use crate::helpers::{difluxd, failure, root, success};
 use diflux_formats::blv::{self, CheckOptions};
 use diflux_formats::iaga2002::Value;
 use diflux_reports::adoption::component_value;
@@ -454,6 +454,81 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
         .collect();
     assert!((diff[0] - 0.8).abs() < 1.5, "dN0 {diff:?}");
     assert!((diff[2] + 0.5).abs() < 1.5, "dZ0 {diff:?}");
+    // Within the default 5 nT of the automatic nights before it: not flagged.
+    assert_eq!(
+        imported["quality_flags"],
+        serde_json::json!([]),
+        "{imported}"
+    );
+
+    // With the station's own [quality] limits (here 0.1 nT for a baseline jump) the same
+    // file is judged against the automatic nights before it, and the flag is stored.
+    let strict = dir.join("strict.toml");
+    let config = std::fs::read_to_string(root().join("config/simulated.toml")).unwrap();
+    std::fs::write(
+        &strict,
+        config.replace("max_baseline_jump_nt = 5.0", "max_baseline_jump_nt = 0.1"),
+    )
+    .unwrap();
+    let db2 = dir.join("nxy-strict.sqlite");
+    std::fs::copy(&db, &db2).unwrap();
+    let out = success(&difluxd(
+        &[
+            "import-magpy",
+            s(&nxy_file()),
+            "--db",
+            s(&db2),
+            "--variometer-dir",
+            s(variometer_dir()),
+            "--iaga",
+            "NXY",
+            "--pattern",
+            "{IAGA}{yyyymmdd}vsec.sec",
+            "--orientation",
+            "hez",
+            "--config",
+            s(&strict),
+        ],
+        None,
+    ));
+    let doc: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let flags = doc["imported"][0]["quality_flags"].as_array().unwrap();
+    assert!(
+        flags.iter().any(|f| f["code"] == "baseline_jump"),
+        "{flags:?}"
+    );
+    let json = success(&difluxd(
+        &[
+            "export",
+            "--db",
+            s(&db2),
+            "--format",
+            "json",
+            "--from",
+            "2015-02-04",
+            "--to",
+            "2015-02-04",
+        ],
+        None,
+    ));
+    let doc: serde_json::Value = serde_json::from_str(&json).unwrap();
+    // The copy holds the first import too (judged with the defaults); the new one is last.
+    let manual: Vec<_> = doc["sets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["instrument"] == "manual")
+        .collect();
+    assert_eq!(manual.len(), 2);
+    let manual = manual[1];
+    assert!(
+        manual["flags"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|f| f["code"] == "baseline_jump"),
+        "{manual}"
+    );
 }
 
 #[test]

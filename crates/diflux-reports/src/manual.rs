@@ -1,6 +1,7 @@
 //! Manual DI measurements in MagPy's DI text format, imported as observations of a second
 //! instrument: parsed, reduced with the same engine as the automatic sets (exact and
-//! first-order), judged by the same quality checks, and stored with their raw readings.
+//! first-order), judged by the same quality checks (against the station's recent baselines,
+//! when stored), and stored with their raw readings.
 
 use std::path::Path;
 
@@ -9,7 +10,7 @@ use diflux_formats::variometer::VariometerSource;
 use diflux_model::angles::{ARCSEC, DEG};
 use diflux_model::{Method, Orientation, Reduction, reduce};
 use diflux_setfile::{ReadingFile, SetFile};
-use diflux_station::pipeline::result_row;
+use diflux_station::pipeline::{recent_baselines, result_row};
 use diflux_station::quality::{self, QualityLimits};
 use diflux_store as store;
 use jiff::Timestamp;
@@ -122,12 +123,12 @@ pub fn prepare(
     let exact = reduce(&readings, Method::Exact)
         .map_err(|e| err(path, format!("the set does not reduce: {e}")))?;
     let first_order = reduce(&readings, Method::FirstOrder).ok();
-    let flags = quality::check(&exact, &[], &QualityLimits::default());
     let tilt = readings
         .readings
         .first()
         .map(|r| (r.pose.tilt_a, r.pose.tilt_b));
-    let mut results = vec![result_row(&exact, &flags, tilt, now)];
+    // Judged when stored ([`store`]), where the recent baselines are known.
+    let mut results = vec![result_row(&exact, &[], tilt, now)];
     if let Some(fo) = &first_order {
         results.push(result_row(fo, &[], tilt, now));
     }
@@ -257,17 +258,29 @@ pub fn read(
     prepare(path, &text, &di, vario, options, station, now)
 }
 
-/// Stores a prepared manual set as a complete observation of instrument [`MANUAL`];
-/// returns its id. Fails (storing nothing) while another observation is running.
-pub async fn store(db: &store::Store, m: &ManualSet) -> Result<store::ObservationId, ReportError> {
+/// Stores a prepared manual set as a complete observation of instrument [`MANUAL`], its
+/// exact result judged with `limits` against the station's baselines of the
+/// [`RECENT_DAYS`](diflux_station::pipeline::RECENT_DAYS) before it (automatic and manual);
+/// returns its id and the quality flags. Fails (storing nothing) while another observation
+/// is running.
+pub async fn store(
+    db: &store::Store,
+    m: &ManualSet,
+    limits: &QualityLimits,
+) -> Result<(store::ObservationId, Vec<quality::Flag>), ReportError> {
+    let recent = recent_baselines(db, m.observation.started_at).await?;
+    let flags = quality::check(&m.exact, &recent, limits);
+    let mut completed = m.completed.clone();
+    let exact_row = &mut completed.sets[0].results[0];
+    *exact_row = result_row(&m.exact, &flags, exact_row.tilt_rad, exact_row.computed_at);
     let id = db.begin_observation(&m.observation).await?;
     // Named before its readings are written: if that fails, the aborted record says manual.
     db.set_instrument(id, MANUAL).await?;
-    if let Err(e) = db.finish_observation(id, &m.completed).await {
+    if let Err(e) = db.finish_observation(id, &completed).await {
         let _ = db
             .abort_observation(id, Timestamp::now(), "import", &e.to_string())
             .await;
         return Err(e.into());
     }
-    Ok(id)
+    Ok((id, flags))
 }
