@@ -572,6 +572,19 @@ impl Variometer {
         Ok(None)
     }
 
+    /// The newest valid value of `element` (see [`Variometer::latest_element_sample`]).
+    pub fn latest_element(
+        &mut self,
+        element: char,
+        now: Timestamp,
+        days: u32,
+    ) -> Result<Option<f64>, VariometerError> {
+        match self.latest_element_sample(element, now, days)? {
+            Some(t) => self.element_at(element, t).map(Some),
+            None => Ok(None),
+        }
+    }
+
     /// Activity between `from` and `to`.
     pub fn activity(
         &mut self,

@@ -251,18 +251,35 @@ impl<C: Clock> Station<'_, C> {
         Ok(())
     }
 
-    /// The field expected now: last good baseline plus the variometer, else the first night.
-    async fn prediction(&self) -> StoreResult<(Prediction, store::PlanBasis, Vec<Baseline>)> {
-        let now = self.clock.now();
-        let f_guess = match self.config.scalar.source {
+    /// The newest F of the configured scalar source at the DI pier, for pointing the first
+    /// night; `None` when the source has none yet.
+    fn f_guess(&self, scalar: Option<&mut ScalarFiles>) -> Option<f64> {
+        let now = self.now();
+        let f = match self.config.scalar.source {
             ScalarSource::Device => self
                 .devices
                 .scalar
                 .as_ref()
                 .and_then(|s| s.latest())
-                .map(|r| r.field_nt + self.config.pier.delta_f_nt),
-            _ => None,
+                .map(|r| r.field_nt),
+            ScalarSource::Files => scalar.and_then(|files| files.latest_f(now).ok().flatten()),
+            ScalarSource::Variometer => {
+                let mut v = self.variometer.lock().unwrap_or_else(|p| p.into_inner());
+                v.latest_element('F', now, 2).ok().flatten()
+            }
         };
+        f.map(|f| f + self.config.pier.delta_f_nt)
+    }
+
+    /// The field expected now: last good baseline plus the variometer, else the first night
+    /// (F from the scalar source, else a mid-latitude 50 000 nT: F only turns residuals into
+    /// angle corrections, and a few percent off makes those a few percent off).
+    async fn prediction(
+        &self,
+        scalar: Option<&mut ScalarFiles>,
+    ) -> StoreResult<(Prediction, store::PlanBasis, Vec<Baseline>)> {
+        let now = self.clock.now();
+        let f_guess = self.f_guess(scalar);
         let recent = self.recent_baselines().await?;
         if let (Some(b), Some(var)) = (recent.last(), self.variometer_at(now)) {
             let field = Field::from_vector(&b.field_vector(var));
@@ -417,7 +434,7 @@ impl<C: Clock> Station<'_, C> {
         if let Err(reason) = self.pre_check(scalar_files.as_mut()).await {
             return self.fail("pre-check", reason, &run).await;
         }
-        let (prediction, basis, recent) = self.prediction().await?;
+        let (prediction, basis, recent) = self.prediction(scalar_files.as_mut()).await?;
         let Some(expected_mark) = self.expected_mark_circle().await? else {
             return self
                 .fail(

@@ -74,6 +74,13 @@ impl ScalarFiles {
             .map_err(|e| self.describe(e, now))
     }
 
+    /// The newest valid F, today's file or yesterday's.
+    pub fn latest_f(&mut self, now: Timestamp) -> Result<Option<f64>, String> {
+        self.files
+            .latest_element('F', now, 2)
+            .map_err(|e| self.describe(e, now))
+    }
+
     /// The pre-check: the newest F is at most `scalar.max_staleness_s` old at `now`.
     pub fn check_fresh(&mut self, now: Timestamp) -> Result<(), String> {
         match self.latest(now)? {

@@ -170,9 +170,26 @@ async fn every_reading_takes_its_f_from_the_scalar_files() {
     let (outcome, store) = attempt(&bench, &config, "files.sqlite").await;
     writing.store(false, Ordering::Relaxed);
     writer.join().unwrap();
-    let Outcome::Complete { id, sets, .. } = outcome else {
+    let Outcome::Complete {
+        id,
+        sets,
+        prediction,
+        ..
+    } = outcome
+    else {
         panic!("{outcome:?}")
     };
+    // The first night points with the files' newest F (30 s behind the clock) at the DI pier.
+    let f_newest = truth.scalar_at(start - 30.0) + OFFSET_NT + config.pier.delta_f_nt;
+    assert!(
+        (f_newest - 50_000.0).abs() > 2.0,
+        "the test cannot tell the files' F from the fallback"
+    );
+    assert!(
+        (prediction.intensity - f_newest).abs() < 1.0,
+        "predicted F {} vs the files' newest {f_newest}",
+        prediction.intensity
+    );
     for set in &sets {
         let r = set.exact.as_ref().expect("the set reduces");
         // F at the DI pier = the files' F + ΔF; the simulator's true F is OFFSET_NT lower.
