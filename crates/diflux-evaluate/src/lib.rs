@@ -16,7 +16,7 @@ use diflux_devices::connect;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::{ARCMIN, ARCSEC, wrap_pi};
 use diflux_model::{Limits, Orientation, Reduction};
-use diflux_sequencer::{Plan, Prediction, SequenceError, Sequencer, Strategy};
+use diflux_sequencer::{Observation, Plan, Prediction, SequenceError, Sequencer, Strategy};
 use diflux_sim::{SimConfig, Simulator};
 use diflux_station::observation::{ExpectedMark, mark_plan};
 use diflux_station::pipeline::{ReduceSettings, reduce_observation};
@@ -109,6 +109,21 @@ pub fn format_utc(unix_s: i64) -> String {
         Ok(t) => t.strftime("%Y-%m-%dT%H:%M:%SZ").to_string(),
         Err(_) => format!("{unix_s} s (outside the calendar)"),
     }
+}
+
+/// Instrument time spent on the mark: from the start to the last upright scan point, and from
+/// the end of the last reading before the inverted scan to its last point (the slews to the
+/// scans and between their stops included).
+fn mark_time_s(obs: &Observation, started: f64) -> f64 {
+    let (up, down) = (obs.mark_upright.times, obs.mark_inverted.times);
+    let before_down = obs
+        .sets
+        .iter()
+        .flat_map(|s| &s.readings)
+        .map(|r| r.measurement.time + 0.5 * r.measurement.duration_s)
+        .filter(|&t| t < down.0)
+        .fold(up.1, f64::max);
+    (up.1 - started) + (down.1 - before_down)
 }
 
 /// Which of the simulator's error sources are on.
@@ -490,7 +505,7 @@ async fn run_once(
         night: night.clone(),
         attempts: attempt,
         instrument_time_s: outcome.instrument_time_s,
-        positions_time_s: outcome.started + outcome.instrument_time_s - obs.mark_inverted.times.1,
+        positions_time_s: outcome.instrument_time_s - mark_time_s(&obs, outcome.started),
         moves: obs.moves,
         position_moves: obs.moves - mark_moves,
         rejected: obs.rejected_readings,

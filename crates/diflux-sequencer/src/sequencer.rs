@@ -233,6 +233,11 @@ pub struct Sequencer {
     observation: Observation,
     current: SetRecord,
     notes: Vec<Note>,
+    /// The positions of the current half still to visit, in order (indices into
+    /// [`Position::ALL`]).
+    remaining: Vec<usize>,
+    /// Where the last move was sent (raw circle φ, β): where the next move starts.
+    at: (f64, f64),
 }
 
 impl Sequencer {
@@ -245,6 +250,8 @@ impl Sequencer {
             observation: Observation::default(),
             current: SetRecord::default(),
             notes: Vec::new(),
+            remaining: Vec::new(),
+            at: plan.park,
         }
     }
 
@@ -277,9 +284,10 @@ impl Sequencer {
 
     fn move_settling(&mut self, phi: f64, beta: f64, settle: Settle) -> Action {
         self.observation.moves += 1;
+        self.at = (wrap_tau(phi), wrap_tau(beta));
         Action::Move {
-            phi: wrap_tau(phi),
-            beta: wrap_tau(beta),
+            phi: self.at.0,
+            beta: self.at.1,
             settle,
         }
     }
@@ -504,7 +512,15 @@ impl Sequencer {
             circle: fit.circle,
         });
         match face {
-            Face::Upright => self.start_mark_stage(Face::Inverted, Stage::Fine),
+            Face::Upright => {
+                // Good enough to point the D half (the line of sight's collimation, which the
+                // inverted face removes, is far inside the fluxgate's linear range); the D half
+                // is measured in the two faces between the mark's two, so the slews to and
+                // from the mark are short.
+                self.observation.circle_offset = wrap_pi(self.plan.mark.azimuth - fit.circle);
+                let then = self.scan_point(Face::Inverted, Stage::Fine, 0);
+                self.start_half(0, Kind::Declination, Some(then))
+            }
             Face::Inverted => {
                 let up = self.observation.mark_upright.peak_circle;
                 let down = self.observation.mark_inverted.peak_circle - PI;
@@ -516,9 +532,24 @@ impl Sequencer {
                 }
                 self.observation.circle_offset =
                     wrap_pi(self.plan.mark.azimuth - circular_mean([up, down]));
-                self.start_position(0, 0)
+                self.update_declination();
+                self.start_half(0, Kind::Inclination, None)
             }
         }
+    }
+
+    /// Starts the `kind` half of `set`, visiting its four positions in the order that slews
+    /// least from where the axes are (and, given `then`, on to that pose afterwards).
+    fn start_half(&mut self, set: usize, kind: Kind, then: Option<(f64, f64)>) -> Action {
+        let targets: Vec<(usize, (f64, f64))> = Position::ALL
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.kind() == kind)
+            .map(|(i, _)| (i, self.target(i)))
+            .collect();
+        self.remaining = shortest_tour(self.at, &targets, then);
+        let first = self.remaining[0];
+        self.start_position(set, first)
     }
 
     fn start_position(&mut self, set: usize, index: usize) -> Action {
@@ -693,20 +724,26 @@ impl Sequencer {
         self.next_position(set, index)
     }
 
-    /// After the last reading of position `index`: the next position, set or the end.
+    /// After the last reading of position `index`: the next position of its half, the inverted
+    /// mark (after the first D half), the other half, the next set or the end.
     fn next_position(&mut self, set: usize, index: usize) -> Action {
-        if index == 3 {
-            self.update_declination();
+        self.remaining.retain(|&i| i != index);
+        if let Some(&next) = self.remaining.first() {
+            return self.start_position(set, next);
         }
-        if index + 1 < Position::ALL.len() {
-            return self.start_position(set, index + 1);
+        if Position::ALL[index].kind() == Kind::Declination {
+            if set == 0 {
+                return self.start_mark_stage(Face::Inverted, Stage::Fine);
+            }
+            self.update_declination();
+            return self.start_half(set, Kind::Inclination, None);
         }
         self.update_inclination();
         self.observation
             .sets
             .push(std::mem::take(&mut self.current));
         if set + 1 < self.plan.sets {
-            return self.start_position(set + 1, 0);
+            return self.start_half(set + 1, Kind::Declination, None);
         }
         self.phase = Phase::Parking(None);
         self.park()
@@ -771,5 +808,108 @@ impl Sequencer {
             di += beta_sign * dbeta / n - sign(r.position) * r.measurement.s_nt / (n * f);
         }
         self.prediction.inclination = i0 + di;
+    }
+}
+
+/// Slew between two poses, as the longer of the two axes' turns (they move together).
+fn slew(a: (f64, f64), b: (f64, f64)) -> f64 {
+    wrap_pi(b.0 - a.0).abs().max(wrap_pi(b.1 - a.1).abs())
+}
+
+/// The order of `stops` (index, pose) that slews least from `from` through all of them and,
+/// given `then`, on to it; of equal orders the first in index order.
+fn shortest_tour(
+    from: (f64, f64),
+    stops: &[(usize, (f64, f64))],
+    then: Option<(f64, f64)>,
+) -> Vec<usize> {
+    let mut best: (f64, Vec<usize>) = (f64::INFINITY, Vec::new());
+    let mut order: Vec<usize> = (0..stops.len()).collect();
+    permute(&mut order, 0, &mut |order| {
+        let mut at = from;
+        let mut total = 0.0;
+        for &k in order {
+            total += slew(at, stops[k].1);
+            at = stops[k].1;
+        }
+        if let Some(end) = then {
+            total += slew(at, end);
+        }
+        // A margin against rounding: of two equally long tours keep the first.
+        if total < best.0 - 1e-9 {
+            best = (total, order.iter().map(|&k| stops[k].0).collect());
+        }
+    });
+    best.1
+}
+
+/// Calls `visit` with every permutation of `items[k..]` (after `items[..k]`), in
+/// lexicographic order of the original positions.
+fn permute(items: &mut [usize], k: usize, visit: &mut impl FnMut(&[usize])) {
+    if k == items.len() {
+        visit(items);
+        return;
+    }
+    for i in k..items.len() {
+        items[k..=i].rotate_right(1);
+        permute(items, k + 1, visit);
+        items[k..=i].rotate_left(1);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diflux_model::angles::DEG;
+
+    fn deg(phi: f64, beta: f64) -> (f64, f64) {
+        (phi * DEG, beta * DEG)
+    }
+
+    #[test]
+    fn permute_visits_every_order_once() {
+        let mut seen = Vec::new();
+        permute(&mut [0, 1, 2, 3], 0, &mut |o| seen.push(o.to_vec()));
+        assert_eq!(seen.len(), 24);
+        assert_eq!(seen[0], [0, 1, 2, 3]);
+        assert_eq!(seen[23], [3, 2, 1, 0]);
+        seen.sort();
+        seen.dedup();
+        assert_eq!(seen.len(), 24);
+    }
+
+    #[test]
+    fn the_d_half_goes_from_the_upright_mark_to_the_inverted_one_the_short_way() {
+        // Raw circle of the simulated station: mark at 244.5° upright, 64.5° inverted; D1..D4
+        // at 321.4°/141.4° in the two faces.
+        let d = [
+            (0, deg(321.4, 0.0)),
+            (1, deg(141.4, 0.0)),
+            (2, deg(141.4, 180.0)),
+            (3, deg(321.4, 180.0)),
+        ];
+        let order = shortest_tour(deg(244.5, 0.0), &d, Some(deg(64.5, 180.0)));
+        // 77° to D1, 180° to D2, 180° to D4 (both axes at once), 180° to D3, 77° to the mark:
+        // 694° against 77° + 3 × 180° + 103° = 720° in D1..D4 order.
+        assert_eq!(order, [0, 1, 3, 2]);
+    }
+
+    #[test]
+    fn the_i_half_starts_next_to_the_inverted_mark() {
+        let i = [
+            (4, deg(231.5, 33.0)),
+            (5, deg(231.5, 213.0)),
+            (6, deg(51.5, 327.0)),
+            (7, deg(51.5, 147.0)),
+        ];
+        let order = shortest_tour(deg(64.5, 180.0), &i, None);
+        assert_eq!(order[0], 7, "{order:?}");
+        let total: f64 = std::iter::once(deg(64.5, 180.0))
+            .chain(order.iter().map(|&k| i[k - 4].1))
+            .collect::<Vec<_>>()
+            .windows(2)
+            .map(|w| slew(w[0], w[1]))
+            .sum();
+        assert!((total / DEG - (33.0 + 3.0 * 180.0)).abs() < 1e-9, "{total}");
     }
 }

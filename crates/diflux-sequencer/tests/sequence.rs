@@ -543,7 +543,10 @@ fn mark_stops_settle_for_the_laser_and_positions_for_the_fluxgate() {
         let mut seq = Sequencer::new(two_stage(expected), prediction());
         let (last, actions, _) = run_with_notes(&mut seq, &mut inst);
         let obs = finished(last);
-        let mark_stops = obs.mark_upright.points.len() + obs.mark_inverted.points.len();
+        let (up, down) = (
+            obs.mark_upright.points.len(),
+            obs.mark_inverted.points.len(),
+        );
         let settles: Vec<Settle> = actions
             .iter()
             .filter_map(|a| match a {
@@ -552,9 +555,17 @@ fn mark_stops_settle_for_the_laser_and_positions_for_the_fluxgate() {
             })
             .collect();
         assert_eq!(settles.len(), obs.moves);
-        // The mark scans come first, every stop of them read by the laser; then the positions.
-        assert!(settles[..mark_stops].iter().all(|s| *s == Settle::Mark));
-        assert!(settles[mark_stops..].iter().all(|s| *s == Settle::Fluxgate));
-        assert_eq!(settles.len() - mark_stops, 8);
+        // The upright mark scan, every stop of it read by the laser; the four D positions;
+        // the inverted mark scan; the four I positions.
+        let expected: Vec<Settle> = [
+            (Settle::Mark, up),
+            (Settle::Fluxgate, 4),
+            (Settle::Mark, down),
+            (Settle::Fluxgate, 4),
+        ]
+        .iter()
+        .flat_map(|&(s, n)| std::iter::repeat_n(s, n))
+        .collect();
+        assert_eq!(settles, expected);
     }
 }
