@@ -322,12 +322,14 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
         store.close().await;
     });
 
-    let out = success(&difluxd(
-        &[
+    // Imports the NXY file into `db`; the printed result.
+    let file = nxy_file();
+    let import = |db: &Path, extra: &[&str]| -> serde_json::Value {
+        let mut args = vec![
             "import-magpy",
-            s(&nxy_file()),
+            s(&file),
             "--db",
-            s(&db),
+            s(db),
             "--variometer-dir",
             s(variometer_dir()),
             "--iaga",
@@ -336,10 +338,11 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             "{IAGA}{yyyymmdd}vsec.sec",
             "--orientation",
             "hez",
-        ],
-        None,
-    ));
-    let doc: serde_json::Value = serde_json::from_str(&out).unwrap();
+        ];
+        args.extend_from_slice(extra);
+        serde_json::from_str(&success(&difluxd(&args, None))).unwrap()
+    };
+    let doc = import(&db, &[]);
     let imported = &doc["imported"][0];
     assert_eq!(imported["instrument"], "manual");
     assert_eq!(imported["method"], "exact");
@@ -472,26 +475,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
     .unwrap();
     let db2 = dir.join("nxy-strict.sqlite");
     std::fs::copy(&db, &db2).unwrap();
-    let out = success(&difluxd(
-        &[
-            "import-magpy",
-            s(&nxy_file()),
-            "--db",
-            s(&db2),
-            "--variometer-dir",
-            s(variometer_dir()),
-            "--iaga",
-            "NXY",
-            "--pattern",
-            "{IAGA}{yyyymmdd}vsec.sec",
-            "--orientation",
-            "hez",
-            "--config",
-            s(&strict),
-        ],
-        None,
-    ));
-    let doc: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let doc = import(&db2, &["--config", s(&strict)]);
     let flags = doc["imported"][0]["quality_flags"].as_array().unwrap();
     assert!(
         flags.iter().any(|f| f["code"] == "baseline_jump"),

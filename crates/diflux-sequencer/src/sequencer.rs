@@ -811,32 +811,40 @@ impl Sequencer {
     }
 }
 
-/// Slew between two poses, as the longer of the two axes' turns (they move together).
-fn slew(a: (f64, f64), b: (f64, f64)) -> f64 {
-    wrap_pi(b.0 - a.0).abs().max(wrap_pi(b.1 - a.1).abs())
+/// The cost of a move between two poses: its time, as the longer of the two axes' turns
+/// (they move together), then the two turns together.
+fn slew(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    let (dphi, dbeta) = (wrap_pi(b.0 - a.0).abs(), wrap_pi(b.1 - a.1).abs());
+    (dphi.max(dbeta), dphi + dbeta)
 }
 
 /// The order of `stops` (index, pose) that slews least from `from` through all of them and,
-/// given `then`, on to it; of equal orders the first in index order.
+/// given `then`, on to it. Of tours equally long the one that turns the axes least wins: an
+/// axis left where it is lands again within a short correction's scatter instead of a long
+/// slew's (in the I half: I3 after I4 and I2 after I1 keep φ, where I1 after I4 would not,
+/// and the first-order reduction's neglected (Δφ)² term grows with every long φ stop). Of
+/// tours equal in both, the first in index order.
 fn shortest_tour(
     from: (f64, f64),
     stops: &[(usize, (f64, f64))],
     then: Option<(f64, f64)>,
 ) -> Vec<usize> {
-    let mut best: (f64, Vec<usize>) = (f64::INFINITY, Vec::new());
+    // A margin against rounding: costs this close are equal.
+    const SAME: f64 = 1e-9;
+    let mut best: ((f64, f64), Vec<usize>) = ((f64::INFINITY, f64::INFINITY), Vec::new());
     let mut order: Vec<usize> = (0..stops.len()).collect();
     permute(&mut order, 0, &mut |order| {
         let mut at = from;
-        let mut total = 0.0;
-        for &k in order {
-            total += slew(at, stops[k].1);
-            at = stops[k].1;
+        let mut total = (0.0, 0.0);
+        let poses = order.iter().map(|&k| stops[k].1).chain(then);
+        for pose in poses {
+            let (time, turns) = slew(at, pose);
+            total = (total.0 + time, total.1 + turns);
+            at = pose;
         }
-        if let Some(end) = then {
-            total += slew(at, end);
-        }
-        // A margin against rounding: of two equally long tours keep the first.
-        if total < best.0 - 1e-9 {
+        let better =
+            total.0 < best.0.0 - SAME || (total.0 < best.0.0 + SAME && total.1 < best.0.1 - SAME);
+        if better {
             best = (total, order.iter().map(|&k| stops[k].0).collect());
         }
     });
@@ -895,7 +903,7 @@ mod tests {
     }
 
     #[test]
-    fn the_i_half_starts_next_to_the_inverted_mark() {
+    fn the_i_half_starts_next_to_the_inverted_mark_and_keeps_phi_in_pairs() {
         let i = [
             (4, deg(231.5, 33.0)),
             (5, deg(231.5, 213.0)),
@@ -903,13 +911,15 @@ mod tests {
             (7, deg(51.5, 147.0)),
         ];
         let order = shortest_tour(deg(64.5, 180.0), &i, None);
-        assert_eq!(order[0], 7, "{order:?}");
-        let total: f64 = std::iter::once(deg(64.5, 180.0))
+        // I4, I3, I1, I2 and I4, I1, I2, I3 both take 33° + 3 × 180°; the first turns φ
+        // twice, not three times.
+        assert_eq!(order, [7, 6, 4, 5]);
+        let (time, _): (f64, f64) = std::iter::once(deg(64.5, 180.0))
             .chain(order.iter().map(|&k| i[k - 4].1))
             .collect::<Vec<_>>()
             .windows(2)
             .map(|w| slew(w[0], w[1]))
-            .sum();
-        assert!((total / DEG - (33.0 + 3.0 * 180.0)).abs() < 1e-9, "{total}");
+            .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+        assert!((time / DEG - (33.0 + 3.0 * 180.0)).abs() < 1e-9, "{time}");
     }
 }
