@@ -279,7 +279,6 @@ impl<C: Clock> Station<'_, C> {
         scalar: Option<&mut ScalarFiles>,
     ) -> StoreResult<(Prediction, store::PlanBasis, Vec<Baseline>)> {
         let now = self.clock.now();
-        let f_guess = self.f_guess(scalar);
         let recent = self.recent_baselines().await?;
         if let (Some(b), Some(var)) = (recent.last(), self.variometer_at(now)) {
             let field = Field::from_vector(&b.field_vector(var));
@@ -299,7 +298,7 @@ impl<C: Clock> Station<'_, C> {
             Prediction {
                 declination: first.declination_deg * DEG,
                 inclination,
-                intensity: f_guess.unwrap_or(50_000.0),
+                intensity: self.f_guess(scalar).unwrap_or(50_000.0),
             },
             store::PlanBasis::Configured,
             recent,
