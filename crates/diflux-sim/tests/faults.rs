@@ -420,11 +420,14 @@ async fn variometer_gap_and_scalar_faults() {
     let _ = s.read_line(S).await;
     h.faults()
         .link(DeviceId::Scalar, LinkFault::BadChecksum, Some(1));
+    // Lines already in the pseudo-terminal's buffer (at 100× the stream is fast, and a busy
+    // host reads it late) come before the corrupted one: read on until it arrives.
     let mut seen_bad = false;
-    for _ in 0..3 {
+    for _ in 0..200 {
         let l = s.read_line(S).await.unwrap();
         if ScalarSample::parse(&l, &p).is_err() {
             seen_bad = true;
+            break;
         }
     }
     assert!(seen_bad, "a corrupted line is rejected");
