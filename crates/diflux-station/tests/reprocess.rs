@@ -12,6 +12,57 @@ use diflux_station::quality::QualityLimits;
 use diflux_station::reprocess::reprocess;
 use diflux_store::{self as store, Store};
 
+/// The plan stored with each test observation (reprocessing does not read it).
+fn plan() -> store::Plan {
+    store::Plan {
+        basis: store::PlanBasis::Configured,
+        predicted_d_rad: 0.0,
+        predicted_i_rad: 1.0,
+        sets: 1,
+        readings_per_position: 1,
+        positions: vec![],
+    }
+}
+
+/// An empty database in a directory of its own, named after the test.
+async fn fresh_store(name: &str) -> (std::path::PathBuf, Store) {
+    let dir = std::env::temp_dir().join(format!("difluxd-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let db = dir.join("test.sqlite");
+    let _ = std::fs::remove_file(&db);
+    let store = Store::open(&db).await.unwrap();
+    (dir, store)
+}
+
+/// Stores `completed` as an observation started at `started` whose results came from an
+/// older reduction; returns its id.
+async fn store_as_older(
+    store: &Store,
+    config: &Config,
+    mut completed: store::CompletedObservation,
+    started: f64,
+) -> store::ObservationId {
+    for s in &mut completed.sets {
+        for r in &mut s.results {
+            r.algorithm_version = "diflux-model 0.0.0".into();
+        }
+    }
+    let id = store
+        .begin_observation(&store::NewObservation {
+            scheduled_at: None,
+            trigger: store::Trigger::Manual,
+            attempt: 1,
+            started_at: pipeline::timestamp(started),
+            station: "SIM".into(),
+            config_text: config.source_text().into(),
+            software_version: "test".into(),
+        })
+        .await
+        .unwrap();
+    store.finish_observation(id, &completed).await.unwrap();
+    id
+}
+
 #[tokio::test]
 async fn reprocessing_rebuilds_the_stored_set_exactly() {
     let config = Config::simulated();
@@ -33,46 +84,16 @@ async fn reprocessing_rebuilds_the_stored_set_exactly() {
         "{got:?}"
     );
 
-    let plan = store::Plan {
-        basis: store::PlanBasis::Configured,
-        predicted_d_rad: 0.0,
-        predicted_i_rad: 1.0,
-        sets: 1,
-        readings_per_position: 1,
-        positions: vec![],
-    };
-    let mut completed = pipeline::completed_observation(
+    let completed = pipeline::completed_observation(
         &observation,
         &sets,
-        plan,
+        plan(),
         &settings,
         pipeline::timestamp(t0 + 400.0),
         400.0,
     );
-    // Pretend the stored results came from an older reduction.
-    for s in &mut completed.sets {
-        for r in &mut s.results {
-            r.algorithm_version = "diflux-model 0.0.0".into();
-        }
-    }
-    let dir = std::env::temp_dir().join(format!("difluxd-reprocess-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let db = dir.join("test.sqlite");
-    let _ = std::fs::remove_file(&db);
-    let store = Store::open(&db).await.unwrap();
-    let id = store
-        .begin_observation(&store::NewObservation {
-            scheduled_at: None,
-            trigger: store::Trigger::Manual,
-            attempt: 1,
-            started_at: pipeline::timestamp(t0 - 120.0),
-            station: "SIM".into(),
-            config_text: config.source_text().into(),
-            software_version: "test".into(),
-        })
-        .await
-        .unwrap();
-    store.finish_observation(id, &completed).await.unwrap();
+    let (dir, store) = fresh_store("reprocess").await;
+    let id = store_as_older(&store, &config, completed, t0 - 120.0).await;
 
     let from = pipeline::timestamp(t0 - 86_400.0);
     let to = pipeline::timestamp(t0 + 86_400.0);
@@ -154,20 +175,8 @@ async fn reprocessing_judges_a_set_against_the_nights_before_it() {
         &|t| Some(synthetic::variometer(t)),
         &[],
     );
-    let plan = || store::Plan {
-        basis: store::PlanBasis::Configured,
-        predicted_d_rad: 0.0,
-        predicted_i_rad: 1.0,
-        sets: 1,
-        readings_per_position: 1,
-        positions: vec![],
-    };
     let t0 = synthetic::T0;
-    let dir = std::env::temp_dir().join(format!("difluxd-rejudge-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let db = dir.join("test.sqlite");
-    let _ = std::fs::remove_file(&db);
-    let store = Store::open(&db).await.unwrap();
+    let (dir, store) = fresh_store("rejudge").await;
     // The three nights before (the check needs three): the same set, its stored N0 8 nT
     // higher (over the 5 nT jump limit). Tonight: stored by an older reduction, no flags.
     let mut ids = Vec::new();
@@ -188,25 +197,12 @@ async fn reprocessing_judges_a_set_against_the_nights_before_it() {
         );
         for s in &mut completed.sets {
             for r in &mut s.results {
-                r.algorithm_version = "diflux-model 0.0.0".into();
                 if let store::Baselines::Hez { h_nt, .. } = &mut r.baselines {
                     *h_nt += dn0;
                 }
             }
         }
-        let id = store
-            .begin_observation(&store::NewObservation {
-                scheduled_at: None,
-                trigger: store::Trigger::Manual,
-                attempt: 1,
-                started_at: pipeline::timestamp(started),
-                station: "SIM".into(),
-                config_text: config.source_text().into(),
-                software_version: "test".into(),
-            })
-            .await
-            .unwrap();
-        store.finish_observation(id, &completed).await.unwrap();
+        let id = store_as_older(&store, &config, completed, started).await;
         ids.push(id);
     }
     let summary = reprocess(
