@@ -12,6 +12,16 @@ use common::*;
 
 const CHILD_ENV: &str = "DIFLUX_STORE_CRASH_DB";
 
+/// Runs `f` to completion on a runtime of its own, for the tests that are not async.
+fn block_on<F: std::future::Future>(f: F) -> F::Output {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+        .block_on(f)
+}
+
+/// The rows in plans, sets, readings and results, through the store's own pool.
 async fn counts(store: &Store) -> (i64, i64, i64, i64) {
     let one = |sql: &'static str| async move {
         sqlx::query_scalar::<_, i64>(sql)
@@ -41,29 +51,15 @@ async fn check_after_crash(path: &Path) {
     let rec = store.observation(last.id).await.unwrap().unwrap();
     assert_eq!(rec.summary.status, Status::Aborted);
     assert_eq!(rec.summary.reason.as_deref(), Some(RECOVERED_REASON));
-    let next = store
-        .begin_observation(&new_observation("2026-12-12T19:00Z", "2026-12-12T19:00Z"))
-        .await
-        .unwrap();
-    store
-        .finish_observation(
-            next,
-            &completed(2, ts("2026-12-12T19:00Z"), VarOrientation::Hez),
-        )
-        .await
-        .unwrap();
+    store_complete(&store, "2026-12-12T19:00Z", 2).await;
     assert_eq!(counts(&store).await, (1, 2, 20, 4));
 }
 
 #[tokio::test]
 async fn cancelled_write_stores_nothing() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("db.sqlite");
+    let (_dir, path) = temp_db();
     let mut store = Store::open(&path).await.unwrap();
-    let id = store
-        .begin_observation(&new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z"))
-        .await
-        .unwrap();
+    let id = begin(&store, "2026-12-12T17:00Z").await;
     // Stop in the middle of the second set: plan, one set and 13 readings are written
     // inside the transaction when the future is dropped.
     store.fault = Some(Fault::HangAfterReadings(13));
@@ -80,8 +76,7 @@ async fn cancelled_write_stores_nothing() {
 
 #[test]
 fn killed_process_stores_nothing() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("db.sqlite");
+    let (_dir, path) = temp_db();
     let status = Command::new(std::env::current_exe().unwrap())
         .args([
             "--exact",
@@ -98,11 +93,7 @@ fn killed_process_stores_nothing() {
         use std::os::unix::process::ExitStatusExt;
         assert_eq!(status.signal(), Some(6), "killed by SIGABRT: {status:?}");
     }
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
-        .block_on(check_after_crash(&path));
+    block_on(check_after_crash(&path));
 }
 
 /// The child process of [`killed_process_stores_nothing`]: dies inside the transaction.
@@ -112,19 +103,12 @@ fn crash_child() {
     let Some(path) = std::env::var_os(CHILD_ENV) else {
         return;
     };
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
-        .block_on(async {
-            let mut store = Store::open(Path::new(&path)).await.unwrap();
-            let id = store
-                .begin_observation(&new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z"))
-                .await
-                .unwrap();
-            store.fault = Some(Fault::AbortAfterReadings(15));
-            let obs = completed(2, ts("2026-12-12T17:00Z"), VarOrientation::Hez);
-            let _ = store.finish_observation(id, &obs).await;
-        });
+    block_on(async {
+        let mut store = Store::open(Path::new(&path)).await.unwrap();
+        let id = begin(&store, "2026-12-12T17:00Z").await;
+        store.fault = Some(Fault::AbortAfterReadings(15));
+        let obs = completed(2, ts("2026-12-12T17:00Z"), VarOrientation::Hez);
+        let _ = store.finish_observation(id, &obs).await;
+    });
     unreachable!("the fault aborts the process inside the transaction");
 }

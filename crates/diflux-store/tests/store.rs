@@ -5,11 +5,10 @@ mod common;
 use common::*;
 use diflux_store::*;
 
+/// A new database in a temporary directory, opened; keep the directory alive with it.
 async fn fresh() -> (tempfile::TempDir, Store) {
-    let dir = tempfile::tempdir().unwrap();
-    let store = Store::open(&dir.path().join("difluxd.sqlite"))
-        .await
-        .unwrap();
+    let (dir, path) = temp_db();
+    let store = Store::open(&path).await.unwrap();
     (dir, store)
 }
 
@@ -24,9 +23,7 @@ async fn count(store: &Store, table: &str) -> i64 {
         "attempts" => "SELECT count(*) FROM attempts",
         _ => unreachable!(),
     };
-    let pool = sqlx::sqlite::SqlitePool::connect(&format!("sqlite://{}", store.path().display()))
-        .await
-        .unwrap();
+    let pool = raw_pool(store.path()).await;
     let n: i64 = sqlx::query_scalar(sql).fetch_one(&pool).await.unwrap();
     pool.close().await;
     n
@@ -91,10 +88,7 @@ async fn whole_observation_round_trips() {
 #[tokio::test]
 async fn xyz_baselines_round_trip() {
     let (_dir, store) = fresh().await;
-    let id = store
-        .begin_observation(&new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z"))
-        .await
-        .unwrap();
+    let id = begin(&store, "2026-12-12T17:00Z").await;
     let obs = completed(1, ts("2026-12-12T17:00Z"), VarOrientation::Xyz);
     store.finish_observation(id, &obs).await.unwrap();
     let sets = store.sets(id).await.unwrap();
@@ -114,23 +108,10 @@ async fn xyz_baselines_round_trip() {
 
 #[tokio::test]
 async fn database_is_in_wal_mode_and_reopens() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("db.sqlite");
+    let (_dir, path) = temp_db();
     let store = Store::open(&path).await.unwrap();
-    let id = store
-        .begin_observation(&new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z"))
-        .await
-        .unwrap();
-    store
-        .finish_observation(
-            id,
-            &completed(1, ts("2026-12-12T17:00Z"), VarOrientation::Hez),
-        )
-        .await
-        .unwrap();
-    let pool = sqlx::sqlite::SqlitePool::connect(&format!("sqlite://{}", path.display()))
-        .await
-        .unwrap();
+    store_complete(&store, "2026-12-12T17:00Z", 1).await;
+    let pool = raw_pool(&path).await;
     let mode: String = sqlx::query_scalar("PRAGMA journal_mode")
         .fetch_one(&pool)
         .await
@@ -148,20 +129,8 @@ async fn database_is_in_wal_mode_and_reopens() {
 
 #[tokio::test]
 async fn a_database_from_a_newer_version_is_refused() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("db.sqlite");
-    Store::open(&path).await.unwrap().close().await;
-    let pool = sqlx::sqlite::SqlitePool::connect(&format!("sqlite://{}", path.display()))
-        .await
-        .unwrap();
-    sqlx::query(
-        "INSERT INTO _sqlx_migrations (version, description, success, checksum, execution_time) \
-         VALUES (99, 'future', 1, x'00', 0)",
-    )
-    .execute(&pool)
-    .await
-    .unwrap();
-    pool.close().await;
+    let (_dir, path) = temp_db();
+    create_with_future_migration(&path).await;
     let err = Store::open(&path).await.unwrap_err();
     assert!(matches!(err, StoreError::Migrate { .. }), "{err}");
     assert!(
@@ -192,10 +161,7 @@ async fn finishing_requires_a_running_observation() {
     let obs = completed(1, ts("2026-12-12T17:00Z"), VarOrientation::Hez);
     let err = store.finish_observation(42, &obs).await.unwrap_err();
     assert!(matches!(err, StoreError::NoSuchObservation(42)));
-    let id = store
-        .begin_observation(&new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z"))
-        .await
-        .unwrap();
+    let id = begin(&store, "2026-12-12T17:00Z").await;
     store.finish_observation(id, &obs).await.unwrap();
     let err = store.finish_observation(id, &obs).await.unwrap_err();
     assert_eq!(
@@ -212,10 +178,7 @@ async fn finishing_requires_a_running_observation() {
 #[tokio::test]
 async fn only_one_observation_runs_at_a_time() {
     let (_dir, store) = fresh().await;
-    store
-        .begin_observation(&new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z"))
-        .await
-        .unwrap();
+    begin(&store, "2026-12-12T17:00Z").await;
     let err = store
         .begin_observation(&new_observation("2026-12-12T19:00Z", "2026-12-12T19:00Z"))
         .await
@@ -226,10 +189,7 @@ async fn only_one_observation_runs_at_a_time() {
 #[tokio::test]
 async fn failed_and_aborted_observations_keep_no_readings_and_record_attempts() {
     let (_dir, store) = fresh().await;
-    let a = store
-        .begin_observation(&new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z"))
-        .await
-        .unwrap();
+    let a = begin(&store, "2026-12-12T17:00Z").await;
     store
         .fail_observation(
             a,
@@ -239,10 +199,7 @@ async fn failed_and_aborted_observations_keep_no_readings_and_record_attempts() 
         )
         .await
         .unwrap();
-    let b = store
-        .begin_observation(&new_observation("2026-12-12T19:00Z", "2026-12-12T19:00Z"))
-        .await
-        .unwrap();
+    let b = begin(&store, "2026-12-12T19:00Z").await;
     store
         .abort_observation(
             b,
@@ -351,13 +308,9 @@ async fn attempts_without_observation() {
 
 #[tokio::test]
 async fn recover_turns_running_into_aborted() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("db.sqlite");
+    let (_dir, path) = temp_db();
     let store = Store::open(&path).await.unwrap();
-    let id = store
-        .begin_observation(&new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z"))
-        .await
-        .unwrap();
+    let id = begin(&store, "2026-12-12T17:00Z").await;
     drop(store); // the daemon dies without finishing
     let store = Store::open(&path).await.unwrap();
     assert_eq!(
@@ -386,26 +339,13 @@ async fn recover_turns_running_into_aborted() {
         "idempotent"
     );
     // The next observation runs normally.
-    let next = store
-        .begin_observation(&new_observation("2026-12-12T19:00Z", "2026-12-12T19:00Z"))
-        .await
-        .unwrap();
-    store
-        .finish_observation(
-            next,
-            &completed(1, ts("2026-12-12T19:00Z"), VarOrientation::Hez),
-        )
-        .await
-        .unwrap();
+    store_complete(&store, "2026-12-12T19:00Z", 1).await;
 }
 
 #[tokio::test]
 async fn invalid_values_store_nothing() {
     let (_dir, store) = fresh().await;
-    let id = store
-        .begin_observation(&new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z"))
-        .await
-        .unwrap();
+    let id = begin(&store, "2026-12-12T17:00Z").await;
     let mut obs = completed(2, ts("2026-12-12T17:00Z"), VarOrientation::Hez);
     obs.sets[1].readings[4].fluxgate.as_mut().unwrap().mean_nt = f64::NAN;
     let err = store.finish_observation(id, &obs).await.unwrap_err();
@@ -428,15 +368,7 @@ async fn queries_by_date_and_last() {
     let mut ids = Vec::new();
     for day in 10..14 {
         let start = format!("2026-12-{day}T17:00:00Z");
-        let id = store
-            .begin_observation(&new_observation(&start, &start))
-            .await
-            .unwrap();
-        store
-            .finish_observation(id, &completed(1, ts(&start), VarOrientation::Hez))
-            .await
-            .unwrap();
-        ids.push(id);
+        ids.push(store_complete(&store, &start, 1).await);
     }
     let mid = store
         .observations_between(ts("2026-12-11T00:00Z"), ts("2026-12-13T00:00Z"))
@@ -462,17 +394,7 @@ async fn queries_by_date_and_last() {
 #[tokio::test]
 async fn reprocessing_adds_results_and_keeps_old_ones() {
     let (_dir, store) = fresh().await;
-    let id = store
-        .begin_observation(&new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z"))
-        .await
-        .unwrap();
-    store
-        .finish_observation(
-            id,
-            &completed(2, ts("2026-12-12T17:00Z"), VarOrientation::Hez),
-        )
-        .await
-        .unwrap();
+    let id = store_complete(&store, "2026-12-12T17:00Z", 2).await;
     let sets = store.sets(id).await.unwrap();
     assert_eq!(
         sets[0].readings.len(),
@@ -505,10 +427,7 @@ async fn reprocessing_adds_results_and_keeps_old_ones() {
 async fn last_good_result_skips_bad_sets() {
     let (_dir, store) = fresh().await;
     assert!(store.last_good_result().await.unwrap().is_none());
-    let id = store
-        .begin_observation(&new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z"))
-        .await
-        .unwrap();
+    let id = begin(&store, "2026-12-12T17:00Z").await;
     let mut obs = completed(2, ts("2026-12-12T17:00Z"), VarOrientation::Hez);
     // The later set is bad: its current (last) result carries a bad flag.
     for r in &mut obs.sets[1].results {
@@ -538,8 +457,7 @@ async fn last_good_result_skips_bad_sets() {
 
 #[tokio::test]
 async fn daemon_state_and_read_only_access() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("db.sqlite");
+    let (_dir, path) = temp_db();
     // A read-only open never creates a database.
     let err = Store::open_read_only(&path).await.unwrap_err();
     assert!(matches!(err, StoreError::Open { .. }), "{err}");
@@ -561,10 +479,7 @@ async fn daemon_state_and_read_only_access() {
     state.detail = Some("set 1, D3".into());
     state.heartbeat_at = ts("2026-12-12T17:01:00Z");
     store.set_daemon_state(&state).await.unwrap();
-    let id = store
-        .begin_observation(&new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z"))
-        .await
-        .unwrap();
+    let id = begin(&store, "2026-12-12T17:00Z").await;
 
     // A second, read-only handle (as `difluxd status` uses) sees it while the daemon runs.
     let ro = Store::open_read_only(&path).await.unwrap();
@@ -598,20 +513,8 @@ async fn daemon_state_and_read_only_access() {
 
 #[tokio::test]
 async fn read_only_refuses_a_schema_it_does_not_know() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("db.sqlite");
-    Store::open(&path).await.unwrap().close().await;
-    let pool = sqlx::sqlite::SqlitePool::connect(&format!("sqlite://{}", path.display()))
-        .await
-        .unwrap();
-    sqlx::query(
-        "INSERT INTO _sqlx_migrations (version, description, success, checksum, execution_time) \
-         VALUES (99, 'future', 1, x'00', 0)",
-    )
-    .execute(&pool)
-    .await
-    .unwrap();
-    pool.close().await;
+    let (_dir, path) = temp_db();
+    create_with_future_migration(&path).await;
     let err = Store::open_read_only(&path).await.unwrap_err();
     assert!(
         err.to_string().contains(&format!(

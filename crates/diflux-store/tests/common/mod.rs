@@ -1,11 +1,60 @@
-//! A realistic observation to store in tests.
+//! A realistic observation to store in tests, and the database set-up the tests share.
 #![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
 
 use diflux_store::*;
 use jiff::{SignedDuration, Timestamp};
+use sqlx::sqlite::SqlitePool;
 
 pub fn ts(s: &str) -> Timestamp {
     s.parse().unwrap()
+}
+
+/// A new temporary directory and the path of a database in it that does not exist yet.
+pub fn temp_db() -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db.sqlite");
+    (dir, path)
+}
+
+/// A connection pool of its own on the database at `path`, bypassing the store.
+pub async fn raw_pool(path: &Path) -> SqlitePool {
+    SqlitePool::connect(&format!("sqlite://{}", path.display()))
+        .await
+        .unwrap()
+}
+
+/// Creates the database at `path` and records migration 99 in it, as a newer difluxd would.
+pub async fn create_with_future_migration(path: &Path) {
+    Store::open(path).await.unwrap().close().await;
+    let pool = raw_pool(path).await;
+    sqlx::query(
+        "INSERT INTO _sqlx_migrations (version, description, success, checksum, execution_time) \
+         VALUES (99, 'future', 1, x'00', 0)",
+    )
+    .execute(&pool)
+    .await
+    .unwrap();
+    pool.close().await;
+}
+
+/// Begins an observation scheduled and started at `at`.
+pub async fn begin(store: &Store, at: &str) -> ObservationId {
+    store
+        .begin_observation(&new_observation(at, at))
+        .await
+        .unwrap()
+}
+
+/// Begins an observation at `at` and completes it with `sets` HEZ sets.
+pub async fn store_complete(store: &Store, at: &str, sets: u32) -> ObservationId {
+    let id = begin(store, at).await;
+    store
+        .finish_observation(id, &completed(sets, ts(at), VarOrientation::Hez))
+        .await
+        .unwrap();
+    id
 }
 
 pub fn new_observation(scheduled: &str, started: &str) -> NewObservation {
