@@ -271,7 +271,7 @@ pub struct Quality {
     #[serde(default = "defaults::max_baseline_jump_nt")]
     pub max_baseline_jump_nt: f64,
     /// Largest difference between the fluxgate scale values the set's scale readings give one
-    /// by one (0.001 = 0.1 %).
+    /// by one, and of the set's from recent sets' median (0.001 = 0.1 %).
     #[serde(default = "defaults::max_scale_difference")]
     pub max_scale_difference: f64,
 }

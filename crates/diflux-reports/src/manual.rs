@@ -1,6 +1,6 @@
 //! Manual DI measurements in MagPy's DI text format, imported as observations of a second
 //! instrument: parsed, reduced with the same engine as the automatic sets (exact and
-//! first-order), judged by the same quality checks (against the station's recent baselines,
+//! first-order), judged by the same quality checks (against the station's recent sets,
 //! when stored), and stored with their raw readings.
 
 use std::path::Path;
@@ -10,7 +10,7 @@ use diflux_formats::variometer::VariometerSource;
 use diflux_model::angles::{ARCSEC, DEG};
 use diflux_model::{Method, Orientation, Reduction, reduce};
 use diflux_setfile::{ReadingFile, SetFile};
-use diflux_station::pipeline::{recent_baselines, result_row};
+use diflux_station::pipeline::{recent_sets, result_row};
 use diflux_station::quality::{self, QualityLimits};
 use diflux_store as store;
 use jiff::Timestamp;
@@ -127,7 +127,7 @@ pub fn prepare(
         .readings
         .first()
         .map(|r| (r.pose.tilt_a, r.pose.tilt_b));
-    // Judged when stored ([`store`]), where the recent baselines are known.
+    // Judged when stored ([`store`]), where the recent sets are known.
     let mut results = vec![result_row(&exact, &[], tilt, now)];
     if let Some(fo) = &first_order {
         results.push(result_row(fo, &[], tilt, now));
@@ -268,7 +268,7 @@ pub async fn store(
     m: &ManualSet,
     limits: &QualityLimits,
 ) -> Result<(store::ObservationId, Vec<quality::Flag>), ReportError> {
-    let recent = recent_baselines(db, m.observation.started_at).await?;
+    let recent = recent_sets(db, m.observation.started_at).await?;
     let flags = quality::check(&m.exact, &recent, limits);
     let mut completed = m.completed.clone();
     let exact_row = &mut completed.sets[0].results[0];

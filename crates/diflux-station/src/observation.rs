@@ -4,14 +4,14 @@
 
 use crate::clock::Clock;
 use crate::pipeline::{self, ReduceSettings, ReducedSet, timestamp};
-use crate::quality::QualityLimits;
+use crate::quality::{EarlierSet, QualityLimits};
 use crate::runner::{Progress, RunSettings, run_sequence};
 use crate::scalar::ScalarFiles;
 use diflux_config::{Config, Orientation as ConfigOrientation, ScalarSource};
 use diflux_devices::Devices;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig, unix_seconds};
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_tau};
-use diflux_model::{Baseline, Field, Limits, Orientation, Position};
+use diflux_model::{Field, Limits, Orientation, Position};
 use diflux_sequencer::{
     MarkPlan, Observation, Plan, Prediction, SequenceError, Sequencer, Strategy,
 };
@@ -277,11 +277,11 @@ impl<C: Clock> Station<'_, C> {
     async fn prediction(
         &self,
         scalar: Option<&mut ScalarFiles>,
-    ) -> StoreResult<(Prediction, store::PlanBasis, Vec<Baseline>)> {
+    ) -> StoreResult<(Prediction, store::PlanBasis, Vec<EarlierSet>)> {
         let now = self.clock.now();
-        let recent = self.recent_baselines().await?;
-        if let (Some(b), Some(var)) = (recent.last(), self.variometer_at(now)) {
-            let field = Field::from_vector(&b.field_vector(var));
+        let recent = self.recent_sets().await?;
+        if let (Some(last), Some(var)) = (recent.last(), self.variometer_at(now)) {
+            let field = Field::from_vector(&last.baseline.field_vector(var));
             return Ok((
                 Prediction {
                     declination: field.declination,
@@ -305,8 +305,8 @@ impl<C: Clock> Station<'_, C> {
         ))
     }
 
-    async fn recent_baselines(&self) -> StoreResult<Vec<Baseline>> {
-        pipeline::recent_baselines(self.store, self.now()).await
+    async fn recent_sets(&self) -> StoreResult<Vec<EarlierSet>> {
+        pipeline::recent_sets(self.store, self.now()).await
     }
 
     /// Where the line of sight met the mark last time, upright and (when stored) inverted,

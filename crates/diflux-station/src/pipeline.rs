@@ -2,7 +2,7 @@
 //! scalar values at its readings' own times, reduced by both methods, judged, and laid out as
 //! the store's records.
 
-use crate::quality::{self, Flag, QualityLimits};
+use crate::quality::{self, EarlierSet, Flag, QualityLimits};
 use diflux_model::{Baseline, Limits, Method, Orientation, ReduceError, Reduction, reduce};
 use diflux_sequencer::{InputError, InputOptions, MarkScan, Observation, SetRecord, reading_set};
 use diflux_store as store;
@@ -56,12 +56,12 @@ pub enum SetError {
 }
 
 /// Reduces every set of `observation`. `variometer(t)` gives the components at Unix time t;
-/// `recent` are the last nights' baselines (newest last) for the agreement check.
+/// `recent` are the last nights' sets (newest last) for the agreement checks.
 pub fn reduce_observation(
     observation: &Observation,
     settings: &ReduceSettings,
     variometer: &dyn Fn(f64) -> Option<[f64; 3]>,
-    recent: &[Baseline],
+    recent: &[EarlierSet],
 ) -> Vec<ReducedSet> {
     let options = InputOptions {
         circle_offset: observation.circle_offset,
@@ -129,12 +129,12 @@ pub fn scalar_from(
 /// How far back the agreement check looks for earlier baselines.
 pub const RECENT_DAYS: i64 = 14;
 
-/// The exact baselines of the complete observations in the [`RECENT_DAYS`] before `until`,
-/// oldest first: what a new set is compared with.
-pub async fn recent_baselines(
+/// The exact results of the complete observations' sets in the [`RECENT_DAYS`] before
+/// `until`, oldest first: what a new set is compared with.
+pub async fn recent_sets(
     store: &store::Store,
     until: Timestamp,
-) -> Result<Vec<Baseline>, store::StoreError> {
+) -> Result<Vec<EarlierSet>, store::StoreError> {
     let from = until - jiff::SignedDuration::from_hours(RECENT_DAYS * 24);
     let mut out = Vec::new();
     for obs in store.observations_between(from, until).await? {
@@ -148,7 +148,7 @@ pub async fn recent_baselines(
                 .rev()
                 .find(|r| r.result.method == "exact")
             {
-                out.push(match r.result.baselines {
+                let baseline = match r.result.baselines {
                     store::Baselines::Hez { h_nt, d_rad, z_nt } => Baseline::Hez {
                         n0: h_nt,
                         d0: d_rad,
@@ -159,6 +159,16 @@ pub async fn recent_baselines(
                         y0: y_nt,
                         z0: z_nt,
                     },
+                };
+                // Only a measured scale value (it has an uncertainty) says what the
+                // electronics did; an assumed one is the configuration's.
+                let fluxgate_scale = r
+                    .result
+                    .fluxgate_scale
+                    .filter(|_| r.result.sigma_fluxgate_scale.is_some());
+                out.push(EarlierSet {
+                    baseline,
+                    fluxgate_scale,
                 });
             }
         }
@@ -252,11 +262,7 @@ pub fn result_row(
             .iter()
             .map(|f| store::QualityFlag {
                 code: f.code.to_string(),
-                severity: if f.code == "baseline_jump" {
-                    store::Severity::Warning
-                } else {
-                    store::Severity::Bad
-                },
+                severity: f.severity,
                 message: f.message.clone(),
                 value: None,
                 limit: None,

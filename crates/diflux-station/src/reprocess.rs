@@ -1,7 +1,7 @@
 //! Re-reducing stored observations from their raw readings, with the reduction of this
 //! version: results are added beside the old ones, never replacing them.
 
-use crate::pipeline::{ALGORITHM_VERSION, recent_baselines, result_row, scalar_baseline};
+use crate::pipeline::{ALGORITHM_VERSION, recent_sets, result_row, scalar_baseline};
 use crate::quality::{self, QualityLimits};
 use diflux_config::Config;
 use diflux_model::angles::{DEG, circular_mean, wrap_pi, wrap_tau};
@@ -154,7 +154,7 @@ pub async fn reprocess(
                 Ok(r) => {
                     let tilt = set.readings.iter().find_map(|x| x.tilt_rad);
                     // Judged as the observation was: its own limits, the nights before it.
-                    let recent = recent_baselines(store, obs.started_at).await?;
+                    let recent = recent_sets(store, obs.started_at).await?;
                     let flags = quality::check(&r, &recent, &QualityLimits::from(&config.quality));
                     let mut row = result_row(&r, &flags, tilt, Timestamp::now());
                     // The scalar baseline as the observation stored it.

@@ -3,6 +3,7 @@
 
 mod common;
 
+use common::stored::{fresh_store, plan, store_completed};
 use common::synthetic;
 use diflux_config::Config;
 use diflux_model::angles::{ARCSEC, DEG};
@@ -11,28 +12,6 @@ use diflux_station::pipeline::{self, ReduceSettings};
 use diflux_station::quality::QualityLimits;
 use diflux_station::reprocess::reprocess;
 use diflux_store::{self as store, Store};
-
-/// The plan stored with each test observation (reprocessing does not read it).
-fn plan() -> store::Plan {
-    store::Plan {
-        basis: store::PlanBasis::Configured,
-        predicted_d_rad: 0.0,
-        predicted_i_rad: 1.0,
-        sets: 1,
-        readings_per_position: 1,
-        positions: vec![],
-    }
-}
-
-/// An empty database in a directory of its own, named after the test.
-async fn fresh_store(name: &str) -> (std::path::PathBuf, Store) {
-    let dir = std::env::temp_dir().join(format!("difluxd-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let db = dir.join("test.sqlite");
-    let _ = std::fs::remove_file(&db);
-    let store = Store::open(&db).await.unwrap();
-    (dir, store)
-}
 
 /// Stores `completed` as an observation started at `started` whose results came from an
 /// older reduction; returns its id.
@@ -47,20 +26,7 @@ async fn store_as_older(
             r.algorithm_version = "diflux-model 0.0.0".into();
         }
     }
-    let id = store
-        .begin_observation(&store::NewObservation {
-            scheduled_at: None,
-            trigger: store::Trigger::Manual,
-            attempt: 1,
-            started_at: pipeline::timestamp(started),
-            station: "SIM".into(),
-            config_text: config.source_text().into(),
-            software_version: "test".into(),
-        })
-        .await
-        .unwrap();
-    store.finish_observation(id, &completed).await.unwrap();
-    id
+    store_completed(store, config, &completed, started).await
 }
 
 #[tokio::test]

@@ -1,8 +1,10 @@
-//! A simulator and the drivers connected to it, and recorded observations without an
-//! instrument ([`synthetic`]), for the station's integration tests.
+//! A simulator and the drivers connected to it, recorded observations without an instrument
+//! ([`synthetic`]) and databases holding them ([`stored`]), for the station's integration
+//! tests.
 
 #![allow(dead_code)]
 
+pub mod stored;
 pub mod synthetic;
 
 use diflux_config::Config;
