@@ -179,7 +179,26 @@ fn every_error_names_file_line_and_reason() {
             .unwrap()
             .to_string()
     };
-    let cases: Vec<(String, usize, &str)> = vec![
+    // Most rules are broken by one replacement in the good text: (from, to, line, reason).
+    let edits = [
+        (" Station Name", "Station Name ", 3, "start with a space"),
+        ("IAGA-2002", "IAGA-2000", 0, "not IAGA-2002"),
+        (
+            "TSTZ      TSTF",
+            "TSTZ      TSTG",
+            14,
+            "do not match Reported",
+        ),
+        ("DOY ", "DAY ", 14, "column header"),
+        ("00:00:01.000 001", "00:00:01.000 002", 16, "day of year 2"),
+        ("00:00:01.000", "00:00:00.000", 16, "not after the previous"),
+        ("00:00:01.000", "00:00:61.000", 16, "time"),
+        ("2026-01-01 00:00:01", "2026-13-01 00:00:01", 16, "date"),
+        ("     10.50", "     1O.50", 16, "value 1"),
+        ("     10.50", "       NaN", 16, "not a finite number"),
+        ("  88888.00", "          ", 16, "found 6 fields"),
+    ];
+    let mut cases: Vec<(String, usize, &str)> = vec![
         (
             good.replacen(" Format", " Formt ", 1),
             14,
@@ -188,48 +207,9 @@ fn every_error_names_file_line_and_reason() {
         (good.replace(&line(4), ""), 4, "empty line in the header"),
         (good.replace(&line(5), &line(4)), 5, "appears twice"),
         (
-            good.replace(" Station Name", "Station Name "),
-            3,
-            "start with a space",
-        ),
-        (
             good.replace(&line(3), &format!("{}  ", line(3))),
             3,
             "72 characters",
-        ),
-        (good.replace("IAGA-2002", "IAGA-2000"), 0, "not IAGA-2002"),
-        (
-            good.replace("TSTZ      TSTF", "TSTZ      TSTG"),
-            14,
-            "do not match Reported",
-        ),
-        (good.replace("DOY ", "DAY "), 14, "column header"),
-        (
-            good.replace("00:00:01.000 001", "00:00:01.000 002"),
-            16,
-            "day of year 2",
-        ),
-        (
-            good.replace("00:00:01.000", "00:00:00.000"),
-            16,
-            "not after the previous",
-        ),
-        (good.replace("00:00:01.000", "00:00:61.000"), 16, "time"),
-        (
-            good.replace("2026-01-01 00:00:01", "2026-13-01 00:00:01"),
-            16,
-            "date",
-        ),
-        (good.replace("     10.50", "     1O.50"), 16, "value 1"),
-        (
-            good.replace("     10.50", "       NaN"),
-            16,
-            "not a finite number",
-        ),
-        (
-            good.replace("  88888.00", "          "),
-            16,
-            "found 6 fields",
         ),
         (
             good.replace(&line(16), &format!("{}\r\n", line(16))),
@@ -242,6 +222,11 @@ fn every_error_names_file_line_and_reason() {
             "no column header",
         ),
     ];
+    cases.extend(
+        edits
+            .into_iter()
+            .map(|(from, to, n, reason)| (good.replace(from, to), n, reason)),
+    );
     for (text, n, reason) in cases {
         let e = iaga2002::parse(&text, "bad.sec").unwrap_err();
         assert_eq!(e.file, "bad.sec");

@@ -260,82 +260,51 @@ fn good() -> String {
 #[test]
 fn every_parse_error_names_file_line_and_reason() {
     let g = good();
-    let cases: Vec<(String, usize, &str)> = vec![
+    // One replacement in the good text per broken rule: (from, to, line, reason); line 0
+    // is an error of the whole file, whose line is not checked.
+    let edits = [
+        ("Miren:\n", "Mirren:\n", 12, "expected a \"#\" header line"),
+        ("207.7131  7.7206", "207.7131", 13, "eight mark readings"),
+        ("7.7215", "7.72x5", 13, "mark reading 2"),
+        ("130.3222  100  1.8", "130.3222  100", 16, "found 3 fields"),
         (
-            g.replace("Miren:\n", "Mirren:\n"),
-            12,
-            "expected a \"#\" header line",
-        ),
-        (
-            g.replace("207.7131  7.7206", "207.7131"),
-            13,
-            "eight mark readings",
-        ),
-        (g.replace("7.7215", "7.72x5"), 13, "mark reading 2"),
-        (
-            g.replace("130.3222  100  1.8", "130.3222  100"),
-            16,
-            "found 3 fields",
-        ),
-        (
-            g.replace("2015-02-04_19:02:30", "2015-02-04 19:02:30"),
+            "2015-02-04_19:02:30",
+            "2015-02-04 19:02:30",
             16,
             "found 5 fields",
         ),
+        ("2015-02-04_19:02:30", "2015-02-31_19:02:30", 16, "date"),
+        ("2015-02-04_19:02:30", "2015-02-04_25:02:30", 16, "time"),
         (
-            g.replace("2015-02-04_19:02:30", "2015-02-31_19:02:30"),
-            16,
-            "date",
-        ),
-        (
-            g.replace("2015-02-04_19:02:30", "2015-02-04_25:02:30"),
-            16,
-            "time",
-        ),
-        (
-            g.replace("332.7773  100  1.2", "332.7773  1OO  1.2"),
+            "332.7773  100  1.2",
+            "332.7773  1OO  1.2",
             17,
             "vertical angle",
         ),
+        ("332.7773  100  1.2", "332.7773  100  nan", 17, "residual"),
+        ("56327.9", "5632.79", 34, "outside 10000-100000"),
+        ("PPM:\n", "", 32, "found 2 fields"),
+        ("Positions:\n", "PPM:\nPositions:\n", 14, "out of place"),
+        ("Result:\n", "", 37, "section \"Result:\" is missing"),
         (
-            g.replace("332.7773  100  1.2", "332.7773  100  nan"),
-            17,
-            "residual",
-        ),
-        (g.replace("56327.9", "5632.79"), 34, "outside 10000-100000"),
-        (g.replace("PPM:\n", ""), 32, "found 2 fields"),
-        (
-            g.replace("Positions:\n", "PPM:\nPositions:\n"),
-            14,
-            "out of place",
-        ),
-        (
-            g.replace("Result:\n", ""),
-            37,
-            "section \"Result:\" is missing",
-        ),
-        (
-            g.replace("# Abs-TheoUnit: gon\n", "# Abs-TheoUnit: mil\n"),
+            "# Abs-TheoUnit: gon\n",
+            "# Abs-TheoUnit: mil\n",
             0,
             "neither \"deg\" nor \"gon\"",
         ),
-        (
-            g.replace("# Abs-TheoUnit: gon\n", ""),
-            0,
-            "angle unit is not known",
-        ),
-        (
-            g.replace("# Abs-AzimuthMark: 122.3519\n", ""),
-            0,
-            "mark's azimuth",
-        ),
-        (
-            g.replace("2015-02-04_19:17:00  200  104.9447  178.2\n", "")
-                .replace("2015-02-04_19:16:30  200  104.7447  1.7\n", ""),
-            29,
-            "15 readings",
-        ),
+        ("# Abs-TheoUnit: gon\n", "", 0, "angle unit is not known"),
+        ("# Abs-AzimuthMark: 122.3519\n", "", 0, "mark's azimuth"),
     ];
+    let mut cases: Vec<(String, usize, &str)> = edits
+        .into_iter()
+        .map(|(from, to, line, reason)| (g.replace(from, to), line, reason))
+        .collect();
+    cases.push((
+        g.replace("2015-02-04_19:17:00  200  104.9447  178.2\n", "")
+            .replace("2015-02-04_19:16:30  200  104.7447  1.7\n", ""),
+        29,
+        "15 readings",
+    ));
     for (text, line, reason) in cases {
         let e = parse_err(&text);
         assert_eq!(e.file, "bad.txt");
@@ -349,40 +318,41 @@ fn every_parse_error_names_file_line_and_reason() {
     }
 }
 
+/// Parses `text` and imports it against the NXY variometer, which must fail.
+fn import_err(text: &str) -> ImportError {
+    let di = magpy::parse(text, "x").unwrap();
+    magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap_err()
+}
+
 #[test]
 fn import_errors_name_the_problem() {
     // D readings not in four positions.
     let g = good()
         .replace("332.702  300", "130.702  300")
         .replace("332.7017  300", "130.7017  300");
-    let di = magpy::parse(&g, "x").unwrap();
-    let e = magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap_err();
+    let e = import_err(&g);
     assert!(matches!(e, ImportError::Reading { .. }), "{e}");
     assert!(e.to_string().contains("position D"), "{e}");
     // A D reading neither upright nor inverted.
     let g = good().replace("130.3228  100  1.4", "130.3228  150  1.4");
-    let di = magpy::parse(&g, "x").unwrap();
-    let e = magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap_err();
+    let e = import_err(&g);
     assert!(e.to_string().contains("line 15"), "{e}");
     // A reading outside the variometer files.
     let g = good().replace("2015-02-04_19:02:00", "2015-02-06_19:02:00");
-    let di = magpy::parse(&g, "x").unwrap();
-    let e = magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap_err();
+    let e = import_err(&g);
     assert!(matches!(e, ImportError::Variometer { line: 15, .. }), "{e}");
     assert!(e.to_string().contains("no variometer file"), "{e}");
     // Columns that name no orientation when asked to go by the names: X, Y, Z is XYZ, fine;
     // so check the refusal of a set whose reading does not fit.
     let g = good().replace("129.2762  300  3.1", "129.2762  300  60.1");
-    let di = magpy::parse(&g, "x").unwrap();
-    let e = magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap_err();
+    let e = import_err(&g);
     assert!(e.to_string().contains("does not fit"), "{e}");
     // No F: no PPM lines and a variometer without F data near the readings.
     let g = good();
     let start = g.find("PPM:\n").unwrap() + 5;
     let end = g.find("Result:").unwrap();
     let g = format!("{}{}", &g[..start], &g[end..]);
-    let di = magpy::parse(&g, "x").unwrap();
-    let e = magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap_err();
+    let e = import_err(&g);
     assert!(
         e.to_string().contains("variometer F: no valid sample"),
         "{e}"

@@ -9,7 +9,7 @@ use diflux_devices::{DeviceError, DeviceErrorKind, LinkError, probe_devices};
 use diflux_protocol::ExceptionCode;
 use diflux_sim::{AxisId, DeviceId, LinkFault, Port};
 
-use crate::support::{self, eventually};
+use crate::support::{self, eventually, failure, sim_tests};
 
 const RECOVERY: Duration = Duration::from_secs(3);
 
@@ -44,14 +44,9 @@ async fn no_reply(via: ModbusVia) {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn no_reply_rtu() {
-    no_reply(ModbusVia::Rtu).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn no_reply_tcp() {
-    no_reply(ModbusVia::Tcp).await;
+sim_tests! {
+    no_reply_rtu => no_reply(ModbusVia::Rtu);
+    no_reply_tcp => no_reply(ModbusVia::Tcp);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -134,19 +129,10 @@ async fn garbled_modbus(via: ModbusVia, fault: LinkFault) {
     d.elevation.encoder.read().await.unwrap();
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn garbage_rtu() {
-    garbled_modbus(ModbusVia::Rtu, LinkFault::Garbage).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn garbage_tcp() {
-    garbled_modbus(ModbusVia::Tcp, LinkFault::Garbage).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn bad_crc_rtu() {
-    garbled_modbus(ModbusVia::Rtu, LinkFault::BadChecksum).await;
+sim_tests! {
+    garbage_rtu => garbled_modbus(ModbusVia::Rtu, LinkFault::Garbage);
+    garbage_tcp => garbled_modbus(ModbusVia::Tcp, LinkFault::Garbage);
+    bad_crc_rtu => garbled_modbus(ModbusVia::Rtu, LinkFault::BadChecksum);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -211,14 +197,9 @@ async fn exceptions(via: ModbusVia) {
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn exception_codes_rtu() {
-    exceptions(ModbusVia::Rtu).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn exception_codes_tcp() {
-    exceptions(ModbusVia::Tcp).await;
+sim_tests! {
+    exception_codes_rtu => exceptions(ModbusVia::Rtu);
+    exception_codes_tcp => exceptions(ModbusVia::Tcp);
 }
 
 async fn modbus_port_comes_back(via: ModbusVia, port: Port) {
@@ -226,17 +207,7 @@ async fn modbus_port_comes_back(via: ModbusVia, port: Port) {
     let d = sim.devices(via);
     d.azimuth.motor.state().await.unwrap();
     sim.faults().disappear(port);
-    let err = eventually(RECOVERY, || async {
-        match d.azimuth.motor.state().await {
-            Ok(_) => Err(DeviceError::new(
-                "-",
-                DeviceErrorKind::InvalidArgument("still answering".into()),
-            )),
-            Err(e) => Ok(e),
-        }
-    })
-    .await
-    .unwrap();
+    let err = failure(RECOVERY, || d.azimuth.motor.state()).await;
     named(&err, "motor_azimuth");
     assert!(
         matches!(
@@ -272,14 +243,9 @@ async fn modbus_port_comes_back(via: ModbusVia, port: Port) {
     assert!(LinkStats::get(&d.modbus_links()[0].stats().opens) >= 2);
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn rs485_bus_disappears_and_comes_back() {
-    modbus_port_comes_back(ModbusVia::Rtu, Port::Rs485).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn tcp_server_disappears_and_comes_back() {
-    modbus_port_comes_back(ModbusVia::Tcp, Port::Tcp).await;
+sim_tests! {
+    rs485_bus_disappears_and_comes_back => modbus_port_comes_back(ModbusVia::Rtu, Port::Rs485);
+    tcp_server_disappears_and_comes_back => modbus_port_comes_back(ModbusVia::Tcp, Port::Tcp);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -288,17 +254,7 @@ async fn ascii_line_disappears_and_comes_back() {
     let d = sim.devices(ModbusVia::Rtu);
     d.inclinometer.read().await.unwrap();
     sim.faults().disappear(Port::Inclinometer);
-    let err = eventually(RECOVERY, || async {
-        match d.inclinometer.read().await {
-            Ok(_) => Err(DeviceError::new(
-                "-",
-                DeviceErrorKind::InvalidArgument("still answering".into()),
-            )),
-            Err(e) => Ok(e),
-        }
-    })
-    .await
-    .unwrap();
+    let err = failure(RECOVERY, || d.inclinometer.read()).await;
     named(&err, "inclinometer");
     sim.faults().reappear(Port::Inclinometer);
     eventually(RECOVERY, || d.inclinometer.read())
@@ -314,17 +270,7 @@ async fn scalar_stream_disappears_and_comes_back() {
     s.next_reading(Duration::from_secs(1)).await.unwrap();
     sim.faults().disappear(Port::Scalar);
     // A stream that stopped is a timeout (or the lost port) for the next reading.
-    let err = eventually(RECOVERY, || async {
-        match s.next_reading(Duration::from_millis(100)).await {
-            Ok(_) => Err(DeviceError::new(
-                "-",
-                DeviceErrorKind::InvalidArgument("still streaming".into()),
-            )),
-            Err(e) => Ok(e),
-        }
-    })
-    .await
-    .unwrap();
+    let err = failure(RECOVERY, || s.next_reading(Duration::from_millis(100))).await;
     named(&err, "scalar");
     sim.faults().reappear(Port::Scalar);
     eventually(RECOVERY, || s.next_reading(Duration::from_millis(200)))
@@ -402,12 +348,7 @@ async fn stuck_encoder_is_caught_by_the_axis() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn fluxgate_saturation_is_an_error() {
-    let sim = support::start_with(|c| {
-        c.instrument.azimuth_zero_deg = 0.0;
-        c.instrument.elevation_zero_arcsec = 0.0;
-        c.field.declination_deg = 3.0;
-    })
-    .await;
+    let sim = support::start_ideal().await;
     let d = sim.devices(ModbusVia::Rtu);
     d.elevation.move_to(0.0).await.unwrap();
     d.azimuth.move_to(93f64.to_radians()).await.unwrap();
@@ -457,17 +398,7 @@ async fn scalar_stream_that_stops_is_a_timeout() {
     sim.faults()
         .link(DeviceId::Scalar, LinkFault::NoReply, None);
     // Lines already on their way may still arrive; then the stream is silent.
-    let err = eventually(RECOVERY, || async {
-        match s.next_reading(Duration::from_millis(100)).await {
-            Ok(_) => Err(DeviceError::new(
-                "-",
-                DeviceErrorKind::InvalidArgument("still streaming".into()),
-            )),
-            Err(e) => Ok(e),
-        }
-    })
-    .await
-    .unwrap();
+    let err = failure(RECOVERY, || s.next_reading(Duration::from_millis(100))).await;
     named(&err, "scalar");
     is_timeout(&err);
     sim.faults().clear_link(DeviceId::Scalar);

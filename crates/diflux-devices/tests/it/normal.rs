@@ -6,7 +6,7 @@ use diflux_devices::config::ModbusVia;
 use diflux_devices::probe_devices;
 use diflux_devices::traits::DeviceKind;
 
-use crate::support;
+use crate::support::{self, sim_tests};
 
 /// Where a move may land: the circle stops within ±10′ of the motor's count (the
 /// simulator's stop scatter), and the encoder-to-motor offset the axis estimates from past
@@ -71,14 +71,9 @@ async fn probe_over(via: ModbusVia) {
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn probe_reports_every_device_over_rtu() {
-    probe_over(ModbusVia::Rtu).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn probe_reports_every_device_over_tcp() {
-    probe_over(ModbusVia::Tcp).await;
+sim_tests! {
+    probe_reports_every_device_over_rtu => probe_over(ModbusVia::Rtu);
+    probe_reports_every_device_over_tcp => probe_over(ModbusVia::Tcp);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -114,24 +109,14 @@ async fn axes_move(via: ModbusVia) {
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn axes_move_to_encoder_angles_over_rtu() {
-    axes_move(ModbusVia::Rtu).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn axes_move_to_encoder_angles_over_tcp() {
-    axes_move(ModbusVia::Tcp).await;
+sim_tests! {
+    axes_move_to_encoder_angles_over_rtu => axes_move(ModbusVia::Rtu);
+    axes_move_to_encoder_angles_over_tcp => axes_move(ModbusVia::Tcp);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn ascii_devices_and_scalar_stream() {
-    let sim = support::start_with(|c| {
-        c.instrument.azimuth_zero_deg = 0.0;
-        c.instrument.elevation_zero_arcsec = 0.0;
-        c.field.declination_deg = 3.0;
-    })
-    .await;
+    let sim = support::start_ideal().await;
     let d = sim.devices(ModbusVia::Rtu);
     // Pointing north the sensor sees H and saturates; magnetic east (D1) is a null.
     assert_eq!(

@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use diflux_devices::config::{DevicesConfig, Endpoints, ModbusVia};
 use diflux_devices::transport::BackoffConfig;
-use diflux_devices::{DeviceError, Devices};
+use diflux_devices::{DeviceError, DeviceErrorKind, Devices};
 use diflux_sim::{SimConfig, SimHandle, Simulator};
 
 /// Instrument seconds per real second in these tests: a 180° turn at 10 °/s takes 0.18 s.
@@ -123,6 +123,17 @@ pub async fn start_with(tweak: impl FnOnce(&mut SimConfig)) -> Sim {
     }
 }
 
+/// Starts a simulator with no zero offsets in a field of declination 3°, so that the
+/// fluxgate, level, reads a null at azimuth 93° (magnetic east) and saturates pointing north.
+pub async fn start_ideal() -> Sim {
+    start_with(|c| {
+        c.instrument.azimuth_zero_deg = 0.0;
+        c.instrument.elevation_zero_arcsec = 0.0;
+        c.field.declination_deg = 3.0;
+    })
+    .await
+}
+
 /// Retries `f` until it succeeds or `within` has passed; returns the last error otherwise.
 pub async fn eventually<T, F, Fut>(within: Duration, mut f: F) -> Result<T, DeviceError>
 where
@@ -138,3 +149,39 @@ where
         }
     }
 }
+
+/// Retries `f` until it fails or `within` has passed; returns the error, panics if it never failed.
+pub async fn failure<T, F, Fut>(within: Duration, mut f: F) -> DeviceError
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = Result<T, DeviceError>>,
+{
+    eventually(within, || {
+        let call = f();
+        async move {
+            match call.await {
+                Ok(_) => Err(DeviceError::new(
+                    "-",
+                    DeviceErrorKind::InvalidArgument("kept succeeding".into()),
+                )),
+                Err(e) => Ok(e),
+            }
+        }
+    })
+    .await
+    .unwrap()
+}
+
+/// Declares one `#[tokio::test]` on the two-worker runtime per `name => future;` line, so that
+/// a scenario run over several transports or faults is one line per test.
+macro_rules! sim_tests {
+    ($($name:ident => $test:expr;)+) => {
+        $(
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn $name() {
+                $test.await;
+            }
+        )+
+    };
+}
+pub(crate) use sim_tests;
