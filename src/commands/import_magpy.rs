@@ -1,7 +1,8 @@
 //! `difluxd import-magpy`: manual DI measurements (MagPy's DI text) reduced and stored as the
 //! `manual` instrument, beside the automatic one.
 
-use anyhow::{Result, bail};
+use anyhow::{Result, anyhow, bail};
+use diflux_formats::file_pattern::FilePattern;
 use diflux_formats::magpy::{ImportOptions, MarkFace, ScalarSource, VarioOrientation};
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_reports::manual;
@@ -57,9 +58,9 @@ pub struct Args {
     /// IAGA code of the variometer files (and of the stored observations).
     #[arg(long)]
     pub iaga: String,
-    /// File name pattern of the variometer files ({iaga}, {IAGA}, {yyyy}, {mm}, {dd},
-    /// {yyyymmdd}, {doy}).
-    #[arg(long, default_value = "{iaga}{yyyymmdd}vsec.sec")]
+    /// File name pattern of the variometer files, as `variometer.file_pattern` of the
+    /// configuration ({iaga}, {IAGA}, %Y, %y, %m, %d, %j, %%).
+    #[arg(long, default_value = "{iaga}%Y%m%dvsec.sec")]
     pub pattern: String,
     /// S = sign × residual (+1: a positive residual is a positive field along the sight line).
     #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
@@ -133,15 +134,16 @@ pub fn run(args: &Args) -> Result<()> {
             args.variometer_dir.display()
         );
     }
+    let pattern = FilePattern::parse(&args.pattern).map_err(|e| anyhow!("--pattern: {e}"))?;
     let mut vario = Variometer::new(VariometerConfig {
         dir: args.variometer_dir.clone(),
-        pattern: args.pattern.clone(),
+        pattern,
         iaga: args.iaga.clone(),
         gaps: GapLimits {
             vector_s: args.max_gap,
             scalar_s: args.max_scalar_gap,
         },
-    })?;
+    });
     let limits = match &args.config {
         Some(path) => QualityLimits::from(&crate::settings::load_or_fail(path)?.config.quality),
         None => QualityLimits::default(),

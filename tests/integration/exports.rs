@@ -287,11 +287,11 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
     let mut vario =
         diflux_formats::variometer::Variometer::new(diflux_formats::variometer::VariometerConfig {
             dir: variometer_dir().to_path_buf(),
-            pattern: "{IAGA}{yyyymmdd}vsec.sec".into(),
+            pattern: diflux_formats::file_pattern::FilePattern::parse("{IAGA}%Y%m%dvsec.sec")
+                .unwrap(),
             iaga: "NXY".into(),
             gaps: Default::default(),
-        })
-        .unwrap();
+        });
     let options = diflux_formats::magpy::ImportOptions {
         orientation: diflux_formats::magpy::VarioOrientation::Hez,
         ..Default::default()
@@ -335,7 +335,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             "--iaga",
             "NXY",
             "--pattern",
-            "{IAGA}{yyyymmdd}vsec.sec",
+            "{IAGA}%Y%m%dvsec.sec",
             "--orientation",
             "hez",
         ];
@@ -538,6 +538,28 @@ fn errors_are_clear() {
         "{e}"
     );
     assert!(!missing.exists(), "a missing database is not created");
+    // The variometer files' names use the configuration's one pattern syntax.
+    let manual_db = tmp("errors").join("manual.sqlite");
+    let e = failure(&difluxd(
+        &[
+            "import-magpy",
+            s(&nxy_file()),
+            "--db",
+            s(&manual_db),
+            "--variometer-dir",
+            s(variometer_dir()),
+            "--iaga",
+            "NXY",
+            "--pattern",
+            "{IAGA}{yyyymmdd}vsec.sec",
+        ],
+        None,
+    ));
+    assert!(
+        e.contains("--pattern") && e.contains("braces are only allowed in {iaga} and {IAGA}"),
+        "{e}"
+    );
+    assert!(!manual_db.exists(), "nothing is stored");
     let e = failure(&difluxd(
         &[
             "export",

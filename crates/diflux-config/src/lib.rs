@@ -15,7 +15,6 @@
 //! The reference of every key is `docs/configuration.md`.
 
 mod error;
-mod pattern;
 
 use std::path::{Path, PathBuf};
 
@@ -26,8 +25,8 @@ use jiff::SignedDuration;
 use jiff::tz::TimeZone;
 use serde::{Deserialize, Serialize};
 
+pub use diflux_formats::file_pattern::{FilePattern, PatternError};
 pub use error::{ConfigError, ConfigErrors};
-pub use pattern::{FilePattern, PatternError};
 
 /// The built-in simulated station, as shipped in `config/simulated.toml`.
 pub const SIMULATED_TOML: &str = include_str!("../../../config/simulated.toml");

@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 
 use diflux_devices::config::ModbusVia;
 use diflux_devices::connect;
+use diflux_formats::file_pattern::FilePattern;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::{ARCMIN, ARCSEC, wrap_pi};
 use diflux_model::{Limits, Orientation, Reduction};
@@ -39,14 +40,6 @@ pub enum EvalError {
     /// The drivers could not be set up.
     #[error("night {night}: devices: {message}")]
     Devices {
-        /// Night index.
-        night: usize,
-        /// What failed.
-        message: String,
-    },
-    /// The variometer files could not be opened.
-    #[error("night {night}: variometer: {message}")]
-    Variometer {
         /// Night index.
         night: usize,
         /// What failed.
@@ -471,14 +464,10 @@ async fn run_once(
     drop(devices);
     let mut variometer = Variometer::new(VariometerConfig {
         dir: sim.devices().variometer_dir.clone(),
-        pattern: "{iaga}{yyyymmdd}vsec.sec".into(),
+        pattern: FilePattern::parse("{iaga}%Y%m%dvsec.sec").unwrap(),
         iaga: cfg.variometer.iaga_code.clone(),
         gaps: GapLimits::default(),
-    })
-    .map_err(|e| EvalError::Variometer {
-        night: night.index,
-        message: e.to_string(),
-    })?;
+    });
     let cell = std::cell::RefCell::new(&mut variometer);
     let var_at = |time: f64| {
         cell.borrow_mut()

@@ -5,6 +5,7 @@
 //! files of a directory and keeps them cached, re-reading a file when it changes on disk (the
 //! file of the current day grows while the daemon runs).
 
+use crate::file_pattern::FilePattern;
 use crate::iaga2002::{self, IagaFile, ParseError};
 use jiff::Timestamp;
 use jiff::civil::Date;
@@ -81,14 +82,6 @@ pub enum VariometerError {
         found: String,
         /// The others'.
         expected: String,
-    },
-    /// A file name pattern with an unknown placeholder.
-    #[error("file name pattern \"{pattern}\": unknown placeholder {{{name}}}")]
-    Pattern {
-        /// The pattern.
-        pattern: String,
-        /// The placeholder.
-        name: String,
     },
     /// A window that is empty or reversed.
     #[error("window from {from} to {to} is empty")]
@@ -325,9 +318,8 @@ pub struct VarioValues {
 pub struct VariometerConfig {
     /// Directory of the daily files.
     pub dir: PathBuf,
-    /// File name pattern: `{iaga}` (lower case), `{IAGA}`, `{yyyy}`, `{yy}`, `{mm}`, `{dd}`,
-    /// `{yyyymmdd}`, `{doy}` (3 digits). E.g. `{iaga}{yyyymmdd}vsec.sec`.
-    pub pattern: String,
+    /// Names of the daily files.
+    pub pattern: FilePattern,
     /// The station's IAGA code.
     pub iaga: String,
     /// Interpolation limits.
@@ -348,56 +340,17 @@ pub struct Variometer {
     cache: HashMap<Date, Cached>,
 }
 
-/// Expands a file name pattern for one day.
-pub fn expand_pattern(pattern: &str, iaga: &str, day: Date) -> Result<String, VariometerError> {
-    let mut out = String::new();
-    let mut rest = pattern;
-    while let Some(open) = rest.find('{') {
-        out.push_str(&rest[..open]);
-        let close =
-            rest[open..]
-                .find('}')
-                .map(|c| open + c)
-                .ok_or_else(|| VariometerError::Pattern {
-                    pattern: pattern.into(),
-                    name: rest[open + 1..].into(),
-                })?;
-        let name = &rest[open + 1..close];
-        let piece = match name {
-            "iaga" => iaga.to_ascii_lowercase(),
-            "IAGA" => iaga.to_ascii_uppercase(),
-            "yyyy" => format!("{:04}", day.year()),
-            "yy" => format!("{:02}", day.year().rem_euclid(100)),
-            "mm" => format!("{:02}", day.month()),
-            "dd" => format!("{:02}", day.day()),
-            "yyyymmdd" => format!("{:04}{:02}{:02}", day.year(), day.month(), day.day()),
-            "doy" => format!("{:03}", day.day_of_year()),
-            other => {
-                return Err(VariometerError::Pattern {
-                    pattern: pattern.into(),
-                    name: other.into(),
-                });
-            }
-        };
-        out.push_str(&piece);
-        rest = &rest[close + 1..];
-    }
-    out.push_str(rest);
-    Ok(out)
-}
-
 fn day_of(t: f64) -> Date {
     jiff::tz::TimeZone::UTC.to_datetime(ts(t)).date()
 }
 
 impl Variometer {
-    /// A source over `config.dir`; checks the pattern, reads nothing yet.
-    pub fn new(config: VariometerConfig) -> Result<Self, VariometerError> {
-        expand_pattern(&config.pattern, &config.iaga, Date::constant(2000, 1, 1))?;
-        Ok(Self {
+    /// A source over `config.dir`; reads nothing yet.
+    pub fn new(config: VariometerConfig) -> Self {
+        Self {
             config,
             cache: HashMap::new(),
-        })
+        }
     }
 
     /// The configuration.
@@ -406,17 +359,15 @@ impl Variometer {
     }
 
     /// Path of the file for `day`.
-    pub fn path_for(&self, day: Date) -> Result<PathBuf, VariometerError> {
-        Ok(self.config.dir.join(expand_pattern(
-            &self.config.pattern,
-            &self.config.iaga,
-            day,
-        )?))
+    pub fn path_for(&self, day: Date) -> PathBuf {
+        self.config
+            .pattern
+            .path(&self.config.dir, day, &self.config.iaga)
     }
 
     /// The samples of `day`, read or re-read as needed; `None` when there is no file.
     pub fn day(&mut self, day: Date) -> Result<Option<Arc<Series>>, VariometerError> {
-        let path = self.path_for(day)?;
+        let path = self.path_for(day);
         let meta = match std::fs::metadata(&path) {
             Ok(m) => m,
             Err(_) => {
@@ -470,7 +421,7 @@ impl Variometer {
                 None if d == day_of(from) || d == day_of(to) => {
                     return Err(VariometerError::NoFile {
                         day: d,
-                        path: self.path_for(d)?.display().to_string(),
+                        path: self.path_for(d).display().to_string(),
                     });
                 }
                 None => {}

@@ -4,6 +4,7 @@
 
 mod common;
 
+use diflux_formats::file_pattern::FilePattern;
 use diflux_formats::iaga2002::{self, Header, IagaFile, MANDATORY_LABELS, Sample, Value};
 use diflux_formats::variometer::{
     self, GapLimits, Series, Variometer, VariometerConfig, VariometerError,
@@ -304,11 +305,10 @@ fn scratch(name: &str) -> PathBuf {
 fn source(dir: PathBuf, gaps: GapLimits) -> Variometer {
     Variometer::new(VariometerConfig {
         dir,
-        pattern: "{iaga}{yyyymmdd}vsec.sec".into(),
+        pattern: FilePattern::parse("{iaga}%Y%m%dvsec.sec").unwrap(),
         iaga: "TST".into(),
         gaps,
     })
-    .unwrap()
 }
 
 #[test]
@@ -487,11 +487,10 @@ fn activity_over_a_window() {
 fn activity_and_values_from_the_real_one_second_file() {
     let mut v = Variometer::new(VariometerConfig {
         dir: common::variometer_dir().to_path_buf(),
-        pattern: "{IAGA}{yyyymmdd}vsec.sec".into(),
+        pattern: FilePattern::parse("{IAGA}%Y%m%dvsec.sec").unwrap(),
         iaga: "NXY".into(),
         gaps: GapLimits::default(),
-    })
-    .unwrap();
+    });
     let at = v.vector_at(t("2015-02-04T00:00:01.5Z")).unwrap();
     assert!((at.vector[0] - 220.26).abs() < 1e-9);
     let a = v
@@ -508,26 +507,17 @@ fn activity_and_values_from_the_real_one_second_file() {
 }
 
 #[test]
-fn file_name_patterns() {
-    let d = jiff::civil::date(2026, 3, 7);
+fn daily_files_are_found_by_their_pattern() {
+    let v = Variometer::new(VariometerConfig {
+        dir: PathBuf::from("/data"),
+        pattern: FilePattern::parse("{IAGA}/%Y/{iaga}%y%j.min").unwrap(),
+        iaga: "Wic".into(),
+        gaps: GapLimits::default(),
+    });
     assert_eq!(
-        variometer::expand_pattern("{iaga}{yyyymmdd}vsec.sec", "WIC", d).unwrap(),
-        "wic20260307vsec.sec"
+        v.path_for(jiff::civil::date(2026, 3, 7)),
+        PathBuf::from("/data/WIC/2026/wic26066.min")
     );
-    assert_eq!(
-        variometer::expand_pattern("{IAGA}/{yyyy}/{doy}.min", "wic", d).unwrap(),
-        "WIC/2026/066.min"
-    );
-    assert_eq!(
-        variometer::expand_pattern("{yyyy}-{mm}-{dd}", "x", d).unwrap(),
-        "2026-03-07"
-    );
-    assert_eq!(
-        variometer::expand_pattern("{iaga}{yy}{doy}.sec", "WIC", d).unwrap(),
-        "wic26066.sec"
-    );
-    assert!(variometer::expand_pattern("{iaga}{date}.sec", "x", d).is_err());
-    assert!(variometer::expand_pattern("{iaga", "x", d).is_err());
 }
 
 #[test]
@@ -618,11 +608,10 @@ fn one_minute_data_bridges_one_lost_minute_and_no_more() {
     .unwrap();
     let mut v = Variometer::new(VariometerConfig {
         dir,
-        pattern: "{iaga}{yyyymmdd}vmin.min".into(),
+        pattern: FilePattern::parse("{iaga}%Y%m%dvmin.min").unwrap(),
         iaga: "TST".into(),
         gaps: limits,
-    })
-    .unwrap();
+    });
     let at = v.vector_at(t("2026-01-03T10:00:30Z")).unwrap();
     assert!((at.vector[0] - 3.0).abs() < 1e-9, "{:?}", at.vector);
     let at = v.vector_at(t("2026-01-03T10:02:00Z")).unwrap();

@@ -3,6 +3,7 @@
 
 mod common;
 
+use diflux_formats::file_pattern::FilePattern;
 use diflux_formats::magpy::{self, ImportError, ImportOptions, MarkFace, VarioOrientation};
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::DEG;
@@ -11,14 +12,13 @@ use diflux_model::{Field, Method, Position, Reduction, reduce};
 fn vario(iaga: &str) -> Variometer {
     Variometer::new(VariometerConfig {
         dir: common::variometer_dir().to_path_buf(),
-        pattern: "{IAGA}{yyyymmdd}vsec.sec".into(),
+        pattern: FilePattern::parse("{IAGA}%Y%m%dvsec.sec").unwrap(),
         iaga: iaga.into(),
         gaps: GapLimits {
             vector_s: 5.0,
             scalar_s: 30.0,
         },
     })
-    .unwrap()
 }
 
 fn di_text(file: &str) -> String {

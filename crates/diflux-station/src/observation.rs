@@ -85,45 +85,15 @@ pub type StoreResult<T> = Result<T, store::StoreError>;
 pub fn variometer_source(config: &Config) -> Result<Variometer, String> {
     let v = &config.variometer;
     let pattern = v
-        .file_pattern
-        .as_deref()
-        .unwrap_or(v.cadence.default_pattern());
-    Variometer::new(VariometerConfig {
+        .pattern()
+        .map_err(|e| format!("variometer.file_pattern: {e}"))?;
+    Ok(Variometer::new(VariometerConfig {
         dir: v.directory.clone(),
-        pattern: reader_pattern(pattern),
+        pattern,
         iaga: config.station.iaga_code.clone(),
         // One-minute variometer files bridge one lost minute, one-second files a few seconds.
         gaps: GapLimits::for_interval(v.cadence.interval().as_secs_f64()),
-    })
-    .map_err(|e| format!("variometer: {e}"))
-}
-
-/// A file name pattern of the configuration (`%Y`, `%y`, `%m`, `%d`, `%j`, `%%`: see
-/// [`diflux_config::FilePattern`]) in the placeholders of the IAGA-2002 reader.
-pub fn reader_pattern(pattern: &str) -> String {
-    let mut out = String::with_capacity(pattern.len() + 8);
-    let mut chars = pattern.chars();
-    while let Some(ch) = chars.next() {
-        if ch != '%' {
-            out.push(ch);
-            continue;
-        }
-        match chars.next() {
-            Some('Y') => out.push_str("{yyyy}"),
-            Some('y') => out.push_str("{yy}"),
-            Some('m') => out.push_str("{mm}"),
-            Some('d') => out.push_str("{dd}"),
-            Some('j') => out.push_str("{doy}"),
-            Some('%') => out.push('%'),
-            // The configuration's check refuses anything else; kept as written.
-            Some(other) => {
-                out.push('%');
-                out.push(other);
-            }
-            None => out.push('%'),
-        }
-    }
-    out
+    }))
 }
 
 /// How a configuration has the sets of its observations reduced and judged.

@@ -2,9 +2,8 @@
 //! IAGA-2002 files of their own, read with the same reader as the variometer's, interpolated at
 //! each reading's time and checked for freshness before an observation starts.
 
-use crate::observation::reader_pattern;
 use crate::pipeline::timestamp;
-use diflux_config::{Cadence, Config, ScalarSource};
+use diflux_config::{Cadence, Config, FilePattern, ScalarSource};
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig, VariometerError};
 use jiff::Timestamp;
 use std::path::PathBuf;
@@ -37,21 +36,22 @@ impl ScalarFiles {
                     .into(),
             );
         };
-        let pattern = s
-            .file_pattern
-            .as_deref()
-            .unwrap_or(cadence.default_pattern());
+        let pattern = FilePattern::parse(
+            s.file_pattern
+                .as_deref()
+                .unwrap_or(cadence.default_pattern()),
+        )
+        .map_err(|e| format!("scalar.file_pattern: {e}"))?;
         let limit = gap_limit_s(cadence);
         let files = Variometer::new(VariometerConfig {
             dir: directory.clone(),
-            pattern: reader_pattern(pattern),
+            pattern,
             iaga: config.station.iaga_code.clone(),
             gaps: GapLimits {
                 vector_s: limit,
                 scalar_s: limit,
             },
-        })
-        .map_err(|e| format!("scalar: {e}"))?;
+        });
         Ok(Some(ScalarFiles {
             files,
             directory: directory.clone(),
@@ -62,9 +62,7 @@ impl ScalarFiles {
     /// The file of the UTC day of `t`, for messages.
     fn path_at(&self, t: Timestamp) -> String {
         let day = jiff::tz::TimeZone::UTC.to_datetime(t).date();
-        self.files
-            .path_for(day)
-            .map_or_else(|e| e.to_string(), |p| p.display().to_string())
+        self.files.path_for(day).display().to_string()
     }
 
     /// Time of the newest valid F, today's file or yesterday's.

@@ -7,11 +7,9 @@ mod common;
 use common::{attempt, config_for, nothing_stored};
 use diflux_config::{Cadence, Config, FilePattern, Scalar, ScalarSource};
 use diflux_formats::iaga2002::{self, Header, IagaFile, Sample, Value};
-use diflux_formats::variometer::expand_pattern;
-use diflux_station::observation::{Outcome, reader_pattern};
+use diflux_station::observation::Outcome;
 use diflux_station::pipeline::timestamp;
 use diflux_store::{ReadingKind, Status};
-use jiff::civil::date;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -110,24 +108,6 @@ fn with_scalar_files(
 fn file_for(pattern: &str, t: f64) -> PathBuf {
     let day = jiff::tz::TimeZone::UTC.to_datetime(timestamp(t)).date();
     PathBuf::from(FilePattern::parse(pattern).unwrap().file_name(day, "SIM"))
-}
-
-#[test]
-fn the_reader_names_the_files_the_configuration_names() {
-    for pattern in [
-        "{iaga}%Y%m%dvmin.min",
-        "{IAGA}/%Y/{iaga}%y%j.sec",
-        "100%%_%Y-%m-%d.sec",
-        "%j%y{iaga}psec.sec",
-    ] {
-        for day in [date(2026, 1, 5), date(2026, 12, 31), date(2009, 3, 1)] {
-            assert_eq!(
-                expand_pattern(&reader_pattern(pattern), "SIM", day).unwrap(),
-                FilePattern::parse(pattern).unwrap().file_name(day, "SIM"),
-                "{pattern} on {day}"
-            );
-        }
-    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -3,6 +3,7 @@
 mod common;
 
 use diflux_config::Config;
+use diflux_formats::file_pattern::FilePattern;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_pi};
 use diflux_model::{Limits, Method, Orientation, reduce};
@@ -79,15 +80,12 @@ async fn one_observation_on_the_simulator() {
         "circle offset {}",
         obs.circle_offset / DEG
     );
-    let variometer = std::cell::RefCell::new(
-        Variometer::new(VariometerConfig {
-            dir: t.variometer_dir.clone(),
-            pattern: "{iaga}{yyyymmdd}vsec.sec".into(),
-            iaga: "SIM".into(),
-            gaps: GapLimits::default(),
-        })
-        .unwrap(),
-    );
+    let variometer = std::cell::RefCell::new(Variometer::new(VariometerConfig {
+        dir: t.variometer_dir.clone(),
+        pattern: FilePattern::parse("{iaga}%Y%m%dvsec.sec").unwrap(),
+        iaga: "SIM".into(),
+        gaps: GapLimits::default(),
+    }));
     let var_at = |time: f64| {
         variometer
             .borrow_mut()

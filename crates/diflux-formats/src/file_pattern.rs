@@ -1,4 +1,4 @@
-//! Names of daily IAGA-2002 files.
+//! Names of daily IAGA-2002 files: the one pattern syntax of the configuration and the tools.
 
 use std::path::{Path, PathBuf};
 
