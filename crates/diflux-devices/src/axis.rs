@@ -139,6 +139,15 @@ impl Axis {
         r + sum / weights
     }
 
+    /// The encoder angle (radians, [0, 2π)) at the motor's count 0. The controller positions
+    /// within one turn and goes straight from the actual to the target count, so the axis
+    /// never turns through this angle: a move across it goes the long way round.
+    pub async fn travel_end(&self) -> DeviceResult<f64> {
+        let e = self.encoder.read().await?;
+        let m = self.motor.state().await?;
+        Ok(self.offset(wrap_pi(e.angle - m.position)).rem_euclid(TAU))
+    }
+
     /// Turns the axis until the encoder reads `target` radians, then checks that the
     /// encoder followed the motor. The landing error is the stop's scatter minus the
     /// weighted mean scatter of the remembered stops (short moves weigh most): within twice

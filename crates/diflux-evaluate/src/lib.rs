@@ -23,7 +23,7 @@ use diflux_station::observation::{ExpectedMark, mark_plan};
 use diflux_station::pipeline::{ReduceSettings, reduce_observation};
 use diflux_station::quality::QualityLimits;
 use diflux_station::simulated::{SimulatedClock, devices_config};
-use diflux_station::{Clock, RunSettings, run_sequence};
+use diflux_station::{Clock, RunSettings, axis_travel, run_sequence};
 
 /// Why a night could not be evaluated.
 #[derive(Debug, thiserror::Error)]
@@ -420,6 +420,12 @@ async fn run_once(
     mark.azimuth = truth.mark_azimuth();
     let mut plan = Plan::with_mark(mark);
     plan.strategy = strategy;
+    plan.travel = axis_travel(&devices)
+        .await
+        .map_err(|e| EvalError::Devices {
+            night: night.index,
+            message: e.to_string(),
+        })?;
     // The conventional zero method has no use for scale readings: its residuals are nulled.
     if strategy == Strategy::NearZero {
         plan.scale_offset = options.scale_offset;

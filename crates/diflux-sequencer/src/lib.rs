@@ -16,7 +16,7 @@ mod sequencer;
 mod to_set;
 
 pub use mark::{MarkFit, MarkFitError, fit_mark_peak, try_fit_mark_peak};
-pub use plan::{MarkPlan, Plan, Prediction, Strategy};
+pub use plan::{MarkPlan, Plan, Prediction, Strategy, Travel};
 pub use record::{MarkScan, Measurement, Observation, PositionReading, SetRecord};
 pub use sequencer::{Action, Event, Note, SequenceError, Sequencer, Settle};
 pub use to_set::{InputError, InputOptions, reading_set};

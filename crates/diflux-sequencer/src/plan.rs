@@ -1,5 +1,6 @@
 //! What the sequence is asked to do.
 
+use diflux_model::angles::{wrap_pi, wrap_tau};
 use std::f64::consts::PI;
 
 /// How each position is approached.
@@ -42,6 +43,36 @@ pub struct MarkPlan {
     pub min_signal: f64,
 }
 
+/// Where each axis's travel ends (raw circle angle, radians): a controller that positions
+/// within one turn never turns through that angle, so a move across it goes the long way
+/// round. `None`: the axis turns either way.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Travel {
+    /// End of the vertical axis's travel (φ).
+    pub phi_end: Option<f64>,
+    /// End of the horizontal axis's travel (β).
+    pub beta_end: Option<f64>,
+}
+
+impl Travel {
+    /// The turn (radians, ≥ 0) of the vertical axis from `from` to `to`.
+    pub fn phi_turn(&self, from: f64, to: f64) -> f64 {
+        turn(from, to, self.phi_end)
+    }
+
+    /// The turn (radians, ≥ 0) of the horizontal axis from `from` to `to`.
+    pub fn beta_turn(&self, from: f64, to: f64) -> f64 {
+        turn(from, to, self.beta_end)
+    }
+}
+
+fn turn(from: f64, to: f64, end: Option<f64>) -> f64 {
+    match end {
+        None => wrap_pi(to - from).abs(),
+        Some(end) => (wrap_tau(to - end) - wrap_tau(from - end)).abs(),
+    }
+}
+
 /// One night's plan.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Plan {
@@ -62,6 +93,8 @@ pub struct Plan {
     pub mark: MarkPlan,
     /// Where to park (raw circle φ, β), radians.
     pub park: (f64, f64),
+    /// Where the axes' travel ends, for the order of the positions.
+    pub travel: Travel,
 }
 
 impl Plan {
@@ -76,6 +109,7 @@ impl Plan {
             strategy: Strategy::NearZero,
             mark,
             park: (0.0, PI / 2.0),
+            travel: Travel::default(),
         }
     }
 }

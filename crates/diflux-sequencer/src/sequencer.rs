@@ -1,7 +1,7 @@
 //! The state machine.
 
 use crate::mark::{MarkFitError, try_fit_mark_peak};
-use crate::plan::{Plan, Prediction, Strategy};
+use crate::plan::{Plan, Prediction, Strategy, Travel};
 use crate::record::{Measurement, Observation, PositionReading, SetRecord};
 use diflux_model::angles::{circular_mean, wrap_pi, wrap_tau};
 use diflux_model::instrument::{InstrumentErrors, Pose, sensor_output};
@@ -547,7 +547,7 @@ impl Sequencer {
             .filter(|(_, p)| p.kind() == kind)
             .map(|(i, _)| (i, self.target(i)))
             .collect();
-        self.remaining = shortest_tour(self.at, &targets, then);
+        self.remaining = shortest_tour(&self.plan.travel, self.at, &targets, then);
         let first = self.remaining[0];
         self.start_position(set, first)
     }
@@ -812,19 +812,20 @@ impl Sequencer {
 }
 
 /// The cost of a move between two poses: its time, as the longer of the two axes' turns
-/// (they move together), then the two turns together.
-fn slew(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
-    let (dphi, dbeta) = (wrap_pi(b.0 - a.0).abs(), wrap_pi(b.1 - a.1).abs());
+/// (they move together, each the way its travel allows), then the two turns together.
+fn slew(travel: &Travel, a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    let (dphi, dbeta) = (travel.phi_turn(a.0, b.0), travel.beta_turn(a.1, b.1));
     (dphi.max(dbeta), dphi + dbeta)
 }
 
-/// The order of `stops` (index, pose) that slews least from `from` through all of them and,
-/// given `then`, on to it. Of tours equally long the one that turns the axes least wins: an
+/// The order of `stops` (index, pose) that slews least, the ways `travel` lets the axes turn,
+/// from `from` through all of them and, given `then`, on to it. Of tours equally long the one that turns the axes least wins: an
 /// axis left where it is lands again within a short correction's scatter instead of a long
 /// slew's (in the I half: I3 after I4 and I2 after I1 keep φ, where I1 after I4 would not,
 /// and the first-order reduction's neglected (Δφ)² term grows with every long φ stop). Of
 /// tours equal in both, the first in index order.
 fn shortest_tour(
+    travel: &Travel,
     from: (f64, f64),
     stops: &[(usize, (f64, f64))],
     then: Option<(f64, f64)>,
@@ -838,7 +839,7 @@ fn shortest_tour(
         let mut total = (0.0, 0.0);
         let poses = order.iter().map(|&k| stops[k].1).chain(then);
         for pose in poses {
-            let (time, turns) = slew(at, pose);
+            let (time, turns) = slew(travel, at, pose);
             total = (total.0 + time, total.1 + turns);
             at = pose;
         }
@@ -896,10 +897,12 @@ mod tests {
             (2, deg(141.4, 180.0)),
             (3, deg(321.4, 180.0)),
         ];
-        let order = shortest_tour(deg(244.5, 0.0), &d, Some(deg(64.5, 180.0)));
+        let tour = |travel| shortest_tour(&travel, deg(244.5, 0.0), &d, Some(deg(64.5, 180.0)));
         // 77° to D1, 180° to D2, 180° to D4 (both axes at once), 180° to D3, 77° to the mark:
         // 694° against 77° + 3 × 180° + 103° = 720° in D1..D4 order.
-        assert_eq!(order, [0, 1, 3, 2]);
+        assert_eq!(tour(Travel::default()), [0, 1, 3, 2]);
+        // Travel ending at the circles' zeros crosses no end on that tour.
+        assert_eq!(tour(ENDS_AT_ZERO), [0, 1, 3, 2]);
     }
 
     #[test]
@@ -910,16 +913,53 @@ mod tests {
             (6, deg(51.5, 327.0)),
             (7, deg(51.5, 147.0)),
         ];
-        let order = shortest_tour(deg(64.5, 180.0), &i, None);
+        let free = Travel::default();
+        let order = shortest_tour(&free, deg(64.5, 180.0), &i, None);
         // I4, I3, I1, I2 and I4, I1, I2, I3 both take 33° + 3 × 180°; the first turns φ
         // twice, not three times.
         assert_eq!(order, [7, 6, 4, 5]);
-        let (time, _): (f64, f64) = std::iter::once(deg(64.5, 180.0))
+        assert!((tour_time(&free, &i, &order) / DEG - (33.0 + 3.0 * 180.0)).abs() < 1e-9);
+    }
+
+    /// Travel that ends at both circles' zeros, as the simulated controllers' does.
+    const ENDS_AT_ZERO: Travel = Travel {
+        phi_end: Some(0.0),
+        beta_end: Some(0.0),
+    };
+
+    /// Slew time (as an angle) from the inverted mark through the I positions `i` in `order`.
+    fn tour_time(travel: &Travel, i: &[(usize, (f64, f64))], order: &[usize]) -> f64 {
+        std::iter::once(deg(64.5, 180.0))
             .chain(order.iter().map(|&k| i[k - 4].1))
             .collect::<Vec<_>>()
             .windows(2)
-            .map(|w| slew(w[0], w[1]))
-            .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
-        assert!((time / DEG - (33.0 + 3.0 * 180.0)).abs() < 1e-9, "{time}");
+            .map(|w| slew(travel, w[0], w[1]).0)
+            .sum()
+    }
+
+    #[test]
+    fn a_tour_does_not_cross_the_end_of_an_axis_travel() {
+        let i = [
+            (4, deg(231.5, 33.0)),
+            (5, deg(231.5, 213.0)),
+            (6, deg(51.5, 327.0)),
+            (7, deg(51.5, 147.0)),
+        ];
+        // I3 (β 327°) to I1 (β 33°) is 66° on a free circle but 294° back through 180° when
+        // β's travel ends at 0°: I4, I3, I2, I1 keeps every move at 180°.
+        let order = shortest_tour(&ENDS_AT_ZERO, deg(64.5, 180.0), &i, None);
+        assert_eq!(order, [7, 6, 5, 4]);
+        assert!((tour_time(&ENDS_AT_ZERO, &i, &order) / DEG - (33.0 + 3.0 * 180.0)).abs() < 1e-9);
+        let free_order = [7, 6, 4, 5];
+        let crossing = tour_time(&ENDS_AT_ZERO, &i, &free_order) / DEG;
+        assert!(
+            (crossing - (33.0 + 180.0 + 294.0 + 180.0)).abs() < 1e-9,
+            "{crossing}"
+        );
+        // From the D half's last position in φ 321° (a later set), the inverted face is
+        // 90° away on a free circle and 270° away back through φ's end at 0°.
+        let travel = ENDS_AT_ZERO;
+        assert!((travel.phi_turn(321.0 * DEG, 51.0 * DEG) / DEG - 270.0).abs() < 1e-9);
+        assert!((Travel::default().phi_turn(321.0 * DEG, 51.0 * DEG) / DEG - 90.0).abs() < 1e-9);
     }
 }

@@ -13,4 +13,4 @@ pub mod scalar;
 pub mod simulated;
 
 pub use clock::{Clock, SystemClock};
-pub use runner::{Progress, RunOutcome, RunSettings, run_sequence};
+pub use runner::{Progress, RunOutcome, RunSettings, axis_travel, run_sequence};

@@ -5,7 +5,7 @@
 use crate::clock::Clock;
 use crate::pipeline::{self, ReduceSettings, ReducedSet, timestamp};
 use crate::quality::{EarlierSet, QualityLimits};
-use crate::runner::{Progress, RunSettings, run_sequence};
+use crate::runner::{Progress, RunSettings, axis_travel, run_sequence};
 use crate::scalar::ScalarFiles;
 use diflux_config::{Config, Orientation as ConfigOrientation, ScalarSource};
 use diflux_devices::Devices;
@@ -13,7 +13,7 @@ use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig, unix_s
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_tau};
 use diflux_model::{Field, Limits, Orientation, Position};
 use diflux_sequencer::{
-    MarkPlan, Observation, Plan, Prediction, SequenceError, Sequencer, Strategy,
+    MarkPlan, Observation, Plan, Prediction, SequenceError, Sequencer, Strategy, Travel,
 };
 use diflux_store::{self as store, Store};
 use jiff::Timestamp;
@@ -303,7 +303,7 @@ impl<C: Clock> Station<'_, C> {
         }))
     }
 
-    fn plan(&self, expected: ExpectedMark) -> Plan {
+    fn plan(&self, expected: ExpectedMark, travel: Travel) -> Plan {
         let c = self.config;
         Plan {
             sets: c.plan.sets_per_observation as usize,
@@ -314,6 +314,7 @@ impl<C: Clock> Station<'_, C> {
             strategy: Strategy::NearZero,
             mark: mark_plan(&c.mark, expected),
             park: (wrap_tau(expected.upright), PI / 2.0),
+            travel,
         }
     }
 
@@ -403,6 +404,10 @@ impl<C: Clock> Station<'_, C> {
         if let Err(reason) = self.pre_check(scalar_files.as_mut()).await {
             return self.fail("pre-check", reason, &run).await;
         }
+        let travel = match axis_travel(self.devices).await {
+            Ok(travel) => travel,
+            Err(e) => return self.fail("pre-check", e.to_string(), &run).await,
+        };
         let (prediction, basis, recent) = self.prediction(scalar_files.as_mut()).await?;
         let Some(expected_mark) = self.expected_mark_circle().await? else {
             return self
@@ -413,7 +418,7 @@ impl<C: Clock> Station<'_, C> {
                 )
                 .await;
         };
-        let plan = self.plan(expected_mark);
+        let plan = self.plan(expected_mark, travel);
         let stored_plan = self.stored_plan(&plan, &prediction, basis);
         let id = self
             .store

@@ -5,7 +5,7 @@ use crate::clock::Clock;
 use diflux_devices::{Axis, DeviceError, DeviceErrorKind, Devices};
 use diflux_model::angles::wrap_pi;
 use diflux_sequencer::{
-    Action, Event, Measurement, Note, Observation, SequenceError, Sequencer, Settle,
+    Action, Event, Measurement, Note, Observation, SequenceError, Sequencer, Settle, Travel,
 };
 use tokio::sync::watch;
 
@@ -118,6 +118,16 @@ pub async fn run_sequence<C: Clock>(
         },
         _ => unreachable!("the loop ends only on Finished or Aborted"),
     }
+}
+
+/// Where the axes' travel ends, read from their motors and encoders: what the sequence's
+/// order of positions must not turn through.
+pub async fn axis_travel(devices: &Devices) -> Result<Travel, DeviceError> {
+    let (phi, beta) = tokio::join!(devices.azimuth.travel_end(), devices.elevation.travel_end());
+    Ok(Travel {
+        phi_end: Some(phi?),
+        beta_end: Some(beta?),
+    })
 }
 
 async fn move_and_settle<C: Clock>(

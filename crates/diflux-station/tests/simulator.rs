@@ -9,7 +9,7 @@ use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_pi};
 use diflux_model::{Limits, Method, Orientation, reduce};
 use diflux_sequencer::{InputOptions, Note, Plan, Prediction, Sequencer, reading_set};
 use diflux_station::observation::{ExpectedMark, mark_plan};
-use diflux_station::{Clock, Progress, RunSettings, run_sequence};
+use diflux_station::{Clock, Progress, RunSettings, axis_travel, run_sequence};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_observation_on_the_simulator() {
@@ -28,7 +28,13 @@ async fn one_observation_on_the_simulator() {
         },
     );
     mark.azimuth = truth.mark_azimuth();
-    let plan = Plan::with_mark(mark);
+    let mut plan = Plan::with_mark(mark);
+    // The simulated controllers count from the encoders' zeros (to the last stop's scatter).
+    plan.travel = axis_travel(devices).await.unwrap();
+    for end in [plan.travel.phi_end, plan.travel.beta_end] {
+        let end = wrap_pi(end.expect("the controllers position within one turn"));
+        assert!(end.abs() < 0.5 * DEG, "{}", end / DEG);
+    }
     let now = clock.now();
     let field = truth.field_at(now);
     let prediction = Prediction {
