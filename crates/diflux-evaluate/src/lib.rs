@@ -420,12 +420,20 @@ async fn run_once(
     mark.azimuth = truth.mark_azimuth();
     let mut plan = Plan::with_mark(mark);
     plan.strategy = strategy;
-    plan.travel = axis_travel(&devices)
-        .await
-        .map_err(|e| EvalError::Devices {
-            night: night.index,
-            message: e.to_string(),
-        })?;
+    plan.travel = match axis_travel(&devices).await {
+        Ok(travel) => travel,
+        // Like a timeout inside the sequence: the host, not the method; run again.
+        Err(e) => {
+            drop(devices);
+            sim.shutdown();
+            let _ = std::fs::remove_dir_all(&dir);
+            return Ok(Err(NightFailure {
+                device: true,
+                reason: format!("reading the axes' travel: {e}"),
+                attempts: attempt,
+            }));
+        }
+    };
     // The conventional zero method has no use for scale readings: its residuals are nulled.
     if strategy == Strategy::NearZero {
         plan.scale_offset = options.scale_offset;

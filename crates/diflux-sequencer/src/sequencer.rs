@@ -103,8 +103,8 @@ pub enum Note {
         /// The reading.
         reading: PositionReading,
     },
-    /// The scale reading was outside the linear range (or saturated) and is left out: the set
-    /// is reduced with the assumed scale value.
+    /// The scale reading was outside the linear range (or saturated) and is left out: the set's
+    /// scale value comes from its other scale reading, or is the assumed one without any.
     ScaleReadingSkipped {
         /// Position it was offset from.
         position: Position,
@@ -701,8 +701,8 @@ impl Sequencer {
         self.next_position(set, index)
     }
 
-    /// Keeps the scale reading (unless the fluxgate left its linear range there: the set is
-    /// then reduced with the assumed scale value) and goes on.
+    /// Keeps the scale reading (unless the fluxgate left its linear range there: the set's
+    /// scale value then comes from its other scale reading, or is the assumed one) and goes on.
     fn on_scale_measured(&mut self, set: usize, index: usize, m: Measurement) -> Action {
         let position = Position::ALL[index];
         if m.saturated || !m.s_nt.is_finite() || m.s_nt.abs() > self.plan.linear_range_nt {
@@ -907,18 +907,23 @@ mod tests {
 
     #[test]
     fn the_i_half_starts_next_to_the_inverted_mark_and_keeps_phi_in_pairs() {
-        let i = [
-            (4, deg(231.5, 33.0)),
-            (5, deg(231.5, 213.0)),
-            (6, deg(51.5, 327.0)),
-            (7, deg(51.5, 147.0)),
-        ];
+        let i = i_positions();
         let free = Travel::default();
         let order = shortest_tour(&free, deg(64.5, 180.0), &i, None);
         // I4, I3, I1, I2 and I4, I1, I2, I3 both take 33° + 3 × 180°; the first turns φ
         // twice, not three times.
         assert_eq!(order, [7, 6, 4, 5]);
         assert!((tour_time(&free, &i, &order) / DEG - (33.0 + 3.0 * 180.0)).abs() < 1e-9);
+    }
+
+    /// The I positions (index, raw circle) of the simulated station.
+    fn i_positions() -> [(usize, (f64, f64)); 4] {
+        [
+            (4, deg(231.5, 33.0)),
+            (5, deg(231.5, 213.0)),
+            (6, deg(51.5, 327.0)),
+            (7, deg(51.5, 147.0)),
+        ]
     }
 
     /// Travel that ends at both circles' zeros, as the simulated controllers' does.
@@ -939,12 +944,7 @@ mod tests {
 
     #[test]
     fn a_tour_does_not_cross_the_end_of_an_axis_travel() {
-        let i = [
-            (4, deg(231.5, 33.0)),
-            (5, deg(231.5, 213.0)),
-            (6, deg(51.5, 327.0)),
-            (7, deg(51.5, 147.0)),
-        ];
+        let i = i_positions();
         // I3 (β 327°) to I1 (β 33°) is 66° on a free circle but 294° back through 180° when
         // β's travel ends at 0°: I4, I3, I2, I1 keeps every move at 180°.
         let order = shortest_tour(&ENDS_AT_ZERO, deg(64.5, 180.0), &i, None);
