@@ -109,17 +109,20 @@ impl MotorAxis for ModbusMotor {
 
     async fn state(&self) -> DeviceResult<MotorState> {
         let p = &self.profile;
+        // Status before position: where the registers are too far apart for one request, a
+        // move that ends between the two reads must not pair "stopped" with a position from
+        // before the end (the caller takes a stopped axis's position as final).
         let regs = self
             .unit
-            .read_many(&[(p.actual_position, 2), (p.status, 1), (p.fault_code, 1)])
+            .read_many(&[(p.status, 1), (p.fault_code, 1), (p.actual_position, 2)])
             .await?;
         let counts = p
-            .decode_position(&regs[0])
+            .decode_position(&regs[2])
             .map_err(|e| self.error(protocol_kind(e)))?;
         let position = p
             .counts_to_angle(counts)
             .map_err(|e| self.error(protocol_kind(e)))?;
-        let st = p.decode_status(regs[1][0]);
+        let st = p.decode_status(regs[0][0]);
         Ok(MotorState {
             moving: st.moving,
             in_position: st.in_position,
@@ -127,7 +130,7 @@ impl MotorAxis for ModbusMotor {
             stall: st.stall,
             homed: st.homed,
             position,
-            fault_code: regs[2][0],
+            fault_code: regs[1][0],
         })
     }
 

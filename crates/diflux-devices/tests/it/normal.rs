@@ -136,13 +136,23 @@ async fn ascii_devices_and_scalar_stream() {
     let m = d.mark_detector.as_ref().unwrap().read().await.unwrap();
     assert!((0.0..=1.0).contains(&m.level));
     let s = d.scalar.as_ref().unwrap();
-    let r = s.next_reading(Duration::from_secs(1)).await.unwrap();
+    // Lines queued while the host was busy are instrument seconds old (the clock runs 100×,
+    // a wall-clock stamp would fall behind it at once): the first line sent after this
+    // instant must carry a stamp of the instrument clock between then and its arrival.
+    let asked_ms = sim.handle().clock().now_ms();
+    let mut r = s.next_reading(Duration::from_secs(1)).await.unwrap();
+    for _ in 0..200 {
+        if r.device_time_ms.unwrap() >= asked_ms - 1_000 {
+            break;
+        }
+        r = s.next_reading(Duration::from_secs(1)).await.unwrap();
+    }
     assert!((15_000.0..80_000.0).contains(&r.field_nt));
     let t = r.device_time_ms.unwrap();
     let now_ms = sim.handle().clock().now_ms();
     assert!(
-        (now_ms - t).abs() < 5_000,
-        "stamped {t}, instrument clock {now_ms}"
+        (asked_ms - 1_000..=now_ms + 1_000).contains(&t),
+        "stamped {t}, instrument clock {asked_ms} before the line, {now_ms} after it"
     );
     let r2 = s.next_reading(Duration::from_secs(1)).await.unwrap();
     // One line per instrument second.
