@@ -251,6 +251,18 @@ pub struct Scalar {
     pub max_staleness_s: f64,
 }
 
+impl Scalar {
+    /// The file name pattern in force for files of `cadence` (configured, or the cadence's
+    /// default).
+    pub fn pattern(&self, cadence: Cadence) -> Result<FilePattern, PatternError> {
+        FilePattern::parse(
+            self.file_pattern
+                .as_deref()
+                .unwrap_or(cadence.default_pattern()),
+        )
+    }
+}
+
 /// Limits of the quality checks: a reduced set beyond one is stored flagged, never silently
 /// as good.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -626,8 +638,8 @@ impl Checker {
         }
     }
 
-    fn pattern(&mut self, path: &str, pattern: &str) {
-        if let Err(e) = FilePattern::parse(pattern) {
+    fn pattern(&mut self, path: &str, parsed: Result<FilePattern, PatternError>) {
+        if let Err(e) = parsed {
             self.err(path, e.to_string());
         }
     }
@@ -808,12 +820,7 @@ impl Config {
         if v.directory.as_os_str().is_empty() {
             c.err("variometer.directory", "must not be empty");
         }
-        c.pattern(
-            "variometer.file_pattern",
-            v.file_pattern
-                .as_deref()
-                .unwrap_or(v.cadence.default_pattern()),
-        );
+        c.pattern("variometer.file_pattern", v.pattern());
         c.positive(
             "variometer.max_staleness_s",
             v.max_staleness_s,
@@ -838,10 +845,7 @@ impl Config {
                     "scalar.cadence",
                     "is required when scalar.source = \"files\"",
                 ),
-                Some(cad) => c.pattern(
-                    "scalar.file_pattern",
-                    sc.file_pattern.as_deref().unwrap_or(cad.default_pattern()),
-                ),
+                Some(cad) => c.pattern("scalar.file_pattern", sc.pattern(cad)),
             }
         } else {
             let src = match sc.source {

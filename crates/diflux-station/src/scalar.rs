@@ -3,7 +3,7 @@
 //! each reading's time and checked for freshness before an observation starts.
 
 use crate::pipeline::timestamp;
-use diflux_config::{Cadence, Config, FilePattern, ScalarSource};
+use diflux_config::{Cadence, Config, ScalarSource};
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig, VariometerError};
 use jiff::Timestamp;
 use std::path::PathBuf;
@@ -36,12 +36,9 @@ impl ScalarFiles {
                     .into(),
             );
         };
-        let pattern = FilePattern::parse(
-            s.file_pattern
-                .as_deref()
-                .unwrap_or(cadence.default_pattern()),
-        )
-        .map_err(|e| format!("scalar.file_pattern: {e}"))?;
+        let pattern = s
+            .pattern(cadence)
+            .map_err(|e| format!("scalar.file_pattern: {e}"))?;
         let limit = gap_limit_s(cadence);
         let files = Variometer::new(VariometerConfig {
             dir: directory.clone(),
