@@ -425,8 +425,7 @@ async fn run_once(
         // Like a timeout inside the sequence: the host, not the method; run again.
         Err(e) => {
             drop(devices);
-            sim.shutdown();
-            let _ = std::fs::remove_dir_all(&dir);
+            end_night(sim, &dir);
             return Ok(Err(NightFailure {
                 device: true,
                 reason: format!("reading the axes' travel: {e}"),
@@ -462,8 +461,7 @@ async fn run_once(
     .await;
     if let Some(e) = outcome.error {
         drop(devices);
-        sim.shutdown();
-        let _ = std::fs::remove_dir_all(&dir);
+        end_night(sim, &dir);
         return Ok(Err(NightFailure {
             device: matches!(e, SequenceError::Stopped(_)),
             reason: e.to_string(),
@@ -519,9 +517,14 @@ async fn run_once(
         exact: against_truth(&set.exact),
         first_order: against_truth(&set.first_order),
     };
-    sim.shutdown();
-    let _ = std::fs::remove_dir_all(&dir);
+    end_night(sim, &dir);
     Ok(Ok(result))
+}
+
+/// Stops a night's simulator and removes the files it wrote (its drivers closed first).
+fn end_night(sim: diflux_sim::SimHandle, dir: &Path) {
+    sim.shutdown();
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 /// Observed minus true at the reduction's reference time.

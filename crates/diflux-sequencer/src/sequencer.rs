@@ -819,11 +819,11 @@ fn slew(travel: &Travel, a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
 }
 
 /// The order of `stops` (index, pose) that slews least, the ways `travel` lets the axes turn,
-/// from `from` through all of them and, given `then`, on to it. Of tours equally long the one that turns the axes least wins: an
-/// axis left where it is lands again within a short correction's scatter instead of a long
-/// slew's (in the I half: I3 after I4 and I2 after I1 keep φ, where I1 after I4 would not,
-/// and the first-order reduction's neglected (Δφ)² term grows with every long φ stop). Of
-/// tours equal in both, the first in index order.
+/// from `from` through all of them and, given `then`, on to it. Of tours equally long the one
+/// that turns the axes least wins: an axis left where it is lands again within a short
+/// correction's scatter instead of a long slew's (in the I half, I3 after I4 keeps φ where I1
+/// after I4 would not, and the first-order reduction's neglected (Δφ)² term grows with every
+/// long φ stop). Of tours equal in both, the first in index order.
 fn shortest_tour(
     travel: &Travel,
     from: (f64, f64),
