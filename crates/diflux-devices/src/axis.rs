@@ -32,6 +32,30 @@ const OFFSET_MEMORY: usize = 32;
 /// not swamp the offset that short corrections rely on.
 const OFFSET_WEIGHT_LENGTH: f64 = 0.1 * PI / 180.0;
 
+/// How far beyond the end of its travel (radians) a goal may lie and still be taken as the end
+/// itself, reached from the side the axis is on. About a long move's stop scatter: a pose on
+/// the end (the mark and the upright D positions sit at β = 0 on the simulated station) is
+/// reached the short way, whichever side of the end the offset estimate puts it, instead of
+/// the long way round on one night and the short way on the next.
+pub const END_ZONE: f64 = 10.0 / 60.0 * PI / 180.0;
+
+/// The motor angle to command for a turn of `to_go` (radians, (−π, π]) from the motor angle
+/// `from` ([0, 2π)), on a controller of `count` radians per count that never turns through
+/// its count 0. A goal within [`END_ZONE`] beyond either end is replaced by the count on this
+/// side of it; a goal farther beyond is left to the controller, which wraps it into the turn
+/// and goes the long way round.
+pub fn goal_within_travel(from: f64, to_go: f64, count: f64) -> f64 {
+    let goal = from + to_go;
+    if (-END_ZONE..0.0).contains(&goal) {
+        0.0
+    } else if (TAU - count / 2.0..TAU + END_ZONE).contains(&goal) {
+        // Rounded to the nearest count, this would be count 0 again, at the other end.
+        TAU - count
+    } else {
+        goal
+    }
+}
+
 /// Weight of the offset seen after a move of `distance` radians.
 fn offset_weight(distance: f64) -> f64 {
     1.0 / (1.0 + distance.abs() / OFFSET_WEIGHT_LENGTH).powi(2)
@@ -152,19 +176,20 @@ impl Axis {
     /// encoder followed the motor. The landing error is the stop's scatter minus the
     /// weighted mean scatter of the remembered stops (short moves weigh most): within twice
     /// the scatter at first, approaching the scatter as stops accumulate, and short
-    /// corrections after a long move land close.
+    /// corrections after a long move land close. A target just beyond the end of the travel
+    /// is stopped at the end ([`goal_within_travel`]).
     pub async fn move_to(&self, target: f64) -> DeviceResult<AxisStop> {
         let e0 = self.encoder.read().await?;
         let m0 = self.motor.state().await?;
         // The motor's zero is not the encoder's: command the motor by the offset still to go.
         let offset = self.offset(wrap_pi(e0.angle - m0.position));
         let to_go = wrap_pi(target - offset - m0.position);
-        let m1 = self
-            .motor
-            .move_to(m0.position + to_go, self.move_timeout)
-            .await?;
+        let goal = goal_within_travel(m0.position, to_go, self.motor.resolution());
+        let m1 = self.motor.move_to(goal, self.move_timeout).await?;
         let e1 = self.encoder.read().await?;
-        self.remember(wrap_pi(e1.angle - m1.position), to_go);
+        // The turn the controller made: across the end, the long way round.
+        let turned = goal.rem_euclid(TAU) - m0.position;
+        self.remember(wrap_pi(e1.angle - m1.position), turned);
         let motor_moved = wrap_pi(m1.position - m0.position);
         check_follow(
             motor_moved,
@@ -213,6 +238,58 @@ mod tests {
         let err = axis(&m, &e).move_to(1.0).await.unwrap_err();
         assert_eq!(err.device, "encoder_azimuth");
         assert!(matches!(err.kind, DeviceErrorKind::EncoderStuck { .. }));
+    }
+
+    #[test]
+    fn a_goal_just_beyond_the_end_of_the_travel_stops_at_the_end() {
+        let count = TAU / 4_608_000.0;
+        let arcmin = PI / 180.0 / 60.0;
+        let cases = [
+            // Down past count 0 by 5′: stop at count 0.
+            (0.1, -0.1 - 5.0 * arcmin, 0.0),
+            // Up past the last count by 5′: stop at the last count.
+            (TAU - 0.1, 0.1 + 5.0 * arcmin, TAU - count),
+            // A goal that would round up to count 0: the last count instead.
+            (TAU - 0.001, 0.001 - count / 4.0, TAU - count),
+            // Beyond the zone: the controller goes the long way round, as asked.
+            (0.1, -0.1 - 20.0 * arcmin, -20.0 * arcmin),
+            // Inside the travel: unchanged.
+            (1.0, 0.5, 1.5),
+        ];
+        for (from, to_go, goal) in cases {
+            let got = goal_within_travel(from, to_go, count);
+            assert!(
+                (got - goal).abs() < 1e-12,
+                "{from} {to_go}: {got} not {goal}"
+            );
+        }
+    }
+
+    #[tokio::test]
+    async fn a_target_on_the_end_of_the_travel_is_reached_the_short_way_from_either_side() {
+        let arcmin = PI / 180.0 / 60.0;
+        let motor_count = TAU / f64::from(crate::fake::FAKE_MOTOR_COUNTS);
+        // The encoder's zero a little either side of the motor's: the end of the travel sits
+        // just above or just below the encoder's 0.
+        for offset in [3.0 * arcmin, -3.0 * arcmin] {
+            for start in [PI / 2.0, 3.0 * PI / 2.0] {
+                let m = FakeMotor::new("motor_elevation", Duration::from_millis(2));
+                let e = FakeEncoder::following("encoder_elevation", m.clone(), 1 << 24);
+                e.set_offset(offset);
+                let a = axis(&m, &e);
+                a.move_to(start).await.unwrap();
+                let stop = a.move_to(0.0).await.unwrap();
+                assert!(
+                    (m.last_turn() - PI / 2.0).abs() < 3.0 * arcmin + 4.0 * motor_count,
+                    "offset {offset}, from {start}: turned {}°",
+                    m.last_turn().to_degrees()
+                );
+                assert!(
+                    wrap_pi(stop.encoder.angle).abs() < 3.0 * arcmin + 4.0 * motor_count,
+                    "{stop:?}"
+                );
+            }
+        }
     }
 
     #[test]

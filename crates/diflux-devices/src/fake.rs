@@ -86,7 +86,9 @@ macro_rules! fake_device {
     };
 }
 
-/// A motor axis that reaches its target (plus a settable stop error) after a settable time.
+/// A motor axis that reaches its target (plus a settable stop error) after a settable time,
+/// turning straight from its position to the target within [0, 2π) as a controller that
+/// positions within one turn does.
 #[derive(Debug)]
 pub struct FakeMotor {
     name: String,
@@ -102,7 +104,11 @@ struct FakeMotorState {
     move_time: Duration,
     stop_error: f64,
     stall_next_move: bool,
+    last_turn: f64,
 }
+
+/// Counts per turn of a [`FakeMotor`].
+pub const FAKE_MOTOR_COUNTS: u32 = 1 << 22;
 
 impl FakeMotor {
     /// A motor at position 0 whose moves take `move_time`.
@@ -117,6 +123,7 @@ impl FakeMotor {
                 move_time,
                 stop_error: 0.0,
                 stall_next_move: false,
+                last_turn: 0.0,
             }),
         })
     }
@@ -129,6 +136,11 @@ impl FakeMotor {
     /// The next move stalls halfway.
     pub fn stall_next_move(&self) {
         lock(&self.state).stall_next_move = true;
+    }
+
+    /// How far (radians, ≥ 0) the last move started turned the axis.
+    pub fn last_turn(&self) -> f64 {
+        lock(&self.state).last_turn
     }
 
     /// The true position now, radians.
@@ -157,6 +169,7 @@ impl MotorAxis for FakeMotor {
         let mut s = lock(&self.state);
         Self::advance(&mut s);
         let target = target.rem_euclid(TAU);
+        s.last_turn = (target - s.position).abs();
         if std::mem::take(&mut s.stall_next_move) {
             s.position = (s.position + target) / 2.0;
             s.target = f64::NAN;
@@ -210,6 +223,10 @@ impl MotorAxis for FakeMotor {
             ))));
         }
         Ok(())
+    }
+
+    fn resolution(&self) -> f64 {
+        TAU / f64::from(FAKE_MOTOR_COUNTS)
     }
 
     fn poll_interval(&self) -> Duration {

@@ -15,7 +15,7 @@ pub mod probe;
 pub mod traits;
 pub mod transport;
 
-pub use axis::{Axis, AxisStop};
+pub use axis::{Axis, AxisStop, END_ZONE, goal_within_travel};
 pub use config::{ConfigError, ConfigIssue, DevicesConfig};
 pub use devices::{Devices, connect};
 pub use error::{DeviceError, DeviceErrorKind, DeviceResult, LinkError};

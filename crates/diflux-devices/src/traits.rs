@@ -122,6 +122,8 @@ pub trait MotorAxis: Device {
     async fn reset(&self) -> DeviceResult<()>;
     /// Sets speed (deg/s) and acceleration (deg/s²) for the next moves.
     async fn set_motion(&self, speed_deg_s: f64, accel_deg_s2: f64) -> DeviceResult<()>;
+    /// One count of the controller's position, radians.
+    fn resolution(&self) -> f64;
     /// How often [`MotorAxis::wait_stopped`] polls.
     fn poll_interval(&self) -> Duration {
         Duration::from_millis(20)

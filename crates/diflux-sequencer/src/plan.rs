@@ -1,7 +1,7 @@
 //! What the sequence is asked to do.
 
 use diflux_model::angles::{wrap_pi, wrap_tau};
-use std::f64::consts::PI;
+use std::f64::consts::{PI, TAU};
 
 /// How each position is approached.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,31 +45,65 @@ pub struct MarkPlan {
 
 /// Where each axis's travel ends (raw circle angle, radians): a controller that positions
 /// within one turn never turns through that angle, so a move across it goes the long way
-/// round. `None`: the axis turns either way.
+/// round, unless its target lies within `end_zone` beyond the end: the axis then stops at
+/// the end, on the side it came from. `None`: the axis turns either way.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Travel {
     /// End of the vertical axis's travel (φ).
     pub phi_end: Option<f64>,
     /// End of the horizontal axis's travel (β).
     pub beta_end: Option<f64>,
+    /// How far beyond an end (radians) a target is still stopped at the end.
+    pub end_zone: f64,
 }
+
+/// One axis's move as [`Travel`] lets it turn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Turn {
+    /// How far the axis turns (radians, ≥ 0).
+    pub angle: f64,
+    /// Where it comes to rest (raw circle, radians): the target, or the end of the travel.
+    /// An axis at rest on the end is on one side of it, and its next move starts from
+    /// there: the upper side is written a hair below the end.
+    pub rest: f64,
+}
+
+/// How far below the end (radians) an axis at rest on the end's upper side is written.
+const UPPER_SIDE: f64 = 1e-12;
 
 impl Travel {
-    /// The turn (radians, ≥ 0) of the vertical axis from `from` to `to`.
-    pub fn phi_turn(&self, from: f64, to: f64) -> f64 {
-        turn(from, to, self.phi_end)
+    /// The vertical axis's move from `from` to `to`.
+    pub fn phi_turn(&self, from: f64, to: f64) -> Turn {
+        self.turn(from, to, self.phi_end)
     }
 
-    /// The turn (radians, ≥ 0) of the horizontal axis from `from` to `to`.
-    pub fn beta_turn(&self, from: f64, to: f64) -> f64 {
-        turn(from, to, self.beta_end)
+    /// The horizontal axis's move from `from` to `to`.
+    pub fn beta_turn(&self, from: f64, to: f64) -> Turn {
+        self.turn(from, to, self.beta_end)
     }
-}
 
-fn turn(from: f64, to: f64, end: Option<f64>) -> f64 {
-    match end {
-        None => wrap_pi(to - from).abs(),
-        Some(end) => (wrap_tau(to - end) - wrap_tau(from - end)).abs(),
+    fn turn(&self, from: f64, to: f64, end: Option<f64>) -> Turn {
+        let to_go = wrap_pi(to - from);
+        let Some(end) = end else {
+            return Turn {
+                angle: to_go.abs(),
+                rest: to,
+            };
+        };
+        // Angles from the end, [0, 2π): the axis turns straight between them.
+        let from = wrap_tau(from - end);
+        let goal = from + to_go;
+        let (reached, rest) = if (-self.end_zone..0.0).contains(&goal) {
+            (0.0, end)
+        } else if (TAU..TAU + self.end_zone).contains(&goal) {
+            (TAU, end - UPPER_SIDE)
+        } else {
+            (wrap_tau(goal), to)
+        };
+        Turn {
+            angle: (reached - from).abs(),
+            rest,
+        }
     }
 }
 

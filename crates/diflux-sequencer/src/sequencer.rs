@@ -236,7 +236,8 @@ pub struct Sequencer {
     /// The positions of the current half still to visit, in order (indices into
     /// [`Position::ALL`]).
     remaining: Vec<usize>,
-    /// Where the last move was sent (raw circle φ, β): where the next move starts.
+    /// Where the last move came to rest as the travel lets the axes turn (raw circle φ, β):
+    /// where the next move starts.
     at: (f64, f64),
 }
 
@@ -284,12 +285,9 @@ impl Sequencer {
 
     fn move_settling(&mut self, phi: f64, beta: f64, settle: Settle) -> Action {
         self.observation.moves += 1;
-        self.at = (wrap_tau(phi), wrap_tau(beta));
-        Action::Move {
-            phi: self.at.0,
-            beta: self.at.1,
-            settle,
-        }
+        let (phi, beta) = (wrap_tau(phi), wrap_tau(beta));
+        self.at = slew(&self.plan.travel, self.at, (phi, beta)).1;
+        Action::Move { phi, beta, settle }
     }
 
     fn fail(&mut self, error: SequenceError) -> Action {
@@ -811,11 +809,15 @@ impl Sequencer {
     }
 }
 
-/// The cost of a move between two poses: its time, as the longer of the two axes' turns
-/// (they move together, each the way its travel allows), then the two turns together.
-fn slew(travel: &Travel, a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
-    let (dphi, dbeta) = (travel.phi_turn(a.0, b.0), travel.beta_turn(a.1, b.1));
-    (dphi.max(dbeta), dphi + dbeta)
+/// A move between two poses: its cost, as its time (the longer of the two axes' turns: they
+/// move together, each the way its travel allows) and then the two turns together; and the
+/// pose it comes to rest at.
+fn slew(travel: &Travel, a: (f64, f64), b: (f64, f64)) -> ((f64, f64), (f64, f64)) {
+    let (phi, beta) = (travel.phi_turn(a.0, b.0), travel.beta_turn(a.1, b.1));
+    (
+        (phi.angle.max(beta.angle), phi.angle + beta.angle),
+        (phi.rest, beta.rest),
+    )
 }
 
 /// The order of `stops` (index, pose) that slews least, the ways `travel` lets the axes turn,
@@ -839,9 +841,9 @@ fn shortest_tour(
         let mut total = (0.0, 0.0);
         let poses = order.iter().map(|&k| stops[k].1).chain(then);
         for pose in poses {
-            let (time, turns) = slew(travel, at, pose);
+            let ((time, turns), rest) = slew(travel, at, pose);
             total = (total.0 + time, total.1 + turns);
-            at = pose;
+            at = rest;
         }
         let better =
             total.0 < best.0.0 - SAME || (total.0 < best.0.0 + SAME && total.1 < best.0.1 - SAME);
@@ -869,7 +871,7 @@ fn permute(items: &mut [usize], k: usize, visit: &mut impl FnMut(&[usize])) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use diflux_model::angles::DEG;
+    use diflux_model::angles::{ARCMIN, DEG};
 
     fn deg(phi: f64, beta: f64) -> (f64, f64) {
         (phi * DEG, beta * DEG)
@@ -930,16 +932,17 @@ mod tests {
     const ENDS_AT_ZERO: Travel = Travel {
         phi_end: Some(0.0),
         beta_end: Some(0.0),
+        end_zone: 10.0 * ARCMIN,
     };
 
     /// Slew time (as an angle) from the inverted mark through the I positions `i` in `order`.
     fn tour_time(travel: &Travel, i: &[(usize, (f64, f64))], order: &[usize]) -> f64 {
-        std::iter::once(deg(64.5, 180.0))
-            .chain(order.iter().map(|&k| i[k - 4].1))
-            .collect::<Vec<_>>()
-            .windows(2)
-            .map(|w| slew(travel, w[0], w[1]).0)
-            .sum()
+        let (mut at, mut time) = (deg(64.5, 180.0), 0.0);
+        for &k in order {
+            let ((t, _), rest) = slew(travel, at, i[k - 4].1);
+            (at, time) = (rest, time + t);
+        }
+        time
     }
 
     #[test]
@@ -959,7 +962,44 @@ mod tests {
         // From the D half's last position in φ 321° (a later set), the inverted face is
         // 90° away on a free circle and 270° away back through φ's end at 0°.
         let travel = ENDS_AT_ZERO;
-        assert!((travel.phi_turn(321.0 * DEG, 51.0 * DEG) / DEG - 270.0).abs() < 1e-9);
-        assert!((Travel::default().phi_turn(321.0 * DEG, 51.0 * DEG) / DEG - 90.0).abs() < 1e-9);
+        assert!((travel.phi_turn(321.0 * DEG, 51.0 * DEG).angle / DEG - 270.0).abs() < 1e-9);
+        assert!(
+            (Travel::default().phi_turn(321.0 * DEG, 51.0 * DEG).angle / DEG - 90.0).abs() < 1e-9
+        );
+    }
+
+    #[test]
+    fn a_target_within_the_end_zone_is_reached_from_the_side_the_axis_is_on() {
+        let travel = Travel {
+            beta_end: Some(1.0 * ARCMIN),
+            ..ENDS_AT_ZERO
+        };
+        // β = 0 lies 1′ beyond the end seen from the park at 90°: the axis stops at the end,
+        // 89° 59′ away, not 270° round; from 270° it is on this side, 90° the other way.
+        let from_park = travel.beta_turn(90.0 * DEG, 0.0).angle;
+        assert!(
+            (from_park - 90.0 * DEG + ARCMIN).abs() < 1e-9,
+            "{from_park}"
+        );
+        assert!((travel.beta_turn(270.0 * DEG, 0.0).angle - 90.0 * DEG).abs() < 1e-9);
+        // A set's D1 at β = 0 after I1 at 33°: 33° down, not 327° up.
+        assert!(travel.beta_turn(33.0 * DEG, 0.0).angle < 33.0 * DEG);
+        // The axis stopped at the end is on its lower side: 33° is 33° up from there. Where
+        // it reached β = 0 from above, 0 is inside the travel and 33° is the long way round.
+        let rest = travel.beta_turn(90.0 * DEG, 0.0).rest;
+        assert!((travel.beta_turn(rest, 33.0 * DEG).angle - 33.0 * DEG + ARCMIN).abs() < 1e-9);
+        let rest = travel.beta_turn(270.0 * DEG, 0.0).rest;
+        assert!((travel.beta_turn(rest, 33.0 * DEG).angle - 327.0 * DEG).abs() < 1e-9);
+        // The upper side of the end: 20′ below 0 is reached from 90° the long way round;
+        // 6′ is 5′ beyond the end from there, so the axis stops on the end's upper side, and
+        // 10° is the long way round again.
+        let rest = travel.beta_turn(90.0 * DEG, -20.0 * ARCMIN).rest;
+        let upper = travel.beta_turn(rest, 6.0 * ARCMIN);
+        assert!((upper.angle - 21.0 * ARCMIN).abs() < 1e-9, "{upper:?}");
+        let on = travel.beta_turn(upper.rest, 10.0 * DEG).angle;
+        assert!((on - 350.0 * DEG - ARCMIN).abs() < 1e-9, "{on}");
+        // Farther beyond than the zone the axis goes the long way round.
+        let far = travel.beta_turn(90.0 * DEG, -20.0 * ARCMIN).angle;
+        assert!((far - 270.0 * DEG + 20.0 * ARCMIN).abs() < 1e-9, "{far}");
     }
 }

@@ -2,7 +2,7 @@
 //! which parks the instrument (best effort) and reports what was measured so far.
 
 use crate::clock::Clock;
-use diflux_devices::{Axis, DeviceError, DeviceErrorKind, Devices};
+use diflux_devices::{Axis, DeviceError, DeviceErrorKind, Devices, END_ZONE};
 use diflux_model::angles::wrap_pi;
 use diflux_sequencer::{
     Action, Event, Measurement, Note, Observation, SequenceError, Sequencer, Settle, Travel,
@@ -123,10 +123,15 @@ pub async fn run_sequence<C: Clock>(
 /// Where the axes' travel ends, read from their motors and encoders: what the sequence's
 /// order of positions must not turn through.
 pub async fn axis_travel(devices: &Devices) -> Result<Travel, DeviceError> {
-    let (phi, beta) = tokio::join!(devices.azimuth.travel_end(), devices.elevation.travel_end());
+    travel_of(&devices.azimuth, &devices.elevation).await
+}
+
+async fn travel_of(azimuth: &Axis, elevation: &Axis) -> Result<Travel, DeviceError> {
+    let (phi, beta) = tokio::join!(azimuth.travel_end(), elevation.travel_end());
     Ok(Travel {
         phi_end: Some(phi?),
         beta_end: Some(beta?),
+        end_zone: END_ZONE,
     })
 }
 
@@ -212,4 +217,70 @@ async fn measure<C: Clock>(
         dip_across: tilt.across,
         scalar_nt,
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diflux_devices::fake::{FAKE_MOTOR_COUNTS, FakeEncoder, FakeMotor};
+    use diflux_model::angles::{ARCMIN, DEG};
+    use std::sync::Arc;
+    use std::time::Duration;
+
+    /// The order of positions is chosen by the turns `Travel` predicts: they must be the
+    /// turns the axis makes, ends and end zone included.
+    #[tokio::test]
+    async fn the_travel_predicts_the_turns_the_axes_make() {
+        let count = std::f64::consts::TAU / f64::from(FAKE_MOTOR_COUNTS);
+        let targets: [f64; 9] = [
+            0.0,
+            0.5,
+            33.0,
+            90.0,
+            180.0,
+            213.0,
+            327.0,
+            359.9,
+            -4.0 / 60.0,
+        ];
+        for zero in [3.0 * ARCMIN, -3.0 * ARCMIN, 20.0 * ARCMIN, 100.0 * DEG] {
+            let motor = |name| FakeMotor::new(name, Duration::from_millis(1));
+            let (ma, mb) = (motor("motor_azimuth"), motor("motor_elevation"));
+            let encoder = |name, m: &Arc<FakeMotor>| {
+                let e = FakeEncoder::following(name, m.clone(), 1 << 24);
+                e.set_offset(zero);
+                e
+            };
+            let axis = |m: &Arc<FakeMotor>, e| Axis::new(m.clone(), e, DEG, Duration::from_secs(1));
+            let azimuth = axis(&ma, encoder("encoder_azimuth", &ma));
+            let elevation = axis(&mb, encoder("encoder_elevation", &mb));
+            let travel = travel_of(&azimuth, &elevation).await.unwrap();
+            assert!(
+                (travel.beta_end.unwrap() - zero.rem_euclid(std::f64::consts::TAU)).abs() < 1e-6
+            );
+            // Every target after every other, each move from where the last came to rest.
+            let mut rest = elevation.move_to(0.0).await.unwrap().encoder.angle;
+            let mut from = 0.0;
+            for to in targets
+                .iter()
+                .flat_map(|&a| targets.map(|b| [a, b]))
+                .flatten()
+            {
+                // A half turn is as long either way (to the end zone): which way rounding
+                // picks is no prediction.
+                if (to - from).abs() == 180.0 {
+                    continue;
+                }
+                elevation.move_to(to * DEG).await.unwrap();
+                let predicted = travel.beta_turn(rest, to * DEG);
+                assert!(
+                    (mb.last_turn() - predicted.angle).abs() < 4.0 * count,
+                    "zero {zero}: {from}° to {to}° turned {}°, predicted {}°",
+                    mb.last_turn() / DEG,
+                    predicted.angle / DEG
+                );
+                (rest, from) = (predicted.rest, to);
+            }
+        }
+    }
 }

@@ -150,6 +150,10 @@ impl MotorAxis for ModbusMotor {
         self.unit.write(accel).await
     }
 
+    fn resolution(&self) -> f64 {
+        std::f64::consts::TAU / f64::from(self.profile.counts_per_rev)
+    }
+
     fn poll_interval(&self) -> Duration {
         self.poll
     }
