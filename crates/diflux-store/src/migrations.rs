@@ -1,0 +1,40 @@
+//! The schema: the files of `migrations/`, compiled in.
+
+use sqlx::SqlSafeStr;
+use sqlx::migrate::{Migration, MigrationType, Migrator};
+
+/// The migrations compiled into the binary, in order (files of `migrations/`).
+pub const MIGRATIONS: &[(i64, &str, &str)] = &[
+    (
+        1,
+        "initial",
+        include_str!("../../../migrations/0001_initial.sql"),
+    ),
+    (
+        2,
+        "instrument",
+        include_str!("../../../migrations/0002_instrument.sql"),
+    ),
+    (
+        3,
+        "fluxgate_scale",
+        include_str!("../../../migrations/0003_fluxgate_scale.sql"),
+    ),
+];
+
+pub(crate) fn migrator() -> Migrator {
+    Migrator::with_migrations(
+        MIGRATIONS
+            .iter()
+            .map(|(version, name, sql)| {
+                Migration::new(
+                    *version,
+                    (*name).into(),
+                    MigrationType::Simple,
+                    sql.into_sql_str(),
+                    false,
+                )
+            })
+            .collect(),
+    )
+}
