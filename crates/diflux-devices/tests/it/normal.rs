@@ -114,6 +114,32 @@ sim_tests! {
     axes_move_to_encoder_angles_over_tcp => axes_move(ModbusVia::Tcp);
 }
 
+/// β = 0° (the mark, the upright D positions) is on the elevation controller's travel end:
+/// the axis reaches it the short way from either side, whichever side of the end the
+/// encoder's 0 falls on.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_end_of_the_travel_is_reached_the_short_way_from_either_side() {
+    use std::f64::consts::PI;
+    let sim = support::start().await;
+    let d = sim.devices(ModbusVia::Rtu);
+    for (from, side) in [(PI / 2.0, "lower"), (3.0 * PI / 2.0, "upper")] {
+        let start = d.elevation.move_to(from).await.unwrap();
+        let end = d.elevation.move_to(0.0).await.unwrap();
+        // The controller turns straight from one count to the other.
+        let turned = (end.motor.position - start.motor.position).abs();
+        assert!(
+            (turned - PI / 2.0).abs() < 1f64.to_radians(),
+            "from {}° turned {}°",
+            from.to_degrees(),
+            turned.to_degrees()
+        );
+        let on_lower_side = end.motor.position < PI;
+        assert_eq!(on_lower_side, side == "lower", "{end:?}");
+        let off = angle_diff(end.encoder.angle, 0.0);
+        assert!(off.abs() < LANDING, "landed {off} rad from 0");
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn ascii_devices_and_scalar_stream() {
     let sim = support::start_ideal().await;
