@@ -476,7 +476,11 @@ impl Sequencer {
         scan.times.1 = time;
         scan.points.push((at.0, at.1, level));
         if index + 1 < steps {
-            let (phi, beta) = self.scan_point(face, stage, index + 1);
+            // β stays where the stage's first stop put it: the elevation of the line of sight
+            // does not move the peak in azimuth, and sent back to the face's nominal β at
+            // every stop the horizontal axis would move, and land anew, for nothing.
+            let (phi, _) = self.scan_point(face, stage, index + 1);
+            let beta = at.1;
             self.phase = Phase::MarkScan {
                 face,
                 stage,

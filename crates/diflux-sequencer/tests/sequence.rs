@@ -569,3 +569,38 @@ fn mark_stops_settle_for_the_laser_and_positions_for_the_fluxgate() {
         assert_eq!(settles, expected);
     }
 }
+
+#[test]
+fn a_mark_scan_leaves_beta_where_its_first_stop_landed() {
+    let mut inst = narrow_beam(21);
+    let mut seq = Sequencer::new(two_stage(MARK_CIRCLE), prediction());
+    let mut action = seq.next(Event::Start);
+    // Each mark stop's β as sent, with the β it landed at.
+    let mut mark_moves = Vec::new();
+    while let Some(event) = inst.respond(&action) {
+        if let Action::Move {
+            beta,
+            settle: Settle::Mark,
+            ..
+        } = action
+        {
+            mark_moves.push((beta, inst.at.1));
+        }
+        action = seq.next(event);
+    }
+    let obs = finished(action);
+    let faces = [
+        obs.mark_upright.points.len(),
+        obs.mark_inverted.points.len(),
+    ];
+    assert_eq!(mark_moves.len(), faces[0] + faces[1]);
+    let (up, down) = mark_moves.split_at(faces[0]);
+    for (face, nominal) in [(up, 0.0), (down, PI)] {
+        // The first stop is sent to the face's β; every later one keeps the β it landed at.
+        assert_eq!(face[0].0, nominal);
+        for w in face.windows(2) {
+            let ((_, landed), (sent, _)) = (w[0], w[1]);
+            assert!(wrap_pi(sent - landed).abs() < 1e-12, "{w:?}");
+        }
+    }
+}
