@@ -1,0 +1,628 @@
+//! The `[devices]` section of the daemon's configuration: buses, one entry per device with
+//! its transport, protocol profile (a named base plus overrides) and timeouts.
+//!
+//! ```toml
+//! [devices.buses.rs485]
+//! port = "/dev/ttyUSB0"
+//! settings = { baud = 19200, parity = "even" }
+//!
+//! [devices.motor_azimuth]
+//! rtu = { bus = "rs485", unit = 1 }
+//!
+//! [devices.encoder_azimuth]
+//! tcp = { address = "192.168.1.20:502", unit = 11 }
+//! profile = { counts_per_rev = 8388608 }
+//!
+//! [devices.motor_elevation]
+//! rtu = { bus = "rs485", unit = 2 }
+//! [devices.motor_elevation.profile]
+//! name = "default"                  # base profile (the only one built in: docs/devices.md)
+//! target_position = 0x0010          # then any field of diflux_protocol::motor::MotorProfile
+//! word_order = "low_first"
+//!
+//! [devices.fluxgate]
+//! serial = { port = "/dev/ttyS1", baud = 19200 }   # baud overrides profile.serial.baud
+//! timeout_ms = 500                  # beyond the averaging time
+//! ```
+//!
+//! Timeouts are wall-clock milliseconds; `time_scale` (a simulator running faster than real
+//! time) scales only what the instrument does: averaging, moves, axis speeds, the stream.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fmt;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+use diflux_protocol::encoder::EncoderProfile;
+use diflux_protocol::fluxgate::FluxgateProfile;
+use diflux_protocol::inclinometer::InclinometerProfile;
+use diflux_protocol::mark::MarkProfile;
+use diflux_protocol::motor::MotorProfile;
+use diflux_protocol::profiles::RtuBus;
+use diflux_protocol::scalar::ScalarProfile;
+use diflux_protocol::serial::SerialSettings;
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+use crate::transport::BackoffConfig;
+
+mod endpoints;
+mod resolve;
+
+pub use endpoints::{ENDPOINT_BUS, Endpoints, ModbusVia, profile_table};
+pub use resolve::{ModbusAt, PROFILE_NAMES, Resolved};
+
+/// The `[devices]` section: buses and every device of the instrument.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DevicesConfig {
+    /// RS-485 buses by name, referenced by the devices' `rtu.bus`.
+    #[serde(default)]
+    pub buses: BTreeMap<String, BusConfig>,
+    /// Instrument time runs this many times faster than the wall clock (a simulator may
+    /// accelerate time; real hardware: 1). Device-side durations (averaging, axis speeds)
+    /// are divided by it.
+    #[serde(default = "one")]
+    pub time_scale: f64,
+    /// Motor controller of the vertical axis (azimuth, φ).
+    pub motor_azimuth: MotorConfig,
+    /// Motor controller of the horizontal axis (elevation, β).
+    pub motor_elevation: MotorConfig,
+    /// Circle encoder of the vertical axis.
+    pub encoder_azimuth: EncoderConfig,
+    /// Circle encoder of the horizontal axis.
+    pub encoder_elevation: EncoderConfig,
+    /// Inclinometer on the alidade.
+    pub inclinometer: InclinometerConfig,
+    /// Fluxgate electronics.
+    pub fluxgate: FluxgateConfig,
+    /// Laser mark detector, if the station has one.
+    #[serde(default)]
+    pub mark_detector: Option<MarkConfig>,
+    /// Scalar magnetometer, if the station streams one to the daemon.
+    #[serde(default)]
+    pub scalar: Option<ScalarConfig>,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// One RS-485 bus.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusConfig {
+    /// Serial device path.
+    pub port: PathBuf,
+    /// Line settings (default 19200 8E1).
+    #[serde(default)]
+    pub settings: RtuBus,
+    /// Reopen policy after the port is lost.
+    #[serde(default)]
+    pub backoff: BackoffConfig,
+    /// After a timeout or garbled reply, wait for this much silence before the next request.
+    #[serde(default = "default_drain_ms")]
+    pub drain_ms: u64,
+}
+
+fn default_drain_ms() -> u64 {
+    20
+}
+
+/// A slave on an RS-485 bus.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RtuTarget {
+    /// Bus name (a key of `devices.buses`).
+    pub bus: String,
+    /// Unit id, 1..=247.
+    pub unit: u8,
+}
+
+/// A unit behind a Modbus TCP server or gateway.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TcpTarget {
+    /// `host:port`, an IP address (no name lookup at run time).
+    pub address: String,
+    /// Unit id.
+    pub unit: u8,
+}
+
+/// A point-to-point serial line.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SerialTarget {
+    /// Serial device path.
+    pub port: PathBuf,
+    /// Baud rate; overrides the profile's `serial.baud`.
+    #[serde(default)]
+    pub baud: Option<u32>,
+    /// Reopen policy after the port is lost.
+    #[serde(default)]
+    pub backoff: BackoffConfig,
+}
+
+/// A motor controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotorConfig {
+    /// On an RS-485 bus (exactly one of `rtu` and `tcp`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rtu: Option<RtuTarget>,
+    /// Over Modbus TCP.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tcp: Option<TcpTarget>,
+    /// Profile: `name` of the base profile (default "default"), then overridden fields of
+    /// `diflux_protocol::motor::MotorProfile`.
+    #[serde(default)]
+    pub profile: toml::Table,
+    /// Timeout of one request, ms.
+    #[serde(default = "default_modbus_timeout_ms")]
+    pub timeout_ms: u64,
+    /// Longest a move may take, ms of instrument time.
+    #[serde(default = "default_move_timeout_ms")]
+    pub move_timeout_ms: u64,
+    /// Status polling interval while moving, ms.
+    #[serde(default = "default_poll_ms")]
+    pub poll_ms: u64,
+    /// Speed written before moves, deg/s.
+    #[serde(default = "default_speed")]
+    pub speed_deg_s: f64,
+    /// Acceleration written before moves, deg/s².
+    #[serde(default = "default_accel")]
+    pub accel_deg_s2: f64,
+}
+
+/// A circle encoder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EncoderConfig {
+    /// On an RS-485 bus (exactly one of `rtu` and `tcp`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rtu: Option<RtuTarget>,
+    /// Over Modbus TCP.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tcp: Option<TcpTarget>,
+    /// Profile: base `name` plus fields of `diflux_protocol::encoder::EncoderProfile`.
+    #[serde(default)]
+    pub profile: toml::Table,
+    /// Timeout of one request, ms.
+    #[serde(default = "default_modbus_timeout_ms")]
+    pub timeout_ms: u64,
+    /// Fastest the axis can turn, deg/s of instrument time; a faster change between two
+    /// readings is an implausible jump.
+    #[serde(default = "default_max_rate")]
+    pub max_rate_deg_s: f64,
+    /// Largest disagreement between the encoder's and the motor's change over a move, deg.
+    #[serde(default = "default_agreement")]
+    pub motor_agreement_deg: f64,
+}
+
+/// The inclinometer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InclinometerConfig {
+    /// Serial line.
+    pub serial: SerialTarget,
+    /// Profile: base `name` plus fields of `InclinometerProfile`.
+    #[serde(default)]
+    pub profile: toml::Table,
+    /// Timeout of one query, ms.
+    #[serde(default = "default_ascii_timeout_ms")]
+    pub timeout_ms: u64,
+}
+
+/// The fluxgate electronics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluxgateConfig {
+    /// Serial line.
+    pub serial: SerialTarget,
+    /// Profile: base `name` plus fields of `FluxgateProfile`.
+    #[serde(default)]
+    pub profile: toml::Table,
+    /// Timeout of a query beyond the averaging time, ms.
+    #[serde(default = "default_ascii_timeout_ms")]
+    pub timeout_ms: u64,
+    /// Samples the probe averages.
+    #[serde(default = "default_probe_samples")]
+    pub probe_samples: u16,
+}
+
+/// The laser mark detector.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MarkConfig {
+    /// Serial line.
+    pub serial: SerialTarget,
+    /// Profile: base `name` plus fields of `MarkProfile`.
+    #[serde(default)]
+    pub profile: toml::Table,
+    /// Timeout of one query, ms.
+    #[serde(default = "default_ascii_timeout_ms")]
+    pub timeout_ms: u64,
+    /// Level (fraction of full scale) above which the return counts as detected.
+    #[serde(default = "default_threshold")]
+    pub threshold: f64,
+}
+
+/// The scalar magnetometer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScalarConfig {
+    /// Serial line.
+    pub serial: SerialTarget,
+    /// Profile: base `name` plus fields of `ScalarProfile`.
+    #[serde(default)]
+    pub profile: toml::Table,
+    /// How long past the sample interval a missing line counts as a timeout, ms.
+    #[serde(default = "default_ascii_timeout_ms")]
+    pub timeout_ms: u64,
+}
+
+fn default_modbus_timeout_ms() -> u64 {
+    200
+}
+fn default_ascii_timeout_ms() -> u64 {
+    500
+}
+fn default_move_timeout_ms() -> u64 {
+    120_000
+}
+fn default_poll_ms() -> u64 {
+    50
+}
+fn default_speed() -> f64 {
+    10.0
+}
+fn default_accel() -> f64 {
+    5.0
+}
+fn default_max_rate() -> f64 {
+    30.0
+}
+fn default_agreement() -> f64 {
+    1.0
+}
+fn default_probe_samples() -> u16 {
+    10
+}
+fn default_threshold() -> f64 {
+    0.5
+}
+
+/// One configuration problem, with the key path it concerns.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ConfigIssue {
+    /// Dotted key path, e.g. `devices.encoder_azimuth.profile.counts_per_rev`.
+    pub path: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl fmt::Display for ConfigIssue {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.path, self.message)
+    }
+}
+
+/// Every problem found in a `[devices]` section.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("invalid device configuration:\n  {}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("\n  "))]
+pub struct ConfigError(pub Vec<ConfigIssue>);
+
+impl MotorConfig {
+    /// A motor at `at` with default profile and timings.
+    pub fn new(at: &ModbusAt) -> Self {
+        let (rtu, tcp) = at.targets();
+        Self {
+            rtu,
+            tcp,
+            profile: toml::Table::new(),
+            timeout_ms: default_modbus_timeout_ms(),
+            move_timeout_ms: default_move_timeout_ms(),
+            poll_ms: default_poll_ms(),
+            speed_deg_s: default_speed(),
+            accel_deg_s2: default_accel(),
+        }
+    }
+}
+
+impl EncoderConfig {
+    /// An encoder at `at` with default profile and limits.
+    pub fn new(at: &ModbusAt) -> Self {
+        let (rtu, tcp) = at.targets();
+        Self {
+            rtu,
+            tcp,
+            profile: toml::Table::new(),
+            timeout_ms: default_modbus_timeout_ms(),
+            max_rate_deg_s: default_max_rate(),
+            motor_agreement_deg: default_agreement(),
+        }
+    }
+}
+
+impl SerialTarget {
+    /// A line on `port` with the profile's baud rate.
+    pub fn new(port: impl Into<PathBuf>) -> Self {
+        Self {
+            port: port.into(),
+            baud: None,
+            backoff: BackoffConfig::default(),
+        }
+    }
+}
+
+impl InclinometerConfig {
+    /// An inclinometer on `port` with default profile and timeout.
+    pub fn new(port: impl Into<PathBuf>) -> Self {
+        Self {
+            serial: SerialTarget::new(port),
+            profile: toml::Table::new(),
+            timeout_ms: default_ascii_timeout_ms(),
+        }
+    }
+}
+
+impl FluxgateConfig {
+    /// Fluxgate electronics on `port` with default profile and timeout.
+    pub fn new(port: impl Into<PathBuf>) -> Self {
+        Self {
+            serial: SerialTarget::new(port),
+            profile: toml::Table::new(),
+            timeout_ms: default_ascii_timeout_ms(),
+            probe_samples: default_probe_samples(),
+        }
+    }
+}
+
+impl MarkConfig {
+    /// A mark detector on `port` with default profile and threshold.
+    pub fn new(port: impl Into<PathBuf>) -> Self {
+        Self {
+            serial: SerialTarget::new(port),
+            profile: toml::Table::new(),
+            timeout_ms: default_ascii_timeout_ms(),
+            threshold: default_threshold(),
+        }
+    }
+}
+
+impl ScalarConfig {
+    /// A scalar magnetometer on `port` with default profile and timeout.
+    pub fn new(port: impl Into<PathBuf>) -> Self {
+        Self {
+            serial: SerialTarget::new(port),
+            profile: toml::Table::new(),
+            timeout_ms: default_ascii_timeout_ms(),
+        }
+    }
+}
+
+impl DevicesConfig {
+    /// Reads the `[devices]` section of a whole daemon configuration file, ignoring the
+    /// other sections. Syntax and unknown keys are errors (with line and column); values
+    /// are checked by [`DevicesConfig::validate`].
+    pub fn from_toml_section(text: &str) -> Result<Self, ConfigError> {
+        #[derive(Deserialize)]
+        struct Document {
+            devices: Option<DevicesConfig>,
+        }
+        let doc: Document = toml::from_str(text).map_err(|e| {
+            ConfigError(vec![ConfigIssue {
+                path: "devices".into(),
+                message: e.to_string().trim_end().to_string(),
+            }])
+        })?;
+        doc.devices.ok_or_else(|| {
+            ConfigError(vec![ConfigIssue {
+                path: "devices".into(),
+                message: "no [devices] section".into(),
+            }])
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SIM_SAMPLE: &str = include_str!("../../config/sim-devices.toml");
+
+    const EXAMPLE: &str = r#"
+        [buses.rs485]
+        port = "/dev/ttyUSB0"
+        settings = { baud = 38400 }
+
+        [motor_azimuth]
+        rtu = { bus = "rs485", unit = 1 }
+        [motor_elevation]
+        rtu = { bus = "rs485", unit = 2 }
+        profile = { target_position = 0x10, bits = { stall = 9 } }
+        [encoder_azimuth]
+        rtu = { bus = "rs485", unit = 11 }
+        [encoder_elevation]
+        tcp = { address = "127.0.0.1:1502", unit = 12 }
+        profile = { name = "default", counts_per_rev = 8388608 }
+        [inclinometer]
+        serial = { port = "/dev/ttyS1" }
+        [fluxgate]
+        serial = { port = "/dev/ttyS2", baud = 19200 }
+        timeout_ms = 800
+        [scalar]
+        serial = { port = "/dev/ttyS3" }
+    "#;
+
+    fn parse(s: &str) -> DevicesConfig {
+        toml::from_str(s).unwrap()
+    }
+
+    fn paths(e: ConfigError) -> Vec<String> {
+        e.0.into_iter().map(|i| i.to_string()).collect()
+    }
+
+    #[test]
+    fn example_resolves_with_overrides_merged() {
+        let r = parse(EXAMPLE).resolve().unwrap();
+        assert_eq!(r.buses["rs485"].settings.baud, 38400);
+        assert_eq!(
+            r.buses["rs485"].settings.parity,
+            diflux_protocol::serial::Parity::Even
+        );
+        assert_eq!(r.motor_elevation.1.target_position, 0x10);
+        assert_eq!(r.motor_elevation.1.bits.stall, 9);
+        assert_eq!(r.motor_elevation.1.bits.fault, 2);
+        assert_eq!(r.motor_azimuth.1, MotorProfile::default());
+        assert_eq!(r.encoder_elevation.1.counts_per_rev, 1 << 23);
+        assert_eq!(
+            r.encoder_elevation.0,
+            ModbusAt::Tcp {
+                addr: "127.0.0.1:1502".parse().unwrap(),
+                unit: 12
+            }
+        );
+        assert_eq!(r.fluxgate.serial.baud, 19200);
+        assert_eq!(r.inclinometer.serial.baud, 9600);
+        assert!(r.mark_detector.is_none());
+        assert!(r.scalar.is_some());
+    }
+
+    #[test]
+    fn unknown_keys_are_rejected_by_serde() {
+        let bad = EXAMPLE.replace("[inclinometer]", "[inclinometer]\ntimeout = 3");
+        let e = toml::from_str::<DevicesConfig>(&bad).unwrap_err();
+        assert!(e.to_string().contains("timeout"), "{e}");
+        let bad = EXAMPLE.replace("[scalar]", "[scalr]");
+        assert!(toml::from_str::<DevicesConfig>(&bad).is_err());
+        // The sign of the output is the instrument's (`instrument.residual_sign`), not the
+        // driver's.
+        let bad = EXAMPLE.replace("timeout_ms = 800", "timeout_ms = 800\npolarity = -1");
+        let e = toml::from_str::<DevicesConfig>(&bad).unwrap_err();
+        assert!(e.to_string().contains("unknown field `polarity`"), "{e}");
+    }
+
+    #[test]
+    fn errors_name_the_key_path() {
+        let bad = EXAMPLE
+            .replace(
+                "profile = { name = \"default\", counts_per_rev = 8388608 }",
+                "profile = { counts_per_rev = 0 }",
+            )
+            .replace("unit = 2 }", "unit = 1 }")
+            .replace("bus = \"rs485\", unit = 11", "bus = \"rs458\", unit = 11")
+            .replace("target_position = 0x10,", "target_postion = 0x10,")
+            .replace("timeout_ms = 800", "timeout_ms = 0");
+        let p = paths(parse(&bad).validate().unwrap_err());
+        assert!(
+            p.contains(&"devices.encoder_elevation.profile.counts_per_rev: must be > 0".into()),
+            "{p:#?}"
+        );
+        assert!(
+            p.iter().any(|s| s.starts_with(
+                "devices.motor_elevation: bus rs485 unit 1 is also used by devices.motor_azimuth"
+            )),
+            "{p:#?}"
+        );
+        assert!(
+            p.iter()
+                .any(|s| s.starts_with("devices.encoder_azimuth.rtu.bus: no bus \"rs458\"")),
+            "{p:#?}"
+        );
+        assert!(
+            p.iter()
+                .any(|s| s.starts_with("devices.motor_elevation.profile: ")
+                    && s.contains("target_postion")),
+            "{p:#?}"
+        );
+        assert!(
+            p.contains(&"devices.fluxgate.timeout_ms: must be > 0".into()),
+            "{p:#?}"
+        );
+    }
+
+    #[test]
+    fn transport_must_be_exactly_one_and_ports_unique() {
+        let bad = EXAMPLE
+            .replace(
+                "[motor_azimuth]\n        rtu = { bus = \"rs485\", unit = 1 }",
+                "[motor_azimuth]\n        rtu = { bus = \"rs485\", unit = 1 }\n        tcp = { address = \"127.0.0.1:502\", unit = 1 }",
+            )
+            .replace("[encoder_elevation]\n        tcp = { address = \"127.0.0.1:1502\", unit = 12 }", "[encoder_elevation]\n        tcp = { address = \"localhost:1502\", unit = 12 }")
+            .replace("/dev/ttyS3", "/dev/ttyS1")
+            .replace("name = \"default\"", "name = \"acme\"");
+        let p = paths(parse(&bad).validate().unwrap_err());
+        let want = [
+            "devices.motor_azimuth: has both `rtu` and `tcp`; choose one",
+            "devices.scalar.serial.port: /dev/ttyS1 is also used by devices.inclinometer",
+            "devices.encoder_elevation.profile.name: unknown profile \"acme\" (known: default)",
+        ];
+        for w in want {
+            assert!(p.contains(&w.to_string()), "{w} not in {p:#?}");
+        }
+        assert!(
+            p.iter().any(|s| s.starts_with(
+                "devices.encoder_elevation.tcp.address: \"localhost:1502\" is not ip:port"
+            )),
+            "{p:#?}"
+        );
+    }
+
+    #[test]
+    fn section_of_a_daemon_file() {
+        let doc = format!(
+            "[daemon]\nschedule = \"0 2 * * *\"\n\n{}",
+            EXAMPLE
+                .lines()
+                .map(|l| match l.trim().strip_prefix('[') {
+                    Some(rest) => format!("[devices.{rest}"),
+                    None => l.to_string(),
+                })
+                .collect::<Vec<_>>()
+                .join("\n")
+        );
+        let c = DevicesConfig::from_toml_section(&doc).unwrap();
+        assert_eq!(c, parse(EXAMPLE));
+        let e = DevicesConfig::from_toml_section("[daemon]\n").unwrap_err();
+        assert_eq!(e.0[0].to_string(), "devices: no [devices] section");
+        let typo = doc.replace(
+            "[devices.inclinometer]",
+            "[devices.inclinometer]\ntimeout = 1",
+        );
+        let e = DevicesConfig::from_toml_section(&typo).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("timeout") && msg.contains("line"), "{msg}");
+    }
+
+    #[test]
+    fn sample_configuration_for_the_standalone_simulator_is_valid() {
+        let c = DevicesConfig::from_toml_section(SIM_SAMPLE).unwrap();
+        let r = c.resolve().unwrap();
+        assert_eq!(
+            r.buses["rs485"].port,
+            PathBuf::from("/tmp/diflux-sim/rs485")
+        );
+        assert_eq!(
+            r.motor_elevation.0,
+            ModbusAt::Rtu {
+                bus: "rs485".into(),
+                unit: 2
+            }
+        );
+        assert_eq!(r.scalar, Some(ScalarProfile::default()));
+    }
+
+    #[test]
+    fn generated_tables_round_trip() {
+        let mut c = parse(EXAMPLE);
+        let prof = EncoderProfile {
+            counts_per_rev: 1 << 20,
+            ..EncoderProfile::default()
+        };
+        c.encoder_azimuth.profile = profile_table(&prof);
+        let text = toml::to_string(&c).unwrap();
+        let back: DevicesConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back.resolve().unwrap().encoder_azimuth.1, prof);
+    }
+}
