@@ -14,9 +14,10 @@ mod plan;
 mod record;
 mod sequencer;
 mod to_set;
+mod tour;
 
 pub use mark::{MarkFit, MarkFitError, fit_mark_peak, try_fit_mark_peak};
-pub use plan::{MarkPlan, Plan, Prediction, Strategy, Travel};
+pub use plan::{MarkPlan, Plan, Prediction, Strategy, Travel, Turn};
 pub use record::{MarkScan, Measurement, Observation, PositionReading, SetRecord};
 pub use sequencer::{Action, Event, Note, SequenceError, Sequencer, Settle};
 pub use to_set::{InputError, InputOptions, reading_set};

@@ -1,0 +1,199 @@
+//! The order of a half's positions: the tour that slews least, the ways the axes' travel
+//! lets them turn.
+
+use crate::plan::Travel;
+
+/// A move between two poses: its cost, as its time (the longer of the two axes' turns: they
+/// move together, each the way its travel allows) and then the two turns together; and the
+/// pose it comes to rest at.
+pub(crate) fn slew(travel: &Travel, a: (f64, f64), b: (f64, f64)) -> ((f64, f64), (f64, f64)) {
+    let (phi, beta) = (travel.phi_turn(a.0, b.0), travel.beta_turn(a.1, b.1));
+    (
+        (phi.angle.max(beta.angle), phi.angle + beta.angle),
+        (phi.rest, beta.rest),
+    )
+}
+
+/// The order of `stops` (index, pose) that slews least, the ways `travel` lets the axes turn,
+/// from `from` through all of them and, given `then`, on to it. Of tours equally long the one
+/// that turns the axes least wins: an axis left where it is lands again within a short
+/// correction's scatter instead of a long slew's (in the I half, I3 after I4 keeps φ where I1
+/// after I4 would not, and the first-order reduction's neglected (Δφ)² term grows with every
+/// long φ stop). Of tours equal in both, the first in index order.
+pub(crate) fn shortest_tour(
+    travel: &Travel,
+    from: (f64, f64),
+    stops: &[(usize, (f64, f64))],
+    then: Option<(f64, f64)>,
+) -> Vec<usize> {
+    // A margin against rounding: costs this close are equal.
+    const SAME: f64 = 1e-9;
+    let mut best: ((f64, f64), Vec<usize>) = ((f64::INFINITY, f64::INFINITY), Vec::new());
+    let mut order: Vec<usize> = (0..stops.len()).collect();
+    permute(&mut order, 0, &mut |order| {
+        let mut at = from;
+        let mut total = (0.0, 0.0);
+        let poses = order.iter().map(|&k| stops[k].1).chain(then);
+        for pose in poses {
+            let ((time, turns), rest) = slew(travel, at, pose);
+            total = (total.0 + time, total.1 + turns);
+            at = rest;
+        }
+        let better =
+            total.0 < best.0.0 - SAME || (total.0 < best.0.0 + SAME && total.1 < best.0.1 - SAME);
+        if better {
+            best = (total, order.iter().map(|&k| stops[k].0).collect());
+        }
+    });
+    best.1
+}
+
+/// Calls `visit` with every permutation of `items[k..]` (after `items[..k]`), in
+/// lexicographic order of the original positions.
+fn permute(items: &mut [usize], k: usize, visit: &mut impl FnMut(&[usize])) {
+    if k == items.len() {
+        visit(items);
+        return;
+    }
+    for i in k..items.len() {
+        items[k..=i].rotate_right(1);
+        permute(items, k + 1, visit);
+        items[k..=i].rotate_left(1);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diflux_model::angles::{ARCMIN, DEG};
+
+    fn deg(phi: f64, beta: f64) -> (f64, f64) {
+        (phi * DEG, beta * DEG)
+    }
+
+    #[test]
+    fn permute_visits_every_order_once() {
+        let mut seen = Vec::new();
+        permute(&mut [0, 1, 2, 3], 0, &mut |o| seen.push(o.to_vec()));
+        assert_eq!(seen.len(), 24);
+        assert_eq!(seen[0], [0, 1, 2, 3]);
+        assert_eq!(seen[23], [3, 2, 1, 0]);
+        seen.sort();
+        seen.dedup();
+        assert_eq!(seen.len(), 24);
+    }
+
+    #[test]
+    fn the_d_half_goes_from_the_upright_mark_to_the_inverted_one_the_short_way() {
+        // Raw circle of the simulated station: mark at 244.5° upright, 64.5° inverted; D1..D4
+        // at 321.4°/141.4° in the two faces.
+        let d = [
+            (0, deg(321.4, 0.0)),
+            (1, deg(141.4, 0.0)),
+            (2, deg(141.4, 180.0)),
+            (3, deg(321.4, 180.0)),
+        ];
+        let tour = |travel| shortest_tour(&travel, deg(244.5, 0.0), &d, Some(deg(64.5, 180.0)));
+        // 77° to D1, 180° to D2, 180° to D4 (both axes at once), 180° to D3, 77° to the mark:
+        // 694° against 77° + 3 × 180° + 103° = 720° in D1..D4 order.
+        assert_eq!(tour(Travel::default()), [0, 1, 3, 2]);
+        // Travel ending at the circles' zeros crosses no end on that tour.
+        assert_eq!(tour(ENDS_AT_ZERO), [0, 1, 3, 2]);
+    }
+
+    #[test]
+    fn the_i_half_starts_next_to_the_inverted_mark_and_keeps_phi_in_pairs() {
+        let i = i_positions();
+        let free = Travel::default();
+        let order = shortest_tour(&free, deg(64.5, 180.0), &i, None);
+        // I4, I3, I1, I2 and I4, I1, I2, I3 both take 33° + 3 × 180°; the first turns φ
+        // twice, not three times.
+        assert_eq!(order, [7, 6, 4, 5]);
+        assert!((tour_time(&free, &i, &order) / DEG - (33.0 + 3.0 * 180.0)).abs() < 1e-9);
+    }
+
+    /// The I positions (index, raw circle) of the simulated station.
+    fn i_positions() -> [(usize, (f64, f64)); 4] {
+        [
+            (4, deg(231.5, 33.0)),
+            (5, deg(231.5, 213.0)),
+            (6, deg(51.5, 327.0)),
+            (7, deg(51.5, 147.0)),
+        ]
+    }
+
+    /// Travel that ends at both circles' zeros, as the simulated controllers' does.
+    const ENDS_AT_ZERO: Travel = Travel {
+        phi_end: Some(0.0),
+        beta_end: Some(0.0),
+        end_zone: 10.0 * ARCMIN,
+    };
+
+    /// Slew time (as an angle) from the inverted mark through the I positions `i` in `order`.
+    fn tour_time(travel: &Travel, i: &[(usize, (f64, f64))], order: &[usize]) -> f64 {
+        let (mut at, mut time) = (deg(64.5, 180.0), 0.0);
+        for &k in order {
+            let ((t, _), rest) = slew(travel, at, i[k - 4].1);
+            (at, time) = (rest, time + t);
+        }
+        time
+    }
+
+    #[test]
+    fn a_tour_does_not_cross_the_end_of_an_axis_travel() {
+        let i = i_positions();
+        // I3 (β 327°) to I1 (β 33°) is 66° on a free circle but 294° back through 180° when
+        // β's travel ends at 0°: I4, I3, I2, I1 keeps every move at 180°.
+        let order = shortest_tour(&ENDS_AT_ZERO, deg(64.5, 180.0), &i, None);
+        assert_eq!(order, [7, 6, 5, 4]);
+        assert!((tour_time(&ENDS_AT_ZERO, &i, &order) / DEG - (33.0 + 3.0 * 180.0)).abs() < 1e-9);
+        let free_order = [7, 6, 4, 5];
+        let crossing = tour_time(&ENDS_AT_ZERO, &i, &free_order) / DEG;
+        assert!(
+            (crossing - (33.0 + 180.0 + 294.0 + 180.0)).abs() < 1e-9,
+            "{crossing}"
+        );
+        // From the D half's last position in φ 321° (a later set), the inverted face is
+        // 90° away on a free circle and 270° away back through φ's end at 0°.
+        let travel = ENDS_AT_ZERO;
+        assert!((travel.phi_turn(321.0 * DEG, 51.0 * DEG).angle / DEG - 270.0).abs() < 1e-9);
+        assert!(
+            (Travel::default().phi_turn(321.0 * DEG, 51.0 * DEG).angle / DEG - 90.0).abs() < 1e-9
+        );
+    }
+
+    #[test]
+    fn a_target_within_the_end_zone_is_reached_from_the_side_the_axis_is_on() {
+        let travel = Travel {
+            beta_end: Some(1.0 * ARCMIN),
+            ..ENDS_AT_ZERO
+        };
+        // β = 0 lies 1′ beyond the end seen from the park at 90°: the axis stops at the end,
+        // 89° 59′ away, not 270° round; from 270° it is on this side, 90° the other way.
+        let from_park = travel.beta_turn(90.0 * DEG, 0.0).angle;
+        assert!(
+            (from_park - 90.0 * DEG + ARCMIN).abs() < 1e-9,
+            "{from_park}"
+        );
+        assert!((travel.beta_turn(270.0 * DEG, 0.0).angle - 90.0 * DEG).abs() < 1e-9);
+        // A set's D1 at β = 0 after I1 at 33°: 33° down, not 327° up.
+        assert!(travel.beta_turn(33.0 * DEG, 0.0).angle < 33.0 * DEG);
+        // The axis stopped at the end is on its lower side: 33° is 33° up from there. Where
+        // it reached β = 0 from above, 0 is inside the travel and 33° is the long way round.
+        let rest = travel.beta_turn(90.0 * DEG, 0.0).rest;
+        assert!((travel.beta_turn(rest, 33.0 * DEG).angle - 33.0 * DEG + ARCMIN).abs() < 1e-9);
+        let rest = travel.beta_turn(270.0 * DEG, 0.0).rest;
+        assert!((travel.beta_turn(rest, 33.0 * DEG).angle - 327.0 * DEG).abs() < 1e-9);
+        // The upper side of the end: 20′ below 0 is reached from 90° the long way round;
+        // 6′ is 5′ beyond the end from there, so the axis stops on the end's upper side, and
+        // 10° is the long way round again.
+        let rest = travel.beta_turn(90.0 * DEG, -20.0 * ARCMIN).rest;
+        let upper = travel.beta_turn(rest, 6.0 * ARCMIN);
+        assert!((upper.angle - 21.0 * ARCMIN).abs() < 1e-9, "{upper:?}");
+        let on = travel.beta_turn(upper.rest, 10.0 * DEG).angle;
+        assert!((on - 350.0 * DEG - ARCMIN).abs() < 1e-9, "{on}");
+        // Farther beyond than the zone the axis goes the long way round.
+        let far = travel.beta_turn(90.0 * DEG, -20.0 * ARCMIN).angle;
+        assert!((far - 270.0 * DEG + 20.0 * ARCMIN).abs() < 1e-9, "{far}");
+    }
+}
