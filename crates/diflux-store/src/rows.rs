@@ -53,6 +53,19 @@ pub(crate) fn parse_enum<T>(what: &str, s: &str, f: fn(&str) -> Option<T>) -> Re
     f(s).ok_or_else(|| StoreError::Corrupt(format!("{what} {s:?}")))
 }
 
+/// The tilt columns (A, B) of a reading or a result: both or none.
+fn tilt_from_row(r: &SqliteRow) -> Result<Option<(f64, f64)>> {
+    Ok(
+        match (
+            col::<Option<f64>>(r, "tilt_a_rad")?,
+            col::<Option<f64>>(r, "tilt_b_rad")?,
+        ) {
+            (Some(a), Some(b)) => Some((a, b)),
+            _ => None,
+        },
+    )
+}
+
 pub(crate) fn summary_from_row(r: &SqliteRow) -> Result<ObservationSummary> {
     Ok(ObservationSummary {
         id: col(r, "id")?,
@@ -131,13 +144,7 @@ pub(crate) fn reading_from_row(r: &SqliteRow) -> Result<Reading> {
         }),
         None => None,
     };
-    let tilt = match (
-        col::<Option<f64>>(r, "tilt_a_rad")?,
-        col::<Option<f64>>(r, "tilt_b_rad")?,
-    ) {
-        (Some(a), Some(b)) => Some((a, b)),
-        _ => None,
-    };
+    let tilt = tilt_from_row(r)?;
     Ok(Reading {
         position: col(r, "position")?,
         kind: parse_enum("reading kind", col(r, "kind")?, ReadingKind::parse)?,
@@ -248,13 +255,7 @@ pub(crate) fn result_from_row(r: &SqliteRow, flags: Vec<QualityFlag>) -> Result<
         },
         o => return Err(StoreError::Corrupt(format!("result orientation {o:?}"))),
     };
-    let tilt = match (
-        col::<Option<f64>>(r, "tilt_a_rad")?,
-        col::<Option<f64>>(r, "tilt_b_rad")?,
-    ) {
-        (Some(a), Some(b)) => Some((a, b)),
-        _ => None,
-    };
+    let tilt = tilt_from_row(r)?;
     Ok(SetResult {
         method: col(r, "method")?,
         algorithm_version: col(r, "algorithm_version")?,
