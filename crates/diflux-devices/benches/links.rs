@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use diflux_devices::config::{DevicesConfig, Endpoints, ModbusVia};
+use diflux_devices::config::{DevicesConfig, ModbusVia};
 use diflux_devices::{Devices, connect};
 use diflux_sim::{SimConfig, SimHandle, Simulator};
 
@@ -46,15 +46,7 @@ impl Bench {
 
     fn devices(&self, via: ModbusVia) -> Devices {
         let t = self.sim.as_ref().expect("running").devices();
-        let endpoints = Endpoints {
-            rs485: t.rs485.clone(),
-            tcp: t.tcp,
-            inclinometer: t.inclinometer.clone(),
-            fluxgate: t.fluxgate.clone(),
-            mark: t.mark.clone(),
-            scalar: t.scalar.clone(),
-            units: t.units,
-        };
+        let endpoints = t.endpoints();
         let speed = self.sim.as_ref().expect("running").clock().speed();
         let profiles = diflux_protocol::DeviceProfiles::default();
         let mut cfg = DevicesConfig::for_endpoints(&endpoints, &profiles, speed, via);

@@ -15,6 +15,7 @@
 pub mod ascii;
 pub mod civil;
 pub mod encoder;
+pub mod endpoints;
 pub mod error;
 pub mod fluxgate;
 pub mod inclinometer;
@@ -25,5 +26,6 @@ pub mod profiles;
 pub mod scalar;
 pub mod serial;
 
+pub use endpoints::Endpoints;
 pub use error::{ExceptionCode, ProtocolError};
 pub use profiles::DeviceProfiles;

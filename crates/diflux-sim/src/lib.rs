@@ -105,6 +105,21 @@ pub struct DeviceTable {
     pub units: [u8; 4],
 }
 
+impl DeviceTable {
+    /// Where the devices are, as the drivers' configuration takes it.
+    pub fn endpoints(&self) -> diflux_protocol::Endpoints {
+        diflux_protocol::Endpoints {
+            rs485: self.rs485.clone(),
+            tcp: self.tcp,
+            inclinometer: self.inclinometer.clone(),
+            fluxgate: self.fluxgate.clone(),
+            mark: self.mark.clone(),
+            scalar: self.scalar.clone(),
+            units: self.units,
+        }
+    }
+}
+
 impl fmt::Display for DeviceTable {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let [ma, me, ea, ee] = self.units;

@@ -3,7 +3,7 @@
 
 use crate::clock::Clock;
 use diflux_devices::DevicesConfig;
-use diflux_devices::config::{Endpoints, ModbusVia};
+use diflux_devices::config::ModbusVia;
 use diflux_sim::{SimClock, SimConfig, SimHandle};
 use std::future::Future;
 use std::pin::Pin;
@@ -30,14 +30,6 @@ impl Clock for SimulatedClock {
 /// motors and encoders reached over `via`.
 pub fn devices_config(sim: &SimHandle, config: &SimConfig, via: ModbusVia) -> DevicesConfig {
     let t = sim.devices();
-    let endpoints = Endpoints {
-        rs485: t.rs485.clone(),
-        tcp: t.tcp,
-        inclinometer: t.inclinometer.clone(),
-        fluxgate: t.fluxgate.clone(),
-        mark: t.mark.clone(),
-        scalar: t.scalar.clone(),
-        units: t.units,
-    };
+    let endpoints = t.endpoints();
     DevicesConfig::for_endpoints(&endpoints, &config.profiles, config.clock.speed, via)
 }

@@ -1,25 +1,7 @@
 //! A `[devices]` section for devices served at known endpoints (the simulator's).
 
 use super::*;
-
-/// Where a set of devices is served, as the simulator reports it (`diflux_sim::DeviceTable`).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Endpoints {
-    /// The RS-485 bus.
-    pub rs485: PathBuf,
-    /// The Modbus TCP server.
-    pub tcp: SocketAddr,
-    /// Inclinometer line.
-    pub inclinometer: PathBuf,
-    /// Fluxgate line.
-    pub fluxgate: PathBuf,
-    /// Mark detector line.
-    pub mark: PathBuf,
-    /// Scalar magnetometer line.
-    pub scalar: PathBuf,
-    /// Unit ids: azimuth motor, elevation motor, azimuth encoder, elevation encoder.
-    pub units: [u8; 4],
-}
+use diflux_protocol::Endpoints;
 
 /// Which link the Modbus devices are reached over.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

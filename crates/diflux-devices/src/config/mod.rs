@@ -49,7 +49,8 @@ use crate::transport::BackoffConfig;
 mod endpoints;
 mod resolve;
 
-pub use endpoints::{ENDPOINT_BUS, Endpoints, ModbusVia, profile_table};
+pub use diflux_protocol::Endpoints;
+pub use endpoints::{ENDPOINT_BUS, ModbusVia, profile_table};
 pub use resolve::{ModbusAt, PROFILE_NAMES, Resolved};
 
 /// The `[devices]` section: buses and every device of the instrument.

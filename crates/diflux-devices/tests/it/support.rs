@@ -35,16 +35,7 @@ impl Sim {
     }
 
     pub fn endpoints(&self) -> Endpoints {
-        let t = self.handle().devices();
-        Endpoints {
-            rs485: t.rs485.clone(),
-            tcp: t.tcp,
-            inclinometer: t.inclinometer.clone(),
-            fluxgate: t.fluxgate.clone(),
-            mark: t.mark.clone(),
-            scalar: t.scalar.clone(),
-            units: t.units,
-        }
+        self.handle().devices().endpoints()
     }
 
     /// The drivers' configuration for this simulator, with short backoff and timeouts short
