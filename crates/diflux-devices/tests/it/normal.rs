@@ -122,7 +122,8 @@ async fn the_end_of_the_travel_is_reached_the_short_way_from_either_side() {
     use std::f64::consts::PI;
     let sim = support::start().await;
     let d = sim.devices(ModbusVia::Rtu);
-    for (from, side) in [(PI / 2.0, "lower"), (3.0 * PI / 2.0, "upper")] {
+    // From below π the axis stops on the end's lower side (count 0 up), from above on its upper.
+    for (from, lower_side) in [(PI / 2.0, true), (3.0 * PI / 2.0, false)] {
         let start = d.elevation.move_to(from).await.unwrap();
         let end = d.elevation.move_to(0.0).await.unwrap();
         // The controller turns straight from one count to the other.
@@ -133,8 +134,7 @@ async fn the_end_of_the_travel_is_reached_the_short_way_from_either_side() {
             from.to_degrees(),
             turned.to_degrees()
         );
-        let on_lower_side = end.motor.position < PI;
-        assert_eq!(on_lower_side, side == "lower", "{end:?}");
+        assert_eq!(end.motor.position < PI, lower_side, "{end:?}");
         let off = angle_diff(end.encoder.angle, 0.0);
         assert!(off.abs() < LANDING, "landed {off} rad from 0");
     }
