@@ -377,8 +377,22 @@ pub struct Plan {
     /// fluxgate's scale value, arcminutes; 0 takes none.
     #[serde(default = "defaults::scale_offset_arcmin")]
     pub scale_offset_arcmin: f64,
+    /// In which order a set visits its positions.
+    #[serde(default)]
+    pub order: PositionOrder,
     /// Predicted field for the very first observation, before any baseline exists.
     pub first_night: FirstNight,
+}
+
+/// In which order a set visits its positions (`plan.order`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PositionOrder {
+    /// The four D positions, then the four I positions in the meridian they found.
+    #[default]
+    Halves,
+    /// All eight positions (and the mark's inverted face) in the one order that slews least.
+    OneTour,
 }
 
 /// The predicted null used when the database has no baseline yet.

@@ -1,7 +1,8 @@
 //! Parsing and checking the daemon configuration: every error class names its key.
 
 use diflux_config::{
-    Cadence, Config, ConfigErrors, FilePattern, Orientation, Quality, SIMULATED_TOML, ScalarSource,
+    Cadence, Config, ConfigErrors, FilePattern, Orientation, PositionOrder, Quality,
+    SIMULATED_TOML, ScalarSource,
 };
 use diflux_schedule::{DisturbanceAction, MissedRunPolicy};
 use jiff::civil::date;
@@ -592,4 +593,21 @@ fn scale_offset_is_zero_or_within_its_range() {
         "[instrument]\nfluxgate_scale = 1.5\n",
     ));
     assert_eq!(e.paths(), ["instrument.fluxgate_scale"]);
+}
+
+#[test]
+fn the_order_of_the_positions_is_one_of_two_names() {
+    let key = "order = \"halves\"";
+    assert_eq!(Config::simulated().plan.order, PositionOrder::Halves);
+    let one = Config::from_toml(&edit(key, "order = \"one-tour\"")).unwrap();
+    assert_eq!(one.plan.order, PositionOrder::OneTour);
+    let unset = Config::from_toml(&edit(key, "")).unwrap();
+    assert_eq!(unset.plan.order, PositionOrder::Halves);
+    let e = errors(&edit(key, "order = \"faces\""));
+    let msg = e.to_string();
+    assert!(msg.contains("plan.order"), "{msg}");
+    assert!(
+        msg.contains("`halves`, `one-tour`") || msg.contains("`halves` or `one-tour`"),
+        "{msg}"
+    );
 }

@@ -15,11 +15,11 @@ use diflux_devices::config::ModbusVia;
 use diflux_devices::connect;
 use diflux_formats::file_pattern::FilePattern;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
-use diflux_model::angles::{ARCMIN, ARCSEC, wrap_pi};
+use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_pi};
 use diflux_model::{Limits, Orientation, Reduction};
-use diflux_sequencer::{Observation, Plan, Prediction, SequenceError, Sequencer, Strategy};
+use diflux_sequencer::{Observation, Order, Plan, Prediction, SequenceError, Sequencer, Strategy};
 use diflux_sim::{SimConfig, Simulator};
-use diflux_station::observation::{ExpectedMark, mark_plan};
+use diflux_station::observation::{ExpectedMark, mark_plan, park_pose};
 use diflux_station::pipeline::{ReduceSettings, reduce_observation};
 use diflux_station::quality::QualityLimits;
 use diflux_station::simulated::{SimulatedClock, devices_config};
@@ -254,6 +254,9 @@ pub struct RunOptions {
     /// Slew speed of both axes (°/s), with the acceleration that reaches it in 2 s; `None`
     /// for the drivers' default (10 °/s, 5 °/s²).
     pub slew_deg_s: Option<f64>,
+    /// The order of the near-zero strategy's positions; the conventional strategy keeps
+    /// [`Order::Halves`], since the zero method nulls I in the meridian it found in D.
+    pub near_zero_order: Order,
 }
 
 impl RunOptions {
@@ -271,6 +274,7 @@ impl RunOptions {
             fluxgate_samples: (station.plan.fluxgate_average_s * 10.0).round() as u16,
             scale_offset: station.plan.scale_offset_arcmin * ARCMIN,
             slew_deg_s: None,
+            near_zero_order: Order::Halves,
         }
     }
 }
@@ -369,6 +373,15 @@ pub async fn run_night(
     }
 }
 
+/// Where the station's two-stage mark scan is centred: where the upright line of sight meets
+/// the mark (as last night's reading would be); the inverted face at that + 180°.
+fn expected_mark(cfg: &SimConfig) -> ExpectedMark {
+    ExpectedMark {
+        upright: (cfg.mark.azimuth_deg - cfg.instrument.azimuth_zero_deg) * DEG,
+        inverted: None,
+    }
+}
+
 async fn run_once(
     night: &Night,
     strategy: Strategy,
@@ -377,6 +390,11 @@ async fn run_once(
     attempt: usize,
 ) -> Result<NightOutcome, EvalError> {
     let mut cfg = sources.apply(SimConfig::default());
+    // The instrument starts where the station parked it the night before (`park_pose`): the
+    // line of sight up in the upright mark's azimuth.
+    let parked = park_pose(expected_mark(&cfg));
+    cfg.instrument.initial_azimuth_deg = parked.0 / DEG;
+    cfg.instrument.initial_elevation_deg = parked.1 / DEG;
     cfg.seed = night.seed;
     cfg.clock.speed = options.speed;
     cfg.clock.start = Some(night.start.clone());
@@ -408,17 +426,11 @@ async fn run_once(
     })?;
     let truth = sim.truth();
     let clock = SimulatedClock(sim.clock());
-    // The station's two-stage mark scan, centred where the upright line of sight meets the
-    // mark (as last night's reading would be); the inverted face at that + 180°.
-    let mut mark = mark_plan(
-        &diflux_config::Config::simulated().mark,
-        ExpectedMark {
-            upright: truth.mark_azimuth() - truth.azimuth_zero(),
-            inverted: None,
-        },
-    );
+    let expected = expected_mark(&cfg);
+    let mut mark = mark_plan(&diflux_config::Config::simulated().mark, expected);
     mark.azimuth = truth.mark_azimuth();
     let mut plan = Plan::with_mark(mark);
+    plan.park = park_pose(expected);
     plan.strategy = strategy;
     plan.travel = match axis_travel(&devices).await {
         Ok(travel) => travel,
@@ -436,6 +448,7 @@ async fn run_once(
     // The conventional zero method has no use for scale readings: its residuals are nulled.
     if strategy == Strategy::NearZero {
         plan.scale_offset = options.scale_offset;
+        plan.order = options.near_zero_order;
     }
     let field = truth.field_at(clock.now());
     let prediction = Prediction {

@@ -7,15 +7,16 @@ use std::time::Instant;
 use diflux_devices::config::ModbusVia;
 use diflux_evaluate::stats::{Which, accuracy_table, mean_time, pointing_table, time_table};
 use diflux_evaluate::{CONVENTIONAL, NightOutcome, RunOptions, Sources, nights, run_nights};
-use diflux_sequencer::Strategy;
+use diflux_sequencer::{Order, Strategy};
 
-const USAGE: &str = "usage: diflux-evaluate [--nights N] [--breakdown N] [--speed S] [--jobs J] [--via rtu|tcp] [--slew DEG_S] [--dir DIR]
+const USAGE: &str = "usage: diflux-evaluate [--nights N] [--breakdown N] [--speed S] [--jobs J] [--via rtu|tcp] [--slew DEG_S] [--order halves|one-tour] [--dir DIR]
   --nights N     nights observed with each strategy (default 100)
   --breakdown N  also run the first N nights with each error source turned off (default 0)
   --speed S      instrument seconds per real second (default 100)
   --jobs J       nights run at once, each on its own simulator (default 2)
   --via          Modbus link of motors and encoders (default rtu)
   --slew DEG_S   slew speed of both axes (°/s, reached in 2 s; default the drivers' 10 °/s)
+  --order O      near-zero's order of the positions: halves (D, then I; default) or one-tour
   --dir DIR      where the simulators put their links and files (default a temporary dir)";
 
 struct Args {
@@ -25,6 +26,7 @@ struct Args {
     jobs: usize,
     via: ModbusVia,
     slew: Option<f64>,
+    order: Order,
     dir: PathBuf,
 }
 
@@ -36,6 +38,7 @@ fn parse() -> Result<Args, String> {
         jobs: 2,
         via: ModbusVia::Rtu,
         slew: None,
+        order: Order::Halves,
         dir: std::env::temp_dir().join(format!("diflux-evaluate-{}", std::process::id())),
     };
     let mut it = std::env::args().skip(1);
@@ -71,6 +74,13 @@ fn parse() -> Result<Args, String> {
             }
             "--dir" => a.dir = PathBuf::from(v),
             "--slew" => a.slew = Some(num("--slew")?),
+            "--order" => {
+                a.order = match v.as_str() {
+                    "halves" => Order::Halves,
+                    "one-tour" => Order::OneTour,
+                    _ => return Err(format!("--order: '{v}' is neither halves nor one-tour")),
+                }
+            }
             _ => return Err(format!("unknown option {k}\n{USAGE}")),
         }
     }
@@ -127,6 +137,7 @@ async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
     let mut options = RunOptions::new(args.speed, &args.dir);
     options.via = args.via;
     options.slew_deg_s = args.slew;
+    options.near_zero_order = args.order;
     let all = nights(args.nights);
     let wall = Instant::now();
     eprintln!(
@@ -204,7 +215,7 @@ async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
     println!("{}", pointing_table(&pointing));
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
     println!(
-        "Wall time {wall_s:.0} s at {}× real time, {} nights at once, {} cores, Modbus over {}, slews at {}.",
+        "Wall time {wall_s:.0} s at {}× real time, {} nights at once, {} cores, Modbus over {}, slews at {}, near-zero positions in {}.",
         args.speed,
         args.jobs,
         cores,
@@ -213,7 +224,11 @@ async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
             ModbusVia::Tcp => "TCP",
         },
         args.slew
-            .map_or("the drivers' 10 °/s".to_string(), |v| format!("{v} °/s"))
+            .map_or("the drivers' 10 °/s".to_string(), |v| format!("{v} °/s")),
+        match args.order {
+            Order::Halves => "halves (D, then I)",
+            Order::OneTour => "one tour",
+        }
     );
     let _ = std::fs::remove_dir_all(&args.dir);
     Ok(())

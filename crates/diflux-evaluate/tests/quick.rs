@@ -3,7 +3,7 @@
 use diflux_evaluate::stats::{Which, column, completed};
 use diflux_evaluate::{RunOptions, Sources, nights, run_nights};
 use diflux_model::angles::ARCSEC;
-use diflux_sequencer::Strategy;
+use diflux_sequencer::{Order, Strategy};
 
 /// The conventional strategy with a null of 3″: the benchmark's 0.5″ (`CONVENTIONAL`) is a
 /// hunt that fails now and then (1 night in 100: the field moves the null while it hunts),
@@ -24,8 +24,19 @@ async fn three_nights_with_each_strategy() {
     let it = run_nights(&all, CONVENTIONAL_3_ARCSEC, Sources::All, &options, 3)
         .await
         .unwrap();
+    let one_tour_options = RunOptions {
+        near_zero_order: Order::OneTour,
+        ..options.clone()
+    };
+    let one = run_nights(&all, Strategy::NearZero, Sources::All, &one_tour_options, 3)
+        .await
+        .unwrap();
     let _ = std::fs::remove_dir_all(&dir);
-    for (name, o) in [("near-zero", &nz), ("iterate-to-null", &it)] {
+    for (name, o) in [
+        ("near-zero", &nz),
+        ("iterate-to-null", &it),
+        ("near-zero in one tour", &one),
+    ] {
         for r in o {
             assert!(r.is_ok(), "{name}: {r:?}");
         }
@@ -41,6 +52,14 @@ async fn three_nights_with_each_strategy() {
             );
             assert!(z0.max_abs < 2.0, "{name} {which:?}: Z0 {z0:?}");
         }
+    }
+    // The same moves in the other order: the fine mark scans, 8 positions, 2 scale readings.
+    for (n, o) in completed(&nz).iter().zip(completed(&one)) {
+        assert_eq!(
+            (n.moves, n.position_moves),
+            (o.moves, o.position_moves),
+            "{o:?}"
+        );
     }
     let (a, b) = (completed(&nz), completed(&it));
     let fine = diflux_config::Config::simulated().mark.fine_scan_steps as usize;

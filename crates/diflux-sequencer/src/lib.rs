@@ -5,8 +5,9 @@
 //! Sequence: azimuth mark in both faces (scan the laser across a narrow window around the
 //! expected reading, across the wide one only if that shows no peak; fit the return peak);
 //! then per set the four D positions, each reached in one move to the predicted null,
-//! then the four I positions in the meridian the D half just found; a re-point only when the
-//! fluxgate is outside its linear range; park at the end. The conventional iterate-to-null
+//! then the four I positions in the meridian the D half just found (or, as configured, all
+//! eight in the one order that slews least); a re-point only when the fluxgate is outside its
+//! linear range; park at the end. The conventional iterate-to-null
 //! strategy is also here, for comparison.
 
 mod mark;
@@ -17,7 +18,7 @@ mod to_set;
 mod tour;
 
 pub use mark::{MarkFit, MarkFitError, fit_mark_peak, try_fit_mark_peak};
-pub use plan::{MarkPlan, Plan, Prediction, Strategy, Travel, Turn};
+pub use plan::{MarkPlan, Order, Plan, Prediction, Strategy, Travel, Turn};
 pub use record::{MarkScan, Measurement, Observation, PositionReading, SetRecord};
 pub use sequencer::{Action, Event, Note, SequenceError, Sequencer, Settle};
 pub use to_set::{InputError, InputOptions, reading_set};

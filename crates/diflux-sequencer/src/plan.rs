@@ -19,6 +19,23 @@ pub enum Strategy {
     },
 }
 
+/// In which order a set visits its positions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Order {
+    /// The four D positions, then the four I positions pointed into the meridian the D half
+    /// just found; the first set's D half comes between the mark's two faces. Each half in the
+    /// order that slews least. The conventional zero method needs this order: it nulls I in
+    /// the meridian it found by nulling D.
+    #[default]
+    Halves,
+    /// All eight positions (and, in the first set, the inverted mark) in the one order that
+    /// slews least. Each position is pointed from the prediction as refined by the set's D
+    /// readings so far: an I position needs the meridian only to second order (1° off moves
+    /// its null by F·sin I·cos I·(1°)²/2, 3.5 nT at I = 57°), and the near-zero reading
+    /// measures whatever is left.
+    OneTour,
+}
+
 /// The azimuth mark and how to find it. Each face is scanned first across the narrow fine
 /// window around the expected reading; only when that scan shows no peak does the wide scan
 /// follow.
@@ -123,6 +140,8 @@ pub struct Plan {
     pub scale_offset: f64,
     /// The strategy.
     pub strategy: Strategy,
+    /// The order of a set's positions.
+    pub order: Order,
     /// The mark.
     pub mark: MarkPlan,
     /// Where to park (raw circle φ, β), radians.
@@ -141,6 +160,7 @@ impl Plan {
             max_repoints: 2,
             scale_offset: 0.0,
             strategy: Strategy::NearZero,
+            order: Order::Halves,
             mark,
             park: (0.0, PI / 2.0),
             travel: Travel::default(),

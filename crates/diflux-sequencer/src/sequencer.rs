@@ -1,7 +1,7 @@
 //! The state machine.
 
 use crate::mark::{MarkFitError, try_fit_mark_peak};
-use crate::plan::{Plan, Prediction, Strategy};
+use crate::plan::{Order, Plan, Prediction, Strategy};
 use crate::record::{Measurement, Observation, PositionReading, SetRecord};
 use crate::tour::{shortest_tour, slew};
 use diflux_model::angles::{circular_mean, wrap_pi, wrap_tau};
@@ -225,6 +225,15 @@ enum Phase {
     Done,
 }
 
+/// A stop of a set's tour.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stop {
+    /// A D or I position (index into [`Position::ALL`]).
+    Position(usize),
+    /// The mark's inverted face (the first set's, in [`Order::OneTour`]).
+    InvertedMark,
+}
+
 /// One observation's sequence.
 #[derive(Debug, Clone)]
 pub struct Sequencer {
@@ -234,9 +243,8 @@ pub struct Sequencer {
     observation: Observation,
     current: SetRecord,
     notes: Vec<Note>,
-    /// The positions of the current half still to visit, in order (indices into
-    /// [`Position::ALL`]).
-    remaining: Vec<usize>,
+    /// The stops of the current half (or the whole set's tour) still to visit, in order.
+    remaining: Vec<Stop>,
     /// Where the last move came to rest as the travel lets the axes turn (raw circle φ, β):
     /// where the next move starts.
     at: (f64, f64),
@@ -521,8 +529,13 @@ impl Sequencer {
                 // is measured in the two faces between the mark's two, so the slews to and
                 // from the mark are short.
                 self.observation.circle_offset = wrap_pi(self.plan.mark.azimuth - fit.circle);
-                let then = self.scan_point(Face::Inverted, Stage::Fine, 0);
-                self.start_half(0, Kind::Declination, Some(then))
+                match self.plan.order {
+                    Order::Halves => {
+                        let then = self.scan_point(Face::Inverted, Stage::Fine, 0);
+                        self.start_half(0, Kind::Declination, Some(then))
+                    }
+                    Order::OneTour => self.start_set_tour(0),
+                }
             }
             Face::Inverted => {
                 let up = self.observation.mark_upright.peak_circle;
@@ -536,7 +549,13 @@ impl Sequencer {
                 self.observation.circle_offset =
                     wrap_pi(self.plan.mark.azimuth - circular_mean([up, down]));
                 self.update_declination();
-                self.start_half(0, Kind::Inclination, None)
+                match self.plan.order {
+                    Order::Halves => self.start_half(0, Kind::Inclination, None),
+                    Order::OneTour => {
+                        self.remaining.retain(|&stop| stop != Stop::InvertedMark);
+                        self.continue_tour(0)
+                    }
+                }
             }
         }
     }
@@ -544,15 +563,38 @@ impl Sequencer {
     /// Starts the `kind` half of `set`, visiting its four positions in the order that slews
     /// least from where the axes are (and, given `then`, on to that pose afterwards).
     fn start_half(&mut self, set: usize, kind: Kind, then: Option<(f64, f64)>) -> Action {
-        let targets: Vec<(usize, (f64, f64))> = Position::ALL
+        let targets: Vec<(Stop, (f64, f64))> = Position::ALL
             .iter()
             .enumerate()
             .filter(|(_, p)| p.kind() == kind)
-            .map(|(i, _)| (i, self.target(i)))
+            .map(|(i, _)| (Stop::Position(i), self.target(i)))
             .collect();
         self.remaining = shortest_tour(&self.plan.travel, self.at, &targets, then);
-        let first = self.remaining[0];
-        self.start_position(set, first)
+        self.continue_tour(set)
+    }
+
+    /// Starts `set` as one tour through all its positions (the first set's through the
+    /// inverted mark too), in the order that slews least from where the axes are; the last
+    /// set's tour counts the slew on to the park.
+    fn start_set_tour(&mut self, set: usize) -> Action {
+        let mut stops: Vec<(Stop, (f64, f64))> = (0..Position::ALL.len())
+            .map(|i| (Stop::Position(i), self.target(i)))
+            .collect();
+        if set == 0 {
+            let mark = self.scan_point(Face::Inverted, Stage::Fine, 0);
+            stops.push((Stop::InvertedMark, mark));
+        }
+        let then = (set + 1 == self.plan.sets).then_some(self.plan.park);
+        self.remaining = shortest_tour(&self.plan.travel, self.at, &stops, then);
+        self.continue_tour(set)
+    }
+
+    /// Goes to the next stop of the tour; the tour must not be empty.
+    fn continue_tour(&mut self, set: usize) -> Action {
+        match self.remaining[0] {
+            Stop::Position(index) => self.start_position(set, index),
+            Stop::InvertedMark => self.start_mark_stage(Face::Inverted, Stage::Fine),
+        }
     }
 
     fn start_position(&mut self, set: usize, index: usize) -> Action {
@@ -730,9 +772,12 @@ impl Sequencer {
     /// After the last reading of position `index`: the next position of its half, the inverted
     /// mark (after the first D half), the other half, the next set or the end.
     fn next_position(&mut self, set: usize, index: usize) -> Action {
-        self.remaining.retain(|&i| i != index);
-        if let Some(&next) = self.remaining.first() {
-            return self.start_position(set, next);
+        self.remaining.retain(|&stop| stop != Stop::Position(index));
+        if self.plan.order == Order::OneTour {
+            return self.next_in_set_tour(set, index);
+        }
+        if !self.remaining.is_empty() {
+            return self.continue_tour(set);
         }
         if Position::ALL[index].kind() == Kind::Declination {
             if set == 0 {
@@ -752,7 +797,27 @@ impl Sequencer {
         self.park()
     }
 
-    /// Points the I half into the meridian the D half just found.
+    /// [`Order::OneTour`]: after the last reading of position `index`, the prediction refined
+    /// by it, then the tour's next stop, the next set or the end.
+    fn next_in_set_tour(&mut self, set: usize, index: usize) -> Action {
+        match Position::ALL[index].kind() {
+            Kind::Declination => self.update_declination(),
+            Kind::Inclination => self.update_inclination(),
+        }
+        if !self.remaining.is_empty() {
+            return self.continue_tour(set);
+        }
+        self.observation
+            .sets
+            .push(std::mem::take(&mut self.current));
+        if set + 1 < self.plan.sets {
+            return self.start_set_tour(set + 1);
+        }
+        self.phase = Phase::Parking(None);
+        self.park()
+    }
+
+    /// Points the I half into the meridian the set's D readings so far have found.
     fn update_declination(&mut self) {
         let h = self.prediction.intensity * self.prediction.inclination.cos();
         let readings: Vec<&PositionReading> = self
@@ -761,6 +826,9 @@ impl Sequencer {
             .iter()
             .filter(|r| r.position.kind() == Kind::Declination && !r.scale)
             .collect();
+        if readings.is_empty() {
+            return;
+        }
         let offset = self.observation.circle_offset;
         let mean = circular_mean(
             readings
@@ -780,7 +848,7 @@ impl Sequencer {
         self.prediction.declination = wrap_pi(mean + s_term);
     }
 
-    /// Refines the predicted inclination from the I half, for the next set.
+    /// Refines the predicted inclination from the set's I readings so far.
     fn update_inclination(&mut self) {
         let f = self.prediction.intensity;
         let i0 = self.prediction.inclination;
@@ -791,6 +859,9 @@ impl Sequencer {
             .iter()
             .filter(|r| r.position.kind() == Kind::Inclination && !r.scale)
             .collect();
+        if readings.is_empty() {
+            return;
+        }
         let sign = |p: Position| match p {
             Position::I1 | Position::I4 => 1.0,
             _ => -1.0,

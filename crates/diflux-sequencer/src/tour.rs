@@ -14,51 +14,83 @@ pub(crate) fn slew(travel: &Travel, a: (f64, f64), b: (f64, f64)) -> ((f64, f64)
     )
 }
 
-/// The order of `stops` (index, pose) that slews least, the ways `travel` lets the axes turn,
+/// The order of `stops` (label, pose) that slews least, the ways `travel` lets the axes turn,
 /// from `from` through all of them and, given `then`, on to it. Of tours equally long the one
 /// that turns the axes least wins: an axis left where it is lands again within a short
 /// correction's scatter instead of a long slew's (in the I half, I3 after I4 keeps φ where I1
 /// after I4 would not, and the first-order reduction's neglected (Δφ)² term grows with every
-/// long φ stop). Of tours equal in both, the first in index order.
-pub(crate) fn shortest_tour(
+/// long φ stop). Of tours equal in both, the first in the order of `stops`.
+pub(crate) fn shortest_tour<T: Copy>(
     travel: &Travel,
     from: (f64, f64),
-    stops: &[(usize, (f64, f64))],
+    stops: &[(T, (f64, f64))],
     then: Option<(f64, f64)>,
-) -> Vec<usize> {
-    // A margin against rounding: costs this close are equal.
-    const SAME: f64 = 1e-9;
-    let mut best: ((f64, f64), Vec<usize>) = ((f64::INFINITY, f64::INFINITY), Vec::new());
-    let mut order: Vec<usize> = (0..stops.len()).collect();
-    permute(&mut order, 0, &mut |order| {
-        let mut at = from;
-        let mut total = (0.0, 0.0);
-        let poses = order.iter().map(|&k| stops[k].1).chain(then);
-        for pose in poses {
-            let ((time, turns), rest) = slew(travel, at, pose);
-            total = (total.0 + time, total.1 + turns);
-            at = rest;
-        }
-        let better =
-            total.0 < best.0.0 - SAME || (total.0 < best.0.0 + SAME && total.1 < best.0.1 - SAME);
-        if better {
-            best = (total, order.iter().map(|&k| stops[k].0).collect());
-        }
-    });
-    best.1
+) -> Vec<T> {
+    let mut search = Search {
+        travel,
+        stops,
+        then,
+        order: Vec::with_capacity(stops.len()),
+        used: vec![false; stops.len()],
+        best: ((f64::INFINITY, f64::INFINITY), Vec::new()),
+    };
+    search.extend(from, (0.0, 0.0));
+    search.best.1.iter().map(|&k| stops[k].0).collect()
 }
 
-/// Calls `visit` with every permutation of `items[k..]` (after `items[..k]`), in
-/// lexicographic order of the original positions.
-fn permute(items: &mut [usize], k: usize, visit: &mut impl FnMut(&[usize])) {
-    if k == items.len() {
-        visit(items);
-        return;
-    }
-    for i in k..items.len() {
-        items[k..=i].rotate_right(1);
-        permute(items, k + 1, visit);
-        items[k..=i].rotate_left(1);
+/// A margin against rounding: costs this close are equal.
+const SAME: f64 = 1e-9;
+
+/// Whether cost `a` (time, turns) beats `b`.
+fn better(a: (f64, f64), b: (f64, f64)) -> bool {
+    a.0 < b.0 - SAME || (a.0 < b.0 + SAME && a.1 < b.1 - SAME)
+}
+
+/// A depth-first search through the tours in lexicographic order of the stops, which leaves
+/// a partial tour as soon as it can no longer beat the best one found: both parts of the
+/// cost only grow along a tour. Nine stops (a first set's eight positions and the inverted
+/// mark) are 362 880 tours, of which it completes a few hundred.
+struct Search<'a, T> {
+    travel: &'a Travel,
+    stops: &'a [(T, (f64, f64))],
+    then: Option<(f64, f64)>,
+    order: Vec<usize>,
+    used: Vec<bool>,
+    best: ((f64, f64), Vec<usize>),
+}
+
+impl<T> Search<'_, T> {
+    fn extend(&mut self, at: (f64, f64), cost: (f64, f64)) {
+        let not_better = |cost: (f64, f64), best: (f64, f64)| {
+            cost.0 > best.0 + SAME || (cost.0 > best.0 - SAME && cost.1 > best.1 - SAME)
+        };
+        if not_better(cost, self.best.0) {
+            return;
+        }
+        if self.order.len() == self.stops.len() {
+            let total = match self.then {
+                Some(pose) => {
+                    let ((time, turns), _) = slew(self.travel, at, pose);
+                    (cost.0 + time, cost.1 + turns)
+                }
+                None => cost,
+            };
+            if better(total, self.best.0) {
+                self.best = (total, self.order.clone());
+            }
+            return;
+        }
+        for k in 0..self.stops.len() {
+            if self.used[k] {
+                continue;
+            }
+            let ((time, turns), rest) = slew(self.travel, at, self.stops[k].1);
+            self.used[k] = true;
+            self.order.push(k);
+            self.extend(rest, (cost.0 + time, cost.1 + turns));
+            self.order.pop();
+            self.used[k] = false;
+        }
     }
 }
 
@@ -69,6 +101,61 @@ mod tests {
 
     fn deg(phi: f64, beta: f64) -> (f64, f64) {
         (phi * DEG, beta * DEG)
+    }
+
+    /// Calls `visit` with every permutation of `items[k..]` (after `items[..k]`), in
+    /// lexicographic order of the original positions.
+    fn permute(items: &mut [usize], k: usize, visit: &mut impl FnMut(&[usize])) {
+        if k == items.len() {
+            visit(items);
+            return;
+        }
+        for i in k..items.len() {
+            items[k..=i].rotate_right(1);
+            permute(items, k + 1, visit);
+            items[k..=i].rotate_left(1);
+        }
+    }
+
+    /// The cost (time, turns) of visiting `stops` in `order` from `from`, then `then`.
+    fn tour_cost(
+        travel: &Travel,
+        from: (f64, f64),
+        stops: &[(usize, (f64, f64))],
+        order: &[usize],
+        then: Option<(f64, f64)>,
+    ) -> (f64, f64) {
+        let (mut at, mut total) = (from, (0.0, 0.0));
+        for pose in order.iter().map(|&k| stops[k].1).chain(then) {
+            let ((time, turns), rest) = slew(travel, at, pose);
+            (at, total) = (rest, (total.0 + time, total.1 + turns));
+        }
+        total
+    }
+
+    #[test]
+    fn the_search_finds_the_first_of_the_cheapest_orders() {
+        // All eight positions and the inverted mark of the simulated station, from the
+        // upright mark, on to the park: every one of the 362 880 orders against the search.
+        let mut stops = i_positions().to_vec();
+        stops.extend([
+            (0, deg(321.4, 0.0)),
+            (1, deg(141.4, 0.0)),
+            (2, deg(141.4, 180.0)),
+            (3, deg(321.4, 180.0)),
+            (8, deg(64.5, 180.0)),
+        ]);
+        for travel in [Travel::default(), ENDS_AT_ZERO] {
+            let (from, then) = (deg(244.5, 0.0), Some(deg(0.0, 90.0)));
+            let mut best = ((f64::INFINITY, f64::INFINITY), Vec::new());
+            permute(&mut (0..stops.len()).collect::<Vec<_>>(), 0, &mut |order| {
+                let cost = tour_cost(&travel, from, &stops, order, then);
+                if better(cost, best.0) {
+                    best = (cost, order.iter().map(|&k| stops[k].0).collect());
+                }
+            });
+            assert_eq!(shortest_tour(&travel, from, &stops, then), best.1);
+        }
     }
 
     #[test]

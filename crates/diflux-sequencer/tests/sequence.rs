@@ -6,8 +6,8 @@ use diflux_model::instrument::{InstrumentErrors, Pose, inclinometer_dips, sensor
 use diflux_model::paper::SplitMix64;
 use diflux_model::{Field, Limits, Method, reduce};
 use diflux_sequencer::{
-    Action, Event, InputOptions, MarkFitError, MarkPlan, Measurement, Note, Observation, Plan,
-    Prediction, SequenceError, Sequencer, Settle, Strategy, reading_set,
+    Action, Event, InputOptions, MarkFitError, MarkPlan, Measurement, Note, Observation, Order,
+    Plan, Prediction, SequenceError, Sequencer, Settle, Strategy, Travel, reading_set,
 };
 use std::f64::consts::PI;
 
@@ -215,6 +215,88 @@ fn near_zero_reaches_every_position_in_one_move_and_reduces_exactly() {
     assert!((wrap_pi(r.field.declination - inst.field.declination) / ARCSEC).abs() < 1e-3);
     assert!(((r.field.inclination - inst.field.inclination) / ARCSEC).abs() < 1e-3);
     assert!((r.sensor_offset_nt - 14.0).abs() < 1e-4);
+}
+
+/// The slew of every move in `actions` as the plan's travel counts it (the longer of the two
+/// axes' turns, radians), summed, from the park.
+fn slewed(plan: &Plan, actions: &[Action]) -> f64 {
+    let mut at = plan.park;
+    let mut total = 0.0;
+    for action in actions {
+        if let Action::Move { phi, beta, .. } | Action::Park { phi, beta } = *action {
+            let (p, b) = (
+                plan.travel.phi_turn(at.0, phi),
+                plan.travel.beta_turn(at.1, beta),
+            );
+            total += p.angle.max(b.angle);
+            at = (p.rest, b.rest);
+        }
+    }
+    total
+}
+
+#[test]
+fn one_tour_visits_every_position_once_slews_less_and_reduces_exactly() {
+    let mut plan = plan(Strategy::NearZero);
+    plan.sets = 2;
+    plan.travel = Travel {
+        phi_end: Some(0.0),
+        beta_end: Some(0.0),
+        end_zone: 10.0 * ARCMIN,
+    };
+    let halves = {
+        let mut seq = Sequencer::new(plan, prediction());
+        run(&mut seq, &mut ModelInstrument::new(3), None).1
+    };
+    plan.order = Order::OneTour;
+    let mut inst = ModelInstrument::new(3);
+    let mut seq = Sequencer::new(plan, prediction());
+    let (last, actions) = run(&mut seq, &mut inst, None);
+    let obs = finished(last);
+    assert_eq!(
+        obs.moves,
+        2 * 41 + 2 * 8,
+        "mark scans plus one move per position"
+    );
+    for set in &obs.sets {
+        let mut seen: Vec<_> = set.readings.iter().map(|r| r.position).collect();
+        seen.sort_by_key(|p| format!("{p}"));
+        assert_eq!(seen, diflux_model::Position::ALL, "each position once");
+    }
+    // Not the four D positions first: the tour mixes them, and the inverted mark comes
+    // between the first set's readings.
+    let kinds: Vec<_> = obs.sets[0]
+        .readings
+        .iter()
+        .map(|r| r.position.kind())
+        .collect();
+    assert!(
+        kinds[..4].contains(&diflux_model::Kind::Inclination),
+        "{kinds:?}"
+    );
+    let times: Vec<f64> = obs.sets[0]
+        .readings
+        .iter()
+        .map(|r| r.measurement.time)
+        .collect();
+    let inverted = obs.mark_inverted.times;
+    assert!(
+        times[0] < inverted.0 && inverted.1 < times[7],
+        "{times:?} {inverted:?}"
+    );
+    let (one_tour, halves) = (slewed(&plan, &actions), slewed(&plan, &halves));
+    assert!(
+        one_tour < 0.8 * halves,
+        "one tour {:.0}°, halves {:.0}°",
+        one_tour / DEG,
+        halves / DEG
+    );
+    for set in &obs.sets {
+        let set = reading_set(set, &constant_field(&inst), |_| None).unwrap();
+        let r = reduce(&set, Method::Exact).unwrap();
+        assert!((wrap_pi(r.field.declination - inst.field.declination) / ARCSEC).abs() < 1e-3);
+        assert!(((r.field.inclination - inst.field.inclination) / ARCSEC).abs() < 1e-3);
+    }
 }
 
 #[test]

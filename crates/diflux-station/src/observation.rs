@@ -7,13 +7,13 @@ use crate::pipeline::{self, ReduceSettings, ReducedSet, timestamp};
 use crate::quality::{EarlierSet, QualityLimits};
 use crate::runner::{Progress, RunSettings, axis_travel, run_sequence};
 use crate::scalar::ScalarFiles;
-use diflux_config::{Config, Orientation as ConfigOrientation, ScalarSource};
+use diflux_config::{Config, Orientation as ConfigOrientation, PositionOrder, ScalarSource};
 use diflux_devices::Devices;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig, unix_seconds};
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_tau};
 use diflux_model::{Field, Limits, Orientation, Position};
 use diflux_sequencer::{
-    MarkPlan, Observation, Plan, Prediction, SequenceError, Sequencer, Strategy, Travel,
+    MarkPlan, Observation, Order, Plan, Prediction, SequenceError, Sequencer, Strategy, Travel,
 };
 use diflux_store::{self as store, Store};
 use jiff::Timestamp;
@@ -114,6 +114,13 @@ pub struct ExpectedMark {
     pub upright: f64,
     /// Inverted face, when known; otherwise the upright reading + 180° is used.
     pub inverted: Option<f64>,
+}
+
+/// Where the instrument parks (raw circle φ, β): the line of sight up, in the azimuth where
+/// the upright mark is expected, so that the next observation starts a quarter turn of β
+/// away from its first mark-scan stop.
+pub fn park_pose(expected: ExpectedMark) -> (f64, f64) {
+    (wrap_tau(expected.upright), PI / 2.0)
 }
 
 /// The mark plan of a `[mark]` configuration: the fine scan around the expected readings,
@@ -312,8 +319,12 @@ impl<C: Clock> Station<'_, C> {
             max_repoints: 3,
             scale_offset: c.plan.scale_offset_arcmin * ARCMIN,
             strategy: Strategy::NearZero,
+            order: match c.plan.order {
+                PositionOrder::Halves => Order::Halves,
+                PositionOrder::OneTour => Order::OneTour,
+            },
             mark: mark_plan(&c.mark, expected),
-            park: (wrap_tau(expected.upright), PI / 2.0),
+            park: park_pose(expected),
             travel,
         }
     }
