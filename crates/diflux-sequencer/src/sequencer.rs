@@ -817,35 +817,53 @@ impl Sequencer {
         self.park()
     }
 
-    /// Points the I half into the meridian the set's D readings so far have found.
+    /// Points the I positions into the meridian the set's four D readings have found. Until
+    /// all four are read the prediction stands: the sensor offset, the collimation and ε·Z
+    /// enter each D reading with its own sign and cancel only in the four together (the
+    /// simulated probe's ε·Z alone is 1.5′ of D in one reading), while the prediction is
+    /// better than that on every night but the first, and an I position needs the meridian
+    /// only to second order anyway.
     fn update_declination(&mut self) {
-        let h = self.prediction.intensity * self.prediction.inclination.cos();
         let readings: Vec<&PositionReading> = self
             .current
             .readings
             .iter()
             .filter(|r| r.position.kind() == Kind::Declination && !r.scale)
             .collect();
-        if readings.is_empty() {
-            return;
-        }
-        let offset = self.observation.circle_offset;
-        let mean = circular_mean(
-            readings
-                .iter()
-                .map(|r| r.measurement.phi + offset - r.position.nominal(0.0, 0.0).0),
-        );
-        let sign = |p: Position| match p {
-            Position::D1 | Position::D3 => 1.0,
-            _ => -1.0,
-        };
-        let s_term: f64 = readings
+        let all_four = Position::ALL[..4]
             .iter()
-            .map(|r| sign(r.position) * r.measurement.s_nt)
-            .sum::<f64>()
-            / readings.len() as f64
-            / h;
-        self.prediction.declination = wrap_pi(mean + s_term);
+            .all(|p| readings.iter().any(|r| r.position == *p));
+        if all_four {
+            self.prediction.declination = wrap_pi(circular_mean(
+                readings
+                    .iter()
+                    .map(|r| self.declination_seen(&r.measurement)),
+            ));
+        }
+    }
+
+    /// The declination for which the predicted field gives reading `m` where the axes stood:
+    /// the forward model at the measured pose, so that the elevation's stop error, which tilts
+    /// a D position's sensor into Z (10′ of β is 15′ of D at I = 57°), is accounted for. The
+    /// sensor offset and the collimation are not, and cancel in the four D readings' mean.
+    fn declination_seen(&self, m: &Measurement) -> f64 {
+        let pose = Pose {
+            phi: m.phi + self.observation.circle_offset,
+            beta: m.beta,
+            tilt_a: 0.0,
+            tilt_b: 0.0,
+        };
+        let output = |declination: f64| {
+            let field = Field {
+                declination,
+                inclination: self.prediction.inclination,
+                intensity: self.prediction.intensity,
+            };
+            sensor_output(&field.vector(), &pose, &InstrumentErrors::default())
+        };
+        let (d, h) = (self.prediction.declination, 1e-5);
+        let slope = (output(d + h) - output(d - h)) / (2.0 * h);
+        d + (m.s_nt - output(d)) / slope
     }
 
     /// Refines the predicted inclination from the set's I readings so far.

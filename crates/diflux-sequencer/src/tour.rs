@@ -199,6 +199,36 @@ mod tests {
         assert!((tour_time(&free, &i, &order) / DEG - (33.0 + 3.0 * 180.0)).abs() < 1e-9);
     }
 
+    #[test]
+    fn one_tour_of_the_simulated_station_moves_phi_a_quarter_turn_at_a_time() {
+        // D1..D4 (0..3), I1..I4 (4..7) and the inverted mark (8) from the upright mark, on to
+        // the station's park (β up in the upright mark's azimuth); travel ends at the zeros.
+        let mut stops = vec![
+            (0, deg(321.4, 0.0)),
+            (1, deg(141.4, 0.0)),
+            (2, deg(141.4, 180.0)),
+            (3, deg(321.4, 180.0)),
+        ];
+        stops.extend(i_positions());
+        stops.push((8, deg(64.5, 180.0)));
+        let (from, park) = (deg(244.5, 0.0), deg(244.5, 90.0));
+        let order = shortest_tour(&ENDS_AT_ZERO, from, &stops, Some(park));
+        // I1, D1, D3, I4, the inverted mark, I3, D2, I2, D4: φ turns 90° or less at every
+        // move but the face change (D1 to D3, both axes 180° at once) and the slew on to
+        // the park; the two halves take six 180° moves.
+        assert_eq!(order, [4, 0, 2, 7, 8, 6, 1, 5, 3]);
+        let halves = [0, 1, 3, 2, 8, 7, 6, 5, 4];
+        let cost = |order: &[usize]| {
+            let indices: Vec<usize> = order
+                .iter()
+                .map(|k| stops.iter().position(|s| s.0 == *k).unwrap())
+                .collect();
+            tour_cost(&ENDS_AT_ZERO, from, &stops, &indices, Some(park)).0 / DEG
+        };
+        let (one, two) = (cost(&order), cost(&halves));
+        assert!(one < 0.8 * two, "one tour {one:.1}°, halves {two:.1}°");
+    }
+
     /// The I positions (index, raw circle) of the simulated station.
     fn i_positions() -> [(usize, (f64, f64)); 4] {
         [

@@ -686,3 +686,54 @@ fn a_mark_scan_leaves_beta_where_its_first_stop_landed() {
         }
     }
 }
+
+#[test]
+fn one_tour_points_from_the_prediction_until_the_four_d_readings_have_found_the_meridian() {
+    // The model's sensor offset (14 nT) and ε·Z (38 nT) are minutes of D in a reading's
+    // estimate of the meridian; only the four D readings together cancel them.
+    let mut p = plan(Strategy::NearZero);
+    p.order = Order::OneTour;
+    let mut inst = ModelInstrument::new(1001);
+    let mut seq = Sequencer::new(p, prediction());
+    let (_, actions) = run(&mut seq, &mut inst, None);
+    let meridian = |phi: f64| {
+        let az = phi + inst.circle_offset - inst.field.declination;
+        wrap_pi(az - (az / PI).round() * PI)
+    };
+    let predicted = wrap_pi(prediction().declination - inst.field.declination);
+    let (mut d_read, mut checked) = (0, [0, 0]);
+    let mut target = None;
+    for action in &actions {
+        match *action {
+            Action::Move {
+                phi,
+                settle: Settle::Fluxgate,
+                ..
+            } => target = Some(phi),
+            Action::Measure { position, .. } => {
+                let off = meridian(target.unwrap());
+                if position.kind() == diflux_model::Kind::Inclination {
+                    let (pointed, k) = if d_read == 4 {
+                        (0.0, 1)
+                    } else {
+                        (predicted, 0)
+                    };
+                    // The vertical axis's tilt (40″, which only the reduction's inclinometer
+                    // fit removes) stays in the found meridian, times tan I.
+                    let limit = if k == 1 { 1.5 * ARCMIN } else { 1e-9 };
+                    assert!(
+                        (off - pointed).abs() < limit,
+                        "{position} after {d_read} D readings: {}′",
+                        off / ARCMIN
+                    );
+                    checked[k] += 1;
+                } else {
+                    d_read += 1;
+                }
+            }
+            _ => {}
+        }
+    }
+    // This night's tour has I positions before and after its last D reading.
+    assert!(checked[0] > 0 && checked[1] > 0, "{checked:?}");
+}
