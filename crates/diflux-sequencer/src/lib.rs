@@ -7,8 +7,8 @@
 //! then per set the four D positions, each reached in one move to the predicted null,
 //! then the four I positions in the meridian the D half just found (or, as configured, all
 //! eight in the one order that slews least); a re-point only when the fluxgate is outside its
-//! linear range; park at the end. The conventional iterate-to-null
-//! strategy is also here, for comparison.
+//! linear range; park at the end. The conventional iterate-to-null strategy is also here, for
+//! comparison.
 
 mod mark;
 mod plan;

@@ -29,9 +29,9 @@ pub enum Order {
     #[default]
     Halves,
     /// All eight positions (and, in the first set, the inverted mark) in the one order that
-    /// slews least. Each position is pointed from the prediction as refined by the set's D
-    /// readings so far: an I position needs the meridian only to second order (1° off moves
-    /// its null by F·sin I·cos I·(1°)²/2, 3.5 nT at I = 57°), and the near-zero reading
+    /// slews least. The I positions reached before the set's fourth D reading are pointed
+    /// from the prediction: an I position needs the meridian only to second order (1° off
+    /// moves its null by F·sin I·cos I·(1°)²/2, 3.5 nT at I = 57°), and the near-zero reading
     /// measures whatever is left.
     OneTour,
 }

@@ -798,7 +798,8 @@ impl Sequencer {
     }
 
     /// [`Order::OneTour`]: after the last reading of position `index`, the prediction refined
-    /// by it, then the tour's next stop, the next set or the end.
+    /// (D once the set's four D readings are in, I by every I reading), then the tour's next
+    /// stop, the next set or the end.
     fn next_in_set_tour(&mut self, set: usize, index: usize) -> Action {
         match Position::ALL[index].kind() {
             Kind::Declination => self.update_declination(),
