@@ -687,53 +687,71 @@ fn a_mark_scan_leaves_beta_where_its_first_stop_landed() {
     }
 }
 
-#[test]
-fn one_tour_points_from_the_prediction_until_the_four_d_readings_have_found_the_meridian() {
-    // The model's sensor offset (14 nT) and ε·Z (38 nT) are minutes of D in a reading's
-    // estimate of the meridian; only the four D readings together cancel them.
-    let mut p = plan(Strategy::NearZero);
-    p.order = Order::OneTour;
-    let mut inst = ModelInstrument::new(1001);
-    let mut seq = Sequencer::new(p, prediction());
-    let (_, actions) = run(&mut seq, &mut inst, None);
+/// For each I reading of `actions`: how far its commanded φ was from the true meridian
+/// (radians), and how many D readings came before it.
+fn i_pointing(inst: &ModelInstrument, actions: &[Action]) -> Vec<(f64, usize)> {
     let meridian = |phi: f64| {
         let az = phi + inst.circle_offset - inst.field.declination;
         wrap_pi(az - (az / PI).round() * PI)
     };
-    let predicted = wrap_pi(prediction().declination - inst.field.declination);
-    let (mut d_read, mut checked) = (0, [0, 0]);
-    let mut target = None;
-    for action in &actions {
+    let (mut d_read, mut target, mut out) = (0, None, Vec::new());
+    for action in actions {
         match *action {
             Action::Move {
                 phi,
                 settle: Settle::Fluxgate,
                 ..
             } => target = Some(phi),
-            Action::Measure { position, .. } => {
-                let off = meridian(target.unwrap());
-                if position.kind() == diflux_model::Kind::Inclination {
-                    let (pointed, k) = if d_read == 4 {
-                        (0.0, 1)
-                    } else {
-                        (predicted, 0)
-                    };
-                    // The vertical axis's tilt (40″, which only the reduction's inclinometer
-                    // fit removes) stays in the found meridian, times tan I.
-                    let limit = if k == 1 { 1.5 * ARCMIN } else { 1e-9 };
-                    assert!(
-                        (off - pointed).abs() < limit,
-                        "{position} after {d_read} D readings: {}′",
-                        off / ARCMIN
-                    );
-                    checked[k] += 1;
-                } else {
-                    d_read += 1;
-                }
-            }
+            Action::Measure { position, .. } => match position.kind() {
+                diflux_model::Kind::Inclination => out.push((meridian(target.unwrap()), d_read)),
+                diflux_model::Kind::Declination => d_read += 1,
+            },
             _ => {}
         }
     }
-    // This night's tour has I positions before and after its last D reading.
-    assert!(checked[0] > 0 && checked[1] > 0, "{checked:?}");
+    out
+}
+
+#[test]
+fn the_i_positions_are_pointed_into_the_meridian_of_the_four_d_readings() {
+    // The model's sensor offset (14 nT) and ε·Z (38 nT) are minutes of D in one reading's
+    // estimate of the meridian, and a D position's β stop error (up to 10′) tilts the
+    // sensor into Z, 14′ of D at I = 55°: the four D readings, read through the model at
+    // the measured pose, cancel the first two and account for the third. The vertical
+    // axis's tilt (40″, which only the reduction's inclinometer fit removes) stays in the
+    // found meridian, times tan I.
+    let predicted = wrap_pi(prediction().declination - ModelInstrument::new(0).field.declination);
+    for seed in 1001..1011 {
+        let mut inst = ModelInstrument::new(seed);
+        let mut seq = Sequencer::new(plan(Strategy::NearZero), prediction());
+        let (_, actions) = run(&mut seq, &mut inst, None);
+        for (off, d_read) in i_pointing(&inst, &actions) {
+            assert_eq!(d_read, 4);
+            assert!(off.abs() < 1.5 * ARCMIN, "seed {seed}: {}′", off / ARCMIN);
+        }
+        // In one tour the I positions before the fourth D reading are pointed from the
+        // prediction, the others as in the halves.
+        let mut p = plan(Strategy::NearZero);
+        p.order = Order::OneTour;
+        let mut inst = ModelInstrument::new(seed);
+        let mut seq = Sequencer::new(p, prediction());
+        let (_, actions) = run(&mut seq, &mut inst, None);
+        let pointing = i_pointing(&inst, &actions);
+        for &(off, d_read) in &pointing {
+            let (expected, limit) = if d_read == 4 {
+                (0.0, 1.5 * ARCMIN)
+            } else {
+                (predicted, 1e-9)
+            };
+            assert!(
+                (off - expected).abs() < limit,
+                "seed {seed}, after {d_read} D readings: {}′",
+                off / ARCMIN
+            );
+        }
+        if seed == 1001 {
+            // This night's tour has I positions before and after its fourth D reading.
+            assert!(pointing.iter().any(|p| p.1 < 4) && pointing.iter().any(|p| p.1 == 4));
+        }
+    }
 }
