@@ -248,12 +248,8 @@ mod tests {
 
     /// Slew time (as an angle) from the inverted mark through the I positions `i` in `order`.
     fn tour_time(travel: &Travel, i: &[(usize, (f64, f64))], order: &[usize]) -> f64 {
-        let (mut at, mut time) = (deg(64.5, 180.0), 0.0);
-        for &k in order {
-            let ((t, _), rest) = slew(travel, at, i[k - 4].1);
-            (at, time) = (rest, time + t);
-        }
-        time
+        let indices: Vec<usize> = order.iter().map(|k| k - 4).collect();
+        tour_cost(travel, deg(64.5, 180.0), i, &indices, None).0
     }
 
     #[test]
