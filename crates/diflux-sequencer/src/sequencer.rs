@@ -610,33 +610,35 @@ impl Sequencer {
         self.move_to(target.0, target.1)
     }
 
-    /// The axis correction that would bring `m` to the null, from the predicted field.
-    fn correction(&self, index: usize, m: &Measurement) -> (f64, f64) {
+    /// What the sensor of an instrument without errors, level, would read in the predicted
+    /// field with declination `declination` at raw circle (`phi`, `beta`).
+    fn predicted_output(&self, declination: f64, phi: f64, beta: f64) -> f64 {
         let field = Field {
-            declination: self.prediction.declination,
+            declination,
             inclination: self.prediction.inclination,
             intensity: self.prediction.intensity,
         };
-        let omega = field.vector();
-        let pose = |phi: f64, beta: f64| Pose {
+        let pose = Pose {
             phi: phi + self.observation.circle_offset,
             beta,
             tilt_a: 0.0,
             tilt_b: 0.0,
         };
-        let none = InstrumentErrors::default();
+        sensor_output(&field.vector(), &pose, &InstrumentErrors::default())
+    }
+
+    /// The axis correction that would bring `m` to the null, from the predicted field.
+    fn correction(&self, index: usize, m: &Measurement) -> (f64, f64) {
+        let output =
+            |phi: f64, beta: f64| self.predicted_output(self.prediction.declination, phi, beta);
         let h = 1e-5;
         match Position::ALL[index].kind() {
             Kind::Declination => {
-                let slope = (sensor_output(&omega, &pose(m.phi + h, m.beta), &none)
-                    - sensor_output(&omega, &pose(m.phi - h, m.beta), &none))
-                    / (2.0 * h);
+                let slope = (output(m.phi + h, m.beta) - output(m.phi - h, m.beta)) / (2.0 * h);
                 (-m.s_nt / slope, 0.0)
             }
             Kind::Inclination => {
-                let slope = (sensor_output(&omega, &pose(m.phi, m.beta + h), &none)
-                    - sensor_output(&omega, &pose(m.phi, m.beta - h), &none))
-                    / (2.0 * h);
+                let slope = (output(m.phi, m.beta + h) - output(m.phi, m.beta - h)) / (2.0 * h);
                 (0.0, -m.s_nt / slope)
             }
         }
@@ -848,20 +850,7 @@ impl Sequencer {
     /// a D position's sensor into Z (10′ of β is 15′ of D at I = 57°), is accounted for. The
     /// sensor offset and the collimation are not, and cancel in the four D readings' mean.
     fn declination_seen(&self, m: &Measurement) -> f64 {
-        let pose = Pose {
-            phi: m.phi + self.observation.circle_offset,
-            beta: m.beta,
-            tilt_a: 0.0,
-            tilt_b: 0.0,
-        };
-        let output = |declination: f64| {
-            let field = Field {
-                declination,
-                inclination: self.prediction.inclination,
-                intensity: self.prediction.intensity,
-            };
-            sensor_output(&field.vector(), &pose, &InstrumentErrors::default())
-        };
+        let output = |declination: f64| self.predicted_output(declination, m.phi, m.beta);
         let (d, h) = (self.prediction.declination, 1e-5);
         let slope = (output(d + h) - output(d - h)) / (2.0 * h);
         d + (m.s_nt - output(d)) / slope
