@@ -27,10 +27,10 @@ pub fn scan_steps() -> u32 {
 pub fn fine_scan_width_arcmin() -> f64 {
     6.0
 }
-/// `mark.fine_scan_steps`: 30″ apart with the default width, half the beam's σ, so seven
-/// stops or more see the beam.
+/// `mark.fine_scan_steps`: 60″ apart with the default width, one σ of a 60″ beam, so five
+/// stops see the beam above a tenth of its peak.
 pub fn fine_scan_steps() -> u32 {
-    13
+    7
 }
 /// `mark.settle_time_s`.
 pub fn mark_settle_time_s() -> f64 {

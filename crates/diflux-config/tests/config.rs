@@ -299,7 +299,7 @@ fn mark_scan_keys_have_defaults_and_ranges() {
             c.mark.fine_scan_steps,
             c.mark.settle_time_s
         ),
-        (6.0, 13, 0.5)
+        (6.0, 7, 0.5)
     );
     assert_eq!(
         c.mark,

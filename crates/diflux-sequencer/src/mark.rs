@@ -142,6 +142,50 @@ mod tests {
         assert!((fit.circle - 0.0033).abs() < 1e-5, "{fit:?}");
     }
 
+    /// RMS error (in beam σ) and failures of the fit over `trials` scans of `n` stops `step`
+    /// σ apart, centred on the expected reading, with the mark up to 1.5 σ off it and the
+    /// simulated detector's noise (5 counts on a 3500-count peak over a 60-count background).
+    fn noisy_fit_error(n: usize, step: f64, trials: usize) -> (f64, usize) {
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut sum2, mut fits) = (0.0, 0);
+        for _ in 0..trials {
+            let centre = 3.0 * (uniform() - 0.5);
+            let points: Vec<(f64, f64)> = scan(centre, 1.0, step, n)
+                .into_iter()
+                .map(|(x, y)| {
+                    let (u1, u2) = (uniform().max(1e-12), uniform());
+                    let gauss = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+                    (x, 60.0 + 35.0 * (y - 7.0) + 5.0 * gauss)
+                })
+                .collect();
+            if let Ok(fit) = try_fit_mark_peak(&points, 500.0) {
+                sum2 += (fit.circle - centre).powi(2);
+                fits += 1;
+            }
+        }
+        ((sum2 / fits as f64).sqrt(), trials - fits)
+    }
+
+    #[test]
+    fn one_stop_per_beam_width_fits_nearly_as_well_as_two() {
+        // The default fine scan (7 stops over ±3 σ) against 13 over the same window: the
+        // noise moves the peak by 1.6·10⁻³ σ against 1.1·10⁻³ σ RMS (0.10″ and 0.07″ for a
+        // 60″ beam), and no scan fails.
+        let (two, failed_two) = noisy_fit_error(13, 0.5, 2000);
+        let (one, failed_one) = noisy_fit_error(7, 1.0, 2000);
+        assert_eq!((failed_two, failed_one), (0, 0));
+        assert!(
+            one < 2e-3 && one < 1.6 * two,
+            "7 stops {one:.2e} σ, 13 stops {two:.2e} σ"
+        );
+    }
+
     #[test]
     fn refuses_a_peak_outside_the_scan_or_too_weak() {
         let pts = scan(0.0123, 0.01, 0.005, 41);
