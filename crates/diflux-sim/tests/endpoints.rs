@@ -48,7 +48,7 @@ async fn move_axis(bus: &Serial, unit: u8, deg: f64) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn rtu_bytes_match_the_documented_examples() {
-    let (h, _dir) = start("rtu-bytes", fast_config()).await;
+    let (_dir, h) = start("rtu-bytes", fast_config()).await;
     let bus = Serial::open(&h.devices().rs485).unwrap();
     // docs/devices.md, encoder: counts per revolution.
     let r = Request::ReadInput {
@@ -115,7 +115,7 @@ async fn rtu_bytes_match_the_documented_examples() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn tcp_answers_with_mbap_framing() {
-    let (h, _dir) = start("tcp", fast_config()).await;
+    let (_dir, h) = start("tcp", fast_config()).await;
     let mut c = Tcp::connect(h.devices().tcp).await.unwrap();
     let r = Request::ReadInput {
         address: 3,
@@ -174,7 +174,7 @@ async fn tcp_answers_with_mbap_framing() {
 async fn fluxgate_encoders_and_inclinometer_agree_with_the_model() {
     let mut cfg = fast_config();
     cfg.field.diurnal_amplitude_nt = [0.0; 3];
-    let (h, _dir) = start("physics", cfg).await;
+    let (_dir, h) = start("physics", cfg).await;
     let d = h.devices();
     let bus = Serial::open(&d.rs485).unwrap();
     let flux = Serial::open(&d.fluxgate).unwrap();
@@ -238,7 +238,7 @@ async fn fluxgate_encoders_and_inclinometer_agree_with_the_model() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn mark_signal_peaks_on_the_mark_azimuth() {
-    let (h, _dir) = start("mark", fast_config()).await;
+    let (_dir, h) = start("mark", fast_config()).await;
     let d = h.devices();
     let bus = Serial::open(&d.rs485).unwrap();
     let det = Serial::open(&d.mark).unwrap();
@@ -261,7 +261,7 @@ async fn mark_signal_peaks_on_the_mark_azimuth() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn scalar_stream_lines_parse_and_carry_the_pier_difference() {
-    let (h, _dir) = start("scalar", fast_config()).await;
+    let (_dir, h) = start("scalar", fast_config()).await;
     let s = Serial::open(&h.devices().scalar).unwrap();
     let p = DeviceProfiles::default().scalar;
     // The first line may be partial (opened mid-line); take the next complete ones.
@@ -289,7 +289,7 @@ async fn scalar_stream_lines_parse_and_carry_the_pier_difference() {
 async fn iaga_files_are_well_formed_and_match_the_truth() {
     let mut cfg = fast_config();
     cfg.clock.speed = 200.0;
-    let (h, _dir) = start("iaga", cfg).await;
+    let (_dir, h) = start("iaga", cfg).await;
     tokio::time::sleep(Duration::from_millis(300)).await;
     let path = h.devices().variometer_dir.join("sim20261212vsec.sec");
     let text = std::fs::read_to_string(&path).unwrap();
@@ -330,7 +330,7 @@ async fn iaga_files_are_well_formed_and_match_the_truth() {
 async fn a_full_observation_takes_instrument_minutes_in_real_seconds() {
     let mut cfg = fast_config();
     cfg.clock.speed = 200.0;
-    let (h, _dir) = start("timing", cfg).await;
+    let (_dir, h) = start("timing", cfg).await;
     let bus = Serial::open(&h.devices().rs485).unwrap();
     let t0 = h.clock().now_s();
     for (az, el) in [(85.0, 0.0), (265.0, 0.0), (265.0, 180.0), (85.0, 180.0)] {
@@ -344,7 +344,7 @@ async fn a_full_observation_takes_instrument_minutes_in_real_seconds() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn shutdown_closes_connections_and_removes_links() {
-    let (h, dir) = start("shutdown", fast_config()).await;
+    let (dir, h) = start("shutdown", fast_config()).await;
     let mut c = Tcp::connect(h.devices().tcp).await.unwrap();
     let r = Request::ReadInput {
         address: 3,
@@ -366,7 +366,8 @@ async fn shutdown_closes_connections_and_removes_links() {
         assert!(!l.exists(), "{} removed", l.display());
     }
     let truth: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("truth.json")).unwrap())
+            .unwrap();
     assert_eq!(truth["mark_azimuth_deg"], 7.965);
     assert!(truth["readings"].as_array().unwrap().is_empty());
 }
@@ -375,10 +376,10 @@ async fn shutdown_closes_connections_and_removes_links() {
 async fn a_restart_on_the_same_day_keeps_the_file_monotonic() {
     let mut cfg = fast_config();
     cfg.clock.speed = 200.0;
-    let (h, dir) = start("restart", cfg.clone()).await;
+    let (dir, h) = start("restart", cfg.clone()).await;
     tokio::time::sleep(Duration::from_millis(200)).await;
     h.shutdown();
-    let h = diflux_sim::Simulator::start(cfg, &dir).await.unwrap();
+    let h = diflux_sim::Simulator::start(cfg, dir.path()).await.unwrap();
     tokio::time::sleep(Duration::from_millis(200)).await;
     let text =
         std::fs::read_to_string(h.devices().variometer_dir.join("sim20261212vsec.sec")).unwrap();
@@ -398,7 +399,7 @@ async fn the_simulator_speaks_an_overridden_profile() {
                 status = { table = \"holding\", address = 0x20 }\n\
                 [profiles.encoder]\ncounts_per_rev = 8388608\n";
     let cfg = diflux_sim::SimConfig::from_toml(text).unwrap().noiseless();
-    let (h, _dir) = start("override", cfg.clone()).await;
+    let (_dir, h) = start("override", cfg.clone()).await;
     let mut c = Tcp::connect(h.devices().tcp).await.unwrap();
     let p = &cfg.profiles.motor;
     // The documented default registers are no longer mapped where they were moved from.

@@ -25,7 +25,7 @@ fn read_cpr() -> Request {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn rtu_link_faults() {
-    let (h, _dir) = start("rtu-faults", fast_config()).await;
+    let (_dir, h) = start("rtu-faults", fast_config()).await;
     let bus = Serial::open(&h.devices().rs485).unwrap();
     let f = h.faults();
 
@@ -106,7 +106,7 @@ async fn rtu_link_faults() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn tcp_link_faults_and_disappearance() {
-    let (h, _dir) = start("tcp-faults", fast_config()).await;
+    let (_dir, h) = start("tcp-faults", fast_config()).await;
     let addr = h.devices().tcp;
     let f = h.faults();
     let mut c = Tcp::connect(addr).await.unwrap();
@@ -190,7 +190,7 @@ async fn tcp_link_faults_and_disappearance() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn serial_port_disappears_and_comes_back_under_the_same_link() {
-    let (h, _dir) = start("pty-gone", fast_config()).await;
+    let (_dir, h) = start("pty-gone", fast_config()).await;
     let link = h.devices().inclinometer.clone();
     let s = Serial::open(&link).unwrap();
     assert!(s.query(&inclinometer::encode_query(), S).await.is_some());
@@ -222,7 +222,7 @@ async fn serial_port_disappears_and_comes_back_under_the_same_link() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn ascii_link_faults() {
-    let (h, _dir) = start("ascii-faults", fast_config()).await;
+    let (_dir, h) = start("ascii-faults", fast_config()).await;
     let s = Serial::open(&h.devices().inclinometer).unwrap();
     let p = DeviceProfiles::default().inclinometer;
     let f = h.faults();
@@ -279,7 +279,7 @@ async fn ascii_link_faults() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn fluxgate_saturation_and_busy() {
-    let (h, _dir) = start("flux-faults", fast_config()).await;
+    let (_dir, h) = start("flux-faults", fast_config()).await;
     let s = Serial::open(&h.devices().fluxgate).unwrap();
     let p = DeviceProfiles::default().fluxgate;
     h.faults().fluxgate_saturation(true);
@@ -309,7 +309,7 @@ async fn fluxgate_saturation_and_busy() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn motor_stall_fault_and_stuck_encoder() {
-    let (h, _dir) = start("motor-faults", fast_config()).await;
+    let (_dir, h) = start("motor-faults", fast_config()).await;
     let bus = Serial::open(&h.devices().rs485).unwrap();
     let p = DeviceProfiles::default().motor;
     let e = DeviceProfiles::default().encoder;
@@ -401,7 +401,7 @@ async fn variometer_gap_and_scalar_faults() {
     let mut cfg = fast_config();
     cfg.clock.speed = 100.0;
     cfg.variometer.backfill = false;
-    let (h, _dir) = start("gap-faults", cfg).await;
+    let (_dir, h) = start("gap-faults", cfg).await;
     h.faults().variometer_gap(20.0);
     tokio::time::sleep(Duration::from_millis(500)).await;
     let text =

@@ -95,7 +95,7 @@ fn rtu_args(dev: &Path, unit: u8, extra: &[&str]) -> Vec<String> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn mbpoll_reads_and_writes_over_tcp() {
-    let (h, _dir) = start("mbpoll-tcp", fast_config()).await;
+    let (_dir, h) = start("mbpoll-tcp", fast_config()).await;
     let port = h.devices().tcp.port();
     // Encoder: position, status (valid), counts per revolution 2^24 = 0x0100_0000.
     assert_eq!(
@@ -163,7 +163,7 @@ async fn mbpoll_reads_and_writes_over_tcp() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn mbpoll_reads_and_writes_over_rtu() {
-    let (h, _dir) = start("mbpoll-rtu", fast_config()).await;
+    let (_dir, h) = start("mbpoll-rtu", fast_config()).await;
     let dev = h.devices().rs485.clone();
     assert_eq!(
         blocking(rtu_args(&dev, 12, &["-t", "3", "-r", "3", "-c", "2"])).await,

@@ -56,7 +56,7 @@ async fn first_order_reduction_of_a_simulated_set_recovers_the_true_field() {
     cfg.clock.speed = 200.0;
     // Stop scatter on (its draws are seeded): the near-zero method's point.
     cfg.instrument.stop_scatter_arcmin = 10.0;
-    let (h, _dir) = start("observation", cfg).await;
+    let (_dir, h) = start("observation", cfg).await;
     let d = h.devices();
     let bus = Serial::open(&d.rs485).unwrap();
     let flux = Serial::open(&d.fluxgate).unwrap();

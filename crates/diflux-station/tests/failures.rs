@@ -27,7 +27,7 @@ async fn a_silent_device_fails_the_pre_check() {
 async fn missing_variometer_data_fails_the_pre_check() {
     let bench = common::start("novario", 20.0).await;
     let mut config = config_for(&bench);
-    config.variometer.directory = bench.dir.join("empty");
+    config.variometer.directory = bench.dir.path().join("empty");
     std::fs::create_dir_all(&config.variometer.directory).unwrap();
     let (outcome, store) = attempt(&bench, &config, "novario.sqlite").await;
     match outcome {

@@ -118,7 +118,7 @@ async fn every_reading_takes_its_f_from_the_scalar_files() {
     // The files read this much more than the magnetometer on the device bus, so that F from
     // the files cannot be mistaken for the device's.
     const OFFSET_NT: f64 = 7.0;
-    let dir = bench.dir.join("scalar-files");
+    let dir = bench.dir.path().join("scalar-files");
     let pattern = Cadence::Minute.default_pattern();
     // One-minute files written as a station's logger writes them: behind the clock (here by
     // 30 s), so that the last readings' F is only there some time after the sequence ends.
@@ -221,7 +221,7 @@ async fn every_reading_takes_its_f_from_the_scalar_files() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_missing_or_stale_scalar_file_fails_the_pre_check() {
     let bench = common::start("scalar-missing", 20.0).await;
-    let dir = bench.dir.join("scalar-files");
+    let dir = bench.dir.path().join("scalar-files");
     std::fs::create_dir_all(&dir).unwrap();
     let pattern = "{iaga}%Y%m%dpsec.sec";
     let config = with_scalar_files(&bench, &dir, Cadence::Second, Some(pattern));
@@ -263,7 +263,7 @@ async fn a_gap_in_the_scalar_files_fails_the_observation_and_stores_no_baseline(
     let bench = common::start("scalar-gap", 20.0).await;
     let truth = bench.sim.truth();
     let now = bench.sim.clock().now_s();
-    let dir = bench.dir.join("scalar-files");
+    let dir = bench.dir.path().join("scalar-files");
     let pattern = "{iaga}%Y%m%dpsec.sec";
     // Fresh when the observation starts, then an outage of an hour and a half.
     write_scalar_files(

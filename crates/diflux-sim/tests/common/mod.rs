@@ -4,23 +4,16 @@
 
 use std::io;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Duration;
 
 use diflux_protocol::modbus::{self, Mbap, Request, Response};
 use diflux_sim::{SimConfig, SimHandle, Simulator};
+use tempfile::TempDir;
 use tokio::io::unix::AsyncFd;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tokio::time::{Instant, timeout};
-
-/// A fresh directory under the system temp dir.
-pub fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("diflux-sim-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 /// The default station without noise, at 50× real time, on a free TCP port.
 pub fn fast_config() -> SimConfig {
@@ -31,11 +24,18 @@ pub fn fast_config() -> SimConfig {
     c
 }
 
-/// Starts a simulator in a fresh directory.
-pub async fn start(name: &str, cfg: SimConfig) -> (SimHandle, PathBuf) {
-    let dir = temp_dir(name);
-    let h = Simulator::start(cfg, &dir).await.expect("simulator starts");
-    (h, dir)
+/// Starts a simulator in a fresh directory under the system temp dir, which is removed when
+/// dropped: it comes first, so that a `let (dir, sim)` drops the simulator (which writes its
+/// truth file as it stops) before it.
+pub async fn start(name: &str, cfg: SimConfig) -> (TempDir, SimHandle) {
+    let dir = tempfile::Builder::new()
+        .prefix(&format!("diflux-sim-test-{name}-"))
+        .tempdir()
+        .expect("temporary directory");
+    let h = Simulator::start(cfg, dir.path())
+        .await
+        .expect("simulator starts");
+    (dir, h)
 }
 
 /// A serial client on a pseudo-terminal path, in raw mode as a serial driver would set it.

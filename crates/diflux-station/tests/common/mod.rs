@@ -14,37 +14,41 @@ use diflux_sim::{SimConfig, SimHandle, Simulator};
 use diflux_station::observation::{Outcome, Run, Station, variometer_source};
 use diflux_station::simulated::devices_config;
 use diflux_store::{Status, Store, Trigger};
-use std::path::PathBuf;
 use std::sync::Mutex;
+use tempfile::TempDir;
 
-/// A running simulator (default station, clock ×`speed`, a free TCP port) and its drivers.
+/// A running simulator (default station, clock ×`speed`, a free TCP port) and its drivers,
+/// in a directory under the system temp dir. Fields drop in order: the simulator stops and
+/// the drivers close before the directory is removed.
 pub struct Bench {
-    pub dir: PathBuf,
     pub config: SimConfig,
     pub sim: SimHandle,
     pub devices: Devices,
+    pub dir: TempDir,
 }
 
 pub async fn start(name: &str, speed: f64) -> Bench {
-    let dir = std::env::temp_dir().join(format!("diflux-station-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = tempfile::Builder::new()
+        .prefix(&format!("diflux-station-{name}-"))
+        .tempdir()
+        .unwrap();
     let mut config = SimConfig::default();
     config.clock.speed = speed;
     config.endpoints.tcp_port = 0;
-    let sim = Simulator::start(config.clone(), &dir).await.unwrap();
+    let sim = Simulator::start(config.clone(), dir.path()).await.unwrap();
     let devices = connect(&devices_config(&sim, &config, ModbusVia::Rtu)).unwrap();
     Bench {
-        dir,
         config,
         sim,
         devices,
+        dir,
     }
 }
 
 /// One manual observation with `config` on the bench, stored in a new database `db` in its
 /// directory.
 pub async fn attempt(bench: &Bench, config: &Config, db: &str) -> (Outcome, Store) {
-    let path = bench.dir.join(db);
+    let path = bench.dir.path().join(db);
     let store = Store::open(&path).await.unwrap();
     let variometer = Mutex::new(variometer_source(config).unwrap());
     let clock = diflux_station::simulated::SimulatedClock(bench.sim.clock());
