@@ -470,13 +470,16 @@ fn narrow_beam(seed: u64) -> ModelInstrument {
     inst
 }
 
-/// A two-stage mark plan: ±3′ in 13 stops around `expected` (upright raw circle), then ±15′ in
-/// 31 stops if that shows no peak.
+/// Stops of the fine mark scan in [`two_stage`].
+const FINE: usize = 7;
+
+/// A two-stage mark plan: ±3′ in `FINE` stops (the default, one per σ of the 60″ beam)
+/// around `expected` (upright raw circle), then ±15′ in 31 stops if that shows no peak.
 fn two_stage(expected: f64) -> Plan {
     let mut plan = plan(Strategy::NearZero);
     plan.mark.expected_circle = expected;
     plan.mark.fine_half_width = 3.0 * ARCMIN;
-    plan.mark.fine_steps = 13;
+    plan.mark.fine_steps = FINE;
     plan.mark.half_width = 15.0 * ARCMIN;
     plan.mark.steps = 31;
     plan
@@ -521,11 +524,11 @@ fn the_fine_scan_finds_the_mark_near_the_expected_reading() {
     let mut seq = Sequencer::new(two_stage(MARK_CIRCLE + 20.0 * ARCSEC), prediction());
     let (last, _, notes) = run_with_notes(&mut seq, &mut inst);
     let obs = finished(last);
-    assert_eq!(obs.mark_upright.points.len(), 13);
-    assert_eq!(obs.mark_inverted.points.len(), 13);
+    assert_eq!(obs.mark_upright.points.len(), FINE);
+    assert_eq!(obs.mark_inverted.points.len(), FINE);
     assert_eq!(
         obs.moves,
-        2 * 13 + 8,
+        2 * FINE + 8,
         "fine scans plus one move per position"
     );
     assert!(wide_scans(&notes).is_empty(), "{notes:?}");
@@ -548,9 +551,9 @@ fn a_mark_outside_the_fine_window_is_found_by_the_wide_scan() {
     );
     // Both stages' points are kept; the inverted face is expected where the upright shift
     // says, so its fine scan finds it.
-    assert_eq!(obs.mark_upright.points.len(), 13 + 31);
-    assert_eq!(obs.mark_inverted.points.len(), 13);
-    assert_eq!(obs.moves, 13 + 31 + 13 + 8);
+    assert_eq!(obs.mark_upright.points.len(), FINE + 31);
+    assert_eq!(obs.mark_inverted.points.len(), FINE);
+    assert_eq!(obs.moves, FINE + 31 + FINE + 8);
     let err = circle_offset_error(&obs, &inst);
     assert!(err.abs() < 0.5, "circle offset off by {err}″");
 }
@@ -582,7 +585,7 @@ fn the_inverted_face_is_scanned_around_its_own_expected_reading() {
     let (last, _, notes) = run_with_notes(&mut seq, &mut inst);
     let obs = finished(last);
     assert!(wide_scans(&notes).is_empty(), "{notes:?}");
-    assert_eq!(obs.moves, 2 * 13 + 8);
+    assert_eq!(obs.moves, 2 * FINE + 8);
     assert!(circle_offset_error(&obs, &inst).abs() < 0.5);
 }
 
@@ -610,8 +613,8 @@ fn no_mark_in_either_scan_aborts_with_mark_not_found() {
             },
             obs,
         ) => {
-            assert_eq!(obs.mark_upright.points.len(), 13 + 31);
-            assert_eq!(obs.moves, 13 + 31);
+            assert_eq!(obs.mark_upright.points.len(), FINE + 31);
+            assert_eq!(obs.moves, FINE + 31);
             assert!(obs.mark_inverted.points.is_empty() && obs.sets.is_empty());
         }
         other => panic!("{other:?}"),
