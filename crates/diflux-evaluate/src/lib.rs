@@ -169,6 +169,30 @@ impl Sources {
         Sources::Ideal,
     ];
 
+    /// Name on the command line (`--sources`).
+    pub fn key(self) -> &'static str {
+        match self {
+            Sources::All => "all",
+            Sources::Noiseless => "noiseless",
+            Sources::NoScaleError => "no-scale-error",
+            Sources::NoUnmodelled => "no-unmodelled",
+            Sources::NoWobble => "no-wobble",
+            Sources::NoEncoderErrors => "no-encoder-errors",
+            Sources::NoAxisTilt => "no-axis-tilt",
+            Sources::NoMarkNoise => "no-mark-noise",
+            Sources::NoInclinometerNoise => "no-inclinometer-noise",
+            Sources::NoFluxgateNoise => "no-fluxgate-noise",
+            Sources::NoStopScatter => "no-stop-scatter",
+            Sources::NoFieldNoise => "no-field-noise",
+            Sources::Ideal => "ideal",
+        }
+    }
+
+    /// The setting named `key` on the command line.
+    pub fn from_key(key: &str) -> Option<Sources> {
+        Sources::ALL.into_iter().find(|s| s.key() == key)
+    }
+
     /// Short label for tables.
     pub fn label(self) -> &'static str {
         match self {
@@ -590,7 +614,15 @@ pub async fn run_nights(
 
 #[cfg(test)]
 mod tests {
-    use super::format_utc;
+    use super::{Sources, format_utc};
+
+    #[test]
+    fn every_setting_of_the_sources_has_its_own_command_line_name() {
+        for s in Sources::ALL {
+            assert_eq!(Sources::from_key(s.key()), Some(s), "{}", s.key());
+        }
+        assert_eq!(Sources::from_key("no-such-source"), None);
+    }
 
     #[test]
     fn formats_unix_seconds_as_utc() {

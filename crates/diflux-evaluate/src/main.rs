@@ -9,7 +9,7 @@ use diflux_evaluate::stats::{Which, accuracy_table, mean_time, pointing_table, t
 use diflux_evaluate::{CONVENTIONAL, NightOutcome, RunOptions, Sources, nights, run_nights};
 use diflux_sequencer::{Order, Strategy};
 
-const USAGE: &str = "usage: diflux-evaluate [--nights N] [--breakdown N] [--speed S] [--jobs J] [--via rtu|tcp] [--slew DEG_S] [--order halves|one-tour] [--dir DIR]
+const USAGE: &str = "usage: diflux-evaluate [--nights N] [--breakdown N] [--speed S] [--jobs J] [--via rtu|tcp] [--slew DEG_S] [--order halves|one-tour] [--sources KEYS] [--dir DIR]
   --nights N     nights observed with each strategy (default 100)
   --breakdown N  also run the first N nights with each error source turned off (default 0)
   --speed S      instrument seconds per real second (default 100)
@@ -17,6 +17,11 @@ const USAGE: &str = "usage: diflux-evaluate [--nights N] [--breakdown N] [--spee
   --via          Modbus link of motors and encoders (default rtu)
   --slew DEG_S   slew speed of both axes (°/s, reached in 2 s; default the drivers' 10 °/s)
   --order O      near-zero's order of the positions: halves (D, then I; default) or one-tour
+  --sources KEYS instead of the comparison, the near-zero strategy alone on all the nights once
+                 with each listed setting of the error sources (comma-separated: all,
+                 noiseless, no-scale-error, no-unmodelled, no-wobble, no-encoder-errors,
+                 no-axis-tilt, no-mark-noise, no-inclinometer-noise, no-fluxgate-noise,
+                 no-stop-scatter, no-field-noise, ideal)
   --dir DIR      where the simulators put their links and files (default a temporary dir)";
 
 struct Args {
@@ -27,6 +32,7 @@ struct Args {
     via: ModbusVia,
     slew: Option<f64>,
     order: Order,
+    sources: Vec<Sources>,
     dir: PathBuf,
 }
 
@@ -39,6 +45,7 @@ fn parse() -> Result<Args, String> {
         via: ModbusVia::Rtu,
         slew: None,
         order: Order::Halves,
+        sources: Vec::new(),
         dir: std::env::temp_dir().join(format!("diflux-evaluate-{}", std::process::id())),
     };
     let mut it = std::env::args().skip(1);
@@ -73,6 +80,15 @@ fn parse() -> Result<Args, String> {
                 }
             }
             "--dir" => a.dir = PathBuf::from(v),
+            "--sources" => {
+                a.sources = v
+                    .split(',')
+                    .map(|key| {
+                        Sources::from_key(key.trim())
+                            .ok_or_else(|| format!("--sources: '{key}' is not a setting\n{USAGE}"))
+                    })
+                    .collect::<Result<_, _>>()?
+            }
             "--slew" => a.slew = Some(num("--slew")?),
             "--order" => {
                 a.order = match v.as_str() {
@@ -127,7 +143,10 @@ fn main() {
         .enable_all()
         .build()
         .expect("starting the tokio runtime");
-    if let Err(e) = rt.block_on(run(&args)) {
+    let result = rt.block_on(run(&args));
+    // The simulators' links and files, also when a night could not be run.
+    let _ = std::fs::remove_dir_all(&args.dir);
+    if let Err(e) = result {
         eprintln!("diflux-evaluate: {e}");
         std::process::exit(1);
     }
@@ -140,6 +159,9 @@ async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
     options.near_zero_order = args.order;
     let all = nights(args.nights);
     let wall = Instant::now();
+    if !args.sources.is_empty() {
+        return run_sources(args, &all, &options, wall).await;
+    }
     eprintln!(
         "{} nights per strategy at {}× real time, {} at once",
         args.nights, args.speed, args.jobs
@@ -225,11 +247,58 @@ async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
         },
         args.slew
             .map_or("the drivers' 10 °/s".to_string(), |v| format!("{v} °/s")),
-        match args.order {
-            Order::Halves => "halves (D, then I)",
-            Order::OneTour => "one tour",
-        }
+        order_label(args.order)
     );
-    let _ = std::fs::remove_dir_all(&args.dir);
+    Ok(())
+}
+
+fn order_label(order: Order) -> &'static str {
+    match order {
+        Order::Halves => "halves (D, then I)",
+        Order::OneTour => "one tour",
+    }
+}
+
+/// `--sources`: the near-zero strategy on every night once per listed setting of the error
+/// sources, which measures a source's share of the error on as many nights as the
+/// comparison (`--breakdown` turns each source off on the first few nights only).
+async fn run_sources(
+    args: &Args,
+    all: &[diflux_evaluate::Night],
+    options: &RunOptions,
+    wall: Instant,
+) -> Result<(), diflux_evaluate::EvalError> {
+    eprintln!(
+        "{} nights, near-zero only, {} settings of the error sources, at {}× real time, {} at once",
+        all.len(),
+        args.sources.len(),
+        args.speed,
+        args.jobs
+    );
+    let mut runs = Vec::with_capacity(args.sources.len());
+    for &s in &args.sources {
+        let o = run_nights(all, Strategy::NearZero, s, options, args.jobs).await?;
+        failures(s.label(), &o);
+        eprintln!(
+            "{} done after {:.0} s",
+            s.label(),
+            wall.elapsed().as_secs_f64()
+        );
+        runs.push((s, o));
+    }
+    println!("## Accuracy: near-zero, exact reduction, by setting of the error sources\n");
+    println!("Cells: RMS / max |error| (mean).\n");
+    let rows: Vec<(String, &[NightOutcome], Which)> = runs
+        .iter()
+        .map(|(s, o)| (s.label().to_string(), o.as_slice(), Which::Exact))
+        .collect();
+    println!("{}", accuracy_table(&rows));
+    println!(
+        "Wall time {:.0} s at {}× real time, {} nights at once, near-zero positions in {}.",
+        wall.elapsed().as_secs_f64(),
+        args.speed,
+        args.jobs,
+        order_label(args.order)
+    );
     Ok(())
 }
