@@ -18,11 +18,14 @@ const USAGE: &str = "usage: diflux-evaluate [--nights N] [--breakdown N] [--spee
   --slew DEG_S   slew speed of both axes (°/s, reached in 2 s; default the drivers' 10 °/s)
   --order O      near-zero's order of the positions: halves (D, then I; default) or one-tour
   --sources KEYS instead of the comparison, the near-zero strategy alone on all the nights once
-                 with each listed setting of the error sources (comma-separated: all,
-                 noiseless, no-scale-error, no-unmodelled, no-wobble, no-encoder-errors,
-                 no-axis-tilt, no-mark-noise, no-inclinometer-noise, no-fluxgate-noise,
-                 no-stop-scatter, no-field-noise, ideal)
+                 with each listed setting of the error sources (comma-separated keys below)
   --dir DIR      where the simulators put their links and files (default a temporary dir)";
+
+/// [`USAGE`] with the keys of `--sources`, from [`Sources::ALL`].
+fn usage() -> String {
+    let keys: Vec<&str> = Sources::ALL.iter().map(|s| s.key()).collect();
+    format!("{USAGE}\n  keys of --sources: {}", keys.join(", "))
+}
 
 struct Args {
     nights: usize,
@@ -51,12 +54,12 @@ fn parse() -> Result<Args, String> {
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
         if k == "-h" || k == "--help" {
-            println!("{USAGE}");
+            println!("{}", usage());
             std::process::exit(0);
         }
         let v = it
             .next()
-            .ok_or_else(|| format!("{k} needs a value\n{USAGE}"))?;
+            .ok_or_else(|| format!("{k} needs a value\n{}", usage()))?;
         let num = |what: &str| -> Result<f64, String> {
             v.parse::<f64>()
                 .ok()
@@ -84,8 +87,9 @@ fn parse() -> Result<Args, String> {
                 a.sources = v
                     .split(',')
                     .map(|key| {
-                        Sources::from_key(key.trim())
-                            .ok_or_else(|| format!("--sources: '{key}' is not a setting\n{USAGE}"))
+                        Sources::from_key(key.trim()).ok_or_else(|| {
+                            format!("--sources: '{key}' is not a setting\n{}", usage())
+                        })
                     })
                     .collect::<Result<_, _>>()?
             }
@@ -97,7 +101,7 @@ fn parse() -> Result<Args, String> {
                     _ => return Err(format!("--order: '{v}' is neither halves nor one-tour")),
                 }
             }
-            _ => return Err(format!("unknown option {k}\n{USAGE}")),
+            _ => return Err(format!("unknown option {k}\n{}", usage())),
         }
     }
     Ok(a)
