@@ -180,15 +180,12 @@ async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
     failures("near-zero", &nz);
     failures("iterate-to-null", &it);
 
-    let mut breakdown: Vec<(Sources, Vec<NightOutcome>)> = Vec::new();
-    if args.breakdown > 0 {
+    let breakdown = if args.breakdown > 0 {
         let few = &all[..args.breakdown.min(all.len())];
-        for s in Sources::ALL.into_iter().skip(1) {
-            let o = run_nights(few, Strategy::NearZero, s, &options, args.jobs).await?;
-            failures(s.label(), &o);
-            breakdown.push((s, o));
-        }
-    }
+        near_zero_by_sources(few, &Sources::ALL[1..], &options, args.jobs, wall).await?
+    } else {
+        Vec::new()
+    };
     let wall_s = wall.elapsed().as_secs_f64();
 
     println!("## Accuracy: near-zero, all error sources (observed − true)\n");
@@ -279,17 +276,7 @@ async fn run_sources(
         args.speed,
         args.jobs
     );
-    let mut runs = Vec::with_capacity(args.sources.len());
-    for &s in &args.sources {
-        let o = run_nights(all, Strategy::NearZero, s, options, args.jobs).await?;
-        failures(s.label(), &o);
-        eprintln!(
-            "{} done after {:.0} s",
-            s.label(),
-            wall.elapsed().as_secs_f64()
-        );
-        runs.push((s, o));
-    }
+    let runs = near_zero_by_sources(all, &args.sources, options, args.jobs, wall).await?;
     println!("## Accuracy: near-zero, exact reduction, by setting of the error sources\n");
     println!("Cells: RMS / max |error| (mean).\n");
     let rows: Vec<(String, &[NightOutcome], Which)> = runs
@@ -305,4 +292,26 @@ async fn run_sources(
         order_label(args.order)
     );
     Ok(())
+}
+
+/// The near-zero strategy on `nights` once with each of `settings` of the error sources.
+async fn near_zero_by_sources(
+    nights: &[diflux_evaluate::Night],
+    settings: &[Sources],
+    options: &RunOptions,
+    jobs: usize,
+    wall: Instant,
+) -> Result<Vec<(Sources, Vec<NightOutcome>)>, diflux_evaluate::EvalError> {
+    let mut runs = Vec::with_capacity(settings.len());
+    for &s in settings {
+        let o = run_nights(nights, Strategy::NearZero, s, options, jobs).await?;
+        failures(s.label(), &o);
+        eprintln!(
+            "{} done after {:.0} s",
+            s.label(),
+            wall.elapsed().as_secs_f64()
+        );
+        runs.push((s, o));
+    }
+    Ok(runs)
 }

@@ -833,8 +833,9 @@ impl Sequencer {
             .iter()
             .filter(|r| r.position.kind() == Kind::Declination && !r.scale)
             .collect();
-        let all_four = Position::ALL[..4]
+        let all_four = Position::ALL
             .iter()
+            .filter(|p| p.kind() == Kind::Declination)
             .all(|p| readings.iter().any(|r| r.position == *p));
         if all_four {
             self.prediction.declination = wrap_pi(circular_mean(

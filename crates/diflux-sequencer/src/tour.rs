@@ -218,13 +218,9 @@ mod tests {
         // the park; the two halves take six 180° moves.
         assert_eq!(order, [4, 0, 2, 7, 8, 6, 1, 5, 3]);
         let halves = [0, 1, 3, 2, 8, 7, 6, 5, 4];
-        let cost = |order: &[usize]| {
-            let indices: Vec<usize> = order
-                .iter()
-                .map(|k| stops.iter().position(|s| s.0 == *k).unwrap())
-                .collect();
-            tour_cost(&ENDS_AT_ZERO, from, &stops, &indices, Some(park)).0 / DEG
-        };
+        // Each stop's label is its index in `stops`.
+        let cost =
+            |order: &[usize]| tour_cost(&ENDS_AT_ZERO, from, &stops, order, Some(park)).0 / DEG;
         let (one, two) = (cost(&order), cost(&halves));
         assert!(one < 0.8 * two, "one tour {one:.1}°, halves {two:.1}°");
     }
