@@ -391,7 +391,7 @@ pub enum PositionOrder {
     /// The four D positions, then the four I positions in the meridian they found.
     #[default]
     Halves,
-    /// All eight positions (and the mark's inverted face) in the one order that slews least.
+    /// All eight positions (and the mark's two faces) in the one order that slews least.
     OneTour,
 }
 

@@ -104,19 +104,29 @@ pub fn format_utc(unix_s: i64) -> String {
     }
 }
 
-/// Instrument time spent on the mark: from the start to the last upright scan point, and from
-/// the end of the last reading before the inverted scan to its last point (the slews to the
-/// scans and between their stops included).
+/// Instrument time spent on the mark: for each face, from the end of the last reading or
+/// scan before it (or the start) to its last scan point (the slews to the scans and between
+/// their stops included). In one tour either face may come anywhere in the first set.
 fn mark_time_s(obs: &Observation, started: f64) -> f64 {
-    let (up, down) = (obs.mark_upright.times, obs.mark_inverted.times);
-    let before_down = obs
+    let faces = [obs.mark_upright.times, obs.mark_inverted.times];
+    let ends: Vec<f64> = obs
         .sets
         .iter()
         .flat_map(|s| &s.readings)
         .map(|r| r.measurement.time + 0.5 * r.measurement.duration_s)
-        .filter(|&t| t < down.0)
-        .fold(up.1, f64::max);
-    (up.1 - started) + (down.1 - before_down)
+        .chain(faces.iter().map(|f| f.1))
+        .collect();
+    faces
+        .iter()
+        .map(|&(first, last)| {
+            let before = ends
+                .iter()
+                .copied()
+                .filter(|&t| t < first)
+                .fold(started, f64::max);
+            last - before
+        })
+        .sum()
 }
 
 /// Which of the simulator's error sources are on.
@@ -614,7 +624,55 @@ pub async fn run_nights(
 
 #[cfg(test)]
 mod tests {
-    use super::{Sources, format_utc};
+    use super::{Sources, format_utc, mark_time_s};
+    use diflux_model::Position;
+    use diflux_sequencer::{MarkScan, Measurement, Observation, PositionReading, SetRecord};
+
+    #[test]
+    fn the_mark_time_counts_each_face_from_whatever_came_before_it() {
+        let reading = |time: f64| PositionReading {
+            position: Position::D1,
+            measurement: Measurement {
+                time,
+                duration_s: 1.0,
+                phi: 0.0,
+                beta: 0.0,
+                s_nt: 0.0,
+                s_std_nt: 0.0,
+                samples: 10,
+                saturated: false,
+                dip_along: 0.0,
+                dip_across: 0.0,
+                scalar_nt: None,
+            },
+            moves: 1,
+            scale: false,
+        };
+        let scan = |times| MarkScan {
+            times,
+            ..MarkScan::default()
+        };
+        // Halves: the upright face from the start, the inverted one after the D half.
+        let obs = Observation {
+            mark_upright: scan((110.0, 120.0)),
+            mark_inverted: scan((170.0, 180.0)),
+            sets: vec![SetRecord {
+                readings: vec![reading(130.5), reading(150.5), reading(190.5)],
+            }],
+            ..Observation::default()
+        };
+        assert_eq!(mark_time_s(&obs, 100.0), 20.0 + 29.0);
+        // One tour: a reading first, then both faces one after the other.
+        let obs = Observation {
+            mark_upright: scan((130.0, 140.0)),
+            mark_inverted: scan((150.0, 160.0)),
+            sets: vec![SetRecord {
+                readings: vec![reading(110.5), reading(170.5)],
+            }],
+            ..Observation::default()
+        };
+        assert_eq!(mark_time_s(&obs, 100.0), 29.0 + 20.0);
+    }
 
     #[test]
     fn every_setting_of_the_sources_has_its_own_command_line_name() {

@@ -230,8 +230,21 @@ enum Phase {
 enum Stop {
     /// A D or I position (index into [`Position::ALL`]).
     Position(usize),
+    /// The mark's upright face (the first set's, in [`Order::OneTour`]).
+    UprightMark,
     /// The mark's inverted face (the first set's, in [`Order::OneTour`]).
     InvertedMark,
+}
+
+impl Stop {
+    /// The mark face this stop scans, if it is one.
+    fn mark_face(self) -> Option<Face> {
+        match self {
+            Stop::Position(_) => None,
+            Stop::UprightMark => Some(Face::Upright),
+            Stop::InvertedMark => Some(Face::Inverted),
+        }
+    }
 }
 
 /// One observation's sequence.
@@ -312,18 +325,24 @@ impl Sequencer {
         }
     }
 
-    /// Where the mark is expected in `face`. The inverted face's expectation moves by as much
-    /// as the upright mark was found away from its own: a shift common to both faces (the
-    /// instrument turned on its pier, a rough first-night reading) then costs only the
-    /// upright face its wide scan.
+    /// Where the mark is expected in `face`. The second face's expectation moves by as much
+    /// as the first face's mark was found away from its own: a shift common to both faces
+    /// (the instrument turned on its pier, a rough first-night reading) then costs only the
+    /// first face its wide scan.
     fn mark_centre(&self, face: Face) -> f64 {
         let m = &self.plan.mark;
+        let upright = m.expected_circle;
+        let inverted = m.expected_inverted.unwrap_or(m.expected_circle + PI);
+        let found = |scan: &crate::record::MarkScan| !scan.points.is_empty();
         match face {
-            Face::Upright => m.expected_circle,
-            Face::Inverted => {
-                let shift = wrap_pi(self.observation.mark_upright.peak_circle - m.expected_circle);
-                m.expected_inverted.unwrap_or(m.expected_circle + PI) + shift
+            Face::Upright if found(&self.observation.mark_inverted) => {
+                upright + wrap_pi(self.observation.mark_inverted.peak_circle - inverted)
             }
+            Face::Upright => upright,
+            Face::Inverted if found(&self.observation.mark_upright) => {
+                inverted + wrap_pi(self.observation.mark_upright.peak_circle - upright)
+            }
+            Face::Inverted => inverted,
         }
     }
 
@@ -371,7 +390,16 @@ impl Sequencer {
     pub fn next(&mut self, event: Event) -> Action {
         let phase = std::mem::replace(&mut self.phase, Phase::Done);
         match (phase, event) {
-            (Phase::Idle, Event::Start) => self.start_mark_stage(Face::Upright, Stage::Fine),
+            (Phase::Idle, Event::Start) => match self.plan.order {
+                Order::Halves => self.start_mark_stage(Face::Upright, Stage::Fine),
+                Order::OneTour => {
+                    // The tour may reach positions before either mark face: point them from
+                    // where the mark is expected until a face is found.
+                    self.observation.circle_offset =
+                        wrap_pi(self.plan.mark.azimuth - self.plan.mark.expected_circle);
+                    self.start_set_tour(0)
+                }
+            },
             (
                 Phase::MarkScan {
                     face, stage, index, ..
@@ -522,40 +550,44 @@ impl Sequencer {
             face: face.name(),
             circle: fit.circle,
         });
-        match face {
-            Face::Upright => {
-                // Good enough to point the D half (the line of sight's collimation, which the
-                // inverted face removes, is far inside the fluxgate's linear range); the D half
-                // is measured in the two faces between the mark's two, so the slews to and
-                // from the mark are short.
-                self.observation.circle_offset = wrap_pi(self.plan.mark.azimuth - fit.circle);
-                match self.plan.order {
-                    Order::Halves => {
-                        let then = self.scan_point(Face::Inverted, Stage::Fine, 0);
-                        self.start_half(0, Kind::Declination, Some(then))
-                    }
-                    Order::OneTour => self.start_set_tour(0),
-                }
+        let other = match face {
+            Face::Upright => &self.observation.mark_inverted,
+            Face::Inverted => &self.observation.mark_upright,
+        };
+        if other.points.is_empty() {
+            // One face is good enough to point the positions (the line of sight's
+            // collimation, which the other face removes, is far inside the fluxgate's linear
+            // range).
+            let seen = match face {
+                Face::Upright => fit.circle,
+                Face::Inverted => fit.circle - PI,
+            };
+            self.observation.circle_offset = wrap_pi(self.plan.mark.azimuth - seen);
+        } else {
+            let up = self.observation.mark_upright.peak_circle;
+            let down = self.observation.mark_inverted.peak_circle - PI;
+            let spread = wrap_pi(up - down);
+            if spread.abs() > 30.0 * diflux_model::angles::ARCMIN {
+                return self.fail(SequenceError::MarkFacesDisagree {
+                    arcmin: spread.abs() / diflux_model::angles::ARCMIN,
+                });
             }
-            Face::Inverted => {
-                let up = self.observation.mark_upright.peak_circle;
-                let down = self.observation.mark_inverted.peak_circle - PI;
-                let spread = wrap_pi(up - down);
-                if spread.abs() > 30.0 * diflux_model::angles::ARCMIN {
-                    return self.fail(SequenceError::MarkFacesDisagree {
-                        arcmin: spread.abs() / diflux_model::angles::ARCMIN,
-                    });
-                }
-                self.observation.circle_offset =
-                    wrap_pi(self.plan.mark.azimuth - circular_mean([up, down]));
-                self.update_declination();
-                match self.plan.order {
-                    Order::Halves => self.start_half(0, Kind::Inclination, None),
-                    Order::OneTour => {
-                        self.remaining.retain(|&stop| stop != Stop::InvertedMark);
-                        self.continue_tour(0)
-                    }
-                }
+            self.observation.circle_offset =
+                wrap_pi(self.plan.mark.azimuth - circular_mean([up, down]));
+        }
+        // The D readings so far give the meridian through the circle offset just found.
+        self.update_declination();
+        match (self.plan.order, face) {
+            // The D half is measured in the two faces between the mark's two, so the slews to
+            // and from the mark are short.
+            (Order::Halves, Face::Upright) => {
+                let then = self.scan_point(Face::Inverted, Stage::Fine, 0);
+                self.start_half(0, Kind::Declination, Some(then))
+            }
+            (Order::Halves, Face::Inverted) => self.start_half(0, Kind::Inclination, None),
+            (Order::OneTour, _) => {
+                self.remaining.retain(|stop| stop.mark_face() != Some(face));
+                self.go_on_in_set_tour(0)
             }
         }
     }
@@ -573,16 +605,20 @@ impl Sequencer {
         self.continue_tour(set)
     }
 
-    /// Starts `set` as one tour through all its positions (the first set's through the
-    /// inverted mark too), in the order that slews least from where the axes are; the last
-    /// set's tour counts the slew on to the park.
+    /// Starts `set` as one tour through all its positions (the first set's through both
+    /// faces of the mark too), in the order that slews least from where the axes are; the
+    /// last set's tour counts the slew on to the park.
     fn start_set_tour(&mut self, set: usize) -> Action {
         let mut stops: Vec<(Stop, (f64, f64))> = (0..Position::ALL.len())
             .map(|i| (Stop::Position(i), self.target(i)))
             .collect();
         if set == 0 {
-            let mark = self.scan_point(Face::Inverted, Stage::Fine, 0);
-            stops.push((Stop::InvertedMark, mark));
+            for (stop, face) in [
+                (Stop::UprightMark, Face::Upright),
+                (Stop::InvertedMark, Face::Inverted),
+            ] {
+                stops.push((stop, self.scan_point(face, Stage::Fine, 0)));
+            }
         }
         let then = (set + 1 == self.plan.sets).then_some(self.plan.park);
         self.remaining = shortest_tour(&self.plan.travel, self.at, &stops, then);
@@ -593,6 +629,7 @@ impl Sequencer {
     fn continue_tour(&mut self, set: usize) -> Action {
         match self.remaining[0] {
             Stop::Position(index) => self.start_position(set, index),
+            Stop::UprightMark => self.start_mark_stage(Face::Upright, Stage::Fine),
             Stop::InvertedMark => self.start_mark_stage(Face::Inverted, Stage::Fine),
         }
     }
@@ -807,6 +844,11 @@ impl Sequencer {
             Kind::Declination => self.update_declination(),
             Kind::Inclination => self.update_inclination(),
         }
+        self.go_on_in_set_tour(set)
+    }
+
+    /// [`Order::OneTour`]: the tour's next stop, or, with none left, the next set or the end.
+    fn go_on_in_set_tour(&mut self, set: usize) -> Action {
         if !self.remaining.is_empty() {
             return self.continue_tour(set);
         }

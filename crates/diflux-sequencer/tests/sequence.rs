@@ -217,6 +217,52 @@ fn near_zero_reaches_every_position_in_one_move_and_reduces_exactly() {
     assert!((r.sensor_offset_nt - 14.0).abs() < 1e-4);
 }
 
+#[test]
+fn one_tour_may_scan_either_mark_face_first_or_last() {
+    // Parked where the inverted face's scan begins: a one-set tour ends there (the slew on to
+    // the park counts), and the first of two sets, whose tour ends anywhere, starts there.
+    // The upright face is then expected where the inverted one was found, and the two faces
+    // together give the circle's zero as in the usual order.
+    for sets in [1, 2] {
+        let mut plan = plan(Strategy::NearZero);
+        plan.order = Order::OneTour;
+        plan.sets = sets;
+        plan.park = (plan.mark.expected_circle + PI - plan.mark.half_width, PI);
+        let mut inst = ModelInstrument::new(5);
+        inst.at = plan.park;
+        let mut seq = Sequencer::new(plan, prediction());
+        let (last, _) = run(&mut seq, &mut inst, None);
+        let obs = finished(last);
+        let readings = &obs.sets[0].readings;
+        let (first, last) = (
+            readings[0].measurement.time,
+            readings[readings.len() - 1].measurement.time,
+        );
+        let (up, down) = (obs.mark_upright.times, obs.mark_inverted.times);
+        match sets {
+            1 => assert!(
+                last < down.0,
+                "{sets} set(s): readings end {last}, inverted {down:?}"
+            ),
+            _ => assert!(
+                down.1 < up.0 && down.1 < first,
+                "{sets} set(s): inverted {down:?}, upright {up:?}, readings from {first}"
+            ),
+        }
+        assert!(
+            (wrap_pi(obs.circle_offset - inst.circle_offset) / ARCSEC).abs() < 2.0,
+            "{sets} set(s): {}″",
+            wrap_pi(obs.circle_offset - inst.circle_offset) / ARCSEC
+        );
+        for set in &obs.sets {
+            let set = reading_set(set, &constant_field(&inst), |_| None).unwrap();
+            let r = reduce(&set, Method::Exact).unwrap();
+            assert!((wrap_pi(r.field.declination - inst.field.declination) / ARCSEC).abs() < 1e-3);
+            assert!(((r.field.inclination - inst.field.inclination) / ARCSEC).abs() < 1e-3);
+        }
+    }
+}
+
 /// The slew of every move in `actions` as the plan's travel counts it (the longer of the two
 /// axes' turns, radians), summed, from the park.
 fn slewed(plan: &Plan, actions: &[Action]) -> f64 {
@@ -263,8 +309,8 @@ fn one_tour_visits_every_position_once_slews_less_and_reduces_exactly() {
         seen.sort_by_key(|p| format!("{p}"));
         assert_eq!(seen, diflux_model::Position::ALL, "each position once");
     }
-    // Not the four D positions first: the tour mixes them, and the inverted mark comes
-    // between the first set's readings.
+    // Not the four D positions first: the tour mixes them, and both faces of the mark come
+    // between the first set's readings (from the park, a position is nearer than the mark).
     let kinds: Vec<_> = obs.sets[0]
         .readings
         .iter()
@@ -279,11 +325,9 @@ fn one_tour_visits_every_position_once_slews_less_and_reduces_exactly() {
         .iter()
         .map(|r| r.measurement.time)
         .collect();
-    let inverted = obs.mark_inverted.times;
-    assert!(
-        times[0] < inverted.0 && inverted.1 < times[7],
-        "{times:?} {inverted:?}"
-    );
+    for face in [obs.mark_upright.times, obs.mark_inverted.times] {
+        assert!(times[0] < face.0 && face.1 < times[7], "{times:?} {face:?}");
+    }
     let (one_tour, halves) = (slewed(&plan, &actions), slewed(&plan, &halves));
     assert!(
         one_tour < 0.8 * halves,
@@ -692,12 +736,12 @@ fn a_mark_scan_leaves_beta_where_its_first_stop_landed() {
 
 /// For each I reading of `actions`: how far its commanded φ was from the true meridian
 /// (radians), and how many D readings came before it.
-fn i_pointing(inst: &ModelInstrument, actions: &[Action]) -> Vec<(f64, usize)> {
+fn i_pointing(inst: &ModelInstrument, actions: &[Action]) -> Vec<IPointing> {
     let meridian = |phi: f64| {
         let az = phi + inst.circle_offset - inst.field.declination;
         wrap_pi(az - (az / PI).round() * PI)
     };
-    let (mut d_read, mut target, mut out) = (0, None, Vec::new());
+    let (mut d_read, mut mark_seen, mut target, mut out) = (0, false, None, Vec::new());
     for action in actions {
         match *action {
             Action::Move {
@@ -705,14 +749,28 @@ fn i_pointing(inst: &ModelInstrument, actions: &[Action]) -> Vec<(f64, usize)> {
                 settle: Settle::Fluxgate,
                 ..
             } => target = Some(phi),
+            Action::ReadMark => mark_seen = true,
             Action::Measure { position, .. } => match position.kind() {
-                diflux_model::Kind::Inclination => out.push((meridian(target.unwrap()), d_read)),
+                diflux_model::Kind::Inclination => out.push(IPointing {
+                    off: meridian(target.unwrap()),
+                    d_read,
+                    mark_seen,
+                }),
                 diflux_model::Kind::Declination => d_read += 1,
             },
             _ => {}
         }
     }
     out
+}
+
+/// Where an I position was pointed: its sensor azimuth's angle from the true meridian, the D
+/// readings and whether a mark face came before it.
+#[derive(Debug, Clone, Copy)]
+struct IPointing {
+    off: f64,
+    d_read: usize,
+    mark_seen: bool,
 }
 
 #[test]
@@ -724,37 +782,61 @@ fn the_i_positions_are_pointed_into_the_meridian_of_the_four_d_readings() {
     // axis's tilt (40″, which only the reduction's inclinometer fit removes) stays in the
     // found meridian, times tan I.
     let predicted = wrap_pi(prediction().declination - ModelInstrument::new(0).field.declination);
+    let mut cases = [0usize; 3];
     for seed in 1001..1011 {
         let mut inst = ModelInstrument::new(seed);
         let mut seq = Sequencer::new(plan(Strategy::NearZero), prediction());
         let (_, actions) = run(&mut seq, &mut inst, None);
-        for (off, d_read) in i_pointing(&inst, &actions) {
-            assert_eq!(d_read, 4);
-            assert!(off.abs() < 1.5 * ARCMIN, "seed {seed}: {}′", off / ARCMIN);
+        for p in i_pointing(&inst, &actions) {
+            assert_eq!(p.d_read, 4);
+            assert!(
+                p.off.abs() < 1.5 * ARCMIN,
+                "seed {seed}: {}′",
+                p.off / ARCMIN
+            );
         }
         // In one tour the I positions before the fourth D reading are pointed from the
-        // prediction, the others as in the halves.
+        // prediction, the others as in the halves; those before either mark face, with the
+        // circle offset of where the mark is expected.
         let mut p = plan(Strategy::NearZero);
         p.order = Order::OneTour;
+        let expected_offset = wrap_pi(p.mark.azimuth - p.mark.expected_circle);
         let mut inst = ModelInstrument::new(seed);
         let mut seq = Sequencer::new(p, prediction());
         let (_, actions) = run(&mut seq, &mut inst, None);
         let pointing = i_pointing(&inst, &actions);
-        for &(off, d_read) in &pointing {
-            let (expected, limit) = if d_read == 4 {
-                (0.0, 1.5 * ARCMIN)
-            } else {
-                (predicted, 1e-9)
+        for p in &pointing {
+            let case = match (p.d_read, p.mark_seen) {
+                (4, _) => 0,
+                (_, true) => 1,
+                (_, false) => 2,
+            };
+            cases[case] += 1;
+            let (expected, limit) = match case {
+                0 => (0.0, 1.5 * ARCMIN),
+                1 => (predicted, 3.0 * ARCSEC),
+                _ => (
+                    predicted + wrap_pi(inst.circle_offset - expected_offset),
+                    1e-9,
+                ),
             };
             assert!(
-                (off - expected).abs() < limit,
-                "seed {seed}, after {d_read} D readings: {}′",
-                off / ARCMIN
+                (p.off - expected).abs() < limit,
+                "seed {seed}, after {} D readings, mark seen {}: {}′",
+                p.d_read,
+                p.mark_seen,
+                p.off / ARCMIN
             );
         }
         if seed == 1001 {
             // This night's tour has I positions before and after its fourth D reading.
-            assert!(pointing.iter().any(|p| p.1 < 4) && pointing.iter().any(|p| p.1 == 4));
+            assert!(
+                pointing.iter().any(|p| p.d_read < 4) && pointing.iter().any(|p| p.d_read == 4)
+            );
         }
     }
+    assert!(
+        cases.iter().all(|&n| n > 0),
+        "every case of pointing met: {cases:?}"
+    );
 }
