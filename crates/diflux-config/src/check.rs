@@ -371,6 +371,23 @@ impl Config {
                 format!("{offset} ′ must be 0 (no scale readings) or from 5 to 120 ′"),
             );
         }
+        let interval = p.scale_interval_days;
+        c.range(
+            "plan.scale_interval_days",
+            interval,
+            0.0,
+            crate::RECENT_DAYS as f64,
+            "d",
+        );
+        if interval > 0.0 && offset == 0.0 {
+            c.err(
+                "plan.scale_interval_days",
+                format!(
+                    "{interval} d needs scale readings to measure the scale value now and then, \
+                     but plan.scale_offset_arcmin is 0"
+                ),
+            );
+        }
         c.range(
             "plan.first_night.declination_deg",
             p.first_night.declination_deg,

@@ -33,6 +33,10 @@ pub use error::{ConfigError, ConfigErrors};
 /// The built-in simulated station, as shipped in `config/simulated.toml`.
 pub const SIMULATED_TOML: &str = include_str!("../../../config/simulated.toml");
 
+/// Days of earlier observations the station looks back over: the recent nights a new set is
+/// judged against, and the longest `plan.scale_interval_days`.
+pub const RECENT_DAYS: i64 = 14;
+
 /// The whole daemon configuration (one TOML file).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -377,6 +381,11 @@ pub struct Plan {
     /// fluxgate's scale value, arcminutes; 0 takes none.
     #[serde(default = "defaults::scale_offset_arcmin")]
     pub scale_offset_arcmin: f64,
+    /// Days a measured scale value stands for: an observation takes scale readings only when
+    /// no set of the last this many days measured one, and otherwise reduces with their
+    /// median; 0 takes scale readings in every observation.
+    #[serde(default)]
+    pub scale_interval_days: f64,
     /// In which order a set visits its positions.
     #[serde(default)]
     pub order: PositionOrder,

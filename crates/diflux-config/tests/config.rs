@@ -596,6 +596,41 @@ fn scale_offset_is_zero_or_within_its_range() {
 }
 
 #[test]
+fn a_scale_interval_is_within_the_recent_days_and_needs_scale_readings() {
+    let key = "scale_offset_arcmin = 30.0";
+    let week = Config::from_toml(&edit(
+        key,
+        "scale_offset_arcmin = 30.0\nscale_interval_days = 7",
+    ))
+    .unwrap();
+    assert_eq!(week.plan.scale_interval_days, 7.0);
+    assert_eq!(
+        Config::simulated().plan.scale_interval_days,
+        0.0,
+        "every observation"
+    );
+    let e = errors(&edit(
+        key,
+        "scale_offset_arcmin = 30.0\nscale_interval_days = 30",
+    ));
+    assert_eq!(e.paths(), ["plan.scale_interval_days"]);
+    assert!(
+        e.to_string()
+            .contains("30 d is outside the allowed range 0 to 14 d"),
+        "{e}"
+    );
+    let e = errors(&edit(
+        key,
+        "scale_offset_arcmin = 0.0\nscale_interval_days = 7",
+    ));
+    assert_eq!(e.paths(), ["plan.scale_interval_days"]);
+    assert!(
+        e.to_string().contains("plan.scale_offset_arcmin is 0"),
+        "{e}"
+    );
+}
+
+#[test]
 fn the_order_of_the_positions_is_one_of_two_names() {
     let key = "order = \"halves\"";
     assert_eq!(Config::simulated().plan.order, PositionOrder::Halves);

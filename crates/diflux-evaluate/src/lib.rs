@@ -45,6 +45,12 @@ pub enum EvalError {
         /// What failed.
         message: String,
     },
+    /// The calibration observation measured no fluxgate scale value (`--known-scale`).
+    #[error("night {night}: the scale calibration measured no fluxgate scale value")]
+    Calibration {
+        /// Night index.
+        night: usize,
+    },
 }
 
 /// One simulated night: its seed and the instrument time it starts at.
@@ -291,6 +297,10 @@ pub struct RunOptions {
     /// The order of the near-zero strategy's positions; the conventional strategy keeps
     /// [`Order::Halves`], since the zero method nulls I in the meridian it found in D.
     pub near_zero_order: Order,
+    /// A fluxgate scale value measured before: the near-zero strategy then takes no scale
+    /// readings and every set is reduced with it, as a station does between its measuring
+    /// nights (`plan.scale_interval_days`); `None` takes the scale readings.
+    pub known_scale: Option<f64>,
 }
 
 impl RunOptions {
@@ -309,6 +319,7 @@ impl RunOptions {
             scale_offset: station.plan.scale_offset_arcmin * ARCMIN,
             slew_deg_s: None,
             near_zero_order: Order::Halves,
+            known_scale: None,
         }
     }
 }
@@ -347,7 +358,7 @@ pub struct NightResult {
     pub attempts: usize,
     /// Instrument time from start to parked (s).
     pub instrument_time_s: f64,
-    /// Instrument time from the last mark-scan point to parked (s): the D and I positions.
+    /// Instrument time less the mark scans with the slews to them (s): the D and I positions.
     pub positions_time_s: f64,
     /// Move commands of the whole observation (mark scans included).
     pub moves: usize,
@@ -363,6 +374,8 @@ pub struct NightResult {
     pub exact: Result<Errors, String>,
     /// First-order reduction's errors.
     pub first_order: Result<Errors, String>,
+    /// The fluxgate scale value the set's scale readings measured (exact reduction), if any.
+    pub measured_scale: Option<f64>,
 }
 
 /// Why a night's observation stopped early.
@@ -480,8 +493,10 @@ async fn run_once(
         }
     };
     // The conventional zero method has no use for scale readings: its residuals are nulled.
-    if strategy == Strategy::NearZero {
+    if strategy == Strategy::NearZero && options.known_scale.is_none() {
         plan.scale_offset = options.scale_offset;
+    }
+    if strategy == Strategy::NearZero {
         plan.order = options.near_zero_order;
     }
     let field = truth.field_at(clock.now());
@@ -539,7 +554,7 @@ async fn run_once(
         delta_f_nt: truth.pier_difference_nt(),
         limits: Limits::default(),
         quality: QualityLimits::default(),
-        fluxgate_scale: 1.0,
+        fluxgate_scale: options.known_scale.unwrap_or(1.0),
     };
     let reduced = reduce_observation(&obs, &settings, &var_at, &[]);
     let set = &reduced[0];
@@ -563,6 +578,12 @@ async fn run_once(
         }),
         exact: against_truth(&set.exact),
         first_order: against_truth(&set.first_order),
+        measured_scale: set
+            .exact
+            .as_ref()
+            .ok()
+            .filter(|r| r.fluxgate_scale.readings > 0)
+            .map(|r| r.fluxgate_scale.value),
     };
     end_night(sim, &dir);
     Ok(Ok(result))

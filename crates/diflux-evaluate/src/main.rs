@@ -9,7 +9,7 @@ use diflux_evaluate::stats::{Which, accuracy_table, mean_time, pointing_table, t
 use diflux_evaluate::{CONVENTIONAL, NightOutcome, RunOptions, Sources, nights, run_nights};
 use diflux_sequencer::{Order, Strategy};
 
-const USAGE: &str = "usage: diflux-evaluate [--nights N] [--breakdown N] [--speed S] [--jobs J] [--via rtu|tcp] [--slew DEG_S] [--order halves|one-tour] [--sources KEYS] [--dir DIR]
+const USAGE: &str = "usage: diflux-evaluate [--nights N] [--breakdown N] [--speed S] [--jobs J] [--via rtu|tcp] [--slew DEG_S] [--order halves|one-tour] [--known-scale] [--sources KEYS] [--dir DIR]
   --nights N     nights observed with each strategy (default 100)
   --breakdown N  also run the first N nights with each error source turned off (default 0)
   --speed S      instrument seconds per real second (default 100)
@@ -17,6 +17,8 @@ const USAGE: &str = "usage: diflux-evaluate [--nights N] [--breakdown N] [--spee
   --via          Modbus link of motors and encoders (default rtu)
   --slew DEG_S   slew speed of both axes (°/s, reached in 2 s; default the drivers' 10 °/s)
   --order O      near-zero's order of the positions: halves (D, then I; default) or one-tour
+  --known-scale  near-zero takes no scale readings and reduces with the fluxgate scale value
+                 an observation on an extra night measured first (plan.scale_interval_days)
   --sources KEYS instead of the comparison, the near-zero strategy alone on all the nights once
                  with each listed setting of the error sources (comma-separated keys below)
   --dir DIR      where the simulators put their links and files (default a temporary dir)";
@@ -35,6 +37,7 @@ struct Args {
     via: ModbusVia,
     slew: Option<f64>,
     order: Order,
+    known_scale: bool,
     sources: Vec<Sources>,
     dir: PathBuf,
 }
@@ -48,6 +51,7 @@ fn parse() -> Result<Args, String> {
         via: ModbusVia::Rtu,
         slew: None,
         order: Order::Halves,
+        known_scale: false,
         sources: Vec::new(),
         dir: std::env::temp_dir().join(format!("diflux-evaluate-{}", std::process::id())),
     };
@@ -56,6 +60,10 @@ fn parse() -> Result<Args, String> {
         if k == "-h" || k == "--help" {
             println!("{}", usage());
             std::process::exit(0);
+        }
+        if k == "--known-scale" {
+            a.known_scale = true;
+            continue;
         }
         let v = it
             .next()
@@ -163,6 +171,9 @@ async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
     options.near_zero_order = args.order;
     let all = nights(args.nights);
     let wall = Instant::now();
+    if args.known_scale {
+        options.known_scale = Some(calibrate_scale(args, &options).await?);
+    }
     if !args.sources.is_empty() {
         return run_sources(args, &all, &options, wall).await;
     }
@@ -238,7 +249,7 @@ async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
     println!("{}", pointing_table(&pointing));
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
     println!(
-        "Wall time {wall_s:.0} s at {}× real time, {} nights at once, {} cores, Modbus over {}, slews at {}, near-zero positions in {}.",
+        "Wall time {wall_s:.0} s at {}× real time, {} nights at once, {} cores, Modbus over {}, slews at {}, near-zero positions in {}, {}.",
         args.speed,
         args.jobs,
         cores,
@@ -248,9 +259,44 @@ async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
         },
         args.slew
             .map_or("the drivers' 10 °/s".to_string(), |v| format!("{v} °/s")),
-        order_label(args.order)
+        order_label(args.order),
+        scale_label(&options)
     );
     Ok(())
+}
+
+/// `--known-scale`: the fluxgate scale value one near-zero observation with scale readings
+/// measures, on a night after the benchmark's (its own seed and noise).
+async fn calibrate_scale(
+    args: &Args,
+    options: &RunOptions,
+) -> Result<f64, diflux_evaluate::EvalError> {
+    let night = nights(args.nights + 1).split_off(args.nights);
+    let outcome = run_nights(&night, Strategy::NearZero, Sources::All, options, 1).await?;
+    let measured = match &outcome[0] {
+        Ok(r) => r.measured_scale,
+        Err(e) => {
+            eprintln!("scale calibration, night {}: failed: {e}", night[0].index);
+            None
+        }
+    };
+    let Some(k) = measured else {
+        return Err(diflux_evaluate::EvalError::Calibration {
+            night: night[0].index,
+        });
+    };
+    eprintln!(
+        "scale calibration, night {}: fluxgate scale value {k:.5}; the near-zero nights take no scale readings and reduce with it",
+        night[0].index
+    );
+    Ok(k)
+}
+
+fn scale_label(options: &RunOptions) -> String {
+    match options.known_scale {
+        Some(k) => format!("no scale readings (known scale value {k:.5})"),
+        None => "scale readings after D1 and I1".into(),
+    }
 }
 
 fn order_label(order: Order) -> &'static str {
@@ -285,11 +331,12 @@ async fn run_sources(
         .collect();
     println!("{}", accuracy_table(&rows));
     println!(
-        "Wall time {:.0} s at {}× real time, {} nights at once, near-zero positions in {}.",
+        "Wall time {:.0} s at {}× real time, {} nights at once, near-zero positions in {}, {}.",
         wall.elapsed().as_secs_f64(),
         args.speed,
         args.jobs,
-        order_label(args.order)
+        order_label(args.order),
+        scale_label(options)
     );
     Ok(())
 }

@@ -282,6 +282,30 @@ impl<C: Clock> Station<'_, C> {
         ))
     }
 
+    /// The fluxgate scale value this observation can reduce with instead of measuring it:
+    /// with `plan.scale_interval_days`, the median of what the recent sets measured in that
+    /// many days; `None` when scale readings are due.
+    fn known_scale(&self, recent: &[EarlierSet]) -> Option<pipeline::RecentScale> {
+        let plan = &self.config.plan;
+        if plan.scale_interval_days <= 0.0 || plan.scale_offset_arcmin == 0.0 {
+            return None;
+        }
+        let known = pipeline::recent_scale(recent, self.clock.now(), plan.scale_interval_days);
+        match known {
+            Some(k) => tracing::info!(
+                "no scale readings: fluxgate scale value {:.5}, the median of {} set(s) of the last {} days",
+                k.value,
+                k.sets,
+                plan.scale_interval_days
+            ),
+            None => tracing::info!(
+                "scale readings due: no set of the last {} days measured the fluxgate scale value",
+                plan.scale_interval_days
+            ),
+        }
+        known
+    }
+
     async fn recent_sets(&self) -> StoreResult<Vec<EarlierSet>> {
         pipeline::recent_sets(self.store, self.now()).await
     }
@@ -429,7 +453,12 @@ impl<C: Clock> Station<'_, C> {
                 )
                 .await;
         };
-        let plan = self.plan(expected_mark, travel);
+        let mut plan = self.plan(expected_mark, travel);
+        let mut reduce_settings = reduce_settings(self.config);
+        if let Some(known) = self.known_scale(&recent) {
+            plan.scale_offset = 0.0;
+            reduce_settings.fluxgate_scale = known.value;
+        }
         let stored_plan = self.stored_plan(&plan, &prediction, basis);
         let id = self
             .store
@@ -482,7 +511,6 @@ impl<C: Clock> Station<'_, C> {
                 }
             };
         }
-        let reduce_settings = reduce_settings(self.config);
         let mut observation = outcome.observation;
         if let Some(files) = scalar_files.as_mut() {
             if !self

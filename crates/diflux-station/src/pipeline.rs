@@ -127,7 +127,30 @@ pub fn scalar_from(
 }
 
 /// How far back the agreement check looks for earlier baselines.
-pub const RECENT_DAYS: i64 = 14;
+pub const RECENT_DAYS: i64 = diflux_config::RECENT_DAYS;
+
+/// A fluxgate scale value that recent scale readings measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecentScale {
+    /// The median of the measured values.
+    pub value: f64,
+    /// How many sets measured one.
+    pub sets: usize,
+}
+
+/// The median scale value of the `recent` sets that measured one within `days` before `now`
+/// (Unix seconds); `None` when none did, and the next observation must measure it.
+pub fn recent_scale(recent: &[EarlierSet], now: f64, days: f64) -> Option<RecentScale> {
+    let measured: Vec<f64> = recent
+        .iter()
+        .filter(|s| s.observed_at <= now && now - s.observed_at <= days * 86_400.0)
+        .filter_map(|s| s.fluxgate_scale)
+        .collect();
+    (!measured.is_empty()).then(|| RecentScale {
+        sets: measured.len(),
+        value: crate::quality::median(measured),
+    })
+}
 
 /// The exact results of the complete observations' sets in the [`RECENT_DAYS`] before
 /// `until`, oldest first: what a new set is compared with.
@@ -169,6 +192,7 @@ pub async fn recent_sets(
                 out.push(EarlierSet {
                     baseline,
                     fluxgate_scale,
+                    observed_at: seconds(obs.started_at),
                 });
             }
         }
@@ -191,6 +215,11 @@ pub fn scalar_baseline(r: &Reduction, scalar: impl Iterator<Item = (f64, f64)>) 
 /// Unix seconds to an instant (to the nanosecond).
 pub fn timestamp(seconds: f64) -> Timestamp {
     Timestamp::from_nanosecond((seconds * 1e9).round() as i128).unwrap_or(Timestamp::UNIX_EPOCH)
+}
+
+/// Unix seconds of a timestamp: [`timestamp`]'s inverse.
+pub fn seconds(t: Timestamp) -> f64 {
+    t.as_nanosecond() as f64 * 1e-9
 }
 
 fn store_orientation(o: Orientation) -> store::VarOrientation {
@@ -390,5 +419,46 @@ pub fn completed_observation(
         moves: observation.moves as u32,
         plan,
         sets,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_recent_scale_is_the_median_of_the_sets_that_measured_one_within_the_days() {
+        let day = 86_400.0;
+        let now = 100.0 * day;
+        let baseline = Baseline::Hez {
+            n0: 0.0,
+            d0: 0.0,
+            z0: 0.0,
+        };
+        let set = |days_before: f64, fluxgate_scale| EarlierSet {
+            baseline,
+            fluxgate_scale,
+            observed_at: now - days_before * day,
+        };
+        let recent = [
+            set(9.0, Some(1.0040)),
+            set(6.0, Some(1.0021)),
+            set(5.0, None),
+            set(3.0, Some(1.0019)),
+            set(1.0, Some(1.0020)),
+            set(-1.0, Some(1.0100)),
+        ];
+        let known = recent_scale(&recent, now, 7.0).unwrap();
+        assert_eq!((known.value, known.sets), (1.0020, 3));
+        assert_eq!(
+            recent_scale(&recent, now, 0.5),
+            None,
+            "none measured in half a day"
+        );
+        assert_eq!(
+            recent_scale(&recent[2..3], now, 7.0),
+            None,
+            "an assumed one counts not"
+        );
     }
 }

@@ -50,6 +50,8 @@ pub struct EarlierSet {
     /// The fluxgate scale value its scale readings measured (`None` where it used the
     /// configured one).
     pub fluxgate_scale: Option<f64>,
+    /// When its observation started (Unix seconds).
+    pub observed_at: f64,
 }
 
 /// Fewest earlier sets a median of them is trusted from.
@@ -183,7 +185,7 @@ pub fn check(r: &Reduction, recent: &[EarlierSet], limits: &QualityLimits) -> Ve
 }
 
 /// The median of `values` (the upper of the middle two for an even count).
-fn median(mut values: Vec<f64>) -> f64 {
+pub(crate) fn median(mut values: Vec<f64>) -> f64 {
     values.sort_by(f64::total_cmp);
     values[values.len() / 2]
 }
@@ -217,6 +219,7 @@ mod tests {
         [EarlierSet {
             baseline: b,
             fluxgate_scale,
+            observed_at: 0.0,
         }; 3]
     }
 

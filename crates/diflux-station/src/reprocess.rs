@@ -1,7 +1,7 @@
 //! Re-reducing stored observations from their raw readings, with the reduction of this
 //! version: results are added beside the old ones, never replacing them.
 
-use crate::pipeline::{ALGORITHM_VERSION, recent_sets, result_row, scalar_baseline};
+use crate::pipeline::{ALGORITHM_VERSION, recent_sets, result_row, scalar_baseline, seconds};
 use crate::quality::{self, QualityLimits};
 use diflux_config::Config;
 use diflux_model::angles::{DEG, circular_mean, wrap_pi, wrap_tau};
@@ -11,10 +11,6 @@ use diflux_model::{
 use diflux_store::{self as store, Store, StoreError, StoredSet};
 use jiff::Timestamp;
 use std::f64::consts::PI;
-
-fn seconds(t: Timestamp) -> f64 {
-    t.as_nanosecond() as f64 * 1e-9
-}
 
 /// Raw circle + offset = true azimuth, from an observation's stored mark readings.
 pub fn circle_offset(mark_set: &StoredSet, mark_azimuth: f64) -> Option<f64> {
@@ -143,13 +139,16 @@ pub async fn reprocess(
                 summary.current += 1;
                 continue;
             }
-            let result = reading_set(
-                set,
-                offset,
-                config.pier.delta_f_nt,
-                config.instrument.fluxgate_scale,
-            )
-            .and_then(|input| reduce(&input, Method::Exact).map_err(|e| e.to_string()));
+            // A set that measured no scale value keeps the one it was reduced with: the
+            // configured one, or the recent sets' measured one (`plan.scale_interval_days`).
+            let assumed_scale = set
+                .results
+                .iter()
+                .find(|r| r.result.sigma_fluxgate_scale.is_none())
+                .and_then(|r| r.result.fluxgate_scale)
+                .unwrap_or(config.instrument.fluxgate_scale);
+            let result = reading_set(set, offset, config.pier.delta_f_nt, assumed_scale)
+                .and_then(|input| reduce(&input, Method::Exact).map_err(|e| e.to_string()));
             match result {
                 Ok(r) => {
                     let tilt = set.readings.iter().find_map(|x| x.tilt_rad);

@@ -54,6 +54,7 @@ fn recent(dn0_nt: f64) -> [EarlierSet; 3] {
             z0,
         },
         fluxgate_scale: None,
+        observed_at: synthetic::T0 - 86_400.0,
     }; 3]
 }
 

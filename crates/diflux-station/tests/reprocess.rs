@@ -131,6 +131,59 @@ async fn reprocessing_rebuilds_the_stored_set_exactly() {
 }
 
 #[tokio::test]
+async fn a_set_without_scale_readings_is_reprocessed_with_the_scale_value_it_was_reduced_with() {
+    // Reduced with the scale value recent sets had measured (plan.scale_interval_days), not
+    // the configured 1: reprocessing must not fall back to the configuration's value.
+    let config = Config::simulated();
+    let mut observation = synthetic::observation(&config);
+    for set in &mut observation.sets {
+        set.readings.retain(|r| !r.scale);
+    }
+    let settings = ReduceSettings {
+        orientation: Orientation::Hez,
+        delta_f_nt: config.pier.delta_f_nt,
+        limits: Limits::default(),
+        quality: QualityLimits::default(),
+        fluxgate_scale: synthetic::FLUXGATE_SCALE,
+    };
+    let variometer = |t| Some(synthetic::variometer(t));
+    let sets = pipeline::reduce_observation(&observation, &settings, &variometer, &[]);
+    let t0 = synthetic::T0;
+    let completed = pipeline::completed_observation(
+        &observation,
+        &sets,
+        plan(),
+        &settings,
+        pipeline::timestamp(t0 + 400.0),
+        400.0,
+    );
+    let (dir, store) = fresh_store("reprocess-known-scale").await;
+    let id = store_as_older(&store, &config, completed, t0 - 120.0).await;
+    let (from, to) = (
+        pipeline::timestamp(t0 - 86_400.0),
+        pipeline::timestamp(t0 + 86_400.0),
+    );
+    let summary = reprocess(&store, from, to, &config).await.unwrap();
+    assert_eq!((summary.sets, summary.added), (1, 1), "{summary:?}");
+    let stored = store.sets(id).await.unwrap();
+    let exact: Vec<&store::SetResult> = stored[0]
+        .results
+        .iter()
+        .map(|r| &r.result)
+        .filter(|r| r.method == "exact")
+        .collect();
+    let (old, new) = (exact[0], exact[1]);
+    for r in [old, new] {
+        assert_eq!(r.fluxgate_scale, Some(synthetic::FLUXGATE_SCALE));
+        assert_eq!(r.sigma_fluxgate_scale, None, "assumed, not measured");
+    }
+    assert!(((old.d_rad - new.d_rad) / ARCSEC).abs() < 1e-6);
+    assert!(((old.i_rad - new.i_rad) / ARCSEC).abs() < 1e-6);
+    store.close().await;
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test]
 async fn reprocessing_judges_a_set_against_the_nights_before_it() {
     let config = Config::simulated();
     let observation = synthetic::observation(&config);

@@ -1,4 +1,4 @@
-//! One observation on the simulated instrument over the real protocol links.
+//! Observations on the simulated instrument over the real protocol links.
 
 mod common;
 
@@ -8,7 +8,7 @@ use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_pi};
 use diflux_model::{Limits, Method, Orientation, reduce};
 use diflux_sequencer::{InputOptions, Note, Plan, Prediction, Sequencer, reading_set};
-use diflux_station::observation::{ExpectedMark, mark_plan};
+use diflux_station::observation::{ExpectedMark, Outcome, mark_plan};
 use diflux_station::{Clock, Progress, RunSettings, axis_travel, run_sequence};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -124,4 +124,63 @@ async fn one_observation_on_the_simulator() {
         );
         assert!(d_err.abs() < 3.0 && i_err.abs() < 3.0);
     }
+}
+
+/// The scale readings, and the result's scale value with its uncertainty, of each set of the
+/// one observation stored in `store`'s observation `id`.
+async fn scale_of(
+    store: &diflux_store::Store,
+    id: diflux_store::ObservationId,
+) -> Vec<(usize, Option<f64>, Option<f64>)> {
+    let sets = store.sets(id).await.unwrap();
+    sets.iter()
+        .map(|set| {
+            let readings = set
+                .readings
+                .iter()
+                .filter(|r| r.kind == diflux_store::ReadingKind::Scale)
+                .count();
+            let exact = set
+                .results
+                .iter()
+                .rev()
+                .find(|r| r.result.method == "exact")
+                .expect("an exact result");
+            (
+                readings,
+                exact.result.fluxgate_scale,
+                exact.result.sigma_fluxgate_scale,
+            )
+        })
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_measured_scale_value_stands_for_the_configured_days() {
+    // The first observation has no measured scale value to go by and takes its scale
+    // readings; the next one, within plan.scale_interval_days, takes none and is reduced with
+    // the value the first measured.
+    let bench = common::start("scale-interval", 20.0).await;
+    let mut config = common::config_for(&bench);
+    config.plan.sets_per_observation = 1;
+    config.plan.scale_interval_days = 7.0;
+    let id_of = |outcome: &Outcome| match outcome {
+        Outcome::Complete { id, .. } => *id,
+        other => panic!("not complete: {other:?}"),
+    };
+    let (first, store) = common::attempt(&bench, &config, "scale.sqlite").await;
+    let measured = scale_of(&store, id_of(&first)).await;
+    let [(2, Some(k), Some(sigma))] = measured[..] else {
+        panic!("first observation: {measured:?}");
+    };
+    assert!(
+        (k - bench.config.fluxgate.scale).abs() < 5e-4,
+        "{k} ± {sigma}"
+    );
+    store.close().await;
+
+    let (second, store) = common::attempt(&bench, &config, "scale.sqlite").await;
+    let known = scale_of(&store, id_of(&second)).await;
+    assert_eq!(known, [(0, Some(k), None)], "second observation");
+    store.close().await;
 }
