@@ -133,6 +133,13 @@ impl Config {
         }
         c.range("instrument.settle_time_s", i.settle_time_s, 0.0, 600.0, "s");
         c.positive("instrument.max_tilt_arcsec", i.max_tilt_arcsec, 3600.0, "″");
+        c.range(
+            "instrument.inclinometer_interval_s",
+            i.inclinometer_interval_s,
+            0.01,
+            60.0,
+            "s",
+        );
         c.positive("instrument.stop_band_arcmin", i.stop_band_arcmin, 60.0, "′");
         c.range("instrument.fluxgate_scale", i.fluxgate_scale, 0.9, 1.1, "");
 

@@ -10,6 +10,10 @@ use crate::LogFormat;
 pub fn settle_time_s() -> f64 {
     3.0
 }
+/// `instrument.inclinometer_interval_s`.
+pub fn inclinometer_interval_s() -> f64 {
+    0.25
+}
 /// `instrument.stop_band_arcmin`.
 pub fn stop_band_arcmin() -> f64 {
     10.0

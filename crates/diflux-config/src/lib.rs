@@ -109,6 +109,10 @@ pub struct Instrument {
     pub settle_time_s: f64,
     /// Largest acceptable tilt of the vertical axis, arcseconds.
     pub max_tilt_arcsec: f64,
+    /// Time between the inclinometer readings taken throughout each fluxgate reading, whose
+    /// mean is the reading's dips, seconds.
+    #[serde(default = "defaults::inclinometer_interval_s")]
+    pub inclinometer_interval_s: f64,
     /// Half-width of the band around the predicted null within which a stop is accepted,
     /// arcminutes.
     #[serde(default = "defaults::stop_band_arcmin")]

@@ -289,6 +289,9 @@ pub struct RunOptions {
     pub mark_settle_s: f64,
     /// Fluxgate samples averaged per reading.
     pub fluxgate_samples: u16,
+    /// Time between the inclinometer readings throughout each fluxgate reading (instrument
+    /// seconds).
+    pub inclinometer_interval_s: f64,
     /// Turn across the null for the scale readings after D1 and I1 (radians; 0 for none).
     pub scale_offset: f64,
     /// Slew speed of both axes (°/s), with the acceleration that reaches it in 2 s; `None`
@@ -316,6 +319,7 @@ impl RunOptions {
             settle_s: station.instrument.settle_time_s,
             mark_settle_s: station.mark.settle_time_s,
             fluxgate_samples: (station.plan.fluxgate_average_s * 10.0).round() as u16,
+            inclinometer_interval_s: station.instrument.inclinometer_interval_s,
             scale_offset: station.plan.scale_offset_arcmin * ARCMIN,
             slew_deg_s: None,
             near_zero_order: Order::Halves,
@@ -509,6 +513,7 @@ async fn run_once(
     let settings = RunSettings {
         settle_s: options.settle_s,
         mark_settle_s: options.mark_settle_s,
+        inclinometer_interval_s: options.inclinometer_interval_s,
         fluxgate_samples: options.fluxgate_samples,
         residual_sign: 1.0,
     };
@@ -664,6 +669,7 @@ mod tests {
                 saturated: false,
                 dip_along: 0.0,
                 dip_across: 0.0,
+                dip_reads: 1,
                 scalar_nt: None,
             },
             moves: 1,

@@ -150,6 +150,7 @@ fn night(spec: &YearSpec, day: u32, noise: &mut Noise) -> (NewObservation, Compl
                 }),
                 dip_along_rad: Some(1.9e-3),
                 dip_across_rad: Some(-2.5e-3),
+                inclinometer_reads: Some(4),
                 tilt_rad: Some((1.8e-5, -2.6e-5)),
                 variometer: Some(VariometerSample {
                     orientation: spec.orientation,

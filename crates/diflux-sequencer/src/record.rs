@@ -25,6 +25,8 @@ pub struct Measurement {
     pub dip_along: f64,
     /// Inclinometer dip across (radians, raw).
     pub dip_across: f64,
+    /// Inclinometer readings averaged into the two dips.
+    pub dip_reads: u32,
     /// Scalar F at the scalar pier at this time (nT), if the magnetometer answered.
     pub scalar_nt: Option<f64>,
 }

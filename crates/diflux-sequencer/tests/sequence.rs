@@ -112,6 +112,7 @@ impl ModelInstrument {
                     saturated: false,
                     dip_along: along + self.inclinometer_offsets.0,
                     dip_across: across + self.inclinometer_offsets.1,
+                    dip_reads: 1,
                     scalar_nt: Some(self.field.intensity),
                 }))
             }

@@ -476,6 +476,7 @@ impl<C: Clock> Station<'_, C> {
         let settings = RunSettings {
             settle_s: self.config.instrument.settle_time_s,
             mark_settle_s: self.config.mark.settle_time_s,
+            inclinometer_interval_s: self.config.instrument.inclinometer_interval_s,
             residual_sign: self.config.instrument.residual_sign as f64,
             fluxgate_samples: (self.config.plan.fluxgate_average_s * sample_rate_hz)
                 .round()

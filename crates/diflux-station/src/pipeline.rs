@@ -315,6 +315,7 @@ fn mark_reading(name: &str, scan: &MarkScan) -> store::Reading {
         fluxgate: None,
         dip_along_rad: None,
         dip_across_rad: None,
+        inclinometer_reads: None,
         tilt_rad: None,
         variometer: None,
         scalar_f_nt: None,
@@ -366,6 +367,7 @@ pub fn completed_observation(
                     }),
                     dip_along_rad: Some(m.dip_along),
                     dip_across_rad: Some(m.dip_across),
+                    inclinometer_reads: Some(m.dip_reads),
                     tilt_rad: set.tilt,
                     variometer: var.map(|v| store::VariometerSample {
                         orientation: store_orientation(settings.orientation),

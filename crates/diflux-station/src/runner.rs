@@ -19,6 +19,9 @@ pub struct RunSettings {
     pub mark_settle_s: f64,
     /// Fluxgate samples averaged per reading.
     pub fluxgate_samples: u16,
+    /// Time between the inclinometer readings taken throughout each fluxgate reading
+    /// (instrument seconds).
+    pub inclinometer_interval_s: f64,
     /// Sign of the probe's residual as mounted (`instrument.residual_sign`, +1 or −1), applied
     /// to every fluxgate reading; the driver passes the electronics' value on unchanged.
     pub residual_sign: f64,
@@ -187,18 +190,42 @@ async fn measure<C: Clock>(
     settings: RunSettings,
 ) -> Result<Event, DeviceError> {
     let t0 = clock.now();
-    let (fluxgate, saturated) = match devices.fluxgate.measure(settings.fluxgate_samples).await {
+    let averaged = tokio::sync::Notify::new();
+    let fluxgate = async {
+        let reading = devices.fluxgate.measure(settings.fluxgate_samples).await;
+        let t1 = clock.now();
+        averaged.notify_one();
+        (reading, t1)
+    };
+    // The inclinometer throughout the fluxgate's averaging, on its own link: the axes stand
+    // still, so the mean of its readings is the tilt with its noise averaged down, at no cost
+    // in time (the tilt fitted from the set's dips carries the largest share of D's error).
+    let dips = async {
+        let (mut along, mut across, mut reads) = (0.0, 0.0, 0u32);
+        loop {
+            let tilt = devices.inclinometer.read().await?;
+            (along, across, reads) = (along + tilt.along, across + tilt.across, reads + 1);
+            // The averaging's end (even one that came during the reading) ends the series.
+            tokio::select! {
+                _ = clock.sleep(settings.inclinometer_interval_s) => {}
+                _ = averaged.notified() => break,
+            }
+        }
+        let n = f64::from(reads);
+        Ok::<_, DeviceError>((along / n, across / n, reads))
+    };
+    let ((fluxgate, t1), dips) = tokio::join!(fluxgate, dips);
+    let (fluxgate, saturated) = match fluxgate {
         Ok(r) => (Some(r), false),
         Err(e) if matches!(e.kind, DeviceErrorKind::Saturated) => (None, true),
         Err(e) => return Err(e),
     };
-    let t1 = clock.now();
-    let (pa, pb, tilt) = tokio::join!(
+    let (dip_along, dip_across, dip_reads) = dips?;
+    let (pa, pb) = tokio::join!(
         devices.azimuth.encoder.read(),
-        devices.elevation.encoder.read(),
-        devices.inclinometer.read()
+        devices.elevation.encoder.read()
     );
-    let (pa, pb, tilt) = (pa?, pb?, tilt?);
+    let (pa, pb) = (pa?, pb?);
     let scalar_nt = devices
         .scalar
         .as_ref()
@@ -213,8 +240,9 @@ async fn measure<C: Clock>(
         s_std_nt: fluxgate.map_or(f64::NAN, |f| f.std_nt),
         samples: fluxgate.map_or(0, |f| u32::from(f.samples)),
         saturated,
-        dip_along: tilt.along,
-        dip_across: tilt.across,
+        dip_along,
+        dip_across,
+        dip_reads,
         scalar_nt,
     }))
 }

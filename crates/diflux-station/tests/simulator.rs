@@ -48,6 +48,7 @@ async fn one_observation_on_the_simulator() {
         settle_s: 1.0,
         mark_settle_s: station.mark.settle_time_s,
         fluxgate_samples: 10,
+        inclinometer_interval_s: station.instrument.inclinometer_interval_s,
         residual_sign: 1.0,
     };
     let outcome = run_sequence(
@@ -71,6 +72,17 @@ async fn one_observation_on_the_simulator() {
     }
     assert!(outcome.error.is_none(), "{:?}", outcome.error);
     let obs = outcome.observation;
+    // The inclinometer is read throughout each 1 s fluxgate reading, every 0.25 s: the first
+    // as it starts, then as the interval allows until it ends.
+    for r in obs.sets.iter().flat_map(|s| &s.readings) {
+        let reads = r.measurement.dip_reads;
+        assert!(
+            (3..=5).contains(&reads),
+            "{}: {reads} inclinometer readings in {:.2} s",
+            r.position,
+            r.measurement.duration_s
+        );
+    }
     // The mark is where it was expected: the fine scans find it in both faces.
     assert_eq!(wide_scans, 0);
     let fine = station.mark.fine_scan_steps as usize;

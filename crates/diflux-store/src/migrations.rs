@@ -20,6 +20,11 @@ pub const MIGRATIONS: &[(i64, &str, &str)] = &[
         "fluxgate_scale",
         include_str!("../../../migrations/0003_fluxgate_scale.sql"),
     ),
+    (
+        4,
+        "inclinometer_reads",
+        include_str!("../../../migrations/0004_inclinometer_reads.sql"),
+    ),
 ];
 
 pub(crate) fn migrator() -> Migrator {

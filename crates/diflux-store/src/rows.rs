@@ -93,8 +93,9 @@ pub(crate) async fn insert_reading(
     sqlx::query(
         "INSERT INTO readings (set_id, seq, position, kind, started_at, ended_at, phi_rad, \
          beta_rad, fluxgate_mean_nt, fluxgate_std_nt, fluxgate_n, dip_along_rad, dip_across_rad, \
-         tilt_a_rad, tilt_b_rad, var_orientation, var_h_x_nt, var_e_y_nt, var_z_nt, scalar_f_nt, \
-         repointed, detail) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+         inclinometer_reads, tilt_a_rad, tilt_b_rad, var_orientation, var_h_x_nt, var_e_y_nt, \
+         var_z_nt, scalar_f_nt, repointed, detail) \
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
     )
     .bind(set_id)
     .bind(seq as i64)
@@ -104,17 +105,33 @@ pub(crate) async fn insert_reading(
     .bind(format_ts(r.ended_at))
     .bind(finite(&what("phi"), r.phi_rad)?)
     .bind(finite(&what("beta"), r.beta_rad)?)
-    .bind(finite_opt(&what("fluxgate mean"), r.fluxgate.map(|f| f.mean_nt))?)
-    .bind(finite_opt(&what("fluxgate std"), r.fluxgate.map(|f| f.std_nt))?)
+    .bind(finite_opt(
+        &what("fluxgate mean"),
+        r.fluxgate.map(|f| f.mean_nt),
+    )?)
+    .bind(finite_opt(
+        &what("fluxgate std"),
+        r.fluxgate.map(|f| f.std_nt),
+    )?)
     .bind(r.fluxgate.map(|f| i64::from(f.n)))
     .bind(finite_opt(&what("dip along"), r.dip_along_rad)?)
     .bind(finite_opt(&what("dip across"), r.dip_across_rad)?)
+    .bind(r.inclinometer_reads.map(i64::from))
     .bind(finite_opt(&what("tilt A"), r.tilt_rad.map(|t| t.0))?)
     .bind(finite_opt(&what("tilt B"), r.tilt_rad.map(|t| t.1))?)
     .bind(r.variometer.map(|v| v.orientation.as_str()))
-    .bind(finite_opt(&what("variometer"), r.variometer.map(|v| v.h_x_nt))?)
-    .bind(finite_opt(&what("variometer"), r.variometer.map(|v| v.e_y_nt))?)
-    .bind(finite_opt(&what("variometer"), r.variometer.map(|v| v.z_nt))?)
+    .bind(finite_opt(
+        &what("variometer"),
+        r.variometer.map(|v| v.h_x_nt),
+    )?)
+    .bind(finite_opt(
+        &what("variometer"),
+        r.variometer.map(|v| v.e_y_nt),
+    )?)
+    .bind(finite_opt(
+        &what("variometer"),
+        r.variometer.map(|v| v.z_nt),
+    )?)
     .bind(finite_opt(&what("scalar F"), r.scalar_f_nt)?)
     .bind(r.repointed)
     .bind(r.detail.as_deref())
@@ -155,6 +172,7 @@ pub(crate) fn reading_from_row(r: &SqliteRow) -> Result<Reading> {
         fluxgate,
         dip_along_rad: col(r, "dip_along_rad")?,
         dip_across_rad: col(r, "dip_across_rad")?,
+        inclinometer_reads: col::<Option<i64>>(r, "inclinometer_reads")?.map(|n| n as u32),
         tilt_rad: tilt,
         variometer,
         scalar_f_nt: col(r, "scalar_f_nt")?,

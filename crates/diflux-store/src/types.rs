@@ -250,6 +250,9 @@ pub struct Reading {
     pub dip_along_rad: Option<f64>,
     /// Inclinometer dip across it, radians.
     pub dip_across_rad: Option<f64>,
+    /// Inclinometer readings the dips average (`None` where there are no dips, and in
+    /// readings stored before schema 4, which took one).
+    pub inclinometer_reads: Option<u32>,
     /// Tilt (A, B) used for this reading, radians.
     pub tilt_rad: Option<(f64, f64)>,
     /// Variometer values used for this reading.

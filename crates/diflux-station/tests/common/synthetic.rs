@@ -79,6 +79,7 @@ pub fn observation(config: &Config) -> Observation {
                     saturated: false,
                     dip_along: along + 5.0 * ARCSEC,
                     dip_across: across - 3.0 * ARCSEC,
+                    dip_reads: 1,
                     scalar_nt: r.scalar_nt.map(|f| f - config.pier.delta_f_nt),
                 },
             }

@@ -100,6 +100,7 @@ pub fn reading(k: usize, t0: Timestamp, orientation: VarOrientation) -> Reading 
         }),
         dip_along_rad: (!is_mark).then_some(1.9e-3),
         dip_across_rad: (!is_mark).then_some(-2.5e-3),
+        inclinometer_reads: (!is_mark).then_some(4),
         tilt_rad: (!is_mark).then_some((1.84e-3, 2.58e-3)),
         variometer: (!is_mark).then_some(VariometerSample {
             orientation,
