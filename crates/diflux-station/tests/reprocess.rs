@@ -29,20 +29,66 @@ async fn store_as_older(
     store_completed(store, config, &completed, started).await
 }
 
-#[tokio::test]
-async fn reprocessing_rebuilds_the_stored_set_exactly() {
-    let config = Config::simulated();
-    let observation = synthetic::observation(&config);
-    let variometer = synthetic::variometer;
-    let t0 = synthetic::T0;
-    let settings = ReduceSettings {
+/// How the synthetic station's sets are reduced, assuming `fluxgate_scale` where a set has no
+/// scale readings.
+fn settings(config: &Config, fluxgate_scale: f64) -> ReduceSettings {
+    ReduceSettings {
         orientation: Orientation::Hez,
         delta_f_nt: config.pier.delta_f_nt,
         limits: Limits::default(),
         quality: QualityLimits::default(),
-        fluxgate_scale: 1.0,
-    };
-    let sets = pipeline::reduce_observation(&observation, &settings, &|t| Some(variometer(t)), &[]);
+        fluxgate_scale,
+    }
+}
+
+/// Reduces `observation` with `settings` and stores it as an older reduction's, started two
+/// minutes before the synthetic reference time; its id and the reduced sets.
+async fn reduce_and_store_as_older(
+    store: &Store,
+    config: &Config,
+    observation: &diflux_sequencer::Observation,
+    settings: &ReduceSettings,
+) -> (store::ObservationId, Vec<pipeline::ReducedSet>) {
+    let variometer = |t| Some(synthetic::variometer(t));
+    let sets = pipeline::reduce_observation(observation, settings, &variometer, &[]);
+    let t0 = synthetic::T0;
+    let completed = pipeline::completed_observation(
+        observation,
+        &sets,
+        plan(),
+        settings,
+        pipeline::timestamp(t0 + 400.0),
+        400.0,
+    );
+    let id = store_as_older(store, config, completed, t0 - 120.0).await;
+    (id, sets)
+}
+
+/// The day around the synthetic reference time.
+fn around_t0() -> (jiff::Timestamp, jiff::Timestamp) {
+    (
+        pipeline::timestamp(synthetic::T0 - 86_400.0),
+        pipeline::timestamp(synthetic::T0 + 86_400.0),
+    )
+}
+
+/// The exact results of the first stored set of observation `id`, oldest first.
+async fn exact_results(store: &Store, id: store::ObservationId) -> Vec<store::SetResult> {
+    store.sets(id).await.unwrap()[0]
+        .results
+        .iter()
+        .map(|r| r.result.clone())
+        .filter(|r| r.method == "exact")
+        .collect()
+}
+
+#[tokio::test]
+async fn reprocessing_rebuilds_the_stored_set_exactly() {
+    let config = Config::simulated();
+    let observation = synthetic::observation(&config);
+    let (dir, store) = fresh_store("reprocess").await;
+    let (id, sets) =
+        reduce_and_store_as_older(&store, &config, &observation, &settings(&config, 1.0)).await;
     let first = sets[0].exact.as_ref().expect("reduces").clone();
     let got = first.baseline.unwrap().params();
     assert!(
@@ -50,19 +96,7 @@ async fn reprocessing_rebuilds_the_stored_set_exactly() {
         "{got:?}"
     );
 
-    let completed = pipeline::completed_observation(
-        &observation,
-        &sets,
-        plan(),
-        &settings,
-        pipeline::timestamp(t0 + 400.0),
-        400.0,
-    );
-    let (dir, store) = fresh_store("reprocess").await;
-    let id = store_as_older(&store, &config, completed, t0 - 120.0).await;
-
-    let from = pipeline::timestamp(t0 - 86_400.0);
-    let to = pipeline::timestamp(t0 + 86_400.0);
+    let (from, to) = around_t0();
     let summary = reprocess(&store, from, to, &config).await.unwrap();
     assert_eq!(
         (summary.sets, summary.added, summary.current),
@@ -73,14 +107,9 @@ async fn reprocessing_rebuilds_the_stored_set_exactly() {
     assert_eq!((again.added, again.current), (0, 1));
 
     let stored = store.sets(id).await.unwrap();
-    let exact: Vec<&store::SetResult> = stored[0]
-        .results
-        .iter()
-        .map(|r| &r.result)
-        .filter(|r| r.method == "exact")
-        .collect();
+    let exact = exact_results(&store, id).await;
     assert_eq!(exact.len(), 2, "old and new side by side");
-    let (old, new) = (exact[0], exact[1]);
+    let (old, new) = (&exact[0], &exact[1]);
     assert_eq!(new.algorithm_version, pipeline::ALGORITHM_VERSION);
     // The stored scalar baseline is F at the DI pier minus the scalar reading: the pier
     // difference (to the field's variation over the set).
@@ -139,40 +168,14 @@ async fn a_set_without_scale_readings_is_reprocessed_with_the_scale_value_it_was
     for set in &mut observation.sets {
         set.readings.retain(|r| !r.scale);
     }
-    let settings = ReduceSettings {
-        orientation: Orientation::Hez,
-        delta_f_nt: config.pier.delta_f_nt,
-        limits: Limits::default(),
-        quality: QualityLimits::default(),
-        fluxgate_scale: synthetic::FLUXGATE_SCALE,
-    };
-    let variometer = |t| Some(synthetic::variometer(t));
-    let sets = pipeline::reduce_observation(&observation, &settings, &variometer, &[]);
-    let t0 = synthetic::T0;
-    let completed = pipeline::completed_observation(
-        &observation,
-        &sets,
-        plan(),
-        &settings,
-        pipeline::timestamp(t0 + 400.0),
-        400.0,
-    );
     let (dir, store) = fresh_store("reprocess-known-scale").await;
-    let id = store_as_older(&store, &config, completed, t0 - 120.0).await;
-    let (from, to) = (
-        pipeline::timestamp(t0 - 86_400.0),
-        pipeline::timestamp(t0 + 86_400.0),
-    );
+    let known = settings(&config, synthetic::FLUXGATE_SCALE);
+    let (id, _) = reduce_and_store_as_older(&store, &config, &observation, &known).await;
+    let (from, to) = around_t0();
     let summary = reprocess(&store, from, to, &config).await.unwrap();
     assert_eq!((summary.sets, summary.added), (1, 1), "{summary:?}");
-    let stored = store.sets(id).await.unwrap();
-    let exact: Vec<&store::SetResult> = stored[0]
-        .results
-        .iter()
-        .map(|r| &r.result)
-        .filter(|r| r.method == "exact")
-        .collect();
-    let (old, new) = (exact[0], exact[1]);
+    let exact = exact_results(&store, id).await;
+    let (old, new) = (&exact[0], &exact[1]);
     for r in [old, new] {
         assert_eq!(r.fluxgate_scale, Some(synthetic::FLUXGATE_SCALE));
         assert_eq!(r.sigma_fluxgate_scale, None, "assumed, not measured");
