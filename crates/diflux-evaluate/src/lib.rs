@@ -497,10 +497,10 @@ async fn run_once(
         }
     };
     // The conventional zero method has no use for scale readings: its residuals are nulled.
-    if strategy == Strategy::NearZero && options.known_scale.is_none() {
-        plan.scale_offset = options.scale_offset;
-    }
     if strategy == Strategy::NearZero {
+        if options.known_scale.is_none() {
+            plan.scale_offset = options.scale_offset;
+        }
         plan.order = options.near_zero_order;
     }
     let field = truth.field_at(clock.now());

@@ -333,17 +333,26 @@ impl Sequencer {
         let m = &self.plan.mark;
         let upright = m.expected_circle;
         let inverted = m.expected_inverted.unwrap_or(m.expected_circle + PI);
-        let found = |scan: &crate::record::MarkScan| !scan.points.is_empty();
         match face {
-            Face::Upright if found(&self.observation.mark_inverted) => {
+            Face::Upright if self.found(Face::Inverted) => {
                 upright + wrap_pi(self.observation.mark_inverted.peak_circle - inverted)
             }
             Face::Upright => upright,
-            Face::Inverted if found(&self.observation.mark_upright) => {
+            Face::Inverted if self.found(Face::Upright) => {
                 inverted + wrap_pi(self.observation.mark_upright.peak_circle - upright)
             }
             Face::Inverted => inverted,
         }
+    }
+
+    /// Whether the other face than the one being scanned has been found: a face has points
+    /// once its scan runs, and a scan that finds no peak fails the sequence.
+    fn found(&self, other: Face) -> bool {
+        let scan = match other {
+            Face::Upright => &self.observation.mark_upright,
+            Face::Inverted => &self.observation.mark_inverted,
+        };
+        !scan.points.is_empty()
     }
 
     fn scan_point(&self, face: Face, stage: Stage, index: usize) -> (f64, f64) {
@@ -551,10 +560,10 @@ impl Sequencer {
             circle: fit.circle,
         });
         let other = match face {
-            Face::Upright => &self.observation.mark_inverted,
-            Face::Inverted => &self.observation.mark_upright,
+            Face::Upright => Face::Inverted,
+            Face::Inverted => Face::Upright,
         };
-        if other.points.is_empty() {
+        if !self.found(other) {
             // One face is good enough to point the positions (the line of sight's
             // collimation, which the other face removes, is far inside the fluxgate's linear
             // range).
