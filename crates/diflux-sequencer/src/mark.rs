@@ -146,13 +146,8 @@ mod tests {
     /// σ apart, centred on the expected reading, with the mark up to 1.5 σ off it and the
     /// simulated detector's noise (5 counts on a 3500-count peak over a 60-count background).
     fn noisy_fit_error(n: usize, step: f64, trials: usize) -> (f64, usize) {
-        let mut state = 0x2545_f491_4f6c_dd1d_u64;
-        let mut uniform = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = diflux_model::paper::SplitMix64::new(0x2545_f491_4f6c_dd1d);
+        let mut uniform = move || rng.next_f64();
         let (mut sum2, mut fits) = (0.0, 0);
         for _ in 0..trials {
             let centre = 3.0 * (uniform() - 0.5);
