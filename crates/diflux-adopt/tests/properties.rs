@@ -17,11 +17,16 @@ proptest! {
 
     /// A line with bounded noise and up to 10 % gross outliers is recovered, and every gross
     /// outlier is rejected, whatever the weight function or curve.
+    ///
+    /// The noise comes in pairs of opposite sign on neighbouring observations, so that it has
+    /// no local mean: an arbitrary bounded sequence may hold a run of one sign, which a local
+    /// curve rightly follows (a run of ten values near −0.45 at the start of the year moves the
+    /// spline by 0.35 there).
     #[test]
     fn line_with_outliers(
         level in -30_000.0f64..30_000.0,
         slope_per_year in -20.0f64..20.0,
-        noise in prop::collection::vec(-0.5f64..0.5, 120),
+        noise in prop::collection::vec(-0.5f64..0.5, 60),
         outliers in prop::collection::btree_set(0usize..120, 0..12),
         big in 20.0f64..1000.0,
         spline in any::<bool>(),
@@ -32,7 +37,8 @@ proptest! {
         let mut obs: Vec<Observation> = (0..120)
             .map(|i| {
                 let doy = 1.0 + 3.0 * i as f64 + 0.9;
-                Observation::at_doy(year, doy, truth(doy) + noise[i], "auto")
+                let e = if i % 2 == 0 { noise[i / 2] } else { -noise[i / 2] };
+                Observation::at_doy(year, doy, truth(doy) + e, "auto")
             })
             .collect();
         for (k, &i) in outliers.iter().enumerate() {
