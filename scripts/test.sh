@@ -19,4 +19,6 @@ if [ "${#packages[@]}" -gt 0 ]; then
 fi
 
 export SQLX_OFFLINE=true
+# A station build leaves the simulated instrument out: it must keep compiling.
+cargo check -p difluxd --no-default-features --locked
 cargo test --workspace --locked "$@"

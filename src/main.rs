@@ -38,6 +38,7 @@ enum Command {
         config: PathBuf,
     },
     /// Run the simulated instrument standalone and print where each device is.
+    #[cfg(feature = "simulator")]
     Sim {
         /// A configuration file whose `[sim]` section configures the simulator.
         #[arg(long)]
@@ -123,6 +124,11 @@ enum Command {
     ImportMagpy(commands::import_magpy::Args),
 }
 
+/// What `--simulate` says in a build without the simulated instrument.
+#[cfg(not(feature = "simulator"))]
+pub const NO_SIMULATOR: &str =
+    "this difluxd was built without the simulated instrument (cargo feature `simulator`)";
+
 /// A tokio runtime for the commands that talk to devices (two workers: the machines are small).
 pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
     Ok(tokio::runtime::Builder::new_multi_thread()
@@ -165,6 +171,7 @@ fn main() -> ExitCode {
             speed,
         }),
         Command::Probe { config } => commands::probe::run(&config),
+        #[cfg(feature = "simulator")]
         Command::Sim { config, dir } => commands::sim::run(config.as_deref(), &dir),
         Command::Paper { grid, sets, seed } => commands::paper::run(grid, sets, seed),
         Command::Export(args) => commands::export::run(&args),

@@ -4,6 +4,7 @@
 use anyhow::{Result, bail};
 use diflux_config::Config;
 use diflux_devices::DevicesConfig;
+#[cfg(feature = "simulator")]
 use diflux_sim::SimConfig;
 use std::path::Path;
 
@@ -15,6 +16,7 @@ pub struct Settings {
     /// `[devices]`, when the file has one.
     pub devices: Option<DevicesConfig>,
     /// `[sim]`, when the file has one.
+    #[cfg(feature = "simulator")]
     pub sim: Option<SimConfig>,
 }
 
@@ -39,6 +41,7 @@ fn parse_sections(config: Config, file: &str) -> Result<Settings, Problems> {
             }
         }
     };
+    #[cfg(feature = "simulator")]
     let sim = match &config.sim {
         None => None,
         Some(table) => match toml::Value::Table(table.clone()).try_into::<SimConfig>() {
@@ -59,6 +62,7 @@ fn parse_sections(config: Config, file: &str) -> Result<Settings, Problems> {
         Ok(Settings {
             config,
             devices,
+            #[cfg(feature = "simulator")]
             sim,
         })
     } else {

@@ -24,6 +24,7 @@ pub fn run(path: &Path) -> Result<()> {
                     "none ([devices] missing)"
                 }
             );
+            #[cfg(feature = "simulator")]
             if s.sim.is_some() {
                 println!("  sim       [sim] section present (used by `difluxd sim`)");
             }

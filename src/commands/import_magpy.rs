@@ -5,8 +5,8 @@ use anyhow::{Result, anyhow, bail};
 use diflux_formats::file_pattern::FilePattern;
 use diflux_formats::magpy::{ImportOptions, MarkFace, ScalarSource, VarioOrientation};
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
+use diflux_pipeline::quality::QualityLimits;
 use diflux_reports::manual;
-use diflux_station::quality::QualityLimits;
 use diflux_store::Store;
 use std::path::PathBuf;
 
@@ -160,7 +160,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut imported = Vec::new();
     for set in &sets {
         let (id, flags) = rt.block_on(manual::store(&store, set, &limits))?;
-        let mut doc = diflux_setfile::result_json(&set.exact, set.circle_offset);
+        let mut doc = diflux_formats::setfile::result_json(&set.exact, set.circle_offset);
         doc["file"] = set.file.display().to_string().into();
         doc["observation_id"] = id.into();
         doc["instrument"] = manual::MANUAL.into();

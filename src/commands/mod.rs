@@ -11,5 +11,6 @@ pub mod reduce;
 pub mod report;
 pub mod reprocess;
 pub mod run;
+#[cfg(feature = "simulator")]
 pub mod sim;
 pub mod status;

@@ -3,11 +3,10 @@
 
 use crate::settings::{self, Settings};
 use anyhow::{Context, Result, bail};
-use diflux_model::angles::{ARCSEC, DEG, wrap_pi};
+use diflux_model::angles::{ARCSEC, DEG};
 use diflux_model::{Baseline, Reduction};
 use diflux_sequencer::Note;
 use diflux_station::observation::{Outcome, Run, Station, variometer_source};
-use diflux_station::simulated::{SimulatedClock, devices_config};
 use diflux_station::{Clock, Progress, SystemClock};
 use diflux_store::{Store, Trigger};
 use std::path::{Path, PathBuf};
@@ -23,6 +22,7 @@ pub struct Options {
     /// Database file, overriding the configuration's.
     pub db: Option<PathBuf>,
     /// Simulator clock speed (instrument seconds per real second).
+    #[cfg_attr(not(feature = "simulator"), allow(dead_code))]
     pub speed: f64,
 }
 
@@ -171,60 +171,37 @@ async fn observe_real(settings: Settings, options: Options) -> Result<()> {
     let variometer = Mutex::new(variometer_source(&settings.config).map_err(anyhow::Error::msg)?);
     let clock = SystemClock;
     let outcome = observe_once(&settings, &devices, &store, &variometer, &clock).await?;
-    report(&outcome, None, &clock)
+    report(&outcome, &|_| None)
 }
 
+#[cfg(feature = "simulator")]
 async fn observe_simulated(mut settings: Settings, options: Options) -> Result<()> {
-    let mut sim_config = settings.sim.clone().unwrap_or_default();
-    sim_config.clock.speed = options.speed;
-    sim_config.endpoints.tcp_port = 0;
-    let dir = settings
-        .config
-        .variometer
-        .directory
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| PathBuf::from("difluxd-sim"));
+    use diflux_station::simulated::{SimulatedStation, simulation_dir};
     println!(
         "simulated instrument in {} (clock ×{})",
-        dir.display(),
+        simulation_dir(&settings.config).display(),
         options.speed
     );
-    let sim = diflux_sim::Simulator::start(sim_config.clone(), &dir).await?;
-    settings.config.variometer.directory = sim.devices().variometer_dir.clone();
-    let devices = diflux_devices::connect(&devices_config(
-        &sim,
-        &sim_config,
-        diflux_devices::config::ModbusVia::Rtu,
-    ))
-    .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let sim = SimulatedStation::for_station(
+        &mut settings.config,
+        settings.sim.clone(),
+        Some(options.speed),
+    )
+    .await?;
     let store = open_store(&settings, options.db.as_deref()).await?;
     let variometer = Mutex::new(variometer_source(&settings.config).map_err(anyhow::Error::msg)?);
-    let clock = SimulatedClock(sim.clock());
-    // The simulator writes today's variometer record from midnight on start: wait until it
-    // has caught up with the instrument's clock, as a station's data logger would have.
-    let limit = settings.config.variometer.max_staleness_s;
-    for _ in 0..600 {
-        let now = diflux_station::pipeline::timestamp(clock.now());
-        let latest = variometer
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .latest_sample(now, 1)
-            .ok()
-            .flatten();
-        if latest.is_some_and(|t| (now - t).as_secs_f64() < limit / 2.0) {
-            break;
-        }
-        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
-    }
-    let outcome = observe_once(&settings, &devices, &store, &variometer, &clock).await?;
+    sim.wait_for_variometer(&variometer, settings.config.variometer.max_staleness_s)
+        .await;
+    let outcome = observe_once(&settings, &sim.devices, &store, &variometer, &sim.clock).await?;
     let truth = sim.truth();
-    let result = report(&outcome, Some(&truth), &clock);
-    // Close the links before the simulator goes, so that no driver sees its devices vanish.
-    drop(devices);
+    let result = report(&outcome, &|r| against_truth(r, &truth));
     sim.shutdown();
     result
+}
+
+#[cfg(not(feature = "simulator"))]
+async fn observe_simulated(_settings: Settings, _options: Options) -> Result<()> {
+    bail!(crate::NO_SIMULATOR)
 }
 
 async fn observe_once<C: Clock>(
@@ -258,11 +235,9 @@ async fn observe_once<C: Clock>(
     Ok(station.observe(run, stop_rx, print_progress).await?)
 }
 
-fn report<C: Clock>(
-    outcome: &Outcome,
-    truth: Option<&diflux_sim::Truth>,
-    _clock: &C,
-) -> Result<()> {
+/// Prints the outcome; `vs_truth` gives a line comparing an exact result with the truth, when
+/// there is one (a simulation).
+fn report(outcome: &Outcome, vs_truth: &dyn Fn(&Reduction) -> Option<String>) -> Result<()> {
     match outcome {
         Outcome::Complete {
             id,
@@ -292,48 +267,8 @@ fn report<C: Clock>(
                 for f in &set.flags {
                     println!("  quality     FLAG {}: {}", f.code, f.message);
                 }
-                if let (Some(truth), Ok(r)) = (truth, &set.exact) {
-                    let f = truth.field_at(r.reference_time);
-                    println!(
-                        "  vs truth    D {:+.2}″  I {:+.2}″  F {:+.2} nT{}",
-                        wrap_pi(r.field.declination - f.declination) / ARCSEC,
-                        (r.field.inclination - f.inclination) / ARCSEC,
-                        r.field.intensity - f.intensity,
-                        match (
-                            r.baseline,
-                            Baseline::from(truth.baseline_at(r.reference_time))
-                        ) {
-                            (
-                                Some(Baseline::Hez { n0, d0, z0 }),
-                                Baseline::Hez {
-                                    n0: tn,
-                                    d0: td,
-                                    z0: tz,
-                                },
-                            ) => format!(
-                                "  N0 {:+.2} nT  D0 {:+.2}″  Z0 {:+.2} nT",
-                                n0 - tn,
-                                wrap_pi(d0 - td) / ARCSEC,
-                                z0 - tz
-                            ),
-                            (
-                                Some(Baseline::Xyz { x0, y0, z0 }),
-                                Baseline::Xyz {
-                                    x0: tx,
-                                    y0: ty,
-                                    z0: tz,
-                                },
-                            ) => {
-                                format!(
-                                    "  X0 {:+.2} nT  Y0 {:+.2} nT  Z0 {:+.2} nT",
-                                    x0 - tx,
-                                    y0 - ty,
-                                    z0 - tz
-                                )
-                            }
-                            _ => String::new(),
-                        }
-                    );
+                if let Some(line) = set.exact.as_ref().ok().and_then(vs_truth) {
+                    println!("  vs truth    {line}");
                 }
             }
             Ok(())
@@ -341,4 +276,54 @@ fn report<C: Clock>(
         Outcome::Failed { stage, reason } => bail!("observation failed at {stage}: {reason}"),
         Outcome::Aborted { reason } => bail!("observation aborted: {reason}"),
     }
+}
+
+/// The exact result `r` against the simulator's truth at its reference time: D, I, F and the
+/// baselines, observed minus true.
+#[cfg(feature = "simulator")]
+fn against_truth(r: &Reduction, truth: &diflux_sim::Truth) -> Option<String> {
+    use diflux_model::angles::wrap_pi;
+    let f = truth.field_at(r.reference_time);
+    let baseline = match (
+        r.baseline,
+        Baseline::from(truth.baseline_at(r.reference_time)),
+    ) {
+        (
+            Some(Baseline::Hez { n0, d0, z0 }),
+            Baseline::Hez {
+                n0: tn,
+                d0: td,
+                z0: tz,
+            },
+        ) => {
+            format!(
+                "  N0 {:+.2} nT  D0 {:+.2}″  Z0 {:+.2} nT",
+                n0 - tn,
+                wrap_pi(d0 - td) / ARCSEC,
+                z0 - tz
+            )
+        }
+        (
+            Some(Baseline::Xyz { x0, y0, z0 }),
+            Baseline::Xyz {
+                x0: tx,
+                y0: ty,
+                z0: tz,
+            },
+        ) => {
+            format!(
+                "  X0 {:+.2} nT  Y0 {:+.2} nT  Z0 {:+.2} nT",
+                x0 - tx,
+                y0 - ty,
+                z0 - tz
+            )
+        }
+        _ => String::new(),
+    };
+    Some(format!(
+        "D {:+.2}″  I {:+.2}″  F {:+.2} nT{baseline}",
+        wrap_pi(r.field.declination - f.declination) / ARCSEC,
+        (r.field.inclination - f.inclination) / ARCSEC,
+        r.field.intensity - f.intensity,
+    ))
 }

@@ -27,7 +27,7 @@ pub fn run(file: &Path, method: Option<MethodArg>) -> Result<()> {
             .with_context(|| format!("cannot read set file {}", file.display()))?;
         (text, file.display().to_string())
     };
-    let set = diflux_setfile::parse(&text).with_context(|| name.clone())?;
+    let set = diflux_formats::setfile::parse(&text).with_context(|| name.clone())?;
     let method = match (method, set.method) {
         (Some(MethodArg::Exact), _) => Method::Exact,
         (Some(MethodArg::FirstOrder), _) => Method::FirstOrder,
@@ -37,8 +37,11 @@ pub fn run(file: &Path, method: Option<MethodArg>) -> Result<()> {
     let readings = set.to_reading_set().with_context(|| name.clone())?;
     let offset = set.circle_offset().with_context(|| name.clone())?;
     let result = reduce(&readings, method)
-        .map_err(diflux_setfile::SetFileError::from)
+        .map_err(diflux_formats::setfile::SetFileError::from)
         .with_context(|| format!("{name}: the set cannot be reduced"))?;
-    println!("{}", diflux_setfile::render_result(&result, offset));
+    println!(
+        "{}",
+        diflux_formats::setfile::render_result(&result, offset)
+    );
     Ok(())
 }

@@ -22,12 +22,12 @@ pub fn run(path: &Path, db: Option<PathBuf>, from: &str, to: &str) -> Result<()>
         let store = Store::open(&db)
             .await
             .with_context(|| format!("cannot open the database {}", db.display()))?;
-        let s = diflux_station::reprocess::reprocess(&store, from, to, &settings.config).await?;
+        let s = diflux_pipeline::reprocess::reprocess(&store, from, to, &settings.config).await?;
         println!(
             "{} set(s): {} new result(s) with {}, {} already current, {} refused",
             s.sets,
             s.added,
-            diflux_station::pipeline::ALGORITHM_VERSION,
+            diflux_pipeline::ALGORITHM_VERSION,
             s.current,
             s.refused.len()
         );

@@ -5,7 +5,6 @@ use crate::settings::{self, Settings};
 use anyhow::{Context, Result};
 use diflux_station::daemon::{self, Supervisor};
 use diflux_station::observation::{Station, variometer_source};
-use diflux_station::simulated::{SimulatedClock, devices_config};
 use diflux_station::{Clock, Progress, SystemClock};
 use diflux_store::Store;
 use sd_notify::NotifyState;
@@ -122,34 +121,28 @@ async fn run_real(settings: Settings, stop: tokio::sync::watch::Receiver<bool>) 
     serve(&settings, &devices, &SystemClock, stop).await
 }
 
+#[cfg(feature = "simulator")]
 async fn run_simulated(
     mut settings: Settings,
     stop: tokio::sync::watch::Receiver<bool>,
     speed: Option<f64>,
 ) -> Result<()> {
-    let mut sim_config = settings.sim.clone().unwrap_or_default();
-    if let Some(speed) = speed {
-        sim_config.clock.speed = speed;
-    }
-    sim_config.endpoints.tcp_port = 0;
-    let dir = settings
-        .config
-        .variometer
-        .directory
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| PathBuf::from("difluxd-sim"));
-    let sim = diflux_sim::Simulator::start(sim_config.clone(), &dir).await?;
-    settings.config.variometer.directory = sim.devices().variometer_dir.clone();
-    let devices = diflux_devices::connect(&devices_config(
-        &sim,
-        &sim_config,
-        diflux_devices::config::ModbusVia::Rtu,
-    ))
-    .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let clock = SimulatedClock(sim.clock());
-    let result = serve(&settings, &devices, &clock, stop).await;
-    drop(devices);
+    let sim = diflux_station::simulated::SimulatedStation::for_station(
+        &mut settings.config,
+        settings.sim.clone(),
+        speed,
+    )
+    .await?;
+    let result = serve(&settings, &sim.devices, &sim.clock, stop).await;
     sim.shutdown();
     result
+}
+
+#[cfg(not(feature = "simulator"))]
+async fn run_simulated(
+    _settings: Settings,
+    _stop: tokio::sync::watch::Receiver<bool>,
+    _speed: Option<f64>,
+) -> Result<()> {
+    anyhow::bail!(crate::NO_SIMULATOR)
 }

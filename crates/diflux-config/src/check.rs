@@ -383,7 +383,7 @@ impl Config {
             "plan.scale_interval_days",
             interval,
             0.0,
-            crate::RECENT_DAYS as f64,
+            RECENT_DAYS as f64,
             "d",
         );
         if interval > 0.0 && offset == 0.0 {

@@ -196,7 +196,7 @@ mod tests {
     use crate::fake::*;
     use crate::traits::Tilt;
 
-    fn fake_devices() -> (Devices, std::sync::Arc<FakeFluxgate>) {
+    fn fake_devices() -> (Devices, Arc<FakeFluxgate>) {
         let axis = |m: &str, e: &str| {
             let motor = FakeMotor::new(m, Duration::from_millis(1));
             let encoder = FakeEncoder::following(e, motor.clone(), 1 << 24);

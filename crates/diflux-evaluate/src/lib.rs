@@ -12,17 +12,17 @@ pub mod stats;
 use std::path::{Path, PathBuf};
 
 use diflux_devices::config::ModbusVia;
-use diflux_devices::connect;
+
 use diflux_formats::file_pattern::FilePattern;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_pi};
 use diflux_model::{Limits, Orientation, Reduction};
+use diflux_pipeline::quality::QualityLimits;
+use diflux_pipeline::{ReduceSettings, reduce_observation};
 use diflux_sequencer::{Observation, Order, Plan, Prediction, SequenceError, Sequencer, Strategy};
-use diflux_sim::{SimConfig, Simulator};
+use diflux_sim::SimConfig;
 use diflux_station::observation::{ExpectedMark, mark_plan, park_pose};
-use diflux_station::pipeline::{ReduceSettings, reduce_observation};
-use diflux_station::quality::QualityLimits;
-use diflux_station::simulated::{SimulatedClock, devices_config};
+use diflux_station::simulated::{SimulatedStation, SimulatedStationError};
 use diflux_station::{Clock, RunSettings, axis_travel, run_sequence};
 
 /// Why a night could not be evaluated.
@@ -458,36 +458,39 @@ async fn run_once(
         "night-{:04}-{tag}-{sources:?}-{attempt}",
         night.index
     ));
-    let sim = Simulator::start(cfg.clone(), &dir)
-        .await
-        .map_err(|source| EvalError::Simulator {
+    let slew = options.slew_deg_s;
+    let sim = SimulatedStation::start(cfg.clone(), &dir, options.via, |drivers| {
+        if let Some(speed) = slew {
+            for motor in [&mut drivers.motor_azimuth, &mut drivers.motor_elevation] {
+                motor.speed_deg_s = speed;
+                motor.accel_deg_s2 = speed / 2.0;
+            }
+        }
+    })
+    .await
+    .map_err(|e| match e {
+        SimulatedStationError::Simulator(source) => EvalError::Simulator {
             night: night.index,
             source,
-        })?;
-    let mut drivers = devices_config(&sim, &cfg, options.via);
-    if let Some(speed) = options.slew_deg_s {
-        for motor in [&mut drivers.motor_azimuth, &mut drivers.motor_elevation] {
-            motor.speed_deg_s = speed;
-            motor.accel_deg_s2 = speed / 2.0;
-        }
-    }
-    let devices = connect(&drivers).map_err(|e| EvalError::Devices {
-        night: night.index,
-        message: e.to_string(),
+        },
+        SimulatedStationError::Devices(e) => EvalError::Devices {
+            night: night.index,
+            message: e.to_string(),
+        },
     })?;
+    let devices = &sim.devices;
     let truth = sim.truth();
-    let clock = SimulatedClock(sim.clock());
+    let clock = &sim.clock;
     let expected = expected_mark(&cfg);
     let mut mark = mark_plan(&diflux_config::Config::simulated().mark, expected);
     mark.azimuth = truth.mark_azimuth();
     let mut plan = Plan::with_mark(mark);
     plan.park = park_pose(expected);
     plan.strategy = strategy;
-    plan.travel = match axis_travel(&devices).await {
+    plan.travel = match axis_travel(devices).await {
         Ok(travel) => travel,
         // Like a timeout inside the sequence: the host, not the method; run again.
         Err(e) => {
-            drop(devices);
             end_night(sim, &dir);
             return Ok(Err(NightFailure {
                 device: true,
@@ -519,15 +522,14 @@ async fn run_once(
     };
     let outcome = run_sequence(
         Sequencer::new(plan, prediction),
-        &devices,
-        &clock,
+        devices,
+        clock,
         settings,
         rx,
         |_| {},
     )
     .await;
     if let Some(e) = outcome.error {
-        drop(devices);
         end_night(sim, &dir);
         return Ok(Err(NightFailure {
             device: matches!(e, SequenceError::Stopped(_)),
@@ -540,9 +542,8 @@ async fn run_once(
     // The variometer file is written every few instrument seconds: make sure it covers the
     // last reading before it is read.
     clock.sleep(5.0).await;
-    drop(devices);
     let mut variometer = Variometer::new(VariometerConfig {
-        dir: sim.devices().variometer_dir.clone(),
+        dir: sim.variometer_dir().to_path_buf(),
         pattern: FilePattern::parse("{iaga}%Y%m%dvsec.sec").unwrap(),
         iaga: cfg.variometer.iaga_code.clone(),
         gaps: GapLimits::default(),
@@ -550,7 +551,7 @@ async fn run_once(
     let cell = std::cell::RefCell::new(&mut variometer);
     let var_at = |time: f64| {
         cell.borrow_mut()
-            .vector_at(diflux_station::pipeline::timestamp(time))
+            .vector_at(diflux_pipeline::timestamp(time))
             .ok()
             .map(|v| v.vector)
     };
@@ -563,7 +564,7 @@ async fn run_once(
     };
     let reduced = reduce_observation(&obs, &settings, &var_at, &[]);
     let set = &reduced[0];
-    let against_truth = |r: &Result<Reduction, diflux_station::pipeline::SetError>| match r {
+    let against_truth = |r: &Result<Reduction, diflux_pipeline::SetError>| match r {
         Err(e) => Err(e.to_string()),
         Ok(r) => Ok(errors(r, &truth)),
     };
@@ -595,7 +596,7 @@ async fn run_once(
 }
 
 /// Stops a night's simulator and removes the files it wrote (its drivers closed first).
-fn end_night(sim: diflux_sim::SimHandle, dir: &Path) {
+fn end_night(sim: SimulatedStation, dir: &Path) {
     sim.shutdown();
     let _ = std::fs::remove_dir_all(dir);
 }

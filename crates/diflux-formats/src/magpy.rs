@@ -1,5 +1,5 @@
 //! MagPy's DI text format for manual measurements, and its conversion to a set of the reduce
-//! format v1 (`diflux_setfile::SetFile`) with every reading's position labelled.
+//! format v1 (`crate::setfile::SetFile`) with every reading's position labelled.
 //!
 //! A file has `#` header lines (`# Abs-Key: value`), `Miren:` and one line of eight mark
 //! readings, `Positions:` and one line per reading (`YYYY-MM-DD_HH:MM:SS horizontal vertical
@@ -8,10 +8,10 @@
 //! (`deg` or `gon`); vertical angles are zenith distances. The conventions of the conversion
 //! are in `docs/formats.md`.
 
+use crate::setfile::{MarkFile, MarkReadingFile, ReadingFile, SetFile, VarValues, VariometerFile};
 use crate::variometer::{VariometerError, VariometerSource};
 use diflux_model::angles::{DEG, circular_mean, wrap_pi};
 use diflux_model::{Field, Method, Orientation, Position, reduce};
-use diflux_setfile::{MarkFile, MarkReadingFile, ReadingFile, SetFile, VarValues, VariometerFile};
 use jiff::Timestamp;
 
 /// Angle unit of a file.
@@ -428,7 +428,7 @@ pub enum ImportError {
     Orientation(String),
     /// The intermediate set does not reduce.
     #[error("the set does not reduce: {0}")]
-    Reduce(#[from] diflux_setfile::SetFileError),
+    Reduce(#[from] crate::setfile::SetFileError),
     /// The model refuses the intermediate set.
     #[error("the set does not reduce: {0}")]
     Model(#[from] diflux_model::ReduceError),
@@ -714,7 +714,7 @@ pub fn to_set_file(
             });
         }
         SetFile {
-            method: Some(diflux_setfile::MethodName::Exact),
+            method: Some(crate::setfile::MethodName::Exact),
             mark: Some(mark.clone()),
             delta_f_nt: delta_f,
             variometer: Some(VariometerFile {

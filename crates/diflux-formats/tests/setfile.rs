@@ -1,11 +1,13 @@
 //! The set-file format: the shipped examples stay reducible and true, and every malformed file
 //! gets an error that names the field.
 
+use diflux_formats::setfile::{
+    MarkFile, MarkReadingFile, SetFile, SetFileError, WriteOptions, parse,
+};
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG};
 use diflux_model::paper::{SplitMix64, random_errors, synthetic_set, table3_field, table5_errors};
 use diflux_model::synthetic::synthetic_set_with_variometer;
 use diflux_model::{Baseline, Method, reduce};
-use diflux_setfile::{MarkFile, MarkReadingFile, SetFile, SetFileError, WriteOptions, parse};
 use std::path::PathBuf;
 
 fn examples_dir() -> PathBuf {
@@ -265,7 +267,7 @@ fn result_json_has_the_documented_fields() {
     let file = examples().remove(1).1;
     let set = file.to_reading_set().unwrap();
     let r = reduce(&set, Method::Exact).unwrap();
-    let v = diflux_setfile::result_json(&r, file.circle_offset().unwrap());
+    let v = diflux_formats::setfile::result_json(&r, file.circle_offset().unwrap());
     for key in [
         "D_deg",
         "I_deg",

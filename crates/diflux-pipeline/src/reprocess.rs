@@ -1,8 +1,8 @@
 //! Re-reducing stored observations from their raw readings, with the reduction of this
 //! version: results are added beside the old ones, never replacing them.
 
-use crate::pipeline::{ALGORITHM_VERSION, recent_sets, result_row, scalar_baseline, seconds};
 use crate::quality::{self, QualityLimits};
+use crate::{ALGORITHM_VERSION, recent_sets, result_row, scalar_baseline, seconds};
 use diflux_config::Config;
 use diflux_model::angles::{DEG, circular_mean, wrap_pi, wrap_tau};
 use diflux_model::{

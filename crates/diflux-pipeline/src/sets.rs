@@ -3,6 +3,7 @@
 //! the store's records.
 
 use crate::quality::{self, EarlierSet, Flag, QualityLimits};
+use diflux_config::{Config, Orientation as ConfigOrientation};
 use diflux_model::{Baseline, Limits, Method, Orientation, ReduceError, Reduction, reduce};
 use diflux_sequencer::{InputError, InputOptions, MarkScan, Observation, SetRecord, reading_set};
 use diflux_store as store;
@@ -25,6 +26,24 @@ pub struct ReduceSettings {
     pub quality: QualityLimits,
     /// The fluxgate's scale value assumed for sets without scale readings.
     pub fluxgate_scale: f64,
+}
+
+/// How a configuration has the sets of its observations reduced and judged.
+pub fn reduce_settings(config: &Config) -> ReduceSettings {
+    ReduceSettings {
+        orientation: orientation(config),
+        delta_f_nt: config.pier.delta_f_nt,
+        limits: Limits::default(),
+        quality: QualityLimits::from(&config.quality),
+        fluxgate_scale: config.instrument.fluxgate_scale,
+    }
+}
+
+fn orientation(config: &Config) -> Orientation {
+    match config.variometer.orientation {
+        ConfigOrientation::Hez => Orientation::Hez,
+        ConfigOrientation::Xyz => Orientation::Xyz,
+    }
 }
 
 /// One set after reduction.
@@ -148,7 +167,7 @@ pub fn recent_scale(recent: &[EarlierSet], now: f64, days: f64) -> Option<Recent
         .collect();
     (!measured.is_empty()).then(|| RecentScale {
         sets: measured.len(),
-        value: crate::quality::median(measured),
+        value: quality::median(measured),
     })
 }
 

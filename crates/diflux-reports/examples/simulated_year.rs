@@ -1,6 +1,6 @@
 //! Renders a simulated year of nightly baselines, adopted with a robust spline, to SVG.
 //!
-//! `cargo run -p diflux-plot --example simulated_year -- docs/example-baselines.svg`
+//! `cargo run -p diflux-reports --example simulated_year -- docs/example-baselines.svg`
 //! (without an argument the SVG goes to standard output). The fit's BLV comments are
 //! printed to standard error.
 
@@ -10,7 +10,7 @@ use diflux_adopt::calendar::unix_from_doy;
 use diflux_adopt::{
     AdoptConfig, ComponentFit, Discontinuity, Method, Observation, Smoothing, describe, fit,
 };
-use diflux_plot::{BaselinePlot, ComponentSeries, DifferenceSeries, Event, HealthSeries};
+use diflux_reports::plot::{BaselinePlot, ComponentSeries, DifferenceSeries, Event, HealthSeries};
 
 const YEAR: i32 = 2026;
 

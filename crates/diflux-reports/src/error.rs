@@ -89,7 +89,7 @@ pub enum ReportError {
     Blv(#[from] diflux_formats::blv::BlvError),
     /// The plot could not be drawn.
     #[error("cannot draw the plot: {0}")]
-    Plot(#[from] diflux_plot::PlotError),
+    Plot(#[from] crate::plot::PlotError),
     /// No observation on the night asked for.
     #[error("no observation started on {night} (UTC) in {db}")]
     NoObservation {

@@ -42,7 +42,7 @@ fn reading_delta_f(a: &Adoption, r: &Reading) -> Option<f64> {
 /// Daily mean ΔF over the readings of the fitted instrument's good sets of each day
 /// (index = day of year − 1).
 fn daily_delta_f(rows: &[SetRow], a: &Adoption, year: i16) -> Vec<Option<f64>> {
-    let start = crate::data::unix(crate::data::midnight(jiff::civil::date(year, 1, 1)));
+    let start = unix(crate::data::midnight(jiff::civil::date(year, 1, 1)));
     let days = usize::from(blv::days_in_year(year));
     let mut sums = vec![(0.0, 0usize); days];
     for row in rows.iter().filter(|r| a.is_fitted(r) && r.is_good()) {

@@ -6,12 +6,12 @@
 use std::path::Path;
 
 use diflux_formats::magpy::{self, ImportOptions, ImportReport, MagpyDi};
+use diflux_formats::setfile::{ReadingFile, SetFile};
 use diflux_formats::variometer::VariometerSource;
 use diflux_model::angles::{ARCSEC, DEG};
 use diflux_model::{Method, Orientation, Reduction, reduce};
-use diflux_setfile::{ReadingFile, SetFile};
-use diflux_station::pipeline::{recent_sets, result_row};
-use diflux_station::quality::{self, QualityLimits};
+use diflux_pipeline::quality::{self, QualityLimits};
+use diflux_pipeline::{recent_sets, result_row};
 use diflux_store as store;
 use jiff::Timestamp;
 
@@ -262,7 +262,7 @@ pub fn read(
 
 /// Stores a prepared manual set as a complete observation of instrument [`MANUAL`], its
 /// exact result judged with `limits` against the station's baselines of the
-/// [`RECENT_DAYS`](diflux_station::pipeline::RECENT_DAYS) before it (automatic and manual);
+/// [`RECENT_DAYS`](diflux_pipeline::RECENT_DAYS) before it (automatic and manual);
 /// returns its id and the quality flags. Fails (storing nothing) while another observation
 /// is running.
 pub async fn store(

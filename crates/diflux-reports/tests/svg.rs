@@ -2,7 +2,7 @@
 
 use diflux_adopt::calendar::unix_from_doy;
 use diflux_adopt::{AdoptConfig, Discontinuity, Observation, fit};
-use diflux_plot::{
+use diflux_reports::plot::{
     BaselinePlot, ComponentSeries, DifferenceSeries, Event, HealthSeries, Layout, ObservedPoint,
     PlotError, PointStatus, render_figure,
 };

@@ -3,8 +3,8 @@
 
 use crate::clock::Clock;
 use crate::observation::{Outcome, Run, Station};
-use crate::pipeline::timestamp;
 use crate::runner::Progress;
+use diflux_pipeline::timestamp;
 use diflux_schedule::{Decision, decide, missed_runs};
 use diflux_store::{self as store, DaemonState};
 use jiff::Timestamp;

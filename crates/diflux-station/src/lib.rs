@@ -1,15 +1,13 @@
 //! The station side of difluxd: carries out an observation's sequence on the instrument's
-//! devices ([`runner`]), turns its sets into reductions with the station's variometer and
-//! scalar data, judges them, and stores them.
+//! devices ([`runner`]), has its sets reduced, judged and stored by [`diflux_pipeline`] with
+//! the station's variometer and scalar data, and runs the nightly schedule ([`daemon`]).
 
 pub mod clock;
 pub mod daemon;
 pub mod observation;
-pub mod pipeline;
-pub mod quality;
-pub mod reprocess;
 pub mod runner;
 pub mod scalar;
+#[cfg(feature = "simulator")]
 pub mod simulated;
 
 pub use clock::{Clock, SystemClock};

@@ -3,15 +3,15 @@
 //! store ends with either the whole observation or an explicit failed or aborted record.
 
 use crate::clock::Clock;
-use crate::pipeline::{self, ReduceSettings, ReducedSet, timestamp};
-use crate::quality::{EarlierSet, QualityLimits};
 use crate::runner::{Progress, RunSettings, axis_travel, run_sequence};
 use crate::scalar::ScalarFiles;
-use diflux_config::{Config, Orientation as ConfigOrientation, PositionOrder, ScalarSource};
+use diflux_config::{Config, PositionOrder, ScalarSource};
 use diflux_devices::Devices;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig, unix_seconds};
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_tau};
-use diflux_model::{Field, Limits, Orientation, Position};
+use diflux_model::{Field, Position};
+use diflux_pipeline::quality::EarlierSet;
+use diflux_pipeline::{self as pipeline, ReducedSet, reduce_settings, timestamp};
 use diflux_sequencer::{
     MarkPlan, Observation, Order, Plan, Prediction, SequenceError, Sequencer, Strategy, Travel,
 };
@@ -96,17 +96,6 @@ pub fn variometer_source(config: &Config) -> Result<Variometer, String> {
     }))
 }
 
-/// How a configuration has the sets of its observations reduced and judged.
-pub fn reduce_settings(config: &Config) -> ReduceSettings {
-    ReduceSettings {
-        orientation: orientation(config),
-        delta_f_nt: config.pier.delta_f_nt,
-        limits: Limits::default(),
-        quality: QualityLimits::from(&config.quality),
-        fluxgate_scale: config.instrument.fluxgate_scale,
-    }
-}
-
 /// Raw circle readings where the mark is expected tonight (radians).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ExpectedMark {
@@ -136,13 +125,6 @@ pub fn mark_plan(mark: &diflux_config::Mark, expected: ExpectedMark) -> MarkPlan
         steps: mark.scan_steps as usize,
         // Detector levels are fractions of full scale.
         min_signal: 0.05,
-    }
-}
-
-fn orientation(config: &Config) -> Orientation {
-    match config.variometer.orientation {
-        ConfigOrientation::Hez => Orientation::Hez,
-        ConfigOrientation::Xyz => Orientation::Xyz,
     }
 }
 

@@ -2,9 +2,9 @@
 //! IAGA-2002 files of their own, read with the same reader as the variometer's, interpolated at
 //! each reading's time and checked for freshness before an observation starts.
 
-use crate::pipeline::timestamp;
 use diflux_config::{Cadence, Config, ScalarSource};
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig, VariometerError};
+use diflux_pipeline::timestamp;
 use jiff::Timestamp;
 use std::path::PathBuf;
 

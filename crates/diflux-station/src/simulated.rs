@@ -1,12 +1,17 @@
-//! The station on the built-in simulator: its clock as the station's clock, and the drivers'
-//! configuration for wherever a running simulator serves its devices.
+//! The station on the built-in simulator: one way to start a simulated instrument with the
+//! drivers connected to it, used by `observe --simulate`, `run --simulate` and the benchmark,
+//! and the simulator's clock as the station's clock.
 
 use crate::clock::Clock;
-use diflux_devices::DevicesConfig;
+use diflux_config::Config;
 use diflux_devices::config::ModbusVia;
-use diflux_sim::{SimClock, SimConfig, SimHandle};
+use diflux_devices::{ConfigError, Devices, DevicesConfig};
+use diflux_formats::variometer::Variometer;
+use diflux_sim::{SimClock, SimConfig, SimError, SimHandle, Simulator, Truth};
 use std::future::Future;
+use std::path::{Path, PathBuf};
 use std::pin::Pin;
+use std::sync::Mutex;
 use std::time::Duration;
 
 /// Instrument time of a running simulator (possibly faster than real time).
@@ -24,6 +29,125 @@ impl Clock for SimulatedClock {
     fn real_duration(&self, seconds: f64) -> Duration {
         self.0.real(seconds.max(0.0))
     }
+}
+
+/// Why the simulated station could not be started.
+#[derive(Debug, thiserror::Error)]
+pub enum SimulatedStationError {
+    /// The simulator did not start.
+    #[error(transparent)]
+    Simulator(#[from] SimError),
+    /// The drivers could not be set up for the devices the simulator serves.
+    #[error("connecting to the simulated devices: {0}")]
+    Devices(#[from] ConfigError),
+}
+
+/// A running simulated instrument with the station's drivers connected to it.
+///
+/// Fields drop in order: the drivers close before the simulator goes, so that no driver sees
+/// its devices vanish.
+pub struct SimulatedStation {
+    /// The drivers, connected to the simulator's devices.
+    pub devices: Devices,
+    /// The simulator's clock, as the station reads it.
+    pub clock: SimulatedClock,
+    /// The configuration the simulator was started with.
+    pub config: SimConfig,
+    sim: SimHandle,
+}
+
+impl SimulatedStation {
+    /// Starts the simulator `config` with its files in `dir` and connects the drivers to its
+    /// devices, the motors and encoders over `via`; `adjust` may change the drivers'
+    /// configuration before they connect (the benchmark sets slew speeds with it).
+    pub async fn start(
+        config: SimConfig,
+        dir: &Path,
+        via: ModbusVia,
+        adjust: impl FnOnce(&mut DevicesConfig),
+    ) -> Result<Self, SimulatedStationError> {
+        let sim = Simulator::start(config.clone(), dir).await?;
+        let mut drivers = devices_config(&sim, &config, via);
+        adjust(&mut drivers);
+        let devices = diflux_devices::connect(&drivers)?;
+        Ok(Self {
+            devices,
+            clock: SimulatedClock(sim.clock()),
+            config,
+            sim,
+        })
+    }
+
+    /// The station `config` on its simulator (its `[sim]` section, or the default one, at
+    /// clock `speed`), started in [`simulation_dir`]; `config`'s variometer directory is
+    /// pointed at the simulator's files.
+    pub async fn for_station(
+        config: &mut Config,
+        sim: Option<SimConfig>,
+        speed: Option<f64>,
+    ) -> Result<Self, SimulatedStationError> {
+        let mut sim = sim.unwrap_or_default();
+        if let Some(speed) = speed {
+            sim.clock.speed = speed;
+        }
+        // A free port: a second simulated station on the machine must not collide.
+        sim.endpoints.tcp_port = 0;
+        let station = Self::start(sim, &simulation_dir(config), ModbusVia::Rtu, |_| {}).await?;
+        config.variometer.directory = station.variometer_dir().to_path_buf();
+        Ok(station)
+    }
+
+    /// The simulator's true field, baselines and instrument errors.
+    pub fn truth(&self) -> Truth {
+        self.sim.truth()
+    }
+
+    /// Where the simulator writes its variometer files.
+    pub fn variometer_dir(&self) -> &Path {
+        &self.sim.devices().variometer_dir
+    }
+
+    /// The simulator's device table (where each device is served).
+    pub fn handle(&self) -> &SimHandle {
+        &self.sim
+    }
+
+    /// Waits until the simulated variometer record reaches within half of `max_staleness_s` of
+    /// the instrument's clock (the simulator writes the day's record from midnight when it
+    /// starts, as a station's data logger would already have), for at most a minute.
+    pub async fn wait_for_variometer(&self, variometer: &Mutex<Variometer>, max_staleness_s: f64) {
+        for _ in 0..600 {
+            let now = diflux_pipeline::timestamp(self.clock.now());
+            let latest = variometer
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .latest_sample(now, 1)
+                .ok()
+                .flatten();
+            if latest.is_some_and(|t| (now - t).as_secs_f64() < max_staleness_s / 2.0) {
+                return;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    }
+
+    /// Closes the drivers, then stops the simulator.
+    pub fn shutdown(self) {
+        drop(self.devices);
+        self.sim.shutdown();
+    }
+}
+
+/// The directory a simulated run of `config` writes its files in: the parent of its
+/// variometer directory, or `difluxd-sim` in the working directory when that has none.
+pub fn simulation_dir(config: &Config) -> PathBuf {
+    config
+        .variometer
+        .directory
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("difluxd-sim"))
 }
 
 /// The drivers' configuration for the devices `sim` serves (started with `config`), the

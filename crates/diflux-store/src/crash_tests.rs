@@ -13,7 +13,7 @@ use common::*;
 const CHILD_ENV: &str = "DIFLUX_STORE_CRASH_DB";
 
 /// Runs `f` to completion on a runtime of its own, for the tests that are not async.
-fn block_on<F: std::future::Future>(f: F) -> F::Output {
+fn block_on<F: Future>(f: F) -> F::Output {
     tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()

@@ -129,7 +129,7 @@ pub async fn start_ideal() -> Sim {
 pub async fn eventually<T, F, Fut>(within: Duration, mut f: F) -> Result<T, DeviceError>
 where
     F: FnMut() -> Fut,
-    Fut: std::future::Future<Output = Result<T, DeviceError>>,
+    Fut: Future<Output = Result<T, DeviceError>>,
 {
     let deadline = tokio::time::Instant::now() + within;
     loop {
@@ -145,7 +145,7 @@ where
 pub async fn failure<T, F, Fut>(within: Duration, mut f: F) -> DeviceError
 where
     F: FnMut() -> Fut,
-    Fut: std::future::Future<Output = Result<T, DeviceError>>,
+    Fut: Future<Output = Result<T, DeviceError>>,
 {
     eventually(within, || {
         let call = f();

@@ -1,6 +1,6 @@
 //! The input document and its conversion to the model's [`ReadingSet`].
 
-use crate::SetFileError;
+use super::SetFileError;
 use diflux_model::angles::{ARCSEC, DEG, wrap_tau};
 use diflux_model::{Kind, Limits, Method, Orientation, Pose, Position, Reading, ReadingSet};
 use serde::{Deserialize, Serialize};

@@ -1,16 +1,14 @@
 //! The quality limits of the configuration's `[quality]` are the ones the observation's sets
 //! are judged by.
 
-mod common;
-
-use common::stored::{fresh_store, plan, store_completed};
-use common::synthetic;
+use crate::stored::{fresh_store, plan, store_completed};
+use crate::synthetic;
 use diflux_config::{Config, SIMULATED_TOML};
 use diflux_model::Baseline;
+use diflux_pipeline as pipeline;
+use diflux_pipeline::quality::EarlierSet;
+use diflux_pipeline::reduce_settings;
 use diflux_sequencer::Observation;
-use diflux_station::observation::reduce_settings;
-use diflux_station::pipeline;
-use diflux_station::quality::EarlierSet;
 
 /// Flag codes of the synthetic set reduced with `config`'s settings, after `recent` nights.
 fn flags(config: &Config, recent: &[EarlierSet]) -> Vec<&'static str> {

@@ -1,16 +1,14 @@
 //! Raw readings stored by the pipeline rebuild the same set: reprocessing adds a result equal
 //! to the stored one, beside it.
 
-mod common;
-
-use common::stored::{fresh_store, plan, store_completed};
-use common::synthetic;
+use crate::stored::{fresh_store, plan, store_completed};
+use crate::synthetic;
 use diflux_config::Config;
 use diflux_model::angles::{ARCSEC, DEG};
 use diflux_model::{Limits, Orientation};
-use diflux_station::pipeline::{self, ReduceSettings};
-use diflux_station::quality::QualityLimits;
-use diflux_station::reprocess::reprocess;
+use diflux_pipeline::quality::QualityLimits;
+use diflux_pipeline::reprocess::reprocess;
+use diflux_pipeline::{self as pipeline, ReduceSettings};
 use diflux_store::{self as store, Store};
 
 /// Stores `completed` as an observation started at `started` whose results came from an
@@ -190,7 +188,7 @@ async fn a_set_without_scale_readings_is_reprocessed_with_the_scale_value_it_was
 async fn reprocessing_judges_a_set_against_the_nights_before_it() {
     let config = Config::simulated();
     let observation = synthetic::observation(&config);
-    let settings = diflux_station::observation::reduce_settings(&config);
+    let settings = diflux_pipeline::reduce_settings(&config);
     let sets = pipeline::reduce_observation(
         &observation,
         &settings,

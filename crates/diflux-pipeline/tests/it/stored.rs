@@ -1,7 +1,7 @@
 //! Test observations written to a database of their own, as the daemon stores them.
 
 use diflux_config::Config;
-use diflux_station::pipeline;
+use diflux_pipeline as pipeline;
 use diflux_store::{self as store, Store};
 
 /// The plan stored with each test observation (neither reprocessing nor the quality checks

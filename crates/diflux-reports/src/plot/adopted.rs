@@ -2,7 +2,7 @@
 
 use diflux_adopt::{AdoptedBaseline, Status};
 
-use crate::{ComponentSeries, DifferenceSeries, ObservedPoint, PointStatus};
+use super::{ComponentSeries, DifferenceSeries, ObservedPoint, PointStatus};
 
 /// Sampling step of the adopted-baseline line (six hours: smooth at any page width).
 const LINE_STEP: f64 = 6.0 * 3600.0;

@@ -3,17 +3,18 @@
 //! measurements), automatic-minus-manual differences, and the instrument's health
 //! (S0, δ·H, ε·Z).
 //!
-//! Input is plain data ([`BaselinePlot`]); output is the SVG document as a string. Times are
-//! Unix seconds (UTC).
-
-#![warn(missing_docs)]
+//! The figure's input is plain data ([`BaselinePlot`], filled from stored rows by
+//! [`baseline_plot`]); its output is the SVG document as a string. Times are Unix seconds
+//! (UTC).
 
 mod adopted;
 mod axis;
 mod render;
+mod series;
 mod svg;
 
-pub use crate::render::{Layout, render_figure};
+pub use render::{Layout, render_figure};
+pub use series::{baseline_plot, svg};
 
 /// What happened to an observed baseline value (drawn differently for each).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

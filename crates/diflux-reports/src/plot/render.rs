@@ -3,9 +3,9 @@
 use std::collections::HashSet;
 use std::fmt::Write;
 
-use crate::axis::{self, TimeTick, ValueTicks};
-use crate::svg::{Doc, esc, n};
-use crate::{Figure, Glyph, Panel, PlotError, Series};
+use super::axis::{self, TimeTick, ValueTicks};
+use super::svg::{Doc, esc, n};
+use super::{Figure, Glyph, Panel, PlotError, Series};
 
 /// Page geometry in SVG user units (pixels).
 #[derive(Debug, Clone, PartialEq)]

@@ -2,7 +2,7 @@
 //! with the adopted baseline, manual measurements beside them and their differences, and the
 //! instrument's health (S0, δ·H, ε·Z).
 
-use diflux_plot::{BaselinePlot, ComponentSeries, DifferenceSeries, Event, HealthSeries};
+use super::{BaselinePlot, ComponentSeries, DifferenceSeries, Event, HealthSeries};
 
 use crate::ReportError;
 use crate::adoption::Adoption;

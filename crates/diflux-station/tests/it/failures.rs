@@ -1,15 +1,13 @@
 //! A device that does not answer, missing variometer data and a stalled motor each end in a
 //! clear message and a recorded failed attempt, never in a stored baseline.
 
-mod common;
-
-use common::{attempt, config_for, nothing_stored};
+use crate::support::{attempt, config_for, nothing_stored};
 use diflux_station::observation::Outcome;
 use diflux_store::Status;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_silent_device_fails_the_pre_check() {
-    let bench = common::start("silent", 20.0).await;
+    let bench = crate::support::start("silent", 20.0).await;
     bench.sim.faults().disappear(diflux_sim::Port::Fluxgate);
     let config = config_for(&bench);
     let (outcome, store) = attempt(&bench, &config, "silent.sqlite").await;
@@ -25,7 +23,7 @@ async fn a_silent_device_fails_the_pre_check() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn missing_variometer_data_fails_the_pre_check() {
-    let bench = common::start("novario", 20.0).await;
+    let bench = crate::support::start("novario", 20.0).await;
     let mut config = config_for(&bench);
     config.variometer.directory = bench.dir.path().join("empty");
     std::fs::create_dir_all(&config.variometer.directory).unwrap();
@@ -42,7 +40,7 @@ async fn missing_variometer_data_fails_the_pre_check() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stalled_motor_fails_the_observation_and_stores_no_baseline() {
-    let bench = common::start("stall", 20.0).await;
+    let bench = crate::support::start("stall", 20.0).await;
     bench.sim.faults().motor_stall(diflux_sim::AxisId::Azimuth);
     let config = config_for(&bench);
     let (outcome, store) = attempt(&bench, &config, "stall.sqlite").await;

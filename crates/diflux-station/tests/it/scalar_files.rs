@@ -2,13 +2,11 @@
 //! Missing, stale or interrupted files end in a clear message naming the file and the time and
 //! a recorded failed attempt, never in a stored baseline.
 
-mod common;
-
-use common::{attempt, config_for, nothing_stored};
+use crate::support::{attempt, config_for, nothing_stored};
 use diflux_config::{Cadence, Config, FilePattern, Scalar, ScalarSource};
 use diflux_formats::iaga2002::{self, Header, IagaFile, Sample, Value};
+use diflux_pipeline::timestamp;
 use diflux_station::observation::Outcome;
-use diflux_station::pipeline::timestamp;
 use diflux_store::{ReadingKind, Status};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -87,7 +85,7 @@ fn write_scalar_files(
 
 /// The bench's station with F from the files in `dir`.
 fn with_scalar_files(
-    bench: &common::Bench,
+    bench: &crate::support::Bench,
     dir: &Path,
     cadence: Cadence,
     file_pattern: Option<&str>,
@@ -112,7 +110,7 @@ fn file_for(pattern: &str, t: f64) -> PathBuf {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_reading_takes_its_f_from_the_scalar_files() {
-    let bench = common::start("scalar-files", 20.0).await;
+    let bench = crate::support::start("scalar-files", 20.0).await;
     let truth = bench.sim.truth();
     let start = bench.sim.clock().now_s();
     // The files read this much more than the magnetometer on the device bus, so that F from
@@ -220,7 +218,7 @@ async fn every_reading_takes_its_f_from_the_scalar_files() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_missing_or_stale_scalar_file_fails_the_pre_check() {
-    let bench = common::start("scalar-missing", 20.0).await;
+    let bench = crate::support::start("scalar-missing", 20.0).await;
     let dir = bench.dir.path().join("scalar-files");
     std::fs::create_dir_all(&dir).unwrap();
     let pattern = "{iaga}%Y%m%dpsec.sec";
@@ -260,7 +258,7 @@ async fn a_missing_or_stale_scalar_file_fails_the_pre_check() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_gap_in_the_scalar_files_fails_the_observation_and_stores_no_baseline() {
-    let bench = common::start("scalar-gap", 20.0).await;
+    let bench = crate::support::start("scalar-gap", 20.0).await;
     let truth = bench.sim.truth();
     let now = bench.sim.clock().now_s();
     let dir = bench.dir.path().join("scalar-files");

@@ -1,7 +1,5 @@
 //! Observations on the simulated instrument over the real protocol links.
 
-mod common;
-
 use diflux_config::Config;
 use diflux_formats::file_pattern::FilePattern;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
@@ -13,7 +11,7 @@ use diflux_station::{Clock, Progress, RunSettings, axis_travel, run_sequence};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_observation_on_the_simulator() {
-    let bench = common::start("observation", 20.0).await;
+    let bench = crate::support::start("observation", 20.0).await;
     let (sim, devices) = (&bench.sim, &bench.devices);
     let t = sim.devices();
     let truth = sim.truth();
@@ -107,7 +105,7 @@ async fn one_observation_on_the_simulator() {
     let var_at = |time: f64| {
         variometer
             .borrow_mut()
-            .vector_at(diflux_station::pipeline::timestamp(time))
+            .vector_at(diflux_pipeline::timestamp(time))
             .ok()
             .map(|v| v.vector)
     };
@@ -172,15 +170,15 @@ async fn a_measured_scale_value_stands_for_the_configured_days() {
     // The first observation has no measured scale value to go by and takes its scale
     // readings; the next one, within plan.scale_interval_days, takes none and is reduced with
     // the value the first measured.
-    let bench = common::start("scale-interval", 20.0).await;
-    let mut config = common::config_for(&bench);
+    let bench = crate::support::start("scale-interval", 20.0).await;
+    let mut config = crate::support::config_for(&bench);
     config.plan.sets_per_observation = 1;
     config.plan.scale_interval_days = 7.0;
     let id_of = |outcome: &Outcome| match outcome {
         Outcome::Complete { id, .. } => *id,
         other => panic!("not complete: {other:?}"),
     };
-    let (first, store) = common::attempt(&bench, &config, "scale.sqlite").await;
+    let (first, store) = crate::support::attempt(&bench, &config, "scale.sqlite").await;
     let measured = scale_of(&store, id_of(&first)).await;
     let [(2, Some(k), Some(sigma))] = measured[..] else {
         panic!("first observation: {measured:?}");
@@ -191,7 +189,7 @@ async fn a_measured_scale_value_stands_for_the_configured_days() {
     );
     store.close().await;
 
-    let (second, store) = common::attempt(&bench, &config, "scale.sqlite").await;
+    let (second, store) = crate::support::attempt(&bench, &config, "scale.sqlite").await;
     let known = scale_of(&store, id_of(&second)).await;
     assert_eq!(known, [(0, Some(k), None)], "second observation");
     store.close().await;

@@ -1,11 +1,4 @@
-//! A simulator and the drivers connected to it, recorded observations without an instrument
-//! ([`synthetic`]) and databases holding them ([`stored`]), for the station's integration
-//! tests.
-
-#![allow(dead_code)]
-
-pub mod stored;
-pub mod synthetic;
+//! A simulator and the drivers connected to it, for the station's integration tests.
 
 use diflux_config::Config;
 use diflux_devices::config::ModbusVia;
