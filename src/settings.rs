@@ -1,97 +1,99 @@
-//! The daemon's one configuration file, with the sections other crates own (`[devices]`,
-//! `[sim]`) parsed by their owners, every problem reported at once.
+//! The daemon's one configuration file, composed: the file is parsed once and each section
+//! is handed to its owner (`diflux-config` for the daemon's own sections, `diflux-devices`
+//! for `[devices]`, `diflux-sim` for `[sim]`), and every owner's problems are reported
+//! together.
+
+use std::path::Path;
 
 use anyhow::{Result, bail};
 use diflux_config::Config;
 use diflux_devices::DevicesConfig;
 #[cfg(feature = "simulator")]
 use diflux_sim::SimConfig;
-use std::path::Path;
+use diflux_toml::{ConfigError, Document, read_file};
 
-/// A configuration with every section parsed.
+/// A configuration with every section parsed and checked.
 #[derive(Debug, Clone)]
 pub struct Settings {
     /// The daemon's own sections.
     pub config: Config,
-    /// `[devices]`, when the file has one.
+    /// The drivers' section, when the file has a `[devices]` with keys in it.
     pub devices: Option<DevicesConfig>,
-    /// `[sim]`, when the file has one.
+    /// The simulator's section, when the file has a `[sim]` (empty for every default).
     #[cfg(feature = "simulator")]
     pub sim: Option<SimConfig>,
 }
 
-/// Every problem of a configuration, one line each, naming the key.
-pub type Problems = Vec<String>;
+/// The checks a configuration goes through besides its values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Checks {
+    /// The values only: the file may be meant for another machine.
+    Values,
+    /// The values, and that the directories it names exist on this machine.
+    ValuesAndPaths,
+}
 
-fn parse_sections(config: Config, file: &str) -> Result<Settings, Problems> {
-    let mut problems = Problems::new();
-    let devices = if config.devices.is_empty() {
-        None
-    } else {
-        match DevicesConfig::from_toml_section(config.source_text())
-            .and_then(|d| d.validate().map(|()| d))
-        {
-            Ok(d) => Some(d),
-            Err(e) => {
-                problems.extend(
-                    e.0.iter()
-                        .map(|i| format!("{file}: {}: {}", i.path, i.message)),
-                );
-                None
-            }
+impl Settings {
+    /// Parses `text` once, hands each section to its owner and returns every owner's
+    /// problems together.
+    fn from_toml(text: &str, checks: Checks) -> Result<Settings, ConfigError> {
+        let document = Document::parse(text)?;
+        let mut problems = ConfigError::default();
+        let config = problems.gather(Config::from_document(&document));
+        if let (Checks::ValuesAndPaths, Some(config)) = (checks, &config) {
+            problems.gather(document.root().finish(config.check_paths()));
         }
-    };
-    #[cfg(feature = "simulator")]
-    let sim = match &config.sim {
-        None => None,
-        Some(table) => match toml::Value::Table(table.clone()).try_into::<SimConfig>() {
-            Ok(s) => match s.validate() {
-                Ok(()) => Some(s),
-                Err(e) => {
-                    problems.push(format!("{file}: sim: {e}"));
-                    None
-                }
-            },
-            Err(e) => {
-                problems.push(format!("{file}: sim: {}", e.to_string().trim_end()));
-                None
-            }
-        },
-    };
-    if problems.is_empty() {
-        Ok(Settings {
-            config,
-            devices,
-            #[cfg(feature = "simulator")]
-            sim,
-        })
-    } else {
-        Err(problems)
+        // An empty `[devices]` is no devices, as an absent one is.
+        let devices = document
+            .section(diflux_devices::config::SECTION)
+            .filter(|section| !section.is_empty())
+            .and_then(|section| problems.gather(DevicesConfig::from_section(&section)));
+        #[cfg(feature = "simulator")]
+        let sim = document
+            .section(diflux_sim::config::SECTION)
+            .and_then(|section| problems.gather(SimConfig::from_section(&section)));
+        match config {
+            Some(config) if problems.is_empty() => Ok(Settings {
+                config,
+                devices,
+                #[cfg(feature = "simulator")]
+                sim,
+            }),
+            _ => Err(problems),
+        }
     }
 }
 
-/// Reads and checks the file at `path`; every problem is returned.
-pub fn load(path: &Path) -> Result<Settings, Problems> {
-    let file = path.display().to_string();
-    let config = Config::load(path).map_err(|e| {
-        e.errors
-            .iter()
-            .map(|x| format!("{file}: {x}"))
-            .collect::<Problems>()
-    })?;
-    parse_sections(config, &file)
+fn read(path: &Path, checks: Checks) -> Result<Settings, ConfigError> {
+    let text = read_file(path)?;
+    Settings::from_toml(&text, checks).map_err(|e| e.in_file(path))
 }
 
-/// The built-in simulated station.
+/// Reads and checks the file at `path`; every problem is returned, each naming the file.
+pub fn load(path: &Path) -> Result<Settings, ConfigError> {
+    read(path, Checks::Values)
+}
+
+/// Reads and checks the file at `path` as [`load`] does, and also that the directories it
+/// names exist on this machine: what `difluxd check-config` reports.
+pub fn load_checked(path: &Path) -> Result<Settings, ConfigError> {
+    read(path, Checks::ValuesAndPaths)
+}
+
+/// Returns the built-in simulated station.
 pub fn simulated() -> Settings {
-    parse_sections(Config::simulated(), "built-in config/simulated.toml")
-        .unwrap_or_else(|p| panic!("the built-in configuration is invalid:\n{}", p.join("\n")))
+    Settings::from_toml(diflux_config::SIMULATED_TOML, Checks::Values).unwrap_or_else(|e| {
+        panic!("the built-in configuration config/simulated.toml is invalid:\n{e}")
+    })
 }
 
-/// Loads `path` or fails with every problem listed.
+/// Loads `path`, or fails with every problem listed.
 pub fn load_or_fail(path: &Path) -> Result<Settings> {
     match load(path) {
-        Ok(s) => Ok(s),
-        Err(problems) => bail!("invalid configuration:\n  {}", problems.join("\n  ")),
+        Ok(settings) => Ok(settings),
+        Err(problems) => bail!(
+            "invalid configuration:\n  {}",
+            problems.to_string().replace('\n', "\n  ")
+        ),
     }
 }

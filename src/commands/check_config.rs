@@ -1,12 +1,14 @@
-//! `difluxd check-config`: every problem of a configuration file, or "ok".
+//! `difluxd check-config`: every problem of a configuration file, or "ok" with a summary.
 
 use crate::settings;
 use anyhow::{Result, bail};
 use std::path::Path;
 
-/// Checks the file; prints a summary when it is usable.
+/// Checks the file's values, and that the directories it names exist on this machine;
+/// prints a summary when it is usable, and otherwise every problem, each naming its key and
+/// line.
 pub fn run(path: &Path) -> Result<()> {
-    match settings::load(path) {
+    match settings::load_checked(path) {
         Ok(s) => {
             let c = &s.config;
             println!("{}: ok", path.display());
@@ -31,10 +33,8 @@ pub fn run(path: &Path) -> Result<()> {
             Ok(())
         }
         Err(problems) => {
-            for p in &problems {
-                eprintln!("{p}");
-            }
-            bail!("{} problem(s) in {}", problems.len(), path.display())
+            eprintln!("{problems}");
+            bail!("{} problem(s) in {}", problems.issues.len(), path.display())
         }
     }
 }

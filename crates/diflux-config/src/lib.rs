@@ -1,34 +1,33 @@
-//! The station daemon's configuration: one TOML file, strictly parsed, then checked.
+//! The station daemon's own sections of its one TOML file, strictly parsed, then checked.
+//!
+//! The file is parsed once into a [`Document`]; each section has one owner that deserialises
+//! it from there. This crate owns the daemon's sections (`[station]`, `[instrument]`,
+//! `[schedule]`, ...); `[devices]` belongs to `diflux-devices` and `[sim]` to `diflux-sim`,
+//! which report their own problems in the same form. The binary composes the three.
 //!
 //! Parsing is strict: every table rejects unknown keys and every value has one type, so a
-//! typo is an error, never a silently ignored setting. The structural pass (TOML syntax,
-//! unknown keys, wrong types, missing keys) stops at its first problem; the semantic pass
+//! typo is an error, never a silently ignored setting. The structural pass (unknown keys,
+//! wrong types, missing keys) stops at its first problem; the semantic pass
 //! ([`Config::check`]) then reports every value out of range, every bad schedule expression and
-//! every inconsistency at once. Each [`ConfigError`] names the key path and the reason, and the
-//! line and column when the key is in the file.
-//!
-//! Two sections belong to other crates and are kept here as raw TOML tables: `[devices]`
-//! (deserialised by the device drivers' own configuration type) and `[sim]` (by the
-//! simulator's). They are carried verbatim, so their owners report their own errors.
+//! every inconsistency at once. Each [`Issue`] names the key path and the reason, and the line
+//! and column when the key is in the file.
 //!
 //! Units are part of every key name (`_deg`, `_arcmin`, `_arcsec`, `_nt`, `_s`, `_min`).
 //! The reference of every key is `docs/configuration.md`.
 
 mod check;
 pub mod defaults;
-mod error;
+mod sections;
 
-use std::path::{Path, PathBuf};
-
-use diflux_schedule::{
-    CronExpr, DisturbanceAction, DisturbancePolicy, MissedRunPolicy, RetryPolicy, Schedule,
-};
+use diflux_schedule::{DisturbancePolicy, MissedRunPolicy, RetryPolicy, Schedule};
 use jiff::SignedDuration;
 use jiff::tz::TimeZone;
+use serde::de::IgnoredAny;
 use serde::{Deserialize, Serialize};
 
 pub use diflux_formats::file_pattern::{FilePattern, PatternError};
-pub use error::{ConfigError, ConfigErrors};
+pub use diflux_toml::{ConfigError, Document, Issue, Location};
+pub use sections::*;
 
 /// The built-in simulated station, as shipped in `config/simulated.toml`.
 pub const SIMULATED_TOML: &str = include_str!("../../../config/simulated.toml");
@@ -37,17 +36,17 @@ pub const SIMULATED_TOML: &str = include_str!("../../../config/simulated.toml");
 /// judged against, and the longest `plan.scale_interval_days`.
 pub const RECENT_DAYS: i64 = 14;
 
-/// The whole daemon configuration (one TOML file).
+/// The daemon's own sections of the configuration file, and the text they were parsed from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
-    /// Station metadata.
+    /// The station's name, code, position and time zone.
     pub station: Station,
-    /// Constants of the DI-flux instrument.
+    /// The constants of the DI-flux instrument.
     pub instrument: Instrument,
     /// The azimuth mark.
     pub mark: Mark,
-    /// Difference between the DI pier and the scalar magnetometer's pier.
+    /// The difference between the DI pier and the scalar magnetometer's pier.
     pub pier: Pier,
     /// The station's variometer files.
     pub variometer: Variometer,
@@ -57,506 +56,85 @@ pub struct Config {
     pub schedule: ScheduleConfig,
     /// What one observation consists of.
     pub plan: Plan,
-    /// Limits of the quality checks of every reduced set.
+    /// The limits of the quality checks of every reduced set.
     #[serde(default)]
     pub quality: Quality,
     /// The SQLite database.
     #[serde(default)]
     pub database: Database,
-    /// Log output.
+    /// The log output.
     #[serde(default)]
     pub logging: Logging,
-    /// Device drivers' section, kept raw: deserialised by the drivers' own configuration type.
-    #[serde(default)]
-    pub devices: toml::Table,
-    /// Simulator's section, kept raw: deserialised by the simulator's own configuration type.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sim: Option<toml::Table>,
+    /// `[devices]` belongs to `diflux-devices`; it is named here only so that the file may
+    /// have it.
+    #[serde(default, skip_serializing)]
+    devices: Option<IgnoredAny>,
+    /// `[sim]` belongs to `diflux-sim`; it is named here only so that the file may have it.
+    #[serde(default, skip_serializing)]
+    sim: Option<IgnoredAny>,
     /// The text this configuration was parsed from (stored with every observation).
     #[serde(skip)]
     source_text: String,
 }
 
-/// Station metadata (also written into exported files).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Station {
-    /// Station name as in IAGA-2002 headers (at most 45 characters).
-    pub name: String,
-    /// Three-letter IAGA code, upper case.
-    pub iaga_code: String,
-    /// Geodetic latitude, degrees north.
-    pub latitude_deg: f64,
-    /// Geodetic longitude, degrees east.
-    pub longitude_deg: f64,
-    /// Elevation above sea level, metres.
-    pub elevation_m: f64,
-    /// IANA time zone of the station; schedule times are local times in this zone.
-    pub timezone: String,
-}
-
-/// Constants of the DI-flux instrument.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Instrument {
-    /// Largest |residual| (nT) the fluxgate electronics measure linearly; beyond it, re-point.
-    pub fluxgate_linear_range_nt: f64,
-    /// Sign of the fluxgate output for a field along the sensor's positive axis: +1 or −1,
-    /// fixed by how the probe is wired and mounted. The only sign applied to the readings.
-    pub residual_sign: i64,
-    /// Wait after a move to a D or I position before the fluxgate reading, seconds.
-    #[serde(default = "defaults::settle_time_s")]
-    pub settle_time_s: f64,
-    /// Largest acceptable tilt of the vertical axis, arcseconds.
-    pub max_tilt_arcsec: f64,
-    /// Time between the inclinometer readings taken throughout each fluxgate reading, whose
-    /// mean is the reading's dips, seconds.
-    #[serde(default = "defaults::inclinometer_interval_s")]
-    pub inclinometer_interval_s: f64,
-    /// Half-width of the band around the predicted null within which a stop is accepted,
-    /// arcminutes.
-    #[serde(default = "defaults::stop_band_arcmin")]
-    pub stop_band_arcmin: f64,
-    /// Scale value of the fluxgate (output per nT along its axis), assumed for sets without
-    /// scale readings: 1, or the value of a calibration.
-    #[serde(default = "defaults::fluxgate_scale")]
-    pub fluxgate_scale: f64,
-}
-
-/// The azimuth mark and how it is found.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Mark {
-    /// True (geographic) azimuth of the mark from the DI pier, degrees clockwise from north.
-    pub azimuth_deg: f64,
-    /// Total width of the laser scan across the mark, arcminutes.
-    #[serde(default = "defaults::scan_width_arcmin")]
-    pub scan_width_arcmin: f64,
-    /// Number of laser readings across the scan.
-    #[serde(default = "defaults::scan_steps")]
-    pub scan_steps: u32,
-    /// Total width of the fine scan around the expected reading, arcminutes; the wide scan
-    /// (`scan_width_arcmin`) follows only when it shows no peak.
-    #[serde(default = "defaults::fine_scan_width_arcmin")]
-    pub fine_scan_width_arcmin: f64,
-    /// Number of laser readings across the fine scan.
-    #[serde(default = "defaults::fine_scan_steps")]
-    pub fine_scan_steps: u32,
-    /// Wait after each mark-scan move before the laser reading, seconds (the laser needs only
-    /// the pointing still, not the fluxgate's `instrument.settle_time_s`).
-    #[serde(default = "defaults::mark_settle_time_s")]
-    pub settle_time_s: f64,
-    /// Raw azimuth circle reading (degrees) at which the upright line of sight points at the
-    /// mark, as found at installation; used for the very first night, later nights scan
-    /// around the last night's mark reading.
-    #[serde(default)]
-    pub expected_circle_deg: Option<f64>,
-}
-
-/// The pier difference: F at the DI pier = F from the scalar magnetometer + `delta_f_nt`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Pier {
-    /// ΔF, nT, added to the scalar magnetometer's F (never to stored raw values).
-    pub delta_f_nt: f64,
-}
-
-/// Orientation of the variometer's three components.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Orientation {
-    /// H (magnetic north), E (magnetic east), Z (down).
-    #[serde(rename = "HEZ")]
-    Hez,
-    /// X (geographic north), Y (geographic east), Z (down).
-    #[serde(rename = "XYZ")]
-    Xyz,
-}
-
-/// Sampling interval of an IAGA-2002 data file.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Cadence {
-    /// One value per second (`.sec` files).
-    Second,
-    /// One value per minute (`.min` files).
-    Minute,
-}
-
-impl Cadence {
-    /// The conventional IAGA-2002 daily file name pattern for this cadence.
-    pub fn default_pattern(self) -> &'static str {
-        match self {
-            Cadence::Second => "{iaga}%Y%m%dvsec.sec",
-            Cadence::Minute => "{iaga}%Y%m%dvmin.min",
-        }
-    }
-
-    /// The sampling interval.
-    pub fn interval(self) -> SignedDuration {
-        match self {
-            Cadence::Second => SignedDuration::from_secs(1),
-            Cadence::Minute => SignedDuration::from_mins(1),
-        }
-    }
-}
-
-/// The station's variometer, read from daily IAGA-2002 files.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Variometer {
-    /// Directory holding the daily files.
-    pub directory: PathBuf,
-    /// Component orientation of the sensor.
-    pub orientation: Orientation,
-    /// File name pattern (see [`FilePattern`]); default from the cadence.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub file_pattern: Option<String>,
-    /// Sampling interval of the files.
-    pub cadence: Cadence,
-    /// The newest sample may be at most this old when an observation starts, seconds.
-    #[serde(default = "defaults::max_staleness_s")]
-    pub max_staleness_s: f64,
-}
-
-impl Variometer {
-    /// The file name pattern in force (configured, or the cadence's default).
-    pub fn pattern(&self) -> Result<FilePattern, PatternError> {
-        FilePattern::parse(
-            self.file_pattern
-                .as_deref()
-                .unwrap_or(self.cadence.default_pattern()),
-        )
-    }
-}
-
-/// Where absolute F comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ScalarSource {
-    /// The scalar magnetometer among the devices, read during the observation.
-    Device,
-    /// The F column of the variometer's own IAGA-2002 files.
-    Variometer,
-    /// Separate IAGA-2002 files (`directory`, `cadence`, `file_pattern` of this section).
-    Files,
-}
-
-/// The scalar (F) source.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Scalar {
-    /// Which source.
-    pub source: ScalarSource,
-    /// Directory of the scalar files (only with `source = "files"`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub directory: Option<PathBuf>,
-    /// File name pattern (only with `source = "files"`; default from the cadence).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub file_pattern: Option<String>,
-    /// Sampling interval (only with `source = "files"`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub cadence: Option<Cadence>,
-    /// The newest F value may be at most this old when an observation starts, seconds.
-    #[serde(default = "defaults::max_staleness_s")]
-    pub max_staleness_s: f64,
-}
-
-impl Scalar {
-    /// The file name pattern in force for files of `cadence` (configured, or the cadence's
-    /// default).
-    pub fn pattern(&self, cadence: Cadence) -> Result<FilePattern, PatternError> {
-        FilePattern::parse(
-            self.file_pattern
-                .as_deref()
-                .unwrap_or(cadence.default_pattern()),
-        )
-    }
-}
-
-/// Limits of the quality checks: a reduced set beyond one is stored flagged, never silently
-/// as good.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Quality {
-    /// Largest fluxgate residual RMS of the exact fit, nT.
-    #[serde(default = "defaults::max_residual_rms_nt")]
-    pub max_residual_rms_nt: f64,
-    /// Largest difference between the sensor offset S0 of the D half and of the I half, nT.
-    #[serde(default = "defaults::max_offset_difference_nt")]
-    pub max_offset_difference_nt: f64,
-    /// Largest difference between ε·Z of the D half and of the I half, nT.
-    #[serde(default = "defaults::max_epsilon_z_difference_nt")]
-    pub max_epsilon_z_difference_nt: f64,
-    /// Largest departure of a baseline from the median of the last fortnight's, nT (D0 as
-    /// D0·H).
-    #[serde(default = "defaults::max_baseline_jump_nt")]
-    pub max_baseline_jump_nt: f64,
-    /// Largest difference between the fluxgate scale values the set's scale readings give one
-    /// by one, and of the set's from recent sets' median (0.001 = 0.1 %).
-    #[serde(default = "defaults::max_scale_difference")]
-    pub max_scale_difference: f64,
-}
-
-impl Default for Quality {
-    fn default() -> Self {
-        Quality {
-            max_residual_rms_nt: defaults::max_residual_rms_nt(),
-            max_offset_difference_nt: defaults::max_offset_difference_nt(),
-            max_epsilon_z_difference_nt: defaults::max_epsilon_z_difference_nt(),
-            max_baseline_jump_nt: defaults::max_baseline_jump_nt(),
-            max_scale_difference: defaults::max_scale_difference(),
-        }
-    }
-}
-
-/// When observations run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ScheduleConfig {
-    /// Cron-like expressions (or `HH:MM`) in the station's local time.
-    pub times: Vec<String>,
-    /// Wait after a failed attempt before retrying, minutes.
-    #[serde(default = "defaults::retry_interval_min")]
-    pub retry_interval_min: u32,
-    /// Retries must start within this many minutes of the scheduled time.
-    #[serde(default = "defaults::retry_window_min")]
-    pub retry_window_min: u32,
-    /// Attempts per scheduled run, the first included.
-    #[serde(default = "defaults::max_attempts")]
-    pub max_attempts: u32,
-    /// What to do with runs missed while the daemon was down.
-    #[serde(default = "defaults::missed")]
-    pub missed: MissedRunPolicy,
-    /// A missed run is still started if the daemon is back within this many minutes.
-    #[serde(default = "defaults::missed_window_min")]
-    pub missed_window_min: u32,
-    /// The disturbance rule.
-    #[serde(default)]
-    pub disturbance: Disturbance,
-}
-
-/// Skipping or postponing observations in a disturbed field.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Disturbance {
-    /// `off`, `skip` or `postpone`.
-    #[serde(default = "defaults::disturbance_action")]
-    pub action: DisturbanceAction,
-    /// Largest peak-to-peak range of any variometer component over the window, nT.
-    #[serde(default = "defaults::disturbance_threshold_nt")]
-    pub threshold_nt: f64,
-    /// Length of the window before the start that the activity figure covers, minutes.
-    #[serde(default = "defaults::disturbance_window_min")]
-    pub window_min: u32,
-    /// Wait between looks when postponing, minutes.
-    #[serde(default = "defaults::postpone_step_min")]
-    pub postpone_step_min: u32,
-    /// Never start later than this after the scheduled time, minutes; then skip.
-    #[serde(default = "defaults::postpone_max_min")]
-    pub postpone_max_min: u32,
-}
-
-impl Default for Disturbance {
-    fn default() -> Self {
-        Disturbance {
-            action: defaults::disturbance_action(),
-            threshold_nt: defaults::disturbance_threshold_nt(),
-            window_min: defaults::disturbance_window_min(),
-            postpone_step_min: defaults::postpone_step_min(),
-            postpone_max_min: defaults::postpone_max_min(),
-        }
-    }
-}
-
-/// What one observation consists of.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Plan {
-    /// Complete sets (mark, four D, four I positions) per observation.
-    #[serde(default = "defaults::sets_per_observation")]
-    pub sets_per_observation: u32,
-    /// Fluxgate readings taken at each stop.
-    #[serde(default = "defaults::readings_per_position")]
-    pub readings_per_position: u32,
-    /// Averaging time of one fluxgate reading, seconds.
-    #[serde(default = "defaults::fluxgate_average_s")]
-    pub fluxgate_average_s: f64,
-    /// Turn of the working axis for the extra reading after D1 and after I1 that measures the
-    /// fluxgate's scale value, arcminutes; 0 takes none.
-    #[serde(default = "defaults::scale_offset_arcmin")]
-    pub scale_offset_arcmin: f64,
-    /// Days a measured scale value stands for: an observation takes scale readings only when
-    /// no set of the last this many days measured one, and otherwise reduces with their
-    /// median; 0 takes scale readings in every observation.
-    #[serde(default)]
-    pub scale_interval_days: f64,
-    /// In which order a set visits its positions.
-    #[serde(default)]
-    pub order: PositionOrder,
-    /// Predicted field for the very first observation, before any baseline exists.
-    pub first_night: FirstNight,
-}
-
-/// In which order a set visits its positions (`plan.order`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum PositionOrder {
-    /// The four D positions, then the four I positions in the meridian they found.
-    #[default]
-    Halves,
-    /// All eight positions (and the mark's two faces) in the one order that slews least.
-    OneTour,
-}
-
-/// The predicted null used when the database has no baseline yet.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FirstNight {
-    /// Expected declination, degrees east.
-    pub declination_deg: f64,
-    /// Expected inclination, degrees down.
-    pub inclination_deg: f64,
-}
-
-/// The SQLite database.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Database {
-    /// Path of the database file (relative paths: against the working directory).
-    #[serde(default = "defaults::database_path")]
-    pub path: PathBuf,
-}
-
-impl Default for Database {
-    fn default() -> Self {
-        Database {
-            path: defaults::database_path(),
-        }
-    }
-}
-
-/// Log output format.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum LogFormat {
-    /// Journald under systemd (when `JOURNAL_STREAM` names stderr), readable text otherwise.
-    Auto,
-    /// Readable text on stderr.
-    Text,
-    /// Structured records to the systemd journal (text on stderr, with a warning, when the
-    /// journal cannot be reached).
-    Journald,
-}
-
-/// Log output.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Logging {
-    /// Filter directives: a level (`info`) or `target=level` items, comma separated.
-    #[serde(default = "defaults::log_level")]
-    pub level: String,
-    /// Output format.
-    #[serde(default = "defaults::log_format")]
-    pub format: LogFormat,
-}
-
-impl Default for Logging {
-    fn default() -> Self {
-        Logging {
-            level: defaults::log_level(),
-            format: defaults::log_format(),
-        }
-    }
-}
-
 impl Config {
-    /// Parses and checks a configuration from TOML text; every problem is returned.
-    pub fn from_toml(text: &str) -> Result<Config, ConfigErrors> {
-        let fail = |errors| ConfigErrors { file: None, errors };
-        let de = toml::de::Deserializer::parse(text)
-            .map_err(|e| fail(vec![toml_error(text, &e, "")]))?;
-        let mut config: Config = serde_path_to_error::deserialize(de).map_err(|e| {
-            let path = e.path().to_string();
-            let path = if path == "." { String::new() } else { path };
-            fail(vec![toml_error(text, e.inner(), &path)])
-        })?;
-        config.source_text = text.to_string();
-        let mut errors = config.check();
-        if errors.is_empty() {
-            Ok(config)
-        } else {
-            error::locate_all(text, &mut errors);
-            Err(fail(errors))
-        }
+    /// Parses and checks the daemon's own sections of a configuration given as TOML text;
+    /// every problem is returned.
+    pub fn from_toml(text: &str) -> Result<Config, ConfigError> {
+        Config::from_document(&Document::parse(text)?)
     }
 
-    /// Reads, parses and checks the configuration file at `path`.
-    pub fn load(path: &Path) -> Result<Config, ConfigErrors> {
-        let with_file = |mut e: ConfigErrors| {
-            e.file = Some(path.to_path_buf());
-            e
-        };
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            with_file(ConfigErrors {
-                file: None,
-                errors: vec![ConfigError::new("", format!("cannot read the file: {e}"))],
-            })
-        })?;
-        Config::from_toml(&text).map_err(with_file)
+    /// Parses the daemon's own sections from `document` and checks them; every problem of
+    /// their values is returned at once, each located in the document.
+    pub fn from_document(document: &Document<'_>) -> Result<Config, ConfigError> {
+        let root = document.root();
+        let mut config: Config = root.parse()?;
+        config.source_text = document.text().to_string();
+        let mut issues = config.check();
+        issues.extend(check::removed_polarity(
+            document,
+            config.instrument.residual_sign,
+        ));
+        root.finish(issues)?;
+        Ok(config)
     }
 
-    /// What `difluxd check-config FILE` and `difluxd run` check: [`Config::load`], then
-    /// [`Config::check_paths`]; every problem is returned, each naming the file.
-    pub fn load_checked(path: &Path) -> Result<Config, ConfigErrors> {
-        let config = Config::load(path)?;
-        let mut errors = config.check_paths();
-        if errors.is_empty() {
-            return Ok(config);
-        }
-        error::locate_all(config.source_text(), &mut errors);
-        Err(ConfigErrors {
-            file: Some(path.to_path_buf()),
-            errors,
-        })
-    }
-
-    /// The built-in simulated station (`config/simulated.toml`), needing no file on disk.
+    /// Returns the built-in simulated station (`config/simulated.toml`), which needs no file
+    /// on disk.
     pub fn simulated() -> Config {
         Config::from_toml(SIMULATED_TOML)
             .unwrap_or_else(|e| panic!("the built-in config/simulated.toml is invalid:\n{e}"))
     }
 
-    /// The TOML text this configuration was parsed from (empty if built in code).
+    /// Returns the TOML text this configuration was parsed from.
     pub fn source_text(&self) -> &str {
         &self.source_text
     }
 
-    /// The configuration written back as TOML (defaults filled in).
+    /// Writes the daemon's own sections back as TOML, with the defaults filled in.
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).expect("a Config always serialises")
     }
 
-    /// The station's time zone.
+    /// Looks up the station's time zone.
     pub fn time_zone(&self) -> Result<TimeZone, ConfigError> {
         TimeZone::get(&self.station.timezone).map_err(|e| {
-            ConfigError::new(
-                "station.timezone",
-                format!(
-                    "{:?} is not a known IANA time zone name (like \"Europe/Berlin\"): {e}",
-                    self.station.timezone
-                ),
-            )
+            let reason = format!(
+                "{:?} is not a known IANA time zone name (like \"Europe/Berlin\"): {e}",
+                self.station.timezone
+            );
+            Issue::new("station.timezone", reason).into()
         })
     }
 
-    /// The observation schedule in the station's time zone.
+    /// Builds the observation schedule in the station's time zone.
     pub fn schedule(&self) -> Result<Schedule, ConfigError> {
         let tz = self.time_zone()?;
         Schedule::parse(&self.schedule.times, tz)
-            .map_err(|(i, e)| ConfigError::new(format!("schedule.times[{i}]"), e.to_string()))
+            .map_err(|(i, e)| Issue::new(format!("schedule.times[{i}]"), e.to_string()).into())
     }
 
-    /// The retry rule.
+    /// Returns the rule for retrying a failed attempt.
     pub fn retry_policy(&self) -> RetryPolicy {
         RetryPolicy {
             interval: minutes(self.schedule.retry_interval_min),
@@ -565,7 +143,8 @@ impl Config {
         }
     }
 
-    /// The catch-up rule for missed runs and its window.
+    /// Returns the rule for runs missed while the daemon was down, and how late a missed run
+    /// may still start.
     pub fn missed_policy(&self) -> (MissedRunPolicy, SignedDuration) {
         (
             self.schedule.missed,
@@ -573,7 +152,8 @@ impl Config {
         )
     }
 
-    /// The disturbance rule, and the window its activity figure covers.
+    /// Returns the disturbance rule, and the window before the start that its activity
+    /// figure covers.
     pub fn disturbance_policy(&self) -> (DisturbancePolicy, SignedDuration) {
         let d = &self.schedule.disturbance;
         (
@@ -590,13 +170,4 @@ impl Config {
 
 fn minutes(m: u32) -> SignedDuration {
     SignedDuration::from_mins(i64::from(m))
-}
-
-/// Turns a TOML (or serde) error into a [`ConfigError`] with line and column.
-fn toml_error(text: &str, e: &toml::de::Error, path: &str) -> ConfigError {
-    ConfigError {
-        path: path.to_string(),
-        reason: e.message().trim_end().to_string(),
-        location: e.span().map(|s| error::line_col(text, s.start)),
-    }
 }

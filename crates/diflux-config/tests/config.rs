@@ -1,8 +1,8 @@
 //! Parsing and checking the daemon configuration: every error class names its key.
 
 use diflux_config::{
-    Cadence, Config, ConfigErrors, FilePattern, Orientation, PositionOrder, Quality,
-    SIMULATED_TOML, ScalarSource,
+    Cadence, Config, ConfigError, Document, FilePattern, Location, Orientation, PositionOrder,
+    Quality, SIMULATED_TOML, ScalarSource,
 };
 use diflux_schedule::{DisturbanceAction, MissedRunPolicy};
 use jiff::civil::date;
@@ -10,7 +10,7 @@ use jiff::civil::date;
 const EXAMPLE_TOML: &str = include_str!("../../../config/station.example.toml");
 
 /// Parses `text`, expecting failure, and returns the errors.
-fn errors(text: &str) -> ConfigErrors {
+fn errors(text: &str) -> ConfigError {
     match Config::from_toml(text) {
         Ok(_) => panic!("expected errors for:\n{text}"),
         Err(e) => e,
@@ -45,13 +45,6 @@ fn simulated_config_is_valid_and_built_in() {
     assert_eq!(c.variometer.orientation, Orientation::Hez);
     assert_eq!(c.scalar.source, ScalarSource::Device);
     assert_eq!(c.source_text(), SIMULATED_TOML);
-    // The raw sections are carried for their owners.
-    // Its [devices] are those of the standalone simulator, for `difluxd probe`.
-    assert!(!c.devices.is_empty());
-    diflux_devices::DevicesConfig::from_toml_section(SIMULATED_TOML)
-        .and_then(|d| d.validate())
-        .unwrap_or_else(|e| panic!("{e}"));
-    assert!(c.sim.is_some());
     // Written back out, it parses to the same configuration.
     let again = Config::from_toml(&c.to_toml()).unwrap();
     assert_eq!(again.station, c.station);
@@ -93,8 +86,6 @@ fn defaults_fill_optional_keys() {
     assert_eq!(c.plan.sets_per_observation, 1);
     assert_eq!(c.database.path, std::path::PathBuf::from("difluxd.sqlite"));
     assert_eq!(c.logging.level, "info");
-    assert!(c.devices.is_empty());
-    assert!(c.sim.is_none());
 }
 
 #[test]
@@ -164,19 +155,19 @@ fn quality_limits_are_keys_with_todays_defaults_and_checked_ranges() {
     ] {
         assert!(msg.contains(want), "missing {want:?} in:\n{msg}");
     }
-    assert!(e.errors.iter().all(|x| x.location.is_some()), "{e}");
+    assert!(e.issues.iter().all(|x| x.location.is_some()), "{e}");
 }
 
 #[test]
 fn toml_syntax_errors_give_line_and_column() {
     let e = errors(&edit("[instrument]\n", "[instrument\n"));
-    assert_eq!(e.errors.len(), 1);
+    assert_eq!(e.issues.len(), 1);
     let msg = e.to_string();
     assert!(msg.starts_with("line 15, column 12: "), "{msg}");
     assert!(msg.contains("unclosed table"), "{msg}");
 
     let e = errors(&edit("residual_sign = 1", "residual_sign = = 1"));
-    assert_eq!(e.errors[0].location.map(|l| l.0), Some(17), "{e}");
+    assert_eq!(e.issues[0].location.map(|l| l.line), Some(17), "{e}");
 }
 
 #[test]
@@ -187,7 +178,7 @@ fn unknown_keys_are_errors_at_every_level() {
         e.to_string()
             .starts_with("colour: unknown field `colour`, expected one of `station`")
     );
-    assert_eq!(e.errors[0].location, Some((1, 1)));
+    assert_eq!(e.issues[0].location, Some(Location { line: 1, column: 1 }));
 
     let e = errors(&edit(
         "residual_sign = 1\n",
@@ -226,7 +217,7 @@ fn the_merged_fluxgate_polarity_is_refused_with_the_sign_to_use() {
         .matches('\n')
         .count()
         + 2;
-    assert_eq!(e.errors[0].location.map(|l| l.0), Some(line), "{e}");
+    assert_eq!(e.issues[0].location.map(|l| l.line), Some(line), "{e}");
 
     // Two flips cancel; a polarity of 1 is still refused (the key is gone).
     let text = edit(fluxgate, &format!("{fluxgate}polarity = -1\n")).replacen(
@@ -433,7 +424,7 @@ fn check_reports_all_problems_at_once() {
         assert!(msg.contains(want), "missing {want:?} in:\n{msg}");
     }
     // Every error in the file is located.
-    assert!(e.errors.iter().all(|x| x.location.is_some()), "{e}");
+    assert!(e.issues.iter().all(|x| x.location.is_some()), "{e}");
 }
 
 #[test]
@@ -450,46 +441,29 @@ fn scalar_files_need_directory_and_cadence() {
 }
 
 #[test]
-fn load_names_the_file() {
+fn path_problems_are_located_in_the_file() {
     let dir = std::env::temp_dir().join(format!("diflux-config-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let missing = dir.join("nope.toml");
-    let e = Config::load(&missing).unwrap_err();
-    let msg = e.to_string();
-    assert!(
-        msg.starts_with(&format!("{}: cannot read the file:", missing.display())),
-        "{msg}"
-    );
-
-    let bad = dir.join("bad.toml");
-    std::fs::write(&bad, edit("residual_sign = 1", "residual_sign = 2")).unwrap();
-    let msg = Config::load(&bad).unwrap_err().to_string();
-    assert!(
-        msg.starts_with(&format!(
-            "{}: instrument.residual_sign: 2 must be 1 or -1",
-            bad.display()
-        )),
-        "{msg}"
-    );
-    // load_checked adds the file-system checks, located in the file.
-    let missing_dir = dir.join("missing-variometer");
-    let cfg = dir.join("paths.toml");
-    std::fs::write(
-        &cfg,
-        edit(
-            "directory = \"difluxd-sim/variometer\"",
-            &format!("directory = {:?}", missing_dir.display().to_string()),
+    let text = edit(
+        "directory = \"difluxd-sim/variometer\"",
+        &format!(
+            "directory = {:?}",
+            dir.join("missing").display().to_string()
         ),
-    )
-    .unwrap();
-    let e = Config::load_checked(&cfg).unwrap_err();
+    );
+    let document = Document::parse(&text).unwrap();
+    let c = Config::from_document(&document).unwrap();
+    let e = document
+        .root()
+        .finish(c.check_paths())
+        .unwrap_err()
+        .in_file(std::path::Path::new("station.toml"));
     assert_eq!(e.paths(), ["variometer.directory"]);
     assert!(
         e.to_string()
-            .starts_with(&format!("{}: variometer.directory: ", cfg.display()))
+            .starts_with("station.toml: variometer.directory: "),
+        "{e}"
     );
-    assert_eq!(e.errors[0].location.map(|l| l.0), Some(38));
-    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(e.issues[0].location.map(|l| l.line), Some(38));
 }
 
 #[test]
@@ -561,19 +535,41 @@ fn file_patterns() {
 }
 
 #[test]
-fn raw_sections_are_valid_for_their_owners() {
-    let example = Config::from_toml(EXAMPLE_TOML).unwrap();
-    let devices: diflux_devices::config::DevicesConfig =
-        toml::Value::Table(example.devices.clone())
-            .try_into()
-            .unwrap_or_else(|e| panic!("{e}"));
-    devices.validate().unwrap_or_else(|e| panic!("{e}"));
+fn the_other_sections_are_valid_for_their_owners() {
+    // The example's [devices] is a real installation's, with a laser mark detector.
+    let example = Document::parse(EXAMPLE_TOML).unwrap();
+    let devices = example.section("devices").expect("a [devices] section");
+    let devices =
+        diflux_devices::DevicesConfig::from_section(&devices).unwrap_or_else(|e| panic!("{e}"));
     assert!(devices.mark_detector.is_some());
-    assert!(example.sim.is_none());
+    assert!(example.section("sim").is_none());
 
-    let sim = Config::simulated();
-    let text = toml::to_string(sim.sim.as_ref().unwrap()).unwrap();
-    diflux_sim::SimConfig::from_toml(&text).unwrap_or_else(|e| panic!("{e}"));
+    // The simulated station's [devices] are those of the standalone simulator, for
+    // `difluxd probe`; its [sim] is empty, the simulator's defaults.
+    let simulated = Document::parse(SIMULATED_TOML).unwrap();
+    diflux_devices::DevicesConfig::from_section(&simulated.section("devices").unwrap())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let sim = diflux_sim::SimConfig::from_section(&simulated.section("sim").unwrap())
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(sim, diflux_sim::SimConfig::default());
+}
+
+#[test]
+fn the_daemon_sections_accept_the_other_sections_without_reading_them() {
+    // A bad [devices] or [sim] value is its owner's to report, not the daemon's.
+    let text = edit("[sim]", "[sim]\nseed = \"not a number\"").replacen(
+        "unit = 1 }",
+        "unit = 1, colour = 3 }",
+        1,
+    );
+    Config::from_toml(&text).unwrap_or_else(|e| panic!("{e}"));
+    // Written back, the daemon's sections leave the others out.
+    let written = Config::simulated().to_toml();
+    assert!(written.contains("[station]"), "{written}");
+    assert!(
+        !written.contains("devices") && !written.contains("[sim]"),
+        "{written}"
+    );
 }
 
 #[test]

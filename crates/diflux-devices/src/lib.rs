@@ -16,7 +16,7 @@ pub mod traits;
 pub mod transport;
 
 pub use axis::{Axis, AxisStop, END_ZONE, goal_within_travel};
-pub use config::{ConfigError, ConfigIssue, DevicesConfig};
+pub use config::{ConfigError, DevicesConfig, Issue};
 pub use devices::{Devices, connect};
 pub use error::{DeviceError, DeviceErrorKind, DeviceResult, LinkError};
 pub use probe::{ProbeReport, ProbeRow, probe, probe_devices};

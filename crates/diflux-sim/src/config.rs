@@ -5,9 +5,11 @@ use std::path::Path;
 
 use diflux_protocol::DeviceProfiles;
 use diflux_protocol::civil::CivilTime;
+use diflux_toml::{ConfigError, Document, Issue, Issues, Section, read_file};
 use serde::{Deserialize, Serialize};
 
-use crate::SimError;
+/// The key of the simulator's section in the daemon's configuration file.
+pub const SECTION: &str = "sim";
 
 /// Everything the simulator needs; `Default` is the built-in simulated station.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -384,27 +386,32 @@ impl Default for EndpointsConfig {
 }
 
 impl SimConfig {
-    /// Reads a TOML file.
-    pub fn load(path: &Path) -> Result<Self, SimError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SimError::Io {
-            context: format!("reading config {}", path.display()),
-            source: e,
-        })?;
-        Self::from_toml(&text).map_err(|e| match e {
-            SimError::Config(m) => SimError::Config(format!("{}: {m}", path.display())),
-            other => other,
-        })
+    /// Reads the simulator's own configuration file (its keys at the top level, as in
+    /// `config/sim.toml`) and checks it.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = read_file(path)?;
+        Self::from_toml(&text).map_err(|e| e.in_file(path))
     }
 
-    /// Parses TOML text and validates it.
-    pub fn from_toml(text: &str) -> Result<Self, SimError> {
-        let c: Self = toml::from_str(text).map_err(|e| SimError::Config(e.to_string()))?;
-        c.validate()?;
-        Ok(c)
+    /// Parses the simulator's own configuration from TOML text (its keys at the top level)
+    /// and checks it.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        Self::from_section(&Document::parse(text)?.root())
     }
 
-    /// The same station without any random part: no noise, no stop scatter, no irregular
-    /// field variation (systematic errors, diurnal variation and drifts stay).
+    /// Parses the simulator's configuration from a section of a configuration file (the
+    /// daemon's `[sim]`, or a whole file of the simulator's own) and checks it; every problem
+    /// of its values is returned at once, each located in the file.
+    pub fn from_section(section: &Section<'_, '_>) -> Result<Self, ConfigError> {
+        let config: Self = section.parse()?;
+        let mut issues = section.issues();
+        config.check(&mut issues);
+        section.finish(issues.into_vec())?;
+        Ok(config)
+    }
+
+    /// Returns the same station without any random part: no noise, no stop scatter, no
+    /// irregular field variation (systematic errors, diurnal variation and drifts stay).
     pub fn noiseless(mut self) -> Self {
         self.field.irregular_nt = 0.0;
         self.variometer.noise_nt = 0.0;
@@ -416,92 +423,159 @@ impl SimConfig {
         self
     }
 
-    /// Instrument time at start (Unix seconds), `now` if the config gives none.
-    pub fn start_unix_s(&self, now: f64) -> Result<f64, SimError> {
+    /// Returns the instrument time at start (Unix seconds): `now` if the configuration gives
+    /// none.
+    pub fn start_unix_s(&self, now: f64) -> Result<f64, ConfigError> {
         match &self.clock.start {
             None => Ok(now),
-            Some(s) => parse_utc(s).map(|ms| ms as f64 / 1000.0).ok_or_else(|| {
-                SimError::Config(format!("clock.start '{s}' is not YYYY-MM-DDTHH:MM:SSZ"))
-            }),
+            Some(s) => parse_utc(s)
+                .map(|ms| ms as f64 / 1000.0)
+                .ok_or_else(|| Issue::new("clock.start", bad_start(s)).into()),
         }
     }
 
-    /// Rejects values the simulator cannot run with, naming the field.
-    pub fn validate(&self) -> Result<(), SimError> {
-        let bad = |m: &str| Err(SimError::Config(m.to_string()));
-        if !(self.clock.speed.is_finite() && self.clock.speed > 0.0 && self.clock.speed <= 10_000.0)
+    /// Checks every value the simulator cannot run with; every problem is returned, each
+    /// naming its key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let mut issues = Issues::under("");
+        self.check(&mut issues);
+        issues.into_result()
+    }
+
+    /// Records every value the simulator cannot run with in `issues`.
+    fn check(&self, issues: &mut Issues) {
+        let speed = self.clock.speed;
+        if !(speed.is_finite() && speed > 0.0 && speed <= 10_000.0) {
+            issues.push("clock.speed", format!("{speed} must be in (0, 10000]"));
+        }
+        if let Some(start) = &self.clock.start
+            && parse_utc(start).is_none()
         {
-            return bad("clock.speed must be in (0, 10000]");
+            issues.push("clock.start", bad_start(start));
         }
-        self.start_unix_s(0.0)?;
-        if !(self.field.intensity_nt > 1000.0 && self.field.intensity_nt < 100_000.0) {
-            return bad("field.intensity_nt must be in (1000, 100000)");
-        }
-        if self.field.inclination_deg.abs() >= 90.0 {
-            return bad("field.inclination_deg must be within (-90, 90)");
-        }
-        let code = &self.variometer.iaga_code;
-        if code.len() != 3 || !code.bytes().all(|b| b.is_ascii_alphanumeric()) {
-            return bad("variometer.iaga_code must be three letters or digits");
-        }
-        if self.variometer.station_name.len() > 45 || !self.variometer.station_name.is_ascii() {
-            return bad("variometer.station_name must be ASCII, at most 45 characters");
-        }
-        if self.scalar.quality > 99 {
-            return bad("scalar.quality must be 0..=99");
-        }
-        if self.profiles.scalar.interval_s < 0.1 {
-            return bad("profiles.scalar.interval_s must be at least 0.1");
-        }
-        if self.profiles.fluxgate.sample_rate_hz.is_nan()
-            || self.profiles.fluxgate.sample_rate_hz <= 0.0
-        {
-            return bad("profiles.fluxgate.sample_rate_hz must be positive");
-        }
-        if !(self.fluxgate.scale > 0.5 && self.fluxgate.scale < 1.5) {
-            return bad("fluxgate.scale must be in (0.5, 1.5)");
-        }
-        if self.instrument.stop_scatter_arcmin < 0.0
-            || self.instrument.stop_scatter_per_degree_arcsec < 0.0
-            || self.instrument.stop_scatter_floor_arcsec < 0.0
-            || self.instrument.settle_s < 0.0
-        {
-            return bad(
-                "instrument.stop_scatter_arcmin, stop_scatter_per_degree_arcsec, stop_scatter_floor_arcsec and settle_s must not be negative",
+        let f = &self.field;
+        if !(f.intensity_nt > 1000.0 && f.intensity_nt < 100_000.0) {
+            issues.push(
+                "field.intensity_nt",
+                format!("{} nT must be in (1000, 100000) nT", f.intensity_nt),
             );
         }
-        for (n, v) in [
-            (
-                "profiles.motor.counts_per_rev",
-                self.profiles.motor.counts_per_rev,
-            ),
-            (
-                "profiles.encoder.counts_per_rev",
-                self.profiles.encoder.counts_per_rev,
-            ),
+        if f.inclination_deg.abs() >= 90.0 {
+            issues.push(
+                "field.inclination_deg",
+                format!("{} ° must be within (-90, 90) °", f.inclination_deg),
+            );
+        }
+        self.variometer.check(issues);
+        if self.scalar.quality > 99 {
+            issues.push(
+                "scalar.quality",
+                format!("{} must be 0..=99", self.scalar.quality),
+            );
+        }
+        if !(self.fluxgate.scale > 0.5 && self.fluxgate.scale < 1.5) {
+            issues.push(
+                "fluxgate.scale",
+                format!("{} must be in (0.5, 1.5)", self.fluxgate.scale),
+            );
+        }
+        self.instrument.check(issues);
+        self.check_profiles(issues);
+        self.endpoints.check(issues);
+    }
+
+    /// Records the problems of the protocol profiles the simulated devices speak.
+    fn check_profiles(&self, issues: &mut Issues) {
+        let p = &self.profiles;
+        if p.scalar.interval_s < 0.1 {
+            issues.push(
+                "profiles.scalar.interval_s",
+                format!("{} s must be at least 0.1 s", p.scalar.interval_s),
+            );
+        }
+        if p.fluxgate.sample_rate_hz.is_nan() || p.fluxgate.sample_rate_hz <= 0.0 {
+            issues.push(
+                "profiles.fluxgate.sample_rate_hz",
+                format!("{} Hz must be positive", p.fluxgate.sample_rate_hz),
+            );
+        }
+        for (key, counts) in [
+            ("profiles.motor.counts_per_rev", p.motor.counts_per_rev),
+            ("profiles.encoder.counts_per_rev", p.encoder.counts_per_rev),
         ] {
-            if !(360..=i32::MAX as u32).contains(&v) {
-                return bad(&format!("{n} must be in 360..=2^31-1"));
+            if !(360..=i32::MAX as u32).contains(&counts) {
+                issues.push(key, format!("{counts} must be in 360..=2^31-1"));
             }
         }
-        let e = &self.endpoints;
+    }
+}
+
+/// Says why a `clock.start` value is not a start time.
+fn bad_start(start: &str) -> String {
+    format!("'{start}' is not YYYY-MM-DDTHH:MM:SSZ")
+}
+
+impl VariometerConfig {
+    fn check(&self, issues: &mut Issues) {
+        let code = &self.iaga_code;
+        if code.len() != 3 || !code.bytes().all(|b| b.is_ascii_alphanumeric()) {
+            issues.push(
+                "variometer.iaga_code",
+                format!("{code:?} must be three letters or digits"),
+            );
+        }
+        if self.station_name.len() > 45 || !self.station_name.is_ascii() {
+            issues.push(
+                "variometer.station_name",
+                format!(
+                    "{:?} must be ASCII, at most 45 characters",
+                    self.station_name
+                ),
+            );
+        }
+    }
+}
+
+impl InstrumentConfig {
+    fn check(&self, issues: &mut Issues) {
+        for (key, value) in [
+            ("stop_scatter_arcmin", self.stop_scatter_arcmin),
+            (
+                "stop_scatter_per_degree_arcsec",
+                self.stop_scatter_per_degree_arcsec,
+            ),
+            ("stop_scatter_floor_arcsec", self.stop_scatter_floor_arcsec),
+            ("settle_s", self.settle_s),
+        ] {
+            if value < 0.0 {
+                issues.push(
+                    format!("instrument.{key}"),
+                    format!("{value} must not be negative"),
+                );
+            }
+        }
+    }
+}
+
+impl EndpointsConfig {
+    fn check(&self, issues: &mut Issues) {
         let units = [
-            e.motor_azimuth_unit,
-            e.motor_elevation_unit,
-            e.encoder_azimuth_unit,
-            e.encoder_elevation_unit,
+            ("motor_azimuth_unit", self.motor_azimuth_unit),
+            ("motor_elevation_unit", self.motor_elevation_unit),
+            ("encoder_azimuth_unit", self.encoder_azimuth_unit),
+            ("encoder_elevation_unit", self.encoder_elevation_unit),
         ];
-        if units.iter().any(|&u| u == 0 || u > 247) {
-            return bad("endpoints: unit IDs must be in 1..=247");
-        }
-        for i in 0..4 {
-            for j in i + 1..4 {
-                if units[i] == units[j] {
-                    return bad("endpoints: unit IDs must differ");
-                }
+        for (i, &(key, unit)) in units.iter().enumerate() {
+            let key = format!("endpoints.{key}");
+            if unit == 0 || unit > 247 {
+                issues.push(key, format!("unit ID {unit} must be in 1..=247"));
+            } else if let Some((other, _)) = units[..i].iter().find(|&&(_, u)| u == unit) {
+                issues.push(
+                    key,
+                    format!("unit ID {unit} is also endpoints.{other}; unit IDs must differ"),
+                );
             }
         }
-        Ok(())
     }
 }
 
@@ -556,14 +630,19 @@ mod tests {
 
     #[test]
     fn typos_and_bad_values_are_named() {
-        let e = SimConfig::from_toml("[field]\ndeclination = 3.0\n")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("declination"), "{e}");
-        let e = SimConfig::from_toml("[clock]\nspeed = 0.0\n")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("clock.speed"), "{e}");
+        let e = SimConfig::from_toml("[field]\ndeclination = 3.0\n").unwrap_err();
+        assert_eq!(e.paths(), ["field.declination"]);
+        assert!(
+            e.to_string()
+                .contains("unknown field `declination`, expected one of `declination_deg`"),
+            "{e}"
+        );
+        assert_eq!(e.issues[0].location.map(|l| l.line), Some(2));
+        let e = SimConfig::from_toml("[clock]\nspeed = 0.0\n").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "clock.speed: 0 must be in (0, 10000] (line 2, column 9)"
+        );
         let e = SimConfig::from_toml("[clock]\nstart = \"2026-13-01T00:00:00Z\"\n")
             .unwrap_err()
             .to_string();
@@ -577,6 +656,28 @@ mod tests {
             .to_string();
         assert!(e.contains("differ"), "{e}");
         assert!(SimConfig::from_toml("[variometer]\norientation = \"hdz\"\n").is_err());
+    }
+
+    #[test]
+    fn every_bad_value_is_reported_at_once_under_its_section() {
+        let text = "[station]\nname = \"x\"\n\n[sim.clock]\nspeed = -1.0\n\n\
+                    [sim.scalar]\nquality = 120\n\n[sim.instrument]\nsettle_s = -0.5\n";
+        let document = Document::parse(text).unwrap();
+        let e = SimConfig::from_section(&document.section("sim").unwrap()).unwrap_err();
+        let found: Vec<(&str, Option<usize>)> = e
+            .issues
+            .iter()
+            .map(|i| (i.path.as_str(), i.location.map(|l| l.line)))
+            .collect();
+        assert_eq!(
+            found,
+            [
+                ("sim.clock.speed", Some(5)),
+                ("sim.scalar.quality", Some(8)),
+                ("sim.instrument.settle_s", Some(11)),
+            ]
+        );
+        assert_eq!(SimConfig::default().noiseless().validate(), Ok(()));
     }
 
     #[test]

@@ -47,9 +47,10 @@ pub const DEFAULT_DIR: &str = "/tmp/diflux-sim";
 /// Why the simulator could not start or run.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
-    /// A configuration value is invalid (the message names it).
+    /// The configuration has values the simulator cannot run with (each issue names its
+    /// key).
     #[error("simulator configuration: {0}")]
-    Config(String),
+    Config(#[from] diflux_toml::ConfigError),
     /// An I/O operation failed.
     #[error("{context}: {source}")]
     Io {

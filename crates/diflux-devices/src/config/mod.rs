@@ -29,7 +29,6 @@
 //! time) scales only what the instrument does: averaging, moves, axis speeds, the stream.
 
 use std::collections::{BTreeMap, HashMap};
-use std::fmt;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
@@ -41,6 +40,7 @@ use diflux_protocol::motor::MotorProfile;
 use diflux_protocol::profiles::RtuBus;
 use diflux_protocol::scalar::ScalarProfile;
 use diflux_protocol::serial::SerialSettings;
+use diflux_toml::{Document, Section};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
@@ -50,8 +50,12 @@ mod endpoints;
 mod resolve;
 
 pub use diflux_protocol::Endpoints;
+pub use diflux_toml::{ConfigError, Issue};
 pub use endpoints::{ENDPOINT_BUS, ModbusVia, profile_table};
 pub use resolve::{ModbusAt, PROFILE_NAMES, Resolved};
+
+/// The key of the drivers' section in the daemon's configuration file.
+pub const SECTION: &str = "devices";
 
 /// The `[devices]` section: buses and every device of the instrument.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -293,26 +297,6 @@ fn default_threshold() -> f64 {
     0.5
 }
 
-/// One configuration problem, with the key path it concerns.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ConfigIssue {
-    /// Dotted key path, e.g. `devices.encoder_azimuth.profile.counts_per_rev`.
-    pub path: String,
-    /// What is wrong.
-    pub message: String,
-}
-
-impl fmt::Display for ConfigIssue {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.path, self.message)
-    }
-}
-
-/// Every problem found in a `[devices]` section.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("invalid device configuration:\n  {}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("\n  "))]
-pub struct ConfigError(pub Vec<ConfigIssue>);
-
 impl MotorConfig {
     /// A motor at `at` with default profile and timings.
     pub fn new(at: &ModbusAt) -> Self {
@@ -403,26 +387,24 @@ impl ScalarConfig {
 }
 
 impl DevicesConfig {
-    /// Reads the `[devices]` section of a whole daemon configuration file, ignoring the
-    /// other sections. Syntax and unknown keys are errors (with line and column); values
-    /// are checked by [`DevicesConfig::validate`].
+    /// Parses the `[devices]` section handed over from the configuration file and checks it;
+    /// every problem of its values is returned at once, each located in the file.
+    pub fn from_section(section: &Section<'_, '_>) -> Result<Self, ConfigError> {
+        let config: DevicesConfig = section.parse()?;
+        let mut issues = section.issues();
+        config.resolve_into(&mut issues);
+        section.finish(issues.into_vec())?;
+        Ok(config)
+    }
+
+    /// Parses the `[devices]` section of a whole configuration file given as TOML text, the
+    /// other sections left to their owners, and checks it.
     pub fn from_toml_section(text: &str) -> Result<Self, ConfigError> {
-        #[derive(Deserialize)]
-        struct Document {
-            devices: Option<DevicesConfig>,
-        }
-        let doc: Document = toml::from_str(text).map_err(|e| {
-            ConfigError(vec![ConfigIssue {
-                path: "devices".into(),
-                message: e.to_string().trim_end().to_string(),
-            }])
-        })?;
-        doc.devices.ok_or_else(|| {
-            ConfigError(vec![ConfigIssue {
-                path: "devices".into(),
-                message: "no [devices] section".into(),
-            }])
-        })
+        let document = Document::parse(text)?;
+        let section = document
+            .section(SECTION)
+            .ok_or_else(|| Issue::new(SECTION, "no [devices] section"))?;
+        Self::from_section(&section)
     }
 }
 
@@ -461,7 +443,7 @@ mod tests {
     }
 
     fn paths(e: ConfigError) -> Vec<String> {
-        e.0.into_iter().map(|i| i.to_string()).collect()
+        e.issues.into_iter().map(|i| i.to_string()).collect()
     }
 
     #[test]
@@ -586,14 +568,40 @@ mod tests {
         let c = DevicesConfig::from_toml_section(&doc).unwrap();
         assert_eq!(c, parse(EXAMPLE));
         let e = DevicesConfig::from_toml_section("[daemon]\n").unwrap_err();
-        assert_eq!(e.0[0].to_string(), "devices: no [devices] section");
+        assert_eq!(e.issues[0].to_string(), "devices: no [devices] section");
+        let line_of =
+            |text: &str, key: &str| text[..text.find(key).unwrap()].matches('\n').count() + 1;
         let typo = doc.replace(
             "[devices.inclinometer]",
             "[devices.inclinometer]\ntimeout = 1",
         );
         let e = DevicesConfig::from_toml_section(&typo).unwrap_err();
-        let msg = e.to_string();
-        assert!(msg.contains("timeout") && msg.contains("line"), "{msg}");
+        assert_eq!(e.paths(), ["devices.inclinometer.timeout"]);
+        assert_eq!(
+            e.issues[0].location.map(|l| l.line),
+            Some(line_of(&typo, "timeout = 1"))
+        );
+        assert!(e.to_string().contains("unknown field `timeout`"), "{e}");
+        // The checks of the values are located too, every one of them.
+        let bad = doc
+            .replace("timeout_ms = 800", "timeout_ms = 0")
+            .replace("baud = 38400", "baud = 7");
+        let e = DevicesConfig::from_toml_section(&bad).unwrap_err();
+        assert_eq!(
+            e.paths(),
+            [
+                "devices.buses.rs485.settings",
+                "devices.fluxgate.timeout_ms"
+            ]
+        );
+        assert_eq!(
+            e.issues[1].location.map(|l| l.line),
+            Some(line_of(&bad, "timeout_ms = 0"))
+        );
+        assert_eq!(
+            e.issues[0].location.map(|l| l.line),
+            Some(line_of(&bad, "settings = {"))
+        );
     }
 
     #[test]

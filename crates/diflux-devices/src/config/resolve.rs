@@ -2,64 +2,54 @@
 //! transports and durations typed, every problem collected with its key path.
 
 use super::*;
-
-#[derive(Default)]
-struct Issues(Vec<ConfigIssue>);
-
-impl Issues {
-    fn push(&mut self, path: impl Into<String>, message: impl Into<String>) {
-        self.0.push(ConfigIssue {
-            path: path.into(),
-            message: message.into(),
-        });
-    }
-}
+use diflux_toml::Issues;
 
 /// Where a Modbus device is, after validation.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ModbusAt {
-    /// On a bus.
+    /// The device is a unit on an RS-485 bus.
     Rtu {
-        /// Bus name.
+        /// The bus name.
         bus: String,
-        /// Unit id.
+        /// The unit id.
         unit: u8,
     },
-    /// Over TCP.
+    /// The device is a unit behind a Modbus TCP server.
     Tcp {
-        /// Server address.
+        /// The server's address.
         addr: SocketAddr,
-        /// Unit id.
+        /// The unit id.
         unit: u8,
     },
 }
 
-/// A validated, fully resolved configuration: profiles merged, durations typed.
+/// A validated, fully resolved `[devices]` section: every profile merged onto its base, every
+/// transport typed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Resolved {
-    /// Buses by name.
+    /// The buses by name.
     pub buses: BTreeMap<String, BusConfig>,
-    /// Instrument-time acceleration.
+    /// How many times faster than the wall clock the instrument's time runs.
     pub time_scale: f64,
-    /// Azimuth motor.
+    /// The azimuth motor.
     pub motor_azimuth: (ModbusAt, MotorProfile),
-    /// Elevation motor.
+    /// The elevation motor.
     pub motor_elevation: (ModbusAt, MotorProfile),
-    /// Azimuth encoder.
+    /// The azimuth encoder.
     pub encoder_azimuth: (ModbusAt, EncoderProfile),
-    /// Elevation encoder.
+    /// The elevation encoder.
     pub encoder_elevation: (ModbusAt, EncoderProfile),
-    /// Inclinometer.
+    /// The inclinometer.
     pub inclinometer: InclinometerProfile,
-    /// Fluxgate.
+    /// The fluxgate electronics.
     pub fluxgate: FluxgateProfile,
-    /// Mark detector.
+    /// The mark detector, if the station has one.
     pub mark_detector: Option<MarkProfile>,
-    /// Scalar magnetometer.
+    /// The scalar magnetometer, if the station streams one.
     pub scalar: Option<ScalarProfile>,
 }
 
-/// Names of the built-in base profiles. Every kind has the default hardware of
+/// The names of the built-in base profiles. Every kind has the default hardware of
 /// `docs/devices.md` as "default".
 pub const PROFILE_NAMES: &[&str] = &["default"];
 
@@ -68,7 +58,7 @@ fn base_profile<P: Default>(name: &str) -> Option<P> {
 }
 
 /// Merges `overrides` (minus its `name` key) over the named base profile.
-fn resolve_profile<P>(path: &str, table: &toml::Table, issues: &mut Issues) -> Option<P>
+fn resolve_profile<P>(key: &str, table: &toml::Table, issues: &mut Issues) -> Option<P>
 where
     P: Default + Serialize + DeserializeOwned,
 {
@@ -78,7 +68,7 @@ where
         Some(toml::Value::String(s)) => s,
         Some(other) => {
             issues.push(
-                format!("{path}.name"),
+                format!("{key}.name"),
                 format!("must be a string, not {}", other.type_str()),
             );
             return None;
@@ -86,7 +76,7 @@ where
     };
     let Some(base) = base_profile::<P>(&name) else {
         issues.push(
-            format!("{path}.name"),
+            format!("{key}.name"),
             format!(
                 "unknown profile \"{name}\" (known: {})",
                 PROFILE_NAMES.join(", ")
@@ -97,7 +87,7 @@ where
     let mut merged = match toml::Table::try_from(&base) {
         Ok(t) => t,
         Err(e) => {
-            issues.push(path, format!("profile cannot be represented: {e}"));
+            issues.push(key, format!("profile cannot be represented: {e}"));
             return None;
         }
     };
@@ -105,13 +95,13 @@ where
     match toml::Value::Table(merged).try_into::<P>() {
         Ok(p) => Some(p),
         Err(e) => {
-            issues.push(path, e.message().trim().to_string());
+            issues.push(key, e.message().trim().to_string());
             None
         }
     }
 }
 
-/// Recursive merge: tables merge key by key, everything else replaces.
+/// Merges recursively: tables merge key by key, everything else replaces.
 fn merge(base: &mut toml::Table, over: toml::Table) {
     for (k, v) in over {
         match (base.get_mut(&k), v) {
@@ -123,29 +113,44 @@ fn merge(base: &mut toml::Table, over: toml::Table) {
     }
 }
 
-fn check_serial(path: &str, s: &SerialSettings, issues: &mut Issues) {
+fn check_serial(key: &str, s: &SerialSettings, issues: &mut Issues) {
     if let Err(e) = s.validate() {
-        issues.push(path, e.to_string());
+        issues.push(key, e.to_string());
     }
 }
 
-fn check_bits(path: &str, bits: &[(&str, u8)], issues: &mut Issues) {
+fn check_bits(key: &str, bits: &[(&str, u8)], issues: &mut Issues) {
     for (i, (name, b)) in bits.iter().enumerate() {
         if *b > 15 {
-            issues.push(format!("{path}.{name}"), format!("bit {b} must be 0..=15"));
+            issues.push(format!("{key}.{name}"), format!("bit {b} must be 0..=15"));
         }
         if let Some((other, _)) = bits[..i].iter().find(|(_, o)| o == b) {
             issues.push(
-                format!("{path}.{name}"),
+                format!("{key}.{name}"),
                 format!("bit {b} is also used by {other}"),
             );
         }
     }
 }
 
-fn positive(issues: &mut Issues, path: String, v: f64) {
+fn positive(issues: &mut Issues, key: &str, v: f64) {
     if !(v.is_finite() && v > 0.0) {
-        issues.push(path, "must be > 0");
+        issues.push(key, "must be > 0");
+    }
+}
+
+fn nonzero(issues: &mut Issues, key: &str, v: u64) {
+    if v == 0 {
+        issues.push(key, "must be > 0");
+    }
+}
+
+fn check_backoff(key: &str, b: &BackoffConfig, issues: &mut Issues) {
+    if b.initial_ms == 0 {
+        issues.push(format!("{key}.initial_ms"), "must be > 0");
+    }
+    if b.max_ms < b.initial_ms {
+        issues.push(format!("{key}.max_ms"), "must be >= initial_ms");
     }
 }
 
@@ -155,288 +160,233 @@ impl DevicesConfig {
         self.resolve().map(|_| ())
     }
 
-    /// Validates and resolves profiles and transports.
+    /// Validates the section and resolves its profiles and transports.
     pub fn resolve(&self) -> Result<Resolved, ConfigError> {
-        let mut is = Issues::default();
-        let root = "devices";
-        positive(&mut is, format!("{root}.time_scale"), self.time_scale);
-        for (name, bus) in &self.buses {
-            let p = format!("{root}.buses.{name}");
-            if bus.port.as_os_str().is_empty() {
-                is.push(format!("{p}.port"), "must not be empty");
-            }
-            check_serial(&format!("{p}.settings"), &bus.settings.settings(), &mut is);
-            check_backoff(&format!("{p}.backoff"), &bus.backoff, &mut is);
-        }
+        let mut issues = Issues::under(SECTION);
+        let resolved = self.resolve_into(&mut issues);
+        issues.into_result()?;
+        Ok(resolved.expect("a section without issues resolves"))
+    }
 
-        let mut units: HashMap<String, String> = HashMap::new();
-        let mut modbus = |is: &mut Issues,
-                          dev: &str,
-                          rtu: &Option<RtuTarget>,
-                          tcp: &Option<TcpTarget>,
-                          timeout_ms: u64| {
-            let p = format!("{root}.{dev}");
-            if timeout_ms == 0 {
-                is.push(format!("{p}.timeout_ms"), "must be > 0");
-            }
-            let at = match (rtu, tcp) {
-                (Some(r), None) => {
-                    if !self.buses.contains_key(&r.bus) {
-                        let known: Vec<&str> = self.buses.keys().map(String::as_str).collect();
-                        is.push(
-                            format!("{p}.rtu.bus"),
-                            format!(
-                                "no bus \"{}\" in devices.buses (defined: {})",
-                                r.bus,
-                                if known.is_empty() {
-                                    "none".to_string()
-                                } else {
-                                    known.join(", ")
-                                }
-                            ),
-                        );
-                    }
-                    if !(1..=247).contains(&r.unit) {
-                        is.push(format!("{p}.rtu.unit"), "must be 1..=247");
-                    }
-                    Some(ModbusAt::Rtu {
-                        bus: r.bus.clone(),
-                        unit: r.unit,
-                    })
-                }
-                (None, Some(t)) => match t.address.parse::<SocketAddr>() {
-                    Ok(addr) => Some(ModbusAt::Tcp { addr, unit: t.unit }),
-                    Err(e) => {
-                        is.push(
-                            format!("{p}.tcp.address"),
-                            format!("\"{}\" is not ip:port ({e})", t.address),
-                        );
-                        None
-                    }
-                },
-                (None, None) => {
-                    is.push(p.clone(), "needs a transport: `rtu` or `tcp`");
-                    None
-                }
-                (Some(_), Some(_)) => {
-                    is.push(p.clone(), "has both `rtu` and `tcp`; choose one");
-                    None
-                }
-            };
-            if let Some(at) = &at {
-                let key = match at {
-                    ModbusAt::Rtu { bus, unit } => format!("bus {bus} unit {unit}"),
-                    ModbusAt::Tcp { addr, unit } => format!("{addr} unit {unit}"),
-                };
-                if let Some(other) = units.insert(key.clone(), dev.to_string()) {
-                    is.push(p.clone(), format!("{key} is also used by devices.{other}"));
-                }
-            }
-            at
-        };
-
+    /// Resolves the section, recording every problem in `issues` (rooted at the section's key
+    /// path); `None` when `issues` holds any.
+    pub(super) fn resolve_into(&self, issues: &mut Issues) -> Option<Resolved> {
+        positive(issues, "time_scale", self.time_scale);
+        self.check_buses(issues);
+        let mut claims = Claims::new(&self.buses);
         let motors = [
             ("motor_azimuth", &self.motor_azimuth),
             ("motor_elevation", &self.motor_elevation),
         ]
-        .map(|(dev, m)| {
-            let at = modbus(&mut is, dev, &m.rtu, &m.tcp, m.timeout_ms);
-            let p = format!("{root}.{dev}");
-            for (k, v) in [
-                ("move_timeout_ms", m.move_timeout_ms),
-                ("poll_ms", m.poll_ms),
-            ] {
-                if v == 0 {
-                    is.push(format!("{p}.{k}"), "must be > 0");
-                }
-            }
-            positive(&mut is, format!("{p}.speed_deg_s"), m.speed_deg_s);
-            positive(&mut is, format!("{p}.accel_deg_s2"), m.accel_deg_s2);
-            let pp = format!("{p}.profile");
-            let prof = resolve_profile::<MotorProfile>(&pp, &m.profile, &mut is);
-            if let Some(pr) = &prof {
-                check_motor(&pp, pr, &mut is);
-                if pr.speed_unit_deg_s > 0.0 && m.speed_deg_s / pr.speed_unit_deg_s > 65535.0 {
-                    is.push(
-                        format!("{p}.speed_deg_s"),
-                        "exceeds what the speed register can hold",
-                    );
-                }
-            }
-            at.zip(prof)
-        });
+        .map(|(device, m)| m.resolve(device, &mut claims, issues));
         let encoders = [
             ("encoder_azimuth", &self.encoder_azimuth),
             ("encoder_elevation", &self.encoder_elevation),
         ]
-        .map(|(dev, e)| {
-            let at = modbus(&mut is, dev, &e.rtu, &e.tcp, e.timeout_ms);
-            let p = format!("{root}.{dev}");
-            positive(&mut is, format!("{p}.max_rate_deg_s"), e.max_rate_deg_s);
-            positive(
-                &mut is,
-                format!("{p}.motor_agreement_deg"),
-                e.motor_agreement_deg,
-            );
-            let pp = format!("{p}.profile");
-            let prof = resolve_profile::<EncoderProfile>(&pp, &e.profile, &mut is);
-            if let Some(pr) = &prof {
-                if pr.counts_per_rev == 0 {
-                    is.push(format!("{pp}.counts_per_rev"), "must be > 0");
-                }
-                check_bits(
-                    &pp,
-                    &[("bit_valid", pr.bit_valid), ("bit_error", pr.bit_error)],
-                    &mut is,
-                );
-            }
-            at.zip(prof)
-        });
-
-        let mut ports: HashMap<PathBuf, String> = self
-            .buses
-            .iter()
-            .map(|(n, b)| (b.port.clone(), format!("buses.{n}")))
-            .collect();
-        let mut serial = |is: &mut Issues,
-                          dev: &str,
-                          t: &SerialTarget,
-                          timeout_ms: u64,
-                          s: &mut SerialSettings| {
-            let p = format!("{root}.{dev}");
-            if t.port.as_os_str().is_empty() {
-                is.push(format!("{p}.serial.port"), "must not be empty");
-            } else if let Some(other) = ports.insert(t.port.clone(), dev.to_string()) {
-                is.push(
-                    format!("{p}.serial.port"),
-                    format!("{} is also used by devices.{other}", t.port.display()),
-                );
-            }
-            if timeout_ms == 0 {
-                is.push(format!("{p}.timeout_ms"), "must be > 0");
-            }
-            check_backoff(&format!("{p}.serial.backoff"), &t.backoff, is);
-            if let Some(b) = t.baud {
-                s.baud = b;
-            }
-            check_serial(&format!("{p}.serial"), s, is);
-        };
-
-        let inclinometer = {
-            let c = &self.inclinometer;
-            let pp = format!("{root}.inclinometer.profile");
-            resolve_profile::<InclinometerProfile>(&pp, &c.profile, &mut is).map(|mut pr| {
-                serial(
-                    &mut is,
-                    "inclinometer",
-                    &c.serial,
-                    c.timeout_ms,
-                    &mut pr.serial,
-                );
-                positive(&mut is, format!("{pp}.range_arcsec"), pr.range_arcsec);
-                if pr.temperature_min_c >= pr.temperature_max_c {
-                    is.push(
-                        format!("{pp}.temperature_min_c"),
-                        "must be below temperature_max_c",
-                    );
-                }
-                pr
-            })
-        };
-        let fluxgate = {
-            let c = &self.fluxgate;
-            let p = format!("{root}.fluxgate");
-            let pp = format!("{p}.profile");
-            resolve_profile::<FluxgateProfile>(&pp, &c.profile, &mut is).map(|mut pr| {
-                serial(&mut is, "fluxgate", &c.serial, c.timeout_ms, &mut pr.serial);
-                positive(&mut is, format!("{pp}.range_nt"), pr.range_nt);
-                positive(&mut is, format!("{pp}.sample_rate_hz"), pr.sample_rate_hz);
-                if pr.max_samples == 0 {
-                    is.push(format!("{pp}.max_samples"), "must be > 0");
-                }
-                if c.probe_samples == 0 || c.probe_samples > pr.max_samples {
-                    is.push(
-                        format!("{p}.probe_samples"),
-                        format!("must be 1..={}", pr.max_samples),
-                    );
-                }
-                pr
-            })
-        };
-        let mark_detector = self.mark_detector.as_ref().map(|c| {
-            let p = format!("{root}.mark_detector");
-            let pp = format!("{p}.profile");
-            if !(c.threshold > 0.0 && c.threshold < 1.0) {
-                is.push(format!("{p}.threshold"), "must be between 0 and 1");
-            }
-            resolve_profile::<MarkProfile>(&pp, &c.profile, &mut is).map(|mut pr| {
-                serial(
-                    &mut is,
-                    "mark_detector",
-                    &c.serial,
-                    c.timeout_ms,
-                    &mut pr.serial,
-                );
-                if pr.full_scale == 0 {
-                    is.push(format!("{pp}.full_scale"), "must be > 0");
-                }
-                pr
-            })
-        });
-        let scalar = self.scalar.as_ref().map(|c| {
-            let pp = format!("{root}.scalar.profile");
-            resolve_profile::<ScalarProfile>(&pp, &c.profile, &mut is).map(|mut pr| {
-                serial(&mut is, "scalar", &c.serial, c.timeout_ms, &mut pr.serial);
-                positive(&mut is, format!("{pp}.interval_s"), pr.interval_s);
-                if pr.min_nt >= pr.max_nt {
-                    is.push(format!("{pp}.min_nt"), "must be below max_nt");
-                }
-                if pr.min_quality > 99 {
-                    is.push(format!("{pp}.min_quality"), "must be 0..=99");
-                }
-                pr
-            })
-        });
-
-        if !is.0.is_empty() {
-            return Err(ConfigError(is.0));
+        .map(|(device, e)| e.resolve(device, &mut claims, issues));
+        let inclinometer = self.inclinometer.resolve(&mut claims, issues);
+        let fluxgate = self.fluxgate.resolve(&mut claims, issues);
+        let mark_detector = self
+            .mark_detector
+            .as_ref()
+            .map(|m| m.resolve(&mut claims, issues));
+        let scalar = self.scalar.as_ref().map(|s| s.resolve(&mut claims, issues));
+        if !issues.is_empty() {
+            return None;
         }
-        let [ma, me] = motors;
-        let [ea, ee] = encoders;
-        const OK: &str = "no issue, so resolved";
-        Ok(Resolved {
+        let [motor_azimuth, motor_elevation] = motors;
+        let [encoder_azimuth, encoder_elevation] = encoders;
+        Some(Resolved {
             buses: self.buses.clone(),
             time_scale: self.time_scale,
-            motor_azimuth: ma.expect(OK),
-            motor_elevation: me.expect(OK),
-            encoder_azimuth: ea.expect(OK),
-            encoder_elevation: ee.expect(OK),
-            inclinometer: inclinometer.expect("resolved"),
-            fluxgate: fluxgate.expect("resolved"),
-            mark_detector: mark_detector.map(|m| m.expect("resolved")),
-            scalar: scalar.map(|s| s.expect("resolved")),
+            motor_azimuth: motor_azimuth?,
+            motor_elevation: motor_elevation?,
+            encoder_azimuth: encoder_azimuth?,
+            encoder_elevation: encoder_elevation?,
+            inclinometer: inclinometer?,
+            fluxgate: fluxgate?,
+            mark_detector: match mark_detector {
+                Some(resolved) => Some(resolved?),
+                None => None,
+            },
+            scalar: match scalar {
+                Some(resolved) => Some(resolved?),
+                None => None,
+            },
         })
     }
+
+    fn check_buses(&self, issues: &mut Issues) {
+        for (name, bus) in &self.buses {
+            let key = format!("buses.{name}");
+            if bus.port.as_os_str().is_empty() {
+                issues.push(format!("{key}.port"), "must not be empty");
+            }
+            check_serial(&format!("{key}.settings"), &bus.settings.settings(), issues);
+            check_backoff(&format!("{key}.backoff"), &bus.backoff, issues);
+        }
+    }
 }
 
-fn check_backoff(path: &str, b: &BackoffConfig, is: &mut Issues) {
-    if b.initial_ms == 0 {
-        is.push(format!("{path}.initial_ms"), "must be > 0");
+/// The unit addresses and serial ports the devices have taken so far, so that no two devices
+/// share one.
+struct Claims<'a> {
+    buses: &'a BTreeMap<String, BusConfig>,
+    /// The device that took each Modbus unit address.
+    units: HashMap<String, String>,
+    /// The device (or bus) that took each serial port.
+    ports: HashMap<PathBuf, String>,
+}
+
+impl<'a> Claims<'a> {
+    fn new(buses: &'a BTreeMap<String, BusConfig>) -> Self {
+        Claims {
+            buses,
+            units: HashMap::new(),
+            ports: buses
+                .iter()
+                .map(|(name, bus)| (bus.port.clone(), format!("buses.{name}")))
+                .collect(),
+        }
     }
-    if b.max_ms < b.initial_ms {
-        is.push(format!("{path}.max_ms"), "must be >= initial_ms");
+
+    /// Checks the Modbus transport of `device` and takes its unit address.
+    fn modbus(
+        &mut self,
+        issues: &mut Issues,
+        device: &str,
+        rtu: &Option<RtuTarget>,
+        tcp: &Option<TcpTarget>,
+        timeout_ms: u64,
+    ) -> Option<ModbusAt> {
+        nonzero(issues, &format!("{device}.timeout_ms"), timeout_ms);
+        let at = match (rtu, tcp) {
+            (Some(r), None) => Some(self.rtu(issues, device, r)),
+            (None, Some(t)) => match t.address.parse::<SocketAddr>() {
+                Ok(addr) => Some(ModbusAt::Tcp { addr, unit: t.unit }),
+                Err(e) => {
+                    issues.push(
+                        format!("{device}.tcp.address"),
+                        format!("\"{}\" is not ip:port ({e})", t.address),
+                    );
+                    None
+                }
+            },
+            (None, None) => {
+                issues.push(device, "needs a transport: `rtu` or `tcp`");
+                None
+            }
+            (Some(_), Some(_)) => {
+                issues.push(device, "has both `rtu` and `tcp`; choose one");
+                None
+            }
+        }?;
+        let address = match &at {
+            ModbusAt::Rtu { bus, unit } => format!("bus {bus} unit {unit}"),
+            ModbusAt::Tcp { addr, unit } => format!("{addr} unit {unit}"),
+        };
+        if let Some(other) = self.units.insert(address.clone(), device.to_string()) {
+            issues.push(device, format!("{address} is also used by devices.{other}"));
+        }
+        Some(at)
+    }
+
+    /// Checks that an RS-485 target names a defined bus and a valid unit.
+    fn rtu(&self, issues: &mut Issues, device: &str, r: &RtuTarget) -> ModbusAt {
+        if !self.buses.contains_key(&r.bus) {
+            let known: Vec<&str> = self.buses.keys().map(String::as_str).collect();
+            let known = if known.is_empty() {
+                "none".to_string()
+            } else {
+                known.join(", ")
+            };
+            issues.push(
+                format!("{device}.rtu.bus"),
+                format!("no bus \"{}\" in devices.buses (defined: {known})", r.bus),
+            );
+        }
+        if !(1..=247).contains(&r.unit) {
+            issues.push(format!("{device}.rtu.unit"), "must be 1..=247");
+        }
+        ModbusAt::Rtu {
+            bus: r.bus.clone(),
+            unit: r.unit,
+        }
+    }
+
+    /// Checks the serial line of `device`, takes its port, and applies its baud rate to the
+    /// profile's line `settings`.
+    fn serial(
+        &mut self,
+        issues: &mut Issues,
+        device: &str,
+        line: &SerialTarget,
+        timeout_ms: u64,
+        settings: &mut SerialSettings,
+    ) {
+        if line.port.as_os_str().is_empty() {
+            issues.push(format!("{device}.serial.port"), "must not be empty");
+        } else if let Some(other) = self.ports.insert(line.port.clone(), device.to_string()) {
+            issues.push(
+                format!("{device}.serial.port"),
+                format!("{} is also used by devices.{other}", line.port.display()),
+            );
+        }
+        nonzero(issues, &format!("{device}.timeout_ms"), timeout_ms);
+        check_backoff(&format!("{device}.serial.backoff"), &line.backoff, issues);
+        if let Some(baud) = line.baud {
+            settings.baud = baud;
+        }
+        check_serial(&format!("{device}.serial"), settings, issues);
     }
 }
 
-fn check_motor(pp: &str, pr: &MotorProfile, is: &mut Issues) {
+impl MotorConfig {
+    fn resolve(
+        &self,
+        device: &str,
+        claims: &mut Claims<'_>,
+        issues: &mut Issues,
+    ) -> Option<(ModbusAt, MotorProfile)> {
+        let at = claims.modbus(issues, device, &self.rtu, &self.tcp, self.timeout_ms);
+        nonzero(
+            issues,
+            &format!("{device}.move_timeout_ms"),
+            self.move_timeout_ms,
+        );
+        nonzero(issues, &format!("{device}.poll_ms"), self.poll_ms);
+        positive(issues, &format!("{device}.speed_deg_s"), self.speed_deg_s);
+        positive(issues, &format!("{device}.accel_deg_s2"), self.accel_deg_s2);
+        let key = format!("{device}.profile");
+        let profile = resolve_profile::<MotorProfile>(&key, &self.profile, issues)?;
+        check_motor(&key, &profile, issues);
+        if profile.speed_unit_deg_s > 0.0 && self.speed_deg_s / profile.speed_unit_deg_s > 65535.0 {
+            issues.push(
+                format!("{device}.speed_deg_s"),
+                "exceeds what the speed register can hold",
+            );
+        }
+        Some((at?, profile))
+    }
+}
+
+fn check_motor(key: &str, pr: &MotorProfile, issues: &mut Issues) {
     if pr.counts_per_rev == 0 || pr.counts_per_rev > i32::MAX as u32 {
-        is.push(format!("{pp}.counts_per_rev"), "must be 1..=2147483647");
+        issues.push(format!("{key}.counts_per_rev"), "must be 1..=2147483647");
     }
-    positive(is, format!("{pp}.speed_unit_deg_s"), pr.speed_unit_deg_s);
-    positive(is, format!("{pp}.accel_unit_deg_s2"), pr.accel_unit_deg_s2);
+    positive(
+        issues,
+        &format!("{key}.speed_unit_deg_s"),
+        pr.speed_unit_deg_s,
+    );
+    positive(
+        issues,
+        &format!("{key}.accel_unit_deg_s2"),
+        pr.accel_unit_deg_s2,
+    );
     let b = &pr.bits;
     check_bits(
-        &format!("{pp}.bits"),
+        &format!("{key}.bits"),
         &[
             ("moving", b.moving),
             ("in_position", b.in_position),
@@ -444,24 +394,161 @@ fn check_motor(pp: &str, pr: &MotorProfile, is: &mut Issues) {
             ("stall", b.stall),
             ("homed", b.homed),
         ],
-        is,
+        issues,
     );
-    let cmds = [
+    let commands = [
         ("cmd_move_absolute", pr.cmd_move_absolute),
         ("cmd_stop", pr.cmd_stop),
         ("cmd_home", pr.cmd_home),
         ("cmd_reset", pr.cmd_reset),
     ];
-    for (i, (name, v)) in cmds.iter().enumerate() {
-        if let Some((other, _)) = cmds[..i].iter().find(|(_, o)| o == v) {
-            is.push(format!("{pp}.{name}"), format!("value {v} is also {other}"));
+    for (i, (name, v)) in commands.iter().enumerate() {
+        if let Some((other, _)) = commands[..i].iter().find(|(_, o)| o == v) {
+            issues.push(
+                format!("{key}.{name}"),
+                format!("value {v} is also {other}"),
+            );
         }
     }
     if pr.target_position == u16::MAX {
-        is.push(
-            format!("{pp}.target_position"),
+        issues.push(
+            format!("{key}.target_position"),
             "needs two registers below 0xFFFF",
         );
+    }
+}
+
+impl EncoderConfig {
+    fn resolve(
+        &self,
+        device: &str,
+        claims: &mut Claims<'_>,
+        issues: &mut Issues,
+    ) -> Option<(ModbusAt, EncoderProfile)> {
+        let at = claims.modbus(issues, device, &self.rtu, &self.tcp, self.timeout_ms);
+        positive(
+            issues,
+            &format!("{device}.max_rate_deg_s"),
+            self.max_rate_deg_s,
+        );
+        positive(
+            issues,
+            &format!("{device}.motor_agreement_deg"),
+            self.motor_agreement_deg,
+        );
+        let key = format!("{device}.profile");
+        let profile = resolve_profile::<EncoderProfile>(&key, &self.profile, issues)?;
+        if profile.counts_per_rev == 0 {
+            issues.push(format!("{key}.counts_per_rev"), "must be > 0");
+        }
+        check_bits(
+            &key,
+            &[
+                ("bit_valid", profile.bit_valid),
+                ("bit_error", profile.bit_error),
+            ],
+            issues,
+        );
+        Some((at?, profile))
+    }
+}
+
+impl InclinometerConfig {
+    fn resolve(&self, claims: &mut Claims<'_>, issues: &mut Issues) -> Option<InclinometerProfile> {
+        const DEVICE: &str = "inclinometer";
+        let key = format!("{DEVICE}.profile");
+        let mut profile = resolve_profile::<InclinometerProfile>(&key, &self.profile, issues)?;
+        claims.serial(
+            issues,
+            DEVICE,
+            &self.serial,
+            self.timeout_ms,
+            &mut profile.serial,
+        );
+        positive(issues, &format!("{key}.range_arcsec"), profile.range_arcsec);
+        if profile.temperature_min_c >= profile.temperature_max_c {
+            issues.push(
+                format!("{key}.temperature_min_c"),
+                "must be below temperature_max_c",
+            );
+        }
+        Some(profile)
+    }
+}
+
+impl FluxgateConfig {
+    fn resolve(&self, claims: &mut Claims<'_>, issues: &mut Issues) -> Option<FluxgateProfile> {
+        const DEVICE: &str = "fluxgate";
+        let key = format!("{DEVICE}.profile");
+        let mut profile = resolve_profile::<FluxgateProfile>(&key, &self.profile, issues)?;
+        claims.serial(
+            issues,
+            DEVICE,
+            &self.serial,
+            self.timeout_ms,
+            &mut profile.serial,
+        );
+        positive(issues, &format!("{key}.range_nt"), profile.range_nt);
+        positive(
+            issues,
+            &format!("{key}.sample_rate_hz"),
+            profile.sample_rate_hz,
+        );
+        if profile.max_samples == 0 {
+            issues.push(format!("{key}.max_samples"), "must be > 0");
+        }
+        if self.probe_samples == 0 || self.probe_samples > profile.max_samples {
+            issues.push(
+                format!("{DEVICE}.probe_samples"),
+                format!("must be 1..={}", profile.max_samples),
+            );
+        }
+        Some(profile)
+    }
+}
+
+impl MarkConfig {
+    fn resolve(&self, claims: &mut Claims<'_>, issues: &mut Issues) -> Option<MarkProfile> {
+        const DEVICE: &str = "mark_detector";
+        if !(self.threshold > 0.0 && self.threshold < 1.0) {
+            issues.push(format!("{DEVICE}.threshold"), "must be between 0 and 1");
+        }
+        let key = format!("{DEVICE}.profile");
+        let mut profile = resolve_profile::<MarkProfile>(&key, &self.profile, issues)?;
+        claims.serial(
+            issues,
+            DEVICE,
+            &self.serial,
+            self.timeout_ms,
+            &mut profile.serial,
+        );
+        if profile.full_scale == 0 {
+            issues.push(format!("{key}.full_scale"), "must be > 0");
+        }
+        Some(profile)
+    }
+}
+
+impl ScalarConfig {
+    fn resolve(&self, claims: &mut Claims<'_>, issues: &mut Issues) -> Option<ScalarProfile> {
+        const DEVICE: &str = "scalar";
+        let key = format!("{DEVICE}.profile");
+        let mut profile = resolve_profile::<ScalarProfile>(&key, &self.profile, issues)?;
+        claims.serial(
+            issues,
+            DEVICE,
+            &self.serial,
+            self.timeout_ms,
+            &mut profile.serial,
+        );
+        positive(issues, &format!("{key}.interval_s"), profile.interval_s);
+        if profile.min_nt >= profile.max_nt {
+            issues.push(format!("{key}.min_nt"), "must be below max_nt");
+        }
+        if profile.min_quality > 99 {
+            issues.push(format!("{key}.min_quality"), "must be 0..=99");
+        }
+        Some(profile)
     }
 }
 
@@ -485,7 +572,7 @@ impl ModbusAt {
         }
     }
 
-    /// Unit id.
+    /// Returns the unit id.
     pub fn unit(&self) -> u8 {
         match self {
             Self::Rtu { unit, .. } | Self::Tcp { unit, .. } => *unit,
