@@ -39,10 +39,10 @@ impl Settings {
     fn from_toml(text: &str, checks: Checks) -> Result<Settings, ConfigError> {
         let document = Document::parse(text)?;
         let mut problems = ConfigError::default();
-        let config = problems.gather(Config::from_document(&document));
-        if let (Checks::ValuesAndPaths, Some(config)) = (checks, &config) {
-            problems.gather(document.root().finish(config.check_paths()));
-        }
+        let config = problems.gather(match checks {
+            Checks::Values => Config::from_document(&document),
+            Checks::ValuesAndPaths => Config::from_document_for_this_machine(&document),
+        });
         // An empty `[devices]` is no devices, as an absent one is.
         let devices = document
             .section(diflux_devices::config::SECTION)

@@ -1,5 +1,6 @@
 //! End-to-end tests of the `difluxd` binary: one test binary, one module per command.
 
+mod check_config;
 mod daemon;
 mod exports;
 mod helpers;

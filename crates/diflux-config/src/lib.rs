@@ -87,6 +87,17 @@ impl Config {
     /// Parses the daemon's own sections from `document` and checks them; every problem of
     /// their values is returned at once, each located in the document.
     pub fn from_document(document: &Document<'_>) -> Result<Config, ConfigError> {
+        Config::parse_and_check(document, false)
+    }
+
+    /// Parses and checks the daemon's own sections as [`Config::from_document`] does, and
+    /// also checks that the directories they name exist on this machine
+    /// ([`Config::check_paths`]); every problem is returned at once.
+    pub fn from_document_for_this_machine(document: &Document<'_>) -> Result<Config, ConfigError> {
+        Config::parse_and_check(document, true)
+    }
+
+    fn parse_and_check(document: &Document<'_>, paths: bool) -> Result<Config, ConfigError> {
         let root = document.root();
         let mut config: Config = root.parse()?;
         config.source_text = document.text().to_string();
@@ -95,6 +106,14 @@ impl Config {
             document,
             config.instrument.residual_sign,
         ));
+        if paths {
+            // A path the values already refuse (an empty one) is reported once, as a value.
+            for issue in config.check_paths() {
+                if !issues.iter().any(|known| known.path == issue.path) {
+                    issues.push(issue);
+                }
+            }
+        }
         root.finish(issues)?;
         Ok(config)
     }

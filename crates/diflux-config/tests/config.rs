@@ -441,7 +441,7 @@ fn scalar_files_need_directory_and_cadence() {
 }
 
 #[test]
-fn path_problems_are_located_in_the_file() {
+fn path_problems_are_located_and_reported_with_the_values() {
     let dir = std::env::temp_dir().join(format!("diflux-config-test-{}", std::process::id()));
     let text = edit(
         "directory = \"difluxd-sim/variometer\"",
@@ -451,10 +451,9 @@ fn path_problems_are_located_in_the_file() {
         ),
     );
     let document = Document::parse(&text).unwrap();
-    let c = Config::from_document(&document).unwrap();
-    let e = document
-        .root()
-        .finish(c.check_paths())
+    // The values alone are fine: the file may be meant for another machine.
+    Config::from_document(&document).unwrap();
+    let e = Config::from_document_for_this_machine(&document)
         .unwrap_err()
         .in_file(std::path::Path::new("station.toml"));
     assert_eq!(e.paths(), ["variometer.directory"]);
@@ -464,6 +463,21 @@ fn path_problems_are_located_in_the_file() {
         "{e}"
     );
     assert_eq!(e.issues[0].location.map(|l| l.line), Some(38));
+
+    // A bad value and a missing directory are reported together; an empty path once.
+    let text = text
+        .replacen("residual_sign = 1", "residual_sign = 2", 1)
+        .replacen("path = \"difluxd-sim.sqlite\"", "path = \"\"", 1);
+    let e = Config::from_document_for_this_machine(&Document::parse(&text).unwrap()).unwrap_err();
+    assert_eq!(
+        e.paths(),
+        [
+            "instrument.residual_sign",
+            "database.path",
+            "variometer.directory"
+        ]
+    );
+    assert_eq!(e.issues[1].reason, "must not be empty");
 }
 
 #[test]
