@@ -1,5 +1,7 @@
 //! The simulator's configuration: the built-in simulated station by default, every field
-//! overridable from TOML (unknown keys are rejected).
+//! overridable from TOML (unknown keys are rejected). It is read from the `[sim]` section of
+//! the daemon's file or from a file of its own, and reports its problems as every section
+//! of the configuration does.
 
 use std::path::Path;
 
@@ -11,7 +13,8 @@ use serde::{Deserialize, Serialize};
 /// The key of the simulator's section in the daemon's configuration file.
 pub const SECTION: &str = "sim";
 
-/// Everything the simulator needs; `Default` is the built-in simulated station.
+/// The simulator's configuration, with everything it needs to run; `Default` is the
+/// built-in simulated station.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {

@@ -57,7 +57,7 @@ pub use resolve::{ModbusAt, PROFILE_NAMES, Resolved};
 /// The key of the drivers' section in the daemon's configuration file.
 pub const SECTION: &str = "devices";
 
-/// The `[devices]` section: buses and every device of the instrument.
+/// The `[devices]` section: the RS-485 buses and every device of the instrument.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DevicesConfig {
@@ -93,13 +93,13 @@ fn one() -> f64 {
     1.0
 }
 
-/// One RS-485 bus.
+/// One RS-485 bus, shared by the Modbus devices on it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BusConfig {
-    /// Serial device path.
+    /// The path of the serial device.
     pub port: PathBuf,
-    /// Line settings (default 19200 8E1).
+    /// The line settings (default 19200 8E1).
     #[serde(default)]
     pub settings: RtuBus,
     /// Reopen policy after the port is lost.
@@ -114,7 +114,7 @@ fn default_drain_ms() -> u64 {
     20
 }
 
-/// A slave on an RS-485 bus.
+/// Where a Modbus device is on an RS-485 bus.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RtuTarget {
@@ -124,7 +124,7 @@ pub struct RtuTarget {
     pub unit: u8,
 }
 
-/// A unit behind a Modbus TCP server or gateway.
+/// Where a Modbus device is behind a Modbus TCP server or gateway.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TcpTarget {
@@ -134,13 +134,13 @@ pub struct TcpTarget {
     pub unit: u8,
 }
 
-/// A point-to-point serial line.
+/// The serial line of a device that has a port to itself.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SerialTarget {
-    /// Serial device path.
+    /// The path of the serial device.
     pub port: PathBuf,
-    /// Baud rate; overrides the profile's `serial.baud`.
+    /// The baud rate; overrides the profile's `serial.baud`.
     #[serde(default)]
     pub baud: Option<u32>,
     /// Reopen policy after the port is lost.
@@ -148,7 +148,7 @@ pub struct SerialTarget {
     pub backoff: BackoffConfig,
 }
 
-/// A motor controller.
+/// How a motor controller is reached and driven.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MotorConfig {
@@ -179,7 +179,7 @@ pub struct MotorConfig {
     pub accel_deg_s2: f64,
 }
 
-/// A circle encoder.
+/// How a circle encoder is reached and its readings judged.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EncoderConfig {
@@ -204,7 +204,7 @@ pub struct EncoderConfig {
     pub motor_agreement_deg: f64,
 }
 
-/// The inclinometer.
+/// How the inclinometer is reached.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InclinometerConfig {
@@ -218,7 +218,7 @@ pub struct InclinometerConfig {
     pub timeout_ms: u64,
 }
 
-/// The fluxgate electronics.
+/// How the fluxgate electronics are reached.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FluxgateConfig {
@@ -235,7 +235,7 @@ pub struct FluxgateConfig {
     pub probe_samples: u16,
 }
 
-/// The laser mark detector.
+/// How the laser mark detector is reached, and when its return counts as the mark.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MarkConfig {
@@ -252,7 +252,7 @@ pub struct MarkConfig {
     pub threshold: f64,
 }
 
-/// The scalar magnetometer.
+/// How the scalar magnetometer's stream is reached.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScalarConfig {
@@ -298,7 +298,7 @@ fn default_threshold() -> f64 {
 }
 
 impl MotorConfig {
-    /// A motor at `at` with default profile and timings.
+    /// Creates the configuration of a motor at `at` with the default profile and timings.
     pub fn new(at: &ModbusAt) -> Self {
         let (rtu, tcp) = at.targets();
         Self {
@@ -315,7 +315,7 @@ impl MotorConfig {
 }
 
 impl EncoderConfig {
-    /// An encoder at `at` with default profile and limits.
+    /// Creates the configuration of an encoder at `at` with the default profile and limits.
     pub fn new(at: &ModbusAt) -> Self {
         let (rtu, tcp) = at.targets();
         Self {
@@ -330,7 +330,7 @@ impl EncoderConfig {
 }
 
 impl SerialTarget {
-    /// A line on `port` with the profile's baud rate.
+    /// Creates a line on `port` at the profile's baud rate.
     pub fn new(port: impl Into<PathBuf>) -> Self {
         Self {
             port: port.into(),
@@ -341,7 +341,8 @@ impl SerialTarget {
 }
 
 impl InclinometerConfig {
-    /// An inclinometer on `port` with default profile and timeout.
+    /// Creates the configuration of an inclinometer on `port` with the default profile and
+    /// timeout.
     pub fn new(port: impl Into<PathBuf>) -> Self {
         Self {
             serial: SerialTarget::new(port),
@@ -352,7 +353,8 @@ impl InclinometerConfig {
 }
 
 impl FluxgateConfig {
-    /// Fluxgate electronics on `port` with default profile and timeout.
+    /// Creates the configuration of fluxgate electronics on `port` with the default profile
+    /// and timeout.
     pub fn new(port: impl Into<PathBuf>) -> Self {
         Self {
             serial: SerialTarget::new(port),
@@ -364,7 +366,8 @@ impl FluxgateConfig {
 }
 
 impl MarkConfig {
-    /// A mark detector on `port` with default profile and threshold.
+    /// Creates the configuration of a mark detector on `port` with the default profile and
+    /// threshold.
     pub fn new(port: impl Into<PathBuf>) -> Self {
         Self {
             serial: SerialTarget::new(port),
@@ -376,7 +379,8 @@ impl MarkConfig {
 }
 
 impl ScalarConfig {
-    /// A scalar magnetometer on `port` with default profile and timeout.
+    /// Creates the configuration of a scalar magnetometer on `port` with the default profile
+    /// and timeout.
     pub fn new(port: impl Into<PathBuf>) -> Self {
         Self {
             serial: SerialTarget::new(port),
