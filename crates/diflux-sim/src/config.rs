@@ -406,11 +406,7 @@ impl SimConfig {
     /// daemon's `[sim]`, or a whole file of the simulator's own) and checks it; every problem
     /// of its values is returned at once, each located in the file.
     pub fn from_section(section: &Section<'_, '_>) -> Result<Self, ConfigError> {
-        let config: Self = section.parse()?;
-        let mut issues = section.issues();
-        config.check(&mut issues);
-        section.finish(issues.into_vec())?;
-        Ok(config)
+        section.parse_and_check(Self::check)
     }
 
     /// Returns the same station without any random part: no noise, no stop scatter, no

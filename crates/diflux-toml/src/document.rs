@@ -186,6 +186,20 @@ impl<'d, 'a> Section<'d, 'a> {
         })
     }
 
+    /// Deserialises the section into its owner's type, as [`Section::parse`] does, then
+    /// runs the owner's `check` of the values on it; every problem of the values is returned
+    /// at once, each at its line in the document.
+    pub fn parse_and_check<T: DeserializeOwned>(
+        &self,
+        check: impl FnOnce(&T, &mut Issues),
+    ) -> Result<T, ConfigError> {
+        let value: T = self.parse()?;
+        let mut issues = self.issues();
+        check(&value, &mut issues);
+        self.finish(issues.into_vec())?;
+        Ok(value)
+    }
+
     /// Starts collecting the issues of this section's checks.
     pub fn issues(&self) -> Issues {
         Issues::under(self.path.clone())
@@ -219,7 +233,6 @@ polarity = -1
 
     #[derive(Debug, serde::Deserialize)]
     #[serde(deny_unknown_fields)]
-    #[allow(dead_code)]
     struct Schedule {
         times: Vec<String>,
         retries: u32,
@@ -285,6 +298,23 @@ polarity = -1
              schedule.retries: is required (line 3, column 1)"
         );
         assert_eq!(schedule.finish(Vec::new()), Ok(()));
+
+        // Parsed and checked in one: the checks see the parsed value.
+        let good = Document::parse("[schedule]\ntimes = [\"01:00\"]\nretries = 0\n").unwrap();
+        let section = good.section("schedule").unwrap();
+        let error = section
+            .parse_and_check(|s: &Schedule, issues| {
+                if s.retries == 0 {
+                    issues.push("retries", "must be at least 1");
+                }
+            })
+            .unwrap_err();
+        assert_eq!(
+            error.to_string(),
+            "schedule.retries: must be at least 1 (line 3, column 11)"
+        );
+        let parsed = section.parse_and_check(|_: &Schedule, _| {}).unwrap();
+        assert_eq!(parsed.times, ["01:00"]);
     }
 
     #[test]

@@ -394,11 +394,9 @@ impl DevicesConfig {
     /// Parses the `[devices]` section handed over from the configuration file and checks it;
     /// every problem of its values is returned at once, each located in the file.
     pub fn from_section(section: &Section<'_, '_>) -> Result<Self, ConfigError> {
-        let config: DevicesConfig = section.parse()?;
-        let mut issues = section.issues();
-        config.resolve_into(&mut issues);
-        section.finish(issues.into_vec())?;
-        Ok(config)
+        section.parse_and_check(|config: &DevicesConfig, issues| {
+            config.resolve_into(issues);
+        })
     }
 
     /// Parses the `[devices]` section of a whole configuration file given as TOML text, the

@@ -314,30 +314,66 @@ impl<'a> Claims<'a> {
         }
     }
 
-    /// Checks the serial line of `device`, takes its port, and applies its baud rate to the
-    /// profile's line `settings`.
-    fn serial(
+    /// Resolves the profile of a device on a serial line of its own, checks the line, takes
+    /// its port and applies its baud rate to the profile's line settings (which `settings`
+    /// picks out of the profile). `None` when the profile does not resolve.
+    fn serial_device<P>(
         &mut self,
         issues: &mut Issues,
-        device: &str,
-        line: &SerialTarget,
-        timeout_ms: u64,
-        settings: &mut SerialSettings,
-    ) {
+        device: &SerialDevice<'_>,
+        settings: impl FnOnce(&mut P) -> &mut SerialSettings,
+    ) -> Option<P>
+    where
+        P: Default + Serialize + DeserializeOwned,
+    {
+        let mut profile = resolve_profile::<P>(&device.profile_key(), device.profile, issues)?;
+        let (name, line) = (device.name, device.line);
         if line.port.as_os_str().is_empty() {
-            issues.push(format!("{device}.serial.port"), "must not be empty");
-        } else if let Some(other) = self.ports.insert(line.port.clone(), device.to_string()) {
+            issues.push(format!("{name}.serial.port"), "must not be empty");
+        } else if let Some(other) = self.ports.insert(line.port.clone(), name.to_string()) {
             issues.push(
-                format!("{device}.serial.port"),
+                format!("{name}.serial.port"),
                 format!("{} is also used by devices.{other}", line.port.display()),
             );
         }
-        nonzero(issues, &format!("{device}.timeout_ms"), timeout_ms);
-        check_backoff(&format!("{device}.serial.backoff"), &line.backoff, issues);
+        nonzero(issues, &format!("{name}.timeout_ms"), device.timeout_ms);
+        check_backoff(&format!("{name}.serial.backoff"), &line.backoff, issues);
+        let settings = settings(&mut profile);
         if let Some(baud) = line.baud {
             settings.baud = baud;
         }
-        check_serial(&format!("{device}.serial"), settings, issues);
+        check_serial(&format!("{name}.serial"), settings, issues);
+        Some(profile)
+    }
+}
+
+/// What every device on a serial line of its own has in its configuration.
+struct SerialDevice<'a> {
+    /// The device's key in `[devices]`.
+    name: &'static str,
+    line: &'a SerialTarget,
+    profile: &'a toml::Table,
+    timeout_ms: u64,
+}
+
+impl<'a> SerialDevice<'a> {
+    fn new(
+        name: &'static str,
+        line: &'a SerialTarget,
+        profile: &'a toml::Table,
+        timeout_ms: u64,
+    ) -> Self {
+        SerialDevice {
+            name,
+            line,
+            profile,
+            timeout_ms,
+        }
+    }
+
+    /// Returns the key path of the device's profile, relative to `[devices]`.
+    fn profile_key(&self) -> String {
+        format!("{}.profile", self.name)
     }
 }
 
@@ -455,16 +491,10 @@ impl EncoderConfig {
 
 impl InclinometerConfig {
     fn resolve(&self, claims: &mut Claims<'_>, issues: &mut Issues) -> Option<InclinometerProfile> {
-        const DEVICE: &str = "inclinometer";
-        let key = format!("{DEVICE}.profile");
-        let mut profile = resolve_profile::<InclinometerProfile>(&key, &self.profile, issues)?;
-        claims.serial(
-            issues,
-            DEVICE,
-            &self.serial,
-            self.timeout_ms,
-            &mut profile.serial,
-        );
+        let line = SerialDevice::new("inclinometer", &self.serial, &self.profile, self.timeout_ms);
+        let profile =
+            claims.serial_device(issues, &line, |p: &mut InclinometerProfile| &mut p.serial)?;
+        let key = line.profile_key();
         positive(issues, &format!("{key}.range_arcsec"), profile.range_arcsec);
         if profile.temperature_min_c >= profile.temperature_max_c {
             issues.push(
@@ -478,16 +508,10 @@ impl InclinometerConfig {
 
 impl FluxgateConfig {
     fn resolve(&self, claims: &mut Claims<'_>, issues: &mut Issues) -> Option<FluxgateProfile> {
-        const DEVICE: &str = "fluxgate";
-        let key = format!("{DEVICE}.profile");
-        let mut profile = resolve_profile::<FluxgateProfile>(&key, &self.profile, issues)?;
-        claims.serial(
-            issues,
-            DEVICE,
-            &self.serial,
-            self.timeout_ms,
-            &mut profile.serial,
-        );
+        let line = SerialDevice::new("fluxgate", &self.serial, &self.profile, self.timeout_ms);
+        let profile =
+            claims.serial_device(issues, &line, |p: &mut FluxgateProfile| &mut p.serial)?;
+        let key = line.profile_key();
         positive(issues, &format!("{key}.range_nt"), profile.range_nt);
         positive(
             issues,
@@ -499,7 +523,7 @@ impl FluxgateConfig {
         }
         if self.probe_samples == 0 || self.probe_samples > profile.max_samples {
             issues.push(
-                format!("{DEVICE}.probe_samples"),
+                format!("{}.probe_samples", line.name),
                 format!("must be 1..={}", profile.max_samples),
             );
         }
@@ -509,21 +533,21 @@ impl FluxgateConfig {
 
 impl MarkConfig {
     fn resolve(&self, claims: &mut Claims<'_>, issues: &mut Issues) -> Option<MarkProfile> {
-        const DEVICE: &str = "mark_detector";
-        if !(self.threshold > 0.0 && self.threshold < 1.0) {
-            issues.push(format!("{DEVICE}.threshold"), "must be between 0 and 1");
-        }
-        let key = format!("{DEVICE}.profile");
-        let mut profile = resolve_profile::<MarkProfile>(&key, &self.profile, issues)?;
-        claims.serial(
-            issues,
-            DEVICE,
+        let line = SerialDevice::new(
+            "mark_detector",
             &self.serial,
+            &self.profile,
             self.timeout_ms,
-            &mut profile.serial,
         );
+        if !(self.threshold > 0.0 && self.threshold < 1.0) {
+            issues.push(
+                format!("{}.threshold", line.name),
+                "must be between 0 and 1",
+            );
+        }
+        let profile = claims.serial_device(issues, &line, |p: &mut MarkProfile| &mut p.serial)?;
         if profile.full_scale == 0 {
-            issues.push(format!("{key}.full_scale"), "must be > 0");
+            issues.push(format!("{}.full_scale", line.profile_key()), "must be > 0");
         }
         Some(profile)
     }
@@ -531,16 +555,9 @@ impl MarkConfig {
 
 impl ScalarConfig {
     fn resolve(&self, claims: &mut Claims<'_>, issues: &mut Issues) -> Option<ScalarProfile> {
-        const DEVICE: &str = "scalar";
-        let key = format!("{DEVICE}.profile");
-        let mut profile = resolve_profile::<ScalarProfile>(&key, &self.profile, issues)?;
-        claims.serial(
-            issues,
-            DEVICE,
-            &self.serial,
-            self.timeout_ms,
-            &mut profile.serial,
-        );
+        let line = SerialDevice::new("scalar", &self.serial, &self.profile, self.timeout_ms);
+        let profile = claims.serial_device(issues, &line, |p: &mut ScalarProfile| &mut p.serial)?;
+        let key = line.profile_key();
         positive(issues, &format!("{key}.interval_s"), profile.interval_s);
         if profile.min_nt >= profile.max_nt {
             issues.push(format!("{key}.min_nt"), "must be below max_nt");
