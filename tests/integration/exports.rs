@@ -28,18 +28,10 @@ fn tmp(name: &str) -> PathBuf {
     dir
 }
 
-/// `$DIFLUX_TEST_DATA/magpy`, or `shared/data/magpy` beside the repository.
+/// The repository's copy of the MagPy test data (`tests/data/magpy`, sources in its
+/// `SOURCE.md`).
 fn magpy_dir() -> PathBuf {
-    let root = std::env::var_os("DIFLUX_TEST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    let dir = root.join("magpy");
-    assert!(
-        dir.join("EXPECTED.md").exists(),
-        "MagPy test data not found at {}",
-        dir.display()
-    );
-    dir
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/magpy")
 }
 
 /// The NXY one-second variometer file, unzipped once (needs Debian's `unzip`).

@@ -1,5 +1,5 @@
 //! MagPy's DI text format: parsing, every error class, and the cross-check against MagPy's own
-//! results for its public test files (`shared/data/magpy/EXPECTED.md` beside the repository).
+//! results for its public test files (copies in `tests/data/magpy`, see its `SOURCE.md`).
 
 mod common;
 

@@ -6,15 +6,12 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-/// `$DIFLUX_TEST_DATA/magpy`, or `shared/data/magpy` beside the repository (where a clone
-/// of the project finds the observatory data it is tested with).
+/// The repository's copy of the MagPy test data (`tests/data/magpy`, sources in its
+/// `SOURCE.md`).
 pub fn magpy_dir() -> PathBuf {
-    let root = std::env::var_os("DIFLUX_TEST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    let dir = root.join("magpy");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/magpy");
     assert!(
-        dir.join("EXPECTED.md").exists(),
+        dir.join("SOURCE.md").exists(),
         "MagPy test data not found at {}",
         dir.display()
     );
