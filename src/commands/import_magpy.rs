@@ -3,7 +3,7 @@
 
 use anyhow::{Result, anyhow, bail};
 use diflux_formats::file_pattern::FilePattern;
-use diflux_formats::magpy::{ImportOptions, MarkFace, ScalarSource, VarioOrientation};
+use diflux_formats::magpy::{IPositions, ImportOptions, MarkFace, ScalarSource, VarioOrientation};
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_reports::manual;
 use diflux_station::quality::QualityLimits;
@@ -35,12 +35,21 @@ pub enum ScalarArg {
 /// How the variometer's vector columns are taken.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum OrientationArg {
-    /// By the column letters (H E Z or X Y Z).
+    /// By the column letters in any order (H E Z, H D Z, X Y Z).
     AsNamed,
-    /// As H, E, Z.
+    /// HEZ: must agree with the letters; reads letters that name no orientation as h, e, z.
     Hez,
-    /// As X, Y, Z.
+    /// XYZ: must agree with the letters; reads letters that name no orientation as x, y, z.
     Xyz,
+}
+
+/// How the I readings get their positions.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum IPositionsArg {
+    /// From their horizontal and vertical angles.
+    ByAngles,
+    /// By their order in the file, as MagPy takes them (horizontal angles ignored).
+    ByOrder,
 }
 
 /// Arguments of `difluxd import-magpy`.
@@ -71,15 +80,19 @@ pub struct Args {
     /// Source of F.
     #[arg(long, value_enum, default_value_t = ScalarArg::Auto)]
     pub scalar: ScalarArg,
-    /// Variometer orientation.
+    /// Variometer orientation: the files' column letters decide; an orientation given here
+    /// must agree with them.
     #[arg(long, value_enum, default_value_t = OrientationArg::AsNamed)]
     pub orientation: OrientationArg,
+    /// How the I readings get their positions.
+    #[arg(long, value_enum, default_value_t = IPositionsArg::ByAngles)]
+    pub i_positions: IPositionsArg,
     /// Pier difference F(DI) − F(scalar) in nT; default the file's Abs-DeltaF.
     #[arg(long, allow_hyphen_values = true)]
     pub delta_f: Option<f64>,
-    /// Keep the scale-value reading in the set.
+    /// Leave the scale-value reading out (the fluxgate scale value is then taken as 1).
     #[arg(long)]
-    pub include_scale_reading: bool,
+    pub ignore_scale_reading: bool,
     /// Largest accepted residual of the exact fit (nT).
     #[arg(long)]
     pub max_residual: Option<f64>,
@@ -114,7 +127,11 @@ impl Args {
                 OrientationArg::Xyz => VarioOrientation::Xyz,
             },
             delta_f_nt: self.delta_f,
-            include_scale_reading: self.include_scale_reading,
+            scale_reading: !self.ignore_scale_reading,
+            i_positions: match self.i_positions {
+                IPositionsArg::ByAngles => IPositions::ByAngles,
+                IPositionsArg::ByOrder => IPositions::ByOrder,
+            },
             max_residual_nt: self.max_residual,
         }
     }
@@ -135,7 +152,8 @@ pub fn run(args: &Args) -> Result<()> {
         );
     }
     let pattern = FilePattern::parse(&args.pattern).map_err(|e| anyhow!("--pattern: {e}"))?;
-    let mut vario = Variometer::new(VariometerConfig {
+    let options = args.options();
+    let vario = Variometer::new(VariometerConfig {
         dir: args.variometer_dir.clone(),
         pattern,
         iaga: args.iaga.clone(),
@@ -144,11 +162,14 @@ pub fn run(args: &Args) -> Result<()> {
             scalar_s: args.max_scalar_gap,
         },
     });
+    let mut vario = match options.orientation.given() {
+        Some(o) => vario.with_orientation(o),
+        None => vario,
+    };
     let limits = match &args.config {
         Some(path) => QualityLimits::from(&crate::settings::load_or_fail(path)?.config.quality),
         None => QualityLimits::default(),
     };
-    let options = args.options();
     let now = jiff::Timestamp::now();
     let sets = args
         .files
@@ -164,6 +185,9 @@ pub fn run(args: &Args) -> Result<()> {
         doc["file"] = set.file.display().to_string().into();
         doc["observation_id"] = id.into();
         doc["instrument"] = manual::MANUAL.into();
+        if let Some(note) = &set.report.scale_note {
+            doc["fluxgate_scale"]["note"] = note.clone().into();
+        }
         doc["station"] = set.station.clone().into();
         doc["quality_flags"] = flags
             .iter()

@@ -59,6 +59,16 @@ fn variometer_dir() -> &'static Path {
     })
 }
 
+/// MagPy's example6a DI file (WIC, 2018-08-29).
+fn wic_file() -> PathBuf {
+    magpy_dir().join("difiles/example6a.txt")
+}
+
+/// The directory of MagPy's example5.sec, trimmed, as `wic20180829vsec.sec`.
+fn wic_variometer_dir() -> PathBuf {
+    magpy_dir().join("variometer")
+}
+
 fn nxy_file() -> PathBuf {
     magpy_dir().join("difiles/2015-02-04_19-02-00_2_NXY.txt")
 }
@@ -276,46 +286,50 @@ fn report_prints_every_reading_of_the_night() {
 fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
     let dir = tmp("manual");
     // The manual set's baselines, to simulate an automatic year around them.
+    // MagPy's example6a (WIC, 2018-08-29) with its example5.sec, whose columns are E H Z F.
     let mut vario =
         diflux_formats::variometer::Variometer::new(diflux_formats::variometer::VariometerConfig {
-            dir: variometer_dir().to_path_buf(),
-            pattern: diflux_formats::file_pattern::FilePattern::parse("{IAGA}%Y%m%dvsec.sec")
+            dir: wic_variometer_dir(),
+            pattern: diflux_formats::file_pattern::FilePattern::parse("{iaga}%Y%m%dvsec.sec")
                 .unwrap(),
-            iaga: "NXY".into(),
+            iaga: "WIC".into(),
             gaps: Default::default(),
         });
-    let options = diflux_formats::magpy::ImportOptions {
-        orientation: diflux_formats::magpy::VarioOrientation::Hez,
-        ..Default::default()
-    };
     let m = diflux_reports::manual::read(
-        &nxy_file(),
+        &wic_file(),
         &mut vario,
-        &options,
-        "NXY",
+        &Default::default(),
+        "WIC",
         jiff::Timestamp::now(),
     )
     .unwrap();
     let manual_baseline = m.exact.baseline.unwrap().params();
-    let db = dir.join("nxy.sqlite");
+    let db = dir.join("wic.sqlite");
     let spec = YearSpec {
-        year: 2015,
-        station: "NXY".into(),
+        year: 2018,
+        station: "WIC".into(),
         baseline: [
             manual_baseline[0] + 0.8,
             manual_baseline[1],
             manual_baseline[2] - 0.5,
         ],
+        // Day 241 would be a flagged night of the default spec: none here, and no drift.
+        flag_every: 0,
+        drift_nt: [0.0, 0.0],
         ..YearSpec::default()
     };
     runtime().block_on(async {
         let store = Store::open(&db).await.unwrap();
-        synthetic::write_year(&store, &spec, 0..90).await.unwrap();
+        // 2018-07-20 to 2018-09-17 around the manual set of 2018-08-29 (day 241).
+        synthetic::write_year(&store, &spec, 200..260)
+            .await
+            .unwrap();
         store.close().await;
     });
 
-    // Imports the NXY file into `db`; the printed result.
-    let file = nxy_file();
+    // Imports the WIC file into `db` (default variometer file names); the printed result.
+    let file = wic_file();
+    let wic_dir = wic_variometer_dir();
     let import = |db: &Path, extra: &[&str]| -> serde_json::Value {
         let mut args = vec![
             "import-magpy",
@@ -323,13 +337,9 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             "--db",
             s(db),
             "--variometer-dir",
-            s(variometer_dir()),
+            s(&wic_dir),
             "--iaga",
-            "NXY",
-            "--pattern",
-            "{IAGA}%Y%m%dvsec.sec",
-            "--orientation",
-            "hez",
+            "WIC",
         ];
         args.extend_from_slice(extra);
         serde_json::from_str(&success(&difluxd(&args, None))).unwrap()
@@ -338,14 +348,19 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
     let imported = &doc["imported"][0];
     assert_eq!(imported["instrument"], "manual");
     assert_eq!(imported["method"], "exact");
-    // MagPy's result for this file (EXPECTED.md), at the mean time of the readings.
+    // MagPy 2.0.2's D 4.34346° and I 64.37046° for this file refer to its first reading;
+    // ours to the mean time: within 0.01°.
     let d = imported["D_deg"].as_f64().unwrap();
     let i = imported["I_deg"].as_f64().unwrap();
-    assert!(
-        ((d - 311.27 + 180.0).rem_euclid(360.0) - 180.0).abs() < 0.02,
-        "D {d}"
+    assert!((d - 4.3435).abs() < 0.01, "D {d}");
+    assert!((i - 64.3705).abs() < 0.01, "I {i}");
+    // The scale-value reading measured the fluxgate scale value, and it is stored.
+    assert_eq!(
+        imported["fluxgate_scale"]["scale_readings"], 1,
+        "{imported}"
     );
-    assert!((i - 85.809).abs() < 0.005, "I {i}");
+    let k = imported["fluxgate_scale"]["value"].as_f64().unwrap();
+    assert!((k - 1.0).abs() < 0.01 && k != 1.0, "{k}");
 
     let json = success(&difluxd(
         &[
@@ -355,21 +370,21 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             "--format",
             "json",
             "--from",
-            "2015-01-01",
+            "2018-07-01",
             "--to",
-            "2015-03-31",
+            "2018-09-30",
         ],
         None,
     ));
     let doc: serde_json::Value = serde_json::from_str(&json).unwrap();
     let sets = doc["sets"].as_array().unwrap();
-    assert_eq!(sets.len(), 90 * 2 + 1);
+    assert_eq!(sets.len(), 60 * 2 + 1);
     let manual: Vec<_> = sets
         .iter()
         .filter(|s| s["instrument"] == "manual")
         .collect();
     assert_eq!(manual.len(), 1);
-    assert_eq!(manual[0]["station"], "NXY");
+    assert_eq!(manual[0]["station"], "WIC");
     assert!((manual[0]["N0_nT"].as_f64().unwrap() - manual_baseline[0]).abs() < 1e-6);
 
     // The BLV lists the automatic sets only; the manual one is compared, not fitted.
@@ -381,9 +396,9 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             "--format",
             "blv",
             "--from",
-            "2015-01-01",
+            "2018-07-01",
             "--to",
-            "2015-03-31",
+            "2018-09-30",
         ],
         None,
     ));
@@ -395,7 +410,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             .count()
     );
 
-    let svg_path = dir.join("nxy.svg");
+    let svg_path = dir.join("wic.svg");
     success(&difluxd(
         &[
             "plot",
@@ -404,9 +419,9 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             "--out",
             s(&svg_path),
             "--from",
-            "2015-01-01",
+            "2018-07-01",
             "--to",
-            "2015-03-31",
+            "2018-09-30",
         ],
         None,
     ));
@@ -427,7 +442,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
     assert!(svg.contains("Automatic minus manual DI"));
 
     let report = success(&difluxd(
-        &["report", "--db", s(&db), "--night", "2015-02-04"],
+        &["report", "--db", s(&db), "--night", "2018-08-29"],
         None,
     ));
     assert!(report.contains("instrument manual"), "{report}");
@@ -440,7 +455,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
     // its seasonal term and 0.3 nT noise.
     let diff: Vec<f64> = report
         .lines()
-        .find(|l| l.trim_start().starts_with("manual ") && l.contains("2015-02-04T19:"))
+        .find(|l| l.trim_start().starts_with("manual ") && l.contains("2018-08-29T07:"))
         .unwrap()
         .split_whitespace()
         .skip(3)
@@ -465,7 +480,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
         config.replace("max_baseline_jump_nt = 5.0", "max_baseline_jump_nt = 0.1"),
     )
     .unwrap();
-    let db2 = dir.join("nxy-strict.sqlite");
+    let db2 = dir.join("wic-strict.sqlite");
     std::fs::copy(&db, &db2).unwrap();
     let doc = import(&db2, &["--config", s(&strict)]);
     let flags = doc["imported"][0]["quality_flags"].as_array().unwrap();
@@ -481,9 +496,9 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             "--format",
             "json",
             "--from",
-            "2015-02-04",
+            "2018-08-29",
             "--to",
-            "2015-02-04",
+            "2018-08-29",
         ],
         None,
     ));

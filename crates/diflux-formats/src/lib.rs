@@ -6,6 +6,7 @@
 //! [`iaga2002::read`] and [`variometer::Variometer`] touch the file system.
 
 pub mod blv;
+pub mod columns;
 pub mod file_pattern;
 pub mod iaga2002;
 pub mod magpy;

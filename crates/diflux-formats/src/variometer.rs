@@ -5,8 +5,10 @@
 //! files of a directory and keeps them cached, re-reading a file when it changes on disk (the
 //! file of the current day grows while the daemon runs).
 
+use crate::columns::{self, Layout, LayoutError};
 use crate::file_pattern::FilePattern;
 use crate::iaga2002::{self, IagaFile, ParseError};
+use diflux_model::Orientation;
 use jiff::Timestamp;
 use jiff::civil::Date;
 use std::collections::HashMap;
@@ -83,6 +85,14 @@ pub enum VariometerError {
         /// The others'.
         expected: String,
     },
+    /// Columns that cannot be read as the vector (see [`crate::columns`]).
+    #[error("{file}: {source}")]
+    Layout {
+        /// The file.
+        file: String,
+        /// Why.
+        source: LayoutError,
+    },
     /// A window that is empty or reversed.
     #[error("window from {from} to {to} is empty")]
     Window {
@@ -144,11 +154,11 @@ pub struct Series {
 /// Activity over a window, for the scheduler's disturbance check.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Activity {
-    /// Range (max − min) of each of the first three columns (nT or arcmin).
+    /// Range (max − min) of each vector component (nT).
     pub range: [f64; 3],
     /// Largest |Δ/Δt| between consecutive valid samples, per column (units per second).
     pub max_rate_per_s: [f64; 3],
-    /// Largest of the first two columns' rates: the horizontal components (nT/s).
+    /// Largest of the two horizontal components' rates (nT/s).
     pub max_horizontal_rate_per_s: f64,
     /// Valid samples used.
     pub samples: usize,
@@ -175,14 +185,28 @@ impl Series {
             .position(|&e| e == element.to_ascii_uppercase())
     }
 
-    /// Time of the last sample with all three vector components valid.
-    pub fn latest_vector_time(&self) -> Option<f64> {
+    /// Time of the last sample with the three vector components of `layout` valid.
+    pub fn latest_vector_time(&self, layout: &Layout) -> Option<f64> {
         self.times
             .iter()
             .zip(&self.values)
             .rev()
-            .find(|(_, v)| v[..3].iter().all(Option::is_some))
+            .find(|(_, v)| layout.columns.iter().all(|&c| v[c].is_some()))
             .map(|(t, _)| *t)
+    }
+
+    /// The vector components of sample `k` in `layout`'s order, D turned into E; `None`
+    /// where a value is missing (both H and D are needed for either of h and e).
+    fn components(&self, layout: &Layout, k: usize) -> [Option<f64>; 3] {
+        let v = layout.columns.map(|c| self.values[k][c]);
+        if !layout.declination {
+            return v;
+        }
+        let horizontal = match (v[0], v[1]) {
+            (Some(h), Some(d)) => Some(layout.vector([h, d, 0.0])),
+            _ => None,
+        };
+        [horizontal.map(|x| x[0]), horizontal.map(|x| x[1]), v[2]]
     }
 
     /// Time of the last sample with a valid value in column `c`.
@@ -264,8 +288,9 @@ pub fn interpolate(
     }
 }
 
-/// Activity of the first three columns between `from` and `to` (Unix seconds).
-pub fn activity(parts: &[&Series], from: f64, to: f64) -> Option<Activity> {
+/// Activity of the three vector components of `layout` between `from` and `to` (Unix
+/// seconds), in nT (D turned into E).
+pub fn activity(parts: &[&Series], layout: &Layout, from: f64, to: f64) -> Option<Activity> {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
     let mut rate = [0.0f64; 3];
@@ -278,8 +303,8 @@ pub fn activity(parts: &[&Series], from: f64, to: f64) -> Option<Activity> {
             if t > to {
                 break;
             }
-            let v = &s.values[k];
-            if v[..3].iter().all(Option::is_some) {
+            let v = s.components(layout, k);
+            if v.iter().all(Option::is_some) {
                 n += 1;
             }
             for c in 0..3 {
@@ -307,9 +332,13 @@ pub fn activity(parts: &[&Series], from: f64, to: f64) -> Option<Activity> {
 /// Variometer values at one time.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VarioValues {
-    /// Elements of the three vector columns, e.g. `['H', 'E', 'Z']`.
+    /// The file's letters of the three columns used, in the order of `vector`'s components
+    /// (e.g. `['H', 'E', 'Z']` for a file whose columns are `E H Z F`, `['H', 'D', 'Z']` for
+    /// one with D).
     pub elements: [char; 3],
-    /// The three vector components at the time.
+    /// The orientation the letters name (or the override, for letters that name none).
+    pub orientation: Orientation,
+    /// The three vector components at the time (nT): h, e, z or x, y, z.
     pub vector: [f64; 3],
 }
 
@@ -337,6 +366,7 @@ struct Cached {
 #[derive(Debug)]
 pub struct Variometer {
     config: VariometerConfig,
+    orientation: Option<Orientation>,
     cache: HashMap<Date, Cached>,
 }
 
@@ -345,12 +375,31 @@ fn day_of(t: f64) -> Date {
 }
 
 impl Variometer {
-    /// A source over `config.dir`; reads nothing yet.
+    /// A source over `config.dir`; reads nothing yet. The vector components are found by
+    /// the files' column letters ([`crate::columns`]).
     pub fn new(config: VariometerConfig) -> Self {
         Self {
             config,
+            orientation: None,
             cache: HashMap::new(),
         }
+    }
+
+    /// The same source with a configured orientation: files whose letters name another are
+    /// refused, files whose letters name none are read in it.
+    pub fn with_orientation(mut self, orientation: Orientation) -> Self {
+        self.orientation = Some(orientation);
+        self
+    }
+
+    /// The layout of `series`, the file of `day`.
+    fn layout(&self, series: &Series, day: Date) -> Result<Layout, VariometerError> {
+        columns::layout(&series.elements, self.orientation).map_err(|source| {
+            VariometerError::Layout {
+                file: self.path_for(day).display().to_string(),
+                source,
+            }
+        })
     }
 
     /// The configuration.
@@ -440,14 +489,15 @@ impl Variometer {
         let limit = self.config.gaps.vector_s;
         let parts = self.parts(x, x, limit)?;
         let refs: Vec<&Series> = parts.iter().map(|p| p.as_ref()).collect();
-        let mut vector = [0.0; 3];
-        for (c, slot) in vector.iter_mut().enumerate() {
+        let layout = self.layout(refs[0], day_of(x))?;
+        let mut values = [0.0; 3];
+        for (slot, &c) in values.iter_mut().zip(&layout.columns) {
             *slot = interpolate(&refs, c, x, limit)?;
         }
-        let e = refs[0].elements;
         Ok(VarioValues {
-            elements: [e[0], e[1], e[2]],
-            vector,
+            elements: layout.letters(&refs[0].elements),
+            orientation: layout.orientation,
+            vector: layout.vector(values),
         })
     }
 
@@ -481,7 +531,7 @@ impl Variometer {
         let mut d = jiff::tz::TimeZone::UTC.to_datetime(now).date();
         for _ in 0..days.max(1) {
             if let Some(s) = self.day(d)?
-                && let Some(t) = s.latest_vector_time()
+                && let Some(t) = s.latest_vector_time(&self.layout(&s, d)?)
             {
                 return Ok(Some(ts(t)));
             }
@@ -548,7 +598,11 @@ impl Variometer {
         }
         let parts = self.parts(a, b, 0.0)?;
         let refs: Vec<&Series> = parts.iter().map(|p| p.as_ref()).collect();
-        activity(&refs, a, b).ok_or(VariometerError::NoData {
+        let Some(first) = refs.first() else {
+            return Err(VariometerError::Window { from, to });
+        };
+        let layout = self.layout(first, day_of(a))?;
+        activity(&refs, &layout, a, b).ok_or(VariometerError::NoData {
             element: refs.first().map(|s| s.elements[0]).unwrap_or('?'),
             at: from,
             side: "after",

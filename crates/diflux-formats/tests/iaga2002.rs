@@ -475,12 +475,13 @@ fn activity_over_a_window() {
             [Some(100.0), Some(0.0), Some(0.0), None],
         ],
     };
-    let a = variometer::activity(&[&s], 0.0, 3.0).unwrap();
+    let layout = diflux_formats::columns::layout(&s.elements, None).unwrap();
+    let a = variometer::activity(&[&s], &layout, 0.0, 3.0).unwrap();
     assert_eq!(a.range, [2.0, 4.0, 0.5]);
     assert_eq!(a.max_rate_per_s, [2.0, 2.0, 0.5]);
     assert_eq!(a.max_horizontal_rate_per_s, 2.0);
     assert_eq!(a.samples, 3);
-    assert!(variometer::activity(&[&s], 4.0, 9.0).is_none());
+    assert!(variometer::activity(&[&s], &layout, 4.0, 9.0).is_none());
 }
 
 #[test]

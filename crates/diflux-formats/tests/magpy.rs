@@ -4,8 +4,10 @@
 mod common;
 
 use diflux_formats::file_pattern::FilePattern;
-use diflux_formats::magpy::{self, ImportError, ImportOptions, MarkFace, VarioOrientation};
-use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
+use diflux_formats::magpy::{self, ImportError, ImportOptions, MarkFace};
+use diflux_formats::variometer::{
+    GapLimits, VarioValues, Variometer, VariometerConfig, VariometerError, VariometerSource,
+};
 use diflux_model::angles::DEG;
 use diflux_model::{Field, Method, Position, Reduction, reduce};
 
@@ -25,10 +27,35 @@ fn di_text(file: &str) -> String {
     std::fs::read_to_string(common::magpy_dir().join("difiles").join(file)).unwrap()
 }
 
-/// MagPy's variometer assumption for these files: the X, Y, Z columns taken as H, E, Z.
+/// MagPy's variometer assumption for these files: the X, Y, Z columns taken as H, E, Z
+/// (its default, whatever the letters; the files' own `Sensor Orientation` is HDZ). The
+/// import itself goes by the letters, so the tests relabel the columns to compare.
+struct AsMagpyTookIt(Variometer);
+
+impl VariometerSource for AsMagpyTookIt {
+    fn vector_at(&mut self, t: jiff::Timestamp) -> Result<VarioValues, VariometerError> {
+        let v = self.0.vector_at(t)?;
+        assert_eq!(v.elements, ['X', 'Y', 'Z']);
+        Ok(VarioValues {
+            elements: ['H', 'E', 'Z'],
+            orientation: diflux_model::Orientation::Hez,
+            vector: v.vector,
+        })
+    }
+    fn scalar_at(&mut self, t: jiff::Timestamp) -> Result<Option<f64>, VariometerError> {
+        self.0.scalar_at(t)
+    }
+}
+
+fn magpy_vario(iaga: &str) -> AsMagpyTookIt {
+    AsMagpyTookIt(vario(iaga))
+}
+
+/// MagPy reduces D, I, S0, δ·H and ε·Z with the scale value 1 and reports the scale value
+/// beside them: compare without the scale reading.
 fn magpy_options() -> ImportOptions {
     ImportOptions {
-        orientation: VarioOrientation::Hez,
+        scale_reading: false,
         ..ImportOptions::default()
     }
 }
@@ -48,7 +75,7 @@ struct Compared {
 
 fn import_and_reduce(file: &str, iaga: &str) -> (Reduction, Compared) {
     let di = magpy::parse(&di_text(file), file).unwrap();
-    let mut v = vario(iaga);
+    let mut v = magpy_vario(iaga);
     let (set, _) = magpy::to_set_file(&di, &mut v, &magpy_options()).unwrap();
     let rs = set.to_reading_set().unwrap();
     let r = reduce(&rs, Method::Exact).unwrap();
@@ -182,7 +209,7 @@ fn s0_as_residual_variants_give_zero_offset() {
 fn the_mark_face_rule_decides_only_the_sense_of_d() {
     let file = "2015-02-04_19-02-00_2_NXY.txt";
     let di = magpy::parse(&di_text(file), file).unwrap();
-    let mut v = vario("NXY");
+    let mut v = magpy_vario("NXY");
     let mut results = Vec::new();
     for face in [MarkFace::FirstPair, MarkFace::SecondPair] {
         let opts = ImportOptions {
@@ -205,7 +232,7 @@ fn the_residual_sign_reverses_the_field() {
     // point west, and the fit is the same with the field reversed.
     let file = "2020-03-03_18-17-00_A_SXY.txt";
     let di = magpy::parse(&di_text(file), file).unwrap();
-    let mut v = vario("SXY");
+    let mut v = magpy_vario("SXY");
     let opts = ImportOptions {
         residual_sign: -1.0,
         mark_face: MarkFace::FirstPair,
@@ -321,7 +348,7 @@ fn every_parse_error_names_file_line_and_reason() {
 /// Parses `text` and imports it against the NXY variometer, which must fail.
 fn import_err(text: &str) -> ImportError {
     let di = magpy::parse(text, "x").unwrap();
-    magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap_err()
+    magpy::to_set_file(&di, &mut magpy_vario("NXY"), &magpy_options()).unwrap_err()
 }
 
 #[test]
@@ -332,11 +359,15 @@ fn import_errors_name_the_problem() {
         .replace("332.7017  300", "130.7017  300");
     let e = import_err(&g);
     assert!(matches!(e, ImportError::Reading { .. }), "{e}");
-    assert!(e.to_string().contains("position D"), "{e}");
+    assert!(e.to_string().contains("each of D1-D4 needs two"), "{e}");
     // A D reading neither upright nor inverted.
     let g = good().replace("130.3228  100  1.4", "130.3228  150  1.4");
     let e = import_err(&g);
-    assert!(e.to_string().contains("line 15"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("reading 1 (line 15): a D reading's vertical angle is 100 or 300 gon"),
+        "{e}"
+    );
     // A reading outside the variometer files.
     let g = good().replace("2015-02-04_19:02:00", "2015-02-06_19:02:00");
     let e = import_err(&g);
@@ -441,7 +472,7 @@ fn linear_i_half(set: &diflux_model::ReadingSet, r: &Reduction, s: &[f64]) -> [f
 fn nxy_epsilon_z_difference_is_in_the_linear_estimator() {
     let file = "2015-02-04_19-02-00_2_NXY.txt";
     let di = magpy::parse(&di_text(file), file).unwrap();
-    let (set, _) = magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap();
+    let (set, _) = magpy::to_set_file(&di, &mut magpy_vario("NXY"), &magpy_options()).unwrap();
     let rs = set.to_reading_set().unwrap();
     let r = reduce(&rs, Method::Exact).unwrap();
     // On the real readings MagPy's estimator gives MagPy's published figures.
@@ -498,48 +529,39 @@ fn nxy_epsilon_z_difference_is_in_the_linear_estimator() {
     assert!((ours_minus_magpy_i + bias_i).abs() < 0.01);
 }
 
-/// A variometer that is not a directory of files: fixed values, with or without F, columns
-/// named as given.
+/// A variometer that is not a directory of files: fixed values, with or without F.
 struct Fixed {
-    elements: [char; 3],
     f: Option<f64>,
 }
 
-impl diflux_formats::variometer::VariometerSource for Fixed {
-    fn vector_at(
-        &mut self,
-        _: jiff::Timestamp,
-    ) -> Result<diflux_formats::variometer::VarioValues, diflux_formats::variometer::VariometerError>
-    {
-        Ok(diflux_formats::variometer::VarioValues {
-            elements: self.elements,
+impl VariometerSource for Fixed {
+    fn vector_at(&mut self, _: jiff::Timestamp) -> Result<VarioValues, VariometerError> {
+        Ok(VarioValues {
+            elements: ['H', 'E', 'Z'],
+            orientation: diflux_model::Orientation::Hez,
             vector: [200.0, 290.0, 55.0],
         })
     }
-    fn scalar_at(
-        &mut self,
-        _: jiff::Timestamp,
-    ) -> Result<Option<f64>, diflux_formats::variometer::VariometerError> {
+    fn scalar_at(&mut self, _: jiff::Timestamp) -> Result<Option<f64>, VariometerError> {
         Ok(self.f)
     }
 }
 
 #[test]
-fn import_refuses_unknown_orientation_and_missing_f() {
+fn import_refuses_a_contradicting_orientation_and_missing_f() {
     let sxy = magpy::parse(&di_text("2020-03-03_18-17-00_A_SXY.txt"), "s").unwrap();
-    let mut hdz = Fixed {
-        elements: ['H', 'D', 'Z'],
-        f: Some(37_820.0),
+    let mut hez = Fixed { f: Some(37_820.0) };
+    let xyz = ImportOptions {
+        orientation: magpy::VarioOrientation::Xyz,
+        ..ImportOptions::default()
     };
-    let e = magpy::to_set_file(&sxy, &mut hdz, &ImportOptions::default()).unwrap_err();
+    let e = magpy::to_set_file(&sxy, &mut hez, &xyz).unwrap_err();
     assert!(
-        matches!(e, ImportError::Orientation(ref c) if c == "HDZ"),
+        e.to_string()
+            .contains("columns H E Z name an HEZ variometer, but the orientation given is XYZ"),
         "{e}"
     );
-    let mut no_f = Fixed {
-        elements: ['H', 'E', 'Z'],
-        f: None,
-    };
+    let mut no_f = Fixed { f: None };
     let e = magpy::to_set_file(&sxy, &mut no_f, &ImportOptions::default()).unwrap_err();
     assert!(matches!(e, ImportError::NoScalar), "{e}");
     let opts = ImportOptions {
@@ -550,7 +572,7 @@ fn import_refuses_unknown_orientation_and_missing_f() {
     assert!(matches!(e, ImportError::NoScalar), "{e}");
     let mut short = sxy.clone();
     short.positions.truncate(12);
-    let e = magpy::to_set_file(&short, &mut hdz, &ImportOptions::default()).unwrap_err();
+    let e = magpy::to_set_file(&short, &mut hez, &ImportOptions::default()).unwrap_err();
     assert!(e.to_string().contains("12 readings"), "{e}");
     let e = magpy::read(std::path::Path::new("/nonexistent/di.txt")).unwrap_err();
     assert!(e.to_string().contains("cannot read"), "{e}");
@@ -594,21 +616,147 @@ fn xyz_as_named_gives_xyz_baselines_and_the_same_field() {
 }
 
 #[test]
-fn scale_value_from_the_scale_reading() {
+fn the_scale_reading_measures_the_scale_value() {
     let file = "2015-02-04_19-02-00_2_NXY.txt";
     let di = magpy::parse(&di_text(file), file).unwrap();
-    let (set, report) = magpy::to_set_file(&di, &mut vario("NXY"), &magpy_options()).unwrap();
-    let r = reduce(&set.to_reading_set().unwrap(), Method::Exact).unwrap();
+    let (set, report) =
+        magpy::to_set_file(&di, &mut magpy_vario("NXY"), &ImportOptions::default()).unwrap();
+    assert_eq!(report.scale_note, None);
     let scale = report.scale_reading.unwrap();
+    assert!(scale.scale_reading);
     assert_eq!(scale.s_nt, 178.2);
-    let k = magpy::scale_value(&set, &scale, &r).unwrap();
-    println!("NXY scale value {k:.4}");
-    assert!((k - 1.0).abs() < 0.02, "scale value {k}");
+    assert_eq!(set.readings.len(), 17);
+    let r = reduce(&set.to_reading_set().unwrap(), Method::Exact).unwrap();
+    println!("NXY scale value {:.4}", r.fluxgate_scale.value);
+    assert_eq!(r.fluxgate_scale.readings, 1);
+    assert!((r.fluxgate_scale.value - 1.0).abs() < 0.02);
+    // Without it: 16 readings, the scale value assumed 1.
+    let off = ImportOptions {
+        scale_reading: false,
+        ..magpy_options()
+    };
+    let (set, report) = magpy::to_set_file(&di, &mut magpy_vario("NXY"), &off).unwrap();
+    assert_eq!(set.readings.len(), 16);
+    assert!(report.scale_note.unwrap().contains("not used"));
     // SXY's last reading repeats an I position with the same residual: no scale value.
     let file = "2020-03-03_18-17-00_A_SXY.txt";
     let di = magpy::parse(&di_text(file), file).unwrap();
-    let (set, report) = magpy::to_set_file(&di, &mut vario("SXY"), &magpy_options()).unwrap();
+    let (set, report) =
+        magpy::to_set_file(&di, &mut magpy_vario("SXY"), &ImportOptions::default()).unwrap();
+    assert_eq!(set.readings.len(), 16);
+    let note = report.scale_note.unwrap();
+    assert!(
+        note.contains("reading 17 (line 31)") && note.contains("0.03° to 0.5°"),
+        "{note}"
+    );
+    assert!(!report.scale_reading.unwrap().scale_reading);
+}
+
+fn wic_vario() -> Variometer {
+    Variometer::new(VariometerConfig {
+        dir: common::magpy_dir().join("variometer"),
+        pattern: FilePattern::parse("{iaga}%Y%m%dvsec.sec").unwrap(),
+        iaga: "WIC".into(),
+        gaps: GapLimits::default(),
+    })
+}
+
+/// MagPy 2.0.2's `absolute_analysis(example6a, example5, example5)` (the test suite's MagPy
+/// peer runs it; these are its figures): H, D and Z baselines and the scale value.
+const MAGPY_6A: [f64; 4] = [25.43047, 4.249907594, -19.37399, 1.00302];
+
+#[test]
+fn example6a_with_e_h_z_f_columns_gives_magpys_baselines() {
+    let file = "example6a.txt";
+    let di = magpy::parse(&di_text(file), file).unwrap();
+    let (set, report) =
+        magpy::to_set_file(&di, &mut wic_vario(), &ImportOptions::default()).unwrap();
+    assert_eq!(report.orientation, diflux_model::Orientation::Hez);
     let r = reduce(&set.to_reading_set().unwrap(), Method::Exact).unwrap();
-    let e = magpy::scale_value(&set, &report.scale_reading.unwrap(), &r).unwrap_err();
-    assert!(e.to_string().contains("0.03° to 0.5°"), "{e}");
+    let Some(diflux_model::Baseline::Hez { n0, d0, z0 }) = r.baseline else {
+        panic!("HEZ baselines")
+    };
+    let d0_deg = d0 / DEG;
+    println!(
+        "example6a: N0 {n0:.3} nT (MagPy {:.3}), D0 {d0_deg:.6}° (MagPy {:.6}°, {:+.2}″), \
+         Z0 {z0:.3} nT (MagPy {:.3}), scale {:.4} (MagPy {:.4})",
+        MAGPY_6A[0],
+        MAGPY_6A[1],
+        (d0_deg - MAGPY_6A[1]) * 3600.0,
+        MAGPY_6A[2],
+        r.fluxgate_scale.value,
+        MAGPY_6A[3]
+    );
+    assert!((n0 - MAGPY_6A[0]).abs() < 0.1, "N0 {n0}");
+    assert!(((d0_deg - MAGPY_6A[1]) * 3600.0).abs() < 1.0, "D0 {d0_deg}");
+    assert!((z0 - MAGPY_6A[2]).abs() < 0.1, "Z0 {z0}");
+    assert_eq!(r.fluxgate_scale.readings, 1);
+    assert!((r.fluxgate_scale.value - 1.0).abs() < 0.01);
+}
+
+#[test]
+fn an_orientation_override_that_contradicts_the_letters_is_refused() {
+    let di = magpy::parse(&di_text("example6a.txt"), "example6a.txt").unwrap();
+    let opts = ImportOptions {
+        orientation: magpy::VarioOrientation::Xyz,
+        ..ImportOptions::default()
+    };
+    let e = magpy::to_set_file(
+        &di,
+        &mut wic_vario().with_orientation(diflux_model::Orientation::Xyz),
+        &opts,
+    )
+    .unwrap_err();
+    let text = e.to_string();
+    assert!(text.contains("wic20180829vsec.sec"), "{text}");
+    assert!(
+        text.contains("columns E H Z F name an HEZ variometer, but the orientation given is XYZ"),
+        "{text}"
+    );
+    // The override that agrees is accepted and changes nothing.
+    let hez = ImportOptions {
+        orientation: magpy::VarioOrientation::Hez,
+        ..ImportOptions::default()
+    };
+    let (a, _) = magpy::to_set_file(&di, &mut wic_vario(), &hez).unwrap();
+    let (b, _) = magpy::to_set_file(&di, &mut wic_vario(), &ImportOptions::default()).unwrap();
+    assert_eq!(a, b);
+}
+
+#[test]
+fn i_angles_that_contradict_are_named_and_by_order_imports_them() {
+    let file = "A2_WIC_contradicting_i_faces.txt";
+    let di = magpy::parse(&di_text(file), file).unwrap();
+    let e = magpy::to_set_file(&di, &mut wic_vario(), &ImportOptions::default()).unwrap_err();
+    let text = e.to_string();
+    println!("{text}");
+    for part in [
+        "the I readings' horizontal angles contradict their vertical angles",
+        "readings 9-16 give positions I1 I1 I3 I3 I1 I1 I3 I3",
+        "reading 11 (line 24): horizontal 200.0000 gon puts it in the south face (I3), its \
+         vertical 271.4454 gon and its place in the file make it I2 in the north face",
+        "reading 14 (line 27)",
+        "by their order in the file (I1 I1 I2 I2 I4 I4 I3 I3)",
+    ] {
+        assert!(text.contains(part), "expected \"{part}\" in: {text}");
+    }
+    assert!(!text.contains("reading 9 (line 22)"), "{text}");
+    // By order, as MagPy takes it: the same result as the original file, whose horizontal
+    // angles agree with their order.
+    let by_order = ImportOptions {
+        i_positions: magpy::IPositions::ByOrder,
+        ..ImportOptions::default()
+    };
+    let (set, report) = magpy::to_set_file(&di, &mut wic_vario(), &by_order).unwrap();
+    assert_eq!(report.i_positions, magpy::IPositions::ByOrder);
+    let r = reduce(&set.to_reading_set().unwrap(), Method::Exact).unwrap();
+    let original = magpy::parse(&di_text("example6a.txt"), "6a").unwrap();
+    let (set6a, _) =
+        magpy::to_set_file(&original, &mut wic_vario(), &ImportOptions::default()).unwrap();
+    let r6a = reduce(&set6a.to_reading_set().unwrap(), Method::Exact).unwrap();
+    let dd = (r.field.declination - r6a.field.declination) / DEG * 3600.0;
+    let di_ = (r.field.inclination - r6a.field.inclination) / DEG * 3600.0;
+    println!("by order vs example6a: dD {dd:+.3}″ dI {di_:+.3}″");
+    // The gon file rounds every angle to 0.0001 gon (0.32″).
+    assert!(dd.abs() < 1.0 && di_.abs() < 1.0, "dD {dd}″ dI {di_}″");
 }

@@ -270,7 +270,12 @@ pub async fn store(
     m: &ManualSet,
     limits: &QualityLimits,
 ) -> Result<(store::ObservationId, Vec<quality::Flag>), ReportError> {
-    let recent = recent_sets(db, m.observation.started_at).await?;
+    let mut recent = recent_sets(db, m.observation.started_at).await?;
+    // The manual theodolite's fluxgate is another probe than the automatic instrument's: its
+    // scale value is not judged by theirs.
+    for set in &mut recent {
+        set.fluxgate_scale = None;
+    }
     let flags = quality::check(&m.exact, &recent, limits);
     let mut completed = m.completed.clone();
     let exact_row = &mut completed.sets[0].results[0];

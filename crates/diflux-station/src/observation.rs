@@ -93,7 +93,10 @@ pub fn variometer_source(config: &Config) -> Result<Variometer, String> {
         iaga: config.station.iaga_code.clone(),
         // One-minute variometer files bridge one lost minute, one-second files a few seconds.
         gaps: GapLimits::for_interval(v.cadence.interval().as_secs_f64()),
-    }))
+    })
+    // The files' column letters decide which column is which; the configured orientation
+    // must agree with them.
+    .with_orientation(orientation(config)))
 }
 
 /// How a configuration has the sets of its observations reduced and judged.
