@@ -113,6 +113,8 @@ enum Command {
         #[arg(long, default_value_t = 2020)]
         seed: u64,
     },
+    /// Check INTERMAGNET baseline files (IBFV2.00): every problem with its line and column.
+    CheckBlv(commands::check_blv::Args),
     /// Export the baselines of a date range: IBFV2.00 (BLV), CSV or JSON.
     Export(commands::export::Args),
     /// Plot the baseline series, adopted baseline, manual checks and health as SVG.
@@ -167,6 +169,7 @@ fn main() -> ExitCode {
         Command::Probe { config } => commands::probe::run(&config),
         Command::Sim { config, dir } => commands::sim::run(config.as_deref(), &dir),
         Command::Paper { grid, sets, seed } => commands::paper::run(grid, sets, seed),
+        Command::CheckBlv(args) => commands::check_blv::run(&args),
         Command::Export(args) => commands::export::run(&args),
         Command::Plot(args) => commands::plot::run(&args),
         Command::Report(args) => commands::report::run(&args),

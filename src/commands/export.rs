@@ -1,6 +1,7 @@
 //! `difluxd export`: the baselines of a date range as an IBFV2.00 file, CSV or JSON.
 
 use anyhow::{Context, Result, bail};
+use diflux_reports::export::{BlvOptions, ObservedLines};
 use diflux_reports::{AdoptFile, DateRange, ReportError, adopt, export, load_sets};
 use diflux_store::Store;
 use std::path::{Path, PathBuf};
@@ -38,6 +39,12 @@ pub struct Args {
     /// straight line fitted to the automatic instrument's sets.
     #[arg(long)]
     pub adopt_config: Option<PathBuf>,
+    /// BLV observed baselines: `every-set` (one line per set), `daily-mean` (one line per
+    /// day, the mean of its good sets) or `nearest=HH:MM` (one line per day, its good set
+    /// nearest that UTC time). One line per day is what readers that key baselines by day
+    /// (MagPy) keep whole.
+    #[arg(long, default_value = "every-set", value_parser = ObservedLines::parse)]
+    pub blv_observed: ObservedLines,
 }
 
 /// Opens an existing database read-only, with a clear message when it is not there.
@@ -102,7 +109,14 @@ pub fn run(args: &Args) -> Result<()> {
     let (rt, store) = open(&args.db)?;
     let rows = load(&rt, &store, &range)?;
     let text = match args.format {
-        Format::Blv => export::blv(&rows, &adopt(&rows, &config)?, &range)?,
+        Format::Blv => export::blv(
+            &rows,
+            &adopt(&rows, &config)?,
+            &range,
+            &BlvOptions {
+                observed: args.blv_observed,
+            },
+        )?,
         Format::Csv => export::csv(&rows),
         Format::Json => export::json(&rows, &range),
     };

@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+pub mod check_blv;
 pub mod check_config;
 pub mod export;
 pub mod import_magpy;

@@ -152,6 +152,15 @@ fn blv_of_a_simulated_year_passes_the_strict_check_and_matches_the_database() {
             );
         }
     }
+    // difluxd's own checker accepts it, warning-free.
+    let checked = success(&difluxd(&["check-blv", s(&out)], None));
+    assert!(
+        checked.ends_with(&format!(
+            "TST2026.BLV: IBFV2.00 HDZF TST 2026: {} observed, 365 adopted days, 0 warnings\n",
+            good.len()
+        )),
+        "{checked}"
+    );
     // Standard output when no --out is given: the same file.
     let args = [
         "export",
@@ -167,6 +176,158 @@ fn blv_of_a_simulated_year_passes_the_strict_check_and_matches_the_database() {
         s(&config),
     ];
     assert_eq!(success(&difluxd(&args, None)), text);
+}
+
+/// `difluxd export --format blv` of `db` for 2026 with extra arguments; the text.
+fn export_blv(db: &Path, extra: &[&str]) -> String {
+    let args = [
+        &[
+            "export",
+            "--db",
+            s(db),
+            "--format",
+            "blv",
+            "--from",
+            "2026-01-01",
+            "--to",
+            "2026-12-31",
+        ][..],
+        extra,
+    ]
+    .concat();
+    success(&difluxd(&args, None))
+}
+
+#[test]
+fn blv_with_one_observed_value_per_day() {
+    let db = year_db();
+    let rows = runtime().block_on(async {
+        let store = Store::open_read_only(db).await.unwrap();
+        let range = DateRange::parse("2026-01-01", "2026-12-31").unwrap();
+        load_sets(&store, &range).await.unwrap().0
+    });
+    let good: Vec<_> = rows.iter().filter(|r| r.is_good()).collect();
+    for (option, by_mean) in [("daily-mean", true), ("nearest=00:00", false)] {
+        let text = export_blv(db, &["--blv-observed", option]);
+        let file = blv::check(&text, CheckOptions { full_year: true }).unwrap();
+        let days: Vec<u16> = file.observed.iter().map(|o| o.day).collect();
+        assert!(
+            days.windows(2).all(|w| w[0] < w[1]),
+            "{option}: one line a day"
+        );
+        assert!(file.comments.join(" ").contains("one line per day"));
+        for line in &file.observed {
+            let sets: Vec<_> = good
+                .iter()
+                .filter(|r| r.day_of_year() == line.day)
+                .collect();
+            let expected = if by_mean {
+                sets.iter()
+                    .map(|r| component_value(r, 0).unwrap())
+                    .sum::<f64>()
+                    / sets.len() as f64
+            } else {
+                // The year's nights have their sets after midnight: the first is nearest.
+                component_value(sets[0], 0).unwrap()
+            };
+            let Value::Number(n0) = line.values[0] else {
+                panic!("N0 of day {}", line.day)
+            };
+            assert!((n0 - expected).abs() <= 0.005, "{option} day {}", line.day);
+        }
+        assert_eq!(
+            file.observed.len(),
+            good.iter()
+                .map(|r| r.day_of_year())
+                .collect::<std::collections::BTreeSet<_>>()
+                .len()
+        );
+    }
+    let e = failure(&difluxd(
+        &[
+            "export",
+            "--db",
+            s(db),
+            "--format",
+            "blv",
+            "--from",
+            "2026-01-01",
+            "--to",
+            "2026-12-31",
+            "--blv-observed",
+            "nearest=25:00",
+        ],
+        None,
+    ));
+    assert!(
+        e.contains("not every-set, daily-mean or nearest=HH:MM"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_discontinuity_after_the_last_set_leaves_no_empty_adopted_segment() {
+    let dir = tmp("empty-segment");
+    let db = dir.join("short.sqlite");
+    runtime().block_on(async {
+        let store = Store::open(&db).await.unwrap();
+        // Sets on days 1-300 only.
+        synthetic::write_year(&store, &YearSpec::default(), 0..300)
+            .await
+            .unwrap();
+        store.close().await;
+    });
+    let config = dir.join("adopt.toml");
+    std::fs::write(
+        &config,
+        "[[discontinuity]]\nat = \"2026-11-16\"\nreason = \"fluxgate replaced\"\n",
+    )
+    .unwrap();
+    let text = export_blv(&db, &["--adopt-config", s(&config)]);
+    let checked = blv::check_all(&text, CheckOptions::default());
+    assert!(checked.is_ok(), "{:?}", checked.problems);
+    let file = checked.file.unwrap();
+    // Day 320 (2026-11-16) opens a segment without sets: left out, and said so.
+    assert_eq!(file.adopted.last().unwrap().day, 319);
+    assert!(
+        file.comments
+            .join(" ")
+            .contains("Adopted baselines of days 320-365 left out")
+    );
+    // The only remark: the year is not complete.
+    assert_eq!(checked.problems.len(), 1, "{:?}", checked.problems);
+    assert!(checked.problems[0].message.contains("319 of the 365 days"));
+}
+
+#[test]
+fn check_blv_reports_every_fault_of_magpys_example7() {
+    let out = difluxd(&["check-blv", s(&magpy_dir().join("example7.blv"))], None);
+    assert!(!out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("example7.blv:30:1: error: day 45 comes after day 50 (line 29)"),
+        "{text}"
+    );
+    assert!(
+        text.contains(
+            "example7.blv:575:1: error: the line after the second \"*\" must be \"Comments:\""
+        ),
+        "{text}"
+    );
+    assert!(
+        text.contains("example7.blv: 2 errors, 0 warnings"),
+        "{text}"
+    );
+    let e = String::from_utf8(out.stderr).unwrap();
+    assert!(e.contains("1 of 1 files do not follow IBFV2.00"), "{e}");
+    let ok = success(&difluxd(
+        &["check-blv", s(&magpy_dir().join("example7-corrected.blv"))],
+        None,
+    ));
+    assert!(
+        ok.contains("IBFV2.00 DIF_ DOU 2020: 205 observed, 366 adopted days, 0 warnings"),
+        "{ok}"
+    );
 }
 
 #[test]

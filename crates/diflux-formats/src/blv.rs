@@ -1,4 +1,5 @@
-//! INTERMAGNET baseline files, IBFV2.00 (`IAGYEAR.BLV`): a writer and a strict checker.
+//! INTERMAGNET baseline files, IBFV2.00 (`IAGYEAR.BLV`): a writer and a checker that reports
+//! every problem of a file at once (`check_all`).
 //!
 //! Layout (`_` is a space):
 //! - line 1: `COMP_HHHHH_FFFFF_IDC_YEAR`: components, nominal H and F (I5), IAGA code, year;
@@ -8,10 +9,14 @@
 //! - a line `*`, a line `Comments:`, then free text, at most 53 characters a line.
 //!
 //! Missing values are 99999.00 (999.00 for ΔF), values not observed 88888.00 (888.00).
-//! Lines end in CR LF. D (in HDZF and DIF_) is in minutes of arc.
+//! The writer ends lines in CR LF (the checker accepts LF too). D (in HDZF and DIF_) is in
+//! minutes of arc.
 
 use crate::iaga2002::Value;
 use std::fmt::Write as _;
+
+mod check;
+pub use check::{CheckError, CheckOptions, Checked, Problem, Severity, check, check_all};
 
 /// Longest comment line.
 pub const COMMENT_WIDTH: usize = 53;
@@ -197,6 +202,8 @@ fn field(
     };
     let x = match value {
         Value::Number(v) => {
+            // A value that rounds to zero is written 0.00, never -0.00.
+            let v = if format!("{v:.2}") == "-0.00" { 0.0 } else { v };
             let text = format!("{v:.2}");
             let collides = (text.parse::<f64>().unwrap_or(f64::NAN) - missing).abs() < 0.995
                 || (text.parse::<f64>().unwrap_or(f64::NAN) - not_observed).abs() < 0.995;
@@ -365,285 +372,4 @@ pub fn write(file: &BlvFile) -> Result<String, BlvError> {
         out.push_str("\r\n");
     }
     Ok(out)
-}
-
-/// A file that does not pass the check: the first offending line and why.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("line {line}: {reason}")]
-pub struct CheckError {
-    /// 1-based line.
-    pub line: usize,
-    /// What is wrong.
-    pub reason: String,
-}
-
-/// What the checker requires beyond the layout.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct CheckOptions {
-    /// Adopted baselines for every day of the year, 1 to 365/366.
-    pub full_year: bool,
-}
-
-fn parse_value(text: &str, short: bool) -> Result<Value, String> {
-    let width = if short { 7 } else { 9 };
-    let t = text.trim_start();
-    let ok_shape = text.len() == width
-        && t.len() >= 4
-        && t.as_bytes()[t.len() - 3] == b'.'
-        && t[..t.len() - 3]
-            .trim_start_matches('-')
-            .bytes()
-            .all(|b| b.is_ascii_digit())
-        && !t[..t.len() - 3].trim_start_matches('-').is_empty()
-        && t[t.len() - 2..].bytes().all(|b| b.is_ascii_digit());
-    if !ok_shape {
-        return Err(format!(
-            "\"{text}\" is not F{width}.2 (right-aligned, two decimals)"
-        ));
-    }
-    let v: f64 = t
-        .parse()
-        .map_err(|_| format!("\"{text}\" is not a number"))?;
-    let (missing, not_observed) = if short {
-        (999.0, 888.0)
-    } else {
-        (99999.0, 88888.0)
-    };
-    Ok(if v == missing {
-        Value::Missing
-    } else if v == not_observed {
-        Value::NotObserved
-    } else {
-        Value::Number(v)
-    })
-}
-
-fn parse_values(line: &str, n: usize, short_last: bool) -> Result<Vec<Value>, String> {
-    let mut out = Vec::with_capacity(n);
-    let mut pos = 3;
-    for k in 0..n {
-        let short = short_last && k == n - 1;
-        let width = if short { 7 } else { 9 };
-        if line.as_bytes().get(pos) != Some(&b' ') {
-            return Err(format!(
-                "column {}: fields are separated by one space",
-                pos + 1
-            ));
-        }
-        let text = line
-            .get(pos + 1..pos + 1 + width)
-            .ok_or_else(|| format!("line ends inside field {}", k + 1))?;
-        out.push(parse_value(text, short).map_err(|e| format!("field {}: {e}", k + 1))?);
-        pos += 1 + width;
-    }
-    Ok(out)
-}
-
-fn parse_day(line: &str, year: i16) -> Result<u16, String> {
-    let d = line.get(..3).unwrap_or("");
-    if !d.bytes().all(|b| b.is_ascii_digit()) || d.len() != 3 {
-        return Err(format!("\"{d}\" is not a day of year (I3, zero-padded)"));
-    }
-    let day: u16 = d.parse().expect("digits");
-    if day == 0 || day > days_in_year(year) {
-        return Err(format!("day {day} is not a day of {year}"));
-    }
-    Ok(day)
-}
-
-/// Checks a file strictly and returns its contents.
-pub fn check(text: &str, options: CheckOptions) -> Result<BlvFile, CheckError> {
-    let err = |line: usize, reason: String| CheckError { line, reason };
-    if !text.ends_with("\r\n") {
-        return Err(err(
-            text.lines().count(),
-            "the file must end with CR LF".into(),
-        ));
-    }
-    let body = &text[..text.len() - 2];
-    let lines: Vec<&str> = body.split("\r\n").collect();
-    for (k, l) in lines.iter().enumerate() {
-        if l.contains('\n') || l.contains('\r') {
-            return Err(err(k + 1, "lines end in CR LF, not a bare LF or CR".into()));
-        }
-        if !l.is_ascii() {
-            return Err(err(k + 1, "only ASCII is allowed".into()));
-        }
-        if l.ends_with(' ') {
-            return Err(err(k + 1, "trailing spaces".into()));
-        }
-    }
-    let head = lines[0];
-    if head.len() != 25 {
-        return Err(err(
-            1,
-            format!(
-                "header line is {} characters, IBFV2.00 has 25 (COMP HHHHH FFFFF IDC YEAR)",
-                head.len()
-            ),
-        ));
-    }
-    let components = Components::parse(&head[0..4]).ok_or_else(|| {
-        err(
-            1,
-            format!(
-                "components \"{}\" are not XYZF, HDZF, DIF_ or UVZF",
-                &head[0..4]
-            ),
-        )
-    })?;
-    let sp = |k: usize| head.as_bytes()[k] == b' ';
-    if !(sp(4) && sp(10) && sp(16) && sp(20)) {
-        return Err(err(
-            1,
-            "header fields are separated by single spaces".into(),
-        ));
-    }
-    let int5 = |s: &str, what: &str| -> Result<u32, CheckError> {
-        s.trim_start()
-            .parse::<u32>()
-            .map_err(|_| err(1, format!("{what} \"{s}\" is not I5")))
-    };
-    let nominal_h_nt = int5(&head[5..10], "nominal H")?;
-    let nominal_f_nt = int5(&head[11..16], "nominal F")?;
-    let iaga = head[17..20].to_string();
-    if !iaga
-        .chars()
-        .all(|c| c.is_ascii_uppercase() || c.is_ascii_digit())
-    {
-        return Err(err(
-            1,
-            format!("IAGA code \"{iaga}\" is not three upper-case letters"),
-        ));
-    }
-    let year: i16 = head[21..25]
-        .parse()
-        .map_err(|_| err(1, format!("year \"{}\" is not 4 digits", &head[21..25])))?;
-
-    let mut k = 1;
-    let mut observed = Vec::new();
-    while k < lines.len() && lines[k] != "*" {
-        let l = lines[k];
-        if l.len() != OBSERVED_WIDTH {
-            return Err(err(
-                k + 1,
-                format!(
-                    "observed line is {} characters, must be {OBSERVED_WIDTH}",
-                    l.len()
-                ),
-            ));
-        }
-        let day = parse_day(l, year).map_err(|e| err(k + 1, e))?;
-        if observed.last().is_some_and(|o: &Observed| o.day > day) {
-            return Err(err(
-                k + 1,
-                format!("day {day} is before the previous line's"),
-            ));
-        }
-        let v = parse_values(l, 4, false).map_err(|e| err(k + 1, e))?;
-        observed.push(Observed {
-            day,
-            values: [v[0], v[1], v[2], v[3]],
-        });
-        k += 1;
-    }
-    if k >= lines.len() {
-        return Err(err(k, "no \"*\" line after the observed baselines".into()));
-    }
-    k += 1;
-    let mut adopted: Vec<Adopted> = Vec::new();
-    while k < lines.len() && lines[k] != "*" {
-        let l = lines[k];
-        if l.len() != ADOPTED_WIDTH {
-            return Err(err(
-                k + 1,
-                format!(
-                    "adopted line is {} characters, must be {ADOPTED_WIDTH}",
-                    l.len()
-                ),
-            ));
-        }
-        let day = parse_day(l, year).map_err(|e| err(k + 1, e))?;
-        if adopted.last().is_some_and(|a| a.day >= day) {
-            return Err(err(
-                k + 1,
-                format!("day {day} is not after the previous line's"),
-            ));
-        }
-        let v = parse_values(l, 5, true).map_err(|e| err(k + 1, e))?;
-        let continuity = match &l[51..53] {
-            " c" => Continuity::Continuous,
-            " d" => Continuity::Discontinuity,
-            other => {
-                return Err(err(
-                    k + 1,
-                    format!("continuity flag \"{}\" is not \"c\" or \"d\"", other.trim()),
-                ));
-            }
-        };
-        adopted.push(Adopted {
-            day,
-            values: [v[0], v[1], v[2], v[3]],
-            delta_f: v[4],
-            continuity,
-        });
-        k += 1;
-    }
-    if k >= lines.len() {
-        return Err(err(k, "no \"*\" line after the adopted baselines".into()));
-    }
-    if adopted.is_empty() {
-        return Err(err(k + 1, "no adopted baselines".into()));
-    }
-    if options.full_year {
-        let n = days_in_year(year);
-        if adopted.len() != usize::from(n) {
-            let missing = (1..=n)
-                .find(|d| !adopted.iter().any(|a| a.day == *d))
-                .unwrap_or(0);
-            return Err(err(
-                k + 1,
-                format!(
-                    "{} adopted days, the year has {n} (first missing: day {missing})",
-                    adopted.len()
-                ),
-            ));
-        }
-    }
-    k += 1;
-    if lines.get(k) != Some(&"Comments:") {
-        return Err(err(
-            k + 1,
-            "\"Comments:\" must follow the second \"*\"".into(),
-        ));
-    }
-    k += 1;
-    let comments: Vec<String> = lines[k..].iter().map(|s| s.to_string()).collect();
-    if comments.iter().all(|c| c.trim().is_empty()) {
-        return Err(err(
-            k + 1,
-            "the comments must say how the adopted baseline was obtained".into(),
-        ));
-    }
-    for (j, c) in comments.iter().enumerate() {
-        if c.len() > COMMENT_WIDTH {
-            return Err(err(
-                k + j + 1,
-                format!(
-                    "comment is {} characters (at most {COMMENT_WIDTH})",
-                    c.len()
-                ),
-            ));
-        }
-    }
-    Ok(BlvFile {
-        components,
-        nominal_h_nt,
-        nominal_f_nt,
-        iaga,
-        year,
-        observed,
-        adopted,
-        comments,
-    })
 }

@@ -1,5 +1,8 @@
-//! IBFV2.00: a year of baselines written and checked strictly, values read back exactly, and
-//! every class of malformed file refused with its line.
+//! IBFV2.00: a year of baselines written and checked, values read back exactly, every class
+//! of malformed file refused with its line and column (all at once), what the format allows
+//! accepted, and MagPy's example7.blv with its faults and corrected.
+
+mod common;
 
 use diflux_formats::blv::{
     self, Adopted, BlvError, BlvFile, CheckOptions, Components, Continuity, Observed,
@@ -198,8 +201,7 @@ fn the_checker_refuses_each_malformed_file_with_its_line() {
     };
     let first_adopted = lines[star + 1];
     let cases: Vec<(String, usize, &str)> = vec![
-        (good.trim_end().to_string(), 0, "end with CR LF"),
-        (good.replacen("\r\n", "\n", 3), 1, "bare LF"),
+        (good.replacen("\r\n", "\r\r\n", 1), 1, "bare CR"),
         (set(0, "HDZ 20912 48031 TST 2026"), 1, "24 characters"),
         (set(0, "HDZX 20912 48031 TST 2026"), 1, "components"),
         (set(0, "HDZF 2091x 48031 TST 2026"), 1, "nominal H"),
@@ -213,7 +215,7 @@ fn the_checker_refuses_each_malformed_file_with_its_line() {
         (
             set(1, "003  20912.46    -12.84 -43021.72      1.5 "),
             2,
-            "trailing spaces",
+            "F9.2",
         ),
         (
             set(1, "003  20912.46    -12.84 -43021.72     1.555"),
@@ -226,9 +228,9 @@ fn the_checker_refuses_each_malformed_file_with_its_line() {
             "separated",
         ),
         (
-            set(1, "  3  20912.46    -12.84 -43021.72      1.55"),
+            set(1, " x3  20912.46    -12.84 -43021.72      1.55"),
             2,
-            "day of year",
+            "day of the year",
         ),
         (
             set(1, "367  20912.46    -12.84 -43021.72      1.55"),
@@ -239,7 +241,7 @@ fn the_checker_refuses_each_malformed_file_with_its_line() {
         (
             set(2, &lines[1].replace("003", "002")),
             3,
-            "before the previous",
+            "comes after day 3 (line 2)",
         ),
         (
             set(star + 1, &first_adopted.replace(" c", " x")),
@@ -256,11 +258,7 @@ fn the_checker_refuses_each_malformed_file_with_its_line() {
             star + 2,
             "F7.2",
         ),
-        (
-            set(star + 2, first_adopted),
-            star + 3,
-            "not after the previous",
-        ),
+        (set(star + 2, first_adopted), star + 3, "is not after day 1"),
         (drop(star + 100), 0, "first missing: day 100"),
         (set(star, "**"), star + 1, "observed line is 2 characters"),
         (
@@ -279,16 +277,7 @@ fn the_checker_refuses_each_malformed_file_with_its_line() {
             "adopted line is 1 characters",
         ),
         (set(star + 367, "Comment:"), star + 368, "\"Comments:\""),
-        (
-            set(lines.len() - 1, &"y".repeat(54)),
-            lines.len(),
-            "54 characters",
-        ),
-        (
-            good.replace("Comments:\r\n", "Comments:\r\n\u{e9}\r\n"),
-            0,
-            "ASCII",
-        ),
+        (set(1, "\u{e9}"), 2, "ASCII"),
     ];
     for (text, line, reason) in cases {
         let e = blv::check(&text, CheckOptions { full_year: true }).unwrap_err();
@@ -332,4 +321,158 @@ fn observed_lines_from_reduced_baselines() {
     let o = Observed::from_baseline(4, &xyz, None);
     assert_eq!(o.values[1], Value::Number(2.0));
     assert_eq!(o.values[3], Value::NotObserved);
+}
+
+fn problems(text: &str) -> Vec<String> {
+    blv::check_all(text, CheckOptions::default())
+        .problems
+        .iter()
+        .map(|p| p.to_string())
+        .collect()
+}
+
+#[test]
+fn what_the_format_allows_is_accepted_and_what_it_recommends_is_a_warning() {
+    let good = blv::write(&year_file()).unwrap();
+    assert_eq!(problems(&good), Vec::<String>::new());
+    // LF line ends, space-filled days, no line end on the last line: the same contents.
+    let lf = good.replace("\r\n", "\n");
+    let spaced = lf.replace("\n003 ", "\n  3 ").replace("\n042 ", "\n 42 ");
+    let back = blv::check(&spaced, CheckOptions { full_year: true }).unwrap();
+    assert_eq!(back, year_file());
+    let cut = spaced.trim_end_matches('\n');
+    let p = problems(cut);
+    assert_eq!(p.len(), 1, "{p:?}");
+    assert!(
+        p[0].contains("warning: the last line has no line end"),
+        "{p:?}"
+    );
+    // A long comment, mixed line ends, a missing day: warnings, the file passes.
+    let text = good.replacen("\r\n", "\n", 2).replace(
+        "Comments:\r\n",
+        &format!("Comments:\r\n{}\r\n", "y".repeat(54)),
+    );
+    let lines: Vec<&str> = text.split_inclusive('\n').collect();
+    let without_day_100: String = lines
+        .iter()
+        .filter(|l| !l.starts_with("100 ") || l.len() < 50)
+        .copied()
+        .collect();
+    let checked = blv::check_all(&without_day_100, CheckOptions::default());
+    assert!(checked.is_ok(), "{:?}", checked.problems);
+    let w: Vec<String> = checked.problems.iter().map(|p| p.to_string()).collect();
+    assert_eq!(w.len(), 3, "{w:?}");
+    assert!(
+        w[0].starts_with("1:1: warning: line ends are mixed"),
+        "{w:?}"
+    );
+    assert!(
+        w[1].contains("warning: adopted baselines for 364 of the 365 days"),
+        "{w:?}"
+    );
+    assert!(
+        w[2].contains(":54: warning: comment is 54 characters"),
+        "{w:?}"
+    );
+    assert!(blv::check(&without_day_100, CheckOptions { full_year: true }).is_err());
+}
+
+#[test]
+fn every_problem_is_reported_at_once_with_line_and_column() {
+    let good = blv::write(&year_file()).unwrap();
+    let lines: Vec<&str> = good.split_terminator("\r\n").collect();
+    let mut l: Vec<String> = lines.iter().map(|s| s.to_string()).collect();
+    l[0] = "HDZF 20912 48031 tst 2026".into();
+    // Line 3 (day 6) becomes day 2 with a letter in its first field.
+    l[2] = format!("002  2x{}", &l[2][7..]);
+    let star = lines.iter().position(|x| *x == "*").unwrap();
+    l[star + 5] = l[star + 5].replace(" c", " x");
+    let comments = l.iter().position(|x| x == "Comments:").unwrap();
+    l.remove(comments);
+    let text = l.join("\r\n") + "\r\n";
+    let p = problems(&text);
+    println!("{p:#?}");
+    assert_eq!(p.len(), 5, "{p:?}");
+    assert!(p[0].starts_with("1:18: error: IAGA code \"tst\""), "{p:?}");
+    assert!(
+        p[1].starts_with("3:1: error: day 2 comes after day 3 (line 2)"),
+        "{p:?}"
+    );
+    assert!(p[2].starts_with("3:5: error: field 1"), "{p:?}");
+    assert!(
+        p[3].starts_with(&format!("{}:52: error: continuity flag", star + 6)),
+        "{p:?}"
+    );
+    assert!(
+        p[4].starts_with(&format!(
+            "{}:1: error: the line after the second \"*\" must be \"Comments:\"",
+            comments + 1
+        )),
+        "{p:?}"
+    );
+}
+
+fn magpy_file(name: &str) -> String {
+    std::fs::read_to_string(common::magpy_dir().join(name)).unwrap()
+}
+
+#[test]
+fn magpys_example7_its_faults_and_its_corrected_copy() {
+    let p = problems(&magpy_file("example7.blv"));
+    println!("{p:#?}");
+    assert_eq!(
+        p,
+        [
+            "30:1: error: day 45 comes after day 50 (line 29): observed baselines are in order \
+             of day",
+            "575:1: error: the line after the second \"*\" must be \"Comments:\"",
+        ]
+    );
+    let corrected = blv::check_all(
+        &magpy_file("example7-corrected.blv"),
+        CheckOptions::default(),
+    );
+    assert_eq!(corrected.problems, []);
+    let f = corrected.file.unwrap();
+    assert_eq!(f.components, Components::Dif);
+    assert_eq!((f.iaga.as_str(), f.year), ("DOU", 2020));
+    assert_eq!((f.nominal_h_nt, f.nominal_f_nt), (20173, 48762));
+    assert_eq!(f.adopted.len(), 366);
+    assert_eq!(f.observed.len(), 205);
+    assert_eq!(f.observed[0].day, 6);
+    assert_eq!(f.observed[0].values[0], Value::Number(112.08));
+    assert_eq!(f.comments.len(), 8);
+}
+
+#[test]
+fn an_adopted_segment_without_values_is_a_warning() {
+    let mut f = year_file();
+    for a in f.adopted.iter_mut().filter(|a| a.day >= 300) {
+        a.values = [Value::Missing; 4];
+        a.delta_f = Value::Missing;
+        a.continuity = Continuity::Continuous;
+    }
+    f.adopted[299].continuity = Continuity::Discontinuity;
+    let p = problems(&blv::write(&f).unwrap());
+    assert_eq!(p.len(), 1, "{p:?}");
+    assert!(
+        p[0].contains("warning: adopted days 300-365 are a segment without any value"),
+        "{p:?}"
+    );
+}
+
+#[test]
+fn a_value_that_rounds_to_zero_is_never_written_negative() {
+    let mut f = year_file();
+    f.adopted[0].delta_f = Value::Number(-0.004);
+    f.adopted[0].values[3] = Value::Number(-0.001);
+    let text = blv::write(&f).unwrap();
+    let line = text
+        .lines()
+        .skip_while(|l| *l != "*")
+        .nth(1)
+        .unwrap()
+        .to_string();
+    assert!(line.ends_with("      0.00    0.00 c"), "{line}");
+    assert!(!text.contains("-0.00"), "{text}");
 }

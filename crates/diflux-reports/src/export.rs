@@ -1,5 +1,4 @@
 //! The exports of a date range: INTERMAGNET's IBFV2.00 baseline file, and every per-set
-
 //! quantity as CSV or JSON.
 
 use diflux_formats::blv::{self, Adopted, BlvFile, Components, Continuity, Observed};
@@ -66,10 +65,133 @@ fn number(v: Option<f64>, absent: Value) -> Value {
     v.map_or(absent, Value::Number)
 }
 
+/// Which observed baselines a BLV file lists.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum ObservedLines {
+    /// One line per good set (two sets on a night are two lines).
+    #[default]
+    EverySet,
+    /// One line per day: the mean of the day's good sets, per component.
+    DailyMean,
+    /// One line per day: the good set whose reference time is nearest this time of day
+    /// (seconds after 00:00 UTC).
+    Nearest(f64),
+}
+
+impl ObservedLines {
+    /// Parses `every-set`, `daily-mean` or `nearest=HH:MM` (UTC).
+    pub fn parse(text: &str) -> Result<Self, String> {
+        match text {
+            "every-set" => return Ok(ObservedLines::EverySet),
+            "daily-mean" => return Ok(ObservedLines::DailyMean),
+            _ => {}
+        }
+        let refuse = || format!("\"{text}\" is not every-set, daily-mean or nearest=HH:MM (UTC)");
+        let time = text.strip_prefix("nearest=").ok_or_else(refuse)?;
+        let (h, m) = time.split_once(':').ok_or_else(refuse)?;
+        let (h, m): (u32, u32) = (
+            h.parse().map_err(|_| refuse())?,
+            m.parse().map_err(|_| refuse())?,
+        );
+        if h > 23 || m > 59 {
+            return Err(refuse());
+        }
+        Ok(ObservedLines::Nearest(f64::from(h * 3600 + m * 60)))
+    }
+
+    /// The lines of `good` (sets in time order), one per set or one per day.
+    fn select(self, good: &[&SetRow], f_observed: bool) -> Vec<Observed> {
+        let line = |r: &SetRow| Observed {
+            day: r.day_of_year(),
+            values: [0, 1, 2, 3].map(|k| {
+                if k == 3 && !f_observed {
+                    Value::NotObserved
+                } else {
+                    number(component_value(r, k), Value::Missing)
+                }
+            }),
+        };
+        if self == ObservedLines::EverySet {
+            return good.iter().map(|r| line(r)).collect();
+        }
+        let mut out = Vec::new();
+        for day in good.chunk_by(|a, b| a.day_of_year() == b.day_of_year()) {
+            match self {
+                ObservedLines::Nearest(at) => {
+                    let target = |r: &SetRow| {
+                        let midnight = (r.time() / DAY).floor() * DAY;
+                        (r.time() - midnight - at).abs()
+                    };
+                    let best = day.iter().min_by(|a, b| target(a).total_cmp(&target(b)));
+                    out.extend(best.map(|r| line(r)));
+                }
+                _ => {
+                    let lines: Vec<Observed> = day.iter().map(|r| line(r)).collect();
+                    out.push(Observed {
+                        day: lines[0].day,
+                        values: [0, 1, 2, 3].map(|k| mean_value(lines.iter().map(|l| l.values[k]))),
+                    });
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The mean of the numbers among `values`; the first code when there is none.
+fn mean_value(values: impl Iterator<Item = Value> + Clone) -> Value {
+    let numbers: Vec<f64> = values.clone().filter_map(Value::number).collect();
+    if numbers.is_empty() {
+        return values.into_iter().next().unwrap_or(Value::Missing);
+    }
+    Value::Number(numbers.iter().sum::<f64>() / numbers.len() as f64)
+}
+
+/// What a BLV export writes beyond the format's fixed parts.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BlvOptions {
+    /// Which observed baselines are listed.
+    pub observed: ObservedLines,
+}
+
+/// Leaves out the adopted days of segments (between discontinuities) that hold no value in
+/// any vector component: a segment without sets. Returns the days left out.
+fn drop_empty_segments(adopted: &mut Vec<Adopted>) -> Vec<(u16, u16)> {
+    let empty = |a: &Adopted| a.values[..3].iter().all(|v| *v == Value::Missing);
+    let mut dropped = Vec::new();
+    let mut kept = Vec::with_capacity(adopted.len());
+    let mut segment: Vec<Adopted> = Vec::new();
+    let mut flush = |segment: &mut Vec<Adopted>, kept: &mut Vec<Adopted>| {
+        if segment.iter().all(empty) {
+            if let (Some(a), Some(b)) = (segment.first(), segment.last()) {
+                dropped.push((a.day, b.day));
+            }
+            segment.clear();
+        } else {
+            kept.append(segment);
+        }
+    };
+    for a in adopted.drain(..) {
+        if a.continuity == Continuity::Discontinuity {
+            flush(&mut segment, &mut kept);
+        }
+        segment.push(a);
+    }
+    flush(&mut segment, &mut kept);
+    *adopted = kept;
+    dropped
+}
+
 /// The IBFV2.00 file of one year (the range must lie in one year): observed baselines of the
-/// fitted instrument's good sets, adopted daily values for every day of the range, and the
+/// fitted instrument's good sets (one per set or one per day, as `options` says), adopted
+/// daily values for every day of the range except segments without any set, and the
 /// comments describing the adoption.
-pub fn blv_file(rows: &[SetRow], a: &Adoption, range: &DateRange) -> Result<BlvFile, ReportError> {
+pub fn blv_file(
+    rows: &[SetRow],
+    a: &Adoption,
+    range: &DateRange,
+    options: &BlvOptions,
+) -> Result<BlvFile, ReportError> {
     if range.from.year() != range.to.year() {
         return Err(ReportError::SeveralYears {
             from: range.from.to_string(),
@@ -93,25 +215,7 @@ pub fn blv_file(rows: &[SetRow], a: &Adoption, range: &DateRange) -> Result<BlvF
     let nominal_h = mean(&|r| r.result.h_nt).round().max(0.0) as u32;
     let nominal_f = mean(&|r| r.result.f_nt).round().max(0.0) as u32;
     let f_observed = a.components[3].fit.is_some();
-    let observed = good
-        .iter()
-        .map(|r| {
-            let v = |k| number(component_value(r, k), Value::Missing);
-            Observed {
-                day: r.day_of_year(),
-                values: [
-                    v(0),
-                    v(1),
-                    v(2),
-                    if f_observed {
-                        number(component_value(r, 3), Value::Missing)
-                    } else {
-                        Value::NotObserved
-                    },
-                ],
-            }
-        })
-        .collect();
+    let observed = options.observed.select(&good, f_observed);
     let daily: Vec<Option<Vec<diflux_adopt::DailyValue>>> = a
         .components
         .iter()
@@ -120,7 +224,7 @@ pub fn blv_file(rows: &[SetRow], a: &Adoption, range: &DateRange) -> Result<BlvF
     let delta_f = daily_delta_f(rows, a, year);
     let first = range.from.day_of_year();
     let last = range.to.day_of_year();
-    let adopted = (first..=last)
+    let mut adopted: Vec<Adopted> = (first..=last)
         .map(|day| {
             let k = usize::from(day as u16) - 1;
             let value = |c: usize, absent: Value| {
@@ -149,15 +253,30 @@ pub fn blv_file(rows: &[SetRow], a: &Adoption, range: &DateRange) -> Result<BlvF
             }
         })
         .collect();
+    let dropped = drop_empty_segments(&mut adopted);
+    let listed = match options.observed {
+        ObservedLines::EverySet => "one line per set".to_string(),
+        ObservedLines::DailyMean => "one line per day, the mean of its sets".to_string(),
+        ObservedLines::Nearest(at) => format!(
+            "one line per day, its set nearest {:02}:{:02} UTC",
+            (at / 3600.0) as u32,
+            (at % 3600.0 / 60.0) as u32
+        ),
+    };
     let mut comments = blv::wrap_comment(&format!(
         "Observed baselines: {} sets of the {} instrument, latest exact reduction of each \
-         (difluxd {}); {} flagged sets not listed.",
+         (difluxd {}), {listed}; {} flagged sets not listed.",
         good.len(),
         a.config.sources.join(", "),
         env!("CARGO_PKG_VERSION"),
         fitted.len() - good.len()
     ));
     comments.extend(a.describe());
+    for (from, to) in dropped {
+        comments.extend(blv::wrap_comment(&format!(
+            "Adopted baselines of days {from}-{to} left out: a segment without sets."
+        )));
+    }
     comments.extend(blv::wrap_comment(
         "Delta F: daily mean over the readings of the sets of F from the variometer and the \
          adopted baselines minus the scalar reading; 999.00 on days without sets.",
@@ -180,8 +299,13 @@ pub fn blv_file(rows: &[SetRow], a: &Adoption, range: &DateRange) -> Result<BlvF
 }
 
 /// The IBFV2.00 text of [`blv_file`].
-pub fn blv(rows: &[SetRow], a: &Adoption, range: &DateRange) -> Result<String, ReportError> {
-    Ok(blv::write(&blv_file(rows, a, range)?)?)
+pub fn blv(
+    rows: &[SetRow],
+    a: &Adoption,
+    range: &DateRange,
+    options: &BlvOptions,
+) -> Result<String, ReportError> {
+    Ok(blv::write(&blv_file(rows, a, range, options)?)?)
 }
 
 /// Column names of the CSV export, in order (also the keys of each JSON set).

@@ -60,7 +60,7 @@ async fn a_year_exports_plots_and_reports() {
     assert!((n0.value_at(t).unwrap() - truth[0]).abs() < 0.3);
 
     // BLV: strict full-year check, values from the database.
-    let text = export::blv(&rows, &a, &range).unwrap();
+    let text = export::blv(&rows, &a, &range, &Default::default()).unwrap();
     let file = blv::check(&text, CheckOptions { full_year: true }).unwrap();
     assert_eq!(file.iaga, "TST");
     assert_eq!(file.year, 2026);
@@ -229,14 +229,14 @@ async fn flagged_sets_are_reported_and_ranges_checked() {
     let (rows, _) = load_sets(&store, &range).await.unwrap();
     let a = adopt(&rows, &AdoptFile::default()).unwrap();
     // A partial year writes the range's days only; the strict full-year check refuses it.
-    let text = export::blv(&rows, &a, &range).unwrap();
+    let text = export::blv(&rows, &a, &range, &Default::default()).unwrap();
     let file = blv::check(&text, CheckOptions::default()).unwrap();
     assert_eq!(file.adopted.len(), 59);
     assert!(blv::check(&text, CheckOptions { full_year: true }).is_err());
     // Days after the last set: the line is held (the default extrapolation), ΔF missing.
     assert_eq!(file.adopted[50].delta_f, Value::Missing);
     let several = DateRange::parse("2025-12-01", "2026-01-31").unwrap();
-    let e = export::blv(&rows, &a, &several).unwrap_err();
+    let e = export::blv(&rows, &a, &several, &Default::default()).unwrap_err();
     assert!(e.to_string().contains("one year"), "{e}");
     let bad = AdoptFile::parse("[adopt]\nmethod = \"cubic\"\n", "bad.toml").unwrap_err();
     assert!(bad.to_string().contains("bad.toml"), "{bad}");
@@ -257,7 +257,7 @@ async fn an_xyz_series_writes_xyzf_in_nanotesla() {
     let (rows, _) = load_sets(&store, &range).await.unwrap();
     let a = adopt(&rows, &AdoptFile::default()).unwrap();
     let file = blv::check(
-        &export::blv(&rows, &a, &range).unwrap(),
+        &export::blv(&rows, &a, &range, &Default::default()).unwrap(),
         CheckOptions { full_year: true },
     )
     .unwrap();
