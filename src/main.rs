@@ -178,8 +178,26 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("difluxd: {e:#}");
+            eprintln!("difluxd: {}", describe(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes on one line, each said once: a cause whose text the line already
+/// holds is left out, and a cause that repeats the line and adds to it replaces it.
+fn describe(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if text.contains(&out) {
+            out = text;
+        } else {
+            out = format!("{out}: {text}");
+        }
+    }
+    out
 }

@@ -10,6 +10,13 @@ use std::path::{Path, PathBuf};
 pub fn run(path: &Path, db: Option<PathBuf>) -> Result<()> {
     let settings = settings::load_or_fail(path)?;
     let db = db.unwrap_or_else(|| settings.config.database.path.clone());
+    if !db.exists() {
+        // The daemon creates the database with its first observation.
+        println!("database   none yet at {}", db.display());
+        println!("daemon     never ran with this database");
+        println!("last       no observation stored yet");
+        return print_next(&settings, Timestamp::now());
+    }
     let rt = crate::runtime()?;
     rt.block_on(async move {
         let store = Store::open_read_only(&db)
@@ -50,20 +57,25 @@ pub fn run(path: &Path, db: Option<PathBuf>) -> Result<()> {
                 r.observation_id
             );
         }
-        let schedule = settings
-            .config
-            .schedule()
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        match schedule.next_after(now) {
-            Some(t) => println!(
-                "next       {} ({} local)",
-                t,
-                schedule.time_zone().to_datetime(t)
-            ),
-            None => println!("next       the schedule never fires"),
-        }
-        Ok(())
+        print_next(&settings, now)
     })
+}
+
+/// The next scheduled observation after `now`.
+fn print_next(settings: &settings::Settings, now: Timestamp) -> Result<()> {
+    let schedule = settings
+        .config
+        .schedule()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    match schedule.next_after(now) {
+        Some(t) => println!(
+            "next       {} ({} local)",
+            t,
+            schedule.time_zone().to_datetime(t)
+        ),
+        None => println!("next       the schedule never fires"),
+    }
+    Ok(())
 }
 
 fn describe(b: &diflux_store::Baselines) -> String {

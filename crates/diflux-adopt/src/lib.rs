@@ -52,7 +52,8 @@ pub enum AdoptError {
     },
     /// After excluding flagged sets and other instruments, nothing is left to fit.
     #[error(
-        "no usable observation: {total} given, {flagged} flagged, {other_source} from instruments not selected for the fit"
+        "no usable observation: {total} given, {flagged} flagged, {other_source} from instruments not selected for the fit{}",
+        include_hint(*.other_source)
     )]
     NoUsableObservations {
         /// Observations given.
@@ -68,6 +69,16 @@ pub enum AdoptError {
         /// Segment index.
         segment: usize,
     },
+}
+
+/// How to fit the sets of instruments the fit leaves out, when there are any.
+fn include_hint(other_source: usize) -> &'static str {
+    if other_source == 0 {
+        ""
+    } else {
+        " (to fit them, name their instrument in the adoption's sources, e.g. sources = \
+         [\"automatic\", \"manual\"] in the [adopt] table)"
+    }
 }
 
 /// One observed baseline value of one component.
