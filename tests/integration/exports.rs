@@ -74,7 +74,7 @@ fn nxy_file() -> PathBuf {
 }
 
 /// A simulated year 2026 (TST, HEZ, two sets a night, a few flagged), built once.
-fn year_db() -> &'static Path {
+pub(crate) fn year_db() -> &'static Path {
     static DB: OnceLock<PathBuf> = OnceLock::new();
     DB.get_or_init(|| {
         let db = tmp("year").join("year.sqlite");

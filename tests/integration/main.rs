@@ -4,6 +4,7 @@ mod daemon;
 mod exports;
 mod helpers;
 mod logging;
+mod magpy_peer;
 mod messages;
 mod paper;
 mod reduce;
