@@ -1,7 +1,7 @@
 //! `difluxd export`, `plot`, `report` and `import-magpy` on a simulated year written through
 //! the store's API, and a real MagPy DI file imported beside it.
 
-use crate::helpers::{difluxd, failure, root, success};
+use crate::helpers::{difluxd, failure, root, runtime, s, scratch, success};
 use diflux_formats::blv::{self, CheckOptions};
 use diflux_formats::iaga2002::Value;
 use diflux_reports::adoption::component_value;
@@ -12,20 +12,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-fn runtime() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
-}
-
 fn tmp(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("exports")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    scratch("exports", name)
 }
 
 /// The repository's copy of the MagPy test data (`tests/data/magpy`, sources in its
@@ -87,10 +75,6 @@ pub(crate) fn year_db() -> &'static Path {
         });
         db
     })
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 #[test]

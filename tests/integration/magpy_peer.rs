@@ -7,7 +7,7 @@
 //! tests fail saying so; `DIFLUX_SKIP_MAGPY=1` skips them (and says that too).
 
 use crate::exports::year_db;
-use crate::helpers::{difluxd, root, success};
+use crate::helpers::{difluxd, root, runtime, s, scratch, success};
 use diflux_formats::blv::{self, CheckOptions};
 use diflux_formats::iaga2002::{self, Header, IagaFile, Sample, Value};
 use diflux_reports::{AdoptFile, DateRange, adopt, load_sets};
@@ -65,16 +65,7 @@ fn magpy(python: &Path, script: &str, args: &[&Path]) -> Json {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("magpy-peer")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
+    scratch("magpy-peer", name)
 }
 
 fn f(v: &Json) -> Option<f64> {
@@ -217,13 +208,6 @@ fn magpy_reads_the_blv_of_a_simulated_year_as_difluxd_computed_it() {
         "several sets a day: {good} sets, {} days",
         days.len()
     );
-}
-
-fn runtime() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
 }
 
 #[test]

@@ -1,20 +1,11 @@
 //! Messages a new user meets first: `status` before any observation, an export of a database
 //! that holds only manual sets, each said once.
 
-use crate::helpers::{difluxd, failure, root, success};
-use std::path::{Path, PathBuf};
+use crate::helpers::{difluxd, failure, root, s, scratch, success};
+use std::path::PathBuf;
 
 fn tmp(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("messages")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
+    scratch("messages", name)
 }
 
 #[test]

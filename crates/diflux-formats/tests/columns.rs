@@ -6,7 +6,7 @@ mod common;
 
 use diflux_formats::columns::{self, Layout, LayoutError};
 use diflux_formats::file_pattern::FilePattern;
-use diflux_formats::iaga2002::{self, Header, IagaFile, Sample, Value};
+use diflux_formats::iaga2002::{self, IagaFile, Sample, Value};
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig, VariometerError};
 use diflux_model::Orientation::{Hez, Xyz};
 use jiff::Timestamp;
@@ -92,28 +92,6 @@ fn d_in_minutes_of_arc_becomes_e_in_nt() {
     assert!((v[1] - 349.05).abs() < 0.01, "e {}", v[1]);
 }
 
-fn header(reported: &str) -> Header {
-    let mut h = Header::default();
-    let values = [
-        "IAGA-2002",
-        "Test",
-        "Testing",
-        "TST",
-        "48.200",
-        "16.300",
-        "200",
-        reported,
-        "HDZ",
-        "1-second",
-        "1-second (instantaneous)",
-        "variation",
-    ];
-    for (k, v) in values.iter().enumerate() {
-        h.mandatory[k] = v.to_string();
-    }
-    h
-}
-
 fn t(s: &str) -> Timestamp {
     s.parse().unwrap()
 }
@@ -122,7 +100,7 @@ fn t(s: &str) -> Timestamp {
 fn day(dir: &Path, reported: &str, rows: &[(&str, [f64; 4])]) {
     let l = letters(reported);
     let file = IagaFile {
-        header: header(reported),
+        header: common::iaga_header(reported),
         columns: l.map(|c| format!("TST{c}")),
         elements: l,
         samples: rows

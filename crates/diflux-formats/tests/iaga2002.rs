@@ -44,24 +44,7 @@ fn reads_the_magpy_one_second_files() {
 }
 
 fn header() -> Header {
-    let mut h = Header::default();
-    let values = [
-        "IAGA-2002",
-        "Test",
-        "Testing",
-        "TST",
-        "48.200",
-        "16.300",
-        "200",
-        "HEZF",
-        "HEZ",
-        "1-second",
-        "1-second (instantaneous)",
-        "variation",
-    ];
-    for (k, v) in values.iter().enumerate() {
-        h.mandatory[k] = v.to_string();
-    }
+    let mut h = common::iaga_header("HEZF");
     h.comments = vec!["test data".into()];
     h
 }

@@ -98,18 +98,21 @@ fn wrap180(x: f64) -> f64 {
     (x + 180.0).rem_euclid(360.0) - 180.0
 }
 
+/// Compares with MagPy's figures; `tol` is in arcseconds for D and I, in nT for the rest.
 fn check(name: &str, c: &Compared, expected: [f64; 8], tol: [f64; 8]) {
     let ours = [c.d, c.i, c.f, c.s0_d, c.dh, c.ez_d, c.s0_i, c.ez_i];
     let names = ["D", "I", "F", "S0 D", "dH", "eZ D", "S0 I", "eZ I"];
     let mut failures = Vec::new();
     for k in 0..8 {
-        let diff = if k == 0 {
-            wrap180(ours[k] - expected[k])
-        } else {
-            ours[k] - expected[k]
+        // Angles in arcseconds: 0.04° would be 144″ and hide real differences.
+        let diff = match k {
+            0 => wrap180(ours[k] - expected[k]) * 3600.0,
+            1 => (ours[k] - expected[k]) * 3600.0,
+            _ => ours[k] - expected[k],
         };
+        let unit = if k < 2 { "″" } else { " nT" };
         println!(
-            "{name} {:>5}: ours {:>12.5}  MagPy {:>12.5}  diff {:+.5}",
+            "{name} {:>5}: ours {:>12.5}  MagPy {:>12.5}  diff {:+.3}{unit}",
             names[k], ours[k], expected[k], diff
         );
         if diff.abs() > tol[k] {
@@ -147,9 +150,10 @@ fn nxy_matches_magpy() {
     );
     // ε·Z of this high-latitude set (H = 4116 nT, ε·Z/H = 2.3 %) differs from MagPy's by
     // 0.09 and 0.08 nT: see docs/formats.md, "Where the results differ".
-    let mut tol = [MAGPY_TOL; 8];
-    tol[5] = 0.1;
-    tol[7] = 0.1;
+    // D and I in arcseconds, the rest in nT.
+    let tol = [
+        1.5, 0.5, MAGPY_TOL, MAGPY_TOL, MAGPY_TOL, 0.1, MAGPY_TOL, 0.1,
+    ];
     check(
         "NXY",
         &c,
@@ -170,7 +174,11 @@ fn sxy_matches_magpy() {
         [
             15.68170, -57.19036, 37820.98, 5.123, 3.826, 0.778, 6.046, 1.916,
         ],
-        [MAGPY_TOL; 8],
+        // I: MagPy takes the I readings as exactly in the magnetic meridian; SXY's are 0.57°
+        // off it, worth +4.6″ of I (docs/formats.md).
+        [
+            0.5, 5.0, MAGPY_TOL, MAGPY_TOL, MAGPY_TOL, MAGPY_TOL, MAGPY_TOL, MAGPY_TOL,
+        ],
     );
     assert!(r.residual_rms_nt.unwrap() < 1.0);
 }

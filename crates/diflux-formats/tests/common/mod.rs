@@ -47,3 +47,27 @@ pub fn variometer_dir() -> &'static Path {
         out
     })
 }
+
+/// The twelve mandatory header lines of a one-second variation file of TST reporting
+/// `reported` (e.g. `HEZF`).
+pub fn iaga_header(reported: &str) -> diflux_formats::iaga2002::Header {
+    let mut h = diflux_formats::iaga2002::Header::default();
+    let values = [
+        "IAGA-2002",
+        "Test",
+        "Testing",
+        "TST",
+        "48.200",
+        "16.300",
+        "200",
+        reported,
+        "HEZ",
+        "1-second",
+        "1-second (instantaneous)",
+        "variation",
+    ];
+    for (k, v) in values.iter().enumerate() {
+        h.mandatory[k] = v.to_string();
+    }
+    h
+}
