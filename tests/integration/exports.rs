@@ -1,7 +1,7 @@
 //! `difluxd export`, `plot`, `report` and `import-magpy` on a simulated year written through
 //! the store's API, and a real MagPy DI file imported beside it.
 
-use crate::helpers::{difluxd, failure, root, success};
+use crate::helpers::{difluxd, failure, root, runtime, s, scratch, success};
 use diflux_formats::blv::{self, CheckOptions};
 use diflux_formats::iaga2002::Value;
 use diflux_reports::adoption::component_value;
@@ -12,34 +12,14 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-fn runtime() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
-}
-
 fn tmp(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("exports")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    scratch("exports", name)
 }
 
-/// `$DIFLUX_TEST_DATA/magpy`, or `shared/data/magpy` beside the repository.
+/// The repository's copy of the MagPy test data (`tests/data/magpy`, sources in its
+/// `SOURCE.md`).
 fn magpy_dir() -> PathBuf {
-    let root = std::env::var_os("DIFLUX_TEST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    let dir = root.join("magpy");
-    assert!(
-        dir.join("EXPECTED.md").exists(),
-        "MagPy test data not found at {}",
-        dir.display()
-    );
-    dir
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/magpy")
 }
 
 /// The NXY one-second variometer file, unzipped once (needs Debian's `unzip`).
@@ -67,12 +47,22 @@ fn variometer_dir() -> &'static Path {
     })
 }
 
+/// MagPy's example6a DI file (WIC, 2018-08-29).
+fn wic_file() -> PathBuf {
+    magpy_dir().join("difiles/example6a.txt")
+}
+
+/// The directory of MagPy's example5.sec, trimmed, as `wic20180829vsec.sec`.
+fn wic_variometer_dir() -> PathBuf {
+    magpy_dir().join("variometer")
+}
+
 fn nxy_file() -> PathBuf {
     magpy_dir().join("difiles/2015-02-04_19-02-00_2_NXY.txt")
 }
 
 /// A simulated year 2026 (TST, HEZ, two sets a night, a few flagged), built once.
-fn year_db() -> &'static Path {
+pub(crate) fn year_db() -> &'static Path {
     static DB: OnceLock<PathBuf> = OnceLock::new();
     DB.get_or_init(|| {
         let db = tmp("year").join("year.sqlite");
@@ -85,10 +75,6 @@ fn year_db() -> &'static Path {
         });
         db
     })
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 #[test]
@@ -150,6 +136,15 @@ fn blv_of_a_simulated_year_passes_the_strict_check_and_matches_the_database() {
             );
         }
     }
+    // difluxd's own checker accepts it, warning-free.
+    let checked = success(&difluxd(&["check-blv", s(&out)], None));
+    assert!(
+        checked.ends_with(&format!(
+            "TST2026.BLV: IBFV2.00 HDZF TST 2026: {} observed, 365 adopted days, 0 warnings\n",
+            good.len()
+        )),
+        "{checked}"
+    );
     // Standard output when no --out is given: the same file.
     let args = [
         "export",
@@ -165,6 +160,158 @@ fn blv_of_a_simulated_year_passes_the_strict_check_and_matches_the_database() {
         s(&config),
     ];
     assert_eq!(success(&difluxd(&args, None)), text);
+}
+
+/// `difluxd export --format blv` of `db` for 2026 with extra arguments; the text.
+fn export_blv(db: &Path, extra: &[&str]) -> String {
+    let args = [
+        &[
+            "export",
+            "--db",
+            s(db),
+            "--format",
+            "blv",
+            "--from",
+            "2026-01-01",
+            "--to",
+            "2026-12-31",
+        ][..],
+        extra,
+    ]
+    .concat();
+    success(&difluxd(&args, None))
+}
+
+#[test]
+fn blv_with_one_observed_value_per_day() {
+    let db = year_db();
+    let rows = runtime().block_on(async {
+        let store = Store::open_read_only(db).await.unwrap();
+        let range = DateRange::parse("2026-01-01", "2026-12-31").unwrap();
+        load_sets(&store, &range).await.unwrap().0
+    });
+    let good: Vec<_> = rows.iter().filter(|r| r.is_good()).collect();
+    for (option, by_mean) in [("daily-mean", true), ("nearest=00:00", false)] {
+        let text = export_blv(db, &["--blv-observed", option]);
+        let file = blv::check(&text, CheckOptions { full_year: true }).unwrap();
+        let days: Vec<u16> = file.observed.iter().map(|o| o.day).collect();
+        assert!(
+            days.windows(2).all(|w| w[0] < w[1]),
+            "{option}: one line a day"
+        );
+        assert!(file.comments.join(" ").contains("one line per day"));
+        for line in &file.observed {
+            let sets: Vec<_> = good
+                .iter()
+                .filter(|r| r.day_of_year() == line.day)
+                .collect();
+            let expected = if by_mean {
+                sets.iter()
+                    .map(|r| component_value(r, 0).unwrap())
+                    .sum::<f64>()
+                    / sets.len() as f64
+            } else {
+                // The year's nights have their sets after midnight: the first is nearest.
+                component_value(sets[0], 0).unwrap()
+            };
+            let Value::Number(n0) = line.values[0] else {
+                panic!("N0 of day {}", line.day)
+            };
+            assert!((n0 - expected).abs() <= 0.005, "{option} day {}", line.day);
+        }
+        assert_eq!(
+            file.observed.len(),
+            good.iter()
+                .map(|r| r.day_of_year())
+                .collect::<std::collections::BTreeSet<_>>()
+                .len()
+        );
+    }
+    let e = failure(&difluxd(
+        &[
+            "export",
+            "--db",
+            s(db),
+            "--format",
+            "blv",
+            "--from",
+            "2026-01-01",
+            "--to",
+            "2026-12-31",
+            "--blv-observed",
+            "nearest=25:00",
+        ],
+        None,
+    ));
+    assert!(
+        e.contains("not every-set, daily-mean or nearest=HH:MM"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_discontinuity_after_the_last_set_leaves_no_empty_adopted_segment() {
+    let dir = tmp("empty-segment");
+    let db = dir.join("short.sqlite");
+    runtime().block_on(async {
+        let store = Store::open(&db).await.unwrap();
+        // Sets on days 1-300 only.
+        synthetic::write_year(&store, &YearSpec::default(), 0..300)
+            .await
+            .unwrap();
+        store.close().await;
+    });
+    let config = dir.join("adopt.toml");
+    std::fs::write(
+        &config,
+        "[[discontinuity]]\nat = \"2026-11-16\"\nreason = \"fluxgate replaced\"\n",
+    )
+    .unwrap();
+    let text = export_blv(&db, &["--adopt-config", s(&config)]);
+    let checked = blv::check_all(&text, CheckOptions::default());
+    assert!(checked.is_ok(), "{:?}", checked.problems);
+    let file = checked.file.unwrap();
+    // Day 320 (2026-11-16) opens a segment without sets: left out, and said so.
+    assert_eq!(file.adopted.last().unwrap().day, 319);
+    assert!(
+        file.comments
+            .join(" ")
+            .contains("Adopted baselines of days 320-365 left out")
+    );
+    // The only remark: the year is not complete.
+    assert_eq!(checked.problems.len(), 1, "{:?}", checked.problems);
+    assert!(checked.problems[0].message.contains("319 of the 365 days"));
+}
+
+#[test]
+fn check_blv_reports_every_fault_of_magpys_example7() {
+    let out = difluxd(&["check-blv", s(&magpy_dir().join("example7.blv"))], None);
+    assert!(!out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("example7.blv:30:1: error: day 45 comes after day 50 (line 29)"),
+        "{text}"
+    );
+    assert!(
+        text.contains(
+            "example7.blv:575:1: error: the line after the second \"*\" must be \"Comments:\""
+        ),
+        "{text}"
+    );
+    assert!(
+        text.contains("example7.blv: 2 errors, 0 warnings"),
+        "{text}"
+    );
+    let e = String::from_utf8(out.stderr).unwrap();
+    assert!(e.contains("1 of 1 files do not follow IBFV2.00"), "{e}");
+    let ok = success(&difluxd(
+        &["check-blv", s(&magpy_dir().join("example7-corrected.blv"))],
+        None,
+    ));
+    assert!(
+        ok.contains("IBFV2.00 DIF_ DOU 2020: 205 observed, 366 adopted days, 0 warnings"),
+        "{ok}"
+    );
 }
 
 #[test]
@@ -284,46 +431,50 @@ fn report_prints_every_reading_of_the_night() {
 fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
     let dir = tmp("manual");
     // The manual set's baselines, to simulate an automatic year around them.
+    // MagPy's example6a (WIC, 2018-08-29) with its example5.sec, whose columns are E H Z F.
     let mut vario =
         diflux_formats::variometer::Variometer::new(diflux_formats::variometer::VariometerConfig {
-            dir: variometer_dir().to_path_buf(),
-            pattern: diflux_formats::file_pattern::FilePattern::parse("{IAGA}%Y%m%dvsec.sec")
+            dir: wic_variometer_dir(),
+            pattern: diflux_formats::file_pattern::FilePattern::parse("{iaga}%Y%m%dvsec.sec")
                 .unwrap(),
-            iaga: "NXY".into(),
+            iaga: "WIC".into(),
             gaps: Default::default(),
         });
-    let options = diflux_formats::magpy::ImportOptions {
-        orientation: diflux_formats::magpy::VarioOrientation::Hez,
-        ..Default::default()
-    };
     let m = diflux_reports::manual::read(
-        &nxy_file(),
+        &wic_file(),
         &mut vario,
-        &options,
-        "NXY",
+        &Default::default(),
+        "WIC",
         jiff::Timestamp::now(),
     )
     .unwrap();
     let manual_baseline = m.exact.baseline.unwrap().params();
-    let db = dir.join("nxy.sqlite");
+    let db = dir.join("wic.sqlite");
     let spec = YearSpec {
-        year: 2015,
-        station: "NXY".into(),
+        year: 2018,
+        station: "WIC".into(),
         baseline: [
             manual_baseline[0] + 0.8,
             manual_baseline[1],
             manual_baseline[2] - 0.5,
         ],
+        // Day 241 would be a flagged night of the default spec: none here, and no drift.
+        flag_every: 0,
+        drift_nt: [0.0, 0.0],
         ..YearSpec::default()
     };
     runtime().block_on(async {
         let store = Store::open(&db).await.unwrap();
-        synthetic::write_year(&store, &spec, 0..90).await.unwrap();
+        // 2018-07-20 to 2018-09-17 around the manual set of 2018-08-29 (day 241).
+        synthetic::write_year(&store, &spec, 200..260)
+            .await
+            .unwrap();
         store.close().await;
     });
 
-    // Imports the NXY file into `db`; the printed result.
-    let file = nxy_file();
+    // Imports the WIC file into `db` (default variometer file names); the printed result.
+    let file = wic_file();
+    let wic_dir = wic_variometer_dir();
     let import = |db: &Path, extra: &[&str]| -> serde_json::Value {
         let mut args = vec![
             "import-magpy",
@@ -331,13 +482,9 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             "--db",
             s(db),
             "--variometer-dir",
-            s(variometer_dir()),
+            s(&wic_dir),
             "--iaga",
-            "NXY",
-            "--pattern",
-            "{IAGA}%Y%m%dvsec.sec",
-            "--orientation",
-            "hez",
+            "WIC",
         ];
         args.extend_from_slice(extra);
         serde_json::from_str(&success(&difluxd(&args, None))).unwrap()
@@ -346,14 +493,19 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
     let imported = &doc["imported"][0];
     assert_eq!(imported["instrument"], "manual");
     assert_eq!(imported["method"], "exact");
-    // MagPy's result for this file (EXPECTED.md), at the mean time of the readings.
+    // MagPy 2.0.2's D 4.34346° and I 64.37046° for this file refer to its first reading;
+    // ours to the mean time: within 0.01°.
     let d = imported["D_deg"].as_f64().unwrap();
     let i = imported["I_deg"].as_f64().unwrap();
-    assert!(
-        ((d - 311.27 + 180.0).rem_euclid(360.0) - 180.0).abs() < 0.02,
-        "D {d}"
+    assert!((d - 4.3435).abs() < 0.01, "D {d}");
+    assert!((i - 64.3705).abs() < 0.01, "I {i}");
+    // The scale-value reading measured the fluxgate scale value, and it is stored.
+    assert_eq!(
+        imported["fluxgate_scale"]["scale_readings"], 1,
+        "{imported}"
     );
-    assert!((i - 85.809).abs() < 0.005, "I {i}");
+    let k = imported["fluxgate_scale"]["value"].as_f64().unwrap();
+    assert!((k - 1.0).abs() < 0.01 && k != 1.0, "{k}");
 
     let json = success(&difluxd(
         &[
@@ -363,21 +515,21 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             "--format",
             "json",
             "--from",
-            "2015-01-01",
+            "2018-07-01",
             "--to",
-            "2015-03-31",
+            "2018-09-30",
         ],
         None,
     ));
     let doc: serde_json::Value = serde_json::from_str(&json).unwrap();
     let sets = doc["sets"].as_array().unwrap();
-    assert_eq!(sets.len(), 90 * 2 + 1);
+    assert_eq!(sets.len(), 60 * 2 + 1);
     let manual: Vec<_> = sets
         .iter()
         .filter(|s| s["instrument"] == "manual")
         .collect();
     assert_eq!(manual.len(), 1);
-    assert_eq!(manual[0]["station"], "NXY");
+    assert_eq!(manual[0]["station"], "WIC");
     assert!((manual[0]["N0_nT"].as_f64().unwrap() - manual_baseline[0]).abs() < 1e-6);
 
     // The BLV lists the automatic sets only; the manual one is compared, not fitted.
@@ -389,9 +541,9 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             "--format",
             "blv",
             "--from",
-            "2015-01-01",
+            "2018-07-01",
             "--to",
-            "2015-03-31",
+            "2018-09-30",
         ],
         None,
     ));
@@ -403,7 +555,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             .count()
     );
 
-    let svg_path = dir.join("nxy.svg");
+    let svg_path = dir.join("wic.svg");
     success(&difluxd(
         &[
             "plot",
@@ -412,9 +564,9 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             "--out",
             s(&svg_path),
             "--from",
-            "2015-01-01",
+            "2018-07-01",
             "--to",
-            "2015-03-31",
+            "2018-09-30",
         ],
         None,
     ));
@@ -435,7 +587,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
     assert!(svg.contains("Automatic minus manual DI"));
 
     let report = success(&difluxd(
-        &["report", "--db", s(&db), "--night", "2015-02-04"],
+        &["report", "--db", s(&db), "--night", "2018-08-29"],
         None,
     ));
     assert!(report.contains("instrument manual"), "{report}");
@@ -448,7 +600,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
     // its seasonal term and 0.3 nT noise.
     let diff: Vec<f64> = report
         .lines()
-        .find(|l| l.trim_start().starts_with("manual ") && l.contains("2015-02-04T19:"))
+        .find(|l| l.trim_start().starts_with("manual ") && l.contains("2018-08-29T07:"))
         .unwrap()
         .split_whitespace()
         .skip(3)
@@ -473,7 +625,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
         config.replace("max_baseline_jump_nt = 5.0", "max_baseline_jump_nt = 0.1"),
     )
     .unwrap();
-    let db2 = dir.join("nxy-strict.sqlite");
+    let db2 = dir.join("wic-strict.sqlite");
     std::fs::copy(&db, &db2).unwrap();
     let doc = import(&db2, &["--config", s(&strict)]);
     let flags = doc["imported"][0]["quality_flags"].as_array().unwrap();
@@ -489,9 +641,9 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             "--format",
             "json",
             "--from",
-            "2015-02-04",
+            "2018-08-29",
             "--to",
-            "2015-02-04",
+            "2018-08-29",
         ],
         None,
     ));

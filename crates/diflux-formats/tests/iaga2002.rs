@@ -44,24 +44,7 @@ fn reads_the_magpy_one_second_files() {
 }
 
 fn header() -> Header {
-    let mut h = Header::default();
-    let values = [
-        "IAGA-2002",
-        "Test",
-        "Testing",
-        "TST",
-        "48.200",
-        "16.300",
-        "200",
-        "HEZF",
-        "HEZ",
-        "1-second",
-        "1-second (instantaneous)",
-        "variation",
-    ];
-    for (k, v) in values.iter().enumerate() {
-        h.mandatory[k] = v.to_string();
-    }
+    let mut h = common::iaga_header("HEZF");
     h.comments = vec!["test data".into()];
     h
 }
@@ -475,12 +458,13 @@ fn activity_over_a_window() {
             [Some(100.0), Some(0.0), Some(0.0), None],
         ],
     };
-    let a = variometer::activity(&[&s], 0.0, 3.0).unwrap();
+    let layout = diflux_formats::columns::layout(&s.elements, None).unwrap();
+    let a = variometer::activity(&[&s], &layout, 0.0, 3.0).unwrap();
     assert_eq!(a.range, [2.0, 4.0, 0.5]);
     assert_eq!(a.max_rate_per_s, [2.0, 2.0, 0.5]);
     assert_eq!(a.max_horizontal_rate_per_s, 2.0);
     assert_eq!(a.samples, 3);
-    assert!(variometer::activity(&[&s], 4.0, 9.0).is_none());
+    assert!(variometer::activity(&[&s], &layout, 4.0, 9.0).is_none());
 }
 
 #[test]
