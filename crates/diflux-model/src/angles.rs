@@ -26,7 +26,8 @@ pub fn to_arcsec(a: f64) -> f64 {
     a / ARCSEC
 }
 
-/// Circular mean of angles (radians), in (-π, π].
+/// Returns the circular mean of angles (radians), in (-π, π]: the direction of the sum of
+/// their unit vectors, so that 359° and 1° average to 0°, not 180°.
 pub fn circular_mean(angles: impl IntoIterator<Item = f64>) -> f64 {
     let (s, c) = angles
         .into_iter()

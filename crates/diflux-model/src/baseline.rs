@@ -1,10 +1,11 @@
-//! Baselines: what turns a variometer's relative components into the absolute field.
+//! Baselines: the values that, added to a variometer's relative components, give the
+//! absolute field.
 
 use crate::field::Field;
 use crate::set::Orientation;
 use nalgebra::Vector3;
 
-/// Baseline values of a set, in the variometer's orientation.
+/// The baseline values of one set, in the variometer's orientation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Baseline {
     /// HEZ variometer: N0 (nT), D0 (radians), Z0 (nT).
@@ -44,7 +45,7 @@ impl Baseline {
         }
     }
 
-    /// The three parameters in order (N0, D0, Z0) or (X0, Y0, Z0).
+    /// Returns the three parameters in order: (N0, D0, Z0) or (X0, Y0, Z0).
     pub fn params(&self) -> [f64; 3] {
         match *self {
             Baseline::Hez { n0, d0, z0 } => [n0, d0, z0],
@@ -52,7 +53,7 @@ impl Baseline {
         }
     }
 
-    /// The orientation this baseline belongs to.
+    /// Returns the variometer orientation this baseline belongs to.
     pub fn orientation(&self) -> Orientation {
         match self {
             Baseline::Hez { .. } => Orientation::Hez,
@@ -60,7 +61,10 @@ impl Baseline {
         }
     }
 
-    /// The absolute field vector (base frame) for variometer values `var`.
+    /// Returns the absolute field vector (base frame, nT) for variometer values `var`.
+    ///
+    /// HEZ: H = √((N0 + h)² + e²), D = D0 + atan(e / (N0 + h)), Z = Z0 + z. XYZ: the
+    /// baselines are added component by component.
     pub fn field_vector(&self, var: [f64; 3]) -> Vector3<f64> {
         match *self {
             Baseline::Hez { n0, d0, z0 } => {
@@ -73,7 +77,7 @@ impl Baseline {
         }
     }
 
-    /// The baseline that makes variometer values `var` read as the absolute `field`.
+    /// Returns the baseline with which variometer values `var` give the absolute `field`.
     pub fn from_field(orientation: Orientation, field: &Field, var: [f64; 3]) -> Self {
         let h = field.horizontal();
         let z = field.vertical();

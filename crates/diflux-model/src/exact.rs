@@ -1,11 +1,11 @@
-//! The exact reduction: nonlinear least squares of the full forward model over every reading
-//! of a set, started from the first-order answer.
+//! The exact reduction: fits the full forward model to every reading of a set by nonlinear
+//! least squares, starting from the first-order answer.
 //!
 //! Unknowns: the field (D, I, F) or, with a variometer, the three baselines; the sensor offset
 //! S0; the collimations γ and ε; the fluxgate's scale value when the set has scale readings.
 //! Observations: every fluxgate reading (S, nT) and every scalar value (F, nT), both in nT so
-//! that they weigh alike. Each reading's field comes from its own
-//! variometer values; its sensor axis from its own angles and tilt, with exact rotations.
+//! that they weigh alike. Each reading's field comes from its own variometer values, and its
+//! sensor axis from its own angles and tilt, with exact rotations.
 
 use crate::angles::wrap_pi;
 use crate::baseline::Baseline;
@@ -24,7 +24,7 @@ const ANGLE_STEP: f64 = 1e-7;
 const NT_STEP: f64 = 1e-3;
 const SCALE_STEP: f64 = 1e-7;
 
-/// Where the fluxgate scale value comes from in a fit.
+/// Says whether a fit holds the fluxgate scale value or fits it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Scale {
     /// Held at this value.
@@ -42,7 +42,7 @@ impl Scale {
     }
 }
 
-/// How the fit's unknowns are laid out.
+/// The layout of the fit's unknowns in the parameter vector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Layout {
     /// `[field × 3, S0, γ, ε]`.
@@ -51,10 +51,11 @@ enum Layout {
     Halves,
 }
 
-/// The precomputed, parameter-free part of the problem. Fluxgate observations are the set's
-/// readings followed by its scale readings.
+/// The part of the fitting problem that does not depend on the unknowns, computed once.
+/// The fluxgate observations are the set's readings followed by its scale readings.
 struct Problem {
-    /// Per fluxgate observation: base-to-horizontal-axis frame without collimation.
+    /// For each fluxgate observation, the rotation from the base frame to the
+    /// horizontal-axis frame, without collimation.
     frames: Vec<Matrix3<f64>>,
     kinds: Vec<Kind>,
     observed: Vec<f64>,
@@ -83,7 +84,8 @@ impl Problem {
         }
     }
 
-    /// Residuals, fitted minus observed (nT).
+    /// Writes the residuals, fitted minus observed (nT), into `out`: fluxgate observations
+    /// first, then scalar values.
     fn residuals(&self, layout: Layout, scale: Scale, p: &[f64], out: &mut [f64]) {
         let k_scale = scale.value(p);
         let (s0_d, eps_d, s0_i, eps_i) = match layout {
@@ -282,7 +284,8 @@ fn field_at_reference(
     field
 }
 
-/// Refuses a fit in which one reading or scalar value disagrees with the rest.
+/// Refuses a fit in which a reading, a scale reading or a scalar value disagrees with the
+/// rest by more than the set's limit.
 fn check_residuals(
     set: &ReadingSet,
     positions: &[crate::positions::Position],
@@ -329,13 +332,16 @@ fn check_residuals(
     Ok(())
 }
 
-/// One-sigma uncertainties of the derived quantities, when the set has redundant readings.
+/// Returns the one-sigma uncertainties of the derived quantities, when the set has redundant
+/// fluxgate readings.
 ///
 /// The fit weighs fluxgate and scalar residuals alike, but their noise differs (a fluxgate
-/// reads to tenths of a nT, an Overhauser to hundredths), so each group gets its own variance:
-/// the fluxgate's from its residuals with five unknowns (two angles, S0, γ, ε) spent on them,
-/// the scalar's from its residuals with one (the intensity) spent, floored at
-/// [`SCALAR_NOISE_FLOOR_NT`]. The covariance is the sandwich form for an unweighted fit.
+/// reads to tenths of a nT, an Overhauser to hundredths), so each group gets its own variance.
+/// The fluxgate's comes from its residuals, with every unknown but the field's intensity spent
+/// on them: five (two for the field's direction, S0, γ, ε), six with a fitted scale value.
+/// The scalar's comes from its residuals with one unknown (the intensity) spent, and is
+/// floored at [`SCALAR_NOISE_FLOOR_NT`]. The covariance is the sandwich form for an
+/// unweighted fit.
 fn uncertainty<G>(
     fit: &Fit,
     n_fluxgate: usize,
@@ -391,14 +397,16 @@ where
     })
 }
 
-/// Quantities derived from the fit's parameters for the result and its uncertainties.
+/// How many quantities are derived from the fit's parameters for the result and its
+/// uncertainties.
 const DERIVED: usize = 12;
 
-/// Smallest standard deviation assumed for a scalar value (nT): an Overhauser's resolution.
+/// The smallest standard deviation assumed for a scalar value (nT): an Overhauser
+/// magnetometer's resolution.
 pub const SCALAR_NOISE_FLOOR_NT: f64 = 0.01;
 
-/// Refits with a separate offset and elevation collimation for each half (the observers'
-/// check that S0 and ε·Z agree between the D and the I readings).
+/// Refits with a separate offset and elevation collimation for each half. This is the
+/// observers' check that S0 and ε·Z agree between the D and the I readings.
 fn fit_halves(
     problem: &Problem,
     orientation: Option<Orientation>,

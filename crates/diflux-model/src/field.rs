@@ -1,8 +1,10 @@
-//! The geomagnetic field in the base frame (x north, y east, z down).
+//! The geomagnetic field, given by its elements or as a vector in the base frame (x north,
+//! y east, z down).
 
 use nalgebra::Vector3;
 
-/// A field given by its elements: declination, inclination (radians) and intensity (nT).
+/// The geomagnetic field at one place and time, given by its elements: declination and
+/// inclination (radians) and total intensity (nT).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Field {
     /// Declination D, positive east of north (radians).
@@ -14,17 +16,17 @@ pub struct Field {
 }
 
 impl Field {
-    /// Horizontal intensity H = F cos I (nT).
+    /// Returns the horizontal intensity H = F cos I (nT).
     pub fn horizontal(&self) -> f64 {
         self.intensity * self.inclination.cos()
     }
 
-    /// Vertical intensity Z = F sin I (nT).
+    /// Returns the vertical intensity Z = F sin I (nT), positive downward.
     pub fn vertical(&self) -> f64 {
         self.intensity * self.inclination.sin()
     }
 
-    /// The field vector Ω = (H cos D, H sin D, Z) in the base frame.
+    /// Returns the field vector Ω = (H cos D, H sin D, Z) in the base frame (nT).
     pub fn vector(&self) -> Vector3<f64> {
         let h = self.horizontal();
         Vector3::new(
@@ -34,7 +36,7 @@ impl Field {
         )
     }
 
-    /// The field whose vector is `v` (base frame, nT).
+    /// Builds the field whose vector in the base frame is `v` (nT).
     pub fn from_vector(v: &Vector3<f64>) -> Self {
         let h = v.x.hypot(v.y);
         Self {
@@ -44,7 +46,8 @@ impl Field {
         }
     }
 
-    /// The field with horizontal intensity `h`, declination `d` and vertical intensity `z`.
+    /// Builds the field with horizontal intensity `h` (nT), declination `d` (radians) and
+    /// vertical intensity `z` (nT).
     pub fn from_hdz(h: f64, d: f64, z: f64) -> Self {
         Self {
             declination: d,

@@ -12,7 +12,7 @@ use crate::prepare::{Prepared, prepare};
 use crate::result::{HalfEstimate, Method, Reduction, ScaleValue};
 use crate::set::{Reading, ReadingSet};
 
-/// Per-position means of what the formulas need.
+/// The means over one position's readings of the quantities the formulas need.
 #[derive(Debug, Clone, Copy, Default)]
 struct PositionMeans {
     n: f64,
@@ -25,7 +25,7 @@ struct PositionMeans {
     b_sin_beta: f64,
 }
 
-/// A reading's pose moved to the reference time with the variometer's change of D and I.
+/// A reading's angles moved to the reference time by the variometer's change of D and I.
 #[derive(Debug, Clone, Copy)]
 struct ReducedPose {
     phi: f64,
@@ -155,7 +155,8 @@ pub fn reduce_first_order(set: &ReadingSet) -> Result<Reduction, ReduceError> {
     })
 }
 
-/// Each reading's angles moved to the reference time by the field's change since then.
+/// Moves each reading's angles to the reference time, taking out the change of D (in φ) or of
+/// I (in β) between the reference time and the reading.
 fn reduced_poses(
     readings: &[Reading],
     positions: &[Position],
@@ -179,17 +180,19 @@ fn reduced_poses(
         .collect()
 }
 
-/// Smallest offset of a scale reading from its position's readings: closer, the change of S
-/// is too small to measure the scale value.
+/// The smallest angle by which a scale reading may be turned from its position's reading:
+/// closer, the change of S is too small to measure the scale value.
 pub const MIN_SCALE_OFFSET: f64 = 5.0 * crate::angles::ARCMIN;
 
-/// The scale value from the scale readings: each one's change of S from the reading of its
-/// position nearest in time, against the change the forward model of an ideal probe (no
-/// collimation, the set's tilt, the current field estimate at each reading's own time)
-/// predicts between the two poses, combined by least squares. The model is needed because
-/// the change is not ∓H·Δφ alone: a tilted vertical axis adds Z/H times the tilt to the slope,
-/// a few parts in 10⁴, as much as the scale error itself. Also the spread of the readings'
-/// single estimates, with two or more. `None` without scale readings.
+/// Estimates the scale value from the scale readings; `None` when the set has none.
+///
+/// Each scale reading is compared with the reading of its position nearest in time: the
+/// change of S between the two is set against the change that the forward model of an ideal
+/// probe predicts between the two poses (no collimation, the set's tilt, the current field
+/// estimate at each reading's own time), and the ratios are combined by least squares. The
+/// model is needed because the change is not ∓H·Δφ alone: a tilted vertical axis adds Z/H
+/// times the tilt to the slope, a few parts in 10⁴, as much as the scale error itself. With two
+/// or more scale readings the spread of their single estimates is returned too.
 fn estimate_scale(
     prep: &Prepared<'_>,
     baseline: Option<&Baseline>,
@@ -256,8 +259,8 @@ fn estimate_scale(
     Ok(Some((num / den, spread)))
 }
 
-/// Change of (D, I, F) at each reading relative to the reference time, from the variometer
-/// and the current baseline; zeros without either.
+/// Returns the change of (D, I, F) from the reference time to each reading, computed from
+/// the variometer and the current baseline; zeros without either.
 fn field_changes(
     prep: &Prepared<'_>,
     readings: &[Reading],
@@ -282,7 +285,8 @@ fn field_changes(
     }
 }
 
-/// S0, γ and ε from the first-order model, for the whole set and for each half.
+/// The instrument's terms S0, γ and ε fitted with the first-order model, for the whole set
+/// and for each half.
 struct InstrumentTerms {
     offset: f64,
     gamma: f64,

@@ -1,17 +1,20 @@
-//! The rigid-body forward model of the instrument (seed eq. 1, 2 and 5, in the notes' frames).
+//! The rigid-body forward model of the instrument: what the fluxgate reads for a given field,
+//! pose and set of instrument errors (seed eq. 1, 2 and 5, in the instrument notes' frames,
+//! which `docs/reduction.md` sets out).
 //!
 //! `S = e_x · (C(γ, ε) · W(E, F, K) · Ry(β) · M(M) · G(G) · Rz(φ) · T(A, B) · Ω) + S0`
 //!
-//! Every small-angle matrix of the seed is `I − [w]×` for a rotation vector `w`; here each is
-//! the exact rotation `Rotation3::from_scaled_axis(w).transpose()`, so the chain is a real
-//! rigid body for any size of error.
+//! The seed writes every error as a small-angle matrix `I − [w]×` for a rotation vector `w`;
+//! here each is the exact rotation `Rotation3::from_scaled_axis(w).transpose()`, so the chain
+//! stays a real rigid body however large the errors are.
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
-/// Where the instrument stands at one reading: encoder angles and vertical-axis tilt (radians).
+/// The instrument's pose at one reading: its two axis angles and the tilt of its vertical
+/// axis, all in radians.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Pose {
-    /// Vertical-axis (azimuth) angle φ, as true azimuth of the sensor at β = 0.
+    /// Vertical-axis (azimuth) angle φ: the true azimuth the sensor points at when β = 0.
     pub phi: f64,
     /// Horizontal-axis angle β; positive raises the sensor.
     pub beta: f64,
@@ -21,15 +24,18 @@ pub struct Pose {
     pub tilt_b: f64,
 }
 
-/// Error parameters of the instrument that the four-position method does not observe directly.
+/// The instrument's error parameters, which the four-position method does not observe
+/// directly.
 ///
-/// γ, ε and S0 are estimated by the exact reduction; the others are kept by the simulator so
-/// that the reduction is tested against errors it does not model.
+/// The reductions estimate γ, ε and S0. Only the simulator uses the others, so that the
+/// reduction is tested against errors it does not model.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct InstrumentErrors {
-    /// Collimation γ: the magnetic axis out of the horizontal-axis frame's x axis in azimuth.
+    /// Collimation γ: the angle in azimuth between the sensor's magnetic axis and the
+    /// horizontal-axis frame's x axis.
     pub gamma: f64,
-    /// Collimation ε: the magnetic axis out of the x axis in elevation.
+    /// Collimation ε: the angle in elevation between the sensor's magnetic axis and that x
+    /// axis.
     pub epsilon: f64,
     /// Fluxgate zero offset S0 (nT).
     pub offset_nt: f64,
@@ -47,7 +53,8 @@ pub struct InstrumentErrors {
 }
 
 impl InstrumentErrors {
-    /// An instrument with only collimation and offset (the parameters the reduction estimates).
+    /// Returns an instrument whose only errors are collimation and offset, the parameters
+    /// the reduction estimates.
     pub fn collimation(gamma: f64, epsilon: f64, offset_nt: f64) -> Self {
         Self {
             gamma,
@@ -58,37 +65,38 @@ impl InstrumentErrors {
     }
 }
 
-/// The passive rotation for the small-angle matrix `I − [w]×` of rotation vector `w`, exactly.
+/// Returns the exact passive rotation by rotation vector `w`, whose first-order form is the
+/// seed's small-angle matrix `I − [w]×`.
 pub fn small_rotation(w: Vector3<f64>) -> Matrix3<f64> {
     Rotation3::from_scaled_axis(w).transpose().into_inner()
 }
 
-/// Passive rotation about z by φ: `[[c, s, 0], [−s, c, 0], [0, 0, 1]]`.
+/// Returns the passive rotation about z by φ: `[[c, s, 0], [−s, c, 0], [0, 0, 1]]`.
 pub fn rz(phi: f64) -> Matrix3<f64> {
     let (s, c) = phi.sin_cos();
     Matrix3::new(c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0)
 }
 
-/// Passive rotation about y by β: `[[c, 0, −s], [0, 1, 0], [s, 0, c]]`.
+/// Returns the passive rotation about y by β: `[[c, 0, −s], [0, 1, 0], [s, 0, c]]`.
 pub fn ry(beta: f64) -> Matrix3<f64> {
     let (s, c) = beta.sin_cos();
     Matrix3::new(c, 0.0, -s, 0.0, 1.0, 0.0, s, 0.0, c)
 }
 
-/// Vertical-axis tilt T(A, B), exact.
+/// Returns the vertical-axis tilt T(A, B) as an exact rotation.
 pub fn tilt(a: f64, b: f64) -> Matrix3<f64> {
     small_rotation(Vector3::new(b, a, 0.0))
 }
 
-/// Collimation C(γ, ε), exact.
+/// Returns the collimation C(γ, ε) as an exact rotation.
 pub fn collimation(gamma: f64, epsilon: f64) -> Matrix3<f64> {
     small_rotation(Vector3::new(0.0, epsilon, gamma))
 }
 
-/// The chain from the base frame to the horizontal-axis frame, without the collimation C:
-/// `W(E, F, K) · Ry(β) · M · G · Rz(φ) · T(A, B)`.
+/// Returns the rotation from the base frame to the horizontal-axis frame, without the
+/// collimation C: `W(E, F, K) · Ry(β) · M · G · Rz(φ) · T(A, B)`.
 ///
-/// The reduction precomputes this per reading, since only C depends on its unknowns.
+/// The reduction computes this once per reading, since only C depends on its unknowns.
 pub fn frame_without_collimation(pose: &Pose, err: &InstrumentErrors) -> Matrix3<f64> {
     let t = tilt(pose.tilt_a, pose.tilt_b);
     let g = small_rotation(Vector3::new(0.0, 0.0, err.encoder_g));
@@ -97,18 +105,21 @@ pub fn frame_without_collimation(pose: &Pose, err: &InstrumentErrors) -> Matrix3
     w * ry(pose.beta) * m * g * rz(pose.phi) * t
 }
 
-/// The sensor's magnetic axis in base coordinates, `u = (C·…·T)ᵀ e_x` (a unit vector).
+/// Returns the sensor's magnetic axis in base coordinates, the unit vector
+/// `u = (C·…·T)ᵀ e_x`.
 pub fn sensor_axis(pose: &Pose, err: &InstrumentErrors) -> Vector3<f64> {
     let chain = collimation(err.gamma, err.epsilon) * frame_without_collimation(pose, err);
     chain.row(0).transpose()
 }
 
-/// The fluxgate output S (nT) for field vector `omega` (base frame, nT).
+/// Returns the fluxgate output S (nT) for the field vector `omega` (base frame, nT).
 pub fn sensor_output(omega: &Vector3<f64>, pose: &Pose, err: &InstrumentErrors) -> f64 {
     sensor_axis(pose, err).dot(omega) + err.offset_nt
 }
 
-/// The first-order expansion of the forward model (seed eq. 6), for checks only.
+/// Returns the fluxgate output from the first-order expansion of the forward model (seed
+/// eq. 6), for comparing the exact model with the seed's expansion; the reductions do not
+/// use it.
 pub fn sensor_output_first_order(
     h: f64,
     z: f64,
@@ -133,18 +144,21 @@ pub fn sensor_output_first_order(
         + offset_nt
 }
 
-/// The downward dip of the alidade's x axis at azimuth φ for tilt (A, B): `−A cos φ + B sin φ`.
+/// Returns how far the alidade's x axis dips downward at azimuth φ for tilt (A, B):
+/// `−A cos φ + B sin φ`.
 pub fn alidade_dip(phi: f64, a: f64, b: f64) -> f64 {
     -a * phi.cos() + b * phi.sin()
 }
 
-/// Dips (along, across) that an inclinometer on the alidade sees, without its zero offsets.
+/// Returns the dips (along, across) that an inclinometer on the alidade sees at azimuth φ for
+/// tilt (A, B), without its zero offsets.
 pub fn inclinometer_dips(phi: f64, a: f64, b: f64) -> (f64, f64) {
     let (s, c) = phi.sin_cos();
     (b * s - a * c, a * s + b * c)
 }
 
-/// Tilt (A, B) and inclinometer zero offsets (o_x, o_y) from dips at φ and at φ + 180°.
+/// Separates the tilt (A, B) from the inclinometer's zero offsets (o_x, o_y), given the dips
+/// at φ and at φ + 180°.
 ///
 /// Returns `((a, b), (o_x, o_y))`.
 pub fn tilt_from_dip_pair(
@@ -170,9 +184,12 @@ pub fn tilt_from_dip_pair(
     )
 }
 
-/// Tilt (A, B) and inclinometer zero offsets (o_x, o_y) by least squares from dips
-/// `(φ, along, across)` at several azimuths; `None` unless the azimuths span both senses
-/// of at least one direction (the offsets and the tilt are then separable).
+/// Fits the tilt (A, B) and the inclinometer's zero offsets (o_x, o_y) by least squares to
+/// dips `(φ, along, across)` taken at several azimuths.
+///
+/// Returns `((a, b), (o_x, o_y))`, or `None` when every dip was taken at one azimuth: there
+/// the tilt and the offsets enter the dips alike and cannot be told apart. Azimuths 180°
+/// apart separate them best.
 pub fn tilt_from_dips(samples: &[(f64, f64, f64)]) -> Option<((f64, f64), (f64, f64))> {
     // Unknowns (A, B, o_x, o_y); along = −A c + B s + o_x, across = A s + B c + o_y.
     let mut rows = Vec::with_capacity(2 * samples.len());

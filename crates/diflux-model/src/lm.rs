@@ -3,10 +3,10 @@
 
 use nalgebra::{DMatrix, DVector};
 
-/// A converged fit.
+/// The result of a converged fit.
 #[derive(Debug, Clone)]
 pub(crate) struct Fit {
-    /// The solution.
+    /// The parameters at the minimum.
     pub params: Vec<f64>,
     /// Residuals at the solution.
     pub residuals: Vec<f64>,
@@ -16,13 +16,14 @@ pub(crate) struct Fit {
     pub iterations: usize,
 }
 
-/// Why the solver stopped without an answer.
+/// Says that the solver stopped without converging, after how many iterations.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct NotConverged {
     pub iterations: usize,
 }
 
-/// The central-difference Jacobian of `f` at `x`, with step `steps[j]` for parameter j.
+/// Returns the central-difference Jacobian of `f` (m residuals) at `x`, with step `steps[j]`
+/// for parameter j.
 pub(crate) fn jacobian<F>(f: &F, x: &[f64], steps: &[f64], m: usize) -> DMatrix<f64>
 where
     F: Fn(&[f64], &mut [f64]),
@@ -46,10 +47,10 @@ where
     jac
 }
 
-/// Minimises the sum of squares of `f(x)` (m residuals) from `x0`.
+/// Minimises the sum of squares of the m residuals `f(x)`, starting from `x0`.
 ///
-/// `steps` are the finite-difference steps, also the scale below which a change of a
-/// parameter counts as converged (times `1e-6`).
+/// `steps` are the finite-difference steps of the Jacobian. They also set when the fit has
+/// converged: when no parameter changes by more than `1e-6` times its step.
 pub(crate) fn solve<F>(f: F, x0: &[f64], steps: &[f64], m: usize) -> Result<Fit, NotConverged>
 where
     F: Fn(&[f64], &mut [f64]),

@@ -1,17 +1,21 @@
-//! The azimuth mark: turns the raw horizontal circle into true azimuth.
+//! The azimuth mark, whose known azimuth turns raw horizontal-circle readings into true
+//! azimuth.
 
 use crate::angles::{DEG, circular_mean, wrap_pi};
 use crate::error::ReduceError;
 use std::f64::consts::PI;
 
-/// Largest accepted disagreement between mark readings, after the face is accounted (radians).
+/// Farthest a mark reading may be from the mean of the mark readings (radians), once the
+/// inverted face's 180° has been taken out: 0.5°.
 pub const MAX_MARK_SPREAD: f64 = 0.5 * DEG;
 
-/// The offset to add to a raw circle reading φ to get true azimuth.
+/// Returns the circle offset: the angle to add to a raw circle reading φ to get true azimuth.
 ///
-/// Each mark reading is the circle reading `phi` (with its `beta` near 0 or 180°) at which the
-/// line of sight points at the mark; in the inverted face the line of sight points at φ + 180°.
-/// Averaging both faces cancels the line of sight's collimation.
+/// Each mark reading is a pair (`phi`, `beta`): the circle reading at which the line of sight
+/// points at the mark, and the β it had there, near 0 or 180°. In the inverted face the line
+/// of sight points at φ + 180°. Averaging both faces cancels the line of sight's collimation.
+/// The readings are refused when there are none, or when one is not a finite number, has a
+/// β more than 10° from both faces, or lies more than [`MAX_MARK_SPREAD`] from their mean.
 pub fn circle_offset(mark_azimuth: f64, readings: &[(f64, f64)]) -> Result<f64, ReduceError> {
     if readings.is_empty() {
         return Err(ReduceError::Mark("no mark readings".into()));

@@ -1,5 +1,5 @@
-//! The seed paper's simulation experiments (Table 5, Figs. 4 and 5) and synthetic sets made
-//! with the exact forward model, for `difluxd paper`, the tests and the benchmark.
+//! The seed paper's simulation experiments (Table 5, Figs. 4 and 5), run on synthetic sets
+//! made with the exact forward model, for `difluxd paper`, the tests and the benchmark.
 
 use crate::angles::{ARCMIN, to_arcsec, wrap_pi};
 use crate::error::ReduceError;
@@ -9,7 +9,7 @@ use crate::result::Method;
 use crate::set::ReadingSet;
 pub use crate::synthetic::{SetErrors, synthetic_set};
 
-/// The field of the seed's Table 3 (Shexian station, 2017-12-01).
+/// Returns the field of the seed's Table 3 (Shexian station, 2017-12-01).
 pub fn table3_field() -> Field {
     Field {
         declination: -322.070 * ARCMIN,
@@ -18,7 +18,8 @@ pub fn table3_field() -> Field {
     }
 }
 
-/// The errors of the seed's Table 5: stop errors and tilts of the D and the I set.
+/// Returns the errors of the seed's Table 5: the stop errors and tilts of the D and the I
+/// set.
 pub fn table5_errors() -> SetErrors {
     let m = ARCMIN;
     let d_tilt = (6.32 * m, 8.86 * m);
@@ -33,7 +34,8 @@ pub fn table5_errors() -> SetErrors {
     }
 }
 
-/// Errors (D, I) in seconds of arc of a reduction of `set` against `truth`.
+/// Reduces `set` with `method` and returns the errors of its D and I against `truth`, in
+/// seconds of arc.
 pub fn errors_arcsec(
     set: &ReadingSet,
     truth: &Field,
@@ -46,7 +48,7 @@ pub fn errors_arcsec(
     ))
 }
 
-/// Which two stops a sweep varies.
+/// Names the two stops a sweep varies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SweptStops {
     /// Δφ1 and Δφ2 (seed Fig. 4): the error of D.
@@ -55,18 +57,19 @@ pub enum SweptStops {
     InclinationBeta12,
 }
 
-/// Largest absolute errors (arcsec) of one sweep.
+/// The largest absolute errors (arcsec) over one sweep, for each way of reducing.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SweepResult {
-    /// Without compensation (seed eq. 12 or 13: mean of the angles alone).
+    /// Without compensation (seed eq. 12 or 13: the mean of the angles alone).
     pub uncompensated: f64,
-    /// First-order compensation.
+    /// With the first-order compensation.
     pub first_order: f64,
-    /// Exact reduction.
+    /// With the exact reduction.
     pub exact: f64,
 }
 
-/// Varies two stops over ±`range` on a `steps` × `steps` grid, all else nominal.
+/// Varies two stops over ±`range` on a `steps` × `steps` grid, with every other error zero,
+/// and returns the largest errors of each way of reducing.
 pub fn sweep_two_stops(
     which: SweptStops,
     range: f64,
@@ -160,20 +163,21 @@ pub fn random_errors(rng: &mut SplitMix64, bound: f64) -> SetErrors {
     e
 }
 
-/// Largest absolute errors (arcsec) of D and I over random sets.
+/// The largest absolute errors (arcsec) of D and I over a run of random sets.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RandomSweepResult {
     /// The bound on every error (radians).
     pub bound: f64,
-    /// Sets reduced.
+    /// The number of sets reduced.
     pub sets: usize,
-    /// Max |ΔD|, max |ΔI|, first-order.
+    /// The largest |ΔD| and |ΔI| of the first-order method.
     pub first_order: (f64, f64),
-    /// Max |ΔD|, max |ΔI|, exact.
+    /// The largest |ΔD| and |ΔI| of the exact method.
     pub exact: (f64, f64),
 }
 
-/// Reduces `sets` random sets with all errors within ±`bound` by both methods.
+/// Reduces `sets` random sets, with all errors within ±`bound`, by both methods and returns
+/// the largest errors of each; `seed` makes the run reproducible.
 pub fn random_sweep(bound: f64, sets: usize, seed: u64) -> Result<RandomSweepResult, ReduceError> {
     let truth = table3_field();
     let mut rng = SplitMix64::new(seed);

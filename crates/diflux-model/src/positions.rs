@@ -1,4 +1,5 @@
-//! The eight positions of the four-position method and how readings are assigned to them.
+//! The eight positions of the four-position method, their nominal angles, and how a reading
+//! is matched to the nearest of them.
 
 use crate::angles::{DEG, wrap_pi};
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -13,29 +14,30 @@ pub enum Kind {
     Inclination,
 }
 
-/// One of the eight nominal positions (see the positions table in `docs/reduction.md`).
+/// One of the eight positions of a set, named as in the positions table of
+/// `docs/reduction.md`. φ is the sensor's true azimuth, β the horizontal-axis angle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Position {
-    /// β ≈ 0, φ − D ≈ 90°: magnetic east, upright.
+    /// Sensor pointing magnetic east, upright: β ≈ 0, φ − D ≈ 90°.
     D1,
-    /// β ≈ 0, φ − D ≈ 270°: magnetic west, upright.
+    /// Sensor pointing magnetic west, upright: β ≈ 0, φ − D ≈ 270°.
     D2,
-    /// β ≈ 180°, φ − D ≈ 270°: magnetic east, inverted.
+    /// Sensor pointing magnetic east, inverted: β ≈ 180°, φ − D ≈ 270°.
     D3,
-    /// β ≈ 180°, φ − D ≈ 90°: magnetic west, inverted.
+    /// Sensor pointing magnetic west, inverted: β ≈ 180°, φ − D ≈ 90°.
     D4,
-    /// φ − D ≈ 0, β ≈ 90° − I.
+    /// North face, sensor perpendicular to the field: φ − D ≈ 0, β ≈ 90° − I.
     I1,
-    /// φ − D ≈ 0, β ≈ 270° − I.
+    /// North face, sensor perpendicular to the field: φ − D ≈ 0, β ≈ 270° − I.
     I2,
-    /// φ − D ≈ 180°, β ≈ I − 90°.
+    /// South face, sensor perpendicular to the field: φ − D ≈ 180°, β ≈ I − 90°.
     I3,
-    /// φ − D ≈ 180°, β ≈ I + 90°.
+    /// South face, sensor perpendicular to the field: φ − D ≈ 180°, β ≈ I + 90°.
     I4,
 }
 
 impl Position {
-    /// All positions, D1 to I4.
+    /// Lists all eight positions in order, D1 to I4.
     pub const ALL: [Position; 8] = [
         Position::D1,
         Position::D2,
@@ -47,7 +49,7 @@ impl Position {
         Position::I4,
     ];
 
-    /// The half of the set this position belongs to.
+    /// Returns the half of the set this position belongs to.
     pub fn kind(self) -> Kind {
         match self {
             Position::D1 | Position::D2 | Position::D3 | Position::D4 => Kind::Declination,
@@ -55,12 +57,13 @@ impl Position {
         }
     }
 
-    /// Index 0..8 in [`Position::ALL`].
+    /// Returns the position's index (0 to 7) in [`Position::ALL`].
     pub fn index(self) -> usize {
         self as usize
     }
 
-    /// The nominal (φ, β) of this position for a field of declination `d` and inclination `i`.
+    /// Returns the nominal angles (φ, β) of this position for a field of declination `d` and
+    /// inclination `i`.
     pub fn nominal(self, d: f64, i: f64) -> (f64, f64) {
         match self {
             Position::D1 => (d + FRAC_PI_2, 0.0),
@@ -74,13 +77,16 @@ impl Position {
         }
     }
 
-    /// Deviation (Δφ, Δβ) of a pose from this position's nominal, each wrapped into (−π, π].
+    /// Returns how far the angles (`phi`, `beta`) are from this position's nominal angles, as
+    /// (Δφ, Δβ), each wrapped into (−π, π].
     pub fn deviation(self, phi: f64, beta: f64, d: f64, i: f64) -> (f64, f64) {
         let (p0, b0) = self.nominal(d, i);
         (wrap_pi(phi - p0), wrap_pi(beta - b0))
     }
 
-    /// The position of `kind` nearest to (φ, β) for a field of declination `d`, inclination `i`.
+    /// Returns the position of `kind` whose nominal angles are nearest to (`phi`, `beta`), for
+    /// a field of declination `d` and inclination `i`; the distance is the larger of |Δφ| and
+    /// |Δβ|.
     pub fn nearest(kind: Kind, phi: f64, beta: f64, d: f64, i: f64) -> Position {
         let candidates: &[Position] = match kind {
             Kind::Declination => &Position::ALL[..4],
@@ -99,7 +105,7 @@ impl Position {
         best
     }
 
-    /// What the sensor does in this position, for messages.
+    /// Says in a few words where the sensor points in this position, for messages.
     pub fn describe(self) -> &'static str {
         match self {
             Position::D1 => "magnetic east, upright",
@@ -113,7 +119,7 @@ impl Position {
         }
     }
 
-    /// Parses "D1".."I4".
+    /// Parses a position's name, "D1" to "I4"; `None` for anything else.
     pub fn parse(s: &str) -> Option<Position> {
         Position::ALL.into_iter().find(|p| p.to_string() == s)
     }
@@ -125,5 +131,6 @@ impl fmt::Display for Position {
     }
 }
 
-/// Default largest accepted distance of a reading from its nominal position.
+/// Farthest a reading may be from its position's nominal angles unless the set says
+/// otherwise: 5°.
 pub const DEFAULT_MAX_STOP_DEVIATION: f64 = 5.0 * DEG;

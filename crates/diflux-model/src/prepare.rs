@@ -1,5 +1,5 @@
 //! Checks a set, finds the field's approximate direction and assigns each reading a position.
-//! Shared by both reduction methods so that they refuse exactly the same sets.
+//! Both reduction methods start here, so that they refuse exactly the same sets.
 
 use crate::angles::{circular_mean, wrap_pi};
 use crate::error::ReduceError;
@@ -14,18 +14,21 @@ use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 pub(crate) struct Prepared<'a> {
     /// The set as given.
     pub set: &'a ReadingSet,
-    /// Position of each reading, same order as `set.readings`.
+    /// The position of each reading, in the order of `set.readings`.
     pub positions: Vec<Position>,
-    /// Position each scale reading is offset from, same order as `set.scale_readings`.
+    /// The position each scale reading is offset from, in the order of `set.scale_readings`.
     pub scale_positions: Vec<Position>,
-    /// Approximate declination and inclination used to assign positions.
+    /// Approximate declination used to assign positions (radians).
     pub d_est: f64,
+    /// Approximate inclination used to assign positions (radians).
     pub i_est: f64,
-    /// Mean scalar F of the readings that carry one.
+    /// Mean of the scalar F values of the readings that carry one (nT).
     pub f_mean: f64,
-    /// Mean time of the readings: the time the results refer to.
+    /// The time the results refer to: that of the reading nearest the readings' mean time
+    /// (the earlier of two equally near).
     pub reference_time: f64,
-    /// Variometer values interpolated at the reference time.
+    /// The variometer values of the reading at the reference time, as measured (not
+    /// interpolated); `None` without a variometer.
     pub var_ref: Option<[f64; 3]>,
 }
 
@@ -54,7 +57,7 @@ fn check_finite(index: usize, r: &Reading) -> Result<(), ReduceError> {
     }
 }
 
-/// Checks the set and assigns positions.
+/// Checks the set, assigns each reading its position and picks the reference time.
 pub(crate) fn prepare(set: &ReadingSet) -> Result<Prepared<'_>, ReduceError> {
     for (index, r) in set.readings.iter().enumerate() {
         check_finite(index, r)?;
@@ -144,7 +147,7 @@ pub(crate) fn prepare(set: &ReadingSet) -> Result<Prepared<'_>, ReduceError> {
     })
 }
 
-/// Checks the scale readings and finds the position each is offset from.
+/// Checks the scale readings and finds the position each one is offset from.
 fn scale_positions(set: &ReadingSet, d_est: f64, i_est: f64) -> Result<Vec<Position>, ReduceError> {
     let bad = |index: usize, reason: String| ReduceError::BadScaleReading { index, reason };
     if !(set.fluxgate_scale.is_finite() && set.fluxgate_scale > 0.0) {
@@ -183,7 +186,8 @@ fn scale_positions(set: &ReadingSet, d_est: f64, i_est: f64) -> Result<Vec<Posit
     Ok(out)
 }
 
-/// D and I from the labelled positions' nominal angles.
+/// Estimates D and I from the labelled readings: each reading's angles against its
+/// position's nominal angles.
 fn direction_from_labels(set: &ReadingSet) -> (f64, f64) {
     let d = circular_mean(set.readings.iter().filter_map(|r| {
         let p = r.position?;
@@ -209,8 +213,9 @@ fn direction_from_labels(set: &ReadingSet) -> (f64, f64) {
     (wrap_pi(d), wrap_pi(i))
 }
 
-/// The field's direction as the axis most nearly perpendicular to every sensor axis, with its
-/// sense taken from the sign of the fluxgate residuals.
+/// Estimates D and I of unlabelled readings: the field's direction is the axis most nearly
+/// perpendicular to every sensor axis, and its sense (north or south) the one whose fit
+/// leaves the smaller fluxgate residuals.
 fn direction_from_geometry(set: &ReadingSet, f_mean: f64) -> Result<(f64, f64), ReduceError> {
     let none = InstrumentErrors::default();
     let frames: Vec<Matrix3<f64>> = set

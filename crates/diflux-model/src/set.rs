@@ -1,5 +1,5 @@
-//! A set of readings as the reduction sees it: angles already in true azimuth, SI-free units
-//! (radians, nT, seconds).
+//! A set of readings as the reduction takes it: φ already turned into true azimuth, and
+//! every value in the model's units (radians, nT, seconds).
 
 use crate::instrument::Pose;
 use crate::positions::{DEFAULT_MAX_STOP_DEVIATION, Kind, Position};
@@ -16,28 +16,30 @@ pub enum Orientation {
 /// One fluxgate reading with everything needed to reduce it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reading {
-    /// Declination or inclination half.
+    /// Which half of the set the reading belongs to: declination or inclination.
     pub kind: Kind,
-    /// The position, when the producer knows it; otherwise the reduction assigns one.
+    /// The position the reading was taken in, when whoever made the set knows it; without
+    /// it the reduction assigns the nearest position of the reading's kind.
     pub position: Option<Position>,
     /// Time of the reading in seconds (any fixed epoch; the set format uses Unix time).
     pub time: f64,
-    /// Angles (φ as true azimuth) and vertical-axis tilt at the reading.
+    /// The axis angles and vertical-axis tilt at the reading, with φ as true azimuth.
     pub pose: Pose,
-    /// Fluxgate output S (nT), already with the probe's configured sign.
+    /// Fluxgate output S (nT), with the probe's configured sign already applied.
     pub s_nt: f64,
-    /// Total intensity at the DI pier at this time (scalar reading plus pier difference), nT.
+    /// Total intensity at the DI pier at this time (nT): the scalar reading plus the pier
+    /// difference.
     pub scalar_nt: Option<f64>,
-    /// Variometer components at this time, in the set's orientation (nT).
+    /// Variometer components at this time (nT), in the set's orientation.
     pub variometer: Option<[f64; 3]>,
 }
 
-/// Limits that decide when a set cannot be reduced.
+/// Limits beyond which the reduction refuses a set.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limits {
-    /// Largest accepted fluxgate or scalar residual after the exact fit (nT).
+    /// Largest fluxgate or scalar residual (nT) the exact fit accepts.
     pub max_residual_nt: f64,
-    /// Largest accepted distance of a reading from its position's nominal angles (radians).
+    /// Farthest a reading may be from its position's nominal angles (radians), in φ or β.
     pub max_stop_deviation: f64,
 }
 
@@ -50,19 +52,20 @@ impl Default for Limits {
     }
 }
 
-/// Everything the reduction needs for one set.
+/// One set of readings with everything the reduction needs to reduce it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReadingSet {
     /// The readings, in any order.
     pub readings: Vec<Reading>,
-    /// Readings taken at a deliberate offset from a position's null (tens of arcminutes),
-    /// which measure the fluxgate's scale value; may be empty.
+    /// Readings taken on purpose tens of arcminutes away from a position's null, which
+    /// measure the fluxgate's scale value; may be empty.
     pub scale_readings: Vec<Reading>,
-    /// Scale value of the fluxgate (output per nT along its axis) assumed when the set has no
-    /// scale readings: 1 for an ideal probe, or a calibrated value.
+    /// Scale value of the fluxgate (output per nT along its axis) that the reduction assumes
+    /// when the set has no scale readings: 1 for an ideal probe, or a calibrated value.
     pub fluxgate_scale: f64,
-    /// Orientation of the variometer values; `None` when the field is taken as constant.
+    /// Orientation of the readings' variometer values; `None` takes the field as constant
+    /// during the set.
     pub orientation: Option<Orientation>,
-    /// When to refuse the set.
+    /// The limits beyond which the reduction refuses the set.
     pub limits: Limits,
 }

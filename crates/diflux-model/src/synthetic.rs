@@ -1,5 +1,5 @@
-//! Synthetic sets made with the exact forward model: the truth the tests, the benchmark and
-//! `difluxd paper` reduce against.
+//! Synthetic sets made with the exact forward model. Their field is known exactly, so the
+//! tests, the benchmark and `difluxd paper` reduce them and compare with that truth.
 
 use crate::baseline::Baseline;
 use crate::field::Field;
@@ -7,8 +7,9 @@ use crate::instrument::{InstrumentErrors, Pose, sensor_output};
 use crate::positions::Position;
 use crate::set::{Limits, Reading, ReadingSet};
 
-/// Deviations of one synthetic set from its nominal positions (radians), in the order of
-/// [`Position::ALL`], plus the instrument's errors.
+/// The errors a synthetic set is made with: how far each position's stop is from its nominal
+/// angles, and its tilt (radians, in the order of [`Position::ALL`]), plus the instrument's
+/// errors.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SetErrors {
     /// Stop error of the vertical axis at each position.
@@ -17,11 +18,12 @@ pub struct SetErrors {
     pub dbeta: [f64; 8],
     /// Vertical-axis tilt (A, B) at each position.
     pub tilt: [(f64, f64); 8],
-    /// Collimation, offset and the unmodelled terms.
+    /// The instrument's collimation, offset and the terms the reduction does not model.
     pub instrument: InstrumentErrors,
 }
 
-/// One reading of `position` at time `t` in field `field`, stopped with the errors of `errors`.
+/// Makes one reading of `position` at time `t` in `field`, stopped with the errors of
+/// `errors`.
 fn reading(position: Position, t: f64, field: &Field, errors: &SetErrors) -> Reading {
     let k = position.index();
     let (phi0, beta0) = position.nominal(field.declination, field.inclination);
@@ -42,8 +44,8 @@ fn reading(position: Position, t: f64, field: &Field, errors: &SetErrors) -> Rea
     }
 }
 
-/// A set of eight labelled readings, one per position, made with the exact forward model for a
-/// constant `field`, with scalar F on every reading and readings one minute apart.
+/// Makes a set of eight labelled readings, one per position and one minute apart, with the
+/// exact forward model for a constant `field`; every reading carries the scalar F.
 pub fn synthetic_set(field: &Field, errors: &SetErrors) -> ReadingSet {
     ReadingSet {
         readings: Position::ALL
@@ -57,9 +59,10 @@ pub fn synthetic_set(field: &Field, errors: &SetErrors) -> ReadingSet {
     }
 }
 
-/// A set in a field that changes during the set: at time t the field is
+/// Makes a set in a field that changes during the set: at time t the field is
 /// `baseline.field_vector(variometer(t))`, and every reading carries those variometer values.
-/// `repeats` readings are taken in each position, `spacing` seconds apart, from `t0`.
+/// Each position gets `repeats` readings; the readings are `spacing` seconds apart, from
+/// `t0`.
 pub fn synthetic_set_with_variometer(
     baseline: &Baseline,
     variometer: impl Fn(f64) -> [f64; 3],
@@ -88,11 +91,13 @@ pub fn synthetic_set_with_variometer(
     }
 }
 
-/// Makes the set's probe have scale value `scale` (its output's field part multiplied by it,
-/// the offset of `errors` unchanged), and adds one scale reading per entry of `offsets`: a copy
-/// of the first reading of that position with its working axis (φ for D, β for I) turned by
-/// the given angle and `dt` seconds later, its output from the exact model in the field
-/// `baseline.field_vector(variometer(t))`, carrying those variometer values.
+/// Gives the set's probe the scale value `scale` and adds scale readings.
+///
+/// The field part of every reading's output is multiplied by `scale`; the offset of `errors`
+/// stays as it is. Then each `(position, angle)` of `offsets` adds one scale reading: a copy of
+/// the first reading of that position, `dt` seconds later, with its working axis (φ for D, β
+/// for I) turned by `angle`. Its output comes from the exact model in the field
+/// `baseline.field_vector(variometer(t))`, and it carries those variometer values.
 pub fn with_scale(
     mut set: ReadingSet,
     scale: f64,
