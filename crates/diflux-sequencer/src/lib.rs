@@ -1,14 +1,21 @@
-//! One night's observation as a pure state machine: the daemon feeds it [`Event`]s (the
-//! instrument arrived, the fluxgate answered) and carries out the [`Action`]s it returns. No
-//! I/O and no clock here, so the whole sequence is tested against the model alone.
+//! One night's observation as a pure state machine. The daemon feeds it [`Event`]s (the
+//! instrument arrived, the fluxgate answered) and carries out the [`Action`]s it returns.
+//! There is no I/O and no clock here, so the whole sequence is tested against the model alone.
 //!
-//! Sequence: azimuth mark in both faces (scan the laser across a narrow window around the
-//! expected reading, across the wide one only if that shows no peak; fit the return peak);
-//! then per set the four D positions, each reached in one move to the predicted null,
-//! then the four I positions in the meridian the D half just found (or, as configured, all
-//! eight in the one order that slews least); a re-point only when the fluxgate is outside its
-//! linear range; park at the end. The conventional iterate-to-null strategy is also here, for
-//! comparison.
+//! In the default order ([`Order::Halves`]) the sequence runs:
+//! 1. The azimuth mark in the upright face. The laser scans a narrow window around the
+//!    expected reading, and the wide window only if that scan shows no peak; the return
+//!    signal's peak is then fitted.
+//! 2. The first set's four D positions, each reached in one move to the predicted null.
+//! 3. The mark in the inverted face, scanned the same way.
+//! 4. The four I positions, pointed into the meridian the D half has just found.
+//! 5. Further sets, each a D half and an I half, without the mark.
+//! 6. Park.
+//!
+//! [`Order::OneTour`] instead visits all of a set's positions (and, in the first set, both
+//! faces of the mark) in the one order that slews least. The axis re-points only when the
+//! fluxgate reads outside its linear range. The conventional iterate-to-null strategy is also
+//! here, for comparison.
 
 mod mark;
 mod plan;

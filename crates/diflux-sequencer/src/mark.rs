@@ -1,21 +1,21 @@
-//! Finding the mark's circle reading from a laser scan.
+//! Finds the mark's circle reading in a laser scan by fitting the return signal's peak.
 
-/// The peak of a scan.
+/// The peak fitted to a mark scan.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MarkFit {
     /// Circle reading of the peak (radians).
     pub circle: f64,
-    /// Signal at the peak.
+    /// The strongest return signal of the scan (detector units).
     pub peak: f64,
 }
 
-/// Why a scan gave no peak.
+/// The reasons a scan gave no peak.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum MarkFitError {
-    /// Fewer than three usable points.
+    /// The scan has fewer than three usable points.
     #[error("too few scan points")]
     TooFewPoints,
-    /// The strongest return is at an end of the scan: the mark is at or beyond it.
+    /// The strongest return is at an end of the scan, so the mark is at or beyond that end.
     #[error("strongest return at an end of the scan, so the mark is beyond it")]
     PeakAtEnd,
     /// The strongest return is weaker than the accepted minimum.
@@ -27,23 +27,27 @@ pub enum MarkFitError {
         min_signal: f64,
     },
     /// The peak's neighbours carry no signal above the background, or the points do not
-    /// form a peak: the stops are too coarse for the beam.
+    /// form a peak; the stops are too coarse for the beam.
     #[error("no peak shape around the strongest return (stops too coarse for the beam)")]
     NoPeakShape,
 }
 
-/// Fits the return-signal peak of `(circle, signal)` points: the background (the mean of the
-/// lowest quarter of the levels) is removed, then a weighted least-squares parabola goes through the logarithm of the
-/// highest point, its two neighbours and every other point above a tenth of the peak (exact
-/// for the Gaussian profile of a laser return, and indifferent to uneven spacing of the
-/// stops). `None` when the highest point is at an end of the scan (the mark is outside it),
-/// weaker than `min_signal`, or its neighbours carry no signal above the background (the scan
-/// is too coarse for the beam); [`try_fit_mark_peak`] says which.
+/// Fits the peak of the return signal in a scan's `(circle, signal)` points.
+///
+/// The background, the mean of the lowest quarter of the signal levels, is removed first.
+/// Then a parabola is fitted by weighted least squares to the logarithm of the highest point,
+/// its two neighbours and every other point above a tenth of the peak. This is exact for the
+/// Gaussian profile of a laser return, and uneven spacing of the stops does not matter.
+///
+/// Returns `None` when there are fewer than three points, or when the highest point is at an
+/// end of the scan (the mark is outside it), is weaker than `min_signal`, or has neighbours
+/// with no signal above the background (the scan is too coarse for the beam);
+/// [`try_fit_mark_peak`] says which.
 pub fn fit_mark_peak(points: &[(f64, f64)], min_signal: f64) -> Option<MarkFit> {
     try_fit_mark_peak(points, min_signal).ok()
 }
 
-/// [`fit_mark_peak`], with the reason when there is no peak.
+/// Fits the peak as [`fit_mark_peak`] does, and says why when there is none.
 pub fn try_fit_mark_peak(points: &[(f64, f64)], min_signal: f64) -> Result<MarkFit, MarkFitError> {
     let mut sorted: Vec<(f64, f64)> = points
         .iter()

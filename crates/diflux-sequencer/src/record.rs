@@ -9,25 +9,25 @@ pub struct Measurement {
     pub time: f64,
     /// Length of the fluxgate's averaging (seconds).
     pub duration_s: f64,
-    /// Vertical-axis encoder: raw circle (radians).
+    /// Vertical-axis encoder reading, raw circle (radians).
     pub phi: f64,
-    /// Horizontal-axis encoder (radians).
+    /// Horizontal-axis encoder reading (radians).
     pub beta: f64,
-    /// Fluxgate mean (nT), with the probe's configured sign.
+    /// Mean fluxgate output (nT), with the probe's configured sign.
     pub s_nt: f64,
-    /// Fluxgate standard deviation over the average (nT).
+    /// Standard deviation of the fluxgate samples averaged (nT).
     pub s_std_nt: f64,
-    /// Fluxgate samples averaged.
+    /// Number of fluxgate samples averaged.
     pub samples: u32,
-    /// The fluxgate reported saturation.
+    /// Whether the fluxgate reported saturation.
     pub saturated: bool,
     /// Inclinometer dip along the sensor azimuth (radians, raw, with its zero offset).
     pub dip_along: f64,
-    /// Inclinometer dip across (radians, raw).
+    /// Inclinometer dip across the sensor azimuth (radians, raw, with its zero offset).
     pub dip_across: f64,
-    /// Inclinometer readings averaged into the two dips.
+    /// Number of inclinometer readings averaged into the two dips.
     pub dip_reads: u32,
-    /// Scalar F at the scalar pier at this time (nT), if the magnetometer answered.
+    /// Scalar F at the scalar pier at this time (nT), when the magnetometer answered.
     pub scalar_nt: Option<f64>,
 }
 
@@ -36,16 +36,17 @@ pub struct Measurement {
 pub struct PositionReading {
     /// The position it was taken in.
     pub position: Position,
-    /// The reading.
+    /// What was measured.
     pub measurement: Measurement,
-    /// Moves made to reach this stop (1 for a direct stop, more after re-points).
+    /// Moves made to reach this stop: 1 for a direct stop, more after re-points, and 0 for a
+    /// further reading at the same stop.
     pub moves: usize,
-    /// Taken at the plan's scale offset from this position's null, to measure the fluxgate's
-    /// scale value, not at the null itself.
+    /// Whether this is a scale reading: taken at the plan's scale offset from the position's
+    /// null to measure the fluxgate's scale value, rather than at the null itself.
     pub scale: bool,
 }
 
-/// One complete D+I set.
+/// The readings of one D+I set.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct SetRecord {
     /// Readings in the order taken.
@@ -57,7 +58,8 @@ pub struct SetRecord {
 pub struct MarkScan {
     /// Unix time of the first and the last scan point.
     pub times: (f64, f64),
-    /// (raw circle φ, β, signal) at each scan point.
+    /// Each scan point as (raw circle φ, β, signal), in the order scanned: the fine scan's
+    /// points, then any wide scan's.
     pub points: Vec<(f64, f64, f64)>,
     /// The fitted peak's circle reading (radians).
     pub peak_circle: f64,
@@ -66,16 +68,17 @@ pub struct MarkScan {
 /// A finished observation.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Observation {
-    /// Mark scan, upright face.
+    /// The mark scan in the upright face.
     pub mark_upright: MarkScan,
-    /// Mark scan, inverted face.
+    /// The mark scan in the inverted face.
     pub mark_inverted: MarkScan,
-    /// Raw circle + offset = true azimuth (radians).
+    /// The circle offset (radians): true azimuth = raw circle + offset.
     pub circle_offset: f64,
-    /// The sets.
+    /// The sets, in the order measured.
     pub sets: Vec<SetRecord>,
     /// Moves of both axes, counted once per move command.
     pub moves: usize,
-    /// Readings discarded because they were outside the linear range or saturated.
+    /// Number of readings discarded because they were outside the linear range or
+    /// saturated, scale readings included.
     pub rejected_readings: usize,
 }

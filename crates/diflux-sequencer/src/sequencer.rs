@@ -1,4 +1,4 @@
-//! The state machine.
+//! The observation's state machine: it takes events and returns the next action.
 
 use crate::mark::{MarkFitError, try_fit_mark_peak};
 use crate::plan::{Order, Plan, Prediction, Strategy};
@@ -9,14 +9,14 @@ use diflux_model::instrument::{InstrumentErrors, Pose, sensor_output};
 use diflux_model::{Field, Kind, Position};
 use std::f64::consts::PI;
 
-/// Which wait applies after a move before the next reading.
+/// Says which wait follows a move, before the next reading.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Settle {
-    /// A D or I position: the fluxgate's settle time, for the probe and the mounting to come
-    /// to rest before an averaged field reading.
+    /// After a move to a D or I position: the fluxgate's settle time, which lets the probe and
+    /// its mounting come to rest before an averaged field reading.
     Fluxgate,
-    /// A mark-scan stop: the laser reading only needs the pointing still, so a much shorter
-    /// wait does.
+    /// After a move to a mark-scan stop: a much shorter wait, since the laser reading only
+    /// needs the pointing to be still.
     Mark,
 }
 
@@ -25,11 +25,11 @@ pub enum Settle {
 pub enum Action {
     /// Move both axes (raw circle φ, β; radians), settle, then report [`Event::Arrived`].
     Move {
-        /// Target of the vertical axis (raw circle).
+        /// Target of the vertical axis (raw circle, radians).
         phi: f64,
-        /// Target of the horizontal axis.
+        /// Target of the horizontal axis (radians).
         beta: f64,
-        /// The wait after the move.
+        /// Which wait follows the move.
         settle: Settle,
     },
     /// Read the laser return signal here; report [`Event::MarkSignal`].
@@ -44,12 +44,12 @@ pub enum Action {
     },
     /// Move to the park position; report [`Event::Parked`].
     Park {
-        /// Park φ (raw circle).
+        /// Park φ (raw circle, radians).
         phi: f64,
-        /// Park β.
+        /// Park β (radians).
         beta: f64,
     },
-    /// The observation is complete and parked.
+    /// The observation is complete and the instrument parked.
     Finished(Box<Observation>),
     /// The observation failed; the instrument is parked. What was measured is kept.
     Aborted(SequenceError, Box<Observation>),
@@ -58,23 +58,23 @@ pub enum Action {
 /// What happened since the last action.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
-    /// Begin the observation.
+    /// The daemon starts the observation.
     Start,
-    /// The axes stopped and settled; the encoders read (raw circle φ, β).
+    /// The axes have stopped and settled, and the encoders read (raw circle φ, β).
     Arrived {
-        /// Vertical-axis encoder.
+        /// Vertical-axis encoder reading (raw circle, radians).
         phi: f64,
-        /// Horizontal-axis encoder.
+        /// Horizontal-axis encoder reading (radians).
         beta: f64,
     },
     /// The laser return signal at the current stop, and the Unix time it was read.
     MarkSignal {
         /// Signal level (detector units).
         level: f64,
-        /// When.
+        /// Unix time of the reading (seconds).
         time: f64,
     },
-    /// An averaged reading.
+    /// An averaged reading was taken.
     Measured(Measurement),
     /// The instrument is parked.
     Parked,
@@ -104,19 +104,20 @@ pub enum Note {
         /// The reading.
         reading: PositionReading,
     },
-    /// The scale reading was outside the linear range (or saturated) and is left out: the set's
-    /// scale value comes from its other scale reading, or is the assumed one without any.
+    /// The scale reading was outside the linear range (or saturated) and is left out. The
+    /// set's scale value then comes from its other scale reading, or is the assumed one when
+    /// there is none.
     ScaleReadingSkipped {
-        /// Position it was offset from.
+        /// The position it was offset from.
         position: Position,
-        /// The rejected residual (NaN when saturated).
+        /// The rejected reading (nT; NaN when saturated).
         s_nt: f64,
     },
     /// A reading was outside the linear range (or saturated) and the axis re-points.
     Repoint {
-        /// Position.
+        /// The position being read.
         position: Position,
-        /// The rejected residual (NaN when saturated).
+        /// The rejected reading (nT; NaN when saturated).
         s_nt: f64,
     },
 }
@@ -124,20 +125,20 @@ pub enum Note {
 /// Why an observation ended early.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SequenceError {
-    /// No return-signal peak inside the scan.
+    /// The scans of one face showed no return-signal peak.
     #[error(
         "mark not found in the {face} face: no return-signal peak above {min_signal} inside the scan"
     )]
     MarkNotFound {
         /// "upright" or "inverted".
         face: &'static str,
-        /// Weakest accepted signal.
+        /// The weakest signal accepted as the mark.
         min_signal: f64,
     },
-    /// The two faces' mark readings disagree.
+    /// The two faces' mark readings disagree by more than 30′.
     #[error("mark readings of the two faces disagree by {arcmin:.2}′")]
     MarkFacesDisagree {
-        /// The disagreement.
+        /// How far apart the two faces' readings are (arcminutes).
         arcmin: f64,
     },
     /// The fluxgate stayed out of its linear range after the allowed re-points.
@@ -145,29 +146,29 @@ pub enum SequenceError {
         "{position}: fluxgate still at {s_nt:.1} nT after {repoints} re-points (linear range ±{range_nt} nT)"
     )]
     OutOfLinearRange {
-        /// Position.
+        /// The position being read.
         position: Position,
-        /// Last reading.
+        /// The last reading (nT).
         s_nt: f64,
         /// Re-points made.
         repoints: usize,
-        /// Linear range.
+        /// The fluxgate's linear range (nT).
         range_nt: f64,
     },
     /// The iterate-to-null strategy did not reach the null.
     #[error("{position}: no null within {iterations} corrections (last {s_nt:.2} nT)")]
     NoNull {
-        /// Position.
+        /// The position being read.
         position: Position,
         /// Corrections made.
         iterations: usize,
-        /// Last reading.
+        /// The last reading (nT).
         s_nt: f64,
     },
     /// The daemon stopped the observation (device failure, shutdown).
     #[error("{0}")]
     Stopped(String),
-    /// An event that does not fit the sequence (a bug in the caller).
+    /// An event came that does not fit the sequence (a bug in the caller).
     #[error("unexpected {event} while {state}")]
     Unexpected {
         /// The event.
@@ -247,7 +248,8 @@ impl Stop {
     }
 }
 
-/// One observation's sequence.
+/// The sequence of one observation: feed it events with [`Sequencer::next`] and carry out
+/// the actions it returns.
 #[derive(Debug, Clone)]
 pub struct Sequencer {
     plan: Plan,
@@ -264,7 +266,8 @@ pub struct Sequencer {
 }
 
 impl Sequencer {
-    /// A sequence for `plan`, pointing with `prediction` until the set itself says better.
+    /// Creates the sequence for `plan`. It points the positions with `prediction` until the
+    /// set's own readings give a better estimate.
     pub fn new(plan: Plan, prediction: Prediction) -> Self {
         Self {
             plan,
@@ -278,17 +281,17 @@ impl Sequencer {
         }
     }
 
-    /// What happened since the last call, oldest first.
+    /// Returns the notes made since the last call, oldest first.
     pub fn take_notes(&mut self) -> Vec<Note> {
         std::mem::take(&mut self.notes)
     }
 
-    /// The observation so far.
+    /// Returns the observation recorded so far.
     pub fn observation(&self) -> &Observation {
         &self.observation
     }
 
-    /// Ends the observation early: the next action parks the instrument.
+    /// Ends the observation early and returns the action that parks the instrument.
     pub fn stop(&mut self, reason: impl Into<String>) -> Action {
         self.phase = Phase::Parking(Some(SequenceError::Stopped(reason.into())));
         self.park()
@@ -345,8 +348,9 @@ impl Sequencer {
         }
     }
 
-    /// Whether the other face than the one being scanned has been found: a face has points
-    /// once its scan runs, and a scan that finds no peak fails the sequence.
+    /// Returns whether face `other`, not the one being scanned, has been found. A face has
+    /// points once its scan runs, and a scan that finds no peak fails the sequence, so the
+    /// other face's points mean it was found.
     fn found(&self, other: Face) -> bool {
         let scan = match other {
             Face::Upright => &self.observation.mark_upright,
@@ -388,14 +392,15 @@ impl Sequencer {
         self.move_settling(phi, beta, Settle::Mark)
     }
 
-    /// Raw circle (φ, β) of the predicted null of position `index` (0..8 in D1..I4 order).
+    /// Returns the raw circle angles (φ, β) of the predicted null of position `index` (0 to 7,
+    /// D1 to I4).
     fn target(&self, index: usize) -> (f64, f64) {
         let p = Position::ALL[index];
         let (phi_true, beta) = p.nominal(self.prediction.declination, self.prediction.inclination);
         (phi_true - self.observation.circle_offset, beta)
     }
 
-    /// Feeds one event; returns the next action.
+    /// Feeds the sequence one event and returns the next action.
     pub fn next(&mut self, event: Event) -> Action {
         let phase = std::mem::replace(&mut self.phase, Phase::Done);
         match (phase, event) {
@@ -656,8 +661,8 @@ impl Sequencer {
         self.move_to(target.0, target.1)
     }
 
-    /// What the sensor of an instrument without errors, level, would read in the predicted
-    /// field with declination `declination` at raw circle (`phi`, `beta`).
+    /// Returns what the sensor of a level instrument without errors would read at raw circle
+    /// (`phi`, `beta`), in the predicted field with its declination set to `declination`.
     fn predicted_output(&self, declination: f64, phi: f64, beta: f64) -> f64 {
         let field = Field {
             declination,
@@ -673,7 +678,8 @@ impl Sequencer {
         sensor_output(&field.vector(), &pose, &InstrumentErrors::default())
     }
 
-    /// The axis correction that would bring `m` to the null, from the predicted field.
+    /// Returns the axis correction (Δφ, Δβ) that would bring reading `m` to the null, from the
+    /// slope of the predicted field's output.
     fn correction(&self, index: usize, m: &Measurement) -> (f64, f64) {
         let output =
             |phi: f64, beta: f64| self.predicted_output(self.prediction.declination, phi, beta);
@@ -794,8 +800,9 @@ impl Sequencer {
         self.next_position(set, index)
     }
 
-    /// Keeps the scale reading (unless the fluxgate left its linear range there: the set's
-    /// scale value then comes from its other scale reading, or is the assumed one) and goes on.
+    /// Keeps the scale reading and goes on. A scale reading outside the fluxgate's linear
+    /// range is left out; the set's scale value then comes from its other scale reading, or
+    /// is the assumed one.
     fn on_scale_measured(&mut self, set: usize, index: usize, m: Measurement) -> Action {
         let position = Position::ALL[index];
         if m.saturated || !m.s_nt.is_finite() || m.s_nt.abs() > self.plan.linear_range_nt {
@@ -817,8 +824,8 @@ impl Sequencer {
         self.next_position(set, index)
     }
 
-    /// After the last reading of position `index`: the next position of its half, the inverted
-    /// mark (after the first D half), the other half, the next set or the end.
+    /// Goes on after the last reading of position `index`: to the next position of its half,
+    /// the inverted mark (after the first D half), the other half, the next set, or the park.
     fn next_position(&mut self, set: usize, index: usize) -> Action {
         self.remaining.retain(|&stop| stop != Stop::Position(index));
         if self.plan.order == Order::OneTour {
@@ -845,9 +852,9 @@ impl Sequencer {
         self.park()
     }
 
-    /// [`Order::OneTour`]: after the last reading of position `index`, the prediction refined
-    /// (D once the set's four D readings are in, I by every I reading), then the tour's next
-    /// stop, the next set or the end.
+    /// Goes on in [`Order::OneTour`] after the last reading of position `index`. It refines the
+    /// prediction (D once the set's four D readings are in, I with every I reading), then goes
+    /// to the tour's next stop, the next set, or the park.
     fn next_in_set_tour(&mut self, set: usize, index: usize) -> Action {
         match Position::ALL[index].kind() {
             Kind::Declination => self.update_declination(),
@@ -856,7 +863,8 @@ impl Sequencer {
         self.go_on_in_set_tour(set)
     }
 
-    /// [`Order::OneTour`]: the tour's next stop, or, with none left, the next set or the end.
+    /// Goes on in [`Order::OneTour`] to the tour's next stop or, with none left, to the next
+    /// set or the park.
     fn go_on_in_set_tour(&mut self, set: usize) -> Action {
         if !self.remaining.is_empty() {
             return self.continue_tour(set);
@@ -897,10 +905,11 @@ impl Sequencer {
         }
     }
 
-    /// The declination for which the predicted field gives reading `m` where the axes stood:
-    /// the forward model at the measured pose, so that the elevation's stop error, which tilts
-    /// a D position's sensor into Z (10′ of β is 15′ of D at I = 57°), is accounted for. The
-    /// sensor offset and the collimation are not, and cancel in the four D readings' mean.
+    /// Returns the declination for which the predicted field gives reading `m` where the axes
+    /// stood. It uses the forward model at the measured pose, so that the elevation's stop
+    /// error, which tilts a D position's sensor into Z (10′ of β is 15′ of D at I = 57°), is
+    /// accounted for. The sensor offset and the collimation are not; they cancel in the mean of
+    /// the four D readings.
     fn declination_seen(&self, m: &Measurement) -> f64 {
         let output = |declination: f64| self.predicted_output(declination, m.phi, m.beta);
         let (d, h) = (self.prediction.declination, 1e-5);

@@ -1,5 +1,5 @@
-//! A recorded set as the reduction's input: true azimuth from the mark, tilt from the
-//! inclinometer dips, the variometer and scalar values at each reading's own time.
+//! Turns a recorded set into the reduction's input: true azimuth from the mark, tilt from the
+//! inclinometer dips, and the variometer and scalar values at each reading's own time.
 
 use crate::record::SetRecord;
 use diflux_model::angles::wrap_tau;
@@ -14,10 +14,10 @@ pub enum InputError {
     NoVariometer {
         /// Reading index.
         index: usize,
-        /// Its Unix time.
+        /// Its Unix time (seconds).
         time: f64,
     },
-    /// The inclinometer dips cannot separate tilt from the sensor's offsets.
+    /// The inclinometer dips cannot separate the tilt from the inclinometer's zero offsets.
     #[error("the inclinometer dips of the set do not determine the tilt")]
     TiltUndetermined,
 }
@@ -25,21 +25,24 @@ pub enum InputError {
 /// How a recorded set is completed for the reduction.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InputOptions {
-    /// Raw circle + offset = true azimuth (radians).
+    /// The circle offset (radians): true azimuth = raw circle + offset.
     pub circle_offset: f64,
-    /// Variometer orientation; `None` to reduce with a constant field.
+    /// Variometer orientation; `None` reduces with a constant field.
     pub orientation: Option<Orientation>,
-    /// F(DI pier) − F(scalar pier), nT.
+    /// The pier difference F(DI pier) − F(scalar pier) (nT), added to every scalar value.
     pub delta_f_nt: f64,
-    /// When to refuse the set.
+    /// The limits beyond which the reduction refuses the set.
     pub limits: Limits,
     /// The fluxgate's scale value assumed when the set has no scale readings.
     pub fluxgate_scale: f64,
 }
 
-/// Builds the reduction's set from a recorded one; `variometer(t)` gives the components at
-/// Unix time t. The tilt is one (A, B) for the set, fitted with the inclinometer's zero
-/// offsets from every reading's dips (each D and I pair is 180° apart, which separates them).
+/// Builds the reduction's set from a recorded one; `variometer(t)` gives the variometer's
+/// components at Unix time t.
+///
+/// The tilt is one (A, B) for the whole set, fitted together with the inclinometer's zero
+/// offsets to every reading's dips (each D and I pair is 180° apart, which separates them).
+/// Scale readings go into the set's scale readings.
 pub fn reading_set(
     record: &SetRecord,
     options: &InputOptions,

@@ -1,11 +1,12 @@
-//! The order of a half's positions: the tour that slews least, the ways the axes' travel
-//! lets them turn.
+//! Finds the order of a half's or a set's stops that slews least, with each axis turning the
+//! way its travel allows.
 
 use crate::plan::Travel;
 
-/// A move between two poses: its cost, as its time (the longer of the two axes' turns: they
-/// move together, each the way its travel allows) and then the two turns together; and the
-/// pose it comes to rest at.
+/// Returns the cost of a move between two poses and the pose it comes to rest at.
+///
+/// The cost is (time, turns). The time is the longer of the two axes' turns, since they move
+/// together, each the way its travel allows; the turns are the two added together.
 pub(crate) fn slew(travel: &Travel, a: (f64, f64), b: (f64, f64)) -> ((f64, f64), (f64, f64)) {
     let (phi, beta) = (travel.phi_turn(a.0, b.0), travel.beta_turn(a.1, b.1));
     (
@@ -14,12 +15,15 @@ pub(crate) fn slew(travel: &Travel, a: (f64, f64), b: (f64, f64)) -> ((f64, f64)
     )
 }
 
-/// The order of `stops` (label, pose) that slews least, the ways `travel` lets the axes turn,
-/// from `from` through all of them and, given `then`, on to it. Of tours equally long the one
-/// that turns the axes least wins: an axis left where it is lands again within a short
-/// correction's scatter instead of a long slew's (in the I half, I3 after I4 keeps φ where I1
-/// after I4 would not, and the first-order reduction's neglected (Δφ)² term grows with every
-/// long φ stop). Of tours equal in both, the first in the order of `stops`.
+/// Returns the labels of `stops` (label, pose) in the order that slews least from `from`
+/// through all of them and, given `then`, on to that pose, with the axes turning the ways
+/// `travel` allows.
+///
+/// Of tours equally long, the one that turns the axes least wins: an axis left where it is
+/// lands again within a short correction's scatter instead of a long slew's. In the I half,
+/// for example, I3 after I4 keeps φ where I1 after I4 would not, and the first-order
+/// reduction's neglected (Δφ)² term grows with every long φ slew. Of tours equal in both, the
+/// first in the order of `stops` wins.
 pub(crate) fn shortest_tour<T: Copy>(
     travel: &Travel,
     from: (f64, f64),
@@ -38,18 +42,20 @@ pub(crate) fn shortest_tour<T: Copy>(
     search.best.1.iter().map(|&k| stops[k].0).collect()
 }
 
-/// A margin against rounding: costs this close are equal.
+/// Costs closer than this count as equal, so that rounding does not decide between tours.
 const SAME: f64 = 1e-9;
 
-/// Whether cost `a` (time, turns) beats `b`.
+/// Returns whether cost `a` (time, turns) beats `b`: less time, or the same time and fewer
+/// turns.
 fn better(a: (f64, f64), b: (f64, f64)) -> bool {
     a.0 < b.0 - SAME || (a.0 < b.0 + SAME && a.1 < b.1 - SAME)
 }
 
-/// A depth-first search through the tours in lexicographic order of the stops, which leaves
-/// a partial tour as soon as it can no longer beat the best one found: both parts of the
-/// cost only grow along a tour. Nine stops (a first set's eight positions and the inverted
-/// mark) are 362 880 tours, of which it completes a few hundred.
+/// Searches the tours depth first, in lexicographic order of the stops, and abandons a
+/// partial tour as soon as it can no longer beat the best one found (both parts of the cost
+/// only grow along a tour). Ten stops (a first set's eight positions and both faces of the
+/// mark, in one tour) make 3 628 800 tours; on the simulated station it completes between a
+/// few dozen and about 1300 of them.
 struct Search<'a, T> {
     travel: &'a Travel,
     stops: &'a [(T, (f64, f64))],
