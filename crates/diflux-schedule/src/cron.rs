@@ -1,4 +1,4 @@
-//! Cron-like expressions: parsing and evaluation in a time zone.
+//! Cron-like schedule expressions: how they are parsed, and when they fire in a time zone.
 
 use std::fmt;
 use std::str::FromStr;
@@ -254,7 +254,7 @@ impl CronExpr {
         })
     }
 
-    /// The expression as written.
+    /// Returns the expression as written.
     pub fn as_str(&self) -> &str {
         &self.text
     }
@@ -284,7 +284,7 @@ impl CronExpr {
         }
     }
 
-    /// The local wall-clock times of day this expression fires at, ascending.
+    /// Returns the local wall-clock times of day this expression fires at, ascending.
     pub fn times_of_day(&self) -> impl Iterator<Item = Time> + '_ {
         (0..24i8)
             .filter(|h| self.hours & (1 << *h) != 0)
@@ -295,8 +295,8 @@ impl CronExpr {
             })
     }
 
-    /// The instants this expression fires at on one local date (empty if the date does not
-    /// match). Each wall-clock time resolves with [`resolve_local`].
+    /// Returns the instants this expression fires at on one local date (none if the date does
+    /// not match). Each wall-clock time is resolved with [`resolve_local`].
     fn instants_on(&self, tz: &TimeZone, date: Date) -> impl Iterator<Item = Timestamp> + '_ {
         let tz = tz.clone();
         let on = self.matches_date(date);
@@ -305,8 +305,8 @@ impl CronExpr {
             .filter_map(move |t| resolve_local(&tz, date.to_datetime(t)))
     }
 
-    /// The first instant strictly after `after` at which the expression fires, in `tz`;
-    /// `None` only if it never fires again within the representable range.
+    /// Returns the first instant strictly after `after` at which the expression fires in `tz`;
+    /// `None` only if it never fires again within the range jiff can represent.
     pub fn next_after(&self, tz: &TimeZone, after: Timestamp) -> Option<Timestamp> {
         // A gap shift can move a time into the next local day, so the day before `after`'s
         // local date is examined too, and the day after the first hit is still compared.
@@ -324,7 +324,7 @@ impl CronExpr {
         None
     }
 
-    /// The last instant at or before `at` at which the expression fired, in `tz`.
+    /// Returns the last instant at or before `at` at which the expression fired in `tz`.
     pub fn prev_at_or_before(&self, tz: &TimeZone, at: Timestamp) -> Option<Timestamp> {
         let mut date = tz.to_datetime(at).date().checked_add(1.day()).ok()?;
         for _ in 0..SEARCH_DAYS {

@@ -24,20 +24,21 @@ pub enum DisturbanceAction {
 pub struct DisturbancePolicy {
     /// What to do above the threshold.
     pub action: DisturbanceAction,
-    /// Activity figure (nT, see [`activity_figure`]) above which the field counts as disturbed.
+    /// The activity figure (nT, see [`activity_figure`]) above which the field counts as
+    /// disturbed.
     pub threshold_nt: f64,
     /// How long each postponement waits before looking again.
     pub postpone_step: SignedDuration,
-    /// A run is never started later than this after its scheduled time.
+    /// How late after its scheduled time a postponed run may still start.
     pub postpone_max: SignedDuration,
 }
 
-/// The outcome of [`decide`].
+/// The outcome of [`decide`]: run now, look again later, or skip.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Decision {
     /// Observe now.
     Run,
-    /// Look again at `until`.
+    /// Wait, and decide again at `until`.
     Postpone {
         /// When to decide again.
         until: Timestamp,
@@ -53,8 +54,8 @@ pub enum Decision {
     },
 }
 
-/// The activity figure of a window of variometer samples: the largest peak-to-peak range
-/// (max − min, nT) of any of the three components.
+/// Returns the activity figure of a window of variometer samples: the largest peak-to-peak
+/// range (max − min, nT) of any of the three components.
 ///
 /// Non-finite values and the IAGA-2002 markers 99999.00 (missing) and 88888.00 (not observed)
 /// are ignored. `None` when no component has two valid samples.

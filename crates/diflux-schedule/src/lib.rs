@@ -33,12 +33,12 @@ pub struct Schedule {
 }
 
 impl Schedule {
-    /// A schedule firing whenever any of `exprs` fires, evaluated in `tz`.
+    /// Creates a schedule that fires whenever any of `exprs` fires, evaluated in `tz`.
     pub fn new(exprs: Vec<CronExpr>, tz: TimeZone) -> Self {
         Schedule { exprs, tz }
     }
 
-    /// Parses every expression; the first bad one is returned with its index.
+    /// Parses every expression; an error names the first bad one by its index.
     pub fn parse<S: AsRef<str>>(exprs: &[S], tz: TimeZone) -> Result<Self, (usize, CronError)> {
         let exprs = exprs
             .iter()
@@ -48,17 +48,18 @@ impl Schedule {
         Ok(Schedule { exprs, tz })
     }
 
-    /// The expressions, in configuration order.
+    /// Returns the expressions, in configuration order.
     pub fn exprs(&self) -> &[CronExpr] {
         &self.exprs
     }
 
-    /// The time zone the expressions are evaluated in.
+    /// Returns the time zone the expressions are evaluated in.
     pub fn time_zone(&self) -> &TimeZone {
         &self.tz
     }
 
-    /// The first scheduled instant strictly after `after` (`None` for an empty schedule).
+    /// Returns the first scheduled instant strictly after `after`; `None` for an empty
+    /// schedule or one that never fires again.
     pub fn next_after(&self, after: Timestamp) -> Option<Timestamp> {
         self.exprs
             .iter()
@@ -66,7 +67,7 @@ impl Schedule {
             .min()
     }
 
-    /// The last scheduled instant at or before `at`.
+    /// Returns the last scheduled instant at or before `at`; `None` if there is none.
     pub fn prev_at_or_before(&self, at: Timestamp) -> Option<Timestamp> {
         self.exprs
             .iter()
@@ -74,7 +75,7 @@ impl Schedule {
             .max()
     }
 
-    /// Scheduled instants in `(after, until]`, ascending, at most `limit` of them.
+    /// Returns the scheduled instants in `(after, until]`, ascending, at most `limit` of them.
     pub fn runs_between(&self, after: Timestamp, until: Timestamp, limit: usize) -> Vec<Timestamp> {
         let mut out = Vec::new();
         let mut t = after;

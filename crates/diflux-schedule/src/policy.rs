@@ -8,11 +8,11 @@ use crate::Schedule;
 /// When to try again after a failed attempt at a scheduled run.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RetryPolicy {
-    /// Wait between the end of a failed attempt and the next try.
+    /// How long to wait between the end of a failed attempt and the next try.
     pub interval: SignedDuration,
-    /// Retries must start within this long after the scheduled time.
+    /// How long after the scheduled time a retry may still start.
     pub window: SignedDuration,
-    /// Total attempts per scheduled run, the first one included.
+    /// How many attempts a scheduled run gets in all, the first one included.
     pub max_attempts: u32,
 }
 
@@ -59,11 +59,11 @@ pub enum MissedRunPolicy {
 /// The missed runs found at start-up and what to do about them.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct MissedRuns {
-    /// The one missed run to start now, if any (its scheduled time).
+    /// The scheduled time of the one missed run to start now, if any.
     pub run: Option<Timestamp>,
     /// Missed runs to record as skipped, oldest first (at most [`MISSED_LISTED`]).
     pub skipped: Vec<Timestamp>,
-    /// True when more runs were skipped than `skipped` lists.
+    /// Whether more runs were skipped than `skipped` lists.
     pub more_skipped: bool,
 }
 
@@ -71,7 +71,8 @@ pub struct MissedRuns {
 /// frequent schedule would otherwise produce thousands).
 pub const MISSED_LISTED: usize = 100;
 
-/// The runs of `schedule` missed in `(last_handled, now]`, under `policy`.
+/// Finds the runs of `schedule` missed in `(last_handled, now]` and decides, under `policy`,
+/// which one to start and which to record as skipped.
 ///
 /// `last_handled` is the latest scheduled time the daemon dealt with in any way (completed,
 /// failed, aborted or skipped, as recorded in the database); with no history (`None`)
