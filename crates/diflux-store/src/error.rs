@@ -23,7 +23,7 @@ pub enum StoreError {
         /// The cause.
         source: sqlx::migrate::MigrateError,
     },
-    /// A read-only open found a schema this version does not match.
+    /// A read-only open found a schema version other than this version's.
     #[error(
         "the database {path} has schema version {found}, this difluxd expects {expected} \
          (start the daemon once to migrate it, or use the matching difluxd version)"
@@ -49,10 +49,11 @@ pub enum StoreError {
     NotRunning {
         /// The observation.
         id: ObservationId,
-        /// Its state.
+        /// The state it is in.
         status: Status,
     },
-    /// Another observation is still running (the instrument is one; see [`Store::recover`]).
+    /// Another observation is still running; there is one instrument (see
+    /// [`crate::Store::recover`]).
     #[error("observation {0} is still running")]
     AlreadyRunning(ObservationId),
     /// No observation has this id.

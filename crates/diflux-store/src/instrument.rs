@@ -5,7 +5,7 @@ use jiff::Timestamp;
 
 use crate::{Ctx, ObservationId, Result, Store, StoreError, format_ts};
 
-/// Instrument name of every observation the daemon makes itself (the column's default).
+/// The instrument name of every observation the daemon makes itself (the column's default).
 pub const AUTOMATIC: &str = "automatic";
 
 impl Store {
@@ -30,7 +30,7 @@ impl Store {
         Ok(())
     }
 
-    /// The instrument of observation `id`.
+    /// Returns the instrument of observation `id`.
     pub async fn instrument(&self, id: ObservationId) -> Result<String> {
         sqlx::query_scalar("SELECT instrument FROM observations WHERE id = ?")
             .bind(id)
@@ -40,8 +40,8 @@ impl Store {
             .ok_or(StoreError::NoSuchObservation(id))
     }
 
-    /// (observation, instrument) of the observations that started in `[from, to)`, oldest
-    /// first, as [`Store::observations_between`] orders them.
+    /// Returns (observation id, instrument) of each observation that started in `[from, to)`,
+    /// oldest first, in the order of [`Store::observations_between`].
     pub async fn instruments_between(
         &self,
         from: Timestamp,

@@ -58,7 +58,7 @@ macro_rules! result_select {
     };
 }
 
-/// Reason written into observations found `running` at start-up.
+/// The reason recorded for every observation found `running` at start-up.
 pub const RECOVERED_REASON: &str =
     "the daemon stopped during the observation (found running at start-up)";
 
@@ -72,7 +72,7 @@ pub(crate) enum Fault {
     AbortAfterReadings(usize),
 }
 
-/// The open database.
+/// The station's open database, a pool of SQLite connections.
 #[derive(Debug, Clone)]
 pub struct Store {
     pool: SqlitePool,
@@ -195,12 +195,13 @@ impl Store {
         }))
     }
 
-    /// The database file.
+    /// Returns the path of the database file.
     pub fn path(&self) -> &Path {
         &self.path
     }
 
-    /// Closes every connection (after checkpointing nothing is left pending).
+    /// Closes every connection of the pool. When the last connection to the database closes,
+    /// SQLite checkpoints the write-ahead log, so nothing is left pending in it.
     pub async fn close(self) {
         self.pool.close().await;
     }
@@ -492,7 +493,7 @@ impl Store {
         .last_insert_rowid())
     }
 
-    /// Attempts with `from <= at < to`, oldest first.
+    /// Returns the attempts made in `[from, to)`, oldest first.
     pub async fn attempts_between(&self, from: Timestamp, to: Timestamp) -> Result<Vec<Attempt>> {
         let rows = sqlx::query(
             "SELECT scheduled_at, at, outcome, stage, reason, observation_id FROM attempts \
@@ -517,8 +518,8 @@ impl Store {
             .collect()
     }
 
-    /// The latest scheduled time the daemon dealt with in any way (an observation of any
-    /// state, or an attempt): the `last_handled` of the missed-run policy.
+    /// Returns the latest scheduled time the daemon dealt with in any way (an observation of
+    /// any state, or an attempt): the `last_handled` of the missed-run policy.
     pub async fn last_handled_schedule(&self) -> Result<Option<Timestamp>> {
         let row = sqlx::query(
             "SELECT max(t) AS t FROM (SELECT max(scheduled_at) AS t FROM observations \
@@ -530,7 +531,7 @@ impl Store {
         opt_ts(col(&row, "t")?)
     }
 
-    /// Observations that started in `[from, to)`, oldest first.
+    /// Returns the observations that started in `[from, to)`, oldest first.
     pub async fn observations_between(
         &self,
         from: Timestamp,
@@ -548,7 +549,7 @@ impl Store {
         rows.iter().map(summary_from_row).collect()
     }
 
-    /// The most recently started observation, whatever its state.
+    /// Returns the most recently started observation, whatever its state.
     pub async fn last_observation(&self) -> Result<Option<ObservationSummary>> {
         let row = sqlx::query(concat!(
             summary_select!(),
@@ -560,8 +561,9 @@ impl Store {
         row.as_ref().map(summary_from_row).transpose()
     }
 
-    /// The current result (newest row per set) of the most recent set that has no `bad`
-    /// flag: the baseline the next observation predicts its null from.
+    /// Returns the current result (the newest of its set) of the most recent set of a complete
+    /// observation whose current result has no `bad` flag: the baseline the next observation
+    /// predicts its null from.
     pub async fn last_good_result(&self) -> Result<Option<StoredResult>> {
         let rows = sqlx::query(concat!(
             result_select!(),
@@ -577,7 +579,8 @@ impl Store {
         Ok(out.pop())
     }
 
-    /// A whole observation: row, configuration, plan, sets with readings and all results.
+    /// Returns a whole observation: its row, configuration and plan, and its sets with their
+    /// readings and all results; `None` if no observation has this id.
     pub async fn observation(&self, id: ObservationId) -> Result<Option<ObservationRecord>> {
         let Some(row) = sqlx::query(concat!(summary_select!(), " WHERE id = ?"))
             .bind(id)
@@ -636,7 +639,8 @@ impl Store {
         }))
     }
 
-    /// The sets of an observation with their raw readings and all results (for reprocessing).
+    /// Returns the sets of an observation with their raw readings and all results (for
+    /// reprocessing).
     pub async fn sets(&self, observation_id: ObservationId) -> Result<Vec<StoredSet>> {
         let set_rows =
             sqlx::query("SELECT * FROM sets WHERE observation_id = ? ORDER BY set_index")
@@ -668,7 +672,7 @@ impl Store {
         Ok(out)
     }
 
-    /// Every result of a set, oldest first (the last is current).
+    /// Returns every result of a set, oldest first (the last is current).
     pub async fn results_for_set(&self, set_id: i64) -> Result<Vec<StoredResult>> {
         let rows = sqlx::query(concat!(
             result_select!(),
@@ -681,8 +685,9 @@ impl Store {
         self.results_from_rows(&rows).await
     }
 
-    /// Adds a result to an existing set (reprocessing with a newer algorithm); earlier
-    /// results are kept. Returns the new result's id.
+    /// Adds a result to an existing set (reprocessing with a newer algorithm) and returns the
+    /// new result's id. Earlier results are kept; a second result of the same method and
+    /// algorithm version is refused.
     pub async fn add_result(&self, set_id: i64, result: &SetResult) -> Result<i64> {
         let mut tx = self.pool.begin().await.ctx("starting to add a result")?;
         let exists = sqlx::query("SELECT 1 FROM sets WHERE id = ?")

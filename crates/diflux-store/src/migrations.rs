@@ -1,9 +1,10 @@
-//! The schema: the files of `migrations/`, compiled in.
+//! The database schema: the SQL files of `migrations/`, compiled into the binary.
 
 use sqlx::SqlSafeStr;
 use sqlx::migrate::{Migration, MigrationType, Migrator};
 
-/// The migrations compiled into the binary, in order (files of `migrations/`).
+/// Lists the migrations compiled into the binary, in order: the version, name and SQL text
+/// of each file of `migrations/`.
 pub const MIGRATIONS: &[(i64, &str, &str)] = &[
     (
         1,

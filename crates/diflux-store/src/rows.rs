@@ -13,7 +13,8 @@ use crate::{
     Status, StoreError, Trigger, VarOrientation, VariometerSample,
 };
 
-/// Formats an instant as stored: UTC, six fractional digits, so text order is time order.
+/// Formats an instant as the database stores it: UTC with six fractional digits, so that the
+/// order of the texts is the order of the times.
 pub fn format_ts(t: Timestamp) -> String {
     jiff::fmt::temporal::DateTimePrinter::new()
         .precision(Some(6))

@@ -1,11 +1,12 @@
-//! What is stored: observations, plans, sets, readings, results, flags and attempts.
+//! The records the database holds: observations, plans, sets, readings, results, flags and
+//! attempts.
 
 use jiff::Timestamp;
 
-/// Database id of an observation.
+/// The database id of an observation.
 pub type ObservationId = i64;
 
-/// State of an observation row.
+/// The state of an observation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Status {
     /// Started and not finished (or the daemon died: see [`crate::Store::recover`]).
@@ -33,7 +34,7 @@ pub enum Trigger {
     Manual,
 }
 
-/// Outcome of an attempt that produced no complete observation.
+/// The outcome of an attempt that produced no complete observation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Outcome {
     /// Something went wrong (bad config, a device not answering, missing data).
@@ -64,11 +65,12 @@ pub enum ReadingKind {
     Declination,
     /// One of the four inclination positions.
     Inclination,
-    /// A deliberate offset for the fluxgate scale value.
+    /// A scale reading: taken at a deliberate offset from a position's null, to measure the
+    /// fluxgate's scale value.
     Scale,
 }
 
-/// Severity of a quality flag.
+/// How serious a quality flag is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Severity {
     /// Worth a look; the result still counts as a good baseline.
@@ -80,11 +82,11 @@ pub enum Severity {
 macro_rules! text_enum {
     ($t:ty { $($v:ident = $s:literal),+ $(,)? }) => {
         impl $t {
-            /// The text stored in the database.
+            /// Returns the text stored in the database.
             pub fn as_str(self) -> &'static str {
                 match self { $(Self::$v => $s),+ }
             }
-            /// Parses the stored text.
+            /// Parses the stored text; `None` for text this version does not know.
             pub fn parse(s: &str) -> Option<Self> {
                 match s { $($s => Some(Self::$v),)+ _ => None }
             }
@@ -128,7 +130,7 @@ pub struct NewObservation {
     pub started_at: Timestamp,
     /// IAGA code of the station.
     pub station: String,
-    /// The whole configuration text it runs with.
+    /// The whole text of the configuration it runs with.
     pub config_text: String,
     /// The daemon's version.
     pub software_version: String,
@@ -140,9 +142,9 @@ pub struct NewObservation {
 pub struct CompletedObservation {
     /// When it ended.
     pub ended_at: Timestamp,
-    /// Instrument time the whole observation took, seconds.
+    /// How long the whole observation took in instrument time (seconds).
     pub instrument_time_s: f64,
-    /// Motor moves it took.
+    /// Number of motor moves it took.
     pub moves: u32,
     /// The plan it followed.
     pub plan: Plan,
@@ -155,15 +157,15 @@ pub struct CompletedObservation {
 pub struct Plan {
     /// Where the predicted null came from.
     pub basis: PlanBasis,
-    /// Predicted declination, radians.
+    /// Predicted declination (radians).
     pub predicted_d_rad: f64,
-    /// Predicted inclination, radians.
+    /// Predicted inclination (radians).
     pub predicted_i_rad: f64,
-    /// Sets planned.
+    /// Number of sets planned.
     pub sets: u32,
-    /// Readings planned at each stop.
+    /// Number of readings planned at each position.
     pub readings_per_position: u32,
-    /// Every planned stop.
+    /// Every planned stop, set by set.
     pub positions: Vec<PlannedPosition>,
 }
 
@@ -172,11 +174,11 @@ pub struct Plan {
 pub struct PlannedPosition {
     /// The set it belongs to (0-based).
     pub set_index: u32,
-    /// Position name (`MarkUp`, `D1`, ..., `I4`).
+    /// Position name, `D1` to `I4`.
     pub position: String,
-    /// Target vertical-axis angle, radians.
+    /// Planned vertical-axis angle, as true azimuth (radians).
     pub phi_rad: f64,
-    /// Target horizontal-axis angle, radians.
+    /// Planned horizontal-axis angle (radians).
     pub beta_rad: f64,
 }
 
@@ -185,33 +187,33 @@ pub struct PlannedPosition {
 pub struct SetRecord {
     /// Index of the set within the observation (0-based).
     pub set_index: u32,
-    /// First reading's start.
+    /// Start of the set's first reading.
     pub started_at: Timestamp,
-    /// Last reading's end.
+    /// End of the set's last reading.
     pub ended_at: Timestamp,
     /// Every reading, in the order taken.
     pub readings: Vec<Reading>,
-    /// Results (usually one per method).
+    /// The reduction results, usually one per method.
     pub results: Vec<SetResult>,
 }
 
-/// Averaged fluxgate output at one stop.
+/// The averaged fluxgate output at one stop.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FluxgateStats {
-    /// Mean, nT.
+    /// Mean output (nT).
     pub mean_nt: f64,
-    /// Standard deviation of the samples, nT.
+    /// Standard deviation of the samples (nT).
     pub std_nt: f64,
-    /// Number of samples.
+    /// Number of samples averaged.
     pub n: u32,
 }
 
-/// Orientation of variometer components.
+/// The orientation of a variometer's components.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum VarOrientation {
-    /// H, E, Z.
+    /// Components h (magnetic north), e (magnetic east), z (down).
     Hez,
-    /// X, Y, Z.
+    /// Components x (geographic north), y (east), z (down).
     Xyz,
 }
 text_enum!(VarOrientation { Hez = "HEZ", Xyz = "XYZ" });
@@ -219,71 +221,73 @@ text_enum!(VarOrientation { Hez = "HEZ", Xyz = "XYZ" });
 /// The variometer's three components at a reading's time, nT.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VariometerSample {
-    /// HEZ or XYZ.
+    /// Which components these are: HEZ or XYZ.
     pub orientation: VarOrientation,
-    /// H or X.
+    /// The h or x component (nT).
     pub h_x_nt: f64,
-    /// E or Y.
+    /// The e or y component (nT).
     pub e_y_nt: f64,
-    /// Z.
+    /// The z component (nT).
     pub z_nt: f64,
 }
 
 /// One raw reading.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reading {
-    /// Position name (`MarkUp`, `D1`, ...).
+    /// Position name: `D1` to `I4`, or `MarkUp` and `MarkDown` for the mark's two faces.
     pub position: String,
     /// What it measures.
     pub kind: ReadingKind,
-    /// Start of the averaging interval.
+    /// Start of the averaging interval (for a mark reading, the time of the first scan
+    /// point).
     pub started_at: Timestamp,
-    /// End of it.
+    /// End of the averaging interval (for a mark reading, the time of the last scan point).
     pub ended_at: Timestamp,
-    /// Vertical-axis encoder, radians.
+    /// Vertical-axis encoder reading, raw circle (radians); for a mark reading, the fitted
+    /// peak's circle reading.
     pub phi_rad: f64,
-    /// Horizontal-axis encoder, radians.
+    /// Horizontal-axis encoder reading (radians).
     pub beta_rad: f64,
     /// Fluxgate statistics (`None` for mark readings).
     pub fluxgate: Option<FluxgateStats>,
-    /// Inclinometer dip along the sensor azimuth, radians.
+    /// Inclinometer dip along the sensor azimuth (radians).
     pub dip_along_rad: Option<f64>,
-    /// Inclinometer dip across it, radians.
+    /// Inclinometer dip across the sensor azimuth (radians).
     pub dip_across_rad: Option<f64>,
     /// Inclinometer readings the dips average (`None` where there are no dips, and in
     /// readings stored before schema 4, which took one).
     pub inclinometer_reads: Option<u32>,
-    /// Tilt (A, B) used for this reading, radians.
+    /// The tilt (A, B) used for this reading (radians).
     pub tilt_rad: Option<(f64, f64)>,
-    /// Variometer values used for this reading.
+    /// The variometer values used for this reading.
     pub variometer: Option<VariometerSample>,
-    /// Scalar F used (pier difference not added), nT.
+    /// The scalar F used for this reading (nT), without the pier difference.
     pub scalar_f_nt: Option<f64>,
     /// Whether a re-point preceded this reading.
     pub repointed: bool,
-    /// Further raw data as JSON text (e.g. the laser scan).
+    /// Further raw data as JSON text, e.g. a mark reading's laser scan.
     pub detail: Option<String>,
 }
 
-/// Baselines of one set, in the variometer's orientation.
+/// The baselines of one set, in the variometer's orientation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Baselines {
     /// HEZ variometer: H0 (nT), D0 (radians), Z0 (nT).
     Hez {
-        /// H0, nT.
+        /// H0, the baseline of the h (magnetic north) component (nT); the model's N0.
         h_nt: f64,
-        /// D0, radians.
+        /// D0, the declination baseline (radians).
         d_rad: f64,
-        /// Z0, nT.
+        /// Z0, the baseline of the vertical component (nT).
         z_nt: f64,
     },
     /// XYZ variometer: X0, Y0, Z0 (nT).
     Xyz {
-        /// X0, nT.
+        /// X0, the baseline of the north component (nT).
         x_nt: f64,
-        /// Y0, nT.
+        /// Y0, the baseline of the east component (nT).
         y_nt: f64,
-        /// Z0, nT.
+        /// Z0, the baseline of the vertical component (nT).
         z_nt: f64,
     },
 }
@@ -291,13 +295,13 @@ pub enum Baselines {
 /// A quality flag raised on a result.
 #[derive(Debug, Clone, PartialEq)]
 pub struct QualityFlag {
-    /// Short code (`residual-rms`, `s0-halves`, ...).
+    /// Short code of the check (`residual_rms`, `offset_halves`, ...).
     pub code: String,
-    /// Warning or bad.
+    /// How serious it is: a warning, or bad.
     pub severity: Severity,
     /// Explanation for the operator.
     pub message: String,
-    /// The value checked.
+    /// The value the check found.
     pub value: Option<f64>,
     /// The limit it was checked against.
     pub limit: Option<f64>,
@@ -306,101 +310,101 @@ pub struct QualityFlag {
 /// The reduction of one set by one method and algorithm version.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SetResult {
-    /// Reduction method (`exact`, `first-order`).
+    /// The reduction method (`exact` or `first-order`).
     pub method: String,
-    /// Version of the reduction algorithm.
+    /// The version of the reduction algorithm.
     pub algorithm_version: String,
     /// When it was computed.
     pub computed_at: Timestamp,
-    /// Instant D, I and F refer to.
+    /// The instant that D, I and F refer to.
     pub reference_time: Timestamp,
-    /// Declination, radians.
+    /// Declination (radians).
     pub d_rad: f64,
-    /// Inclination, radians.
+    /// Inclination (radians).
     pub i_rad: f64,
-    /// Total field at the DI pier, nT.
+    /// Total field at the DI pier (nT).
     pub f_nt: f64,
-    /// Horizontal intensity, nT.
+    /// Horizontal intensity (nT).
     pub h_nt: f64,
-    /// Vertical intensity, nT.
+    /// Vertical intensity (nT).
     pub z_nt: f64,
-    /// Component baselines.
+    /// The component baselines.
     pub baselines: Baselines,
-    /// Scalar baseline F(DI pier) − F(scalar), nT.
+    /// The scalar baseline F(DI pier) − F(scalar) (nT).
     pub baseline_f_nt: Option<f64>,
-    /// Fluxgate offset S0, nT.
+    /// Fluxgate offset S0 (nT).
     pub s0_nt: Option<f64>,
-    /// Collimation δ·H, nT.
+    /// Collimation term δ·H (nT).
     pub delta_h_nt: Option<f64>,
-    /// Collimation ε·Z, nT.
+    /// Collimation term ε·Z (nT).
     pub epsilon_z_nt: Option<f64>,
-    /// S0 from the D half, nT.
+    /// S0 from the D half alone (nT).
     pub s0_d_nt: Option<f64>,
-    /// S0 from the I half, nT.
+    /// S0 from the I half alone (nT).
     pub s0_i_nt: Option<f64>,
-    /// ε·Z from the D half, nT.
+    /// ε·Z from the D half alone (nT).
     pub epsilon_z_d_nt: Option<f64>,
-    /// ε·Z from the I half, nT.
+    /// ε·Z from the I half alone (nT).
     pub epsilon_z_i_nt: Option<f64>,
-    /// RMS of the fit residuals, nT.
+    /// RMS of the exact fit's fluxgate residuals (nT); `None` for the first-order method.
     pub residual_rms_nt: Option<f64>,
-    /// Tilt (A, B), radians.
+    /// The set's tilt (A, B) (radians).
     pub tilt_rad: Option<(f64, f64)>,
-    /// Standard uncertainty of D, radians.
+    /// Standard uncertainty of D (radians).
     pub sigma_d_rad: Option<f64>,
-    /// Standard uncertainty of I, radians.
+    /// Standard uncertainty of I (radians).
     pub sigma_i_rad: Option<f64>,
-    /// Standard uncertainty of S0, nT.
+    /// Standard uncertainty of S0 (nT).
     pub sigma_s0_nt: Option<f64>,
-    /// Standard uncertainty of δ·H, nT.
+    /// Standard uncertainty of δ·H (nT).
     pub sigma_delta_h_nt: Option<f64>,
-    /// Standard uncertainty of ε·Z, nT.
+    /// Standard uncertainty of ε·Z (nT).
     pub sigma_epsilon_z_nt: Option<f64>,
-    /// Fluxgate scale value the reduction used (`None` in results older than schema 3).
+    /// The fluxgate scale value the reduction used (`None` in results older than schema 3).
     pub fluxgate_scale: Option<f64>,
-    /// Its standard uncertainty, when the set's scale readings measured it.
+    /// Standard uncertainty of the scale value, when the set's scale readings measured it.
     pub sigma_fluxgate_scale: Option<f64>,
     /// Quality flags raised on this result.
     pub flags: Vec<QualityFlag>,
 }
 
 impl SetResult {
-    /// Whether no flag marks this result as bad.
+    /// Returns whether no flag marks this result as bad.
     pub fn is_good(&self) -> bool {
         self.flags.iter().all(|f| f.severity != Severity::Bad)
     }
 }
 
-/// An observation row as stored (without its sets).
+/// An observation's row as stored, without its sets.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObservationSummary {
     /// Database id.
     pub id: ObservationId,
-    /// Scheduled run it served.
+    /// The scheduled run it served (`None` for a manual run).
     pub scheduled_at: Option<Timestamp>,
     /// Why it ran.
     pub trigger: Trigger,
-    /// Attempt number.
+    /// Which attempt at its scheduled run it was (1 for the first).
     pub attempt: u32,
-    /// Start.
+    /// When it started.
     pub started_at: Timestamp,
-    /// End (`None` while running or after a crash).
+    /// When it ended (`None` while running, and after it was found running at start-up).
     pub ended_at: Option<Timestamp>,
-    /// State.
+    /// Its state.
     pub status: Status,
     /// Why it failed or was aborted.
     pub reason: Option<String>,
-    /// IAGA code.
+    /// IAGA code of the station.
     pub station: String,
-    /// Daemon version it ran with.
+    /// The daemon's version it ran with.
     pub software_version: String,
-    /// Instrument time, seconds.
+    /// How long it took in instrument time (seconds); `None` unless complete.
     pub instrument_time_s: Option<f64>,
-    /// Motor moves.
+    /// Number of motor moves; `None` unless complete.
     pub moves: Option<u32>,
 }
 
-/// A stored result, with where it belongs.
+/// A stored result, with the ids of its set and observation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StoredResult {
     /// Result id.
@@ -418,13 +422,13 @@ pub struct StoredResult {
 pub struct StoredSet {
     /// Set id.
     pub id: i64,
-    /// Index within the observation.
+    /// Index of the set within the observation (0-based).
     pub set_index: u32,
-    /// First reading's start.
+    /// Start of the set's first reading.
     pub started_at: Timestamp,
-    /// Last reading's end.
+    /// End of the set's last reading.
     pub ended_at: Timestamp,
-    /// The raw readings, in order.
+    /// The raw readings, in the order taken.
     pub readings: Vec<Reading>,
     /// All results, oldest first; the last is current.
     pub results: Vec<StoredResult>,
@@ -437,9 +441,9 @@ pub struct ObservationRecord {
     pub summary: ObservationSummary,
     /// The configuration text it ran with.
     pub config_text: String,
-    /// Its plan (complete observations only).
+    /// Its plan (only complete observations have one).
     pub plan: Option<Plan>,
-    /// Its sets.
+    /// Its sets, with their readings and results.
     pub sets: Vec<StoredSet>,
 }
 
@@ -452,9 +456,10 @@ pub struct Attempt {
     pub at: Timestamp,
     /// What came of it.
     pub outcome: Outcome,
-    /// Where it stopped (`config`, `pre-check`, `mark`, `declination`, `schedule`, ...).
+    /// The stage where it stopped: `config`, `pre-check`, `sequence`, `scalar`, `reduction`,
+    /// `schedule`, or `observation` for one found running at start-up.
     pub stage: String,
-    /// Why, for the operator.
+    /// Why it stopped, in words for the operator.
     pub reason: String,
     /// The observation row, when one was started.
     pub observation_id: Option<ObservationId>,
@@ -465,22 +470,24 @@ pub struct Attempt {
 pub struct DaemonState {
     /// Process id.
     pub pid: u32,
-    /// Its version.
+    /// The daemon's version.
     pub software_version: String,
     /// When the process started.
     pub started_at: Timestamp,
-    /// Its last sign of life.
+    /// When it last gave a sign of life.
     pub heartbeat_at: Timestamp,
-    /// Short state word (`idle`, `observing`, `postponed`, `stopping`, `stopped`).
+    /// A short state word: `idle`, `observing` or `stopped`.
     pub state: String,
-    /// More about it (e.g. the position being measured).
+    /// More about the state, e.g. the next run while idle, or the scheduled run being
+    /// observed.
     pub detail: Option<String>,
     /// The next scheduled observation.
     pub next_run_at: Option<Timestamp>,
 }
 
 impl DaemonState {
-    /// Whether the heartbeat is recent enough at `now` for the daemon to count as running.
+    /// Returns whether the daemon counts as running at `now`: not `stopped`, and its
+    /// heartbeat no older than `max_silence`.
     pub fn is_alive(&self, now: Timestamp, max_silence: jiff::SignedDuration) -> bool {
         self.state != "stopped" && now.duration_since(self.heartbeat_at) <= max_silence
     }
