@@ -20,7 +20,7 @@ pub(crate) enum Basis {
 }
 
 impl Basis {
-    /// Number of coefficients.
+    /// Returns the number of coefficients.
     pub(crate) fn len(&self) -> usize {
         match self {
             Basis::Polynomial { degree, .. } => degree + 1,
@@ -28,7 +28,8 @@ impl Basis {
         }
     }
 
-    /// Design-matrix row at time `t` (seconds), written into `row` (length `len()`).
+    /// Writes the design-matrix row at time `t` (seconds) into `row`, which has `len()`
+    /// entries.
     pub(crate) fn row(&self, t: f64, row: &mut [f64]) {
         row.fill(0.0);
         match *self {
@@ -54,7 +55,7 @@ impl Basis {
         }
     }
 
-    /// Value at `t` of the curve with coefficients `c`.
+    /// Returns the value at `t` of the curve with coefficients `c`.
     pub(crate) fn eval(&self, c: &[f64], t: f64) -> f64 {
         match *self {
             Basis::Polynomial {
@@ -75,7 +76,7 @@ impl Basis {
         }
     }
 
-    /// Time derivative (per second) at `t` of the curve with coefficients `c`.
+    /// Returns the time derivative (per second) at `t` of the curve with coefficients `c`.
     pub(crate) fn slope(&self, c: &[f64], t: f64) -> f64 {
         match *self {
             Basis::Polynomial {
@@ -105,8 +106,8 @@ impl Basis {
         }
     }
 
-    /// Roughness penalty matrix (p × p): second differences of the spline coefficients;
-    /// zero for polynomials.
+    /// Returns the roughness penalty matrix (p × p), which penalises the second differences
+    /// of the spline coefficients; zero for polynomials.
     pub(crate) fn penalty(&self) -> Vec<Vec<f64>> {
         let p = self.len();
         let mut m = vec![vec![0.0; p]; p];
@@ -124,7 +125,8 @@ impl Basis {
         m
     }
 
-    /// Short description for reports, e.g. "degree 1" or "9 knot intervals of 30.0 d".
+    /// Describes the curve in a few words for reports, e.g. "degree 1" or "9 knot intervals
+    /// of 30.0 d".
     pub(crate) fn describe(&self) -> String {
         match *self {
             Basis::Polynomial { degree, .. } => format!("degree {degree}"),
@@ -135,14 +137,15 @@ impl Basis {
     }
 }
 
-/// Knot interval index (clamped to the spline's range) and position 0..=1 inside it.
+/// Returns the index of the knot interval that holds `t` (clamped to the spline's range) and
+/// the position 0..=1 of `t` inside it.
 fn spline_cell(t: f64, start: f64, spacing: f64, intervals: usize) -> (usize, f64) {
     let u = ((t - start) / spacing).clamp(0.0, intervals as f64);
     let i = (u.floor() as usize).min(intervals - 1);
     (i, u - i as f64)
 }
 
-/// The four non-zero uniform cubic B-spline values at position `s` in an interval.
+/// Returns the four non-zero uniform cubic B-spline values at position `s` in an interval.
 fn cubic_weights(s: f64) -> [f64; 4] {
     let s2 = s * s;
     let s3 = s2 * s;

@@ -1,5 +1,5 @@
-//! Unix seconds (UTC, no leap seconds) against years, days of year and dates, for the fits'
-//! time axis; the calendar itself is jiff's.
+//! Converts Unix seconds (UTC, no leap seconds) to and from years, days of year and dates, for
+//! the fits' time axis; the calendar itself is jiff's.
 
 use jiff::Timestamp;
 use jiff::civil::{Date, date};
@@ -16,13 +16,13 @@ fn utc_date(t: f64) -> Date {
         .date()
 }
 
-/// Number of days in a year (365 or 366).
+/// Returns the number of days in a year (365 or 366).
 pub fn days_in_year(year: i32) -> u32 {
     let y = year.clamp(-9999, 9999) as i16;
     u32::from(date(y, 1, 1).days_in_year().unsigned_abs())
 }
 
-/// Unix seconds of 00:00 UTC on January 1st of a year.
+/// Returns the Unix seconds of 00:00 UTC on January 1st of a year.
 pub fn year_start(year: i32) -> f64 {
     let y = year.clamp(-9999, 9999) as i16;
     let epoch = date(1970, 1, 1);
@@ -30,19 +30,20 @@ pub fn year_start(year: i32) -> f64 {
     f64::from(days) * DAY
 }
 
-/// Unix seconds of a day of year with fraction: day 1.0 is 00:00 UTC on January 1st,
-/// day 1.5 is noon of that day.
+/// Returns the Unix seconds of a day of year with fraction: day 1.0 is 00:00 UTC on
+/// January 1st, day 1.5 is noon of that day.
 pub fn unix_from_doy(year: i32, doy: f64) -> f64 {
     year_start(year) + (doy - 1.0) * DAY
 }
 
-/// Year and day of year with fraction (day 1.0 = 00:00 UTC on January 1st) of Unix seconds.
+/// Returns the year and the day of year with fraction (day 1.0 = 00:00 UTC on January 1st)
+/// of Unix seconds.
 pub fn doy_from_unix(t: f64) -> (i32, f64) {
     let year = i32::from(utc_date(t).year());
     (year, (t - year_start(year)) / DAY + 1.0)
 }
 
-/// Calendar date "YYYY-MM-DD" of Unix seconds.
+/// Returns the UTC calendar date of Unix seconds as "YYYY-MM-DD".
 pub fn date_string(t: f64) -> String {
     utc_date(t).to_string()
 }

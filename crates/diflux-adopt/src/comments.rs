@@ -1,13 +1,13 @@
-//! The BLV "Comments:" text saying how the adopted baseline was obtained.
+//! Writes the BLV "Comments:" text that says how the adopted baseline was obtained.
 
 use crate::calendar::date_string;
 use crate::config::{AdoptConfig, Extrapolation, Method, Smoothing};
 use crate::{AdoptedBaseline, Curve};
 
-/// Maximum length of a comment line in an IBFV2.00 file.
+/// The longest comment line an IBFV2.00 file allows, in characters.
 pub const BLV_COMMENT_WIDTH: usize = 53;
 
-/// One component's fit, named for the comments.
+/// One component's adopted baseline, with the name and unit the comments give it.
 #[derive(Debug, Clone, Copy)]
 pub struct ComponentFit<'a> {
     /// Component name as in the file, e.g. "H", "D", "Z", "F".
@@ -18,8 +18,8 @@ pub struct ComponentFit<'a> {
     pub fit: &'a AdoptedBaseline,
 }
 
-/// Lines (each at most [`BLV_COMMENT_WIDTH`] characters) describing the method, the
-/// configuration, the discontinuities and each component's scatter.
+/// Writes the comment lines (each at most [`BLV_COMMENT_WIDTH`] characters) that describe the
+/// method, the configuration, the discontinuities and each component's scatter.
 pub fn describe(components: &[ComponentFit<'_>]) -> Vec<String> {
     let mut paragraphs = Vec::new();
     let Some(first) = components.first() else {
@@ -95,7 +95,7 @@ pub fn describe(components: &[ComponentFit<'_>]) -> Vec<String> {
         .collect()
 }
 
-/// One sentence describing the configured method.
+/// Writes the one sentence that describes the configured method.
 fn method_sentence(cfg: &AdoptConfig) -> String {
     let curve = match cfg.method {
         Method::Polynomial => match cfg.degree {
@@ -144,7 +144,7 @@ fn method_sentence(cfg: &AdoptConfig) -> String {
     )
 }
 
-/// A statistic with two decimals, or three below 0.1 (D baselines in minutes of arc).
+/// Formats a statistic with two decimals, or three below 0.1 (D baselines in minutes of arc).
 fn fmt_stat(v: f64) -> String {
     if v.abs() < 0.1 {
         format!("{v:.3}")
@@ -153,7 +153,8 @@ fn fmt_stat(v: f64) -> String {
     }
 }
 
-/// A configured number without trailing zeros.
+/// Formats a configured number without trailing zeros, or with three decimals when it has a
+/// fraction and would be longer than eight characters.
 fn trim_number(v: f64) -> String {
     let s = format!("{v}");
     if s.contains('.') && s.len() > 8 {

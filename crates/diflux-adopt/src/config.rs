@@ -1,10 +1,12 @@
-//! How the adopted baseline is fitted: method, robust weighting, rejection, extrapolation.
+//! The configuration of the adopted-baseline fit: method, robust weighting, rejection and
+//! extrapolation.
 
 use serde::Deserialize;
 
 use crate::AdoptError;
 
-/// Fit configuration (e.g. the `[adopt]` table of a station's configuration file).
+/// The configuration of the fit, e.g. the `[adopt]` table of a station's configuration
+/// file.
 ///
 /// Every field has a default, so an empty table means: robust straight line per segment with
 /// Tukey's biweight, sets beyond 3 robust sigmas rejected, baseline held constant beyond the
@@ -12,25 +14,25 @@ use crate::AdoptError;
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AdoptConfig {
-    /// Curve fitted in each segment.
+    /// The curve fitted in each segment.
     pub method: Method,
     /// Polynomial degree, 0..=3 (method `polynomial`).
     pub degree: u8,
     /// Spacing of the spline's knots in days (method `spline`).
     pub knot_spacing_days: f64,
-    /// Penalty on the spline's second differences (method `spline`); 0 = regression spline
-    /// (a floor of 10⁻⁶ still bridges knot intervals without data by a straight line).
-    /// Relative to the data's total weight, so the same value smooths nightly and weekly
-    /// series alike.
+    /// The penalty λ on the spline's second differences (method `spline`). 0 gives a
+    /// regression spline, though a floor of 10⁻⁶ still bridges knot intervals without data by
+    /// a straight line. λ is relative to the data's total weight, so the same value smooths
+    /// nightly and weekly series alike.
     pub smoothing: Smoothing,
-    /// Robust weight function of the iteratively reweighted least squares.
+    /// The robust weight function of the iteratively reweighted least squares.
     pub weight: WeightFunction,
-    /// Tuning constant of the weight function in robust sigmas; default 1.345 (Huber) or
-    /// 4.685 (Tukey), the 95 %-efficiency values.
+    /// The weight function's tuning constant c, in robust sigmas; by default 1.345 for Huber
+    /// and 4.685 for Tukey, the values with 95 % efficiency.
     pub tuning: Option<f64>,
     /// Observations further than this many robust sigmas from the fit are rejected.
     pub reject_sigma: f64,
-    /// Maximum number of reweighting iterations.
+    /// The most reweighting iterations the fit runs.
     pub max_iterations: u32,
     /// What the baseline does before a segment's first and after its last observation.
     pub extrapolation: Extrapolation,
@@ -56,17 +58,17 @@ impl Default for AdoptConfig {
     }
 }
 
-/// Curve fitted in each segment.
+/// The kind of curve fitted in each segment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
-    /// Polynomial in time of degree `degree`.
+    /// A polynomial in time of degree `degree`.
     Polynomial,
-    /// Penalised cubic B-spline (P-spline) with knots every `knot_spacing_days`.
+    /// A penalised cubic B-spline (P-spline) with knots every `knot_spacing_days`.
     Spline,
 }
 
-/// Smoothing parameter of the spline.
+/// How the spline's smoothing parameter λ is set.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(untagged)]
 pub enum Smoothing {
@@ -76,7 +78,7 @@ pub enum Smoothing {
     Auto(AutoSmoothing),
 }
 
-/// The one automatic smoothing choice.
+/// The automatic ways of choosing λ; generalised cross-validation is the only one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum AutoSmoothing {
@@ -84,11 +86,11 @@ pub enum AutoSmoothing {
     Gcv,
 }
 
-/// Robust weight function ψ(u)/u of standardised residuals u.
+/// The robust weight function ψ(u)/u, which weighs each standardised residual u.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum WeightFunction {
-    /// Ordinary least squares; only the sigma rejection acts.
+    /// Ordinary least squares: every weight is 1, and only the sigma rejection acts.
     None,
     /// Huber: weight 1 inside ±c, c/|u| outside.
     Huber,
@@ -96,18 +98,19 @@ pub enum WeightFunction {
     Tukey,
 }
 
-/// Behaviour of the baseline outside the span of a segment's observations.
+/// What the baseline does outside the span of a segment's observations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Extrapolation {
-    /// Held at the value of the first/last observation time.
+    /// The baseline is held at its value at the first or the last observation's time.
     Hold,
-    /// Polynomial continued as fitted; spline continued along its end tangent.
+    /// A polynomial is continued as fitted, a spline along its end tangent.
     Extend,
 }
 
 impl WeightFunction {
-    /// Default tuning constant (95 % efficiency at the normal distribution).
+    /// Returns the default tuning constant (95 % efficiency at the normal distribution);
+    /// infinite for [`WeightFunction::None`], which gives every residual weight 1.
     pub fn default_tuning(self) -> f64 {
         match self {
             WeightFunction::None => f64::INFINITY,
@@ -116,7 +119,7 @@ impl WeightFunction {
         }
     }
 
-    /// Weight of a standardised residual `u` with tuning constant `c`.
+    /// Returns the weight of a standardised residual `u` with tuning constant `c`.
     pub fn weight(self, u: f64, c: f64) -> f64 {
         let a = u.abs();
         match self {
@@ -139,7 +142,8 @@ impl WeightFunction {
         }
     }
 
-    /// Name as written in the configuration and the comments.
+    /// Returns the name the BLV comments give the weight function (the configuration spells
+    /// it in lower case: `none`, `huber`, `tukey`).
     pub fn name(self) -> &'static str {
         match self {
             WeightFunction::None => "none",
@@ -150,12 +154,13 @@ impl WeightFunction {
 }
 
 impl AdoptConfig {
-    /// Tuning constant in effect (configured or the weight function's default).
+    /// Returns the tuning constant in effect: the configured one, or the weight function's
+    /// default.
     pub fn tuning_constant(&self) -> f64 {
         self.tuning.unwrap_or_else(|| self.weight.default_tuning())
     }
 
-    /// Checks every field's range; the error names the field.
+    /// Checks every field's range; an error names the field and what it accepts.
     pub fn validate(&self) -> Result<(), AdoptError> {
         let bad = |field: &'static str, value: f64, expected: &'static str| {
             Err(AdoptError::InvalidConfig {

@@ -9,14 +9,15 @@ use crate::config::{AdoptConfig, Smoothing};
 /// Smallest relative spline penalty actually applied (see `Smoothing::Fixed`).
 const MIN_SMOOTHING: f64 = 1e-6;
 
-/// Normal-distribution consistency factor of the median absolute deviation.
+/// The factor that turns the median absolute deviation into the standard deviation of a
+/// normal distribution.
 const MAD_TO_SIGMA: f64 = 1.482_602_218_505_602;
 
-/// Outcome of the robust fit of one segment's usable observations.
+/// The outcome of the robust fit of one segment's usable observations.
 #[derive(Debug, Clone)]
 pub(crate) struct RobustFit {
     pub coefficients: Vec<f64>,
-    /// Per usable observation: still used (true) or rejected (false).
+    /// For each usable observation, whether it is still used (true) or was rejected (false).
     pub kept: Vec<bool>,
     /// Robust sigma (1.4826 × median |residual|), corrected for the fitted parameters.
     pub robust_sigma: f64,
@@ -181,7 +182,8 @@ fn solve(
     Ok((beta, hat.trace()))
 }
 
-/// Chooses λ by generalised cross-validation on a log grid; returns β, edf, relative λ.
+/// Chooses λ by generalised cross-validation over 10⁻⁴ … 10⁴ in quarter decades; returns β,
+/// the effective number of parameters and the relative λ.
 fn gcv(
     x: &DMatrix<f64>,
     y: &DVector<f64>,
@@ -216,7 +218,7 @@ fn gcv(
     }
 }
 
-/// Median of a non-empty slice.
+/// Returns the median of a non-empty slice.
 pub(crate) fn median(v: &[f64]) -> f64 {
     let mut s = v.to_vec();
     s.sort_by(f64::total_cmp);
@@ -228,7 +230,7 @@ pub(crate) fn median(v: &[f64]) -> f64 {
     }
 }
 
-/// Median of the absolute values (0 for an empty slice).
+/// Returns the median of the absolute values (0 for an empty slice).
 pub(crate) fn median_abs(v: &[f64]) -> f64 {
     if v.is_empty() {
         return 0.0;

@@ -1,6 +1,7 @@
-//! The adopted baseline: a robust fit of a component's observed baselines, one curve per
-//! segment between declared discontinuities, evaluable at any time, as daily values with
-//! IBFV2.00 continuity flags, and described in words for the BLV comments.
+//! The adopted baseline: a robust fit of one component's observed baselines, with one curve
+//! per segment between declared discontinuities. The fit can be evaluated at any time, gives
+//! daily values with the IBFV2.00 continuity flags, and is described in words for the BLV
+//! comments.
 //!
 //! Times are Unix seconds (UTC); [`calendar`] converts from and to day of year.
 
@@ -55,11 +56,11 @@ pub enum AdoptError {
         "no usable observation: {total} given, {flagged} flagged, {other_source} from instruments not selected for the fit"
     )]
     NoUsableObservations {
-        /// Observations given.
+        /// Number of observations given.
         total: usize,
-        /// Of which flagged.
+        /// How many of them were flagged.
         flagged: usize,
-        /// Of which unflagged but from instruments not selected.
+        /// How many unflagged ones came from instruments not selected for the fit.
         other_source: usize,
     },
     /// The least-squares system of a segment could not be solved.
@@ -77,14 +78,15 @@ pub struct Observation {
     pub time: f64,
     /// Observed baseline (the caller's unit, e.g. nT, or minutes of arc for D).
     pub value: f64,
-    /// Set flagged bad by the quality checks or the observer: never fitted.
+    /// Whether the quality checks or the observer flagged the set bad; a flagged observation
+    /// is never fitted.
     pub flagged: bool,
     /// Instrument that made the observation (see [`AdoptConfig::sources`]).
     pub source: String,
 }
 
 impl Observation {
-    /// An unflagged observation at Unix seconds `time`.
+    /// Creates an unflagged observation at Unix seconds `time`.
     pub fn new(time: f64, value: f64, source: impl Into<String>) -> Self {
         Self {
             time,
@@ -94,12 +96,13 @@ impl Observation {
         }
     }
 
-    /// An unflagged observation at a day of year with fraction (1.0 = 1 January 00:00 UTC).
+    /// Creates an unflagged observation at a day of year with fraction (1.0 = 1 January
+    /// 00:00 UTC).
     pub fn at_doy(year: i32, doy: f64, value: f64, source: impl Into<String>) -> Self {
         Self::new(calendar::unix_from_doy(year, doy), value, source)
     }
 
-    /// The same observation, flagged.
+    /// Returns the same observation, flagged.
     pub fn flagged(mut self) -> Self {
         self.flagged = true;
         self
@@ -109,27 +112,30 @@ impl Observation {
 /// A time where the baseline may jump (instrument or pier change); the fit is split there.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Discontinuity {
-    /// Unix seconds UTC; an observation at exactly this time belongs to the later segment.
+    /// When the jump may happen (Unix seconds UTC); an observation at exactly this time
+    /// belongs to the later segment.
     pub time: f64,
-    /// Why, in a few words (goes into the BLV comments).
+    /// Why the baseline may jump there, in a few words for the BLV comments.
     pub reason: String,
 }
 
 /// What the fit did with one observation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Status {
-    /// Entered the final fit.
+    /// The observation entered the final fit.
     Used,
-    /// Usable, but further than `reject_sigma` robust sigmas from the fit.
+    /// The observation was usable but lay further than `reject_sigma` robust sigmas from the
+    /// fit.
     Rejected,
-    /// Flagged in the input: excluded.
+    /// The observation was flagged in the input and left out.
     Flagged,
-    /// From an instrument not listed in [`AdoptConfig::sources`]: excluded.
+    /// The observation came from an instrument not listed in [`AdoptConfig::sources`] and
+    /// was left out.
     OtherSource,
 }
 
 impl Status {
-    /// Lower-case name, as used in CSV/JSON exports and plot classes.
+    /// Returns the lower-case name used in the CSV and JSON exports and the plot's classes.
     pub fn name(self) -> &'static str {
         match self {
             Status::Used => "used",
@@ -145,15 +151,15 @@ impl Status {
 pub struct Residual {
     /// Index of the observation in the input slice.
     pub index: usize,
-    /// Segment the observation falls in.
+    /// Index of the segment the observation falls in.
     pub segment: usize,
-    /// Observation time, Unix seconds.
+    /// Observation time (Unix seconds).
     pub time: f64,
     /// Observed value.
     pub value: f64,
     /// Adopted baseline at that time; `None` if its segment has no fit.
     pub adopted: Option<f64>,
-    /// Observed minus adopted.
+    /// Observed minus adopted; `None` where the adopted value is.
     pub residual: Option<f64>,
     /// What the fit did with it.
     pub status: Status,
@@ -162,7 +168,7 @@ pub struct Residual {
 /// The curve fitted in one segment.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Curve {
-    /// No usable observation in the segment: the baseline is undefined there.
+    /// The segment has no usable observation, so the baseline is undefined there.
     Empty,
     /// A fitted polynomial or spline.
     Fitted(FittedCurve),
@@ -179,7 +185,8 @@ pub struct FittedCurve {
 }
 
 impl FittedCurve {
-    /// Value at `t` (Unix seconds), with the configured behaviour outside the data span.
+    /// Returns the curve's value at `t` (Unix seconds). Outside the span of the fitted
+    /// observations it holds or extends the curve, as configured.
     pub fn value_at(&self, t: f64) -> f64 {
         let c = &self.coefficients;
         match self.extrapolation {
@@ -194,23 +201,23 @@ impl FittedCurve {
         }
     }
 
-    /// Time of the first observation fitted.
+    /// Returns the time of the first observation fitted.
     pub fn first_time(&self) -> f64 {
         self.first
     }
 
-    /// Time of the last observation fitted.
+    /// Returns the time of the last observation fitted.
     pub fn last_time(&self) -> f64 {
         self.last
     }
 
-    /// Short description of the curve, e.g. "degree 1" or "6 knot intervals of 30.0 d".
+    /// Describes the curve in a few words, e.g. "degree 1" or "6 knot intervals of 30.0 d".
     pub fn describe(&self) -> String {
         self.basis.describe()
     }
 }
 
-/// Fit and statistics of one segment.
+/// The fit of one segment and its statistics.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SegmentFit {
     /// Start of the segment (the discontinuity opening it), `None` for the first.
@@ -219,18 +226,18 @@ pub struct SegmentFit {
     pub end: Option<f64>,
     /// The fitted curve.
     pub curve: Curve,
-    /// Observations in the final fit.
+    /// Number of observations in the final fit.
     pub used: usize,
-    /// Usable observations rejected as outliers.
+    /// Number of usable observations rejected as outliers.
     pub rejected: usize,
-    /// Flagged observations excluded.
+    /// Number of flagged observations left out.
     pub flagged: usize,
-    /// Observations from instruments not selected for the fit.
+    /// Number of observations from instruments not selected for the fit.
     pub other_source: usize,
     /// Root mean square of the used observations' residuals (0 if none).
     pub rms: f64,
-    /// Robust sigma of the residuals: 1.4826 × median |residual|, corrected for the fitted parameters
-    /// (0 when there are no more observations than parameters).
+    /// Robust sigma of the residuals: 1.4826 × median |residual|, corrected for the fitted
+    /// parameters (0 when there are no more observations than parameters).
     pub robust_sigma: f64,
     /// Effective number of fitted parameters (degree + 1 for polynomials, the trace of the
     /// hat matrix for splines).
@@ -238,22 +245,23 @@ pub struct SegmentFit {
     /// Polynomial degree actually fitted (lower than configured when there are too few
     /// distinct observation times), `None` for a spline.
     pub degree: Option<u8>,
-    /// Relative spline smoothing λ in effect (chosen by GCV when so configured).
+    /// The relative spline smoothing λ in effect (chosen by GCV when so configured); `None`
+    /// for a polynomial.
     pub smoothing: Option<f64>,
-    /// Reweighting iterations run.
+    /// Number of reweighting iterations run.
     pub iterations: u32,
     /// Whether the reweighting settled before `max_iterations`.
     pub converged: bool,
 }
 
 impl SegmentFit {
-    /// Whether `t` falls in this segment.
+    /// Returns whether `t` falls in this segment.
     pub fn contains(&self, t: f64) -> bool {
         self.start.is_none_or(|s| t >= s) && self.end.is_none_or(|e| t < e)
     }
 }
 
-/// IBFV2.00 continuity flag of an adopted daily value.
+/// The IBFV2.00 continuity flag of an adopted daily value.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Continuity {
     /// `c`: the baseline is continuous through the day.
@@ -263,7 +271,7 @@ pub enum Continuity {
 }
 
 impl Continuity {
-    /// The flag's character in a BLV file.
+    /// Returns the flag's character in a BLV file.
     pub fn as_char(self) -> char {
         match self {
             Continuity::Continuous => 'c',
@@ -280,7 +288,7 @@ pub struct DailyValue {
     /// Adopted value at 12:00 UTC of the day; `None` where the baseline is undefined (a
     /// segment without observations), to be written as missing.
     pub value: Option<f64>,
-    /// Continuity flag.
+    /// Whether a declared discontinuity falls in the day.
     pub continuity: Continuity,
 }
 
@@ -288,7 +296,7 @@ pub struct DailyValue {
 /// residual.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AdoptedBaseline {
-    /// Configuration the fit was made with.
+    /// The configuration the fit was made with.
     pub config: AdoptConfig,
     /// Discontinuities, sorted by time.
     pub discontinuities: Vec<Discontinuity>,
@@ -300,14 +308,16 @@ pub struct AdoptedBaseline {
 
 /// Fits the adopted baseline of one component.
 ///
-/// Flagged observations and those of unselected instruments are excluded; the rest are
+/// Flagged observations and those of unselected instruments are left out. The rest are
 /// fitted per segment by iteratively reweighted least squares, and those beyond
-/// `reject_sigma` robust sigmas are rejected. Fallbacks, all reported in [`SegmentFit`]:
-/// a segment with no usable observation has no curve (daily values `None`); with fewer
+/// `reject_sigma` robust sigmas are rejected.
+///
+/// Where a segment has too few data the fit falls back, and [`SegmentFit`] reports it: a
+/// segment with no usable observation has no curve (its daily values are `None`); with fewer
 /// distinct times than the configured polynomial needs, the degree is lowered (one point
-/// gives a constant); a spline with fewer than three distinct times becomes a constant or
-/// a straight line. An error results only when nothing at all is usable, a value is not
-/// finite, or the configuration is out of range.
+/// gives a constant); a spline with fewer than three distinct times becomes a constant or a
+/// straight line. The fit fails only when nothing at all is usable, a value is not finite, or
+/// the configuration is out of range.
 pub fn fit(
     observations: &[Observation],
     discontinuities: &[Discontinuity],
@@ -508,12 +518,13 @@ fn fit_segment(
 }
 
 impl AdoptedBaseline {
-    /// Index of the segment containing `t`.
+    /// Returns the index of the segment that contains `t`.
     pub fn segment_at(&self, t: f64) -> usize {
         self.discontinuities.partition_point(|d| d.time <= t)
     }
 
-    /// Adopted baseline at Unix seconds `t`; `None` in a segment without observations.
+    /// Returns the adopted baseline at Unix seconds `t`; `None` in a segment without
+    /// observations.
     pub fn value_at(&self, t: f64) -> Option<f64> {
         match &self.segments[self.segment_at(t)].curve {
             Curve::Empty => None,
@@ -521,8 +532,8 @@ impl AdoptedBaseline {
         }
     }
 
-    /// Adopted value of every day of `year` at 12:00 UTC, with the continuity flag `d` on
-    /// days in which a discontinuity falls.
+    /// Returns the adopted value of every day of `year` at 12:00 UTC, with the continuity flag
+    /// `d` on the days in which a discontinuity falls.
     pub fn daily_values(&self, year: i32) -> Vec<DailyValue> {
         let start = calendar::year_start(year);
         (1..=calendar::days_in_year(year))
@@ -545,9 +556,10 @@ impl AdoptedBaseline {
             .collect()
     }
 
-    /// The curve sampled every `step` seconds between `from` and `to`, one polyline per
-    /// segment (so a plot shows the jump at a discontinuity instead of bridging it). Each
-    /// polyline also has a point at the segment's ends inside the range.
+    /// Samples the curve every `step` seconds (daily for a `step` of 0 or less) between `from`
+    /// and `to`, one polyline per segment, so that a plot shows the jump at a discontinuity
+    /// instead of bridging it. Each polyline also has a point at each end of its segment that
+    /// lies inside the range.
     pub fn polylines(&self, from: f64, to: f64, step: f64) -> Vec<Vec<(f64, f64)>> {
         let step = if step > 0.0 { step } else { DAY };
         let mut out = Vec::new();
@@ -573,7 +585,7 @@ impl AdoptedBaseline {
         out
     }
 
-    /// Residuals of the observations rejected as outliers.
+    /// Returns the residuals of the observations rejected as outliers.
     pub fn rejected(&self) -> impl Iterator<Item = &Residual> {
         self.residuals
             .iter()
