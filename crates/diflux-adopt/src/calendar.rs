@@ -8,7 +8,7 @@ use jiff::tz::TimeZone;
 /// Seconds in one day.
 pub const DAY: f64 = 86_400.0;
 
-/// The UTC date of Unix seconds (clamped to jiff's range, years −9999..=9999).
+/// Returns the UTC date of Unix seconds, clamped to jiff's range (years −9999..=9999).
 fn utc_date(t: f64) -> Date {
     let s = (t.floor() as i64).clamp(Timestamp::MIN.as_second(), Timestamp::MAX.as_second());
     TimeZone::UTC

@@ -54,7 +54,7 @@ pub(crate) fn parse_enum<T>(what: &str, s: &str, f: fn(&str) -> Option<T>) -> Re
     f(s).ok_or_else(|| StoreError::Corrupt(format!("{what} {s:?}")))
 }
 
-/// The tilt columns (A, B) of a reading or a result: both or none.
+/// Reads the tilt columns (A, B) of a reading or a result; `None` unless both are set.
 fn tilt_from_row(r: &SqliteRow) -> Result<Option<(f64, f64)>> {
     Ok(
         match (
