@@ -1,12 +1,12 @@
 //! `difluxd check-config`: every problem of every section at once, each with its key and line.
 
-use crate::helpers::{difluxd, failure, root, success};
+use crate::helpers::{difluxd, failure, root, s, scratch, success};
 use std::path::{Path, PathBuf};
 
-/// A scratch directory for one test, with an existing variometer directory in it.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("difluxd-check-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(dir.join("variometer")).unwrap();
+/// An empty directory for one test, with a variometer directory in it.
+fn tmp(name: &str) -> PathBuf {
+    let dir = scratch("check-config", name);
+    std::fs::create_dir(dir.join("variometer")).unwrap();
     dir
 }
 
@@ -45,7 +45,7 @@ fn line_of(text: &str, needle: &str) -> usize {
 /// Runs `check-config` on `file`, expecting failure; returns its problem lines, asserting
 /// that the last line counts them.
 fn problems(file: &Path) -> Vec<String> {
-    let err = failure(&difluxd(&["check-config", file.to_str().unwrap()], None));
+    let err = failure(&difluxd(&["check-config", s(file)], None));
     let mut lines: Vec<String> = err.lines().map(str::to_string).collect();
     let summary = lines.pop().unwrap();
     assert_eq!(
@@ -58,9 +58,9 @@ fn problems(file: &Path) -> Vec<String> {
 
 #[test]
 fn a_usable_file_is_summarised() {
-    let dir = scratch("ok");
+    let dir = tmp("ok");
     let (file, _) = station_file(&dir, &[]);
-    let out = success(&difluxd(&["check-config", file.to_str().unwrap()], None));
+    let out = success(&difluxd(&["check-config", s(&file)], None));
     assert!(
         out.starts_with(&format!("{}: ok\n", file.display())),
         "{out}"
@@ -70,13 +70,12 @@ fn a_usable_file_is_summarised() {
         "{out}"
     );
     assert!(out.contains("devices   configured"), "{out}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 #[cfg(feature = "simulator")]
 fn a_typo_in_each_section_is_reported_with_its_key_and_line() {
-    let dir = scratch("typos");
+    let dir = tmp("typos");
     let (file, text) = station_file(
         &dir,
         &[
@@ -107,13 +106,12 @@ fn a_typo_in_each_section_is_reported_with_its_key_and_line() {
             "want {start} … {end}, got {problem}"
         );
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 #[cfg(feature = "simulator")]
 fn every_bad_value_of_every_section_is_reported_at_once() {
-    let dir = scratch("values");
+    let dir = tmp("values");
     let (file, text) = station_file(
         &dir,
         &[
@@ -161,12 +159,11 @@ fn every_bad_value_of_every_section_is_reported_at_once() {
         "{}",
         found[2]
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn a_toml_syntax_error_is_located() {
-    let dir = scratch("syntax");
+    let dir = tmp("syntax");
     let (file, text) = station_file(&dir, &[("[instrument]\n", "[instrument\n")]);
     let found = problems(&file);
     assert_eq!(found.len(), 1, "{found:#?}");
@@ -176,5 +173,4 @@ fn a_toml_syntax_error_is_located() {
         "{}",
         found[0]
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -19,6 +19,8 @@ mod check;
 pub mod defaults;
 mod sections;
 
+use std::path::Path;
+
 use diflux_schedule::{DisturbancePolicy, MissedRunPolicy, RetryPolicy, Schedule};
 use jiff::SignedDuration;
 use jiff::tz::TimeZone;
@@ -82,6 +84,13 @@ impl Config {
     /// every problem is returned.
     pub fn from_toml(text: &str) -> Result<Config, ConfigError> {
         Config::from_document(&Document::parse(text)?)
+    }
+
+    /// Reads the configuration file at `path` and parses and checks its daemon's own
+    /// sections; every problem is returned, each naming the file.
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let text = diflux_toml::read_file(path)?;
+        Config::from_toml(&text).map_err(|e| e.in_file(path))
     }
 
     /// Parses the daemon's own sections from `document` and checks them; every problem of

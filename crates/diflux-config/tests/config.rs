@@ -441,6 +441,30 @@ fn scalar_files_need_directory_and_cadence() {
 }
 
 #[test]
+fn load_names_the_file() {
+    let dir = std::env::temp_dir().join(format!("diflux-config-load-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let missing = dir.join("nope.toml");
+    let msg = Config::load(&missing).unwrap_err().to_string();
+    assert!(
+        msg.starts_with(&format!("{}: cannot read the file:", missing.display())),
+        "{msg}"
+    );
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, edit("residual_sign = 1", "residual_sign = 2")).unwrap();
+    let msg = Config::load(&bad).unwrap_err().to_string();
+    assert_eq!(
+        msg,
+        format!(
+            "{}: instrument.residual_sign: 2 must be 1 or -1 (the sign of the probe's output, \
+             fixed by its wiring) (line 17, column 17)",
+            bad.display()
+        )
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn path_problems_are_located_and_reported_with_the_values() {
     let dir = std::env::temp_dir().join(format!("diflux-config-test-{}", std::process::id()));
     let text = edit(
