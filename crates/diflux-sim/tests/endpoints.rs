@@ -285,14 +285,32 @@ async fn scalar_stream_lines_parse_and_carry_the_pier_difference() {
     }
 }
 
+/// The day file at `path` once it holds at least `lines` lines (the simulator backfills it
+/// from midnight when it starts, which takes longer on a loaded machine).
+async fn day_file_with(path: &std::path::Path, lines: usize) -> String {
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    loop {
+        let text = std::fs::read_to_string(path).unwrap_or_default();
+        if text.lines().count() >= lines {
+            return text;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "{} has {} lines after 60 s, expected {lines}",
+            path.display(),
+            text.lines().count()
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn iaga_files_are_well_formed_and_match_the_truth() {
     let mut cfg = fast_config();
     cfg.clock.speed = 200.0;
     let (_dir, h) = start("iaga", cfg).await;
-    tokio::time::sleep(Duration::from_millis(300)).await;
     let path = h.devices().variometer_dir.join("sim20261212vsec.sec");
-    let text = std::fs::read_to_string(&path).unwrap();
+    let text = day_file_with(&path, 15 + 8 * 3600 + 31).await;
     let lines: Vec<&str> = text.split_inclusive("\r\n").collect();
     assert!(
         lines.iter().all(|l| l.len() == 72 && l.ends_with("\r\n")),
@@ -377,12 +395,12 @@ async fn a_restart_on_the_same_day_keeps_the_file_monotonic() {
     let mut cfg = fast_config();
     cfg.clock.speed = 200.0;
     let (dir, h) = start("restart", cfg.clone()).await;
-    tokio::time::sleep(Duration::from_millis(200)).await;
+    let path = h.devices().variometer_dir.join("sim20261212vsec.sec");
+    let before = day_file_with(&path, 15 + 8 * 3600).await.lines().count();
     h.shutdown();
     let h = diflux_sim::Simulator::start(cfg, dir.path()).await.unwrap();
-    tokio::time::sleep(Duration::from_millis(200)).await;
-    let text =
-        std::fs::read_to_string(h.devices().variometer_dir.join("sim20261212vsec.sec")).unwrap();
+    // The restarted simulator appends from where the file ends: wait for lines beyond it.
+    let text = day_file_with(&path, before + 10).await;
     assert_eq!(text.matches(" Format ").count(), 1, "one header");
     let times: Vec<&str> = text.lines().skip(15).map(|l| &l[..23]).collect();
     assert!(
