@@ -124,12 +124,13 @@ enum Command {
     ImportMagpy(commands::import_magpy::Args),
 }
 
-/// What `--simulate` says in a build without the simulated instrument.
+/// The message `--simulate` gives in a build without the simulated instrument.
 #[cfg(not(feature = "simulator"))]
 pub const NO_SIMULATOR: &str =
     "this difluxd was built without the simulated instrument (cargo feature `simulator`)";
 
-/// A tokio runtime for the commands that talk to devices (two workers: the machines are small).
+/// Builds the tokio runtime of the commands that talk to devices (two workers: the machines
+/// are small).
 pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
     Ok(tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -182,7 +183,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("difluxd: {e:#}");
+            eprintln!("difluxd: {}", diflux_station::describe(e.as_ref()));
             ExitCode::FAILURE
         }
     }

@@ -1,7 +1,7 @@
 //! `difluxd import-magpy`: manual DI measurements (MagPy's DI text) reduced and stored as the
 //! `manual` instrument, beside the automatic one.
 
-use anyhow::{Result, anyhow, bail};
+use anyhow::{Context, Result, bail};
 use diflux_formats::file_pattern::FilePattern;
 use diflux_formats::magpy::{ImportOptions, MarkFace, ScalarSource, VarioOrientation};
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
@@ -134,7 +134,7 @@ pub fn run(args: &Args) -> Result<()> {
             args.variometer_dir.display()
         );
     }
-    let pattern = FilePattern::parse(&args.pattern).map_err(|e| anyhow!("--pattern: {e}"))?;
+    let pattern = FilePattern::parse(&args.pattern).context("--pattern")?;
     let mut vario = Variometer::new(VariometerConfig {
         dir: args.variometer_dir.clone(),
         pattern,

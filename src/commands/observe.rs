@@ -3,25 +3,27 @@
 
 use crate::settings::{self, Settings};
 use anyhow::{Context, Result, bail};
+use diflux_devices::Devices;
 use diflux_model::angles::{ARCSEC, DEG};
 use diflux_model::{Baseline, Reduction};
 use diflux_sequencer::Note;
 use diflux_station::observation::{Outcome, Run, Station, variometer_source};
-use diflux_station::{Clock, Progress, SystemClock};
+use diflux_station::{Clock, FluxgateProfile, Progress, SystemClock};
 use diflux_store::{Store, Trigger};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-/// What `observe` was asked for.
+/// The options `observe` was given.
 #[derive(Debug, Clone)]
 pub struct Options {
-    /// Use the built-in simulated station and instrument.
+    /// Whether to use the built-in simulated station and instrument.
     pub simulate: bool,
-    /// A configuration file (real instrument, or with `--simulate` a station to simulate).
+    /// The configuration file (of the real instrument, or with `--simulate` of a station to
+    /// simulate).
     pub config: Option<PathBuf>,
-    /// Database file, overriding the configuration's.
+    /// The database file, overriding the configuration's.
     pub db: Option<PathBuf>,
-    /// Simulator clock speed (instrument seconds per real second).
+    /// The simulator's clock speed (instrument seconds per real second).
     #[cfg_attr(not(feature = "simulator"), allow(dead_code))]
     pub speed: f64,
 }
@@ -123,7 +125,7 @@ fn print_result(label: &str, r: &Reduction) {
     }
 }
 
-/// Runs the command.
+/// Runs one observation as `options` ask and prints it.
 pub fn run(options: Options) -> Result<()> {
     let settings = match (&options.config, options.simulate) {
         (Some(path), _) => settings::load_or_fail(path)?,
@@ -147,9 +149,7 @@ async fn open_store(settings: &Settings, db: Option<&Path>) -> Result<Store> {
     let path = db
         .map(Path::to_path_buf)
         .unwrap_or_else(|| settings.config.database.path.clone());
-    let store = Store::open(&path)
-        .await
-        .with_context(|| format!("cannot open the database {}", path.display()))?;
+    let store = Store::open(&path).await?;
     let recovered = store.recover(jiff::Timestamp::now()).await?;
     if !recovered.is_empty() {
         println!(
@@ -162,16 +162,16 @@ async fn open_store(settings: &Settings, db: Option<&Path>) -> Result<Store> {
 }
 
 async fn observe_real(settings: Settings, options: Options) -> Result<()> {
-    let devices_config = settings
-        .devices
-        .clone()
-        .context("the configuration has no [devices] section")?;
-    let devices = diflux_devices::connect(&devices_config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (devices, drivers) = super::connect_devices(&settings)?;
     let store = open_store(&settings, options.db.as_deref()).await?;
-    let variometer = Mutex::new(variometer_source(&settings.config).map_err(anyhow::Error::msg)?);
-    let clock = SystemClock;
-    let outcome = observe_once(&settings, &devices, &store, &variometer, &clock).await?;
-    report(&outcome, &|_| None)
+    let variometer = Mutex::new(variometer_source(&settings.config)?);
+    let instrument = Instrument {
+        devices: &devices,
+        fluxgate: &drivers.fluxgate,
+        clock: &SystemClock,
+    };
+    let outcome = observe_once(&settings, instrument, &store, &variometer).await?;
+    report(outcome, &|_| None)
 }
 
 #[cfg(feature = "simulator")]
@@ -189,12 +189,17 @@ async fn observe_simulated(mut settings: Settings, options: Options) -> Result<(
     )
     .await?;
     let store = open_store(&settings, options.db.as_deref()).await?;
-    let variometer = Mutex::new(variometer_source(&settings.config).map_err(anyhow::Error::msg)?);
+    let variometer = Mutex::new(variometer_source(&settings.config)?);
     sim.wait_for_variometer(&variometer, settings.config.variometer.max_staleness_s)
         .await;
-    let outcome = observe_once(&settings, &sim.devices, &store, &variometer, &sim.clock).await?;
+    let instrument = Instrument {
+        devices: &sim.devices,
+        fluxgate: &sim.fluxgate,
+        clock: &sim.clock,
+    };
+    let outcome = observe_once(&settings, instrument, &store, &variometer).await?;
     let truth = sim.truth();
-    let result = report(&outcome, &|r| against_truth(r, &truth));
+    let result = report(outcome, &|r| against_truth(r, &truth));
     sim.shutdown();
     result
 }
@@ -204,19 +209,26 @@ async fn observe_simulated(_settings: Settings, _options: Options) -> Result<()>
     bail!(crate::NO_SIMULATOR)
 }
 
+/// The instrument an observation runs on: real or simulated.
+struct Instrument<'a, C: Clock> {
+    devices: &'a Devices,
+    fluxgate: &'a FluxgateProfile,
+    clock: &'a C,
+}
+
 async fn observe_once<C: Clock>(
     settings: &Settings,
-    devices: &diflux_devices::Devices,
+    instrument: Instrument<'_, C>,
     store: &Store,
     variometer: &Mutex<diflux_formats::variometer::Variometer>,
-    clock: &C,
 ) -> Result<Outcome> {
     let station = Station {
         config: &settings.config,
-        devices,
+        devices: instrument.devices,
+        fluxgate: instrument.fluxgate,
         store,
         variometer,
-        clock,
+        clock: instrument.clock,
         software_version: env!("CARGO_PKG_VERSION"),
     };
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
@@ -237,7 +249,7 @@ async fn observe_once<C: Clock>(
 
 /// Prints the outcome; `vs_truth` gives a line comparing an exact result with the truth, when
 /// there is one (a simulation).
-fn report(outcome: &Outcome, vs_truth: &dyn Fn(&Reduction) -> Option<String>) -> Result<()> {
+fn report(outcome: Outcome, vs_truth: &dyn Fn(&Reduction) -> Option<String>) -> Result<()> {
     match outcome {
         Outcome::Complete {
             id,
@@ -273,13 +285,15 @@ fn report(outcome: &Outcome, vs_truth: &dyn Fn(&Reduction) -> Option<String>) ->
             }
             Ok(())
         }
-        Outcome::Failed { stage, reason } => bail!("observation failed at {stage}: {reason}"),
-        Outcome::Aborted { reason } => bail!("observation aborted: {reason}"),
+        Outcome::Failed { stage, error } => {
+            Err(error).with_context(|| format!("observation failed at {stage}"))
+        }
+        Outcome::Aborted { reason, .. } => bail!("observation aborted: {reason}"),
     }
 }
 
-/// The exact result `r` against the simulator's truth at its reference time: D, I, F and the
-/// baselines, observed minus true.
+/// Compares the exact result `r` with the simulator's truth at its reference time: D, I, F and
+/// the baselines, observed minus true.
 #[cfg(feature = "simulator")]
 fn against_truth(r: &Reduction, truth: &diflux_sim::Truth) -> Option<String> {
     use diflux_model::angles::wrap_pi;

@@ -14,7 +14,7 @@ pub fn run(path: &Path) -> Result<()> {
     let rt = crate::runtime()?;
     let report = rt
         .block_on(diflux_devices::probe(&devices))
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .with_context(|| format!("cannot probe the devices of {}", path.display()))?;
     print!("{report}");
     let failed: Vec<String> = report.failures().map(|r| r.device.clone()).collect();
     if !failed.is_empty() {

@@ -19,9 +19,7 @@ pub fn run(path: &Path, db: Option<PathBuf>, from: &str, to: &str) -> Result<()>
     let (from, to) = (day(from)?, day(to)? + jiff::SignedDuration::from_hours(24));
     let rt = crate::runtime()?;
     rt.block_on(async move {
-        let store = Store::open(&db)
-            .await
-            .with_context(|| format!("cannot open the database {}", db.display()))?;
+        let store = Store::open(&db).await?;
         let s = diflux_pipeline::reprocess::reprocess(&store, from, to, &settings.config).await?;
         println!(
             "{} set(s): {} new result(s) with {}, {} already current, {} refused",

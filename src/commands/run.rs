@@ -2,16 +2,18 @@
 //! (`Type=notify`, watchdog); SIGTERM ends the current observation safely before it exits.
 
 use crate::settings::{self, Settings};
-use anyhow::{Context, Result};
+use anyhow::Result;
+use diflux_devices::Devices;
 use diflux_station::daemon::{self, Supervisor};
 use diflux_station::observation::{Station, variometer_source};
-use diflux_station::{Clock, Progress, SystemClock};
+use diflux_station::{Clock, FluxgateProfile, Progress, SystemClock};
 use diflux_store::Store;
 use sd_notify::NotifyState;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-/// systemd's notification socket (a no-op without `NOTIFY_SOCKET`).
+/// The supervisor that speaks to systemd's notification socket (a no-op without
+/// `NOTIFY_SOCKET`).
 struct Systemd;
 
 impl Supervisor for Systemd {
@@ -89,18 +91,18 @@ pub fn run(path: &Path, db: Option<PathBuf>, simulate: bool, speed: Option<f64>)
 
 async fn serve<C: Clock>(
     settings: &Settings,
-    devices: &diflux_devices::Devices,
+    devices: &Devices,
+    fluxgate: &FluxgateProfile,
     clock: &C,
     stop: tokio::sync::watch::Receiver<bool>,
 ) -> Result<()> {
     let path = &settings.config.database.path;
-    let store = Store::open(path)
-        .await
-        .with_context(|| format!("cannot open the database {}", path.display()))?;
-    let variometer = Mutex::new(variometer_source(&settings.config).map_err(anyhow::Error::msg)?);
+    let store = Store::open(path).await?;
+    let variometer = Mutex::new(variometer_source(&settings.config)?);
     let station = Station {
         config: &settings.config,
         devices,
+        fluxgate,
         store: &store,
         variometer: &variometer,
         clock,
@@ -113,12 +115,8 @@ async fn serve<C: Clock>(
 }
 
 async fn run_real(settings: Settings, stop: tokio::sync::watch::Receiver<bool>) -> Result<()> {
-    let devices_config = settings
-        .devices
-        .clone()
-        .context("the configuration has no [devices] section")?;
-    let devices = diflux_devices::connect(&devices_config).map_err(|e| anyhow::anyhow!("{e}"))?;
-    serve(&settings, &devices, &SystemClock, stop).await
+    let (devices, drivers) = super::connect_devices(&settings)?;
+    serve(&settings, &devices, &drivers.fluxgate, &SystemClock, stop).await
 }
 
 #[cfg(feature = "simulator")]
@@ -133,7 +131,7 @@ async fn run_simulated(
         speed,
     )
     .await?;
-    let result = serve(&settings, &sim.devices, &sim.clock, stop).await;
+    let result = serve(&settings, &sim.devices, &sim.fluxgate, &sim.clock, stop).await;
     sim.shutdown();
     result
 }

@@ -1,7 +1,8 @@
 //! `difluxd status`: the daemon's state, the last observation and the next scheduled one.
 
 use crate::settings;
-use anyhow::{Context, Result};
+use anyhow::Result;
+use diflux_station::StationError;
 use diflux_store::Store;
 use jiff::{SignedDuration, Timestamp};
 use std::path::{Path, PathBuf};
@@ -12,9 +13,7 @@ pub fn run(path: &Path, db: Option<PathBuf>) -> Result<()> {
     let db = db.unwrap_or_else(|| settings.config.database.path.clone());
     let rt = crate::runtime()?;
     rt.block_on(async move {
-        let store = Store::open_read_only(&db)
-            .await
-            .with_context(|| format!("cannot open the database {}", db.display()))?;
+        let store = Store::open_read_only(&db).await?;
         let now = Timestamp::now();
         match store.daemon_state().await? {
             Some(s) if s.is_alive(now, SignedDuration::from_secs(90)) => {
@@ -50,10 +49,7 @@ pub fn run(path: &Path, db: Option<PathBuf>) -> Result<()> {
                 r.observation_id
             );
         }
-        let schedule = settings
-            .config
-            .schedule()
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let schedule = settings.config.schedule().map_err(StationError::Schedule)?;
         match schedule.next_after(now) {
             Some(t) => println!(
                 "next       {} ({} local)",

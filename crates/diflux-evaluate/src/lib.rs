@@ -283,15 +283,6 @@ pub struct RunOptions {
     pub via: ModbusVia,
     /// Directory under which each night's simulator gets its own directory.
     pub dir: PathBuf,
-    /// Settle time after each move to a D or I position (instrument seconds).
-    pub settle_s: f64,
-    /// Settle time after each mark-scan move (instrument seconds).
-    pub mark_settle_s: f64,
-    /// Fluxgate samples averaged per reading.
-    pub fluxgate_samples: u16,
-    /// Time between the inclinometer readings throughout each fluxgate reading (instrument
-    /// seconds).
-    pub inclinometer_interval_s: f64,
     /// Turn across the null for the scale readings after D1 and I1 (radians; 0 for none).
     pub scale_offset: f64,
     /// Slew speed of both axes (°/s), with the acceleration that reaches it in 2 s; `None`
@@ -307,19 +298,15 @@ pub struct RunOptions {
 }
 
 impl RunOptions {
-    /// The built-in simulated station's observation settings (`config/simulated.toml`: settle
-    /// times at the positions and the mark, averaging at the simulated fluxgate's 10 samples/s,
-    /// scale offset), over RTU.
+    /// Returns the built-in simulated station's options (`config/simulated.toml`: its scale
+    /// offset), over RTU. Its settle times and fluxgate averaging reach each night as the
+    /// station's own [`RunSettings`], made from the same configuration.
     pub fn new(speed: f64, dir: &Path) -> Self {
         let station = diflux_config::Config::simulated();
         Self {
             speed,
             via: ModbusVia::Rtu,
             dir: dir.to_path_buf(),
-            settle_s: station.instrument.settle_time_s,
-            mark_settle_s: station.mark.settle_time_s,
-            fluxgate_samples: (station.plan.fluxgate_average_s * 10.0).round() as u16,
-            inclinometer_interval_s: station.instrument.inclinometer_interval_s,
             scale_offset: station.plan.scale_offset_arcmin * ARCMIN,
             slew_deg_s: None,
             near_zero_order: Order::Halves,
@@ -481,8 +468,9 @@ async fn run_once(
     let devices = &sim.devices;
     let truth = sim.truth();
     let clock = &sim.clock;
+    let station = diflux_config::Config::simulated();
     let expected = expected_mark(&cfg);
-    let mut mark = mark_plan(&diflux_config::Config::simulated().mark, expected);
+    let mut mark = mark_plan(&station.mark, expected);
     mark.azimuth = truth.mark_azimuth();
     let mut plan = Plan::with_mark(mark);
     plan.park = park_pose(expected);
@@ -513,18 +501,11 @@ async fn run_once(
         intensity: field.intensity,
     };
     let (_tx, rx) = tokio::sync::watch::channel(false);
-    let settings = RunSettings {
-        settle_s: options.settle_s,
-        mark_settle_s: options.mark_settle_s,
-        inclinometer_interval_s: options.inclinometer_interval_s,
-        fluxgate_samples: options.fluxgate_samples,
-        residual_sign: 1.0,
-    };
     let outcome = run_sequence(
         Sequencer::new(plan, prediction),
         devices,
         clock,
-        settings,
+        RunSettings::from_config(&station, &sim.fluxgate),
         rx,
         |_| {},
     )

@@ -1,92 +1,97 @@
-//! One observation, start to finish: pre-checks, prediction, the sequence on the instrument,
-//! reduction with the station's data, and one transaction in the store. Whatever happens, the
-//! store ends with either the whole observation or an explicit failed or aborted record.
+//! One observation, start to finish: it is planned (pre-checks, prediction, positions), run
+//! (the sequence on the instrument, F for every reading, the reduction) and persisted (one
+//! transaction in the store). Whatever happens, the store ends with either the whole
+//! observation or an explicit failed or aborted record, written from one place.
 
 use crate::clock::Clock;
-use crate::runner::{Progress, RunSettings, axis_travel, run_sequence};
+use crate::error::{ObservationError, Stage, StationError, describe};
+use crate::planning::{Failure, Prepared};
+use crate::runner::{Progress, RunSettings, run_sequence};
 use crate::scalar::ScalarFiles;
-use diflux_config::{Config, PositionOrder, ScalarSource};
+use diflux_config::{Config, ScalarSource};
 use diflux_devices::Devices;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig, unix_seconds};
-use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_tau};
-use diflux_model::{Field, Position};
-use diflux_pipeline::quality::EarlierSet;
-use diflux_pipeline::{self as pipeline, ReducedSet, reduce_settings, timestamp};
-use diflux_sequencer::{
-    MarkPlan, Observation, Order, Plan, Prediction, SequenceError, Sequencer, Strategy, Travel,
-};
+use diflux_pipeline::{self as pipeline, ReducedSet, timestamp};
+use diflux_protocol::fluxgate::FluxgateProfile;
+use diflux_sequencer::{Observation, Prediction, SequenceError, Sequencer};
 use diflux_store::{self as store, Store};
 use jiff::Timestamp;
-use std::f64::consts::PI;
 use std::sync::Mutex;
 use tokio::sync::watch;
 
-/// Everything an observation needs from the station.
+pub use crate::planning::{ExpectedMark, mark_plan, park_pose};
+
+/// The station's parts that an observation uses.
 pub struct Station<'a, C: Clock> {
     /// The configuration it runs with.
     pub config: &'a Config,
-    /// The instrument.
+    /// The instrument's devices.
     pub devices: &'a Devices,
-    /// The database.
+    /// The profile of the fluxgate electronics, whose sample rate turns
+    /// `plan.fluxgate_average_s` into a sample count.
+    pub fluxgate: &'a FluxgateProfile,
+    /// The database the observations are stored in.
     pub store: &'a Store,
-    /// The variometer files.
+    /// The variometer's daily files.
     pub variometer: &'a Mutex<Variometer>,
-    /// Instrument time.
+    /// The clock the instrument runs on.
     pub clock: &'a C,
-    /// Recorded with every observation.
+    /// The software version recorded with every observation.
     pub software_version: &'a str,
 }
 
-/// Why the observation runs.
+/// The reason an observation runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Run {
-    /// Schedule, retry, manual...
+    /// What started it: the schedule, a retry, an operator.
     pub trigger: store::Trigger,
-    /// The scheduled run it serves.
+    /// The scheduled time it serves, if any.
     pub scheduled_at: Option<Timestamp>,
-    /// 1 for the first attempt.
+    /// Which attempt at that time it is, 1 for the first.
     pub attempt: u32,
 }
 
 /// How an observation ended.
 #[derive(Debug)]
 pub enum Outcome {
-    /// Stored complete.
+    /// The observation was stored complete.
     Complete {
-        /// Its id.
+        /// Its id in the store.
         id: store::ObservationId,
         /// Its sets and their reductions.
         sets: Vec<ReducedSet>,
-        /// Instrument time (s).
+        /// The instrument time it took (s).
         instrument_time_s: f64,
-        /// Motor moves.
+        /// How many moves the motors made.
         moves: usize,
         /// Where the field was predicted.
         prediction: Prediction,
     },
-    /// Refused before the instrument moved, or failed during the run; recorded as an attempt.
+    /// The observation was refused before the instrument moved, or failed during the run; it
+    /// is recorded as a failed attempt.
     Failed {
-        /// Where: `pre-check`, `config`, `sequence`, `scalar`...
-        stage: String,
-        /// Why.
-        reason: String,
+        /// Where it failed.
+        stage: Stage,
+        /// Why it failed.
+        error: ObservationError,
     },
-    /// Stopped on request (shutdown); recorded as aborted.
+    /// The observation was stopped on request (shutdown) and is recorded as aborted.
     Aborted {
-        /// Why.
+        /// Where it was stopped.
+        stage: Stage,
+        /// Why it was stopped.
         reason: String,
     },
 }
 
-/// A station failure that is not the observation's: the database itself.
+/// A result whose only error is the database's: whatever else happens to an observation is
+/// its outcome.
 pub type StoreResult<T> = Result<T, store::StoreError>;
 
-/// The variometer source a configuration describes.
-pub fn variometer_source(config: &Config) -> Result<Variometer, String> {
+/// Returns the variometer source a configuration describes.
+pub fn variometer_source(config: &Config) -> Result<Variometer, StationError> {
     let v = &config.variometer;
-    let pattern = v
-        .pattern()
-        .map_err(|e| format!("variometer.file_pattern: {e}"))?;
+    let pattern = v.pattern().map_err(StationError::VariometerPattern)?;
     Ok(Variometer::new(VariometerConfig {
         dir: v.directory.clone(),
         pattern,
@@ -96,277 +101,44 @@ pub fn variometer_source(config: &Config) -> Result<Variometer, String> {
     }))
 }
 
-/// Raw circle readings where the mark is expected tonight (radians).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ExpectedMark {
-    /// Upright face.
-    pub upright: f64,
-    /// Inverted face, when known; otherwise the upright reading + 180° is used.
-    pub inverted: Option<f64>,
+/// An observation measured and reduced, ready to be stored.
+struct Reduced {
+    completed: store::CompletedObservation,
+    sets: Vec<ReducedSet>,
+    instrument_time_s: f64,
+    moves: usize,
+    prediction: Prediction,
 }
 
-/// Where the instrument parks (raw circle φ, β): the line of sight up, in the azimuth where
-/// the upright mark is expected, so that the next observation starts a quarter turn of β
-/// away from its first mark-scan stop.
-pub fn park_pose(expected: ExpectedMark) -> (f64, f64) {
-    (wrap_tau(expected.upright), PI / 2.0)
+/// How a begun observation ended, before anything about its end is stored.
+enum Ended {
+    Reduced(Reduced),
+    Failed(Failure),
+    Aborted { stage: Stage, reason: String },
 }
 
-/// The mark plan of a `[mark]` configuration: the fine scan around the expected readings,
-/// the wide scan as the fallback.
-pub fn mark_plan(mark: &diflux_config::Mark, expected: ExpectedMark) -> MarkPlan {
-    MarkPlan {
-        azimuth: mark.azimuth_deg * DEG,
-        expected_circle: expected.upright,
-        expected_inverted: expected.inverted,
-        fine_half_width: 0.5 * mark.fine_scan_width_arcmin * ARCMIN,
-        fine_steps: mark.fine_scan_steps as usize,
-        half_width: 0.5 * mark.scan_width_arcmin * ARCMIN,
-        steps: mark.scan_steps as usize,
-        // Detector levels are fractions of full scale.
-        min_signal: 0.05,
-    }
+/// What the store is to record of an observation.
+enum Record {
+    /// The observation was refused before it began, which is recorded as an attempt.
+    Refused(Failure),
+    /// The observation began as `id` and ended so.
+    Ended(store::ObservationId, Ended),
 }
 
 impl<C: Clock> Station<'_, C> {
-    fn now(&self) -> Timestamp {
+    pub(crate) fn now(&self) -> Timestamp {
         timestamp(self.clock.now())
     }
 
-    fn variometer_at(&self, t: f64) -> Option<[f64; 3]> {
+    pub(crate) fn variometer_at(&self, t: f64) -> Option<[f64; 3]> {
         let mut v = self.variometer.lock().unwrap_or_else(|p| p.into_inner());
         v.vector_at(timestamp(t)).ok().map(|x| x.vector)
     }
 
-    async fn fail(&self, stage: &str, reason: String, run: &Run) -> StoreResult<Outcome> {
-        tracing::error!(stage, "{reason}");
-        self.store
-            .record_attempt(&store::Attempt {
-                scheduled_at: run.scheduled_at,
-                at: self.now(),
-                outcome: store::Outcome::Failed,
-                stage: stage.into(),
-                reason: reason.clone(),
-                observation_id: None,
-            })
-            .await?;
-        Ok(Outcome::Failed {
-            stage: stage.into(),
-            reason,
-        })
-    }
-
-    /// Devices answer, the instrument is level enough, the variometer record (and the scalar
-    /// files, when F comes from them) are fresh.
-    async fn pre_check(&self, scalar: Option<&mut ScalarFiles>) -> Result<(), String> {
-        let now = self.now();
-        let staleness = self.config.variometer.max_staleness_s;
-        let latest = {
-            let mut v = self.variometer.lock().unwrap_or_else(|p| p.into_inner());
-            v.latest_sample(now, 2)
-                .map_err(|e| format!("variometer: {e}"))?
-        };
-        match latest {
-            None => {
-                return Err(format!(
-                    "variometer: no data in {} for today or yesterday",
-                    self.config.variometer.directory.display()
-                ));
-            }
-            Some(t) if (now - t).as_secs_f64() > staleness => {
-                return Err(format!(
-                    "variometer: newest sample at {t} is {:.0} s old (limit {staleness} s)",
-                    (now - t).as_secs_f64()
-                ));
-            }
-            Some(_) => {}
-        }
-        if let Some(files) = scalar {
-            files.check_fresh(now)?;
-        }
-        let report = diflux_devices::probe_devices(self.devices).await;
-        if !report.ok() {
-            let failed: Vec<String> = report.failures().map(|r| r.device.clone()).collect();
-            return Err(format!(
-                "devices not answering or reporting faults: {}\n{report}",
-                failed.join(", ")
-            ));
-        }
-        let tilt = self
-            .devices
-            .inclinometer
-            .read()
-            .await
-            .map_err(|e| e.to_string())?;
-        let limit = self.config.instrument.max_tilt_arcsec * ARCSEC;
-        if tilt.along.abs() > limit || tilt.across.abs() > limit {
-            return Err(format!(
-                "tilt {:.0}″ along, {:.0}″ across exceeds {:.0}″: level the instrument",
-                tilt.along / ARCSEC,
-                tilt.across / ARCSEC,
-                limit / ARCSEC
-            ));
-        }
-        Ok(())
-    }
-
-    /// The newest F of the configured scalar source at the DI pier, for pointing the first
-    /// night; `None` when the source has none yet.
-    fn f_guess(&self, scalar: Option<&mut ScalarFiles>) -> Option<f64> {
-        let now = self.now();
-        let f = match self.config.scalar.source {
-            ScalarSource::Device => self
-                .devices
-                .scalar
-                .as_ref()
-                .and_then(|s| s.latest())
-                .map(|r| r.field_nt),
-            ScalarSource::Files => scalar.and_then(|files| files.latest_f(now).ok().flatten()),
-            ScalarSource::Variometer => {
-                let mut v = self.variometer.lock().unwrap_or_else(|p| p.into_inner());
-                v.latest_element('F', now, 2).ok().flatten()
-            }
-        };
-        f.map(|f| f + self.config.pier.delta_f_nt)
-    }
-
-    /// The field expected now: last good baseline plus the variometer, else the first night
-    /// (F from the scalar source, else a mid-latitude 50 000 nT: F only turns residuals into
-    /// angle corrections, and a few percent off makes those a few percent off).
-    async fn prediction(
-        &self,
-        scalar: Option<&mut ScalarFiles>,
-    ) -> StoreResult<(Prediction, store::PlanBasis, Vec<EarlierSet>)> {
-        let now = self.clock.now();
-        let recent = self.recent_sets().await?;
-        if let (Some(last), Some(var)) = (recent.last(), self.variometer_at(now)) {
-            let field = Field::from_vector(&last.baseline.field_vector(var));
-            return Ok((
-                Prediction {
-                    declination: field.declination,
-                    inclination: field.inclination,
-                    intensity: field.intensity,
-                },
-                store::PlanBasis::LastBaseline,
-                recent,
-            ));
-        }
-        let first = &self.config.plan.first_night;
-        let inclination = first.inclination_deg * DEG;
-        Ok((
-            Prediction {
-                declination: first.declination_deg * DEG,
-                inclination,
-                intensity: self.f_guess(scalar).unwrap_or(50_000.0),
-            },
-            store::PlanBasis::Configured,
-            recent,
-        ))
-    }
-
-    /// The fluxgate scale value this observation can reduce with instead of measuring it:
-    /// with `plan.scale_interval_days`, the median of what the recent sets measured in that
-    /// many days; `None` when scale readings are due.
-    fn known_scale(&self, recent: &[EarlierSet]) -> Option<pipeline::RecentScale> {
-        let plan = &self.config.plan;
-        if plan.scale_interval_days <= 0.0 || plan.scale_offset_arcmin == 0.0 {
-            return None;
-        }
-        let known = pipeline::recent_scale(recent, self.clock.now(), plan.scale_interval_days);
-        match known {
-            Some(k) => tracing::info!(
-                "no scale readings: fluxgate scale value {:.5}, the median of {} set(s) of the last {} days",
-                k.value,
-                k.sets,
-                plan.scale_interval_days
-            ),
-            None => tracing::info!(
-                "scale readings due: no set of the last {} days measured the fluxgate scale value",
-                plan.scale_interval_days
-            ),
-        }
-        known
-    }
-
-    async fn recent_sets(&self) -> StoreResult<Vec<EarlierSet>> {
-        pipeline::recent_sets(self.store, self.now()).await
-    }
-
-    /// Where the line of sight met the mark last time, upright and (when stored) inverted,
-    /// else the configured upright value.
-    async fn expected_mark_circle(&self) -> StoreResult<Option<ExpectedMark>> {
-        if let Some(last) = self.store.last_good_result().await?
-            && let Some(set) = self.store.sets(last.observation_id).await?.first()
-            && let Some(up) = set.readings.iter().find(|r| r.position == "MarkUp")
-        {
-            let down = set
-                .readings
-                .iter()
-                .find(|r| r.position == "MarkDown")
-                .map(|r| r.phi_rad)
-                .filter(|phi| phi.is_finite());
-            return Ok(Some(ExpectedMark {
-                upright: up.phi_rad,
-                inverted: down,
-            }));
-        }
-        Ok(self.config.mark.expected_circle_deg.map(|d| ExpectedMark {
-            upright: d * DEG,
-            inverted: None,
-        }))
-    }
-
-    fn plan(&self, expected: ExpectedMark, travel: Travel) -> Plan {
-        let c = self.config;
-        Plan {
-            sets: c.plan.sets_per_observation as usize,
-            readings_per_position: c.plan.readings_per_position as usize,
-            linear_range_nt: c.instrument.fluxgate_linear_range_nt,
-            max_repoints: 3,
-            scale_offset: c.plan.scale_offset_arcmin * ARCMIN,
-            strategy: Strategy::NearZero,
-            order: match c.plan.order {
-                PositionOrder::Halves => Order::Halves,
-                PositionOrder::OneTour => Order::OneTour,
-            },
-            mark: mark_plan(&c.mark, expected),
-            park: park_pose(expected),
-            travel,
-        }
-    }
-
-    fn stored_plan(
-        &self,
-        plan: &Plan,
-        prediction: &Prediction,
-        basis: store::PlanBasis,
-    ) -> store::Plan {
-        let mut positions = Vec::new();
-        for set in 0..plan.sets {
-            for p in Position::ALL {
-                let (phi, beta) = p.nominal(prediction.declination, prediction.inclination);
-                positions.push(store::PlannedPosition {
-                    set_index: set as u32,
-                    position: p.to_string(),
-                    phi_rad: wrap_tau(phi),
-                    beta_rad: beta,
-                });
-            }
-        }
-        store::Plan {
-            basis,
-            predicted_d_rad: prediction.declination,
-            predicted_i_rad: prediction.inclination,
-            sets: plan.sets as u32,
-            readings_per_position: plan.readings_per_position as u32,
-            positions,
-        }
-    }
-
     /// Waits until the scalar files hold F at or after the last reading of `observation`, for as
     /// long as it may still arrive (`scalar.max_staleness_s` after that reading): the file of
-    /// the current day is written with a delay, one-minute files by up to a minute. False
-    /// when a stop was requested meanwhile.
+    /// the current day is written with a delay, one-minute files by up to a minute. Returns
+    /// false when a stop was requested meanwhile.
     async fn await_scalar(
         &self,
         files: &mut ScalarFiles,
@@ -407,125 +179,86 @@ impl<C: Clock> Station<'_, C> {
         }
     }
 
-    /// Runs one observation. Errors are only the database's; everything else is an outcome.
+    /// Runs one observation and stores it, or the reason it failed or was stopped. Errors
+    /// are only the database's; everything else is an outcome.
     pub async fn observe(
         &self,
         run: Run,
         stop: watch::Receiver<bool>,
         progress: impl FnMut(Progress),
     ) -> StoreResult<Outcome> {
-        let mut scalar_files = match ScalarFiles::from_config(self.config) {
-            Ok(files) => files,
-            Err(reason) => return self.fail("config", reason, &run).await,
+        let record = match self.prepare().await? {
+            Err(refusal) => Record::Refused(refusal),
+            Ok(prepared) => {
+                let id = self
+                    .store
+                    .begin_observation(&self.new_observation(&run))
+                    .await?;
+                Record::Ended(id, self.carry_out(prepared, stop, progress).await)
+            }
         };
-        if let Err(reason) = self.pre_check(scalar_files.as_mut()).await {
-            return self.fail("pre-check", reason, &run).await;
+        self.persist(&run, record).await
+    }
+
+    /// Returns the observation's row as it begins.
+    fn new_observation(&self, run: &Run) -> store::NewObservation {
+        store::NewObservation {
+            scheduled_at: run.scheduled_at,
+            trigger: run.trigger,
+            attempt: run.attempt,
+            started_at: self.now(),
+            station: self.config.station.iaga_code.clone(),
+            config_text: self.config.source_text().to_string(),
+            software_version: self.software_version.to_string(),
         }
-        let travel = match axis_travel(self.devices).await {
-            Ok(travel) => travel,
-            Err(e) => return self.fail("pre-check", e.to_string(), &run).await,
-        };
-        let (prediction, basis, recent) = self.prediction(scalar_files.as_mut()).await?;
-        let Some(expected_mark) = self.expected_mark_circle().await? else {
-            return self
-                .fail(
-                    "config",
-                    "mark.expected_circle_deg is needed for the first observation".into(),
-                    &run,
-                )
-                .await;
-        };
-        let mut plan = self.plan(expected_mark, travel);
-        let mut reduce_settings = reduce_settings(self.config);
-        if let Some(known) = self.known_scale(&recent) {
-            plan.scale_offset = 0.0;
-            reduce_settings.fluxgate_scale = known.value;
-        }
-        let stored_plan = self.stored_plan(&plan, &prediction, basis);
-        let id = self
-            .store
-            .begin_observation(&store::NewObservation {
-                scheduled_at: run.scheduled_at,
-                trigger: run.trigger,
-                attempt: run.attempt,
-                started_at: self.now(),
-                station: self.config.station.iaga_code.clone(),
-                config_text: self.config.source_text().to_string(),
-                software_version: self.software_version.to_string(),
-            })
-            .await?;
-        let sample_rate_hz = 10.0;
-        let settings = RunSettings {
-            settle_s: self.config.instrument.settle_time_s,
-            mark_settle_s: self.config.mark.settle_time_s,
-            inclinometer_interval_s: self.config.instrument.inclinometer_interval_s,
-            residual_sign: self.config.instrument.residual_sign as f64,
-            fluxgate_samples: (self.config.plan.fluxgate_average_s * sample_rate_hz)
-                .round()
-                .clamp(1.0, 1000.0) as u16,
-        };
-        let stop_after_sequence = stop.clone();
+    }
+
+    /// Runs the planned sequence on the instrument, gives every reading its F and reduces the
+    /// sets. Nothing is stored here.
+    async fn carry_out(
+        &self,
+        prepared: Prepared,
+        stop: watch::Receiver<bool>,
+        progress: impl FnMut(Progress),
+    ) -> Ended {
+        let Prepared {
+            plan,
+            prediction,
+            stored_plan,
+            reduce_settings,
+            recent,
+            mut scalar_files,
+        } = prepared;
         let outcome = run_sequence(
             Sequencer::new(plan, prediction),
             self.devices,
             self.clock,
-            settings,
-            stop,
+            RunSettings::from_config(self.config, self.fluxgate),
+            stop.clone(),
             progress,
         )
         .await;
-        if let Some(error) = outcome.error {
-            let reason = error.to_string();
-            return match error {
-                SequenceError::Stopped(r) if r.starts_with("shutdown") => {
-                    self.store
-                        .abort_observation(id, self.now(), "sequence", &reason)
-                        .await?;
-                    Ok(Outcome::Aborted { reason })
-                }
-                _ => {
-                    self.store
-                        .fail_observation(id, self.now(), "sequence", &reason)
-                        .await?;
-                    Ok(Outcome::Failed {
-                        stage: "sequence".into(),
-                        reason,
-                    })
-                }
-            };
+        match outcome.error {
+            Some(SequenceError::Stopped(reason)) if reason.starts_with("shutdown") => {
+                return Ended::Aborted {
+                    stage: Stage::Sequence,
+                    reason,
+                };
+            }
+            Some(error) => {
+                return Ended::Failed(Failure::at(
+                    Stage::Sequence,
+                    ObservationError::Sequence(error),
+                ));
+            }
+            None => {}
         }
         let mut observation = outcome.observation;
-        if let Some(files) = scalar_files.as_mut() {
-            if !self
-                .await_scalar(files, &observation, stop_after_sequence)
-                .await
-            {
-                let reason = "shutdown requested while waiting for the scalar files".to_string();
-                self.store
-                    .abort_observation(id, self.now(), "scalar", &reason)
-                    .await?;
-                return Ok(Outcome::Aborted { reason });
-            }
-            // Every reading needs its F: a set reduced with some of them missing would store a
-            // baseline the station's own record does not support.
-            if let Err(reason) = pipeline::scalar_from(&mut observation, &mut |t| files.f_at(t)) {
-                tracing::error!(stage = "scalar", "{reason}");
-                self.store
-                    .fail_observation(id, self.now(), "scalar", &reason)
-                    .await?;
-                return Ok(Outcome::Failed {
-                    stage: "scalar".into(),
-                    reason,
-                });
-            }
-        }
-        if self.config.scalar.source == ScalarSource::Variometer {
-            let mut v = self.variometer.lock().unwrap_or_else(|p| p.into_inner());
-            for set in &mut observation.sets {
-                for r in &mut set.readings {
-                    r.measurement.scalar_nt = v.element_at('F', timestamp(r.measurement.time)).ok();
-                }
-            }
+        if let Err(ended) = self
+            .attach_scalar(&mut observation, scalar_files.as_mut(), stop)
+            .await
+        {
+            return ended;
         }
         let sets = pipeline::reduce_observation(
             &observation,
@@ -541,27 +274,115 @@ impl<C: Clock> Station<'_, C> {
             self.now(),
             outcome.instrument_time_s,
         );
-        self.store.finish_observation(id, &completed).await?;
-        if let Some(e) = sets.iter().find_map(|s| s.exact.as_ref().err()) {
-            self.store
-                .record_attempt(&store::Attempt {
-                    scheduled_at: run.scheduled_at,
-                    at: self.now(),
-                    outcome: store::Outcome::Failed,
-                    stage: "reduction".into(),
-                    reason: format!(
-                        "a set could not be reduced (raw readings kept for reprocess): {e}"
-                    ),
-                    observation_id: Some(id),
-                })
-                .await?;
-        }
-        Ok(Outcome::Complete {
-            id,
+        Ended::Reduced(Reduced {
+            completed,
             sets,
             instrument_time_s: outcome.instrument_time_s,
             moves: observation.moves,
             prediction,
         })
+    }
+
+    /// Gives every reading the F it is reduced with, when that comes from the scalar files
+    /// (once they have caught up with the last reading) or from the variometer's F column; a
+    /// scalar magnetometer device gave its F with each reading already.
+    async fn attach_scalar(
+        &self,
+        observation: &mut Observation,
+        scalar_files: Option<&mut ScalarFiles>,
+        stop: watch::Receiver<bool>,
+    ) -> Result<(), Ended> {
+        if let Some(files) = scalar_files {
+            if !self.await_scalar(files, observation, stop).await {
+                return Err(Ended::Aborted {
+                    stage: Stage::Scalar,
+                    reason: "shutdown requested while waiting for the scalar files".into(),
+                });
+            }
+            // Every reading needs its F: a set reduced with some of them missing would store a
+            // baseline the station's own record does not support.
+            pipeline::scalar_from(observation, &mut |t| {
+                files.f_at(t).map_err(|e| describe(&e))
+            })
+            .map_err(|reason| {
+                Ended::Failed(Failure::at(
+                    Stage::Scalar,
+                    ObservationError::MissingScalar(reason),
+                ))
+            })?;
+        }
+        if self.config.scalar.source == ScalarSource::Variometer {
+            let mut v = self.variometer.lock().unwrap_or_else(|p| p.into_inner());
+            for set in &mut observation.sets {
+                for r in &mut set.readings {
+                    r.measurement.scalar_nt = v.element_at('F', timestamp(r.measurement.time)).ok();
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Stores how the observation ended, the one place that does, and returns its outcome.
+    /// A failure is not logged here: the caller reports the outcome (the daemon with its
+    /// retry, `observe` as its error), and the operator reads it once.
+    async fn persist(&self, run: &Run, record: Record) -> StoreResult<Outcome> {
+        match record {
+            Record::Refused(Failure { stage, error }) => {
+                let reason = describe(&error);
+                let attempt = self.failed_attempt(run, stage, reason, None);
+                self.store.record_attempt(&attempt).await?;
+                Ok(Outcome::Failed { stage, error })
+            }
+            Record::Ended(id, Ended::Failed(Failure { stage, error })) => {
+                let reason = describe(&error);
+                self.store
+                    .fail_observation(id, self.now(), stage.as_str(), &reason)
+                    .await?;
+                Ok(Outcome::Failed { stage, error })
+            }
+            Record::Ended(id, Ended::Aborted { stage, reason }) => {
+                self.store
+                    .abort_observation(id, self.now(), stage.as_str(), &reason)
+                    .await?;
+                Ok(Outcome::Aborted { stage, reason })
+            }
+            Record::Ended(id, Ended::Reduced(reduced)) => {
+                self.store
+                    .finish_observation(id, &reduced.completed)
+                    .await?;
+                if let Some(e) = reduced.sets.iter().find_map(|s| s.exact.as_ref().err()) {
+                    let reason = format!(
+                        "a set could not be reduced (raw readings kept for reprocess): {e}"
+                    );
+                    let attempt = self.failed_attempt(run, Stage::Reduction, reason, Some(id));
+                    self.store.record_attempt(&attempt).await?;
+                }
+                Ok(Outcome::Complete {
+                    id,
+                    sets: reduced.sets,
+                    instrument_time_s: reduced.instrument_time_s,
+                    moves: reduced.moves,
+                    prediction: reduced.prediction,
+                })
+            }
+        }
+    }
+
+    /// Returns a failed attempt at `run`, dated now.
+    fn failed_attempt(
+        &self,
+        run: &Run,
+        stage: Stage,
+        reason: String,
+        observation_id: Option<store::ObservationId>,
+    ) -> store::Attempt {
+        store::Attempt {
+            scheduled_at: run.scheduled_at,
+            at: self.now(),
+            outcome: store::Outcome::Failed,
+            stage: stage.as_str().into(),
+            reason,
+            observation_id,
+        }
     }
 }

@@ -1,30 +1,48 @@
-//! Carries out a [`Sequencer`]'s actions on the devices. Any device failure stops the sequence,
-//! which parks the instrument (best effort) and reports what was measured so far.
+//! The runner carries out a [`Sequencer`]'s actions on the devices. Any device failure stops
+//! the sequence, which parks the instrument (best effort) and reports what was measured so far.
 
 use crate::clock::Clock;
+use diflux_config::Config;
 use diflux_devices::{Axis, DeviceError, DeviceErrorKind, Devices, END_ZONE};
 use diflux_model::angles::wrap_pi;
+use diflux_protocol::fluxgate::FluxgateProfile;
 use diflux_sequencer::{
     Action, Event, Measurement, Note, Observation, SequenceError, Sequencer, Settle, Travel,
 };
 use tokio::sync::watch;
 
-/// How the runner talks to the devices.
+/// The timing and sign settings the runner applies to the devices.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunSettings {
-    /// Wait after a move to a D or I position before the fluxgate reading (instrument
+    /// The wait after a move to a D or I position before the fluxgate reading (instrument
     /// seconds).
     pub settle_s: f64,
-    /// Wait after a mark-scan move before the laser reading (instrument seconds).
+    /// The wait after a mark-scan move before the laser reading (instrument seconds).
     pub mark_settle_s: f64,
-    /// Fluxgate samples averaged per reading.
+    /// The number of fluxgate samples averaged per reading.
     pub fluxgate_samples: u16,
-    /// Time between the inclinometer readings taken throughout each fluxgate reading
+    /// The time between the inclinometer readings taken throughout each fluxgate reading
     /// (instrument seconds).
     pub inclinometer_interval_s: f64,
-    /// Sign of the probe's residual as mounted (`instrument.residual_sign`, +1 or −1), applied
+    /// The sign of the probe's residual as mounted (`instrument.residual_sign`, +1 or −1), applied
     /// to every fluxgate reading; the driver passes the electronics' value on unchanged.
     pub residual_sign: f64,
+}
+
+impl RunSettings {
+    /// Returns the run settings of a checked configuration for a fluxgate with the profile
+    /// `fluxgate`: `plan.fluxgate_average_s` becomes a sample count at the profile's sample
+    /// rate, at least one and at most the electronics' `max_samples`.
+    pub fn from_config(config: &Config, fluxgate: &FluxgateProfile) -> Self {
+        let samples = (config.plan.fluxgate_average_s * fluxgate.sample_rate_hz).round();
+        Self {
+            settle_s: config.instrument.settle_time_s,
+            mark_settle_s: config.mark.settle_time_s,
+            inclinometer_interval_s: config.instrument.inclinometer_interval_s,
+            residual_sign: config.instrument.residual_sign as f64,
+            fluxgate_samples: samples.clamp(1.0, f64::from(fluxgate.max_samples.max(1))) as u16,
+        }
+    }
 }
 
 /// What the runner reports while it works.
@@ -36,16 +54,16 @@ pub enum Progress {
     Parking,
 }
 
-/// The end of a run.
+/// How a run of the sequence ended.
 #[derive(Debug)]
 pub struct RunOutcome {
-    /// Everything measured (complete or not).
+    /// Everything that was measured, complete or not.
     pub observation: Observation,
     /// Why it stopped early, if it did.
     pub error: Option<SequenceError>,
-    /// Instrument time from start to parked (seconds of the clock).
+    /// The instrument time from the start to parked (seconds of the clock).
     pub instrument_time_s: f64,
-    /// Unix time of the start.
+    /// The Unix time of the start.
     pub started: f64,
 }
 
@@ -123,7 +141,7 @@ pub async fn run_sequence<C: Clock>(
     }
 }
 
-/// Where the axes' travel ends, read from their motors and encoders: what the sequence's
+/// Reads from the axes' motors and encoders where their travel ends, which the sequence's
 /// order of positions must not turn through.
 pub async fn axis_travel(devices: &Devices) -> Result<Travel, DeviceError> {
     travel_of(&devices.azimuth, &devices.elevation).await

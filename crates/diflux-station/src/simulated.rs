@@ -7,6 +7,7 @@ use diflux_config::Config;
 use diflux_devices::config::ModbusVia;
 use diflux_devices::{ConfigError, Devices, DevicesConfig};
 use diflux_formats::variometer::Variometer;
+use diflux_protocol::fluxgate::FluxgateProfile;
 use diflux_sim::{SimClock, SimConfig, SimError, SimHandle, Simulator, Truth};
 use std::future::Future;
 use std::path::{Path, PathBuf};
@@ -14,7 +15,7 @@ use std::pin::Pin;
 use std::sync::Mutex;
 use std::time::Duration;
 
-/// Instrument time of a running simulator (possibly faster than real time).
+/// The instrument time of a running simulator, possibly faster than real time.
 pub struct SimulatedClock(pub SimClock);
 
 impl Clock for SimulatedClock {
@@ -38,7 +39,7 @@ pub enum SimulatedStationError {
     #[error(transparent)]
     Simulator(#[from] SimError),
     /// The drivers could not be set up for the devices the simulator serves.
-    #[error("connecting to the simulated devices: {0}")]
+    #[error("connecting to the simulated devices")]
     Devices(#[from] ConfigError),
 }
 
@@ -49,6 +50,8 @@ pub enum SimulatedStationError {
 pub struct SimulatedStation {
     /// The drivers, connected to the simulator's devices.
     pub devices: Devices,
+    /// The profile the fluxgate driver speaks to the simulated electronics with.
+    pub fluxgate: FluxgateProfile,
     /// The simulator's clock, as the station reads it.
     pub clock: SimulatedClock,
     /// The configuration the simulator was started with.
@@ -69,18 +72,20 @@ impl SimulatedStation {
         let sim = Simulator::start(config.clone(), dir).await?;
         let mut drivers = devices_config(&sim, &config, via);
         adjust(&mut drivers);
+        let fluxgate = drivers.resolve()?.fluxgate;
         let devices = diflux_devices::connect(&drivers)?;
         Ok(Self {
             devices,
+            fluxgate,
             clock: SimulatedClock(sim.clock()),
             config,
             sim,
         })
     }
 
-    /// The station `config` on its simulator (its `[sim]` section, or the default one, at
-    /// clock `speed`), started in [`simulation_dir`]; `config`'s variometer directory is
-    /// pointed at the simulator's files.
+    /// Starts the simulator of the station `config` (its `[sim]` section, or the default one,
+    /// at clock `speed`) in [`simulation_dir`] and points `config`'s variometer directory at
+    /// the simulator's files.
     pub async fn for_station(
         config: &mut Config,
         sim: Option<SimConfig>,
@@ -97,17 +102,17 @@ impl SimulatedStation {
         Ok(station)
     }
 
-    /// The simulator's true field, baselines and instrument errors.
+    /// Returns the simulator's true field, baselines and instrument errors.
     pub fn truth(&self) -> Truth {
         self.sim.truth()
     }
 
-    /// Where the simulator writes its variometer files.
+    /// Returns the directory the simulator writes its variometer files in.
     pub fn variometer_dir(&self) -> &Path {
         &self.sim.devices().variometer_dir
     }
 
-    /// The simulator's device table (where each device is served).
+    /// Returns the running simulator, whose device table says where each device is served.
     pub fn handle(&self) -> &SimHandle {
         &self.sim
     }
@@ -138,7 +143,7 @@ impl SimulatedStation {
     }
 }
 
-/// The directory a simulated run of `config` writes its files in: the parent of its
+/// Returns the directory a simulated run of `config` writes its files in: the parent of its
 /// variometer directory, or `difluxd-sim` in the working directory when that has none.
 pub fn simulation_dir(config: &Config) -> PathBuf {
     config
@@ -150,8 +155,8 @@ pub fn simulation_dir(config: &Config) -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("difluxd-sim"))
 }
 
-/// The drivers' configuration for the devices `sim` serves (started with `config`), the
-/// motors and encoders reached over `via`.
+/// Returns the drivers' configuration for the devices `sim` serves (started with `config`),
+/// with the motors and encoders reached over `via`.
 pub fn devices_config(sim: &SimHandle, config: &SimConfig, via: ModbusVia) -> DevicesConfig {
     let t = sim.devices();
     let endpoints = t.endpoints();

@@ -3,6 +3,7 @@
 
 use crate::support::{attempt, config_for, nothing_stored};
 use diflux_station::observation::Outcome;
+use diflux_station::{Stage, describe};
 use diflux_store::Status;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -12,8 +13,9 @@ async fn a_silent_device_fails_the_pre_check() {
     let config = config_for(&bench);
     let (outcome, store) = attempt(&bench, &config, "silent.sqlite").await;
     match outcome {
-        Outcome::Failed { stage, reason } => {
-            assert_eq!(stage, "pre-check");
+        Outcome::Failed { stage, error } => {
+            let reason = describe(&error);
+            assert_eq!(stage, Stage::PreCheck);
             assert!(reason.contains("fluxgate"), "{reason}");
         }
         other => panic!("{other:?}"),
@@ -29,8 +31,9 @@ async fn missing_variometer_data_fails_the_pre_check() {
     std::fs::create_dir_all(&config.variometer.directory).unwrap();
     let (outcome, store) = attempt(&bench, &config, "novario.sqlite").await;
     match outcome {
-        Outcome::Failed { stage, reason } => {
-            assert_eq!(stage, "pre-check");
+        Outcome::Failed { stage, error } => {
+            let reason = describe(&error);
+            assert_eq!(stage, Stage::PreCheck);
             assert!(reason.starts_with("variometer: no data in"), "{reason}");
         }
         other => panic!("{other:?}"),
@@ -45,8 +48,9 @@ async fn a_stalled_motor_fails_the_observation_and_stores_no_baseline() {
     let config = config_for(&bench);
     let (outcome, store) = attempt(&bench, &config, "stall.sqlite").await;
     match outcome {
-        Outcome::Failed { stage, reason } => {
-            assert_eq!(stage, "sequence");
+        Outcome::Failed { stage, error } => {
+            let reason = describe(&error);
+            assert_eq!(stage, Stage::Sequence);
             assert!(reason.contains("motor_azimuth"), "{reason}");
         }
         other => panic!("{other:?}"),

@@ -7,6 +7,7 @@ use diflux_config::{Cadence, Config, FilePattern, Scalar, ScalarSource};
 use diflux_formats::iaga2002::{self, Header, IagaFile, Sample, Value};
 use diflux_pipeline::timestamp;
 use diflux_station::observation::Outcome;
+use diflux_station::{Stage, describe};
 use diflux_store::{ReadingKind, Status};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -226,8 +227,9 @@ async fn a_missing_or_stale_scalar_file_fails_the_pre_check() {
 
     let (outcome, store) = attempt(&bench, &config, "missing.sqlite").await;
     match outcome {
-        Outcome::Failed { stage, reason } => {
-            assert_eq!(stage, "pre-check");
+        Outcome::Failed { stage, error } => {
+            let reason = describe(&error);
+            assert_eq!(stage, Stage::PreCheck);
             assert!(reason.starts_with("scalar: no F in "), "{reason}");
             let today = file_for(pattern, bench.sim.clock().now_s());
             assert!(
@@ -246,8 +248,9 @@ async fn a_missing_or_stale_scalar_file_fails_the_pre_check() {
     });
     let (outcome, store) = attempt(&bench, &config, "stale.sqlite").await;
     match outcome {
-        Outcome::Failed { stage, reason } => {
-            assert_eq!(stage, "pre-check");
+        Outcome::Failed { stage, error } => {
+            let reason = describe(&error);
+            assert_eq!(stage, Stage::PreCheck);
             assert!(reason.starts_with("scalar: newest F at "), "{reason}");
             assert!(reason.contains("s old (limit 300 s)"), "{reason}");
         }
@@ -275,8 +278,9 @@ async fn a_gap_in_the_scalar_files_fails_the_observation_and_stores_no_baseline(
     let config = with_scalar_files(&bench, &dir, Cadence::Second, Some(pattern));
     let (outcome, store) = attempt(&bench, &config, "gap.sqlite").await;
     match outcome {
-        Outcome::Failed { stage, reason } => {
-            assert_eq!(stage, "scalar");
+        Outcome::Failed { stage, error } => {
+            let reason = describe(&error);
+            assert_eq!(stage, Stage::Scalar);
             assert!(reason.starts_with("scalar: no F at "), "{reason}");
             let file = file_for(pattern, now);
             assert!(

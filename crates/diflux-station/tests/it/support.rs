@@ -3,6 +3,7 @@
 use diflux_config::Config;
 use diflux_devices::config::ModbusVia;
 use diflux_devices::{Devices, connect};
+use diflux_protocol::fluxgate::FluxgateProfile;
 use diflux_sim::{SimConfig, SimHandle, Simulator};
 use diflux_station::observation::{Outcome, Run, Station, variometer_source};
 use diflux_station::simulated::devices_config;
@@ -17,6 +18,7 @@ pub struct Bench {
     pub config: SimConfig,
     pub sim: SimHandle,
     pub devices: Devices,
+    pub fluxgate: FluxgateProfile,
     pub dir: TempDir,
 }
 
@@ -29,11 +31,14 @@ pub async fn start(name: &str, speed: f64) -> Bench {
     config.clock.speed = speed;
     config.endpoints.tcp_port = 0;
     let sim = Simulator::start(config.clone(), dir.path()).await.unwrap();
-    let devices = connect(&devices_config(&sim, &config, ModbusVia::Rtu)).unwrap();
+    let drivers = devices_config(&sim, &config, ModbusVia::Rtu);
+    let fluxgate = drivers.resolve().unwrap().fluxgate;
+    let devices = connect(&drivers).unwrap();
     Bench {
         config,
         sim,
         devices,
+        fluxgate,
         dir,
     }
 }
@@ -50,6 +55,7 @@ pub async fn attempt(bench: &Bench, config: &Config, db: &str) -> (Outcome, Stor
     let station = Station {
         config,
         devices: &bench.devices,
+        fluxgate: &bench.fluxgate,
         store: &store,
         variometer: &variometer,
         clock: &clock,
