@@ -126,12 +126,13 @@ enum Command {
     ImportMagpy(commands::import_magpy::Args),
 }
 
-/// What `--simulate` says in a build without the simulated instrument.
+/// The message `--simulate` gives in a build without the simulated instrument.
 #[cfg(not(feature = "simulator"))]
 pub const NO_SIMULATOR: &str =
     "this difluxd was built without the simulated instrument (cargo feature `simulator`)";
 
-/// A tokio runtime for the commands that talk to devices (two workers: the machines are small).
+/// Builds the tokio runtime of the commands that talk to devices (two workers: the machines
+/// are small).
 pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
     Ok(tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -185,26 +186,8 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("difluxd: {}", describe(&e));
+            eprintln!("difluxd: {}", diflux_station::describe(e.as_ref()));
             ExitCode::FAILURE
         }
     }
-}
-
-/// An error and its causes on one line, each said once: a cause whose text the line already
-/// holds is left out, and a cause that repeats the line and adds to it replaces it.
-fn describe(e: &anyhow::Error) -> String {
-    let mut out = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
-        if out.contains(&text) {
-            continue;
-        }
-        if text.contains(&out) {
-            out = text;
-        } else {
-            out = format!("{out}: {text}");
-        }
-    }
-    out
 }

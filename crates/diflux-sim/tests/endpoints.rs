@@ -408,6 +408,7 @@ async fn a_restart_on_the_same_day_keeps_the_file_monotonic() {
         "seconds strictly increasing"
     );
     assert!(times.len() > 8 * 3600);
+    h.shutdown();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
