@@ -5,25 +5,7 @@ use diflux_adopt::{
     AdoptConfig, AdoptError, AutoSmoothing, ComponentFit, Continuity, Curve, Discontinuity,
     Extrapolation, Method, Observation, Smoothing, Status, WeightFunction, describe, fit,
 };
-
-/// Deterministic normal deviates (splitmix64 + Box-Muller) so the tests never flake.
-struct Noise(u64);
-
-impl Noise {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let u1 = self.uniform().max(1e-300);
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
-}
+use diflux_model::random::SplitMix64;
 
 const YEAR: i32 = 2026;
 
@@ -34,10 +16,12 @@ fn nightly(
     sigma: f64,
     seed: u64,
 ) -> Vec<Observation> {
-    let mut noise = Noise(seed);
+    // Seeded, so the tests never flake; each observation takes the first deviate of a fresh
+    // pair, the series that the tolerances below were set against.
+    let mut noise = SplitMix64::new(seed);
     days.map(|d| {
         let t = unix_from_doy(YEAR, f64::from(d) + 22.0 / 24.0);
-        Observation::new(t, truth(t) + sigma * noise.normal(), "auto")
+        Observation::new(t, truth(t) + sigma * noise.normal_pair().0, "auto")
     })
     .collect()
 }

@@ -16,6 +16,7 @@ use diflux_devices::config::ModbusVia;
 use diflux_formats::file_pattern::FilePattern;
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_pi};
+use diflux_model::random::keyed_unit;
 use diflux_model::{Limits, Orientation, Reduction};
 use diflux_pipeline::quality::QualityLimits;
 use diflux_pipeline::{ReduceSettings, reduce_observation};
@@ -77,7 +78,7 @@ pub fn nights(n: usize) -> Vec<Night> {
             let seed = 10_007 + 7919 * k as u64;
             let minutes = 60 + (k as i64 * 37) % 240;
             let start = BASE + 86_400 * k as i64 + 60 * minutes;
-            let (u1, u2) = (unit(seed, 1), unit(seed, 2));
+            let (u1, u2) = (keyed_unit(seed, 1), keyed_unit(seed, 2));
             Night {
                 index: k,
                 seed,
@@ -89,17 +90,6 @@ pub fn nights(n: usize) -> Vec<Night> {
             }
         })
         .collect()
-}
-
-/// A deterministic uniform number in [0, 1) from a seed and a stream (splitmix64).
-fn unit(seed: u64, stream: u64) -> f64 {
-    let mut z = seed
-        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        .wrapping_add(stream.wrapping_mul(0xBF58_476D_1CE4_E5B9));
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    (z >> 11) as f64 / (1u64 << 53) as f64
 }
 
 /// Unix seconds as `YYYY-MM-DDTHH:MM:SSZ` (proleptic Gregorian calendar).

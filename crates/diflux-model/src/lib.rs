@@ -18,6 +18,7 @@ pub mod mark;
 pub mod paper;
 pub mod positions;
 mod prepare;
+pub mod random;
 pub mod result;
 pub mod set;
 pub mod synthetic;

@@ -5,6 +5,7 @@ use crate::angles::{ARCMIN, to_arcsec, wrap_pi};
 use crate::error::ReduceError;
 use crate::field::Field;
 use crate::instrument::InstrumentErrors;
+pub use crate::random::SplitMix64;
 use crate::result::Method;
 use crate::set::ReadingSet;
 pub use crate::synthetic::{SetErrors, synthetic_set};
@@ -111,32 +112,6 @@ pub fn sweep_two_stops(
         }
     }
     Ok(out)
-}
-
-/// A small deterministic generator (SplitMix64) so that sweeps are reproducible.
-#[derive(Debug, Clone)]
-pub struct SplitMix64(u64);
-
-impl SplitMix64 {
-    /// A generator from `seed`.
-    pub fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-
-    /// Next value, uniform in [0, 1).
-    pub fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// Next value, uniform in [−bound, bound].
-    pub fn symmetric(&mut self, bound: f64) -> f64 {
-        bound * (2.0 * self.next_f64() - 1.0)
-    }
 }
 
 /// Random errors: every stop, tilt and collimation within ±`bound`, offset within ±50 nT.

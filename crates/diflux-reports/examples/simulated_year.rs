@@ -10,27 +10,10 @@ use diflux_adopt::calendar::unix_from_doy;
 use diflux_adopt::{
     AdoptConfig, ComponentFit, Discontinuity, Method, Observation, Smoothing, describe, fit,
 };
+use diflux_model::random::SplitMix64;
 use diflux_reports::plot::{BaselinePlot, ComponentSeries, DifferenceSeries, Event, HealthSeries};
 
 const YEAR: i32 = 2026;
-
-/// Deterministic normal deviates (splitmix64 + Box-Muller).
-struct Noise(u64);
-
-impl Noise {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let u1 = self.uniform().max(1e-300);
-        (-2.0 * u1.ln()).sqrt() * (TAU * self.uniform()).cos()
-    }
-}
 
 /// One simulated component: truth as a function of day of year, noise, jump at the change.
 struct Truth {
@@ -138,7 +121,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }];
     let from = unix_from_doy(YEAR, 1.0);
     let to = unix_from_doy(YEAR + 1, 1.0);
-    let mut noise = Noise(2026);
+    // Each noisy value takes the first deviate of a fresh pair.
+    let mut noise = SplitMix64::new(2026);
     let mut fits = Vec::new();
     let mut plot = BaselinePlot {
         station: "SIM".into(),
@@ -159,7 +143,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 Observation::at_doy(
                     YEAR,
                     doy,
-                    truth(c, doy) + c.noise * noise.normal(),
+                    truth(c, doy) + c.noise * noise.normal_pair().0,
                     "autodif",
                 )
             })
@@ -172,7 +156,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             obs[i].value += 7.0 * c.noise * sign;
         }
         for doy in manual_days.clone() {
-            let v = truth(c, doy) + c.manual_bias + c.manual_noise * noise.normal();
+            let v = truth(c, doy) + c.manual_bias + c.manual_noise * noise.normal_pair().0;
             obs.push(Observation::at_doy(YEAR, doy, v, "manual"));
         }
         let adopted = fit(&obs, &discontinuities, &config)?;
@@ -191,16 +175,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         fits.push((*blv_name, *unit, adopted));
     }
     // Instrument health: S0 follows temperature, the collimations stay put.
-    let health = |level: f64, seasonal: f64, sigma: f64, noise: &mut Noise| -> Vec<(f64, f64)> {
-        nights
-            .iter()
-            .map(|&doy| {
-                let v =
-                    level + seasonal * (TAU * (doy - 100.0) / 365.0).sin() + sigma * noise.normal();
-                (unix_from_doy(YEAR, doy), v)
-            })
-            .collect()
-    };
+    let health =
+        |level: f64, seasonal: f64, sigma: f64, noise: &mut SplitMix64| -> Vec<(f64, f64)> {
+            nights
+                .iter()
+                .map(|&doy| {
+                    let v = level
+                        + seasonal * (TAU * (doy - 100.0) / 365.0).sin()
+                        + sigma * noise.normal_pair().0;
+                    (unix_from_doy(YEAR, doy), v)
+                })
+                .collect()
+        };
     plot.health = vec![
         HealthSeries {
             id: "s0".into(),

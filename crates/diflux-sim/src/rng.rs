@@ -1,54 +1,54 @@
-//! A small deterministic random number generator (SplitMix64), so a seed reproduces a run.
+//! The simulator's random numbers: the project's SplitMix64 with Gaussian draws, so that a
+//! seed reproduces a run.
 
-/// SplitMix64 with Gaussian draws.
+use diflux_model::random::{GAMMA, SplitMix64};
+
+/// A seeded generator of uniform and Gaussian numbers for the simulated physics and faults.
 #[derive(Debug, Clone)]
 pub struct Rng {
-    state: u64,
+    source: SplitMix64,
+    // Box–Muller makes deviates in pairs: the second one waits here for the next draw.
     spare: Option<f64>,
 }
 
 impl Rng {
-    /// A generator from a seed.
+    /// Creates a generator from a seed.
     pub fn new(seed: u64) -> Self {
         Self {
-            state: seed ^ 0x9E37_79B9_7F4A_7C15,
+            // The offset gives a simulator a stream of its own, apart from the paper sweeps
+            // and tests that seed SplitMix64 with the same small numbers.
+            source: SplitMix64::new(seed ^ GAMMA),
             spare: None,
         }
     }
 
-    /// The next 64 random bits.
+    /// Returns the next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.source.next_u64()
     }
 
-    /// Uniform in [0, 1).
+    /// Returns a number uniform in [0, 1).
     pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        self.source.next_f64()
     }
 
-    /// Uniform in [a, b).
+    /// Returns a number uniform in [a, b).
     pub fn range(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.uniform()
+        self.source.range(a, b)
     }
 
-    /// Standard normal (Box-Muller).
+    /// Returns a standard normal deviate.
     pub fn normal(&mut self) -> f64 {
         if let Some(s) = self.spare.take() {
             return s;
         }
-        let u1 = self.uniform().max(f64::MIN_POSITIVE);
-        let u2 = self.uniform();
-        let r = (-2.0 * u1.ln()).sqrt();
-        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
-        self.spare = Some(r * s);
-        r * c
+        let (first, second) = self.source.normal_pair();
+        self.spare = Some(second);
+        first
     }
 
-    /// Normal with standard deviation `sigma` (0 gives exactly 0, without drawing).
+    /// Returns a normal deviate with standard deviation `sigma`; a `sigma` of 0 gives exactly 0
+    /// without drawing.
     pub fn gauss(&mut self, sigma: f64) -> f64 {
         if sigma == 0.0 {
             0.0
@@ -75,5 +75,14 @@ mod tests {
         assert!(u.iter().all(|x| (-2.0..2.0).contains(x)));
         assert_eq!(Rng::new(5).next_u64(), Rng::new(5).next_u64());
         assert_eq!(r.gauss(0.0), 0.0);
+    }
+
+    #[test]
+    fn a_pair_of_deviates_is_used_whole() {
+        let mut r = Rng::new(9);
+        let mut g = SplitMix64::new(9 ^ GAMMA);
+        let (a, b) = g.normal_pair();
+        assert_eq!((r.normal(), r.normal()), (a, b));
+        assert_eq!(r.uniform(), g.next_f64());
     }
 }
