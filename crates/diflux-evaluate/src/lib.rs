@@ -541,7 +541,7 @@ async fn run_once(
     let cell = std::cell::RefCell::new(&mut variometer);
     let var_at = |time: f64| {
         cell.borrow_mut()
-            .vector_at(diflux_pipeline::timestamp(time))
+            .vector_at(diflux_model::time::timestamp(time))
             .ok()
             .map(|v| v.vector)
     };

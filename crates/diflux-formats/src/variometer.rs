@@ -7,17 +7,13 @@
 
 use crate::file_pattern::FilePattern;
 use crate::iaga2002::{self, IagaFile, ParseError};
+use diflux_model::time::{timestamp, unix_seconds};
 use jiff::Timestamp;
 use jiff::civil::Date;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::SystemTime;
-
-/// Seconds since the Unix epoch, as the model counts time.
-pub fn unix_seconds(t: Timestamp) -> f64 {
-    t.as_nanosecond() as f64 * 1e-9
-}
 
 /// Why a value cannot be given.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -196,10 +192,6 @@ impl Series {
     }
 }
 
-fn ts(t: f64) -> Timestamp {
-    Timestamp::from_nanosecond((t * 1e9).round() as i128).unwrap_or(Timestamp::UNIX_EPOCH)
-}
-
 /// Linear interpolation of column `c` at time `t` over consecutive series (in time order).
 pub fn interpolate(
     parts: &[&Series],
@@ -240,9 +232,9 @@ pub fn interpolate(
             if t1 - t0 > limit_s {
                 return Err(VariometerError::Gap {
                     element,
-                    at: ts(t),
-                    from: ts(t0),
-                    to: ts(t1),
+                    at: timestamp(t),
+                    from: timestamp(t0),
+                    to: timestamp(t1),
                     length_s: t1 - t0,
                     limit_s,
                 });
@@ -251,13 +243,13 @@ pub fn interpolate(
         }
         (None, _) => Err(VariometerError::NoData {
             element,
-            at: ts(t),
+            at: timestamp(t),
             side: "before",
             limit_s,
         }),
         (_, None) => Err(VariometerError::NoData {
             element,
-            at: ts(t),
+            at: timestamp(t),
             side: "after",
             limit_s,
         }),
@@ -341,7 +333,7 @@ pub struct Variometer {
 }
 
 fn day_of(t: f64) -> Date {
-    jiff::tz::TimeZone::UTC.to_datetime(ts(t)).date()
+    jiff::tz::TimeZone::UTC.to_datetime(timestamp(t)).date()
 }
 
 impl Variometer {
@@ -427,8 +419,8 @@ impl Variometer {
                 None => {}
             }
             d = d.tomorrow().map_err(|_| VariometerError::Window {
-                from: ts(from),
-                to: ts(to),
+                from: timestamp(from),
+                to: timestamp(to),
             })?;
         }
         Ok(parts)
@@ -483,7 +475,7 @@ impl Variometer {
             if let Some(s) = self.day(d)?
                 && let Some(t) = s.latest_vector_time()
             {
-                return Ok(Some(ts(t)));
+                return Ok(Some(timestamp(t)));
             }
             match d.yesterday() {
                 Ok(y) => d = y,
@@ -512,7 +504,7 @@ impl Variometer {
                         columns: s.elements.iter().collect(),
                     })?;
                 if let Some(t) = s.latest_time_in(c) {
-                    return Ok(Some(ts(t)));
+                    return Ok(Some(timestamp(t)));
                 }
             }
             match d.yesterday() {

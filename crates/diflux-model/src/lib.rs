@@ -22,6 +22,7 @@ pub mod random;
 pub mod result;
 pub mod set;
 pub mod synthetic;
+pub mod time;
 
 pub use baseline::Baseline;
 pub use error::ReduceError;

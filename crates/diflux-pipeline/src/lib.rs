@@ -13,5 +13,5 @@ mod sets;
 pub use sets::{
     ALGORITHM_VERSION, RECENT_DAYS, RecentScale, ReduceSettings, ReducedSet, SetError,
     completed_observation, recent_scale, recent_sets, reduce_observation, reduce_settings,
-    result_row, scalar_baseline, scalar_from, seconds, timestamp,
+    result_row, scalar_baseline, scalar_from,
 };

@@ -2,9 +2,10 @@
 //! version: results are added beside the old ones, never replacing them.
 
 use crate::quality::{self, QualityLimits};
-use crate::{ALGORITHM_VERSION, recent_sets, result_row, scalar_baseline, seconds};
+use crate::{ALGORITHM_VERSION, recent_sets, result_row, scalar_baseline};
 use diflux_config::Config;
 use diflux_model::angles::{DEG, circular_mean, wrap_pi, wrap_tau};
+use diflux_model::time::unix_seconds;
 use diflux_model::{
     Kind, Limits, Method, Orientation, Pose, Position, Reading, ReadingSet, reduce,
 };
@@ -72,7 +73,7 @@ pub fn reading_set(
         target.push(Reading {
             kind,
             position: Some(position),
-            time: 0.5 * (seconds(r.started_at) + seconds(r.ended_at)),
+            time: 0.5 * (unix_seconds(r.started_at) + unix_seconds(r.ended_at)),
             pose: Pose {
                 phi: wrap_tau(r.phi_rad + offset),
                 beta: r.beta_rad,
@@ -160,7 +161,7 @@ pub async fn reprocess(
                     row.baseline_f_nt = scalar_baseline(
                         &r,
                         set.readings.iter().filter_map(|x| {
-                            let t = 0.5 * (seconds(x.started_at) + seconds(x.ended_at));
+                            let t = 0.5 * (unix_seconds(x.started_at) + unix_seconds(x.ended_at));
                             Some((t, x.scalar_f_nt?))
                         }),
                     );

@@ -4,6 +4,7 @@
 
 use crate::quality::{self, EarlierSet, Flag, QualityLimits};
 use diflux_config::{Config, Orientation as ConfigOrientation};
+use diflux_model::time::{timestamp, unix_seconds};
 use diflux_model::{Baseline, Limits, Method, Orientation, ReduceError, Reduction, reduce};
 use diflux_sequencer::{InputError, InputOptions, MarkScan, Observation, SetRecord, reading_set};
 use diflux_store as store;
@@ -211,7 +212,7 @@ pub async fn recent_sets(
                 out.push(EarlierSet {
                     baseline,
                     fluxgate_scale,
-                    observed_at: seconds(obs.started_at),
+                    observed_at: unix_seconds(obs.started_at),
                 });
             }
         }
@@ -229,16 +230,6 @@ pub fn scalar_baseline(r: &Reduction, scalar: impl Iterator<Item = (f64, f64)>) 
                 .total_cmp(&(b.0 - r.reference_time).abs())
         })
         .map(|(_, f)| r.field.intensity - f)
-}
-
-/// Unix seconds to an instant (to the nanosecond).
-pub fn timestamp(seconds: f64) -> Timestamp {
-    Timestamp::from_nanosecond((seconds * 1e9).round() as i128).unwrap_or(Timestamp::UNIX_EPOCH)
-}
-
-/// Unix seconds of a timestamp: [`timestamp`]'s inverse.
-pub fn seconds(t: Timestamp) -> f64 {
-    t.as_nanosecond() as f64 * 1e-9
 }
 
 fn store_orientation(o: Orientation) -> store::VarOrientation {

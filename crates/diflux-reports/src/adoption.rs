@@ -7,7 +7,8 @@ use diflux_store::{AUTOMATIC, Baselines, VarOrientation};
 use serde::Deserialize;
 
 use crate::ReportError;
-use crate::data::{SetRow, unix};
+use crate::data::SetRow;
+use diflux_model::time::unix_seconds;
 
 /// An adoption configuration file (TOML): the `[adopt]` table of `diflux_adopt` and the
 /// declared discontinuities.
@@ -83,7 +84,7 @@ impl AdoptFile {
                 crate::data::midnight(date)
             };
             out.push(Discontinuity {
-                time: unix(t),
+                time: unix_seconds(t),
                 reason: d.reason.clone(),
             });
         }

@@ -1,6 +1,7 @@
 //! The stored series, loaded for a date range: every set of a complete observation with its
 //! raw readings and its latest exact result.
 
+use diflux_model::time::unix_seconds;
 use diflux_store::{Reading, SetResult, Status, Store, VarOrientation};
 use jiff::Timestamp;
 use jiff::civil::Date;
@@ -85,11 +86,6 @@ pub fn utc_date(t: Timestamp) -> Date {
     TimeZone::UTC.to_datetime(t).date()
 }
 
-/// Unix seconds of an instant (the time axis of fits and plots).
-pub fn unix(t: Timestamp) -> f64 {
-    t.as_nanosecond() as f64 * 1e-9
-}
-
 /// One stored set with the result the exports use.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SetRow {
@@ -136,7 +132,7 @@ impl SetRow {
 
     /// Reference time of the result, Unix seconds.
     pub fn time(&self) -> f64 {
-        unix(self.result.reference_time)
+        unix_seconds(self.result.reference_time)
     }
 }
 

@@ -10,7 +10,8 @@ use serde_json::{Value as Json, json};
 
 use crate::ReportError;
 use crate::adoption::{Adoption, component_value};
-use crate::data::{DateRange, SetRow, unix};
+use crate::data::{DateRange, SetRow};
+use diflux_model::time::unix_seconds;
 
 const DAY: f64 = 86_400.0;
 
@@ -26,7 +27,7 @@ fn model_orientation(o: VarOrientation) -> Orientation {
 fn reading_delta_f(a: &Adoption, r: &Reading) -> Option<f64> {
     let var = r.variometer?;
     let scalar = r.scalar_f_nt?;
-    let t = 0.5 * (unix(r.started_at) + unix(r.ended_at));
+    let t = 0.5 * (unix_seconds(r.started_at) + unix_seconds(r.ended_at));
     let p0 = a.value_at(0, t)?;
     let p1 = a.value_at(1, t)?;
     let p2 = a.value_at(2, t)?;
@@ -42,7 +43,7 @@ fn reading_delta_f(a: &Adoption, r: &Reading) -> Option<f64> {
 /// Daily mean ΔF over the readings of the fitted instrument's good sets of each day
 /// (index = day of year − 1).
 fn daily_delta_f(rows: &[SetRow], a: &Adoption, year: i16) -> Vec<Option<f64>> {
-    let start = unix(crate::data::midnight(jiff::civil::date(year, 1, 1)));
+    let start = unix_seconds(crate::data::midnight(jiff::civil::date(year, 1, 1)));
     let days = usize::from(blv::days_in_year(year));
     let mut sums = vec![(0.0, 0usize); days];
     for row in rows.iter().filter(|r| a.is_fitted(r) && r.is_good()) {
@@ -50,7 +51,7 @@ fn daily_delta_f(rows: &[SetRow], a: &Adoption, year: i16) -> Vec<Option<f64>> {
             let Some(df) = reading_delta_f(a, r) else {
                 continue;
             };
-            let day = ((unix(r.started_at) - start) / DAY).floor();
+            let day = ((unix_seconds(r.started_at) - start) / DAY).floor();
             if day >= 0.0 && (day as usize) < days {
                 sums[day as usize].0 += df;
                 sums[day as usize].1 += 1;

@@ -9,6 +9,7 @@ use diflux_formats::magpy::{self, ImportOptions, ImportReport, MagpyDi};
 use diflux_formats::setfile::{ReadingFile, SetFile};
 use diflux_formats::variometer::VariometerSource;
 use diflux_model::angles::{ARCSEC, DEG};
+use diflux_model::time::unix_seconds;
 use diflux_model::{Method, Orientation, Reduction, reduce};
 use diflux_pipeline::quality::{self, QualityLimits};
 use diflux_pipeline::{recent_sets, result_row};
@@ -241,7 +242,7 @@ pub fn prepare(
 }
 
 fn unix_diff(a: Timestamp, b: Timestamp) -> f64 {
-    crate::data::unix(b) - crate::data::unix(a)
+    unix_seconds(b) - unix_seconds(a)
 }
 
 /// Reads and prepares a DI file (see [`prepare`]).

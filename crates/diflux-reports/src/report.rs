@@ -9,7 +9,8 @@ use jiff::Timestamp;
 use jiff::civil::Date;
 
 use crate::ReportError;
-use crate::data::{midnight, unix};
+use crate::data::midnight;
+use diflux_model::time::unix_seconds;
 
 const RAD_ARCSEC: f64 = 180.0 / std::f64::consts::PI * 3600.0;
 
@@ -275,8 +276,8 @@ fn differences(out: &mut String, obs: &[NightObservation]) {
                 std::mem::discriminant(&a.baselines) == std::mem::discriminant(&m.baselines)
             })
             .min_by(|a, b| {
-                let da = (unix(a.reference_time) - unix(m.reference_time)).abs();
-                let db = (unix(b.reference_time) - unix(m.reference_time)).abs();
+                let da = (unix_seconds(a.reference_time) - unix_seconds(m.reference_time)).abs();
+                let db = (unix_seconds(b.reference_time) - unix_seconds(m.reference_time)).abs();
                 da.total_cmp(&db)
             });
         let Some(a) = nearest else {
@@ -310,7 +311,7 @@ fn differences(out: &mut String, obs: &[NightObservation]) {
             out,
             "  {instrument:<10} {:<27} {:>8.1} {:>10.2} {:>10.3} {:>10.2} {}",
             format_ts(m.reference_time),
-            (unix(a.reference_time) - unix(m.reference_time)) / 60.0,
+            (unix_seconds(a.reference_time) - unix_seconds(m.reference_time)) / 60.0,
             d0,
             d1,
             d2,

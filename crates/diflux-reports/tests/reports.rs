@@ -55,7 +55,7 @@ async fn a_year_exports_plots_and_reports() {
     }
     // The fit follows the truth within the noise.
     let n0 = a.components[0].fit.as_ref().unwrap();
-    let t = diflux_reports::data::unix(synthetic::night_start(&spec, 100));
+    let t = diflux_model::time::unix_seconds(synthetic::night_start(&spec, 100));
     let truth = synthetic::true_baseline(&spec, 100.0 / 365.0);
     assert!((n0.value_at(t).unwrap() - truth[0]).abs() < 0.3);
 

@@ -201,10 +201,7 @@ impl Simulator {
     pub async fn start(config: SimConfig, dir: &Path) -> Result<SimHandle, SimError> {
         config.validate()?;
         std::fs::create_dir_all(dir).map_err(io(format!("creating {}", dir.display())))?;
-        let wall = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_secs_f64())
-            .unwrap_or(0.0);
+        let wall = diflux_model::time::unix_seconds(jiff::Timestamp::now());
         let t_start = config.start_unix_s(wall)?;
         let clock = SimClock::new(t_start, config.clock.speed);
         let world = Arc::new(Mutex::new(World::new(config.clone(), t_start)));

@@ -4,7 +4,7 @@
 use crate::clock::Clock;
 use crate::observation::{Outcome, Run, Station};
 use crate::runner::Progress;
-use diflux_pipeline::timestamp;
+use diflux_model::time::timestamp;
 use diflux_schedule::{Decision, decide, missed_runs};
 use diflux_store::{self as store, DaemonState};
 use jiff::Timestamp;

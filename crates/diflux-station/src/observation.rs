@@ -7,11 +7,12 @@ use crate::runner::{Progress, RunSettings, axis_travel, run_sequence};
 use crate::scalar::ScalarFiles;
 use diflux_config::{Config, PositionOrder, ScalarSource};
 use diflux_devices::Devices;
-use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig, unix_seconds};
+use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig};
 use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_tau};
+use diflux_model::time::{timestamp, unix_seconds};
 use diflux_model::{Field, Position};
 use diflux_pipeline::quality::EarlierSet;
-use diflux_pipeline::{self as pipeline, ReducedSet, reduce_settings, timestamp};
+use diflux_pipeline::{self as pipeline, ReducedSet, reduce_settings};
 use diflux_sequencer::{
     MarkPlan, Observation, Order, Plan, Prediction, SequenceError, Sequencer, Strategy, Travel,
 };

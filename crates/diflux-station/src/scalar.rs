@@ -4,7 +4,7 @@
 
 use diflux_config::{Cadence, Config, ScalarSource};
 use diflux_formats::variometer::{GapLimits, Variometer, VariometerConfig, VariometerError};
-use diflux_pipeline::timestamp;
+use diflux_model::time::timestamp;
 use jiff::Timestamp;
 use std::path::PathBuf;
 

@@ -117,7 +117,7 @@ impl SimulatedStation {
     /// starts, as a station's data logger would already have), for at most a minute.
     pub async fn wait_for_variometer(&self, variometer: &Mutex<Variometer>, max_staleness_s: f64) {
         for _ in 0..600 {
-            let now = diflux_pipeline::timestamp(self.clock.now());
+            let now = diflux_model::time::timestamp(self.clock.now());
             let latest = variometer
                 .lock()
                 .unwrap_or_else(|p| p.into_inner())

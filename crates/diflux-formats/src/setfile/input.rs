@@ -2,6 +2,7 @@
 
 use super::SetFileError;
 use diflux_model::angles::{ARCSEC, DEG, wrap_tau};
+use diflux_model::time::{timestamp, unix_seconds};
 use diflux_model::{Kind, Limits, Method, Orientation, Pose, Position, Reading, ReadingSet};
 use serde::{Deserialize, Serialize};
 
@@ -346,7 +347,7 @@ impl SetFile {
                     Kind::Inclination
                 },
                 position: r.position.as_deref().and_then(Position::parse),
-                time: time.as_nanosecond() as f64 * 1e-9,
+                time: unix_seconds(time),
                 pose: Pose {
                     phi: wrap_tau(r.phi_deg * DEG + offset),
                     beta: r.beta_deg * DEG,
@@ -444,10 +445,7 @@ impl SetFile {
             .map(|r| (r, false))
             .chain(set.scale_readings.iter().map(|r| (r, true)))
             .map(|(r, scale_reading)| {
-                let nanos = (r.time * 1e9).round() as i128;
-                let time = jiff::Timestamp::from_nanosecond(nanos)
-                    .unwrap_or(jiff::Timestamp::UNIX_EPOCH)
-                    .to_string();
+                let time = timestamp(r.time).to_string();
                 let var = match (set.orientation, r.variometer) {
                     (Some(Orientation::Hez), Some(v)) => Some(VarValues {
                         h: Some(v[0]),

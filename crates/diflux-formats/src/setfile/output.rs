@@ -1,20 +1,20 @@
 //! The result document `difluxd reduce` prints.
 
 use diflux_model::angles::{ARCSEC, DEG};
+use diflux_model::time::checked_timestamp;
 use diflux_model::{Baseline, Method, Reduction};
 use serde_json::{Value, json};
 
 fn time_text(seconds: f64) -> String {
-    let nanos = (seconds * 1e9).round() as i128;
-    match jiff::Timestamp::from_nanosecond(nanos) {
-        Ok(t) => t
+    match checked_timestamp(seconds) {
+        Some(t) => t
             .round(jiff::Unit::Millisecond)
             .map(|t| {
                 let whole = t.strftime("%Y-%m-%dT%H:%M:%S");
                 format!("{whole}.{:03}Z", t.subsec_millisecond())
             })
             .unwrap_or_default(),
-        Err(_) => format!("{seconds}"),
+        None => format!("{seconds}"),
     }
 }
 

@@ -5,6 +5,7 @@ use crate::stored::{fresh_store, plan, store_completed};
 use crate::synthetic;
 use diflux_config::{Config, SIMULATED_TOML};
 use diflux_model::Baseline;
+use diflux_model::time::timestamp;
 use diflux_pipeline as pipeline;
 use diflux_pipeline::quality::EarlierSet;
 use diflux_pipeline::reduce_settings;
@@ -89,7 +90,7 @@ async fn a_lone_scale_reading_is_judged_by_the_scale_values_stored_before_it() {
         &reduce(&observation, &config, &[]),
         plan(),
         &reduce_settings(&config),
-        pipeline::timestamp(synthetic::T0 + 400.0),
+        timestamp(synthetic::T0 + 400.0),
         400.0,
     );
     let (dir, store) = fresh_store("quality-scale").await;
@@ -97,7 +98,7 @@ async fn a_lone_scale_reading_is_judged_by_the_scale_values_stored_before_it() {
         let started = synthetic::T0 - nights_before * 86_400.0;
         store_completed(&store, &config, &completed, started).await;
     }
-    let recent = pipeline::recent_sets(&store, pipeline::timestamp(synthetic::T0 - 60.0))
+    let recent = pipeline::recent_sets(&store, timestamp(synthetic::T0 - 60.0))
         .await
         .unwrap();
     assert_eq!(recent.len(), 3);

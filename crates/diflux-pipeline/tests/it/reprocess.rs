@@ -5,6 +5,7 @@ use crate::stored::{fresh_store, plan, store_completed};
 use crate::synthetic;
 use diflux_config::Config;
 use diflux_model::angles::{ARCSEC, DEG};
+use diflux_model::time::timestamp;
 use diflux_model::{Limits, Orientation};
 use diflux_pipeline::quality::QualityLimits;
 use diflux_pipeline::reprocess::reprocess;
@@ -55,7 +56,7 @@ async fn reduce_and_store_as_older(
         &sets,
         plan(),
         settings,
-        pipeline::timestamp(t0 + 400.0),
+        timestamp(t0 + 400.0),
         400.0,
     );
     let id = store_as_older(store, config, completed, t0 - 120.0).await;
@@ -65,8 +66,8 @@ async fn reduce_and_store_as_older(
 /// The day around the synthetic reference time.
 fn around_t0() -> (jiff::Timestamp, jiff::Timestamp) {
     (
-        pipeline::timestamp(synthetic::T0 - 86_400.0),
-        pipeline::timestamp(synthetic::T0 + 86_400.0),
+        timestamp(synthetic::T0 - 86_400.0),
+        timestamp(synthetic::T0 + 86_400.0),
     )
 }
 
@@ -212,7 +213,7 @@ async fn reprocessing_judges_a_set_against_the_nights_before_it() {
             &sets,
             plan(),
             &settings,
-            pipeline::timestamp(started + 500.0),
+            timestamp(started + 500.0),
             400.0,
         );
         for s in &mut completed.sets {
@@ -227,8 +228,8 @@ async fn reprocessing_judges_a_set_against_the_nights_before_it() {
     }
     let summary = reprocess(
         &store,
-        pipeline::timestamp(t0 - 3600.0),
-        pipeline::timestamp(t0 + 3600.0),
+        timestamp(t0 - 3600.0),
+        timestamp(t0 + 3600.0),
         &config,
     )
     .await

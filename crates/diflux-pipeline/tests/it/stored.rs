@@ -1,7 +1,7 @@
 //! Test observations written to a database of their own, as the daemon stores them.
 
 use diflux_config::Config;
-use diflux_pipeline as pipeline;
+use diflux_model::time::timestamp;
 use diflux_store::{self as store, Store};
 
 /// The plan stored with each test observation (neither reprocessing nor the quality checks
@@ -40,7 +40,7 @@ pub async fn store_completed(
             scheduled_at: None,
             trigger: store::Trigger::Manual,
             attempt: 1,
-            started_at: pipeline::timestamp(started),
+            started_at: timestamp(started),
             station: "SIM".into(),
             config_text: config.source_text().into(),
             software_version: "test".into(),

@@ -6,12 +6,13 @@ use super::{BaselinePlot, ComponentSeries, DifferenceSeries, Event, HealthSeries
 
 use crate::ReportError;
 use crate::adoption::Adoption;
-use crate::data::{DateRange, SetRow, unix};
+use crate::data::{DateRange, SetRow};
+use diflux_model::time::unix_seconds;
 
 /// The plot's data.
 pub fn baseline_plot(rows: &[SetRow], a: &Adoption, range: &DateRange) -> BaselinePlot {
-    let from = unix(range.start());
-    let to = unix(range.end());
+    let from = unix_seconds(range.start());
+    let to = unix_seconds(range.end());
     let fitted: Vec<&SetRow> = rows.iter().filter(|r| a.is_fitted(r)).collect();
     let compared = rows.len() - fitted.len();
     let mut plot = BaselinePlot {

@@ -5,7 +5,7 @@
 use crate::support::{attempt, config_for, nothing_stored};
 use diflux_config::{Cadence, Config, FilePattern, Scalar, ScalarSource};
 use diflux_formats::iaga2002::{self, Header, IagaFile, Sample, Value};
-use diflux_pipeline::timestamp;
+use diflux_model::time::timestamp;
 use diflux_station::observation::Outcome;
 use diflux_store::{ReadingKind, Status};
 use std::collections::BTreeMap;

@@ -105,7 +105,7 @@ async fn one_observation_on_the_simulator() {
     let var_at = |time: f64| {
         variometer
             .borrow_mut()
-            .vector_at(diflux_pipeline::timestamp(time))
+            .vector_at(diflux_model::time::timestamp(time))
             .ok()
             .map(|v| v.vector)
     };
