@@ -1,7 +1,12 @@
-//! Axis ticks: round numbers for values, calendar dates for time.
+//! Axis ticks: round numbers for values, calendar dates for time (jiff's calendar, UTC).
 
-/// Seconds in one day.
-pub(crate) const DAY: f64 = 86_400.0;
+use diflux_adopt::calendar::DAY;
+pub(crate) use diflux_adopt::calendar::date_string;
+use diflux_model::time::timestamp;
+use jiff::ToSpan;
+use jiff::civil::Weekday;
+
+use crate::data::{midnight, utc_date};
 
 /// Value ticks: positions and their labels, all with the same number of decimals.
 #[derive(Debug, Clone, PartialEq)]
@@ -46,10 +51,6 @@ pub(crate) fn value_ticks(lo: f64, hi: f64, target: usize) -> ValueTicks {
     }
 }
 
-const MONTHS: [&str; 12] = [
-    "Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec",
-];
-
 /// A time tick: position (Unix seconds), main label, and an optional second line (the year).
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct TimeTick {
@@ -58,103 +59,91 @@ pub(crate) struct TimeTick {
     pub year: Option<String>,
 }
 
-/// Date ticks inside [from, to] at whole days, weeks or months, about `target` of them.
-/// The year is printed under the first tick and wherever it changes.
+/// Returns date ticks inside [from, to] at whole days, weeks or months, about `target` of
+/// them. The year is printed under the first tick and wherever it changes.
 pub(crate) fn time_ticks(from: f64, to: f64, target: usize) -> Vec<TimeTick> {
     let span_days = (to - from) / DAY;
     let target = target.max(2) as f64;
-    let mut ticks: Vec<f64> = Vec::new();
-    let mut monthly = false;
-    if span_days / target > 20.0 {
-        monthly = true;
-        let months_step = [1u32, 2, 3, 6, 12]
+    let monthly = span_days / target > 20.0;
+    let ticks = if monthly {
+        let months_step = [1i8, 2, 3, 6, 12]
             .into_iter()
             .find(|m| span_days / (30.44 * f64::from(*m)) <= target * 1.2)
             .unwrap_or(12);
-        let (mut y, mut m, _) = civil_from_days((from / DAY).floor() as i64);
-        loop {
-            let t = days_from_civil(y, m, 1) as f64 * DAY;
-            if t > to {
-                break;
-            }
-            if t >= from && (m - 1) % months_step == 0 {
-                ticks.push(t);
-            }
-            m += 1;
-            if m > 12 {
-                m = 1;
-                y += 1;
-            }
-        }
+        month_starts(from, to, months_step)
     } else {
         let step = [1i64, 2, 7, 14]
             .into_iter()
             .find(|s| span_days / *s as f64 <= target * 1.2)
             .unwrap_or(14);
-        let mut day = (from / DAY).ceil() as i64;
-        // Weeks start on Mondays (1970-01-05 was a Monday).
-        while step >= 7 && (day - 4).rem_euclid(7) != 0 {
-            day += 1;
-        }
-        while step < 7 && day.rem_euclid(step) != 0 {
-            day += 1;
-        }
-        while day as f64 * DAY <= to {
-            ticks.push(day as f64 * DAY);
-            day += step;
-        }
-    }
+        day_starts(from, to, step)
+    };
     let mut last_year = None;
     ticks
         .into_iter()
         .map(|t| {
-            let (y, m, d) = civil_from_days((t / DAY).floor() as i64);
+            let day = utc_date(timestamp(t));
+            let month = day.strftime("%b");
             let label = if monthly {
-                MONTHS[m as usize - 1].to_string()
+                month.to_string()
             } else {
-                format!("{d} {}", MONTHS[m as usize - 1])
+                format!("{} {month}", day.day())
             };
-            let year = (last_year != Some(y)).then(|| y.to_string());
-            last_year = Some(y);
+            let year = (last_year != Some(day.year())).then(|| day.year().to_string());
+            last_year = Some(day.year());
             TimeTick { t, label, year }
         })
         .collect()
 }
 
-/// Days since 1970-01-01 of a civil date.
-pub(crate) fn days_from_civil(year: i32, month: u32, day: u32) -> i64 {
-    let y = i64::from(year) - i64::from(month <= 2);
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let m = i64::from(month);
-    let doy = (153 * (if m > 2 { m - 3 } else { m + 9 }) + 2) / 5 + i64::from(day) - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    era * 146_097 + doe - 719_468
+/// Returns the starts (Unix seconds) of the months inside [from, to] whose number less one
+/// is a multiple of `step` (January, and every `step` months after it).
+fn month_starts(from: f64, to: f64, step: i8) -> Vec<f64> {
+    let mut ticks = Vec::new();
+    let mut month = utc_date(timestamp(from)).first_of_month();
+    loop {
+        // Whole seconds, exactly (the nanosecond count times 1e-9 would not be).
+        let t = midnight(month).as_second() as f64;
+        if t > to {
+            break;
+        }
+        if t >= from && (month.month() - 1) % step == 0 {
+            ticks.push(t);
+        }
+        match month.checked_add(1.month()) {
+            Ok(next) => month = next,
+            Err(_) => break,
+        }
+    }
+    ticks
 }
 
-/// Civil date of a day count since 1970-01-01.
-pub(crate) fn civil_from_days(days: i64) -> (i32, u32, u32) {
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = (doy - (153 * mp + 2) / 5 + 1) as u32;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
-    let year = (yoe + era * 400 + i64::from(month <= 2)) as i32;
-    (year, month, day)
-}
-
-/// "YYYY-MM-DD" of Unix seconds.
-pub(crate) fn date_string(t: f64) -> String {
-    let (y, m, d) = civil_from_days((t / DAY).floor() as i64);
-    format!("{y:04}-{m:02}-{d:02}")
+/// Returns the starts (Unix seconds) of the days inside [from, to], every `step` days:
+/// weekly and fortnightly ticks fall on Mondays, two-day ticks on even days since the epoch.
+fn day_starts(from: f64, to: f64, step: i64) -> Vec<f64> {
+    let on_grid = |day: i64| {
+        if step >= 7 {
+            utc_date(timestamp(day as f64 * DAY)).weekday() == Weekday::Monday
+        } else {
+            day.rem_euclid(step) == 0
+        }
+    };
+    let mut day = (from / DAY).ceil() as i64;
+    while !on_grid(day) {
+        day += 1;
+    }
+    let mut ticks = Vec::new();
+    while day as f64 * DAY <= to {
+        ticks.push(day as f64 * DAY);
+        day += step;
+    }
+    ticks
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use jiff::civil::date;
 
     #[test]
     fn round_value_ticks() {
@@ -176,8 +165,8 @@ mod tests {
 
     #[test]
     fn month_ticks_over_a_year() {
-        let from = days_from_civil(2026, 1, 1) as f64 * DAY;
-        let to = days_from_civil(2027, 1, 1) as f64 * DAY;
+        let from = midnight(date(2026, 1, 1)).as_second() as f64;
+        let to = midnight(date(2027, 1, 1)).as_second() as f64;
         let ticks = time_ticks(from, to, 12);
         let labels: Vec<&str> = ticks.iter().map(|t| t.label.as_str()).collect();
         assert_eq!(
@@ -196,7 +185,7 @@ mod tests {
 
     #[test]
     fn day_and_week_ticks() {
-        let from = days_from_civil(2019, 5, 1) as f64 * DAY;
+        let from = midnight(date(2019, 5, 1)).as_second() as f64;
         let to = from + 20.0 * DAY;
         let ticks = time_ticks(from, to, 6);
         // Weekly ticks on Mondays: 6, 13, 20 May 2019.
