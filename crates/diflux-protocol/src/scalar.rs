@@ -3,9 +3,10 @@
 //! `YYYYMMDD HHMMSS.S FFFFF.FF QQ\r\n` (31 bytes): UTC date and time of the sample (tenths of
 //! a second), total field in nT (`%8.2f`), signal quality 00..=99 (99 best). No checksum.
 
+use jiff::civil::DateTime;
 use serde::{Deserialize, Serialize};
 
-use crate::civil::CivilTime;
+use crate::civil;
 use crate::error::{ProtocolError, garbled};
 use crate::serial::SerialSettings;
 
@@ -54,16 +55,16 @@ pub struct ScalarSample {
 impl ScalarSample {
     /// The line, CR LF included.
     pub fn encode(&self) -> String {
-        let t = CivilTime::from_unix_ms(self.unix_ms);
+        let t = civil::utc_datetime(self.unix_ms);
         format!(
             "{:04}{:02}{:02} {:02}{:02}{:02}.{} {:8.2} {:02}\r\n",
-            t.year,
-            t.month,
-            t.day,
-            t.hour,
-            t.minute,
-            t.second,
-            t.millis / 100,
+            t.year(),
+            t.month(),
+            t.day(),
+            t.hour(),
+            t.minute(),
+            t.second(),
+            t.millisecond() / 100,
             self.field_nt,
             self.quality.min(99)
         )
@@ -112,17 +113,19 @@ impl ScalarSample {
         if b[8] != b' ' || b[15] != b'.' || b[17] != b' ' || b[26] != b' ' {
             return Err(garbled(WHAT, format!("separators misplaced in {text:?}")));
         }
-        let t = CivilTime {
-            year: digits(0..4)? as i32,
-            month: digits(4..6)? as u8,
-            day: digits(6..8)? as u8,
-            hour: digits(9..11)? as u8,
-            minute: digits(11..13)? as u8,
-            second: digits(13..15)? as u8,
-            millis: digits(16..17)? as u16 * 100,
-        };
+        // The fields are at most four digits wide, so the casts cannot overflow.
+        let t = DateTime::new(
+            digits(0..4)? as i16,
+            digits(4..6)? as i8,
+            digits(6..8)? as i8,
+            digits(9..11)? as i8,
+            digits(11..13)? as i8,
+            digits(13..15)? as i8,
+            digits(16..17)? as i32 * 100_000_000,
+        );
         let unix_ms = t
-            .to_unix_ms()
+            .ok()
+            .and_then(civil::unix_ms)
             .ok_or_else(|| garbled(WHAT, format!("no such time in {text:?}")))?;
         let f = text[18..26].trim_start();
         let ok = f.len() >= 4
@@ -208,6 +211,10 @@ mod tests {
         ));
         assert!(matches!(
             bad("20261312 081530.5 50012.35 99\r\n"),
+            Err(ProtocolError::Garbled { .. })
+        ));
+        assert!(matches!(
+            bad("20250229 081530.5 50012.35 99\r\n"),
             Err(ProtocolError::Garbled { .. })
         ));
         assert!(matches!(

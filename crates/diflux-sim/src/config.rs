@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use diflux_protocol::DeviceProfiles;
-use diflux_protocol::civil::CivilTime;
+use diflux_protocol::civil;
 use serde::{Deserialize, Serialize};
 
 use crate::SimError;
@@ -525,16 +525,17 @@ pub fn parse_utc(s: &str) -> Option<i64> {
             .then(|| t.parse().ok())
             .flatten()
     };
-    CivilTime {
-        year: n(0..4)? as i32,
-        month: n(5..7)? as u8,
-        day: n(8..10)? as u8,
-        hour: n(11..13)? as u8,
-        minute: n(14..16)? as u8,
-        second: n(17..19)? as u8,
-        millis: 0,
-    }
-    .to_unix_ms()
+    // The fields are at most four digits wide, so the casts cannot overflow.
+    let t = jiff::civil::DateTime::new(
+        n(0..4)? as i16,
+        n(5..7)? as i8,
+        n(8..10)? as i8,
+        n(11..13)? as i8,
+        n(14..16)? as i8,
+        n(17..19)? as i8,
+        0,
+    );
+    civil::unix_ms(t.ok()?)
 }
 
 #[cfg(test)]

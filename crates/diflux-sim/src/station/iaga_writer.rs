@@ -5,7 +5,8 @@ use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use diflux_protocol::civil::CivilTime;
+use diflux_protocol::civil;
+use jiff::civil::DateTime;
 
 use crate::config::{Orientation, VariometerConfig};
 
@@ -70,16 +71,16 @@ pub fn header(cfg: &VariometerConfig) -> String {
 
 /// One data line: `YYYY-MM-DD HH:MM:SS.sss DDD` and four values 1X,F9.2 (NaN = missing).
 pub fn data_line(unix_ms: i64, values: [f64; 4]) -> String {
-    let t = CivilTime::from_unix_ms(unix_ms);
+    let t = civil::utc_datetime(unix_ms);
     let mut s = format!(
         "{:04}-{:02}-{:02} {:02}:{:02}:{:02}.{:03} {:03}   ",
-        t.year,
-        t.month,
-        t.day,
-        t.hour,
-        t.minute,
-        t.second,
-        t.millis,
+        t.year(),
+        t.month(),
+        t.day(),
+        t.hour(),
+        t.minute(),
+        t.second(),
+        t.millisecond(),
         t.day_of_year()
     );
     for v in values {
@@ -101,27 +102,28 @@ fn last_time(text: &str) -> Option<i64> {
         .rev()
         .find(|l| l.len() >= 23 && l.as_bytes()[0].is_ascii_digit())?;
     let n = |r: std::ops::Range<usize>| l.get(r)?.parse::<u32>().ok();
-    CivilTime {
-        year: n(0..4)? as i32,
-        month: n(5..7)? as u8,
-        day: n(8..10)? as u8,
-        hour: n(11..13)? as u8,
-        minute: n(14..16)? as u8,
-        second: n(17..19)? as u8,
-        millis: n(20..23)? as u16,
-    }
-    .to_unix_ms()
+    // The fields are at most four digits wide, so the casts cannot overflow.
+    let t = DateTime::new(
+        n(0..4)? as i16,
+        n(5..7)? as i8,
+        n(8..10)? as i8,
+        n(11..13)? as i8,
+        n(14..16)? as i8,
+        n(17..19)? as i8,
+        n(20..23)? as i32 * 1_000_000,
+    );
+    civil::unix_ms(t.ok()?)
 }
 
 /// The daily file name, e.g. `sim20261212vsec.sec`.
 pub fn file_name(code: &str, unix_ms: i64) -> String {
-    let t = CivilTime::from_unix_ms(unix_ms);
+    let t = civil::utc_datetime(unix_ms);
     format!(
         "{}{:04}{:02}{:02}vsec.sec",
         code.to_lowercase(),
-        t.year,
-        t.month,
-        t.day
+        t.year(),
+        t.month(),
+        t.day()
     )
 }
 
