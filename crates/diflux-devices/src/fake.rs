@@ -366,6 +366,7 @@ impl Fluxgate for FakeFluxgate {
             mean_nt: v,
             std_nt: 0.0,
             samples,
+            status: 0,
         })
     }
 }

@@ -4,6 +4,7 @@
 use std::time::Duration;
 
 use async_trait::async_trait;
+pub use diflux_protocol::fluxgate::FluxgateReading;
 use tokio::time::Instant;
 
 use crate::error::{DeviceError, DeviceErrorKind, DeviceResult};
@@ -206,21 +207,11 @@ pub trait Inclinometer: Device {
     async fn read(&self) -> DeviceResult<Tilt>;
 }
 
-/// An averaged fluxgate reading.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FluxgateReading {
-    /// Mean field along the sensor axis, nT.
-    pub mean_nt: f64,
-    /// Standard deviation of the samples, nT.
-    pub std_nt: f64,
-    /// Samples averaged.
-    pub samples: u16,
-}
-
 /// The fluxgate electronics.
 #[async_trait]
 pub trait Fluxgate: Device {
-    /// Averages `samples` samples. Saturation is an error.
+    /// Averages `samples` samples. Saturation and an electronics fault are errors, so a
+    /// reading returned has neither status bit set.
     async fn measure(&self, samples: u16) -> DeviceResult<FluxgateReading>;
 }
 

@@ -85,7 +85,8 @@ impl FluxgateRequest {
     }
 }
 
-/// An averaged fluxgate reading.
+/// An averaged fluxgate reading: the electronics' reply to `$AVG`, and what a fluxgate driver
+/// returns.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FluxgateReading {
     /// Mean of the samples (nT).

@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use async_trait::async_trait;
 use diflux_protocol::ProtocolError;
-use diflux_protocol::fluxgate::{self, FluxgateProfile, FluxgateRequest};
+use diflux_protocol::fluxgate::{FluxgateProfile, FluxgateRequest};
 
 use super::{AsciiUnit, protocol_kind};
 use crate::error::{DeviceErrorKind, DeviceResult};
@@ -46,8 +46,8 @@ pub(crate) fn decode(
     line: &[u8],
     requested: u16,
     profile: &FluxgateProfile,
-) -> Result<fluxgate::FluxgateReading, DeviceErrorKind> {
-    let r = fluxgate::FluxgateReading::parse(line, requested, profile).map_err(protocol_kind)?;
+) -> Result<FluxgateReading, DeviceErrorKind> {
+    let r = FluxgateReading::parse(line, requested, profile).map_err(protocol_kind)?;
     if r.saturated() {
         return Err(DeviceErrorKind::Saturated);
     }
@@ -101,12 +101,7 @@ impl Fluxgate for AsciiFluxgate {
         }
         let request = FluxgateRequest::Average(samples).encode();
         let line = self.unit.query(&request, self.timeout_for(samples)).await?;
-        let r = decode(&line, samples, &self.profile).map_err(|k| self.error(k))?;
-        Ok(FluxgateReading {
-            mean_nt: r.mean_nt,
-            std_nt: r.std_nt,
-            samples: r.samples,
-        })
+        decode(&line, samples, &self.profile).map_err(|k| self.error(k))
     }
 }
 
