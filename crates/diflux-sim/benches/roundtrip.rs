@@ -22,9 +22,9 @@ fn roundtrip(c: &mut Criterion) {
     let mut cfg = common::fast_config();
     cfg.clock.speed = 1000.0;
     let (_dir, h) = rt.block_on(common::start("bench", cfg));
-    let bus = rt.block_on(async { Serial::open(&h.devices().rs485).unwrap() });
+    let mut bus = rt.block_on(async { Serial::open(&h.devices().rs485).unwrap() });
     let mut tcp = rt.block_on(Tcp::connect(h.devices().tcp)).unwrap();
-    let tilt = rt.block_on(async { Serial::open(&h.devices().inclinometer).unwrap() });
+    let mut tilt = rt.block_on(async { Serial::open(&h.devices().inclinometer).unwrap() });
     let req = Request::ReadInput {
         address: 0,
         count: 2,

@@ -26,7 +26,7 @@ fn hex(s: &str) -> Vec<u8> {
 }
 
 /// Moves a motor over RTU and waits until it has settled; returns after `in position`.
-async fn move_axis(bus: &Serial, unit: u8, deg: f64) {
+async fn move_axis(bus: &mut Serial, unit: u8, deg: f64) {
     let p = DeviceProfiles::default().motor;
     bus.rtu(unit, &p.write_target(p.angle_to_counts(deg * DEG)))
         .await
@@ -49,7 +49,7 @@ async fn move_axis(bus: &Serial, unit: u8, deg: f64) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn rtu_bytes_match_the_documented_examples() {
     let (_dir, h) = start("rtu-bytes", fast_config()).await;
-    let bus = Serial::open(&h.devices().rs485).unwrap();
+    let mut bus = Serial::open(&h.devices().rs485).unwrap();
     // docs/devices.md, encoder: counts per revolution.
     let r = Request::ReadInput {
         address: 3,
@@ -176,16 +176,16 @@ async fn fluxgate_encoders_and_inclinometer_agree_with_the_model() {
     cfg.field.diurnal_amplitude_nt = [0.0; 3];
     let (_dir, h) = start("physics", cfg).await;
     let d = h.devices();
-    let bus = Serial::open(&d.rs485).unwrap();
-    let flux = Serial::open(&d.fluxgate).unwrap();
-    let tilt = Serial::open(&d.inclinometer).unwrap();
+    let mut bus = Serial::open(&d.rs485).unwrap();
+    let mut flux = Serial::open(&d.fluxgate).unwrap();
+    let mut tilt = Serial::open(&d.inclinometer).unwrap();
     let profiles = DeviceProfiles::default();
     let truth = h.truth();
     // Near the D1 position: sensor horizontal, magnetic east.
     let phi_true = (-5.0 + 90.0) * DEG;
     let enc_deg = (phi_true - truth.azimuth_zero()) / DEG;
-    move_axis(&bus, 1, enc_deg.rem_euclid(360.0)).await;
-    move_axis(&bus, 2, 0.0).await;
+    move_axis(&mut bus, 1, enc_deg.rem_euclid(360.0)).await;
+    move_axis(&mut bus, 2, 0.0).await;
     let enc = &profiles.encoder;
     let az = enc
         .decode_position(&bus.regs(11, &enc.read_position()).await)
@@ -240,15 +240,15 @@ async fn fluxgate_encoders_and_inclinometer_agree_with_the_model() {
 async fn mark_signal_peaks_on_the_mark_azimuth() {
     let (_dir, h) = start("mark", fast_config()).await;
     let d = h.devices();
-    let bus = Serial::open(&d.rs485).unwrap();
-    let det = Serial::open(&d.mark).unwrap();
+    let mut bus = Serial::open(&d.rs485).unwrap();
+    let mut det = Serial::open(&d.mark).unwrap();
     let p = DeviceProfiles::default().mark;
     let zero = h.truth().azimuth_zero() / DEG;
     let mark = h.truth().mark_azimuth() / DEG;
     let mut best = (0u16, 0.0);
     for k in -4..=4 {
         let off = f64::from(k) * 30.0 / 3600.0;
-        move_axis(&bus, 1, (mark - zero + off).rem_euclid(360.0)).await;
+        move_axis(&mut bus, 1, (mark - zero + off).rem_euclid(360.0)).await;
         let r =
             MarkReading::parse(&det.query(&mark::encode_query(), S).await.unwrap(), &p).unwrap();
         if r.level > best.0 {
@@ -262,7 +262,7 @@ async fn mark_signal_peaks_on_the_mark_azimuth() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn scalar_stream_lines_parse_and_carry_the_pier_difference() {
     let (_dir, h) = start("scalar", fast_config()).await;
-    let s = Serial::open(&h.devices().scalar).unwrap();
+    let mut s = Serial::open(&h.devices().scalar).unwrap();
     let p = DeviceProfiles::default().scalar;
     // The first line may be partial (opened mid-line); take the next complete ones.
     let _ = s.read_line(S).await;
@@ -331,11 +331,11 @@ async fn a_full_observation_takes_instrument_minutes_in_real_seconds() {
     let mut cfg = fast_config();
     cfg.clock.speed = 200.0;
     let (_dir, h) = start("timing", cfg).await;
-    let bus = Serial::open(&h.devices().rs485).unwrap();
+    let mut bus = Serial::open(&h.devices().rs485).unwrap();
     let t0 = h.clock().now_s();
     for (az, el) in [(85.0, 0.0), (265.0, 0.0), (265.0, 180.0), (85.0, 180.0)] {
-        move_axis(&bus, 1, az).await;
-        move_axis(&bus, 2, el).await;
+        move_axis(&mut bus, 1, az).await;
+        move_axis(&mut bus, 2, el).await;
     }
     let sim = h.clock().now_s() - t0;
     // Moves of 180° at 10°/s take > 19 s each on the instrument clock.

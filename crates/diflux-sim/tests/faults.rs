@@ -26,7 +26,7 @@ fn read_cpr() -> Request {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn rtu_link_faults() {
     let (_dir, h) = start("rtu-faults", fast_config()).await;
-    let bus = Serial::open(&h.devices().rs485).unwrap();
+    let mut bus = Serial::open(&h.devices().rs485).unwrap();
     let f = h.faults();
 
     f.link(DeviceId::EncoderAzimuth, LinkFault::NoReply, Some(1));
@@ -192,7 +192,7 @@ async fn tcp_link_faults_and_disappearance() {
 async fn serial_port_disappears_and_comes_back_under_the_same_link() {
     let (_dir, h) = start("pty-gone", fast_config()).await;
     let link = h.devices().inclinometer.clone();
-    let s = Serial::open(&link).unwrap();
+    let mut s = Serial::open(&link).unwrap();
     assert!(s.query(&inclinometer::encode_query(), S).await.is_some());
     h.faults()
         .disappear_for(Port::Inclinometer, Duration::from_millis(300));
@@ -206,7 +206,7 @@ async fn serial_port_disappears_and_comes_back_under_the_same_link() {
     );
     tokio::time::sleep(Duration::from_millis(400)).await;
     assert!(std::fs::read_link(&link).is_ok(), "link is back");
-    let s = Serial::open(&link).unwrap();
+    let mut s = Serial::open(&link).unwrap();
     let line = s.query(&inclinometer::encode_query(), S).await.unwrap();
     assert!(TiltReading::parse(&line, &DeviceProfiles::default().inclinometer).is_ok());
 
@@ -216,14 +216,14 @@ async fn serial_port_disappears_and_comes_back_under_the_same_link() {
     assert!(!h.devices().rs485.exists());
     h.faults().reappear(Port::Rs485);
     tokio::time::sleep(Duration::from_millis(100)).await;
-    let bus = Serial::open(&h.devices().rs485).unwrap();
+    let mut bus = Serial::open(&h.devices().rs485).unwrap();
     assert!(bus.rtu(11, &read_cpr()).await.is_ok());
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn ascii_link_faults() {
     let (_dir, h) = start("ascii-faults", fast_config()).await;
-    let s = Serial::open(&h.devices().inclinometer).unwrap();
+    let mut s = Serial::open(&h.devices().inclinometer).unwrap();
     let p = DeviceProfiles::default().inclinometer;
     let f = h.faults();
     let q = inclinometer::encode_query();
@@ -280,7 +280,7 @@ async fn ascii_link_faults() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn fluxgate_saturation_and_busy() {
     let (_dir, h) = start("flux-faults", fast_config()).await;
-    let s = Serial::open(&h.devices().fluxgate).unwrap();
+    let mut s = Serial::open(&h.devices().fluxgate).unwrap();
     let p = DeviceProfiles::default().fluxgate;
     h.faults().fluxgate_saturation(true);
     let r = FluxgateReading::parse(
@@ -310,7 +310,7 @@ async fn fluxgate_saturation_and_busy() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn motor_stall_fault_and_stuck_encoder() {
     let (_dir, h) = start("motor-faults", fast_config()).await;
-    let bus = Serial::open(&h.devices().rs485).unwrap();
+    let mut bus = Serial::open(&h.devices().rs485).unwrap();
     let p = DeviceProfiles::default().motor;
     let e = DeviceProfiles::default().encoder;
     let f = h.faults();
@@ -415,7 +415,7 @@ async fn variometer_gap_and_scalar_faults() {
     assert!(data.len() > missing + 10, "data resumes after the gap");
     assert!(!data.last().unwrap().contains("99999.00"));
 
-    let s = Serial::open(&h.devices().scalar).unwrap();
+    let mut s = Serial::open(&h.devices().scalar).unwrap();
     let p = DeviceProfiles::default().scalar;
     let _ = s.read_line(S).await;
     h.faults()

@@ -174,7 +174,7 @@ async fn mbpoll_reads_and_writes_over_rtu() {
         vec![0, 0, 0x0012, 0]
     );
     blocking(rtu_args(&dev, 2, &["-t", "4", "-r", "3", "250"])).await;
-    let bus = Serial::open(&dev).unwrap();
+    let mut bus = Serial::open(&dev).unwrap();
     assert_eq!(
         bus.regs(
             2,

@@ -23,7 +23,7 @@ struct Reading {
     t: f64,
 }
 
-async fn go(bus: &Serial, unit: u8, enc_rad: f64) {
+async fn go(bus: &mut Serial, unit: u8, enc_rad: f64) {
     let p = DeviceProfiles::default().motor;
     bus.rtu(unit, &p.write_target(p.angle_to_counts(enc_rad)))
         .await
@@ -58,8 +58,8 @@ async fn first_order_reduction_of_a_simulated_set_recovers_the_true_field() {
     cfg.instrument.stop_scatter_arcmin = 10.0;
     let (_dir, h) = start("observation", cfg).await;
     let d = h.devices();
-    let bus = Serial::open(&d.rs485).unwrap();
-    let flux = Serial::open(&d.fluxgate).unwrap();
+    let mut bus = Serial::open(&d.rs485).unwrap();
+    let mut flux = Serial::open(&d.fluxgate).unwrap();
     let truth = h.truth();
     let profiles = DeviceProfiles::default();
     let enc = &profiles.encoder;
@@ -67,9 +67,9 @@ async fn first_order_reduction_of_a_simulated_set_recovers_the_true_field() {
     let f0 = truth.field_at(h.clock().now_s());
     let (dd, ii) = (f0.declination, f0.inclination);
 
-    let read = async |phi_true: f64, beta_true: f64| -> Reading {
-        go(&bus, 1, phi_true - az0).await;
-        go(&bus, 2, beta_true - el0).await;
+    let mut read = async |phi_true: f64, beta_true: f64| -> Reading {
+        go(&mut bus, 1, phi_true - az0).await;
+        go(&mut bus, 2, beta_true - el0).await;
         let a = enc.counts_to_angle(
             enc.decode_position(&bus.regs(11, &enc.read_position()).await)
                 .unwrap(),

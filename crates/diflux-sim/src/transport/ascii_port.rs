@@ -27,7 +27,7 @@ pub(crate) async fn serve(
 ) {
     let mut pty = Some(first);
     loop {
-        let p = match pty.take().map(Ok).unwrap_or_else(Pty::open) {
+        let mut p = match pty.take().map(Ok).unwrap_or_else(Pty::open) {
             Ok(p) => p,
             Err(e) => {
                 eprintln!("diflux-sim: cannot open a pseudo-terminal for {dev:?}: {e}");
@@ -38,7 +38,7 @@ pub(crate) async fn serve(
             eprintln!("diflux-sim: cannot link {}: {e}", link.display());
             return;
         }
-        run(&ctx, dev, &p, &mut present).await;
+        run(&ctx, dev, &mut p, &mut present).await;
         let _ = std::fs::remove_file(&link);
         drop(p);
         if present.wait_for(|v| *v).await.is_err() {
@@ -47,7 +47,7 @@ pub(crate) async fn serve(
     }
 }
 
-async fn run(ctx: &Ctx, dev: DeviceId, pty: &Pty, present: &mut watch::Receiver<bool>) {
+async fn run(ctx: &Ctx, dev: DeviceId, pty: &mut Pty, present: &mut watch::Receiver<bool>) {
     let mut line: Vec<u8> = Vec::new();
     let mut rd = [0u8; 256];
     let mut pending: Option<(Instant, Pending)> = None;

@@ -1,72 +1,29 @@
-//! Pseudo-terminals in raw mode, with the master side driven by tokio.
+//! Pseudo-terminals in raw mode, opened through tokio-serial, with the simulator on the
+//! master side.
 
-use std::ffi::CStr;
 use std::io;
-use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
 use std::path::{Path, PathBuf};
 
-use tokio::io::unix::AsyncFd;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio_serial::{ClearBuffer, SerialPort, SerialStream};
 
 /// A pseudo-terminal: the simulator holds the master; clients open the slave's path.
 pub struct Pty {
-    master: AsyncFd<OwnedFd>,
+    master: SerialStream,
     // Keeping the slave open means the master never sees EIO/hang-up when a client closes
     // its end, and the line settings survive between clients.
-    slave: OwnedFd,
+    slave: SerialStream,
     path: PathBuf,
-}
-
-fn cvt(r: libc::c_int) -> io::Result<libc::c_int> {
-    if r < 0 {
-        Err(io::Error::last_os_error())
-    } else {
-        Ok(r)
-    }
 }
 
 impl Pty {
     /// Opens a new pseudo-terminal in raw mode.
     pub fn open() -> io::Result<Self> {
-        let mut m: RawFd = -1;
-        let mut s: RawFd = -1;
-        // SAFETY: openpty writes two descriptors into the provided ints; the name, termios and
-        // window-size pointers may be null.
-        cvt(unsafe {
-            libc::openpty(
-                &mut m,
-                &mut s,
-                std::ptr::null_mut(),
-                std::ptr::null(),
-                std::ptr::null(),
-            )
-        })?;
-        // SAFETY: both descriptors were just returned by openpty and are owned by nobody else.
-        let (master, slave) = unsafe { (OwnedFd::from_raw_fd(m), OwnedFd::from_raw_fd(s)) };
-        let mut buf = [0 as libc::c_char; 128];
-        // SAFETY: buf is a writable buffer of the length given.
-        let r = unsafe { libc::ttyname_r(slave.as_raw_fd(), buf.as_mut_ptr(), buf.len()) };
-        if r != 0 {
-            return Err(io::Error::from_raw_os_error(r));
-        }
-        // SAFETY: ttyname_r succeeded, so buf holds a NUL-terminated string.
-        let path = PathBuf::from(
-            unsafe { CStr::from_ptr(buf.as_ptr()) }
-                .to_string_lossy()
-                .into_owned(),
-        );
-        set_raw(slave.as_raw_fd())?;
-        set_raw(master.as_raw_fd())?;
-        // SAFETY: fcntl on a descriptor we own.
-        unsafe {
-            let fl = cvt(libc::fcntl(master.as_raw_fd(), libc::F_GETFL))?;
-            cvt(libc::fcntl(
-                master.as_raw_fd(),
-                libc::F_SETFL,
-                fl | libc::O_NONBLOCK,
-            ))?;
-        }
-        // SAFETY: the OwnedFd is a valid open descriptor and stays so until the AsyncFd drops it.
-        let master = unsafe { AsyncFd::register(master) }.map_err(io::Error::from)?;
+        let (master, slave) = SerialStream::pair()?;
+        let path = slave
+            .name()
+            .map(PathBuf::from)
+            .ok_or_else(|| io::Error::other("the new pseudo-terminal has no device path"))?;
         Ok(Self {
             master,
             slave,
@@ -74,95 +31,38 @@ impl Pty {
         })
     }
 
-    /// The slave's device path (e.g. `/dev/pts/3`).
+    /// Returns the slave's device path (e.g. `/dev/pts/3`).
     pub fn path(&self) -> &Path {
         &self.path
     }
 
     /// Reads what the client wrote.
-    pub async fn read(&self, buf: &mut [u8]) -> io::Result<usize> {
-        loop {
-            let mut guard = self.master.readable().await?;
-            match guard.try_io(|fd| {
-                // SAFETY: reading into a valid buffer of the given length.
-                let n = unsafe { libc::read(fd.as_raw_fd(), buf.as_mut_ptr().cast(), buf.len()) };
-                if n < 0 {
-                    Err(io::Error::last_os_error())
-                } else {
-                    Ok(n as usize)
-                }
-            }) {
-                Ok(r) => return r,
-                Err(_would_block) => continue,
-            }
-        }
-    }
-
-    fn try_write(&self, buf: &[u8]) -> io::Result<usize> {
-        // SAFETY: writing from a valid buffer of the given length.
-        let n = unsafe {
-            libc::write(
-                self.master.get_ref().as_raw_fd(),
-                buf.as_ptr().cast(),
-                buf.len(),
-            )
-        };
-        if n < 0 {
-            Err(io::Error::last_os_error())
-        } else {
-            Ok(n as usize)
-        }
+    pub async fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        self.master.read(buf).await
     }
 
     /// Writes all of `buf` to the client.
-    pub async fn write_all(&self, mut buf: &[u8]) -> io::Result<()> {
-        while !buf.is_empty() {
-            let mut guard = self.master.writable().await?;
-            match guard.try_io(|_| self.try_write(buf)) {
-                Ok(Ok(n)) => buf = &buf[n..],
-                Ok(Err(e)) => return Err(e),
-                Err(_would_block) => continue,
-            }
-        }
-        Ok(())
+    pub async fn write_all(&mut self, buf: &[u8]) -> io::Result<()> {
+        self.master.write_all(buf).await
     }
 
     /// Writes `buf` if the line has room now; when nobody reads and the buffer is full the
     /// oldest unread input is discarded first, as a UART's receive buffer overflows.
-    pub fn write_or_drop(&self, buf: &[u8]) -> io::Result<()> {
-        match self.try_write(buf) {
+    pub fn write_or_drop(&mut self, buf: &[u8]) -> io::Result<()> {
+        match self.master.try_write(buf) {
             Ok(_) => Ok(()),
             Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
-                // SAFETY: tcflush on the slave descriptor we own.
-                unsafe { libc::tcflush(self.slave.as_raw_fd(), libc::TCIFLUSH) };
-                self.try_write(buf).map(|_| ()).or_else(|e| {
-                    if e.kind() == io::ErrorKind::WouldBlock {
-                        Ok(())
-                    } else {
-                        Err(e)
-                    }
-                })
+                // A failed flush leaves the stale input for the client, which resynchronises
+                // on the next line as after any line noise.
+                let _ = self.slave.clear(ClearBuffer::Input);
+                match self.master.try_write(buf) {
+                    Err(e) if e.kind() != io::ErrorKind::WouldBlock => Err(e),
+                    _ => Ok(()),
+                }
             }
             Err(e) => Err(e),
         }
     }
-
-    /// Discards input the client has not read yet (stale lines before a client opens).
-    pub fn flush_unread(&self) {
-        // SAFETY: tcflush on the slave descriptor we own.
-        unsafe { libc::tcflush(self.slave.as_raw_fd(), libc::TCIFLUSH) };
-    }
-}
-
-fn set_raw(fd: RawFd) -> io::Result<()> {
-    // SAFETY: termios is plain data; tcgetattr fills it before use.
-    unsafe {
-        let mut t: libc::termios = std::mem::zeroed();
-        cvt(libc::tcgetattr(fd, &mut t))?;
-        libc::cfmakeraw(&mut t);
-        cvt(libc::tcsetattr(fd, libc::TCSANOW, &t))?;
-    }
-    Ok(())
 }
 
 /// Points the symlink `link` at `target`, replacing an existing link atomically.
@@ -180,7 +80,7 @@ mod tests {
 
     #[tokio::test]
     async fn bytes_pass_unchanged_both_ways() {
-        let pty = Pty::open().unwrap();
+        let mut pty = Pty::open().unwrap();
         let mut client = std::fs::OpenOptions::new()
             .read(true)
             .write(true)

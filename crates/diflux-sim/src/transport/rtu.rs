@@ -20,7 +20,7 @@ const FRAME_GAP: Duration = Duration::from_millis(15);
 pub(crate) async fn serve(ctx: Ctx, link: PathBuf, mut present: watch::Receiver<bool>, first: Pty) {
     let mut pty = Some(first);
     loop {
-        let p = match pty.take() {
+        let mut p = match pty.take() {
             Some(p) => p,
             None => match Pty::open() {
                 Ok(p) => p,
@@ -34,7 +34,7 @@ pub(crate) async fn serve(ctx: Ctx, link: PathBuf, mut present: watch::Receiver<
             eprintln!("diflux-sim: cannot link {}: {e}", link.display());
             return;
         }
-        run(&ctx, &p, &mut present).await;
+        run(&ctx, &mut p, &mut present).await;
         let _ = std::fs::remove_file(&link);
         drop(p);
         if present.wait_for(|v| *v).await.is_err() {
@@ -43,7 +43,7 @@ pub(crate) async fn serve(ctx: Ctx, link: PathBuf, mut present: watch::Receiver<
     }
 }
 
-async fn run(ctx: &Ctx, pty: &Pty, present: &mut watch::Receiver<bool>) {
+async fn run(ctx: &Ctx, pty: &mut Pty, present: &mut watch::Receiver<bool>) {
     let mut buf: Vec<u8> = Vec::new();
     let mut rd = [0u8; 512];
     loop {
@@ -80,7 +80,7 @@ async fn run(ctx: &Ctx, pty: &Pty, present: &mut watch::Receiver<bool>) {
 
 /// Answers one frame; false if it was not a valid frame (bad CRC: no answer, as Modbus
 /// requires). A valid frame with an unknown function gets exception 0x01.
-async fn handle(ctx: &Ctx, pty: &Pty, frame: &[u8]) -> bool {
+async fn handle(ctx: &Ctx, pty: &mut Pty, frame: &[u8]) -> bool {
     let Ok((unit, pdu)) = modbus::rtu_decode(frame) else {
         return false;
     };

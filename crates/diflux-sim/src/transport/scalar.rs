@@ -13,7 +13,7 @@ use crate::faults::{DeviceId, LinkFault};
 pub(crate) async fn serve(ctx: Ctx, link: PathBuf, mut present: watch::Receiver<bool>, first: Pty) {
     let mut pty = Some(first);
     loop {
-        let p = match pty.take().map(Ok).unwrap_or_else(Pty::open) {
+        let mut p = match pty.take().map(Ok).unwrap_or_else(Pty::open) {
             Ok(p) => p,
             Err(e) => {
                 eprintln!("diflux-sim: cannot open the scalar pseudo-terminal: {e}");
@@ -24,7 +24,7 @@ pub(crate) async fn serve(ctx: Ctx, link: PathBuf, mut present: watch::Receiver<
             eprintln!("diflux-sim: cannot link {}: {e}", link.display());
             return;
         }
-        run(&ctx, &p, &mut present).await;
+        run(&ctx, &mut p, &mut present).await;
         let _ = std::fs::remove_file(&link);
         drop(p);
         if present.wait_for(|v| *v).await.is_err() {
@@ -33,7 +33,7 @@ pub(crate) async fn serve(ctx: Ctx, link: PathBuf, mut present: watch::Receiver<
     }
 }
 
-async fn run(ctx: &Ctx, pty: &Pty, present: &mut watch::Receiver<bool>) {
+async fn run(ctx: &Ctx, pty: &mut Pty, present: &mut watch::Receiver<bool>) {
     let interval = ctx.cfg.profiles.scalar.interval_s;
     let mut next = (ctx.clock.now_s() / interval).ceil() * interval;
     let mut rd = [0u8; 256];

@@ -3,17 +3,16 @@
 #![allow(dead_code)]
 
 use std::io;
-use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::path::Path;
 use std::time::Duration;
 
 use diflux_protocol::modbus::{self, Mbap, Request, Response};
 use diflux_sim::{SimConfig, SimHandle, Simulator};
 use tempfile::TempDir;
-use tokio::io::unix::AsyncFd;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tokio::time::{Instant, timeout};
+use tokio_serial::{ClearBuffer, SerialPort, SerialPortBuilderExt, SerialStream};
 
 /// The default station without noise, at 50× real time, on a free TCP port.
 pub fn fast_config() -> SimConfig {
@@ -40,75 +39,32 @@ pub async fn start(name: &str, cfg: SimConfig) -> (TempDir, SimHandle) {
 
 /// A serial client on a pseudo-terminal path, in raw mode as a serial driver would set it.
 pub struct Serial {
-    fd: AsyncFd<OwnedFd>,
+    port: SerialStream,
 }
 
 impl Serial {
-    /// Opens `path` (a symlink to a pseudo-terminal).
+    /// Opens `path` (a symlink to a pseudo-terminal), discarding input that arrived before.
     pub fn open(path: &Path) -> io::Result<Self> {
-        let c = std::ffi::CString::new(path.as_os_str().as_encoded_bytes()).unwrap();
-        // SAFETY: opening a NUL-terminated path.
-        let fd =
-            unsafe { libc::open(c.as_ptr(), libc::O_RDWR | libc::O_NOCTTY | libc::O_NONBLOCK) };
-        if fd < 0 {
-            return Err(io::Error::last_os_error());
-        }
-        // SAFETY: fd was just opened and is owned here.
-        let fd = unsafe { OwnedFd::from_raw_fd(fd) };
-        // SAFETY: termios is plain data filled by tcgetattr.
-        unsafe {
-            let mut t: libc::termios = std::mem::zeroed();
-            libc::tcgetattr(fd.as_raw_fd(), &mut t);
-            libc::cfmakeraw(&mut t);
-            libc::tcsetattr(fd.as_raw_fd(), libc::TCSANOW, &t);
-            libc::tcflush(fd.as_raw_fd(), libc::TCIFLUSH);
-        }
-        // SAFETY: fd stays open for the AsyncFd's lifetime.
-        let fd = unsafe { AsyncFd::register(fd) }.map_err(io::Error::from)?;
-        Ok(Self { fd })
+        // Not exclusive: the tests reopen ports and run beside the simulator's own handle.
+        let port = tokio_serial::new(path.to_string_lossy(), 9600)
+            .exclusive(false)
+            .open_native_async()?;
+        port.clear(ClearBuffer::Input)?;
+        Ok(Self { port })
     }
 
     /// Writes all bytes.
-    pub async fn write_all(&self, mut buf: &[u8]) -> io::Result<()> {
-        while !buf.is_empty() {
-            let mut g = self.fd.writable().await?;
-            match g.try_io(|fd| {
-                // SAFETY: valid buffer.
-                let n = unsafe { libc::write(fd.as_raw_fd(), buf.as_ptr().cast(), buf.len()) };
-                if n < 0 {
-                    Err(io::Error::last_os_error())
-                } else {
-                    Ok(n as usize)
-                }
-            }) {
-                Ok(r) => buf = &buf[r?..],
-                Err(_) => continue,
-            }
-        }
-        Ok(())
+    pub async fn write_all(&mut self, buf: &[u8]) -> io::Result<()> {
+        self.port.write_all(buf).await
     }
 
     /// Reads what is available (waits for at least one byte).
-    pub async fn read_some(&self, buf: &mut [u8]) -> io::Result<usize> {
-        loop {
-            let mut g = self.fd.readable().await?;
-            match g.try_io(|fd| {
-                // SAFETY: valid buffer.
-                let n = unsafe { libc::read(fd.as_raw_fd(), buf.as_mut_ptr().cast(), buf.len()) };
-                if n < 0 {
-                    Err(io::Error::last_os_error())
-                } else {
-                    Ok(n as usize)
-                }
-            }) {
-                Ok(r) => return r,
-                Err(_) => continue,
-            }
-        }
+    pub async fn read_some(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        self.port.read(buf).await
     }
 
     /// Everything received within `d`.
-    pub async fn read_for(&self, d: Duration) -> Vec<u8> {
+    pub async fn read_for(&mut self, d: Duration) -> Vec<u8> {
         let end = Instant::now() + d;
         let mut out = Vec::new();
         let mut buf = [0u8; 512];
@@ -127,7 +83,7 @@ impl Serial {
     }
 
     /// One line up to LF, or None after `d`.
-    pub async fn read_line(&self, d: Duration) -> Option<Vec<u8>> {
+    pub async fn read_line(&mut self, d: Duration) -> Option<Vec<u8>> {
         let end = Instant::now() + d;
         let mut out = Vec::new();
         let mut b = [0u8; 1];
@@ -149,13 +105,13 @@ impl Serial {
     }
 
     /// Sends a line and returns the reply line.
-    pub async fn query(&self, line: &str, d: Duration) -> Option<Vec<u8>> {
+    pub async fn query(&mut self, line: &str, d: Duration) -> Option<Vec<u8>> {
         self.write_all(line.as_bytes()).await.ok()?;
         self.read_line(d).await
     }
 
     /// Sends an RTU request and returns the raw reply frame (None = nothing within `d`).
-    pub async fn rtu_raw(&self, unit: u8, req: &Request, d: Duration) -> Option<Vec<u8>> {
+    pub async fn rtu_raw(&mut self, unit: u8, req: &Request, d: Duration) -> Option<Vec<u8>> {
         self.write_all(&modbus::rtu_encode(unit, &req.encode()))
             .await
             .ok()?;
@@ -181,7 +137,7 @@ impl Serial {
     }
 
     /// An RTU request decoded and checked against the request.
-    pub async fn rtu(&self, unit: u8, req: &Request) -> Result<Response, String> {
+    pub async fn rtu(&mut self, unit: u8, req: &Request) -> Result<Response, String> {
         let raw = self
             .rtu_raw(unit, req, Duration::from_secs(2))
             .await
@@ -194,7 +150,7 @@ impl Serial {
     }
 
     /// Registers read over RTU.
-    pub async fn regs(&self, unit: u8, req: &Request) -> Vec<u16> {
+    pub async fn regs(&mut self, unit: u8, req: &Request) -> Vec<u16> {
         self.rtu(unit, req).await.unwrap().into_registers().unwrap()
     }
 }
