@@ -2,6 +2,10 @@
 //! standalone -- [CONFIG.toml] [DIR]`.
 
 fn main() {
+    // The simulator logs a device that fails while serving; show it on standard error.
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .init();
     let mut args = std::env::args().skip(1);
     let config = args.next().map(std::path::PathBuf::from);
     let dir = args

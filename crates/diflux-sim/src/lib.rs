@@ -337,7 +337,7 @@ async fn station_task(ctx: Ctx, mut writer: IagaWriter, truth: Truth) {
         while next <= now {
             let values = ctx.world().variometer_sample(next);
             if let Err(e) = writer.write((next * 1000.0).round() as i64, values) {
-                eprintln!("diflux-sim: writing the variometer file: {e}");
+                tracing::error!("the simulated variometer stops: writing its file failed: {e}");
                 return;
             }
             next += 1.0;
@@ -412,7 +412,9 @@ impl Drop for SimHandle {
     }
 }
 
-/// Runs the simulator until Ctrl-C or SIGTERM, printing the device table: `difluxd sim`.
+/// Runs the simulator until Ctrl-C or SIGTERM, as `difluxd sim` does. The table of where each
+/// device is and the clock speed are printed on standard output for the user; a device that
+/// fails while serving is reported through `tracing`, like every other log record.
 pub async fn run_standalone(config: SimConfig, dir: &Path) -> Result<(), SimError> {
     use tokio::signal::unix::{SignalKind, signal};
     let mut term = signal(SignalKind::terminate()).map_err(io("installing the SIGTERM handler"))?;

@@ -30,12 +30,18 @@ pub(crate) async fn serve(
         let mut p = match pty.take().map(Ok).unwrap_or_else(Pty::open) {
             Ok(p) => p,
             Err(e) => {
-                eprintln!("diflux-sim: cannot open a pseudo-terminal for {dev:?}: {e}");
+                tracing::error!(
+                    "the simulated device at {} stops: cannot open a pseudo-terminal: {e}",
+                    link.display()
+                );
                 return;
             }
         };
         if let Err(e) = relink(p.path(), &link) {
-            eprintln!("diflux-sim: cannot link {}: {e}", link.display());
+            tracing::error!(
+                "the simulated device at {} stops: cannot link it: {e}",
+                link.display()
+            );
             return;
         }
         run(&ctx, dev, &mut p, &mut present).await;

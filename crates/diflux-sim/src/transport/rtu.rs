@@ -25,13 +25,18 @@ pub(crate) async fn serve(ctx: Ctx, link: PathBuf, mut present: watch::Receiver<
             None => match Pty::open() {
                 Ok(p) => p,
                 Err(e) => {
-                    eprintln!("diflux-sim: cannot open the RS-485 pseudo-terminal: {e}");
+                    tracing::error!(
+                        "the simulated RS-485 bus stops: cannot open a pseudo-terminal: {e}"
+                    );
                     return;
                 }
             },
         };
         if let Err(e) = relink(p.path(), &link) {
-            eprintln!("diflux-sim: cannot link {}: {e}", link.display());
+            tracing::error!(
+                "the simulated RS-485 bus stops: cannot link {}: {e}",
+                link.display()
+            );
             return;
         }
         run(&ctx, &mut p, &mut present).await;

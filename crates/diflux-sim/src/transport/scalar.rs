@@ -16,12 +16,17 @@ pub(crate) async fn serve(ctx: Ctx, link: PathBuf, mut present: watch::Receiver<
         let mut p = match pty.take().map(Ok).unwrap_or_else(Pty::open) {
             Ok(p) => p,
             Err(e) => {
-                eprintln!("diflux-sim: cannot open the scalar pseudo-terminal: {e}");
+                tracing::error!(
+                    "the simulated scalar magnetometer stops: cannot open a pseudo-terminal: {e}"
+                );
                 return;
             }
         };
         if let Err(e) = relink(p.path(), &link) {
-            eprintln!("diflux-sim: cannot link {}: {e}", link.display());
+            tracing::error!(
+                "the simulated scalar magnetometer stops: cannot link {}: {e}",
+                link.display()
+            );
             return;
         }
         run(&ctx, &mut p, &mut present).await;

@@ -32,7 +32,9 @@ pub(crate) async fn serve(ctx: Ctx, first: TcpListener, mut present: watch::Rece
             None => match bind(addr) {
                 Ok(l) => l,
                 Err(e) => {
-                    eprintln!("diflux-sim: cannot rebind Modbus TCP {addr}: {e}");
+                    tracing::error!(
+                        "the simulated Modbus TCP server stops: cannot bind {addr} again: {e}"
+                    );
                     return;
                 }
             },
