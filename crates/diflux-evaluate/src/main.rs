@@ -1,118 +1,116 @@
 //! `diflux-evaluate`: runs the benchmark nights on the simulated instrument and prints the
 //! accuracy and observation-time tables (Markdown).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+use clap::builder::{PossibleValuesParser, TypedValueParser};
+use clap::{Parser, ValueEnum};
 
 use diflux_devices::config::ModbusVia;
 use diflux_evaluate::stats::{Which, accuracy_table, mean_time, pointing_table, time_table};
 use diflux_evaluate::{CONVENTIONAL, NightOutcome, RunOptions, Sources, nights, run_nights};
 use diflux_sequencer::{Order, Strategy};
 
-const USAGE: &str = "usage: diflux-evaluate [--nights N] [--breakdown N] [--speed S] [--jobs J] [--via rtu|tcp] [--slew DEG_S] [--order halves|one-tour] [--known-scale] [--sources KEYS] [--dir DIR]
-  --nights N     nights observed with each strategy (default 100)
-  --breakdown N  also run the first N nights with each error source turned off (default 0)
-  --speed S      instrument seconds per real second (default 100)
-  --jobs J       nights run at once, each on its own simulator (default 2)
-  --via          Modbus link of motors and encoders (default rtu)
-  --slew DEG_S   slew speed of both axes (°/s, reached in 2 s; default the drivers' 10 °/s)
-  --order O      near-zero's order of the positions: halves (D, then I; default) or one-tour
-  --known-scale  near-zero takes no scale readings and reduces with the fluxgate scale value
-                 an observation on an extra night measured first (plan.scale_interval_days)
-  --sources KEYS instead of the comparison, the near-zero strategy alone on all the nights once
-                 with each listed setting of the error sources (comma-separated keys below)
-  --dir DIR      where the simulators put their links and files (default a temporary dir)";
-
-/// [`USAGE`] with the keys of `--sources`, from [`Sources::ALL`].
-fn usage() -> String {
-    let keys: Vec<&str> = Sources::ALL.iter().map(|s| s.key()).collect();
-    format!("{USAGE}\n  keys of --sources: {}", keys.join(", "))
-}
-
+/// Runs the benchmark nights on the simulated instrument, with the near-zero and the
+/// iterate-to-null strategy, and prints the accuracy and observation-time tables.
+///
+/// The tables are printed as Markdown on standard output; progress and failed nights go to
+/// standard error. docs/benchmarks.md describes the method and the measured figures.
+#[derive(Debug, Parser)]
+#[command(name = "diflux-evaluate")]
 struct Args {
+    /// Nights observed with each strategy.
+    #[arg(long, value_name = "N", default_value_t = 100, value_parser = at_least_one)]
     nights: usize,
+    /// Also run the first N nights with each error source turned off.
+    #[arg(long, value_name = "N", default_value_t = 0)]
     breakdown: usize,
+    /// Instrument seconds per real second.
+    #[arg(long, value_name = "S", default_value_t = 100.0, value_parser = positive, allow_negative_numbers = true)]
     speed: f64,
+    /// Nights run at once, each on its own simulator.
+    #[arg(long, value_name = "J", default_value_t = 2, value_parser = at_least_one)]
     jobs: usize,
-    via: ModbusVia,
+    /// Modbus link of the motors and encoders.
+    #[arg(long, value_enum, default_value_t = Via::Rtu)]
+    via: Via,
+    /// Slew speed of both axes (°/s, reached in 2 s; default the drivers' 10 °/s).
+    #[arg(long, value_name = "DEG_S", value_parser = positive, allow_negative_numbers = true)]
     slew: Option<f64>,
-    order: Order,
+    /// The near-zero strategy's order of the positions (plan.order).
+    #[arg(long, value_enum, default_value_t = PositionOrder::Halves)]
+    order: PositionOrder,
+    /// The near-zero strategy takes no scale readings and reduces with the fluxgate scale
+    /// value that an observation on an extra night measured first (plan.scale_interval_days).
+    #[arg(long)]
     known_scale: bool,
+    /// Instead of the comparison, the near-zero strategy alone on all the nights, once with
+    /// each listed setting of the error sources (comma-separated).
+    #[arg(long, value_name = "KEYS", value_delimiter = ',', value_parser = sources_key())]
     sources: Vec<Sources>,
-    dir: PathBuf,
+    /// Where the simulators put their links and files (default a temporary directory).
+    #[arg(long)]
+    dir: Option<PathBuf>,
 }
 
-fn parse() -> Result<Args, String> {
-    let mut a = Args {
-        nights: 100,
-        breakdown: 0,
-        speed: 100.0,
-        jobs: 2,
-        via: ModbusVia::Rtu,
-        slew: None,
-        order: Order::Halves,
-        known_scale: false,
-        sources: Vec::new(),
-        dir: std::env::temp_dir().join(format!("diflux-evaluate-{}", std::process::id())),
-    };
-    let mut it = std::env::args().skip(1);
-    while let Some(k) = it.next() {
-        if k == "-h" || k == "--help" {
-            println!("{}", usage());
-            std::process::exit(0);
-        }
-        if k == "--known-scale" {
-            a.known_scale = true;
-            continue;
-        }
-        let v = it
-            .next()
-            .ok_or_else(|| format!("{k} needs a value\n{}", usage()))?;
-        let num = |what: &str| -> Result<f64, String> {
-            v.parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite() && *x > 0.0)
-                .ok_or_else(|| format!("{what}: '{v}' is not a positive number"))
-        };
-        match k.as_str() {
-            "--nights" => a.nights = num("--nights")? as usize,
-            "--breakdown" => {
-                a.breakdown = v
-                    .parse()
-                    .map_err(|_| format!("--breakdown: '{v}' is not a count"))?
-            }
-            "--speed" => a.speed = num("--speed")?,
-            "--jobs" => a.jobs = num("--jobs")? as usize,
-            "--via" => {
-                a.via = match v.as_str() {
-                    "rtu" => ModbusVia::Rtu,
-                    "tcp" => ModbusVia::Tcp,
-                    _ => return Err(format!("--via: '{v}' is neither rtu nor tcp")),
-                }
-            }
-            "--dir" => a.dir = PathBuf::from(v),
-            "--sources" => {
-                a.sources = v
-                    .split(',')
-                    .map(|key| {
-                        Sources::from_key(key.trim()).ok_or_else(|| {
-                            format!("--sources: '{key}' is not a setting\n{}", usage())
-                        })
-                    })
-                    .collect::<Result<_, _>>()?
-            }
-            "--slew" => a.slew = Some(num("--slew")?),
-            "--order" => {
-                a.order = match v.as_str() {
-                    "halves" => Order::Halves,
-                    "one-tour" => Order::OneTour,
-                    _ => return Err(format!("--order: '{v}' is neither halves nor one-tour")),
-                }
-            }
-            _ => return Err(format!("unknown option {k}\n{}", usage())),
+/// The Modbus link of the motors and encoders, as the command line names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Via {
+    /// Modbus RTU on the RS-485 pseudo-terminal.
+    Rtu,
+    /// Modbus TCP on the loopback interface.
+    Tcp,
+}
+
+impl From<Via> for ModbusVia {
+    fn from(via: Via) -> Self {
+        match via {
+            Via::Rtu => ModbusVia::Rtu,
+            Via::Tcp => ModbusVia::Tcp,
         }
     }
-    Ok(a)
+}
+
+/// The near-zero strategy's order of the positions, as the command line names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum PositionOrder {
+    /// The D half, then the I half (each in the order that slews least).
+    Halves,
+    /// The eight positions and both faces of the mark in one tour from the park.
+    OneTour,
+}
+
+impl From<PositionOrder> for Order {
+    fn from(order: PositionOrder) -> Self {
+        match order {
+            PositionOrder::Halves => Order::Halves,
+            PositionOrder::OneTour => Order::OneTour,
+        }
+    }
+}
+
+/// Parses a count of one or more.
+fn at_least_one(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(format!("'{text}' is not a count of one or more")),
+    }
+}
+
+/// Parses a positive, finite number.
+fn positive(text: &str) -> Result<f64, String> {
+    text.parse::<f64>()
+        .ok()
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .ok_or_else(|| format!("'{text}' is not a positive number"))
+}
+
+/// Parses one key of `--sources` (the keys of [`Sources::ALL`]); help and errors list them.
+fn sources_key() -> impl TypedValueParser<Value = Sources> {
+    PossibleValuesParser::new(Sources::ALL.map(Sources::key)).map(|key| {
+        Sources::from_key(&key).expect("the parser accepts only the keys of Sources::ALL")
+    })
 }
 
 /// The conventional strategy's row label, from its parameters.
@@ -143,32 +141,29 @@ fn failures(label: &str, outcomes: &[NightOutcome]) {
 }
 
 fn main() {
-    let args = match parse() {
-        Ok(a) => a,
-        Err(e) => {
-            eprintln!("diflux-evaluate: {e}");
-            std::process::exit(2);
-        }
-    };
+    let args = Args::parse();
+    let dir = args.dir.clone().unwrap_or_else(|| {
+        std::env::temp_dir().join(format!("diflux-evaluate-{}", std::process::id()))
+    });
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()
         .expect("starting the tokio runtime");
-    let result = rt.block_on(run(&args));
+    let result = rt.block_on(run(&args, &dir));
     // The simulators' links and files, also when a night could not be run.
-    let _ = std::fs::remove_dir_all(&args.dir);
+    let _ = std::fs::remove_dir_all(&dir);
     if let Err(e) = result {
         eprintln!("diflux-evaluate: {e}");
         std::process::exit(1);
     }
 }
 
-async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
-    let mut options = RunOptions::new(args.speed, &args.dir);
-    options.via = args.via;
+async fn run(args: &Args, dir: &Path) -> Result<(), diflux_evaluate::EvalError> {
+    let mut options = RunOptions::new(args.speed, dir);
+    options.via = args.via.into();
     options.slew_deg_s = args.slew;
-    options.near_zero_order = args.order;
+    options.near_zero_order = args.order.into();
     let all = nights(args.nights);
     let wall = Instant::now();
     if args.known_scale {
@@ -254,12 +249,12 @@ async fn run(args: &Args) -> Result<(), diflux_evaluate::EvalError> {
         args.jobs,
         cores,
         match args.via {
-            ModbusVia::Rtu => "RTU",
-            ModbusVia::Tcp => "TCP",
+            Via::Rtu => "RTU",
+            Via::Tcp => "TCP",
         },
         args.slew
             .map_or("the drivers' 10 °/s".to_string(), |v| format!("{v} °/s")),
-        order_label(args.order),
+        order_label(args.order.into()),
         scale_label(&options)
     );
     Ok(())
@@ -335,7 +330,7 @@ async fn run_sources(
         wall.elapsed().as_secs_f64(),
         args.speed,
         args.jobs,
-        order_label(args.order),
+        order_label(args.order.into()),
         scale_label(options)
     );
     Ok(())
@@ -361,4 +356,60 @@ async fn near_zero_by_sources(
         runs.push((s, o));
     }
     Ok(runs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        Args::command().debug_assert();
+    }
+
+    /// Every benchmark command that docs/benchmarks.md gives parses, so the documentation
+    /// and the flags cannot drift apart.
+    #[test]
+    fn the_documented_commands_parse() {
+        let doc = include_str!("../../../docs/benchmarks.md");
+        let prefix = "cargo run --release -p diflux-evaluate -- ";
+        let commands: Vec<&str> = doc
+            .lines()
+            .filter_map(|l| l.trim().strip_prefix(prefix))
+            .collect();
+        assert!(commands.len() >= 10, "{commands:?}");
+        for flags in commands {
+            let argv = std::iter::once("diflux-evaluate").chain(flags.split_whitespace());
+            if let Err(e) = Args::try_parse_from(argv) {
+                panic!("{flags}: {e}");
+            }
+        }
+    }
+
+    #[test]
+    fn flags_reach_the_options() {
+        let args = Args::try_parse_from([
+            "diflux-evaluate",
+            "--nights",
+            "24",
+            "--via",
+            "tcp",
+            "--order",
+            "one-tour",
+            "--known-scale",
+            "--sources",
+            "all,no-stop-scatter",
+        ])
+        .unwrap();
+        assert_eq!(args.nights, 24);
+        assert_eq!(args.jobs, 2);
+        assert_eq!(args.speed, 100.0);
+        assert_eq!(ModbusVia::from(args.via), ModbusVia::Tcp);
+        assert_eq!(Order::from(args.order), Order::OneTour);
+        assert!(args.known_scale);
+        assert_eq!(args.sources, [Sources::All, Sources::NoStopScatter]);
+        assert!(Args::try_parse_from(["diflux-evaluate", "--jobs", "0"]).is_err());
+        assert!(Args::try_parse_from(["diflux-evaluate", "--sources", "all,none"]).is_err());
+    }
 }
