@@ -3,15 +3,15 @@
 //! latency is scaled away (clock at 1000×), so this measures transport and simulator
 //! overhead: the floor under what a driver can reach. Run: `cargo bench -p diflux-sim`.
 
-#[path = "../tests/common/mod.rs"]
-mod common;
+#[path = "../tests/it/support.rs"]
+mod support;
 
 use std::time::Duration;
 
-use common::{Serial, Tcp};
 use criterion::{Criterion, criterion_group, criterion_main};
 use diflux_protocol::inclinometer;
 use diflux_protocol::modbus::Request;
+use support::{Serial, Tcp};
 
 fn roundtrip(c: &mut Criterion) {
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -19,9 +19,9 @@ fn roundtrip(c: &mut Criterion) {
         .enable_all()
         .build()
         .unwrap();
-    let mut cfg = common::fast_config();
+    let mut cfg = support::fast_config();
     cfg.clock.speed = 1000.0;
-    let (_dir, h) = rt.block_on(common::start("bench", cfg));
+    let (_dir, h) = rt.block_on(support::start("bench", cfg));
     let mut bus = rt.block_on(async { Serial::open(&h.devices().rs485).unwrap() });
     let mut tcp = rt.block_on(Tcp::connect(h.devices().tcp)).unwrap();
     let mut tilt = rt.block_on(async { Serial::open(&h.devices().inclinometer).unwrap() });

@@ -2,12 +2,10 @@
 //! simulator's registers over TCP and RTU, checked against docs/devices.md. The test fails
 //! when `mbpoll` is missing: `apt-get install mbpoll`.
 
-mod common;
-
 use std::path::Path;
 use std::process::Command;
 
-use common::{Serial, Tcp, fast_config, start};
+use crate::support::{Serial, Tcp, fast_config, start};
 use diflux_protocol::DeviceProfiles;
 use diflux_protocol::modbus::Request;
 use diflux_protocol::motor::MotorCommand;

@@ -1,10 +1,8 @@
 //! Every injected fault takes effect on the wire, and clearing it restores normal answers.
 
-mod common;
-
 use std::time::{Duration, Instant};
 
-use common::{Serial, Tcp, fast_config, start};
+use crate::support::{Serial, Tcp, fast_config, start};
 use diflux_protocol::fluxgate::{FluxgateReading, FluxgateRequest};
 use diflux_protocol::inclinometer::{self, TiltReading};
 use diflux_protocol::modbus::{self, Request, Response};

@@ -1,5 +1,6 @@
 //! Test clients for the simulator's endpoints: a raw serial client on a pseudo-terminal and
 //! a Modbus TCP client, both speaking through `diflux_protocol`'s frames.
+// The round-trip benchmark includes this file too and uses only part of it.
 #![allow(dead_code)]
 
 use std::io;
@@ -35,6 +36,33 @@ pub async fn start(name: &str, cfg: SimConfig) -> (TempDir, SimHandle) {
         .await
         .expect("simulator starts");
     (dir, h)
+}
+
+/// The lines of the variometer file at `path` (header included), once it holds at least
+/// `lines` of them. A simulator writes its file from the instrument's midnight on (eight
+/// hours of seconds before a start at 08:00), as fast as the machine allows; the wait ends
+/// with a panic after a minute, which no working simulator needs.
+pub async fn variometer_lines(path: &Path, lines: usize) -> Vec<String> {
+    let end = Instant::now() + Duration::from_secs(60);
+    loop {
+        let text = std::fs::read_to_string(path).unwrap_or_default();
+        // Only whole lines: the writer may be in the middle of one.
+        let whole: Vec<String> = text
+            .split_inclusive("\r\n")
+            .filter(|l| l.ends_with("\r\n"))
+            .map(str::to_string)
+            .collect();
+        if whole.len() >= lines {
+            return whole;
+        }
+        assert!(
+            Instant::now() < end,
+            "{} holds {} of {lines} lines after a minute",
+            path.display(),
+            whole.len()
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
 }
 
 /// A serial client on a pseudo-terminal path, in raw mode as a serial driver would set it.

@@ -3,12 +3,10 @@
 //! the formulas neglect (±10′ stop scatter, collimation, the unmodelled error terms, the
 //! 0.2 % scale error). This ties the simulator's physics, encoders, zeros and truth together.
 
-mod common;
-
 use std::f64::consts::PI;
 use std::time::Duration;
 
-use common::{Serial, fast_config, start};
+use crate::support::{Serial, fast_config, start};
 use diflux_model::angles::{ARCSEC, DEG, wrap_pi};
 use diflux_model::instrument::alidade_dip;
 use diflux_protocol::DeviceProfiles;

@@ -1,11 +1,9 @@
 //! The simulator's endpoints answer exactly as docs/devices.md says, and its physics seen
 //! through the protocols agrees with the model.
 
-mod common;
-
 use std::time::Duration;
 
-use common::{Serial, Tcp, fast_config, start};
+use crate::support::{Serial, Tcp, fast_config, start, variometer_lines};
 use diflux_model::angles::{ARCSEC, DEG};
 use diflux_model::instrument::{Pose, inclinometer_dips, sensor_output};
 use diflux_protocol::DeviceProfiles;
@@ -290,10 +288,9 @@ async fn iaga_files_are_well_formed_and_match_the_truth() {
     let mut cfg = fast_config();
     cfg.clock.speed = 200.0;
     let (_dir, h) = start("iaga", cfg).await;
-    tokio::time::sleep(Duration::from_millis(300)).await;
     let path = h.devices().variometer_dir.join("sim20261212vsec.sec");
-    let text = std::fs::read_to_string(&path).unwrap();
-    let lines: Vec<&str> = text.split_inclusive("\r\n").collect();
+    let lines = variometer_lines(&path, 15 + 8 * 3600 + 31).await;
+    let lines: Vec<&str> = lines.iter().map(String::as_str).collect();
     assert!(
         lines.iter().all(|l| l.len() == 72 && l.ends_with("\r\n")),
         "every line 70 + CR LF"
@@ -377,14 +374,18 @@ async fn a_restart_on_the_same_day_keeps_the_file_monotonic() {
     let mut cfg = fast_config();
     cfg.clock.speed = 200.0;
     let (dir, h) = start("restart", cfg.clone()).await;
-    tokio::time::sleep(Duration::from_millis(200)).await;
+    let path = h.devices().variometer_dir.join("sim20261212vsec.sec");
+    let before = variometer_lines(&path, 15 + 8 * 3600).await.len();
     h.shutdown();
-    let h = diflux_sim::Simulator::start(cfg, dir.path()).await.unwrap();
-    tokio::time::sleep(Duration::from_millis(200)).await;
-    let text =
-        std::fs::read_to_string(h.devices().variometer_dir.join("sim20261212vsec.sec")).unwrap();
-    assert_eq!(text.matches(" Format ").count(), 1, "one header");
-    let times: Vec<&str> = text.lines().skip(15).map(|l| &l[..23]).collect();
+    let _h = diflux_sim::Simulator::start(cfg, dir.path()).await.unwrap();
+    // The restarted simulator appends the seconds after the last one the file holds.
+    let lines = variometer_lines(&path, before + 30).await;
+    assert_eq!(
+        lines.iter().filter(|l| l.contains(" Format ")).count(),
+        1,
+        "one header"
+    );
+    let times: Vec<&str> = lines[15..].iter().map(|l| &l[..23]).collect();
     assert!(
         times.windows(2).all(|w| w[0] < w[1]),
         "seconds strictly increasing"
