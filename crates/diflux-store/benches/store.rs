@@ -3,13 +3,13 @@
 //! The write is dominated by the fsyncs of `synchronous = FULL`, so the figure depends on the
 //! disk; it is the latency one nightly observation adds, not a throughput target.
 
-#[path = "../tests/common/mod.rs"]
-mod common;
+#[path = "../tests/it/support.rs"]
+mod support;
 
-use common::*;
 use criterion::{Criterion, criterion_group, criterion_main};
 use diflux_store::{Store, VarOrientation};
 use jiff::SignedDuration;
+use support::*;
 
 fn store(c: &mut Criterion) {
     let rt = tokio::runtime::Builder::new_current_thread()

@@ -1,14 +1,14 @@
 //! Interrupted writes: a cancelled task and a killed process leave either the whole
 //! observation or nothing but its `running` row, which recovery turns into `aborted`.
 
-#[path = "../tests/common/mod.rs"]
-mod common;
+#[path = "../tests/it/support.rs"]
+mod support;
 
 use std::process::Command;
 use std::time::Duration;
 
 use super::*;
-use common::*;
+use support::*;
 
 const CHILD_ENV: &str = "DIFLUX_STORE_CRASH_DB";
 

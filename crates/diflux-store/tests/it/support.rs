@@ -1,4 +1,5 @@
 //! A realistic observation to store in tests, and the database set-up the tests share.
+// The store benchmark and the crash tests include this file too and use only part of it.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};

@@ -1,8 +1,6 @@
 //! The database round trip, state transitions, queries and reprocessing, on temp files.
 
-mod common;
-
-use common::*;
+use crate::support::*;
 use diflux_store::*;
 
 /// A new database in a temporary directory, opened; keep the directory alive with it.
