@@ -114,6 +114,8 @@ enum Command {
         #[arg(long, default_value_t = 2020)]
         seed: u64,
     },
+    /// Check INTERMAGNET baseline files (IBFV2.00): every problem with its line and column.
+    CheckBlv(commands::check_blv::Args),
     /// Export the baselines of a date range: IBFV2.00 (BLV), CSV or JSON.
     Export(commands::export::Args),
     /// Plot the baseline series, adopted baseline, manual checks and health as SVG.
@@ -174,6 +176,7 @@ fn main() -> ExitCode {
         #[cfg(feature = "simulator")]
         Command::Sim { config, dir } => commands::sim::run(config.as_deref(), &dir),
         Command::Paper { grid, sets, seed } => commands::paper::run(grid, sets, seed),
+        Command::CheckBlv(args) => commands::check_blv::run(&args),
         Command::Export(args) => commands::export::run(&args),
         Command::Plot(args) => commands::plot::run(&args),
         Command::Report(args) => commands::report::run(&args),
@@ -182,8 +185,26 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("difluxd: {e:#}");
+            eprintln!("difluxd: {}", describe(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes on one line, each said once: a cause whose text the line already
+/// holds is left out, and a cause that repeats the line and adds to it replaces it.
+fn describe(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if text.contains(&out) {
+            out = text;
+        } else {
+            out = format!("{out}: {text}");
+        }
+    }
+    out
 }

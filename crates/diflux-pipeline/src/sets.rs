@@ -32,7 +32,7 @@ pub struct ReduceSettings {
 /// How a configuration has the sets of its observations reduced and judged.
 pub fn reduce_settings(config: &Config) -> ReduceSettings {
     ReduceSettings {
-        orientation: orientation(config),
+        orientation: variometer_orientation(config),
         delta_f_nt: config.pier.delta_f_nt,
         limits: Limits::default(),
         quality: QualityLimits::from(&config.quality),
@@ -40,7 +40,8 @@ pub fn reduce_settings(config: &Config) -> ReduceSettings {
     }
 }
 
-fn orientation(config: &Config) -> Orientation {
+/// The orientation of the variometer that `config` names.
+pub fn variometer_orientation(config: &Config) -> Orientation {
     match config.variometer.orientation {
         ConfigOrientation::Hez => Orientation::Hez,
         ConfigOrientation::Xyz => Orientation::Xyz,

@@ -4,3 +4,4 @@ mod failures;
 mod scalar_files;
 mod simulator;
 mod support;
+mod variometer_letters;
