@@ -21,6 +21,32 @@ pub fn unix_ms(datetime: DateTime) -> Option<i64> {
     Some(TimeZone::UTC.to_timestamp(datetime).ok()?.as_millisecond())
 }
 
+/// Returns the Unix time in milliseconds of UTC calendar fields as a line spells them in
+/// digits (year, month, day, hour, minute, second, millisecond), or `None` if they name no
+/// time (a 13th month, 29 February of a common year, second 60) or lie outside jiff's range.
+pub fn unix_ms_of_fields(
+    year: u32,
+    month: u32,
+    day: u32,
+    hour: u32,
+    minute: u32,
+    second: u32,
+    millisecond: u32,
+) -> Option<i64> {
+    let small = |v: u32| i8::try_from(v).ok();
+    let datetime = DateTime::new(
+        i16::try_from(year).ok()?,
+        small(month)?,
+        small(day)?,
+        small(hour)?,
+        small(minute)?,
+        small(second)?,
+        i32::try_from(millisecond).ok()?.checked_mul(1_000_000)?,
+    )
+    .ok()?;
+    unix_ms(datetime)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -44,6 +70,22 @@ mod tests {
             let ms = d * 86_400_000 + 45_296_789;
             assert_eq!(unix_ms(utc_datetime(ms)), Some(ms));
         }
+    }
+
+    #[test]
+    fn fields_that_name_no_time_are_refused() {
+        assert_eq!(
+            unix_ms_of_fields(2026, 12, 12, 8, 15, 30, 500),
+            Some(1_797_063_330_500)
+        );
+        assert_eq!(unix_ms_of_fields(2026, 13, 1, 0, 0, 0, 0), None);
+        assert_eq!(unix_ms_of_fields(2025, 2, 29, 0, 0, 0, 0), None);
+        assert!(unix_ms_of_fields(2024, 2, 29, 0, 0, 0, 0).is_some());
+        assert_eq!(unix_ms_of_fields(2026, 1, 1, 24, 0, 0, 0), None);
+        assert_eq!(unix_ms_of_fields(2026, 1, 1, 0, 0, 60, 0), None);
+        assert_eq!(unix_ms_of_fields(2026, 1, 1, 0, 0, 0, 1000), None);
+        assert_eq!(unix_ms_of_fields(40_000, 1, 1, 0, 0, 0, 0), None);
+        assert_eq!(unix_ms_of_fields(2026, 300, 1, 0, 0, 0, 0), None);
     }
 
     #[test]

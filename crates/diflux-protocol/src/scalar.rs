@@ -3,7 +3,6 @@
 //! `YYYYMMDD HHMMSS.S FFFFF.FF QQ\r\n` (31 bytes): UTC date and time of the sample (tenths of
 //! a second), total field in nT (`%8.2f`), signal quality 00..=99 (99 best). No checksum.
 
-use jiff::civil::DateTime;
 use serde::{Deserialize, Serialize};
 
 use crate::civil;
@@ -113,20 +112,16 @@ impl ScalarSample {
         if b[8] != b' ' || b[15] != b'.' || b[17] != b' ' || b[26] != b' ' {
             return Err(garbled(WHAT, format!("separators misplaced in {text:?}")));
         }
-        // The fields are at most four digits wide, so the casts cannot overflow.
-        let t = DateTime::new(
-            digits(0..4)? as i16,
-            digits(4..6)? as i8,
-            digits(6..8)? as i8,
-            digits(9..11)? as i8,
-            digits(11..13)? as i8,
-            digits(13..15)? as i8,
-            digits(16..17)? as i32 * 100_000_000,
-        );
-        let unix_ms = t
-            .ok()
-            .and_then(civil::unix_ms)
-            .ok_or_else(|| garbled(WHAT, format!("no such time in {text:?}")))?;
+        let unix_ms = civil::unix_ms_of_fields(
+            digits(0..4)?,
+            digits(4..6)?,
+            digits(6..8)?,
+            digits(9..11)?,
+            digits(11..13)?,
+            digits(13..15)?,
+            digits(16..17)? * 100,
+        )
+        .ok_or_else(|| garbled(WHAT, format!("no such time in {text:?}")))?;
         let f = text[18..26].trim_start();
         let ok = f.len() >= 4
             && f.as_bytes()[f.len() - 3] == b'.'

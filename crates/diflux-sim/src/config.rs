@@ -525,17 +525,15 @@ pub fn parse_utc(s: &str) -> Option<i64> {
             .then(|| t.parse().ok())
             .flatten()
     };
-    // The fields are at most four digits wide, so the casts cannot overflow.
-    let t = jiff::civil::DateTime::new(
-        n(0..4)? as i16,
-        n(5..7)? as i8,
-        n(8..10)? as i8,
-        n(11..13)? as i8,
-        n(14..16)? as i8,
-        n(17..19)? as i8,
+    civil::unix_ms_of_fields(
+        n(0..4)?,
+        n(5..7)?,
+        n(8..10)?,
+        n(11..13)?,
+        n(14..16)?,
+        n(17..19)?,
         0,
-    );
-    civil::unix_ms(t.ok()?)
+    )
 }
 
 #[cfg(test)]

@@ -6,7 +6,6 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use diflux_protocol::civil;
-use jiff::civil::DateTime;
 
 use crate::config::{Orientation, VariometerConfig};
 
@@ -102,17 +101,15 @@ fn last_time(text: &str) -> Option<i64> {
         .rev()
         .find(|l| l.len() >= 23 && l.as_bytes()[0].is_ascii_digit())?;
     let n = |r: std::ops::Range<usize>| l.get(r)?.parse::<u32>().ok();
-    // The fields are at most four digits wide, so the casts cannot overflow.
-    let t = DateTime::new(
-        n(0..4)? as i16,
-        n(5..7)? as i8,
-        n(8..10)? as i8,
-        n(11..13)? as i8,
-        n(14..16)? as i8,
-        n(17..19)? as i8,
-        n(20..23)? as i32 * 1_000_000,
-    );
-    civil::unix_ms(t.ok()?)
+    civil::unix_ms_of_fields(
+        n(0..4)?,
+        n(5..7)?,
+        n(8..10)?,
+        n(11..13)?,
+        n(14..16)?,
+        n(17..19)?,
+        n(20..23)?,
+    )
 }
 
 /// The daily file name, e.g. `sim20261212vsec.sec`.
