@@ -377,7 +377,7 @@ async fn a_restart_on_the_same_day_keeps_the_file_monotonic() {
     let path = h.devices().variometer_dir.join("sim20261212vsec.sec");
     let before = variometer_lines(&path, 15 + 8 * 3600).await.len();
     h.shutdown();
-    let _h = diflux_sim::Simulator::start(cfg, dir.path()).await.unwrap();
+    let h = diflux_sim::Simulator::start(cfg, dir.path()).await.unwrap();
     // The restarted simulator appends the seconds after the last one the file holds.
     let lines = variometer_lines(&path, before + 30).await;
     assert_eq!(
@@ -391,6 +391,7 @@ async fn a_restart_on_the_same_day_keeps_the_file_monotonic() {
         "seconds strictly increasing"
     );
     assert!(times.len() > 8 * 3600);
+    h.shutdown();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
