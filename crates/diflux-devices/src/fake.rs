@@ -17,7 +17,7 @@ use crate::traits::{
     Tilt,
 };
 
-/// Queue of faults a fake returns, one per call, before behaving normally again.
+/// The queue of faults a fake returns, one per call, before it behaves normally again.
 #[derive(Debug, Default)]
 pub struct Faults(Mutex<VecDeque<DeviceErrorKind>>);
 
@@ -71,7 +71,7 @@ macro_rules! fake_device {
         }
 
         impl $ty {
-            /// Queued faults of this fake.
+            /// Returns the queue of faults of this fake.
             pub fn faults(&self) -> &Faults {
                 &self.faults
             }
@@ -107,11 +107,11 @@ struct FakeMotorState {
     last_turn: f64,
 }
 
-/// Counts per turn of a [`FakeMotor`].
+/// The counts per turn of a [`FakeMotor`].
 pub const FAKE_MOTOR_COUNTS: u32 = 1 << 22;
 
 impl FakeMotor {
-    /// A motor at position 0 whose moves take `move_time`.
+    /// Creates a motor at position 0 whose moves take `move_time`.
     pub fn new(name: &str, move_time: Duration) -> Arc<Self> {
         Arc::new(Self {
             name: name.into(),
@@ -128,22 +128,22 @@ impl FakeMotor {
         })
     }
 
-    /// Every later move stops `error` radians beyond its target.
+    /// Makes every later move stop `error` radians beyond its target.
     pub fn set_stop_error(&self, error: f64) {
         lock(&self.state).stop_error = error;
     }
 
-    /// The next move stalls halfway.
+    /// Makes the next move stall halfway.
     pub fn stall_next_move(&self) {
         lock(&self.state).stall_next_move = true;
     }
 
-    /// How far (radians, ≥ 0) the last move started turned the axis.
+    /// Returns how far (radians, ≥ 0) the last move started turned the axis.
     pub fn last_turn(&self) -> f64 {
         lock(&self.state).last_turn
     }
 
-    /// The true position now, radians.
+    /// Returns the true position now, in radians.
     pub fn position(&self) -> f64 {
         let mut s = lock(&self.state);
         Self::advance(&mut s);
@@ -246,7 +246,7 @@ pub struct FakeEncoder {
 }
 
 impl FakeEncoder {
-    /// An encoder on `motor`'s axis with `counts_per_rev` counts.
+    /// Creates an encoder on `motor`'s axis with `counts_per_rev` counts.
     pub fn following(name: &str, motor: Arc<FakeMotor>, counts_per_rev: u32) -> Arc<Self> {
         Arc::new(Self {
             name: name.into(),
@@ -305,7 +305,7 @@ pub struct FakeInclinometer {
 }
 
 impl FakeInclinometer {
-    /// A fake whose readings are `value()`.
+    /// Creates a fake whose readings are `value()`.
     pub fn new(name: &str, value: impl Fn() -> Tilt + Send + Sync + 'static) -> Arc<Self> {
         Arc::new(Self {
             name: name.into(),
@@ -334,7 +334,7 @@ pub struct FakeFluxgate {
 }
 
 impl FakeFluxgate {
-    /// A fake reading `field()` nT, saturating beyond ±`range_nt`.
+    /// Creates a fake reading `field()` nT, saturating beyond ±`range_nt`.
     pub fn new(
         name: &str,
         range_nt: f64,
@@ -380,7 +380,7 @@ pub struct FakeMarkDetector {
 }
 
 impl FakeMarkDetector {
-    /// A fake whose level is `level()`, detected above `threshold`.
+    /// Creates a fake whose level is `level()`, detected above `threshold`.
     pub fn new(
         name: &str,
         threshold: f64,
@@ -419,7 +419,7 @@ pub struct FakeScalar {
 }
 
 impl FakeScalar {
-    /// A fake whose readings are `field()` nT, one per `period`.
+    /// Creates a fake whose readings are `field()` nT, one per `period`.
     pub fn new(
         name: &str,
         period: Duration,

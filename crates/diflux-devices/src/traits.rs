@@ -27,7 +27,7 @@ pub enum DeviceKind {
 }
 
 impl DeviceKind {
-    /// Lower-case name, as in configuration and tables.
+    /// Returns the lower-case name, as configuration and tables spell it.
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Motor => "motor",
@@ -73,11 +73,11 @@ pub struct Location {
 /// What every device offers: its name, where it is, who it is and whether it is healthy.
 #[async_trait]
 pub trait Device: Send + Sync {
-    /// Configured name (its key in the `[devices]` table).
+    /// Returns the configured name (its key in the `[devices]` table).
     fn name(&self) -> &str;
-    /// Kind of device.
+    /// Returns the kind of device.
     fn kind(&self) -> DeviceKind;
-    /// Port and address.
+    /// Returns the port and address.
     fn location(&self) -> Location;
     /// Reads the device's identity.
     async fn identify(&self) -> DeviceResult<Identity>;
@@ -85,13 +85,13 @@ pub trait Device: Send + Sync {
     /// human-readable summary.
     async fn check(&self) -> DeviceResult<String>;
 
-    /// An error of this device.
+    /// Makes an error of `kind` that names this device.
     fn error(&self, kind: DeviceErrorKind) -> DeviceError {
         DeviceError::new(self.name(), kind)
     }
 }
 
-/// State of a motor axis.
+/// The state of a motor axis.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct MotorState {
     /// Moving or settling.
@@ -123,9 +123,9 @@ pub trait MotorAxis: Device {
     async fn reset(&self) -> DeviceResult<()>;
     /// Sets speed (deg/s) and acceleration (deg/s²) for the next moves.
     async fn set_motion(&self, speed_deg_s: f64, accel_deg_s2: f64) -> DeviceResult<()>;
-    /// One count of the controller's position, radians.
+    /// Returns one count of the controller's position, in radians.
     fn resolution(&self) -> f64;
-    /// How often [`MotorAxis::wait_stopped`] polls.
+    /// Returns how often [`MotorAxis::wait_stopped`] polls.
     fn poll_interval(&self) -> Duration {
         Duration::from_millis(20)
     }
@@ -185,7 +185,7 @@ pub struct EncoderReading {
 pub trait Encoder: Device {
     /// Reads the position. A jump faster than the axis can move is an error.
     async fn read(&self) -> DeviceResult<EncoderReading>;
-    /// Resolution, radians per count.
+    /// Returns the resolution, in radians per count.
     fn resolution(&self) -> f64;
 }
 
@@ -247,6 +247,6 @@ pub struct ScalarReading {
 pub trait ScalarMagnetometer: Device {
     /// Waits for the next reading that arrives after this call, within `timeout`.
     async fn next_reading(&self, timeout: Duration) -> DeviceResult<ScalarReading>;
-    /// The most recent reading received, if any.
+    /// Returns the most recent reading received, if any.
     fn latest(&self) -> Option<ScalarReading>;
 }

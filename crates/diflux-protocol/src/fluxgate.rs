@@ -1,8 +1,9 @@
-//! The fluxgate electronics: ASCII request for an averaged reading over N samples.
+//! The fluxgate electronics' protocol: an ASCII request for a reading averaged over n
+//! samples, and its reply.
 //!
-//! Request `$AVG,<n>*HH\r\n`; after n / sample rate seconds the reply
-//! `$AVG,<mean>,<std>,<n>,<status>*HH\r\n` with mean `%+.3f` nT, standard deviation `%.3f` nT,
-//! n the sample count, status two hex digits.
+//! The request is `$AVG,<n>*HH\r\n`. After n / sample rate seconds the reply
+//! `$AVG,<mean>,<std>,<n>,<status>*HH\r\n` comes, with the mean as `%+.3f` nT, the standard
+//! deviation as `%.3f` nT, n the sample count and the status as two hex digits.
 
 use serde::{Deserialize, Serialize};
 
@@ -12,10 +13,10 @@ use crate::serial::SerialSettings;
 
 /// Status bit: at least one sample was beyond the linear range (the reading is not valid).
 pub const STATUS_SATURATED: u8 = 0x01;
-/// Status bit: electronics fault.
+/// Status bit: the electronics report a fault.
 pub const STATUS_FAULT: u8 = 0x02;
 
-/// Range, sampling and line settings of the fluxgate electronics.
+/// The range, sampling and line settings of the fluxgate electronics.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FluxgateProfile {
@@ -41,7 +42,8 @@ impl Default for FluxgateProfile {
 }
 
 impl FluxgateProfile {
-    /// Seconds an average over `n` samples takes (what a driver's timeout must exceed).
+    /// Returns the seconds an average over `n` samples takes (what a driver's timeout must
+    /// exceed).
     pub fn acquisition_s(&self, n: u16) -> f64 {
         f64::from(n) / self.sample_rate_hz
     }
@@ -57,7 +59,7 @@ pub enum FluxgateRequest {
 }
 
 impl FluxgateRequest {
-    /// The request line.
+    /// Returns the request line.
     pub fn encode(&self) -> String {
         match self {
             Self::Identify => crate::ascii::encode_identity_query(),
@@ -100,7 +102,7 @@ pub struct FluxgateReading {
 }
 
 impl FluxgateReading {
-    /// The reply line.
+    /// Returns the reply line.
     pub fn encode(&self) -> String {
         frame(&format!(
             "AVG,{:+.3},{:.3},{},{:02X}",
@@ -141,12 +143,12 @@ impl FluxgateReading {
         Ok(reading)
     }
 
-    /// Whether the electronics flagged saturation.
+    /// Returns whether the electronics flagged saturation.
     pub fn saturated(&self) -> bool {
         self.status & STATUS_SATURATED != 0
     }
 
-    /// This reading, or an error if it is flagged saturated or faulty.
+    /// Returns this reading, or an error if it is flagged saturated or faulty.
     pub fn checked(self, profile: &FluxgateProfile) -> Result<Self, ProtocolError> {
         if self.saturated() {
             return Err(ProtocolError::OutOfRange {

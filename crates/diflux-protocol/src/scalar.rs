@@ -1,7 +1,9 @@
-//! The scalar magnetometer (GSM-90 style): a stream of ASCII lines, one per sample.
+//! The scalar magnetometer's protocol (GSM-90 style): the instrument streams one ASCII line
+//! per sample.
 //!
-//! `YYYYMMDD HHMMSS.S FFFFF.FF QQ\r\n` (31 bytes): UTC date and time of the sample (tenths of
-//! a second), total field in nT (`%8.2f`), signal quality 00..=99 (99 best). No checksum.
+//! Each line is `YYYYMMDD HHMMSS.S FFFFF.FF QQ\r\n` (31 bytes): the UTC date and time of the
+//! sample (to a tenth of a second), the total field in nT (`%8.2f`) and the signal quality
+//! 00..=99 (99 best). Lines carry no checksum.
 
 use serde::{Deserialize, Serialize};
 
@@ -9,10 +11,10 @@ use crate::civil;
 use crate::error::{ProtocolError, garbled};
 use crate::serial::SerialSettings;
 
-/// Length of a line without CR LF.
+/// The length of a line without CR LF.
 pub const LINE_LEN: usize = 29;
 
-/// Stream and plausibility settings of the scalar magnetometer.
+/// The settings of the scalar magnetometer's stream and the range of plausible values.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ScalarProfile {
@@ -52,7 +54,7 @@ pub struct ScalarSample {
 }
 
 impl ScalarSample {
-    /// The line, CR LF included.
+    /// Returns the line, CR LF included.
     pub fn encode(&self) -> String {
         let t = civil::utc_datetime(self.unix_ms);
         format!(
@@ -146,7 +148,7 @@ impl ScalarSample {
         })
     }
 
-    /// This sample, or an error if its signal quality is below the profile's minimum.
+    /// Returns this sample, or an error if its signal quality is below the profile's minimum.
     pub fn checked(self, profile: &ScalarProfile) -> Result<Self, ProtocolError> {
         if self.quality < profile.min_quality {
             return Err(ProtocolError::OutOfRange {

@@ -9,7 +9,7 @@ use jiff::tz::TimeZone;
 
 use crate::ReportError;
 
-/// Method whose results the exports, fits and plots use.
+/// The method whose results the exports, fits and plots use.
 pub const EXPORT_METHOD: &str = "exact";
 
 /// An inclusive range of UTC dates.
@@ -41,7 +41,7 @@ pub fn parse_date(text: &str) -> Result<Date, ReportError> {
 }
 
 impl DateRange {
-    /// The range from two `YYYY-MM-DD` dates, both included.
+    /// Parses the range from two `YYYY-MM-DD` dates, both included.
     pub fn parse(from: &str, to: &str) -> Result<Self, ReportError> {
         let range = DateRange {
             from: parse_date(from)?,
@@ -56,17 +56,17 @@ impl DateRange {
         Ok(range)
     }
 
-    /// 00:00 UTC of the first day.
+    /// Returns 00:00 UTC of the first day.
     pub fn start(&self) -> Timestamp {
         midnight(self.from)
     }
 
-    /// 00:00 UTC of the day after the last (exclusive end).
+    /// Returns 00:00 UTC of the day after the last (the exclusive end).
     pub fn end(&self) -> Timestamp {
         midnight(self.to.tomorrow().unwrap_or(self.to))
     }
 
-    /// Whether the range is exactly one calendar year.
+    /// Returns whether the range is exactly one calendar year.
     pub fn is_whole_year(&self) -> bool {
         self.from.year() == self.to.year()
             && self.from.day_of_year() == 1
@@ -74,14 +74,14 @@ impl DateRange {
     }
 }
 
-/// 00:00 UTC of a date.
+/// Returns 00:00 UTC of a date.
 pub fn midnight(d: Date) -> Timestamp {
     TimeZone::UTC
         .to_timestamp(d.to_datetime(jiff::civil::Time::midnight()))
         .unwrap_or(Timestamp::UNIX_EPOCH)
 }
 
-/// The UTC date of an instant.
+/// Returns the UTC date of an instant.
 pub fn utc_date(t: Timestamp) -> Date {
     TimeZone::UTC.to_datetime(t).date()
 }
@@ -112,12 +112,12 @@ pub struct SetRow {
 }
 
 impl SetRow {
-    /// Whether no quality flag marks the result bad.
+    /// Returns whether no quality flag marks the result bad.
     pub fn is_good(&self) -> bool {
         self.result.is_good()
     }
 
-    /// Orientation of the result's baselines.
+    /// Returns the orientation of the result's baselines.
     pub fn orientation(&self) -> VarOrientation {
         match self.result.baselines {
             diflux_store::Baselines::Hez { .. } => VarOrientation::Hez,
@@ -125,20 +125,20 @@ impl SetRow {
         }
     }
 
-    /// Day of year (1-366, UTC) of the result's reference time.
+    /// Returns the day of year (1-366, UTC) of the result's reference time.
     pub fn day_of_year(&self) -> u16 {
         utc_date(self.result.reference_time).day_of_year() as u16
     }
 
-    /// Reference time of the result, Unix seconds.
+    /// Returns the reference time of the result, in Unix seconds.
     pub fn time(&self) -> f64 {
         unix_seconds(self.result.reference_time)
     }
 }
 
-/// Every set of the complete observations started in `range` that has an exact result,
-/// oldest first, with its latest exact result; also the number of observations of any state
-/// in the range (for the message when nothing is usable).
+/// Loads every set of the complete observations started in `range` that has an exact
+/// result, oldest first, with its latest exact result; it also returns the number of
+/// observations of any state in the range (for the message when nothing is usable).
 pub async fn load_sets(
     store: &Store,
     range: &DateRange,

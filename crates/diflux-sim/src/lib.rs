@@ -41,7 +41,7 @@ use station::iaga_writer::IagaWriter;
 use transport::pty::Pty;
 use world::World;
 
-/// Default directory of `run_standalone`'s links and files.
+/// The default directory of `run_standalone`'s links and files.
 pub const DEFAULT_DIR: &str = "/tmp/diflux-sim";
 
 /// Why the simulator could not start or run.
@@ -66,7 +66,7 @@ fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> SimError {
     move |source| SimError::Io { context, source }
 }
 
-/// Shared state of the serving tasks.
+/// The state the serving tasks share.
 #[derive(Clone)]
 pub(crate) struct Ctx {
     pub world: Arc<Mutex<World>>,
@@ -106,7 +106,7 @@ pub struct DeviceTable {
 }
 
 impl DeviceTable {
-    /// Where the devices are, as the drivers' configuration takes it.
+    /// Returns where the devices are, as the drivers' configuration takes it.
     pub fn endpoints(&self) -> diflux_protocol::Endpoints {
         diflux_protocol::Endpoints {
             rs485: self.rs485.clone(),
@@ -358,22 +358,23 @@ async fn station_task(ctx: Ctx, mut writer: IagaWriter, truth: Truth) {
 }
 
 impl SimHandle {
-    /// Where each device is.
+    /// Returns where each device is.
     pub fn devices(&self) -> &DeviceTable {
         &self.devices
     }
 
-    /// The fault injection handle.
+    /// Returns the handle that injects faults.
     pub fn faults(&self) -> Faults {
         self.faults.clone()
     }
 
-    /// The truth handle.
+    /// Returns the handle to the simulator's truth.
     pub fn truth(&self) -> Truth {
         self.truth.clone()
     }
 
-    /// The instrument clock (the daemon's clock when it runs with the simulator in-process).
+    /// Returns the instrument clock (the daemon's clock when it runs with the simulator
+    /// in-process).
     pub fn clock(&self) -> SimClock {
         self.clock.clone()
     }

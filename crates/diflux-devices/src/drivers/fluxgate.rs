@@ -1,4 +1,5 @@
-//! Fluxgate electronics, ASCII averaged readings (`FluxgateProfile`).
+//! The driver of the fluxgate electronics, which answer ASCII requests for averaged readings
+//! (`FluxgateProfile`).
 
 use std::time::Duration;
 
@@ -10,7 +11,7 @@ use super::{AsciiUnit, protocol_kind};
 use crate::error::{DeviceErrorKind, DeviceResult};
 use crate::traits::{Device, DeviceKind, Fluxgate, FluxgateReading, Identity, Location};
 
-/// Fluxgate electronics on a serial line.
+/// The fluxgate electronics on a serial line.
 #[derive(Debug)]
 pub struct AsciiFluxgate {
     unit: AsciiUnit,
@@ -34,7 +35,8 @@ impl AsciiFluxgate {
         }
     }
 
-    /// Wall-clock timeout of an average over `samples`: the acquisition time plus margin.
+    /// Returns the wall-clock timeout of an average over `samples`: the acquisition time plus
+    /// the link's timeout as margin.
     pub fn timeout_for(&self, samples: u16) -> Duration {
         Duration::from_secs_f64(self.profile.acquisition_s(samples) / self.time_scale)
             + self.unit.timeout

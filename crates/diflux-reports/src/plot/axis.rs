@@ -8,7 +8,8 @@ use jiff::civil::Weekday;
 
 use crate::data::{midnight, utc_date};
 
-/// Value ticks: positions and their labels, all with the same number of decimals.
+/// The ticks of a value axis: positions and their labels, all with the same number of
+/// decimals.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct ValueTicks {
     /// Axis range after widening to whole steps.
@@ -17,7 +18,8 @@ pub(crate) struct ValueTicks {
     pub ticks: Vec<(f64, String)>,
 }
 
-/// Round-number ticks (1, 2, 2.5 or 5 × 10ⁿ) covering [lo, hi] with about `target` steps.
+/// Returns round-number ticks (1, 2, 2.5 or 5 × 10ⁿ) covering [lo, hi] in about `target`
+/// steps.
 pub(crate) fn value_ticks(lo: f64, hi: f64, target: usize) -> ValueTicks {
     let (lo, hi) = if hi > lo {
         (lo, hi)

@@ -1,5 +1,5 @@
-//! IAGA-2002 one-second files: the exact layout (every line 70 characters plus CR LF) as pure
-//! functions, and a writer that appends seconds to daily files.
+//! The simulated variometer's IAGA-2002 one-second files. Pure functions spell out the exact
+//! layout (every line 70 characters plus CR LF), and a writer appends seconds to daily files.
 
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
@@ -12,17 +12,18 @@ use crate::config::{Orientation, VariometerConfig};
 /// The value IAGA-2002 uses for a missing sample.
 pub const MISSING: f64 = 99_999.0;
 
-/// One header line: label in columns 2-24, value from column 25, `|` in column 70.
+/// Returns one header line: the label in columns 2-24, the value from column 25 and `|` in
+/// column 70.
 pub fn header_line(label: &str, value: &str) -> String {
     format!(" {label:<23}{value:<45}|\r\n")
 }
 
-/// One comment line ` # text`, padded, `|` in column 70.
+/// Returns one comment line ` # text`, padded so that `|` is in column 70.
 pub fn comment_line(text: &str) -> String {
     format!(" # {text:<66}|\r\n")
 }
 
-/// The letters of the four columns.
+/// Returns the letters of the four columns.
 pub fn components(orientation: Orientation) -> &'static str {
     match orientation {
         Orientation::Hez => "HEZF",
@@ -30,7 +31,7 @@ pub fn components(orientation: Orientation) -> &'static str {
     }
 }
 
-/// The file header, the comment lines and the column header.
+/// Returns the file header, the comment lines and the column header.
 pub fn header(cfg: &VariometerConfig) -> String {
     let comps = components(cfg.orientation);
     let mut s = String::new();
@@ -68,7 +69,8 @@ pub fn header(cfg: &VariometerConfig) -> String {
     s
 }
 
-/// One data line: `YYYY-MM-DD HH:MM:SS.sss DDD` and four values 1X,F9.2 (NaN = missing).
+/// Returns one data line: `YYYY-MM-DD HH:MM:SS.sss DDD` and four values in 1X,F9.2 (a NaN is
+/// written as missing).
 pub fn data_line(unix_ms: i64, values: [f64; 4]) -> String {
     let t = civil::utc_datetime(unix_ms);
     let mut s = format!(
@@ -94,7 +96,7 @@ pub fn data_line(unix_ms: i64, values: [f64; 4]) -> String {
     s
 }
 
-/// The time (Unix ms) of the last data line of a file's text.
+/// Returns the time (Unix ms) of the last data line of a file's text.
 fn last_time(text: &str) -> Option<i64> {
     let l = text
         .lines()
@@ -112,7 +114,7 @@ fn last_time(text: &str) -> Option<i64> {
     )
 }
 
-/// The daily file name, e.g. `sim20261212vsec.sec`.
+/// Returns the name of the day's file, e.g. `sim20261212vsec.sec`.
 pub fn file_name(code: &str, unix_ms: i64) -> String {
     let t = civil::utc_datetime(unix_ms);
     format!(
@@ -130,12 +132,12 @@ pub struct IagaWriter {
     cfg: VariometerConfig,
     day: i64,
     out: Option<BufWriter<File>>,
-    /// Seconds up to this instant (Unix ms) are already in the open file.
+    /// The last second (Unix ms) that the open file already holds.
     written_until: i64,
 }
 
 impl IagaWriter {
-    /// A writer into `dir` (created if missing).
+    /// Creates a writer into `dir`, creating the directory if it is missing.
     pub fn new(dir: &Path, cfg: VariometerConfig) -> std::io::Result<Self> {
         std::fs::create_dir_all(dir)?;
         Ok(Self {
@@ -184,7 +186,7 @@ impl IagaWriter {
         Ok(())
     }
 
-    /// The path of the file that holds `unix_ms`.
+    /// Returns the path of the file that holds `unix_ms`.
     pub fn path_for(&self, unix_ms: i64) -> PathBuf {
         self.dir.join(file_name(&self.cfg.iaga_code, unix_ms))
     }

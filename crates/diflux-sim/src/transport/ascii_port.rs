@@ -1,5 +1,5 @@
-//! An ASCII request/reply device (inclinometer, fluxgate electronics, mark detector) on its
-//! own pseudo-terminal.
+//! Serves an ASCII request/reply device (inclinometer, fluxgate electronics, mark detector)
+//! on its own pseudo-terminal.
 
 use std::path::PathBuf;
 
@@ -113,7 +113,8 @@ async fn sleep_until(d: Option<Instant>) {
     }
 }
 
-/// The bytes of a reply line with a link fault applied (None = no reply).
+/// Returns the bytes of a reply line with a link fault applied, or `None` when the fault
+/// is that no reply comes.
 async fn faulted(ctx: &Ctx, text: String, fault: Option<LinkFault>) -> Option<Vec<u8>> {
     match fault {
         None => Some(text.into_bytes()),
@@ -136,7 +137,7 @@ async fn faulted(ctx: &Ctx, text: String, fault: Option<LinkFault>) -> Option<Ve
     }
 }
 
-/// The same line with its checksum digits changed.
+/// Returns the same line with its checksum digits changed.
 pub(crate) fn corrupt_checksum(line: &str) -> String {
     match line.rfind('*') {
         Some(i) if line.len() >= i + 3 => {

@@ -1,4 +1,4 @@
-//! The RS-485 bus: every Modbus unit of the instrument answering RTU frames on one
+//! Serves the RS-485 bus: every Modbus unit of the instrument answers RTU frames on one
 //! pseudo-terminal, one request at a time, as on a real half-duplex bus.
 
 use std::path::PathBuf;
@@ -11,8 +11,9 @@ use super::pty::{Pty, relink};
 use super::{Outcome, apply_fault, decode, rtu_bytes};
 use crate::Ctx;
 
-/// Silence (real time) after which buffered bytes are taken as a complete, possibly broken,
-/// frame. Longer than 3.5 characters at any baud rate a pseudo-terminal client sets.
+/// The silence (real time) after which buffered bytes are taken as a complete, possibly
+/// broken, frame. It is longer than 3.5 characters at any baud rate a pseudo-terminal client
+/// sets.
 const FRAME_GAP: Duration = Duration::from_millis(15);
 
 /// Serves the bus behind the symlink `link` while the port is present, recreating the
@@ -83,8 +84,8 @@ async fn run(ctx: &Ctx, pty: &mut Pty, present: &mut watch::Receiver<bool>) {
     }
 }
 
-/// Answers one frame; false if it was not a valid frame (bad CRC: no answer, as Modbus
-/// requires). A valid frame with an unknown function gets exception 0x01.
+/// Answers one frame and returns false if it was not a valid frame (a bad CRC gets no
+/// answer, as Modbus requires). A valid frame with an unknown function gets exception 0x01.
 async fn handle(ctx: &Ctx, pty: &mut Pty, frame: &[u8]) -> bool {
     let Ok((unit, pdu)) = modbus::rtu_decode(frame) else {
         return false;

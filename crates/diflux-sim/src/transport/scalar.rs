@@ -1,4 +1,4 @@
-//! The scalar magnetometer streaming one line per sample on its pseudo-terminal.
+//! Serves the scalar magnetometer, which streams one line per sample on its pseudo-terminal.
 
 use std::path::PathBuf;
 
@@ -9,7 +9,7 @@ use super::pty::{Pty, relink};
 use crate::Ctx;
 use crate::faults::{DeviceId, LinkFault};
 
-/// Streams behind the symlink `link` while the port is present.
+/// Streams the samples behind the symlink `link` while the port is present.
 pub(crate) async fn serve(ctx: Ctx, link: PathBuf, mut present: watch::Receiver<bool>, first: Pty) {
     let mut pty = Some(first);
     loop {

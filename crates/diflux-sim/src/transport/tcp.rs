@@ -1,4 +1,4 @@
-//! Modbus TCP on 127.0.0.1: a gateway serving the instrument's unit IDs.
+//! Serves Modbus TCP on 127.0.0.1, as a gateway to the instrument's unit IDs.
 
 use std::net::SocketAddr;
 
@@ -11,7 +11,7 @@ use tokio::sync::watch;
 use super::{apply_fault, decode, tcp_bytes};
 use crate::Ctx;
 
-/// Binds the listener (address reuse on, so it can come back on the same port).
+/// Binds the listener with address reuse on, so that it can come back on the same port.
 pub(crate) fn bind(addr: SocketAddr) -> std::io::Result<TcpListener> {
     let s = TcpSocket::new_v4()?;
     s.set_reuseaddr(true)?;
