@@ -4,6 +4,7 @@
 use std::time::Duration;
 
 use async_trait::async_trait;
+pub use diflux_protocol::fluxgate::FluxgateReading;
 use tokio::time::Instant;
 
 use crate::error::{DeviceError, DeviceErrorKind, DeviceResult};
@@ -26,7 +27,7 @@ pub enum DeviceKind {
 }
 
 impl DeviceKind {
-    /// Lower-case name, as in configuration and tables.
+    /// Returns the lower-case name, as configuration and tables spell it.
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Motor => "motor",
@@ -72,11 +73,11 @@ pub struct Location {
 /// What every device offers: its name, where it is, who it is and whether it is healthy.
 #[async_trait]
 pub trait Device: Send + Sync {
-    /// Configured name (its key in the `[devices]` table).
+    /// Returns the configured name (its key in the `[devices]` table).
     fn name(&self) -> &str;
-    /// Kind of device.
+    /// Returns the kind of device.
     fn kind(&self) -> DeviceKind;
-    /// Port and address.
+    /// Returns the port and address.
     fn location(&self) -> Location;
     /// Reads the device's identity.
     async fn identify(&self) -> DeviceResult<Identity>;
@@ -84,13 +85,13 @@ pub trait Device: Send + Sync {
     /// human-readable summary.
     async fn check(&self) -> DeviceResult<String>;
 
-    /// An error of this device.
+    /// Makes an error of `kind` that names this device.
     fn error(&self, kind: DeviceErrorKind) -> DeviceError {
         DeviceError::new(self.name(), kind)
     }
 }
 
-/// State of a motor axis.
+/// The state of a motor axis.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct MotorState {
     /// Moving or settling.
@@ -122,9 +123,9 @@ pub trait MotorAxis: Device {
     async fn reset(&self) -> DeviceResult<()>;
     /// Sets speed (deg/s) and acceleration (deg/s²) for the next moves.
     async fn set_motion(&self, speed_deg_s: f64, accel_deg_s2: f64) -> DeviceResult<()>;
-    /// One count of the controller's position, radians.
+    /// Returns one count of the controller's position, in radians.
     fn resolution(&self) -> f64;
-    /// How often [`MotorAxis::wait_stopped`] polls.
+    /// Returns how often [`MotorAxis::wait_stopped`] polls.
     fn poll_interval(&self) -> Duration {
         Duration::from_millis(20)
     }
@@ -184,7 +185,7 @@ pub struct EncoderReading {
 pub trait Encoder: Device {
     /// Reads the position. A jump faster than the axis can move is an error.
     async fn read(&self) -> DeviceResult<EncoderReading>;
-    /// Resolution, radians per count.
+    /// Returns the resolution, in radians per count.
     fn resolution(&self) -> f64;
 }
 
@@ -206,21 +207,11 @@ pub trait Inclinometer: Device {
     async fn read(&self) -> DeviceResult<Tilt>;
 }
 
-/// An averaged fluxgate reading.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FluxgateReading {
-    /// Mean field along the sensor axis, nT.
-    pub mean_nt: f64,
-    /// Standard deviation of the samples, nT.
-    pub std_nt: f64,
-    /// Samples averaged.
-    pub samples: u16,
-}
-
 /// The fluxgate electronics.
 #[async_trait]
 pub trait Fluxgate: Device {
-    /// Averages `samples` samples. Saturation is an error.
+    /// Averages `samples` samples. Saturation and an electronics fault are errors, so a
+    /// reading returned has neither status bit set.
     async fn measure(&self, samples: u16) -> DeviceResult<FluxgateReading>;
 }
 
@@ -256,6 +247,6 @@ pub struct ScalarReading {
 pub trait ScalarMagnetometer: Device {
     /// Waits for the next reading that arrives after this call, within `timeout`.
     async fn next_reading(&self, timeout: Duration) -> DeviceResult<ScalarReading>;
-    /// The most recent reading received, if any.
+    /// Returns the most recent reading received, if any.
     fn latest(&self) -> Option<ScalarReading>;
 }

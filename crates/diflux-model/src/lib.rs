@@ -18,9 +18,11 @@ pub mod mark;
 pub mod paper;
 pub mod positions;
 mod prepare;
+pub mod random;
 pub mod result;
 pub mod set;
 pub mod synthetic;
+pub mod time;
 
 pub use baseline::Baseline;
 pub use error::ReduceError;
