@@ -11,6 +11,7 @@ pub mod stats;
 
 use std::path::{Path, PathBuf};
 
+use diflux_devices::DeviceError;
 use diflux_devices::config::ModbusVia;
 
 use diflux_formats::file_pattern::FilePattern;
@@ -19,7 +20,7 @@ use diflux_model::angles::{ARCMIN, ARCSEC, DEG, wrap_pi};
 use diflux_model::random::keyed_unit;
 use diflux_model::{Limits, Orientation, Reduction};
 use diflux_pipeline::quality::QualityLimits;
-use diflux_pipeline::{ReduceSettings, reduce_observation};
+use diflux_pipeline::{ReduceSettings, ReducedSet, reduce_observation};
 use diflux_sequencer::{Observation, Order, Plan, Prediction, SequenceError, Sequencer, Strategy};
 use diflux_sim::SimConfig;
 use diflux_station::observation::{ExpectedMark, mark_plan, park_pose};
@@ -417,16 +418,7 @@ async fn run_once(
     options: &RunOptions,
     attempt: usize,
 ) -> Result<NightOutcome, EvalError> {
-    let mut cfg = sources.apply(SimConfig::default());
-    // The instrument starts where the station parked it the night before (`park_pose`): the
-    // line of sight up in the upright mark's azimuth.
-    let parked = park_pose(expected_mark(&cfg));
-    cfg.instrument.initial_azimuth_deg = parked.0 / DEG;
-    cfg.instrument.initial_elevation_deg = parked.1 / DEG;
-    cfg.seed = night.seed;
-    cfg.clock.speed = options.speed;
-    cfg.clock.start = Some(night.start.clone());
-    cfg.endpoints.tcp_port = 0;
+    let cfg = night_config(night, sources, options);
     let tag = match strategy {
         Strategy::NearZero => "nz",
         Strategy::IterateToNull { .. } => "it",
@@ -435,38 +427,10 @@ async fn run_once(
         "night-{:04}-{tag}-{sources:?}-{attempt}",
         night.index
     ));
-    let slew = options.slew_deg_s;
-    let sim = SimulatedStation::start(cfg.clone(), &dir, options.via, |drivers| {
-        if let Some(speed) = slew {
-            for motor in [&mut drivers.motor_azimuth, &mut drivers.motor_elevation] {
-                motor.speed_deg_s = speed;
-                motor.accel_deg_s2 = speed / 2.0;
-            }
-        }
-    })
-    .await
-    .map_err(|e| match e {
-        SimulatedStationError::Simulator(source) => EvalError::Simulator {
-            night: night.index,
-            source,
-        },
-        SimulatedStationError::Devices(e) => EvalError::Devices {
-            night: night.index,
-            message: e.to_string(),
-        },
-    })?;
-    let devices = &sim.devices;
-    let truth = sim.truth();
-    let clock = &sim.clock;
+    let sim = start_night(&cfg, &dir, night, options).await?;
     let station = diflux_config::Config::simulated();
-    let expected = expected_mark(&cfg);
-    let mut mark = mark_plan(&station.mark, expected);
-    mark.azimuth = truth.mark_azimuth();
-    let mut plan = Plan::with_mark(mark);
-    plan.park = park_pose(expected);
-    plan.strategy = strategy;
-    plan.travel = match axis_travel(devices).await {
-        Ok(travel) => travel,
+    let plan = match night_plan(&sim, &station, &cfg, strategy, options).await {
+        Ok(plan) => plan,
         // Like a timeout inside the sequence: the host, not the method; run again.
         Err(e) => {
             end_night(sim, &dir);
@@ -477,14 +441,8 @@ async fn run_once(
             }));
         }
     };
-    // The conventional zero method has no use for scale readings: its residuals are nulled.
-    if strategy == Strategy::NearZero {
-        if options.known_scale.is_none() {
-            plan.scale_offset = options.scale_offset;
-        }
-        plan.order = options.near_zero_order;
-    }
-    let field = truth.field_at(clock.now());
+    let truth = sim.truth();
+    let field = truth.field_at(sim.clock.now());
     let prediction = Prediction {
         declination: field.declination + night.prediction_error.0,
         inclination: field.inclination + night.prediction_error.1,
@@ -493,8 +451,8 @@ async fn run_once(
     let (_tx, rx) = tokio::sync::watch::channel(false);
     let outcome = run_sequence(
         Sequencer::new(plan, prediction),
-        devices,
-        clock,
+        &sim.devices,
+        &sim.clock,
         RunSettings::from_config(&station, &sim.fluxgate),
         rx,
         |_| {},
@@ -508,44 +466,19 @@ async fn run_once(
             attempts: attempt,
         }));
     }
-    let obs = outcome.observation;
-    let mark_moves = obs.mark_upright.points.len() + obs.mark_inverted.points.len();
-    // The variometer file is written every few instrument seconds: make sure it covers the
-    // last reading before it is read.
-    clock.sleep(5.0).await;
-    let mut variometer = Variometer::new(VariometerConfig {
-        dir: sim.variometer_dir().to_path_buf(),
-        pattern: FilePattern::parse("{iaga}%Y%m%dvsec.sec").unwrap(),
-        iaga: cfg.variometer.iaga_code.clone(),
-        gaps: GapLimits::default(),
-    });
-    let cell = std::cell::RefCell::new(&mut variometer);
-    let var_at = |time: f64| {
-        cell.borrow_mut()
-            .vector_at(diflux_model::time::timestamp(time))
-            .ok()
-            .map(|v| v.vector)
-    };
-    let settings = ReduceSettings {
-        orientation: Orientation::Hez,
-        delta_f_nt: truth.pier_difference_nt(),
-        limits: Limits::default(),
-        quality: QualityLimits::default(),
-        fluxgate_scale: options.known_scale.unwrap_or(1.0),
-    };
-    let reduced = reduce_observation(&obs, &settings, &var_at, &[]);
-    let set = &reduced[0];
+    let obs = &outcome.observation;
+    let set = reduce_night(&sim, &cfg, obs, options).await;
     let against_truth = |r: &Result<Reduction, diflux_pipeline::SetError>| match r {
         Err(e) => Err(e.to_string()),
         Ok(r) => Ok(errors(r, &truth)),
     };
-    let true_a = cfg.instrument.tilt_a_arcsec;
-    let true_b = cfg.instrument.tilt_b_arcsec;
+    let mark_moves = obs.mark_upright.points.len() + obs.mark_inverted.points.len();
+    let (true_a, true_b) = (cfg.instrument.tilt_a_arcsec, cfg.instrument.tilt_b_arcsec);
     let result = NightResult {
         night: night.clone(),
         attempts: attempt,
         instrument_time_s: outcome.instrument_time_s,
-        positions_time_s: outcome.instrument_time_s - mark_time_s(&obs, outcome.started),
+        positions_time_s: outcome.instrument_time_s - mark_time_s(obs, outcome.started),
         moves: obs.moves,
         position_moves: obs.moves - mark_moves,
         rejected: obs.rejected_readings,
@@ -564,6 +497,113 @@ async fn run_once(
     };
     end_night(sim, &dir);
     Ok(Ok(result))
+}
+
+/// The simulator's configuration for a night: its sources, seed, start and clock speed, and
+/// the instrument where the station parked it the night before (`park_pose`: the line of
+/// sight up in the upright mark's azimuth).
+fn night_config(night: &Night, sources: Sources, options: &RunOptions) -> SimConfig {
+    let mut cfg = sources.apply(SimConfig::default());
+    let parked = park_pose(expected_mark(&cfg));
+    cfg.instrument.initial_azimuth_deg = parked.0 / DEG;
+    cfg.instrument.initial_elevation_deg = parked.1 / DEG;
+    cfg.seed = night.seed;
+    cfg.clock.speed = options.speed;
+    cfg.clock.start = Some(night.start.clone());
+    cfg.endpoints.tcp_port = 0;
+    cfg
+}
+
+/// Starts the night's simulated station in `dir`, with the motors' slew speed of the
+/// options when one is given.
+async fn start_night(
+    cfg: &SimConfig,
+    dir: &Path,
+    night: &Night,
+    options: &RunOptions,
+) -> Result<SimulatedStation, EvalError> {
+    let slew = options.slew_deg_s;
+    SimulatedStation::start(cfg.clone(), dir, options.via, |drivers| {
+        if let Some(speed) = slew {
+            for motor in [&mut drivers.motor_azimuth, &mut drivers.motor_elevation] {
+                motor.speed_deg_s = speed;
+                motor.accel_deg_s2 = speed / 2.0;
+            }
+        }
+    })
+    .await
+    .map_err(|e| match e {
+        SimulatedStationError::Simulator(source) => EvalError::Simulator {
+            night: night.index,
+            source,
+        },
+        SimulatedStationError::Devices(e) => EvalError::Devices {
+            night: night.index,
+            message: e.to_string(),
+        },
+    })
+}
+
+/// The sequencer's plan for the night: the mark scan centred on the expected mark (at the
+/// simulator's true mark azimuth), the park pose, the strategy and the axes' travel read
+/// from the devices.
+async fn night_plan(
+    sim: &SimulatedStation,
+    station: &diflux_config::Config,
+    cfg: &SimConfig,
+    strategy: Strategy,
+    options: &RunOptions,
+) -> Result<Plan, DeviceError> {
+    let expected = expected_mark(cfg);
+    let mut mark = mark_plan(&station.mark, expected);
+    mark.azimuth = sim.truth().mark_azimuth();
+    let mut plan = Plan::with_mark(mark);
+    plan.park = park_pose(expected);
+    plan.strategy = strategy;
+    plan.travel = axis_travel(&sim.devices).await?;
+    // The conventional zero method has no use for scale readings: its residuals are nulled.
+    if strategy == Strategy::NearZero {
+        if options.known_scale.is_none() {
+            plan.scale_offset = options.scale_offset;
+        }
+        plan.order = options.near_zero_order;
+    }
+    Ok(plan)
+}
+
+/// Reduces the night's first set with the variometer file the simulator wrote, waiting a
+/// few instrument seconds first so that the file covers the last reading.
+async fn reduce_night(
+    sim: &SimulatedStation,
+    cfg: &SimConfig,
+    obs: &Observation,
+    options: &RunOptions,
+) -> ReducedSet {
+    sim.clock.sleep(5.0).await;
+    let mut variometer = Variometer::new(VariometerConfig {
+        dir: sim.variometer_dir().to_path_buf(),
+        pattern: FilePattern::parse("{iaga}%Y%m%dvsec.sec").unwrap(),
+        iaga: cfg.variometer.iaga_code.clone(),
+        gaps: GapLimits::default(),
+    });
+    let cell = std::cell::RefCell::new(&mut variometer);
+    let var_at = |time: f64| {
+        cell.borrow_mut()
+            .vector_at(diflux_model::time::timestamp(time))
+            .ok()
+            .map(|v| v.vector)
+    };
+    let settings = ReduceSettings {
+        orientation: Orientation::Hez,
+        delta_f_nt: sim.truth().pier_difference_nt(),
+        limits: Limits::default(),
+        quality: QualityLimits::default(),
+        fluxgate_scale: options.known_scale.unwrap_or(1.0),
+    };
+    reduce_observation(obs, &settings, &var_at, &[])
+        .into_iter()
+        .next()
+        .expect("an observation has at least one set")
 }
 
 /// Stops a night's simulator and removes the files it wrote (its drivers closed first).

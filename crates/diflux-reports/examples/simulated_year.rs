@@ -26,6 +26,70 @@ struct Truth {
     manual_noise: f64,
 }
 
+/// The simulated components: id, title, unit, BLV name and truth.
+const COMPONENTS: [(&str, &str, &str, &str, Truth); 4] = [
+    (
+        "N0",
+        "N0: horizontal (north) baseline",
+        "nT",
+        "H",
+        Truth {
+            level: 20_948.0,
+            drift_per_year: -3.0,
+            seasonal: 1.2,
+            jump: 4.5,
+            noise: 0.35,
+            manual_bias: 0.3,
+            manual_noise: 0.5,
+        },
+    ),
+    (
+        "D0",
+        "D0: declination baseline",
+        "arcmin",
+        "D",
+        Truth {
+            level: 3.20,
+            drift_per_year: 0.08,
+            seasonal: 0.03,
+            jump: -0.35,
+            noise: 0.02,
+            manual_bias: -0.01,
+            manual_noise: 0.03,
+        },
+    ),
+    (
+        "Z0",
+        "Z0: vertical baseline",
+        "nT",
+        "Z",
+        Truth {
+            level: -152.0,
+            drift_per_year: 2.0,
+            seasonal: -0.8,
+            jump: -3.0,
+            noise: 0.3,
+            manual_bias: -0.2,
+            manual_noise: 0.4,
+        },
+    ),
+    (
+        "F0",
+        "Scalar baseline: F(DI pier) − F(scalar)",
+        "nT",
+        "F",
+        Truth {
+            level: -1.8,
+            drift_per_year: 0.0,
+            seasonal: 0.15,
+            jump: 0.0,
+            noise: 0.12,
+            manual_bias: 0.05,
+            manual_noise: 0.15,
+        },
+    ),
+];
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::env::args().nth(1);
     let change_doy = 195.5; // 14 July, noon: variometer replaced
@@ -36,68 +100,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             + c.seasonal * (TAU * (doy - 100.0) / 365.0).sin()
             + if doy >= change_doy { c.jump } else { 0.0 }
     };
-    let components = [
-        (
-            "N0",
-            "N0: horizontal (north) baseline",
-            "nT",
-            "H",
-            Truth {
-                level: 20_948.0,
-                drift_per_year: -3.0,
-                seasonal: 1.2,
-                jump: 4.5,
-                noise: 0.35,
-                manual_bias: 0.3,
-                manual_noise: 0.5,
-            },
-        ),
-        (
-            "D0",
-            "D0: declination baseline",
-            "arcmin",
-            "D",
-            Truth {
-                level: 3.20,
-                drift_per_year: 0.08,
-                seasonal: 0.03,
-                jump: -0.35,
-                noise: 0.02,
-                manual_bias: -0.01,
-                manual_noise: 0.03,
-            },
-        ),
-        (
-            "Z0",
-            "Z0: vertical baseline",
-            "nT",
-            "Z",
-            Truth {
-                level: -152.0,
-                drift_per_year: 2.0,
-                seasonal: -0.8,
-                jump: -3.0,
-                noise: 0.3,
-                manual_bias: -0.2,
-                manual_noise: 0.4,
-            },
-        ),
-        (
-            "F0",
-            "Scalar baseline: F(DI pier) − F(scalar)",
-            "nT",
-            "F",
-            Truth {
-                level: -1.8,
-                drift_per_year: 0.0,
-                seasonal: 0.15,
-                jump: 0.0,
-                noise: 0.12,
-                manual_bias: 0.05,
-                manual_noise: 0.15,
-            },
-        ),
-    ];
     // Nights: every day at 22:00 UTC, except a maintenance gap in March.
     let nights: Vec<f64> = (1..=365)
         .filter(|d| !(68..=79).contains(d))
@@ -136,7 +138,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }],
         ..BaselinePlot::default()
     };
-    for (id, title, unit, blv_name, c) in &components {
+    for (id, title, unit, blv_name, c) in &COMPONENTS {
         let mut obs: Vec<Observation> = nights
             .iter()
             .map(|&doy| {
@@ -174,36 +176,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ));
         fits.push((*blv_name, *unit, adopted));
     }
-    // Instrument health: S0 follows temperature, the collimations stay put.
-    let health =
-        |level: f64, seasonal: f64, sigma: f64, noise: &mut SplitMix64| -> Vec<(f64, f64)> {
-            nights
-                .iter()
-                .map(|&doy| {
-                    let v = level
-                        + seasonal * (TAU * (doy - 100.0) / 365.0).sin()
-                        + sigma * noise.normal_pair().0;
-                    (unix_from_doy(YEAR, doy), v)
-                })
-                .collect()
-        };
-    plot.health = vec![
-        HealthSeries {
-            id: "s0".into(),
-            label: "S0".into(),
-            points: health(2.4, 1.1, 0.25, &mut noise),
-        },
-        HealthSeries {
-            id: "delta-h".into(),
-            label: "δ·H".into(),
-            points: health(-4.1, 0.0, 0.3, &mut noise),
-        },
-        HealthSeries {
-            id: "eps-z".into(),
-            label: "ε·Z".into(),
-            points: health(6.3, 0.2, 0.35, &mut noise),
-        },
-    ];
+    plot.health = health_series(&nights, &mut noise);
     let svg = plot.to_svg()?;
     match out {
         Some(path) => std::fs::write(&path, svg)?,
@@ -218,4 +191,29 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         eprintln!("{line}");
     }
     Ok(())
+}
+
+/// Instrument health over the nights: S0 follows temperature, the collimations stay put.
+fn health_series(nights: &[f64], noise: &mut SplitMix64) -> Vec<HealthSeries> {
+    let mut series = |id: &str, label: &str, level: f64, seasonal: f64, sigma: f64| {
+        let points = nights
+            .iter()
+            .map(|&doy| {
+                let v = level
+                    + seasonal * (TAU * (doy - 100.0) / 365.0).sin()
+                    + sigma * noise.normal_pair().0;
+                (unix_from_doy(YEAR, doy), v)
+            })
+            .collect();
+        HealthSeries {
+            id: id.into(),
+            label: label.into(),
+            points,
+        }
+    };
+    vec![
+        series("s0", "S0", 2.4, 1.1, 0.25),
+        series("delta-h", "δ·H", -4.1, 0.0, 0.3),
+        series("eps-z", "ε·Z", 6.3, 0.2, 0.35),
+    ]
 }

@@ -235,151 +235,87 @@ pub fn sanitize_id(id: &str) -> String {
     if s.is_empty() { "_".to_string() } else { s }
 }
 
+/// The panel of one baseline component: observed values by their status, manual DI
+/// values when there are any, and the adopted baseline.
+fn component_panel(c: &ComponentSeries) -> Panel {
+    let id = sanitize_id(&c.id);
+    let pick = |status: PointStatus| -> Vec<(f64, f64)> {
+        c.observed
+            .iter()
+            .filter(|p| p.status == status)
+            .map(|p| (p.time, p.value))
+            .collect()
+    };
+    let mut series = vec![
+        Series {
+            id: format!("{id}-observed"),
+            class: "observed".into(),
+            label: "observed".into(),
+            color: palette::OBSERVED.into(),
+            glyph: Glyph::Circle,
+            lines: vec![pick(PointStatus::Used)],
+            join: false,
+            sets_range: true,
+        },
+        Series {
+            id: format!("{id}-rejected"),
+            class: "rejected".into(),
+            label: "rejected by fit".into(),
+            color: palette::REJECTED.into(),
+            glyph: Glyph::Ring,
+            lines: vec![pick(PointStatus::Rejected)],
+            join: false,
+            sets_range: false,
+        },
+        Series {
+            id: format!("{id}-flagged"),
+            class: "flagged".into(),
+            label: "flagged".into(),
+            color: palette::FLAGGED.into(),
+            glyph: Glyph::Cross,
+            lines: vec![pick(PointStatus::Flagged)],
+            join: false,
+            sets_range: false,
+        },
+    ];
+    if !c.manual.is_empty() {
+        series.push(Series {
+            id: format!("{id}-manual"),
+            class: "manual".into(),
+            label: "manual DI".into(),
+            color: palette::MANUAL.into(),
+            glyph: Glyph::Diamond,
+            lines: vec![c.manual.clone()],
+            join: false,
+            sets_range: true,
+        });
+    }
+    series.push(Series {
+        id: format!("{id}-adopted"),
+        class: "adopted".into(),
+        label: "adopted".into(),
+        color: palette::ADOPTED.into(),
+        glyph: Glyph::Line,
+        lines: c.adopted.clone(),
+        join: false,
+        sets_range: true,
+    });
+    Panel {
+        id,
+        title: c.title.clone(),
+        axis: c.id.clone(),
+        unit: c.unit.clone(),
+        zero_line: false,
+        series,
+    }
+}
+
 impl BaselinePlot {
     /// The figure: component panels, difference panels (one per unit), health panel.
     pub fn figure(&self) -> Figure {
-        let mut panels = Vec::new();
-        for c in &self.components {
-            let id = sanitize_id(&c.id);
-            let pick = |status: PointStatus| -> Vec<(f64, f64)> {
-                c.observed
-                    .iter()
-                    .filter(|p| p.status == status)
-                    .map(|p| (p.time, p.value))
-                    .collect()
-            };
-            let mut series = vec![
-                Series {
-                    id: format!("{id}-observed"),
-                    class: "observed".into(),
-                    label: "observed".into(),
-                    color: palette::OBSERVED.into(),
-                    glyph: Glyph::Circle,
-                    lines: vec![pick(PointStatus::Used)],
-                    join: false,
-                    sets_range: true,
-                },
-                Series {
-                    id: format!("{id}-rejected"),
-                    class: "rejected".into(),
-                    label: "rejected by fit".into(),
-                    color: palette::REJECTED.into(),
-                    glyph: Glyph::Ring,
-                    lines: vec![pick(PointStatus::Rejected)],
-                    join: false,
-                    sets_range: false,
-                },
-                Series {
-                    id: format!("{id}-flagged"),
-                    class: "flagged".into(),
-                    label: "flagged".into(),
-                    color: palette::FLAGGED.into(),
-                    glyph: Glyph::Cross,
-                    lines: vec![pick(PointStatus::Flagged)],
-                    join: false,
-                    sets_range: false,
-                },
-            ];
-            if !c.manual.is_empty() {
-                series.push(Series {
-                    id: format!("{id}-manual"),
-                    class: "manual".into(),
-                    label: "manual DI".into(),
-                    color: palette::MANUAL.into(),
-                    glyph: Glyph::Diamond,
-                    lines: vec![c.manual.clone()],
-                    join: false,
-                    sets_range: true,
-                });
-            }
-            series.push(Series {
-                id: format!("{id}-adopted"),
-                class: "adopted".into(),
-                label: "adopted".into(),
-                color: palette::ADOPTED.into(),
-                glyph: Glyph::Line,
-                lines: c.adopted.clone(),
-                join: false,
-                sets_range: true,
-            });
-            panels.push(Panel {
-                id,
-                title: c.title.clone(),
-                axis: c.id.clone(),
-                unit: c.unit.clone(),
-                zero_line: false,
-                series,
-            });
-        }
-        let mut units: Vec<&str> = Vec::new();
-        for d in &self.differences {
-            if !units.contains(&d.unit.as_str()) {
-                units.push(&d.unit);
-            }
-        }
-        for unit in units {
-            let id = format!("diff-{}", sanitize_id(unit));
-            let names: Vec<&str> = self
-                .differences
-                .iter()
-                .filter(|d| d.unit == unit)
-                .map(|d| d.label.as_str())
-                .collect();
-            let series = self
-                .differences
-                .iter()
-                .filter(|d| d.unit == unit)
-                .enumerate()
-                .map(|(k, d)| Series {
-                    id: format!("{id}-{}", sanitize_id(&d.id)),
-                    class: "difference".into(),
-                    label: d.label.clone(),
-                    color: palette::SERIES[k % palette::SERIES.len()].into(),
-                    glyph: [Glyph::Diamond, Glyph::Square, Glyph::Triangle][k % 3],
-                    lines: vec![d.points.clone()],
-                    join: true,
-                    sets_range: true,
-                })
-                .collect();
-            panels.push(Panel {
-                id,
-                title: format!("Automatic minus manual DI: {}", names.join(", ")),
-                axis: "auto − manual".into(),
-                unit: unit.to_string(),
-                zero_line: true,
-                series,
-            });
-        }
-        if !self.health.is_empty() {
-            let series = self
-                .health
-                .iter()
-                .enumerate()
-                .map(|(k, h)| Series {
-                    id: format!("health-{}", sanitize_id(&h.id)),
-                    class: "health".into(),
-                    label: h.label.clone(),
-                    color: palette::SERIES[k % palette::SERIES.len()].into(),
-                    glyph: [Glyph::Circle, Glyph::Square, Glyph::Triangle][k % 3],
-                    lines: vec![h.points.clone()],
-                    join: true,
-                    sets_range: true,
-                })
-                .collect();
-            panels.push(Panel {
-                id: "health".into(),
-                title: "Instrument health: sensor offset and collimation".into(),
-                axis: self
-                    .health
-                    .iter()
-                    .map(|h| h.label.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                unit: "nT".into(),
-                zero_line: true,
-                series,
-            });
-        }
+        let mut panels: Vec<Panel> = self.components.iter().map(component_panel).collect();
+        panels.extend(self.difference_panels());
+        panels.extend(self.health_panel());
         let title = if self.title.is_empty() {
             format!(
                 "{} baselines, {} to {}",
@@ -398,6 +334,87 @@ impl BaselinePlot {
             panels,
             events: self.events.clone(),
         }
+    }
+
+    /// The difference panels, one per unit, each with a series per difference.
+    fn difference_panels(&self) -> Vec<Panel> {
+        let mut units: Vec<&str> = Vec::new();
+        for d in &self.differences {
+            if !units.contains(&d.unit.as_str()) {
+                units.push(&d.unit);
+            }
+        }
+        units
+            .into_iter()
+            .map(|unit| {
+                let id = format!("diff-{}", sanitize_id(unit));
+                let names: Vec<&str> = self
+                    .differences
+                    .iter()
+                    .filter(|d| d.unit == unit)
+                    .map(|d| d.label.as_str())
+                    .collect();
+                let series = self
+                    .differences
+                    .iter()
+                    .filter(|d| d.unit == unit)
+                    .enumerate()
+                    .map(|(k, d)| Series {
+                        id: format!("{id}-{}", sanitize_id(&d.id)),
+                        class: "difference".into(),
+                        label: d.label.clone(),
+                        color: palette::SERIES[k % palette::SERIES.len()].into(),
+                        glyph: [Glyph::Diamond, Glyph::Square, Glyph::Triangle][k % 3],
+                        lines: vec![d.points.clone()],
+                        join: true,
+                        sets_range: true,
+                    })
+                    .collect();
+                Panel {
+                    id,
+                    title: format!("Automatic minus manual DI: {}", names.join(", ")),
+                    axis: "auto − manual".into(),
+                    unit: unit.to_string(),
+                    zero_line: true,
+                    series,
+                }
+            })
+            .collect()
+    }
+
+    /// The instrument-health panel, when there is a health series.
+    fn health_panel(&self) -> Option<Panel> {
+        if self.health.is_empty() {
+            return None;
+        }
+        let series = self
+            .health
+            .iter()
+            .enumerate()
+            .map(|(k, h)| Series {
+                id: format!("health-{}", sanitize_id(&h.id)),
+                class: "health".into(),
+                label: h.label.clone(),
+                color: palette::SERIES[k % palette::SERIES.len()].into(),
+                glyph: [Glyph::Circle, Glyph::Square, Glyph::Triangle][k % 3],
+                lines: vec![h.points.clone()],
+                join: true,
+                sets_range: true,
+            })
+            .collect();
+        Some(Panel {
+            id: "health".into(),
+            title: "Instrument health: sensor offset and collimation".into(),
+            axis: self
+                .health
+                .iter()
+                .map(|h| h.label.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+            unit: "nT".into(),
+            zero_line: true,
+            series,
+        })
     }
 
     /// The plot as an SVG document with the default layout.

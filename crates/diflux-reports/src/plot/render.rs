@@ -250,7 +250,28 @@ fn draw_panel(
         &panel.title,
     );
 
-    // Grid and value ticks.
+    draw_grid(doc, panel, f, time_ticks);
+    draw_value_axis(doc, panel, f, fs);
+    draw_time_axis(doc, panel, f, time_ticks, last, fs);
+    draw_events(doc, fig, f, first, fs);
+
+    for s in &panel.series {
+        draw_series(doc, s, f, &clip);
+    }
+    doc.line(format!(
+        r#"<rect class="frame" x="{}" y="{}" width="{}" height="{}"/>"#,
+        n(f.x0),
+        n(f.y0),
+        n(f.x1 - f.x0),
+        n(f.y1 - f.y0)
+    ));
+    draw_legend(doc, panel, f, fs);
+    doc.line("</g>");
+}
+
+/// Draws the grid lines at the value and time ticks, and the zero line when the panel
+/// wants one and its range crosses zero.
+fn draw_grid(doc: &mut Doc, panel: &Panel, f: &Frame, time_ticks: &[TimeTick]) {
     doc.line(r#"<g class="grid-lines">"#);
     for (v, _) in &f.ticks.ticks {
         let y = f.y(*v);
@@ -279,6 +300,10 @@ fn draw_panel(
             n(f.x1)
         ));
     }
+}
+
+/// Draws the value axis: its ticks, their labels and the axis label with the unit.
+fn draw_value_axis(doc: &mut Doc, panel: &Panel, f: &Frame, fs: f64) {
     doc.line(format!(
         r#"<g class="y-axis" id="y-axis-{}">"#,
         esc(&panel.id)
@@ -311,8 +336,17 @@ fn draw_panel(
         y = n(cy)
     ));
     doc.line("</g>");
+}
 
-    // Time axis: tick marks on every panel, labels under the last.
+/// Draws the time axis: tick marks on every panel, the date and year labels under the last.
+fn draw_time_axis(
+    doc: &mut Doc,
+    panel: &Panel,
+    f: &Frame,
+    time_ticks: &[TimeTick],
+    last: bool,
+    fs: f64,
+) {
     doc.line(format!(
         r#"<g class="x-axis" id="x-axis-{}">"#,
         esc(&panel.id)
@@ -342,8 +376,10 @@ fn draw_panel(
         }
     }
     doc.line("</g>");
+}
 
-    // Events.
+/// Draws the figure's events inside the frame, labelled on the first panel only.
+fn draw_events(doc: &mut Doc, fig: &Figure, f: &Frame, first: bool, fs: f64) {
     doc.line(r#"<g class="events">"#);
     for e in &fig.events {
         if e.time < f.from || e.time > f.to {
@@ -371,19 +407,6 @@ fn draw_panel(
             );
         }
     }
-    doc.line("</g>");
-
-    for s in &panel.series {
-        draw_series(doc, s, f, &clip);
-    }
-    doc.line(format!(
-        r#"<rect class="frame" x="{}" y="{}" width="{}" height="{}"/>"#,
-        n(f.x0),
-        n(f.y0),
-        n(f.x1 - f.x0),
-        n(f.y1 - f.y0)
-    ));
-    draw_legend(doc, panel, f, fs);
     doc.line("</g>");
 }
 

@@ -2,7 +2,7 @@
 //! agree, H D Z with D in minutes of arc, and the variometer source reading such files (MagPy's
 //! `example5.sec` with `E H Z F` among them).
 
-mod common;
+use crate::common;
 
 use diflux_formats::columns::{self, Layout, LayoutError};
 use diflux_formats::file_pattern::FilePattern;

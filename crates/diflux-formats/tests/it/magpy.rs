@@ -1,7 +1,7 @@
 //! MagPy's DI text format: parsing, every error class, and the cross-check against MagPy's own
 //! results for its public test files (copies in `tests/data/magpy`, see its `SOURCE.md`).
 
-mod common;
+use crate::common;
 
 use diflux_formats::file_pattern::FilePattern;
 use diflux_formats::magpy::{self, ImportError, ImportOptions, MarkFace};

@@ -2,7 +2,7 @@
 //! of malformed file refused with its line and column (all at once), what the format allows
 //! accepted, and MagPy's example7.blv with its faults and corrected.
 
-mod common;
+use crate::common;
 
 use diflux_formats::blv::{
     self, Adopted, BlvError, BlvFile, CheckOptions, Components, Continuity, Observed,

@@ -2,7 +2,7 @@
 //! the writer's fixed widths and a write → read round trip; the variometer source over a
 //! directory of daily files (interpolation, gaps, midnight, freshness, activity).
 
-mod common;
+use crate::common;
 
 use diflux_formats::file_pattern::FilePattern;
 use diflux_formats::iaga2002::{self, Header, IagaFile, MANDATORY_LABELS, Sample, Value};
