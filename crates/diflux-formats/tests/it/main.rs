@@ -5,6 +5,7 @@ mod common;
 
 mod blv;
 mod columns;
+mod fuzz;
 mod iaga2002;
 mod magpy;
 mod setfile;

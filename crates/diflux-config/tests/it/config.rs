@@ -7,7 +7,7 @@ use diflux_config::{
 use diflux_schedule::{DisturbanceAction, MissedRunPolicy};
 use jiff::civil::date;
 
-const EXAMPLE_TOML: &str = include_str!("../../../config/station.example.toml");
+const EXAMPLE_TOML: &str = include_str!("../../../../config/station.example.toml");
 
 /// Parses `text`, expecting failure, and returns the errors.
 fn errors(text: &str) -> ConfigError {
