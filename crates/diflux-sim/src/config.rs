@@ -40,6 +40,8 @@ pub struct SimConfig {
     pub endpoints: EndpointsConfig,
     /// Protocol profiles the simulated devices speak.
     pub profiles: DeviceProfiles,
+    /// Faults injected at random while the simulator runs (none by default).
+    pub faults: RandomFaultsConfig,
 }
 
 impl Default for SimConfig {
@@ -56,6 +58,7 @@ impl Default for SimConfig {
             mark: MarkConfig::default(),
             endpoints: EndpointsConfig::default(),
             profiles: DeviceProfiles::default(),
+            faults: RandomFaultsConfig::default(),
         }
     }
 }
@@ -466,6 +469,7 @@ impl SimConfig {
             );
         }
         self.variometer.check(issues);
+        self.faults.check(issues);
         if self.scalar.quality > 99 {
             issues.push(
                 "scalar.quality",
@@ -505,6 +509,67 @@ impl SimConfig {
             if !(360..=i32::MAX as u32).contains(&counts) {
                 issues.push(key, format!("{counts} must be in 360..=2^31-1"));
             }
+        }
+    }
+}
+
+/// Faults the simulator injects at random, for soak runs: link faults on a random device and
+/// ports that vanish for a while, each arriving at random in instrument time at a mean rate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RandomFaultsConfig {
+    /// Mean link faults per instrument hour: no reply, a late reply, garbage, a bad checksum
+    /// or a Modbus exception, on a random device for one to `max_replies` replies.
+    pub link_faults_per_hour: f64,
+    /// The most replies one link fault lasts.
+    pub max_replies: u32,
+    /// Mean port losses per instrument hour: a random port vanishes, then returns.
+    pub port_losses_per_hour: f64,
+    /// The longest a lost port stays away (real seconds).
+    pub max_port_loss_s: f64,
+}
+
+impl Default for RandomFaultsConfig {
+    fn default() -> Self {
+        Self {
+            link_faults_per_hour: 0.0,
+            max_replies: 3,
+            port_losses_per_hour: 0.0,
+            max_port_loss_s: 2.0,
+        }
+    }
+}
+
+impl RandomFaultsConfig {
+    /// Tells whether any fault is injected.
+    pub fn is_active(&self) -> bool {
+        self.link_faults_per_hour > 0.0 || self.port_losses_per_hour > 0.0
+    }
+
+    fn check(&self, issues: &mut Issues) {
+        for (key, rate) in [
+            ("link_faults_per_hour", self.link_faults_per_hour),
+            ("port_losses_per_hour", self.port_losses_per_hour),
+        ] {
+            if !(rate.is_finite() && (0.0..=100_000.0).contains(&rate)) {
+                issues.push(
+                    format!("faults.{key}"),
+                    format!("{rate} must be in 0..=100000"),
+                );
+            }
+        }
+        if !(1..=100).contains(&self.max_replies) {
+            issues.push(
+                "faults.max_replies",
+                format!("{} must be in 1..=100", self.max_replies),
+            );
+        }
+        let gone = self.max_port_loss_s;
+        if !(gone.is_finite() && gone > 0.1 && gone <= 60.0) {
+            issues.push(
+                "faults.max_port_loss_s",
+                format!("{gone} s must be in (0.1, 60] s"),
+            );
         }
     }
 }
@@ -676,6 +741,26 @@ mod tests {
             ]
         );
         assert_eq!(SimConfig::default().noiseless().validate(), Ok(()));
+    }
+
+    #[test]
+    fn random_faults_are_off_by_default_and_checked() {
+        assert!(!SimConfig::default().faults.is_active());
+        let mut c = SimConfig::default();
+        c.faults.link_faults_per_hour = -1.0;
+        c.faults.port_losses_per_hour = f64::NAN;
+        c.faults.max_replies = 0;
+        c.faults.max_port_loss_s = 0.0;
+        let e = c.validate().unwrap_err();
+        assert_eq!(
+            e.paths(),
+            [
+                "faults.link_faults_per_hour",
+                "faults.port_losses_per_hour",
+                "faults.max_replies",
+                "faults.max_port_loss_s"
+            ]
+        );
     }
 
     #[test]

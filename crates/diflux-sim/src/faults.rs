@@ -9,6 +9,8 @@ use serde::Serialize;
 use tokio::sync::watch;
 
 use crate::clock::SimClock;
+use crate::config::RandomFaultsConfig;
+use crate::rng::Rng;
 use crate::world::{AxisId, LinkEntry, World};
 
 /// A simulated device.
@@ -30,6 +32,20 @@ pub enum DeviceId {
     Mark,
     /// Scalar magnetometer.
     Scalar,
+}
+
+impl DeviceId {
+    /// All devices.
+    pub const ALL: [DeviceId; 8] = [
+        DeviceId::MotorAzimuth,
+        DeviceId::MotorElevation,
+        DeviceId::EncoderAzimuth,
+        DeviceId::EncoderElevation,
+        DeviceId::Inclinometer,
+        DeviceId::Fluxgate,
+        DeviceId::Mark,
+        DeviceId::Scalar,
+    ];
 }
 
 /// A port the simulator serves.
@@ -200,6 +216,43 @@ impl Faults {
         }
         for p in Port::ALL {
             self.reappear(p);
+        }
+    }
+}
+
+impl Faults {
+    /// Injects faults at random as `config` describes, until the simulator stops: the
+    /// waits between faults are exponential in instrument time, so the faults arrive at the
+    /// configured mean rates whatever the clock's speed, and `seed` reproduces them.
+    pub(crate) async fn inject_at_random(self, config: RandomFaultsConfig, seed: u64) {
+        let rate = config.link_faults_per_hour + config.port_losses_per_hour;
+        if rate <= 0.0 {
+            return;
+        }
+        // A stream apart from the physics', so that faults do not change the measurements.
+        let mut rng = Rng::new(seed ^ 0x5eed_fa17);
+        let pick = |rng: &mut Rng, n: usize| (rng.next_u64() % n as u64) as usize;
+        loop {
+            let wait_s = -(1.0 - rng.uniform()).ln() * 3600.0 / rate;
+            self.clock.sleep(wait_s).await;
+            if rng.uniform() * rate < config.link_faults_per_hour {
+                let dev = DeviceId::ALL[pick(&mut rng, DeviceId::ALL.len())];
+                let fault = match pick(&mut rng, 5) {
+                    0 => LinkFault::NoReply,
+                    1 => LinkFault::LateReply(Duration::from_millis(500)),
+                    2 => LinkFault::Garbage,
+                    3 => LinkFault::BadChecksum,
+                    _ => LinkFault::Exception(ExceptionCode::ServerDeviceBusy),
+                };
+                let times = 1 + pick(&mut rng, config.max_replies as usize) as u32;
+                tracing::info!(?dev, ?fault, times, "fault injected");
+                self.link(dev, fault, Some(times));
+            } else {
+                let port = Port::ALL[pick(&mut rng, Port::ALL.len())];
+                let gone = Duration::from_secs_f64(rng.range(0.1, config.max_port_loss_s));
+                tracing::info!(?port, ?gone, "port loss injected");
+                self.disappear_for(port, gone);
+            }
         }
     }
 }

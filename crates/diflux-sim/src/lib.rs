@@ -229,9 +229,16 @@ impl Simulator {
             world: world.clone(),
             path: dir.join("truth.json"),
         };
+        let mut tasks = Vec::new();
+        if cfg.faults.is_active() {
+            tasks.push(tokio::spawn(
+                faults
+                    .clone()
+                    .inject_at_random(cfg.faults.clone(), cfg.seed),
+            ));
+        }
 
         let link = |p: Port| dir.join(p.link_name().expect("serial port"));
-        let mut tasks = Vec::new();
         // Open every pseudo-terminal and the listener before returning, so the table is valid.
         let pty =
             |name: &str| Pty::open().map_err(io(format!("opening a pseudo-terminal for {name}")));

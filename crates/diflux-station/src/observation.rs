@@ -198,7 +198,12 @@ impl<C: Clock> Station<'_, C> {
                     .store
                     .begin_observation(&self.new_observation(&run))
                     .await?;
-                Record::Ended(id, self.carry_out(prepared, stop, progress).await)
+                let ended = self.carry_out(prepared, stop, progress).await;
+                if matches!(ended, Ended::Reduced(_)) {
+                    // The promise from here on: this observation is stored, whatever happens.
+                    tracing::info!("observation {id} measured and reduced: storing it");
+                }
+                Record::Ended(id, ended)
             }
         };
         self.persist(&run, record).await

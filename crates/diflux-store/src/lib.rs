@@ -14,6 +14,7 @@
 
 mod error;
 mod instrument;
+mod integrity;
 mod migrations;
 mod rows;
 mod types;

@@ -438,3 +438,30 @@ async fn variometer_gap_and_scalar_faults() {
     h.faults().clear_all();
     assert!(ScalarSample::parse(&s.read_line(S).await.unwrap(), &p).is_ok());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn random_faults_arrive_at_their_rate_and_spare_the_rest() {
+    let mut cfg = fast_config();
+    cfg.variometer.backfill = false;
+    // Ten link faults per instrument second, on random devices: the scalar magnetometer's
+    // stream (one line per instrument second, 50 a second here) sees some of them.
+    cfg.faults.link_faults_per_hour = 36_000.0;
+    cfg.faults.max_replies = 1;
+    let (_dir, h) = start("random-faults", cfg).await;
+    let mut s = Serial::open(&h.devices().scalar).unwrap();
+    let p = DeviceProfiles::default().scalar;
+    let (mut good, mut bad) = (0, 0);
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(10) && (good < 20 || bad < 2) {
+        match s.read_line(SHORT).await {
+            Some(l) if ScalarSample::parse(&l, &p).is_ok() => good += 1,
+            Some(_) => bad += 1,
+            None => {}
+        }
+    }
+    assert!(bad >= 2, "{bad} corrupted lines among {good} good ones");
+    assert!(
+        good >= 20,
+        "{good} good lines: the faults last one reply each"
+    );
+}
