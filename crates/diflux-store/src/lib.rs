@@ -14,7 +14,10 @@
 
 mod error;
 mod instrument;
+mod journal;
+mod lock;
 mod migrations;
+mod open;
 mod rows;
 mod types;
 
@@ -23,20 +26,18 @@ mod types;
 extern crate self as diflux_store;
 
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 
 use jiff::Timestamp;
-use sqlx::sqlite::{
-    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow,
-    SqliteSynchronous,
-};
+use sqlx::sqlite::{SqlitePool, SqliteRow};
 use sqlx::{Sqlite, Transaction};
 
-pub use error::StoreError;
 use error::{Ctx, Result};
+pub use error::{OpenProblem, StoreError};
 pub use instrument::AUTOMATIC;
+pub use journal::{Applied, Backoff, Entry, Journal, Kept, Replayed, Saved};
+pub use lock::{Holder, InstrumentLock, LockError, LockState, Role};
 pub use migrations::MIGRATIONS;
-use migrations::migrator;
+pub use open::StoreOptions;
 pub use rows::format_ts;
 use rows::{
     col, finite, insert_reading, insert_result, opt_ts, parse_enum, parse_ts, reading_from_row,
@@ -77,83 +78,27 @@ pub(crate) enum Fault {
 pub struct Store {
     pool: SqlitePool,
     path: PathBuf,
+    options: StoreOptions,
     #[cfg(test)]
     fault: Option<Fault>,
 }
 
 impl Store {
-    /// Opens (creating if needed) the database at `path` and applies pending migrations.
-    pub async fn open(path: &Path) -> Result<Store> {
-        let open_err = |source| StoreError::Open {
-            path: path.to_path_buf(),
-            source,
-        };
-        let options = SqliteConnectOptions::new()
-            .filename(path)
-            .create_if_missing(true)
-            .journal_mode(SqliteJournalMode::Wal)
-            // FULL: a committed observation survives a power cut, not just a process crash.
-            .synchronous(SqliteSynchronous::Full)
-            .foreign_keys(true)
-            .busy_timeout(Duration::from_secs(10));
-        let pool = SqlitePoolOptions::new()
-            .max_connections(4)
-            .connect_with(options)
-            .await
-            .map_err(open_err)?;
-        migrator()
-            .run(&pool)
-            .await
-            .map_err(|source| StoreError::Migrate {
-                path: path.to_path_buf(),
-                source,
-            })?;
-        Ok(Store {
+    fn from_pool(pool: SqlitePool, path: &Path, options: StoreOptions) -> Store {
+        Store {
             pool,
             path: path.to_path_buf(),
+            options,
             #[cfg(test)]
             fault: None,
-        })
+        }
     }
 
-    /// Opens an existing database for reading only (for `difluxd status` and exports while
-    /// the daemon runs): creates nothing and migrates nothing, and refuses a database whose
-    /// schema is older or newer than this version's.
-    pub async fn open_read_only(path: &Path) -> Result<Store> {
-        let open_err = |source| StoreError::Open {
-            path: path.to_path_buf(),
-            source,
-        };
-        let options = SqliteConnectOptions::new()
-            .filename(path)
-            .read_only(true)
-            .busy_timeout(Duration::from_secs(10));
-        let pool = SqlitePoolOptions::new()
-            .max_connections(2)
-            .connect_with(options)
-            .await
-            .map_err(open_err)?;
-        let version: Option<i64> =
-            sqlx::query_scalar("SELECT max(version) FROM _sqlx_migrations WHERE success")
-                .fetch_one(&pool)
-                .await
-                .map_err(open_err)?;
-        let ours = MIGRATIONS.last().map_or(0, |m| m.0);
-        let version = version.unwrap_or(0);
-        if version != ours {
-            pool.close().await;
-            return Err(StoreError::SchemaVersion {
-                path: path.to_path_buf(),
-                found: version,
-                expected: ours,
-            });
-        }
-        Ok(Store {
-            pool,
-            path: path.to_path_buf(),
-            #[cfg(test)]
-            fault: None,
-        })
+    /// Begins a write transaction that holds the write lock from its start (`BEGIN
+    /// IMMEDIATE`). A deferred transaction that reads and then writes cannot wait for another
+    /// writer: SQLite refuses its upgrade at once, whatever the busy timeout.
+    async fn write_tx(&self, context: &'static str) -> Result<Transaction<'static, Sqlite>> {
+        self.pool.begin_with("BEGIN IMMEDIATE").await.ctx(context)
     }
 
     /// Records what the daemon is doing (one row, replaced each time).
@@ -210,7 +155,7 @@ impl Store {
     /// kill) and records an aborted attempt for each; call once at start-up, before any
     /// observation begins. Returns the ids it changed.
     pub async fn recover(&self, now: Timestamp) -> Result<Vec<ObservationId>> {
-        let mut tx = self.pool.begin().await.ctx("starting recovery")?;
+        let mut tx = self.write_tx("starting recovery").await?;
         let rows = sqlx::query(
             "SELECT id, scheduled_at FROM observations WHERE status = 'running' ORDER BY id",
         )
@@ -254,11 +199,7 @@ impl Store {
     /// Records the start of an observation as `running` and returns its id. Fails if another
     /// observation is running (there is one instrument).
     pub async fn begin_observation(&self, obs: &NewObservation) -> Result<ObservationId> {
-        let mut tx = self
-            .pool
-            .begin()
-            .await
-            .ctx("starting an observation record")?;
+        let mut tx = self.write_tx("starting an observation record").await?;
         let running: Option<i64> =
             sqlx::query_scalar("SELECT id FROM observations WHERE status = 'running'")
                 .fetch_optional(&mut *tx)
@@ -267,7 +208,20 @@ impl Store {
         if let Some(other) = running {
             return Err(StoreError::AlreadyRunning(other));
         }
-        let id = sqlx::query(
+        let id = Self::insert_running(&mut tx, obs).await?;
+        tx.commit()
+            .await
+            .ctx("committing the start of an observation")?;
+        Ok(id)
+    }
+
+    /// Inserts the row of a new `running` observation inside the caller's transaction and
+    /// returns its id.
+    pub(crate) async fn insert_running(
+        tx: &mut Transaction<'_, Sqlite>,
+        obs: &NewObservation,
+    ) -> Result<ObservationId> {
+        Ok(sqlx::query(
             "INSERT INTO observations (scheduled_at, trigger, attempt, started_at, status, \
              station, config_text, software_version) VALUES (?, ?, ?, ?, 'running', ?, ?, ?)",
         )
@@ -278,17 +232,16 @@ impl Store {
         .bind(&obs.station)
         .bind(&obs.config_text)
         .bind(&obs.software_version)
-        .execute(&mut *tx)
+        .execute(&mut **tx)
         .await
         .ctx("recording the start of an observation")?
-        .last_insert_rowid();
-        tx.commit()
-            .await
-            .ctx("committing the start of an observation")?;
-        Ok(id)
+        .last_insert_rowid())
     }
 
-    async fn status_of(tx: &mut Transaction<'_, Sqlite>, id: ObservationId) -> Result<Status> {
+    pub(crate) async fn status_of(
+        tx: &mut Transaction<'_, Sqlite>,
+        id: ObservationId,
+    ) -> Result<Status> {
         let row = sqlx::query("SELECT status FROM observations WHERE id = ?")
             .bind(id)
             .fetch_optional(&mut **tx)
@@ -306,15 +259,24 @@ impl Store {
         id: ObservationId,
         obs: &CompletedObservation,
     ) -> Result<()> {
-        let mut tx = self
-            .pool
-            .begin()
-            .await
-            .ctx("starting to store an observation")?;
+        let mut tx = self.write_tx("starting to store an observation").await?;
         let status = Self::status_of(&mut tx, id).await?;
         if status != Status::Running {
             return Err(StoreError::NotRunning { id, status });
         }
+        self.write_completed(&mut tx, id, obs).await?;
+        tx.commit().await.ctx("committing the observation")?;
+        Ok(())
+    }
+
+    /// Writes the plan, sets, readings and results of the running observation `id` and marks
+    /// it complete, inside the caller's transaction.
+    pub(crate) async fn write_completed(
+        &self,
+        tx: &mut Transaction<'_, Sqlite>,
+        id: ObservationId,
+        obs: &CompletedObservation,
+    ) -> Result<()> {
         let p = &obs.plan;
         sqlx::query(
             "INSERT INTO plans (observation_id, basis, predicted_d_rad, predicted_i_rad, sets, \
@@ -326,7 +288,7 @@ impl Store {
         .bind(finite("plan.predicted_i_rad", p.predicted_i_rad)?)
         .bind(i64::from(p.sets))
         .bind(i64::from(p.readings_per_position))
-        .execute(&mut *tx)
+        .execute(&mut **tx)
         .await
         .ctx("storing the plan")?;
         for (seq, pos) in p.positions.iter().enumerate() {
@@ -340,7 +302,7 @@ impl Store {
             .bind(&pos.position)
             .bind(finite("planned phi", pos.phi_rad)?)
             .bind(finite("planned beta", pos.beta_rad)?)
-            .execute(&mut *tx)
+            .execute(&mut **tx)
             .await
             .ctx("storing the planned positions")?;
         }
@@ -354,12 +316,12 @@ impl Store {
             .bind(i64::from(set.set_index))
             .bind(format_ts(set.started_at))
             .bind(format_ts(set.ended_at))
-            .execute(&mut *tx)
+            .execute(&mut **tx)
             .await
             .ctx("storing a set")?
             .last_insert_rowid();
             for (seq, r) in set.readings.iter().enumerate() {
-                insert_reading(&mut tx, set_id, seq, r).await?;
+                insert_reading(tx, set_id, seq, r).await?;
                 written += 1;
                 #[cfg(test)]
                 match self.fault {
@@ -371,7 +333,7 @@ impl Store {
                 }
             }
             for res in &set.results {
-                insert_result(&mut tx, set_id, res).await?;
+                insert_result(tx, set_id, res).await?;
             }
         }
         let _ = written;
@@ -383,13 +345,13 @@ impl Store {
         .bind(finite("instrument_time_s", obs.instrument_time_s)?)
         .bind(i64::from(obs.moves))
         .bind(id)
-        .execute(&mut *tx)
+        .execute(&mut **tx)
         .await
         .ctx("marking the observation complete")?;
         if done.rows_affected() != 1 {
+            let status = Self::status_of(tx, id).await?;
             return Err(StoreError::NotRunning { id, status });
         }
-        tx.commit().await.ctx("committing the observation")?;
         Ok(())
     }
 
@@ -401,15 +363,7 @@ impl Store {
         stage: &str,
         reason: &str,
     ) -> Result<()> {
-        let status = match outcome {
-            Outcome::Failed => Status::Failed,
-            _ => Status::Aborted,
-        };
-        let mut tx = self
-            .pool
-            .begin()
-            .await
-            .ctx("starting to end an observation")?;
+        let mut tx = self.write_tx("starting to end an observation").await?;
         let current = Self::status_of(&mut tx, id).await?;
         if current != Status::Running {
             return Err(StoreError::NotRunning {
@@ -417,6 +371,27 @@ impl Store {
                 status: current,
             });
         }
+        Self::write_end(&mut tx, id, at, outcome, stage, reason).await?;
+        tx.commit()
+            .await
+            .ctx("committing the end of an observation")?;
+        Ok(())
+    }
+
+    /// Marks the running observation `id` failed or aborted and records the attempt, inside
+    /// the caller's transaction.
+    pub(crate) async fn write_end(
+        tx: &mut Transaction<'_, Sqlite>,
+        id: ObservationId,
+        at: Timestamp,
+        outcome: Outcome,
+        stage: &str,
+        reason: &str,
+    ) -> Result<()> {
+        let status = match outcome {
+            Outcome::Failed => Status::Failed,
+            _ => Status::Aborted,
+        };
         let row = sqlx::query(
             "UPDATE observations SET status = ?, ended_at = ?, reason = ? WHERE id = ? \
              RETURNING scheduled_at",
@@ -425,7 +400,7 @@ impl Store {
         .bind(format_ts(at))
         .bind(reason)
         .bind(id)
-        .fetch_one(&mut *tx)
+        .fetch_one(&mut **tx)
         .await
         .ctx("ending an observation")?;
         let scheduled: Option<String> = col(&row, "scheduled_at")?;
@@ -439,12 +414,9 @@ impl Store {
         .bind(stage)
         .bind(reason)
         .bind(id)
-        .execute(&mut *tx)
+        .execute(&mut **tx)
         .await
         .ctx("recording the attempt")?;
-        tx.commit()
-            .await
-            .ctx("committing the end of an observation")?;
         Ok(())
     }
 
@@ -477,6 +449,17 @@ impl Store {
     /// Records an attempt that started no observation (bad config, failed pre-check, skipped
     /// or postponed run). Returns its id.
     pub async fn record_attempt(&self, a: &Attempt) -> Result<i64> {
+        let mut tx = self.write_tx("starting to record an attempt").await?;
+        let id = Self::insert_attempt(&mut tx, a).await?;
+        tx.commit().await.ctx("committing an attempt")?;
+        Ok(id)
+    }
+
+    /// Inserts an attempt inside the caller's transaction and returns its id.
+    pub(crate) async fn insert_attempt(
+        tx: &mut Transaction<'_, Sqlite>,
+        a: &Attempt,
+    ) -> Result<i64> {
         Ok(sqlx::query(
             "INSERT INTO attempts (scheduled_at, at, outcome, stage, reason, observation_id) \
              VALUES (?, ?, ?, ?, ?, ?)",
@@ -487,7 +470,7 @@ impl Store {
         .bind(&a.stage)
         .bind(&a.reason)
         .bind(a.observation_id)
-        .execute(&self.pool)
+        .execute(&mut **tx)
         .await
         .ctx("recording an attempt")?
         .last_insert_rowid())
@@ -689,7 +672,7 @@ impl Store {
     /// new result's id. Earlier results are kept; a second result of the same method and
     /// algorithm version is refused.
     pub async fn add_result(&self, set_id: i64, result: &SetResult) -> Result<i64> {
-        let mut tx = self.pool.begin().await.ctx("starting to add a result")?;
+        let mut tx = self.write_tx("starting to add a result").await?;
         let exists = sqlx::query("SELECT 1 FROM sets WHERE id = ?")
             .bind(set_id)
             .fetch_optional(&mut *tx)

@@ -2,6 +2,7 @@
 //! attempts.
 
 use jiff::Timestamp;
+use serde::{Deserialize, Serialize};
 
 /// The database id of an observation.
 pub type ObservationId = i64;
@@ -20,7 +21,7 @@ pub enum Status {
 }
 
 /// Why an observation was started.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Trigger {
     /// At its scheduled time.
     Schedule,
@@ -35,7 +36,7 @@ pub enum Trigger {
 }
 
 /// The outcome of an attempt that produced no complete observation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Outcome {
     /// Something went wrong (bad config, a device not answering, missing data).
     Failed,
@@ -48,7 +49,7 @@ pub enum Outcome {
 }
 
 /// Where the plan's predicted null came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PlanBasis {
     /// The last good baseline plus the variometer.
     LastBaseline,
@@ -57,7 +58,7 @@ pub enum PlanBasis {
 }
 
 /// What a reading measures.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ReadingKind {
     /// Pointing at the azimuth mark.
     Mark,
@@ -71,7 +72,7 @@ pub enum ReadingKind {
 }
 
 /// How serious a quality flag is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Severity {
     /// Worth a look; the result still counts as a good baseline.
     Warning,
@@ -118,7 +119,7 @@ text_enum!(ReadingKind {
 text_enum!(Severity { Warning = "warning", Bad = "bad" });
 
 /// What [`crate::Store::begin_observation`] records before the instrument moves.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NewObservation {
     /// The scheduled run this serves (`None` for a manual run).
     pub scheduled_at: Option<Timestamp>,
@@ -138,7 +139,7 @@ pub struct NewObservation {
 
 /// A finished observation, written in one transaction by
 /// [`crate::Store::finish_observation`].
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CompletedObservation {
     /// When it ended.
     pub ended_at: Timestamp,
@@ -153,7 +154,7 @@ pub struct CompletedObservation {
 }
 
 /// The plan of an observation.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Plan {
     /// Where the predicted null came from.
     pub basis: PlanBasis,
@@ -170,7 +171,7 @@ pub struct Plan {
 }
 
 /// One planned stop.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlannedPosition {
     /// The set it belongs to (0-based).
     pub set_index: u32,
@@ -183,7 +184,7 @@ pub struct PlannedPosition {
 }
 
 /// One measured set with its readings and reduction results.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SetRecord {
     /// Index of the set within the observation (0-based).
     pub set_index: u32,
@@ -198,7 +199,7 @@ pub struct SetRecord {
 }
 
 /// The averaged fluxgate output at one stop.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FluxgateStats {
     /// Mean output (nT).
     pub mean_nt: f64,
@@ -209,7 +210,7 @@ pub struct FluxgateStats {
 }
 
 /// The orientation of a variometer's components.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum VarOrientation {
     /// Components h (magnetic north), e (magnetic east), z (down).
     Hez,
@@ -219,7 +220,7 @@ pub enum VarOrientation {
 text_enum!(VarOrientation { Hez = "HEZ", Xyz = "XYZ" });
 
 /// The variometer's three components at a reading's time, nT.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct VariometerSample {
     /// Which components these are: HEZ or XYZ.
     pub orientation: VarOrientation,
@@ -232,7 +233,7 @@ pub struct VariometerSample {
 }
 
 /// One raw reading.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Reading {
     /// Position name: `D1` to `I4`, or `MarkUp` and `MarkDown` for the mark's two faces.
     pub position: String,
@@ -270,7 +271,7 @@ pub struct Reading {
 }
 
 /// The baselines of one set, in the variometer's orientation.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Baselines {
     /// HEZ variometer: H0 (nT), D0 (radians), Z0 (nT).
     Hez {
@@ -293,7 +294,7 @@ pub enum Baselines {
 }
 
 /// A quality flag raised on a result.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct QualityFlag {
     /// Short code of the check (`residual_rms`, `offset_halves`, ...).
     pub code: String,
@@ -308,7 +309,7 @@ pub struct QualityFlag {
 }
 
 /// The reduction of one set by one method and algorithm version.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SetResult {
     /// The reduction method (`exact` or `first-order`).
     pub method: String,
@@ -448,7 +449,7 @@ pub struct ObservationRecord {
 }
 
 /// An attempt that produced no complete observation.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Attempt {
     /// The scheduled run it was for.
     pub scheduled_at: Option<Timestamp>,

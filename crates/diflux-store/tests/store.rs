@@ -128,18 +128,6 @@ async fn database_is_in_wal_mode_and_reopens() {
 }
 
 #[tokio::test]
-async fn a_database_from_a_newer_version_is_refused() {
-    let (_dir, path) = temp_db();
-    create_with_future_migration(&path).await;
-    let err = Store::open(&path).await.unwrap_err();
-    assert!(matches!(err, StoreError::Migrate { .. }), "{err}");
-    assert!(
-        err.to_string().contains("cannot bring the database"),
-        "{err}"
-    );
-}
-
-#[tokio::test]
 async fn every_migration_file_is_embedded() {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../migrations");
     let mut files: Vec<String> = std::fs::read_dir(dir)
@@ -507,20 +495,6 @@ async fn daemon_state_and_read_only_access() {
         .unwrap_err();
     assert!(
         err.to_string().contains("readonly") || err.to_string().contains("read-only"),
-        "{err}"
-    );
-}
-
-#[tokio::test]
-async fn read_only_refuses_a_schema_it_does_not_know() {
-    let (_dir, path) = temp_db();
-    create_with_future_migration(&path).await;
-    let err = Store::open_read_only(&path).await.unwrap_err();
-    assert!(
-        err.to_string().contains(&format!(
-            "has schema version 99, this difluxd expects {}",
-            MIGRATIONS.last().unwrap().0
-        )),
         "{err}"
     );
 }

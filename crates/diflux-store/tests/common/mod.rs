@@ -25,6 +25,14 @@ pub async fn raw_pool(path: &Path) -> SqlitePool {
         .unwrap()
 }
 
+/// A connection pool of its own on the database at `path`, creating the file if missing.
+pub async fn raw_pool_creating(path: &Path) -> SqlitePool {
+    let options = sqlx::sqlite::SqliteConnectOptions::new()
+        .filename(path)
+        .create_if_missing(true);
+    SqlitePool::connect_with(options).await.unwrap()
+}
+
 /// Creates the database at `path` and records migration 99 in it, as a newer difluxd would.
 pub async fn create_with_future_migration(path: &Path) {
     Store::open(path).await.unwrap().close().await;
