@@ -1,6 +1,6 @@
 //! `difluxd export`: the baselines of a date range as an IBFV2.00 file, CSV or JSON.
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use diflux_reports::export::{BlvOptions, ObservedLines};
 use diflux_reports::{AdoptFile, DateRange, ReportError, adopt, export, load_sets};
 use diflux_store::Store;
@@ -47,11 +47,9 @@ pub struct Args {
     pub blv_observed: ObservedLines,
 }
 
-/// Opens an existing database read-only, with a clear message when it is not there.
+/// Opens an existing database read-only (the store says what is wrong with a file it cannot
+/// read: missing, empty, not a database, of another schema).
 pub fn open(db: &Path) -> Result<(tokio::runtime::Runtime, Store)> {
-    if !db.is_file() {
-        bail!("database {} does not exist", db.display());
-    }
     let rt = crate::runtime()?;
     let store = rt.block_on(Store::open_read_only(db))?;
     Ok((rt, store))

@@ -179,8 +179,29 @@ pub fn run(args: &Args) -> Result<()> {
     let rt = crate::runtime()?;
     let store = rt.block_on(Store::open(&args.db))?;
     let mut imported = Vec::new();
+    let mut already = Vec::new();
     for set in &sets {
-        let (id, flags) = rt.block_on(manual::store(&store, set, &limits))?;
+        let (id, flags) = match rt.block_on(manual::store(&store, set, &limits))? {
+            manual::Stored::New { id, flags } => (id, flags),
+            manual::Stored::Already {
+                id,
+                first_file,
+                imported_at,
+            } => {
+                eprintln!(
+                    "{}: already imported (the same content, from {first_file} at \
+                     {imported_at}) as observation {id}; not stored again",
+                    set.file.display()
+                );
+                already.push(serde_json::json!({
+                    "file": set.file.display().to_string(),
+                    "observation_id": id,
+                    "first_imported_from": first_file,
+                    "imported_at": imported_at.to_string(),
+                }));
+                continue;
+            }
+        };
         let mut doc = diflux_formats::setfile::result_json(&set.exact, set.circle_offset);
         doc["file"] = set.file.display().to_string().into();
         doc["observation_id"] = id.into();
@@ -197,7 +218,9 @@ pub fn run(args: &Args) -> Result<()> {
         imported.push(doc);
     }
     rt.block_on(store.close());
-    let text = serde_json::to_string_pretty(&serde_json::json!({ "imported": imported }))?;
+    let text = serde_json::to_string_pretty(
+        &serde_json::json!({ "imported": imported, "already_imported": already }),
+    )?;
     println!("{text}");
     Ok(())
 }

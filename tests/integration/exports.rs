@@ -489,6 +489,9 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
         args.extend_from_slice(extra);
         serde_json::from_str(&success(&difluxd(&args, None))).unwrap()
     };
+    // A copy without the import, for the strict limits below.
+    let db2 = dir.join("wic-strict.sqlite");
+    std::fs::copy(&db, &db2).unwrap();
     let doc = import(&db, &[]);
     let imported = &doc["imported"][0];
     assert_eq!(imported["instrument"], "manual");
@@ -625,8 +628,6 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
         config.replace("max_baseline_jump_nt = 5.0", "max_baseline_jump_nt = 0.1"),
     )
     .unwrap();
-    let db2 = dir.join("wic-strict.sqlite");
-    std::fs::copy(&db, &db2).unwrap();
     let doc = import(&db2, &["--config", s(&strict)]);
     let flags = doc["imported"][0]["quality_flags"].as_array().unwrap();
     assert!(
@@ -648,15 +649,14 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
         None,
     ));
     let doc: serde_json::Value = serde_json::from_str(&json).unwrap();
-    // The copy holds the first import too (judged with the defaults); the new one is last.
     let manual: Vec<_> = doc["sets"]
         .as_array()
         .unwrap()
         .iter()
         .filter(|s| s["instrument"] == "manual")
         .collect();
-    assert_eq!(manual.len(), 2);
-    let manual = manual[1];
+    assert_eq!(manual.len(), 1);
+    let manual = manual[0];
     assert!(
         manual["flags"]
             .as_array()
@@ -664,6 +664,59 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             .iter()
             .any(|f| f["code"] == "baseline_jump"),
         "{manual}"
+    );
+
+    // The same content again, under another name: said, and not stored twice.
+    let copy = dir.join("copy-of-wic.txt");
+    std::fs::copy(wic_file(), &copy).unwrap();
+    let out = difluxd(
+        &[
+            "import-magpy",
+            s(&copy),
+            "--db",
+            s(&db2),
+            "--variometer-dir",
+            s(&wic_dir),
+            "--iaga",
+            "WIC",
+        ],
+        None,
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    let doc: serde_json::Value = serde_json::from_str(&success(&out)).unwrap();
+    assert_eq!(doc["imported"], serde_json::json!([]), "{doc}");
+    assert_eq!(
+        doc["already_imported"][0]["first_imported_from"],
+        wic_file().display().to_string()
+    );
+    assert!(
+        stderr.contains("already imported (the same content, from")
+            && stderr.contains("not stored again"),
+        "{stderr}"
+    );
+    let json = success(&difluxd(
+        &[
+            "export",
+            "--db",
+            s(&db2),
+            "--format",
+            "json",
+            "--from",
+            "2018-08-29",
+            "--to",
+            "2018-08-29",
+        ],
+        None,
+    ));
+    let doc: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(
+        doc["sets"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|s| s["instrument"] == "manual")
+            .count(),
+        1
     );
 }
 

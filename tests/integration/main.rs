@@ -8,3 +8,4 @@ mod magpy_peer;
 mod messages;
 mod paper;
 mod reduce;
+mod storage;

@@ -41,6 +41,8 @@ pub struct ManualSet {
     pub observation: store::NewObservation,
     /// Its readings and results.
     pub completed: store::CompletedObservation,
+    /// The key of the file's content ([`store::content_key`]), by which it is imported once.
+    pub content_key: String,
 }
 
 fn err(file: &Path, reason: impl std::fmt::Display) -> ReportError {
@@ -237,6 +239,7 @@ pub fn prepare(
         first_order,
         observation,
         completed,
+        content_key: store::content_key(text.as_bytes()),
     })
 }
 
@@ -260,16 +263,36 @@ pub fn read(
     prepare(path, &text, &di, vario, options, station, now)
 }
 
+/// What [`store`] did with a manual set.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Stored {
+    /// It was stored as a new observation, its exact result judged with these flags.
+    New {
+        /// The observation.
+        id: store::ObservationId,
+        /// The quality flags of its exact result.
+        flags: Vec<quality::Flag>,
+    },
+    /// A file of the same content was imported before, as this observation.
+    Already {
+        /// The observation the first import stored.
+        id: store::ObservationId,
+        /// The file it was first imported from.
+        first_file: String,
+        /// When.
+        imported_at: Timestamp,
+    },
+}
+
 /// Stores a prepared manual set as a complete observation of instrument [`MANUAL`], its
 /// exact result judged with `limits` against the station's baselines of the
-/// [`RECENT_DAYS`](diflux_pipeline::RECENT_DAYS) before it (automatic and manual);
-/// returns its id and the quality flags. Fails (storing nothing) while another observation
-/// is running.
+/// [`RECENT_DAYS`](diflux_pipeline::RECENT_DAYS) before it (automatic and manual), in one
+/// transaction; a file whose content was imported before is not stored again.
 pub async fn store(
     db: &store::Store,
     m: &ManualSet,
     limits: &QualityLimits,
-) -> Result<(store::ObservationId, Vec<quality::Flag>), ReportError> {
+) -> Result<Stored, ReportError> {
     let mut recent = recent_sets(db, m.observation.started_at).await?;
     // The manual theodolite's fluxgate is another probe than the automatic instrument's: its
     // scale value is not judged by theirs.
@@ -280,14 +303,22 @@ pub async fn store(
     let mut completed = m.completed.clone();
     let exact_row = &mut completed.sets[0].results[0];
     *exact_row = result_row(&m.exact, &flags, exact_row.tilt_rad, exact_row.computed_at);
-    let id = db.begin_observation(&m.observation).await?;
-    // Named before its readings are written: if that fails, the aborted record says manual.
-    db.set_instrument(id, MANUAL).await?;
-    if let Err(e) = db.finish_observation(id, &completed).await {
-        let _ = db
-            .abort_observation(id, Timestamp::now(), "import", &e.to_string())
-            .await;
-        return Err(e.into());
-    }
-    Ok((id, flags))
+    let file = m.file.display().to_string();
+    Ok(
+        match db
+            .import_observation(&m.observation, &completed, MANUAL, &m.content_key, &file)
+            .await?
+        {
+            store::Imported::Stored(id) => Stored::New { id, flags },
+            store::Imported::Already {
+                observation_id,
+                file,
+                imported_at,
+            } => Stored::Already {
+                id: observation_id,
+                first_file: file,
+                imported_at,
+            },
+        },
+    )
 }

@@ -502,7 +502,13 @@ impl Store {
                         Self::undo_recovery(&mut tx, id).await?;
                         Some(id)
                     }
-                    Row::Missing => Some(Self::insert_running(&mut tx, observation).await?),
+                    Row::Missing => {
+                        let new = self
+                            .insert_finished(&mut tx, observation, completed)
+                            .await?;
+                        tx.commit().await.ctx("committing a kept write")?;
+                        return Ok(Applied::Stored(Some(new)));
+                    }
                 };
                 match target {
                     Some(target) => {
@@ -534,7 +540,7 @@ impl Store {
                         Self::undo_recovery(&mut tx, id).await?;
                         Some(id)
                     }
-                    Row::Missing => Some(Self::insert_running(&mut tx, observation).await?),
+                    Row::Missing => Some(Self::insert_ended(&mut tx, observation).await?),
                 };
                 match target {
                     Some(target) => {
@@ -617,6 +623,30 @@ impl Store {
         .await
         .ctx("reopening a kept observation")?;
         Ok(())
+    }
+
+    /// Inserts the row of a begun observation whose end is about to be written, for a
+    /// database that lost it. It is inserted aborted, not `running`, so that it cannot clash
+    /// with an observation that is running; [`Store::write_end`] then gives it its state.
+    async fn insert_ended(
+        tx: &mut Transaction<'_, Sqlite>,
+        began: &NewObservation,
+    ) -> Result<ObservationId> {
+        Ok(sqlx::query(
+            "INSERT INTO observations (scheduled_at, trigger, attempt, started_at, status, \
+             station, config_text, software_version) VALUES (?, ?, ?, ?, 'aborted', ?, ?, ?)",
+        )
+        .bind(began.scheduled_at.map(format_ts))
+        .bind(began.trigger.as_str())
+        .bind(i64::from(began.attempt.max(1)))
+        .bind(format_ts(began.started_at))
+        .bind(&began.station)
+        .bind(&began.config_text)
+        .bind(&began.software_version)
+        .execute(&mut **tx)
+        .await
+        .ctx("recording a kept observation anew")?
+        .last_insert_rowid())
     }
 
     async fn has_attempt(tx: &mut Transaction<'_, Sqlite>, a: &Attempt) -> Result<bool> {

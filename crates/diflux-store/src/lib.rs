@@ -13,6 +13,7 @@
 //! Queries are plain runtime SQL; building needs no database.
 
 mod error;
+mod imports;
 mod instrument;
 mod journal;
 mod lock;
@@ -33,6 +34,7 @@ use sqlx::{Sqlite, Transaction};
 
 use error::{Ctx, Result};
 pub use error::{OpenProblem, StoreError};
+pub use imports::{Imported, content_key};
 pub use instrument::AUTOMATIC;
 pub use journal::{Applied, Backoff, Entry, Journal, Kept, Replayed, Saved};
 pub use lock::{Holder, InstrumentLock, LockError, LockState, Role};
@@ -217,7 +219,7 @@ impl Store {
 
     /// Inserts the row of a new `running` observation inside the caller's transaction and
     /// returns its id.
-    pub(crate) async fn insert_running(
+    async fn insert_running(
         tx: &mut Transaction<'_, Sqlite>,
         obs: &NewObservation,
     ) -> Result<ObservationId> {
@@ -272,6 +274,66 @@ impl Store {
     /// Writes the plan, sets, readings and results of the running observation `id` and marks
     /// it complete, inside the caller's transaction.
     pub(crate) async fn write_completed(
+        &self,
+        tx: &mut Transaction<'_, Sqlite>,
+        id: ObservationId,
+        obs: &CompletedObservation,
+    ) -> Result<()> {
+        self.write_contents(tx, id, obs).await?;
+        let done = sqlx::query(
+            "UPDATE observations SET status = 'complete', ended_at = ?, instrument_time_s = ?, \
+             moves = ? WHERE id = ? AND status = 'running'",
+        )
+        .bind(format_ts(obs.ended_at))
+        .bind(finite("instrument_time_s", obs.instrument_time_s)?)
+        .bind(i64::from(obs.moves))
+        .bind(id)
+        .execute(&mut **tx)
+        .await
+        .ctx("marking the observation complete")?;
+        if done.rows_affected() != 1 {
+            let status = Self::status_of(tx, id).await?;
+            return Err(StoreError::NotRunning { id, status });
+        }
+        Ok(())
+    }
+
+    /// Inserts a whole finished observation, its row complete from the start, inside the
+    /// caller's transaction, and returns its id. It is never `running`, so it neither waits
+    /// for nor disturbs an observation that is (imports, and writes kept for a database that
+    /// lost their row).
+    pub(crate) async fn insert_finished(
+        &self,
+        tx: &mut Transaction<'_, Sqlite>,
+        began: &NewObservation,
+        obs: &CompletedObservation,
+    ) -> Result<ObservationId> {
+        let id = sqlx::query(
+            "INSERT INTO observations (scheduled_at, trigger, attempt, started_at, ended_at, \
+             status, station, config_text, software_version, instrument_time_s, moves) \
+             VALUES (?, ?, ?, ?, ?, 'complete', ?, ?, ?, ?, ?)",
+        )
+        .bind(began.scheduled_at.map(format_ts))
+        .bind(began.trigger.as_str())
+        .bind(i64::from(began.attempt.max(1)))
+        .bind(format_ts(began.started_at))
+        .bind(format_ts(obs.ended_at))
+        .bind(&began.station)
+        .bind(&began.config_text)
+        .bind(&began.software_version)
+        .bind(finite("instrument_time_s", obs.instrument_time_s)?)
+        .bind(i64::from(obs.moves))
+        .execute(&mut **tx)
+        .await
+        .ctx("recording a finished observation")?
+        .last_insert_rowid();
+        self.write_contents(tx, id, obs).await?;
+        Ok(id)
+    }
+
+    /// Writes the plan, sets, readings and results of observation `id`, inside the caller's
+    /// transaction.
+    async fn write_contents(
         &self,
         tx: &mut Transaction<'_, Sqlite>,
         id: ObservationId,
@@ -337,21 +399,6 @@ impl Store {
             }
         }
         let _ = written;
-        let done = sqlx::query(
-            "UPDATE observations SET status = 'complete', ended_at = ?, instrument_time_s = ?, \
-             moves = ? WHERE id = ? AND status = 'running'",
-        )
-        .bind(format_ts(obs.ended_at))
-        .bind(finite("instrument_time_s", obs.instrument_time_s)?)
-        .bind(i64::from(obs.moves))
-        .bind(id)
-        .execute(&mut **tx)
-        .await
-        .ctx("marking the observation complete")?;
-        if done.rows_affected() != 1 {
-            let status = Self::status_of(tx, id).await?;
-            return Err(StoreError::NotRunning { id, status });
-        }
         Ok(())
     }
 

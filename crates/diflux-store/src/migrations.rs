@@ -26,6 +26,11 @@ pub const MIGRATIONS: &[(i64, &str, &str)] = &[
         "inclinometer_reads",
         include_str!("../../../migrations/0004_inclinometer_reads.sql"),
     ),
+    (
+        6,
+        "imports",
+        include_str!("../../../migrations/0006_imports.sql"),
+    ),
 ];
 
 pub(crate) fn migrator() -> Migrator {

@@ -329,7 +329,7 @@ fn an_older_schema_read_only_says_how_to_migrate() {
             "the database {} has schema version {}, older than this difluxd's ({known}): \
              start the daemon (or `difluxd observe`) once to migrate it",
             path.display(),
-            known - 1
+            MIGRATIONS[MIGRATIONS.len() - 2].0
         )
     );
 }

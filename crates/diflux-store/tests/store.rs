@@ -498,3 +498,48 @@ async fn daemon_state_and_read_only_access() {
         "{err}"
     );
 }
+
+#[tokio::test]
+async fn a_file_is_imported_once() {
+    let (_dir, path) = temp_db();
+    let store = Store::open(&path).await.unwrap();
+    // The daemon is observing meanwhile: the import neither waits nor clashes.
+    let running = begin(&store, "2026-12-12T20:00Z").await;
+    let began = NewObservation {
+        trigger: Trigger::Manual,
+        scheduled_at: None,
+        ..new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z")
+    };
+    let done = completed(1, ts("2026-12-12T17:00Z"), VarOrientation::Hez);
+    let key = content_key(b"the DI file");
+    let first = store
+        .import_observation(&began, &done, "manual", &key, "a.txt")
+        .await
+        .unwrap();
+    let Imported::Stored(id) = first else {
+        panic!("{first:?}")
+    };
+    assert_eq!(store.instrument(id).await.unwrap(), "manual");
+    let rec = store.observation(id).await.unwrap().unwrap();
+    assert_eq!(rec.summary.status, Status::Complete);
+    assert_eq!(rec.sets[0].readings.len(), 10);
+    let again = store
+        .import_observation(&began, &done, "manual", &key, "copy-of-a.txt")
+        .await
+        .unwrap();
+    assert!(
+        matches!(&again, Imported::Already { observation_id, file, .. }
+            if *observation_id == id && file == "a.txt"),
+        "{again:?}"
+    );
+    let all = store
+        .observations_between(ts("2026-12-12T00:00Z"), ts("2026-12-13T00:00Z"))
+        .await
+        .unwrap();
+    assert_eq!(
+        all.len(),
+        2,
+        "the import and the running observation, once each"
+    );
+    assert_eq!(store.last_observation().await.unwrap().unwrap().id, running);
+}
