@@ -5,6 +5,7 @@
 
 use crate::settings;
 use anyhow::{Context, Result};
+use diflux_station::StationError;
 use diflux_store::{DaemonState, InstrumentLock, Journal, LockState, Store};
 use jiff::{SignedDuration, Timestamp};
 use std::path::{Path, PathBuf};
@@ -112,10 +113,7 @@ fn print_journal(db: &Path) -> Result<()> {
 
 /// The next scheduled observation after `now`.
 fn print_next(settings: &settings::Settings, now: Timestamp) -> Result<()> {
-    let schedule = settings
-        .config
-        .schedule()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let schedule = settings.config.schedule().map_err(StationError::Schedule)?;
     match schedule.next_after(now) {
         Some(t) => println!(
             "next       {} ({} local)",

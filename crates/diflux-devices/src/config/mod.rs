@@ -29,7 +29,6 @@
 //! time) scales only what the instrument does: averaging, moves, axis speeds, the stream.
 
 use std::collections::{BTreeMap, HashMap};
-use std::fmt;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
@@ -41,6 +40,7 @@ use diflux_protocol::motor::MotorProfile;
 use diflux_protocol::profiles::RtuBus;
 use diflux_protocol::scalar::ScalarProfile;
 use diflux_protocol::serial::SerialSettings;
+use diflux_toml::{Document, Section};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
@@ -50,10 +50,14 @@ mod endpoints;
 mod resolve;
 
 pub use diflux_protocol::Endpoints;
+pub use diflux_toml::{ConfigError, Issue};
 pub use endpoints::{ENDPOINT_BUS, ModbusVia, profile_table};
 pub use resolve::{ModbusAt, PROFILE_NAMES, Resolved};
 
-/// The `[devices]` section: buses and every device of the instrument.
+/// The key of the drivers' section in the daemon's configuration file.
+pub const SECTION: &str = "devices";
+
+/// The `[devices]` section: the RS-485 buses and every device of the instrument.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DevicesConfig {
@@ -89,13 +93,13 @@ fn one() -> f64 {
     1.0
 }
 
-/// One RS-485 bus.
+/// One RS-485 bus, shared by the Modbus devices on it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BusConfig {
-    /// Serial device path.
+    /// The path of the serial device.
     pub port: PathBuf,
-    /// Line settings (default 19200 8E1).
+    /// The line settings (default 19200 8E1).
     #[serde(default)]
     pub settings: RtuBus,
     /// Reopen policy after the port is lost.
@@ -110,7 +114,7 @@ fn default_drain_ms() -> u64 {
     20
 }
 
-/// A slave on an RS-485 bus.
+/// Where a Modbus device is on an RS-485 bus.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RtuTarget {
@@ -120,7 +124,7 @@ pub struct RtuTarget {
     pub unit: u8,
 }
 
-/// A unit behind a Modbus TCP server or gateway.
+/// Where a Modbus device is behind a Modbus TCP server or gateway.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TcpTarget {
@@ -130,13 +134,13 @@ pub struct TcpTarget {
     pub unit: u8,
 }
 
-/// A point-to-point serial line.
+/// The serial line of a device that has a port to itself.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SerialTarget {
-    /// Serial device path.
+    /// The path of the serial device.
     pub port: PathBuf,
-    /// Baud rate; overrides the profile's `serial.baud`.
+    /// The baud rate; overrides the profile's `serial.baud`.
     #[serde(default)]
     pub baud: Option<u32>,
     /// Reopen policy after the port is lost.
@@ -144,7 +148,7 @@ pub struct SerialTarget {
     pub backoff: BackoffConfig,
 }
 
-/// A motor controller.
+/// How a motor controller is reached and driven.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MotorConfig {
@@ -175,7 +179,7 @@ pub struct MotorConfig {
     pub accel_deg_s2: f64,
 }
 
-/// A circle encoder.
+/// How a circle encoder is reached and its readings judged.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EncoderConfig {
@@ -200,7 +204,7 @@ pub struct EncoderConfig {
     pub motor_agreement_deg: f64,
 }
 
-/// The inclinometer.
+/// How the inclinometer is reached.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InclinometerConfig {
@@ -214,7 +218,7 @@ pub struct InclinometerConfig {
     pub timeout_ms: u64,
 }
 
-/// The fluxgate electronics.
+/// How the fluxgate electronics are reached.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FluxgateConfig {
@@ -231,7 +235,7 @@ pub struct FluxgateConfig {
     pub probe_samples: u16,
 }
 
-/// The laser mark detector.
+/// How the laser mark detector is reached, and when its return counts as the mark.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MarkConfig {
@@ -248,7 +252,7 @@ pub struct MarkConfig {
     pub threshold: f64,
 }
 
-/// The scalar magnetometer.
+/// How the scalar magnetometer's stream is reached.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScalarConfig {
@@ -293,28 +297,8 @@ fn default_threshold() -> f64 {
     0.5
 }
 
-/// One configuration problem, with the key path it concerns.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ConfigIssue {
-    /// Dotted key path, e.g. `devices.encoder_azimuth.profile.counts_per_rev`.
-    pub path: String,
-    /// What is wrong.
-    pub message: String,
-}
-
-impl fmt::Display for ConfigIssue {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.path, self.message)
-    }
-}
-
-/// Every problem found in a `[devices]` section.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("invalid device configuration:\n  {}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("\n  "))]
-pub struct ConfigError(pub Vec<ConfigIssue>);
-
 impl MotorConfig {
-    /// A motor at `at` with default profile and timings.
+    /// Creates the configuration of a motor at `at` with the default profile and timings.
     pub fn new(at: &ModbusAt) -> Self {
         let (rtu, tcp) = at.targets();
         Self {
@@ -331,7 +315,7 @@ impl MotorConfig {
 }
 
 impl EncoderConfig {
-    /// An encoder at `at` with default profile and limits.
+    /// Creates the configuration of an encoder at `at` with the default profile and limits.
     pub fn new(at: &ModbusAt) -> Self {
         let (rtu, tcp) = at.targets();
         Self {
@@ -346,7 +330,7 @@ impl EncoderConfig {
 }
 
 impl SerialTarget {
-    /// A line on `port` with the profile's baud rate.
+    /// Creates a line on `port` at the profile's baud rate.
     pub fn new(port: impl Into<PathBuf>) -> Self {
         Self {
             port: port.into(),
@@ -357,7 +341,8 @@ impl SerialTarget {
 }
 
 impl InclinometerConfig {
-    /// An inclinometer on `port` with default profile and timeout.
+    /// Creates the configuration of an inclinometer on `port` with the default profile and
+    /// timeout.
     pub fn new(port: impl Into<PathBuf>) -> Self {
         Self {
             serial: SerialTarget::new(port),
@@ -368,7 +353,8 @@ impl InclinometerConfig {
 }
 
 impl FluxgateConfig {
-    /// Fluxgate electronics on `port` with default profile and timeout.
+    /// Creates the configuration of fluxgate electronics on `port` with the default profile
+    /// and timeout.
     pub fn new(port: impl Into<PathBuf>) -> Self {
         Self {
             serial: SerialTarget::new(port),
@@ -380,7 +366,8 @@ impl FluxgateConfig {
 }
 
 impl MarkConfig {
-    /// A mark detector on `port` with default profile and threshold.
+    /// Creates the configuration of a mark detector on `port` with the default profile and
+    /// threshold.
     pub fn new(port: impl Into<PathBuf>) -> Self {
         Self {
             serial: SerialTarget::new(port),
@@ -392,7 +379,8 @@ impl MarkConfig {
 }
 
 impl ScalarConfig {
-    /// A scalar magnetometer on `port` with default profile and timeout.
+    /// Creates the configuration of a scalar magnetometer on `port` with the default profile
+    /// and timeout.
     pub fn new(port: impl Into<PathBuf>) -> Self {
         Self {
             serial: SerialTarget::new(port),
@@ -403,26 +391,22 @@ impl ScalarConfig {
 }
 
 impl DevicesConfig {
-    /// Reads the `[devices]` section of a whole daemon configuration file, ignoring the
-    /// other sections. Syntax and unknown keys are errors (with line and column); values
-    /// are checked by [`DevicesConfig::validate`].
-    pub fn from_toml_section(text: &str) -> Result<Self, ConfigError> {
-        #[derive(Deserialize)]
-        struct Document {
-            devices: Option<DevicesConfig>,
-        }
-        let doc: Document = toml::from_str(text).map_err(|e| {
-            ConfigError(vec![ConfigIssue {
-                path: "devices".into(),
-                message: e.to_string().trim_end().to_string(),
-            }])
-        })?;
-        doc.devices.ok_or_else(|| {
-            ConfigError(vec![ConfigIssue {
-                path: "devices".into(),
-                message: "no [devices] section".into(),
-            }])
+    /// Parses the `[devices]` section handed over from the configuration file and checks it;
+    /// every problem of its values is returned at once, each located in the file.
+    pub fn from_section(section: &Section<'_, '_>) -> Result<Self, ConfigError> {
+        section.parse_and_check(|config: &DevicesConfig, issues| {
+            config.resolve_into(issues);
         })
+    }
+
+    /// Parses the `[devices]` section of a whole configuration file given as TOML text, the
+    /// other sections left to their owners, and checks it.
+    pub fn from_toml_section(text: &str) -> Result<Self, ConfigError> {
+        let document = Document::parse(text)?;
+        let section = document
+            .section(SECTION)
+            .ok_or_else(|| Issue::new(SECTION, "no [devices] section"))?;
+        Self::from_section(&section)
     }
 }
 
@@ -461,7 +445,7 @@ mod tests {
     }
 
     fn paths(e: ConfigError) -> Vec<String> {
-        e.0.into_iter().map(|i| i.to_string()).collect()
+        e.issues.into_iter().map(|i| i.to_string()).collect()
     }
 
     #[test]
@@ -586,14 +570,40 @@ mod tests {
         let c = DevicesConfig::from_toml_section(&doc).unwrap();
         assert_eq!(c, parse(EXAMPLE));
         let e = DevicesConfig::from_toml_section("[daemon]\n").unwrap_err();
-        assert_eq!(e.0[0].to_string(), "devices: no [devices] section");
+        assert_eq!(e.issues[0].to_string(), "devices: no [devices] section");
+        let line_of =
+            |text: &str, key: &str| text[..text.find(key).unwrap()].matches('\n').count() + 1;
         let typo = doc.replace(
             "[devices.inclinometer]",
             "[devices.inclinometer]\ntimeout = 1",
         );
         let e = DevicesConfig::from_toml_section(&typo).unwrap_err();
-        let msg = e.to_string();
-        assert!(msg.contains("timeout") && msg.contains("line"), "{msg}");
+        assert_eq!(e.paths(), ["devices.inclinometer.timeout"]);
+        assert_eq!(
+            e.issues[0].location.map(|l| l.line),
+            Some(line_of(&typo, "timeout = 1"))
+        );
+        assert!(e.to_string().contains("unknown field `timeout`"), "{e}");
+        // The checks of the values are located too, every one of them.
+        let bad = doc
+            .replace("timeout_ms = 800", "timeout_ms = 0")
+            .replace("baud = 38400", "baud = 7");
+        let e = DevicesConfig::from_toml_section(&bad).unwrap_err();
+        assert_eq!(
+            e.paths(),
+            [
+                "devices.buses.rs485.settings",
+                "devices.fluxgate.timeout_ms"
+            ]
+        );
+        assert_eq!(
+            e.issues[1].location.map(|l| l.line),
+            Some(line_of(&bad, "timeout_ms = 0"))
+        );
+        assert_eq!(
+            e.issues[0].location.map(|l| l.line),
+            Some(line_of(&bad, "settings = {"))
+        );
     }
 
     #[test]
