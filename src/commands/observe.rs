@@ -9,7 +9,7 @@ use diflux_model::{Baseline, Reduction};
 use diflux_sequencer::Note;
 use diflux_station::observation::{Outcome, Run, Station, variometer_source};
 use diflux_station::{Clock, FluxgateProfile, Progress, SystemClock};
-use diflux_store::{Store, Trigger};
+use diflux_store::{InstrumentLock, Role, Store, Trigger};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -145,11 +145,16 @@ pub fn run(options: Options) -> Result<()> {
     })
 }
 
-async fn open_store(settings: &Settings, db: Option<&Path>) -> Result<Store> {
-    let path = db
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| settings.config.database.path.clone());
-    let store = Store::open(&path).await?;
+/// Returns the database `observe` stores in: `--db`, else the configuration's.
+fn database_path(settings: &Settings, db: Option<&Path>) -> PathBuf {
+    db.map(Path::to_path_buf)
+        .unwrap_or_else(|| settings.config.database.path.clone())
+}
+
+/// Opens the database holding its instrument lock, taken before anything touches the
+/// devices, and records what a process that is gone left running as aborted.
+async fn open_store(lock: InstrumentLock) -> Result<Store> {
+    let store = Store::open_holding(lock).await?;
     let recovered = store.recover(jiff::Timestamp::now()).await?;
     if !recovered.is_empty() {
         println!(
@@ -157,13 +162,15 @@ async fn open_store(settings: &Settings, db: Option<&Path>) -> Result<Store> {
             recovered.len()
         );
     }
-    println!("database  {}", path.display());
+    println!("database  {}", store.path().display());
     Ok(store)
 }
 
 async fn observe_real(settings: Settings, options: Options) -> Result<()> {
+    let path = database_path(&settings, options.db.as_deref());
+    let lock = InstrumentLock::acquire(&path, Role::Observing)?;
     let (devices, drivers) = super::connect_devices(&settings)?;
-    let store = open_store(&settings, options.db.as_deref()).await?;
+    let store = open_store(lock).await?;
     let variometer = Mutex::new(variometer_source(&settings.config)?);
     let instrument = Instrument {
         devices: &devices,
@@ -182,13 +189,15 @@ async fn observe_simulated(mut settings: Settings, options: Options) -> Result<(
         simulation_dir(&settings.config).display(),
         options.speed
     );
+    let path = database_path(&settings, options.db.as_deref());
+    let lock = InstrumentLock::acquire(&path, Role::Observing)?;
     let sim = SimulatedStation::for_station(
         &mut settings.config,
         settings.sim.clone(),
         Some(options.speed),
     )
     .await?;
-    let store = open_store(&settings, options.db.as_deref()).await?;
+    let store = open_store(lock).await?;
     let variometer = Mutex::new(variometer_source(&settings.config)?);
     sim.wait_for_variometer(&variometer, settings.config.variometer.max_staleness_s)
         .await;

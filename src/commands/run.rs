@@ -7,7 +7,7 @@ use diflux_devices::Devices;
 use diflux_station::daemon::{self, Supervisor};
 use diflux_station::observation::{Station, variometer_source};
 use diflux_station::{Clock, FluxgateProfile, Progress, SystemClock};
-use diflux_store::Store;
+use diflux_store::{InstrumentLock, Role, Store};
 use sd_notify::NotifyState;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -64,6 +64,9 @@ pub fn run(path: &Path, db: Option<PathBuf>, simulate: bool, speed: Option<f64>)
     if let Some(db) = db {
         settings.config.database.path = db;
     }
+    // Before anything touches the devices: a second daemon or `observe` on the same database
+    // is refused, naming this one, instead of sharing the instrument.
+    let lock = InstrumentLock::acquire(&settings.config.database.path, Role::Observing)?;
     let rt = crate::runtime()?;
     rt.block_on(async move {
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
@@ -80,9 +83,9 @@ pub fn run(path: &Path, db: Option<PathBuf>, simulate: bool, speed: Option<f64>)
         });
         let watchdog = spawn_watchdog();
         let result = if simulate {
-            run_simulated(settings, stop_rx, speed).await
+            run_simulated(settings, lock, stop_rx, speed).await
         } else {
-            run_real(settings, stop_rx).await
+            run_real(settings, lock, stop_rx).await
         };
         watchdog.abort();
         result
@@ -91,13 +94,14 @@ pub fn run(path: &Path, db: Option<PathBuf>, simulate: bool, speed: Option<f64>)
 
 async fn serve<C: Clock>(
     settings: &Settings,
+    lock: InstrumentLock,
     devices: &Devices,
     fluxgate: &FluxgateProfile,
     clock: &C,
     stop: tokio::sync::watch::Receiver<bool>,
 ) -> Result<()> {
     let path = &settings.config.database.path;
-    let store = Store::open(path).await?;
+    let store = Store::open_holding(lock).await?;
     let variometer = Mutex::new(variometer_source(&settings.config)?);
     let station = Station {
         config: &settings.config,
@@ -114,14 +118,27 @@ async fn serve<C: Clock>(
     Ok(())
 }
 
-async fn run_real(settings: Settings, stop: tokio::sync::watch::Receiver<bool>) -> Result<()> {
+async fn run_real(
+    settings: Settings,
+    lock: InstrumentLock,
+    stop: tokio::sync::watch::Receiver<bool>,
+) -> Result<()> {
     let (devices, drivers) = super::connect_devices(&settings)?;
-    serve(&settings, &devices, &drivers.fluxgate, &SystemClock, stop).await
+    serve(
+        &settings,
+        lock,
+        &devices,
+        &drivers.fluxgate,
+        &SystemClock,
+        stop,
+    )
+    .await
 }
 
 #[cfg(feature = "simulator")]
 async fn run_simulated(
     mut settings: Settings,
+    lock: InstrumentLock,
     stop: tokio::sync::watch::Receiver<bool>,
     speed: Option<f64>,
 ) -> Result<()> {
@@ -131,7 +148,15 @@ async fn run_simulated(
         speed,
     )
     .await?;
-    let result = serve(&settings, &sim.devices, &sim.fluxgate, &sim.clock, stop).await;
+    let result = serve(
+        &settings,
+        lock,
+        &sim.devices,
+        &sim.fluxgate,
+        &sim.clock,
+        stop,
+    )
+    .await;
     sim.shutdown();
     result
 }
@@ -139,6 +164,7 @@ async fn run_simulated(
 #[cfg(not(feature = "simulator"))]
 async fn run_simulated(
     _settings: Settings,
+    _lock: InstrumentLock,
     _stop: tokio::sync::watch::Receiver<bool>,
     _speed: Option<f64>,
 ) -> Result<()> {

@@ -40,7 +40,7 @@ async fn counts(store: &Store) -> (i64, i64, i64, i64) {
 /// After an interrupted write: nothing of the observation but its row, still `running`;
 /// recovery marks it aborted and the next observation is stored normally.
 async fn check_after_crash(path: &Path) {
-    let store = Store::open(path).await.unwrap();
+    let store = open_holding(path).await;
     assert_eq!(counts(&store).await, (0, 0, 0, 0), "no half observation");
     let last = store.last_observation().await.unwrap().unwrap();
     assert_eq!(last.status, Status::Running);

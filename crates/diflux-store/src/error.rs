@@ -62,6 +62,16 @@ pub enum StoreError {
         /// The SQLite error.
         cause: sqlx::Error,
     },
+    /// Recovery was asked of a store that does not hold the database's instrument lock.
+    #[error(
+        "only the holder of the instrument lock of {} may recover its interrupted \
+         observations",
+        path.display()
+    )]
+    NotHolder {
+        /// The database.
+        path: PathBuf,
+    },
     /// The observation is not in the `running` state (finished, or already recovered).
     #[error("observation {id} is {status}, not running")]
     NotRunning {

@@ -333,6 +333,20 @@ impl Journal {
         Ok(out)
     }
 
+    /// Returns whether any write waits, in a file or in memory.
+    pub fn has_pending(&self) -> bool {
+        !self.held_entries().is_empty()
+            || std::fs::read_dir(&self.dir).is_ok_and(|mut d| {
+                d.any(|e| {
+                    e.is_ok_and(|e| {
+                        let name = e.file_name();
+                        let name = name.to_string_lossy();
+                        name.ends_with(".json") && !name.starts_with('.')
+                    })
+                })
+            })
+    }
+
     /// Moves what is held in memory into journal files, as far as they can be written now.
     fn flush_held(&self) {
         let held = std::mem::take(&mut *self.held_entries());
@@ -419,7 +433,8 @@ impl Store {
     /// Writes `entry` to the database, trying again as the store's [`Backoff`] says while
     /// the failure may pass; if it still cannot be written, keeps it in `journal`. Never
     /// loses it: the result says where it is.
-    pub async fn save(&self, journal: &Journal, entry: Entry) -> Saved {
+    pub async fn save(&self, entry: Entry) -> Saved {
+        let journal = &self.journal;
         let mut delays = self.options.retry.delays();
         let error = loop {
             match self.apply(&entry, &HashMap::new()).await {
@@ -443,7 +458,8 @@ impl Store {
     /// Stores the journal's waiting writes, oldest first, each tried once, and removes each
     /// that reached the database. Stops at a failure that may pass (the database is still
     /// unavailable); a write the database refuses for good stays in the journal, reported.
-    pub async fn replay(&self, journal: &Journal) -> std::io::Result<Replayed> {
+    pub async fn replay(&self) -> std::io::Result<Replayed> {
+        let journal = &self.journal;
         journal.flush_held();
         let mut done = Replayed::default();
         // Observations that had to be recorded anew, so that later writes name their new id.

@@ -27,6 +27,7 @@ mod types;
 extern crate self as diflux_store;
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use jiff::Timestamp;
 use sqlx::sqlite::{SqlitePool, SqliteRow};
@@ -81,6 +82,8 @@ pub struct Store {
     pool: SqlitePool,
     path: PathBuf,
     options: StoreOptions,
+    journal: Arc<Journal>,
+    lock: Option<Arc<InstrumentLock>>,
     #[cfg(test)]
     fault: Option<Fault>,
 }
@@ -91,9 +94,40 @@ impl Store {
             pool,
             path: path.to_path_buf(),
             options,
+            journal: Arc::new(Journal::beside(path)),
+            lock: None,
             #[cfg(test)]
             fault: None,
         }
+    }
+
+    /// Gives the store the instrument lock of its database, which makes this process the one
+    /// that owns its running observations (see [`Store::recover`]); the lock is held for as
+    /// long as the store or a clone of it lives. Refuses the lock of another database.
+    pub fn holding(mut self, lock: InstrumentLock) -> Result<Store> {
+        let ours = InstrumentLock::lock_file(&self.path);
+        let same = |a: &Path, b: &Path| match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+            (Ok(a), Ok(b)) => a == b,
+            _ => a == b,
+        };
+        if !same(&ours, lock.path()) {
+            return Err(StoreError::NotHolder {
+                path: self.path.clone(),
+            });
+        }
+        self.lock = Some(Arc::new(lock));
+        Ok(self)
+    }
+
+    /// Opens the database whose instrument lock `lock` is, as [`Store::open`] does, and holds
+    /// the lock (see [`Store::holding`]): the store of the process that observes.
+    pub async fn open_holding(lock: InstrumentLock) -> Result<Store> {
+        Store::open(lock.database()).await?.holding(lock)
+    }
+
+    /// Returns the journal that keeps the writes this database refused.
+    pub fn journal(&self) -> &Journal {
+        &self.journal
     }
 
     /// Begins a write transaction that holds the write lock from its start (`BEGIN
@@ -156,7 +190,17 @@ impl Store {
     /// Marks every observation still `running` as `aborted` (it was interrupted by a crash or
     /// kill) and records an aborted attempt for each; call once at start-up, before any
     /// observation begins. Returns the ids it changed.
+    ///
+    /// Only the holder of the instrument lock may ([`Store::holding`]): every process that
+    /// observes holds it while its observation runs, so while this one holds it, the process
+    /// of every `running` row is gone. A second process on the same database is refused the
+    /// lock instead of destroying the first one's observation.
     pub async fn recover(&self, now: Timestamp) -> Result<Vec<ObservationId>> {
+        if self.lock.is_none() {
+            return Err(StoreError::NotHolder {
+                path: self.path.clone(),
+            });
+        }
         let mut tx = self.write_tx("starting recovery").await?;
         let rows = sqlx::query(
             "SELECT id, scheduled_at FROM observations WHERE status = 'running' ORDER BY id",

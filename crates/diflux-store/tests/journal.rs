@@ -85,9 +85,7 @@ async fn a_locked_database_keeps_the_observation_until_it_can_be_stored() {
     let id = begin(&store, "2026-12-12T17:00Z").await;
     let held = hold_write_lock(&path).await;
 
-    let saved = store
-        .save(&journal, finished(id, "2026-12-12T17:00Z", 2))
-        .await;
+    let saved = store.save(finished(id, "2026-12-12T17:00Z", 2)).await;
     let Saved::Kept { file, error } = saved else {
         panic!("kept in the journal: {saved:?}")
     };
@@ -105,13 +103,13 @@ async fn a_locked_database_keeps_the_observation_until_it_can_be_stored() {
     );
 
     // Still locked: nothing stored, nothing lost.
-    let replayed = store.replay(&journal).await.unwrap();
+    let replayed = store.replay().await.unwrap();
     assert!(replayed.stored.is_empty());
     assert_eq!(replayed.waiting.len(), 1);
     assert_eq!(status_of(&store, id).await, Status::Running);
 
     release(held).await;
-    let replayed = store.replay(&journal).await.unwrap();
+    let replayed = store.replay().await.unwrap();
     assert_eq!(replayed.stored.len(), 1, "{replayed:?}");
     assert!(replayed.waiting.is_empty());
     assert!(journal.pending().unwrap().is_empty());
@@ -129,11 +127,8 @@ async fn a_kept_observation_outlives_its_process_and_recovery() {
     let id = begin(&store, "2026-12-12T17:00Z").await;
     let failed = {
         let held = hold_write_lock(&path).await;
-        let journal = Journal::beside(&path);
         assert!(matches!(
-            store
-                .save(&journal, finished(id, "2026-12-12T17:00Z", 1))
-                .await,
+            store.save(finished(id, "2026-12-12T17:00Z", 1)).await,
             Saved::Kept { .. }
         ));
         let attempt = Attempt {
@@ -145,7 +140,7 @@ async fn a_kept_observation_outlives_its_process_and_recovery() {
             observation_id: Some(id),
         };
         assert!(matches!(
-            store.save(&journal, Entry::Attempt { attempt }).await,
+            store.save(Entry::Attempt { attempt }).await,
             Saved::Kept { .. }
         ));
         release(held).await;
@@ -156,13 +151,12 @@ async fn a_kept_observation_outlives_its_process_and_recovery() {
 
     // The next start: recovery finds the row running and marks it aborted; the journal
     // then completes it after all.
-    let store = Store::open(&path).await.unwrap();
+    let store = open_holding(&path).await;
     assert_eq!(
         store.recover(ts("2026-12-12T18:00Z")).await.unwrap(),
         vec![failed]
     );
-    let journal = Journal::beside(&path);
-    let replayed = store.replay(&journal).await.unwrap();
+    let replayed = store.replay().await.unwrap();
     assert_eq!(replayed.stored.len(), 2, "{replayed:?}");
     assert_eq!(status_of(&store, failed).await, Status::Complete);
     let attempts = store
@@ -257,7 +251,7 @@ async fn a_database_that_lost_the_row_records_the_observation_anew() {
     journal
         .keep(&Entry::Attempt { attempt }, "disk full")
         .unwrap();
-    let replayed = store.replay(&journal).await.unwrap();
+    let replayed = store.replay().await.unwrap();
     assert_eq!(replayed.stored.len(), 2, "{replayed:?}");
     let last = store.last_observation().await.unwrap().unwrap();
     assert_eq!(
@@ -287,7 +281,7 @@ async fn an_unreadable_journal_file_stays_and_is_reported() {
         .dir()
         .join("20261212T000000.000000Z-1-0-finished-9.json");
     std::fs::write(&bad, b"{ not json").unwrap();
-    let replayed = store.replay(&journal).await.unwrap();
+    let replayed = store.replay().await.unwrap();
     assert_eq!(replayed.stored.len(), 1);
     assert_eq!(replayed.waiting.len(), 1);
     assert!(
@@ -350,7 +344,6 @@ fn full_disk_child() {
             ))
             .unwrap();
             let store = Store::open_with(&path, impatient()).await.unwrap();
-            let journal = Journal::beside(&path);
             let id = begin(&store, "2026-12-12T17:00Z").await;
             // Start the write-ahead log afresh, so that the observation must grow it.
             let pool = raw_pool(&path).await;
@@ -368,9 +361,7 @@ fn full_disk_child() {
                 },
             )
             .unwrap();
-            let saved = store
-                .save(&journal, finished(id, "2026-12-12T17:00Z", 2))
-                .await;
+            let saved = store.save(finished(id, "2026-12-12T17:00Z", 2)).await;
             let Saved::Kept { file, error } = &saved else {
                 panic!("kept in the journal: {saved:?}")
             };
@@ -379,7 +370,7 @@ fn full_disk_child() {
             assert_eq!(status_of(&store, id).await, Status::Running);
             // Space again.
             setrlimit(Resource::Fsize, unlimited).unwrap();
-            let replayed = store.replay(&journal).await.unwrap();
+            let replayed = store.replay().await.unwrap();
             assert_eq!(replayed.stored.len(), 1, "{replayed:?}");
             assert_eq!(status_of(&store, id).await, Status::Complete);
             store.close().await;

@@ -300,7 +300,7 @@ async fn recover_turns_running_into_aborted() {
     let store = Store::open(&path).await.unwrap();
     let id = begin(&store, "2026-12-12T17:00Z").await;
     drop(store); // the daemon dies without finishing
-    let store = Store::open(&path).await.unwrap();
+    let store = open_holding(&path).await;
     assert_eq!(
         store.recover(ts("2026-12-12T18:00Z")).await.unwrap(),
         vec![id]
@@ -542,4 +542,41 @@ async fn a_file_is_imported_once() {
         "the import and the running observation, once each"
     );
     assert_eq!(store.last_observation().await.unwrap().unwrap().id, running);
+}
+
+#[tokio::test]
+async fn only_the_holder_of_the_instrument_lock_recovers() {
+    let (_dir, path) = temp_db();
+    // The first process observes, holding the lock.
+    let first = open_holding(&path).await;
+    let id = begin(&first, "2026-12-12T17:00Z").await;
+    // A second process on the same database is refused the lock, and without it recovery.
+    let err = InstrumentLock::acquire(&path, Role::Observing).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            LockError::Held {
+                holder: Some(_),
+                ..
+            }
+        ),
+        "{err}"
+    );
+    let second = Store::open(&path).await.unwrap();
+    let err = second.recover(ts("2026-12-12T17:01Z")).await.unwrap_err();
+    assert!(matches!(err, StoreError::NotHolder { .. }), "{err}");
+    // The first one's observation is untouched and finishes.
+    let obs = completed(1, ts("2026-12-12T17:00Z"), VarOrientation::Hez);
+    first.finish_observation(id, &obs).await.unwrap();
+    assert_eq!(
+        first.observation(id).await.unwrap().unwrap().summary.status,
+        Status::Complete
+    );
+    // The lock of another database is refused.
+    let (_other_dir, other) = temp_db();
+    let lock = InstrumentLock::acquire(&other, Role::Observing).unwrap();
+    assert!(matches!(
+        second.holding(lock),
+        Err(StoreError::NotHolder { .. })
+    ));
 }

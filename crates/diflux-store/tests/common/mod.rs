@@ -47,6 +47,12 @@ pub async fn create_with_future_migration(path: &Path) {
     pool.close().await;
 }
 
+/// Opens the database at `path` holding its instrument lock, as the daemon does.
+pub async fn open_holding(path: &Path) -> Store {
+    let lock = InstrumentLock::acquire(path, Role::Observing).unwrap();
+    Store::open(path).await.unwrap().holding(lock).unwrap()
+}
+
 /// Begins an observation scheduled and started at `at`.
 pub async fn begin(store: &Store, at: &str) -> ObservationId {
     store
