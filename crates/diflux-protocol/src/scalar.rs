@@ -1,18 +1,20 @@
-//! The scalar magnetometer (GSM-90 style): a stream of ASCII lines, one per sample.
+//! The scalar magnetometer's protocol (GSM-90 style): the instrument streams one ASCII line
+//! per sample.
 //!
-//! `YYYYMMDD HHMMSS.S FFFFF.FF QQ\r\n` (31 bytes): UTC date and time of the sample (tenths of
-//! a second), total field in nT (`%8.2f`), signal quality 00..=99 (99 best). No checksum.
+//! Each line is `YYYYMMDD HHMMSS.S FFFFF.FF QQ\r\n` (31 bytes): the UTC date and time of the
+//! sample (to a tenth of a second), the total field in nT (`%8.2f`) and the signal quality
+//! 00..=99 (99 best). Lines carry no checksum.
 
 use serde::{Deserialize, Serialize};
 
-use crate::civil::CivilTime;
+use crate::civil;
 use crate::error::{ProtocolError, garbled};
 use crate::serial::SerialSettings;
 
-/// Length of a line without CR LF.
+/// The length of a line without CR LF.
 pub const LINE_LEN: usize = 29;
 
-/// Stream and plausibility settings of the scalar magnetometer.
+/// The settings of the scalar magnetometer's stream and the range of plausible values.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ScalarProfile {
@@ -52,18 +54,18 @@ pub struct ScalarSample {
 }
 
 impl ScalarSample {
-    /// The line, CR LF included.
+    /// Returns the line, CR LF included.
     pub fn encode(&self) -> String {
-        let t = CivilTime::from_unix_ms(self.unix_ms);
+        let t = civil::utc_datetime(self.unix_ms);
         format!(
             "{:04}{:02}{:02} {:02}{:02}{:02}.{} {:8.2} {:02}\r\n",
-            t.year,
-            t.month,
-            t.day,
-            t.hour,
-            t.minute,
-            t.second,
-            t.millis / 100,
+            t.year(),
+            t.month(),
+            t.day(),
+            t.hour(),
+            t.minute(),
+            t.second(),
+            t.millisecond() / 100,
             self.field_nt,
             self.quality.min(99)
         )
@@ -112,18 +114,16 @@ impl ScalarSample {
         if b[8] != b' ' || b[15] != b'.' || b[17] != b' ' || b[26] != b' ' {
             return Err(garbled(WHAT, format!("separators misplaced in {text:?}")));
         }
-        let t = CivilTime {
-            year: digits(0..4)? as i32,
-            month: digits(4..6)? as u8,
-            day: digits(6..8)? as u8,
-            hour: digits(9..11)? as u8,
-            minute: digits(11..13)? as u8,
-            second: digits(13..15)? as u8,
-            millis: digits(16..17)? as u16 * 100,
-        };
-        let unix_ms = t
-            .to_unix_ms()
-            .ok_or_else(|| garbled(WHAT, format!("no such time in {text:?}")))?;
+        let unix_ms = civil::unix_ms_of_fields(
+            digits(0..4)?,
+            digits(4..6)?,
+            digits(6..8)?,
+            digits(9..11)?,
+            digits(11..13)?,
+            digits(13..15)?,
+            digits(16..17)? * 100,
+        )
+        .ok_or_else(|| garbled(WHAT, format!("no such time in {text:?}")))?;
         let f = text[18..26].trim_start();
         let ok = f.len() >= 4
             && f.as_bytes()[f.len() - 3] == b'.'
@@ -148,7 +148,7 @@ impl ScalarSample {
         })
     }
 
-    /// This sample, or an error if its signal quality is below the profile's minimum.
+    /// Returns this sample, or an error if its signal quality is below the profile's minimum.
     pub fn checked(self, profile: &ScalarProfile) -> Result<Self, ProtocolError> {
         if self.quality < profile.min_quality {
             return Err(ProtocolError::OutOfRange {
@@ -208,6 +208,10 @@ mod tests {
         ));
         assert!(matches!(
             bad("20261312 081530.5 50012.35 99\r\n"),
+            Err(ProtocolError::Garbled { .. })
+        ));
+        assert!(matches!(
+            bad("20250229 081530.5 50012.35 99\r\n"),
             Err(ProtocolError::Garbled { .. })
         ));
         assert!(matches!(

@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use diflux_protocol::DeviceProfiles;
-use diflux_protocol::civil::CivilTime;
+use diflux_protocol::civil;
 use diflux_toml::{ConfigError, Document, Issue, Issues, Section, read_file};
 use serde::{Deserialize, Serialize};
 
@@ -598,16 +598,15 @@ pub fn parse_utc(s: &str) -> Option<i64> {
             .then(|| t.parse().ok())
             .flatten()
     };
-    CivilTime {
-        year: n(0..4)? as i32,
-        month: n(5..7)? as u8,
-        day: n(8..10)? as u8,
-        hour: n(11..13)? as u8,
-        minute: n(14..16)? as u8,
-        second: n(17..19)? as u8,
-        millis: 0,
-    }
-    .to_unix_ms()
+    civil::unix_ms_of_fields(
+        n(0..4)?,
+        n(5..7)?,
+        n(8..10)?,
+        n(11..13)?,
+        n(14..16)?,
+        n(17..19)?,
+        0,
+    )
 }
 
 #[cfg(test)]

@@ -1,16 +1,17 @@
-//! Fluxgate electronics, ASCII averaged readings (`FluxgateProfile`).
+//! The driver of the fluxgate electronics, which answer ASCII requests for averaged readings
+//! (`FluxgateProfile`).
 
 use std::time::Duration;
 
 use async_trait::async_trait;
 use diflux_protocol::ProtocolError;
-use diflux_protocol::fluxgate::{self, FluxgateProfile, FluxgateRequest};
+use diflux_protocol::fluxgate::{FluxgateProfile, FluxgateRequest};
 
 use super::{AsciiUnit, protocol_kind};
 use crate::error::{DeviceErrorKind, DeviceResult};
 use crate::traits::{Device, DeviceKind, Fluxgate, FluxgateReading, Identity, Location};
 
-/// Fluxgate electronics on a serial line.
+/// The fluxgate electronics on a serial line.
 #[derive(Debug)]
 pub struct AsciiFluxgate {
     unit: AsciiUnit,
@@ -34,7 +35,8 @@ impl AsciiFluxgate {
         }
     }
 
-    /// Wall-clock timeout of an average over `samples`: the acquisition time plus margin.
+    /// Returns the wall-clock timeout of an average over `samples`: the acquisition time plus
+    /// the link's timeout as margin.
     pub fn timeout_for(&self, samples: u16) -> Duration {
         Duration::from_secs_f64(self.profile.acquisition_s(samples) / self.time_scale)
             + self.unit.timeout
@@ -46,8 +48,8 @@ pub(crate) fn decode(
     line: &[u8],
     requested: u16,
     profile: &FluxgateProfile,
-) -> Result<fluxgate::FluxgateReading, DeviceErrorKind> {
-    let r = fluxgate::FluxgateReading::parse(line, requested, profile).map_err(protocol_kind)?;
+) -> Result<FluxgateReading, DeviceErrorKind> {
+    let r = FluxgateReading::parse(line, requested, profile).map_err(protocol_kind)?;
     if r.saturated() {
         return Err(DeviceErrorKind::Saturated);
     }
@@ -101,12 +103,7 @@ impl Fluxgate for AsciiFluxgate {
         }
         let request = FluxgateRequest::Average(samples).encode();
         let line = self.unit.query(&request, self.timeout_for(samples)).await?;
-        let r = decode(&line, samples, &self.profile).map_err(|k| self.error(k))?;
-        Ok(FluxgateReading {
-            mean_nt: r.mean_nt,
-            std_nt: r.std_nt,
-            samples: r.samples,
-        })
+        decode(&line, samples, &self.profile).map_err(|k| self.error(k))
     }
 }
 
