@@ -1,13 +1,11 @@
 //! Writes that wait for a busy database, and the journal that keeps what the database cannot
 //! take (locked past every retry, a full disk) until it can.
 
-mod common;
-
 use std::collections::HashMap;
 use std::path::Path;
 use std::time::Duration;
 
-use common::*;
+use crate::support::*;
 use diflux_store::*;
 use sqlx::pool::PoolConnection;
 
@@ -298,7 +296,12 @@ const FULL_DISK_DB: &str = "DIFLUX_STORE_FULL_DISK_DB";
 fn a_full_disk_keeps_the_observation_in_the_journal() {
     let (_dir, path) = temp_db();
     let out = std::process::Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "full_disk_child", "--ignored", "--nocapture"])
+        .args([
+            "--exact",
+            "journal::full_disk_child",
+            "--ignored",
+            "--nocapture",
+        ])
         .env(FULL_DISK_DB, &path)
         .output()
         .unwrap();

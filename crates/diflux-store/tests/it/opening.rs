@@ -2,12 +2,10 @@
 //! the database (the operator set-up, a read-only copy), and every refusal says what is wrong
 //! with which file, once.
 
-mod common;
-
 use std::path::Path;
 use std::process::Command;
 
-use common::*;
+use crate::support::*;
 use diflux_store::*;
 
 const CHILD_DB: &str = "DIFLUX_STORE_OPERATOR_DB";
@@ -82,6 +80,8 @@ fn run_as_operator(name: &str, db: &Path) -> (bool, String) {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
+    // A misspelt name runs nothing and passes.
+    assert!(text.contains("running 1 test"), "{name} ran: {text}");
     (out.status.success(), text)
 }
 
@@ -101,7 +101,7 @@ fn an_operator_reads_a_stopped_daemons_database() {
     let db = dir.join("difluxd.sqlite");
     stopped_daemon_database(&db);
     operator_setup(&dir, &db);
-    let (passed, output) = run_as_operator("operator_child", &db);
+    let (passed, output) = run_as_operator("opening::operator_child", &db);
     assert!(passed, "the operator's read failed:\n{output}");
     assert!(
         !dir.join("difluxd.sqlite-shm").exists(),
@@ -143,7 +143,7 @@ fn a_read_only_copy_is_read() {
     let copy = dir.join("copy.sqlite");
     std::fs::copy(&original, &copy).unwrap();
     operator_setup(&dir, &copy);
-    let (passed, output) = run_as_operator("operator_child", &copy);
+    let (passed, output) = run_as_operator("opening::operator_child", &copy);
     assert!(passed, "the read of the copy failed:\n{output}");
 }
 
@@ -157,7 +157,7 @@ fn unmerged_changes_that_cannot_be_read_are_named() {
     // A daemon killed mid-write leaves its -wal; without the -shm it cannot be read.
     std::fs::write(dir.join("difluxd.sqlite-wal"), b"changes").unwrap();
     operator_setup(&dir, &db);
-    let (passed, output) = run_as_operator("unmerged_child", &db);
+    let (passed, output) = run_as_operator("opening::unmerged_child", &db);
     assert!(passed, "{output}");
 }
 
@@ -186,7 +186,7 @@ fn a_directory_the_user_may_not_write_is_named() {
     std::fs::write(&db, b"").unwrap();
     operator_setup(&dir, &db);
     std::fs::remove_file(&db).unwrap();
-    let (passed, output) = run_as_operator("create_child", &db);
+    let (passed, output) = run_as_operator("opening::create_child", &db);
     assert!(passed, "{output}");
 }
 
