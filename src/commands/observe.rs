@@ -152,9 +152,17 @@ fn database_path(settings: &Settings, db: Option<&Path>) -> PathBuf {
 }
 
 /// Opens the database holding its instrument lock, taken before anything touches the
-/// devices, and records what a process that is gone left running as aborted.
+/// devices; stores what waits in its journal, and records what a process that is gone left
+/// running as aborted.
 async fn open_store(lock: InstrumentLock) -> Result<Store> {
     let store = Store::open_holding(lock).await?;
+    let replayed = store
+        .replay()
+        .await
+        .with_context(|| format!("reading the journal {}", store.journal().dir().display()))?;
+    for what in &replayed.stored {
+        println!("stored from the journal: {what}");
+    }
     let recovered = store.recover(jiff::Timestamp::now()).await?;
     if !recovered.is_empty() {
         println!(
@@ -253,7 +261,29 @@ async fn observe_once<C: Clock>(
         scheduled_at: None,
         attempt: 1,
     };
-    Ok(station.observe(run, stop_rx, print_progress).await?)
+    let outcome = station.observe(run, stop_rx, print_progress).await?;
+    print_kept(store);
+    Ok(outcome)
+}
+
+/// Says what of the observation waits in the journal because the database refused it.
+fn print_kept(store: &Store) {
+    let journal = store.journal();
+    let Ok(waiting) = journal.pending() else {
+        return;
+    };
+    if waiting.is_empty() {
+        return;
+    }
+    eprintln!(
+        "the database did not take {} write(s): they wait in the journal {} and are stored \
+         when difluxd next opens the database",
+        waiting.len(),
+        journal.dir().display()
+    );
+    for kept in &waiting {
+        eprintln!("  {}", kept.describe());
+    }
 }
 
 /// Prints the outcome; `vs_truth` gives a line comparing an exact result with the truth, when
@@ -268,7 +298,7 @@ fn report(outcome: Outcome, vs_truth: &dyn Fn(&Reduction) -> Option<String>) -> 
             ..
         } => {
             println!(
-                "observation {id} stored: {} set(s), {moves} moves, instrument time {:.1} min",
+                "observation {id}: {} set(s), {moves} moves, instrument time {:.1} min",
                 sets.len(),
                 instrument_time_s / 60.0
             );

@@ -1,5 +1,7 @@
 //! The daemon against the built-in simulator: several scheduled runs stored, SIGTERM ends it
-//! cleanly, SIGKILL mid-observation leaves an aborted record and the next run goes normally.
+//! cleanly, SIGKILL mid-observation leaves an aborted record and the next run goes normally,
+//! a second observer is refused the instrument, and a database locked by another program
+//! does not stop the daemon.
 
 use crate::helpers::root;
 use diflux_store::{Status, Store};
@@ -218,5 +220,104 @@ fn killed_mid_observation_leaves_an_aborted_record_and_the_next_run_completes() 
     );
     assert_eq!(s[0], Status::Aborted, "{s:?}");
     assert!(terminate(&mut daemon).success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_second_observer_is_refused_and_the_first_ones_observation_completes() {
+    let dir = station("second", "2026-12-12T00:59:00Z");
+    let mut daemon = start_daemon(&dir);
+    wait_for(
+        &dir,
+        "an observation to start",
+        Duration::from_secs(120),
+        |s| s.contains(&Status::Running),
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_difluxd"))
+        .args(["observe", "--simulate", "--db", "difluxd-sim.sqlite"])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(&format!("is in use by process {} (`", daemon.id()))
+            && stderr.contains("observing since"),
+        "the refusal names the holder: {stderr}"
+    );
+    // The daemon's observation was left alone: it completes.
+    let s = wait_for(
+        &dir,
+        "the observation to complete",
+        Duration::from_secs(120),
+        |s| !s.contains(&Status::Running),
+    );
+    assert_eq!(s[0], Status::Complete, "{s:?}");
+    assert!(terminate(&mut daemon).success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Takes the write lock of the database at `db` as another program would, and holds it until
+/// `release` turns true.
+fn hold_write_lock(db: &Path, release: std::sync::mpsc::Receiver<()>) {
+    use sqlx::Connection;
+    runtime().block_on(async {
+        let mut conn = sqlx::SqliteConnection::connect(&format!("sqlite://{}", db.display()))
+            .await
+            .unwrap();
+        sqlx::query("BEGIN IMMEDIATE")
+            .execute(&mut conn)
+            .await
+            .unwrap();
+        let _ = release.recv();
+        sqlx::query("COMMIT").execute(&mut conn).await.unwrap();
+        conn.close().await.unwrap();
+    });
+}
+
+#[test]
+fn a_database_locked_by_another_program_does_not_stop_the_daemon() {
+    let dir = station("locked", "2026-12-12T00:55:00Z");
+    let db = dir.join("difluxd-sim.sqlite");
+    let mut daemon = start_daemon(&dir);
+    let complete = |s: &[Status]| s.iter().filter(|x| **x == Status::Complete).count();
+    let before = complete(&wait_for(
+        &dir,
+        "a complete observation",
+        Duration::from_secs(240),
+        |s| complete(s) >= 1,
+    ));
+    // Longer than the busy timeout (10 s) and a heartbeat (15 s): the daemon's state, an
+    // observation's start or its end is refused meanwhile.
+    let (release, released) = std::sync::mpsc::channel();
+    let holder = std::thread::spawn({
+        let db = db.clone();
+        move || hold_write_lock(&db, released)
+    });
+    std::thread::sleep(Duration::from_secs(35));
+    let log = || std::fs::read_to_string(dir.join("daemon.log")).unwrap_or_default();
+    assert!(
+        daemon.try_wait().unwrap().is_none(),
+        "the daemon stopped: {}",
+        log()
+    );
+    release.send(()).unwrap();
+    holder.join().unwrap();
+    // Nothing lost: it goes on observing, and what waited is stored.
+    wait_for(
+        &dir,
+        "the next complete observation",
+        Duration::from_secs(240),
+        |s| complete(s) > before && !s.contains(&Status::Running),
+    );
+    let status = terminate(&mut daemon);
+    assert!(status.success(), "exit {status:?}: {}", log());
+    assert!(log().contains("the database refused"), "{}", log());
+    assert!(
+        std::fs::read_dir(dir.join("difluxd-sim.sqlite.journal"))
+            .map(|d| d.count() == 0)
+            .unwrap_or(true),
+        "the journal is empty at the end"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

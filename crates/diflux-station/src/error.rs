@@ -26,6 +26,8 @@ pub enum Stage {
     Reduction,
     /// The daemon's schedule, which skips or postpones runs (shown as `schedule`).
     Schedule,
+    /// The database, which refused to begin the observation (shown as `store`).
+    Store,
 }
 
 impl Stage {
@@ -38,6 +40,7 @@ impl Stage {
             Stage::Scalar => "scalar",
             Stage::Reduction => "reduction",
             Stage::Schedule => "schedule",
+            Stage::Store => "store",
         }
     }
 }

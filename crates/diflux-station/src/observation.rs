@@ -122,11 +122,17 @@ enum Ended {
 }
 
 /// What the store is to record of an observation.
+// One per observation, moved straight into `persist`: boxing would buy nothing.
+#[allow(clippy::large_enum_variant)]
 enum Record {
     /// The observation was refused before it began, which is recorded as an attempt.
     Refused(Failure),
-    /// The observation began as `id` and ended so.
-    Ended(store::ObservationId, Ended),
+    /// The observation began as `id`, recorded as `begun`, and ended so.
+    Ended {
+        id: store::ObservationId,
+        begun: store::NewObservation,
+        ended: Ended,
+    },
 }
 
 impl<C: Clock> Station<'_, C> {
@@ -184,7 +190,9 @@ impl<C: Clock> Station<'_, C> {
     }
 
     /// Runs one observation and stores it, or the reason it failed or was stopped. Errors
-    /// are only the database's; everything else is an outcome.
+    /// are only the database's, and only before the observation began (nothing was measured
+    /// yet); from then on its record is saved whatever the database does, and everything else
+    /// is an outcome.
     pub async fn observe(
         &self,
         run: Run,
@@ -194,14 +202,13 @@ impl<C: Clock> Station<'_, C> {
         let record = match self.prepare().await? {
             Err(refusal) => Record::Refused(refusal),
             Ok(prepared) => {
-                let id = self
-                    .store
-                    .begin_observation(&self.new_observation(&run))
-                    .await?;
-                Record::Ended(id, self.carry_out(prepared, stop, progress).await)
+                let begun = self.new_observation(&run);
+                let id = self.store.begin_observation(&begun).await?;
+                let ended = self.carry_out(prepared, stop, progress).await;
+                Record::Ended { id, begun, ended }
             }
         };
-        self.persist(&run, record).await
+        Ok(self.persist(&run, record).await)
     }
 
     /// Returns the observation's row as it begins.
@@ -327,48 +334,99 @@ impl<C: Clock> Station<'_, C> {
     }
 
     /// Stores how the observation ended, the one place that does, and returns its outcome.
+    /// The database may refuse the write (locked by another program, a full disk): the store
+    /// then tries again and at last keeps it in its journal, to be stored at the next chance
+    /// ([`Store::replay`]), so a finished observation is never lost and its outcome stands.
     /// A failure is not logged here: the caller reports the outcome (the daemon with its
     /// retry, `observe` as its error), and the operator reads it once.
-    async fn persist(&self, run: &Run, record: Record) -> StoreResult<Outcome> {
+    async fn persist(&self, run: &Run, record: Record) -> Outcome {
         match record {
             Record::Refused(Failure { stage, error }) => {
                 let reason = describe(&error);
                 let attempt = self.failed_attempt(run, stage, reason, None);
-                self.store.record_attempt(&attempt).await?;
-                Ok(Outcome::Failed { stage, error })
+                self.save(store::Entry::Attempt { attempt }).await;
+                Outcome::Failed { stage, error }
             }
-            Record::Ended(id, Ended::Failed(Failure { stage, error })) => {
-                let reason = describe(&error);
-                self.store
-                    .fail_observation(id, self.now(), stage.as_str(), &reason)
-                    .await?;
-                Ok(Outcome::Failed { stage, error })
-            }
-            Record::Ended(id, Ended::Aborted { stage, reason }) => {
-                self.store
-                    .abort_observation(id, self.now(), stage.as_str(), &reason)
-                    .await?;
-                Ok(Outcome::Aborted { stage, reason })
-            }
-            Record::Ended(id, Ended::Reduced(reduced)) => {
-                self.store
-                    .finish_observation(id, &reduced.completed)
-                    .await?;
-                if let Some(e) = reduced.sets.iter().find_map(|s| s.exact.as_ref().err()) {
-                    let reason = format!(
-                        "a set could not be reduced (raw readings kept for reprocess): {e}"
-                    );
-                    let attempt = self.failed_attempt(run, Stage::Reduction, reason, Some(id));
-                    self.store.record_attempt(&attempt).await?;
+            Record::Ended { id, begun, ended } => match ended {
+                Ended::Failed(Failure { stage, error }) => {
+                    let reason = describe(&error);
+                    self.save_end(id, begun, store::Outcome::Failed, stage, reason)
+                        .await;
+                    Outcome::Failed { stage, error }
                 }
-                Ok(Outcome::Complete {
-                    id,
-                    sets: reduced.sets,
-                    instrument_time_s: reduced.instrument_time_s,
-                    moves: reduced.moves,
-                    prediction: reduced.prediction,
-                })
-            }
+                Ended::Aborted { stage, reason } => {
+                    self.save_end(id, begun, store::Outcome::Aborted, stage, reason.clone())
+                        .await;
+                    Outcome::Aborted { stage, reason }
+                }
+                Ended::Reduced(reduced) => {
+                    let failed_set = reduced.sets.iter().find_map(|s| s.exact.as_ref().err());
+                    let attempt = failed_set.map(|e| {
+                        let reason = format!(
+                            "a set could not be reduced (raw readings kept for reprocess): {e}"
+                        );
+                        self.failed_attempt(run, Stage::Reduction, reason, Some(id))
+                    });
+                    self.save(store::Entry::Finished {
+                        id,
+                        observation: begun,
+                        completed: reduced.completed,
+                    })
+                    .await;
+                    if let Some(attempt) = attempt {
+                        self.save(store::Entry::Attempt { attempt }).await;
+                    }
+                    Outcome::Complete {
+                        id,
+                        sets: reduced.sets,
+                        instrument_time_s: reduced.instrument_time_s,
+                        moves: reduced.moves,
+                        prediction: reduced.prediction,
+                    }
+                }
+            },
+        }
+    }
+
+    /// Saves the end of the begun observation `id` (failed or aborted at `stage`).
+    async fn save_end(
+        &self,
+        id: store::ObservationId,
+        begun: store::NewObservation,
+        outcome: store::Outcome,
+        stage: Stage,
+        reason: String,
+    ) {
+        self.save(store::Entry::Ended {
+            id,
+            observation: begun,
+            at: self.now(),
+            outcome,
+            stage: stage.as_str().into(),
+            reason,
+        })
+        .await;
+    }
+
+    /// Saves `entry`, and says so in the log when the database refused it and it waits in
+    /// the journal (or, when not even the journal could be written, in memory).
+    pub(crate) async fn save(&self, entry: store::Entry) {
+        let what = entry.describe();
+        match self.store.save(entry).await {
+            store::Saved::Stored(_) => {}
+            store::Saved::Kept { file, error } => tracing::error!(
+                "the database refused {what} ({error}): kept in {}, stored when the database \
+                 takes it again",
+                file.display()
+            ),
+            store::Saved::Held {
+                error,
+                journal_error,
+            } => tracing::error!(
+                "the database refused {what} ({error}) and the journal {} cannot be written \
+                 ({journal_error}): held in memory until one of them takes it",
+                self.store.journal().dir().display()
+            ),
         }
     }
 

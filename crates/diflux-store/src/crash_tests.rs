@@ -12,15 +12,6 @@ use support::*;
 
 const CHILD_ENV: &str = "DIFLUX_STORE_CRASH_DB";
 
-/// Runs `f` to completion on a runtime of its own, for the tests that are not async.
-fn block_on<F: Future>(f: F) -> F::Output {
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
-        .block_on(f)
-}
-
 /// The rows in plans, sets, readings and results, through the store's own pool.
 async fn counts(store: &Store) -> (i64, i64, i64, i64) {
     let one = |sql: &'static str| async move {

@@ -648,21 +648,8 @@ impl Store {
         tx: &mut Transaction<'_, Sqlite>,
         began: &NewObservation,
     ) -> Result<ObservationId> {
-        Ok(sqlx::query(
-            "INSERT INTO observations (scheduled_at, trigger, attempt, started_at, status, \
-             station, config_text, software_version) VALUES (?, ?, ?, ?, 'aborted', ?, ?, ?)",
-        )
-        .bind(began.scheduled_at.map(format_ts))
-        .bind(began.trigger.as_str())
-        .bind(i64::from(began.attempt.max(1)))
-        .bind(format_ts(began.started_at))
-        .bind(&began.station)
-        .bind(&began.config_text)
-        .bind(&began.software_version)
-        .execute(&mut **tx)
-        .await
-        .ctx("recording a kept observation anew")?
-        .last_insert_rowid())
+        let context = "recording a kept observation anew";
+        Self::insert_begun(tx, began, Status::Aborted, context).await
     }
 
     async fn has_attempt(tx: &mut Transaction<'_, Sqlite>, a: &Attempt) -> Result<bool> {

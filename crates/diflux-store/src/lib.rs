@@ -254,33 +254,37 @@ impl Store {
         if let Some(other) = running {
             return Err(StoreError::AlreadyRunning(other));
         }
-        let id = Self::insert_running(&mut tx, obs).await?;
+        let context = "recording the start of an observation";
+        let id = Self::insert_begun(&mut tx, obs, Status::Running, context).await?;
         tx.commit()
             .await
             .ctx("committing the start of an observation")?;
         Ok(id)
     }
 
-    /// Inserts the row of a new `running` observation inside the caller's transaction and
-    /// returns its id.
-    async fn insert_running(
+    /// Inserts the row of a begun observation, in state `status`, inside the caller's
+    /// transaction and returns its id; `context` names the write in an error.
+    pub(crate) async fn insert_begun(
         tx: &mut Transaction<'_, Sqlite>,
         obs: &NewObservation,
+        status: Status,
+        context: &'static str,
     ) -> Result<ObservationId> {
         Ok(sqlx::query(
             "INSERT INTO observations (scheduled_at, trigger, attempt, started_at, status, \
-             station, config_text, software_version) VALUES (?, ?, ?, ?, 'running', ?, ?, ?)",
+             station, config_text, software_version) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(obs.scheduled_at.map(format_ts))
         .bind(obs.trigger.as_str())
         .bind(i64::from(obs.attempt.max(1)))
         .bind(format_ts(obs.started_at))
+        .bind(status.as_str())
         .bind(&obs.station)
         .bind(&obs.config_text)
         .bind(&obs.software_version)
         .execute(&mut **tx)
         .await
-        .ctx("recording the start of an observation")?
+        .ctx(context)?
         .last_insert_rowid())
     }
 

@@ -313,11 +313,7 @@ fn a_full_disk_keeps_the_observation_in_the_journal() {
     assert!(out.status.success(), "{text}");
     assert!(text.contains("kept:"), "{text}");
     // And the database holds the observation once the space is back.
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap();
-    rt.block_on(async {
+    block_on(async {
         let store = Store::open_read_only(&path).await.unwrap();
         let last = store.last_observation().await.unwrap().unwrap();
         assert_eq!(last.status, Status::Complete);
@@ -336,46 +332,42 @@ fn full_disk_child() {
         return;
     };
     let path = Path::new(&path).to_path_buf();
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
-        .block_on(async {
-            // Past the limit a write fails with EFBIG instead of killing the process.
-            let _ignored = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::from_raw(
-                25, // SIGXFSZ
-            ))
+    block_on(async {
+        // Past the limit a write fails with EFBIG instead of killing the process.
+        let _ignored = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::from_raw(
+            25, // SIGXFSZ
+        ))
+        .unwrap();
+        let store = Store::open_with(&path, impatient()).await.unwrap();
+        let id = begin(&store, "2026-12-12T17:00Z").await;
+        // Start the write-ahead log afresh, so that the observation must grow it.
+        let pool = raw_pool(&path).await;
+        sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+            .execute(&pool)
+            .await
             .unwrap();
-            let store = Store::open_with(&path, impatient()).await.unwrap();
-            let id = begin(&store, "2026-12-12T17:00Z").await;
-            // Start the write-ahead log afresh, so that the observation must grow it.
-            let pool = raw_pool(&path).await;
-            sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
-                .execute(&pool)
-                .await
-                .unwrap();
-            pool.close().await;
-            let unlimited = getrlimit(Resource::Fsize);
-            setrlimit(
-                Resource::Fsize,
-                Rlimit {
-                    current: Some(48 * 1024),
-                    maximum: unlimited.maximum,
-                },
-            )
-            .unwrap();
-            let saved = store.save(finished(id, "2026-12-12T17:00Z", 2)).await;
-            let Saved::Kept { file, error } = &saved else {
-                panic!("kept in the journal: {saved:?}")
-            };
-            println!("kept: {} ({error})", file.display());
-            assert!(error.is_transient(), "{error}");
-            assert_eq!(status_of(&store, id).await, Status::Running);
-            // Space again.
-            setrlimit(Resource::Fsize, unlimited).unwrap();
-            let replayed = store.replay().await.unwrap();
-            assert_eq!(replayed.stored.len(), 1, "{replayed:?}");
-            assert_eq!(status_of(&store, id).await, Status::Complete);
-            store.close().await;
-        });
+        pool.close().await;
+        let unlimited = getrlimit(Resource::Fsize);
+        setrlimit(
+            Resource::Fsize,
+            Rlimit {
+                current: Some(48 * 1024),
+                maximum: unlimited.maximum,
+            },
+        )
+        .unwrap();
+        let saved = store.save(finished(id, "2026-12-12T17:00Z", 2)).await;
+        let Saved::Kept { file, error } = &saved else {
+            panic!("kept in the journal: {saved:?}")
+        };
+        println!("kept: {} ({error})", file.display());
+        assert!(error.is_transient(), "{error}");
+        assert_eq!(status_of(&store, id).await, Status::Running);
+        // Space again.
+        setrlimit(Resource::Fsize, unlimited).unwrap();
+        let replayed = store.replay().await.unwrap();
+        assert_eq!(replayed.stored.len(), 1, "{replayed:?}");
+        assert_eq!(status_of(&store, id).await, Status::Complete);
+        store.close().await;
+    });
 }

@@ -10,14 +10,6 @@ use diflux_store::*;
 
 const CHILD_DB: &str = "DIFLUX_STORE_OPERATOR_DB";
 
-fn block_on<F: Future>(f: F) -> F::Output {
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
-        .block_on(f)
-}
-
 /// The error `open_read_only` gives for `path`, as text.
 fn read_only_error(path: &Path) -> String {
     block_on(Store::open_read_only(path))

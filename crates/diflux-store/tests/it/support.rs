@@ -12,6 +12,15 @@ pub fn ts(s: &str) -> Timestamp {
     s.parse().unwrap()
 }
 
+/// Runs `f` to completion on a runtime of its own, for the tests that are not async.
+pub fn block_on<F: Future>(f: F) -> F::Output {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+        .block_on(f)
+}
+
 /// A new temporary directory and the path of a database in it that does not exist yet.
 pub fn temp_db() -> (tempfile::TempDir, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
