@@ -46,8 +46,13 @@ pub async fn start(name: &str, speed: f64) -> Bench {
 /// One manual observation with `config` on the bench, stored in a new database `db` in its
 /// directory.
 pub async fn attempt(bench: &Bench, config: &Config, db: &str) -> (Outcome, Store) {
-    let path = bench.dir.path().join(db);
-    let store = Store::open(&path).await.unwrap();
+    let store = Store::open(&bench.dir.path().join(db)).await.unwrap();
+    let outcome = attempt_in(bench, config, &store).await;
+    (outcome, store)
+}
+
+/// One manual observation with `config` on the bench, stored in `store`.
+pub async fn attempt_in(bench: &Bench, config: &Config, store: &Store) -> Outcome {
     let variometer = Mutex::new(variometer_source(config).unwrap());
     let clock = diflux_station::simulated::SimulatedClock(bench.sim.clock());
     // Let the simulator's variometer record catch up with its clock.
@@ -56,13 +61,13 @@ pub async fn attempt(bench: &Bench, config: &Config, db: &str) -> (Outcome, Stor
         config,
         devices: &bench.devices,
         fluxgate: &bench.fluxgate,
-        store: &store,
+        store,
         variometer: &variometer,
         clock: &clock,
         software_version: "test",
     };
     let (_tx, rx) = tokio::sync::watch::channel(false);
-    let outcome = station
+    station
         .observe(
             Run {
                 trigger: Trigger::Manual,
@@ -73,8 +78,7 @@ pub async fn attempt(bench: &Bench, config: &Config, db: &str) -> (Outcome, Stor
             |_| {},
         )
         .await
-        .unwrap();
-    (outcome, store)
+        .unwrap()
 }
 
 /// The built-in simulated station, reading the bench simulator's variometer record.
