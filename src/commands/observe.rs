@@ -9,7 +9,7 @@ use diflux_model::{Baseline, Reduction};
 use diflux_sequencer::Note;
 use diflux_station::observation::{Outcome, Run, Station, variometer_source};
 use diflux_station::{Clock, FluxgateProfile, Progress, SystemClock};
-use diflux_store::{Store, Trigger};
+use diflux_store::{InstrumentLock, Role, Store, Trigger};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -145,11 +145,24 @@ pub fn run(options: Options) -> Result<()> {
     })
 }
 
-async fn open_store(settings: &Settings, db: Option<&Path>) -> Result<Store> {
-    let path = db
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| settings.config.database.path.clone());
-    let store = Store::open(&path).await?;
+/// Returns the database `observe` stores in: `--db`, else the configuration's.
+fn database_path(settings: &Settings, db: Option<&Path>) -> PathBuf {
+    db.map(Path::to_path_buf)
+        .unwrap_or_else(|| settings.config.database.path.clone())
+}
+
+/// Opens the database holding its instrument lock, taken before anything touches the
+/// devices; stores what waits in its journal, and records what a process that is gone left
+/// running as aborted.
+async fn open_store(lock: InstrumentLock) -> Result<Store> {
+    let store = Store::open_holding(lock).await?;
+    let replayed = store
+        .replay()
+        .await
+        .with_context(|| format!("reading the journal {}", store.journal().dir().display()))?;
+    for what in &replayed.stored {
+        println!("stored from the journal: {what}");
+    }
     let recovered = store.recover(jiff::Timestamp::now()).await?;
     if !recovered.is_empty() {
         println!(
@@ -157,13 +170,15 @@ async fn open_store(settings: &Settings, db: Option<&Path>) -> Result<Store> {
             recovered.len()
         );
     }
-    println!("database  {}", path.display());
+    println!("database  {}", store.path().display());
     Ok(store)
 }
 
 async fn observe_real(settings: Settings, options: Options) -> Result<()> {
+    let path = database_path(&settings, options.db.as_deref());
+    let lock = InstrumentLock::acquire(&path, Role::Observing)?;
     let (devices, drivers) = super::connect_devices(&settings)?;
-    let store = open_store(&settings, options.db.as_deref()).await?;
+    let store = open_store(lock).await?;
     let variometer = Mutex::new(variometer_source(&settings.config)?);
     let instrument = Instrument {
         devices: &devices,
@@ -182,13 +197,15 @@ async fn observe_simulated(mut settings: Settings, options: Options) -> Result<(
         simulation_dir(&settings.config).display(),
         options.speed
     );
+    let path = database_path(&settings, options.db.as_deref());
+    let lock = InstrumentLock::acquire(&path, Role::Observing)?;
     let sim = SimulatedStation::for_station(
         &mut settings.config,
         settings.sim.clone(),
         Some(options.speed),
     )
     .await?;
-    let store = open_store(&settings, options.db.as_deref()).await?;
+    let store = open_store(lock).await?;
     let variometer = Mutex::new(variometer_source(&settings.config)?);
     sim.wait_for_variometer(&variometer, settings.config.variometer.max_staleness_s)
         .await;
@@ -244,7 +261,29 @@ async fn observe_once<C: Clock>(
         scheduled_at: None,
         attempt: 1,
     };
-    Ok(station.observe(run, stop_rx, print_progress).await?)
+    let outcome = station.observe(run, stop_rx, print_progress).await?;
+    print_kept(store);
+    Ok(outcome)
+}
+
+/// Says what of the observation waits in the journal because the database refused it.
+fn print_kept(store: &Store) {
+    let journal = store.journal();
+    let Ok(waiting) = journal.pending() else {
+        return;
+    };
+    if waiting.is_empty() {
+        return;
+    }
+    eprintln!(
+        "the database did not take {} write(s): they wait in the journal {} and are stored \
+         when difluxd next opens the database",
+        waiting.len(),
+        journal.dir().display()
+    );
+    for kept in &waiting {
+        eprintln!("  {}", kept.describe());
+    }
 }
 
 /// Prints the outcome; `vs_truth` gives a line comparing an exact result with the truth, when
@@ -259,7 +298,7 @@ fn report(outcome: Outcome, vs_truth: &dyn Fn(&Reduction) -> Option<String>) -> 
             ..
         } => {
             println!(
-                "observation {id} stored: {} set(s), {moves} moves, instrument time {:.1} min",
+                "observation {id}: {} set(s), {moves} moves, instrument time {:.1} min",
                 sets.len(),
                 instrument_time_s / 60.0
             );

@@ -12,15 +12,6 @@ use support::*;
 
 const CHILD_ENV: &str = "DIFLUX_STORE_CRASH_DB";
 
-/// Runs `f` to completion on a runtime of its own, for the tests that are not async.
-fn block_on<F: Future>(f: F) -> F::Output {
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
-        .block_on(f)
-}
-
 /// The rows in plans, sets, readings and results, through the store's own pool.
 async fn counts(store: &Store) -> (i64, i64, i64, i64) {
     let one = |sql: &'static str| async move {
@@ -40,7 +31,7 @@ async fn counts(store: &Store) -> (i64, i64, i64, i64) {
 /// After an interrupted write: nothing of the observation but its row, still `running`;
 /// recovery marks it aborted and the next observation is stored normally.
 async fn check_after_crash(path: &Path) {
-    let store = Store::open(path).await.unwrap();
+    let store = open_holding(path).await;
     assert_eq!(counts(&store).await, (0, 0, 0, 0), "no half observation");
     let last = store.last_observation().await.unwrap().unwrap();
     assert_eq!(last.status, Status::Running);

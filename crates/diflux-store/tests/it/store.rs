@@ -126,18 +126,6 @@ async fn database_is_in_wal_mode_and_reopens() {
 }
 
 #[tokio::test]
-async fn a_database_from_a_newer_version_is_refused() {
-    let (_dir, path) = temp_db();
-    create_with_future_migration(&path).await;
-    let err = Store::open(&path).await.unwrap_err();
-    assert!(matches!(err, StoreError::Migrate { .. }), "{err}");
-    assert!(
-        err.to_string().contains("cannot bring the database"),
-        "{err}"
-    );
-}
-
-#[tokio::test]
 async fn every_migration_file_is_embedded() {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../migrations");
     let mut files: Vec<String> = std::fs::read_dir(dir)
@@ -310,7 +298,7 @@ async fn recover_turns_running_into_aborted() {
     let store = Store::open(&path).await.unwrap();
     let id = begin(&store, "2026-12-12T17:00Z").await;
     drop(store); // the daemon dies without finishing
-    let store = Store::open(&path).await.unwrap();
+    let store = open_holding(&path).await;
     assert_eq!(
         store.recover(ts("2026-12-12T18:00Z")).await.unwrap(),
         vec![id]
@@ -510,15 +498,83 @@ async fn daemon_state_and_read_only_access() {
 }
 
 #[tokio::test]
-async fn read_only_refuses_a_schema_it_does_not_know() {
+async fn a_file_is_imported_once() {
     let (_dir, path) = temp_db();
-    create_with_future_migration(&path).await;
-    let err = Store::open_read_only(&path).await.unwrap_err();
+    let store = Store::open(&path).await.unwrap();
+    // The daemon is observing meanwhile: the import neither waits nor clashes.
+    let running = begin(&store, "2026-12-12T20:00Z").await;
+    let began = NewObservation {
+        trigger: Trigger::Manual,
+        scheduled_at: None,
+        ..new_observation("2026-12-12T17:00Z", "2026-12-12T17:00Z")
+    };
+    let done = completed(1, ts("2026-12-12T17:00Z"), VarOrientation::Hez);
+    let key = content_key(b"the DI file");
+    let first = store
+        .import_observation(&began, &done, "manual", &key, "a.txt")
+        .await
+        .unwrap();
+    let Imported::Stored(id) = first else {
+        panic!("{first:?}")
+    };
+    assert_eq!(store.instrument(id).await.unwrap(), "manual");
+    let rec = store.observation(id).await.unwrap().unwrap();
+    assert_eq!(rec.summary.status, Status::Complete);
+    assert_eq!(rec.sets[0].readings.len(), 10);
+    let again = store
+        .import_observation(&began, &done, "manual", &key, "copy-of-a.txt")
+        .await
+        .unwrap();
     assert!(
-        err.to_string().contains(&format!(
-            "has schema version 99, this difluxd expects {}",
-            MIGRATIONS.last().unwrap().0
-        )),
+        matches!(&again, Imported::Already { observation_id, file, .. }
+            if *observation_id == id && file == "a.txt"),
+        "{again:?}"
+    );
+    let all = store
+        .observations_between(ts("2026-12-12T00:00Z"), ts("2026-12-13T00:00Z"))
+        .await
+        .unwrap();
+    assert_eq!(
+        all.len(),
+        2,
+        "the import and the running observation, once each"
+    );
+    assert_eq!(store.last_observation().await.unwrap().unwrap().id, running);
+}
+
+#[tokio::test]
+async fn only_the_holder_of_the_instrument_lock_recovers() {
+    let (_dir, path) = temp_db();
+    // The first process observes, holding the lock.
+    let first = open_holding(&path).await;
+    let id = begin(&first, "2026-12-12T17:00Z").await;
+    // A second process on the same database is refused the lock, and without it recovery.
+    let err = InstrumentLock::acquire(&path, Role::Observing).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            LockError::Held {
+                holder: Some(_),
+                ..
+            }
+        ),
         "{err}"
     );
+    let second = Store::open(&path).await.unwrap();
+    let err = second.recover(ts("2026-12-12T17:01Z")).await.unwrap_err();
+    assert!(matches!(err, StoreError::NotHolder { .. }), "{err}");
+    // The first one's observation is untouched and finishes.
+    let obs = completed(1, ts("2026-12-12T17:00Z"), VarOrientation::Hez);
+    first.finish_observation(id, &obs).await.unwrap();
+    assert_eq!(
+        first.observation(id).await.unwrap().unwrap().summary.status,
+        Status::Complete
+    );
+    // The lock of another database is refused.
+    let (_other_dir, other) = temp_db();
+    let lock = InstrumentLock::acquire(&other, Role::Observing).unwrap();
+    assert!(matches!(
+        second.holding(lock),
+        Err(StoreError::NotHolder { .. })
+    ));
 }

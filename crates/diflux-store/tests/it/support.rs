@@ -12,6 +12,15 @@ pub fn ts(s: &str) -> Timestamp {
     s.parse().unwrap()
 }
 
+/// Runs `f` to completion on a runtime of its own, for the tests that are not async.
+pub fn block_on<F: Future>(f: F) -> F::Output {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+        .block_on(f)
+}
+
 /// A new temporary directory and the path of a database in it that does not exist yet.
 pub fn temp_db() -> (tempfile::TempDir, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
@@ -26,6 +35,14 @@ pub async fn raw_pool(path: &Path) -> SqlitePool {
         .unwrap()
 }
 
+/// A connection pool of its own on the database at `path`, creating the file if missing.
+pub async fn raw_pool_creating(path: &Path) -> SqlitePool {
+    let options = sqlx::sqlite::SqliteConnectOptions::new()
+        .filename(path)
+        .create_if_missing(true);
+    SqlitePool::connect_with(options).await.unwrap()
+}
+
 /// Creates the database at `path` and records migration 99 in it, as a newer difluxd would.
 pub async fn create_with_future_migration(path: &Path) {
     Store::open(path).await.unwrap().close().await;
@@ -38,6 +55,12 @@ pub async fn create_with_future_migration(path: &Path) {
     .await
     .unwrap();
     pool.close().await;
+}
+
+/// Opens the database at `path` holding its instrument lock, as the daemon does.
+pub async fn open_holding(path: &Path) -> Store {
+    let lock = InstrumentLock::acquire(path, Role::Observing).unwrap();
+    Store::open(path).await.unwrap().holding(lock).unwrap()
 }
 
 /// Begins an observation scheduled and started at `at`.
