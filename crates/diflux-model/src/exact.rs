@@ -11,9 +11,10 @@ use crate::angles::wrap_pi;
 use crate::baseline::Baseline;
 use crate::error::ReduceError;
 use crate::field::Field;
-use crate::first_order::reduce_first_order;
+use crate::first_order::first_order_start;
 use crate::instrument::{InstrumentErrors, collimation, frame_without_collimation};
 use crate::lm::{Fit, jacobian, solve};
+use crate::plausibility::check_residuals;
 use crate::positions::Kind;
 use crate::prepare::prepare;
 use crate::result::{HalfEstimate, Method, Reduction, ScaleValue, Uncertainty};
@@ -53,7 +54,7 @@ enum Layout {
 
 /// The part of the fitting problem that does not depend on the unknowns, computed once.
 /// The fluxgate observations are the set's readings followed by its scale readings.
-struct Problem {
+pub(crate) struct Problem {
     /// For each fluxgate observation, the rotation from the base frame to the
     /// horizontal-axis frame, without collimation.
     frames: Vec<Matrix3<f64>>,
@@ -66,6 +67,60 @@ struct Problem {
 }
 
 impl Problem {
+    /// The problem of fitting `set`.
+    pub(crate) fn of(set: &ReadingSet) -> Self {
+        let none = InstrumentErrors::default();
+        let fluxgate = || set.readings.iter().chain(&set.scale_readings);
+        Problem {
+            frames: fluxgate()
+                .map(|r| frame_without_collimation(&r.pose, &none))
+                .collect(),
+            kinds: fluxgate().map(|r| r.kind).collect(),
+            observed: fluxgate().map(|r| r.s_nt).collect(),
+            variometer: fluxgate()
+                .map(|r| r.variometer.unwrap_or([0.0; 3]))
+                .collect(),
+            scalars: set
+                .readings
+                .iter()
+                .enumerate()
+                .filter_map(|(k, r)| Some((k, r.scalar_nt?)))
+                .collect(),
+            orientation: set.orientation,
+        }
+    }
+
+    /// The fluxgate observations' count: the readings, then the scale readings.
+    pub(crate) fn fluxgate_count(&self) -> usize {
+        self.observed.len()
+    }
+
+    /// The readings that carry a scalar value, each with the index of its residual.
+    pub(crate) fn scalar_readings(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        let n = self.observed.len();
+        self.scalars
+            .iter()
+            .enumerate()
+            .map(move |(j, &(k, _))| (k, n + j))
+    }
+
+    /// Returns the residuals, fitted minus observed (nT), of the joint model with the field
+    /// or baselines `field` (as the fit's first three unknowns), offset `s0`, collimations
+    /// `gamma` and `epsilon`, and the fluxgate scale value `scale`.
+    pub(crate) fn joint_residuals(
+        &self,
+        field: [f64; 3],
+        s0: f64,
+        gamma: f64,
+        epsilon: f64,
+        scale: f64,
+    ) -> Vec<f64> {
+        let p = [field[0], field[1], field[2], s0, gamma, epsilon];
+        let mut out = vec![0.0; self.residual_count()];
+        self.residuals(Layout::Joint, Scale::Fixed(scale), &p, &mut out);
+        out
+    }
+
     fn residual_count(&self) -> usize {
         self.observed.len() + self.scalars.len()
     }
@@ -130,26 +185,8 @@ fn steps(orientation: Option<Orientation>, layout: Layout) -> Vec<f64> {
 /// Reduces a set with the exact forward model.
 pub fn reduce_exact(set: &ReadingSet) -> Result<Reduction, ReduceError> {
     let prep = prepare(set)?;
-    let start = reduce_first_order(set)?;
-    let none = InstrumentErrors::default();
-    let fluxgate = || set.readings.iter().chain(&set.scale_readings);
-    let problem = Problem {
-        frames: fluxgate()
-            .map(|r| frame_without_collimation(&r.pose, &none))
-            .collect(),
-        kinds: fluxgate().map(|r| r.kind).collect(),
-        observed: fluxgate().map(|r| r.s_nt).collect(),
-        variometer: fluxgate()
-            .map(|r| r.variometer.unwrap_or([0.0; 3]))
-            .collect(),
-        scalars: set
-            .readings
-            .iter()
-            .enumerate()
-            .filter_map(|(k, r)| Some((k, r.scalar_nt?)))
-            .collect(),
-        orientation: set.orientation,
-    };
+    let start = first_order_start(&prep)?;
+    let problem = Problem::of(set);
     let m = problem.residual_count();
     let field_start = match start.baseline {
         Some(b) => b.params(),
@@ -186,7 +223,7 @@ pub fn reduce_exact(set: &ReadingSet) -> Result<Reduction, ReduceError> {
         iterations: e.iterations,
     })?;
 
-    check_residuals(set, &prep.positions, &prep.scale_positions, &problem, &fit)?;
+    check_residuals(&prep, &problem, &fit.residuals, set.limits.max_residual_nt)?;
 
     let var_ref = prep.var_ref;
     let derived = |p: &[f64], out: &mut [f64]| {
@@ -282,54 +319,6 @@ fn field_at_reference(
     };
     field.declination = wrap_pi(field.declination);
     field
-}
-
-/// Refuses a fit in which a reading, a scale reading or a scalar value disagrees with the
-/// rest by more than the set's limit.
-fn check_residuals(
-    set: &ReadingSet,
-    positions: &[crate::positions::Position],
-    scale_positions: &[crate::positions::Position],
-    problem: &Problem,
-    fit: &Fit,
-) -> Result<(), ReduceError> {
-    let n = set.readings.len();
-    let limit = set.limits.max_residual_nt;
-    let worst = (0..n).max_by(|&a, &b| fit.residuals[a].abs().total_cmp(&fit.residuals[b].abs()));
-    if let Some(k) = worst
-        && fit.residuals[k].abs() > limit
-    {
-        return Err(ReduceError::ReadingDoesNotFit {
-            index: k,
-            position: positions[k],
-            residual_nt: -fit.residuals[k],
-            limit_nt: limit,
-        });
-    }
-    for (j, &position) in scale_positions.iter().enumerate() {
-        let r = fit.residuals[n + j];
-        if r.abs() > limit {
-            return Err(ReduceError::BadScaleReading {
-                index: j,
-                reason: format!(
-                    "({position}) does not fit the others: fluxgate residual {:.2} nT (limit {limit:.2} nT)",
-                    -r
-                ),
-            });
-        }
-    }
-    let n_fluxgate = problem.observed.len();
-    for (j, &(k, _)) in problem.scalars.iter().enumerate() {
-        let r = fit.residuals[n_fluxgate + j];
-        if r.abs() > limit {
-            return Err(ReduceError::ScalarDoesNotFit {
-                index: k,
-                residual_nt: -r,
-                limit_nt: limit,
-            });
-        }
-    }
-    Ok(())
 }
 
 /// Returns the one-sigma uncertainties of the derived quantities, when the set has redundant

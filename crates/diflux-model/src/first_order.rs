@@ -7,6 +7,7 @@ use crate::error::ReduceError;
 use crate::field::Field;
 use crate::instrument::{InstrumentErrors, alidade_dip, sensor_output};
 use crate::linalg::least_squares;
+use crate::plausibility::check_result;
 use crate::positions::{Kind, Position};
 use crate::prepare::{Prepared, prepare};
 use crate::result::{HalfEstimate, Method, Reduction, ScaleValue};
@@ -36,16 +37,27 @@ struct ReducedPose {
 ///
 /// Repeated readings of a position are averaged. With a variometer, each reading's angles are
 /// first moved to the reference time by the variometer's change of D (declination readings) or
-/// I (inclination readings), as an observer reduces a manual set.
+/// I (inclination readings), as an observer reduces a manual set. The answer is refused when
+/// the readings do not fit it, as the exact reduction refuses its own
+/// ([`crate::plausibility`]).
 pub fn reduce_first_order(set: &ReadingSet) -> Result<Reduction, ReduceError> {
     let prep = prepare(set)?;
+    let reduction = first_order_start(&prep)?;
+    check_result(&prep, &reduction)?;
+    Ok(reduction)
+}
+
+/// The first-order answer for a prepared set, not yet checked against its readings: the
+/// exact fit's starting point, which its own check follows.
+pub(crate) fn first_order_start(prep: &Prepared<'_>) -> Result<Reduction, ReduceError> {
+    let set = prep.set;
     let readings = &set.readings;
     let (mut d, mut i, mut f) = (prep.d_est, prep.i_est, prep.f_mean);
     let mut baseline: Option<Baseline> = None;
     let mut poses = Vec::new();
     let (mut scale, mut spread) = (set.fluxgate_scale, None);
     for _pass in 0..3 {
-        let changes = field_changes(&prep, readings, baseline.as_ref());
+        let changes = field_changes(prep, readings, baseline.as_ref());
         poses = reduced_poses(readings, &prep.positions, &changes);
         let mut means = [PositionMeans::default(); 8];
         for ((r, &pos), pose) in readings.iter().zip(&prep.positions).zip(&poses) {
@@ -80,7 +92,7 @@ pub fn reduce_first_order(set: &ReadingSet) -> Result<Reduction, ReduceError> {
             inclination: i,
             intensity: f,
         };
-        (scale, spread) = match estimate_scale(&prep, baseline.as_ref(), &estimate)? {
+        (scale, spread) = match estimate_scale(prep, baseline.as_ref(), &estimate)? {
             Some(k) => k,
             None => (set.fluxgate_scale, None),
         };
@@ -129,7 +141,7 @@ pub fn reduce_first_order(set: &ReadingSet) -> Result<Reduction, ReduceError> {
         inclination: i,
         intensity: f,
     };
-    let terms = instrument_terms(&prep, &poses, &field, scale);
+    let terms = instrument_terms(prep, &poses, &field, scale);
     Ok(Reduction {
         method: Method::FirstOrder,
         reference_time: prep.reference_time,

@@ -16,6 +16,7 @@ mod linalg;
 mod lm;
 pub mod mark;
 pub mod paper;
+mod plausibility;
 pub mod positions;
 mod prepare;
 pub mod result;
