@@ -6,6 +6,7 @@
 //! 1X,F9.2. Missing values are coded 99999.00 and values not observed 88888.00; both are read
 //! as [`Value::Missing`] and [`Value::NotObserved`], never as numbers.
 
+use crate::echo::quoted;
 use jiff::Timestamp;
 use jiff::civil::{Date, DateTime};
 use std::fmt::Write as _;
@@ -167,7 +168,7 @@ impl IagaFile {
 
 /// A file that does not parse, with where and why.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}:{line}: {reason}")]
+#[error("{}: {reason}", crate::file_place(file, *line))]
 pub struct ParseError {
     /// File name as given to the parser.
     pub file: String,
@@ -244,7 +245,8 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
     let ends_with_newline = text.ends_with('\n');
     let lines: Vec<&str> = text.lines().collect();
     let mut header = Header::default();
-    let mut seen = [false; 12];
+    // The line of each mandatory label, once seen.
+    let mut seen = [None::<usize>; 12];
     let mut columns: Option<([String; 4], [char; 4])> = None;
     let mut samples: Vec<Sample> = Vec::new();
     let mut truncated = None;
@@ -264,8 +266,8 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
                 return Err(err(
                     n,
                     format!(
-                        "column header must be DATE TIME DOY and four column names, found \"{}\"",
-                        line.trim_end()
+                        "column header must be DATE TIME DOY and four column names, found {}",
+                        quoted(line.trim_end())
                     ),
                 ));
             }
@@ -302,10 +304,10 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
             .position(|l| l.eq_ignore_ascii_case(&label))
         {
             Some(idx) => {
-                if seen[idx] {
+                if seen[idx].is_some() {
                     return Err(err(n, format!("header line \"{label}\" appears twice")));
                 }
-                seen[idx] = true;
+                seen[idx] = Some(n);
                 header.mandatory[idx] = value;
             }
             None => header.other.push((label, value)),
@@ -318,7 +320,7 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
             "no column header line (DATE TIME DOY ...) before the end of the file".into(),
         ));
     };
-    if let Some(idx) = seen.iter().position(|s| !s) {
+    if let Some(idx) = seen.iter().position(Option::is_none) {
         return Err(err(
             column_line,
             format!(
@@ -332,8 +334,8 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
         .starts_with("IAGA-2002")
     {
         return Err(err(
-            0,
-            format!("Format is \"{}\", not IAGA-2002", header.mandatory[0]),
+            seen[0].unwrap_or(column_line),
+            format!("Format is {}, not IAGA-2002", quoted(&header.mandatory[0])),
         ));
     }
     let reported = header.reported().to_ascii_uppercase();

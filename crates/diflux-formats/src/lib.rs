@@ -9,8 +9,19 @@
 
 pub mod blv;
 pub mod columns;
+pub mod echo;
 pub mod file_pattern;
 pub mod iaga2002;
 pub mod magpy;
 pub mod setfile;
 pub mod variometer;
+
+/// Where in a file a problem is: `FILE:LINE`, or `FILE` alone for the file as a whole (line
+/// 0: it cannot be read, or holds no line at fault).
+pub(crate) fn file_place(file: &str, line: usize) -> String {
+    if line == 0 {
+        file.to_string()
+    } else {
+        format!("{file}:{line}")
+    }
+}

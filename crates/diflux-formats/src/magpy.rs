@@ -9,6 +9,7 @@
 //! are in `docs/formats.md`.
 
 use crate::columns::LayoutError;
+use crate::echo::quoted;
 use crate::setfile::{MarkFile, MarkReadingFile, ReadingFile, SetFile, VarValues, VariometerFile};
 use crate::variometer::{VariometerError, VariometerSource};
 use diflux_model::angles::{DEG, circular_mean, wrap_pi};
@@ -94,7 +95,7 @@ impl MagpyDi {
 
 /// A file that does not parse, with where and why.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}:{line}: {reason}")]
+#[error("{}: {reason}", crate::file_place(file, *line))]
 pub struct ParseError {
     /// File name as given.
     pub file: String,
@@ -107,26 +108,26 @@ pub struct ParseError {
 fn parse_time(s: &str) -> Result<Timestamp, String> {
     let (d, t) = s
         .split_once('_')
-        .ok_or_else(|| format!("time \"{s}\" is not YYYY-MM-DD_HH:MM:SS"))?;
+        .ok_or_else(|| format!("time {} is not YYYY-MM-DD_HH:MM:SS", quoted(s)))?;
     let date: jiff::civil::Date = d
         .parse()
-        .map_err(|e| format!("date \"{d}\" is not YYYY-MM-DD: {e}"))?;
+        .map_err(|e| format!("date {} is not YYYY-MM-DD: {e}", quoted(d)))?;
     let time: jiff::civil::Time = t
         .parse()
-        .map_err(|e| format!("time \"{t}\" is not HH:MM:SS: {e}"))?;
+        .map_err(|e| format!("time {} is not HH:MM:SS: {e}", quoted(t)))?;
     jiff::tz::TimeZone::UTC
         .to_timestamp(jiff::civil::DateTime::from_parts(date, time))
-        .map_err(|e| format!("{s}: {e}"))
+        .map_err(|e| format!("{}: {e}", quoted(s)))
 }
 
 fn number(s: &str, what: &str) -> Result<f64, String> {
     let v: f64 = s
         .parse()
-        .map_err(|_| format!("{what} \"{s}\" is not a number"))?;
+        .map_err(|_| format!("{what} {} is not a number", quoted(s)))?;
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(format!("{what} \"{s}\" is not a finite number"))
+        Err(format!("{what} {} is not a finite number", quoted(s)))
     }
 }
 
@@ -188,7 +189,10 @@ pub fn parse(text: &str, file: &str) -> Result<MagpyDi, ParseError> {
                 let Some(body) = trimmed.strip_prefix('#') else {
                     return Err(err(
                         n,
-                        format!("expected a \"#\" header line or \"Miren:\", found \"{trimmed}\""),
+                        format!(
+                            "expected a \"#\" header line or \"Miren:\", found {}",
+                            quoted(trimmed)
+                        ),
                     ));
                 };
                 let body = body.trim();
@@ -279,7 +283,10 @@ pub fn parse(text: &str, file: &str) -> Result<MagpyDi, ParseError> {
         Some(other) => {
             return Err(err(
                 0,
-                format!("Abs-TheoUnit \"{other}\" is neither \"deg\" nor \"gon\""),
+                format!(
+                    "Abs-TheoUnit {} is neither \"deg\" nor \"gon\"",
+                    quoted(other)
+                ),
             ));
         }
         None => {

@@ -166,7 +166,8 @@ fn every_error_names_file_line_and_reason() {
     // Most rules are broken by one replacement in the good text: (from, to, line, reason).
     let edits = [
         (" Station Name", "Station Name ", 3, "start with a space"),
-        ("IAGA-2002", "IAGA-2000", 0, "not IAGA-2002"),
+        // The Format line is the first: the message points at it, not at a line 0.
+        ("IAGA-2002", "IAGA-2000", 1, "not IAGA-2002"),
         (
             "TSTZ      TSTF",
             "TSTZ      TSTG",
@@ -222,6 +223,8 @@ fn every_error_names_file_line_and_reason() {
     }
     let e = iaga2002::read(std::path::Path::new("/nonexistent/x.sec")).unwrap_err();
     assert!(e.to_string().contains("cannot read"), "{e}");
+    // The file as a whole is at fault: no line number, least of all 0.
+    assert!(e.to_string().starts_with("/nonexistent/x.sec: "), "{e}");
 }
 
 #[test]

@@ -254,6 +254,67 @@ fn malformed_files_name_the_field() {
 }
 
 #[test]
+fn readings_far_apart_in_time_are_refused() {
+    let mut v = base_json();
+    v["readings"][3]["time"] = "2030-06-01T00:00:00Z".into();
+    let err = error_of(&v);
+    assert!(
+        err.contains("readings[3].time: 2030-06-01T00:00:00Z is "),
+        "{err}"
+    );
+    assert!(
+        err.contains("the readings of one set lie within 6 h"),
+        "{err}"
+    );
+}
+
+#[test]
+fn long_and_huge_bad_values_are_echoed_short() {
+    let long = "X".repeat(1_000_000);
+    type Mutation = Box<dyn Fn(&mut serde_json::Value)>;
+    let cases: Vec<(Mutation, &str)> = vec![
+        (
+            Box::new(|v| v["readings"][2]["phi_deg"] = 1e308.into()),
+            "readings[2].phi_deg: 1e308 is out of range [-360, 360]",
+        ),
+        (
+            Box::new(|v| v["readings"][6]["var"]["h"] = (-1e308).into()),
+            "readings[6].var.h: -1e308 is out of range",
+        ),
+        (
+            Box::new(move |v| v["readings"][0]["kind"] = long.clone().into()),
+            "… (1000000 characters) is neither \"D\" nor \"I\"",
+        ),
+        (
+            Box::new(|v| v["readings"][0]["phi_deg"] = "Y".repeat(1_000_000).into()),
+            "(1000",
+        ),
+    ];
+    for (mutate, expected) in cases {
+        let mut v = base_json();
+        mutate(&mut v);
+        let err = error_of(&v);
+        assert!(err.contains(expected), "expected {expected:?} in: {err}");
+        assert!(err.len() < 300, "{} characters: {err}", err.len());
+    }
+}
+
+#[test]
+fn both_methods_refuse_a_reading_far_off() {
+    // One S off by 24 000 nT: the first-order answer would put D half a turn away.
+    let mut v = base_json();
+    let s = v["readings"][4]["s_nT"].as_f64().unwrap();
+    v["readings"][4]["s_nT"] = (s + 24_000.0).into();
+    let set = parse(&serde_json::to_string(&v).unwrap())
+        .and_then(|f| f.to_reading_set())
+        .unwrap();
+    for method in [Method::Exact, Method::FirstOrder] {
+        let err = reduce(&set, method).unwrap_err().to_string();
+        assert!(err.contains("does not fit the others"), "{method:?}: {err}");
+    }
+}
+
+#[test]
 fn syntax_errors_give_line_and_column() {
     let err = parse("{\n  \"readings\": [\n    {\"kind\": \"D\",,}\n  ]\n}").unwrap_err();
     let SetFileError::Syntax { line, column, .. } = err else {

@@ -79,7 +79,10 @@ pub enum ObservationError {
         directory: PathBuf,
     },
     /// The newest variometer sample is older than `variometer.max_staleness_s`.
-    #[error("variometer: newest sample at {at} is {age_s:.0} s old (limit {limit_s} s)")]
+    #[error(
+        "variometer: newest sample at {at} is {} old",
+        age_against_limit(*age_s, *limit_s)
+    )]
     StaleVariometer {
         /// Time of the newest sample.
         at: Timestamp,
@@ -152,7 +155,10 @@ pub enum ScalarFilesError {
         today: String,
     },
     /// The newest F is older than `scalar.max_staleness_s`.
-    #[error("scalar: newest F at {at} in {file} is {age_s:.0} s old (limit {limit_s} s)")]
+    #[error(
+        "scalar: newest F at {at} in {file} is {} old",
+        age_against_limit(*age_s, *limit_s)
+    )]
     Stale {
         /// Time of the newest F.
         at: Timestamp,
@@ -233,6 +239,21 @@ pub fn describe(error: &(dyn std::error::Error + 'static)) -> String {
     text
 }
 
+/// An age and its limit in seconds, with the decimals the limit needs to show as configured
+/// and, up to three, those the age needs to show above it: `0.412 s (limit 0.001 s)`, not
+/// `0 s (limit 0.001 s)`.
+fn age_against_limit(age_s: f64, limit_s: f64) -> String {
+    let exact = |v: f64, d: usize| {
+        let scaled = v * 10f64.powi(d as i32);
+        (scaled - scaled.round()).abs() < 1e-6
+    };
+    let mut decimals = (0..=3).find(|&d| exact(limit_s, d)).unwrap_or(3);
+    while decimals < 3 && format!("{age_s:.decimals$}") == format!("{limit_s:.decimals$}") {
+        decimals += 1;
+    }
+    format!("{age_s:.decimals$} s (limit {limit_s:.decimals$} s)")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -287,5 +308,13 @@ mod tests {
         let text = describe(&StationError::VariometerPattern(pattern));
         assert_eq!(text, format!("variometer.file_pattern: {reason}"));
         assert_eq!(text.matches("file_pattern").count(), 1, "{text}");
+    }
+
+    #[test]
+    fn an_age_over_its_limit_shows_above_it() {
+        assert_eq!(age_against_limit(0.4, 0.001), "0.400 s (limit 0.001 s)");
+        assert_eq!(age_against_limit(5.4, 5.0), "5.4 s (limit 5.0 s)");
+        assert_eq!(age_against_limit(734.2, 300.0), "734 s (limit 300 s)");
+        assert_eq!(age_against_limit(2.75, 2.5), "2.8 s (limit 2.5 s)");
     }
 }

@@ -1,6 +1,7 @@
 //! The input document and its conversion to the model's [`ReadingSet`].
 
 use super::SetFileError;
+use crate::echo::{number, quoted};
 use diflux_model::angles::{ARCSEC, DEG, wrap_tau};
 use diflux_model::{Kind, Limits, Method, Orientation, Pose, Position, Reading, ReadingSet};
 use serde::{Deserialize, Serialize};
@@ -151,6 +152,42 @@ const MAX_S_NT: f64 = 100_000.0;
 /// Accepted total intensities (nT): the Earth's field is 22 000 to 67 000 nT.
 const F_RANGE_NT: (f64, f64) = (10_000.0, 100_000.0);
 
+/// The longest time one set's readings may span: a manual set takes an hour at most, the
+/// automatic one minutes; readings further apart belong to different sets or carry a wrong
+/// date, and reducing them together would take the field as steady across them.
+pub const MAX_SET_SPAN: jiff::SignedDuration = jiff::SignedDuration::from_hours(6);
+
+/// Refuses readings (index and time) that span more than [`MAX_SET_SPAN`], naming the
+/// earliest and the latest.
+fn check_span(times: &[(usize, jiff::Timestamp)]) -> Result<(), SetFileError> {
+    let (Some(first), Some(last)) = (
+        times.iter().min_by_key(|(_, t)| *t),
+        times.iter().max_by_key(|(_, t)| *t),
+    ) else {
+        return Ok(());
+    };
+    let span = last.1.duration_since(first.1);
+    if span <= MAX_SET_SPAN {
+        return Ok(());
+    }
+    let hours = span.as_secs_f64() / 3600.0;
+    let span_text = if hours >= 48.0 {
+        format!("{:.0} days", hours / 24.0)
+    } else {
+        format!("{hours:.1} h")
+    };
+    Err(invalid(
+        format!("readings[{}].time", last.0),
+        format!(
+            "{} is {span_text} after readings[{}].time {}: the readings of one set lie within {} h",
+            last.1,
+            first.0,
+            first.1,
+            MAX_SET_SPAN.as_hours()
+        ),
+    ))
+}
+
 fn invalid(path: impl Into<String>, reason: impl Into<String>) -> SetFileError {
     SetFileError::Invalid {
         path: path.into(),
@@ -165,7 +202,12 @@ fn check_range(path: &str, value: f64, lo: f64, hi: f64) -> Result<(), SetFileEr
     if value < lo || value > hi {
         return Err(invalid(
             path,
-            format!("{value} is out of range [{lo}, {hi}]"),
+            format!(
+                "{} is out of range [{}, {}]",
+                number(value),
+                number(lo),
+                number(hi)
+            ),
         ));
     }
     Ok(())
@@ -180,7 +222,7 @@ impl SetFile {
             Some("XYZ") => Ok(Some(Orientation::Xyz)),
             Some(other) => Err(invalid(
                 "variometer.orientation",
-                format!("\"{other}\" is neither \"HEZ\" nor \"XYZ\""),
+                format!("{} is neither \"HEZ\" nor \"XYZ\"", quoted(other)),
             )),
         }
     }
@@ -229,6 +271,7 @@ impl SetFile {
         if self.readings.is_empty() {
             return Err(invalid("readings", "the set has no readings"));
         }
+        let mut times = Vec::with_capacity(self.readings.len());
         for (k, r) in self.readings.iter().enumerate() {
             let p = |field: &str| format!("readings[{k}].{field}");
             let kind = match r.kind.as_str() {
@@ -237,7 +280,7 @@ impl SetFile {
                 other => {
                     return Err(invalid(
                         p("kind"),
-                        format!("\"{other}\" is neither \"D\" nor \"I\""),
+                        format!("{} is neither \"D\" nor \"I\"", quoted(other)),
                     ));
                 }
             };
@@ -246,7 +289,7 @@ impl SetFile {
                     None => {
                         return Err(invalid(
                             p("position"),
-                            format!("\"{pos}\" is not one of D1..D4, I1..I4"),
+                            format!("{} is not one of D1..D4, I1..I4", quoted(pos)),
                         ));
                     }
                     Some(position) if position.kind() != kind => {
@@ -258,12 +301,13 @@ impl SetFile {
                     Some(_) => {}
                 }
             }
-            r.time.parse::<jiff::Timestamp>().map_err(|e| {
+            let time = r.time.parse::<jiff::Timestamp>().map_err(|e| {
                 invalid(
                     p("time"),
-                    format!("\"{}\" is not an RFC 3339 time: {e}", r.time),
+                    format!("{} is not an RFC 3339 time: {e}", quoted(&r.time)),
                 )
             })?;
+            times.push((k, time));
             check_range(&p("phi_deg"), r.phi_deg, -MAX_ANGLE_DEG, MAX_ANGLE_DEG)?;
             check_range(&p("beta_deg"), r.beta_deg, -MAX_ANGLE_DEG, MAX_ANGLE_DEG)?;
             check_range(&p("s_nT"), r.s_nt, -MAX_S_NT, MAX_S_NT)?;
@@ -300,6 +344,7 @@ impl SetFile {
                 (None, None) => {}
             }
         }
+        check_span(&times)?;
         if self.readings.iter().all(|r| r.scale_reading) {
             return Err(invalid(
                 "readings",
@@ -414,7 +459,10 @@ impl VarValues {
         for k in 0..3 {
             let v = values[k].ok_or((names[k], "missing".to_string()))?;
             if !v.is_finite() || v.abs() > 100_000.0 {
-                return Err((names[k], format!("{v} is out of range [-100000, 100000]")));
+                return Err((
+                    names[k],
+                    format!("{} is out of range [-100000, 100000]", number(v)),
+                ));
             }
             out[k] = v;
         }

@@ -44,12 +44,8 @@ pub fn parse(text: &str) -> Result<SetFile, SetFileError> {
     let set: SetFile = serde_json::from_str(text).map_err(|e| SetFileError::Syntax {
         line: e.line(),
         column: e.column(),
-        message: e
-            .to_string()
-            .split(" at line ")
-            .next()
-            .unwrap_or_default()
-            .to_string(),
+        // serde quotes the offending value whole: a 10 MB string would bury the message.
+        message: crate::echo::clipped(e.to_string().split(" at line ").next().unwrap_or_default()),
     })?;
     set.check()?;
     Ok(set)
