@@ -60,9 +60,10 @@ impl DateRange {
         midnight(self.from)
     }
 
-    /// 00:00 UTC of the day after the last (exclusive end).
+    /// 00:00 UTC of the day after the last (exclusive end); the last instant there is when
+    /// that midnight lies beyond it (a range to 9999-12-30 or 9999-12-31).
     pub fn end(&self) -> Timestamp {
-        midnight(self.to.tomorrow().unwrap_or(self.to))
+        self.to.tomorrow().map_or(Timestamp::MAX, midnight)
     }
 
     /// Whether the range is exactly one calendar year.
@@ -73,11 +74,16 @@ impl DateRange {
     }
 }
 
-/// 00:00 UTC of a date.
+/// 00:00 UTC of a date, or the first or last instant there is when that midnight lies
+/// beyond them (the last day of year 9999 ends after `Timestamp::MAX`).
 pub fn midnight(d: Date) -> Timestamp {
     TimeZone::UTC
         .to_timestamp(d.to_datetime(jiff::civil::Time::midnight()))
-        .unwrap_or(Timestamp::UNIX_EPOCH)
+        .unwrap_or(if d.year() > 0 {
+            Timestamp::MAX
+        } else {
+            Timestamp::MIN
+        })
 }
 
 /// The UTC date of an instant.
@@ -224,5 +230,25 @@ mod tests {
         }
         let e = DateRange::parse("2026-02-01", "2026-01-01").unwrap_err();
         assert!(e.to_string().contains("reversed"), "{e}");
+    }
+
+    #[test]
+    fn the_last_days_there_are_end_the_range_at_the_last_instant() {
+        let stored: Timestamp = "2026-06-01T01:00:00Z".parse().unwrap();
+        for to in ["9999-12-29", "9999-12-30", "9999-12-31"] {
+            let r = DateRange::parse("2026-01-01", to).unwrap();
+            assert!(
+                r.start() <= stored && stored < r.end(),
+                "to {to}: {r:?} ends {}",
+                r.end()
+            );
+        }
+        assert_eq!(
+            DateRange::parse("2026-01-01", "9999-12-31").unwrap().end(),
+            Timestamp::MAX
+        );
+        // A range starting beyond the last instant is empty, not one from 1970.
+        let late = DateRange::parse("9999-12-31", "9999-12-31").unwrap();
+        assert_eq!((late.start(), late.end()), (Timestamp::MAX, Timestamp::MAX));
     }
 }
