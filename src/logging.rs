@@ -11,7 +11,7 @@ fn filter(level: &str) -> EnvFilter {
     EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(level))
 }
 
-/// Readable text on stderr, coloured only on a terminal.
+/// Readable text on stderr, coloured only on a terminal; never a panic when stderr is gone.
 fn text_layer<S>() -> impl tracing_subscriber::Layer<S>
 where
     S: tracing::Subscriber + for<'a> tracing_subscriber::registry::LookupSpan<'a>,
@@ -19,6 +19,9 @@ where
     tracing_subscriber::fmt::layer()
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_writer(std::io::stderr)
+        // A record that cannot be written (stderr closed by its reader) is dropped: reporting
+        // that on the same stderr would panic in the middle of an observation.
+        .log_internal_errors(false)
 }
 
 /// Logging of the commands that have no configuration: text, warnings and errors only.

@@ -2,6 +2,7 @@
 
 mod commands;
 mod logging;
+mod output;
 mod settings;
 
 use clap::{Parser, Subcommand};
@@ -183,10 +184,10 @@ fn main() -> ExitCode {
         Command::Report(args) => commands::report::run(&args),
         Command::ImportMagpy(args) => commands::import_magpy::run(&args),
     };
-    match result {
+    match result.and_then(|()| output::finished()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("difluxd: {}", diflux_station::describe(e.as_ref()));
+            output::errln!("difluxd: {}", diflux_station::describe(e.as_ref()));
             ExitCode::FAILURE
         }
     }

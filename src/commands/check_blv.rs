@@ -1,6 +1,7 @@
 //! `difluxd check-blv`: INTERMAGNET baseline files (IBFV2.00) checked against the format
 //! description, every problem of every file at once.
 
+use crate::output::outln;
 use anyhow::{Result, bail};
 use diflux_formats::blv::{self, CheckOptions, Severity};
 use std::path::PathBuf;
@@ -29,7 +30,7 @@ pub fn run(args: &Args) -> Result<()> {
         let bytes = match std::fs::read(path) {
             Ok(b) => b,
             Err(e) => {
-                println!("{name}: error: cannot read: {e}");
+                outln!("{name}: error: cannot read: {e}");
                 failed += 1;
                 continue;
             }
@@ -38,12 +39,12 @@ pub fn run(args: &Args) -> Result<()> {
         let text = String::from_utf8_lossy(&bytes);
         let checked = blv::check_all(&text, options);
         for p in &checked.problems {
-            println!("{name}:{p}");
+            outln!("{name}:{p}");
         }
         let errors = checked.of(Severity::Error).count();
         let warnings = checked.of(Severity::Warning).count();
         match &checked.file {
-            Some(f) => println!(
+            Some(f) => outln!(
                 "{name}: IBFV2.00 {} {} {}: {} observed, {} adopted days, {warnings} warnings",
                 f.components.code(),
                 f.iaga,
@@ -52,7 +53,7 @@ pub fn run(args: &Args) -> Result<()> {
                 f.adopted.len()
             ),
             None => {
-                println!("{name}: {errors} errors, {warnings} warnings");
+                outln!("{name}: {errors} errors, {warnings} warnings");
                 failed += 1;
             }
         }

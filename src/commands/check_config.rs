@@ -1,5 +1,6 @@
 //! `difluxd check-config`: every problem of a configuration file, or "ok".
 
+use crate::output::{errln, outln};
 use crate::settings;
 use anyhow::{Result, bail};
 use std::path::Path;
@@ -9,14 +10,16 @@ pub fn run(path: &Path) -> Result<()> {
     match settings::load(path) {
         Ok(s) => {
             let c = &s.config;
-            println!("{}: ok", path.display());
-            println!(
+            outln!("{}: ok", path.display());
+            outln!(
                 "  station   {} ({}), time zone {}",
-                c.station.name, c.station.iaga_code, c.station.timezone
+                c.station.name,
+                c.station.iaga_code,
+                c.station.timezone
             );
-            println!("  schedule  {}", c.schedule.times.join(", "));
-            println!("  database  {}", c.database.path.display());
-            println!(
+            outln!("  schedule  {}", c.schedule.times.join(", "));
+            outln!("  database  {}", c.database.path.display());
+            outln!(
                 "  devices   {}",
                 if s.devices.is_some() {
                     "configured"
@@ -26,13 +29,13 @@ pub fn run(path: &Path) -> Result<()> {
             );
             #[cfg(feature = "simulator")]
             if s.sim.is_some() {
-                println!("  sim       [sim] section present (used by `difluxd sim`)");
+                outln!("  sim       [sim] section present (used by `difluxd sim`)");
             }
             Ok(())
         }
         Err(problems) => {
             for p in &problems {
-                eprintln!("{p}");
+                errln!("{p}");
             }
             bail!("{} problem(s) in {}", problems.len(), path.display())
         }

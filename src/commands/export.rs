@@ -1,6 +1,6 @@
 //! `difluxd export`: the baselines of a date range as an IBFV2.00 file, CSV or JSON.
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use diflux_reports::export::{BlvOptions, ObservedLines};
 use diflux_reports::{AdoptFile, DateRange, ReportError, adopt, export, load_sets};
 use diflux_store::Store;
@@ -57,24 +57,6 @@ pub fn open(db: &Path) -> Result<(tokio::runtime::Runtime, Store)> {
     Ok((rt, store))
 }
 
-/// Writes `text` to `out` (whole, through a temporary file) or to standard output.
-pub fn write_output(out: Option<&Path>, text: &str) -> Result<()> {
-    match out {
-        None => {
-            use std::io::Write;
-            std::io::stdout()
-                .write_all(text.as_bytes())
-                .context("cannot write to standard output")
-        }
-        Some(path) => {
-            let tmp = path.with_extension("partial");
-            std::fs::write(&tmp, text)
-                .with_context(|| format!("cannot write {}", tmp.display()))?;
-            std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
-        }
-    }
-}
-
 /// Loads the range, refusing an empty one.
 pub fn load(
     rt: &tokio::runtime::Runtime,
@@ -120,5 +102,5 @@ pub fn run(args: &Args) -> Result<()> {
         Format::Csv => export::csv(&rows),
         Format::Json => export::json(&rows, &range),
     };
-    write_output(args.out.as_deref(), &text)
+    crate::output::write_product(args.out.as_deref(), &text, &args.db)
 }

@@ -1,6 +1,7 @@
 //! `difluxd import-magpy`: manual DI measurements (MagPy's DI text) reduced and stored as the
 //! `manual` instrument, beside the automatic one.
 
+use crate::output::outln;
 use anyhow::{Context, Result, bail};
 use diflux_formats::file_pattern::FilePattern;
 use diflux_formats::magpy::{IPositions, ImportOptions, MarkFace, ScalarSource, VarioOrientation};
@@ -198,6 +199,6 @@ pub fn run(args: &Args) -> Result<()> {
     }
     rt.block_on(store.close());
     let text = serde_json::to_string_pretty(&serde_json::json!({ "imported": imported }))?;
-    println!("{text}");
+    outln!("{text}");
     Ok(())
 }

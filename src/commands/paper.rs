@@ -1,5 +1,6 @@
 //! `difluxd paper`: the seed paper's simulation experiments, both methods side by side.
 
+use crate::output::{self, outln};
 use anyhow::Result;
 use diflux_model::angles::ARCMIN;
 use diflux_model::paper::{
@@ -12,7 +13,7 @@ use diflux_model::{Kind, Method};
 pub fn run(grid: usize, sets: usize, seed: u64) -> Result<()> {
     anyhow::ensure!(grid >= 2, "--grid must be at least 2");
     let truth = table3_field();
-    println!(
+    outln!(
         "Field of seed Table 3: D = {:.3}', I = {:.3}', F = {:.1} nT (H = {:.2}, Z = {:.2} nT)\n",
         truth.declination / ARCMIN,
         truth.inclination / ARCMIN,
@@ -21,12 +22,12 @@ pub fn run(grid: usize, sets: usize, seed: u64) -> Result<()> {
         truth.vertical()
     );
 
-    println!("Seed Table 5: stop errors and tilts of the paper, γ = ε = S0 = 0, exact rotations");
+    outln!("Seed Table 5: stop errors and tilts of the paper, γ = ε = S0 = 0, exact rotations");
     let set = synthetic_set(&truth, &table5_errors());
     let (fo_d, fo_i) = errors_arcsec(&set, &truth, Method::FirstOrder)?;
     let (ex_d, ex_i) = errors_arcsec(&set, &truth, Method::Exact)?;
-    println!("| set | S1..S4 (nT) | first-order error | exact error | paper (first-order) |");
-    println!("|---|---|---|---|---|");
+    outln!("| set | S1..S4 (nT) | first-order error | exact error | paper (first-order) |");
+    outln!("|---|---|---|---|---|");
     for (kind, label, fo, ex, paper) in [
         (Kind::Declination, "D", fo_d, ex_d, "0.12″"),
         (Kind::Inclination, "I", fo_i, ex_i, "0.30″"),
@@ -37,38 +38,50 @@ pub fn run(grid: usize, sets: usize, seed: u64) -> Result<()> {
             .filter(|r| r.kind == kind)
             .map(|r| format!("{:.3}", r.s_nt))
             .collect();
-        println!(
+        outln!(
             "| {label} | {} | {fo:+.3}″ | {ex:+.1e}″ | {paper} |",
             s.join(", ")
         );
     }
 
-    println!(
+    // Nobody reads on (`| head`): the sweeps would be computed for nothing.
+    if output::stdout_closed() {
+        return Ok(());
+    }
+    outln!(
         "\nTwo stops varied over ±30′ (seed Figs. 4 and 5), {grid}×{grid} grid, all else nominal: max |error|"
     );
-    println!("| stops varied | uncompensated (eq. 12/13) | first-order | exact |");
-    println!("|---|---|---|---|");
+    outln!("| stops varied | uncompensated (eq. 12/13) | first-order | exact |");
+    outln!("|---|---|---|---|");
     for (which, label) in [
         (SweptStops::DeclinationPhi12, "Δφ1, Δφ2 → D"),
         (SweptStops::InclinationBeta12, "Δβ1, Δβ2 → I"),
     ] {
         let r = sweep_two_stops(which, 30.0 * ARCMIN, grid)?;
-        println!(
+        outln!(
             "| {label} | {:.1}″ | {:.3}″ | {:.1e}″ |",
-            r.uncompensated, r.first_order, r.exact
+            r.uncompensated,
+            r.first_order,
+            r.exact
         );
     }
 
-    println!(
+    if output::stdout_closed() {
+        return Ok(());
+    }
+    outln!(
         "\nRandom sets: every stop error, tilt and collimation within ±bound, S0 within ±50 nT ({sets} sets per bound, seed {seed}): max |error|"
     );
-    println!("| bound | first-order D | first-order I | exact D | exact I |");
-    println!("|---|---|---|---|---|");
+    outln!("| bound | first-order D | first-order I | exact D | exact I |");
+    outln!("|---|---|---|---|---|");
     for (k, bound) in [10.0, 30.0, 60.0].into_iter().enumerate() {
         let r = random_sweep(bound * ARCMIN, sets, seed.wrapping_add(k as u64))?;
-        println!(
+        outln!(
             "| ±{bound:.0}′ | {:.2}″ | {:.2}″ | {:.1e}″ | {:.1e}″ |",
-            r.first_order.0, r.first_order.1, r.exact.0, r.exact.1
+            r.first_order.0,
+            r.first_order.1,
+            r.exact.0,
+            r.exact.1
         );
     }
     Ok(())

@@ -6,7 +6,7 @@ use diflux_reports::data::utc_date;
 use diflux_reports::{DateRange, adopt, plot};
 use std::path::PathBuf;
 
-use super::export::{adopt_file, load, open, write_output};
+use super::export::{adopt_file, load, open};
 
 /// Arguments of `difluxd plot`.
 #[derive(Debug, Clone, clap::Args)]
@@ -58,5 +58,5 @@ pub fn run(args: &Args) -> Result<()> {
         r.result.reference_time >= range.start() && r.result.reference_time < range.end()
     });
     let a = adopt(&rows, &config)?;
-    write_output(Some(&args.out), &plot::svg(&rows, &a, &range)?)
+    crate::output::write_file(&args.out, &plot::svg(&rows, &a, &range)?, &args.db)
 }

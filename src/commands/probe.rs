@@ -15,7 +15,7 @@ pub fn run(path: &Path) -> Result<()> {
     let report = rt
         .block_on(diflux_devices::probe(&devices))
         .with_context(|| format!("cannot probe the devices of {}", path.display()))?;
-    print!("{report}");
+    crate::output::stdout_text(&report.to_string());
     let failed: Vec<String> = report.failures().map(|r| r.device.clone()).collect();
     if !failed.is_empty() {
         bail!("{} device(s) failed: {}", failed.len(), failed.join(", "));

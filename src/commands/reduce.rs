@@ -1,5 +1,6 @@
 //! `difluxd reduce`: one set file in, one result document out.
 
+use crate::output::outln;
 use anyhow::{Context, Result};
 use diflux_model::{Method, reduce};
 use std::io::Read;
@@ -39,7 +40,7 @@ pub fn run(file: &Path, method: Option<MethodArg>) -> Result<()> {
     let result = reduce(&readings, method)
         .map_err(diflux_formats::setfile::SetFileError::from)
         .with_context(|| format!("{name}: the set cannot be reduced"))?;
-    println!(
+    outln!(
         "{}",
         diflux_formats::setfile::render_result(&result, offset)
     );

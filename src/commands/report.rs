@@ -4,7 +4,7 @@ use anyhow::Result;
 use diflux_reports::{data::parse_date, report};
 use std::path::PathBuf;
 
-use super::export::{open, write_output};
+use super::export::open;
 
 /// Arguments of `difluxd report`.
 #[derive(Debug, Clone, clap::Args)]
@@ -22,5 +22,6 @@ pub fn run(args: &Args) -> Result<()> {
     let night = parse_date(&args.night)?;
     let (rt, store) = open(&args.db)?;
     let text = rt.block_on(report::night(&store, night))?;
-    write_output(None, &text)
+    crate::output::stdout_text(&text);
+    Ok(())
 }

@@ -825,3 +825,99 @@ fn errors_are_clear() {
     assert!(e.contains("nxy20150204vsec.sec"), "{e}");
     assert!(!missing.exists(), "a failed import stores nothing");
 }
+
+#[test]
+fn boundary_dates_and_the_database_as_output_are_answered_rightly() {
+    let db = year_db();
+    // The last days there are: the range still holds the year, not nothing from 1970.
+    for to in ["9999-12-30", "9999-12-31"] {
+        let csv = success(&difluxd(
+            &[
+                "export",
+                "--db",
+                s(db),
+                "--format",
+                "csv",
+                "--from",
+                "2026-01-01",
+                "--to",
+                to,
+            ],
+            None,
+        ));
+        assert!(csv.lines().count() > 365, "to {to}: {csv}");
+    }
+    // A reversed range is refused by reprocess as by export.
+    let config = root().join("config/simulated.toml");
+    let e = failure(&difluxd(
+        &[
+            "reprocess",
+            "--config",
+            s(&config),
+            "--db",
+            s(db),
+            "--from",
+            "2026-02-01",
+            "--to",
+            "2026-01-01",
+        ],
+        None,
+    ));
+    assert!(e.contains("reversed"), "{e}");
+    // --out naming the database, by its name or through a link, is refused and leaves it whole.
+    let dir = tmp("out-over-db");
+    let copy = dir.join("copy.sqlite");
+    std::fs::copy(db, &copy).unwrap();
+    let link = dir.join("export.csv");
+    let _ = std::fs::remove_file(&link);
+    std::os::unix::fs::symlink(&copy, &link).unwrap();
+    let before = std::fs::read(&copy).unwrap();
+    for out in [&copy, &link, &dir.join("copy.sqlite-wal")] {
+        let e = failure(&difluxd(
+            &[
+                "export",
+                "--db",
+                s(&copy),
+                "--format",
+                "csv",
+                "--from",
+                "2026-01-01",
+                "--to",
+                "2026-01-31",
+                "--out",
+                s(out),
+            ],
+            None,
+        ));
+        assert!(e.contains("is the database"), "{}: {e}", out.display());
+    }
+    assert!(
+        std::fs::read(&copy).unwrap() == before,
+        "the database changed"
+    );
+    // Another path gets the export, and no temporary file is left beside it.
+    let out = dir.join("january.csv");
+    success(&difluxd(
+        &[
+            "export",
+            "--db",
+            s(&copy),
+            "--format",
+            "csv",
+            "--from",
+            "2026-01-01",
+            "--to",
+            "2026-01-31",
+            "--out",
+            s(&out),
+        ],
+        None,
+    ));
+    assert!(std::fs::read_to_string(&out).unwrap().lines().count() > 31);
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".tmp") || n.ends_with(".partial"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
