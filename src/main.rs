@@ -4,6 +4,7 @@ mod commands;
 mod logging;
 mod output;
 mod settings;
+mod signals;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -64,7 +65,8 @@ enum Command {
         #[arg(long, default_value_t = 20.0)]
         speed: f64,
     },
-    /// Run the station daemon: scheduled observations until SIGTERM.
+    /// Run the station daemon: scheduled observations until SIGTERM or SIGINT; SIGHUP has it
+    /// read its configuration again between observations.
     Run {
         /// Configuration file.
         #[arg(long)]

@@ -1,7 +1,13 @@
 //! `difluxd observe`: one observation now, on the configured instrument or on the built-in
 //! simulated one, stored in the database, with progress and results printed.
+//!
+//! SIGTERM, SIGINT and SIGHUP end the observation safely (parked, recorded as aborted); the
+//! command then fails saying so. Standard output closed early (`| head`) stops the printing,
+//! never the observation: it goes on, parks and is stored, and the exit status is its own.
 
+use crate::output::outln;
 use crate::settings::{self, Settings};
+use crate::signals::{self, Hangup};
 use anyhow::{Context, Result, bail};
 use diflux_devices::Devices;
 use diflux_model::angles::{ARCSEC, DEG};
@@ -31,14 +37,14 @@ pub struct Options {
 fn print_progress(p: Progress) {
     match p {
         Progress::Sequence(Note::MarkFound { face, circle }) => {
-            println!("  mark      {face:<9} circle {:>10.4}°", circle / DEG);
+            outln!("  mark      {face:<9} circle {:>10.4}°", circle / DEG);
         }
         Progress::Sequence(Note::MarkWideScan { face, reason }) => {
-            println!("  mark      {face:<9} fine scan: {reason}; wide scan follows");
+            outln!("  mark      {face:<9} fine scan: {reason}; wide scan follows");
         }
         Progress::Sequence(Note::Reading { set, reading }) => {
             let m = reading.measurement;
-            println!(
+            outln!(
                 "  set {}  {}{} φ {:>9.4}°  β {:>9.4}°  S {:>8.2} nT  ({} move{})",
                 set + 1,
                 reading.position,
@@ -51,14 +57,15 @@ fn print_progress(p: Progress) {
             );
         }
         Progress::Sequence(Note::ScaleReadingSkipped { position, s_nt }) => {
-            println!(
+            outln!(
                 "  {position}s outside the linear range ({s_nt:.1} nT): no scale reading in this set"
             );
         }
         Progress::Sequence(Note::Repoint { position, s_nt }) => {
-            println!("  {position}  outside the linear range ({s_nt:.1} nT): re-pointing");
+            outln!("  {position}  outside the linear range ({s_nt:.1} nT): re-pointing");
         }
-        Progress::Parking => println!("  parking"),
+        Progress::Parking => outln!("  parking"),
+        Progress::Step => {}
     }
 }
 
@@ -74,7 +81,7 @@ fn baseline_text(b: &Baseline) -> String {
 }
 
 fn print_result(label: &str, r: &Reduction) {
-    println!(
+    outln!(
         "  {label:<11} D {:>10.5}°  I {:>9.5}°  F {:>9.2} nT  H {:>9.2} nT  Z {:>9.2} nT",
         r.field.declination / DEG,
         r.field.inclination / DEG,
@@ -83,9 +90,9 @@ fn print_result(label: &str, r: &Reduction) {
         r.field.vertical()
     );
     if let Some(b) = &r.baseline {
-        println!("              {}", baseline_text(b));
+        outln!("              {}", baseline_text(b));
     }
-    println!(
+    outln!(
         "              S0 {:.2} nT (D half {:.2}, I half {:.2})  δ·H {:.2} nT  ε·Z {:.2} nT (D {:.2}, I {:.2}){}",
         r.sensor_offset_nt,
         r.d_half.sensor_offset_nt,
@@ -103,7 +110,7 @@ fn print_result(label: &str, r: &Reduction) {
         (Some(u), n) if n > 0 => format!(" ± {:.5}", u.fluxgate_scale),
         _ => String::new(),
     };
-    println!(
+    outln!(
         "              fluxgate scale {:.5}{sigma} ({}{})",
         scale.value,
         match scale.readings {
@@ -116,7 +123,7 @@ fn print_result(label: &str, r: &Reduction) {
             .unwrap_or_default()
     );
     if let Some(u) = &r.uncertainty {
-        println!(
+        outln!(
             "              σ(D) {:.2}″  σ(I) {:.2}″  σ(F) {:.2} nT",
             u.declination / ARCSEC,
             u.inclination / ARCSEC,
@@ -137,10 +144,12 @@ pub fn run(options: Options) -> Result<()> {
     crate::logging::init(&settings.config.logging);
     let rt = crate::runtime()?;
     rt.block_on(async move {
+        // From here on a signal stops the observation safely instead of ending the process.
+        let stop = signals::listen(Hangup::Stop)?.stop;
         if options.simulate {
-            observe_simulated(settings, options).await
+            observe_simulated(settings, options, stop).await
         } else {
-            observe_real(settings, options).await
+            observe_real(settings, options, stop).await
         }
     })
 }
@@ -152,16 +161,16 @@ async fn open_store(settings: &Settings, db: Option<&Path>) -> Result<Store> {
     let store = Store::open(&path).await?;
     let recovered = store.recover(jiff::Timestamp::now()).await?;
     if !recovered.is_empty() {
-        println!(
+        outln!(
             "recorded {} interrupted observation(s) as aborted",
             recovered.len()
         );
     }
-    println!("database  {}", path.display());
+    outln!("database  {}", path.display());
     Ok(store)
 }
 
-async fn observe_real(settings: Settings, options: Options) -> Result<()> {
+async fn observe_real(settings: Settings, options: Options, stop: Stop) -> Result<()> {
     let (devices, drivers) = super::connect_devices(&settings)?;
     let store = open_store(&settings, options.db.as_deref()).await?;
     let variometer = Mutex::new(variometer_source(&settings.config)?);
@@ -170,14 +179,14 @@ async fn observe_real(settings: Settings, options: Options) -> Result<()> {
         fluxgate: &drivers.fluxgate,
         clock: &SystemClock,
     };
-    let outcome = observe_once(&settings, instrument, &store, &variometer).await?;
+    let outcome = observe_once(&settings, instrument, &store, &variometer, stop).await?;
     report(outcome, &|_| None)
 }
 
 #[cfg(feature = "simulator")]
-async fn observe_simulated(mut settings: Settings, options: Options) -> Result<()> {
+async fn observe_simulated(mut settings: Settings, options: Options, mut stop: Stop) -> Result<()> {
     use diflux_station::simulated::{SimulatedStation, simulation_dir};
-    println!(
+    outln!(
         "simulated instrument in {} (clock ×{})",
         simulation_dir(&settings.config).display(),
         options.speed
@@ -190,14 +199,16 @@ async fn observe_simulated(mut settings: Settings, options: Options) -> Result<(
     .await?;
     let store = open_store(&settings, options.db.as_deref()).await?;
     let variometer = Mutex::new(variometer_source(&settings.config)?);
-    sim.wait_for_variometer(&variometer, settings.config.variometer.max_staleness_s)
-        .await;
+    tokio::select! {
+        _ = sim.wait_for_variometer(&variometer, settings.config.variometer.max_staleness_s) => {}
+        _ = stop.changed() => {}
+    }
     let instrument = Instrument {
         devices: &sim.devices,
         fluxgate: &sim.fluxgate,
         clock: &sim.clock,
     };
-    let outcome = observe_once(&settings, instrument, &store, &variometer).await?;
+    let outcome = observe_once(&settings, instrument, &store, &variometer, stop).await?;
     let truth = sim.truth();
     let result = report(outcome, &|r| against_truth(r, &truth));
     sim.shutdown();
@@ -205,9 +216,12 @@ async fn observe_simulated(mut settings: Settings, options: Options) -> Result<(
 }
 
 #[cfg(not(feature = "simulator"))]
-async fn observe_simulated(_settings: Settings, _options: Options) -> Result<()> {
+async fn observe_simulated(_settings: Settings, _options: Options, _stop: Stop) -> Result<()> {
     bail!(crate::NO_SIMULATOR)
 }
+
+/// Turns true when a signal asks the observation to stop.
+type Stop = tokio::sync::watch::Receiver<bool>;
 
 /// The instrument an observation runs on: real or simulated.
 struct Instrument<'a, C: Clock> {
@@ -221,6 +235,7 @@ async fn observe_once<C: Clock>(
     instrument: Instrument<'_, C>,
     store: &Store,
     variometer: &Mutex<diflux_formats::variometer::Variometer>,
+    stop: Stop,
 ) -> Result<Outcome> {
     let station = Station {
         config: &settings.config,
@@ -231,20 +246,16 @@ async fn observe_once<C: Clock>(
         clock: instrument.clock,
         software_version: env!("CARGO_PKG_VERSION"),
     };
-    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    tokio::spawn(async move {
-        if tokio::signal::ctrl_c().await.is_ok() {
-            eprintln!("interrupted: ending the observation safely");
-            let _ = stop_tx.send(true);
-        }
-    });
-    println!("observing");
+    if *stop.borrow() {
+        bail!("stopped before the observation began: nothing was measured");
+    }
+    outln!("observing");
     let run = Run {
         trigger: Trigger::Manual,
         scheduled_at: None,
         attempt: 1,
     };
-    Ok(station.observe(run, stop_rx, print_progress).await?)
+    Ok(station.observe(run, stop, print_progress).await?)
 }
 
 /// Prints the outcome; `vs_truth` gives a line comparing an exact result with the truth, when
@@ -258,29 +269,29 @@ fn report(outcome: Outcome, vs_truth: &dyn Fn(&Reduction) -> Option<String>) -> 
             moves,
             ..
         } => {
-            println!(
+            outln!(
                 "observation {id} stored: {} set(s), {moves} moves, instrument time {:.1} min",
                 sets.len(),
                 instrument_time_s / 60.0
             );
             for (k, set) in sets.iter().enumerate() {
-                println!("set {}", k + 1);
+                outln!("set {}", k + 1);
                 match &set.exact {
                     Ok(r) => print_result("exact", r),
-                    Err(e) => println!("  exact       not reduced: {e}"),
+                    Err(e) => outln!("  exact       not reduced: {e}"),
                 }
                 match &set.first_order {
                     Ok(r) => print_result("first-order", r),
-                    Err(e) => println!("  first-order not reduced: {e}"),
+                    Err(e) => outln!("  first-order not reduced: {e}"),
                 }
                 if set.flags.is_empty() {
-                    println!("  quality     ok");
+                    outln!("  quality     ok");
                 }
                 for f in &set.flags {
-                    println!("  quality     FLAG {}: {}", f.code, f.message);
+                    outln!("  quality     FLAG {}: {}", f.code, f.message);
                 }
                 if let Some(line) = set.exact.as_ref().ok().and_then(vs_truth) {
-                    println!("  vs truth    {line}");
+                    outln!("  vs truth    {line}");
                 }
             }
             Ok(())

@@ -1,28 +1,37 @@
 //! `difluxd run`: the station daemon. Under systemd it reports readiness and signs of life
-//! (`Type=notify`, watchdog); SIGTERM ends the current observation safely before it exits.
+//! (`Type=notify`, watchdog fed only while the daemon makes progress); SIGTERM and SIGINT end
+//! the current observation safely before it exits, and SIGHUP has it re-read its
+//! configuration between observations.
 
 use crate::settings::{self, Settings};
+use crate::signals::{self, Hangup};
 use anyhow::Result;
+use diflux_config::Config;
 use diflux_devices::Devices;
-use diflux_station::daemon::{self, Supervisor};
+use diflux_station::daemon::{self, Exit, Requests, Supervisor};
 use diflux_station::observation::{Station, variometer_source};
+use diflux_station::watchdog::{self, Liveness};
 use diflux_station::{Clock, FluxgateProfile, Progress, SystemClock};
 use diflux_store::Store;
 use sd_notify::NotifyState;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
+use std::time::Duration;
 
 /// The supervisor that speaks to systemd's notification socket (a no-op without
-/// `NOTIFY_SOCKET`).
-struct Systemd;
+/// `NOTIFY_SOCKET`): readiness and stopping at once, signs of life through the watchdog feed.
+#[derive(Default)]
+struct Systemd {
+    liveness: Liveness,
+}
 
 impl Supervisor for Systemd {
     fn ready(&self) {
         let _ = sd_notify::notify(&[NotifyState::Ready, NotifyState::Status("running")]);
     }
 
-    fn alive(&self, status: &str) {
-        let _ = sd_notify::notify(&[NotifyState::Watchdog, NotifyState::Status(status)]);
+    fn alive(&self, status: &str, next_within: Duration) {
+        self.liveness.beat(status, next_within);
     }
 
     fn stopping(&self) {
@@ -30,15 +39,25 @@ impl Supervisor for Systemd {
     }
 }
 
-/// Sends a sign of life every [`daemon::HEARTBEAT`] while an observation runs (the daemon's
-/// loop only pings between observations, and one can take longer than the watchdog).
-fn spawn_watchdog() -> tokio::task::JoinHandle<()> {
-    tokio::spawn(async {
-        loop {
-            tokio::time::sleep(daemon::HEARTBEAT).await;
-            let _ = sd_notify::notify(&[NotifyState::Watchdog]);
-        }
-    })
+impl Systemd {
+    /// Tells systemd that the configuration is being read again; the daemon's next
+    /// [`Supervisor::ready`] says it is done.
+    fn reloading(&self) {
+        let mut states = vec![NotifyState::Reloading];
+        states.extend(NotifyState::monotonic_usec_now());
+        let _ = sd_notify::notify(&states);
+    }
+
+    /// Feeds systemd's watchdog at half its interval (`WATCHDOG_USEC`), or shows the status
+    /// every heartbeat without one, for as long as the daemon keeps making progress.
+    fn spawn_feed(&self) -> tokio::task::JoinHandle<()> {
+        let interval = sd_notify::watchdog_enabled().map_or(daemon::HEARTBEAT, |d| d / 2);
+        tokio::spawn(watchdog::feed(self.liveness.clone(), interval, |status| {
+            let mut states = vec![NotifyState::Watchdog];
+            states.extend(status.map(NotifyState::Status));
+            let _ = sd_notify::notify(&states);
+        }))
+    }
 }
 
 fn log_progress(p: Progress) {
@@ -56,73 +75,168 @@ fn log_progress(p: Progress) {
     }
 }
 
+/// Where the configuration comes from, to read it again on SIGHUP.
+struct Source {
+    path: PathBuf,
+    /// `--db`, which overrides the file's `database.path` at every reading.
+    db: Option<PathBuf>,
+}
+
+impl Source {
+    /// Reads the file again; every problem is returned.
+    fn load(&self) -> Result<Settings, settings::Problems> {
+        settings::load(&self.path).map(|s| self.with_db(s))
+    }
+
+    fn with_db(&self, mut settings: Settings) -> Settings {
+        if let Some(db) = &self.db {
+            settings.config.database.path = db.clone();
+        }
+        settings
+    }
+}
+
 /// Runs the daemon with the configuration at `path`; with `simulate`, on a built-in simulator
 /// started in the same process (its `[sim]` section, its clock speed `speed`).
 pub fn run(path: &Path, db: Option<PathBuf>, simulate: bool, speed: Option<f64>) -> Result<()> {
-    let mut settings = settings::load_or_fail(path)?;
+    let source = Source {
+        path: path.to_path_buf(),
+        db,
+    };
+    let settings = source.with_db(settings::load_or_fail(path)?);
     crate::logging::init(&settings.config.logging);
-    if let Some(db) = db {
-        settings.config.database.path = db;
-    }
     let rt = crate::runtime()?;
     rt.block_on(async move {
-        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-        tokio::spawn(async move {
-            let mut term =
-                tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-                    .expect("SIGTERM handler");
-            tokio::select! {
-                _ = term.recv() => {}
-                _ = tokio::signal::ctrl_c() => {}
-            }
-            tracing::info!("stop requested: ending safely");
-            let _ = stop_tx.send(true);
-        });
-        let watchdog = spawn_watchdog();
+        let mut requests = signals::listen(Hangup::Reload)?;
+        let supervisor = Systemd::default();
+        let feed = supervisor.spawn_feed();
         let result = if simulate {
-            run_simulated(settings, stop_rx, speed).await
+            run_simulated(settings, &source, &supervisor, &mut requests, speed).await
         } else {
-            run_real(settings, stop_rx).await
+            run_real(settings, &source, &supervisor, &mut requests).await
         };
-        watchdog.abort();
+        feed.abort();
         result
     })
 }
 
+/// The instrument the daemon observes, and how a configuration read again is fitted to it.
+struct Instrument<'a, C: Clock> {
+    devices: &'a Devices,
+    fluxgate: &'a FluxgateProfile,
+    clock: &'a C,
+    /// Applies to a configuration what the instrument's start applied to the first one (a
+    /// simulator's own variometer directory).
+    adjust: &'a dyn Fn(&mut Config),
+}
+
+/// Runs the daemon until it is stopped, reading the configuration again whenever SIGHUP asks.
 async fn serve<C: Clock>(
-    settings: &Settings,
-    devices: &Devices,
-    fluxgate: &FluxgateProfile,
-    clock: &C,
-    stop: tokio::sync::watch::Receiver<bool>,
+    mut settings: Settings,
+    source: &Source,
+    instrument: Instrument<'_, C>,
+    supervisor: &Systemd,
+    requests: &mut Requests,
 ) -> Result<()> {
-    let path = &settings.config.database.path;
-    let store = Store::open(path).await?;
-    let variometer = Mutex::new(variometer_source(&settings.config)?);
-    let station = Station {
-        config: &settings.config,
-        devices,
-        fluxgate,
-        store: &store,
-        variometer: &variometer,
-        clock,
-        software_version: env!("CARGO_PKG_VERSION"),
-    };
+    let path = settings.config.database.path.clone();
+    let store = Store::open(&path).await?;
     tracing::info!(database = %path.display(), "difluxd running");
-    daemon::run(&station, &Systemd, stop, log_progress).await?;
+    let mut resume = None;
+    loop {
+        let variometer = Mutex::new(variometer_source(&settings.config)?);
+        let station = Station {
+            config: &settings.config,
+            devices: instrument.devices,
+            fluxgate: instrument.fluxgate,
+            store: &store,
+            variometer: &variometer,
+            clock: instrument.clock,
+            software_version: env!("CARGO_PKG_VERSION"),
+        };
+        match daemon::run(&station, supervisor, requests, resume.take(), log_progress).await? {
+            Exit::Stopped => break,
+            Exit::Reload(carried) => {
+                supervisor.reloading();
+                resume = Some(carried);
+                if let Some(new) = reread(source, &settings, instrument.adjust) {
+                    settings = new;
+                }
+            }
+        }
+    }
     store.close().await;
     Ok(())
 }
 
-async fn run_real(settings: Settings, stop: tokio::sync::watch::Receiver<bool>) -> Result<()> {
+/// Reads the configuration file again and returns it when it can replace `current` while
+/// the daemon runs. A file with problems, or one that changes what the daemon connected to
+/// at start (`[devices]`, `[sim]`, `database.path`, `[logging]`), is refused, saying why,
+/// and the daemon goes on with `current`.
+fn reread(source: &Source, current: &Settings, adjust: &dyn Fn(&mut Config)) -> Option<Settings> {
+    let file = source.path.display();
+    let keep = "the daemon goes on with the configuration it has";
+    let mut new = match source.load() {
+        Ok(s) => s,
+        Err(problems) => {
+            for p in &problems {
+                tracing::error!("{p}");
+            }
+            tracing::error!("{} problem(s) in {file}: {keep}", problems.len());
+            return None;
+        }
+    };
+    adjust(&mut new.config);
+    let (old, now) = (&current.config, &new.config);
+    let needs_restart: Vec<&str> = [
+        ("[devices]", old.devices != now.devices),
+        ("[sim]", old.sim != now.sim),
+        ("database.path", old.database.path != now.database.path),
+        ("[logging]", old.logging != now.logging),
+    ]
+    .into_iter()
+    .filter_map(|(name, changed)| changed.then_some(name))
+    .collect();
+    if !needs_restart.is_empty() {
+        tracing::error!(
+            "{file}: {} changed, which takes a restart (systemctl restart difluxd): {keep}",
+            needs_restart.join(", ")
+        );
+        return None;
+    }
+    if let Err(e) = variometer_source(now) {
+        tracing::error!("{file}: {}: {keep}", diflux_station::describe(&e));
+        return None;
+    }
+    if old == now {
+        tracing::info!("{file} read again: unchanged");
+    } else {
+        tracing::info!("{file} read again: in effect from the next observation");
+    }
+    Some(new)
+}
+
+async fn run_real(
+    settings: Settings,
+    source: &Source,
+    supervisor: &Systemd,
+    requests: &mut Requests,
+) -> Result<()> {
     let (devices, drivers) = super::connect_devices(&settings)?;
-    serve(&settings, &devices, &drivers.fluxgate, &SystemClock, stop).await
+    let instrument = Instrument {
+        devices: &devices,
+        fluxgate: &drivers.fluxgate,
+        clock: &SystemClock,
+        adjust: &|_| {},
+    };
+    serve(settings, source, instrument, supervisor, requests).await
 }
 
 #[cfg(feature = "simulator")]
 async fn run_simulated(
     mut settings: Settings,
-    stop: tokio::sync::watch::Receiver<bool>,
+    source: &Source,
+    supervisor: &Systemd,
+    requests: &mut Requests,
     speed: Option<f64>,
 ) -> Result<()> {
     let sim = diflux_station::simulated::SimulatedStation::for_station(
@@ -131,7 +245,15 @@ async fn run_simulated(
         speed,
     )
     .await?;
-    let result = serve(&settings, &sim.devices, &sim.fluxgate, &sim.clock, stop).await;
+    let variometer_dir = sim.variometer_dir().to_path_buf();
+    let adjust = move |config: &mut Config| config.variometer.directory = variometer_dir.clone();
+    let instrument = Instrument {
+        devices: &sim.devices,
+        fluxgate: &sim.fluxgate,
+        clock: &sim.clock,
+        adjust: &adjust,
+    };
+    let result = serve(settings, source, instrument, supervisor, requests).await;
     sim.shutdown();
     result
 }
@@ -139,7 +261,9 @@ async fn run_simulated(
 #[cfg(not(feature = "simulator"))]
 async fn run_simulated(
     _settings: Settings,
-    _stop: tokio::sync::watch::Receiver<bool>,
+    _source: &Source,
+    _supervisor: &Systemd,
+    _requests: &mut Requests,
     _speed: Option<f64>,
 ) -> Result<()> {
     anyhow::bail!(crate::NO_SIMULATOR)

@@ -1,11 +1,14 @@
 //! The daemon against the built-in simulator: several scheduled runs stored, SIGTERM ends it
 //! cleanly, SIGKILL mid-observation leaves an aborted record and the next run goes normally.
 
-use crate::helpers::root;
+use crate::helpers::{
+    SIGHUP, SIGINT, SIGTERM, exit_within, observations, root, runtime, send_signal,
+    wait_for_observations,
+};
 use diflux_store::{Status, Store};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// A station directory with the simulated configuration, a dense schedule (every 20 min)
 /// and the simulator's clock starting at `start`.
@@ -54,30 +57,9 @@ fn start_daemon(dir: &Path) -> Child {
         .expect("difluxd starts")
 }
 
-fn runtime() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
-}
-
 /// Statuses of all observations, oldest first.
 fn statuses(db: &Path) -> Vec<Status> {
-    if !db.exists() {
-        return Vec::new();
-    }
-    runtime().block_on(async {
-        let Ok(store) = Store::open_read_only(db).await else {
-            return Vec::new();
-        };
-        let from = jiff::Timestamp::from_second(0).unwrap();
-        let to = jiff::Timestamp::from_second(4_000_000_000).unwrap();
-        let obs = store
-            .observations_between(from, to)
-            .await
-            .unwrap_or_default();
-        obs.iter().map(|o| o.status).collect()
-    })
+    observations(db).iter().map(|o| o.status).collect()
 }
 
 fn wait_for(
@@ -87,39 +69,15 @@ fn wait_for(
     done: impl Fn(&[Status]) -> bool,
 ) -> Vec<Status> {
     let db = dir.join("difluxd-sim.sqlite");
-    let t0 = Instant::now();
-    loop {
-        let s = statuses(&db);
-        if done(&s) {
-            return s;
-        }
-        if t0.elapsed() > limit {
-            let log = std::fs::read_to_string(dir.join("daemon.log")).unwrap_or_default();
-            panic!("timed out waiting for {what}: {s:?}\n{log}");
-        }
-        std::thread::sleep(Duration::from_millis(200));
-    }
+    let found = wait_for_observations(&db, what, limit, &dir.join("daemon.log"), |o| {
+        done(&o.iter().map(|x| x.status).collect::<Vec<_>>())
+    });
+    found.iter().map(|o| o.status).collect()
 }
 
 fn terminate(child: &mut Child) -> std::process::ExitStatus {
-    // SAFETY: plain kill(2) on our own child's pid.
-    unsafe { libc_kill(child.id() as i32, 15) };
-    let t0 = Instant::now();
-    loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            return status;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "daemon did not stop on SIGTERM"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
-}
-
-unsafe extern "C" {
-    #[link_name = "kill"]
-    fn libc_kill(pid: i32, sig: i32) -> i32;
+    send_signal(child, SIGTERM);
+    exit_within(child, Duration::from_secs(60), "daemon after SIGTERM")
 }
 
 fn baselines(dir: &Path) -> Vec<(f64, f64, f64)> {
@@ -218,5 +176,95 @@ fn killed_mid_observation_leaves_an_aborted_record_and_the_next_run_completes() 
     );
     assert_eq!(s[0], Status::Aborted, "{s:?}");
     assert!(terminate(&mut daemon).success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Waits until the daemon's log holds `text`.
+fn wait_for_log(dir: &Path, text: &str) -> String {
+    let t0 = std::time::Instant::now();
+    loop {
+        let log = std::fs::read_to_string(dir.join("daemon.log")).unwrap_or_default();
+        if log.contains(text) {
+            return log;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no {text:?} in the log:\n{log}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+#[test]
+fn sighup_rereads_the_configuration_and_keeps_the_old_one_when_the_new_has_problems() {
+    let dir = station("reload", "2026-12-12T00:55:00Z");
+    let db = dir.join("difluxd-sim.sqlite");
+    let config = dir.join("station.toml");
+    let mut daemon = start_daemon(&dir);
+    let done = |n: usize| {
+        move |o: &[diflux_store::ObservationSummary]| {
+            o.iter().filter(|x| x.status == Status::Complete).count() >= n
+        }
+    };
+    let log = dir.join("daemon.log");
+    wait_for_observations(
+        &db,
+        "a first observation",
+        Duration::from_secs(120),
+        &log,
+        done(1),
+    );
+
+    // A file with a problem is refused; the daemon goes on with the configuration it has.
+    let good = std::fs::read_to_string(&config).unwrap();
+    std::fs::write(
+        &config,
+        good.replace("sets_per_observation = 1", "sets_per_observation = \"one\""),
+    )
+    .unwrap();
+    send_signal(&daemon, SIGHUP);
+    let text = wait_for_log(&dir, "the daemon goes on with the configuration it has");
+    assert!(text.contains("sets_per_observation"), "{text}");
+    assert!(
+        daemon.try_wait().unwrap().is_none(),
+        "SIGHUP ended the daemon"
+    );
+    wait_for_observations(
+        &db,
+        "an observation after the refused file",
+        Duration::from_secs(120),
+        &log,
+        done(2),
+    );
+
+    // A good file takes effect from the next observation: minutes 10, 30, 50 instead of
+    // 00, 20, 40.
+    std::fs::write(
+        &config,
+        good.replace("times = [\"*/20 * * * *\"]", "times = [\"10/20 * * * *\"]"),
+    )
+    .unwrap();
+    send_signal(&daemon, SIGHUP);
+    wait_for_log(&dir, "read again: in effect from the next observation");
+    let o = wait_for_observations(
+        &db,
+        "an observation on the new schedule",
+        Duration::from_secs(120),
+        &log,
+        done(3),
+    );
+    let minutes: Vec<i8> = o
+        .iter()
+        .filter_map(|x| x.scheduled_at)
+        .map(|t| jiff::tz::TimeZone::UTC.to_datetime(t).minute())
+        .collect();
+    assert_eq!(minutes[..2], [0, 20], "{minutes:?}");
+    assert_eq!(minutes.last(), Some(&10), "{minutes:?}");
+
+    // SIGINT stops it as SIGTERM does.
+    send_signal(&daemon, SIGINT);
+    let status = exit_within(&mut daemon, Duration::from_secs(60), "daemon after SIGINT");
+    assert!(status.success(), "exit {status:?}");
+    assert!(!statuses(&db).contains(&Status::Running));
     let _ = std::fs::remove_dir_all(&dir);
 }

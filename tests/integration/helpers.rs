@@ -1,8 +1,10 @@
 //! Running the binary and reading its output.
 
+use diflux_store::{ObservationSummary, Store};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
 
 /// The repository root.
 pub fn root() -> PathBuf {
@@ -77,4 +79,81 @@ pub fn runtime() -> tokio::runtime::Runtime {
         .enable_all()
         .build()
         .unwrap()
+}
+
+/// The observations stored in `db`, oldest first; none while it does not exist or cannot be
+/// read yet (a process is creating it).
+pub fn observations(db: &Path) -> Vec<ObservationSummary> {
+    if !db.exists() {
+        return Vec::new();
+    }
+    runtime().block_on(async {
+        let Ok(store) = Store::open_read_only(db).await else {
+            return Vec::new();
+        };
+        let from = jiff::Timestamp::from_second(0).unwrap();
+        let to = jiff::Timestamp::from_second(4_000_000_000).unwrap();
+        store
+            .observations_between(from, to)
+            .await
+            .unwrap_or_default()
+    })
+}
+
+/// SIGHUP: the terminal or session went away (or `systemctl reload`).
+pub const SIGHUP: i32 = 1;
+/// SIGINT: Ctrl-C.
+pub const SIGINT: i32 = 2;
+/// SIGTERM: `kill`, `timeout`, `systemctl stop`.
+pub const SIGTERM: i32 = 15;
+
+unsafe extern "C" {
+    #[link_name = "kill"]
+    fn libc_kill(pid: i32, sig: i32) -> i32;
+}
+
+/// Sends `signal` to the running `child`.
+pub fn send_signal(child: &Child, signal: i32) {
+    // SAFETY: plain kill(2) on our own child's pid, which has not been waited for yet.
+    let r = unsafe { libc_kill(child.id() as i32, signal) };
+    assert_eq!(r, 0, "kill({}, {signal}) failed", child.id());
+}
+
+/// Waits for `child` to exit, at most `limit`.
+pub fn exit_within(child: &mut Child, limit: Duration, what: &str) -> std::process::ExitStatus {
+    let t0 = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        assert!(
+            t0.elapsed() < limit,
+            "{what}: still running after {limit:?}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// Waits until `done` holds for the observations in `db`, at most `limit`; `log` is shown
+/// when it never does.
+pub fn wait_for_observations(
+    db: &Path,
+    what: &str,
+    limit: Duration,
+    log: &Path,
+    done: impl Fn(&[ObservationSummary]) -> bool,
+) -> Vec<ObservationSummary> {
+    let t0 = Instant::now();
+    loop {
+        let o = observations(db);
+        if done(&o) {
+            return o;
+        }
+        if t0.elapsed() > limit {
+            let log = std::fs::read_to_string(log).unwrap_or_default();
+            let states: Vec<_> = o.iter().map(|x| x.status).collect();
+            panic!("timed out waiting for {what}: {states:?}\n{log}");
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
 }

@@ -7,4 +7,5 @@ mod logging;
 mod magpy_peer;
 mod messages;
 mod paper;
+mod process;
 mod reduce;

@@ -1,5 +1,8 @@
 //! The long-running service: nightly observations at the configured local times, with the
-//! disturbance rule, retries after a failure and the policy for runs missed while down.
+//! disturbance rule, retries after a failure and the policy for runs missed while down. It
+//! stops on request, re-reads its configuration between observations on request, shows a
+//! sign of life at every step it takes, and observes each scheduled slot once, whatever the
+//! clock does.
 
 use crate::clock::Clock;
 use crate::error::{Stage, StationError, describe};
@@ -11,20 +14,70 @@ use diflux_schedule::{
 };
 use diflux_store::{self as store, DaemonState};
 use jiff::{SignedDuration, Timestamp};
+use std::sync::Mutex;
+use std::time::Duration;
 use tokio::sync::watch;
 
 /// The daemon's link to its supervisor (systemd) and the status file.
 pub trait Supervisor: Send + Sync {
     /// Tells the supervisor that the daemon is up.
     fn ready(&self);
-    /// Gives a sign of life, at least once every watchdog interval.
-    fn alive(&self, status: &str);
+    /// Gives a sign of life: the daemon's loop went round or its observation took a step,
+    /// it is now doing `status`, and it shows the next sign within `next_within` unless it
+    /// is stuck.
+    fn alive(&self, status: &str, next_within: Duration);
     /// Tells the supervisor that the daemon is stopping.
     fn stopping(&self);
 }
 
 /// How often the daemon shows a sign of life while it waits (wall clock).
-pub const HEARTBEAT: std::time::Duration = std::time::Duration::from_secs(15);
+pub const HEARTBEAT: Duration = Duration::from_secs(15);
+
+/// The longest a round of the daemon's loop may take besides its wait: the database's
+/// writes of the status and of a skipped or postponed run, each of which may wait out a
+/// lock held by another program (the store's busy timeout) and a slow disk.
+pub const LOOP_MARGIN: Duration = Duration::from_secs(30);
+
+/// The longest the reads around one step of an observation may take besides the step's own
+/// bound (a move's timeout, a settling time, an averaging): a few device requests, each
+/// bounded by its driver's timeout and retries, and a database write.
+pub const STEP_MARGIN: Duration = Duration::from_secs(15);
+
+/// What the daemon is asked from outside while it runs.
+pub struct Requests {
+    /// Turns true when the daemon is to stop; an observation in progress ends safely
+    /// (parked, recorded as aborted) first.
+    pub stop: watch::Receiver<bool>,
+    /// Changes when the daemon is to re-read its configuration: between observations, never
+    /// during one.
+    pub reload: watch::Receiver<()>,
+}
+
+/// How a run of the daemon ended.
+#[derive(Debug)]
+pub enum Exit {
+    /// A stop was requested; the daemon's state says it stopped.
+    Stopped,
+    /// Re-reading the configuration was requested between observations: the caller reads
+    /// it and runs the daemon again, with this to carry over.
+    Reload(Resume),
+}
+
+/// What a daemon carries over into its next run when it re-reads its configuration: the
+/// retry, postponed or caught-up run it was waiting for. A plain scheduled run is not
+/// carried: the new schedule decides the next one.
+#[derive(Debug)]
+pub struct Resume {
+    pending: Option<Pending>,
+}
+
+impl Resume {
+    fn waiting_for(job: &Pending) -> Self {
+        Self {
+            pending: (job.trigger != store::Trigger::Schedule).then_some(*job),
+        }
+    }
+}
 
 /// One scheduled run the daemon is working on.
 #[derive(Debug, Clone, Copy)]
@@ -44,6 +97,8 @@ enum Waited {
     NotYet,
     /// A stop was requested.
     Stop,
+    /// Re-reading the configuration was requested.
+    Reload,
 }
 
 /// What the disturbance rule made of a due run.
@@ -54,16 +109,23 @@ enum Screened {
     Then(Option<Pending>),
 }
 
-/// Runs until `stop` turns true: observes at every scheduled time. A SIGTERM during an
-/// observation ends it safely (park, aborted record) before the daemon returns.
+/// Runs until a stop is requested: observes at every scheduled time. A stop during an
+/// observation ends it safely (park, aborted record) before the daemon returns. A reload
+/// request returns between observations with what to carry into the next run; `resume` is
+/// what an earlier run returned so, `None` at start-up (interrupted observations and runs
+/// missed while down are then handled first).
 pub async fn run<C: Clock, S: Supervisor>(
     station: &Station<'_, C>,
     supervisor: &S,
-    mut stop: watch::Receiver<bool>,
+    requests: &mut Requests,
+    resume: Option<Resume>,
     mut progress: impl FnMut(Progress),
-) -> Result<(), StationError> {
+) -> Result<Exit, StationError> {
     let daemon = Daemon::new(station, supervisor)?;
-    let mut pending = daemon.catch_up().await?;
+    let mut pending = match resume {
+        None => daemon.catch_up().await?,
+        Some(resume) => daemon.resume(resume).await?,
+    };
     supervisor.ready();
     loop {
         let Some(job) = pending.or_else(|| daemon.next_scheduled()) else {
@@ -71,26 +133,39 @@ pub async fn run<C: Clock, S: Supervisor>(
             break;
         };
         pending = Some(job);
-        match daemon.wait_for(&job, &mut stop).await? {
+        match daemon.wait_for(&job, requests).await? {
             Waited::Due => {}
             Waited::NotYet => continue,
             Waited::Stop => break,
+            Waited::Reload => return Ok(Exit::Reload(Resume::waiting_for(&job))),
         }
         match daemon.screen(&job).await? {
             Screened::Observe => {}
             Screened::Then(next) => {
+                daemon.handled(&job, next.as_ref());
                 pending = next;
                 continue;
             }
         }
-        pending = daemon.observe(&job, &stop, &mut progress).await?;
-        if *stop.borrow() {
+        pending = daemon.observe(&job, &requests.stop, &mut progress).await?;
+        daemon.handled(&job, pending.as_ref());
+        if *requests.stop.borrow() {
             break;
         }
     }
     supervisor.stopping();
     daemon.set_state("stopped", None, None).await?;
-    Ok(())
+    Ok(Exit::Stopped)
+}
+
+/// Returns the first slot of `schedule` after `now` that comes after `last_handled` too: a
+/// clock stepped backwards must not bring back a slot already observed, skipped or given up.
+fn next_slot(
+    schedule: &Schedule,
+    now: Timestamp,
+    last_handled: Option<Timestamp>,
+) -> Option<Timestamp> {
+    schedule.next_after(last_handled.map_or(now, |last| last.max(now)))
 }
 
 /// The daemon's station, supervisor and policies, read once from the configuration.
@@ -102,6 +177,8 @@ struct Daemon<'s, 'a, C: Clock, S: Supervisor> {
     missed: (MissedRunPolicy, SignedDuration),
     disturbance: (DisturbancePolicy, SignedDuration),
     started_at: Timestamp,
+    /// The latest scheduled slot that is done with: observed, skipped, or out of retries.
+    last_handled: Mutex<Option<Timestamp>>,
 }
 
 impl<'s, 'a, C: Clock, S: Supervisor> Daemon<'s, 'a, C, S> {
@@ -115,6 +192,7 @@ impl<'s, 'a, C: Clock, S: Supervisor> Daemon<'s, 'a, C, S> {
             missed: config.missed_policy(),
             disturbance: config.disturbance_policy(),
             started_at: Timestamp::now(),
+            last_handled: Mutex::new(None),
         })
     }
 
@@ -177,13 +255,9 @@ impl<'s, 'a, C: Clock, S: Supervisor> Daemon<'s, 'a, C, S> {
             );
         }
         let (policy, window) = self.missed;
-        let missed = missed_runs(
-            &self.schedule,
-            store.last_handled_schedule().await?,
-            now,
-            policy,
-            window,
-        );
+        let last_handled = store.last_handled_schedule().await?;
+        self.set_last_handled(last_handled);
+        let missed = missed_runs(&self.schedule, last_handled, now, policy, window);
         for at in &missed.skipped {
             let reason = "missed while the daemon was down".to_string();
             self.record_unobserved(*at, now, store::Outcome::Skipped, reason)
@@ -197,9 +271,17 @@ impl<'s, 'a, C: Clock, S: Supervisor> Daemon<'s, 'a, C, S> {
         }))
     }
 
-    /// Returns the next run of the schedule, if it fires again.
+    /// Continues after a reload with the run the last one was waiting for, if any.
+    async fn resume(&self, resume: Resume) -> StoreResult<Option<Pending>> {
+        self.set_last_handled(self.station.store.last_handled_schedule().await?);
+        Ok(resume.pending)
+    }
+
+    /// Returns the next run of the schedule, if it fires again: the first slot after now
+    /// that is not handled already.
     fn next_scheduled(&self) -> Option<Pending> {
-        self.schedule.next_after(self.now()).map(|at| Pending {
+        let last_handled = *self.last_handled.lock().unwrap_or_else(|p| p.into_inner());
+        next_slot(&self.schedule, self.now(), last_handled).map(|at| Pending {
             scheduled: at,
             trigger: store::Trigger::Schedule,
             attempt: 1,
@@ -207,34 +289,73 @@ impl<'s, 'a, C: Clock, S: Supervisor> Daemon<'s, 'a, C, S> {
         })
     }
 
+    /// Notes that `job` was worked on and `next` (a retry or a postponement of it, if any)
+    /// follows: without one, its slot is done with.
+    fn handled(&self, job: &Pending, next: Option<&Pending>) {
+        if next.is_none_or(|n| n.scheduled != job.scheduled) {
+            self.set_last_handled(Some(job.scheduled));
+        }
+    }
+
+    /// Moves the latest handled slot on to `slot`, never back.
+    fn set_last_handled(&self, slot: Option<Timestamp>) {
+        let mut last = self.last_handled.lock().unwrap_or_else(|p| p.into_inner());
+        *last = (*last).max(slot);
+    }
+
     /// Shows the daemon idle until `job`, then waits for it by at most one heartbeat.
-    async fn wait_for(
-        &self,
-        job: &Pending,
-        stop: &mut watch::Receiver<bool>,
-    ) -> StoreResult<Waited> {
+    async fn wait_for(&self, job: &Pending, requests: &mut Requests) -> StoreResult<Waited> {
         let status = format!(
             "idle; next observation {} ({:?})",
             job.not_before, job.trigger
         );
         self.set_state("idle", Some(status.clone()), Some(job.not_before))
             .await?;
-        self.supervisor.alive(&status);
+        self.supervisor.alive(&status, HEARTBEAT + LOOP_MARGIN);
+        if requests.reload.has_changed().unwrap_or(false) {
+            requests.reload.mark_unchanged();
+            return Ok(Waited::Reload);
+        }
         let wait = (job.not_before - self.now()).as_secs_f64();
+        let mut reload = false;
         if wait > 0.0 {
             let real_step = self.station.clock.real_duration(wait).min(HEARTBEAT);
             tokio::select! {
                 _ = tokio::time::sleep(real_step) => {}
-                _ = stop.changed() => {}
+                _ = changed(&mut requests.stop) => {}
+                _ = changed(&mut requests.reload) => reload = true,
             }
         }
-        Ok(if *stop.borrow() {
+        Ok(if *requests.stop.borrow() {
             Waited::Stop
+        } else if reload {
+            Waited::Reload
         } else if wait > 0.0 {
             Waited::NotYet
         } else {
             Waited::Due
         })
+    }
+
+    /// The longest one step of an observation may take (wall clock): the slower axis's move
+    /// timeout, then the longest wait the station's clock makes it do (a settling time, the
+    /// fluxgate's averaging, a poll of the scalar files), and the reads around them.
+    fn step_bound(&self) -> Duration {
+        let devices = self.station.devices;
+        let config = self.station.config;
+        let moves = devices
+            .azimuth
+            .move_timeout
+            .max(devices.elevation.move_timeout);
+        let wait_s = [
+            config.instrument.settle_time_s,
+            config.mark.settle_time_s,
+            config.plan.fluxgate_average_s,
+            crate::observation::SCALAR_POLL_S,
+        ]
+        .into_iter()
+        .fold(0.0, f64::max);
+        moves + self.station.clock.real_duration(wait_s) + STEP_MARGIN
     }
 
     /// Applies the disturbance rule to the due `job`: a disturbed field postpones or skips it.
@@ -283,13 +404,20 @@ impl<'s, 'a, C: Clock, S: Supervisor> Daemon<'s, 'a, C, S> {
     ) -> StoreResult<Option<Pending>> {
         let detail = format!("scheduled {}", job.scheduled);
         self.set_state("observing", Some(detail), None).await?;
-        self.supervisor.alive("observing");
+        let bound = self.step_bound();
+        self.supervisor.alive("observing", bound);
         let run = Run {
             trigger: job.trigger,
             scheduled_at: Some(job.scheduled),
             attempt: job.attempt,
         };
-        let outcome = self.station.observe(run, stop.clone(), progress).await?;
+        // Every step of the observation is a sign of life, each promising the next within
+        // the bound of one step.
+        let alive = |p: Progress| {
+            self.supervisor.alive("observing", bound);
+            progress(p);
+        };
+        let outcome = self.station.observe(run, stop.clone(), alive).await?;
         Ok(match outcome {
             Outcome::Complete { id, .. } => {
                 tracing::info!("observation {id} complete");
@@ -322,5 +450,39 @@ impl<'s, 'a, C: Clock, S: Supervisor> Daemon<'s, 'a, C, S> {
                 }
             }
         })
+    }
+}
+
+/// Waits until `rx` changes; forever once its sender is gone (nobody can ask any more).
+async fn changed<T>(rx: &mut watch::Receiver<T>) {
+    if rx.changed().await.is_err() {
+        std::future::pending::<()>().await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(text: &str) -> Timestamp {
+        text.parse().unwrap()
+    }
+
+    #[test]
+    fn a_clock_stepped_back_does_not_bring_back_a_slot_already_handled() {
+        let schedule = Schedule::parse(&["01:00", "03:00"], jiff::tz::TimeZone::UTC).unwrap();
+        // Observed the 01:00 slot; the clock then went back to 00:50.
+        let now = at("2026-12-12T00:50:00Z");
+        let next = next_slot(&schedule, now, Some(at("2026-12-12T01:00:00Z")));
+        assert_eq!(next, Some(at("2026-12-12T03:00:00Z")));
+        // Nothing handled yet, or only earlier slots: the next slot after now.
+        assert_eq!(
+            next_slot(&schedule, now, None),
+            Some(at("2026-12-12T01:00:00Z"))
+        );
+        assert_eq!(
+            next_slot(&schedule, now, Some(at("2026-12-11T03:00:00Z"))),
+            Some(at("2026-12-12T01:00:00Z"))
+        );
     }
 }

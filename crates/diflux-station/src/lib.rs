@@ -11,6 +11,7 @@ pub mod runner;
 pub mod scalar;
 #[cfg(feature = "simulator")]
 pub mod simulated;
+pub mod watchdog;
 
 pub use clock::{Clock, SystemClock};
 /// The fluxgate electronics' profile, which a [`observation::Station`] is given.

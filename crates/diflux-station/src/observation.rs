@@ -84,6 +84,10 @@ pub enum Outcome {
     },
 }
 
+/// How often the scalar files are looked at again while they catch up with the last reading
+/// (seconds of the station's clock).
+pub(crate) const SCALAR_POLL_S: f64 = 5.0;
+
 /// A result whose only error is the database's: whatever else happens to an observation is
 /// its outcome.
 pub type StoreResult<T> = Result<T, store::StoreError>;
@@ -147,8 +151,8 @@ impl<C: Clock> Station<'_, C> {
         files: &mut ScalarFiles,
         observation: &Observation,
         stop: watch::Receiver<bool>,
+        progress: &mut impl FnMut(Progress),
     ) -> bool {
-        const POLL_S: f64 = 5.0;
         let Some(last) = observation
             .sets
             .iter()
@@ -178,7 +182,8 @@ impl<C: Clock> Station<'_, C> {
                 );
                 told = true;
             }
-            self.clock.sleep(POLL_S).await;
+            self.clock.sleep(SCALAR_POLL_S).await;
+            progress(Progress::Step);
         }
     }
 
@@ -222,7 +227,7 @@ impl<C: Clock> Station<'_, C> {
         &self,
         prepared: Prepared,
         stop: watch::Receiver<bool>,
-        progress: impl FnMut(Progress),
+        mut progress: impl FnMut(Progress),
     ) -> Ended {
         let Prepared {
             plan,
@@ -238,7 +243,7 @@ impl<C: Clock> Station<'_, C> {
             self.clock,
             RunSettings::from_config(self.config, self.fluxgate),
             stop.clone(),
-            progress,
+            &mut progress,
         )
         .await;
         match outcome.error {
@@ -258,7 +263,7 @@ impl<C: Clock> Station<'_, C> {
         }
         let mut observation = outcome.observation;
         if let Err(ended) = self
-            .attach_scalar(&mut observation, scalar_files.as_mut(), stop)
+            .attach_scalar(&mut observation, scalar_files.as_mut(), stop, &mut progress)
             .await
         {
             return ended;
@@ -294,9 +299,10 @@ impl<C: Clock> Station<'_, C> {
         observation: &mut Observation,
         scalar_files: Option<&mut ScalarFiles>,
         stop: watch::Receiver<bool>,
+        progress: &mut impl FnMut(Progress),
     ) -> Result<(), Ended> {
         if let Some(files) = scalar_files {
-            if !self.await_scalar(files, observation, stop).await {
+            if !self.await_scalar(files, observation, stop, progress).await {
                 return Err(Ended::Aborted {
                     stage: Stage::Scalar,
                     reason: "shutdown requested while waiting for the scalar files".into(),

@@ -52,6 +52,9 @@ pub enum Progress {
     Sequence(Note),
     /// The instrument is parking.
     Parking,
+    /// The observation took one more step (a device action finished, or the scalar files
+    /// were looked at again); nothing to show, but a sign of life for the watchdog.
+    Step,
 }
 
 /// How a run of the sequence ended.
@@ -112,6 +115,7 @@ pub async fn run_sequence<C: Clock>(
             Action::ReadMark => read_mark(devices, clock).await,
             Action::Measure { .. } => measure(devices, clock, settings).await,
         };
+        progress(Progress::Step);
         action = match event {
             Ok(event) => sequencer.next(event),
             Err(e) => {
