@@ -84,7 +84,7 @@ struct Source {
 
 impl Source {
     /// Reads the file again; every problem is returned.
-    fn load(&self) -> Result<Settings, settings::Problems> {
+    fn load(&self) -> Result<Settings, diflux_toml::ConfigError> {
         settings::load(&self.path).map(|s| self.with_db(s))
     }
 
@@ -178,24 +178,26 @@ fn reread(source: &Source, current: &Settings, adjust: &dyn Fn(&mut Config)) -> 
     let mut new = match source.load() {
         Ok(s) => s,
         Err(problems) => {
-            for p in &problems {
-                tracing::error!("{p}");
+            for issue in problems.to_string().lines() {
+                tracing::error!("{issue}");
             }
-            tracing::error!("{} problem(s) in {file}: {keep}", problems.len());
+            tracing::error!("{} problem(s) in {file}: {keep}", problems.issues.len());
             return None;
         }
     };
     adjust(&mut new.config);
     let (old, now) = (&current.config, &new.config);
-    let needs_restart: Vec<&str> = [
-        ("[devices]", old.devices != now.devices),
-        ("[sim]", old.sim != now.sim),
+    let mut changes = vec![
+        ("[devices]", current.devices != new.devices),
         ("database.path", old.database.path != now.database.path),
         ("[logging]", old.logging != now.logging),
-    ]
-    .into_iter()
-    .filter_map(|(name, changed)| changed.then_some(name))
-    .collect();
+    ];
+    #[cfg(feature = "simulator")]
+    changes.push(("[sim]", current.sim != new.sim));
+    let needs_restart: Vec<&str> = changes
+        .into_iter()
+        .filter_map(|(name, changed)| changed.then_some(name))
+        .collect();
     if !needs_restart.is_empty() {
         tracing::error!(
             "{file}: {} changed, which takes a restart (systemctl restart difluxd): {keep}",

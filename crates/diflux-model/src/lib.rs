@@ -19,9 +19,11 @@ pub mod paper;
 mod plausibility;
 pub mod positions;
 mod prepare;
+pub mod random;
 pub mod result;
 pub mod set;
 pub mod synthetic;
+pub mod time;
 
 pub use baseline::Baseline;
 pub use error::ReduceError;

@@ -10,27 +10,10 @@ use diflux_adopt::calendar::unix_from_doy;
 use diflux_adopt::{
     AdoptConfig, ComponentFit, Discontinuity, Method, Observation, Smoothing, describe, fit,
 };
+use diflux_model::random::SplitMix64;
 use diflux_reports::plot::{BaselinePlot, ComponentSeries, DifferenceSeries, Event, HealthSeries};
 
 const YEAR: i32 = 2026;
-
-/// Deterministic normal deviates (splitmix64 + Box-Muller).
-struct Noise(u64);
-
-impl Noise {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let u1 = self.uniform().max(1e-300);
-        (-2.0 * u1.ln()).sqrt() * (TAU * self.uniform()).cos()
-    }
-}
 
 /// One simulated component: truth as a function of day of year, noise, jump at the change.
 struct Truth {
@@ -43,6 +26,70 @@ struct Truth {
     manual_noise: f64,
 }
 
+/// The simulated components: id, title, unit, BLV name and truth.
+const COMPONENTS: [(&str, &str, &str, &str, Truth); 4] = [
+    (
+        "N0",
+        "N0: horizontal (north) baseline",
+        "nT",
+        "H",
+        Truth {
+            level: 20_948.0,
+            drift_per_year: -3.0,
+            seasonal: 1.2,
+            jump: 4.5,
+            noise: 0.35,
+            manual_bias: 0.3,
+            manual_noise: 0.5,
+        },
+    ),
+    (
+        "D0",
+        "D0: declination baseline",
+        "arcmin",
+        "D",
+        Truth {
+            level: 3.20,
+            drift_per_year: 0.08,
+            seasonal: 0.03,
+            jump: -0.35,
+            noise: 0.02,
+            manual_bias: -0.01,
+            manual_noise: 0.03,
+        },
+    ),
+    (
+        "Z0",
+        "Z0: vertical baseline",
+        "nT",
+        "Z",
+        Truth {
+            level: -152.0,
+            drift_per_year: 2.0,
+            seasonal: -0.8,
+            jump: -3.0,
+            noise: 0.3,
+            manual_bias: -0.2,
+            manual_noise: 0.4,
+        },
+    ),
+    (
+        "F0",
+        "Scalar baseline: F(DI pier) − F(scalar)",
+        "nT",
+        "F",
+        Truth {
+            level: -1.8,
+            drift_per_year: 0.0,
+            seasonal: 0.15,
+            jump: 0.0,
+            noise: 0.12,
+            manual_bias: 0.05,
+            manual_noise: 0.15,
+        },
+    ),
+];
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::env::args().nth(1);
     let change_doy = 195.5; // 14 July, noon: variometer replaced
@@ -53,68 +100,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             + c.seasonal * (TAU * (doy - 100.0) / 365.0).sin()
             + if doy >= change_doy { c.jump } else { 0.0 }
     };
-    let components = [
-        (
-            "N0",
-            "N0: horizontal (north) baseline",
-            "nT",
-            "H",
-            Truth {
-                level: 20_948.0,
-                drift_per_year: -3.0,
-                seasonal: 1.2,
-                jump: 4.5,
-                noise: 0.35,
-                manual_bias: 0.3,
-                manual_noise: 0.5,
-            },
-        ),
-        (
-            "D0",
-            "D0: declination baseline",
-            "arcmin",
-            "D",
-            Truth {
-                level: 3.20,
-                drift_per_year: 0.08,
-                seasonal: 0.03,
-                jump: -0.35,
-                noise: 0.02,
-                manual_bias: -0.01,
-                manual_noise: 0.03,
-            },
-        ),
-        (
-            "Z0",
-            "Z0: vertical baseline",
-            "nT",
-            "Z",
-            Truth {
-                level: -152.0,
-                drift_per_year: 2.0,
-                seasonal: -0.8,
-                jump: -3.0,
-                noise: 0.3,
-                manual_bias: -0.2,
-                manual_noise: 0.4,
-            },
-        ),
-        (
-            "F0",
-            "Scalar baseline: F(DI pier) − F(scalar)",
-            "nT",
-            "F",
-            Truth {
-                level: -1.8,
-                drift_per_year: 0.0,
-                seasonal: 0.15,
-                jump: 0.0,
-                noise: 0.12,
-                manual_bias: 0.05,
-                manual_noise: 0.15,
-            },
-        ),
-    ];
     // Nights: every day at 22:00 UTC, except a maintenance gap in March.
     let nights: Vec<f64> = (1..=365)
         .filter(|d| !(68..=79).contains(d))
@@ -138,7 +123,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }];
     let from = unix_from_doy(YEAR, 1.0);
     let to = unix_from_doy(YEAR + 1, 1.0);
-    let mut noise = Noise(2026);
+    // Each noisy value takes the first deviate of a fresh pair.
+    let mut noise = SplitMix64::new(2026);
     let mut fits = Vec::new();
     let mut plot = BaselinePlot {
         station: "SIM".into(),
@@ -152,14 +138,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }],
         ..BaselinePlot::default()
     };
-    for (id, title, unit, blv_name, c) in &components {
+    for (id, title, unit, blv_name, c) in &COMPONENTS {
         let mut obs: Vec<Observation> = nights
             .iter()
             .map(|&doy| {
                 Observation::at_doy(
                     YEAR,
                     doy,
-                    truth(c, doy) + c.noise * noise.normal(),
+                    truth(c, doy) + c.noise * noise.normal_pair().0,
                     "autodif",
                 )
             })
@@ -172,7 +158,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             obs[i].value += 7.0 * c.noise * sign;
         }
         for doy in manual_days.clone() {
-            let v = truth(c, doy) + c.manual_bias + c.manual_noise * noise.normal();
+            let v = truth(c, doy) + c.manual_bias + c.manual_noise * noise.normal_pair().0;
             obs.push(Observation::at_doy(YEAR, doy, v, "manual"));
         }
         let adopted = fit(&obs, &discontinuities, &config)?;
@@ -190,34 +176,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ));
         fits.push((*blv_name, *unit, adopted));
     }
-    // Instrument health: S0 follows temperature, the collimations stay put.
-    let health = |level: f64, seasonal: f64, sigma: f64, noise: &mut Noise| -> Vec<(f64, f64)> {
-        nights
-            .iter()
-            .map(|&doy| {
-                let v =
-                    level + seasonal * (TAU * (doy - 100.0) / 365.0).sin() + sigma * noise.normal();
-                (unix_from_doy(YEAR, doy), v)
-            })
-            .collect()
-    };
-    plot.health = vec![
-        HealthSeries {
-            id: "s0".into(),
-            label: "S0".into(),
-            points: health(2.4, 1.1, 0.25, &mut noise),
-        },
-        HealthSeries {
-            id: "delta-h".into(),
-            label: "δ·H".into(),
-            points: health(-4.1, 0.0, 0.3, &mut noise),
-        },
-        HealthSeries {
-            id: "eps-z".into(),
-            label: "ε·Z".into(),
-            points: health(6.3, 0.2, 0.35, &mut noise),
-        },
-    ];
+    plot.health = health_series(&nights, &mut noise);
     let svg = plot.to_svg()?;
     match out {
         Some(path) => std::fs::write(&path, svg)?,
@@ -232,4 +191,29 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         eprintln!("{line}");
     }
     Ok(())
+}
+
+/// Instrument health over the nights: S0 follows temperature, the collimations stay put.
+fn health_series(nights: &[f64], noise: &mut SplitMix64) -> Vec<HealthSeries> {
+    let mut series = |id: &str, label: &str, level: f64, seasonal: f64, sigma: f64| {
+        let points = nights
+            .iter()
+            .map(|&doy| {
+                let v = level
+                    + seasonal * (TAU * (doy - 100.0) / 365.0).sin()
+                    + sigma * noise.normal_pair().0;
+                (unix_from_doy(YEAR, doy), v)
+            })
+            .collect();
+        HealthSeries {
+            id: id.into(),
+            label: label.into(),
+            points,
+        }
+    };
+    vec![
+        series("s0", "S0", 2.4, 1.1, 0.25),
+        series("delta-h", "δ·H", -4.1, 0.0, 0.3),
+        series("eps-z", "ε·Z", 6.3, 0.2, 0.35),
+    ]
 }

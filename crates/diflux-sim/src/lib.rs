@@ -41,15 +41,16 @@ use station::iaga_writer::IagaWriter;
 use transport::pty::Pty;
 use world::World;
 
-/// Default directory of `run_standalone`'s links and files.
+/// The default directory of `run_standalone`'s links and files.
 pub const DEFAULT_DIR: &str = "/tmp/diflux-sim";
 
 /// Why the simulator could not start or run.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
-    /// A configuration value is invalid (the message names it).
+    /// The configuration has values the simulator cannot run with (each issue names its
+    /// key).
     #[error("simulator configuration: {0}")]
-    Config(String),
+    Config(#[from] diflux_toml::ConfigError),
     /// An I/O operation failed.
     #[error("{context}: {source}")]
     Io {
@@ -66,7 +67,7 @@ fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> SimError {
     move |source| SimError::Io { context, source }
 }
 
-/// Shared state of the serving tasks.
+/// The state the serving tasks share.
 #[derive(Clone)]
 pub(crate) struct Ctx {
     pub world: Arc<Mutex<World>>,
@@ -106,7 +107,7 @@ pub struct DeviceTable {
 }
 
 impl DeviceTable {
-    /// Where the devices are, as the drivers' configuration takes it.
+    /// Returns where the devices are, as the drivers' configuration takes it.
     pub fn endpoints(&self) -> diflux_protocol::Endpoints {
         diflux_protocol::Endpoints {
             rs485: self.rs485.clone(),
@@ -201,10 +202,7 @@ impl Simulator {
     pub async fn start(config: SimConfig, dir: &Path) -> Result<SimHandle, SimError> {
         config.validate()?;
         std::fs::create_dir_all(dir).map_err(io(format!("creating {}", dir.display())))?;
-        let wall = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_secs_f64())
-            .unwrap_or(0.0);
+        let wall = diflux_model::time::unix_seconds(jiff::Timestamp::now());
         let t_start = config.start_unix_s(wall)?;
         let clock = SimClock::new(t_start, config.clock.speed);
         let world = Arc::new(Mutex::new(World::new(config.clone(), t_start)));
@@ -340,7 +338,7 @@ async fn station_task(ctx: Ctx, mut writer: IagaWriter, truth: Truth) {
         while next <= now {
             let values = ctx.world().variometer_sample(next);
             if let Err(e) = writer.write((next * 1000.0).round() as i64, values) {
-                eprintln!("diflux-sim: writing the variometer file: {e}");
+                tracing::error!("the simulated variometer stops: writing its file failed: {e}");
                 return;
             }
             next += 1.0;
@@ -361,22 +359,23 @@ async fn station_task(ctx: Ctx, mut writer: IagaWriter, truth: Truth) {
 }
 
 impl SimHandle {
-    /// Where each device is.
+    /// Returns where each device is.
     pub fn devices(&self) -> &DeviceTable {
         &self.devices
     }
 
-    /// The fault injection handle.
+    /// Returns the handle that injects faults.
     pub fn faults(&self) -> Faults {
         self.faults.clone()
     }
 
-    /// The truth handle.
+    /// Returns the handle to the simulator's truth.
     pub fn truth(&self) -> Truth {
         self.truth.clone()
     }
 
-    /// The instrument clock (the daemon's clock when it runs with the simulator in-process).
+    /// Returns the instrument clock (the daemon's clock when it runs with the simulator
+    /// in-process).
     pub fn clock(&self) -> SimClock {
         self.clock.clone()
     }
@@ -415,7 +414,9 @@ impl Drop for SimHandle {
     }
 }
 
-/// Runs the simulator until Ctrl-C or SIGTERM, printing the device table: `difluxd sim`.
+/// Runs the simulator until Ctrl-C or SIGTERM, as `difluxd sim` does. The table of where each
+/// device is and the clock speed are printed on standard output for the user; a device that
+/// fails while serving is reported through `tracing`, like every other log record.
 pub async fn run_standalone(config: SimConfig, dir: &Path) -> Result<(), SimError> {
     use tokio::signal::unix::{SignalKind, signal};
     let mut term = signal(SignalKind::terminate()).map_err(io("installing the SIGTERM handler"))?;

@@ -1,11 +1,9 @@
 //! The simulator's endpoints answer exactly as docs/devices.md says, and its physics seen
 //! through the protocols agrees with the model.
 
-mod common;
-
 use std::time::Duration;
 
-use common::{Serial, Tcp, fast_config, start};
+use crate::support::{Serial, Tcp, fast_config, start, variometer_lines};
 use diflux_model::angles::{ARCSEC, DEG};
 use diflux_model::instrument::{Pose, inclinometer_dips, sensor_output};
 use diflux_protocol::DeviceProfiles;
@@ -26,7 +24,7 @@ fn hex(s: &str) -> Vec<u8> {
 }
 
 /// Moves a motor over RTU and waits until it has settled; returns after `in position`.
-async fn move_axis(bus: &Serial, unit: u8, deg: f64) {
+async fn move_axis(bus: &mut Serial, unit: u8, deg: f64) {
     let p = DeviceProfiles::default().motor;
     bus.rtu(unit, &p.write_target(p.angle_to_counts(deg * DEG)))
         .await
@@ -49,7 +47,7 @@ async fn move_axis(bus: &Serial, unit: u8, deg: f64) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn rtu_bytes_match_the_documented_examples() {
     let (_dir, h) = start("rtu-bytes", fast_config()).await;
-    let bus = Serial::open(&h.devices().rs485).unwrap();
+    let mut bus = Serial::open(&h.devices().rs485).unwrap();
     // docs/devices.md, encoder: counts per revolution.
     let r = Request::ReadInput {
         address: 3,
@@ -176,16 +174,16 @@ async fn fluxgate_encoders_and_inclinometer_agree_with_the_model() {
     cfg.field.diurnal_amplitude_nt = [0.0; 3];
     let (_dir, h) = start("physics", cfg).await;
     let d = h.devices();
-    let bus = Serial::open(&d.rs485).unwrap();
-    let flux = Serial::open(&d.fluxgate).unwrap();
-    let tilt = Serial::open(&d.inclinometer).unwrap();
+    let mut bus = Serial::open(&d.rs485).unwrap();
+    let mut flux = Serial::open(&d.fluxgate).unwrap();
+    let mut tilt = Serial::open(&d.inclinometer).unwrap();
     let profiles = DeviceProfiles::default();
     let truth = h.truth();
     // Near the D1 position: sensor horizontal, magnetic east.
     let phi_true = (-5.0 + 90.0) * DEG;
     let enc_deg = (phi_true - truth.azimuth_zero()) / DEG;
-    move_axis(&bus, 1, enc_deg.rem_euclid(360.0)).await;
-    move_axis(&bus, 2, 0.0).await;
+    move_axis(&mut bus, 1, enc_deg.rem_euclid(360.0)).await;
+    move_axis(&mut bus, 2, 0.0).await;
     let enc = &profiles.encoder;
     let az = enc
         .decode_position(&bus.regs(11, &enc.read_position()).await)
@@ -240,15 +238,15 @@ async fn fluxgate_encoders_and_inclinometer_agree_with_the_model() {
 async fn mark_signal_peaks_on_the_mark_azimuth() {
     let (_dir, h) = start("mark", fast_config()).await;
     let d = h.devices();
-    let bus = Serial::open(&d.rs485).unwrap();
-    let det = Serial::open(&d.mark).unwrap();
+    let mut bus = Serial::open(&d.rs485).unwrap();
+    let mut det = Serial::open(&d.mark).unwrap();
     let p = DeviceProfiles::default().mark;
     let zero = h.truth().azimuth_zero() / DEG;
     let mark = h.truth().mark_azimuth() / DEG;
     let mut best = (0u16, 0.0);
     for k in -4..=4 {
         let off = f64::from(k) * 30.0 / 3600.0;
-        move_axis(&bus, 1, (mark - zero + off).rem_euclid(360.0)).await;
+        move_axis(&mut bus, 1, (mark - zero + off).rem_euclid(360.0)).await;
         let r =
             MarkReading::parse(&det.query(&mark::encode_query(), S).await.unwrap(), &p).unwrap();
         if r.level > best.0 {
@@ -262,7 +260,7 @@ async fn mark_signal_peaks_on_the_mark_azimuth() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn scalar_stream_lines_parse_and_carry_the_pier_difference() {
     let (_dir, h) = start("scalar", fast_config()).await;
-    let s = Serial::open(&h.devices().scalar).unwrap();
+    let mut s = Serial::open(&h.devices().scalar).unwrap();
     let p = DeviceProfiles::default().scalar;
     // The first line may be partial (opened mid-line); take the next complete ones.
     let _ = s.read_line(S).await;
@@ -285,33 +283,14 @@ async fn scalar_stream_lines_parse_and_carry_the_pier_difference() {
     }
 }
 
-/// The day file at `path` once it holds at least `lines` lines (the simulator backfills it
-/// from midnight when it starts, which takes longer on a loaded machine).
-async fn day_file_with(path: &std::path::Path, lines: usize) -> String {
-    let deadline = std::time::Instant::now() + Duration::from_secs(60);
-    loop {
-        let text = std::fs::read_to_string(path).unwrap_or_default();
-        if text.lines().count() >= lines {
-            return text;
-        }
-        assert!(
-            std::time::Instant::now() < deadline,
-            "{} has {} lines after 60 s, expected {lines}",
-            path.display(),
-            text.lines().count()
-        );
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn iaga_files_are_well_formed_and_match_the_truth() {
     let mut cfg = fast_config();
     cfg.clock.speed = 200.0;
     let (_dir, h) = start("iaga", cfg).await;
     let path = h.devices().variometer_dir.join("sim20261212vsec.sec");
-    let text = day_file_with(&path, 15 + 8 * 3600 + 31).await;
-    let lines: Vec<&str> = text.split_inclusive("\r\n").collect();
+    let lines = variometer_lines(&path, 15 + 8 * 3600 + 31).await;
+    let lines: Vec<&str> = lines.iter().map(String::as_str).collect();
     assert!(
         lines.iter().all(|l| l.len() == 72 && l.ends_with("\r\n")),
         "every line 70 + CR LF"
@@ -349,11 +328,11 @@ async fn a_full_observation_takes_instrument_minutes_in_real_seconds() {
     let mut cfg = fast_config();
     cfg.clock.speed = 200.0;
     let (_dir, h) = start("timing", cfg).await;
-    let bus = Serial::open(&h.devices().rs485).unwrap();
+    let mut bus = Serial::open(&h.devices().rs485).unwrap();
     let t0 = h.clock().now_s();
     for (az, el) in [(85.0, 0.0), (265.0, 0.0), (265.0, 180.0), (85.0, 180.0)] {
-        move_axis(&bus, 1, az).await;
-        move_axis(&bus, 2, el).await;
+        move_axis(&mut bus, 1, az).await;
+        move_axis(&mut bus, 2, el).await;
     }
     let sim = h.clock().now_s() - t0;
     // Moves of 180° at 10°/s take > 19 s each on the instrument clock.
@@ -396,13 +375,17 @@ async fn a_restart_on_the_same_day_keeps_the_file_monotonic() {
     cfg.clock.speed = 200.0;
     let (dir, h) = start("restart", cfg.clone()).await;
     let path = h.devices().variometer_dir.join("sim20261212vsec.sec");
-    let before = day_file_with(&path, 15 + 8 * 3600).await.lines().count();
+    let before = variometer_lines(&path, 15 + 8 * 3600).await.len();
     h.shutdown();
     let h = diflux_sim::Simulator::start(cfg, dir.path()).await.unwrap();
-    // The restarted simulator appends from where the file ends: wait for lines beyond it.
-    let text = day_file_with(&path, before + 10).await;
-    assert_eq!(text.matches(" Format ").count(), 1, "one header");
-    let times: Vec<&str> = text.lines().skip(15).map(|l| &l[..23]).collect();
+    // The restarted simulator appends the seconds after the last one the file holds.
+    let lines = variometer_lines(&path, before + 30).await;
+    assert_eq!(
+        lines.iter().filter(|l| l.contains(" Format ")).count(),
+        1,
+        "one header"
+    );
+    let times: Vec<&str> = lines[15..].iter().map(|l| &l[..23]).collect();
     assert!(
         times.windows(2).all(|w| w[0] < w[1]),
         "seconds strictly increasing"
