@@ -872,8 +872,8 @@ fn boundary_dates_and_the_database_as_output_are_answered_rightly() {
     let _ = std::fs::remove_file(&link);
     std::os::unix::fs::symlink(&copy, &link).unwrap();
     let before = std::fs::read(&copy).unwrap();
-    for out in [&copy, &link, &dir.join("copy.sqlite-wal")] {
-        let e = failure(&difluxd(
+    let january_to = |out: &Path| {
+        difluxd(
             &[
                 "export",
                 "--db",
@@ -888,7 +888,10 @@ fn boundary_dates_and_the_database_as_output_are_answered_rightly() {
                 s(out),
             ],
             None,
-        ));
+        )
+    };
+    for out in [&copy, &link, &dir.join("copy.sqlite-wal")] {
+        let e = failure(&january_to(out));
         assert!(e.contains("is the database"), "{}: {e}", out.display());
     }
     assert!(
@@ -897,22 +900,7 @@ fn boundary_dates_and_the_database_as_output_are_answered_rightly() {
     );
     // Another path gets the export, and no temporary file is left beside it.
     let out = dir.join("january.csv");
-    success(&difluxd(
-        &[
-            "export",
-            "--db",
-            s(&copy),
-            "--format",
-            "csv",
-            "--from",
-            "2026-01-01",
-            "--to",
-            "2026-01-31",
-            "--out",
-            s(&out),
-        ],
-        None,
-    ));
+    success(&january_to(&out));
     assert!(std::fs::read_to_string(&out).unwrap().lines().count() > 31);
     let leftovers: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()

@@ -34,7 +34,7 @@ fn observe_into_a_pipe_closed_after_three_lines_still_parks_and_stores() {
     let db = dir.join("observe.sqlite");
     let mut child = spawn_piped(
         &dir,
-        &["observe", "--simulate", "--speed", "50", "--db", s(&db)],
+        &["observe", "--simulate", "--speed", "20", "--db", s(&db)],
     );
     // As `| head -3` does: read three lines, then close the pipe. Standard error goes too,
     // as with `2>&1 | head -3`.
@@ -47,8 +47,10 @@ fn observe_into_a_pipe_closed_after_three_lines_still_parks_and_stores() {
     drop(out);
     drop(child.stderr.take());
     let status = exit_within(&mut child, Duration::from_secs(180), "observe");
-    assert_eq!(status.code(), Some(0), "{status:?}");
-    assert_eq!(statuses(&db), [Status::Complete]);
+    // Standard error is gone too: the stored observation says why, should it have failed.
+    let stored = observations(&db);
+    assert_eq!(status.code(), Some(0), "{status:?}: {stored:?}");
+    assert_eq!(statuses(&db), [Status::Complete], "{stored:?}");
 }
 
 #[test]

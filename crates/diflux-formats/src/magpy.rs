@@ -474,8 +474,11 @@ pub enum ImportError {
         reason: String,
     },
     /// The variometer cannot give a value.
-    #[error("variometer at line {line}: {source}")]
+    #[error("{}: variometer: {source}", place(*.reading, *.line))]
     Variometer {
+        /// The reading whose time needed it, its position in `Positions:` counted from 1
+        /// (none for a `PPM:` line).
+        reading: Option<usize>,
         /// DI file line whose time needed it.
         line: usize,
         /// Why.
@@ -758,6 +761,7 @@ fn prepare(
         let values = vario
             .vector_at(p.time)
             .map_err(|source| ImportError::Variometer {
+                reading: Some(k + 1),
                 line: p.line,
                 source,
             })?;
@@ -953,14 +957,20 @@ fn scalar_first(
     vario: &mut dyn VariometerSource,
     scalar: ScalarSource,
 ) -> Result<(Vec<f64>, Vec<[f64; 3]>), ImportError> {
-    let vario_err = |line: usize| move |source| ImportError::Variometer { line, source };
+    let vario_err = |reading: Option<usize>, line: usize| {
+        move |source| ImportError::Variometer {
+            reading,
+            line,
+            source,
+        }
+    };
     let mut f = vec![0.0; prepared.len()];
     let mut ppm_var = Vec::new();
     if scalar == ScalarSource::Variometer {
         for (k, r) in prepared.iter().enumerate() {
             f[k] = vario
                 .scalar_at(r.time)
-                .map_err(vario_err(r.line))?
+                .map_err(vario_err(Some(r.number), r.line))?
                 .ok_or(ImportError::NoScalar)?;
         }
         return Ok((f, ppm_var));
@@ -969,7 +979,12 @@ fn scalar_first(
         return Err(ImportError::NoScalar);
     }
     for p in &di.ppm {
-        ppm_var.push(vario.vector_at(p.time).map_err(vario_err(p.line))?.vector);
+        ppm_var.push(
+            vario
+                .vector_at(p.time)
+                .map_err(vario_err(None, p.line))?
+                .vector,
+        );
     }
     let mean = di.ppm.iter().map(|p| p.f_nt).sum::<f64>() / di.ppm.len() as f64;
     f.fill(mean);

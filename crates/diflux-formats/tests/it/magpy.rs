@@ -381,6 +381,12 @@ fn import_errors_name_the_problem() {
     let e = import_err(&g);
     assert!(matches!(e, ImportError::Variometer { line: 15, .. }), "{e}");
     assert!(e.to_string().contains("no variometer file"), "{e}");
+    // The reading is named by its number as well as its line: line 15 is reading 1.
+    assert!(
+        e.to_string()
+            .starts_with("reading 1 (line 15): variometer: "),
+        "{e}"
+    );
     // Columns that name no orientation when asked to go by the names: X, Y, Z is XYZ, fine;
     // so check the refusal of a set whose reading does not fit.
     let g = good().replace("129.2762  300  3.1", "129.2762  300  60.1");
