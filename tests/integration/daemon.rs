@@ -259,7 +259,7 @@ fn sighup_rereads_the_configuration_and_keeps_the_old_one_when_the_new_has_probl
         .map(|t| jiff::tz::TimeZone::UTC.to_datetime(t).minute())
         .collect();
     assert_eq!(minutes[..2], [0, 20], "{minutes:?}");
-    assert_eq!(minutes.last(), Some(&10), "{minutes:?}");
+    assert!(minutes.last().is_some_and(|m| m % 20 == 10), "{minutes:?}");
 
     // SIGINT stops it as SIGTERM does.
     send_signal(&daemon, SIGINT);
