@@ -2,7 +2,9 @@
 
 mod commands;
 mod logging;
+mod output;
 mod settings;
+mod signals;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -63,7 +65,8 @@ enum Command {
         #[arg(long, default_value_t = 20.0)]
         speed: f64,
     },
-    /// Run the station daemon: scheduled observations until SIGTERM.
+    /// Run the station daemon: scheduled observations until SIGTERM or SIGINT; SIGHUP has it
+    /// read its configuration again between observations.
     Run {
         /// Configuration file.
         #[arg(long)]
@@ -183,10 +186,10 @@ fn main() -> ExitCode {
         Command::Report(args) => commands::report::run(&args),
         Command::ImportMagpy(args) => commands::import_magpy::run(&args),
     };
-    match result {
+    match result.and_then(|()| output::finished()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("difluxd: {}", diflux_station::describe(e.as_ref()));
+            output::errln!("difluxd: {}", diflux_station::describe(e.as_ref()));
             ExitCode::FAILURE
         }
     }

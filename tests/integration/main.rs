@@ -8,5 +8,6 @@ mod logging;
 mod magpy_peer;
 mod messages;
 mod paper;
+mod process;
 mod reduce;
 mod storage;
