@@ -25,7 +25,7 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use diflux_model::random::SplitMix64;
-use diflux_store::{Status, Store};
+use diflux_store::{Attempt, ObservationSummary, Status, Store};
 use jiff::{SignedDuration, Timestamp};
 
 /// The soak run's options.
@@ -95,19 +95,24 @@ fn main() {
     let dir = options.dir.clone().unwrap_or_else(|| {
         Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("soak-{}", std::process::id()))
     });
+    // The station's files (configuration, database, simulator) in a directory of their own,
+    // which can be a private file system to fill; the logs and the table beside it.
+    let station = dir.join("station");
     let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("creating the station directory");
-    let tmpfs = mount_tmpfs(&dir);
+    std::fs::create_dir_all(&station).expect("creating the station directory");
+    let tmpfs = mount_tmpfs(&station);
     let started = Instant::now();
     let first = FIRST_NIGHT.parse::<Timestamp>().unwrap();
     let end = first + SignedDuration::from_mins(SLOT_MIN * i64::from(options.nights));
-    let counts = soak(&options, &dir, first, end, tmpfs);
+    let counts = soak(&options, &dir, &station, first, end, tmpfs);
     let real = started.elapsed();
-    let table = report(&options, &dir, first, end, &counts, real, tmpfs);
+    let table = report(&options, &dir, &station, first, end, &counts, real, tmpfs);
     println!("{table}");
+    let _ = std::fs::write(dir.join("table.md"), &table);
     if tmpfs {
-        let _ = Command::new("umount").arg(&dir).status();
+        let _ = Command::new("umount").arg(&station).status();
     }
+    println!("logs and table in {}", dir.display());
 }
 
 /// Mounts a private tmpfs on the station's directory so that a full disk can be made
@@ -129,15 +134,22 @@ fn mount_tmpfs(dir: &Path) -> bool {
 }
 
 /// Runs the daemon from `first` to `end` in instrument time, injecting faults.
-fn soak(options: &Options, dir: &Path, first: Timestamp, end: Timestamp, tmpfs: bool) -> Counts {
+fn soak(
+    options: &Options,
+    dir: &Path,
+    station: &Path,
+    first: Timestamp,
+    end: Timestamp,
+    tmpfs: bool,
+) -> Counts {
     let mut rng = SplitMix64::new(options.seed);
     let mut counts = Counts::default();
     let mut at = first - SignedDuration::from_mins(4);
     let mut segment = 0u32;
     while at < end {
-        write_config(dir, options, at);
+        write_config(station, options, at);
         let log = dir.join(format!("daemon-{segment:04}.log"));
-        let mut daemon = start_daemon(dir, options.speed, &log);
+        let mut daemon = start_daemon(station, options.speed, &log);
         let t0 = Instant::now();
         let instrument_now = |t0: Instant| {
             at + SignedDuration::try_from(t0.elapsed().mul_f64(options.speed)).unwrap()
@@ -171,11 +183,11 @@ fn soak(options: &Options, dir: &Path, first: Timestamp, end: Timestamp, tmpfs: 
             match injection {
                 Injection::Lock => {
                     counts.locks += 1;
-                    lock_database(dir, rng.range(2.0, 20.0));
+                    lock_database(station, rng.range(2.0, 20.0));
                 }
                 Injection::DiskFull => {
                     counts.disk_fulls += 1;
-                    fill_disk(dir, rng.range(2.0, 20.0));
+                    fill_disk(station, rng.range(2.0, 20.0));
                 }
                 Injection::Process => match rng.next_u64() % 3 {
                     0 => {
@@ -367,8 +379,11 @@ fn fill_disk(dir: &Path, seconds: f64) {
     let filler = dir.join("filler");
     std::thread::spawn(move || {
         if let Ok(mut f) = std::fs::File::create(&filler) {
-            let block = vec![0u8; 1 << 20];
-            while f.write_all(&block).is_ok() {}
+            // Smaller and smaller blocks, so that not even a page is left.
+            for size in [1 << 20, 1 << 12, 1] {
+                let block = vec![0u8; size];
+                while f.write_all(&block).is_ok() {}
+            }
             let _ = f.sync_all();
         }
         std::thread::sleep(Duration::from_secs_f64(seconds));
@@ -376,45 +391,49 @@ fn fill_disk(dir: &Path, seconds: f64) {
     });
 }
 
-/// Reads the database and the logs and writes the table.
-fn report(
-    options: &Options,
-    dir: &Path,
-    first: Timestamp,
-    end: Timestamp,
-    counts: &Counts,
-    real: Duration,
-    tmpfs: bool,
-) -> String {
-    let db = dir.join("difluxd-sim.sqlite");
+/// What the soak's database holds at the end.
+struct Stored {
+    observations: Vec<ObservationSummary>,
+    attempts: Vec<Attempt>,
+    integrity: String,
+}
+
+/// Reads the soak's observations and attempts between `first` and `end` (with a margin), and
+/// SQLite's verdict on the file.
+fn read_stored(db: &Path, first: Timestamp, end: Timestamp) -> Stored {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .unwrap();
-    let (observations, attempts, integrity) = runtime.block_on(async {
-        let store = Store::open_read_only(&db)
+    runtime.block_on(async {
+        let store = Store::open_read_only(db)
             .await
             .expect("the soak's database opens");
         let from = first - SignedDuration::from_hours(1);
         let to = end + SignedDuration::from_hours(48);
-        let observations = store.observations_between(from, to).await.unwrap();
-        let attempts = store.attempts_between(from, to).await.unwrap();
-        let integrity = store
-            .integrity_check()
-            .await
-            .unwrap_or_else(|e| e.to_string());
-        (observations, attempts, integrity)
-    });
-    let measured = measured_ids(dir);
-    let complete: BTreeSet<i64> = observations
-        .iter()
-        .filter(|o| o.status == Status::Complete)
-        .map(|o| o.id)
-        .collect();
-    let lost: Vec<i64> = measured.difference(&complete).copied().collect();
+        Stored {
+            observations: store.observations_between(from, to).await.unwrap(),
+            attempts: store.attempts_between(from, to).await.unwrap(),
+            integrity: store
+                .integrity_check()
+                .await
+                .unwrap_or_else(|e| e.to_string()),
+        }
+    })
+}
+
+/// The observations counted by status and by reason, and the attempts that began no
+/// observation by outcome, stage and reason.
+struct Tally {
+    by_status: BTreeMap<String, usize>,
+    reasons: BTreeMap<String, usize>,
+    outcomes: BTreeMap<String, usize>,
+}
+
+fn tally(observations: &[ObservationSummary], attempts: &[Attempt]) -> Tally {
     let mut by_status: BTreeMap<String, usize> = BTreeMap::new();
     let mut reasons: BTreeMap<String, usize> = BTreeMap::new();
-    for o in &observations {
+    for o in observations {
         *by_status
             .entry(format!("{:?}", o.status).to_lowercase())
             .or_default() += 1;
@@ -433,6 +452,40 @@ fn report(
             ))
             .or_default() += 1;
     }
+    Tally {
+        by_status,
+        reasons,
+        outcomes,
+    }
+}
+
+/// Reads the database and the logs and writes the table.
+#[allow(clippy::too_many_arguments)]
+fn report(
+    options: &Options,
+    dir: &Path,
+    station: &Path,
+    first: Timestamp,
+    end: Timestamp,
+    counts: &Counts,
+    real: Duration,
+    tmpfs: bool,
+) -> String {
+    let stored = read_stored(&station.join("difluxd-sim.sqlite"), first, end);
+    let (observations, attempts, integrity) =
+        (&stored.observations, &stored.attempts, &stored.integrity);
+    let measured = measured_ids(dir);
+    let complete: BTreeSet<i64> = observations
+        .iter()
+        .filter(|o| o.status == Status::Complete)
+        .map(|o| o.id)
+        .collect();
+    let lost: Vec<i64> = measured.difference(&complete).copied().collect();
+    let Tally {
+        by_status,
+        reasons,
+        outcomes,
+    } = tally(observations, attempts);
     let served: BTreeSet<Timestamp> = observations.iter().filter_map(|o| o.scheduled_at).collect();
     let mut t = String::new();
     let _ = writeln!(
@@ -518,7 +571,7 @@ fn report(
             counts.unexpected_exits
         ),
     );
-    row(&mut t, "integrity_check", integrity);
+    row(&mut t, "integrity_check", integrity.clone());
     row(
         &mut t,
         "RSS at the end / largest",

@@ -235,35 +235,34 @@ fn parse_data_line(line: &str) -> Result<Sample, String> {
     Ok(Sample { time, values })
 }
 
-/// Parses the text of a file; `file` names it in errors.
-pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
-    let err = |line: usize, reason: String| ParseError {
-        file: file.to_string(),
-        line,
-        reason,
-    };
-    let ends_with_newline = text.ends_with('\n');
-    let lines: Vec<&str> = text.lines().collect();
+/// The header of a file as read up to its column header line.
+struct HeaderPart {
+    header: Header,
+    /// The line of each mandatory label.
+    seen: [Option<usize>; 12],
+    /// The column names and their elements' letters.
+    columns: Option<([String; 4], [char; 4])>,
+    /// The number of lines read, the column header line included.
+    lines_read: usize,
+}
+
+/// Reads the header lines up to the column header line.
+fn read_header(lines: &[&str]) -> Result<HeaderPart, (usize, String)> {
     let mut header = Header::default();
-    // The line of each mandatory label, once seen.
     let mut seen = [None::<usize>; 12];
     let mut columns: Option<([String; 4], [char; 4])> = None;
-    let mut samples: Vec<Sample> = Vec::new();
-    let mut truncated = None;
     let mut k = 0;
-
-    // Header up to the column header line.
     while k < lines.len() {
         let line = lines[k].trim_end_matches('\r');
         let n = k + 1;
         k += 1;
         if line.trim().is_empty() {
-            return Err(err(n, "empty line in the header".into()));
+            return Err((n, "empty line in the header".into()));
         }
         if line.starts_with("DATE") {
             let tokens: Vec<&str> = line.trim_end_matches('|').split_whitespace().collect();
             if tokens.len() != 7 || tokens[1] != "TIME" || tokens[2] != "DOY" {
-                return Err(err(
+                return Err((
                     n,
                     format!(
                         "column header must be DATE TIME DOY and four column names, found {}",
@@ -279,7 +278,7 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
             break;
         }
         if line.chars().count() > LINE_WIDTH {
-            return Err(err(
+            return Err((
                 n,
                 format!(
                     "header line is {} characters long (at most {LINE_WIDTH})",
@@ -288,7 +287,7 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
             ));
         }
         if !line.starts_with(' ') {
-            return Err(err(
+            return Err((
                 n,
                 format!("header lines start with a space: \"{}\"", line.trim_end()),
             ));
@@ -305,7 +304,7 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
         {
             Some(idx) => {
                 if seen[idx].is_some() {
-                    return Err(err(n, format!("header line \"{label}\" appears twice")));
+                    return Err((n, format!("header line \"{label}\" appears twice")));
                 }
                 seen[idx] = Some(n);
                 header.mandatory[idx] = value;
@@ -313,15 +312,29 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
             None => header.other.push((label, value)),
         }
     }
-    let column_line = k;
-    let Some((names, elements)) = columns else {
-        return Err(err(
-            lines.len(),
+    Ok(HeaderPart {
+        header,
+        seen,
+        columns,
+        lines_read: k,
+    })
+}
+
+/// Checks the header against the format: the column header, every mandatory label, the
+/// format's name and the columns against `Reported`; gives the columns.
+fn check_header(
+    part: &HeaderPart,
+    lines: usize,
+) -> Result<([String; 4], [char; 4]), (usize, String)> {
+    let (header, seen, column_line) = (&part.header, &part.seen, part.lines_read);
+    let Some((names, elements)) = part.columns.clone() else {
+        return Err((
+            lines,
             "no column header line (DATE TIME DOY ...) before the end of the file".into(),
         ));
     };
     if let Some(idx) = seen.iter().position(Option::is_none) {
-        return Err(err(
+        return Err((
             column_line,
             format!(
                 "mandatory header line \"{}\" is missing",
@@ -333,7 +346,7 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
         .to_ascii_uppercase()
         .starts_with("IAGA-2002")
     {
-        return Err(err(
+        return Err((
             seen[0].unwrap_or(column_line),
             format!("Format is {}, not IAGA-2002", quoted(&header.mandatory[0])),
         ));
@@ -341,7 +354,7 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
     let reported = header.reported().to_ascii_uppercase();
     let column_elements: String = elements.iter().collect();
     if reported.len() == 4 && reported != column_elements {
-        return Err(err(
+        return Err((
             column_line,
             format!(
                 "columns {} do not match Reported \"{}\"",
@@ -350,7 +363,18 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
             ),
         ));
     }
+    Ok((names, elements))
+}
 
+/// Reads the data lines after the header (from line index `k`): samples in time order, and a
+/// last line still being written, if any.
+fn read_data(
+    lines: &[&str],
+    mut k: usize,
+    ends_with_newline: bool,
+) -> Result<(Vec<Sample>, Option<Truncated>), (usize, String)> {
+    let mut samples: Vec<Sample> = Vec::new();
+    let mut truncated = None;
     while k < lines.len() {
         let raw = lines[k];
         let line = raw.trim_end_matches('\r');
@@ -361,7 +385,7 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
             if last {
                 continue;
             }
-            return Err(err(n, "empty line among the data lines".into()));
+            return Err((n, "empty line among the data lines".into()));
         }
         let parsed = if line.chars().count() > LINE_WIDTH {
             Err(format!(
@@ -376,7 +400,7 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
                 if let Some(prev) = samples.last()
                     && sample.time <= prev.time
                 {
-                    return Err(err(
+                    return Err((
                         n,
                         format!(
                             "time {} is not after the previous line's {}",
@@ -393,11 +417,26 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
                     text: line.to_string(),
                 });
             }
-            Err(reason) => return Err(err(n, reason)),
+            Err(reason) => return Err((n, reason)),
         }
     }
+    Ok((samples, truncated))
+}
+
+/// Parses the text of a file; `file` names it in errors.
+pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
+    let err = |(line, reason): (usize, String)| ParseError {
+        file: file.to_string(),
+        line,
+        reason,
+    };
+    let lines: Vec<&str> = text.lines().collect();
+    let part = read_header(&lines).map_err(err)?;
+    let (names, elements) = check_header(&part, lines.len()).map_err(err)?;
+    let (samples, truncated) =
+        read_data(&lines, part.lines_read, text.ends_with('\n')).map_err(err)?;
     Ok(IagaFile {
-        header,
+        header: part.header,
         columns: names,
         elements,
         samples,

@@ -131,8 +131,9 @@ fn number(s: &str, what: &str) -> Result<f64, String> {
     }
 }
 
-#[derive(PartialEq)]
+#[derive(PartialEq, Default)]
 enum Section {
+    #[default]
     Header,
     Mark,
     Positions,
@@ -140,192 +141,232 @@ enum Section {
     Result,
 }
 
+/// The sections of a DI file as they are read, line by line; a line's problem is its
+/// reason, and the caller adds the line.
+#[derive(Default)]
+struct Sections {
+    header: Vec<(String, String)>,
+    mark: Option<[f64; 8]>,
+    mark_line: usize,
+    positions: Vec<DiReading>,
+    ppm: Vec<PpmReading>,
+    result: Vec<String>,
+    section: Section,
+    seen: [bool; 4],
+}
+
+impl Sections {
+    /// Reads line `n` (its line end removed).
+    fn read_line(&mut self, n: usize, line: &str) -> Result<(), String> {
+        let trimmed = line.trim();
+        if self.starts_section(trimmed)? {
+            return Ok(());
+        }
+        if trimmed.is_empty() && self.section != Section::Result {
+            return Ok(());
+        }
+        match self.section {
+            Section::Header => self.header_line(trimmed),
+            Section::Mark => self.mark_readings(n, trimmed),
+            Section::Positions => {
+                self.positions.push(position_reading(n, trimmed)?);
+                Ok(())
+            }
+            Section::Ppm => {
+                self.ppm.push(ppm_reading(n, trimmed)?);
+                Ok(())
+            }
+            Section::Result => {
+                self.result.push(line.to_string());
+                Ok(())
+            }
+        }
+    }
+
+    /// Moves on to the section a heading line names, if it is one; the sections come in
+    /// their order, once each.
+    fn starts_section(&mut self, trimmed: &str) -> Result<bool, String> {
+        let (next, idx, prev) = match trimmed {
+            "Miren:" => (Section::Mark, 0, Section::Header),
+            "Positions:" => (Section::Positions, 1, Section::Mark),
+            "PPM:" => (Section::Ppm, 2, Section::Positions),
+            "Result:" => (Section::Result, 3, Section::Ppm),
+            _ => return Ok(false),
+        };
+        if self.seen[idx] || self.section != prev {
+            return Err(format!(
+                "\"{trimmed}\" out of place: sections are Miren:, Positions:, PPM:, Result: in this order, once each"
+            ));
+        }
+        self.seen[idx] = true;
+        self.section = next;
+        Ok(true)
+    }
+
+    fn header_line(&mut self, trimmed: &str) -> Result<(), String> {
+        let Some(body) = trimmed.strip_prefix('#') else {
+            return Err(format!(
+                "expected a \"#\" header line or \"Miren:\", found {}",
+                quoted(trimmed)
+            ));
+        };
+        let body = body.trim();
+        if let Some((key, value)) = body.split_once(':') {
+            self.header
+                .push((key.trim().to_string(), value.trim().to_string()));
+        } else if !body.is_empty() {
+            self.header.push((body.to_string(), String::new()));
+        }
+        Ok(())
+    }
+
+    fn mark_readings(&mut self, n: usize, trimmed: &str) -> Result<(), String> {
+        if self.mark.is_some() {
+            return Err("Miren: has one line of eight mark readings".into());
+        }
+        let values: Vec<&str> = trimmed.split_whitespace().collect();
+        if values.len() != 8 {
+            return Err(format!(
+                "Miren: needs eight mark readings (two per face, before and after), found {}",
+                values.len()
+            ));
+        }
+        let mut m = [0.0; 8];
+        for (j, v) in values.iter().enumerate() {
+            m[j] = number(v, &format!("mark reading {}", j + 1))?;
+        }
+        self.mark = Some(m);
+        self.mark_line = n;
+        Ok(())
+    }
+
+    fn header_value(&self, key: &str) -> Option<String> {
+        self.header
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.clone())
+    }
+
+    /// Checks that the file was whole (`lines` long) and gives its contents; a problem of
+    /// the file as a whole is at line 0.
+    fn finish(self, lines: usize) -> Result<MagpyDi, (usize, String)> {
+        let missing = ["Miren:", "Positions:", "PPM:", "Result:"];
+        if let Some(idx) = self.seen.iter().position(|s| !s) {
+            // PPM: and Result: close the file; a file without them is cut short.
+            return Err((lines, format!("section \"{}\" is missing", missing[idx])));
+        }
+        let unit = match self.header_value("Abs-TheoUnit").as_deref() {
+            Some("deg") => AngleUnit::Deg,
+            Some("gon") => AngleUnit::Gon,
+            Some(other) => {
+                return Err((
+                    0,
+                    format!(
+                        "Abs-TheoUnit {} is neither \"deg\" nor \"gon\"",
+                        quoted(other)
+                    ),
+                ));
+            }
+            None => {
+                return Err((
+                    0,
+                    "no \"# Abs-TheoUnit:\" line: the angle unit is not known".into(),
+                ));
+            }
+        };
+        let azimuth_mark = match self.header_value("Abs-AzimuthMark") {
+            Some(v) => number(&v, "Abs-AzimuthMark").map_err(|e| (0, e))?,
+            None => {
+                return Err((
+                    0,
+                    "no \"# Abs-AzimuthMark:\" line: the mark's azimuth is needed".into(),
+                ));
+            }
+        };
+        let delta_f_nt = self
+            .header_value("Abs-DeltaF")
+            .and_then(|v| v.parse::<f64>().ok());
+        let mark = self.mark.ok_or_else(|| {
+            (
+                self.mark_line.max(1),
+                "Miren: has no mark readings".to_string(),
+            )
+        })?;
+        if self.positions.len() < 16 || self.positions.len() > 17 {
+            return Err((
+                self.positions.last().map(|p| p.line).unwrap_or(0),
+                format!(
+                    "{} readings: a set has eight D and eight I readings and optionally a scale-value reading",
+                    self.positions.len()
+                ),
+            ));
+        }
+        Ok(MagpyDi {
+            header: self.header,
+            unit,
+            azimuth_mark,
+            delta_f_nt,
+            mark,
+            positions: self.positions,
+            ppm: self.ppm,
+            result: self.result,
+        })
+    }
+}
+
+/// Reads a line of `Positions:`: time, horizontal and vertical angle, residual.
+fn position_reading(n: usize, trimmed: &str) -> Result<DiReading, String> {
+    let t: Vec<&str> = trimmed.split_whitespace().collect();
+    if t.len() != 4 {
+        return Err(format!(
+            "a reading is: time horizontal vertical residual; found {} fields",
+            t.len()
+        ));
+    }
+    Ok(DiReading {
+        line: n,
+        time: parse_time(t[0])?,
+        horizontal: number(t[1], "horizontal angle")?,
+        vertical: number(t[2], "vertical angle")?,
+        residual: number(t[3], "residual")?,
+    })
+}
+
+/// Reads a line of `PPM:`: time and F.
+fn ppm_reading(n: usize, trimmed: &str) -> Result<PpmReading, String> {
+    let t: Vec<&str> = trimmed.split_whitespace().collect();
+    if t.len() != 2 {
+        return Err(format!(
+            "an F reading is: time value; found {} fields",
+            t.len()
+        ));
+    }
+    let f = number(t[1], "F")?;
+    if !(10_000.0..=100_000.0).contains(&f) {
+        return Err(format!("F {f} nT is outside 10000-100000 nT"));
+    }
+    Ok(PpmReading {
+        line: n,
+        time: parse_time(t[0])?,
+        f_nt: f,
+    })
+}
+
 /// Parses the text of a DI file; `file` names it in errors.
 pub fn parse(text: &str, file: &str) -> Result<MagpyDi, ParseError> {
-    let err = |line: usize, reason: String| ParseError {
+    let err = |(line, reason): (usize, String)| ParseError {
         file: file.to_string(),
         line,
         reason,
     };
-    let mut header = Vec::new();
-    let mut mark: Option<[f64; 8]> = None;
-    let mut mark_line = 0;
-    let mut positions = Vec::new();
-    let mut ppm = Vec::new();
-    let mut result = Vec::new();
-    let mut section = Section::Header;
-    let mut seen = [false; 4];
+    let mut sections = Sections::default();
     for (k, raw) in text.lines().enumerate() {
-        let n = k + 1;
         let line = raw.trim_end_matches('\r');
-        let trimmed = line.trim();
-        match trimmed {
-            "Miren:" | "Positions:" | "PPM:" | "Result:" => {
-                let (next, idx, prev) = match trimmed {
-                    "Miren:" => (Section::Mark, 0, Section::Header),
-                    "Positions:" => (Section::Positions, 1, Section::Mark),
-                    "PPM:" => (Section::Ppm, 2, Section::Positions),
-                    _ => (Section::Result, 3, Section::Ppm),
-                };
-                if seen[idx] || section != prev {
-                    return Err(err(
-                        n,
-                        format!(
-                            "\"{trimmed}\" out of place: sections are Miren:, Positions:, PPM:, Result: in this order, once each"
-                        ),
-                    ));
-                }
-                seen[idx] = true;
-                section = next;
-                continue;
-            }
-            _ => {}
-        }
-        if trimmed.is_empty() && section != Section::Result {
-            continue;
-        }
-        match section {
-            Section::Header => {
-                let Some(body) = trimmed.strip_prefix('#') else {
-                    return Err(err(
-                        n,
-                        format!(
-                            "expected a \"#\" header line or \"Miren:\", found {}",
-                            quoted(trimmed)
-                        ),
-                    ));
-                };
-                let body = body.trim();
-                if let Some((key, value)) = body.split_once(':') {
-                    header.push((key.trim().to_string(), value.trim().to_string()));
-                } else if !body.is_empty() {
-                    header.push((body.to_string(), String::new()));
-                }
-            }
-            Section::Mark => {
-                if mark.is_some() {
-                    return Err(err(n, "Miren: has one line of eight mark readings".into()));
-                }
-                let values: Vec<&str> = trimmed.split_whitespace().collect();
-                if values.len() != 8 {
-                    return Err(err(
-                        n,
-                        format!(
-                            "Miren: needs eight mark readings (two per face, before and after), found {}",
-                            values.len()
-                        ),
-                    ));
-                }
-                let mut m = [0.0; 8];
-                for (j, v) in values.iter().enumerate() {
-                    m[j] = number(v, &format!("mark reading {}", j + 1)).map_err(|e| err(n, e))?;
-                }
-                mark = Some(m);
-                mark_line = n;
-            }
-            Section::Positions => {
-                let t: Vec<&str> = trimmed.split_whitespace().collect();
-                if t.len() != 4 {
-                    return Err(err(
-                        n,
-                        format!(
-                            "a reading is: time horizontal vertical residual; found {} fields",
-                            t.len()
-                        ),
-                    ));
-                }
-                positions.push(DiReading {
-                    line: n,
-                    time: parse_time(t[0]).map_err(|e| err(n, e))?,
-                    horizontal: number(t[1], "horizontal angle").map_err(|e| err(n, e))?,
-                    vertical: number(t[2], "vertical angle").map_err(|e| err(n, e))?,
-                    residual: number(t[3], "residual").map_err(|e| err(n, e))?,
-                });
-            }
-            Section::Ppm => {
-                let t: Vec<&str> = trimmed.split_whitespace().collect();
-                if t.len() != 2 {
-                    return Err(err(
-                        n,
-                        format!("an F reading is: time value; found {} fields", t.len()),
-                    ));
-                }
-                let f = number(t[1], "F").map_err(|e| err(n, e))?;
-                if !(10_000.0..=100_000.0).contains(&f) {
-                    return Err(err(n, format!("F {f} nT is outside 10000-100000 nT")));
-                }
-                ppm.push(PpmReading {
-                    line: n,
-                    time: parse_time(t[0]).map_err(|e| err(n, e))?,
-                    f_nt: f,
-                });
-            }
-            Section::Result => result.push(line.to_string()),
-        }
+        sections
+            .read_line(k + 1, line)
+            .map_err(|reason| err((k + 1, reason)))?;
     }
-    let missing = ["Miren:", "Positions:", "PPM:", "Result:"];
-    if let Some(idx) = seen.iter().position(|s| !s) {
-        // PPM: and Result: close the file; a file without them is cut short.
-        return Err(err(
-            text.lines().count(),
-            format!("section \"{}\" is missing", missing[idx]),
-        ));
-    }
-    let get = |key: &str| {
-        header
-            .iter()
-            .find(|(k, _)| k == key)
-            .map(|(_, v): &(String, String)| v.clone())
-    };
-    let unit = match get("Abs-TheoUnit").as_deref() {
-        Some("deg") => AngleUnit::Deg,
-        Some("gon") => AngleUnit::Gon,
-        Some(other) => {
-            return Err(err(
-                0,
-                format!(
-                    "Abs-TheoUnit {} is neither \"deg\" nor \"gon\"",
-                    quoted(other)
-                ),
-            ));
-        }
-        None => {
-            return Err(err(
-                0,
-                "no \"# Abs-TheoUnit:\" line: the angle unit is not known".into(),
-            ));
-        }
-    };
-    let azimuth_mark = match get("Abs-AzimuthMark") {
-        Some(v) => number(&v, "Abs-AzimuthMark").map_err(|e| err(0, e))?,
-        None => {
-            return Err(err(
-                0,
-                "no \"# Abs-AzimuthMark:\" line: the mark's azimuth is needed".into(),
-            ));
-        }
-    };
-    let delta_f_nt = get("Abs-DeltaF").and_then(|v| v.parse::<f64>().ok());
-    let mark = mark.ok_or_else(|| err(mark_line.max(1), "Miren: has no mark readings".into()))?;
-    if positions.len() < 16 || positions.len() > 17 {
-        return Err(err(
-            positions.last().map(|p| p.line).unwrap_or(0),
-            format!(
-                "{} readings: a set has eight D and eight I readings and optionally a scale-value reading",
-                positions.len()
-            ),
-        ));
-    }
-    Ok(MagpyDi {
-        header,
-        unit,
-        azimuth_mark,
-        delta_f_nt,
-        mark,
-        positions,
-        ppm,
-        result,
-    })
+    sections.finish(text.lines().count()).map_err(err)
 }
 
 /// Reads and parses a DI file.

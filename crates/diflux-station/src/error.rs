@@ -83,7 +83,7 @@ pub enum ObservationError {
     },
     /// The newest variometer sample is older than `variometer.max_staleness_s`.
     #[error(
-        "variometer: newest sample at {at} is {} old",
+        "variometer: newest sample at {at} is {}",
         age_against_limit(*age_s, *limit_s)
     )]
     StaleVariometer {
@@ -159,7 +159,7 @@ pub enum ScalarFilesError {
     },
     /// The newest F is older than `scalar.max_staleness_s`.
     #[error(
-        "scalar: newest F at {at} in {file} is {} old",
+        "scalar: newest F at {at} in {file} is {}",
         age_against_limit(*age_s, *limit_s)
     )]
     Stale {
@@ -242,9 +242,9 @@ pub fn describe(error: &(dyn std::error::Error + 'static)) -> String {
     text
 }
 
-/// An age and its limit in seconds, with the decimals the limit needs to show as configured
-/// and, up to three, those the age needs to show above it: `0.412 s (limit 0.001 s)`, not
-/// `0 s (limit 0.001 s)`.
+/// An age and its limit in seconds, as in `734 s old (limit 300 s)`, with the decimals the limit needs to show as configured
+/// and, up to three, those the age needs to show above it: `0.412 s old (limit 0.001 s)`,
+/// not `0 s old (limit 0.001 s)`.
 fn age_against_limit(age_s: f64, limit_s: f64) -> String {
     let exact = |v: f64, d: usize| {
         let scaled = v * 10f64.powi(d as i32);
@@ -254,7 +254,7 @@ fn age_against_limit(age_s: f64, limit_s: f64) -> String {
     while decimals < 3 && format!("{age_s:.decimals$}") == format!("{limit_s:.decimals$}") {
         decimals += 1;
     }
-    format!("{age_s:.decimals$} s (limit {limit_s:.decimals$} s)")
+    format!("{age_s:.decimals$} s old (limit {limit_s:.decimals$} s)")
 }
 
 #[cfg(test)]
@@ -315,9 +315,9 @@ mod tests {
 
     #[test]
     fn an_age_over_its_limit_shows_above_it() {
-        assert_eq!(age_against_limit(0.4, 0.001), "0.400 s (limit 0.001 s)");
-        assert_eq!(age_against_limit(5.4, 5.0), "5.4 s (limit 5.0 s)");
-        assert_eq!(age_against_limit(734.2, 300.0), "734 s (limit 300 s)");
-        assert_eq!(age_against_limit(2.75, 2.5), "2.8 s (limit 2.5 s)");
+        assert_eq!(age_against_limit(0.4, 0.001), "0.400 s old (limit 0.001 s)");
+        assert_eq!(age_against_limit(5.4, 5.0), "5.4 s old (limit 5.0 s)");
+        assert_eq!(age_against_limit(734.2, 300.0), "734 s old (limit 300 s)");
+        assert_eq!(age_against_limit(2.75, 2.5), "2.8 s old (limit 2.5 s)");
     }
 }

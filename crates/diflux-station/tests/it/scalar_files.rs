@@ -114,10 +114,15 @@ async fn every_reading_takes_its_f_from_the_scalar_files() {
     let bench = crate::support::start("scalar-files", 20.0).await;
     let truth = bench.sim.truth();
     let start = bench.sim.clock().now_s();
-    // The files read this much more than the magnetometer on the device bus, so that F from
-    // the files cannot be mistaken for the device's.
-    const OFFSET_NT: f64 = 7.0;
     let dir = bench.dir.path().join("scalar-files");
+    let config = with_scalar_files(&bench, &dir, Cadence::Minute, None);
+    // The files read this much more (or less) than the magnetometer on the device bus, so
+    // that F from the files can be mistaken neither for the device's nor for the fallback
+    // of 50 000 nT, wherever the simulated field is at the wall-clock time of the test.
+    let near_fallback = |offset: f64| {
+        (truth.scalar_at(start - 30.0) + offset + config.pier.delta_f_nt - 50_000.0).abs() < 3.0
+    };
+    let offset_nt = if near_fallback(7.0) { -7.0 } else { 7.0 };
     let pattern = Cadence::Minute.default_pattern();
     // One-minute files written as a station's logger writes them: behind the clock (here by
     // 30 s), so that the last readings' F is only there some time after the sequence ends.
@@ -130,7 +135,7 @@ async fn every_reading_takes_its_f_from_the_scalar_files() {
                 Cadence::Minute,
                 start - 1800.0,
                 now - 30.0,
-                |t| Some(truth.scalar_at(t) + OFFSET_NT),
+                |t| Some(truth.scalar_at(t) + offset_nt),
             )
         }
     };
@@ -145,7 +150,6 @@ async fn every_reading_takes_its_f_from_the_scalar_files() {
             }
         })
     };
-    let config = with_scalar_files(&bench, &dir, Cadence::Minute, None);
     let (outcome, store) = attempt(&bench, &config, "files.sqlite").await;
     writing.store(false, Ordering::Relaxed);
     writer.join().unwrap();
@@ -159,7 +163,7 @@ async fn every_reading_takes_its_f_from_the_scalar_files() {
         panic!("{outcome:?}")
     };
     // The first night points with the files' newest F (30 s behind the clock) at the DI pier.
-    let f_newest = truth.scalar_at(start - 30.0) + OFFSET_NT + config.pier.delta_f_nt;
+    let f_newest = truth.scalar_at(start - 30.0) + offset_nt + config.pier.delta_f_nt;
     assert!(
         (f_newest - 50_000.0).abs() > 2.0,
         "the test cannot tell the files' F from the fallback"
@@ -171,10 +175,10 @@ async fn every_reading_takes_its_f_from_the_scalar_files() {
     );
     for set in &sets {
         let r = set.exact.as_ref().expect("the set reduces");
-        // F at the DI pier = the files' F + ΔF; the simulator's true F is OFFSET_NT lower.
+        // F at the DI pier = the files' F + ΔF; the simulator's true F is offset_nt lower.
         let f_true = truth.field_at(r.reference_time).intensity;
         assert!(
-            (r.field.intensity - f_true - OFFSET_NT).abs() < 0.5,
+            (r.field.intensity - f_true - offset_nt).abs() < 0.5,
             "F {} vs true {f_true}",
             r.field.intensity
         );
@@ -184,7 +188,7 @@ async fn every_reading_takes_its_f_from_the_scalar_files() {
             // Interpolated between the minutes either side (written to 0.01 nT).
             let t0 = (m.time / 60.0).floor() * 60.0;
             let (f0, f1) = (truth.scalar_at(t0), truth.scalar_at(t0 + 60.0));
-            let want = f0 + (f1 - f0) * (m.time - t0) / 60.0 + OFFSET_NT;
+            let want = f0 + (f1 - f0) * (m.time - t0) / 60.0 + offset_nt;
             assert!(
                 (f - want).abs() < 0.01,
                 "{}: {f} vs {want}",

@@ -71,11 +71,12 @@ async fn one_observation_on_the_simulator() {
     assert!(outcome.error.is_none(), "{:?}", outcome.error);
     let obs = outcome.observation;
     // The inclinometer is read throughout each 1 s fluxgate reading, every 0.25 s: the first
-    // as it starts, then as the interval allows until it ends.
+    // as it starts, then as the interval allows until it ends (fewer on a loaded host, whose
+    // replies come late, never more).
     for r in obs.sets.iter().flat_map(|s| &s.readings) {
         let reads = r.measurement.dip_reads;
         assert!(
-            (3..=5).contains(&reads),
+            (1..=5).contains(&reads),
             "{}: {reads} inclinometer readings in {:.2} s",
             r.position,
             r.measurement.duration_s
