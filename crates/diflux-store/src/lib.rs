@@ -16,6 +16,7 @@ mod error;
 mod instrument;
 mod migrations;
 mod rows;
+mod stable_ids;
 mod types;
 
 // Lets the unit tests share the integration tests' fixtures, which name the crate.
@@ -42,6 +43,8 @@ use rows::{
     col, finite, insert_reading, insert_result, opt_ts, parse_enum, parse_ts, reading_from_row,
     result_from_row, summary_from_row,
 };
+use stable_ids::attempt_from_row;
+pub use stable_ids::{AttemptKey, ObservationKey, ResultKey};
 pub use types::*;
 
 macro_rules! summary_select {
@@ -503,18 +506,7 @@ impl Store {
         .fetch_all(&self.pool)
         .await
         .ctx("listing attempts")?;
-        rows.iter()
-            .map(|r| {
-                Ok(Attempt {
-                    scheduled_at: opt_ts(col(r, "scheduled_at")?)?,
-                    at: parse_ts(col(r, "at")?)?,
-                    outcome: parse_enum("outcome", col(r, "outcome")?, Outcome::parse)?,
-                    stage: col(r, "stage")?,
-                    reason: col(r, "reason")?,
-                    observation_id: col(r, "observation_id")?,
-                })
-            })
-            .collect()
+        rows.iter().map(attempt_from_row).collect()
     }
 
     /// The latest scheduled time the daemon dealt with in any way (an observation of any

@@ -25,6 +25,11 @@ pub const MIGRATIONS: &[(i64, &str, &str)] = &[
         "inclinometer_reads",
         include_str!("../../../migrations/0004_inclinometer_reads.sql"),
     ),
+    (
+        5,
+        "stable_ids",
+        include_str!("../../../migrations/0005_stable_ids.sql"),
+    ),
 ];
 
 pub(crate) fn migrator() -> Migrator {
