@@ -31,6 +31,8 @@ pub struct ResultKey {
     pub id: i64,
     /// The result's UUID.
     pub uuid: String,
+    /// Row number of its set.
+    pub set_id: i64,
     /// Row number of its observation.
     pub observation_id: ObservationId,
     /// Index of its set within the observation.
@@ -96,7 +98,8 @@ impl Store {
     /// Every result's key, in the order they were stored.
     pub async fn result_keys(&self) -> Result<Vec<ResultKey>> {
         let rows = sqlx::query(
-            "SELECT r.id, r.uuid, r.computed_at, s.observation_id, s.set_index FROM results r \
+            "SELECT r.id, r.uuid, r.set_id, r.computed_at, s.observation_id, s.set_index \
+             FROM results r \
              JOIN sets s ON s.id = r.set_id ORDER BY r.id",
         )
         .fetch_all(&self.pool)
@@ -107,6 +110,7 @@ impl Store {
                 Ok(ResultKey {
                     id: col(r, "id")?,
                     uuid: uuid_of(r, "a result")?,
+                    set_id: col(r, "set_id")?,
                     observation_id: col(r, "observation_id")?,
                     set_index: col::<i64>(r, "set_index")? as u32,
                     computed_at: parse_ts(col(r, "computed_at")?)?,
