@@ -11,12 +11,21 @@ for tool in $(cat scripts/test-packages.txt 2>/dev/null | sed 's/#.*//'); do
     pkg="${tool##*:}"
     command -v "$bin" >/dev/null 2>&1 || packages+=("$pkg")
 done
+# The PostgreSQL server of the central store's tests (its programs are not on PATH).
+ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || packages+=(postgresql)
 if [ "${#packages[@]}" -gt 0 ]; then
     echo "installing: ${packages[*]}"
     if [ "$(id -u)" -eq 0 ]; then sudo=""; else sudo="sudo"; fi
     $sudo apt-get update -qq
     DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "${packages[@]}"
 fi
+
+# A throwaway PostgreSQL server for the central store's tests, stopped and removed however
+# the tests end; the tests find it through DIFLUX_POSTGRES_URL and DIFLUX_POSTGRES_CA.
+pg_dir=$(mktemp -d "${TMPDIR:-/tmp}/difluxd-postgres.XXXXXX")
+trap 'bash scripts/postgres.sh stop "$pg_dir" >/dev/null 2>&1 || true; rm -rf "$pg_dir"' EXIT
+pg_env=$(bash scripts/postgres.sh start "$pg_dir")
+while read -r assignment; do export "$assignment"; done <<<"$pg_env"
 
 export SQLX_OFFLINE=true
 # A station build leaves the simulated instrument out: it must keep compiling.

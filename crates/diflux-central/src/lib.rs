@@ -21,6 +21,8 @@ mod instant;
 mod model;
 mod read;
 mod sync;
+#[cfg(feature = "testing")]
+pub mod testing;
 mod write;
 
 use std::time::Duration;

@@ -1,0 +1,530 @@
+//! The sync against a real PostgreSQL server (`scripts/test.sh` starts one): everything once
+//! with the same values, later results, interruptions at any point, a long backlog in order
+//! and in bounded batches, each station's role confined to its own rows, and TLS.
+
+#[path = "../../diflux-store/tests/common/mod.rs"]
+mod fixtures;
+
+use std::collections::HashSet;
+
+use diflux_central::testing::{Relay, fresh_database, server_ca, server_url};
+use diflux_central::*;
+use diflux_store::{Attempt, Outcome, Store, VarOrientation};
+use fixtures::{begin, completed, result, store_complete, ts};
+use jiff::{SignedDuration, Timestamp};
+
+/// A station database in `dir` with a complete observation of two sets, a failed one, one
+/// aborted by a crash, a skipped run and one still running, all of station `SIM`.
+async fn station_with_history(dir: &std::path::Path) -> Store {
+    let store = Store::open(&dir.join("station.sqlite")).await.unwrap();
+    store_complete(&store, "2026-03-01T01:00:00Z", 2).await;
+    let failed = begin(&store, "2026-03-01T03:00:00Z").await;
+    store
+        .fail_observation(failed, ts("2026-03-01T03:02:00Z"), "mark", "no mark found")
+        .await
+        .unwrap();
+    store
+        .record_attempt(&Attempt {
+            scheduled_at: Some(ts("2026-03-02T01:00:00Z")),
+            at: ts("2026-03-02T01:00:00Z"),
+            outcome: Outcome::Skipped,
+            stage: "schedule".into(),
+            reason: "field disturbed: 80.0 nT range".into(),
+            observation_id: None,
+        })
+        .await
+        .unwrap();
+    begin(&store, "2026-03-02T03:00:00Z").await;
+    store.recover(ts("2026-03-02T04:00:00Z")).await.unwrap();
+    store_complete(&store, "2026-03-03T01:00:00Z", 1).await;
+    begin(&store, "2026-03-03T03:00:00Z").await;
+    store
+}
+
+/// Checks that the central store holds every ended observation and every attempt of the
+/// station database once, with the same values, and nothing else of the station.
+async fn assert_same(store: &Store, central: &Central, station: &str) {
+    let keys = store.observation_keys().await.unwrap();
+    let result_uuids: std::collections::HashMap<i64, uuid::Uuid> = store
+        .result_keys()
+        .await
+        .unwrap()
+        .iter()
+        .map(|k| (k.id, k.uuid.parse().unwrap()))
+        .collect();
+    let mut expected = Vec::new();
+    for key in keys
+        .iter()
+        .filter(|k| k.status != diflux_store::Status::Running)
+    {
+        let record = store.observation(key.id).await.unwrap().unwrap();
+        let mine = CentralObservation::from_station(key, &record, &result_uuids).unwrap();
+        let theirs = central.observation(station, mine.uuid).await.unwrap();
+        assert_eq!(theirs.as_ref(), Some(&mine), "observation {}", key.uuid);
+        expected.push(mine);
+    }
+    let held = central.observation_uuids(station).await.unwrap();
+    assert_eq!(
+        held,
+        expected.iter().map(|o| o.uuid).collect::<Vec<_>>(),
+        "the ended observations, each once, oldest first"
+    );
+    let attempts: Vec<CentralAttempt> = store
+        .attempt_keys()
+        .await
+        .unwrap()
+        .iter()
+        .map(|k| CentralAttempt::from_station(k).unwrap())
+        .collect();
+    assert_eq!(central.attempts(station).await.unwrap(), attempts);
+    let counts = central.row_counts(station).await.unwrap();
+    let sets: usize = expected.iter().map(|o| o.sets.len()).sum();
+    let readings: usize = expected
+        .iter()
+        .flat_map(|o| &o.sets)
+        .map(|s| s.readings.len())
+        .sum();
+    let results: usize = expected
+        .iter()
+        .flat_map(|o| &o.sets)
+        .map(|s| s.results.len())
+        .sum();
+    assert_eq!(
+        (
+            counts.observations,
+            counts.sets,
+            counts.readings,
+            counts.results,
+            counts.attempts
+        ),
+        (
+            expected.len() as i64,
+            sets as i64,
+            readings as i64,
+            results as i64,
+            attempts.len() as i64
+        )
+    );
+}
+
+async fn connect(config: &CentralConfig) -> Central {
+    Central::connect_station(config).await.unwrap()
+}
+
+#[tokio::test]
+async fn a_sync_sends_everything_once_with_the_same_values() {
+    let Some(url) = server_url() else { return };
+    let db = fresh_database(&url, "same_values").await;
+    let dir = tempfile::tempdir().unwrap();
+    let store = station_with_history(dir.path()).await;
+    let config = db.station("SIM", dir.path()).await;
+    let central = connect(&config).await;
+
+    let report = sync(&store, &central, "SIM", 50).await.unwrap();
+    assert_eq!(
+        report.sent,
+        Counts {
+            observations: 4,
+            attempts: 3,
+            results: 0
+        },
+        "complete, failed, aborted, complete; failed, skipped, aborted"
+    );
+    assert_eq!(report.already_there, Counts::default());
+    assert_eq!(
+        (report.backlog, report.running, report.batches),
+        (Counts::default(), 1, 1)
+    );
+    assert_same(&store, &central, "SIM").await;
+
+    // Nothing new: nothing sent; the running observation goes once it ended.
+    let again = sync(&store, &central, "SIM", 50).await.unwrap();
+    assert_eq!(again.sent, Counts::default());
+    assert_eq!(
+        again.already_there,
+        Counts {
+            observations: 4,
+            attempts: 3,
+            results: 6
+        }
+    );
+    let running = store.last_observation().await.unwrap().unwrap().id;
+    store
+        .finish_observation(
+            running,
+            &completed(1, ts("2026-03-03T03:00:00Z"), VarOrientation::Xyz),
+        )
+        .await
+        .unwrap();
+    let last = sync(&store, &central, "SIM", 50).await.unwrap();
+    assert_eq!(last.sent.observations, 1);
+    assert_eq!(last.running, 0);
+    assert_same(&store, &central, "SIM").await;
+}
+
+#[tokio::test]
+async fn results_of_a_reprocess_are_sent_beside_the_old_ones() {
+    let Some(url) = server_url() else { return };
+    let db = fresh_database(&url, "reprocess").await;
+    let dir = tempfile::tempdir().unwrap();
+    let store = station_with_history(dir.path()).await;
+    let config = db.station("SIM", dir.path()).await;
+    let central = connect(&config).await;
+    sync(&store, &central, "SIM", 50).await.unwrap();
+
+    let first = store.observation_keys().await.unwrap()[0].clone();
+    let sets = store.sets(first.id).await.unwrap();
+    let later = ts("2026-06-01T00:00:00Z");
+    for set in &sets {
+        store
+            .add_result(
+                set.id,
+                &result("exact", "2.0.0", later, VarOrientation::Hez),
+            )
+            .await
+            .unwrap();
+    }
+    let report = sync(&store, &central, "SIM", 1).await.unwrap();
+    assert_eq!(
+        (report.sent, report.batches),
+        (
+            Counts {
+                observations: 0,
+                attempts: 0,
+                results: 2
+            },
+            2
+        )
+    );
+    let held = central
+        .observation("SIM", first.uuid.parse().unwrap())
+        .await
+        .unwrap()
+        .unwrap();
+    for set in &held.sets {
+        let versions: Vec<(&str, &str, u32)> = set
+            .results
+            .iter()
+            .map(|r| {
+                (
+                    r.result.method.as_str(),
+                    r.result.algorithm_version.as_str(),
+                    r.seq,
+                )
+            })
+            .collect();
+        assert_eq!(
+            versions,
+            [
+                ("exact", "1.0.0", 0),
+                ("first-order", "1.0.0", 1),
+                ("exact", "2.0.0", 2)
+            ],
+            "added, never overwritten; the newest last"
+        );
+    }
+    assert_same(&store, &central, "SIM").await;
+}
+
+#[tokio::test]
+async fn a_sync_cut_off_anywhere_and_run_again_leaves_one_copy() {
+    let Some(url) = server_url() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let store = station_with_history(dir.path()).await;
+
+    // The bytes a whole sync sends, from connecting to its last commit.
+    let whole = {
+        let db = fresh_database(&url, "cut_whole").await;
+        let relay = Relay::start(db.port).await;
+        let config = CentralConfig {
+            port: relay.port,
+            batch_size: 2,
+            ..db.station("SIM", dir.path()).await
+        };
+        let central = Central::connect_station(&config).await.unwrap();
+        sync(&store, &central, "SIM", 2).await.unwrap();
+        central.close().await;
+        relay.bytes_sent()
+    };
+    // Cut at points spread over the whole exchange, each on a fresh store; then sync again
+    // without the cut.
+    let points = 16;
+    let mut failed_between_batches = 0;
+    for i in 1..points {
+        let cut = whole * i / points;
+        let db = fresh_database(&url, "cut").await;
+        let relay = Relay::start(db.port).await;
+        let config = CentralConfig {
+            port: relay.port,
+            ..db.station("SIM", dir.path()).await
+        };
+        relay.cut_after(cut);
+        let first = match Central::connect_station(&config).await {
+            Ok(central) => {
+                let r = sync(&store, &central, "SIM", 2).await;
+                central.close().await;
+                r
+            }
+            Err(e) => Err(SyncError {
+                report: SyncReport::default(),
+                error: e,
+            }),
+        };
+        let done_first = match first {
+            Ok(_) => panic!("a sync cut after {cut} of {whole} bytes ended well"),
+            Err(e) => e.report.sent,
+        };
+        if !done_first.is_empty() {
+            failed_between_batches += 1;
+        }
+        relay.heal();
+        let central = Central::connect_station(&config).await.unwrap();
+        let second = sync(&store, &central, "SIM", 2).await.unwrap();
+        assert_eq!(
+            second.sent.observations + second.already_there.observations,
+            4,
+            "cut after {cut} bytes"
+        );
+        assert_same(&store, &central, "SIM").await;
+        central.close().await;
+    }
+    assert!(
+        failed_between_batches > 0,
+        "some cuts came after a committed batch"
+    );
+}
+
+#[tokio::test]
+async fn weeks_of_backlog_go_in_order_in_bounded_batches() {
+    let Some(url) = server_url() else { return };
+    let db = fresh_database(&url, "backlog").await;
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(&dir.path().join("station.sqlite"))
+        .await
+        .unwrap();
+    // Three weeks cut off: two observations a night, and a skipped run every third night.
+    let start: Timestamp = ts("2026-05-01T01:00:00Z");
+    for night in 0..21 {
+        let t = start + SignedDuration::from_hours(24 * night);
+        store_complete(&store, &t.to_string(), 1).await;
+        store_complete(&store, &(t + SignedDuration::from_hours(2)).to_string(), 1).await;
+        if night % 3 == 0 {
+            store
+                .record_attempt(&Attempt {
+                    scheduled_at: Some(t + SignedDuration::from_hours(4)),
+                    at: t + SignedDuration::from_hours(4),
+                    outcome: Outcome::Skipped,
+                    stage: "schedule".into(),
+                    reason: "field disturbed".into(),
+                    observation_id: None,
+                })
+                .await
+                .unwrap();
+        }
+    }
+    let config = db.station("SIM", dir.path()).await;
+    let central = connect(&config).await;
+    let report = sync(&store, &central, "SIM", 8).await.unwrap();
+    assert_eq!(report.sent.observations, 42);
+    assert_eq!(report.sent.attempts, 7);
+    assert_eq!(report.batches, 49_usize.div_ceil(8));
+    assert_same(&store, &central, "SIM").await;
+
+    // Each batch is one transaction: its rows share their arrival time, and the batches
+    // arrived oldest first.
+    let arrivals: Vec<(Instant, Instant)> = sqlx::query_as(
+        "SELECT t, received_at FROM (SELECT started_at AS t, received_at FROM observations \
+         UNION ALL SELECT at, received_at FROM attempts) x ORDER BY t",
+    )
+    .fetch_all(db.admin.pool())
+    .await
+    .unwrap();
+    let received: Vec<Instant> = arrivals.iter().map(|a| a.1).collect();
+    assert!(received.windows(2).all(|w| w[0] <= w[1]), "in order");
+    let mut per_batch = std::collections::BTreeMap::new();
+    for r in &received {
+        *per_batch.entry(*r).or_insert(0) += 1;
+    }
+    assert_eq!(per_batch.len(), report.batches);
+    assert!(per_batch.values().all(|n| *n <= 8), "{per_batch:?}");
+}
+
+#[tokio::test]
+async fn a_station_role_inserts_and_reads_its_own_rows_only() {
+    let Some(url) = server_url() else { return };
+    let db = fresh_database(&url, "roles").await;
+    let dir = tempfile::tempdir().unwrap();
+    let store = station_with_history(dir.path()).await;
+    let sim = db.station("SIM", dir.path()).await;
+    let other = db.station("OTH", dir.path()).await;
+    let central_sim = connect(&sim).await;
+    sync(&store, &central_sim, "SIM", 50).await.unwrap();
+
+    let central_other = connect(&other).await;
+    // It sees none of SIM's rows and cannot send them as its own.
+    assert_eq!(
+        central_other.row_counts("SIM").await.unwrap(),
+        RowCounts::default()
+    );
+    let e = sync(&store, &central_other, "SIM", 50).await.unwrap_err();
+    assert!(
+        matches!(&e.error, CentralError::WrongStation { registered, .. } if registered == "OTH"),
+        "{e}"
+    );
+    let e = sync(&store, &central_other, "OTH", 50).await.unwrap_err();
+    assert!(
+        matches!(&e.error, CentralError::ForeignObservation { found, .. } if found == "SIM"),
+        "{e}"
+    );
+    assert_eq!(
+        central_other.row_counts("OTH").await.unwrap().observations,
+        0
+    );
+
+    let pool = central_other.pool();
+    let uuid: uuid::Uuid = central_sim.observation_uuids("SIM").await.unwrap()[0];
+    let insert = sqlx::query(
+        "INSERT INTO attempts (station, uuid, at, outcome, stage, reason) \
+         VALUES ('SIM', gen_random_uuid(), now(), 'failed', 'mark', 'forged')",
+    )
+    .execute(pool)
+    .await
+    .unwrap_err();
+    assert!(
+        insert.to_string().contains("row-level security"),
+        "{insert}"
+    );
+    for sql in [
+        "UPDATE observations SET reason = 'altered' WHERE uuid = $1",
+        "DELETE FROM observations WHERE uuid = $1",
+        "UPDATE readings SET phi_rad = 0 WHERE observation_uuid = $1",
+    ] {
+        for central in [&central_other, &central_sim] {
+            let e = sqlx::query(sql)
+                .bind(uuid)
+                .execute(central.pool())
+                .await
+                .unwrap_err();
+            assert!(e.to_string().contains("permission denied"), "{sql}: {e}");
+        }
+    }
+    let e = sqlx::query("INSERT INTO stations (code, role) VALUES ('NEW', 'x')")
+        .execute(pool)
+        .await
+        .unwrap_err();
+    assert!(e.to_string().contains("permission denied"), "{e}");
+    // Its own rows it may insert.
+    sqlx::query(
+        "INSERT INTO attempts (station, uuid, at, outcome, stage, reason) \
+         VALUES ('OTH', gen_random_uuid(), now(), 'failed', 'mark', 'its own')",
+    )
+    .execute(pool)
+    .await
+    .unwrap();
+    assert_same(&store, &central_sim, "SIM").await;
+}
+
+#[tokio::test]
+async fn an_unregistered_role_and_an_old_schema_are_refused() {
+    let Some(url) = server_url() else { return };
+    let db = fresh_database(&url, "unregistered").await;
+    let dir = tempfile::tempdir().unwrap();
+    let store = station_with_history(dir.path()).await;
+    let role = format!("{}_nobody", db.name);
+    sqlx::query(sqlx::AssertSqlSafe(format!(
+        "CREATE ROLE {role} LOGIN PASSWORD 'pw' IN ROLE diflux_station"
+    )))
+    .execute(db.admin.pool())
+    .await
+    .unwrap();
+    let config = db.config_for(&role, "pw", dir.path());
+    let central = Central::connect_station(&config).await.unwrap();
+    let e = sync(&store, &central, "SIM", 50).await.unwrap_err();
+    assert!(matches!(e.error, CentralError::NotRegistered { .. }), "{e}");
+    assert!(e.to_string().contains("not registered"), "{e}");
+
+    sqlx::query("DELETE FROM _sqlx_migrations")
+        .execute(db.admin.pool())
+        .await
+        .unwrap();
+    let e = sync(&store, &central, "SIM", 50).await.unwrap_err();
+    assert!(
+        matches!(
+            e.error,
+            CentralError::SchemaVersion {
+                found: 0,
+                expected: 1
+            }
+        ),
+        "{e}"
+    );
+}
+
+#[tokio::test]
+async fn tls_with_the_server_certificate_checked() {
+    let Some(url) = server_url() else { return };
+    let Some(ca) = server_ca() else {
+        panic!("DIFLUX_POSTGRES_CA is not set: scripts/test.sh sets it with the server's CA")
+    };
+    let db = fresh_database(&url, "tls").await;
+    let dir = tempfile::tempdir().unwrap();
+    let store = station_with_history(dir.path()).await;
+    let plain = db.station("SIM", dir.path()).await;
+    let config = CentralConfig {
+        host: "127.0.0.1".into(),
+        tls: TlsMode::VerifyFull,
+        ca_file: Some(ca),
+        ..plain.clone()
+    };
+    let central = Central::connect_station(&config).await.unwrap();
+    let encrypted: bool =
+        sqlx::query_scalar("SELECT ssl FROM pg_stat_ssl WHERE pid = pg_backend_pid()")
+            .fetch_one(central.pool())
+            .await
+            .unwrap();
+    assert!(encrypted);
+    sync(&store, &central, "SIM", 50).await.unwrap();
+    assert_same(&store, &central, "SIM").await;
+
+    // Without the CA the certificate is not trusted; with a CA file that is missing, said so.
+    let untrusted = CentralConfig {
+        ca_file: None,
+        ..config.clone()
+    };
+    let e = Central::connect_station(&untrusted).await.unwrap_err();
+    assert!(matches!(e, CentralError::Connect { .. }), "{e}");
+    let missing = CentralConfig {
+        ca_file: Some(dir.path().join("no-ca.pem")),
+        ..config
+    };
+    let e = Central::connect_station(&missing)
+        .await
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("central.ca_file") && e.contains("no-ca.pem"),
+        "{e}"
+    );
+}
+
+#[tokio::test]
+async fn two_syncs_at_once_leave_one_copy() {
+    let Some(url) = server_url() else { return };
+    let db = fresh_database(&url, "concurrent").await;
+    let dir = tempfile::tempdir().unwrap();
+    let store = station_with_history(dir.path()).await;
+    let config = db.station("SIM", dir.path()).await;
+    let (a, b) = (connect(&config).await, connect(&config).await);
+    let (ra, rb) = tokio::join!(sync(&store, &a, "SIM", 1), sync(&store, &b, "SIM", 1));
+    let (ra, rb) = (ra.unwrap(), rb.unwrap());
+    assert_eq!(ra.sent.observations + rb.sent.observations, 4);
+    assert_eq!(ra.sent.attempts + rb.sent.attempts, 3);
+    assert_same(&store, &a, "SIM").await;
+    let distinct: HashSet<_> = a
+        .observation_uuids("SIM")
+        .await
+        .unwrap()
+        .into_iter()
+        .collect();
+    assert_eq!(distinct.len(), 4);
+}
