@@ -122,6 +122,17 @@ enum Command {
     Report(commands::report::Args),
     /// Import manual DI measurements (MagPy DI text) as the `manual` instrument.
     ImportMagpy(commands::import_magpy::Args),
+    /// Send the network's central store what it does not hold yet of this station.
+    Sync {
+        /// Configuration file (its `[central]` section).
+        #[arg(long)]
+        config: PathBuf,
+        /// Database file (default: the configuration's `database.path`).
+        #[arg(long)]
+        db: Option<PathBuf>,
+    },
+    /// Set up the network's central store: its schema, a station's role.
+    Central(commands::central::Args),
 }
 
 /// What `--simulate` says in a build without the simulated instrument.
@@ -178,6 +189,8 @@ fn main() -> ExitCode {
         Command::Plot(args) => commands::plot::run(&args),
         Command::Report(args) => commands::report::run(&args),
         Command::ImportMagpy(args) => commands::import_magpy::run(&args),
+        Command::Sync { config, db } => commands::sync::run(&config, db),
+        Command::Central(args) => commands::central::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

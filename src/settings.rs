@@ -1,7 +1,8 @@
 //! The daemon's one configuration file, with the sections other crates own (`[devices]`,
-//! `[sim]`) parsed by their owners, every problem reported at once.
+//! `[sim]`, `[central]`) parsed by their owners, every problem reported at once.
 
 use anyhow::{Result, bail};
+use diflux_central::CentralConfig;
 use diflux_config::Config;
 use diflux_devices::DevicesConfig;
 #[cfg(feature = "simulator")]
@@ -18,6 +19,8 @@ pub struct Settings {
     /// `[sim]`, when the file has one.
     #[cfg(feature = "simulator")]
     pub sim: Option<SimConfig>,
+    /// `[central]`, when the file has one.
+    pub central: Option<CentralConfig>,
 }
 
 /// Every problem of a configuration, one line each, naming the key.
@@ -58,12 +61,20 @@ fn parse_sections(config: Config, file: &str) -> Result<Settings, Problems> {
             }
         },
     };
+    let central = match CentralConfig::from_toml_section(config.source_text()) {
+        Ok(c) => c,
+        Err(issues) => {
+            problems.extend(issues.iter().map(|i| format!("{file}: {i}")));
+            None
+        }
+    };
     if problems.is_empty() {
         Ok(Settings {
             config,
             devices,
             #[cfg(feature = "simulator")]
             sim,
+            central,
         })
     } else {
         Err(problems)

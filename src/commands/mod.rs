@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+pub mod central;
 pub mod check_config;
 pub mod export;
 pub mod import_magpy;
@@ -14,3 +15,4 @@ pub mod run;
 #[cfg(feature = "simulator")]
 pub mod sim;
 pub mod status;
+pub mod sync;

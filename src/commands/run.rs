@@ -3,6 +3,7 @@
 
 use crate::settings::{self, Settings};
 use anyhow::{Context, Result};
+use diflux_central::BackgroundSync;
 use diflux_station::daemon::{self, Supervisor};
 use diflux_station::observation::{Station, variometer_source};
 use diflux_station::{Clock, Progress, SystemClock};
@@ -11,12 +12,17 @@ use sd_notify::NotifyState;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-/// systemd's notification socket (a no-op without `NOTIFY_SOCKET`).
-struct Systemd;
+/// systemd's notification socket (a no-op without `NOTIFY_SOCKET`), and the sync into the
+/// network's central store after each observation when the configuration has `[central]`.
+struct Systemd {
+    central: Option<BackgroundSync>,
+}
 
 impl Supervisor for Systemd {
     fn ready(&self) {
         let _ = sd_notify::notify(&[NotifyState::Ready, NotifyState::Status("running")]);
+        // Whatever was left from before the daemon started.
+        self.stored();
     }
 
     fn alive(&self, status: &str) {
@@ -25,6 +31,13 @@ impl Supervisor for Systemd {
 
     fn stopping(&self) {
         let _ = sd_notify::notify(&[NotifyState::Stopping]);
+    }
+
+    fn stored(&self) {
+        // In the background: the station's database is the record, the sync is behind it.
+        if let Some(central) = &self.central {
+            central.start();
+        }
     }
 }
 
@@ -107,7 +120,13 @@ async fn serve<C: Clock>(
         software_version: env!("CARGO_PKG_VERSION"),
     };
     tracing::info!(database = %path.display(), "difluxd running");
-    daemon::run(&station, &Systemd, stop, log_progress).await?;
+    let supervisor = Systemd {
+        central: settings
+            .central
+            .clone()
+            .map(|c| BackgroundSync::new(c, store.clone(), &settings.config.station.iaga_code)),
+    };
+    daemon::run(&station, &supervisor, stop, log_progress).await?;
     store.close().await;
     Ok(())
 }

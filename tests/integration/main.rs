@@ -4,5 +4,6 @@ mod daemon;
 mod exports;
 mod helpers;
 mod logging;
+mod network;
 mod paper;
 mod reduce;

@@ -25,6 +25,7 @@ mod sync;
 pub mod testing;
 mod write;
 
+use std::str::FromStr;
 use std::time::Duration;
 
 use sqlx::migrate::{Migration, MigrationType, Migrator};
@@ -95,6 +96,23 @@ impl Central {
             pool,
             server: server.to_string(),
         })
+    }
+
+    /// Connects with a PostgreSQL URL (`postgres://admin@host/diflux`), its password from
+    /// the URL, `PGPASSWORD` or `~/.pgpass`: the network centre's administrator.
+    pub async fn connect_url(url: &str) -> Result<Central> {
+        let options = PgConnectOptions::from_str(url).map_err(|source| CentralError::Connect {
+            server: url.to_string(),
+            source,
+        })?;
+        let server = format!(
+            "{}@{}:{}/{}",
+            options.get_username(),
+            options.get_host(),
+            options.get_port(),
+            options.get_database().unwrap_or("")
+        );
+        Central::connect(options, &server).await
     }
 
     /// Connects as the station's role of the `[central]` section, with the password of its

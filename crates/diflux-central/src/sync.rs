@@ -27,7 +27,8 @@ pub struct Counts {
     pub observations: usize,
     /// Attempts that produced no complete observation.
     pub attempts: usize,
-    /// Results added to observations already sent (by a reprocess).
+    /// Results, sent with their observation or on their own (added by a reprocess to an
+    /// observation sent before).
     pub results: usize,
 }
 
@@ -42,7 +43,7 @@ impl fmt::Display for Counts {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "{} observations, {} attempts, {} later results",
+            "{} observations, {} attempts, {} results",
             self.observations, self.attempts, self.results
         )
     }
@@ -99,20 +100,28 @@ struct Backlog {
     order: Vec<Item>,
     /// Result ids of the station by row number.
     result_uuids: HashMap<i64, Uuid>,
+    /// How many results each observation to be sent has (by its index).
+    results_of: HashMap<usize, usize>,
     running: usize,
     already_there: Counts,
 }
 
-fn count(items: &[Item]) -> Counts {
-    let mut c = Counts::default();
-    for item in items {
-        match item {
-            Item::Observation(_) => c.observations += 1,
-            Item::Attempt(_) => c.attempts += 1,
-            Item::Result(_) => c.results += 1,
+impl Backlog {
+    /// What `items` hold, results of their observations included.
+    fn count(&self, items: &[Item]) -> Counts {
+        let mut c = Counts::default();
+        for item in items {
+            match item {
+                Item::Observation(i) => {
+                    c.observations += 1;
+                    c.results += self.results_of.get(i).copied().unwrap_or(0);
+                }
+                Item::Attempt(_) => c.attempts += 1,
+                Item::Result(_) => c.results += 1,
+            }
         }
+        c
     }
-    c
 }
 
 /// The ids of `sql`'s rows of `station`.
@@ -156,7 +165,7 @@ async fn backlog(store: &Store, central: &Central, station: &str) -> Result<Back
     let mut running = 0;
     let mut observations = Vec::new();
     // When each observation to be sent started, to send its attempts after it.
-    let mut sending: HashMap<Uuid, Timestamp> = HashMap::new();
+    let mut sending: HashMap<Uuid, (Timestamp, usize)> = HashMap::new();
     let mut observation_uuid: HashMap<i64, Uuid> = HashMap::new();
     for key in store.observation_keys().await? {
         let uuid = parse_uuid(&key.uuid)?;
@@ -166,7 +175,7 @@ async fn backlog(store: &Store, central: &Central, station: &str) -> Result<Back
         } else if key.status == Status::Running {
             running += 1;
         } else {
-            sending.insert(uuid, key.started_at);
+            sending.insert(uuid, (key.started_at, observations.len()));
             observations.push(key);
         }
     }
@@ -187,7 +196,7 @@ async fn backlog(store: &Store, central: &Central, station: &str) -> Result<Back
         let at = match attempt.observation_uuid {
             Some(o) if !held_observations.contains(&o) => match sending.get(&o) {
                 // After its observation, even if the station's clock says otherwise.
-                Some(started) => attempt.at.max(*started),
+                Some((started, _)) => attempt.at.max(*started),
                 // Its observation is still running: both go once it has ended.
                 None => continue,
             },
@@ -200,6 +209,7 @@ async fn backlog(store: &Store, central: &Central, station: &str) -> Result<Back
     let keys = store.result_keys().await?;
     let result_uuids = result_uuids(&keys)?;
     let mut results = Vec::new();
+    let mut results_of: HashMap<usize, usize> = HashMap::new();
     for key in keys {
         let uuid = result_uuids[&key.id];
         let Some(&observation) = observation_uuid.get(&key.observation_id) else {
@@ -221,6 +231,8 @@ async fn backlog(store: &Store, central: &Central, station: &str) -> Result<Back
                 uuid,
                 observation_uuid: observation,
             });
+        } else if let Some((_, i)) = sending.get(&observation) {
+            *results_of.entry(*i).or_default() += 1;
         }
     }
     timeline.sort_by_key(|t| (t.0, t.1, t.2));
@@ -230,6 +242,7 @@ async fn backlog(store: &Store, central: &Central, station: &str) -> Result<Back
         results,
         order: timeline.into_iter().map(|t| t.3).collect(),
         result_uuids,
+        results_of,
         running,
         already_there,
     })
@@ -314,12 +327,12 @@ pub async fn sync(
     };
     report.already_there = backlog.already_there;
     report.running = backlog.running;
-    report.backlog = count(&backlog.order);
+    report.backlog = backlog.count(&backlog.order);
     for items in backlog.order.chunks(batch_size.max(1) as usize) {
         match send_batch(store, central, station, &backlog, items).await {
             Ok(outcome) => {
                 report.batches += 1;
-                let batch = count(items);
+                let batch = backlog.count(items);
                 report.backlog.observations -= batch.observations;
                 report.backlog.attempts -= batch.attempts;
                 report.backlog.results -= batch.results;

@@ -2,6 +2,8 @@
 //! PostgreSQL server `scripts/test.sh` starts, a fresh database on it per test, station roles
 //! with their password files, and a TCP relay that can stall or cut the link to the server.
 //!
+//! [`assert_same`] checks that the central store holds a station's database exactly.
+//!
 //! The server is named by `DIFLUX_POSTGRES_URL` (its superuser's URL) and its certificate
 //! authority by `DIFLUX_POSTGRES_CA`. Without the URL a test that needs the server fails,
 //! saying so; with `DIFLUX_SKIP_POSTGRES=1` it is skipped, saying that too.
@@ -16,7 +18,9 @@ use sqlx::{AssertSqlSafe, Connection, PgConnection};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 
-use crate::{Central, CentralConfig, TlsMode};
+use diflux_store::Store;
+
+use crate::{Central, CentralAttempt, CentralConfig, CentralObservation, TlsMode};
 
 /// The test server's superuser URL; `None` (after saying so) when the run skips PostgreSQL.
 pub fn server_url() -> Option<String> {
@@ -136,6 +140,8 @@ struct RelayState {
     /// Whether reaching the limit cuts (else stalls).
     cut: AtomicBool,
     failed: AtomicBool,
+    /// Milliseconds each chunk a client sends waits before it is relayed (a slow link).
+    delay_ms: AtomicU64,
 }
 
 impl Relay {
@@ -148,6 +154,7 @@ impl Relay {
             limit: AtomicU64::new(u64::MAX),
             cut: AtomicBool::new(true),
             failed: AtomicBool::new(false),
+            delay_ms: AtomicU64::new(0),
         });
         let shared = state.clone();
         tokio::spawn(async move {
@@ -190,6 +197,13 @@ impl Relay {
             .store(self.bytes_sent().saturating_add(bytes), Ordering::SeqCst);
     }
 
+    /// Makes every chunk a client sends wait `delay` before it is relayed, as on a slow link.
+    pub fn slow_down(&self, delay: std::time::Duration) {
+        self.state
+            .delay_ms
+            .store(delay.as_millis() as u64, Ordering::SeqCst);
+    }
+
     /// Whether the link has failed (cut or stalled).
     pub fn has_failed(&self) -> bool {
         self.state.failed.load(Ordering::SeqCst)
@@ -214,6 +228,10 @@ async fn relay_connection(client: TcpStream, server: TcpStream, state: Arc<Relay
                 Ok(n) => n,
             };
             let state = &upstream_state;
+            let delay = state.delay_ms.load(Ordering::SeqCst);
+            if delay > 0 {
+                tokio::time::sleep(std::time::Duration::from_millis(delay)).await;
+            }
             let before = state.sent.fetch_add(n as u64, Ordering::SeqCst);
             let limit = state.limit.load(Ordering::SeqCst);
             let allowed = limit.saturating_sub(before).min(n as u64) as usize;
@@ -251,4 +269,70 @@ async fn relay_connection(client: TcpStream, server: TcpStream, state: Arc<Relay
         _ = upstream => {}
         _ = downstream => {}
     }
+}
+
+/// Checks that the central store holds every ended observation and every attempt of the
+/// station database `store` once, with the same values, and nothing else of `station`.
+pub async fn assert_same(store: &Store, central: &Central, station: &str) {
+    let keys = store.observation_keys().await.unwrap();
+    let result_uuids: std::collections::HashMap<i64, uuid::Uuid> = store
+        .result_keys()
+        .await
+        .unwrap()
+        .iter()
+        .map(|k| (k.id, k.uuid.parse().unwrap()))
+        .collect();
+    let mut expected = Vec::new();
+    for key in keys
+        .iter()
+        .filter(|k| k.status != diflux_store::Status::Running)
+    {
+        let record = store.observation(key.id).await.unwrap().unwrap();
+        let mine = CentralObservation::from_station(key, &record, &result_uuids).unwrap();
+        let theirs = central.observation(station, mine.uuid).await.unwrap();
+        assert_eq!(theirs.as_ref(), Some(&mine), "observation {}", key.uuid);
+        expected.push(mine);
+    }
+    let held = central.observation_uuids(station).await.unwrap();
+    assert_eq!(
+        held,
+        expected.iter().map(|o| o.uuid).collect::<Vec<_>>(),
+        "the ended observations, each once, oldest first"
+    );
+    let attempts: Vec<CentralAttempt> = store
+        .attempt_keys()
+        .await
+        .unwrap()
+        .iter()
+        .map(|k| CentralAttempt::from_station(k).unwrap())
+        .collect();
+    assert_eq!(central.attempts(station).await.unwrap(), attempts);
+    let counts = central.row_counts(station).await.unwrap();
+    let sets: usize = expected.iter().map(|o| o.sets.len()).sum();
+    let readings: usize = expected
+        .iter()
+        .flat_map(|o| &o.sets)
+        .map(|s| s.readings.len())
+        .sum();
+    let results: usize = expected
+        .iter()
+        .flat_map(|o| &o.sets)
+        .map(|s| s.results.len())
+        .sum();
+    assert_eq!(
+        (
+            counts.observations,
+            counts.sets,
+            counts.readings,
+            counts.results,
+            counts.attempts
+        ),
+        (
+            expected.len() as i64,
+            sets as i64,
+            readings as i64,
+            results as i64,
+            attempts.len() as i64
+        )
+    );
 }

@@ -602,7 +602,9 @@ pub(crate) async fn insert_batch(
                 })
             })
             .collect();
-        insert_results(tx, station, &results).await?;
+        let new = insert_results(tx, station, &results).await?;
+        out.results_new += new;
+        out.results_held += results.len() - new;
     }
     let new = insert_attempts(tx, station, attempts).await?;
     out.attempts_new = new;
@@ -616,7 +618,7 @@ pub(crate) async fn insert_batch(
         })
         .collect();
     let new = insert_results(tx, station, &late).await?;
-    out.results_new = new;
-    out.results_held = late.len() - new;
+    out.results_new += new;
+    out.results_held += late.len() - new;
     Ok(out)
 }

@@ -7,7 +7,7 @@ mod fixtures;
 
 use std::collections::HashSet;
 
-use diflux_central::testing::{Relay, fresh_database, server_ca, server_url};
+use diflux_central::testing::{Relay, assert_same, fresh_database, server_ca, server_url};
 use diflux_central::*;
 use diflux_store::{Attempt, Outcome, Store, VarOrientation};
 use fixtures::{begin, completed, result, store_complete, ts};
@@ -41,72 +41,6 @@ async fn station_with_history(dir: &std::path::Path) -> Store {
     store
 }
 
-/// Checks that the central store holds every ended observation and every attempt of the
-/// station database once, with the same values, and nothing else of the station.
-async fn assert_same(store: &Store, central: &Central, station: &str) {
-    let keys = store.observation_keys().await.unwrap();
-    let result_uuids: std::collections::HashMap<i64, uuid::Uuid> = store
-        .result_keys()
-        .await
-        .unwrap()
-        .iter()
-        .map(|k| (k.id, k.uuid.parse().unwrap()))
-        .collect();
-    let mut expected = Vec::new();
-    for key in keys
-        .iter()
-        .filter(|k| k.status != diflux_store::Status::Running)
-    {
-        let record = store.observation(key.id).await.unwrap().unwrap();
-        let mine = CentralObservation::from_station(key, &record, &result_uuids).unwrap();
-        let theirs = central.observation(station, mine.uuid).await.unwrap();
-        assert_eq!(theirs.as_ref(), Some(&mine), "observation {}", key.uuid);
-        expected.push(mine);
-    }
-    let held = central.observation_uuids(station).await.unwrap();
-    assert_eq!(
-        held,
-        expected.iter().map(|o| o.uuid).collect::<Vec<_>>(),
-        "the ended observations, each once, oldest first"
-    );
-    let attempts: Vec<CentralAttempt> = store
-        .attempt_keys()
-        .await
-        .unwrap()
-        .iter()
-        .map(|k| CentralAttempt::from_station(k).unwrap())
-        .collect();
-    assert_eq!(central.attempts(station).await.unwrap(), attempts);
-    let counts = central.row_counts(station).await.unwrap();
-    let sets: usize = expected.iter().map(|o| o.sets.len()).sum();
-    let readings: usize = expected
-        .iter()
-        .flat_map(|o| &o.sets)
-        .map(|s| s.readings.len())
-        .sum();
-    let results: usize = expected
-        .iter()
-        .flat_map(|o| &o.sets)
-        .map(|s| s.results.len())
-        .sum();
-    assert_eq!(
-        (
-            counts.observations,
-            counts.sets,
-            counts.readings,
-            counts.results,
-            counts.attempts
-        ),
-        (
-            expected.len() as i64,
-            sets as i64,
-            readings as i64,
-            results as i64,
-            attempts.len() as i64
-        )
-    );
-}
-
 async fn connect(config: &CentralConfig) -> Central {
     Central::connect_station(config).await.unwrap()
 }
@@ -126,9 +60,9 @@ async fn a_sync_sends_everything_once_with_the_same_values() {
         Counts {
             observations: 4,
             attempts: 3,
-            results: 0
+            results: 6
         },
-        "complete, failed, aborted, complete; failed, skipped, aborted"
+        "complete, failed, aborted, complete; failed, skipped, aborted; 2 + 1 sets of 2"
     );
     assert_eq!(report.already_there, Counts::default());
     assert_eq!(
@@ -157,7 +91,7 @@ async fn a_sync_sends_everything_once_with_the_same_values() {
         .await
         .unwrap();
     let last = sync(&store, &central, "SIM", 50).await.unwrap();
-    assert_eq!(last.sent.observations, 1);
+    assert_eq!((last.sent.observations, last.sent.results), (1, 2));
     assert_eq!(last.running, 0);
     assert_same(&store, &central, "SIM").await;
 }

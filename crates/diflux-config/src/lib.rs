@@ -7,9 +7,10 @@
 //! every inconsistency at once. Each [`ConfigError`] names the key path and the reason, and the
 //! line and column when the key is in the file.
 //!
-//! Two sections belong to other crates and are kept here as raw TOML tables: `[devices]`
-//! (deserialised by the device drivers' own configuration type) and `[sim]` (by the
-//! simulator's). They are carried verbatim, so their owners report their own errors.
+//! Three sections belong to other crates and are kept here as raw TOML tables: `[devices]`
+//! (deserialised by the device drivers' own configuration type), `[sim]` (by the
+//! simulator's) and `[central]` (by the central store's). They are carried verbatim, so their
+//! owners report their own errors.
 //!
 //! Units are part of every key name (`_deg`, `_arcmin`, `_arcsec`, `_nt`, `_s`, `_min`).
 //! The reference of every key is `docs/configuration.md`.
@@ -72,6 +73,9 @@ pub struct Config {
     /// Simulator's section, kept raw: deserialised by the simulator's own configuration type.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sim: Option<toml::Table>,
+    /// The network's central store, kept raw: deserialised by `diflux-central`'s own type.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub central: Option<toml::Table>,
     /// The text this configuration was parsed from (stored with every observation).
     #[serde(skip)]
     source_text: String,

@@ -18,6 +18,9 @@ pub trait Supervisor: Send + Sync {
     fn alive(&self, status: &str);
     /// The daemon is stopping.
     fn stopping(&self);
+    /// An observation has ended and what came of it is stored: the moment to send it on.
+    /// Must return at once (the daemon waits for it); by default nothing.
+    fn stored(&self) {}
 }
 
 /// How often the daemon shows a sign of life while it waits (wall clock).
@@ -200,6 +203,7 @@ pub async fn run<C: Clock, S: Supervisor>(
             attempt: job.attempt,
         };
         let outcome = station.observe(run, stop.clone(), &mut progress).await?;
+        supervisor.stored();
         let now = timestamp(station.clock.now());
         pending = match outcome {
             Outcome::Complete { id, .. } => {

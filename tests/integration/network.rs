@@ -1,0 +1,284 @@
+//! Two simulated stations observe under the daemon and sync into one central PostgreSQL
+//! store: the server is stopped while they observe and restarted, a `difluxd sync` is killed
+//! part-way, and in the end the store holds every observation of each station exactly once
+//! with the same values as the station's SQLite database.
+//!
+//! The observations are full simulated ones (`difluxd run --simulate` at 100×, one set each).
+//! The test runs a PostgreSQL server of its own (`scripts/postgres.sh`), since it stops and
+//! restarts it; like every test of the central store it needs `scripts/test.sh`'s
+//! environment (`DIFLUX_POSTGRES_URL`), and `DIFLUX_SKIP_POSTGRES=1` skips it.
+
+use crate::daemon::{start_daemon, station, statuses, terminate, wait_for};
+use crate::helpers::root;
+use diflux_central::Central;
+use diflux_central::testing::{Relay, assert_same, server_url};
+use diflux_store::{Status, Store};
+use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A PostgreSQL server of this test's own, stopped when dropped.
+struct Cluster {
+    dir: PathBuf,
+    port: u16,
+    ca: PathBuf,
+}
+
+impl Cluster {
+    fn start() -> Cluster {
+        let dir = std::env::temp_dir().join(format!("difluxd-network-pg-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let out = postgres(&["start", &dir.display().to_string()]);
+        let url = out
+            .lines()
+            .find_map(|l| l.strip_prefix("DIFLUX_POSTGRES_URL="))
+            .expect("the server's URL")
+            .to_string();
+        let port = url
+            .rsplit_once(':')
+            .and_then(|(_, rest)| rest.split('/').next())
+            .and_then(|p| p.parse().ok())
+            .expect("a port in the URL");
+        Cluster {
+            ca: dir.join("ca.pem"),
+            dir,
+            port,
+        }
+    }
+
+    fn stop(&self) {
+        postgres(&["stop", &self.dir.display().to_string()]);
+    }
+
+    fn restart(&self) {
+        postgres(&[
+            "start",
+            &self.dir.display().to_string(),
+            &self.port.to_string(),
+        ]);
+    }
+
+    /// The superuser's URL of the database the test uses as the central store.
+    fn admin_url(&self) -> String {
+        format!("postgres://postgres@127.0.0.1:{}/postgres", self.port)
+    }
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        let _ = Command::new("bash")
+            .arg(root().join("scripts/postgres.sh"))
+            .args(["stop", &self.dir.display().to_string()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status();
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+fn postgres(args: &[&str]) -> String {
+    let out = Command::new("bash")
+        .arg(root().join("scripts/postgres.sh"))
+        .args(args)
+        .output()
+        .expect("bash runs");
+    assert!(
+        out.status.success(),
+        "scripts/postgres.sh {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+/// The station configuration `station.toml` of `dir` made station `code`, syncing into the
+/// central store at `port` over TLS checked with `ca`, one item per batch.
+fn join_network(dir: &Path, code: &str, port: u16, ca: &Path, file: &str) {
+    let text = std::fs::read_to_string(dir.join("station.toml")).unwrap();
+    let text = text.replace("iaga_code = \"SIM\"", &format!("iaga_code = \"{code}\""));
+    let text = format!(
+        "{text}\n[central]\nhost = \"127.0.0.1\"\nport = {port}\ndbname = \"postgres\"\n\
+         role = \"station_{}\"\npassword_file = \"central.password\"\ntls = \"verify-full\"\n\
+         ca_file = \"{}\"\nbatch_size = 1\ntimeout_s = 20\n",
+        code.to_lowercase(),
+        ca.display()
+    );
+    std::fs::write(dir.join(file), text).unwrap();
+    let password = dir.join("central.password");
+    std::fs::write(&password, format!("secret-{code}\n")).unwrap();
+    std::fs::set_permissions(&password, std::fs::Permissions::from_mode(0o600)).unwrap();
+}
+
+fn complete(s: &[Status]) -> usize {
+    s.iter().filter(|x| **x == Status::Complete).count()
+}
+
+/// Observations the central store holds of `code` (through `central`, made on `rt`).
+fn held(rt: &tokio::runtime::Runtime, central: &Central, code: &str) -> usize {
+    rt.block_on(central.observation_uuids(code))
+        .map_or(0, |u| u.len())
+}
+
+/// A relay to `port` slowed down by `delay` per chunk, on a thread of its own until the
+/// returned sender is dropped; returns its port.
+fn slow_relay(port: u16, delay: Duration) -> (u16, std::sync::mpsc::Sender<()>) {
+    let (port_tx, port_rx) = std::sync::mpsc::channel();
+    let (stop_tx, stop_rx) = std::sync::mpsc::channel::<()>();
+    std::thread::spawn(move || {
+        runtime().block_on(async move {
+            let relay = Relay::start(port).await;
+            relay.slow_down(delay);
+            port_tx.send(relay.port).unwrap();
+            let _ = tokio::task::spawn_blocking(move || stop_rx.recv()).await;
+        })
+    });
+    (port_rx.recv().unwrap(), stop_tx)
+}
+
+fn sync_command(dir: &Path, config: &str) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_difluxd"));
+    c.args(["sync", "--config", config])
+        .current_dir(dir)
+        .stdin(Stdio::null());
+    c
+}
+
+#[test]
+fn two_stations_sync_through_a_server_restart_and_a_killed_sync() {
+    if server_url().is_none() {
+        return;
+    }
+    let cluster = Cluster::start();
+    let rt = runtime();
+    let admin = rt.block_on(async {
+        let admin = Central::connect_url(&cluster.admin_url()).await.unwrap();
+        admin.migrate().await.unwrap();
+        for code in ["AAA", "BBB"] {
+            admin
+                .create_station(
+                    code,
+                    None,
+                    &format!("station_{}", code.to_lowercase()),
+                    &format!("secret-{code}"),
+                )
+                .await
+                .unwrap();
+        }
+        admin
+    });
+    let stations: Vec<(&str, PathBuf)> = ["AAA", "BBB"]
+        .into_iter()
+        .map(|code| {
+            let dir = station(&format!("network-{code}"), "2026-12-12T00:55:00Z");
+            join_network(&dir, code, cluster.port, &cluster.ca, "station.toml");
+            (code, dir)
+        })
+        .collect();
+
+    // Both observe; the daemon sends each observation after it.
+    let mut daemons: Vec<_> = stations.iter().map(|(_, d)| start_daemon(d)).collect();
+    let limit = Duration::from_secs(240);
+    for (code, dir) in &stations {
+        wait_for(dir, "a complete observation", limit, |s| complete(s) >= 1);
+        let t0 = Instant::now();
+        while held(&rt, &admin, code) < 1 {
+            assert!(
+                t0.elapsed() < limit,
+                "station {code}'s observation never arrived"
+            );
+            std::thread::sleep(Duration::from_millis(200));
+        }
+    }
+
+    // The server goes down: the stations go on observing, their syncs fail and are logged.
+    cluster.stop();
+    let before: Vec<usize> = stations
+        .iter()
+        .map(|(_, d)| complete(&statuses(&d.join("difluxd-sim.sqlite"))))
+        .collect();
+    for ((_, dir), n) in stations.iter().zip(&before) {
+        let s = wait_for(dir, "two more observations", limit, |s| {
+            complete(s) >= n + 2
+        });
+        assert!(!s.contains(&Status::Failed), "{s:?}");
+    }
+    for d in &mut daemons {
+        assert!(terminate(d).success());
+    }
+    for (_, dir) in &stations {
+        let log = std::fs::read_to_string(dir.join("daemon.log")).unwrap();
+        assert!(log.contains("central store: sync failed"), "{log}");
+    }
+    cluster.restart();
+
+    // Station AAA's sync over a slow link, killed as soon as its first batch has arrived.
+    let (code, dir) = &stations[0];
+    let had = held(&rt, &admin, code);
+    let (relay_port, relay) = slow_relay(cluster.port, Duration::from_millis(30));
+    join_network(dir, code, relay_port, &cluster.ca, "relayed.toml");
+    let mut child = sync_command(dir, "relayed.toml")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while held(&rt, &admin, code) == had {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the sync ended before its first batch arrived"
+        );
+        assert!(t0.elapsed() < limit, "the sync's first batch never arrived");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    drop(relay);
+    let store_a = rt.block_on(Store::open_read_only(&dir.join("difluxd-sim.sqlite")));
+    let ended = rt.block_on(store_a.unwrap().observation_keys()).unwrap();
+    let ended = ended.iter().filter(|k| k.status != Status::Running).count();
+    let part = held(&rt, &admin, code);
+    assert!(
+        had < part && part < ended,
+        "killed part-way: {had} held before, {part} after, {ended} to hold"
+    );
+
+    // Run again, each station: everything arrives once.
+    for (code, dir) in &stations {
+        let out = sync_command(dir, "station.toml").output().unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{code}: {text}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            text.contains(&format!("(station {code})"))
+                && text.contains("backlog        0 observations, 0 attempts, 0 results"),
+            "{text}"
+        );
+        let again = sync_command(dir, "station.toml").output().unwrap();
+        let again = String::from_utf8_lossy(&again.stdout);
+        assert!(
+            again.contains("sent           0 observations, 0 attempts, 0 results"),
+            "{again}"
+        );
+        rt.block_on(async {
+            let store = Store::open_read_only(&dir.join("difluxd-sim.sqlite"))
+                .await
+                .unwrap();
+            assert_same(&store, &admin, code).await;
+            store.close().await;
+        });
+    }
+    rt.block_on(admin.close());
+    for (_, dir) in &stations {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
