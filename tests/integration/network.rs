@@ -101,10 +101,16 @@ fn runtime() -> tokio::runtime::Runtime {
 /// The station configuration `station.toml` of `dir` made station `code`, syncing into the
 /// central store at `port` over TLS checked with `ca`, one item per batch.
 fn join_network(dir: &Path, code: &str, port: u16, ca: &Path, file: &str) {
-    let text = std::fs::read_to_string(dir.join("station.toml")).unwrap();
+    // The simulated station's configuration as written for the daemon tests, kept aside.
+    let base = dir.join("simulated-station.toml");
+    if !base.exists() {
+        std::fs::copy(dir.join("station.toml"), &base).unwrap();
+    }
+    let text = std::fs::read_to_string(&base).unwrap();
     let text = text.replace("iaga_code = \"SIM\"", &format!("iaga_code = \"{code}\""));
+    // The simulator names its variometer files after the station too.
     let text = format!(
-        "{text}\n[central]\nhost = \"127.0.0.1\"\nport = {port}\ndbname = \"postgres\"\n\
+        "{text}\n[sim.variometer]\niaga_code = \"{code}\"\n\n[central]\nhost = \"127.0.0.1\"\nport = {port}\ndbname = \"postgres\"\n\
          role = \"station_{}\"\npassword_file = \"central.password\"\ntls = \"verify-full\"\n\
          ca_file = \"{}\"\nbatch_size = 1\ntimeout_s = 20\n",
         code.to_lowercase(),
@@ -244,6 +250,7 @@ fn two_stations_sync_through_a_server_restart_and_a_killed_sync() {
     let ended = rt.block_on(store_a.unwrap().observation_keys()).unwrap();
     let ended = ended.iter().filter(|k| k.status != Status::Running).count();
     let part = held(&rt, &admin, code);
+    eprintln!("{code}: sync killed with {part} of {ended} observations held ({had} before it)");
     assert!(
         had < part && part < ended,
         "killed part-way: {had} held before, {part} after, {ended} to hold"

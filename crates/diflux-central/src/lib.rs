@@ -28,9 +28,9 @@ mod write;
 use std::str::FromStr;
 use std::time::Duration;
 
-use sqlx::migrate::{Migration, MigrationType, Migrator};
+use diflux_store::migrator_of;
+use sqlx::AssertSqlSafe;
 use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
-use sqlx::{AssertSqlSafe, SqlSafeStr};
 
 pub use background::BackgroundSync;
 pub use config::{
@@ -51,23 +51,6 @@ pub const MIGRATIONS: &[(i64, &str, &str)] = &[(
     "central",
     include_str!("../../../migrations/postgres/0001_central.sql"),
 )];
-
-fn migrator() -> Migrator {
-    Migrator::with_migrations(
-        MIGRATIONS
-            .iter()
-            .map(|(version, name, sql)| {
-                Migration::new(
-                    *version,
-                    (*name).into(),
-                    MigrationType::Simple,
-                    sql.into_sql_str(),
-                    false,
-                )
-            })
-            .collect(),
-    )
-}
 
 /// How long connecting may take before the server counts as unreachable.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
@@ -139,7 +122,7 @@ impl Central {
     /// Applies the migrations the store lacks (the network centre's administrator, with the
     /// right to create tables and roles).
     pub async fn migrate(&self) -> Result<()> {
-        migrator()
+        migrator_of(MIGRATIONS)
             .run(&self.pool)
             .await
             .map_err(CentralError::Migrate)

@@ -36,8 +36,8 @@ use sqlx::{Sqlite, Transaction};
 pub use error::StoreError;
 use error::{Ctx, Result};
 pub use instrument::AUTOMATIC;
-pub use migrations::MIGRATIONS;
 use migrations::migrator;
+pub use migrations::{MIGRATIONS, migrator_of};
 pub use rows::format_ts;
 use rows::{
     col, finite, insert_reading, insert_result, opt_ts, parse_enum, parse_ts, reading_from_row,

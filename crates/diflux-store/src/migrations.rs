@@ -33,8 +33,14 @@ pub const MIGRATIONS: &[(i64, &str, &str)] = &[
 ];
 
 pub(crate) fn migrator() -> Migrator {
+    migrator_of(MIGRATIONS)
+}
+
+/// A migrator of `migrations` (version, name, SQL), in their order: the station's, a part of
+/// them, or another database's.
+pub fn migrator_of(migrations: &[(i64, &'static str, &'static str)]) -> Migrator {
     Migrator::with_migrations(
-        MIGRATIONS
+        migrations
             .iter()
             .map(|(version, name, sql)| {
                 Migration::new(

@@ -5,8 +5,7 @@ mod common;
 
 use common::*;
 use diflux_store::*;
-use sqlx::migrate::{Migration, MigrationType, Migrator};
-use sqlx::{SqlSafeStr, sqlite::SqlitePool};
+use sqlx::sqlite::SqlitePool;
 
 /// Whether `s` is a lower-case version-4 UUID (8-4-4-4-12 hex digits, variant 10xx).
 fn is_uuid_v4(s: &str) -> bool {
@@ -115,20 +114,7 @@ async fn new_rows_get_distinct_uuids_that_never_change() {
 async fn the_migration_gives_older_rows_distinct_uuids() {
     let (_dir, path) = temp_db();
     // A database of schema 4, as the previous version left it, with rows of every kind.
-    let schema_4 = Migrator::with_migrations(
-        MIGRATIONS[..4]
-            .iter()
-            .map(|(version, name, sql)| {
-                Migration::new(
-                    *version,
-                    (*name).into(),
-                    MigrationType::Simple,
-                    sql.into_sql_str(),
-                    false,
-                )
-            })
-            .collect(),
-    );
+    let schema_4 = migrator_of(&MIGRATIONS[..4]);
     let pool = SqlitePool::connect(&format!("sqlite://{}?mode=rwc", path.display()))
         .await
         .unwrap();
