@@ -114,6 +114,8 @@ enum Command {
         #[arg(long, default_value_t = 2020)]
         seed: u64,
     },
+    /// Check INTERMAGNET baseline files (IBFV2.00): every problem with its line and column.
+    CheckBlv(commands::check_blv::Args),
     /// Export the baselines of a date range: IBFV2.00 (BLV), CSV or JSON.
     Export(commands::export::Args),
     /// Plot the baseline series, adopted baseline, manual checks and health as SVG.
@@ -135,12 +137,13 @@ enum Command {
     Central(commands::central::Args),
 }
 
-/// What `--simulate` says in a build without the simulated instrument.
+/// The message `--simulate` gives in a build without the simulated instrument.
 #[cfg(not(feature = "simulator"))]
 pub const NO_SIMULATOR: &str =
     "this difluxd was built without the simulated instrument (cargo feature `simulator`)";
 
-/// A tokio runtime for the commands that talk to devices (two workers: the machines are small).
+/// Builds the tokio runtime of the commands that talk to devices (two workers: the machines
+/// are small).
 pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
     Ok(tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -185,6 +188,7 @@ fn main() -> ExitCode {
         #[cfg(feature = "simulator")]
         Command::Sim { config, dir } => commands::sim::run(config.as_deref(), &dir),
         Command::Paper { grid, sets, seed } => commands::paper::run(grid, sets, seed),
+        Command::CheckBlv(args) => commands::check_blv::run(&args),
         Command::Export(args) => commands::export::run(&args),
         Command::Plot(args) => commands::plot::run(&args),
         Command::Report(args) => commands::report::run(&args),
@@ -195,7 +199,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("difluxd: {e:#}");
+            eprintln!("difluxd: {}", diflux_station::describe(e.as_ref()));
             ExitCode::FAILURE
         }
     }

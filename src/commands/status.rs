@@ -1,7 +1,8 @@
 //! `difluxd status`: the daemon's state, the last observation and the next scheduled one.
 
 use crate::settings;
-use anyhow::{Context, Result};
+use anyhow::Result;
+use diflux_station::StationError;
 use diflux_store::Store;
 use jiff::{SignedDuration, Timestamp};
 use std::path::{Path, PathBuf};
@@ -10,11 +11,16 @@ use std::path::{Path, PathBuf};
 pub fn run(path: &Path, db: Option<PathBuf>) -> Result<()> {
     let settings = settings::load_or_fail(path)?;
     let db = db.unwrap_or_else(|| settings.config.database.path.clone());
+    if !db.exists() {
+        // The daemon creates the database with its first observation.
+        println!("database   none yet at {}", db.display());
+        println!("daemon     never ran with this database");
+        println!("last       no observation stored yet");
+        return print_next(&settings, Timestamp::now());
+    }
     let rt = crate::runtime()?;
     rt.block_on(async move {
-        let store = Store::open_read_only(&db)
-            .await
-            .with_context(|| format!("cannot open the database {}", db.display()))?;
+        let store = Store::open_read_only(&db).await?;
         let now = Timestamp::now();
         match store.daemon_state().await? {
             Some(s) if s.is_alive(now, SignedDuration::from_secs(90)) => {
@@ -50,20 +56,22 @@ pub fn run(path: &Path, db: Option<PathBuf>) -> Result<()> {
                 r.observation_id
             );
         }
-        let schedule = settings
-            .config
-            .schedule()
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        match schedule.next_after(now) {
-            Some(t) => println!(
-                "next       {} ({} local)",
-                t,
-                schedule.time_zone().to_datetime(t)
-            ),
-            None => println!("next       the schedule never fires"),
-        }
-        Ok(())
+        print_next(&settings, now)
     })
+}
+
+/// The next scheduled observation after `now`.
+fn print_next(settings: &settings::Settings, now: Timestamp) -> Result<()> {
+    let schedule = settings.config.schedule().map_err(StationError::Schedule)?;
+    match schedule.next_after(now) {
+        Some(t) => println!(
+            "next       {} ({} local)",
+            t,
+            schedule.time_zone().to_datetime(t)
+        ),
+        None => println!("next       the schedule never fires"),
+    }
+    Ok(())
 }
 
 fn describe(b: &diflux_store::Baselines) -> String {

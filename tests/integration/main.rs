@@ -1,9 +1,12 @@
 //! End-to-end tests of the `difluxd` binary: one test binary, one module per command.
 
+mod check_config;
 mod daemon;
 mod exports;
 mod helpers;
 mod logging;
+mod magpy_peer;
+mod messages;
 mod network;
 mod paper;
 mod reduce;

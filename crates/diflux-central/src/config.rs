@@ -2,15 +2,17 @@
 //! is, the PostgreSQL role the station logs in as, the file its password is in, how the link
 //! is encrypted, and how the sync sends its backlog.
 
-use std::fmt;
-use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use diflux_toml::{ConfigError, Section};
 use serde::Deserialize;
 use sqlx::postgres::{PgConnectOptions, PgSslMode};
 
 use crate::CentralError;
+
+/// The configuration file's key of the section.
+pub const SECTION: &str = "central";
 
 /// Items (observations, attempts, results) one transaction sends when the section does not
 /// say.
@@ -102,80 +104,15 @@ pub struct CentralConfig {
     pub timeout_s: f64,
 }
 
-/// One problem of the `[central]` section: its key path, what is wrong, and where it is.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ConfigIssue {
-    /// Dotted key path, e.g. `central.batch_size`.
-    pub path: String,
-    /// What is wrong, in words.
-    pub reason: String,
-    /// 1-based line and column of the key or value, when known.
-    pub location: Option<(usize, usize)>,
-}
-
-impl fmt::Display for ConfigIssue {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self.location {
-            Some((line, column)) => write!(
-                f,
-                "{}: {} (line {line}, column {column})",
-                self.path, self.reason
-            ),
-            None => write!(f, "{}: {}", self.path, self.reason),
-        }
-    }
-}
-
-/// 1-based line and column of byte `offset` of `text`.
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let before = &text[..offset.min(text.len())];
-    let line = before.matches('\n').count() + 1;
-    let start = before.rfind('\n').map_or(0, |nl| nl + 1);
-    (line, before[start..].chars().count() + 1)
-}
-
-/// The span of `central.KEY` in `text`, or of the section when the key is not there.
-fn span_of(text: &str, key: &str) -> Option<Range<usize>> {
-    let root = toml::de::DeTable::parse(text).ok()?;
-    let section = root.get_ref().get("central")?;
-    match section.get_ref() {
-        toml::de::DeValue::Table(t) => Some(t.get(key).unwrap_or(section).span()),
-        _ => Some(section.span()),
-    }
-}
-
 impl CentralConfig {
-    /// Reads the `[central]` section of a whole configuration file (`None` when there is
-    /// none) and checks its values, reporting every problem with its key and line.
-    pub fn from_toml_section(text: &str) -> Result<Option<CentralConfig>, Vec<ConfigIssue>> {
-        #[derive(Deserialize)]
-        struct Document {
-            central: Option<CentralConfig>,
-        }
-        let doc: Document = toml::from_str(text).map_err(|e| {
-            vec![ConfigIssue {
-                path: "central".into(),
-                reason: e.message().trim_end().to_string(),
-                location: e.span().map(|s| line_col(text, s.start)),
-            }]
-        })?;
-        let Some(config) = doc.central else {
-            return Ok(None);
-        };
-        let issues: Vec<ConfigIssue> = config
-            .problems()
-            .into_iter()
-            .map(|(key, reason)| ConfigIssue {
-                path: format!("central.{key}"),
-                reason,
-                location: span_of(text, key).map(|s| line_col(text, s.start)),
-            })
-            .collect();
-        if issues.is_empty() {
-            Ok(Some(config))
-        } else {
-            Err(issues)
-        }
+    /// Reads the `[central]` section of a parsed configuration file and checks its values;
+    /// every problem is returned, each with its key path and line.
+    pub fn from_section(section: &Section<'_, '_>) -> Result<CentralConfig, ConfigError> {
+        section.parse_and_check(|c: &CentralConfig, issues| {
+            for (key, reason) in c.problems() {
+                issues.push(key, reason);
+            }
+        })
     }
 
     /// Every value out of range, as (key, reason).
@@ -300,12 +237,19 @@ pub fn read_password(path: &Path) -> Result<String, CentralError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use diflux_toml::Document;
 
     const STATION: &str = "[station]\nname = \"x\"\n";
 
+    fn parse(text: &str) -> Option<Result<CentralConfig, ConfigError>> {
+        let doc = Document::parse(text).unwrap();
+        doc.section(SECTION)
+            .map(|section| CentralConfig::from_section(&section))
+    }
+
     #[test]
     fn a_file_without_the_section_has_none() {
-        assert_eq!(CentralConfig::from_toml_section(STATION), Ok(None));
+        assert!(parse(STATION).is_none());
     }
 
     #[test]
@@ -314,7 +258,7 @@ mod tests {
             "{STATION}[central]\nhost = \"central.example.org\"\nrole = \"station_ngk\"\n\
              password_file = \"/etc/difluxd/central.password\"\n"
         );
-        let c = CentralConfig::from_toml_section(&text).unwrap().unwrap();
+        let c = parse(&text).unwrap().unwrap();
         assert_eq!(
             (c.port, c.dbname.as_str(), c.tls, c.batch_size, c.timeout_s),
             (5432, "diflux", TlsMode::VerifyFull, 50, 120.0)
@@ -329,20 +273,26 @@ mod tests {
             "{STATION}[central]\nhost = \"\"\nrole = \"r\"\npassword_file = \"p\"\n\
              tls = \"disable\"\nca_file = \"ca.pem\"\nbatch_size = 0\ntimeout_s = -1.0\n"
         );
-        let issues = CentralConfig::from_toml_section(&text).unwrap_err();
-        let shown: Vec<String> = issues.iter().map(|i| i.to_string()).collect();
+        let e = parse(&text).unwrap().unwrap_err();
         assert_eq!(
-            shown,
+            e.paths(),
             [
-                "central.host: is empty: name the central store's server (line 4, column 8)",
-                "central.ca_file: is set, but tls = \"disable\" checks no certificate \
-                 (line 8, column 11)",
-                "central.batch_size: 0 is out of range: 1 to 1000 items per transaction \
-                 (line 9, column 14)",
-                "central.timeout_s: -1 is out of range: more than 0 and at most 86400 seconds \
-                 (line 10, column 13)",
+                "central.host",
+                "central.ca_file",
+                "central.batch_size",
+                "central.timeout_s"
             ]
         );
+        let shown = e.to_string();
+        for line in [
+            "central.host: is empty: name the central store's server (line 4",
+            "central.ca_file: is set, but tls = \"disable\" checks no certificate (line 8",
+            "central.batch_size: 0 is out of range: 1 to 1000 items per transaction (line 9",
+            "central.timeout_s: -1 is out of range: more than 0 and at most 86400 seconds \
+             (line 10",
+        ] {
+            assert!(shown.contains(line), "{line} in {shown}");
+        }
     }
 
     #[test]
@@ -351,19 +301,14 @@ mod tests {
             "{STATION}[central]\nhost = \"h\"\nrole = \"r\"\npassword_file = \"p\"\n\
              password = \"secret\"\n"
         );
-        let issues = CentralConfig::from_toml_section(&text).unwrap_err();
-        assert_eq!(issues.len(), 1);
+        let e = parse(&text).unwrap().unwrap_err().to_string();
         assert!(
-            issues[0].reason.contains("unknown field `password`"),
-            "{issues:?}"
+            e.contains("unknown field `password`") && e.contains("line 7"),
+            "{e}"
         );
-        assert_eq!(issues[0].location, Some((7, 1)));
         let text = format!("{STATION}[central]\nhost = \"h\"\nrole = \"r\"\ntls = \"maybe\"\n");
-        let issues = CentralConfig::from_toml_section(&text).unwrap_err();
-        assert!(
-            issues[0].reason.contains("unknown variant `maybe`"),
-            "{issues:?}"
-        );
+        let e = parse(&text).unwrap().unwrap_err().to_string();
+        assert!(e.contains("unknown variant `maybe`"), "{e}");
     }
 
     #[test]

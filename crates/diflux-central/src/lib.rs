@@ -34,7 +34,7 @@ use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
 
 pub use background::BackgroundSync;
 pub use config::{
-    CentralConfig, ConfigIssue, DEFAULT_BATCH_SIZE, DEFAULT_TIMEOUT_S, MAX_BATCH_SIZE, TlsMode,
+    CentralConfig, DEFAULT_BATCH_SIZE, DEFAULT_TIMEOUT_S, MAX_BATCH_SIZE, SECTION, TlsMode,
     read_password,
 };
 pub use error::CentralError;

@@ -13,7 +13,8 @@ use crate::{
     Status, StoreError, Trigger, VarOrientation, VariometerSample,
 };
 
-/// Formats an instant as stored: UTC, six fractional digits, so text order is time order.
+/// Formats an instant as the database stores it: UTC with six fractional digits, so that the
+/// order of the texts is the order of the times.
 pub fn format_ts(t: Timestamp) -> String {
     jiff::fmt::temporal::DateTimePrinter::new()
         .precision(Some(6))
@@ -53,7 +54,7 @@ pub(crate) fn parse_enum<T>(what: &str, s: &str, f: fn(&str) -> Option<T>) -> Re
     f(s).ok_or_else(|| StoreError::Corrupt(format!("{what} {s:?}")))
 }
 
-/// The tilt columns (A, B) of a reading or a result: both or none.
+/// Reads the tilt columns (A, B) of a reading or a result; `None` unless both are set.
 fn tilt_from_row(r: &SqliteRow) -> Result<Option<(f64, f64)>> {
     Ok(
         match (

@@ -6,15 +6,12 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-/// `$DIFLUX_TEST_DATA/magpy`, or `shared/data/magpy` beside the repository (where a clone
-/// of the project finds the observatory data it is tested with).
+/// The repository's copy of the MagPy test data (`tests/data/magpy`, sources in its
+/// `SOURCE.md`).
 pub fn magpy_dir() -> PathBuf {
-    let root = std::env::var_os("DIFLUX_TEST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    let dir = root.join("magpy");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/magpy");
     assert!(
-        dir.join("EXPECTED.md").exists(),
+        dir.join("SOURCE.md").exists(),
         "MagPy test data not found at {}",
         dir.display()
     );
@@ -49,4 +46,28 @@ pub fn variometer_dir() -> &'static Path {
         }
         out
     })
+}
+
+/// The twelve mandatory header lines of a one-second variation file of TST reporting
+/// `reported` (e.g. `HEZF`).
+pub fn iaga_header(reported: &str) -> diflux_formats::iaga2002::Header {
+    let mut h = diflux_formats::iaga2002::Header::default();
+    let values = [
+        "IAGA-2002",
+        "Test",
+        "Testing",
+        "TST",
+        "48.200",
+        "16.300",
+        "200",
+        reported,
+        "HEZ",
+        "1-second",
+        "1-second (instantaneous)",
+        "variation",
+    ];
+    for (k, v) in values.iter().enumerate() {
+        h.mandatory[k] = v.to_string();
+    }
+    h
 }
