@@ -5,7 +5,7 @@ use crate::clock::Clock;
 use crate::error::{Stage, StationError, describe};
 use crate::observation::{Outcome, Run, Station, StoreResult};
 use crate::runner::Progress;
-use diflux_pipeline::timestamp;
+use diflux_model::time::timestamp;
 use diflux_schedule::{
     Decision, DisturbancePolicy, MissedRunPolicy, RetryPolicy, Schedule, decide, missed_runs,
 };

@@ -1,5 +1,5 @@
-//! An ASCII request/reply device (inclinometer, fluxgate electronics, mark detector) on its
-//! own pseudo-terminal.
+//! Serves an ASCII request/reply device (inclinometer, fluxgate electronics, mark detector)
+//! on its own pseudo-terminal.
 
 use std::path::PathBuf;
 
@@ -27,18 +27,24 @@ pub(crate) async fn serve(
 ) {
     let mut pty = Some(first);
     loop {
-        let p = match pty.take().map(Ok).unwrap_or_else(Pty::open) {
+        let mut p = match pty.take().map(Ok).unwrap_or_else(Pty::open) {
             Ok(p) => p,
             Err(e) => {
-                eprintln!("diflux-sim: cannot open a pseudo-terminal for {dev:?}: {e}");
+                tracing::error!(
+                    "the simulated device at {} stops: cannot open a pseudo-terminal: {e}",
+                    link.display()
+                );
                 return;
             }
         };
         if let Err(e) = relink(p.path(), &link) {
-            eprintln!("diflux-sim: cannot link {}: {e}", link.display());
+            tracing::error!(
+                "the simulated device at {} stops: cannot link it: {e}",
+                link.display()
+            );
             return;
         }
-        run(&ctx, dev, &p, &mut present).await;
+        run(&ctx, dev, &mut p, &mut present).await;
         let _ = std::fs::remove_file(&link);
         drop(p);
         if present.wait_for(|v| *v).await.is_err() {
@@ -47,7 +53,7 @@ pub(crate) async fn serve(
     }
 }
 
-async fn run(ctx: &Ctx, dev: DeviceId, pty: &Pty, present: &mut watch::Receiver<bool>) {
+async fn run(ctx: &Ctx, dev: DeviceId, pty: &mut Pty, present: &mut watch::Receiver<bool>) {
     let mut line: Vec<u8> = Vec::new();
     let mut rd = [0u8; 256];
     let mut pending: Option<(Instant, Pending)> = None;
@@ -107,7 +113,8 @@ async fn sleep_until(d: Option<Instant>) {
     }
 }
 
-/// The bytes of a reply line with a link fault applied (None = no reply).
+/// Returns the bytes of a reply line with a link fault applied, or `None` when the fault
+/// is that no reply comes.
 async fn faulted(ctx: &Ctx, text: String, fault: Option<LinkFault>) -> Option<Vec<u8>> {
     match fault {
         None => Some(text.into_bytes()),
@@ -130,7 +137,7 @@ async fn faulted(ctx: &Ctx, text: String, fault: Option<LinkFault>) -> Option<Ve
     }
 }
 
-/// The same line with its checksum digits changed.
+/// Returns the same line with its checksum digits changed.
 pub(crate) fn corrupt_checksum(line: &str) -> String {
     match line.rfind('*') {
         Some(i) if line.len() >= i + 3 => {

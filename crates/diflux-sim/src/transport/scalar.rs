@@ -1,4 +1,4 @@
-//! The scalar magnetometer streaming one line per sample on its pseudo-terminal.
+//! Serves the scalar magnetometer, which streams one line per sample on its pseudo-terminal.
 
 use std::path::PathBuf;
 
@@ -9,22 +9,27 @@ use super::pty::{Pty, relink};
 use crate::Ctx;
 use crate::faults::{DeviceId, LinkFault};
 
-/// Streams behind the symlink `link` while the port is present.
+/// Streams the samples behind the symlink `link` while the port is present.
 pub(crate) async fn serve(ctx: Ctx, link: PathBuf, mut present: watch::Receiver<bool>, first: Pty) {
     let mut pty = Some(first);
     loop {
-        let p = match pty.take().map(Ok).unwrap_or_else(Pty::open) {
+        let mut p = match pty.take().map(Ok).unwrap_or_else(Pty::open) {
             Ok(p) => p,
             Err(e) => {
-                eprintln!("diflux-sim: cannot open the scalar pseudo-terminal: {e}");
+                tracing::error!(
+                    "the simulated scalar magnetometer stops: cannot open a pseudo-terminal: {e}"
+                );
                 return;
             }
         };
         if let Err(e) = relink(p.path(), &link) {
-            eprintln!("diflux-sim: cannot link {}: {e}", link.display());
+            tracing::error!(
+                "the simulated scalar magnetometer stops: cannot link {}: {e}",
+                link.display()
+            );
             return;
         }
-        run(&ctx, &p, &mut present).await;
+        run(&ctx, &mut p, &mut present).await;
         let _ = std::fs::remove_file(&link);
         drop(p);
         if present.wait_for(|v| *v).await.is_err() {
@@ -33,7 +38,7 @@ pub(crate) async fn serve(ctx: Ctx, link: PathBuf, mut present: watch::Receiver<
     }
 }
 
-async fn run(ctx: &Ctx, pty: &Pty, present: &mut watch::Receiver<bool>) {
+async fn run(ctx: &Ctx, pty: &mut Pty, present: &mut watch::Receiver<bool>) {
     let interval = ctx.cfg.profiles.scalar.interval_s;
     let mut next = (ctx.clock.now_s() / interval).ceil() * interval;
     let mut rd = [0u8; 256];

@@ -2,12 +2,10 @@
 //! simulator's registers over TCP and RTU, checked against docs/devices.md. The test fails
 //! when `mbpoll` is missing: `apt-get install mbpoll`.
 
-mod common;
-
 use std::path::Path;
 use std::process::Command;
 
-use common::{Serial, Tcp, fast_config, start};
+use crate::support::{Serial, Tcp, fast_config, start};
 use diflux_protocol::DeviceProfiles;
 use diflux_protocol::modbus::Request;
 use diflux_protocol::motor::MotorCommand;
@@ -174,7 +172,7 @@ async fn mbpoll_reads_and_writes_over_rtu() {
         vec![0, 0, 0x0012, 0]
     );
     blocking(rtu_args(&dev, 2, &["-t", "4", "-r", "3", "250"])).await;
-    let bus = Serial::open(&dev).unwrap();
+    let mut bus = Serial::open(&dev).unwrap();
     assert_eq!(
         bus.regs(
             2,
