@@ -135,6 +135,8 @@ enum Command {
     },
     /// Set up the network's central store: its schema, a station's role.
     Central(commands::central::Args),
+    /// The network's view from the central store: every station's state.
+    Network(commands::network::Args),
 }
 
 /// The message `--simulate` gives in a build without the simulated instrument.
@@ -195,6 +197,7 @@ fn main() -> ExitCode {
         Command::ImportMagpy(args) => commands::import_magpy::run(&args),
         Command::Sync { config, db } => commands::sync::run(&config, db),
         Command::Central(args) => commands::central::run(&args),
+        Command::Network(args) => commands::network::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -44,6 +44,7 @@ CREATE TABLE stations (
 CREATE TABLE observations (
     station           text NOT NULL REFERENCES stations (code),
     uuid              uuid NOT NULL,
+    station_row       bigint NOT NULL,      -- the station's own row number, shown in exports
     scheduled_at      timestamptz,          -- the scheduled run it served; NULL when manual
     trigger           text NOT NULL
                       CHECK (trigger IN ('schedule', 'retry', 'catch-up', 'postponed', 'manual')),
@@ -97,6 +98,7 @@ CREATE TABLE sets (
     station          text NOT NULL,
     observation_uuid uuid NOT NULL,
     set_index        integer NOT NULL,
+    station_row      bigint NOT NULL,       -- the station's own row number, shown in exports
     started_at       timestamptz NOT NULL,
     ended_at         timestamptz NOT NULL,
     PRIMARY KEY (station, observation_uuid, set_index),
@@ -144,6 +146,7 @@ CREATE TABLE readings (
 CREATE TABLE results (
     station              text NOT NULL,
     uuid                 uuid NOT NULL,
+    station_row          bigint NOT NULL,     -- the station's own row number, shown in exports
     observation_uuid     uuid NOT NULL,
     set_index            integer NOT NULL,
     method               text NOT NULL,

@@ -2,9 +2,13 @@
 
 use anyhow::{Context, Result, bail};
 use diflux_reports::export::{BlvOptions, ObservedLines};
-use diflux_reports::{AdoptFile, DateRange, ReportError, adopt, export, load_sets};
+use diflux_reports::{
+    AdoptFile, DateRange, ObservationSource, ReportError, adopt, export, load_sets,
+};
 use diflux_store::Store;
 use std::path::{Path, PathBuf};
+
+use super::network::SourceArgs;
 
 /// Export format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -20,9 +24,9 @@ pub enum Format {
 /// Arguments of `difluxd export`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
-    /// The station database.
-    #[arg(long)]
-    pub db: PathBuf,
+    /// The station database, or the central store and a station.
+    #[command(flatten)]
+    pub source: SourceArgs,
     /// What to write.
     #[arg(long, value_enum)]
     pub format: Format,
@@ -78,15 +82,15 @@ pub fn write_output(out: Option<&Path>, text: &str) -> Result<()> {
 /// Loads the range, refusing an empty one.
 pub fn load(
     rt: &tokio::runtime::Runtime,
-    store: &Store,
+    source: &impl ObservationSource,
     range: &DateRange,
 ) -> Result<Vec<diflux_reports::SetRow>> {
-    let (rows, observations) = rt.block_on(load_sets(store, range))?;
+    let (rows, observations) = rt.block_on(load_sets(source, range))?;
     if rows.is_empty() {
         return Err(ReportError::EmptyRange {
             from: range.from.to_string(),
             to: range.to.to_string(),
-            db: store.path().display().to_string(),
+            db: source.describe(),
             observations,
         }
         .into());
@@ -106,8 +110,8 @@ pub fn adopt_file(path: Option<&Path>) -> Result<AdoptFile> {
 pub fn run(args: &Args) -> Result<()> {
     let range = DateRange::parse(&args.from, &args.to)?;
     let config = adopt_file(args.adopt_config.as_deref())?;
-    let (rt, store) = open(&args.db)?;
-    let rows = load(&rt, &store, &range)?;
+    let (rt, source) = args.source.open()?;
+    let rows = load(&rt, &source, &range)?;
     let text = match args.format {
         Format::Blv => export::blv(
             &rows,

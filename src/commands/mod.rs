@@ -11,6 +11,7 @@ pub mod check_blv;
 pub mod check_config;
 pub mod export;
 pub mod import_magpy;
+pub mod network;
 pub mod observe;
 pub mod paper;
 pub mod plot;

@@ -6,14 +6,15 @@ use diflux_reports::data::utc_date;
 use diflux_reports::{DateRange, adopt, plot};
 use std::path::PathBuf;
 
-use super::export::{adopt_file, load, open, write_output};
+use super::export::{adopt_file, load, write_output};
+use super::network::SourceArgs;
 
 /// Arguments of `difluxd plot`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
-    /// The station database.
-    #[arg(long)]
-    pub db: PathBuf,
+    /// The station database, or the central store and a station.
+    #[command(flatten)]
+    pub source: SourceArgs,
     /// The SVG file to write.
     #[arg(long)]
     pub out: PathBuf,
@@ -42,8 +43,8 @@ pub fn run(args: &Args) -> Result<()> {
         args.from.as_deref().unwrap_or("1970-01-01"),
         args.to.as_deref().unwrap_or("2999-12-31"),
     )?;
-    let (rt, store) = open(&args.db)?;
-    let mut rows = load(&rt, &store, &given)?;
+    let (rt, source) = args.source.open()?;
+    let mut rows = load(&rt, &source, &given)?;
     let range = DateRange {
         from: match &args.from {
             Some(_) => given.from,

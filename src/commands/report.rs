@@ -2,16 +2,16 @@
 
 use anyhow::Result;
 use diflux_reports::{data::parse_date, report};
-use std::path::PathBuf;
 
-use super::export::{open, write_output};
+use super::export::write_output;
+use super::network::SourceArgs;
 
 /// Arguments of `difluxd report`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
-    /// The station database.
-    #[arg(long)]
-    pub db: PathBuf,
+    /// The station database, or the central store and a station.
+    #[command(flatten)]
+    pub source: SourceArgs,
     /// The night: observations started on this UTC date (YYYY-MM-DD).
     #[arg(long)]
     pub night: String,
@@ -20,7 +20,7 @@ pub struct Args {
 /// Prints the report.
 pub fn run(args: &Args) -> Result<()> {
     let night = parse_date(&args.night)?;
-    let (rt, store) = open(&args.db)?;
-    let text = rt.block_on(report::night(&store, night))?;
+    let (rt, source) = args.source.open()?;
+    let text = rt.block_on(report::night(&source, night))?;
     write_output(None, &text)
 }

@@ -6,7 +6,7 @@
 //! The figures are those of one station on a loopback link, the starting point of the
 //! network-scale benchmark, not a target.
 
-#[path = "../../diflux-store/tests/common/mod.rs"]
+#[path = "../../diflux-store/tests/it/support.rs"]
 mod fixtures;
 
 use std::time::{Duration, Instant};

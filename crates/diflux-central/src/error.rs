@@ -35,7 +35,7 @@ pub enum CentralError {
     /// The central store's schema is not the one this version writes.
     #[error(
         "the central store has schema version {found}, this difluxd expects {expected} \
-         (the network centre applies the migrations: difluxd central-migrate)"
+         (the network centre applies the migrations: difluxd central --url URL migrate)"
     )]
     SchemaVersion {
         /// Its newest applied migration (0: none).
@@ -63,6 +63,14 @@ pub enum CentralError {
         registered: String,
         /// The station of the configuration (`station.iaga_code`).
         configured: String,
+    },
+    /// The central store has no station of that code.
+    #[error("the central store {server} has no station {station}")]
+    UnknownStation {
+        /// The store, as `role@host:port/dbname`.
+        server: String,
+        /// The code asked for.
+        station: String,
     },
     /// A stored observation names another station than the one being synced.
     #[error("observation {uuid} of the station database is of station {found}, not {expected}")]

@@ -20,6 +20,8 @@ mod error;
 mod instant;
 mod model;
 mod read;
+mod source;
+mod status;
 mod sync;
 #[cfg(feature = "testing")]
 pub mod testing;
@@ -42,6 +44,11 @@ use error::{Ctx, Result};
 pub use instant::Instant;
 pub use model::{CentralAttempt, CentralObservation, CentralResult, CentralSet, LateResult};
 pub use read::RowCounts;
+pub use source::CentralStation;
+pub use status::{
+    DEFAULT_FLAG_WINDOW, DEFAULT_SILENT_AFTER, FlagCount, LastBaselines, LastObservation,
+    StationStatus, StatusOptions,
+};
 pub use sync::{Counts, SyncError, SyncReport, sync};
 
 /// The central store's migrations compiled into the binary, in order (files of
@@ -178,14 +185,39 @@ impl Central {
         Ok(())
     }
 
-    /// Checks that the schema is this version's and that the logged-in role is registered
-    /// for `station`.
-    pub async fn check_station(&self, station: &str) -> Result<()> {
+    /// Checks that the schema is the one this version reads and writes.
+    pub async fn check_schema(&self) -> Result<()> {
         let expected = MIGRATIONS.last().map_or(0, |m| m.0);
         let found = self.schema_version().await?;
         if found != expected {
             return Err(CentralError::SchemaVersion { found, expected });
         }
+        Ok(())
+    }
+
+    /// Checks the schema and that `station` is registered, before its rows are read.
+    pub async fn check_readable(&self, station: &str) -> Result<()> {
+        self.check_schema().await?;
+        let known: bool =
+            sqlx::query_scalar("SELECT EXISTS (SELECT 1 FROM stations WHERE code = $1)")
+                .bind(station)
+                .fetch_one(&self.pool)
+                .await
+                .ctx("looking the station up")?;
+        if known {
+            Ok(())
+        } else {
+            Err(CentralError::UnknownStation {
+                server: self.server.clone(),
+                station: station.to_string(),
+            })
+        }
+    }
+
+    /// Checks that the schema is this version's and that the logged-in role is registered
+    /// for `station`.
+    pub async fn check_station(&self, station: &str) -> Result<()> {
+        self.check_schema().await?;
         let (role, registered): (String, Option<String>) =
             sqlx::query_as("SELECT current_user::text, diflux_station_code()")
                 .fetch_one(&self.pool)

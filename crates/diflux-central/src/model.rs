@@ -21,6 +21,9 @@ pub struct CentralObservation {
     pub station: String,
     /// The observation's stable id.
     pub uuid: Uuid,
+    /// Its row number in the station's database: shown in exports, so that the station's
+    /// files and the centre's name the same rows; never a key here.
+    pub station_row: i64,
     /// The instrument that made it (`automatic`, `manual`).
     pub instrument: String,
     /// The scheduled run it served (`None` when manual).
@@ -56,6 +59,9 @@ pub struct CentralObservation {
 pub struct CentralSet {
     /// Index of the set within its observation.
     pub set_index: u32,
+    /// Its row number in the station's database: shown in exports, so that the station's
+    /// files and the centre's name the same rows; never a key here.
+    pub station_row: i64,
     /// First reading's start.
     pub started_at: Timestamp,
     /// Last reading's end.
@@ -71,6 +77,9 @@ pub struct CentralSet {
 pub struct CentralResult {
     /// The result's stable id.
     pub uuid: Uuid,
+    /// Its row number in the station's database: shown in exports, so that the station's
+    /// files and the centre's name the same rows; never a key here.
+    pub station_row: i64,
     /// Its place among the results of its set in the order the station stored them (0 the
     /// first); the last is the set's current result.
     pub seq: u32,
@@ -136,6 +145,7 @@ impl CentralObservation {
                     .filter_map(|(seq, r)| {
                         result_uuids.get(&r.id).map(|uuid| CentralResult {
                             uuid: *uuid,
+                            station_row: r.id,
                             seq: seq as u32,
                             result: r.result.clone(),
                         })
@@ -143,6 +153,7 @@ impl CentralObservation {
                     .collect();
                 Ok(CentralSet {
                     set_index: set.set_index,
+                    station_row: set.id,
                     started_at: set.started_at,
                     ended_at: set.ended_at,
                     readings: set.readings.clone(),
@@ -153,6 +164,7 @@ impl CentralObservation {
         Ok(CentralObservation {
             station: s.station.clone(),
             uuid: parse_uuid(&key.uuid)?,
+            station_row: s.id,
             instrument: key.instrument.clone(),
             scheduled_at: s.scheduled_at,
             trigger: s.trigger,

@@ -15,7 +15,7 @@ use crate::instant::Instant;
 use crate::{Central, CentralAttempt, CentralError, CentralObservation, CentralResult, CentralSet};
 
 /// Reads one column, turning a missing or mistyped value into [`CentralError::Corrupt`].
-fn col<'r, T>(r: &'r PgRow, name: &str) -> Result<T>
+pub(crate) fn col<'r, T>(r: &'r PgRow, name: &str) -> Result<T>
 where
     T: sqlx::Decode<'r, Postgres> + sqlx::Type<Postgres>,
 {
@@ -23,11 +23,11 @@ where
         .map_err(|e| CentralError::Corrupt(format!("column {name}: {e}")))
 }
 
-fn ts(r: &PgRow, name: &str) -> Result<jiff::Timestamp> {
+pub(crate) fn ts(r: &PgRow, name: &str) -> Result<jiff::Timestamp> {
     Ok(col::<Instant>(r, name)?.0)
 }
 
-fn opt_ts(r: &PgRow, name: &str) -> Result<Option<jiff::Timestamp>> {
+pub(crate) fn opt_ts(r: &PgRow, name: &str) -> Result<Option<jiff::Timestamp>> {
     Ok(col::<Option<Instant>>(r, name)?.map(|i| i.0))
 }
 
@@ -42,7 +42,7 @@ fn opt_uint(r: &PgRow, name: &str) -> Result<Option<u32>> {
         .transpose()
 }
 
-fn text_enum<T>(r: &PgRow, name: &str, parse: fn(&str) -> Option<T>) -> Result<T> {
+pub(crate) fn text_enum<T>(r: &PgRow, name: &str, parse: fn(&str) -> Option<T>) -> Result<T> {
     let s: &str = col(r, name)?;
     parse(s).ok_or_else(|| CentralError::Corrupt(format!("column {name}: {s:?}")))
 }
@@ -116,8 +116,9 @@ fn reading_from_row(r: &PgRow) -> Result<Reading> {
     })
 }
 
-fn result_from_row(r: &PgRow, flags: Vec<QualityFlag>) -> Result<SetResult> {
-    let baselines = match col::<&str>(r, "orientation")? {
+/// The baselines of a row of `results`, in the orientation it names.
+pub(crate) fn baselines_from_row(r: &PgRow) -> Result<Baselines> {
+    Ok(match col::<&str>(r, "orientation")? {
         "HEZ" => Baselines::Hez {
             h_nt: col(r, "baseline_h_nt")?,
             d_rad: col(r, "baseline_d_rad")?,
@@ -129,7 +130,11 @@ fn result_from_row(r: &PgRow, flags: Vec<QualityFlag>) -> Result<SetResult> {
             z_nt: col(r, "baseline_z_nt")?,
         },
         o => return Err(CentralError::Corrupt(format!("result orientation {o:?}"))),
-    };
+    })
+}
+
+fn result_from_row(r: &PgRow, flags: Vec<QualityFlag>) -> Result<SetResult> {
+    let baselines = baselines_from_row(r)?;
     Ok(SetResult {
         method: col(r, "method")?,
         algorithm_version: col(r, "algorithm_version")?,
@@ -180,109 +185,139 @@ impl Central {
         station: &str,
         uuid: Uuid,
     ) -> Result<Option<CentralObservation>> {
-        let Some(o) = sqlx::query("SELECT * FROM observations WHERE station = $1 AND uuid = $2")
+        let rows = sqlx::query("SELECT * FROM observations WHERE station = $1 AND uuid = $2")
             .bind(station)
             .bind(uuid)
-            .fetch_optional(&self.pool)
+            .fetch_all(&self.pool)
             .await
-            .ctx("reading an observation")?
-        else {
-            return Ok(None);
-        };
-        Ok(Some(CentralObservation {
-            station: col(&o, "station")?,
-            uuid,
-            instrument: col(&o, "instrument")?,
-            scheduled_at: opt_ts(&o, "scheduled_at")?,
-            trigger: text_enum(&o, "trigger", Trigger::parse)?,
-            attempt: uint(&o, "attempt")?,
-            started_at: ts(&o, "started_at")?,
-            ended_at: opt_ts(&o, "ended_at")?,
-            status: text_enum(&o, "status", Status::parse)?,
-            reason: col(&o, "reason")?,
-            config_text: col(&o, "config_text")?,
-            software_version: col(&o, "software_version")?,
-            instrument_time_s: col(&o, "instrument_time_s")?,
-            moves: opt_uint(&o, "moves")?,
-            plan: self.plan(station, uuid).await?,
-            sets: self.sets(station, uuid).await?,
-        }))
+            .ctx("reading an observation")?;
+        Ok(self.complete(station, &rows).await?.pop())
     }
 
-    async fn plan(&self, station: &str, uuid: Uuid) -> Result<Option<Plan>> {
-        let Some(p) =
-            sqlx::query("SELECT * FROM plans WHERE station = $1 AND observation_uuid = $2")
-                .bind(station)
-                .bind(uuid)
-                .fetch_optional(&self.pool)
-                .await
-                .ctx("reading a plan")?
-        else {
-            return Ok(None);
-        };
-        let positions = sqlx::query(
-            "SELECT * FROM plan_positions WHERE station = $1 AND observation_uuid = $2 \
-             ORDER BY seq",
+    /// Every observation of `station` started in `[from, to)`, oldest first, with everything
+    /// each holds.
+    pub async fn observations_between(
+        &self,
+        station: &str,
+        from: jiff::Timestamp,
+        to: jiff::Timestamp,
+    ) -> Result<Vec<CentralObservation>> {
+        let rows = sqlx::query(
+            "SELECT * FROM observations WHERE station = $1 AND started_at >= $2 \
+             AND started_at < $3 ORDER BY started_at, uuid",
         )
         .bind(station)
-        .bind(uuid)
+        .bind(Instant(from))
+        .bind(Instant(to))
         .fetch_all(&self.pool)
         .await
-        .ctx("reading planned positions")?
-        .iter()
-        .map(|r| {
-            Ok(PlannedPosition {
-                set_index: uint(r, "set_index")?,
-                position: col(r, "position")?,
-                phi_rad: col(r, "phi_rad")?,
-                beta_rad: col(r, "beta_rad")?,
+        .ctx("listing observations")?;
+        self.complete(station, &rows).await
+    }
+
+    /// The observations of `rows` (of `station`) with their plans, sets, readings, results
+    /// and flags, each table read once for all of them.
+    async fn complete(&self, station: &str, rows: &[PgRow]) -> Result<Vec<CentralObservation>> {
+        let uuids = rows
+            .iter()
+            .map(|o| col::<Uuid>(o, "uuid"))
+            .collect::<Result<Vec<_>>>()?;
+        if uuids.is_empty() {
+            return Ok(Vec::new());
+        }
+        let mut plans = self.plans(station, &uuids).await?;
+        let mut sets = self.sets(station, &uuids).await?;
+        rows.iter()
+            .zip(&uuids)
+            .map(|(o, uuid)| {
+                Ok(CentralObservation {
+                    station: col(o, "station")?,
+                    uuid: *uuid,
+                    station_row: col(o, "station_row")?,
+                    instrument: col(o, "instrument")?,
+                    scheduled_at: opt_ts(o, "scheduled_at")?,
+                    trigger: text_enum(o, "trigger", Trigger::parse)?,
+                    attempt: uint(o, "attempt")?,
+                    started_at: ts(o, "started_at")?,
+                    ended_at: opt_ts(o, "ended_at")?,
+                    status: text_enum(o, "status", Status::parse)?,
+                    reason: col(o, "reason")?,
+                    config_text: col(o, "config_text")?,
+                    software_version: col(o, "software_version")?,
+                    instrument_time_s: col(o, "instrument_time_s")?,
+                    moves: opt_uint(o, "moves")?,
+                    plan: plans.remove(uuid),
+                    sets: sets.remove(uuid).unwrap_or_default(),
+                })
             })
-        })
-        .collect::<Result<Vec<_>>>()?;
-        Ok(Some(Plan {
-            basis: text_enum(&p, "basis", PlanBasis::parse)?,
-            predicted_d_rad: col(&p, "predicted_d_rad")?,
-            predicted_i_rad: col(&p, "predicted_i_rad")?,
-            sets: uint(&p, "sets")?,
-            readings_per_position: uint(&p, "readings_per_position")?,
-            positions,
-        }))
+            .collect()
     }
 
-    async fn sets(&self, station: &str, uuid: Uuid) -> Result<Vec<CentralSet>> {
-        let sets = sqlx::query(
-            "SELECT * FROM sets WHERE station = $1 AND observation_uuid = $2 ORDER BY set_index",
-        )
+    /// The rows of `table` (one of the schema's, never user input) that belong to the
+    /// observations `uuids` of `station`, in `order`.
+    async fn rows_of(
+        &self,
+        table: &str,
+        station: &str,
+        uuids: &[Uuid],
+        order: &str,
+    ) -> Result<Vec<PgRow>> {
+        sqlx::query(sqlx::AssertSqlSafe(format!(
+            "SELECT * FROM {table} WHERE station = $1 AND observation_uuid = ANY($2) \
+             ORDER BY observation_uuid, {order}"
+        )))
         .bind(station)
-        .bind(uuid)
+        .bind(uuids)
         .fetch_all(&self.pool)
         .await
-        .ctx("reading sets")?;
-        let readings = sqlx::query(
-            "SELECT * FROM readings WHERE station = $1 AND observation_uuid = $2 \
-             ORDER BY set_index, seq",
-        )
-        .bind(station)
-        .bind(uuid)
-        .fetch_all(&self.pool)
-        .await
-        .ctx("reading raw readings")?;
-        let results = sqlx::query(
-            "SELECT * FROM results WHERE station = $1 AND observation_uuid = $2 \
-             ORDER BY set_index, seq",
-        )
-        .bind(station)
-        .bind(uuid)
-        .fetch_all(&self.pool)
-        .await
-        .ctx("reading results")?;
+        .ctx("reading the rows of observations")
+    }
+
+    async fn plans(&self, station: &str, uuids: &[Uuid]) -> Result<HashMap<Uuid, Plan>> {
+        let mut positions: HashMap<Uuid, Vec<PlannedPosition>> = HashMap::new();
+        for r in &self
+            .rows_of("plan_positions", station, uuids, "seq")
+            .await?
+        {
+            positions
+                .entry(col(r, "observation_uuid")?)
+                .or_default()
+                .push(PlannedPosition {
+                    set_index: uint(r, "set_index")?,
+                    position: col(r, "position")?,
+                    phi_rad: col(r, "phi_rad")?,
+                    beta_rad: col(r, "beta_rad")?,
+                });
+        }
+        let mut plans = HashMap::new();
+        for p in &self
+            .rows_of("plans", station, uuids, "observation_uuid")
+            .await?
+        {
+            let uuid: Uuid = col(p, "observation_uuid")?;
+            plans.insert(
+                uuid,
+                Plan {
+                    basis: text_enum(p, "basis", PlanBasis::parse)?,
+                    predicted_d_rad: col(p, "predicted_d_rad")?,
+                    predicted_i_rad: col(p, "predicted_i_rad")?,
+                    sets: uint(p, "sets")?,
+                    readings_per_position: uint(p, "readings_per_position")?,
+                    positions: positions.remove(&uuid).unwrap_or_default(),
+                },
+            );
+        }
+        Ok(plans)
+    }
+
+    async fn sets(&self, station: &str, uuids: &[Uuid]) -> Result<HashMap<Uuid, Vec<CentralSet>>> {
         let flags = sqlx::query(
             "SELECT f.* FROM quality_flags f JOIN results r ON r.station = f.station \
-             AND r.uuid = f.result_uuid WHERE r.station = $1 AND r.observation_uuid = $2 \
+             AND r.uuid = f.result_uuid WHERE r.station = $1 AND r.observation_uuid = ANY($2) \
              ORDER BY f.result_uuid, f.seq",
         )
         .bind(station)
-        .bind(uuid)
+        .bind(uuids)
         .fetch_all(&self.pool)
         .await
         .ctx("reading quality flags")?;
@@ -299,33 +334,46 @@ impl Central {
                     limit: col(f, "limit_value")?,
                 });
         }
-        let mut out = Vec::with_capacity(sets.len());
-        for s in &sets {
+        // Readings and results by (observation, set), each list in its stored order.
+        let mut readings: HashMap<(Uuid, u32), Vec<Reading>> = HashMap::new();
+        for r in &self
+            .rows_of("readings", station, uuids, "set_index, seq")
+            .await?
+        {
+            readings
+                .entry((col(r, "observation_uuid")?, uint(r, "set_index")?))
+                .or_default()
+                .push(reading_from_row(r)?);
+        }
+        let mut results: HashMap<(Uuid, u32), Vec<CentralResult>> = HashMap::new();
+        for r in &self
+            .rows_of("results", station, uuids, "set_index, seq")
+            .await?
+        {
+            let uuid: Uuid = col(r, "uuid")?;
+            let flags = flags_of.remove(&uuid).unwrap_or_default();
+            results
+                .entry((col(r, "observation_uuid")?, uint(r, "set_index")?))
+                .or_default()
+                .push(CentralResult {
+                    uuid,
+                    station_row: col(r, "station_row")?,
+                    seq: uint(r, "seq")?,
+                    result: result_from_row(r, flags)?,
+                });
+        }
+        let mut out: HashMap<Uuid, Vec<CentralSet>> = HashMap::new();
+        for s in &self.rows_of("sets", station, uuids, "set_index").await? {
+            let observation: Uuid = col(s, "observation_uuid")?;
             let set_index = uint(s, "set_index")?;
-            let readings = readings
-                .iter()
-                .filter(|r| uint(r, "set_index").ok() == Some(set_index))
-                .map(reading_from_row)
-                .collect::<Result<Vec<_>>>()?;
-            let results = results
-                .iter()
-                .filter(|r| uint(r, "set_index").ok() == Some(set_index))
-                .map(|r| {
-                    let uuid: Uuid = col(r, "uuid")?;
-                    let flags = flags_of.remove(&uuid).unwrap_or_default();
-                    Ok(CentralResult {
-                        uuid,
-                        seq: uint(r, "seq")?,
-                        result: result_from_row(r, flags)?,
-                    })
-                })
-                .collect::<Result<Vec<_>>>()?;
-            out.push(CentralSet {
+            let key = (observation, set_index);
+            out.entry(observation).or_default().push(CentralSet {
                 set_index,
+                station_row: col(s, "station_row")?,
                 started_at: ts(s, "started_at")?,
                 ended_at: ts(s, "ended_at")?,
-                readings,
-                results,
+                readings: readings.remove(&key).unwrap_or_default(),
+                results: results.remove(&key).unwrap_or_default(),
             });
         }
         Ok(out)

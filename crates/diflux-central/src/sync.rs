@@ -294,6 +294,7 @@ async fn load_batch(
                     set_index: pending.key.set_index,
                     result: CentralResult {
                         uuid: pending.uuid,
+                        station_row: pending.key.id,
                         seq: seq as u32,
                         result: stored.result,
                     },

@@ -33,9 +33,9 @@ async fn insert_observation_rows(
     let rows: Vec<Uuid> = sqlx::query_scalar(
         "INSERT INTO observations (station, uuid, scheduled_at, trigger, attempt, started_at, \
          ended_at, status, reason, instrument, config_text, software_version, instrument_time_s, \
-         moves) SELECT * FROM UNNEST($1::text[], $2::uuid[], $3::timestamptz[], $4::text[], \
-         $5::int[], $6::timestamptz[], $7::timestamptz[], $8::text[], $9::text[], $10::text[], \
-         $11::text[], $12::text[], $13::float8[], $14::int[]) \
+         moves, station_row) SELECT * FROM UNNEST($1::text[], $2::uuid[], $3::timestamptz[], \
+         $4::text[], $5::int[], $6::timestamptz[], $7::timestamptz[], $8::text[], $9::text[], \
+         $10::text[], $11::text[], $12::text[], $13::float8[], $14::int[], $15::int8[]) \
          ON CONFLICT DO NOTHING RETURNING uuid",
     )
     .bind(&stations)
@@ -110,6 +110,12 @@ async fn insert_observation_rows(
         observations
             .iter()
             .map(|o| o.moves.map(int))
+            .collect::<Vec<_>>(),
+    )
+    .bind(
+        observations
+            .iter()
+            .map(|o| o.station_row)
             .collect::<Vec<_>>(),
     )
     .fetch_all(&mut *tx)
@@ -230,8 +236,9 @@ async fn insert_sets_and_readings(
         return Ok(());
     }
     sqlx::query(
-        "INSERT INTO sets (station, observation_uuid, set_index, started_at, ended_at) \
-         SELECT $1, * FROM UNNEST($2::uuid[], $3::int[], $4::timestamptz[], $5::timestamptz[]) \
+        "INSERT INTO sets (station, observation_uuid, set_index, started_at, ended_at, \
+         station_row) SELECT $1, * FROM UNNEST($2::uuid[], $3::int[], $4::timestamptz[], \
+         $5::timestamptz[], $6::int8[]) \
          ON CONFLICT DO NOTHING",
     )
     .bind(station)
@@ -247,6 +254,7 @@ async fn insert_sets_and_readings(
             .collect::<Vec<_>>(),
     )
     .bind(sets.iter().map(|(_, s)| ts(s.ended_at)).collect::<Vec<_>>())
+    .bind(sets.iter().map(|(_, s)| s.station_row).collect::<Vec<_>>())
     .execute(&mut *tx)
     .await
     .ctx("sending sets")?;
@@ -398,14 +406,15 @@ async fn insert_results(
          baseline_z_nt, baseline_f_nt, s0_nt, delta_h_nt, epsilon_z_nt, s0_d_nt, s0_i_nt, \
          epsilon_z_d_nt, epsilon_z_i_nt, residual_rms_nt, tilt_a_rad, tilt_b_rad, sigma_d_rad, \
          sigma_i_rad, sigma_s0_nt, sigma_delta_h_nt, sigma_epsilon_z_nt, fluxgate_scale, \
-         sigma_fluxgate_scale) SELECT $1, * FROM UNNEST($2::uuid[], $3::uuid[], $4::int[], \
+         sigma_fluxgate_scale, station_row) SELECT $1, * FROM UNNEST($2::uuid[], $3::uuid[], $4::int[], \
          $5::text[], $6::int[], $7::text[], $8::timestamptz[], $9::timestamptz[], \
          $10::float8[], $11::float8[], $12::float8[], $13::float8[], $14::float8[], \
          $15::text[], $16::float8[], $17::float8[], $18::float8[], $19::float8[], \
          $20::float8[], $21::float8[], $22::float8[], $23::float8[], $24::float8[], \
          $25::float8[], $26::float8[], $27::float8[], $28::float8[], $29::float8[], \
          $30::float8[], $31::float8[], $32::float8[], $33::float8[], $34::float8[], \
-         $35::float8[], $36::float8[], $37::float8[], $38::float8[]) ON CONFLICT DO NOTHING RETURNING uuid",
+         $35::float8[], $36::float8[], $37::float8[], $38::float8[], $39::int8[]) ON CONFLICT DO NOTHING \
+         RETURNING uuid",
     )
     .bind(station)
     .bind(results.iter().map(|r| r.result.uuid).collect::<Vec<_>>())
@@ -450,6 +459,7 @@ async fn insert_results(
     .bind(col(|r| r.sigma_epsilon_z_nt))
     .bind(col(|r| r.fluxgate_scale))
     .bind(col(|r| r.sigma_fluxgate_scale))
+    .bind(results.iter().map(|r| r.result.station_row).collect::<Vec<_>>())
     .fetch_all(&mut *tx)
     .await
     .ctx("sending results")?;

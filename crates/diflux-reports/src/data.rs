@@ -2,12 +2,12 @@
 //! raw readings and its latest exact result.
 
 use diflux_model::time::unix_seconds;
-use diflux_store::{Reading, SetResult, Status, Store, VarOrientation};
+use diflux_store::{Reading, SetResult, Status, VarOrientation};
 use jiff::Timestamp;
 use jiff::civil::Date;
 use jiff::tz::TimeZone;
 
-use crate::ReportError;
+use crate::{ObservationSource, ReportError};
 
 /// The method whose results the exports, fits and plots use.
 pub const EXPORT_METHOD: &str = "exact";
@@ -140,25 +140,20 @@ impl SetRow {
 /// result, oldest first, with its latest exact result; it also returns the number of
 /// observations of any state in the range (for the message when nothing is usable).
 pub async fn load_sets(
-    store: &Store,
+    source: &impl ObservationSource,
     range: &DateRange,
 ) -> Result<(Vec<SetRow>, usize), ReportError> {
-    let observations = store
+    let observations = source
         .observations_between(range.start(), range.end())
         .await?;
-    let instruments = store
-        .instruments_between(range.start(), range.end())
-        .await?;
+    let count = observations.len();
     let mut rows = Vec::new();
-    for obs in &observations {
+    for loaded in observations {
+        let obs = &loaded.record.summary;
         if obs.status != Status::Complete {
             continue;
         }
-        let instrument = instruments
-            .iter()
-            .find(|(id, _)| *id == obs.id)
-            .map_or(diflux_store::AUTOMATIC.to_string(), |(_, i)| i.clone());
-        for set in store.sets(obs.id).await? {
+        for set in loaded.record.sets {
             let Some(latest) = set
                 .results
                 .iter()
@@ -169,7 +164,7 @@ pub async fn load_sets(
             };
             rows.push(SetRow {
                 observation_id: obs.id,
-                instrument: instrument.clone(),
+                instrument: loaded.instrument.clone(),
                 station: obs.station.clone(),
                 set_id: set.id,
                 set_index: set.set_index,
@@ -187,7 +182,7 @@ pub async fn load_sets(
             .cmp(&b.result.reference_time)
             .then(a.set_id.cmp(&b.set_id))
     });
-    Ok((rows, observations.len()))
+    Ok((rows, count))
 }
 
 #[cfg(test)]

@@ -8,6 +8,9 @@ pub enum ReportError {
     /// The database refused.
     #[error(transparent)]
     Store(#[from] diflux_store::StoreError),
+    /// Another source of observations (the network's central store) refused.
+    #[error(transparent)]
+    Source(Box<dyn std::error::Error + Send + Sync>),
     /// A date on the command line that is not `YYYY-MM-DD`.
     #[error("bad date {text:?}: {reason} (expected YYYY-MM-DD)")]
     BadDate {
@@ -34,7 +37,7 @@ pub enum ReportError {
         from: String,
         /// End date.
         to: String,
-        /// The database.
+        /// The source: the station's database, or the central store and the station.
         db: String,
         /// Observations of any state found in the range.
         observations: usize,
@@ -95,7 +98,7 @@ pub enum ReportError {
     NoObservation {
         /// The date.
         night: String,
-        /// The database.
+        /// The source: the station's database, or the central store and the station.
         db: String,
     },
     /// A manual DI file that cannot be imported.

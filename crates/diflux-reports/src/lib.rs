@@ -4,8 +4,8 @@
 //! the full report of one night, and the import of manual DI measurements (MagPy's DI text)
 //! as a second instrument beside the automatic one.
 //!
-//! Loading from the database ([`data::load_sets`], [`report::night`], [`manual::store`]) is
-//! async and thin; everything else works on loaded rows and returns text, so it is tested
+//! Loading ([`data::load_sets`], [`report::night`], [`manual::store`]) is async and thin, and
+//! reads through an [`ObservationSource`]: the station's database or the central store; everything else works on loaded rows and returns text, so it is tested
 //! without a database.
 
 pub mod adoption;
@@ -15,8 +15,10 @@ pub mod export;
 pub mod manual;
 pub mod plot;
 pub mod report;
+pub mod source;
 pub mod synthetic;
 
 pub use crate::adoption::{AdoptFile, Adoption, adopt};
 pub use crate::data::{DateRange, SetRow, load_sets};
 pub use crate::error::ReportError;
+pub use crate::source::{LoadedObservation, ObservationSource};

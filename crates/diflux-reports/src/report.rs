@@ -4,50 +4,34 @@
 
 use std::fmt::Write as _;
 
-use diflux_store::{Baselines, ObservationRecord, Reading, SetResult, Store, StoredSet, format_ts};
+use diflux_store::{Baselines, Reading, SetResult, StoredSet, format_ts};
 use jiff::Timestamp;
 use jiff::civil::Date;
 
-use crate::ReportError;
 use crate::data::midnight;
+use crate::{LoadedObservation, ObservationSource, ReportError};
 use diflux_model::time::unix_seconds;
 
 const RAD_ARCSEC: f64 = 180.0 / std::f64::consts::PI * 3600.0;
 
-/// One observation of the night with the instrument that made it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct NightObservation {
-    /// Instrument (`automatic`, `manual`, ...).
-    pub instrument: String,
-    /// Everything stored about it.
-    pub record: ObservationRecord,
-}
-
 /// Loads every observation started on `night` (UTC).
-pub async fn load_night(store: &Store, night: Date) -> Result<Vec<NightObservation>, ReportError> {
+pub async fn load_night(
+    source: &impl ObservationSource,
+    night: Date,
+) -> Result<Vec<LoadedObservation>, ReportError> {
     let from = midnight(night);
     let to = midnight(night.tomorrow().unwrap_or(night));
-    let mut out = Vec::new();
-    for summary in store.observations_between(from, to).await? {
-        let Some(record) = store.observation(summary.id).await? else {
-            continue;
-        };
-        out.push(NightObservation {
-            instrument: store.instrument(summary.id).await?,
-            record,
-        });
-    }
-    Ok(out)
+    source.observations_between(from, to).await
 }
 
 /// The report text of the night's observations (see [`render`]), or an error naming the
-/// database when there is none.
-pub async fn night(store: &Store, night: Date) -> Result<String, ReportError> {
-    let obs = load_night(store, night).await?;
+/// source when there is none.
+pub async fn night(source: &impl ObservationSource, night: Date) -> Result<String, ReportError> {
+    let obs = load_night(source, night).await?;
     if obs.is_empty() {
         return Err(ReportError::NoObservation {
             night: night.to_string(),
-            db: store.path().display().to_string(),
+            db: source.describe(),
         });
     }
     Ok(render(night, &obs))
@@ -240,7 +224,7 @@ fn exact(set: &StoredSet) -> Option<&SetResult> {
 
 /// Automatic minus manual baselines: each manual set against the automatic set of the
 /// night nearest in time (same orientation), one line each.
-fn differences(out: &mut String, obs: &[NightObservation]) {
+fn differences(out: &mut String, obs: &[LoadedObservation]) {
     let auto: Vec<&SetResult> = obs
         .iter()
         .filter(|o| o.instrument == diflux_store::AUTOMATIC)
@@ -324,7 +308,7 @@ fn differences(out: &mut String, obs: &[NightObservation]) {
 }
 
 /// The report of a night's observations, in a fixed-width layout.
-pub fn render(night: Date, obs: &[NightObservation]) -> String {
+pub fn render(night: Date, obs: &[LoadedObservation]) -> String {
     let mut out = String::new();
     let station = obs
         .first()

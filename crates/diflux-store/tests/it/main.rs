@@ -1,5 +1,6 @@
 //! The store's integration tests: the database round trip, state transitions, queries and
-//! reprocessing, on temporary files.
+//! reprocessing, stable ids, on temporary files.
 
+mod stable_ids;
 mod store;
 mod support;

@@ -2,15 +2,12 @@
 //! with the same values, later results, interruptions at any point, a long backlog in order
 //! and in bounded batches, each station's role confined to its own rows, and TLS.
 
-#[path = "../../diflux-store/tests/common/mod.rs"]
-mod fixtures;
-
 use std::collections::HashSet;
 
+use crate::fixtures::{begin, completed, result, store_complete, ts};
 use diflux_central::testing::{Relay, assert_same, fresh_database, server_ca, server_url};
 use diflux_central::*;
 use diflux_store::{Attempt, Outcome, Store, VarOrientation};
-use fixtures::{begin, completed, result, store_complete, ts};
 use jiff::{SignedDuration, Timestamp};
 
 /// A station database in `dir` with a complete observation of two sets, a failed one, one

@@ -1,9 +1,7 @@
 //! Stable ids (schema 5): every observation, result and attempt has a UUID, given to new rows
 //! as they are stored and to older rows by the migration, and never changed.
 
-mod common;
-
-use common::*;
+use crate::support::*;
 use diflux_store::*;
 use sqlx::sqlite::SqlitePool;
 
