@@ -2,8 +2,8 @@
 //! its failures logged and never passed on, so the central store cannot hold up or fail an
 //! observation.
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 
 use diflux_store::Store;
 use tokio::task::JoinHandle;
@@ -18,6 +18,7 @@ pub struct BackgroundSync {
     store: Store,
     station: String,
     busy: Arc<AtomicBool>,
+    last: Arc<Mutex<Option<SyncReport>>>,
 }
 
 /// Clears the busy flag when the sync's task ends, however it ends.
@@ -37,7 +38,25 @@ impl BackgroundSync {
             store,
             station: station.to_string(),
             busy: Arc::new(AtomicBool::new(false)),
+            last: Arc::new(Mutex::new(None)),
         }
+    }
+
+    /// Returns the report of the last sync that reached the central store (one that stopped
+    /// on an error gives what it had done by then and the backlog it left), or `None` before
+    /// the first. Its `backlog` is what the station still has to send, e.g. for a metric.
+    pub fn last_report(&self) -> Option<SyncReport> {
+        *self
+            .last
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+    }
+
+    fn remember(&self, report: SyncReport) {
+        *self
+            .last
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner()) = Some(report);
     }
 
     /// Starts a sync on the current tokio runtime and returns at once, with its task; `None`
@@ -66,6 +85,7 @@ impl BackgroundSync {
             let result = sync(&self.store, &central, &self.station, self.config.batch_size).await;
             central.close().await;
             result.map_err(|e| {
+                self.remember(e.report);
                 format!(
                     "{e} (sent {}; left to send {})",
                     e.report.sent, e.report.backlog
@@ -74,6 +94,7 @@ impl BackgroundSync {
         };
         match tokio::time::timeout(self.config.timeout(), attempt).await {
             Ok(Ok(report)) => {
+                self.remember(report);
                 tracing::info!(
                     server,
                     "central store: sent {}; already there {}",

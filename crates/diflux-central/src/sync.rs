@@ -35,7 +35,12 @@ pub struct Counts {
 impl Counts {
     /// Whether all three are zero.
     pub fn is_empty(&self) -> bool {
-        self.observations == 0 && self.attempts == 0 && self.results == 0
+        self.total() == 0
+    }
+
+    /// Returns the sum of the three: the items a backlog holds, for a metric.
+    pub fn total(&self) -> usize {
+        self.observations + self.attempts + self.results
     }
 }
 

@@ -146,3 +146,34 @@ async fn exports_and_reports_from_the_central_store_are_the_stations_own() {
     assert!(e.contains("has no station XYZ"), "{e}");
     db.admin.check_readable("SIM").await.unwrap();
 }
+
+#[tokio::test]
+async fn the_background_sync_keeps_its_last_report_for_the_backlog() {
+    let Some(url) = server_url() else { return };
+    let db = fresh_database(&url, "backlog_report").await;
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(&dir.path().join("station.sqlite"))
+        .await
+        .unwrap();
+    store_complete(&store, "2026-03-01T01:00:00Z", 2).await;
+    let config = db.station("SIM", dir.path()).await;
+    let background = BackgroundSync::new(config, store.clone(), "SIM");
+    assert_eq!(
+        background.last_report(),
+        None,
+        "nothing before the first sync"
+    );
+
+    let report = background.start().unwrap().await.unwrap().unwrap();
+    assert_eq!(background.last_report(), Some(report));
+    assert_eq!((report.sent.observations, report.backlog.total()), (1, 0));
+
+    // The next observation goes with the next sync; the first is found there.
+    store_complete(&store, "2026-03-02T01:00:00Z", 1).await;
+    let report = background.start().unwrap().await.unwrap().unwrap();
+    assert_eq!(
+        (report.sent.observations, report.already_there.observations),
+        (1, 1)
+    );
+    assert_eq!(background.last_report(), Some(report));
+}
