@@ -284,6 +284,55 @@ fn two_stations_sync_through_a_server_restart_and_a_killed_sync() {
             store.close().await;
         });
     }
+
+    // The network's view: both stations heard from; each one's export from the central
+    // store is its own database's.
+    let difluxd = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_difluxd"))
+            .args(args)
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(
+            out.status.success(),
+            "{args:?}: {text}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        text
+    };
+    let url = cluster.admin_url();
+    // The stations' clocks started on 12 December.
+    let at = ["--at", "2026-12-13T00:00:00Z"];
+    let status = difluxd(&[&["network", "status", "--central", &url], &at[..]].concat());
+    assert!(
+        status.contains("(2 stations;")
+            && status.contains("AAA: ok")
+            && status.contains("BBB: ok")
+            && status.contains("silent: none"),
+        "{status}"
+    );
+    for (code, dir) in &stations {
+        let db = dir.join("difluxd-sim.sqlite");
+        let range = [
+            "--format",
+            "csv",
+            "--from",
+            "2000-01-01",
+            "--to",
+            "2099-12-31",
+        ];
+        let mine = difluxd(&[&["export", "--db", db.to_str().unwrap()], &range[..]].concat());
+        let central = difluxd(
+            &[
+                &["export", "--central", &url, "--station", code],
+                &range[..],
+            ]
+            .concat(),
+        );
+        assert!(mine.lines().count() > 1, "{mine}");
+        assert_eq!(central, mine, "{code}");
+    }
     rt.block_on(admin.close());
     for (_, dir) in &stations {
         let _ = std::fs::remove_dir_all(dir);
