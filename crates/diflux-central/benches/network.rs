@@ -249,4 +249,31 @@ async fn run(url: &str, size: &Size) {
         "| one station-year export (load + CSV), median of 5 | {:.1} ms |",
         export_time.as_secs_f64() * 1000.0
     );
+    drop(station);
+    remove(url, db).await;
+}
+
+/// Drops the benchmark's database and its stations' roles: at full size they fill gigabytes
+/// of the test server.
+async fn remove(url: &str, db: diflux_central::testing::TestDatabase) {
+    let name = db.name.clone();
+    db.admin.close().await;
+    let server = Central::connect_url(url).await.unwrap();
+    sqlx::query(sqlx::AssertSqlSafe(format!("DROP DATABASE {name}")))
+        .execute(server.pool())
+        .await
+        .unwrap();
+    let roles: Vec<String> =
+        sqlx::query_scalar("SELECT rolname::text FROM pg_roles WHERE rolname LIKE $1")
+            .bind(format!("{name}\\_%"))
+            .fetch_all(server.pool())
+            .await
+            .unwrap();
+    for role in roles {
+        sqlx::query(sqlx::AssertSqlSafe(format!("DROP ROLE \"{role}\"")))
+            .execute(server.pool())
+            .await
+            .unwrap();
+    }
+    server.close().await;
 }

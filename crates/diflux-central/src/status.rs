@@ -131,14 +131,17 @@ impl Central {
         .ctx("reading the stations' last observations")?;
         let since = options.now - options.flag_window;
         let flag_rows = sqlx::query(
-            "SELECT s.code AS station, f.code, f.severity, \
-             count(DISTINCT (r.observation_uuid, r.set_index)) AS sets \
-             FROM stations s \
-             JOIN results r ON r.station = s.code AND r.reference_time >= $1 \
-                 AND r.reference_time <= $2 AND r.method = $3 \
-             JOIN quality_flags f ON f.station = r.station AND f.result_uuid = r.uuid \
-             GROUP BY s.code, f.code, f.severity \
-             ORDER BY s.code, f.severity, f.code",
+            // Per station through LATERAL, so that each reaches its week through the index
+            // on (station, reference_time) rather than a scan of every station's results.
+            "SELECT s.code AS station, w.code, w.severity, w.sets FROM stations s \
+             CROSS JOIN LATERAL (SELECT f.code, f.severity, \
+                 count(DISTINCT (r.observation_uuid, r.set_index)) AS sets \
+                 FROM results r JOIN quality_flags f \
+                     ON f.station = r.station AND f.result_uuid = r.uuid \
+                 WHERE r.station = s.code AND r.reference_time >= $1 \
+                     AND r.reference_time <= $2 AND r.method = $3 \
+                 GROUP BY f.code, f.severity) w \
+             ORDER BY s.code, w.severity, w.code",
         )
         .bind(Instant(since))
         .bind(Instant(options.now))
