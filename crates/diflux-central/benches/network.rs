@@ -191,11 +191,12 @@ async fn run(url: &str, size: &Size) {
     let range =
         DateRange::parse(&format!("{last_year}-01-01"), &format!("{last_year}-12-31")).unwrap();
     let station = CentralStation::new(admin.clone(), &code(0));
+    let (rows, _) = load_sets(&station, &range).await.unwrap();
+    let year_sets = rows.len();
+    assert!(year_sets >= 2 * 360, "{year_sets} sets in {last_year}");
     let export_time = median(5, || async {
         let (rows, _) = load_sets(&station, &range).await.unwrap();
-        assert!(rows.len() >= 2 * 365);
-        let csv = export::csv(&rows);
-        assert!(!csv.is_empty());
+        assert_eq!(export::csv(&rows).lines().count(), year_sets + 1);
     })
     .await;
 
@@ -246,7 +247,7 @@ async fn run(url: &str, size: &Size) {
         status_time.as_secs_f64() * 1000.0
     );
     println!(
-        "| one station-year export (load + CSV), median of 5 | {:.1} ms |",
+        "| one station-year export ({year_sets} sets, load + CSV), median of 5 | {:.1} ms |",
         export_time.as_secs_f64() * 1000.0
     );
     drop(station);
