@@ -86,8 +86,8 @@ pub fn finished() -> Result<()> {
 }
 
 /// Writes a command's product to `out` when given (whole, see [`write_file`]), else to
-/// standard output, never over the database `database`.
-pub fn write_product(out: Option<&Path>, text: &str, database: &Path) -> Result<()> {
+/// standard output, never over the database `database` (when the product comes from one).
+pub fn write_product(out: Option<&Path>, text: &str, database: Option<&Path>) -> Result<()> {
     match out {
         None => {
             stdout_text(text);
@@ -100,9 +100,12 @@ pub fn write_product(out: Option<&Path>, text: &str, database: &Path) -> Result<
 /// Writes `text` to the file `path` whole: into a new temporary file beside it, flushed to
 /// disk, then renamed over `path`, so that a reader never sees half of it and a failure
 /// leaves the old file as it was. A path that is the database `database` or one of its
-/// companion files (`-wal`, `-shm`, `-journal`), by any name or link, is refused.
-pub fn write_file(path: &Path, text: &str, database: &Path) -> Result<()> {
-    refuse_database(path, database)?;
+/// companion files (`-wal`, `-shm`, `-journal`), by any name or link, is refused; a product
+/// of the central store has no `database` to guard.
+pub fn write_file(path: &Path, text: &str, database: Option<&Path>) -> Result<()> {
+    if let Some(database) = database {
+        refuse_database(path, database)?;
+    }
     let (dir, name) = split(path)?;
     let (tmp, mut file) = temporary_beside(&dir, &name)?;
     let written = file
@@ -225,12 +228,12 @@ mod tests {
             dir.join("link.csv"),
             dir.join("hard.csv"),
         ] {
-            let e = write_file(&out, "csv", &db).unwrap_err().to_string();
+            let e = write_file(&out, "csv", Some(&db)).unwrap_err().to_string();
             assert!(e.contains("is the database"), "{}: {e}", out.display());
         }
         assert_eq!(std::fs::read_to_string(&db).unwrap(), "database");
         // The database named through a different path is still the database.
-        let e = write_file(&db, "csv", &dir.join("sub/../station.sqlite")).unwrap_err();
+        let e = write_file(&db, "csv", Some(&dir.join("sub/../station.sqlite"))).unwrap_err();
         assert!(e.to_string().contains("is the database"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -241,7 +244,7 @@ mod tests {
         let db = dir.join("station.sqlite");
         let out = dir.join("export.csv");
         std::fs::write(&out, "old").unwrap();
-        write_file(&out, "new text", &db).unwrap();
+        write_file(&out, "new text", Some(&db)).unwrap();
         assert_eq!(std::fs::read_to_string(&out).unwrap(), "new text");
         let left: Vec<_> = std::fs::read_dir(&dir)
             .unwrap()
@@ -249,7 +252,7 @@ mod tests {
             .collect();
         assert_eq!(left, [std::ffi::OsString::from("export.csv")]);
         // A directory that cannot take the file leaves nothing behind and names the path.
-        let e = write_file(&dir.join("missing/export.csv"), "x", &db).unwrap_err();
+        let e = write_file(&dir.join("missing/export.csv"), "x", Some(&db)).unwrap_err();
         assert!(e.to_string().contains("missing"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -1,11 +1,12 @@
 //! The daemon's one configuration file, composed: the file is parsed once and each section
 //! is handed to its owner (`diflux-config` for the daemon's own sections, `diflux-devices`
-//! for `[devices]`, `diflux-sim` for `[sim]`), and every owner's problems are reported
-//! together.
+//! for `[devices]`, `diflux-sim` for `[sim]`, `diflux-central` for `[central]`), and every
+//! owner's problems are reported together.
 
 use std::path::Path;
 
 use anyhow::{Result, bail};
+use diflux_central::CentralConfig;
 use diflux_config::Config;
 use diflux_devices::DevicesConfig;
 #[cfg(feature = "simulator")]
@@ -22,6 +23,8 @@ pub struct Settings {
     /// The simulator's section, when the file has a `[sim]` (empty for every default).
     #[cfg(feature = "simulator")]
     pub sim: Option<SimConfig>,
+    /// The network's central store, when the file has a `[central]`.
+    pub central: Option<CentralConfig>,
 }
 
 /// The checks a configuration goes through besides its values.
@@ -52,12 +55,16 @@ impl Settings {
         let sim = document
             .section(diflux_sim::config::SECTION)
             .and_then(|section| problems.gather(SimConfig::from_section(&section)));
+        let central = document
+            .section(diflux_central::SECTION)
+            .and_then(|section| problems.gather(CentralConfig::from_section(&section)));
         match config {
             Some(config) if problems.is_empty() => Ok(Settings {
                 config,
                 devices,
                 #[cfg(feature = "simulator")]
                 sim,
+                central,
             }),
             _ => Err(problems),
         }

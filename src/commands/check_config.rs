@@ -29,6 +29,12 @@ pub fn run(path: &Path) -> Result<()> {
                     "none ([devices] missing)"
                 }
             );
+            if let Some(central) = &s.central {
+                println!(
+                    "  central   {}:{} as {}",
+                    central.host, central.port, central.role
+                );
+            }
             #[cfg(feature = "simulator")]
             if s.sim.is_some() {
                 outln!("  sim       [sim] section present (used by `difluxd sim`)");

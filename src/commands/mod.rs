@@ -6,10 +6,12 @@ use anyhow::{Context, Result};
 use diflux_devices::Devices;
 use diflux_devices::config::Resolved;
 
+pub mod central;
 pub mod check_blv;
 pub mod check_config;
 pub mod export;
 pub mod import_magpy;
+pub mod network;
 pub mod observe;
 pub mod paper;
 pub mod plot;
@@ -21,6 +23,7 @@ pub mod run;
 #[cfg(feature = "simulator")]
 pub mod sim;
 pub mod status;
+pub mod sync;
 
 /// Connects the drivers of the configuration's `[devices]` section and returns them with the
 /// resolved configuration they were built from (whose fluxgate profile the station needs).

@@ -6,6 +6,7 @@
 use crate::settings::{self, Settings};
 use crate::signals::{self, Hangup};
 use anyhow::Result;
+use diflux_central::BackgroundSync;
 use diflux_config::Config;
 use diflux_devices::Devices;
 use diflux_station::daemon::{self, Exit, Requests, Supervisor};
@@ -19,15 +20,21 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 /// The supervisor that speaks to systemd's notification socket (a no-op without
-/// `NOTIFY_SOCKET`): readiness and stopping at once, signs of life through the watchdog feed.
+/// `NOTIFY_SOCKET`): readiness and stopping at once, signs of life through the watchdog feed;
+/// and it starts the sync into the network's central store after each observation when the
+/// configuration has `[central]`.
 #[derive(Default)]
 struct Systemd {
     liveness: Liveness,
+    /// Set once the database is open, when the configuration has `[central]`.
+    central: std::sync::OnceLock<BackgroundSync>,
 }
 
 impl Supervisor for Systemd {
     fn ready(&self) {
         let _ = sd_notify::notify(&[NotifyState::Ready, NotifyState::Status("running")]);
+        // Whatever was left from before the daemon started.
+        self.stored();
     }
 
     fn alive(&self, status: &str, next_within: Duration) {
@@ -36,6 +43,13 @@ impl Supervisor for Systemd {
 
     fn stopping(&self) {
         let _ = sd_notify::notify(&[NotifyState::Stopping]);
+    }
+
+    fn stored(&self) {
+        // In the background: the station's database is the record, the sync is behind it.
+        if let Some(central) = self.central.get() {
+            central.start();
+        }
     }
 }
 
@@ -145,6 +159,10 @@ async fn serve<C: Clock>(
     let path = settings.config.database.path.clone();
     let store = Store::open_holding(lock).await?;
     tracing::info!(database = %path.display(), "difluxd running");
+    if let Some(central) = settings.central.clone() {
+        let sync = BackgroundSync::new(central, store.clone(), &settings.config.station.iaga_code);
+        let _ = supervisor.central.set(sync);
+    }
     let mut resume = None;
     loop {
         let variometer = Mutex::new(variometer_source(&settings.config)?);
@@ -174,7 +192,7 @@ async fn serve<C: Clock>(
 
 /// Reads the configuration file again and returns it when it can replace `current` while
 /// the daemon runs. A file with problems, or one that changes what the daemon connected to
-/// at start (`[devices]`, `[sim]`, `database.path`, `[logging]`), is refused, saying why,
+/// at start (`[devices]`, `[sim]`, `database.path`, `[logging]`, `[central]`), is refused, saying why,
 /// and the daemon goes on with `current`.
 fn reread(source: &Source, current: &Settings, adjust: &dyn Fn(&mut Config)) -> Option<Settings> {
     let file = source.path.display();
@@ -195,6 +213,7 @@ fn reread(source: &Source, current: &Settings, adjust: &dyn Fn(&mut Config)) -> 
         ("[devices]", current.devices != new.devices),
         ("database.path", old.database.path != now.database.path),
         ("[logging]", old.logging != now.logging),
+        ("[central]", current.central != new.central),
     ];
     #[cfg(feature = "simulator")]
     changes.push(("[sim]", current.sim != new.sim));

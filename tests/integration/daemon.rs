@@ -14,7 +14,7 @@ use std::time::Duration;
 
 /// A station directory with the simulated configuration, a dense schedule (every 20 min)
 /// and the simulator's clock starting at `start`.
-fn station(name: &str, start: &str) -> PathBuf {
+pub(crate) fn station(name: &str, start: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("difluxd-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -22,7 +22,7 @@ fn station(name: &str, start: &str) -> PathBuf {
     dir
 }
 
-fn write_config(dir: &Path, start: &str) {
+pub(crate) fn write_config(dir: &Path, start: &str) {
     let text = std::fs::read_to_string(root().join("config/simulated.toml")).unwrap();
     let text = text
         .replace(
@@ -41,7 +41,7 @@ fn write_config(dir: &Path, start: &str) {
     std::fs::write(dir.join("station.toml"), text).unwrap();
 }
 
-fn start_daemon(dir: &Path) -> Child {
+pub(crate) fn start_daemon(dir: &Path) -> Child {
     Command::new(env!("CARGO_BIN_EXE_difluxd"))
         .args([
             "run",
@@ -60,11 +60,11 @@ fn start_daemon(dir: &Path) -> Child {
 }
 
 /// Statuses of all observations, oldest first.
-fn statuses(db: &Path) -> Vec<Status> {
+pub(crate) fn statuses(db: &Path) -> Vec<Status> {
     observations(db).iter().map(|o| o.status).collect()
 }
 
-fn wait_for(
+pub(crate) fn wait_for(
     dir: &Path,
     what: &str,
     limit: Duration,
@@ -77,7 +77,7 @@ fn wait_for(
     found.iter().map(|o| o.status).collect()
 }
 
-fn terminate(child: &mut Child) -> std::process::ExitStatus {
+pub(crate) fn terminate(child: &mut Child) -> std::process::ExitStatus {
     send_signal(child, SIGTERM);
     exit_within(child, Duration::from_secs(60), "daemon after SIGTERM")
 }

@@ -7,6 +7,7 @@ mod helpers;
 mod logging;
 mod magpy_peer;
 mod messages;
+mod network;
 mod paper;
 mod process;
 mod reduce;

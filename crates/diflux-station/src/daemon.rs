@@ -36,6 +36,9 @@ pub trait Supervisor: Send + Sync {
     fn alive(&self, status: &str, next_within: Duration);
     /// Tells the supervisor that the daemon is stopping.
     fn stopping(&self);
+    /// An observation has ended and what came of it is stored: the moment to send it on.
+    /// Must return at once (the daemon waits for it); by default nothing.
+    fn stored(&self) {}
 }
 
 /// How often the daemon shows a sign of life while it waits (wall clock).
@@ -454,6 +457,7 @@ impl<'s, 'a, C: Clock, S: Supervisor> Daemon<'s, 'a, C, S> {
         };
         let outcome = self.station.observe(run, stop.clone(), alive).await;
         self.upkeep.replay(self.station.store).await;
+        self.supervisor.stored();
         match outcome {
             Ok(Outcome::Complete { id, .. }) => {
                 tracing::info!("observation {id} complete");

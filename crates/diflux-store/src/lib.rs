@@ -21,6 +21,7 @@ mod lock;
 mod migrations;
 mod open;
 mod rows;
+mod stable_ids;
 mod types;
 
 // Lets the unit tests share the integration tests' fixtures, which name the crate.
@@ -40,13 +41,15 @@ pub use imports::{Imported, content_key};
 pub use instrument::AUTOMATIC;
 pub use journal::{Applied, Backoff, Entry, Journal, Kept, Replayed, Saved};
 pub use lock::{Holder, InstrumentLock, LockError, LockState, Role};
-pub use migrations::MIGRATIONS;
+pub use migrations::{MIGRATIONS, migrator_of};
 pub use open::StoreOptions;
 pub use rows::format_ts;
 use rows::{
     col, finite, insert_reading, insert_result, opt_ts, parse_enum, parse_ts, reading_from_row,
     result_from_row, summary_from_row,
 };
+use stable_ids::attempt_from_row;
+pub use stable_ids::{AttemptKey, ObservationKey, ResultKey};
 pub use types::*;
 
 macro_rules! summary_select {
@@ -583,18 +586,7 @@ impl Store {
         .fetch_all(&self.pool)
         .await
         .ctx("listing attempts")?;
-        rows.iter()
-            .map(|r| {
-                Ok(Attempt {
-                    scheduled_at: opt_ts(col(r, "scheduled_at")?)?,
-                    at: parse_ts(col(r, "at")?)?,
-                    outcome: parse_enum("outcome", col(r, "outcome")?, Outcome::parse)?,
-                    stage: col(r, "stage")?,
-                    reason: col(r, "reason")?,
-                    observation_id: col(r, "observation_id")?,
-                })
-            })
-            .collect()
+        rows.iter().map(attempt_from_row).collect()
     }
 
     /// Returns the latest scheduled time the daemon dealt with in any way (an observation of
