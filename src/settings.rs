@@ -1,7 +1,7 @@
 //! The daemon's one configuration file, composed: the file is parsed once and each section
 //! is handed to its owner (`diflux-config` for the daemon's own sections, `diflux-devices`
-//! for `[devices]`, `diflux-sim` for `[sim]`), and every owner's problems are reported
-//! together.
+//! for `[devices]`, `diflux-sim` for `[sim]`, `diflux-web` for `[http]`), and every owner's
+//! problems are reported together.
 
 use std::path::Path;
 
@@ -11,6 +11,7 @@ use diflux_devices::DevicesConfig;
 #[cfg(feature = "simulator")]
 use diflux_sim::SimConfig;
 use diflux_toml::{ConfigError, Document, read_file};
+use diflux_web::HttpConfig;
 
 /// A configuration with every section parsed and checked.
 #[derive(Debug, Clone)]
@@ -22,6 +23,8 @@ pub struct Settings {
     /// The simulator's section, when the file has a `[sim]` (empty for every default).
     #[cfg(feature = "simulator")]
     pub sim: Option<SimConfig>,
+    /// The metrics and status page, when the file has an `[http]` section.
+    pub http: Option<HttpConfig>,
 }
 
 /// The checks a configuration goes through besides its values.
@@ -52,12 +55,16 @@ impl Settings {
         let sim = document
             .section(diflux_sim::config::SECTION)
             .and_then(|section| problems.gather(SimConfig::from_section(&section)));
+        let http = document
+            .section(diflux_web::config::SECTION)
+            .and_then(|section| problems.gather(HttpConfig::from_section(&section)));
         match config {
             Some(config) if problems.is_empty() => Ok(Settings {
                 config,
                 devices,
                 #[cfg(feature = "simulator")]
                 sim,
+                http,
             }),
             _ => Err(problems),
         }

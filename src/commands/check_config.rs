@@ -26,6 +26,19 @@ pub fn run(path: &Path) -> Result<()> {
                     "none ([devices] missing)"
                 }
             );
+            match &s.http {
+                Some(http) if http.is_loopback() => {
+                    println!(
+                        "  http      metrics and status page at {} (this machine only)",
+                        http.listen
+                    )
+                }
+                Some(http) => println!(
+                    "  http      metrics and status page at {}: reachable from other machines",
+                    http.listen
+                ),
+                None => println!("  http      off (no [http] section)"),
+            }
             #[cfg(feature = "simulator")]
             if s.sim.is_some() {
                 println!("  sim       [sim] section present (used by `difluxd sim`)");

@@ -8,9 +8,10 @@ use diflux_station::daemon::{self, Supervisor};
 use diflux_station::observation::{Station, variometer_source};
 use diflux_station::{Clock, FluxgateProfile, Progress, SystemClock};
 use diflux_store::Store;
+use diflux_web::{DeviceLink, Limits, Monitor, Server, StationInfo};
 use sd_notify::NotifyState;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 /// The supervisor that speaks to systemd's notification socket (a no-op without
 /// `NOTIFY_SOCKET`).
@@ -109,9 +110,63 @@ async fn serve<C: Clock>(
         software_version: env!("CARGO_PKG_VERSION"),
     };
     tracing::info!(database = %path.display(), "difluxd running");
-    daemon::run(&station, &Systemd, stop, log_progress).await?;
+    let web = start_web(settings, devices, &store).await;
+    let result = daemon::run(&station, &Systemd, stop, log_progress).await;
+    if let Some(web) = web {
+        web.abort();
+    }
+    result?;
     store.close().await;
     Ok(())
+}
+
+/// Starts serving the metrics and the status page when the configuration has `[http]`. A
+/// server that cannot start (the port in use) is reported and left out: the observations
+/// go on without it.
+async fn start_web(
+    settings: &Settings,
+    devices: &Devices,
+    store: &Store,
+) -> Option<tokio::task::JoinHandle<()>> {
+    let http = settings.http.as_ref()?;
+    let server = match Server::bind(http.listen, Limits::default()).await {
+        Ok(server) => server,
+        Err(e) => {
+            tracing::error!(
+                "http.listen = {}: cannot serve the metrics and status page ({e}); \
+                 observing without them",
+                http.listen
+            );
+            return None;
+        }
+    };
+    let address = server.local_addr().unwrap_or(http.listen);
+    if http.is_loopback() {
+        tracing::info!("status page at http://{address}/, metrics at http://{address}/metrics");
+    } else {
+        tracing::warn!(
+            "status page at http://{address}/, metrics at http://{address}/metrics: \
+             readable by every machine that reaches this address"
+        );
+    }
+    let station = &settings.config.station;
+    let monitor = Monitor::new(
+        store.clone(),
+        StationInfo {
+            code: station.iaga_code.clone(),
+            name: station.name.clone(),
+            version: env!("CARGO_PKG_VERSION").to_string(),
+        },
+        devices
+            .all()
+            .iter()
+            .map(|d| DeviceLink {
+                name: d.name().to_string(),
+                link: d.location().port,
+            })
+            .collect(),
+    );
+    Some(server.spawn(Arc::new(monitor)))
 }
 
 async fn run_real(settings: Settings, stop: tokio::sync::watch::Receiver<bool>) -> Result<()> {

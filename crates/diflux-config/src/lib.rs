@@ -2,8 +2,9 @@
 //!
 //! The file is parsed once into a [`Document`]; each section has one owner that deserialises
 //! it from there. This crate owns the daemon's sections (`[station]`, `[instrument]`,
-//! `[schedule]`, ...); `[devices]` belongs to `diflux-devices` and `[sim]` to `diflux-sim`,
-//! which report their own problems in the same form. The binary composes the three.
+//! `[schedule]`, ...); `[devices]` belongs to `diflux-devices`, `[sim]` to `diflux-sim` and
+//! `[http]` to `diflux-web`, which report their own problems in the same form. The binary
+//! composes them.
 //!
 //! Parsing is strict: every table rejects unknown keys and every value has one type, so a
 //! typo is an error, never a silently ignored setting. The structural pass (unknown keys,
@@ -74,6 +75,9 @@ pub struct Config {
     /// `[sim]` belongs to `diflux-sim`; it is named here only so that the file may have it.
     #[serde(default, skip_serializing)]
     sim: Option<IgnoredAny>,
+    /// `[http]` belongs to `diflux-web`; it is named here only so that the file may have it.
+    #[serde(default, skip_serializing)]
+    http: Option<IgnoredAny>,
     /// The text this configuration was parsed from (stored with every observation).
     #[serde(skip)]
     source_text: String,

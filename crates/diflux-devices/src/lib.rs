@@ -11,6 +11,7 @@ pub mod devices;
 pub mod drivers;
 pub mod error;
 pub mod fake;
+pub mod health;
 pub mod probe;
 pub mod traits;
 pub mod transport;

@@ -85,9 +85,9 @@ pub trait Device: Send + Sync {
     /// human-readable summary.
     async fn check(&self) -> DeviceResult<String>;
 
-    /// Makes an error of `kind` that names this device.
+    /// Makes an error of `kind` that names this device, and counts it in its health.
     fn error(&self, kind: DeviceErrorKind) -> DeviceError {
-        DeviceError::new(self.name(), kind)
+        crate::health::failure(self.name(), kind)
     }
 }
 

@@ -41,7 +41,7 @@ pub(crate) struct ModbusUnit {
 
 impl ModbusUnit {
     pub(crate) fn err(&self, kind: impl Into<DeviceErrorKind>) -> DeviceError {
-        DeviceError::new(&self.name, kind)
+        crate::health::failure(&self.name, kind)
     }
 
     pub(crate) fn location(&self) -> Location {
@@ -142,7 +142,7 @@ pub(crate) struct AsciiUnit {
 
 impl AsciiUnit {
     pub(crate) fn err(&self, kind: impl Into<DeviceErrorKind>) -> DeviceError {
-        DeviceError::new(&self.name, kind)
+        crate::health::failure(&self.name, kind)
     }
 
     pub(crate) fn location(&self) -> Location {

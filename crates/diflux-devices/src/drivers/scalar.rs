@@ -11,6 +11,7 @@ use tokio::time::Instant;
 
 use super::protocol_kind;
 use crate::error::{DeviceError, DeviceErrorKind, DeviceResult, LinkError};
+use crate::health;
 use crate::traits::{Device, DeviceKind, Identity, Location, ScalarMagnetometer, ScalarReading};
 use crate::transport::line::AsciiLine;
 
@@ -94,8 +95,8 @@ impl StreamScalar {
                 }
                 Err(broadcast::error::RecvError::Closed) => return,
             };
-            let result = item.map_err(|e| DeviceError::new(&name, e)).and_then(|l| {
-                decode(&l.bytes, &profile, l.at).map_err(|k| DeviceError::new(&name, k))
+            let result = item.map_err(|e| health::failure(&name, e)).and_then(|l| {
+                decode(&l.bytes, &profile, l.at).map_err(|k| health::failure(&name, k))
             });
             if let Ok(r) = &result {
                 *latest.lock().unwrap_or_else(|e| e.into_inner()) = Some(*r);
@@ -126,7 +127,7 @@ impl Device for StreamScalar {
     /// the port is open.
     async fn identify(&self) -> DeviceResult<Identity> {
         if let Some(e) = self.line.unavailable() {
-            return Err(DeviceError::new(&self.name, e));
+            return Err(health::failure(&self.name, e));
         }
         Ok(Identity {
             model: "GSM-90-style stream".into(),
@@ -154,12 +155,12 @@ impl ScalarMagnetometer for StreamScalar {
                         .line
                         .unavailable()
                         .unwrap_or(LinkError::Timeout(timeout));
-                    return Err(DeviceError::new(&self.name, e));
+                    return Err(health::failure(&self.name, e));
                 }
                 Ok(Ok(r)) => return r,
                 Ok(Err(broadcast::error::RecvError::Lagged(_))) => continue,
                 Ok(Err(broadcast::error::RecvError::Closed)) => {
-                    return Err(DeviceError::new(
+                    return Err(health::failure(
                         &self.name,
                         LinkError::Closed(self.line.endpoint().to_string()),
                     ));

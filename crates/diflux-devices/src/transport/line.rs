@@ -283,6 +283,7 @@ impl Actor {
             Ok(port) => {
                 if self.stats.opens.fetch_add(1, Ordering::Relaxed) > 0 {
                     tracing::info!(line = %self.name, "serial line reopened");
+                    crate::health::record_reconnect(&self.name);
                 }
                 self.port = Some(port);
                 self.buf.clear();

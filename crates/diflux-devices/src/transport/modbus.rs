@@ -493,6 +493,7 @@ impl Actor {
                 self.session = Some(session);
                 if self.stats.opens.load(Ordering::Relaxed) > 1 {
                     tracing::info!(link = %self.name, "Modbus link reopened");
+                    crate::health::record_reconnect(&self.name);
                 }
                 Ok(())
             }
