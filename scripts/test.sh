@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The project's test command: installs the system tools the tests need and MagPy, the peer
-# some tests compare with, then runs every test.
+# The project's test command: installs the system tools the tests need (chromium for the
+# status page) and the Python peers some tests compare with, then runs every test.
 # Used as is by .ci/run and by anyone on a fresh machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,20 +24,25 @@ if [ "${#packages[@]}" -gt 0 ]; then
     install "${packages[@]}"
 fi
 
-# MagPy (PyPI geomagpy 2.0.2) in a virtual environment inside the build directory, created
-# when missing; the tests find it through DIFLUX_MAGPY_PYTHON.
+# The Python peers in a virtual environment inside the build directory, created when
+# missing: MagPy (PyPI geomagpy 2.0.2) and the Prometheus reference client, whose parser reads
+# the daemon's metrics (PyPI prometheus-client 0.26.0). The tests find it through
+# DIFLUX_MAGPY_PYTHON.
 target="${CARGO_TARGET_DIR:-$PWD/target}"
 venv="$target/magpy-venv"
-if ! "$venv/bin/python" -c "import magpy" >/dev/null 2>&1; then
-    rm -rf "$venv"
-    mkdir -p "$target"
-    if ! python3 -m venv "$venv" >/dev/null 2>&1; then
-        # Debian's python3 makes virtual environments only with python3-venv.
+peers=(geomagpy==2.0.2 prometheus-client==0.26.0)
+if ! "$venv/bin/python" -c "import magpy, prometheus_client" >/dev/null 2>&1; then
+    if ! "$venv/bin/python" -c "" >/dev/null 2>&1; then
         rm -rf "$venv"
-        install python3-venv
-        python3 -m venv "$venv"
+        mkdir -p "$target"
+        if ! python3 -m venv "$venv" >/dev/null 2>&1; then
+            # Debian's python3 makes virtual environments only with python3-venv.
+            rm -rf "$venv"
+            install python3-venv
+            python3 -m venv "$venv"
+        fi
     fi
-    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check geomagpy==2.0.2
+    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "${peers[@]}"
 fi
 export DIFLUX_MAGPY_PYTHON="$venv/bin/python"
 

@@ -8,7 +8,7 @@ use diflux_station::daemon::{self, Supervisor};
 use diflux_station::observation::{Station, variometer_source};
 use diflux_station::{Clock, FluxgateProfile, Progress, SystemClock};
 use diflux_store::Store;
-use diflux_web::{DeviceLink, Limits, Monitor, Server, StationInfo};
+use diflux_web::{DeviceLink, Limits, Monitor, Server, StationInfo, SyncBacklog};
 use sd_notify::NotifyState;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
@@ -110,7 +110,9 @@ async fn serve<C: Clock>(
         software_version: env!("CARGO_PKG_VERSION"),
     };
     tracing::info!(database = %path.display(), "difluxd running");
-    let web = start_web(settings, devices, &store).await;
+    // The central store's sync, when there is one, reports its backlog through a clone.
+    let sync_backlog = SyncBacklog::default();
+    let web = start_web(settings, devices, &store, sync_backlog).await;
     let result = daemon::run(&station, &Systemd, stop, log_progress).await;
     if let Some(web) = web {
         web.abort();
@@ -127,6 +129,7 @@ async fn start_web(
     settings: &Settings,
     devices: &Devices,
     store: &Store,
+    sync_backlog: SyncBacklog,
 ) -> Option<tokio::task::JoinHandle<()>> {
     let http = settings.http.as_ref()?;
     let server = match Server::bind(http.listen, Limits::default()).await {
@@ -165,6 +168,7 @@ async fn start_web(
                 link: d.location().port,
             })
             .collect(),
+        sync_backlog,
     );
     Some(server.spawn(Arc::new(monitor)))
 }

@@ -174,3 +174,42 @@ fn a_toml_syntax_error_is_located() {
         found[0]
     );
 }
+
+#[test]
+fn the_http_section_is_checked_and_its_exposure_summarised() {
+    let dir = tmp("http");
+    let (file, _) = station_file(&dir, &[("[sim]\n", "[http]\n\n[sim]\n")]);
+    let out = success(&difluxd(&["check-config", s(&file)], None));
+    assert!(
+        out.contains("http      metrics and status page at 127.0.0.1:9464 (this machine only)"),
+        "{out}"
+    );
+    let (file, _) = station_file(
+        &dir,
+        &[("[sim]\n", "[http]\nlisten = \"0.0.0.0:9100\"\n\n[sim]\n")],
+    );
+    let out = success(&difluxd(&["check-config", s(&file)], None));
+    assert!(
+        out.contains("0.0.0.0:9100: reachable from other machines"),
+        "{out}"
+    );
+
+    let (file, text) = station_file(
+        &dir,
+        &[("[sim]\n", "[http]\nlisten = \"localhost\"\n\n[sim]\n")],
+    );
+    let line = line_of(&text, "listen = \"localhost\"");
+    let problems = problems(&file);
+    assert_eq!(problems.len(), 1, "{problems:?}");
+    assert!(
+        problems[0].starts_with(&format!(
+            "{}: http.listen: \"localhost\" is not an address",
+            file.display()
+        )),
+        "{problems:?}"
+    );
+    assert!(
+        problems[0].ends_with(&format!("(line {line}, column 10)")),
+        "{problems:?}"
+    );
+}

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 /// A station directory with the simulated configuration, a dense schedule (every 20 min)
 /// and the simulator's clock starting at `start`.
-fn station(name: &str, start: &str) -> PathBuf {
+pub(crate) fn station(name: &str, start: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("difluxd-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -36,7 +36,7 @@ fn write_config(dir: &Path, start: &str) {
     std::fs::write(dir.join("station.toml"), text).unwrap();
 }
 
-fn start_daemon(dir: &Path) -> Child {
+pub(crate) fn start_daemon(dir: &Path) -> Child {
     Command::new(env!("CARGO_BIN_EXE_difluxd"))
         .args([
             "run",
@@ -62,7 +62,7 @@ fn runtime() -> tokio::runtime::Runtime {
 }
 
 /// Statuses of all observations, oldest first.
-fn statuses(db: &Path) -> Vec<Status> {
+pub(crate) fn statuses(db: &Path) -> Vec<Status> {
     if !db.exists() {
         return Vec::new();
     }
@@ -80,7 +80,7 @@ fn statuses(db: &Path) -> Vec<Status> {
     })
 }
 
-fn wait_for(
+pub(crate) fn wait_for(
     dir: &Path,
     what: &str,
     limit: Duration,
@@ -101,7 +101,7 @@ fn wait_for(
     }
 }
 
-fn terminate(child: &mut Child) -> std::process::ExitStatus {
+pub(crate) fn terminate(child: &mut Child) -> std::process::ExitStatus {
     // SAFETY: plain kill(2) on our own child's pid.
     unsafe { libc_kill(child.id() as i32, 15) };
     let t0 = Instant::now();

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The Python of the MagPy environment; `None` (after saying so) when the run skips MagPy.
-fn magpy_python() -> Option<PathBuf> {
+pub(crate) fn magpy_python() -> Option<PathBuf> {
     let python = std::env::var_os("DIFLUX_MAGPY_PYTHON")
         .map(PathBuf::from)
         .unwrap_or_else(|| {

@@ -9,3 +9,4 @@ mod magpy_peer;
 mod messages;
 mod paper;
 mod reduce;
+mod web;

@@ -232,12 +232,16 @@ fn devices_section(out: &mut String, status: &Status) {
 }
 
 fn plot_section(out: &mut String, status: &Status) {
-    let _ = write!(out, "<h2>Baselines of the last {PLOT_DAYS} days</h2>");
     let rows = &status.stored.rows;
     let Some(window) = status.stored.window.filter(|_| !rows.is_empty()) else {
-        out.push_str("<p id=\"plot\">No reduced set to plot yet.</p>");
+        let _ = write!(
+            out,
+            "<h2>Baselines</h2><p id=\"plot\">No reduced set in the {PLOT_DAYS} days up to \
+             the last observation.</p>"
+        );
         return;
     };
+    let _ = write!(out, "<h2>Baselines, {} to {}</h2>", window.from, window.to);
     let svg = adopt(rows, &AdoptFile::default())
         .map_err(|e| e.to_string())
         .and_then(|a| plot::svg(rows, &a, &window).map_err(|e| e.to_string()));

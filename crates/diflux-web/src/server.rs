@@ -192,7 +192,7 @@ fn common_headers(response: &mut Response<Full<Bytes>>) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::status::{DeviceLink, StationInfo};
+    use crate::status::{DeviceLink, StationInfo, SyncBacklog};
     use diflux_store::Store;
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     use tokio::net::TcpStream;
@@ -213,6 +213,7 @@ mod tests {
                 name: "fluxgate".into(),
                 link: "/dev/ttyTEST".into(),
             }],
+            SyncBacklog::default(),
         );
         let server = Server::bind("127.0.0.1:0".parse().unwrap(), limits)
             .await

@@ -15,7 +15,7 @@ use jiff::{Timestamp, ToSpan};
 
 use crate::WebError;
 
-/// Days of baselines the page plots, ending on the day of the last observation.
+/// Days of baselines the page plots at most, ending on the day of the last observation.
 pub const PLOT_DAYS: i64 = 90;
 
 /// How long the data read from the database are reused while no new observation appears
@@ -174,21 +174,21 @@ pub struct Monitor {
 }
 
 impl Monitor {
-    /// Creates the monitor of the station `station` with the database `store` and the
-    /// configured `devices`.
-    pub fn new(store: Store, station: StationInfo, devices: Vec<DeviceLink>) -> Self {
+    /// Creates the monitor of the station `station` with the database `store`, the
+    /// configured `devices` and the backlog the central store's sync sets (a clone of it).
+    pub fn new(
+        store: Store,
+        station: StationInfo,
+        devices: Vec<DeviceLink>,
+        sync_backlog: SyncBacklog,
+    ) -> Self {
         Monitor {
             store,
             station,
             devices,
-            sync_backlog: SyncBacklog::default(),
+            sync_backlog,
             cache: Mutex::new(None),
         }
-    }
-
-    /// Returns the handle the central store's sync sets its backlog through.
-    pub fn sync_backlog(&self) -> SyncBacklog {
-        self.sync_backlog.clone()
     }
 
     /// Gathers the status now.
@@ -240,6 +240,13 @@ impl Monitor {
             to: night,
         };
         let (rows, _) = load_sets(&self.store, &window).await?;
+        // A younger station's plot starts with its first set, as `difluxd plot` does.
+        let window = DateRange {
+            from: rows
+                .first()
+                .map_or(window.from, |r| utc_date(r.result.reference_time)),
+            ..window
+        };
         let night = load_night(&self.store, night).await?;
         Ok(StoredData {
             window: Some(window),
