@@ -266,31 +266,15 @@ fn checks_metrics(python: &Path, address: &str, db: &Path) {
         (deg("diflux_baseline_change_degrees") - (d_rad - d0).to_degrees()).abs() < 1e-12,
         "D0 change"
     );
-    close(
-        g("diflux_fluxgate_offset_nanotesla"),
-        r.s0_nt.unwrap(),
-        "S0",
-    );
-    close(
-        g("diflux_collimation_delta_h_nanotesla"),
-        r.delta_h_nt.unwrap(),
-        "δ·H",
-    );
-    close(
-        g("diflux_collimation_epsilon_z_nanotesla"),
-        r.epsilon_z_nt.unwrap(),
-        "ε·Z",
-    );
-    close(
-        g("diflux_residual_rms_nanotesla"),
-        r.residual_rms_nt.unwrap(),
-        "RMS",
-    );
-    close(
-        g("diflux_fluxgate_scale_ratio"),
-        r.fluxgate_scale.unwrap(),
-        "scale",
-    );
+    for (name, expected) in [
+        ("diflux_fluxgate_offset_nanotesla", r.s0_nt),
+        ("diflux_collimation_delta_h_nanotesla", r.delta_h_nt),
+        ("diflux_collimation_epsilon_z_nanotesla", r.epsilon_z_nt),
+        ("diflux_residual_rms_nanotesla", r.residual_rms_nt),
+        ("diflux_fluxgate_scale_ratio", r.fluxgate_scale),
+    ] {
+        close(g(name), expected.unwrap(), name);
+    }
 
     // Every simulated device is counted, errors and reconnects alike.
     for device in ["motor_azimuth", "encoder_elevation", "fluxgate", "scalar"] {

@@ -232,38 +232,38 @@ fn baseline_families(status: &Status, families: &mut Vec<Family>) {
             }
         }
     }
+    families.extend([nt, deg, nt_change, deg_change]);
     let r = &last.result;
-    families.extend([
-        nt,
-        deg,
-        nt_change,
-        deg_change,
-        Family::gauge(
+    let terms = [
+        (
             "diflux_fluxgate_offset_nanotesla",
             "The fluxgate offset S0 of the newest good set.",
-        )
-        .with_value(r.s0_nt),
-        Family::gauge(
+            r.s0_nt,
+        ),
+        (
             "diflux_collimation_delta_h_nanotesla",
             "The collimation term delta times H of the newest good set.",
-        )
-        .with_value(r.delta_h_nt),
-        Family::gauge(
+            r.delta_h_nt,
+        ),
+        (
             "diflux_collimation_epsilon_z_nanotesla",
             "The collimation term epsilon times Z of the newest good set.",
-        )
-        .with_value(r.epsilon_z_nt),
-        Family::gauge(
+            r.epsilon_z_nt,
+        ),
+        (
             "diflux_residual_rms_nanotesla",
             "The RMS of the exact fit's fluxgate residuals of the newest good set.",
-        )
-        .with_value(r.residual_rms_nt),
-        Family::gauge(
+            r.residual_rms_nt,
+        ),
+        (
             "diflux_fluxgate_scale_ratio",
             "The fluxgate scale value the newest good set was reduced with (1 is nominal).",
-        )
-        .with_value(r.fluxgate_scale),
-    ]);
+            r.fluxgate_scale,
+        ),
+    ];
+    for (name, help, value) in terms {
+        families.push(Family::gauge(name, help).with_value(value));
+    }
 }
 
 fn device_families(status: &Status, families: &mut Vec<Family>) {

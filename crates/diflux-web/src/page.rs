@@ -6,7 +6,8 @@
 use std::fmt::Write as _;
 use std::time::SystemTime;
 
-use diflux_reports::{AdoptFile, adopt, plot};
+use diflux_reports::plot::{self, esc};
+use diflux_reports::{AdoptFile, adopt};
 use diflux_store::{Baselines, SetResult, Severity};
 use jiff::Timestamp;
 
@@ -279,29 +280,12 @@ fn system_time(t: SystemTime) -> String {
     Timestamp::try_from(t).map_or("-".to_string(), time)
 }
 
-/// Escapes text for HTML content and attribute values.
-fn esc(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    for c in text.chars() {
-        match c {
-            '&' => out.push_str("&amp;"),
-            '<' => out.push_str("&lt;"),
-            '>' => out.push_str("&gt;"),
-            '"' => out.push_str("&quot;"),
-            '\'' => out.push_str("&#39;"),
-            c => out.push(c),
-        }
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn text_from_the_database_is_escaped() {
-        assert_eq!(esc("<b a=\"x\">&'"), "&lt;b a=&quot;x&quot;&gt;&amp;&#39;");
+    fn missing_values_show_as_a_dash() {
         assert_eq!(opt(None, 2), "-");
         assert_eq!(opt(Some(f64::NAN), 2), "-");
         assert_eq!(opt(Some(1.234), 2), "1.23");

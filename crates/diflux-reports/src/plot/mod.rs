@@ -15,6 +15,7 @@ mod svg;
 
 pub use render::{Layout, render_figure};
 pub use series::{baseline_plot, svg};
+pub use svg::esc;
 
 /// What happened to an observed baseline value (drawn differently for each).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -2,8 +2,8 @@
 
 use std::fmt::Write;
 
-/// Escapes text for XML content and attribute values.
-pub(crate) fn esc(s: &str) -> String {
+/// Escapes text for XML content and attribute values (HTML's too: the status page uses it).
+pub fn esc(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for c in s.chars() {
         match c {
