@@ -52,10 +52,18 @@ fn registry() -> MutexGuard<'static, HealthReport> {
 }
 
 /// Makes the error of a failed request of the device `name` and counts it: the one way the
-/// drivers make their errors.
+/// drivers make their errors. Two kinds say nothing about the device's health and are not
+/// counted: a saturated fluxgate (the field is outside its range; the station re-points) and
+/// an argument refused before anything was sent.
 pub(crate) fn failure(name: &str, kind: impl Into<DeviceErrorKind>) -> DeviceError {
     let error = DeviceError::new(name, kind);
-    record_error(name, &error.kind);
+    let healthy = matches!(
+        error.kind,
+        DeviceErrorKind::Saturated | DeviceErrorKind::InvalidArgument(_)
+    );
+    if !healthy {
+        record_error(name, &error.kind);
+    }
     error
 }
 
@@ -83,6 +91,7 @@ pub fn report() -> HealthReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::time::Duration;
 
     #[test]
     fn counts_only_grow_and_keep_the_last_error() {
@@ -100,6 +109,15 @@ mod tests {
             Some("malformed reply: CRC")
         );
         assert_eq!(after.reconnects_of("/dev/health-test"), 2);
+
+        // A saturated fluxgate is a state of the field, not of the device.
+        let e = failure("health-test-fluxgate", DeviceErrorKind::Saturated);
+        assert_eq!(e.to_string(), "health-test-fluxgate: fluxgate saturated");
+        failure(
+            "health-test-fluxgate",
+            crate::LinkError::Timeout(Duration::from_millis(5)),
+        );
+        assert_eq!(report().device("health-test-fluxgate").errors, 1);
         assert_eq!(after.reconnects_of("/dev/never-opened"), 0);
     }
 }
