@@ -1,7 +1,7 @@
 //! The daemon's one configuration file, composed: the file is parsed once and each section
 //! is handed to its owner (`diflux-config` for the daemon's own sections, `diflux-devices`
-//! for `[devices]`, `diflux-sim` for `[sim]`, `diflux-central` for `[central]`), and every
-//! owner's problems are reported together.
+//! for `[devices]`, `diflux-sim` for `[sim]`, `diflux-central` for `[central]`,
+//! `diflux-web` for `[http]`), and every owner's problems are reported together.
 
 use std::path::Path;
 
@@ -12,6 +12,7 @@ use diflux_devices::DevicesConfig;
 #[cfg(feature = "simulator")]
 use diflux_sim::SimConfig;
 use diflux_toml::{ConfigError, Document, read_file};
+use diflux_web::HttpConfig;
 
 /// A configuration with every section parsed and checked.
 #[derive(Debug, Clone)]
@@ -25,6 +26,8 @@ pub struct Settings {
     pub sim: Option<SimConfig>,
     /// The network's central store, when the file has a `[central]`.
     pub central: Option<CentralConfig>,
+    /// The metrics and status page, when the file has an `[http]` section.
+    pub http: Option<HttpConfig>,
 }
 
 /// The checks a configuration goes through besides its values.
@@ -58,6 +61,9 @@ impl Settings {
         let central = document
             .section(diflux_central::SECTION)
             .and_then(|section| problems.gather(CentralConfig::from_section(&section)));
+        let http = document
+            .section(diflux_web::config::SECTION)
+            .and_then(|section| problems.gather(HttpConfig::from_section(&section)));
         match config {
             Some(config) if problems.is_empty() => Ok(Settings {
                 config,
@@ -65,6 +71,7 @@ impl Settings {
                 #[cfg(feature = "simulator")]
                 sim,
                 central,
+                http,
             }),
             _ => Err(problems),
         }

@@ -30,10 +30,25 @@ pub fn run(path: &Path) -> Result<()> {
                 }
             );
             if let Some(central) = &s.central {
-                println!(
+                outln!(
                     "  central   {}:{} as {}",
-                    central.host, central.port, central.role
+                    central.host,
+                    central.port,
+                    central.role
                 );
+            }
+            match &s.http {
+                Some(http) if http.is_loopback() => {
+                    outln!(
+                        "  http      metrics and status page at {} (this machine only)",
+                        http.listen
+                    )
+                }
+                Some(http) => outln!(
+                    "  http      metrics and status page at {}: reachable from other machines",
+                    http.listen
+                ),
+                None => outln!("  http      off (no [http] section)"),
             }
             #[cfg(feature = "simulator")]
             if s.sim.is_some() {

@@ -14,9 +14,10 @@ use diflux_station::observation::{Station, variometer_source};
 use diflux_station::watchdog::{self, Liveness};
 use diflux_station::{Clock, FluxgateProfile, Progress, SystemClock};
 use diflux_store::{InstrumentLock, Role, Store};
+use diflux_web::{DeviceLink, Limits, Monitor, Server, StationInfo, SyncBacklog};
 use sd_notify::NotifyState;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 /// The supervisor that speaks to systemd's notification socket (a no-op without
@@ -159,10 +160,15 @@ async fn serve<C: Clock>(
     let path = settings.config.database.path.clone();
     let store = Store::open_holding(lock).await?;
     tracing::info!(database = %path.display(), "difluxd running");
+    // The central store's sync, when there is one, reports its backlog to the metrics.
+    let sync_backlog = SyncBacklog::default();
+    let mut backlog_feed = None;
     if let Some(central) = settings.central.clone() {
         let sync = BackgroundSync::new(central, store.clone(), &settings.config.station.iaga_code);
+        backlog_feed = Some(feed_backlog(sync.clone(), sync_backlog.clone()));
         let _ = supervisor.central.set(sync);
     }
+    let web = start_web(&settings, instrument.devices, &store, sync_backlog).await;
     let mut resume = None;
     loop {
         let variometer = Mutex::new(variometer_source(&settings.config)?);
@@ -186,8 +192,74 @@ async fn serve<C: Clock>(
             }
         }
     }
+    for task in [web, backlog_feed].into_iter().flatten() {
+        task.abort();
+    }
     store.close().await;
     Ok(())
+}
+
+/// Copies the backlog of the central store's last sync to the metrics, every heartbeat.
+fn feed_backlog(sync: BackgroundSync, backlog: SyncBacklog) -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async move {
+        loop {
+            if let Some(report) = sync.last_report() {
+                backlog.set(report.backlog.observations as u64);
+            }
+            tokio::time::sleep(daemon::HEARTBEAT).await;
+        }
+    })
+}
+
+/// Starts serving the metrics and the status page when the configuration has `[http]`. A
+/// server that cannot start (the port in use) is reported and left out: the observations
+/// go on without it.
+async fn start_web(
+    settings: &Settings,
+    devices: &Devices,
+    store: &Store,
+    sync_backlog: SyncBacklog,
+) -> Option<tokio::task::JoinHandle<()>> {
+    let http = settings.http.as_ref()?;
+    let server = match Server::bind(http.listen, Limits::default()).await {
+        Ok(server) => server,
+        Err(e) => {
+            tracing::error!(
+                "http.listen = {}: cannot serve the metrics and status page ({e}); \
+                 observing without them",
+                http.listen
+            );
+            return None;
+        }
+    };
+    let address = server.local_addr().unwrap_or(http.listen);
+    if http.is_loopback() {
+        tracing::info!("status page at http://{address}/, metrics at http://{address}/metrics");
+    } else {
+        tracing::warn!(
+            "status page at http://{address}/, metrics at http://{address}/metrics: \
+             readable by every machine that reaches this address"
+        );
+    }
+    let station = &settings.config.station;
+    let monitor = Monitor::new(
+        store.clone(),
+        StationInfo {
+            code: station.iaga_code.clone(),
+            name: station.name.clone(),
+            version: env!("CARGO_PKG_VERSION").to_string(),
+        },
+        devices
+            .all()
+            .iter()
+            .map(|d| DeviceLink {
+                name: d.name().to_string(),
+                link: d.location().port,
+            })
+            .collect(),
+        sync_backlog,
+    );
+    Some(server.spawn(Arc::new(monitor)))
 }
 
 /// Reads the configuration file again and returns it when it can replace `current` while

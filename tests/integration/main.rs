@@ -12,3 +12,4 @@ mod paper;
 mod process;
 mod reduce;
 mod storage;
+mod web;
