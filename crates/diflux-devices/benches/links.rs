@@ -4,7 +4,7 @@
 //! Two simulator clocks: at 1× the simulator answers as the documented hardware would (2 ms
 //! latency plus the reply's characters at 19200 baud), so the RTU figures are what a real
 //! bus gives; at 1000× the device side costs next to nothing and the figures are the
-//! overhead of the driver stack (task, tokio-modbus, pseudo-terminal or loopback socket,
+//! overhead of the driver stack (task, framing, pseudo-terminal or loopback socket,
 //! the RTU 3.5-character silence).
 
 use std::path::PathBuf;

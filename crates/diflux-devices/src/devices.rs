@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::axis::Axis;
-use crate::config::{ConfigError, DevicesConfig, ModbusAt, SerialTarget};
+use crate::config::{ConfigError, DevicesConfig, ModbusAt, Resolved, SerialTarget};
 use crate::drivers::encoder::ModbusEncoder;
 use crate::drivers::fluxgate::AsciiFluxgate;
 use crate::drivers::inclinometer::AsciiInclinometer;
@@ -103,12 +103,31 @@ fn line(t: &SerialTarget, settings: SerialSettings) -> AsciiLine {
     )
 }
 
+/// The longest request timeout (ms) of the devices on each RS-485 bus: the slowest reply a
+/// bus may legitimately carry, from which its late-reply window follows.
+fn slowest_on_buses(config: &DevicesConfig, r: &Resolved) -> HashMap<String, u64> {
+    let mut slowest = HashMap::new();
+    for (at, timeout_ms) in [
+        (&r.motor_azimuth.0, config.motor_azimuth.timeout_ms),
+        (&r.motor_elevation.0, config.motor_elevation.timeout_ms),
+        (&r.encoder_azimuth.0, config.encoder_azimuth.timeout_ms),
+        (&r.encoder_elevation.0, config.encoder_elevation.timeout_ms),
+    ] {
+        if let ModbusAt::Rtu { bus, .. } = at {
+            let t = slowest.entry(bus.clone()).or_insert(0);
+            *t = timeout_ms.max(*t);
+        }
+    }
+    slowest
+}
+
 /// Validates `config` and starts the drivers' tasks on the current tokio runtime. Ports
 /// are opened in the background; an unreachable device shows up as errors of its calls.
 pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
     let r = config.resolve()?;
     let scale = r.time_scale;
     let mut buses: HashMap<String, ModbusLink> = HashMap::new();
+    let slowest = slowest_on_buses(config, &r);
     let mut tcp: HashMap<SocketAddr, ModbusLink> = HashMap::new();
     let mut link_for = |at: &ModbusAt| -> ModbusLink {
         match at {
@@ -124,6 +143,10 @@ pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
                         ModbusLinkOptions {
                             backoff: b.backoff,
                             drain_quiet: Duration::from_millis(b.drain_ms),
+                            late_reply_quiet: Some(Duration::from_millis(
+                                b.late_reply_quiet_ms
+                                    .unwrap_or(2 * slowest.get(bus).copied().unwrap_or(0)),
+                            )),
                             ..ModbusLinkOptions::default()
                         },
                     )

@@ -28,8 +28,54 @@ pub enum LinkError {
         reason: String,
     },
     /// The device answered with a Modbus exception response.
-    #[error("Modbus exception {0}")]
-    Exception(ExceptionCode),
+    #[error("Modbus exception {code} in reply to the {request}")]
+    Exception {
+        /// The exception code.
+        code: ExceptionCode,
+        /// The request in words, with its register range.
+        request: String,
+    },
+    /// A Modbus RTU reply arrived whose CRC does not match its content.
+    #[error(
+        "reply with a bad CRC (frame carries {got:#06x}, its content gives {computed:#06x}): \
+         line noise, a wrong baud rate or parity, or two devices answering at once"
+    )]
+    BadCrc {
+        /// The CRC the frame carries.
+        got: u16,
+        /// The CRC computed over the frame's content.
+        computed: u16,
+    },
+    /// A well-formed reply came from another unit than the one asked.
+    #[error(
+        "reply from unit {got} to a request for unit {expected}: two devices share a unit \
+         id, or a late reply of unit {got} is still on the line"
+    )]
+    WrongUnit {
+        /// The unit the request went to.
+        expected: u8,
+        /// The unit the reply names.
+        got: u8,
+    },
+    /// A Modbus TCP reply carries another transaction id than the request.
+    #[error(
+        "reply with transaction id {got} to request {expected}: a late reply to an earlier \
+         request, or a gateway that does not echo transaction ids"
+    )]
+    WrongTransaction {
+        /// The request's transaction id.
+        expected: u16,
+        /// The reply's transaction id.
+        got: u16,
+    },
+    /// A well-formed reply that does not answer the request (function, length, echo).
+    #[error("reply does not answer the {request}: {detail}")]
+    Mismatch {
+        /// The request in words.
+        request: String,
+        /// What in the reply does not fit.
+        detail: String,
+    },
     /// The reply was not a well-formed answer to the request (framing, CRC, header, length).
     #[error("malformed reply: {0}")]
     Malformed(String),
@@ -70,10 +116,12 @@ pub enum DeviceErrorKind {
         position_deg: f64,
     },
     /// The motor controller reports a fault.
-    #[error("motor fault (status {status:#06x})")]
+    #[error("motor fault: status word {status_word:#06x}, fault code {fault_code:#06x}")]
     MotorFault {
-        /// Raw status word.
-        status: u16,
+        /// The raw status word.
+        status_word: u16,
+        /// The controller's fault code register (0 when it has none).
+        fault_code: u16,
     },
     /// A move did not reach its target in time.
     #[error("move not finished within {} ms", .0.as_millis())]
@@ -134,11 +182,26 @@ mod tests {
         assert_eq!(e.to_string(), "encoder_azimuth: no reply within 200 ms");
         let e = DeviceError::new(
             "motor_azimuth",
-            LinkError::Exception(ExceptionCode::IllegalDataAddress),
+            LinkError::Exception {
+                code: ExceptionCode::IllegalDataAddress,
+                request: "read of input registers 0x0010..=0x0018".into(),
+            },
         );
         assert_eq!(
             e.to_string(),
-            "motor_azimuth: Modbus exception 0x02 (illegal data address)"
+            "motor_azimuth: Modbus exception 0x02 (illegal data address) in reply to the \
+             read of input registers 0x0010..=0x0018"
+        );
+        let e = DeviceError::new(
+            "motor_azimuth",
+            DeviceErrorKind::MotorFault {
+                status_word: 0x0004,
+                fault_code: 2,
+            },
+        );
+        assert_eq!(
+            e.to_string(),
+            "motor_azimuth: motor fault: status word 0x0004, fault code 0x0002"
         );
     }
 }

@@ -186,14 +186,23 @@ impl MotorAxis for FakeMotor {
         let mut s = lock(&self.state);
         Self::advance(&mut s);
         let stalled = s.target.is_nan();
-        Ok(MotorState {
+        let status = diflux_protocol::motor::MotorStatus {
             moving: s.arrive_at.is_some(),
             in_position: s.arrive_at.is_none() && !stalled,
             fault: false,
             stall: stalled,
             homed: true,
+        };
+        Ok(MotorState {
+            moving: status.moving,
+            in_position: status.in_position,
+            fault: status.fault,
+            stall: status.stall,
+            homed: status.homed,
             position: s.position,
             fault_code: u16::from(stalled),
+            // The word the default controller would report for this state.
+            status_word: diflux_protocol::motor::MotorProfile::default().encode_status(&status),
         })
     }
 

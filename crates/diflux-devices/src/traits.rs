@@ -108,6 +108,8 @@ pub struct MotorState {
     pub position: f64,
     /// Controller's fault code (0 = none).
     pub fault_code: u16,
+    /// The raw status word, as the controller reported it.
+    pub status_word: u16,
 }
 
 /// The motor controller of one axis.
@@ -143,7 +145,8 @@ pub trait MotorAxis: Device {
             }
             if s.fault {
                 return Err(self.error(DeviceErrorKind::MotorFault {
-                    status: s.fault_code,
+                    status_word: s.status_word,
+                    fault_code: s.fault_code,
                 }));
             }
             if !s.moving {

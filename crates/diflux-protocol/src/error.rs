@@ -17,6 +17,10 @@ pub enum ExceptionCode {
     Acknowledge,
     /// 0x06: busy, retry later.
     ServerDeviceBusy,
+    /// 0x0A: a gateway has no path to the addressed unit.
+    GatewayPathUnavailable,
+    /// 0x0B: a gateway forwarded the request but the addressed unit did not answer.
+    GatewayTargetFailed,
     /// Any other code.
     Other(u8),
 }
@@ -31,6 +35,8 @@ impl ExceptionCode {
             Self::ServerDeviceFailure => 4,
             Self::Acknowledge => 5,
             Self::ServerDeviceBusy => 6,
+            Self::GatewayPathUnavailable => 0x0A,
+            Self::GatewayTargetFailed => 0x0B,
             Self::Other(c) => c,
         }
     }
@@ -44,6 +50,8 @@ impl ExceptionCode {
             4 => Self::ServerDeviceFailure,
             5 => Self::Acknowledge,
             6 => Self::ServerDeviceBusy,
+            0x0A => Self::GatewayPathUnavailable,
+            0x0B => Self::GatewayTargetFailed,
             c => Self::Other(c),
         }
     }
@@ -58,6 +66,14 @@ impl fmt::Display for ExceptionCode {
             Self::ServerDeviceFailure => "server device failure",
             Self::Acknowledge => "acknowledge",
             Self::ServerDeviceBusy => "server device busy",
+            Self::GatewayPathUnavailable => {
+                "gateway path unavailable: the gateway has no route to this unit id \
+                 (check the gateway's routing table and the unit id)"
+            }
+            Self::GatewayTargetFailed => {
+                "gateway target device failed to respond: usually a wrong unit id behind \
+                 the gateway, or the device is unpowered or unwired"
+            }
             Self::Other(_) => "unknown exception",
         };
         write!(f, "{:#04x} ({name})", self.code())
@@ -140,5 +156,26 @@ pub(crate) fn garbled(what: &'static str, detail: impl Into<String>) -> Protocol
     ProtocolError::Garbled {
         what,
         detail: detail.into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gateway_exceptions_are_named_and_round_trip() {
+        for c in 0..=255u8 {
+            assert_eq!(ExceptionCode::from_code(c).code(), c);
+        }
+        let e = ExceptionCode::from_code(0x0B).to_string();
+        assert!(e.starts_with("0x0b (gateway target device failed"), "{e}");
+        assert!(e.contains("wrong unit id"), "{e}");
+        let e = ExceptionCode::from_code(0x0A).to_string();
+        assert!(e.starts_with("0x0a (gateway path unavailable"), "{e}");
+        assert_eq!(
+            ExceptionCode::from_code(0x11).to_string(),
+            "0x11 (unknown exception)"
+        );
     }
 }

@@ -1,6 +1,8 @@
 //! Modbus application PDUs (functions 0x03, 0x04, 0x06, 0x10), RTU framing with CRC-16 and TCP
 //! framing with the MBAP header, plus 32-bit values split over two registers.
 
+use std::fmt;
+
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ExceptionCode, ProtocolError, garbled};
@@ -68,6 +70,40 @@ impl RegRef {
             },
         }
     }
+}
+
+/// The reads that fetch `ranges` (each a first register and a count): one read per run of
+/// adjacent or overlapping ranges in one table, never across an unmapped hole, at most
+/// [`MAX_READ`] registers each. Runs come in the order of their first listed range, so a
+/// caller that lists status before position reads it first.
+pub fn covering_reads(ranges: &[(RegRef, u16)]) -> Vec<(RegRef, u16)> {
+    let mut order: Vec<usize> = (0..ranges.len()).collect();
+    order.sort_by_key(|&i| (ranges[i].0.table == Table::Input, ranges[i].0.address));
+    // (first listed index, table, start, end exclusive)
+    let mut runs: Vec<(usize, Table, u32, u32)> = Vec::new();
+    for i in order {
+        let (r, n) = ranges[i];
+        let (start, end) = (u32::from(r.address), u32::from(r.address) + u32::from(n));
+        match runs.last_mut() {
+            Some((first, table, s, e))
+                if *table == r.table && start <= *e && end.max(*e) - *s <= u32::from(MAX_READ) =>
+            {
+                *e = end.max(*e);
+                *first = (*first).min(i);
+            }
+            _ => runs.push((i, r.table, start, end)),
+        }
+    }
+    runs.sort_by_key(|run| run.0);
+    runs.into_iter()
+        .map(|(_, table, s, e)| {
+            let at = RegRef {
+                table,
+                address: s as u16,
+            };
+            (at, (e - s) as u16)
+        })
+        .collect()
 }
 
 /// Order of the two 16-bit registers that carry a 32-bit value.
@@ -239,6 +275,40 @@ impl Request {
     }
 }
 
+/// Describes the request in words with its register range, as error messages name it: "read
+/// of input registers 0x0010..=0x0018", "write of holding register 0x0004 = 0x0001".
+impl fmt::Display for Request {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let range = |f: &mut fmt::Formatter<'_>, what: &str, address: u16, count: usize| {
+            let last = u32::from(address) + count.max(1) as u32 - 1;
+            if count == 1 {
+                write!(f, "{what} register {address:#06x}")
+            } else {
+                write!(f, "{what} registers {address:#06x}..={last:#06x}")
+            }
+        };
+        match self {
+            Self::ReadHolding { address, count } => {
+                f.write_str("read of ")?;
+                range(f, "holding", *address, usize::from(*count))
+            }
+            Self::ReadInput { address, count } => {
+                f.write_str("read of ")?;
+                range(f, "input", *address, usize::from(*count))
+            }
+            Self::WriteSingle { address, value } => {
+                f.write_str("write of ")?;
+                range(f, "holding", *address, 1)?;
+                write!(f, " = {value:#06x}")
+            }
+            Self::WriteMultiple { address, values } => {
+                f.write_str("write of ")?;
+                range(f, "holding", *address, values.len())
+            }
+        }
+    }
+}
+
 /// A Modbus response PDU.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Response {
@@ -328,7 +398,8 @@ impl Response {
                 let bytes = pdu[1] as usize;
                 if bytes != 2 * *count as usize {
                     return Err(ProtocolError::Mismatch(format!(
-                        "{bytes} data bytes for {count} registers"
+                        "{bytes} data bytes where {count} registers need {}",
+                        2 * count
                     )));
                 }
                 exact_len("Modbus response", pdu, 2 + bytes)?;
@@ -781,6 +852,55 @@ mod tests {
             assert_eq!(o.join_i32(o.split_i32(-5)), -5);
         }
         assert_eq!(WordOrder::HighFirst.split_i32(-1), [0xFFFF, 0xFFFF]);
+    }
+
+    #[test]
+    fn requests_describe_their_register_range() {
+        let r = RegRef::input(0x10).read(9);
+        assert_eq!(r.to_string(), "read of input registers 0x0010..=0x0018");
+        let r = RegRef::holding(0x100).read(1);
+        assert_eq!(r.to_string(), "read of holding register 0x0100");
+        let w = Request::WriteSingle {
+            address: 4,
+            value: 1,
+        };
+        assert_eq!(w.to_string(), "write of holding register 0x0004 = 0x0001");
+        let w = Request::WriteMultiple {
+            address: 0,
+            values: vec![1, 2],
+        };
+        assert_eq!(w.to_string(), "write of holding registers 0x0000..=0x0001");
+    }
+
+    #[test]
+    fn reads_are_gathered_only_across_mapped_registers() {
+        let r = [
+            (RegRef::input(0), 2),
+            (RegRef::input(2), 1),
+            (RegRef::input(3), 1),
+        ];
+        assert_eq!(covering_reads(&r), [(RegRef::input(0), 4)]);
+        // A hole (0x0003..=0x0017 unmapped) splits the read; status listed first is read
+        // first.
+        let r = [(RegRef::input(0x18), 1), (RegRef::input(0x10), 2)];
+        assert_eq!(
+            covering_reads(&r),
+            [(RegRef::input(0x18), 1), (RegRef::input(0x10), 2)]
+        );
+        let r = [(RegRef::input(0), 2), (RegRef::holding(2), 1)];
+        assert_eq!(
+            covering_reads(&r),
+            [(RegRef::input(0), 2), (RegRef::holding(2), 1)]
+        );
+        // Overlapping ranges share one read.
+        let r = [(RegRef::holding(5), 2), (RegRef::holding(6), 2)];
+        assert_eq!(covering_reads(&r), [(RegRef::holding(5), 3)]);
+        // Never more than one request may carry.
+        let r = [(RegRef::input(0), 100), (RegRef::input(100), 100)];
+        assert_eq!(
+            covering_reads(&r),
+            [(RegRef::input(0), 100), (RegRef::input(100), 100)]
+        );
     }
 
     #[test]

@@ -51,6 +51,7 @@ impl DevicesConfig {
                 settings: profiles.rtu_bus,
                 backoff: BackoffConfig::default(),
                 drain_ms: default_drain_ms(),
+                late_reply_quiet_ms: None,
             },
         );
         Self {

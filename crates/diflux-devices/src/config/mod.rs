@@ -108,6 +108,11 @@ pub struct BusConfig {
     /// After a timeout or garbled reply, wait for this much silence before the next request.
     #[serde(default = "default_drain_ms")]
     pub drain_ms: u64,
+    /// After a timeout, wait until the line has been quiet this long before the next
+    /// request, so that a late reply is discarded (default: twice the longest `timeout_ms`
+    /// of the bus's devices).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub late_reply_quiet_ms: Option<u64>,
 }
 
 fn default_drain_ms() -> u64 {

@@ -224,6 +224,9 @@ impl DevicesConfig {
             }
             check_serial(&format!("{key}.settings"), &bus.settings.settings(), issues);
             check_backoff(&format!("{key}.backoff"), &bus.backoff, issues);
+            if bus.late_reply_quiet_ms == Some(0) {
+                issues.push(format!("{key}.late_reply_quiet_ms"), "must be > 0");
+            }
         }
     }
 }

@@ -10,7 +10,7 @@ pub mod scalar;
 use std::time::Duration;
 
 use diflux_protocol::ProtocolError;
-use diflux_protocol::modbus::{RegRef, Request, Table};
+use diflux_protocol::modbus::{RegRef, Request, covering_reads};
 
 use crate::error::{DeviceError, DeviceErrorKind, LinkError};
 use crate::traits::{Identity, Location};
@@ -24,7 +24,11 @@ const ARCSEC_PER_RAD: f64 = 180.0 * 3600.0 / std::f64::consts::PI;
 pub(crate) fn protocol_kind(e: ProtocolError) -> DeviceErrorKind {
     match e {
         ProtocolError::DeviceError { code } => DeviceErrorKind::DeviceReported { code },
-        ProtocolError::Exception { code, .. } => LinkError::Exception(code).into(),
+        ProtocolError::Exception { code, function } => LinkError::Exception {
+            code,
+            request: format!("request with function {function:#04x}"),
+        }
+        .into(),
         ProtocolError::OutOfRange { .. } => DeviceErrorKind::Implausible(e.to_string()),
         other => DeviceErrorKind::BadReply(other),
     }
@@ -59,35 +63,31 @@ impl ModbusUnit {
             .map_err(|e| self.err(e))
     }
 
-    /// Reads several register ranges, in one request when they lie in one table within a
-    /// short span (the default maps put position, status and fault code together).
+    /// Reads several register ranges, one request per run of adjacent registers (never
+    /// across an unmapped hole), runs in the order the ranges are listed.
     pub(crate) async fn read_many(
         &self,
         ranges: &[(RegRef, u16)],
     ) -> Result<Vec<Vec<u16>>, DeviceError> {
-        if let Some((table, start, span)) = span_of(ranges) {
-            let words = self
-                .read(
-                    RegRef {
-                        table,
-                        address: start,
-                    },
-                    span,
-                )
-                .await?;
-            return Ok(ranges
-                .iter()
-                .map(|(r, n)| {
-                    let o = usize::from(r.address - start);
-                    words[o..o + usize::from(*n)].to_vec()
-                })
-                .collect());
+        let mut runs = Vec::new();
+        for (at, count) in covering_reads(ranges) {
+            runs.push((at, self.read(at, count).await?));
         }
-        let mut out = Vec::with_capacity(ranges.len());
-        for (r, n) in ranges {
-            out.push(self.read(*r, *n).await?);
-        }
-        Ok(out)
+        Ok(ranges
+            .iter()
+            .map(|(r, n)| {
+                let (at, words) = runs
+                    .iter()
+                    .find(|(at, words)| {
+                        at.table == r.table
+                            && r.address >= at.address
+                            && usize::from(r.address - at.address) + usize::from(*n) <= words.len()
+                    })
+                    .expect("every range lies in one of its covering reads");
+                let o = usize::from(r.address - at.address);
+                words[o..o + usize::from(*n)].to_vec()
+            })
+            .collect())
     }
 
     /// Sends a write request.
@@ -112,24 +112,6 @@ impl ModbusUnit {
             serial: None,
         })
     }
-}
-
-/// Longest span read in one request to gather separate ranges.
-const MAX_GATHER_SPAN: u16 = 16;
-
-/// The single covering read of `ranges`, if they share a table and span few registers.
-fn span_of(ranges: &[(RegRef, u16)]) -> Option<(Table, u16, u16)> {
-    let table = ranges.first()?.0.table;
-    if ranges.iter().any(|(r, _)| r.table != table) {
-        return None;
-    }
-    let start = ranges.iter().map(|(r, _)| r.address).min()?;
-    let end = ranges
-        .iter()
-        .map(|(r, n)| u32::from(r.address) + u32::from(*n))
-        .max()?;
-    let span = end - u32::from(start);
-    (span <= u32::from(MAX_GATHER_SPAN)).then_some((table, start, span as u16))
 }
 
 /// An ASCII query/response device on its own line.
@@ -185,22 +167,6 @@ impl AsciiUnit {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn gathering_reads() {
-        let r = [
-            (RegRef::input(0), 2),
-            (RegRef::input(2), 1),
-            (RegRef::input(3), 1),
-        ];
-        assert_eq!(span_of(&r), Some((Table::Input, 0, 4)));
-        let r = [(RegRef::input(0x100), 1), (RegRef::input(0x101), 1)];
-        assert_eq!(span_of(&r), Some((Table::Input, 0x100, 2)));
-        let r = [(RegRef::input(0), 2), (RegRef::holding(2), 1)];
-        assert_eq!(span_of(&r), None);
-        let r = [(RegRef::input(0), 2), (RegRef::input(0x20), 1)];
-        assert_eq!(span_of(&r), None);
-    }
 
     #[test]
     fn protocol_errors_map_to_device_meaning() {

@@ -75,7 +75,8 @@ impl Device for ModbusMotor {
         }
         if s.fault {
             return Err(self.error(DeviceErrorKind::MotorFault {
-                status: s.fault_code,
+                status_word: s.status_word,
+                fault_code: s.fault_code,
             }));
         }
         let what = match (s.moving, s.in_position) {
@@ -131,6 +132,7 @@ impl MotorAxis for ModbusMotor {
             homed: st.homed,
             position,
             fault_code: regs[1][0],
+            status_word: regs[0][0],
         })
     }
 

@@ -1,9 +1,11 @@
-//! Transports: Modbus RTU buses and Modbus TCP connections ([`modbus`]), ASCII serial
-//! lines ([`line`](mod@line)), each owned by one task that serialises requests, bounds every
-//! call with a timeout and reopens lost ports with backoff.
+//! Transports: Modbus RTU buses and Modbus TCP connections ([`modbus`], their frames on the
+//! wire in `modbus_wire`), ASCII serial lines ([`line`](mod@line)), each owned by one task
+//! that serialises requests, bounds every call with a timeout and reopens lost ports with
+//! backoff.
 
 pub mod line;
 pub mod modbus;
+mod modbus_wire;
 mod serial;
 
 use std::time::Duration;

@@ -1,13 +1,18 @@
 //! Modbus links: one task per RS-485 bus (RTU) or per TCP endpoint, serialising the requests
 //! of every unit on it.
 //!
-//! The task owns the port. Every request has a timeout. After an RTU timeout or error the
-//! tokio-modbus context is rebuilt and the line drained, because the RTU client has no
-//! transaction ids and would otherwise take a late reply for the answer to the next request:
-//! after a timeout the bus stays silent for the late-reply window (the request's timeout
-//! again) and everything arriving in it is discarded; before every request the OS input
-//! buffer is cleared.
-//! Reply lengths and echoes are checked here, so a driver only sees well-formed replies.
+//! The task owns the port and frames requests itself ([`modbus_wire`](super::modbus_wire)),
+//! so every reply is checked against its request: unit, function, length, echo, and on TCP the
+//! transaction id. Every request has a timeout.
+//!
+//! The late-reply guard (RTU, which has no transaction ids): after a timeout the bus stays
+//! silent until the line has been quiet for the late-reply window
+//! ([`ModbusLinkOptions::late_reply_quiet`]), and everything arriving meanwhile is discarded;
+//! after a garbled reply the line must be quiet for `drain_quiet`; before every request the
+//! OS input buffer is cleared; a newly opened port is drained the same way, for a reply still
+//! on its way to a program that had the port before. A reply that slips past all of these
+//! (later than the window) is still refused when its unit, function or length does not fit
+//! the request it seems to answer.
 //! A lost port or connection is reopened on the next request, with exponential backoff
 //! between failed attempts.
 
@@ -19,87 +24,16 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
+use tokio::net::TcpStream;
 use tokio::sync::{mpsc, oneshot};
 use tokio::time::Instant;
-use tokio_modbus::client::{Client, Context};
-use tokio_modbus::prelude::SlaveContext;
-use tokio_modbus::{Request, Response, Slave};
 
+pub use super::modbus_wire::ModbusReply;
+use super::modbus_wire::{self, Failed};
 use super::serial::{self, SharedPort};
 use super::{Backoff, BackoffConfig, SerialSettings};
 use crate::error::LinkError;
-use diflux_protocol::ExceptionCode;
 pub use diflux_protocol::modbus::Request as ModbusRequest;
-
-/// Adapter from the protocol crate's request to tokio-modbus's.
-fn to_tokio(request: &ModbusRequest) -> Request<'_> {
-    match request {
-        ModbusRequest::ReadHolding { address, count } => {
-            Request::ReadHoldingRegisters(*address, *count)
-        }
-        ModbusRequest::ReadInput { address, count } => {
-            Request::ReadInputRegisters(*address, *count)
-        }
-        ModbusRequest::WriteSingle { address, value } => {
-            Request::WriteSingleRegister(*address, *value)
-        }
-        ModbusRequest::WriteMultiple { address, values } => {
-            Request::WriteMultipleRegisters(*address, values.as_slice().into())
-        }
-    }
-}
-
-/// Checks that a tokio-modbus response is the complete answer to `request`: register count,
-/// echoed address and value of writes.
-fn check(request: &ModbusRequest, response: Response) -> Result<ModbusReply, LinkError> {
-    let bad = |what: String| Err(LinkError::Malformed(what));
-    match (request, response) {
-        (ModbusRequest::ReadHolding { count, .. }, Response::ReadHoldingRegisters(words))
-        | (ModbusRequest::ReadInput { count, .. }, Response::ReadInputRegisters(words)) => {
-            if words.len() == usize::from(*count) {
-                Ok(ModbusReply::Words(words))
-            } else {
-                bad(format!(
-                    "{} registers in reply, {} requested",
-                    words.len(),
-                    count
-                ))
-            }
-        }
-        (ModbusRequest::WriteSingle { address, value }, Response::WriteSingleRegister(a, v)) => {
-            if (a, v) == (*address, *value) {
-                Ok(ModbusReply::Written)
-            } else {
-                bad(format!(
-                    "write echo {a}={v:#06x}, sent {address}={value:#06x}"
-                ))
-            }
-        }
-        (
-            ModbusRequest::WriteMultiple { address, values },
-            Response::WriteMultipleRegisters(a, n),
-        ) => {
-            if a == *address && usize::from(n) == values.len() {
-                Ok(ModbusReply::Written)
-            } else {
-                bad(format!(
-                    "write echo {n} registers at {a}, sent {} at {address}",
-                    values.len()
-                ))
-            }
-        }
-        (req, resp) => bad(format!("reply {resp:?} does not answer {req:?}")),
-    }
-}
-
-/// A checked Modbus reply.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum ModbusReply {
-    /// Register values of a read, exactly as many as requested.
-    Words(Vec<u16>),
-    /// A write was acknowledged with the correct echo.
-    Written,
-}
 
 /// Where a Modbus link goes.
 #[derive(Debug, Clone, PartialEq)]
@@ -134,8 +68,9 @@ pub struct LinkStats {
     pub requests: AtomicU64,
     /// Requests that timed out.
     pub timeouts: AtomicU64,
-    /// Times the Modbus context was rebuilt on an open port.
-    pub rebuilds: AtomicU64,
+    /// Times the line was resynchronised (drained, or the connection remade) after a failed
+    /// request.
+    pub resyncs: AtomicU64,
     /// Times the port or connection was opened (the first open included).
     pub opens: AtomicU64,
     /// Bytes discarded while draining the line after a failure.
@@ -157,8 +92,11 @@ pub struct ModbusLinkOptions {
     /// After a garbled reply the line must be quiet this long before the next request
     /// (RTU only), so that the rest of the reply is not taken for the next one.
     pub drain_quiet: Duration,
-    /// Upper bound of a drain beyond its minimum (a device that never stops talking).
+    /// Upper bound of a drain beyond its quiet time (a device that never stops talking).
     pub drain_max: Duration,
+    /// After a timeout the line must be quiet this long before the next request (RTU only);
+    /// `None`: twice the timeout of the request that timed out.
+    pub late_reply_quiet: Option<Duration>,
 }
 
 impl Default for ModbusLinkOptions {
@@ -167,6 +105,7 @@ impl Default for ModbusLinkOptions {
             backoff: BackoffConfig::default(),
             drain_quiet: Duration::from_millis(20),
             drain_max: Duration::from_millis(500),
+            late_reply_quiet: None,
         }
     }
 }
@@ -277,27 +216,20 @@ impl ModbusLink {
 }
 
 enum Session {
-    Rtu { port: SharedPort, ctx: Context },
-    Tcp { ctx: Context },
-}
-
-impl Session {
-    fn ctx(&mut self) -> &mut Context {
-        match self {
-            Session::Rtu { ctx, .. } | Session::Tcp { ctx } => ctx,
-        }
-    }
+    Rtu { port: SharedPort },
+    Tcp { stream: TcpStream, transaction: u16 },
 }
 
 /// How a failed request leaves the link.
 #[derive(Clone, Copy)]
 enum Recovery {
-    /// The reply was a complete frame (an exception): start afresh without draining.
-    Rebuild,
-    /// The line may still carry the rest of a garbled reply: drain until quiet, rebuild.
+    /// The reply was a complete frame (an exception): carry on.
+    None,
+    /// The line may still carry the rest of a wrong reply: drain until quiet (RTU), or
+    /// reconnect (TCP).
     Resync,
-    /// No reply in time: one may still come. Discard everything for the late-reply window
-    /// (the request's timeout again), then rebuild.
+    /// No reply in time: one may still come. Discard everything until the line has been
+    /// quiet for this long (RTU), or reconnect (TCP).
     AwaitLate(Duration),
 }
 
@@ -324,9 +256,6 @@ impl Actor {
             // The caller may have given up waiting; nothing to do then.
             let _ = job.reply.send(result);
         }
-        if let Some(mut s) = self.session.take() {
-            let _ = s.ctx().disconnect().await;
-        }
     }
 
     async fn handle(
@@ -337,43 +266,39 @@ impl Actor {
     ) -> Result<ModbusReply, LinkError> {
         self.ensure_open(timeout).await?;
         self.inter_frame_gap().await;
-        let session = self.session.as_mut().expect("opened above");
-        // Stale bytes (the tail of a late reply) must not become part of this reply.
-        let cleared = match session {
-            Session::Rtu { port, .. } => port.clear_input(),
-            Session::Tcp { .. } => Ok(()),
-        };
-        if let Err(e) = cleared {
-            return Err(self.lost(e));
-        }
-        let ctx = self.session.as_mut().expect("opened above").ctx();
-        ctx.set_slave(Slave(unit));
         self.stats.requests.fetch_add(1, Ordering::Relaxed);
-        let outcome = tokio::time::timeout(timeout, ctx.call(to_tokio(request))).await;
+        let outcome = match self.session.as_mut().expect("opened above") {
+            Session::Rtu { port } => {
+                // Stale bytes (the tail of a late reply) must not become part of this reply.
+                if let Err(e) = port.clear_input() {
+                    return Err(self.lost(e));
+                }
+                modbus_wire::rtu(port, unit, request, timeout).await
+            }
+            Session::Tcp {
+                stream,
+                transaction,
+            } => {
+                *transaction = transaction.wrapping_add(1);
+                modbus_wire::tcp(stream, *transaction, unit, request, timeout).await
+            }
+        };
         self.last_frame_end = Some(Instant::now());
         let (err, recovery) = match outcome {
-            Err(_) => {
+            Ok(reply) => return Ok(reply),
+            Err(Failed::Io(e)) => return Err(self.lost(e)),
+            Err(Failed::Timeout) => {
                 self.stats.timeouts.fetch_add(1, Ordering::Relaxed);
-                (LinkError::Timeout(timeout), Recovery::AwaitLate(timeout))
+                let quiet = self.options.late_reply_quiet.unwrap_or(timeout * 2);
+                (LinkError::Timeout(timeout), Recovery::AwaitLate(quiet))
             }
-            Ok(Ok(Ok(response))) => match check(request, response) {
-                Ok(reply) => return Ok(reply),
-                Err(e) => (e, Recovery::Resync),
-            },
-            Ok(Ok(Err(code))) => (
-                LinkError::Exception(ExceptionCode::from_code(u8::from(code))),
-                Recovery::Rebuild,
-            ),
-            Ok(Err(tokio_modbus::Error::Protocol(e))) => {
-                (LinkError::Malformed(e.to_string()), Recovery::Resync)
-            }
-            Ok(Err(tokio_modbus::Error::Transport(e))) => {
-                if e.kind() == io::ErrorKind::InvalidData {
-                    (LinkError::Malformed(e.to_string()), Recovery::Resync)
+            Err(Failed::Reply { error, resync }) => {
+                let recovery = if resync {
+                    Recovery::Resync
                 } else {
-                    let err = self.lost(e);
-                    return Err(err);
-                }
+                    Recovery::None
+                };
+                (error, recovery)
             }
         };
         tracing::debug!(link = %self.name, unit, error = %err, "Modbus request failed");
@@ -395,42 +320,37 @@ impl Actor {
     }
 
     async fn recover(&mut self, recovery: Recovery) {
-        match (recovery, self.session.take()) {
-            (_, None) => {}
-            (Recovery::Rebuild, Some(session @ Session::Tcp { .. })) => {
-                self.session = Some(session);
+        let quiet = match recovery {
+            Recovery::None => return,
+            Recovery::Resync => self.options.drain_quiet,
+            Recovery::AwaitLate(quiet) => quiet,
+        };
+        self.stats.resyncs.fetch_add(1, Ordering::Relaxed);
+        // A TCP stream cut mid-frame cannot be resynchronised: it is dropped (closed) and
+        // reconnected, so a late reply goes to the closed connection.
+        if let Some(Session::Rtu { port }) = self.session.take()
+            && self.drain(&port, quiet).await
+        {
+            self.session = Some(Session::Rtu { port });
+        }
+    }
+
+    /// Discards what arrives until the line has been quiet for `quiet`; false when the port
+    /// failed meanwhile.
+    async fn drain(&mut self, port: &SharedPort, quiet: Duration) -> bool {
+        match port
+            .drain(Duration::ZERO, quiet, 2 * quiet + self.options.drain_max)
+            .await
+        {
+            Ok(n) => {
+                self.stats
+                    .drained_bytes
+                    .fetch_add(n as u64, Ordering::Relaxed);
+                true
             }
-            (_, Some(Session::Tcp { mut ctx })) => {
-                // A TCP stream cut mid-frame cannot be resynchronised: reconnect. Transaction
-                // ids already keep late replies from being taken for later answers.
-                let _ = ctx.disconnect().await;
-            }
-            (recovery, Some(Session::Rtu { port, ctx })) => {
-                drop(ctx);
-                let min = match recovery {
-                    Recovery::Rebuild => None,
-                    Recovery::Resync => Some(Duration::ZERO),
-                    Recovery::AwaitLate(window) => Some(window),
-                };
-                if let Some(min) = min {
-                    match port
-                        .drain(min, self.options.drain_quiet, min + self.options.drain_max)
-                        .await
-                    {
-                        Ok(n) => {
-                            self.stats
-                                .drained_bytes
-                                .fetch_add(n as u64, Ordering::Relaxed);
-                        }
-                        Err(e) => {
-                            self.lost(e);
-                            return;
-                        }
-                    }
-                }
-                let ctx = tokio_modbus::client::rtu::attach(port.clone());
-                self.stats.rebuilds.fetch_add(1, Ordering::Relaxed);
-                self.session = Some(Session::Rtu { port, ctx });
+            Err(e) => {
+                self.lost(e);
+                false
             }
         }
     }
@@ -462,13 +382,13 @@ impl Actor {
             });
         }
         let opened = match &self.endpoint {
-            ModbusEndpoint::Rtu { port, settings } => serial::open(port, settings).map(|p| {
-                let port = SharedPort::new(p);
-                let ctx = tokio_modbus::client::rtu::attach(port.clone());
-                Session::Rtu { port, ctx }
-            }),
+            ModbusEndpoint::Rtu { port, settings } => {
+                serial::open(port, settings).map(|p| Session::Rtu {
+                    port: SharedPort::new(p),
+                })
+            }
             ModbusEndpoint::Tcp { addr } => {
-                match tokio::time::timeout(timeout, tokio::net::TcpStream::connect(addr)).await {
+                match tokio::time::timeout(timeout, TcpStream::connect(addr)).await {
                     Err(_) => Err(io::Error::new(
                         io::ErrorKind::TimedOut,
                         format!("connect timed out after {} ms", timeout.as_millis()),
@@ -478,7 +398,8 @@ impl Actor {
                         // Requests are small and latency-bound.
                         let _ = stream.set_nodelay(true);
                         Ok(Session::Tcp {
-                            ctx: tokio_modbus::client::tcp::attach(stream),
+                            stream,
+                            transaction: 0,
                         })
                     }
                 }
@@ -490,6 +411,15 @@ impl Actor {
                 self.backoff.succeeded();
                 self.last_error = None;
                 self.last_frame_end = None;
+                if let Session::Rtu { port } = &session {
+                    // A reply on its way to a program that had the port before is not ours.
+                    if !self.drain(port, self.options.drain_quiet).await {
+                        return Err(LinkError::Lost {
+                            endpoint: self.name.to_string(),
+                            reason: self.last_error.clone().unwrap_or_default(),
+                        });
+                    }
+                }
                 self.session = Some(session);
                 if self.stats.opens.load(Ordering::Relaxed) > 1 {
                     tracing::info!(link = %self.name, "Modbus link reopened");
@@ -516,13 +446,19 @@ mod tests {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     use tokio_serial::SerialPort;
 
-    /// A slave on the master side of a pseudo-terminal pair: answers every read with two
-    /// registers holding the request's sequence number, the first reply `late` late.
+    const TIMEOUT: Duration = Duration::from_millis(100);
+
+    /// A slave on the master side of a pseudo-terminal pair: answers every read, for the unit
+    /// it names, with its count of registers all holding the request's sequence number; reply
+    /// `n` (from 1) is held back `late[n - 1]` first. `stale` is written before anything is
+    /// asked, as a reply left on the line for a program that had the port before.
     /// Returns the slave side's path and the slave end (kept open for the test's duration).
-    fn scripted_slave(late: Duration) -> (PathBuf, tokio_serial::SerialStream) {
+    fn scripted_slave(late: Vec<Duration>, stale: &[u8]) -> (PathBuf, tokio_serial::SerialStream) {
         let (mut master, slave) = tokio_serial::SerialStream::pair().expect("pty pair");
         let path = PathBuf::from(slave.name().expect("pty name"));
+        let stale = stale.to_vec();
         tokio::spawn(async move {
+            let _ = master.write_all(&stale).await;
             let mut buf = Vec::new();
             let mut chunk = [0u8; 64];
             let mut seq = 0u16;
@@ -538,13 +474,18 @@ mod tests {
                     let frame: Vec<u8> = buf.drain(..len).collect();
                     let (unit, pdu) = rtu_decode(&frame).expect("valid frame");
                     let req = ModbusRequest::decode(pdu).expect("valid request");
+                    let count = match req {
+                        ModbusRequest::ReadInput { count, .. }
+                        | ModbusRequest::ReadHolding { count, .. } => count,
+                        _ => panic!("reads only"),
+                    };
                     seq += 1;
-                    if seq == 1 {
-                        tokio::time::sleep(late).await;
+                    if let Some(d) = late.get(usize::from(seq) - 1) {
+                        tokio::time::sleep(*d).await;
                     }
                     let reply = Pdu::Registers {
                         function: req.function(),
-                        values: vec![seq, seq],
+                        values: vec![seq; usize::from(count)],
                     };
                     let _ = master.write_all(&rtu_encode(unit, &reply.encode())).await;
                 }
@@ -553,76 +494,101 @@ mod tests {
         (path, slave)
     }
 
-    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    async fn a_late_rtu_reply_within_the_window_never_answers_the_next_request() {
-        let timeout = Duration::from_millis(100);
-        let (path, _slave) = scripted_slave(Duration::from_millis(160));
-        let link = ModbusLink::spawn(
+    fn link_to(path: PathBuf, options: ModbusLinkOptions) -> ModbusLink {
+        ModbusLink::spawn(
             ModbusEndpoint::Rtu {
                 port: path,
                 settings: SerialSettings::modbus_rtu(),
             },
-            ModbusLinkOptions::default(),
-        );
-        let read = ModbusRequest::ReadInput {
+            options,
+        )
+    }
+
+    fn read2() -> ModbusRequest {
+        ModbusRequest::ReadInput {
             address: 0,
             count: 2,
-        };
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_reply_2_5_timeouts_late_is_drained_by_the_default_window() {
+        let (path, _slave) = scripted_slave(vec![TIMEOUT * 5 / 2], &[]);
+        let link = link_to(path, ModbusLinkOptions::default());
         assert_eq!(
-            link.read(11, read.clone(), timeout).await,
-            Err(LinkError::Timeout(timeout))
+            link.read(11, read2(), TIMEOUT).await,
+            Err(LinkError::Timeout(TIMEOUT))
         );
         // Same unit, same registers: only the sequence number tells the replies apart.
-        assert_eq!(link.read(11, read.clone(), timeout).await, Ok(vec![2, 2]));
-        assert_eq!(link.read(11, read, timeout).await, Ok(vec![3, 3]));
+        assert_eq!(link.read(11, read2(), TIMEOUT).await, Ok(vec![2, 2]));
+        assert_eq!(link.read(11, read2(), TIMEOUT).await, Ok(vec![3, 3]));
         let st = link.stats();
         assert_eq!(LinkStats::get(&st.timeouts), 1);
-        assert_eq!(LinkStats::get(&st.rebuilds), 1);
+        assert_eq!(LinkStats::get(&st.resyncs), 1);
         assert!(
             LinkStats::get(&st.drained_bytes) >= 9,
             "the late reply was drained"
         );
     }
 
-    #[test]
-    fn reply_length_is_checked() {
-        let req = ModbusRequest::ReadInput {
-            address: 0,
-            count: 2,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_configured_window_covers_a_reply_5_timeouts_late() {
+        let (path, _slave) = scripted_slave(vec![TIMEOUT * 5], &[]);
+        let options = ModbusLinkOptions {
+            late_reply_quiet: Some(TIMEOUT * 5),
+            ..ModbusLinkOptions::default()
         };
-        assert_eq!(
-            check(&req, Response::ReadInputRegisters(vec![1, 2])),
-            Ok(ModbusReply::Words(vec![1, 2]))
-        );
-        assert!(matches!(
-            check(&req, Response::ReadInputRegisters(vec![1])),
-            Err(LinkError::Malformed(_))
-        ));
-        assert!(matches!(
-            check(&req, Response::ReadHoldingRegisters(vec![1, 2])),
-            Err(LinkError::Malformed(_))
-        ));
+        let link = link_to(path, options);
+        assert!(link.read(11, read2(), TIMEOUT).await.is_err());
+        assert_eq!(link.read(11, read2(), TIMEOUT).await, Ok(vec![2, 2]));
     }
 
-    #[test]
-    fn write_echo_is_checked() {
-        let req = ModbusRequest::WriteSingle {
-            address: 5,
-            value: 7,
-        };
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_reply_later_than_the_window_is_refused_by_its_unit_and_length() {
+        let (path, _slave) = scripted_slave(vec![TIMEOUT * 5], &[]);
+        let link = link_to(path, ModbusLinkOptions::default());
+        assert!(link.read(11, read2(), TIMEOUT).await.is_err());
+        // The late reply of unit 11 arrives while a slower unit 12 is asked (the window is
+        // twice the fast unit's timeout).
+        let slow = TIMEOUT * 5;
         assert_eq!(
-            check(&req, Response::WriteSingleRegister(5, 7)),
-            Ok(ModbusReply::Written)
+            link.read(12, read2(), slow).await,
+            Err(LinkError::WrongUnit {
+                expected: 12,
+                got: 11
+            })
         );
-        assert!(check(&req, Response::WriteSingleRegister(5, 8)).is_err());
-        let req = ModbusRequest::WriteMultiple {
-            address: 10,
-            values: vec![1, 2, 3],
+        assert_eq!(link.read(12, read2(), TIMEOUT).await, Ok(vec![3, 3]));
+
+        let (path, _slave) = scripted_slave(vec![TIMEOUT * 5], &[]);
+        let link = link_to(path, ModbusLinkOptions::default());
+        assert!(link.read(11, read2(), TIMEOUT).await.is_err());
+        let read1 = ModbusRequest::ReadInput {
+            address: 0x100,
+            count: 1,
         };
-        assert_eq!(
-            check(&req, Response::WriteMultipleRegisters(10, 3)),
-            Ok(ModbusReply::Written)
+        assert!(matches!(
+            link.read(11, read1.clone(), slow).await,
+            Err(LinkError::Mismatch { .. })
+        ));
+        assert_eq!(link.read(11, read1, TIMEOUT).await, Ok(vec![3]));
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_stale_reply_left_by_an_earlier_program_is_discarded() {
+        let stale = rtu_encode(
+            11,
+            &Pdu::Registers {
+                function: 0x04,
+                values: vec![0xDEAD, 0xBEEF],
+            }
+            .encode(),
         );
-        assert!(check(&req, Response::WriteMultipleRegisters(10, 2)).is_err());
+        let (path, _slave) = scripted_slave(Vec::new(), &stale);
+        // The stale bytes reach the slave end before the link opens the port.
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        let link = link_to(path, ModbusLinkOptions::default());
+        assert_eq!(link.read(11, read2(), TIMEOUT).await, Ok(vec![1, 1]));
+        assert!(LinkStats::get(&link.stats().drained_bytes) >= 9);
     }
 }

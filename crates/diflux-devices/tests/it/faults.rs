@@ -88,7 +88,7 @@ async fn late_rtu_reply_is_not_taken_for_the_next_answer() {
         LinkStats::get(&stats.drained_bytes) > 0,
         "late reply not seen"
     );
-    assert!(LinkStats::get(&stats.rebuilds) >= 1);
+    assert!(LinkStats::get(&stats.resyncs) >= 1);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -107,21 +107,23 @@ async fn late_ascii_reply_is_not_taken_for_the_next_answer() {
     d.inclinometer.read().await.unwrap();
 }
 
+/// Garbage may be silence, a malformed frame or a broken connection; a reply with a bad CRC
+/// must be reported as exactly that.
 async fn garbled_modbus(via: ModbusVia, fault: LinkFault) {
     let sim = support::start().await;
     let d = sim.devices(via);
+    let bad_crc = fault == LinkFault::BadChecksum;
     sim.faults().link(DeviceId::MotorAzimuth, fault, Some(1));
     let err = d.azimuth.motor.state().await.unwrap_err();
     named(&err, "motor_azimuth");
-    assert!(
-        matches!(
-            err.kind,
-            DeviceErrorKind::Link(
-                LinkError::Timeout(_) | LinkError::Malformed(_) | LinkError::Lost { .. }
-            )
-        ),
-        "{err}"
-    );
+    let reported = match &err.kind {
+        DeviceErrorKind::Link(LinkError::BadCrc { .. }) => bad_crc,
+        DeviceErrorKind::Link(
+            LinkError::Timeout(_) | LinkError::Malformed(_) | LinkError::Lost { .. },
+        ) => !bad_crc,
+        _ => false,
+    };
+    assert!(reported, "{err}");
     let s = eventually(RECOVERY, || d.azimuth.motor.state())
         .await
         .unwrap();
@@ -188,9 +190,13 @@ async fn exceptions(via: ModbusVia) {
         );
         let err = d.elevation.encoder.read().await.unwrap_err();
         named(&err, "encoder_elevation");
+        // The position and status registers, read together.
         assert_eq!(
             err.kind,
-            DeviceErrorKind::Link(LinkError::Exception(code)),
+            DeviceErrorKind::Link(LinkError::Exception {
+                code,
+                request: "read of input registers 0x0000..=0x0002".into()
+            }),
             "{err}"
         );
         d.elevation.encoder.read().await.unwrap();
@@ -307,14 +313,30 @@ async fn motor_fault_refuses_moves_until_reset() {
     let err = d.elevation.motor.check().await.unwrap_err();
     named(&err, "motor_elevation");
     assert!(
-        matches!(err.kind, DeviceErrorKind::MotorFault { status: 2 }),
+        matches!(
+            err.kind,
+            DeviceErrorKind::MotorFault {
+                status_word,
+                fault_code: 2
+            } if status_word & 0x0004 != 0
+        ),
+        "{err}"
+    );
+    assert!(
+        err.to_string().contains("status word 0x00")
+            && err.to_string().ends_with("fault code 0x0002"),
         "{err}"
     );
     let err = d.elevation.move_to(1.0).await.unwrap_err();
     named(&err, "motor_elevation");
-    assert_eq!(
-        err.kind,
-        DeviceErrorKind::Link(LinkError::Exception(ExceptionCode::ServerDeviceFailure)),
+    assert!(
+        matches!(
+            &err.kind,
+            DeviceErrorKind::Link(LinkError::Exception {
+                code: ExceptionCode::ServerDeviceFailure,
+                request
+            }) if request.starts_with("write of holding register")
+        ),
         "{err}"
     );
     d.elevation.motor.reset().await.unwrap();
