@@ -23,6 +23,7 @@ pub mod mark;
 pub mod modbus;
 pub mod motor;
 pub mod profiles;
+pub mod regmap;
 pub mod scalar;
 pub mod serial;
 
