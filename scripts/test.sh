@@ -25,7 +25,7 @@ if [ "${#packages[@]}" -gt 0 ]; then
 fi
 
 # MagPy (PyPI geomagpy 2.0.2) in a virtual environment inside the build directory, created
-# when missing; the tests find it through DIFLUX_MAGPY_PYTHON.
+# when missing; the tests find it (and pymodbus, installed below) through DIFLUX_MAGPY_PYTHON.
 target="${CARGO_TARGET_DIR:-$PWD/target}"
 venv="$target/magpy-venv"
 if ! "$venv/bin/python" -c "import magpy" >/dev/null 2>&1; then
@@ -38,6 +38,11 @@ if ! "$venv/bin/python" -c "import magpy" >/dev/null 2>&1; then
         python3 -m venv "$venv"
     fi
     "$venv/bin/python" -m pip install --quiet --disable-pip-version-check geomagpy==2.0.2
+fi
+# pymodbus (PyPI 3.16.1) in the same environment: the independent Modbus servers that the
+# drivers' peer tests (crates/diflux-devices/tests/pymodbus/) talk to.
+if ! "$venv/bin/python" -c "import pymodbus" >/dev/null 2>&1; then
+    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check pymodbus==3.16.1
 fi
 export DIFLUX_MAGPY_PYTHON="$venv/bin/python"
 

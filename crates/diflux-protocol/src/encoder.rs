@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::ProtocolError;
 use crate::modbus::{RegRef, Request, WordOrder};
 use crate::motor::two;
+use crate::regmap::{ByteOrder, Direction, Quantity, ValueType};
 
 /// Register map and scaling of an absolute encoder.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -17,16 +18,26 @@ pub struct EncoderProfile {
     pub word_order: WordOrder,
     /// Counts per revolution (2^24 by default: 0.077″ per count).
     pub counts_per_rev: u32,
-    /// Register (two, 32-bit unsigned) of the position in counts, [0, counts_per_rev).
+    /// First register of the position in counts, [0, counts_per_rev).
     pub position: RegRef,
+    /// How the position registers are read (u16, u32, i32, BCD or Gray code).
+    pub position_type: ValueType,
+    /// Order of the bytes within each position register.
+    pub byte_order: ByteOrder,
+    /// Whether the count runs with the angle or against it.
+    pub direction: Direction,
     /// Register of the status word.
     pub status: RegRef,
-    /// Register (two, 32-bit unsigned) where the device reports its counts per revolution.
-    pub counts_per_rev_readback: RegRef,
-    /// Register of the model number.
-    pub model: RegRef,
-    /// Register of the firmware version.
-    pub firmware: RegRef,
+    /// Register (two, 32-bit unsigned) where the device reports its counts per revolution,
+    /// or `"none"`: then `counts_per_rev` stands for it and is not checked.
+    #[serde(with = "crate::regmap::optional_register")]
+    pub counts_per_rev_readback: Option<RegRef>,
+    /// Register of the model number, or `"none"`.
+    #[serde(with = "crate::regmap::optional_register")]
+    pub model: Option<RegRef>,
+    /// Register of the firmware version, or `"none"`.
+    #[serde(with = "crate::regmap::optional_register")]
+    pub firmware: Option<RegRef>,
     /// Status bit (0..=15) set while the position is valid.
     pub bit_valid: u8,
     /// Status bit set on a read-head or signal error.
@@ -39,10 +50,13 @@ impl Default for EncoderProfile {
             word_order: WordOrder::HighFirst,
             counts_per_rev: 1 << 24,
             position: RegRef::input(0x0000),
+            position_type: ValueType::U32,
+            byte_order: ByteOrder::HighFirst,
+            direction: Direction::Forward,
             status: RegRef::input(0x0002),
-            counts_per_rev_readback: RegRef::input(0x0003),
-            model: RegRef::input(0x0100),
-            firmware: RegRef::input(0x0101),
+            counts_per_rev_readback: Some(RegRef::input(0x0003)),
+            model: Some(RegRef::input(0x0100)),
+            firmware: Some(RegRef::input(0x0101)),
             bit_valid: 0,
             bit_error: 1,
         }
@@ -64,28 +78,48 @@ impl EncoderProfile {
         1_296_000.0 / f64::from(self.counts_per_rev)
     }
 
-    /// The read request for the position (two registers).
+    /// Describes the position registers as a typed quantity (raw counts).
+    pub fn position_quantity(&self) -> Quantity {
+        Quantity {
+            word_order: self.word_order,
+            byte_order: self.byte_order,
+            ..Quantity::new(self.position, self.position_type)
+        }
+    }
+
+    /// The read request for the position registers.
     pub fn read_position(&self) -> Request {
-        self.position.read(2)
+        self.position_quantity().read()
     }
 
-    /// Encodes a position (counts) into its two registers.
-    pub fn encode_position(&self, counts: u32) -> [u16; 2] {
-        self.word_order.split(counts)
+    /// Encodes a position (counts) into its registers, as the device would report it.
+    pub fn encode_position(&self, counts: u32) -> Result<Vec<u16>, ProtocolError> {
+        let raw = match self.direction {
+            Direction::Forward => counts,
+            Direction::Reverse => {
+                (self.counts_per_rev - counts % self.counts_per_rev) % self.counts_per_rev
+            }
+        };
+        self.position_quantity().encode_raw(f64::from(raw))
     }
 
-    /// Decodes the two position registers into counts, rejecting counts ≥ counts_per_rev.
+    /// Decodes the position registers into counts along the angle, rejecting raw values
+    /// outside [0, counts_per_rev).
     pub fn decode_position(&self, regs: &[u16]) -> Result<u32, ProtocolError> {
-        let c = self.word_order.join(two(regs, "encoder position")?);
-        if c >= self.counts_per_rev {
+        let raw = self.position_quantity().decode_raw(regs)?;
+        if !(0.0..f64::from(self.counts_per_rev)).contains(&raw) {
             return Err(ProtocolError::OutOfRange {
                 quantity: "encoder position (counts)",
-                value: f64::from(c),
+                value: raw,
                 min: 0.0,
                 max: f64::from(self.counts_per_rev - 1),
             });
         }
-        Ok(c)
+        let raw = raw as u32;
+        Ok(match self.direction {
+            Direction::Forward => raw,
+            Direction::Reverse => (self.counts_per_rev - raw) % self.counts_per_rev,
+        })
     }
 
     /// The angle (radians, [0, 2π)) of a position in counts.
@@ -155,7 +189,7 @@ mod tests {
     #[test]
     fn position_round_trip_and_range() {
         let p = EncoderProfile::default();
-        let regs = p.encode_position(0x00AB_CDEF);
+        let regs = p.encode_position(0x00AB_CDEF).unwrap();
         assert_eq!(regs, [0x00AB, 0xCDEF]);
         assert_eq!(p.decode_position(&regs).unwrap(), 0x00AB_CDEF);
         assert!(matches!(
@@ -170,7 +204,36 @@ mod tests {
             word_order: WordOrder::LowFirst,
             ..EncoderProfile::default()
         };
-        assert_eq!(low.encode_position(0x00AB_CDEF), [0xCDEF, 0x00AB]);
+        assert_eq!(low.encode_position(0x00AB_CDEF).unwrap(), [0xCDEF, 0x00AB]);
+    }
+
+    #[test]
+    fn typed_positions_and_direction() {
+        let gray = EncoderProfile {
+            counts_per_rev: 1 << 13,
+            position_type: ValueType::Gray16,
+            direction: Direction::Reverse,
+            ..EncoderProfile::default()
+        };
+        // 1 count along the angle is raw 8191 against it, Gray code 0x1000.
+        assert_eq!(gray.encode_position(1).unwrap(), [0x1000]);
+        assert_eq!(gray.decode_position(&[0x1000]).unwrap(), 1);
+        assert_eq!(gray.decode_position(&[0]).unwrap(), 0);
+        let signed = EncoderProfile {
+            position_type: ValueType::I32,
+            ..EncoderProfile::default()
+        };
+        assert!(matches!(
+            signed.decode_position(&[0xFFFF, 0xFFFF]),
+            Err(ProtocolError::OutOfRange { .. })
+        ));
+        let bcd = EncoderProfile {
+            counts_per_rev: 3600,
+            position_type: ValueType::Bcd16,
+            ..EncoderProfile::default()
+        };
+        assert_eq!(bcd.decode_position(&[0x1799]).unwrap(), 1799);
+        assert!(bcd.decode_position(&[0x3600]).is_err());
     }
 
     #[test]
@@ -205,6 +268,25 @@ mod tests {
     fn toml_override() {
         let p: EncoderProfile = toml::from_str("counts_per_rev = 8388608\n").unwrap();
         assert_eq!(p.counts_per_rev, 1 << 23);
+        let p: EncoderProfile = toml::from_str(
+            "model = \"none\"\nposition_type = \"i32\"\n\
+             counts_per_rev_readback = { table = \"holding\", address = 9 }\n",
+        )
+        .unwrap();
+        assert_eq!(p.model, None);
+        assert_eq!(p.firmware, Some(RegRef::input(0x0101)));
+        assert_eq!(p.counts_per_rev_readback, Some(RegRef::holding(9)));
+        // Through a TOML table and back, as profiles are merged.
+        let table = toml::Table::try_from(&p).unwrap();
+        assert_eq!(table["model"].as_str(), Some("none"));
+        assert_eq!(
+            toml::Value::Table(table)
+                .try_into::<EncoderProfile>()
+                .unwrap(),
+            p
+        );
+        let e = toml::from_str::<EncoderProfile>("model = \"nothing\"\n").unwrap_err();
+        assert!(e.to_string().contains("\"none\""), "{e}");
         assert!(toml::from_str::<EncoderProfile>("cpr = 1\n").is_err());
     }
 }

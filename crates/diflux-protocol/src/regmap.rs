@@ -361,6 +361,41 @@ impl StatusField {
     }
 }
 
+/// Serde form of a register a device may not have: a `{ table, address }` table, or the
+/// string `"none"` when the device lacks it (written out the same way, so that a profile
+/// survives being merged as TOML).
+pub mod optional_register {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use crate::modbus::RegRef;
+
+    #[derive(Serialize, Deserialize)]
+    #[serde(untagged)]
+    enum Form {
+        At(RegRef),
+        Absent(String),
+    }
+
+    /// Writes `None` as `"none"`.
+    pub fn serialize<S: Serializer>(v: &Option<RegRef>, s: S) -> Result<S::Ok, S::Error> {
+        match v {
+            Some(r) => Form::At(*r).serialize(s),
+            None => Form::Absent("none".into()).serialize(s),
+        }
+    }
+
+    /// Reads a register table, or `"none"` for a register the device does not have.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<RegRef>, D::Error> {
+        match Form::deserialize(d) {
+            Ok(Form::At(r)) => Ok(Some(r)),
+            Ok(Form::Absent(s)) if s == "none" => Ok(None),
+            _ => Err(serde::de::Error::custom(
+                "expected { table = \"input\"|\"holding\", address = N } or \"none\"",
+            )),
+        }
+    }
+}
+
 /// One entry of a device's register map, for the layout check.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct MapEntry {

@@ -14,7 +14,7 @@ use diflux_protocol::encoder::EncoderStatus;
 use diflux_protocol::fluxgate::{self, FluxgateReading, FluxgateRequest};
 use diflux_protocol::inclinometer::{self, TiltReading};
 use diflux_protocol::mark::{self, MarkReading};
-use diflux_protocol::modbus::{Request, Response, Table};
+use diflux_protocol::modbus::{RegRef, Request, Response, Table};
 use nalgebra::Vector3;
 use serde::Serialize;
 
@@ -326,29 +326,27 @@ impl World {
                 } else {
                     1
                 };
-                let [c0, c1] = p.encode_position(self.encoder_counts(i, t));
-                let [r0, r1] = p.word_order.split(p.counts_per_rev);
+                // A count the position type cannot carry leaves the registers unmapped.
+                let position = p
+                    .encode_position(self.encoder_counts(i, t))
+                    .unwrap_or_default();
                 let status = EncoderStatus {
                     valid: true,
                     error: false,
                 };
-                regs.extend([
-                    (p.position.table, p.position.address, c0),
-                    (p.position.table, p.position.address.wrapping_add(1), c1),
-                    (p.status.table, p.status.address, p.encode_status(&status)),
-                    (
-                        p.counts_per_rev_readback.table,
-                        p.counts_per_rev_readback.address,
-                        r0,
-                    ),
-                    (
-                        p.counts_per_rev_readback.table,
-                        p.counts_per_rev_readback.address.wrapping_add(1),
-                        r1,
-                    ),
-                    (p.model.table, p.model.address, 0x0E18),
-                    (p.firmware.table, p.firmware.address, 0x0200),
-                ]);
+                let reg = |r: RegRef, k: u16, w: u16| (r.table, r.address.wrapping_add(k), w);
+                regs.extend((0u16..).zip(position).map(|(k, w)| reg(p.position, k, w)));
+                regs.push(reg(p.status, 0, p.encode_status(&status)));
+                if let Some(r) = p.counts_per_rev_readback {
+                    let [r0, r1] = p.word_order.split(p.counts_per_rev);
+                    regs.extend([reg(r, 0, r0), reg(r, 1, r1)]);
+                }
+                if let Some(r) = p.model {
+                    regs.push((r.table, r.address, 0x0E18));
+                }
+                if let Some(r) = p.firmware {
+                    regs.push((r.table, r.address, 0x0200));
+                }
             }
             _ => {}
         }

@@ -418,6 +418,7 @@ impl DevicesConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use diflux_protocol::regmap::ValueType;
 
     const SIM_SAMPLE: &str = include_str!("../../config/sim-devices.toml");
 
@@ -640,5 +641,85 @@ mod tests {
         let text = toml::to_string(&c).unwrap();
         let back: DevicesConfig = toml::from_str(&text).unwrap();
         assert_eq!(back.resolve().unwrap().encoder_azimuth.1, prof);
+    }
+
+    #[test]
+    fn typed_encoder_maps_and_their_layout_are_checked_with_key_and_line() {
+        let with_profile = |profile: &str| {
+            let doc = EXAMPLE.replace(
+                "[encoder_azimuth]\n        rtu = { bus = \"rs485\", unit = 11 }",
+                &format!(
+                    "[encoder_azimuth]\nrtu = {{ bus = \"rs485\", unit = 11 }}\n\
+                     [encoder_azimuth.profile]\n{profile}"
+                ),
+            );
+            let doc: String = doc
+                .lines()
+                .map(|l| match l.trim().strip_prefix('[') {
+                    Some(rest) => format!("[devices.{rest}\n"),
+                    None => format!("{l}\n"),
+                })
+                .collect();
+            (DevicesConfig::from_toml_section(&doc), doc)
+        };
+        // A map with a hole, no identity and no counts-per-revolution register is fine.
+        let (ok, _) = with_profile(
+            "position = { table = \"input\", address = 0x10 }\n\
+             position_type = \"i32\"\nword_order = \"low_first\"\n\
+             status = { table = \"input\", address = 0x18 }\n\
+             counts_per_rev_readback = \"none\"\nmodel = \"none\"\nfirmware = \"none\"\n",
+        );
+        let r = ok.unwrap().resolve().unwrap();
+        assert_eq!(r.encoder_azimuth.1.model, None);
+        assert_eq!(r.encoder_azimuth.1.position_type, ValueType::I32);
+
+        let line_of =
+            |text: &str, key: &str| text[..text.find(key).unwrap()].matches('\n').count() + 1;
+        let find = |e: &ConfigError, key: &str| {
+            e.issues
+                .iter()
+                .find(|i| i.path == format!("devices.encoder_azimuth.profile.{key}"))
+                .cloned()
+                .unwrap_or_else(|| panic!("{key} not in {:#?}", paths(e.clone())))
+        };
+        // Overlapping registers and a two-register value at 0xFFFF.
+        let (bad, doc) = with_profile(
+            "status = { table = \"input\", address = 1 }\n\
+             counts_per_rev_readback = { table = \"input\", address = 0xFFFF }\n",
+        );
+        let e = bad.unwrap_err();
+        let status = find(&e, "status");
+        assert_eq!(
+            status.reason,
+            "registers 0x0001..=0x0001 overlap position (0x0000..=0x0001)"
+        );
+        assert_eq!(
+            status.location.map(|l| l.line),
+            Some(line_of(&doc, "status = {"))
+        );
+        let past = find(&e, "counts_per_rev_readback");
+        assert_eq!(past.reason, "2 registers from 0xffff run past 0xFFFF");
+        assert_eq!(
+            past.location.map(|l| l.line),
+            Some(line_of(&doc, "counts_per_rev_readback = {"))
+        );
+        // Counts that do not fit the position's type, and a type that cannot carry counts.
+        let (bad, doc) = with_profile("position_type = \"u16\"\n");
+        let e = bad.unwrap_err();
+        assert_eq!(
+            find(&e, "counts_per_rev").reason,
+            "16777216 counts do not fit the u16 position (at most 65536 values)"
+        );
+        let (bad, _) = with_profile("position_type = \"f32\"\n");
+        let e = bad.unwrap_err();
+        let t = find(&e, "position_type");
+        assert!(
+            t.reason.starts_with("f32 cannot carry encoder counts"),
+            "{t}"
+        );
+        assert_eq!(
+            t.location.map(|l| l.line),
+            Some(line_of(&doc, "position_type"))
+        );
     }
 }

@@ -2,6 +2,8 @@
 //! transports and durations typed, every problem collected with its key path.
 
 use super::*;
+use diflux_protocol::modbus::RegRef;
+use diflux_protocol::regmap::{MapEntry, ValueType, layout_problems};
 use diflux_toml::Issues;
 
 /// Where a Modbus device is, after validation.
@@ -449,12 +451,91 @@ fn check_motor(key: &str, pr: &MotorProfile, issues: &mut Issues) {
             );
         }
     }
-    if pr.target_position == u16::MAX {
+    let h = RegRef::holding;
+    check_layout(
+        key,
+        &[
+            ("target_position", h(pr.target_position), 2),
+            ("speed", h(pr.speed), 1),
+            ("acceleration", h(pr.acceleration), 1),
+            ("command", h(pr.command), 1),
+            ("actual_position", pr.actual_position, 2),
+            ("status", pr.status, 1),
+            ("fault_code", pr.fault_code, 1),
+            ("model", pr.model, 1),
+            ("firmware", pr.firmware, 1),
+        ],
+        issues,
+    );
+}
+
+/// Records every overlap of a device's registers and every entry that runs past 0xFFFF,
+/// naming the key of the entry.
+fn check_layout(key: &str, entries: &[(&str, RegRef, u16)], issues: &mut Issues) {
+    let entries: Vec<MapEntry> = entries
+        .iter()
+        .map(|(name, at, registers)| MapEntry {
+            key: (*name).to_string(),
+            at: *at,
+            registers: *registers,
+        })
+        .collect();
+    for (name, problem) in layout_problems(&entries) {
+        issues.push(format!("{key}.{name}"), problem);
+    }
+}
+
+fn check_encoder(key: &str, pr: &EncoderProfile, issues: &mut Issues) {
+    if pr.counts_per_rev == 0 {
+        issues.push(format!("{key}.counts_per_rev"), "must be > 0");
+    }
+    check_bits(
+        key,
+        &[("bit_valid", pr.bit_valid), ("bit_error", pr.bit_error)],
+        issues,
+    );
+    let t = pr.position_type;
+    if matches!(t, ValueType::I16 | ValueType::F32) {
         issues.push(
-            format!("{key}.target_position"),
-            "needs two registers below 0xFFFF",
+            format!("{key}.position_type"),
+            format!(
+                "{} cannot carry encoder counts (use u16, u32, i32, bcd16, bcd32, gray16 or gray32)",
+                type_name(t)
+            ),
+        );
+    } else if f64::from(pr.counts_per_rev) - 1.0 > t.raw_range().1 {
+        issues.push(
+            format!("{key}.counts_per_rev"),
+            format!(
+                "{} counts do not fit the {} position (at most {} values)",
+                pr.counts_per_rev,
+                type_name(t),
+                t.raw_range().1 + 1.0
+            ),
         );
     }
+    let mut entries = vec![
+        ("position", pr.position, t.registers()),
+        ("status", pr.status, 1),
+    ];
+    for (name, reg, n) in [
+        ("counts_per_rev_readback", pr.counts_per_rev_readback, 2),
+        ("model", pr.model, 1),
+        ("firmware", pr.firmware, 1),
+    ] {
+        if let Some(r) = reg {
+            entries.push((name, r, n));
+        }
+    }
+    check_layout(key, &entries, issues);
+}
+
+/// The name a value type has in TOML.
+fn type_name(t: ValueType) -> String {
+    toml::Value::try_from(t)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_else(|| format!("{t:?}"))
 }
 
 impl EncoderConfig {
@@ -477,17 +558,7 @@ impl EncoderConfig {
         );
         let key = format!("{device}.profile");
         let profile = resolve_profile::<EncoderProfile>(&key, &self.profile, issues)?;
-        if profile.counts_per_rev == 0 {
-            issues.push(format!("{key}.counts_per_rev"), "must be > 0");
-        }
-        check_bits(
-            &key,
-            &[
-                ("bit_valid", profile.bit_valid),
-                ("bit_error", profile.bit_error),
-            ],
-            issues,
-        );
+        check_encoder(&key, &profile, issues);
         Some((at?, profile))
     }
 }

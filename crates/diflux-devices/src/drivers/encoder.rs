@@ -84,13 +84,13 @@ impl Device for ModbusEncoder {
     }
 
     async fn check(&self) -> DeviceResult<String> {
-        let regs = self
-            .unit
-            .read(self.profile.counts_per_rev_readback, 2)
-            .await?;
-        self.profile
-            .check_counts_per_rev(&regs)
-            .map_err(|e| self.error(DeviceErrorKind::Implausible(e.to_string())))?;
+        // Without a readback register the configured constant stands for it.
+        if let Some(readback) = self.profile.counts_per_rev_readback {
+            let regs = self.unit.read(readback, 2).await?;
+            self.profile
+                .check_counts_per_rev(&regs)
+                .map_err(|e| self.error(DeviceErrorKind::Implausible(e.to_string())))?;
+        }
         let r = self.read().await?;
         Ok(format!(
             "valid, {:.5} deg ({} counts of {})",
@@ -107,7 +107,10 @@ impl Encoder for ModbusEncoder {
         let p = &self.profile;
         let regs = self
             .unit
-            .read_many(&[(p.position, 2), (p.status, 1)])
+            .read_many(&[
+                (p.position, p.position_quantity().registers()),
+                (p.status, 1),
+            ])
             .await?;
         let status = p.decode_status(regs[1][0]);
         if status.error {

@@ -98,17 +98,30 @@ impl ModbusUnit {
             .map_err(|e| self.err(e))
     }
 
-    /// Reads the model and firmware registers into an identity.
+    /// Reads the model and firmware registers into an identity; reads only the registers the
+    /// device has, and says so for the ones it lacks.
     pub(crate) async fn identity(
         &self,
-        model: RegRef,
-        firmware: RegRef,
+        model: Option<RegRef>,
+        firmware: Option<RegRef>,
     ) -> Result<Identity, DeviceError> {
-        let regs = self.read_many(&[(model, 1), (firmware, 1)]).await?;
-        let (m, f) = (regs[0][0], regs[1][0]);
+        let present: Vec<(RegRef, u16)> = [model, firmware]
+            .into_iter()
+            .flatten()
+            .map(|r| (r, 1))
+            .collect();
+        let regs = self.read_many(&present).await?;
+        let mut words = regs.iter().map(|r| r[0]);
+        let absent = || "not reported (no register)".to_string();
+        let model = model
+            .and_then(|_| words.next())
+            .map_or_else(absent, |m| format!("{m:#06x}"));
+        let firmware = firmware
+            .and_then(|_| words.next())
+            .map_or_else(absent, |f| format!("{}.{:02}", f >> 8, f & 0xFF));
         Ok(Identity {
-            model: format!("{m:#06x}"),
-            firmware: format!("{}.{:02}", f >> 8, f & 0xFF),
+            model,
+            firmware,
             serial: None,
         })
     }

@@ -62,7 +62,7 @@ impl Device for ModbusMotor {
 
     async fn identify(&self) -> DeviceResult<Identity> {
         self.unit
-            .identity(self.profile.model, self.profile.firmware)
+            .identity(Some(self.profile.model), Some(self.profile.firmware))
             .await
     }
 

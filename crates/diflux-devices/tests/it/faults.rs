@@ -107,8 +107,8 @@ async fn late_ascii_reply_is_not_taken_for_the_next_answer() {
     d.inclinometer.read().await.unwrap();
 }
 
-/// Garbage may be silence, a malformed frame or a broken connection; a reply with a bad CRC
-/// must be reported as exactly that.
+/// Garbage may be silence, a malformed frame, a broken connection or happen to look like a
+/// frame that fails its checks; a reply with a bad CRC must be reported as exactly that.
 async fn garbled_modbus(via: ModbusVia, fault: LinkFault) {
     let sim = support::start().await;
     let d = sim.devices(via);
@@ -117,9 +117,13 @@ async fn garbled_modbus(via: ModbusVia, fault: LinkFault) {
     let err = d.azimuth.motor.state().await.unwrap_err();
     named(&err, "motor_azimuth");
     let reported = match &err.kind {
-        DeviceErrorKind::Link(LinkError::BadCrc { .. }) => bad_crc,
+        DeviceErrorKind::Link(LinkError::BadCrc { .. }) => true,
         DeviceErrorKind::Link(
-            LinkError::Timeout(_) | LinkError::Malformed(_) | LinkError::Lost { .. },
+            LinkError::Timeout(_)
+            | LinkError::Malformed(_)
+            | LinkError::Lost { .. }
+            | LinkError::WrongUnit { .. }
+            | LinkError::Mismatch { .. },
         ) => !bad_crc,
         _ => false,
     };

@@ -4,4 +4,5 @@
 mod faults;
 mod mbpoll;
 mod normal;
+mod pymodbus;
 mod support;

@@ -461,7 +461,7 @@ async fn the_simulator_speaks_an_overridden_profile() {
         "90° of 2^23 counts"
     );
     let cpr = c
-        .req(11, &e.counts_per_rev_readback.read(2))
+        .req(11, &e.counts_per_rev_readback.expect("mapped").read(2))
         .await
         .unwrap()
         .into_registers()
