@@ -14,6 +14,7 @@
 
 pub mod ascii;
 pub mod civil;
+pub mod drive;
 pub mod encoder;
 pub mod endpoints;
 pub mod error;
