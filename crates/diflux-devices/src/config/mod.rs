@@ -47,11 +47,13 @@ use serde::{Deserialize, Serialize};
 use crate::transport::BackoffConfig;
 
 mod endpoints;
+mod modbus;
 mod resolve;
 
 pub use diflux_protocol::Endpoints;
 pub use diflux_toml::{ConfigError, Issue};
 pub use endpoints::{ENDPOINT_BUS, ModbusVia, profile_table};
+pub use modbus::MOTOR_PROFILE_NAMES;
 pub use resolve::{ModbusAt, PROFILE_NAMES, Resolved};
 
 /// The key of the drivers' section in the daemon's configuration file.
@@ -462,10 +464,11 @@ mod tests {
             r.buses["rs485"].settings.parity,
             diflux_protocol::serial::Parity::Even
         );
-        assert_eq!(r.motor_elevation.1.target_position, 0x10);
-        assert_eq!(r.motor_elevation.1.bits.stall, 9);
-        assert_eq!(r.motor_elevation.1.bits.fault, 2);
-        assert_eq!(r.motor_azimuth.1, MotorProfile::default());
+        assert_eq!(r.motor_elevation.1.target.address, 0x10);
+        let flags = r.motor_elevation.1.flags;
+        assert_eq!(flags.stall.map(|b| b.bit), Some(9));
+        assert_eq!(flags.fault.bit, 2);
+        assert_eq!(r.motor_azimuth.1, MotorProfile::default().description());
         assert_eq!(r.encoder_elevation.1.counts_per_rev, 1 << 23);
         assert_eq!(
             r.encoder_elevation.0,

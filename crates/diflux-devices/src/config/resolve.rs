@@ -2,6 +2,7 @@
 //! transports and durations typed, every problem collected with its key path.
 
 use super::*;
+use diflux_protocol::drive::DriveDescription;
 use diflux_protocol::modbus::RegRef;
 use diflux_protocol::regmap::{MapEntry, ValueType, layout_problems};
 use diflux_toml::Issues;
@@ -34,9 +35,9 @@ pub struct Resolved {
     /// How many times faster than the wall clock the instrument's time runs.
     pub time_scale: f64,
     /// The azimuth motor.
-    pub motor_azimuth: (ModbusAt, MotorProfile),
+    pub motor_azimuth: (ModbusAt, DriveDescription),
     /// The elevation motor.
-    pub motor_elevation: (ModbusAt, MotorProfile),
+    pub motor_elevation: (ModbusAt, DriveDescription),
     /// The azimuth encoder.
     pub encoder_azimuth: (ModbusAt, EncoderProfile),
     /// The elevation encoder.
@@ -60,7 +61,7 @@ fn base_profile<P: Default>(name: &str) -> Option<P> {
 }
 
 /// Merges `overrides` (minus its `name` key) over the named base profile.
-fn resolve_profile<P>(key: &str, table: &toml::Table, issues: &mut Issues) -> Option<P>
+pub(super) fn resolve_profile<P>(key: &str, table: &toml::Table, issues: &mut Issues) -> Option<P>
 where
     P: Default + Serialize + DeserializeOwned,
 {
@@ -104,7 +105,7 @@ where
 }
 
 /// Merges recursively: tables merge key by key, everything else replaces.
-fn merge(base: &mut toml::Table, over: toml::Table) {
+pub(super) fn merge(base: &mut toml::Table, over: toml::Table) {
     for (k, v) in over {
         match (base.get_mut(&k), v) {
             (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
@@ -388,7 +389,7 @@ impl MotorConfig {
         device: &str,
         claims: &mut Claims<'_>,
         issues: &mut Issues,
-    ) -> Option<(ModbusAt, MotorProfile)> {
+    ) -> Option<(ModbusAt, DriveDescription)> {
         let at = claims.modbus(issues, device, &self.rtu, &self.tcp, self.timeout_ms);
         nonzero(
             issues,
@@ -399,19 +400,26 @@ impl MotorConfig {
         positive(issues, &format!("{device}.speed_deg_s"), self.speed_deg_s);
         positive(issues, &format!("{device}.accel_deg_s2"), self.accel_deg_s2);
         let key = format!("{device}.profile");
-        let profile = resolve_profile::<MotorProfile>(&key, &self.profile, issues)?;
-        check_motor(&key, &profile, issues);
-        if profile.speed_unit_deg_s > 0.0 && self.speed_deg_s / profile.speed_unit_deg_s > 65535.0 {
-            issues.push(
-                format!("{device}.speed_deg_s"),
-                "exceeds what the speed register can hold",
-            );
+        let drive = modbus::resolve_drive(&key, &self.profile, issues)?;
+        for (name, quantity, value) in [
+            ("speed_deg_s", &drive.speed, self.speed_deg_s),
+            ("accel_deg_s2", &drive.acceleration, self.accel_deg_s2),
+        ] {
+            if let Some(q) = quantity
+                && q.scale > 0.0
+                && q.encode(value).is_err()
+            {
+                issues.push(
+                    format!("{device}.{name}"),
+                    format!("{value} exceeds what its register can hold"),
+                );
+            }
         }
-        Some((at?, profile))
+        Some((at?, drive))
     }
 }
 
-fn check_motor(key: &str, pr: &MotorProfile, issues: &mut Issues) {
+pub(super) fn check_motor(key: &str, pr: &MotorProfile, issues: &mut Issues) {
     if pr.counts_per_rev == 0 || pr.counts_per_rev > i32::MAX as u32 {
         issues.push(format!("{key}.counts_per_rev"), "must be 1..=2147483647");
     }
@@ -471,7 +479,7 @@ fn check_motor(key: &str, pr: &MotorProfile, issues: &mut Issues) {
 
 /// Records every overlap of a device's registers and every entry that runs past 0xFFFF,
 /// naming the key of the entry.
-fn check_layout(key: &str, entries: &[(&str, RegRef, u16)], issues: &mut Issues) {
+pub(super) fn check_layout(key: &str, entries: &[(&str, RegRef, u16)], issues: &mut Issues) {
     let entries: Vec<MapEntry> = entries
         .iter()
         .map(|(name, at, registers)| MapEntry {

@@ -272,7 +272,7 @@ async fn overridden_register_maps_work_end_to_end() {
     .await;
     let cfg = sim.config(ModbusVia::Rtu);
     let r = cfg.resolve().unwrap();
-    assert_eq!(r.motor_azimuth.1.target_position, 0x0010);
+    assert_eq!(r.motor_azimuth.1.target.address, 0x0010);
     assert_eq!(r.encoder_elevation.1.counts_per_rev, 1 << 23);
     let d = diflux_devices::connect(&cfg).unwrap();
     let stop = d.azimuth.move_to(2.0).await.unwrap();

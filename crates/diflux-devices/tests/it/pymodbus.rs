@@ -1,5 +1,6 @@
 //! The drivers against independent Modbus servers written with pymodbus from
-//! `docs/devices.md` alone (the scripts of `tests/pymodbus/`).
+//! `docs/devices.md` alone (the scripts of `tests/pymodbus/`): a typed-register encoder with
+//! a hole in its map, and a CiA 402 profile-position drive.
 //!
 //! pymodbus (PyPI, the version `scripts/test.sh` pins) runs in the virtual environment that
 //! script creates in the build directory (`target/magpy-venv`). Its interpreter is
@@ -16,7 +17,7 @@ use diflux_devices::config::DevicesConfig;
 use diflux_devices::transport::modbus::{
     ModbusEndpoint, ModbusLink, ModbusLinkOptions, ModbusRequest,
 };
-use diflux_devices::{LinkError, connect};
+use diflux_devices::{DeviceErrorKind, LinkError, connect};
 use diflux_protocol::ExceptionCode;
 
 /// The Python that has pymodbus; `None` (after saying so) when the run skips these tests.
@@ -173,4 +174,69 @@ async fn a_read_across_the_hole_names_its_register_range() {
         link.read(11, position, timeout).await.unwrap(),
         [0x3456, 0x0012]
     );
+}
+
+/// The standalone simulator's device section with `motor_azimuth` on a CiA 402 drive at
+/// `addr`, unit 1.
+fn config_with_cia402_motor(addr: SocketAddr) -> DevicesConfig {
+    let text = include_str!("../../config/sim-devices.toml")
+        .replace("/tmp/diflux-sim/", "/nonexistent/diflux-pymodbus/")
+        .replace(
+            "[devices.motor_azimuth]\nrtu = { bus = \"rs485\", unit = 1 }",
+            &format!(
+                "[devices.motor_azimuth]\ntcp = {{ address = \"{addr}\", unit = 1 }}\n\
+                 timeout_ms = 1000\npoll_ms = 20\nprofile = {{ name = \"cia402\" }}\n"
+            ),
+        );
+    DevicesConfig::from_toml_section(&text).expect("valid configuration")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cia402_drive_moves_faults_and_is_reset() {
+    let Some(python) = pymodbus_python() else {
+        return;
+    };
+    let server = Server::start(&python, "cia402_drive.py", &[]);
+    let d = connect(&config_with_cia402_motor(server.addr)).expect("devices start");
+    let motor = &d.azimuth.motor;
+    let timeout = Duration::from_secs(5);
+    // Enable through the state machine, profile position, new set-point, target reached.
+    let s = motor
+        .move_to(std::f64::consts::FRAC_PI_2, timeout)
+        .await
+        .unwrap();
+    assert!(s.in_position && !s.fault, "{s:?}");
+    assert!((s.position - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+    assert_eq!(s.status_word, 0x0427);
+    assert!(
+        motor
+            .check()
+            .await
+            .unwrap()
+            .starts_with("in position at 90.0000 deg")
+    );
+    // The drive faults on a target past its travel (4 000 000 counts, 312.5°).
+    let err = motor
+        .move_to(320f64.to_radians(), timeout)
+        .await
+        .unwrap_err();
+    assert_eq!(
+        err.kind,
+        DeviceErrorKind::MotorFault {
+            status_word: 0x0008,
+            fault_code: 0x8611
+        },
+        "{err}"
+    );
+    assert_eq!(
+        err.to_string(),
+        "motor_azimuth: motor fault: status word 0x0008, fault code 0x8611"
+    );
+    // Fault reset, then the next move enables the drive again.
+    motor.reset().await.unwrap();
+    let s = motor.move_to(1.0, timeout).await.unwrap();
+    assert!(s.in_position, "{s:?}");
+    let want = f64::from(diflux_protocol::motor::angle_to_counts(1.0, 4_608_000)) / 4_608_000.0
+        * std::f64::consts::TAU;
+    assert!((s.position - want).abs() < 1e-12);
 }
