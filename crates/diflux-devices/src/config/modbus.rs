@@ -138,3 +138,96 @@ fn check_drive(key: &str, d: &DriveDescription, issues: &mut Issues) {
     }
     check_layout(key, &entries, issues);
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::DevicesConfig;
+    use diflux_protocol::drive::controlword;
+    use diflux_protocol::modbus::{RegRef, WordOrder};
+
+    const DOC: &str = include_str!("../../../../docs/devices.md");
+    const SAMPLE: &str = include_str!("../../config/sim-devices.toml");
+
+    /// The TOML block of docs/devices.md that begins with `first_lines`.
+    fn doc_block(first_lines: &str) -> &'static str {
+        let start = DOC
+            .find(&format!("```toml\n{first_lines}"))
+            .expect("the example is in docs/devices.md")
+            + "```toml\n".len();
+        let len = DOC[start..].find("```").expect("the block ends");
+        &DOC[start..start + len]
+    }
+
+    /// The simulator's sample configuration with the section `[devices.NAME]` and its
+    /// sub-tables replaced by `block`.
+    fn with_section(name: &str, block: &str) -> Result<DevicesConfig, crate::ConfigError> {
+        let header = format!("[devices.{name}]\n");
+        let start = SAMPLE.find(&header).expect("the section");
+        let end = SAMPLE[start + header.len()..]
+            .find("\n[devices.")
+            .map_or(SAMPLE.len(), |i| start + header.len() + i + 1);
+        let text = format!("{}{block}\n{}", &SAMPLE[..start], &SAMPLE[end..]);
+        DevicesConfig::from_toml_section(&text)
+    }
+
+    #[test]
+    fn the_documented_encoder_example_resolves() {
+        let block = doc_block("[devices.encoder_azimuth]\nrtu");
+        let r = with_section("encoder_azimuth", block)
+            .unwrap()
+            .resolve()
+            .unwrap();
+        let p = r.encoder_azimuth.1;
+        assert_eq!(p.counts_per_rev, 8192);
+        assert_eq!(p.position, RegRef::input(0x10));
+        assert_eq!(p.position_type, ValueType::I32);
+        assert_eq!(p.word_order, WordOrder::LowFirst);
+        assert_eq!((p.model, p.counts_per_rev_readback), (None, None));
+    }
+
+    #[test]
+    fn the_documented_cia402_override_resolves() {
+        let block = doc_block("[devices.motor_azimuth]\ntcp");
+        let r = with_section("motor_azimuth", block)
+            .unwrap()
+            .resolve()
+            .unwrap();
+        let d = r.motor_azimuth.1;
+        assert_eq!(d.status, RegRef::holding(0x1041));
+        assert_eq!(d.target.address, 0x107A);
+        assert_eq!(d.speed.unwrap().scale, 0.001);
+        assert_eq!(
+            d.move_to[4],
+            Step::Write {
+                register: 0x1040,
+                value: controlword::NEW_SET_POINT
+            }
+        );
+        // What was not overridden stays the base's.
+        assert_eq!(d.flags, DriveDescription::cia402().flags);
+        assert_eq!(d.stop, DriveDescription::cia402().stop);
+    }
+
+    #[test]
+    fn a_described_drive_is_checked_by_key() {
+        let block = "[devices.motor_azimuth]\nrtu = { bus = \"rs485\", unit = 1 }\n\
+                     [devices.motor_azimuth.profile]\nname = \"cia402\"\n\
+                     status = { table = \"holding\", address = 0x607A }\n\
+                     flags = { in_position = { bit = 16 }, fault = { bit = 3 } }\n\
+                     target = { type = \"f32\" }\n";
+        let e = with_section("motor_azimuth", block).unwrap_err();
+        let p: Vec<String> = e.issues.iter().map(|i| i.path.clone()).collect();
+        for key in ["status", "flags.in_position", "target.type"] {
+            let key = format!("devices.motor_azimuth.profile.{key}");
+            assert!(p.contains(&key), "{key} not in {p:#?}");
+        }
+        let block = "[devices.motor_azimuth]\nrtu = { bus = \"rs485\", unit = 1 }\n\
+                     profile = { name = \"acme\" }\n";
+        let e = with_section("motor_azimuth", block).unwrap_err();
+        assert_eq!(
+            e.issues[0].reason,
+            "unknown profile \"acme\" (known: default, cia402)"
+        );
+    }
+}
