@@ -1,6 +1,7 @@
 //! The drivers against independent Modbus servers written with pymodbus from
 //! `docs/devices.md` alone (the scripts of `tests/pymodbus/`): a typed-register encoder with
-//! a hole in its map, and a CiA 402 profile-position drive.
+//! a hole in its map, a CiA 402 profile-position drive, and a gateway that answers 0x0A and
+//! 0x0B.
 //!
 //! pymodbus (PyPI, the version `scripts/test.sh` pins) runs in the virtual environment that
 //! script creates in the build directory (`target/magpy-venv`). Its interpreter is
@@ -239,4 +240,56 @@ async fn a_cia402_drive_moves_faults_and_is_reset() {
     let want = f64::from(diflux_protocol::motor::angle_to_counts(1.0, 4_608_000)) / 4_608_000.0
         * std::f64::consts::TAU;
     assert!((s.position - want).abs() < 1e-12);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn gateway_exceptions_name_the_likely_cause() {
+    let Some(python) = pymodbus_python() else {
+        return;
+    };
+    let server = Server::start(&python, "gateway.py", &[&COUNTS.to_string()]);
+    let encoder_profile = "[devices.encoder_azimuth.profile]\n\
+         position = { table = \"input\", address = 0x0010 }\n\
+         position_type = \"i32\"\nword_order = \"low_first\"\n\
+         status = { table = \"input\", address = 0x0018 }\n\
+         counts_per_rev_readback = \"none\"\nmodel = \"none\"\nfirmware = \"none\"\n";
+    let read_unit = |unit: u8| {
+        let config = config_with_encoder(&format!(
+            "[devices.encoder_azimuth]\ntcp = {{ address = \"{}\", unit = {unit} }}\n\
+             timeout_ms = 1000\n{encoder_profile}",
+            server.addr
+        ));
+        async move {
+            let d = connect(&config).expect("devices start");
+            d.azimuth.encoder.read().await
+        }
+    };
+    assert_eq!(read_unit(11).await.unwrap().counts, COUNTS);
+    // A wrong unit id behind the gateway.
+    let err = read_unit(9).await.unwrap_err();
+    assert!(
+        matches!(
+            &err.kind,
+            DeviceErrorKind::Link(LinkError::Exception {
+                code: ExceptionCode::GatewayTargetFailed,
+                ..
+            })
+        ),
+        "{err}"
+    );
+    assert_eq!(
+        err.to_string(),
+        "encoder_azimuth: Modbus exception 0x0b (gateway target device failed to respond: \
+         usually a wrong unit id behind the gateway, or the device is unpowered or unwired) \
+         in reply to the read of input registers 0x0010..=0x0011"
+    );
+    // A unit the gateway has no route to.
+    let err = read_unit(2).await.unwrap_err();
+    assert!(
+        err.to_string().starts_with(
+            "encoder_azimuth: Modbus exception 0x0a (gateway path unavailable: the gateway \
+             has no route to this unit id"
+        ),
+        "{err}"
+    );
 }
