@@ -56,14 +56,7 @@ where
 {
     let deadline = Instant::now() + timeout;
     send(port, &rtu_encode(unit, &request.encode())).await?;
-    let mut buf = Vec::with_capacity(64);
-    let len = loop {
-        match Response::rtu_frame_len(&buf) {
-            Some(Ok(len)) if buf.len() >= len => break len,
-            Some(Err(e)) => return Err(Failed::resync(LinkError::Malformed(e.to_string()))),
-            _ => receive(port, &mut buf, deadline).await?,
-        }
-    };
+    let (buf, len) = receive_frame(port, deadline, Response::rtu_frame_len).await?;
     let (from, pdu) = match rtu_decode(&buf[..len]) {
         Ok(decoded) => decoded,
         Err(ProtocolError::BadCrc { got, computed }) => {
@@ -97,14 +90,7 @@ where
     let deadline = Instant::now() + timeout;
     let header = Mbap { transaction, unit };
     send(stream, &tcp_encode(header, &request.encode())).await?;
-    let mut buf = Vec::with_capacity(64);
-    let len = loop {
-        match tcp_frame_len(&buf) {
-            Some(Ok(len)) if buf.len() >= len => break len,
-            Some(Err(e)) => return Err(Failed::resync(LinkError::Malformed(e.to_string()))),
-            _ => receive(stream, &mut buf, deadline).await?,
-        }
-    };
+    let (buf, len) = receive_frame(stream, deadline, tcp_frame_len).await?;
     let (got, pdu) = tcp_decode(&buf[..len]).map_err(|e| Failed::resync(e_malformed(e)))?;
     if got.transaction != transaction {
         return Err(Failed::resync(LinkError::WrongTransaction {
@@ -142,6 +128,23 @@ fn e_malformed(e: ProtocolError) -> LinkError {
 async fn send<W: AsyncWrite + Unpin>(w: &mut W, frame: &[u8]) -> Result<(), Failed> {
     w.write_all(frame).await.map_err(Failed::Io)?;
     w.flush().await.map_err(Failed::Io)
+}
+
+/// Reads until `frame_len` says a whole frame is there; returns what was read and the
+/// frame's length (more bytes may follow it).
+async fn receive_frame<R: AsyncRead + Unpin>(
+    r: &mut R,
+    deadline: Instant,
+    frame_len: fn(&[u8]) -> Option<Result<usize, ProtocolError>>,
+) -> Result<(Vec<u8>, usize), Failed> {
+    let mut buf = Vec::with_capacity(64);
+    loop {
+        match frame_len(&buf) {
+            Some(Ok(len)) if buf.len() >= len => return Ok((buf, len)),
+            Some(Err(e)) => return Err(Failed::resync(e_malformed(e))),
+            _ => receive(r, &mut buf, deadline).await?,
+        }
+    }
 }
 
 /// Appends what arrives before `deadline` to `buf`.

@@ -18,12 +18,12 @@ Usage: python cia402_drive.py. Prints "listening PORT", then serves until killed
 """
 
 import asyncio
-import socket
 import time
 
 from pymodbus.constants import ExcCodes
-from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
+
+from serve import serve
 
 MOVE_S = 0.3
 FAULT_AT = 4_000_000
@@ -143,12 +143,6 @@ async def action(function_code, start_address, address, count, current_registers
     return None
 
 
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 async def main():
     blocks = [
         SimData(ERROR_CODE, values=[0, 0, 0], datatype=DataType.REGISTERS),
@@ -158,18 +152,7 @@ async def main():
         SimData(VELOCITY, values=[0, 0, 0, 0], datatype=DataType.REGISTERS),
     ]
     device = SimDevice(id=1, simdata=blocks, action=action)
-    port = free_port()
-    server = ModbusTcpServer(device, address=("127.0.0.1", port))
-    task = asyncio.create_task(server.serve_forever())
-    for _ in range(200):
-        try:
-            _, writer = await asyncio.open_connection("127.0.0.1", port)
-            writer.close()
-            break
-        except OSError:
-            await asyncio.sleep(0.02)
-    print(f"listening {port}", flush=True)
-    await task
+    await serve(device)
 
 
 asyncio.run(main())

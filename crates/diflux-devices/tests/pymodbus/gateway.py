@@ -8,12 +8,12 @@ Usage: python gateway.py COUNTS. Prints "listening PORT", then serves until kill
 """
 
 import asyncio
-import socket
 import sys
 
 from pymodbus.constants import ExcCodes
-from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
+
+from serve import serve
 
 
 def refuse(code):
@@ -21,12 +21,6 @@ def refuse(code):
         return code
 
     return action
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 async def main():
@@ -42,18 +36,7 @@ async def main():
         SimDevice(id=2, simdata=anything, action=refuse(ExcCodes.GATEWAY_PATH_UNAVIABLE)),
         SimDevice(id=0, simdata=anything, action=refuse(ExcCodes.GATEWAY_NO_RESPONSE)),
     ]
-    port = free_port()
-    server = ModbusTcpServer(devices, address=("127.0.0.1", port))
-    task = asyncio.create_task(server.serve_forever())
-    for _ in range(200):
-        try:
-            _, writer = await asyncio.open_connection("127.0.0.1", port)
-            writer.close()
-            break
-        except OSError:
-            await asyncio.sleep(0.02)
-    print(f"listening {port}", flush=True)
-    await task
+    await serve(devices)
 
 
 asyncio.run(main())

@@ -9,7 +9,6 @@ then serves until killed.
 """
 
 import asyncio
-import socket
 import sys
 
 from pymodbus.datastore import (
@@ -17,13 +16,8 @@ from pymodbus.datastore import (
     ModbusServerContext,
     ModbusSparseDataBlock,
 )
-from pymodbus.server import ModbusTcpServer
 
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from serve import serve
 
 
 async def main():
@@ -33,19 +27,7 @@ async def main():
     inputs = ModbusSparseDataBlock({0x10: [low, high], 0x18: [0x0001]})
     device = ModbusDeviceContext(ir=inputs)
     context = ModbusServerContext(devices={11: device}, single=False)
-    port = free_port()
-    server = ModbusTcpServer(context, address=("127.0.0.1", port))
-    task = asyncio.create_task(server.serve_forever())
-    # Wait until the port accepts connections before telling the test.
-    for _ in range(200):
-        try:
-            _, writer = await asyncio.open_connection("127.0.0.1", port)
-            writer.close()
-            break
-        except OSError:
-            await asyncio.sleep(0.02)
-    print(f"listening {port}", flush=True)
-    await task
+    await serve(context)
 
 
 asyncio.run(main())
