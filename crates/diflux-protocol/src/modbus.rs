@@ -397,8 +397,13 @@ impl Response {
                 }
                 let bytes = pdu[1] as usize;
                 if bytes != 2 * *count as usize {
+                    let registers = if *count == 1 {
+                        "1 register".to_string()
+                    } else {
+                        format!("{count} registers")
+                    };
                     return Err(ProtocolError::Mismatch(format!(
-                        "{bytes} data bytes where {count} registers need {}",
+                        "{bytes} data bytes for a read of {registers} (needs {})",
                         2 * count
                     )));
                 }

@@ -263,7 +263,7 @@ mod tests {
             }) => assert_eq!(
                 e.to_string(),
                 "reply does not answer the read of input registers 0x0010..=0x0011: \
-                 2 data bytes where 2 registers need 4"
+                 2 data bytes for a read of 2 registers (needs 4)"
             ),
             other => panic!("{other:?}"),
         }
