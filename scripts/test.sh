@@ -27,13 +27,14 @@ if [ "${#packages[@]}" -gt 0 ]; then
 fi
 
 # The Python peers in a virtual environment inside the build directory, created when
-# missing: MagPy (PyPI geomagpy 2.0.2) and the Prometheus reference client, whose parser reads
-# the daemon's metrics (PyPI prometheus-client 0.26.0). The tests find it through
+# missing: MagPy (PyPI geomagpy 2.0.2), the Prometheus reference client, whose parser reads
+# the daemon's metrics (PyPI prometheus-client 0.26.0), and pymodbus (PyPI 3.16.1), the
+# independent Modbus servers of the drivers' peer tests. The tests find it through
 # DIFLUX_MAGPY_PYTHON.
 target="${CARGO_TARGET_DIR:-$PWD/target}"
 venv="$target/magpy-venv"
-peers=(geomagpy==2.0.2 prometheus-client==0.26.0)
-if ! "$venv/bin/python" -c "import magpy, prometheus_client" >/dev/null 2>&1; then
+peers=(geomagpy==2.0.2 prometheus-client==0.26.0 pymodbus==3.16.1)
+if ! "$venv/bin/python" -c "import magpy, prometheus_client, pymodbus" >/dev/null 2>&1; then
     if ! "$venv/bin/python" -c "" >/dev/null 2>&1; then
         rm -rf "$venv"
         mkdir -p "$target"

@@ -14,6 +14,7 @@
 
 pub mod ascii;
 pub mod civil;
+pub mod drive;
 pub mod encoder;
 pub mod endpoints;
 pub mod error;
@@ -23,6 +24,7 @@ pub mod mark;
 pub mod modbus;
 pub mod motor;
 pub mod profiles;
+pub mod regmap;
 pub mod scalar;
 pub mod serial;
 

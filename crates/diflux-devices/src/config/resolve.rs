@@ -2,6 +2,9 @@
 //! transports and durations typed, every problem collected with its key path.
 
 use super::*;
+use diflux_protocol::drive::DriveDescription;
+use diflux_protocol::modbus::RegRef;
+use diflux_protocol::regmap::{MapEntry, ValueType, layout_problems};
 use diflux_toml::Issues;
 
 /// Where a Modbus device is, after validation.
@@ -32,9 +35,9 @@ pub struct Resolved {
     /// How many times faster than the wall clock the instrument's time runs.
     pub time_scale: f64,
     /// The azimuth motor.
-    pub motor_azimuth: (ModbusAt, MotorProfile),
+    pub motor_azimuth: (ModbusAt, DriveDescription),
     /// The elevation motor.
-    pub motor_elevation: (ModbusAt, MotorProfile),
+    pub motor_elevation: (ModbusAt, DriveDescription),
     /// The azimuth encoder.
     pub encoder_azimuth: (ModbusAt, EncoderProfile),
     /// The elevation encoder.
@@ -58,7 +61,7 @@ fn base_profile<P: Default>(name: &str) -> Option<P> {
 }
 
 /// Merges `overrides` (minus its `name` key) over the named base profile.
-fn resolve_profile<P>(key: &str, table: &toml::Table, issues: &mut Issues) -> Option<P>
+pub(super) fn resolve_profile<P>(key: &str, table: &toml::Table, issues: &mut Issues) -> Option<P>
 where
     P: Default + Serialize + DeserializeOwned,
 {
@@ -102,7 +105,7 @@ where
 }
 
 /// Merges recursively: tables merge key by key, everything else replaces.
-fn merge(base: &mut toml::Table, over: toml::Table) {
+pub(super) fn merge(base: &mut toml::Table, over: toml::Table) {
     for (k, v) in over {
         match (base.get_mut(&k), v) {
             (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
@@ -224,6 +227,9 @@ impl DevicesConfig {
             }
             check_serial(&format!("{key}.settings"), &bus.settings.settings(), issues);
             check_backoff(&format!("{key}.backoff"), &bus.backoff, issues);
+            if bus.late_reply_quiet_ms == Some(0) {
+                issues.push(format!("{key}.late_reply_quiet_ms"), "must be > 0");
+            }
         }
     }
 }
@@ -383,7 +389,7 @@ impl MotorConfig {
         device: &str,
         claims: &mut Claims<'_>,
         issues: &mut Issues,
-    ) -> Option<(ModbusAt, MotorProfile)> {
+    ) -> Option<(ModbusAt, DriveDescription)> {
         let at = claims.modbus(issues, device, &self.rtu, &self.tcp, self.timeout_ms);
         nonzero(
             issues,
@@ -394,19 +400,26 @@ impl MotorConfig {
         positive(issues, &format!("{device}.speed_deg_s"), self.speed_deg_s);
         positive(issues, &format!("{device}.accel_deg_s2"), self.accel_deg_s2);
         let key = format!("{device}.profile");
-        let profile = resolve_profile::<MotorProfile>(&key, &self.profile, issues)?;
-        check_motor(&key, &profile, issues);
-        if profile.speed_unit_deg_s > 0.0 && self.speed_deg_s / profile.speed_unit_deg_s > 65535.0 {
-            issues.push(
-                format!("{device}.speed_deg_s"),
-                "exceeds what the speed register can hold",
-            );
+        let drive = modbus::resolve_drive(&key, &self.profile, issues)?;
+        for (name, quantity, value) in [
+            ("speed_deg_s", &drive.speed, self.speed_deg_s),
+            ("accel_deg_s2", &drive.acceleration, self.accel_deg_s2),
+        ] {
+            if let Some(q) = quantity
+                && q.scale > 0.0
+                && q.encode(value).is_err()
+            {
+                issues.push(
+                    format!("{device}.{name}"),
+                    format!("{value} exceeds what its register can hold"),
+                );
+            }
         }
-        Some((at?, profile))
+        Some((at?, drive))
     }
 }
 
-fn check_motor(key: &str, pr: &MotorProfile, issues: &mut Issues) {
+pub(super) fn check_motor(key: &str, pr: &MotorProfile, issues: &mut Issues) {
     if pr.counts_per_rev == 0 || pr.counts_per_rev > i32::MAX as u32 {
         issues.push(format!("{key}.counts_per_rev"), "must be 1..=2147483647");
     }
@@ -446,12 +459,91 @@ fn check_motor(key: &str, pr: &MotorProfile, issues: &mut Issues) {
             );
         }
     }
-    if pr.target_position == u16::MAX {
+    let h = RegRef::holding;
+    check_layout(
+        key,
+        &[
+            ("target_position", h(pr.target_position), 2),
+            ("speed", h(pr.speed), 1),
+            ("acceleration", h(pr.acceleration), 1),
+            ("command", h(pr.command), 1),
+            ("actual_position", pr.actual_position, 2),
+            ("status", pr.status, 1),
+            ("fault_code", pr.fault_code, 1),
+            ("model", pr.model, 1),
+            ("firmware", pr.firmware, 1),
+        ],
+        issues,
+    );
+}
+
+/// Records every overlap of a device's registers and every entry that runs past 0xFFFF,
+/// naming the key of the entry.
+pub(super) fn check_layout(key: &str, entries: &[(&str, RegRef, u16)], issues: &mut Issues) {
+    let entries: Vec<MapEntry> = entries
+        .iter()
+        .map(|(name, at, registers)| MapEntry {
+            key: (*name).to_string(),
+            at: *at,
+            registers: *registers,
+        })
+        .collect();
+    for (name, problem) in layout_problems(&entries) {
+        issues.push(format!("{key}.{name}"), problem);
+    }
+}
+
+fn check_encoder(key: &str, pr: &EncoderProfile, issues: &mut Issues) {
+    if pr.counts_per_rev == 0 {
+        issues.push(format!("{key}.counts_per_rev"), "must be > 0");
+    }
+    check_bits(
+        key,
+        &[("bit_valid", pr.bit_valid), ("bit_error", pr.bit_error)],
+        issues,
+    );
+    let t = pr.position_type;
+    if matches!(t, ValueType::I16 | ValueType::F32) {
         issues.push(
-            format!("{key}.target_position"),
-            "needs two registers below 0xFFFF",
+            format!("{key}.position_type"),
+            format!(
+                "{} cannot carry encoder counts (use u16, u32, i32, bcd16, bcd32, gray16 or gray32)",
+                type_name(t)
+            ),
+        );
+    } else if f64::from(pr.counts_per_rev) - 1.0 > t.raw_range().1 {
+        issues.push(
+            format!("{key}.counts_per_rev"),
+            format!(
+                "{} counts do not fit the {} position (at most {} values)",
+                pr.counts_per_rev,
+                type_name(t),
+                t.raw_range().1 + 1.0
+            ),
         );
     }
+    let mut entries = vec![
+        ("position", pr.position, t.registers()),
+        ("status", pr.status, 1),
+    ];
+    for (name, reg, n) in [
+        ("counts_per_rev_readback", pr.counts_per_rev_readback, 2),
+        ("model", pr.model, 1),
+        ("firmware", pr.firmware, 1),
+    ] {
+        if let Some(r) = reg {
+            entries.push((name, r, n));
+        }
+    }
+    check_layout(key, &entries, issues);
+}
+
+/// The name a value type has in TOML.
+fn type_name(t: ValueType) -> String {
+    toml::Value::try_from(t)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_else(|| format!("{t:?}"))
 }
 
 impl EncoderConfig {
@@ -474,17 +566,7 @@ impl EncoderConfig {
         );
         let key = format!("{device}.profile");
         let profile = resolve_profile::<EncoderProfile>(&key, &self.profile, issues)?;
-        if profile.counts_per_rev == 0 {
-            issues.push(format!("{key}.counts_per_rev"), "must be > 0");
-        }
-        check_bits(
-            &key,
-            &[
-                ("bit_valid", profile.bit_valid),
-                ("bit_error", profile.bit_error),
-            ],
-            issues,
-        );
+        check_encoder(&key, &profile, issues);
         Some((at?, profile))
     }
 }
