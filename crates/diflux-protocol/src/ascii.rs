@@ -102,7 +102,10 @@ pub fn unframe(line: &[u8]) -> Result<&str, ProtocolError> {
     }
     let computed = checksum(body);
     if got != computed {
-        return Err(ProtocolError::BadChecksum { got, computed });
+        return Err(ProtocolError::BadChecksum {
+            got: got.into(),
+            computed: computed.into(),
+        });
     }
     // The body is printable ASCII, checked above.
     Ok(std::str::from_utf8(body).expect("ASCII body"))
@@ -211,13 +214,8 @@ pub(crate) fn parse_hex2(what: &'static str, s: &str) -> Result<u8, ProtocolErro
     u8::from_str_radix(s, 16).map_err(|_| garbled(what, s.to_string()))
 }
 
-/// Checks a value is within [min, max].
-pub(crate) fn in_range(
-    quantity: &'static str,
-    v: f64,
-    min: f64,
-    max: f64,
-) -> Result<f64, ProtocolError> {
+/// Returns `v` if it is within [min, max], else an out-of-range error naming `quantity`.
+pub fn in_range(quantity: &'static str, v: f64, min: f64, max: f64) -> Result<f64, ProtocolError> {
     if (min..=max).contains(&v) {
         Ok(v)
     } else {

@@ -89,9 +89,9 @@ pub enum ProtocolError {
     #[error("bad line checksum: line carries {got:02X}, body gives {computed:02X}")]
     BadChecksum {
         /// Checksum carried by the line.
-        got: u8,
+        got: u16,
         /// Checksum computed over the body.
-        computed: u8,
+        computed: u16,
     },
     /// Bytes that do not have the documented shape.
     #[error("garbled {what}: {detail}")]

@@ -19,6 +19,7 @@ pub mod endpoints;
 pub mod error;
 pub mod fluxgate;
 pub mod inclinometer;
+pub mod line;
 pub mod mark;
 pub mod modbus;
 pub mod motor;
