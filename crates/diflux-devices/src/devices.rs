@@ -7,17 +7,21 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::axis::Axis;
-use crate::config::{ConfigError, DevicesConfig, ModbusAt, SerialTarget};
+use crate::config::{ConfigError, DevicesConfig, Issue, LineAt, ModbusAt, SerialTarget};
 use crate::drivers::encoder::ModbusEncoder;
 use crate::drivers::fluxgate::AsciiFluxgate;
 use crate::drivers::inclinometer::AsciiInclinometer;
 use crate::drivers::mark::AsciiMarkDetector;
 use crate::drivers::motor::ModbusMotor;
 use crate::drivers::scalar::StreamScalar;
+use crate::drivers::scpi::ScpiFluxgate;
 use crate::drivers::{AsciiUnit, ModbusUnit};
 use crate::traits::{Device, Fluxgate, Inclinometer, MarkDetector, ScalarMagnetometer};
+use crate::transport::LineLink;
 use crate::transport::line::{AsciiLine, LineOptions};
 use crate::transport::modbus::{ModbusEndpoint, ModbusLink, ModbusLinkOptions};
+use crate::transport::tcp_line::TcpLine;
+use diflux_protocol::line::{LineCodec, TemplateError};
 use diflux_protocol::serial::SerialSettings;
 
 /// Every device of the instrument.
@@ -203,10 +207,22 @@ pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
         link_for(&r.encoder_elevation.0),
     );
 
-    let ascii = |name: &str, t: &SerialTarget, settings, timeout_ms| AsciiUnit {
-        name: name.to_string(),
-        line: line(t, settings),
-        timeout: Duration::from_millis(timeout_ms),
+    // The profiles were checked by `resolve`, their line descriptions among them.
+    let codec = |name: &str, compiled: Result<LineCodec, TemplateError>| {
+        compiled.map_err(|e| {
+            ConfigError::from(Issue::new(
+                format!("devices.{name}.profile.line.{}", e.key),
+                e.reason,
+            ))
+        })
+    };
+    let ascii = |name: &str, t: &SerialTarget, settings, timeout_ms, codec| {
+        AsciiUnit::new(
+            name,
+            LineLink::Serial(line(t, settings)),
+            Duration::from_millis(timeout_ms),
+            codec,
+        )
     };
     let inclinometer = Arc::new(AsciiInclinometer::new(
         ascii(
@@ -214,23 +230,57 @@ pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
             &c.inclinometer.serial,
             r.inclinometer.serial,
             c.inclinometer.timeout_ms,
+            codec("inclinometer", r.inclinometer.codec())?,
         ),
         r.inclinometer.clone(),
     ));
-    let fluxgate = Arc::new(AsciiFluxgate::new(
-        ascii(
+    // A voltmeter's reading carries every sample on one line.
+    let max_line = match &r.fluxgate_at.voltmeter {
+        Some(v) => v.longest_reply().max(LineOptions::default().max_line),
+        None => LineOptions::default().max_line,
+    };
+    let fluxgate_link = match &r.fluxgate_at.link {
+        LineAt::Serial { target, settings } => LineLink::Serial(AsciiLine::spawn(
+            target.port.clone(),
+            *settings,
+            LineOptions {
+                backoff: target.backoff,
+                max_line,
+            },
+        )),
+        LineAt::Tcp { addr, backoff } => LineLink::Tcp(TcpLine::new(*addr, *backoff, max_line)),
+    };
+    let fluxgate_timeout = Duration::from_millis(c.fluxgate.timeout_ms);
+    let fluxgate: Arc<dyn Fluxgate> = match &r.fluxgate_at.voltmeter {
+        Some(voltmeter) => Arc::new(ScpiFluxgate::new(
             "fluxgate",
-            &c.fluxgate.serial,
-            r.fluxgate.serial,
-            c.fluxgate.timeout_ms,
-        ),
-        r.fluxgate.clone(),
-        scale,
-        c.fluxgate.probe_samples,
-    ));
+            fluxgate_link,
+            fluxgate_timeout,
+            voltmeter.clone(),
+            scale,
+            c.fluxgate.probe_samples,
+        )),
+        None => Arc::new(AsciiFluxgate::new(
+            AsciiUnit::new(
+                "fluxgate",
+                fluxgate_link,
+                fluxgate_timeout,
+                codec("fluxgate", r.fluxgate.codec())?,
+            ),
+            r.fluxgate.clone(),
+            scale,
+            c.fluxgate.probe_samples,
+        )),
+    };
     let mark_detector = match (&c.mark_detector, &r.mark_detector) {
         (Some(mc), Some(p)) => Some(Arc::new(AsciiMarkDetector::new(
-            ascii("mark_detector", &mc.serial, p.serial, mc.timeout_ms),
+            ascii(
+                "mark_detector",
+                &mc.serial,
+                p.serial,
+                mc.timeout_ms,
+                codec("mark_detector", p.codec())?,
+            ),
             p.clone(),
             mc.threshold,
         )) as Arc<dyn MarkDetector>),

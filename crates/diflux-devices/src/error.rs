@@ -93,6 +93,16 @@ pub enum DeviceErrorKind {
     /// The scalar magnetometer reports an invalid (low signal or bad gradient) reading.
     #[error("scalar reading flagged invalid: {0}")]
     InvalidReading(String),
+    /// A SCPI instrument's error queue holds an error after a command.
+    #[error("instrument error {code} \"{message}\" after `{command}`")]
+    InstrumentError {
+        /// The command after which the error queue was read.
+        command: String,
+        /// The SCPI error code (negative for the standard's errors).
+        code: i32,
+        /// The instrument's message.
+        message: String,
+    },
     /// The device refused a parameter before anything was sent.
     #[error("invalid argument: {0}")]
     InvalidArgument(String),

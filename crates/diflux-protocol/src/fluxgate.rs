@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::ascii::{frame, in_range, parse_hex2, parse_num, reply_fields};
 use crate::error::{ProtocolError, garbled};
+use crate::line::{Conversion, Exchange, LineCodec, LineProtocol, NumberFormat, TemplateError};
 use crate::serial::SerialSettings;
 
 /// Status bit: at least one sample was beyond the linear range (the reading is not valid).
@@ -28,6 +29,40 @@ pub struct FluxgateProfile {
     pub sample_rate_hz: f64,
     /// Largest n an `AVG` request may ask for.
     pub max_samples: u16,
+    /// The line protocol: command `average` with placeholder `{samples}` and reply field
+    /// `mean` (nT after conversion), optionally `std` (nT), `samples` (checked against the
+    /// request) and `status` (`STATUS_*` bits).
+    pub line: LineProtocol,
+}
+
+/// The command that averages samples.
+pub const AVERAGE: &str = "average";
+
+/// The reply fields `average` must have.
+pub const AVERAGE_FIELDS: &[&str] = &["mean"];
+
+/// The placeholders `average` may use.
+pub const AVERAGE_PLACEHOLDERS: &[&str] = &["samples"];
+
+/// Returns the `$AVG` protocol as a line description.
+pub fn default_line() -> LineProtocol {
+    let mut line = LineProtocol::dollar_star(
+        [(
+            AVERAGE.to_string(),
+            Exchange {
+                request: "AVG,{samples}".into(),
+                reply: "^AVG,(?P<mean>[^,]*),(?P<std>[^,]*),(?P<samples>[^,]*),(?P<status>[^,]*)$"
+                    .into(),
+                reply_format: Some("AVG,{mean},{std},{samples},{status}".into()),
+            },
+        )]
+        .into(),
+    );
+    line.fields
+        .insert("samples".into(), Conversion::plain(NumberFormat::Integer));
+    line.fields
+        .insert("status".into(), Conversion::plain(NumberFormat::Hex));
+    line
 }
 
 impl Default for FluxgateProfile {
@@ -37,11 +72,19 @@ impl Default for FluxgateProfile {
             range_nt: 2000.0,
             sample_rate_hz: 10.0,
             max_samples: 1000,
+            line: default_line(),
         }
     }
 }
 
 impl FluxgateProfile {
+    /// Compiles the line description and checks it has what fluxgate electronics need.
+    pub fn codec(&self) -> Result<LineCodec, TemplateError> {
+        let codec = self.line.compile()?;
+        codec.require(AVERAGE, AVERAGE_FIELDS, AVERAGE_PLACEHOLDERS)?;
+        Ok(codec)
+    }
+
     /// Returns the seconds an average over `n` samples takes (what a driver's timeout must
     /// exceed).
     pub fn acquisition_s(&self, n: u16) -> f64 {
@@ -196,6 +239,29 @@ mod tests {
         assert_eq!(back.samples, 50);
         assert!(back.checked(&p).is_ok());
         assert!((p.acquisition_s(50) - 5.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_described_protocol_is_the_documented_one() {
+        let p = FluxgateProfile::default();
+        let codec = p.codec().unwrap();
+        assert_eq!(
+            codec.request(AVERAGE, &[("samples", "50".into())]).unwrap(),
+            FluxgateRequest::Average(50).encode().as_bytes()
+        );
+        let r = FluxgateReading {
+            mean_nt: -12.3456,
+            std_nt: 0.1234,
+            samples: 50,
+            status: STATUS_SATURATED,
+        };
+        let reply = codec.reply(AVERAGE, r.encode().as_bytes()).unwrap();
+        assert_eq!(reply.required("mean").unwrap(), -12.346);
+        assert_eq!(reply.required("std").unwrap(), 0.123);
+        assert_eq!(reply.required("samples").unwrap(), 50.0);
+        assert_eq!(reply.required("status").unwrap(), 1.0);
+        let (cmd, values) = codec.parse_request(b"$AVG,50*79\r\n").unwrap();
+        assert_eq!((cmd.as_str(), values["samples"].as_str()), (AVERAGE, "50"));
     }
 
     #[test]

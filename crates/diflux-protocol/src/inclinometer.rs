@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::ascii::{frame, in_range, parse_hex2, parse_num, reply_fields};
 use crate::error::ProtocolError;
+use crate::line::{Conversion, Exchange, LineCodec, LineProtocol, NumberFormat, TemplateError};
 use crate::serial::SerialSettings;
 
 /// Status bit: x beyond the measuring range (the value is clamped to the range).
@@ -29,6 +30,43 @@ pub struct InclinometerProfile {
     pub temperature_min_c: f64,
     /// Plausible sensor temperature range (°C).
     pub temperature_max_c: f64,
+    /// The line protocol: command `read` (no placeholders) with reply fields `x` and `y`
+    /// (arcsec after conversion), optionally `temperature` (°C) and `status` (`STATUS_*` bits).
+    pub line: LineProtocol,
+}
+
+/// The command that reads the tilt.
+pub const READ: &str = "read";
+
+/// The reply fields `read` must have.
+pub const READ_FIELDS: &[&str] = &["x", "y"];
+
+/// Returns the `$TLT?` protocol as a line description.
+pub fn default_line() -> LineProtocol {
+    let mut line = LineProtocol::dollar_star(
+        [(
+            READ.to_string(),
+            Exchange {
+                request: "TLT?".into(),
+                reply: "^TLT,(?P<x>[^,]*),(?P<y>[^,]*),(?P<temperature>[^,]*),(?P<status>[^,]*)$"
+                    .into(),
+                reply_format: Some("TLT,{x},{y},{temperature},{status}".into()),
+            },
+        )]
+        .into(),
+    );
+    line.fields
+        .insert("status".into(), Conversion::plain(NumberFormat::Hex));
+    line
+}
+
+impl InclinometerProfile {
+    /// Compiles the line description and checks it has what an inclinometer needs.
+    pub fn codec(&self) -> Result<LineCodec, TemplateError> {
+        let codec = self.line.compile()?;
+        codec.require(READ, READ_FIELDS, &[])?;
+        Ok(codec)
+    }
 }
 
 impl Default for InclinometerProfile {
@@ -38,6 +76,7 @@ impl Default for InclinometerProfile {
             range_arcsec: 1800.0,
             temperature_min_c: -40.0,
             temperature_max_c: 85.0,
+            line: default_line(),
         }
     }
 }
@@ -233,6 +272,33 @@ mod tests {
         ));
         let r = TiltReading { status: 0, ..r };
         assert!(r.checked(&p).is_ok());
+    }
+
+    #[test]
+    fn the_described_protocol_is_the_documented_one() {
+        let p = InclinometerProfile::default();
+        let codec = p.codec().unwrap();
+        assert_eq!(codec.request(READ, &[]).unwrap(), encode_query().as_bytes());
+        let r = TiltReading {
+            x_arcsec: -1234.5,
+            y_arcsec: 0.25,
+            temperature_c: -3.5,
+            status: STATUS_Y_RANGE,
+        };
+        let reply = codec.reply(READ, r.encode().as_bytes()).unwrap();
+        assert_eq!(reply.required("x").unwrap(), -1234.5);
+        assert_eq!(reply.required("y").unwrap(), 0.25);
+        assert_eq!(reply.required("temperature").unwrap(), -3.5);
+        assert_eq!(reply.required("status").unwrap(), f64::from(STATUS_Y_RANGE));
+        let fields: Vec<(&str, String)> = reply
+            .fields()
+            .iter()
+            .map(|(k, v)| (k.as_str(), v.clone()))
+            .collect();
+        assert_eq!(
+            codec.encode_reply(READ, &fields).unwrap(),
+            r.encode().as_bytes()
+        );
     }
 
     #[test]

@@ -25,6 +25,7 @@ pub mod modbus;
 pub mod motor;
 pub mod profiles;
 pub mod scalar;
+pub mod scpi;
 pub mod serial;
 
 pub use endpoints::Endpoints;

@@ -956,6 +956,28 @@ mod tests {
     }
 
     #[test]
+    fn a_datasheet_example_frames_as_written() {
+        // docs/devices.md, "An inclinometer with its own protocol".
+        let framing = Framing {
+            prefix: String::new(),
+            checksum: Checksum::Crc16ModbusHex,
+            checksum_separator: ";".into(),
+            terminator: "\n".into(),
+        };
+        let c = LineProtocol {
+            framing,
+            ..LineProtocol::default()
+        }
+        .compile()
+        .unwrap();
+        assert_eq!(c.frame("GA"), b"GA;70F2\n");
+        assert_eq!(
+            c.unframe(b"A X=+001234 Y=-000056 T=+19.25;2EA7\n").unwrap(),
+            "A X=+001234 Y=-000056 T=+19.25"
+        );
+    }
+
+    #[test]
     fn other_framings_and_checksums() {
         let p = LineProtocol {
             framing: Framing {

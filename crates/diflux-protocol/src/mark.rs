@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::ascii::{frame, in_range, parse_hex2, parse_num, reply_fields};
 use crate::error::ProtocolError;
+use crate::line::{Conversion, Exchange, LineCodec, LineProtocol, NumberFormat, TemplateError};
 use crate::serial::SerialSettings;
 
 /// Status bit: laser fault (no emission).
@@ -22,6 +23,44 @@ pub struct MarkProfile {
     pub serial: SerialSettings,
     /// Full-scale level (ADC counts).
     pub full_scale: u16,
+    /// The line protocol: command `read` (no placeholders) with reply field `level` (ADC
+    /// counts after conversion) and optionally `status` (`STATUS_*` bits).
+    pub line: LineProtocol,
+}
+
+/// The command that reads the return signal.
+pub const READ: &str = "read";
+
+/// The reply fields `read` must have.
+pub const READ_FIELDS: &[&str] = &["level"];
+
+/// Returns the `$MRK?` protocol as a line description.
+pub fn default_line() -> LineProtocol {
+    let mut line = LineProtocol::dollar_star(
+        [(
+            READ.to_string(),
+            Exchange {
+                request: "MRK?".into(),
+                reply: "^MRK,(?P<level>[^,]*),(?P<status>[^,]*)$".into(),
+                reply_format: Some("MRK,{level},{status}".into()),
+            },
+        )]
+        .into(),
+    );
+    line.fields
+        .insert("level".into(), Conversion::plain(NumberFormat::Integer));
+    line.fields
+        .insert("status".into(), Conversion::plain(NumberFormat::Hex));
+    line
+}
+
+impl MarkProfile {
+    /// Compiles the line description and checks it has what a mark detector needs.
+    pub fn codec(&self) -> Result<LineCodec, TemplateError> {
+        let codec = self.line.compile()?;
+        codec.require(READ, READ_FIELDS, &[])?;
+        Ok(codec)
+    }
 }
 
 impl Default for MarkProfile {
@@ -29,6 +68,7 @@ impl Default for MarkProfile {
         Self {
             serial: SerialSettings::ascii(),
             full_scale: 4095,
+            line: default_line(),
         }
     }
 }
@@ -96,6 +136,19 @@ mod tests {
             MarkReading::parse(r.encode().as_bytes(), &MarkProfile::default()).unwrap(),
             r
         );
+    }
+
+    #[test]
+    fn the_described_protocol_is_the_documented_one() {
+        let codec = MarkProfile::default().codec().unwrap();
+        assert_eq!(codec.request(READ, &[]).unwrap(), encode_query().as_bytes());
+        let r = MarkReading {
+            level: 4095,
+            status: STATUS_SATURATED,
+        };
+        let reply = codec.reply(READ, r.encode().as_bytes()).unwrap();
+        assert_eq!(reply.required("level").unwrap(), 4095.0);
+        assert_eq!(reply.required("status").unwrap(), 2.0);
     }
 
     #[test]

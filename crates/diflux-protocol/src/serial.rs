@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{ProtocolError, garbled};
+use crate::error::ProtocolError;
 
 /// Parity of a serial line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -75,27 +75,23 @@ impl SerialSettings {
         }
     }
 
-    /// Rejects settings no UART supports.
+    /// Rejects settings no UART supports, each called out of range with its bounds.
     pub fn validate(&self) -> Result<(), ProtocolError> {
-        if !(300..=921_600).contains(&self.baud) {
-            return Err(garbled(
-                "serial settings",
-                format!("baud rate {}", self.baud),
-            ));
-        }
-        if !(7..=8).contains(&self.data_bits) {
-            return Err(garbled(
-                "serial settings",
-                format!("{} data bits", self.data_bits),
-            ));
-        }
-        if !(1..=2).contains(&self.stop_bits) {
-            return Err(garbled(
-                "serial settings",
-                format!("{} stop bits", self.stop_bits),
-            ));
-        }
-        Ok(())
+        let check = |quantity, value: u32, min: u32, max: u32| {
+            if (min..=max).contains(&value) {
+                Ok(())
+            } else {
+                Err(ProtocolError::OutOfRange {
+                    quantity,
+                    value: f64::from(value),
+                    min: f64::from(min),
+                    max: f64::from(max),
+                })
+            }
+        };
+        check("serial baud rate", self.baud, 300, 921_600)?;
+        check("serial data bits", u32::from(self.data_bits), 7, 8)?;
+        check("serial stop bits", u32::from(self.stop_bits), 1, 2)
     }
 }
 
@@ -111,7 +107,13 @@ mod tests {
         let fast = SerialSettings { baud: 115_200, ..m };
         assert_eq!(fast.rtu_frame_gap_s(), 0.00175);
         assert!(m.validate().is_ok());
-        assert!(SerialSettings { baud: 5, ..m }.validate().is_err());
+        assert_eq!(
+            SerialSettings { baud: 5, ..m }
+                .validate()
+                .unwrap_err()
+                .to_string(),
+            "serial baud rate out of range: 5 not in [300, 921600]"
+        );
         assert!(SerialSettings { data_bits: 9, ..m }.validate().is_err());
         assert!(SerialSettings { stop_bits: 0, ..m }.validate().is_err());
         let s: SerialSettings = toml::from_str("baud = 115200\nparity = \"odd\"\n").unwrap();

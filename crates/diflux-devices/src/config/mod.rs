@@ -47,11 +47,13 @@ use serde::{Deserialize, Serialize};
 use crate::transport::BackoffConfig;
 
 mod endpoints;
+mod line;
 mod resolve;
 
 pub use diflux_protocol::Endpoints;
 pub use diflux_toml::{ConfigError, Issue};
 pub use endpoints::{ENDPOINT_BUS, ModbusVia, profile_table};
+pub use line::{FluxgateAt, LineAt, LineTcpTarget};
 pub use resolve::{ModbusAt, PROFILE_NAMES, Resolved};
 
 /// The key of the drivers' section in the daemon's configuration file.
@@ -222,8 +224,16 @@ pub struct InclinometerConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FluxgateConfig {
-    /// Serial line.
-    pub serial: SerialTarget,
+    /// Serial line (exactly one of `serial` and `tcp`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub serial: Option<SerialTarget>,
+    /// A raw TCP socket, as a SCPI voltmeter serves on port 5025.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tcp: Option<LineTcpTarget>,
+    /// A SCPI voltmeter reading the electronics' analog output; without it the electronics
+    /// speak the line protocol of `profile`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scpi: Option<diflux_protocol::scpi::ScpiVoltmeter>,
     /// Profile: base `name` plus fields of `FluxgateProfile`.
     #[serde(default)]
     pub profile: toml::Table,
@@ -357,7 +367,9 @@ impl FluxgateConfig {
     /// and timeout.
     pub fn new(port: impl Into<PathBuf>) -> Self {
         Self {
-            serial: SerialTarget::new(port),
+            serial: Some(SerialTarget::new(port)),
+            tcp: None,
+            scpi: None,
             profile: toml::Table::new(),
             timeout_ms: default_ascii_timeout_ms(),
             probe_samples: default_probe_samples(),

@@ -4,6 +4,8 @@
 use super::*;
 use diflux_toml::Issues;
 
+use super::line::{self, FluxgateAt, check_line};
+
 /// Where a Modbus device is, after validation.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ModbusAt {
@@ -41,8 +43,10 @@ pub struct Resolved {
     pub encoder_elevation: (ModbusAt, EncoderProfile),
     /// The inclinometer.
     pub inclinometer: InclinometerProfile,
-    /// The fluxgate electronics.
+    /// The fluxgate electronics (for a SCPI voltmeter, its sampling as the station uses it).
     pub fluxgate: FluxgateProfile,
+    /// Where the fluxgate electronics are, and whether a SCPI voltmeter reads them.
+    pub fluxgate_at: FluxgateAt,
     /// The mark detector, if the station has one.
     pub mark_detector: Option<MarkProfile>,
     /// The scalar magnetometer, if the station streams one.
@@ -58,7 +62,7 @@ fn base_profile<P: Default>(name: &str) -> Option<P> {
 }
 
 /// Merges `overrides` (minus its `name` key) over the named base profile.
-fn resolve_profile<P>(key: &str, table: &toml::Table, issues: &mut Issues) -> Option<P>
+pub(super) fn resolve_profile<P>(key: &str, table: &toml::Table, issues: &mut Issues) -> Option<P>
 where
     P: Default + Serialize + DeserializeOwned,
 {
@@ -101,11 +105,15 @@ where
     }
 }
 
-/// Merges recursively: tables merge key by key, everything else replaces.
+/// Merges recursively: tables merge key by key, everything else replaces. A line-protocol
+/// description (`line`) is always complete: it replaces the base's as a whole, so that no
+/// command or field of the built-in protocol lingers in another device's.
 fn merge(base: &mut toml::Table, over: toml::Table) {
     for (k, v) in over {
         match (base.get_mut(&k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) if k != line::LINE_KEY => {
+                merge(b, o)
+            }
             (_, v) => {
                 base.insert(k, v);
             }
@@ -113,7 +121,7 @@ fn merge(base: &mut toml::Table, over: toml::Table) {
     }
 }
 
-fn check_serial(key: &str, s: &SerialSettings, issues: &mut Issues) {
+pub(super) fn check_serial(key: &str, s: &SerialSettings, issues: &mut Issues) {
     if let Err(e) = s.validate() {
         issues.push(key, e.to_string());
     }
@@ -133,19 +141,19 @@ fn check_bits(key: &str, bits: &[(&str, u8)], issues: &mut Issues) {
     }
 }
 
-fn positive(issues: &mut Issues, key: &str, v: f64) {
+pub(super) fn positive(issues: &mut Issues, key: &str, v: f64) {
     if !(v.is_finite() && v > 0.0) {
         issues.push(key, "must be > 0");
     }
 }
 
-fn nonzero(issues: &mut Issues, key: &str, v: u64) {
+pub(super) fn nonzero(issues: &mut Issues, key: &str, v: u64) {
     if v == 0 {
         issues.push(key, "must be > 0");
     }
 }
 
-fn check_backoff(key: &str, b: &BackoffConfig, issues: &mut Issues) {
+pub(super) fn check_backoff(key: &str, b: &BackoffConfig, issues: &mut Issues) {
     if b.initial_ms == 0 {
         issues.push(format!("{key}.initial_ms"), "must be > 0");
     }
@@ -185,7 +193,10 @@ impl DevicesConfig {
         ]
         .map(|(device, e)| e.resolve(device, &mut claims, issues));
         let inclinometer = self.inclinometer.resolve(&mut claims, issues);
-        let fluxgate = self.fluxgate.resolve(&mut claims, issues);
+        let (fluxgate_at, fluxgate) = match self.fluxgate.resolve(&mut claims, issues) {
+            Some((at, profile)) => (Some(at), Some(profile)),
+            None => (None, None),
+        };
         let mark_detector = self
             .mark_detector
             .as_ref()
@@ -205,6 +216,7 @@ impl DevicesConfig {
             encoder_elevation: encoder_elevation?,
             inclinometer: inclinometer?,
             fluxgate: fluxgate?,
+            fluxgate_at: fluxgate_at?,
             mark_detector: match mark_detector {
                 Some(resolved) => Some(resolved?),
                 None => None,
@@ -230,7 +242,7 @@ impl DevicesConfig {
 
 /// The unit addresses and serial ports the devices have taken so far, so that no two devices
 /// share one.
-struct Claims<'a> {
+pub(super) struct Claims<'a> {
     buses: &'a BTreeMap<String, BusConfig>,
     /// The device that took each Modbus unit address.
     units: HashMap<String, String>,
@@ -317,7 +329,7 @@ impl<'a> Claims<'a> {
     /// Resolves the profile of a device on a serial line of its own, checks the line, takes
     /// its port and applies its baud rate to the profile's line settings (which `settings`
     /// picks out of the profile). `None` when the profile does not resolve.
-    fn serial_device<P>(
+    pub(super) fn serial_device<P>(
         &mut self,
         issues: &mut Issues,
         device: &SerialDevice<'_>,
@@ -348,7 +360,7 @@ impl<'a> Claims<'a> {
 }
 
 /// What every device on a serial line of its own has in its configuration.
-struct SerialDevice<'a> {
+pub(super) struct SerialDevice<'a> {
     /// The device's key in `[devices]`.
     name: &'static str,
     line: &'a SerialTarget,
@@ -357,7 +369,7 @@ struct SerialDevice<'a> {
 }
 
 impl<'a> SerialDevice<'a> {
-    fn new(
+    pub(super) fn new(
         name: &'static str,
         line: &'a SerialTarget,
         profile: &'a toml::Table,
@@ -372,7 +384,7 @@ impl<'a> SerialDevice<'a> {
     }
 
     /// Returns the key path of the device's profile, relative to `[devices]`.
-    fn profile_key(&self) -> String {
+    pub(super) fn profile_key(&self) -> String {
         format!("{}.profile", self.name)
     }
 }
@@ -495,36 +507,12 @@ impl InclinometerConfig {
         let profile =
             claims.serial_device(issues, &line, |p: &mut InclinometerProfile| &mut p.serial)?;
         let key = line.profile_key();
+        check_line(&key, profile.codec(), issues);
         positive(issues, &format!("{key}.range_arcsec"), profile.range_arcsec);
         if profile.temperature_min_c >= profile.temperature_max_c {
             issues.push(
                 format!("{key}.temperature_min_c"),
                 "must be below temperature_max_c",
-            );
-        }
-        Some(profile)
-    }
-}
-
-impl FluxgateConfig {
-    fn resolve(&self, claims: &mut Claims<'_>, issues: &mut Issues) -> Option<FluxgateProfile> {
-        let line = SerialDevice::new("fluxgate", &self.serial, &self.profile, self.timeout_ms);
-        let profile =
-            claims.serial_device(issues, &line, |p: &mut FluxgateProfile| &mut p.serial)?;
-        let key = line.profile_key();
-        positive(issues, &format!("{key}.range_nt"), profile.range_nt);
-        positive(
-            issues,
-            &format!("{key}.sample_rate_hz"),
-            profile.sample_rate_hz,
-        );
-        if profile.max_samples == 0 {
-            issues.push(format!("{key}.max_samples"), "must be > 0");
-        }
-        if self.probe_samples == 0 || self.probe_samples > profile.max_samples {
-            issues.push(
-                format!("{}.probe_samples", line.name),
-                format!("must be 1..={}", profile.max_samples),
             );
         }
         Some(profile)
@@ -546,6 +534,7 @@ impl MarkConfig {
             );
         }
         let profile = claims.serial_device(issues, &line, |p: &mut MarkProfile| &mut p.serial)?;
+        check_line(&line.profile_key(), profile.codec(), issues);
         if profile.full_scale == 0 {
             issues.push(format!("{}.full_scale", line.profile_key()), "must be > 0");
         }

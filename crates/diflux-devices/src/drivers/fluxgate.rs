@@ -1,13 +1,17 @@
-//! The driver of the fluxgate electronics, which answer ASCII requests for averaged readings
-//! (`FluxgateProfile`).
+//! The driver of the fluxgate electronics, which answer requests for averaged readings over
+//! their described line protocol (`FluxgateProfile`, by default `$AVG`).
 
 use std::time::Duration;
 
 use async_trait::async_trait;
 use diflux_protocol::ProtocolError;
-use diflux_protocol::fluxgate::{FluxgateProfile, FluxgateRequest};
+use diflux_protocol::ascii::in_range;
+use diflux_protocol::fluxgate::{AVERAGE, FluxgateProfile};
+#[cfg(test)]
+use diflux_protocol::line::LineCodec;
+use diflux_protocol::line::Reply;
 
-use super::{AsciiUnit, protocol_kind};
+use super::{AsciiUnit, protocol_kind, status_byte};
 use crate::error::{DeviceErrorKind, DeviceResult};
 use crate::traits::{Device, DeviceKind, Fluxgate, FluxgateReading, Identity, Location};
 
@@ -43,13 +47,45 @@ impl AsciiFluxgate {
     }
 }
 
-/// Decodes the reply to `$AVG,<requested>`: saturation is its own error.
-pub(crate) fn decode(
+/// Decodes the reply to an average over `requested` samples: saturation is its own error.
+#[cfg(test)]
+fn decode(
     line: &[u8],
+    requested: u16,
+    codec: &LineCodec,
+    profile: &FluxgateProfile,
+) -> Result<FluxgateReading, DeviceErrorKind> {
+    let reply = codec.reply(AVERAGE, line).map_err(protocol_kind)?;
+    from_reply(&reply, requested, profile)
+}
+
+fn from_reply(
+    reply: &Reply,
     requested: u16,
     profile: &FluxgateProfile,
 ) -> Result<FluxgateReading, DeviceErrorKind> {
-    let r = FluxgateReading::parse(line, requested, profile).map_err(protocol_kind)?;
+    let range = profile.range_nt;
+    let reading = (|| -> Result<FluxgateReading, ProtocolError> {
+        let mean_nt = in_range("fluxgate mean (nT)", reply.required("mean")?, -range, range)?;
+        let std_nt = match reply.number("std")? {
+            Some(s) => in_range("fluxgate std (nT)", s, 0.0, 2.0 * range)?,
+            None => 0.0,
+        };
+        if let Some(n) = reply.number("samples")?
+            && n != f64::from(requested)
+        {
+            return Err(ProtocolError::Mismatch(format!(
+                "fluxgate averaged {n} samples, {requested} requested"
+            )));
+        }
+        Ok(FluxgateReading {
+            mean_nt,
+            std_nt,
+            samples: requested,
+            status: status_byte(reply)?,
+        })
+    })();
+    let r = reading.map_err(protocol_kind)?;
     if r.saturated() {
         return Err(DeviceErrorKind::Saturated);
     }
@@ -101,9 +137,15 @@ impl Fluxgate for AsciiFluxgate {
                 self.profile.max_samples
             ))));
         }
-        let request = FluxgateRequest::Average(samples).encode();
-        let line = self.unit.query(&request, self.timeout_for(samples)).await?;
-        decode(&line, samples, &self.profile).map_err(|k| self.error(k))
+        let reply = self
+            .unit
+            .exchange(
+                AVERAGE,
+                &[("samples", samples.to_string())],
+                self.timeout_for(samples),
+            )
+            .await?;
+        from_reply(&reply, samples, &self.profile).map_err(|k| self.error(k))
     }
 }
 
@@ -114,6 +156,8 @@ mod tests {
     #[test]
     fn saturation_and_mismatch() {
         let p = FluxgateProfile::default();
+        let c = &p.codec().unwrap();
+        let decode = |line: &[u8], n, p| decode(line, n, c, p);
         let r = decode(b"$AVG,-12.346,0.123,50,00*4A\r\n", 50, &p).unwrap();
         assert_eq!(r.mean_nt, -12.346);
         assert_eq!(

@@ -1,10 +1,15 @@
-//! Two-axis inclinometer, ASCII query/response (`InclinometerProfile`).
+//! Two-axis inclinometer, query/response over its described line protocol
+//! (`InclinometerProfile`, by default `$TLT?`).
 
 use async_trait::async_trait;
 use diflux_protocol::ProtocolError;
-use diflux_protocol::inclinometer::{InclinometerProfile, TiltReading, encode_query};
+use diflux_protocol::ascii::in_range;
+use diflux_protocol::inclinometer::{InclinometerProfile, READ, TiltReading};
+#[cfg(test)]
+use diflux_protocol::line::LineCodec;
+use diflux_protocol::line::Reply;
 
-use super::{ARCSEC_PER_RAD, AsciiUnit, protocol_kind};
+use super::{ARCSEC_PER_RAD, AsciiUnit, protocol_kind, status_byte};
 use crate::error::{DeviceErrorKind, DeviceResult};
 use crate::traits::{Device, DeviceKind, Identity, Inclinometer, Location, Tilt};
 
@@ -23,16 +28,48 @@ impl AsciiInclinometer {
 
 /// Decodes a reply line: flagged range errors are `OutOfRange`, values beyond the range
 /// without the flag are implausible.
-pub(crate) fn decode(line: &[u8], profile: &InclinometerProfile) -> Result<Tilt, DeviceErrorKind> {
-    let r = TiltReading::parse(line, profile).map_err(protocol_kind)?;
-    let r = r.checked(profile).map_err(|e| match e {
+#[cfg(test)]
+fn decode(
+    line: &[u8],
+    codec: &LineCodec,
+    profile: &InclinometerProfile,
+) -> Result<Tilt, DeviceErrorKind> {
+    let reply = codec.reply(READ, line).map_err(protocol_kind)?;
+    from_reply(&reply, profile)
+}
+
+fn from_reply(reply: &Reply, profile: &InclinometerProfile) -> Result<Tilt, DeviceErrorKind> {
+    let r = profile.range_arcsec;
+    let axis = |name, quantity| -> Result<f64, ProtocolError> {
+        in_range(quantity, reply.required(name)?, -r, r)
+    };
+    let values = (|| -> Result<(TiltReading, Option<f64>), ProtocolError> {
+        let temperature = match reply.number("temperature")? {
+            Some(t) => Some(in_range(
+                "inclinometer temperature (degC)",
+                t,
+                profile.temperature_min_c,
+                profile.temperature_max_c,
+            )?),
+            None => None,
+        };
+        let reading = TiltReading {
+            x_arcsec: axis("x", "inclinometer x (arcsec)")?,
+            y_arcsec: axis("y", "inclinometer y (arcsec)")?,
+            temperature_c: temperature.unwrap_or_default(),
+            status: status_byte(reply)?,
+        };
+        Ok((reading, temperature))
+    })();
+    let (reading, temperature_c) = values.map_err(protocol_kind)?;
+    let reading = reading.checked(profile).map_err(|e| match e {
         ProtocolError::OutOfRange { .. } => DeviceErrorKind::OutOfRange,
         other => protocol_kind(other),
     })?;
     Ok(Tilt {
-        along: r.x_arcsec / ARCSEC_PER_RAD,
-        across: r.y_arcsec / ARCSEC_PER_RAD,
-        temperature_c: Some(r.temperature_c),
+        along: reading.x_arcsec / ARCSEC_PER_RAD,
+        across: reading.y_arcsec / ARCSEC_PER_RAD,
+        temperature_c,
     })
 }
 
@@ -68,8 +105,8 @@ impl Device for AsciiInclinometer {
 #[async_trait]
 impl Inclinometer for AsciiInclinometer {
     async fn read(&self) -> DeviceResult<Tilt> {
-        let line = self.unit.query(&encode_query(), self.unit.timeout).await?;
-        decode(&line, &self.profile).map_err(|k| self.error(k))
+        let reply = self.unit.exchange(READ, &[], self.unit.timeout).await?;
+        from_reply(&reply, &self.profile).map_err(|k| self.error(k))
     }
 }
 
@@ -80,6 +117,8 @@ mod tests {
     #[test]
     fn decodes_and_classifies() {
         let p = InclinometerProfile::default();
+        let c = &p.codec().unwrap();
+        let decode = |line: &[u8], p| decode(line, c, p);
         let t = decode(b"$TLT,+0012.35,-0003.20,+21.5,00*7D\r\n", &p).unwrap();
         assert!((t.along * ARCSEC_PER_RAD - 12.35).abs() < 1e-9);
         assert!((t.across * ARCSEC_PER_RAD + 3.2).abs() < 1e-9);

@@ -1,9 +1,15 @@
-//! Laser mark detector, ASCII query of the return signal (`MarkProfile`).
+//! Laser mark detector, a query of the return signal over its described line protocol
+//! (`MarkProfile`, by default `$MRK?`).
 
 use async_trait::async_trait;
-use diflux_protocol::mark::{MarkProfile, MarkReading, STATUS_SATURATED, encode_query};
+use diflux_protocol::ProtocolError;
+use diflux_protocol::ascii::in_range;
+#[cfg(test)]
+use diflux_protocol::line::LineCodec;
+use diflux_protocol::line::Reply;
+use diflux_protocol::mark::{MarkProfile, MarkReading, READ, STATUS_SATURATED};
 
-use super::{AsciiUnit, protocol_kind};
+use super::{AsciiUnit, protocol_kind, status_byte};
 use crate::error::{DeviceErrorKind, DeviceResult};
 use crate::traits::{Device, DeviceKind, Identity, Location, MarkDetector, MarkSignal};
 
@@ -26,21 +32,37 @@ impl AsciiMarkDetector {
 }
 
 /// Decodes a reply into a level as a fraction of full scale.
-pub(crate) fn decode(
+#[cfg(test)]
+fn decode(
     line: &[u8],
+    codec: &LineCodec,
     profile: &MarkProfile,
     threshold: f64,
 ) -> Result<(MarkSignal, bool), DeviceErrorKind> {
-    let r = MarkReading::parse(line, profile)
-        .and_then(MarkReading::checked)
-        .map_err(protocol_kind)?;
-    let level = f64::from(r.level) / f64::from(profile.full_scale);
+    let reply = codec.reply(READ, line).map_err(protocol_kind)?;
+    from_reply(&reply, profile, threshold)
+}
+
+fn from_reply(
+    reply: &Reply,
+    profile: &MarkProfile,
+    threshold: f64,
+) -> Result<(MarkSignal, bool), DeviceErrorKind> {
+    let full_scale = f64::from(profile.full_scale);
+    let reading = (|| -> Result<(f64, u8), ProtocolError> {
+        let level = in_range("mark level", reply.required("level")?, 0.0, full_scale)?;
+        let status = status_byte(reply)?;
+        MarkReading { level: 0, status }.checked()?;
+        Ok((level, status))
+    })();
+    let (level, status) = reading.map_err(protocol_kind)?;
+    let level = level / full_scale;
     Ok((
         MarkSignal {
             level,
             detected: level >= threshold,
         },
-        r.status & STATUS_SATURATED != 0,
+        status & STATUS_SATURATED != 0,
     ))
 }
 
@@ -75,9 +97,9 @@ impl Device for AsciiMarkDetector {
 #[async_trait]
 impl MarkDetector for AsciiMarkDetector {
     async fn read(&self) -> DeviceResult<MarkSignal> {
-        let line = self.unit.query(&encode_query(), self.unit.timeout).await?;
+        let reply = self.unit.exchange(READ, &[], self.unit.timeout).await?;
         let (signal, saturated) =
-            decode(&line, &self.profile, self.threshold).map_err(|k| self.error(k))?;
+            from_reply(&reply, &self.profile, self.threshold).map_err(|k| self.error(k))?;
         if saturated {
             // A clipped level still says the mark is in the beam; the peak search must
             // know that its maximum is flat, so it is logged rather than hidden.
@@ -94,6 +116,8 @@ mod tests {
     #[test]
     fn level_is_a_fraction_of_full_scale() {
         let p = MarkProfile::default();
+        let c = &p.codec().unwrap();
+        let decode = |line: &[u8], p, t| decode(line, c, p, t);
         let (s, sat) = decode(b"$MRK,3012,00*54\r\n", &p, 0.5).unwrap();
         assert!((s.level - 3012.0 / 4095.0).abs() < 1e-12);
         assert!(s.detected && !sat);

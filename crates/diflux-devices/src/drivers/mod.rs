@@ -6,15 +6,19 @@ pub mod inclinometer;
 pub mod mark;
 pub mod motor;
 pub mod scalar;
+pub mod scpi;
 
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use diflux_protocol::ProtocolError;
+use diflux_protocol::line::{LineCodec, Reply};
 use diflux_protocol::modbus::{RegRef, Request, Table};
+use tokio::time::Instant;
 
 use crate::error::{DeviceError, DeviceErrorKind, LinkError};
 use crate::traits::{Identity, Location};
-use crate::transport::line::AsciiLine;
+use crate::transport::LineLink;
 use crate::transport::modbus::ModbusLink;
 
 /// Seconds of arc per radian.
@@ -132,15 +136,29 @@ fn span_of(ranges: &[(RegRef, u16)]) -> Option<(Table, u16, u16)> {
     (span <= u32::from(MAX_GATHER_SPAN)).then_some((table, start, span as u16))
 }
 
-/// An ASCII query/response device on its own line.
+/// A query/response device on a line of its own (serial or TCP), described by its line
+/// protocol.
 #[derive(Debug, Clone)]
 pub(crate) struct AsciiUnit {
     pub(crate) name: String,
-    pub(crate) line: AsciiLine,
+    pub(crate) line: LineLink,
     pub(crate) timeout: Duration,
+    pub(crate) codec: LineCodec,
+    /// When the last reply arrived, for the silence the protocol asks between exchanges.
+    last_reply: Arc<Mutex<Option<Instant>>>,
 }
 
 impl AsciiUnit {
+    pub(crate) fn new(name: &str, line: LineLink, timeout: Duration, codec: LineCodec) -> Self {
+        Self {
+            name: name.to_string(),
+            line,
+            timeout,
+            codec,
+            last_reply: Arc::new(Mutex::new(None)),
+        }
+    }
+
     pub(crate) fn err(&self, kind: impl Into<DeviceErrorKind>) -> DeviceError {
         DeviceError::new(&self.name, kind)
     }
@@ -152,33 +170,77 @@ impl AsciiUnit {
         }
     }
 
-    /// Sends a request line and returns the reply line, within `timeout`.
+    /// Sends a request line and returns the reply line, within `timeout`, after the silence
+    /// the protocol asks since the previous reply.
     pub(crate) async fn query(
         &self,
-        request: &str,
+        request: &[u8],
         timeout: Duration,
     ) -> Result<Vec<u8>, DeviceError> {
-        self.line
-            .query_line(request.as_bytes().to_vec(), timeout)
+        let gap = Duration::from_millis(self.codec.protocol().gap_ms);
+        let last = *self.last_reply.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(last) = last.filter(|_| !gap.is_zero()) {
+            tokio::time::sleep_until(last + gap).await;
+        }
+        let reply = self
+            .line
+            .query_line(request, timeout)
             .await
-            .map_err(|e| self.err(e))
+            .map_err(|e| self.err(e));
+        *self.last_reply.lock().unwrap_or_else(|e| e.into_inner()) = Some(Instant::now());
+        reply
     }
 
-    /// Queries the common `$IDN?`.
-    pub(crate) async fn identity(&self) -> Result<Identity, DeviceError> {
-        let line = self
-            .query(
-                &diflux_protocol::ascii::encode_identity_query(),
-                self.timeout,
-            )
-            .await?;
-        let id = diflux_protocol::ascii::Identity::parse(&line)
+    /// Sends `command` with its placeholders filled from `values` and decodes the reply.
+    pub(crate) async fn exchange(
+        &self,
+        command: &str,
+        values: &[(&str, String)],
+        timeout: Duration,
+    ) -> Result<Reply, DeviceError> {
+        let request = self
+            .codec
+            .request(command, values)
             .map_err(|e| self.err(protocol_kind(e)))?;
+        let line = self.query(&request, timeout).await?;
+        self.codec
+            .reply(command, &line)
+            .map_err(|e| self.err(protocol_kind(e)))
+    }
+
+    /// Queries the described identity (the common `$IDN?` by default); a device described
+    /// without an identity query has none to report.
+    pub(crate) async fn identity(&self) -> Result<Identity, DeviceError> {
+        let Some(request) = self.codec.identify_request() else {
+            return Ok(Identity {
+                model: "(no identity query described)".into(),
+                firmware: "-".into(),
+                serial: None,
+            });
+        };
+        let line = self.query(&request, self.timeout).await?;
+        let reply = self
+            .codec
+            .identify_reply(&line)
+            .map_err(|e| self.err(protocol_kind(e)))?;
+        let text = |name: &str| reply.text(name).map(str::to_string);
         Ok(Identity {
-            model: id.model,
-            firmware: id.firmware,
-            serial: Some(id.serial),
+            model: text("model").unwrap_or_else(|| "-".into()),
+            firmware: text("firmware").unwrap_or_else(|| "-".into()),
+            serial: text("serial"),
         })
+    }
+}
+
+/// Returns the reply's `status` field as a status byte (0 when the reply has none).
+pub(crate) fn status_byte(reply: &Reply) -> Result<u8, ProtocolError> {
+    match reply.number("status")? {
+        None => Ok(0),
+        Some(v) if v.fract() == 0.0 && (0.0..=255.0).contains(&v) => Ok(v as u8),
+        Some(v) => Err(ProtocolError::Garbled {
+            what: "reply field",
+            detail: format!("status {v} is not a byte"),
+        }),
     }
 }
 

@@ -1,10 +1,11 @@
 //! Transports: Modbus RTU buses and Modbus TCP connections ([`modbus`]), ASCII serial
-//! lines ([`line`](mod@line)), each owned by one task that serialises requests, bounds every
-//! call with a timeout and reopens lost ports with backoff.
+//! lines ([`line`](mod@line)) and text lines over TCP ([`tcp_line`]), each serialising
+//! requests, bounding every call with a timeout and reopening lost ports with backoff.
 
 pub mod line;
 pub mod modbus;
 mod serial;
+pub mod tcp_line;
 
 use std::time::Duration;
 
@@ -12,6 +13,49 @@ use serde::{Deserialize, Serialize};
 use tokio::time::Instant;
 
 pub use diflux_protocol::serial::SerialSettings;
+
+/// The link of a line device: a serial line of its own, or a TCP connection.
+#[derive(Debug, Clone)]
+pub enum LineLink {
+    /// A serial line.
+    Serial(line::AsciiLine),
+    /// A raw TCP socket.
+    Tcp(tcp_line::TcpLine),
+}
+
+impl LineLink {
+    /// Sends `command` (terminator included) and returns the line answering it.
+    pub async fn query_line(
+        &self,
+        command: &[u8],
+        timeout: Duration,
+    ) -> Result<Vec<u8>, crate::error::LinkError> {
+        match self {
+            Self::Serial(l) => l.query_line(command.to_vec(), timeout).await,
+            Self::Tcp(l) => l.query_line(command, timeout).await,
+        }
+    }
+
+    /// Writes `command` without waiting for an answer.
+    pub async fn send(
+        &self,
+        command: &[u8],
+        timeout: Duration,
+    ) -> Result<(), crate::error::LinkError> {
+        match self {
+            Self::Serial(l) => l.send(command.to_vec(), timeout).await,
+            Self::Tcp(l) => l.send(command, timeout).await,
+        }
+    }
+
+    /// Returns the port path or address, for messages.
+    pub fn endpoint(&self) -> &str {
+        match self {
+            Self::Serial(l) => l.endpoint(),
+            Self::Tcp(l) => l.endpoint(),
+        }
+    }
+}
 
 /// Reopen policy for a lost port or connection: exponential backoff between attempts.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -2,6 +2,7 @@
 //! normal operation, every injected fault, and the simulator's registers read by mbpoll.
 
 mod faults;
+mod line_peers;
 mod mbpoll;
 mod normal;
 mod support;

@@ -60,7 +60,9 @@ impl Sim {
         c.inclinometer.timeout_ms = ASCII_TIMEOUT_MS;
         c.inclinometer.serial.backoff = fast;
         c.fluxgate.timeout_ms = ASCII_TIMEOUT_MS;
-        c.fluxgate.serial.backoff = fast;
+        if let Some(serial) = c.fluxgate.serial.as_mut() {
+            serial.backoff = fast;
+        }
         if let Some(m) = c.mark_detector.as_mut() {
             m.timeout_ms = ASCII_TIMEOUT_MS;
             m.serial.backoff = fast;

@@ -1,0 +1,258 @@
+//! Fluxgate electronics with an analog output read through a SCPI digital voltmeter
+//! (`ScpiVoltmeter`), over a raw TCP socket or a serial line.
+//!
+//! The voltmeter is configured before the first reading and again after any link failure
+//! (it may have been power-cycled); `SYST:ERR?` is read after each configuration command,
+//! so that a refused setting is reported with the command that caused it.
+
+use std::time::Duration;
+
+use async_trait::async_trait;
+use diflux_protocol::scpi::{self, Averaging, ReadCommand, ScpiVoltmeter};
+use tokio::sync::Mutex;
+
+use super::protocol_kind;
+use crate::error::{DeviceError, DeviceErrorKind, DeviceResult};
+use crate::traits::{Device, DeviceKind, Fluxgate, FluxgateReading, Identity, Location};
+use crate::transport::LineLink;
+
+/// Most entries read from the error queue after one command (a queue that never empties is
+/// itself a fault).
+const MAX_QUEUED_ERRORS: usize = 20;
+
+/// A fluxgate read through a SCPI voltmeter.
+#[derive(Debug)]
+pub struct ScpiFluxgate {
+    name: String,
+    line: LineLink,
+    timeout: Duration,
+    profile: ScpiVoltmeter,
+    time_scale: f64,
+    probe_samples: u16,
+    /// The sample count the voltmeter is configured for; `None` until it is configured.
+    configured: Mutex<Option<u16>>,
+}
+
+impl ScpiFluxgate {
+    pub(crate) fn new(
+        name: &str,
+        line: LineLink,
+        timeout: Duration,
+        profile: ScpiVoltmeter,
+        time_scale: f64,
+        probe_samples: u16,
+    ) -> Self {
+        Self {
+            name: name.to_string(),
+            line,
+            timeout,
+            profile,
+            time_scale,
+            probe_samples,
+            configured: Mutex::new(None),
+        }
+    }
+
+    /// Returns the wall-clock timeout of a measurement over `samples`: the acquisition time
+    /// plus the request timeout as margin.
+    pub fn timeout_for(&self, samples: u16) -> Duration {
+        let acquisition = f64::from(samples) * self.profile.sample_s() / self.time_scale;
+        Duration::from_secs_f64(acquisition) + self.timeout
+    }
+
+    fn err(&self, kind: impl Into<DeviceErrorKind>) -> DeviceError {
+        DeviceError::new(&self.name, kind)
+    }
+
+    async fn query(&self, command: &str, timeout: Duration) -> DeviceResult<Vec<u8>> {
+        self.line
+            .query_line(&self.profile.command(command), timeout)
+            .await
+            .map_err(|e| self.err(e))
+    }
+
+    async fn send(&self, command: &str) -> DeviceResult<()> {
+        self.line
+            .send(&self.profile.command(command), self.timeout)
+            .await
+            .map_err(|e| self.err(e))
+    }
+
+    /// Sends a configuration command and reads the error queue it may have filled.
+    async fn configure_with(&self, command: &str) -> DeviceResult<()> {
+        self.send(command).await?;
+        self.check_errors(command).await
+    }
+
+    /// Reads `SYST:ERR?` until the queue is empty; the first entry is the error reported.
+    async fn check_errors(&self, after: &str) -> DeviceResult<()> {
+        let mut first = None;
+        for _ in 0..MAX_QUEUED_ERRORS {
+            let line = self.query("SYST:ERR?", self.timeout).await?;
+            match scpi::parse_error(&line).map_err(|e| self.err(protocol_kind(e)))? {
+                None => break,
+                Some((code, message)) => {
+                    first.get_or_insert((code, message));
+                }
+            }
+        }
+        match first {
+            None => Ok(()),
+            Some((code, message)) => Err(self.err(DeviceErrorKind::InstrumentError {
+                command: after.to_string(),
+                code,
+                message,
+            })),
+        }
+    }
+
+    /// Configures the voltmeter for `samples` per reading, fully the first time and only the
+    /// sample count afterwards.
+    async fn configure(&self, configured: &mut Option<u16>, samples: u16) -> DeviceResult<()> {
+        match *configured {
+            Some(n) if n == samples => return Ok(()),
+            Some(_) => self.configure_with(&format!("SAMP:COUN {samples}")).await?,
+            None => {
+                for command in self.profile.configuration(samples) {
+                    self.configure_with(&command).await?;
+                }
+            }
+        }
+        *configured = Some(samples);
+        Ok(())
+    }
+
+    /// Reads one measurement's volts: every sample, or the instrument's statistics.
+    async fn acquire(&self, samples: u16) -> DeviceResult<(f64, f64, Vec<f64>)> {
+        let acquisition = self.timeout_for(samples);
+        match self.profile.averaging {
+            Averaging::Driver => {
+                let line = match self.profile.read_command {
+                    ReadCommand::Read => self.query("READ?", acquisition).await?,
+                    ReadCommand::Fetch => {
+                        self.send("INIT").await?;
+                        self.query("FETC?", acquisition).await?
+                    }
+                };
+                let values = scpi::parse_values(&line).map_err(|e| self.err(protocol_kind(e)))?;
+                if values.len() != usize::from(samples) {
+                    return Err(self.err(DeviceErrorKind::BadReply(
+                        diflux_protocol::ProtocolError::Mismatch(format!(
+                            "{} readings, {samples} requested",
+                            values.len()
+                        )),
+                    )));
+                }
+                let (mean, std) = scpi::mean_and_std(&values);
+                Ok((mean, std, values))
+            }
+            Averaging::Instrument => {
+                self.send("CALC:AVER:CLE").await?;
+                self.send("INIT").await?;
+                self.query("*OPC?", acquisition).await?;
+                let number = |line: Vec<u8>| -> DeviceResult<f64> {
+                    let v = scpi::parse_values(&line).map_err(|e| self.err(protocol_kind(e)))?;
+                    match v.as_slice() {
+                        [x] => Ok(*x),
+                        _ => Err(self.err(DeviceErrorKind::BadReply(
+                            diflux_protocol::ProtocolError::Mismatch(format!(
+                                "{} values where one was expected",
+                                v.len()
+                            )),
+                        ))),
+                    }
+                };
+                let mean = number(self.query("CALC:AVER:AVER?", self.timeout).await?)?;
+                let std = number(self.query("CALC:AVER:SDEV?", self.timeout).await?)?;
+                let count = number(self.query("CALC:AVER:COUN?", self.timeout).await?)?;
+                if count != f64::from(samples) {
+                    return Err(self.err(DeviceErrorKind::BadReply(
+                        diflux_protocol::ProtocolError::Mismatch(format!(
+                            "statistics over {count} readings, {samples} requested"
+                        )),
+                    )));
+                }
+                Ok((mean, std, vec![mean]))
+            }
+        }
+    }
+}
+
+#[async_trait]
+impl Device for ScpiFluxgate {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn kind(&self) -> DeviceKind {
+        DeviceKind::Fluxgate
+    }
+
+    fn location(&self) -> Location {
+        Location {
+            port: self.line.endpoint().to_string(),
+            address: "SCPI".into(),
+        }
+    }
+
+    async fn identify(&self) -> DeviceResult<Identity> {
+        let line = self.query("*IDN?", self.timeout).await?;
+        let id = scpi::parse_identity(&line).map_err(|e| self.err(protocol_kind(e)))?;
+        Ok(Identity {
+            model: format!("{} {}", id.manufacturer, id.model),
+            firmware: id.firmware,
+            serial: Some(id.serial),
+        })
+    }
+
+    /// Saturation is healthy here: away from a field null the sensor is always saturated.
+    async fn check(&self) -> DeviceResult<String> {
+        match self.measure(self.probe_samples).await {
+            Ok(r) => Ok(format!(
+                "{:+.3} nT (sd {:.3}, n {})",
+                r.mean_nt, r.std_nt, r.samples
+            )),
+            Err(e) if e.kind == DeviceErrorKind::Saturated => {
+                Ok("overloaded (sensor not near a field null)".into())
+            }
+            Err(e) => Err(e),
+        }
+    }
+}
+
+#[async_trait]
+impl Fluxgate for ScpiFluxgate {
+    async fn measure(&self, samples: u16) -> DeviceResult<FluxgateReading> {
+        if samples == 0 || samples > self.profile.max_samples {
+            return Err(self.err(DeviceErrorKind::InvalidArgument(format!(
+                "{samples} samples (1..={})",
+                self.profile.max_samples
+            ))));
+        }
+        let mut configured = self.configured.lock().await;
+        let result = async {
+            self.configure(&mut configured, samples).await?;
+            self.acquire(samples).await
+        }
+        .await;
+        let (mean_v, std_v, values) = match result {
+            Ok(r) => r,
+            Err(e) => {
+                if matches!(e.kind, DeviceErrorKind::Link(_)) {
+                    // After a lost link the voltmeter may have restarted with its defaults.
+                    *configured = None;
+                }
+                return Err(e);
+            }
+        };
+        if values.iter().any(|v| scpi::is_overload(*v)) || mean_v.abs() > self.profile.range_v {
+            return Err(self.err(DeviceErrorKind::Saturated));
+        }
+        Ok(FluxgateReading {
+            mean_nt: self.profile.nt(mean_v),
+            std_nt: std_v * self.profile.scale_nt_per_v.abs(),
+            samples,
+            status: 0,
+        })
+    }
+}

@@ -1,0 +1,277 @@
+//! The line drivers against independent peers written from `docs/devices.md` only: a SCPI
+//! voltmeter on a raw TCP socket (`tests/peers/scpi_voltmeter.py`) and an inclinometer with
+//! its own framing and CRC-16 (`tests/peers/tilt9_inclinometer.py`) on a pseudo-terminal.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use diflux_devices::{DeviceErrorKind, DevicesConfig, LinkError};
+
+/// A peer process, killed when dropped.
+struct Peer {
+    child: Child,
+    /// What the peer printed after its tag: a port number or a device path.
+    at: String,
+}
+
+impl Drop for Peer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn peer(script: &str, tag: &str, args: &[&str]) -> Peer {
+    let path = format!("{}/../../tests/peers/{script}", env!("CARGO_MANIFEST_DIR"));
+    let mut child = Command::new("python3")
+        .arg(&path)
+        .args(args)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("python3 {path}: {e} (scripts/test.sh installs python3)"));
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().expect("piped"))
+        .read_line(&mut first)
+        .expect("peer's first line");
+    let at = first
+        .trim()
+        .strip_prefix(tag)
+        .unwrap_or_else(|| panic!("{script} printed {first:?}, expected {tag}…"))
+        .trim()
+        .to_string();
+    Peer { child, at }
+}
+
+fn voltmeter(args: &[&str]) -> Peer {
+    peer("scpi_voltmeter.py", "PORT", args)
+}
+
+/// A whole `[devices]` section whose Modbus devices are absent (they are never asked), with
+/// the given fluxgate and inclinometer tables.
+fn config(fluxgate: &str, inclinometer: &str) -> String {
+    format!(
+        r#"
+[devices.buses.rs485]
+port = "/nonexistent/rs485"
+[devices.motor_azimuth]
+rtu = {{ bus = "rs485", unit = 1 }}
+[devices.motor_elevation]
+rtu = {{ bus = "rs485", unit = 2 }}
+[devices.encoder_azimuth]
+rtu = {{ bus = "rs485", unit = 11 }}
+[devices.encoder_elevation]
+rtu = {{ bus = "rs485", unit = 12 }}
+{inclinometer}
+{fluxgate}
+"#
+    )
+}
+
+const NO_INCLINOMETER: &str = "[devices.inclinometer]\nserial = { port = \"/nonexistent/tilt\" }";
+
+fn scpi_fluxgate(port: &str, extra: &str) -> String {
+    format!(
+        "[devices.fluxgate]\ntcp = {{ address = \"127.0.0.1:{port}\" }}\ntimeout_ms = 1000\n\
+         [devices.fluxgate.scpi]\nscale_nt_per_v = 100.0\noffset_nt = 2.0\n{extra}"
+    )
+}
+
+fn connect(text: &str) -> diflux_devices::Devices {
+    let c = DevicesConfig::from_toml_section(text).unwrap_or_else(|e| panic!("{e}"));
+    diflux_devices::connect(&c).unwrap()
+}
+
+#[tokio::test]
+async fn scpi_voltmeter_averaged_in_the_driver() {
+    let dvm = voltmeter(&["--volts", "0.25", "--noise", "0.001"]);
+    let d = connect(&config(&scpi_fluxgate(&dvm.at, ""), NO_INCLINOMETER));
+    let id = d.fluxgate.identify().await.unwrap();
+    assert_eq!(id.model, "Example Instruments DVM-5025");
+    assert_eq!(id.serial.as_deref(), Some("SN000123"));
+    let r = d.fluxgate.measure(40).await.unwrap();
+    // 0.25 V × 100 nT/V + 2 nT, noise 0.1 nT per sample.
+    assert!((r.mean_nt - 27.0).abs() < 0.1, "{r:?}");
+    assert!(r.std_nt > 0.03 && r.std_nt < 0.2, "{r:?}");
+    assert_eq!(r.samples, 40);
+    // A new sample count is configured without a full configuration.
+    let r = d.fluxgate.measure(5).await.unwrap();
+    assert_eq!(r.samples, 5);
+}
+
+#[tokio::test]
+async fn scpi_voltmeter_averaged_in_the_instrument_and_fetched() {
+    let dvm = voltmeter(&["--volts", "-0.5"]);
+    let d = connect(&config(
+        &scpi_fluxgate(&dvm.at, "averaging = \"instrument\""),
+        NO_INCLINOMETER,
+    ));
+    let r = d.fluxgate.measure(10).await.unwrap();
+    assert!((r.mean_nt + 48.0).abs() < 1e-6, "{r:?}");
+    assert_eq!(r.std_nt, 0.0);
+    let dvm = voltmeter(&["--volts", "0.01"]);
+    let d = connect(&config(
+        &scpi_fluxgate(&dvm.at, "read_command = \"fetch\""),
+        NO_INCLINOMETER,
+    ));
+    let r = d.fluxgate.measure(3).await.unwrap();
+    assert!((r.mean_nt - 3.0).abs() < 1e-6, "{r:?}");
+}
+
+#[tokio::test]
+async fn a_refused_setting_is_reported_with_its_command() {
+    let dvm = voltmeter(&[]);
+    let d = connect(&config(
+        &scpi_fluxgate(&dvm.at, "range_v = 7.0"),
+        NO_INCLINOMETER,
+    ));
+    let e = d.fluxgate.measure(10).await.unwrap_err();
+    assert_eq!(
+        e.kind,
+        DeviceErrorKind::InstrumentError {
+            command: "CONF:VOLT:DC 7".into(),
+            code: -222,
+            message: "Data out of range".into()
+        }
+    );
+    assert_eq!(
+        e.to_string(),
+        "fluxgate: instrument error -222 \"Data out of range\" after `CONF:VOLT:DC 7`"
+    );
+    // The voltmeter serves one client at a time.
+    drop(d);
+    let d = connect(&config(
+        &scpi_fluxgate(&dvm.at, "setup = [\"TRIG:SLOPE POS\"]"),
+        NO_INCLINOMETER,
+    ));
+    let e = d.fluxgate.measure(10).await.unwrap_err();
+    assert!(
+        matches!(e.kind, DeviceErrorKind::InstrumentError { code: -113, ref command, .. } if command == "TRIG:SLOPE POS"),
+        "{e}"
+    );
+}
+
+#[tokio::test]
+async fn overload_is_saturation() {
+    let dvm = voltmeter(&["--overload"]);
+    let d = connect(&config(&scpi_fluxgate(&dvm.at, ""), NO_INCLINOMETER));
+    assert_eq!(
+        d.fluxgate.measure(4).await.unwrap_err().kind,
+        DeviceErrorKind::Saturated
+    );
+    assert!(d.fluxgate.check().await.unwrap().contains("overloaded"));
+}
+
+#[tokio::test]
+async fn a_late_reading_does_not_answer_the_next_request() {
+    // The first READ? is answered 1.5 s late, the timeout is 1 s beyond the acquisition.
+    let dvm = voltmeter(&["--volts", "0.1", "--delay-first", "1.5"]);
+    let d = connect(&config(&scpi_fluxgate(&dvm.at, ""), NO_INCLINOMETER));
+    let e = d.fluxgate.measure(2).await.unwrap_err();
+    assert!(
+        matches!(e.kind, DeviceErrorKind::Link(LinkError::Timeout(_))),
+        "{e}"
+    );
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    // Reconnected and reconfigured: the answer is this request's, two readings.
+    let r = d.fluxgate.measure(3).await.unwrap();
+    assert_eq!(r.samples, 3);
+    assert!((r.mean_nt - 12.0).abs() < 1e-6, "{r:?}");
+}
+
+const TILT9: &str = r#"
+[devices.inclinometer]
+serial = { port = "PTY" }
+timeout_ms = 1000
+[devices.inclinometer.profile.line]
+framing = { prefix = "", checksum = "crc16_modbus_hex", checksum_separator = ";", terminator = "\n" }
+error_reply = '^E (?P<code>[0-9]+)$'
+identify = { request = "ID", reply = '^ID (?P<model>\S+) (?P<firmware>\S+) (?P<serial>\S+)$' }
+[devices.inclinometer.profile.line.commands.read]
+request = "GA"
+reply = '^A X=(?P<x>[-+][0-9]+) Y=(?P<y>[-+][0-9]+) T=(?P<temperature>[-+][0-9.]+)$'
+[devices.inclinometer.profile.line.fields]
+x = { number = "integer", scale = 0.206264806 }
+y = { number = "integer", scale = 0.206264806 }
+"#;
+
+const SERIAL_FLUXGATE: &str = "[devices.fluxgate]\nserial = { port = \"/nonexistent/fluxgate\" }";
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_inclinometer_with_its_own_framing_and_crc() {
+    let tilt = peer(
+        "tilt9_inclinometer.py",
+        "PTY",
+        &["--x-urad", "1234", "--y-urad", "-56", "--temp", "19.25"],
+    );
+    let d = connect(&config(SERIAL_FLUXGATE, &TILT9.replace("PTY", &tilt.at)));
+    let id = d.inclinometer.identify().await.unwrap();
+    assert_eq!(
+        (
+            id.model.as_str(),
+            id.firmware.as_str(),
+            id.serial.as_deref()
+        ),
+        ("TILT-9", "2.1", Some("SN0042"))
+    );
+    let t = d.inclinometer.read().await.unwrap();
+    // 1 µrad is 0.206264806″ as configured: good to 1e-9 of the value.
+    assert!((t.along - 1234e-6).abs() < 1e-11, "{t:?}");
+    assert!((t.across + 56e-6).abs() < 1e-11, "{t:?}");
+    assert_eq!(t.temperature_c, Some(19.25));
+}
+
+#[test]
+fn check_config_names_key_and_line_of_a_bad_description() {
+    let line_of = |text: &str, key: &str| text[..text.find(key).unwrap()].matches('\n').count() + 1;
+    let cases = [
+        (
+            "reply = '^A X=(?P<x>[-+][0-9]+) Y",
+            "reply = '^A X=(?P<x>[-+][0-9]+ Y",
+            "devices.inclinometer.profile.line.commands.read.reply",
+            "invalid regular expression",
+        ),
+        (
+            "Y=(?P<y>[-+][0-9]+)",
+            "Y=(?P<why>[-+][0-9]+)",
+            "devices.inclinometer.profile.line.commands.read.reply",
+            "no named field `y`",
+        ),
+        (
+            "request = \"GA\"",
+            "request = \"GA{axis\"",
+            "devices.inclinometer.profile.line.commands.read.request",
+            "unclosed placeholder",
+        ),
+        (
+            "request = \"GA\"",
+            "request = \"GA{axis}\"",
+            "devices.inclinometer.profile.line.commands.read.request",
+            "unknown placeholder {axis}",
+        ),
+    ];
+    for (from, to, path, reason) in cases {
+        let text = config(
+            SERIAL_FLUXGATE,
+            &TILT9.replace("PTY", "/dev/null").replace(from, to),
+        );
+        let e = DevicesConfig::from_toml_section(&text).unwrap_err();
+        assert_eq!(e.paths(), [path], "{e}");
+        assert!(e.issues[0].reason.contains(reason), "{e}");
+        assert_eq!(
+            e.issues[0].location.map(|l| l.line),
+            Some(line_of(&text, to)),
+            "{e}"
+        );
+    }
+    let text = config(
+        "[devices.fluxgate]\ntcp = { address = \"127.0.0.1:5025\" }\n[devices.fluxgate.scpi]\nnplc = 0.0",
+        NO_INCLINOMETER,
+    );
+    let e = DevicesConfig::from_toml_section(&text).unwrap_err();
+    assert_eq!(e.paths(), ["devices.fluxgate.scpi.nplc"], "{e}");
+    assert_eq!(
+        e.issues[0].location.map(|l| l.line),
+        Some(line_of(&text, "nplc"))
+    );
+}
