@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::ascii::{frame, in_range, parse_hex2, parse_num, reply_fields};
 use crate::error::{ProtocolError, garbled};
-use crate::line::{Conversion, Exchange, LineCodec, LineProtocol, NumberFormat, TemplateError};
+use crate::line::{Exchange, LineCodec, LineProtocol, NumberFormat, TemplateError};
 use crate::serial::SerialSettings;
 
 /// Status bit: at least one sample was beyond the linear range (the reading is not valid).
@@ -46,23 +46,19 @@ pub const AVERAGE_PLACEHOLDERS: &[&str] = &["samples"];
 
 /// Returns the `$AVG` protocol as a line description.
 pub fn default_line() -> LineProtocol {
-    let mut line = LineProtocol::dollar_star(
-        [(
-            AVERAGE.to_string(),
-            Exchange {
-                request: "AVG,{samples}".into(),
-                reply: "^AVG,(?P<mean>[^,]*),(?P<std>[^,]*),(?P<samples>[^,]*),(?P<status>[^,]*)$"
-                    .into(),
-                reply_format: Some("AVG,{mean},{std},{samples},{status}".into()),
-            },
-        )]
-        .into(),
-    );
-    line.fields
-        .insert("samples".into(), Conversion::plain(NumberFormat::Integer));
-    line.fields
-        .insert("status".into(), Conversion::plain(NumberFormat::Hex));
-    line
+    LineProtocol::dollar_star(
+        AVERAGE,
+        Exchange {
+            request: "AVG,{samples}".into(),
+            reply: "^AVG,(?P<mean>[^,]*),(?P<std>[^,]*),(?P<samples>[^,]*),(?P<status>[^,]*)$"
+                .into(),
+            reply_format: Some("AVG,{mean},{std},{samples},{status}".into()),
+        },
+        &[
+            ("samples", NumberFormat::Integer),
+            ("status", NumberFormat::Hex),
+        ],
+    )
 }
 
 impl Default for FluxgateProfile {

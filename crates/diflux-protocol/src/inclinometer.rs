@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::ascii::{frame, in_range, parse_hex2, parse_num, reply_fields};
 use crate::error::ProtocolError;
-use crate::line::{Conversion, Exchange, LineCodec, LineProtocol, NumberFormat, TemplateError};
+use crate::line::{Exchange, LineCodec, LineProtocol, NumberFormat, TemplateError};
 use crate::serial::SerialSettings;
 
 /// Status bit: x beyond the measuring range (the value is clamped to the range).
@@ -43,21 +43,16 @@ pub const READ_FIELDS: &[&str] = &["x", "y"];
 
 /// Returns the `$TLT?` protocol as a line description.
 pub fn default_line() -> LineProtocol {
-    let mut line = LineProtocol::dollar_star(
-        [(
-            READ.to_string(),
-            Exchange {
-                request: "TLT?".into(),
-                reply: "^TLT,(?P<x>[^,]*),(?P<y>[^,]*),(?P<temperature>[^,]*),(?P<status>[^,]*)$"
-                    .into(),
-                reply_format: Some("TLT,{x},{y},{temperature},{status}".into()),
-            },
-        )]
-        .into(),
-    );
-    line.fields
-        .insert("status".into(), Conversion::plain(NumberFormat::Hex));
-    line
+    LineProtocol::dollar_star(
+        READ,
+        Exchange {
+            request: "TLT?".into(),
+            reply: "^TLT,(?P<x>[^,]*),(?P<y>[^,]*),(?P<temperature>[^,]*),(?P<status>[^,]*)$"
+                .into(),
+            reply_format: Some("TLT,{x},{y},{temperature},{status}".into()),
+        },
+        &[("status", NumberFormat::Hex)],
+    )
 }
 
 impl InclinometerProfile {

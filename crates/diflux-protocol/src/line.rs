@@ -214,8 +214,14 @@ pub fn dollar_star_framing() -> Framing {
 
 impl LineProtocol {
     /// Returns a description in the `$BODY*HH` framing with the `$IDN?` identity query and
-    /// the `$ERR,<code>` error reply every one of the project's own ASCII devices has.
-    pub fn dollar_star(commands: BTreeMap<String, Exchange>) -> Self {
+    /// the `$ERR,<code>` error reply every one of the project's own ASCII devices has, and
+    /// its one `command`, whose fields listed in `numbers` are read in the formats given
+    /// (the others as plain decimals).
+    pub fn dollar_star(
+        command: &str,
+        exchange: Exchange,
+        numbers: &[(&str, NumberFormat)],
+    ) -> Self {
         Self {
             framing: dollar_star_framing(),
             identify: Some(Exchange {
@@ -223,9 +229,12 @@ impl LineProtocol {
                 reply: "^IDN,(?P<model>[^,]+),(?P<firmware>[^,]+),(?P<serial>[^,]+)$".into(),
                 reply_format: Some("IDN,{model},{firmware},{serial}".into()),
             }),
-            commands,
+            commands: BTreeMap::from([(command.to_string(), exchange)]),
             error_reply: Some("^ERR,(?P<code>[0-9]+)$".into()),
-            fields: BTreeMap::new(),
+            fields: numbers
+                .iter()
+                .map(|(name, format)| (name.to_string(), Conversion::plain(*format)))
+                .collect(),
             gap_ms: 0,
         }
     }
@@ -864,18 +873,16 @@ mod tests {
     use super::*;
 
     fn tilt_protocol() -> LineProtocol {
-        let mut p = LineProtocol::dollar_star(BTreeMap::from([(
-            "read".to_string(),
+        LineProtocol::dollar_star(
+            "read",
             Exchange {
                 request: "TLT?".into(),
                 reply: "^TLT,(?P<x>[^,]*),(?P<y>[^,]*),(?P<temperature>[^,]*),(?P<status>[^,]*)$"
                     .into(),
                 reply_format: Some("TLT,{x},{y},{temperature},{status}".into()),
             },
-        )]));
-        p.fields
-            .insert("status".into(), Conversion::plain(NumberFormat::Hex));
-        p
+            &[("status", NumberFormat::Hex)],
+        )
     }
 
     #[test]

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::ascii::{frame, in_range, parse_hex2, parse_num, reply_fields};
 use crate::error::ProtocolError;
-use crate::line::{Conversion, Exchange, LineCodec, LineProtocol, NumberFormat, TemplateError};
+use crate::line::{Exchange, LineCodec, LineProtocol, NumberFormat, TemplateError};
 use crate::serial::SerialSettings;
 
 /// Status bit: laser fault (no emission).
@@ -36,22 +36,18 @@ pub const READ_FIELDS: &[&str] = &["level"];
 
 /// Returns the `$MRK?` protocol as a line description.
 pub fn default_line() -> LineProtocol {
-    let mut line = LineProtocol::dollar_star(
-        [(
-            READ.to_string(),
-            Exchange {
-                request: "MRK?".into(),
-                reply: "^MRK,(?P<level>[^,]*),(?P<status>[^,]*)$".into(),
-                reply_format: Some("MRK,{level},{status}".into()),
-            },
-        )]
-        .into(),
-    );
-    line.fields
-        .insert("level".into(), Conversion::plain(NumberFormat::Integer));
-    line.fields
-        .insert("status".into(), Conversion::plain(NumberFormat::Hex));
-    line
+    LineProtocol::dollar_star(
+        READ,
+        Exchange {
+            request: "MRK?".into(),
+            reply: "^MRK,(?P<level>[^,]*),(?P<status>[^,]*)$".into(),
+            reply_format: Some("MRK,{level},{status}".into()),
+        },
+        &[
+            ("level", NumberFormat::Integer),
+            ("status", NumberFormat::Hex),
+        ],
+    )
 }
 
 impl MarkProfile {

@@ -95,6 +95,31 @@ fn from_reply(
     })
 }
 
+/// Returns the probe's line for a fluxgate's reading. Saturation is healthy here: away from
+/// a field null the sensor is always saturated.
+pub(crate) fn check_summary(reading: DeviceResult<FluxgateReading>) -> DeviceResult<String> {
+    match reading {
+        Ok(r) => Ok(format!(
+            "{:+.3} nT (sd {:.3}, n {})",
+            r.mean_nt, r.std_nt, r.samples
+        )),
+        Err(e) if e.kind == DeviceErrorKind::Saturated => {
+            Ok("saturated (sensor not near a field null)".into())
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// Refuses a sample count outside 1..=`max` before anything is sent.
+pub(crate) fn check_sample_count(samples: u16, max: u16) -> Result<(), DeviceErrorKind> {
+    if samples == 0 || samples > max {
+        return Err(DeviceErrorKind::InvalidArgument(format!(
+            "{samples} samples (1..={max})"
+        )));
+    }
+    Ok(())
+}
+
 #[async_trait]
 impl Device for AsciiFluxgate {
     fn name(&self) -> &str {
@@ -113,30 +138,15 @@ impl Device for AsciiFluxgate {
         self.unit.identity().await
     }
 
-    /// Saturation is healthy here: away from a field null the sensor is always saturated.
     async fn check(&self) -> DeviceResult<String> {
-        match self.measure(self.probe_samples).await {
-            Ok(r) => Ok(format!(
-                "{:+.3} nT (sd {:.3}, n {})",
-                r.mean_nt, r.std_nt, r.samples
-            )),
-            Err(e) if e.kind == DeviceErrorKind::Saturated => {
-                Ok("saturated (sensor not near a field null)".into())
-            }
-            Err(e) => Err(e),
-        }
+        check_summary(self.measure(self.probe_samples).await)
     }
 }
 
 #[async_trait]
 impl Fluxgate for AsciiFluxgate {
     async fn measure(&self, samples: u16) -> DeviceResult<FluxgateReading> {
-        if samples == 0 || samples > self.profile.max_samples {
-            return Err(self.error(DeviceErrorKind::InvalidArgument(format!(
-                "{samples} samples (1..={})",
-                self.profile.max_samples
-            ))));
-        }
+        check_sample_count(samples, self.profile.max_samples).map_err(|k| self.error(k))?;
         let reply = self
             .unit
             .exchange(

@@ -11,6 +11,7 @@ use async_trait::async_trait;
 use diflux_protocol::scpi::{self, Averaging, ReadCommand, ScpiVoltmeter};
 use tokio::sync::Mutex;
 
+use super::fluxgate::{check_sample_count, check_summary};
 use super::protocol_kind;
 use crate::error::{DeviceError, DeviceErrorKind, DeviceResult};
 use crate::traits::{Device, DeviceKind, Fluxgate, FluxgateReading, Identity, Location};
@@ -205,30 +206,15 @@ impl Device for ScpiFluxgate {
         })
     }
 
-    /// Saturation is healthy here: away from a field null the sensor is always saturated.
     async fn check(&self) -> DeviceResult<String> {
-        match self.measure(self.probe_samples).await {
-            Ok(r) => Ok(format!(
-                "{:+.3} nT (sd {:.3}, n {})",
-                r.mean_nt, r.std_nt, r.samples
-            )),
-            Err(e) if e.kind == DeviceErrorKind::Saturated => {
-                Ok("overloaded (sensor not near a field null)".into())
-            }
-            Err(e) => Err(e),
-        }
+        check_summary(self.measure(self.probe_samples).await)
     }
 }
 
 #[async_trait]
 impl Fluxgate for ScpiFluxgate {
     async fn measure(&self, samples: u16) -> DeviceResult<FluxgateReading> {
-        if samples == 0 || samples > self.profile.max_samples {
-            return Err(self.err(DeviceErrorKind::InvalidArgument(format!(
-                "{samples} samples (1..={})",
-                self.profile.max_samples
-            ))));
-        }
+        check_sample_count(samples, self.profile.max_samples).map_err(|k| self.err(k))?;
         let mut configured = self.configured.lock().await;
         let result = async {
             self.configure(&mut configured, samples).await?;

@@ -159,7 +159,7 @@ async fn overload_is_saturation() {
         d.fluxgate.measure(4).await.unwrap_err().kind,
         DeviceErrorKind::Saturated
     );
-    assert!(d.fluxgate.check().await.unwrap().contains("overloaded"));
+    assert!(d.fluxgate.check().await.unwrap().contains("saturated"));
 }
 
 #[tokio::test]
