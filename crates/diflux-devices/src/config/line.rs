@@ -16,6 +16,9 @@ use super::resolve::{Claims, SerialDevice, check_backoff, nonzero, positive, res
 use super::{FluxgateConfig, SerialTarget};
 use crate::transport::BackoffConfig;
 
+/// The fluxgate's key in `[devices]`.
+const FLUXGATE: &str = "fluxgate";
+
 /// The key of a line-protocol description in a device's profile.
 pub(super) const LINE_KEY: &str = "line";
 
@@ -67,56 +70,12 @@ impl FluxgateConfig {
         claims: &mut Claims<'_>,
         issues: &mut Issues,
     ) -> Option<(FluxgateAt, FluxgateProfile)> {
-        const NAME: &str = "fluxgate";
-        let key = format!("{NAME}.profile");
-        let resolved = match (&self.serial, &self.tcp) {
-            (Some(serial), None) => {
-                let line = SerialDevice::new(NAME, serial, &self.profile, self.timeout_ms);
-                claims
-                    .serial_device(issues, &line, |p: &mut FluxgateProfile| &mut p.serial)
-                    .map(|p| {
-                        let link = LineAt::Serial {
-                            target: serial.clone(),
-                            settings: p.serial,
-                        };
-                        (link, p)
-                    })
-            }
-            (None, Some(tcp)) => {
-                nonzero(issues, &format!("{NAME}.timeout_ms"), self.timeout_ms);
-                check_backoff(&format!("{NAME}.tcp.backoff"), &tcp.backoff, issues);
-                let profile = resolve_profile::<FluxgateProfile>(&key, &self.profile, issues);
-                match tcp.address.parse::<SocketAddr>() {
-                    Ok(addr) => profile.map(|p| {
-                        let link = LineAt::Tcp {
-                            addr,
-                            backoff: tcp.backoff,
-                        };
-                        (link, p)
-                    }),
-                    Err(e) => {
-                        issues.push(
-                            format!("{NAME}.tcp.address"),
-                            format!("\"{}\" is not ip:port ({e})", tcp.address),
-                        );
-                        None
-                    }
-                }
-            }
-            (None, None) => {
-                issues.push(NAME, "needs a transport: `serial` or `tcp`");
-                None
-            }
-            (Some(_), Some(_)) => {
-                issues.push(NAME, "has both `serial` and `tcp`; choose one");
-                None
-            }
-        };
-        let (link, mut profile) = resolved?;
+        let key = format!("{FLUXGATE}.profile");
+        let (link, mut profile) = self.link(claims, issues)?;
         match &self.scpi {
             Some(v) => match v.validate() {
                 Err((field, reason)) => {
-                    issues.push(format!("{NAME}.scpi.{field}"), reason);
+                    issues.push(format!("{FLUXGATE}.scpi.{field}"), reason);
                     return None;
                 }
                 Ok(()) => {
@@ -139,7 +98,7 @@ impl FluxgateConfig {
         }
         if self.probe_samples == 0 || self.probe_samples > profile.max_samples {
             issues.push(
-                format!("{NAME}.probe_samples"),
+                format!("{FLUXGATE}.probe_samples"),
                 format!("must be 1..={}", profile.max_samples),
             );
         }
@@ -148,6 +107,56 @@ impl FluxgateConfig {
             voltmeter: self.scpi.clone(),
         };
         Some((at, profile))
+    }
+
+    /// Resolves the fluxgate's profile and its link: the serial line (taking its port) or the
+    /// TCP address.
+    fn link(
+        &self,
+        claims: &mut Claims<'_>,
+        issues: &mut Issues,
+    ) -> Option<(LineAt, FluxgateProfile)> {
+        match (&self.serial, &self.tcp) {
+            (Some(serial), None) => {
+                let line = SerialDevice::new(FLUXGATE, serial, &self.profile, self.timeout_ms);
+                let profile =
+                    claims.serial_device(issues, &line, |p: &mut FluxgateProfile| &mut p.serial)?;
+                let link = LineAt::Serial {
+                    target: serial.clone(),
+                    settings: profile.serial,
+                };
+                Some((link, profile))
+            }
+            (None, Some(tcp)) => {
+                nonzero(issues, &format!("{FLUXGATE}.timeout_ms"), self.timeout_ms);
+                check_backoff(&format!("{FLUXGATE}.tcp.backoff"), &tcp.backoff, issues);
+                let key = format!("{FLUXGATE}.profile");
+                let profile = resolve_profile::<FluxgateProfile>(&key, &self.profile, issues);
+                let addr = match tcp.address.parse::<SocketAddr>() {
+                    Ok(addr) => addr,
+                    Err(e) => {
+                        issues.push(
+                            format!("{FLUXGATE}.tcp.address"),
+                            format!("\"{}\" is not ip:port ({e})", tcp.address),
+                        );
+                        return None;
+                    }
+                };
+                let link = LineAt::Tcp {
+                    addr,
+                    backoff: tcp.backoff,
+                };
+                Some((link, profile?))
+            }
+            (None, None) => {
+                issues.push(FLUXGATE, "needs a transport: `serial` or `tcp`");
+                None
+            }
+            (Some(_), Some(_)) => {
+                issues.push(FLUXGATE, "has both `serial` and `tcp`; choose one");
+                None
+            }
+        }
     }
 }
 
