@@ -20,12 +20,14 @@ pub mod endpoints;
 pub mod error;
 pub mod fluxgate;
 pub mod inclinometer;
+pub mod line;
 pub mod mark;
 pub mod modbus;
 pub mod motor;
 pub mod profiles;
 pub mod regmap;
 pub mod scalar;
+pub mod scpi;
 pub mod serial;
 
 pub use endpoints::Endpoints;

@@ -75,7 +75,7 @@ impl SerialSettings {
         }
     }
 
-    /// Rejects settings no UART supports.
+    /// Rejects settings no UART supports, each called out of range with its bounds.
     pub fn validate(&self) -> Result<(), ProtocolError> {
         let check = |quantity, value: u32, min: u32, max: u32| {
             if (min..=max).contains(&value) {
@@ -89,9 +89,9 @@ impl SerialSettings {
                 })
             }
         };
-        check("baud rate", self.baud, 300, 921_600)?;
-        check("data bits", u32::from(self.data_bits), 7, 8)?;
-        check("stop bits", u32::from(self.stop_bits), 1, 2)
+        check("serial baud rate", self.baud, 300, 921_600)?;
+        check("serial data bits", u32::from(self.data_bits), 7, 8)?;
+        check("serial stop bits", u32::from(self.stop_bits), 1, 2)
     }
 }
 
@@ -112,7 +112,7 @@ mod tests {
                 .validate()
                 .unwrap_err()
                 .to_string(),
-            "baud rate out of range: 5 not in [300, 921600]"
+            "serial baud rate out of range: 5 not in [300, 921600]"
         );
         assert!(SerialSettings { data_bits: 9, ..m }.validate().is_err());
         assert!(SerialSettings { stop_bits: 0, ..m }.validate().is_err());

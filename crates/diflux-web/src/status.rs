@@ -7,8 +7,8 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use diflux_devices::health::{self, HealthReport};
-use diflux_reports::data::{EXPORT_METHOD, utc_date};
 use diflux_reports::LoadedObservation;
+use diflux_reports::data::{EXPORT_METHOD, utc_date};
 use diflux_reports::report::load_night;
 use diflux_reports::{DateRange, SetRow, load_sets};
 use diflux_store::{DaemonState, ObservationSummary, Status as ObservationStatus, Store};

@@ -1,13 +1,17 @@
-//! The driver of the fluxgate electronics, which answer ASCII requests for averaged readings
-//! (`FluxgateProfile`).
+//! The driver of the fluxgate electronics, which answer requests for averaged readings over
+//! their described line protocol (`FluxgateProfile`, by default `$AVG`).
 
 use std::time::Duration;
 
 use async_trait::async_trait;
 use diflux_protocol::ProtocolError;
-use diflux_protocol::fluxgate::{FluxgateProfile, FluxgateRequest};
+use diflux_protocol::ascii::in_range;
+use diflux_protocol::fluxgate::{AVERAGE, FluxgateProfile};
+#[cfg(test)]
+use diflux_protocol::line::LineCodec;
+use diflux_protocol::line::Reply;
 
-use super::{AsciiUnit, protocol_kind};
+use super::{AsciiUnit, protocol_kind, status_byte};
 use crate::error::{DeviceErrorKind, DeviceResult};
 use crate::traits::{Device, DeviceKind, Fluxgate, FluxgateReading, Identity, Location};
 
@@ -43,13 +47,45 @@ impl AsciiFluxgate {
     }
 }
 
-/// Decodes the reply to `$AVG,<requested>`: saturation is its own error.
-pub(crate) fn decode(
+/// Decodes the reply to an average over `requested` samples: saturation is its own error.
+#[cfg(test)]
+fn decode(
     line: &[u8],
+    requested: u16,
+    codec: &LineCodec,
+    profile: &FluxgateProfile,
+) -> Result<FluxgateReading, DeviceErrorKind> {
+    let reply = codec.reply(AVERAGE, line).map_err(protocol_kind)?;
+    from_reply(&reply, requested, profile)
+}
+
+fn from_reply(
+    reply: &Reply,
     requested: u16,
     profile: &FluxgateProfile,
 ) -> Result<FluxgateReading, DeviceErrorKind> {
-    let r = FluxgateReading::parse(line, requested, profile).map_err(protocol_kind)?;
+    let range = profile.range_nt;
+    let reading = (|| -> Result<FluxgateReading, ProtocolError> {
+        let mean_nt = in_range("fluxgate mean (nT)", reply.required("mean")?, -range, range)?;
+        let std_nt = match reply.number("std")? {
+            Some(s) => in_range("fluxgate std (nT)", s, 0.0, 2.0 * range)?,
+            None => 0.0,
+        };
+        if let Some(n) = reply.number("samples")?
+            && n != f64::from(requested)
+        {
+            return Err(ProtocolError::Mismatch(format!(
+                "fluxgate averaged {n} samples, {requested} requested"
+            )));
+        }
+        Ok(FluxgateReading {
+            mean_nt,
+            std_nt,
+            samples: requested,
+            status: status_byte(reply)?,
+        })
+    })();
+    let r = reading.map_err(protocol_kind)?;
     if r.saturated() {
         return Err(DeviceErrorKind::Saturated);
     }
@@ -57,6 +93,31 @@ pub(crate) fn decode(
         ProtocolError::OutOfRange { .. } => DeviceErrorKind::Saturated,
         other => protocol_kind(other),
     })
+}
+
+/// Returns the probe's line for a fluxgate's reading. Saturation is healthy here: away from
+/// a field null the sensor is always saturated.
+pub(crate) fn check_summary(reading: DeviceResult<FluxgateReading>) -> DeviceResult<String> {
+    match reading {
+        Ok(r) => Ok(format!(
+            "{:+.3} nT (sd {:.3}, n {})",
+            r.mean_nt, r.std_nt, r.samples
+        )),
+        Err(e) if e.kind == DeviceErrorKind::Saturated => {
+            Ok("saturated (sensor not near a field null)".into())
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// Refuses a sample count outside 1..=`max` before anything is sent.
+pub(crate) fn check_sample_count(samples: u16, max: u16) -> Result<(), DeviceErrorKind> {
+    if samples == 0 || samples > max {
+        return Err(DeviceErrorKind::InvalidArgument(format!(
+            "{samples} samples (1..={max})"
+        )));
+    }
+    Ok(())
 }
 
 #[async_trait]
@@ -77,33 +138,24 @@ impl Device for AsciiFluxgate {
         self.unit.identity().await
     }
 
-    /// Saturation is healthy here: away from a field null the sensor is always saturated.
     async fn check(&self) -> DeviceResult<String> {
-        match self.measure(self.probe_samples).await {
-            Ok(r) => Ok(format!(
-                "{:+.3} nT (sd {:.3}, n {})",
-                r.mean_nt, r.std_nt, r.samples
-            )),
-            Err(e) if e.kind == DeviceErrorKind::Saturated => {
-                Ok("saturated (sensor not near a field null)".into())
-            }
-            Err(e) => Err(e),
-        }
+        check_summary(self.measure(self.probe_samples).await)
     }
 }
 
 #[async_trait]
 impl Fluxgate for AsciiFluxgate {
     async fn measure(&self, samples: u16) -> DeviceResult<FluxgateReading> {
-        if samples == 0 || samples > self.profile.max_samples {
-            return Err(self.error(DeviceErrorKind::InvalidArgument(format!(
-                "{samples} samples (1..={})",
-                self.profile.max_samples
-            ))));
-        }
-        let request = FluxgateRequest::Average(samples).encode();
-        let line = self.unit.query(&request, self.timeout_for(samples)).await?;
-        decode(&line, samples, &self.profile).map_err(|k| self.error(k))
+        check_sample_count(samples, self.profile.max_samples).map_err(|k| self.error(k))?;
+        let reply = self
+            .unit
+            .exchange(
+                AVERAGE,
+                &[("samples", samples.to_string())],
+                self.timeout_for(samples),
+            )
+            .await?;
+        from_reply(&reply, samples, &self.profile).map_err(|k| self.error(k))
     }
 }
 
@@ -114,6 +166,8 @@ mod tests {
     #[test]
     fn saturation_and_mismatch() {
         let p = FluxgateProfile::default();
+        let c = &p.codec().unwrap();
+        let decode = |line: &[u8], n, p| decode(line, n, c, p);
         let r = decode(b"$AVG,-12.346,0.123,50,00*4A\r\n", 50, &p).unwrap();
         assert_eq!(r.mean_nt, -12.346);
         assert_eq!(
