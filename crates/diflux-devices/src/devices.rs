@@ -125,38 +125,54 @@ fn slowest_on_buses(config: &DevicesConfig, r: &Resolved) -> HashMap<String, u64
     slowest
 }
 
-/// Validates `config` and starts the drivers' tasks on the current tokio runtime. Ports
-/// are opened in the background; an unreachable device shows up as errors of its calls.
-pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
-    let r = config.resolve()?;
-    let scale = r.time_scale;
-    let mut buses: HashMap<String, ModbusLink> = HashMap::new();
-    let slowest = slowest_on_buses(config, &r);
-    let mut tcp: HashMap<SocketAddr, ModbusLink> = HashMap::new();
-    let mut link_for = |at: &ModbusAt| -> ModbusLink {
+/// The Modbus links of the devices: one per RS-485 bus and one per TCP address, started
+/// when a device first asks for it and shared by every device behind it.
+struct ModbusLinks<'r> {
+    resolved: &'r Resolved,
+    slowest: HashMap<String, u64>,
+    buses: HashMap<String, ModbusLink>,
+    tcp: HashMap<SocketAddr, ModbusLink>,
+}
+
+impl<'r> ModbusLinks<'r> {
+    fn new(config: &DevicesConfig, resolved: &'r Resolved) -> Self {
+        Self {
+            resolved,
+            slowest: slowest_on_buses(config, resolved),
+            buses: HashMap::new(),
+            tcp: HashMap::new(),
+        }
+    }
+
+    /// Returns the link a device at `at` talks through, starting it if it is the first.
+    fn link_for(&mut self, at: &ModbusAt) -> ModbusLink {
         match at {
-            ModbusAt::Rtu { bus, .. } => buses
-                .entry(bus.clone())
-                .or_insert_with(|| {
-                    let b = &r.buses[bus];
-                    ModbusLink::spawn(
-                        ModbusEndpoint::Rtu {
-                            port: b.port.clone(),
-                            settings: b.settings.settings(),
-                        },
-                        ModbusLinkOptions {
-                            backoff: b.backoff,
-                            drain_quiet: Duration::from_millis(b.drain_ms),
-                            late_reply_quiet: Some(Duration::from_millis(
-                                b.late_reply_quiet_ms
-                                    .unwrap_or(2 * slowest.get(bus).copied().unwrap_or(0)),
-                            )),
-                            ..ModbusLinkOptions::default()
-                        },
-                    )
-                })
-                .clone(),
-            ModbusAt::Tcp { addr, .. } => tcp
+            ModbusAt::Rtu { bus, .. } => {
+                let (buses, slowest) = (&self.resolved.buses, &self.slowest);
+                self.buses
+                    .entry(bus.clone())
+                    .or_insert_with(|| {
+                        let b = &buses[bus];
+                        ModbusLink::spawn(
+                            ModbusEndpoint::Rtu {
+                                port: b.port.clone(),
+                                settings: b.settings.settings(),
+                            },
+                            ModbusLinkOptions {
+                                backoff: b.backoff,
+                                drain_quiet: Duration::from_millis(b.drain_ms),
+                                late_reply_quiet: Some(Duration::from_millis(
+                                    b.late_reply_quiet_ms
+                                        .unwrap_or(2 * slowest.get(bus).copied().unwrap_or(0)),
+                                )),
+                                ..ModbusLinkOptions::default()
+                            },
+                        )
+                    })
+                    .clone()
+            }
+            ModbusAt::Tcp { addr, .. } => self
+                .tcp
                 .entry(*addr)
                 .or_insert_with(|| {
                     ModbusLink::spawn(
@@ -166,14 +182,24 @@ pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
                 })
                 .clone(),
         }
-    };
+    }
+
+    fn into_links(self) -> Vec<ModbusLink> {
+        let mut links: Vec<ModbusLink> = self.buses.into_values().collect();
+        links.extend(self.tcp.into_values());
+        links
+    }
+}
+
+/// Starts the motors and encoders and pairs them into the two axes.
+fn connect_axes(c: &DevicesConfig, r: &Resolved, links: &mut ModbusLinks<'_>) -> (Axis, Axis) {
+    let scale = r.time_scale;
     let unit = |name: &str, at: &ModbusAt, link: ModbusLink, timeout_ms: u64| ModbusUnit {
         name: name.to_string(),
         link,
         unit: at.unit(),
         timeout: Duration::from_millis(timeout_ms),
     };
-
     let motor = |name: &str, (at, prof): &(ModbusAt, _), c: &crate::config::MotorConfig, link| {
         Arc::new(ModbusMotor::new(
             unit(name, at, link, c.timeout_ms),
@@ -203,60 +229,69 @@ pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
             Duration::from_secs_f64(mc.move_timeout_ms as f64 / 1000.0 / scale),
         )
     };
-
-    let c = config;
     let ma = motor(
         "motor_azimuth",
         &r.motor_azimuth,
         &c.motor_azimuth,
-        link_for(&r.motor_azimuth.0),
+        links.link_for(&r.motor_azimuth.0),
     );
     let me = motor(
         "motor_elevation",
         &r.motor_elevation,
         &c.motor_elevation,
-        link_for(&r.motor_elevation.0),
+        links.link_for(&r.motor_elevation.0),
     );
     let ea = encoder(
         "encoder_azimuth",
         &r.encoder_azimuth,
         &c.encoder_azimuth,
-        link_for(&r.encoder_azimuth.0),
+        links.link_for(&r.encoder_azimuth.0),
     );
     let ee = encoder(
         "encoder_elevation",
         &r.encoder_elevation,
         &c.encoder_elevation,
-        link_for(&r.encoder_elevation.0),
+        links.link_for(&r.encoder_elevation.0),
     );
+    (
+        axis(ma, ea, &c.motor_azimuth, &c.encoder_azimuth),
+        axis(me, ee, &c.motor_elevation, &c.encoder_elevation),
+    )
+}
 
-    // The profiles were checked by `resolve`, their line descriptions among them.
-    let codec = |name: &str, compiled: Result<LineCodec, TemplateError>| {
-        compiled.map_err(|e| {
-            ConfigError::from(Issue::new(
-                format!("devices.{name}.profile.line.{}", e.key),
-                e.reason,
-            ))
-        })
-    };
-    let ascii = |name: &str, t: &SerialTarget, settings, timeout_ms, codec| {
-        AsciiUnit::new(
-            name,
-            LineLink::Serial(line(t, settings)),
-            Duration::from_millis(timeout_ms),
-            codec,
-        )
-    };
-    let inclinometer = Arc::new(AsciiInclinometer::new(
-        ascii(
-            "inclinometer",
-            &c.inclinometer.serial,
-            r.inclinometer.serial,
-            c.inclinometer.timeout_ms,
-            codec("inclinometer", r.inclinometer.codec())?,
-        ),
-        r.inclinometer.clone(),
-    ));
+/// The compiled line description of device `name`; the profiles were checked by `resolve`,
+/// their line descriptions among them, so this only names a key should one still fail.
+fn line_codec(
+    name: &str,
+    compiled: Result<LineCodec, TemplateError>,
+) -> Result<LineCodec, ConfigError> {
+    compiled.map_err(|e| {
+        ConfigError::from(Issue::new(
+            format!("devices.{name}.profile.line.{}", e.key),
+            e.reason,
+        ))
+    })
+}
+
+/// A query/response device on a serial line of its own.
+fn ascii_unit(
+    name: &str,
+    t: &SerialTarget,
+    settings: SerialSettings,
+    timeout_ms: u64,
+    codec: LineCodec,
+) -> AsciiUnit {
+    AsciiUnit::new(
+        name,
+        LineLink::Serial(line(t, settings)),
+        Duration::from_millis(timeout_ms),
+        codec,
+    )
+}
+
+/// Starts the fluxgate electronics: a line device of their own, or a SCPI voltmeter that
+/// reads their analog output, on a serial line or over TCP.
+fn connect_fluxgate(c: &DevicesConfig, r: &Resolved) -> Result<Arc<dyn Fluxgate>, ConfigError> {
     // A voltmeter's reading carries every sample on one line.
     let max_line = match &r.fluxgate_at.voltmeter {
         Some(v) => v.longest_reply().max(LineOptions::default().max_line),
@@ -273,36 +308,56 @@ pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
         )),
         LineAt::Tcp { addr, backoff } => LineLink::Tcp(TcpLine::new(*addr, *backoff, max_line)),
     };
-    let fluxgate_timeout = Duration::from_millis(c.fluxgate.timeout_ms);
-    let fluxgate: Arc<dyn Fluxgate> = match &r.fluxgate_at.voltmeter {
+    let timeout = Duration::from_millis(c.fluxgate.timeout_ms);
+    Ok(match &r.fluxgate_at.voltmeter {
         Some(voltmeter) => Arc::new(ScpiFluxgate::new(
             "fluxgate",
             fluxgate_link,
-            fluxgate_timeout,
+            timeout,
             voltmeter.clone(),
-            scale,
+            r.time_scale,
             c.fluxgate.probe_samples,
         )),
         None => Arc::new(AsciiFluxgate::new(
             AsciiUnit::new(
                 "fluxgate",
                 fluxgate_link,
-                fluxgate_timeout,
-                codec("fluxgate", r.fluxgate.codec())?,
+                timeout,
+                line_codec("fluxgate", r.fluxgate.codec())?,
             ),
             r.fluxgate.clone(),
-            scale,
+            r.time_scale,
             c.fluxgate.probe_samples,
         )),
-    };
+    })
+}
+
+/// Validates `config` and starts the drivers' tasks on the current tokio runtime. Ports
+/// are opened in the background; an unreachable device shows up as errors of its calls.
+pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
+    let r = config.resolve()?;
+    let c = config;
+    let mut links = ModbusLinks::new(c, &r);
+    let (azimuth, elevation) = connect_axes(c, &r, &mut links);
+    let inclinometer = Arc::new(AsciiInclinometer::new(
+        ascii_unit(
+            "inclinometer",
+            &c.inclinometer.serial,
+            r.inclinometer.serial,
+            c.inclinometer.timeout_ms,
+            line_codec("inclinometer", r.inclinometer.codec())?,
+        ),
+        r.inclinometer.clone(),
+    ));
+    let fluxgate = connect_fluxgate(c, &r)?;
     let mark_detector = match (&c.mark_detector, &r.mark_detector) {
         (Some(mc), Some(p)) => Some(Arc::new(AsciiMarkDetector::new(
-            ascii(
+            ascii_unit(
                 "mark_detector",
                 &mc.serial,
                 p.serial,
                 mc.timeout_ms,
-                codec("mark_detector", p.codec())?,
+                line_codec("mark_detector", p.codec())?,
             ),
             p.clone(),
             mc.threshold,
@@ -314,20 +369,18 @@ pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
             "scalar".into(),
             line(&sc.serial, p.serial),
             p.clone(),
-            scale,
+            r.time_scale,
             Duration::from_millis(sc.timeout_ms),
         )) as Arc<dyn ScalarMagnetometer>),
         _ => None,
     };
-    let mut links: Vec<ModbusLink> = buses.into_values().collect();
-    links.extend(tcp.into_values());
     Ok(Devices {
-        azimuth: axis(ma, ea, &c.motor_azimuth, &c.encoder_azimuth),
-        elevation: axis(me, ee, &c.motor_elevation, &c.encoder_elevation),
+        azimuth,
+        elevation,
         inclinometer,
         fluxgate,
         mark_detector,
         scalar,
-        links,
+        links: links.into_links(),
     })
 }

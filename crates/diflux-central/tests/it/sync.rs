@@ -7,13 +7,15 @@ use std::collections::HashSet;
 use crate::fixtures::{begin, completed, result, store_complete, ts};
 use diflux_central::testing::{Relay, assert_same, fresh_database, server_ca, server_url};
 use diflux_central::*;
-use diflux_store::{Attempt, Outcome, Store, VarOrientation};
+use diflux_store::{Attempt, InstrumentLock, Outcome, Role, Store, VarOrientation};
 use jiff::{SignedDuration, Timestamp};
 
 /// A station database in `dir` with a complete observation of two sets, a failed one, one
 /// aborted by a crash, a skipped run and one still running, all of station `SIM`.
 async fn station_with_history(dir: &std::path::Path) -> Store {
-    let store = Store::open(&dir.join("station.sqlite")).await.unwrap();
+    // Recovering interrupted observations is the instrument holder's: the station's.
+    let lock = InstrumentLock::acquire(&dir.join("station.sqlite"), Role::Observing).unwrap();
+    let store = Store::open_holding(lock).await.unwrap();
     store_complete(&store, "2026-03-01T01:00:00Z", 2).await;
     let failed = begin(&store, "2026-03-01T03:00:00Z").await;
     store
