@@ -75,7 +75,11 @@ fn open_scratch(name: &str) -> PathBuf {
 
 /// Checks that every read-only command works on `db` as the operator.
 fn read_only_commands_work(db: &Path, out_dir: &Path) {
-    let config = root().join("config/simulated.toml");
+    // A copy the operator can read wherever the checkout is (a private build directory
+    // included).
+    let config = out_dir.join("simulated.toml");
+    std::fs::copy(root().join("config/simulated.toml"), &config).unwrap();
+    std::fs::set_permissions(&config, std::fs::Permissions::from_mode(0o644)).unwrap();
     let status = success(&as_operator(&[
         "status",
         "--config",
