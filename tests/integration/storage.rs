@@ -61,14 +61,13 @@ fn as_operator(args: &[&str]) -> Output {
     cmd.args(args).current_dir(root()).output().unwrap()
 }
 
-/// A scratch directory the operator may enter and write outputs to.
+/// A scratch directory the operator may enter and write outputs to: under the system's
+/// temporary directory, since the build directory may sit in a directory only its owner can
+/// enter (a CI copy under a private temporary directory).
 fn open_scratch(name: &str) -> PathBuf {
-    let dir = scratch("storage", name);
-    let mut p = dir.clone();
-    // The operator must reach it through every directory above it in the build directory.
-    while p.pop() && p.starts_with(env!("CARGO_TARGET_TMPDIR")) {
-        let _ = std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755));
-    }
+    let dir = std::env::temp_dir().join(format!("difluxd-operator-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
     std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o777)).unwrap();
     dir
 }
