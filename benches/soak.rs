@@ -252,7 +252,7 @@ fn exponential(rng: &mut SplitMix64, mean: f64) -> f64 {
     if mean <= 0.0 {
         return f64::INFINITY;
     }
-    -(1.0 - rng.next_f64()).ln() * mean
+    rng.exponential(mean)
 }
 
 /// The simulated station's configuration with the soak's schedule, clock start and faults.

@@ -74,6 +74,12 @@ impl SplitMix64 {
         bound * (2.0 * self.next_f64() - 1.0)
     }
 
+    /// Returns the next waiting time of a Poisson process whose events come `mean` apart on
+    /// average (an exponential deviate of that mean).
+    pub fn exponential(&mut self, mean: f64) -> f64 {
+        -(1.0 - self.next_f64()).ln() * mean
+    }
+
     /// Returns two independent standard normal deviates made from the next two uniform
     /// numbers by the Box–Muller transform: the cosine one first, then the sine one.
     pub fn normal_pair(&mut self) -> (f64, f64) {

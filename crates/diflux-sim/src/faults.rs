@@ -233,7 +233,7 @@ impl Faults {
         let mut rng = Rng::new(seed ^ 0x5eed_fa17);
         let pick = |rng: &mut Rng, n: usize| (rng.next_u64() % n as u64) as usize;
         loop {
-            let wait_s = -(1.0 - rng.uniform()).ln() * 3600.0 / rate;
+            let wait_s = rng.exponential(3600.0 / rate);
             self.clock.sleep(wait_s).await;
             if rng.uniform() * rate < config.link_faults_per_hour {
                 let dev = DeviceId::ALL[pick(&mut rng, DeviceId::ALL.len())];

@@ -32,6 +32,11 @@ impl Rng {
         self.source.next_f64()
     }
 
+    /// Returns an exponential waiting time of mean `mean`.
+    pub fn exponential(&mut self, mean: f64) -> f64 {
+        self.source.exponential(mean)
+    }
+
     /// Returns a number uniform in [a, b).
     pub fn range(&mut self, a: f64, b: f64) -> f64 {
         self.source.range(a, b)
