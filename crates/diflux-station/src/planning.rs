@@ -16,6 +16,16 @@ use diflux_sequencer::{MarkPlan, Order, Plan, Prediction, Strategy, Travel};
 use diflux_store as store;
 use std::f64::consts::PI;
 
+/// How many times the pre-check probes the devices before it calls those still failing
+/// down. A garbled reply, a busy exception or a late reply now and then is common on a
+/// shared RS-485 bus and must not cost the night; a device that fails three probes in a row
+/// is not answering.
+pub(crate) const PROBE_ATTEMPTS: u32 = 3;
+
+/// The pause between two probes of the pre-check, in instrument seconds: long enough for a
+/// bus to fall quiet after a late reply and for a busy device to finish what it was doing.
+pub(crate) const PROBE_PAUSE_S: f64 = 2.0;
+
 /// An observation's failure with the stage it happened at.
 #[derive(Debug)]
 pub(crate) struct Failure {
@@ -149,10 +159,7 @@ impl<C: Clock> Station<'_, C> {
         if let Some(files) = scalar {
             files.check_fresh(now)?;
         }
-        let report = diflux_devices::probe_devices(self.devices).await;
-        if !report.ok() {
-            return Err(ObservationError::DevicesFailing { report });
-        }
+        self.devices_answering().await?;
         let tilt = self.devices.inclinometer.read().await?;
         let limit = self.config.instrument.max_tilt_arcsec * ARCSEC;
         if tilt.along.abs() > limit || tilt.across.abs() > limit {
@@ -163,6 +170,33 @@ impl<C: Clock> Station<'_, C> {
             });
         }
         Ok(axis_travel(self.devices).await?)
+    }
+
+    /// Probes every device until all answer without a fault, at most [`PROBE_ATTEMPTS`]
+    /// times [`PROBE_PAUSE_S`] of instrument time apart, and fails with the last probe's
+    /// report when some device failed every one of them.
+    async fn devices_answering(&self) -> Result<(), ObservationError> {
+        let mut attempt = 1;
+        loop {
+            let report = diflux_devices::probe_devices(self.devices).await;
+            if report.ok() {
+                if attempt > 1 {
+                    tracing::info!("pre-check: every device answered at probe {attempt}");
+                }
+                return Ok(());
+            }
+            if attempt == PROBE_ATTEMPTS {
+                return Err(ObservationError::DevicesFailing { report });
+            }
+            let failing: Vec<&str> = report.failures().map(|r| r.device.as_str()).collect();
+            tracing::info!(
+                "pre-check: {} did not answer or reported a fault; probing again in \
+                 {PROBE_PAUSE_S} s (probe {attempt} of {PROBE_ATTEMPTS})",
+                failing.join(", ")
+            );
+            self.clock.sleep(PROBE_PAUSE_S).await;
+            attempt += 1;
+        }
     }
 
     /// Returns the newest F of the configured scalar source at the DI pier, for pointing the

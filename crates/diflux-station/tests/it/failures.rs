@@ -2,6 +2,7 @@
 //! clear message and a recorded failed attempt, never in a stored baseline.
 
 use crate::support::{attempt, config_for, nothing_stored};
+use diflux_sim::LinkFault;
 use diflux_station::observation::Outcome;
 use diflux_station::{Stage, describe};
 use diflux_store::Status;
@@ -21,6 +22,25 @@ async fn a_silent_device_fails_the_pre_check() {
         other => panic!("{other:?}"),
     }
     assert_eq!(nothing_stored(&store).await, 1);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_device_that_garbles_two_replies_passes_the_pre_check() {
+    let bench = crate::support::start("garbled", 20.0).await;
+    // Two garbled replies fail the first probe of the encoder (its identity and its status);
+    // the pre-check probes again and the night goes on.
+    bench.sim.faults().link(
+        diflux_sim::DeviceId::EncoderAzimuth,
+        LinkFault::Garbage,
+        Some(2),
+    );
+    let config = config_for(&bench);
+    let (outcome, store) = attempt(&bench, &config, "garbled.sqlite").await;
+    let Outcome::Complete { id, .. } = outcome else {
+        panic!("a transient fault must not fail the pre-check: {outcome:?}")
+    };
+    let stored = store.observation(id).await.unwrap().unwrap();
+    assert_eq!(stored.summary.status, Status::Complete);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
