@@ -165,6 +165,7 @@ impl<'r> ModbusLinks<'r> {
                                     b.late_reply_quiet_ms
                                         .unwrap_or(2 * slowest.get(bus).copied().unwrap_or(0)),
                                 )),
+                                repeats: b.repeats,
                                 ..ModbusLinkOptions::default()
                             },
                         )

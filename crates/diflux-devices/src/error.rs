@@ -89,6 +89,28 @@ impl LinkError {
     pub fn is_transient(&self) -> bool {
         !matches!(self, LinkError::Closed(_))
     }
+
+    /// Whether the link repeats the request at once: the reply was lost, garbled or late on
+    /// the line, the device was busy, or a gateway's target did not answer. A refused request
+    /// (illegal function, address or value; a device failure) would be refused again, and a
+    /// port that is gone waits for its reopen backoff.
+    pub fn is_worth_repeating(&self) -> bool {
+        match self {
+            LinkError::Timeout(_)
+            | LinkError::BadCrc { .. }
+            | LinkError::WrongUnit { .. }
+            | LinkError::WrongTransaction { .. }
+            | LinkError::Mismatch { .. }
+            | LinkError::Malformed(_) => true,
+            LinkError::Exception { code, .. } => matches!(
+                code,
+                ExceptionCode::Acknowledge
+                    | ExceptionCode::ServerDeviceBusy
+                    | ExceptionCode::GatewayTargetFailed
+            ),
+            LinkError::Unavailable { .. } | LinkError::Lost { .. } | LinkError::Closed(_) => false,
+        }
+    }
 }
 
 /// What went wrong with a device.

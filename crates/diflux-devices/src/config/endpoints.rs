@@ -52,6 +52,7 @@ impl DevicesConfig {
                 backoff: BackoffConfig::default(),
                 drain_ms: default_drain_ms(),
                 late_reply_quiet_ms: None,
+                repeats: crate::transport::modbus::DEFAULT_REPEATS,
             },
         );
         Self {

@@ -117,10 +117,18 @@ pub struct BusConfig {
     /// of the bus's devices).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub late_reply_quiet_ms: Option<u64>,
+    /// How many times a request is repeated after a lost, garbled or late reply or a busy
+    /// device, before its error counts (default 2).
+    #[serde(default = "default_repeats")]
+    pub repeats: u32,
 }
 
 fn default_drain_ms() -> u64 {
     20
+}
+
+fn default_repeats() -> u32 {
+    crate::transport::modbus::DEFAULT_REPEATS
 }
 
 /// Where a Modbus device is on an RS-485 bus.

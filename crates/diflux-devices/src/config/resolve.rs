@@ -9,6 +9,10 @@ use diflux_toml::Issues;
 
 use super::line::{self, FluxgateAt, check_line};
 
+/// The most repeats of a failed request a bus may be configured with: beyond a few, a device
+/// that does not answer only holds up the bus for the others.
+const MAX_REPEATS: u32 = 10;
+
 /// Where a Modbus device is, after validation.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ModbusAt {
@@ -239,6 +243,12 @@ impl DevicesConfig {
             }
             check_serial(&format!("{key}.settings"), &bus.settings.settings(), issues);
             check_backoff(&format!("{key}.backoff"), &bus.backoff, issues);
+            if bus.repeats > MAX_REPEATS {
+                issues.push(
+                    format!("{key}.repeats"),
+                    format!("{} must be in 0..={MAX_REPEATS}", bus.repeats),
+                );
+            }
             if bus.late_reply_quiet_ms == Some(0) {
                 issues.push(format!("{key}.late_reply_quiet_ms"), "must be > 0");
             }

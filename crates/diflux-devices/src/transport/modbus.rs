@@ -75,6 +75,8 @@ pub struct LinkStats {
     pub opens: AtomicU64,
     /// Bytes discarded while draining the line after a failure.
     pub drained_bytes: AtomicU64,
+    /// Requests repeated after a failure worth repeating.
+    pub repeats: AtomicU64,
 }
 
 impl LinkStats {
@@ -97,6 +99,9 @@ pub struct ModbusLinkOptions {
     /// After a timeout the line must be quiet this long before the next request (RTU only);
     /// `None`: twice the timeout of the request that timed out.
     pub late_reply_quiet: Option<Duration>,
+    /// How many times a request whose reply was lost, garbled or late, or whose device was
+    /// busy, is repeated before its error goes to the caller.
+    pub repeats: u32,
 }
 
 impl Default for ModbusLinkOptions {
@@ -106,9 +111,18 @@ impl Default for ModbusLinkOptions {
             drain_quiet: Duration::from_millis(20),
             drain_max: Duration::from_millis(500),
             late_reply_quiet: None,
+            repeats: DEFAULT_REPEATS,
         }
     }
 }
+
+/// How many times a link repeats a failed request unless configured otherwise: one garbled
+/// or lost reply now and then is normal on an RS-485 bus, two in a row are rare, three mean
+/// the device or the line is in trouble.
+pub const DEFAULT_REPEATS: u32 = 2;
+
+/// The pause before a request a busy device refused is repeated.
+const BUSY_PAUSE: Duration = Duration::from_millis(100);
 
 struct Job {
     unit: u8,
@@ -252,10 +266,34 @@ impl Actor {
             if job.reply.is_closed() {
                 continue;
             }
-            let result = self.handle(job.unit, &job.request, job.timeout).await;
+            let result = self.handle_repeating(&job).await;
             // The caller may have given up waiting; nothing to do then.
             let _ = job.reply.send(result);
         }
+    }
+
+    /// Sends the job's request, and again after a failure worth repeating, up to the link's
+    /// `repeats`, while its caller still waits. The line is already resynchronised by then.
+    async fn handle_repeating(&mut self, job: &Job) -> Result<ModbusReply, LinkError> {
+        let mut result = self.handle(job.unit, &job.request, job.timeout).await;
+        let mut repeated = 0;
+        while let Err(e) = &result
+            && repeated < self.options.repeats
+            && e.is_worth_repeating()
+            && !job.reply.is_closed()
+        {
+            repeated += 1;
+            self.stats.repeats.fetch_add(1, Ordering::Relaxed);
+            tracing::debug!(
+                link = %self.name, unit = job.unit, error = %e,
+                "repeating the request ({repeated} of {})", self.options.repeats
+            );
+            if matches!(e, LinkError::Exception { .. }) {
+                tokio::time::sleep(BUSY_PAUSE).await;
+            }
+            result = self.handle(job.unit, &job.request, job.timeout).await;
+        }
+        result
     }
 
     async fn handle(
@@ -505,6 +543,14 @@ mod tests {
         )
     }
 
+    /// Options of a link that gives every failure to its caller, for tests of the guard.
+    fn once() -> ModbusLinkOptions {
+        ModbusLinkOptions {
+            repeats: 0,
+            ..ModbusLinkOptions::default()
+        }
+    }
+
     fn read2() -> ModbusRequest {
         ModbusRequest::ReadInput {
             address: 0,
@@ -515,7 +561,7 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_reply_2_5_timeouts_late_is_drained_by_the_default_window() {
         let (path, _slave) = scripted_slave(vec![TIMEOUT * 5 / 2], &[]);
-        let link = link_to(path, ModbusLinkOptions::default());
+        let link = link_to(path, once());
         assert_eq!(
             link.read(11, read2(), TIMEOUT).await,
             Err(LinkError::Timeout(TIMEOUT))
@@ -537,7 +583,7 @@ mod tests {
         let (path, _slave) = scripted_slave(vec![TIMEOUT * 5], &[]);
         let options = ModbusLinkOptions {
             late_reply_quiet: Some(TIMEOUT * 5),
-            ..ModbusLinkOptions::default()
+            ..once()
         };
         let link = link_to(path, options);
         assert!(link.read(11, read2(), TIMEOUT).await.is_err());
@@ -547,7 +593,7 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_reply_later_than_the_window_is_refused_by_its_unit_and_length() {
         let (path, _slave) = scripted_slave(vec![TIMEOUT * 5], &[]);
-        let link = link_to(path, ModbusLinkOptions::default());
+        let link = link_to(path, once());
         assert!(link.read(11, read2(), TIMEOUT).await.is_err());
         // The late reply of unit 11 arrives while a slower unit 12 is asked (the window is
         // twice the fast unit's timeout).
@@ -562,7 +608,7 @@ mod tests {
         assert_eq!(link.read(12, read2(), TIMEOUT).await, Ok(vec![3, 3]));
 
         let (path, _slave) = scripted_slave(vec![TIMEOUT * 5], &[]);
-        let link = link_to(path, ModbusLinkOptions::default());
+        let link = link_to(path, once());
         assert!(link.read(11, read2(), TIMEOUT).await.is_err());
         let read1 = ModbusRequest::ReadInput {
             address: 0x100,
@@ -588,8 +634,59 @@ mod tests {
         let (path, _slave) = scripted_slave(Vec::new(), &stale);
         // The stale bytes reach the slave end before the link opens the port.
         tokio::time::sleep(Duration::from_millis(50)).await;
-        let link = link_to(path, ModbusLinkOptions::default());
+        let link = link_to(path, once());
         assert_eq!(link.read(11, read2(), TIMEOUT).await, Ok(vec![1, 1]));
         assert!(LinkStats::get(&link.stats().drained_bytes) >= 9);
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_lost_reply_is_repeated_and_the_caller_gets_the_answer() {
+        let (path, _slave) = scripted_slave(vec![TIMEOUT * 5 / 2], &[]);
+        let link = link_to(path, ModbusLinkOptions::default());
+        // The first reply comes after the timeout and is drained; the repeat is answered.
+        assert_eq!(link.read(11, read2(), TIMEOUT).await, Ok(vec![2, 2]));
+        let st = link.stats();
+        assert_eq!(LinkStats::get(&st.repeats), 1);
+        assert_eq!(LinkStats::get(&st.requests), 2);
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_device_silent_beyond_its_repeats_is_reported() {
+        let late = vec![TIMEOUT * 3; 3];
+        let (path, _slave) = scripted_slave(late, &[]);
+        let options = ModbusLinkOptions {
+            late_reply_quiet: Some(TIMEOUT * 4),
+            repeats: 2,
+            ..ModbusLinkOptions::default()
+        };
+        let link = link_to(path, options);
+        assert_eq!(
+            link.read(11, read2(), TIMEOUT).await,
+            Err(LinkError::Timeout(TIMEOUT))
+        );
+        assert_eq!(LinkStats::get(&link.stats().requests), 3);
+        assert_eq!(link.read(11, read2(), TIMEOUT).await, Ok(vec![4, 4]));
+    }
+
+    #[test]
+    fn a_refused_request_is_not_repeated_and_a_busy_one_is() {
+        let refused = LinkError::Exception {
+            code: diflux_protocol::ExceptionCode::IllegalDataAddress,
+            request: "read".into(),
+        };
+        let busy = LinkError::Exception {
+            code: diflux_protocol::ExceptionCode::ServerDeviceBusy,
+            request: "read".into(),
+        };
+        assert!(!refused.is_worth_repeating());
+        assert!(busy.is_worth_repeating());
+        assert!(
+            LinkError::BadCrc {
+                got: 1,
+                computed: 2
+            }
+            .is_worth_repeating()
+        );
+        assert!(!LinkError::Closed("bus".into()).is_worth_repeating());
     }
 }

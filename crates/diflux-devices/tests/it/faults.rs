@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use diflux_devices::config::ModbusVia;
-use diflux_devices::transport::modbus::LinkStats;
+use diflux_devices::transport::modbus::{DEFAULT_REPEATS, LinkStats};
 use diflux_devices::{DeviceError, DeviceErrorKind, LinkError, probe_devices};
 use diflux_protocol::ExceptionCode;
 use diflux_sim::{AxisId, DeviceId, LinkFault, Port};
@@ -12,6 +12,10 @@ use diflux_sim::{AxisId, DeviceId, LinkFault, Port};
 use crate::support::{self, eventually, failure, sim_tests};
 
 const RECOVERY: Duration = Duration::from_secs(3);
+
+/// A Modbus link repeats a request whose reply was lost, garbled or late; a fault of this
+/// many replies in a row reaches the caller.
+const PAST_REPEATS: Option<u32> = Some(1 + DEFAULT_REPEATS);
 
 #[track_caller]
 fn named(err: &DeviceError, device: &str) {
@@ -31,8 +35,15 @@ async fn no_reply(via: ModbusVia) {
     let sim = support::start().await;
     let d = sim.devices(via);
     let before = d.azimuth.encoder.read().await.unwrap();
+    // One lost reply is repeated and never seen by the caller.
     sim.faults()
         .link(DeviceId::EncoderAzimuth, LinkFault::NoReply, Some(1));
+    assert_eq!(
+        d.azimuth.encoder.read().await.unwrap().counts,
+        before.counts
+    );
+    sim.faults()
+        .link(DeviceId::EncoderAzimuth, LinkFault::NoReply, PAST_REPEATS);
     let err = d.azimuth.encoder.read().await.unwrap_err();
     named(&err, "encoder_azimuth");
     is_timeout(&err);
@@ -70,7 +81,7 @@ async fn late_rtu_reply_is_not_taken_for_the_next_answer() {
     sim.faults().link(
         DeviceId::EncoderAzimuth,
         LinkFault::LateReply(Duration::from_millis(support::MODBUS_TIMEOUT_MS + 150)),
-        Some(1),
+        PAST_REPEATS,
     );
     let err = d.azimuth.encoder.read().await.unwrap_err();
     named(&err, "encoder_azimuth");
@@ -113,7 +124,8 @@ async fn garbled_modbus(via: ModbusVia, fault: LinkFault) {
     let sim = support::start().await;
     let d = sim.devices(via);
     let bad_crc = fault == LinkFault::BadChecksum;
-    sim.faults().link(DeviceId::MotorAzimuth, fault, Some(1));
+    sim.faults()
+        .link(DeviceId::MotorAzimuth, fault, PAST_REPEATS);
     let err = d.azimuth.motor.state().await.unwrap_err();
     named(&err, "motor_azimuth");
     let reported = match &err.kind {
@@ -187,10 +199,16 @@ async fn exceptions(via: ModbusVia) {
         ExceptionCode::ServerDeviceBusy,
         ExceptionCode::ServerDeviceFailure,
     ] {
+        // A busy device is asked again; a refusal or a failure is final.
+        let replies = if code == ExceptionCode::ServerDeviceBusy {
+            PAST_REPEATS
+        } else {
+            Some(1)
+        };
         sim.faults().link(
             DeviceId::EncoderElevation,
             LinkFault::Exception(code),
-            Some(1),
+            replies,
         );
         let err = d.elevation.encoder.read().await.unwrap_err();
         named(&err, "encoder_elevation");
