@@ -58,6 +58,15 @@ impl Settings {
         let sim = document
             .section(diflux_sim::config::SECTION)
             .and_then(|section| problems.gather(SimConfig::from_section(&section)));
+        // A file with a [sim] section describes a simulated station: its simulator serves the
+        // devices as the [devices] section describes them.
+        #[cfg(feature = "simulator")]
+        let sim = match (sim, &devices) {
+            (Some(sim), Some(devices)) => problems.gather(
+                diflux_station::simulated::serving_station_devices(sim, devices),
+            ),
+            (sim, _) => sim,
+        };
         let central = document
             .section(diflux_central::SECTION)
             .and_then(|section| problems.gather(CentralConfig::from_section(&section)));

@@ -10,7 +10,7 @@ use crate::axis::Axis;
 use crate::config::{ConfigError, DevicesConfig, Issue, LineAt, ModbusAt, Resolved, SerialTarget};
 use crate::drivers::encoder::ModbusEncoder;
 use crate::drivers::fluxgate::AsciiFluxgate;
-use crate::drivers::inclinometer::AsciiInclinometer;
+use crate::drivers::inclinometer::{AsciiInclinometer, ModbusInclinometer};
 use crate::drivers::mark::AsciiMarkDetector;
 use crate::drivers::motor::ModbusMotor;
 use crate::drivers::scalar::StreamScalar;
@@ -111,12 +111,19 @@ fn line(t: &SerialTarget, settings: SerialSettings) -> AsciiLine {
 /// bus may legitimately carry, from which its late-reply window follows.
 fn slowest_on_buses(config: &DevicesConfig, r: &Resolved) -> HashMap<String, u64> {
     let mut slowest = HashMap::new();
+    let inclinometer = r
+        .inclinometer_modbus
+        .as_ref()
+        .map(|at| (at, config.inclinometer.timeout_ms));
     for (at, timeout_ms) in [
         (&r.motor_azimuth.0, config.motor_azimuth.timeout_ms),
         (&r.motor_elevation.0, config.motor_elevation.timeout_ms),
         (&r.encoder_azimuth.0, config.encoder_azimuth.timeout_ms),
         (&r.encoder_elevation.0, config.encoder_elevation.timeout_ms),
-    ] {
+    ]
+    .into_iter()
+    .chain(inclinometer)
+    {
         if let ModbusAt::Rtu { bus, .. } = at {
             let t = slowest.entry(bus.clone()).or_insert(0);
             *t = timeout_ms.max(*t);
@@ -332,6 +339,42 @@ fn connect_fluxgate(c: &DevicesConfig, r: &Resolved) -> Result<Arc<dyn Fluxgate>
     })
 }
 
+/// Starts the inclinometer: a line device on its serial line, or a Modbus unit.
+fn connect_inclinometer(
+    c: &DevicesConfig,
+    r: &Resolved,
+    links: &mut ModbusLinks<'_>,
+) -> Result<Arc<dyn Inclinometer>, ConfigError> {
+    const NAME: &str = "inclinometer";
+    let missing = |key: &str, reason: &str| {
+        ConfigError::from(Issue::new(format!("devices.{NAME}.{key}"), reason))
+    };
+    match (&r.inclinometer_modbus, &c.inclinometer.serial) {
+        (Some(at), _) => {
+            let unit = ModbusUnit {
+                name: NAME.to_string(),
+                link: links.link_for(at),
+                unit: at.unit(),
+                timeout: Duration::from_millis(c.inclinometer.timeout_ms),
+            };
+            let driver = ModbusInclinometer::new(unit, r.inclinometer.clone())
+                .ok_or_else(|| missing("profile.registers", "no register map"))?;
+            Ok(Arc::new(driver))
+        }
+        (None, Some(serial)) => Ok(Arc::new(AsciiInclinometer::new(
+            ascii_unit(
+                NAME,
+                serial,
+                r.inclinometer.serial,
+                c.inclinometer.timeout_ms,
+                line_codec(NAME, r.inclinometer.codec())?,
+            ),
+            r.inclinometer.clone(),
+        ))),
+        (None, None) => Err(missing("serial", "no transport")),
+    }
+}
+
 /// Validates `config` and starts the drivers' tasks on the current tokio runtime. Ports
 /// are opened in the background; an unreachable device shows up as errors of its calls.
 pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
@@ -339,16 +382,7 @@ pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
     let c = config;
     let mut links = ModbusLinks::new(c, &r);
     let (azimuth, elevation) = connect_axes(c, &r, &mut links);
-    let inclinometer = Arc::new(AsciiInclinometer::new(
-        ascii_unit(
-            "inclinometer",
-            &c.inclinometer.serial,
-            r.inclinometer.serial,
-            c.inclinometer.timeout_ms,
-            line_codec("inclinometer", r.inclinometer.codec())?,
-        ),
-        r.inclinometer.clone(),
-    ));
+    let inclinometer = connect_inclinometer(c, &r, &mut links)?;
     let fluxgate = connect_fluxgate(c, &r)?;
     let mark_detector = match (&c.mark_detector, &r.mark_detector) {
         (Some(mc), Some(p)) => Some(Arc::new(AsciiMarkDetector::new(

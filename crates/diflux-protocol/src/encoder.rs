@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::ProtocolError;
 use crate::modbus::{RegRef, Request, WordOrder};
 use crate::motor::two;
-use crate::regmap::{ByteOrder, Direction, Quantity, ValueType};
+use crate::regmap::{ByteOrder, Direction, Quantity, StatusBit, StatusField, ValueType};
 
 /// Register map and scaling of an absolute encoder.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -42,6 +42,17 @@ pub struct EncoderProfile {
     pub bit_valid: u8,
     /// Status bit set on a read-head or signal error.
     pub bit_error: u8,
+    /// The position is valid while `bit_valid` is clear (an inverted "not valid" bit).
+    pub valid_active_low: bool,
+    /// The error is flagged while `bit_error` is clear (an inverted "signal ok" bit).
+    pub error_active_low: bool,
+    /// A multi-bit state field of the status word; when given, it alone tells whether the
+    /// position is valid (`bit_valid` and `bit_error` are not read).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub state: Option<StatusField>,
+    /// The names of `state`'s values in which the position is valid.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub valid_states: Vec<String>,
 }
 
 impl Default for EncoderProfile {
@@ -59,6 +70,10 @@ impl Default for EncoderProfile {
             firmware: Some(RegRef::input(0x0101)),
             bit_valid: 0,
             bit_error: 1,
+            valid_active_low: false,
+            error_active_low: false,
+            state: None,
+            valid_states: Vec::new(),
         }
     }
 }
@@ -149,25 +164,62 @@ impl EncoderProfile {
         Ok(c)
     }
 
-    /// Decodes a status word.
-    pub fn decode_status(&self, word: u16) -> EncoderStatus {
-        let bit = |n: u8| n < 16 && word & (1 << n) != 0;
-        EncoderStatus {
-            valid: bit(self.bit_valid),
-            error: bit(self.bit_error),
+    /// Returns the status flag "position valid" as a bit with its polarity.
+    pub fn valid_flag(&self) -> StatusBit {
+        StatusBit {
+            bit: self.bit_valid,
+            active_low: self.valid_active_low,
         }
     }
 
-    /// Encodes a status word.
+    /// Returns the status flag "read-head or signal error" as a bit with its polarity.
+    pub fn error_flag(&self) -> StatusBit {
+        StatusBit {
+            bit: self.bit_error,
+            active_low: self.error_active_low,
+        }
+    }
+
+    /// Decodes a status word.
+    pub fn decode_status(&self, word: u16) -> EncoderStatus {
+        match &self.state {
+            Some(field) => EncoderStatus {
+                valid: field
+                    .name(word)
+                    .is_some_and(|n| self.valid_states.iter().any(|v| v == n)),
+                error: false,
+            },
+            None => EncoderStatus {
+                valid: self.valid_flag().get(word),
+                error: self.error_flag().get(word),
+            },
+        }
+    }
+
+    /// Describes the state field's reading of a status word, for an error message: its
+    /// name, or its raw value when the table does not name it; `None` without a field.
+    pub fn describe_state(&self, word: u16) -> Option<String> {
+        let field = self.state.as_ref()?;
+        Some(match field.name(word) {
+            Some(name) => format!("state {name} ({})", field.raw(word)),
+            None => format!("state {} (not named in the profile)", field.raw(word)),
+        })
+    }
+
+    /// Encodes a status word: with a state field, its first valid state (or, for an invalid
+    /// or faulty position, the first state that is not valid).
     pub fn encode_status(&self, s: &EncoderStatus) -> u16 {
-        let mut w = 0;
-        if s.valid && self.bit_valid < 16 {
-            w |= 1 << self.bit_valid;
+        if let Some(field) = &self.state {
+            let ok = s.valid && !s.error;
+            let value = field
+                .values
+                .iter()
+                .find(|(name, _)| self.valid_states.contains(name) == ok)
+                .map_or(0, |(_, v)| *v);
+            return value << field.shift.min(15);
         }
-        if s.error && self.bit_error < 16 {
-            w |= 1 << self.bit_error;
-        }
-        w
+        let w = self.valid_flag().put(0, s.valid);
+        self.error_flag().put(w, s.error)
     }
 }
 
@@ -262,6 +314,58 @@ mod tests {
                 error: true
             }
         );
+    }
+
+    #[test]
+    fn inverted_status_bits() {
+        let p = EncoderProfile {
+            bit_valid: 3,
+            valid_active_low: true,
+            ..EncoderProfile::default()
+        };
+        let ok = EncoderStatus {
+            valid: true,
+            error: false,
+        };
+        // Valid while bit 3 is clear.
+        assert_eq!(p.encode_status(&ok), 0);
+        assert_eq!(p.decode_status(0), ok);
+        assert!(!p.decode_status(0b1000).valid);
+        let p: EncoderProfile = toml::from_str("error_active_low = true\n").unwrap();
+        assert!(p.decode_status(0b01).error, "error while bit 1 is clear");
+        assert!(!p.decode_status(0b11).error);
+    }
+
+    #[test]
+    fn a_multi_bit_state_field() {
+        let p: EncoderProfile = toml::from_str(
+            "valid_states = [\"ok\", \"warning\"]\n\
+             [state]\nshift = 12\nwidth = 3\n\
+             values = { ok = 0, warning = 1, signal_low = 2, no_signal = 3 }\n",
+        )
+        .unwrap();
+        assert!(p.decode_status(0x1000).valid, "warning: still valid");
+        assert!(!p.decode_status(0x2000).valid);
+        assert!(
+            !p.decode_status(0x7000).valid,
+            "a value the table does not name"
+        );
+        assert_eq!(p.describe_state(0x2000).unwrap(), "state signal_low (2)");
+        assert_eq!(
+            p.describe_state(0x7000).unwrap(),
+            "state 7 (not named in the profile)"
+        );
+        let ok = EncoderStatus {
+            valid: true,
+            error: false,
+        };
+        assert!(p.decode_status(p.encode_status(&ok)).valid);
+        let bad = EncoderStatus {
+            valid: false,
+            error: true,
+        };
+        assert!(!p.decode_status(p.encode_status(&bad)).valid);
+        assert_eq!(EncoderProfile::default().describe_state(0), None);
     }
 
     #[test]

@@ -9,6 +9,8 @@ use serde::{Deserialize, Serialize};
 use crate::ascii::{frame, in_range, parse_hex2, parse_num, reply_fields};
 use crate::error::ProtocolError;
 use crate::line::{Exchange, LineCodec, LineProtocol, NumberFormat, TemplateError};
+use crate::modbus::RegRef;
+use crate::regmap::{MapEntry, Quantity, StatusBit};
 use crate::serial::SerialSettings;
 
 /// Status bit: x beyond the measuring range (the value is clamped to the range).
@@ -33,6 +35,111 @@ pub struct InclinometerProfile {
     /// The line protocol: command `read` (no placeholders) with reply fields `x` and `y`
     /// (arcsec after conversion), optionally `temperature` (°C) and `status` (`STATUS_*` bits).
     pub line: LineProtocol,
+    /// The register map of an inclinometer reached over Modbus (`rtu` or `tcp`); a serial
+    /// inclinometer speaks `line` instead.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub registers: Option<TiltRegisters>,
+}
+
+/// The register map of a Modbus inclinometer: both axes as typed quantities (arcsec after
+/// scale and offset), an optional temperature (°C), and an optional status word whose flags
+/// are bits with a polarity.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TiltRegisters {
+    /// Dip along the sensor azimuth, arcsec after conversion.
+    pub x: Quantity,
+    /// Dip across, arcsec after conversion.
+    pub y: Quantity,
+    /// Sensor temperature, °C after conversion.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temperature: Option<Quantity>,
+    /// The status word, or `"none"`.
+    #[serde(default, with = "crate::regmap::optional_register")]
+    pub status: Option<RegRef>,
+    /// Status flag: x beyond the measuring range.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x_out_of_range: Option<StatusBit>,
+    /// Status flag: y beyond the measuring range.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y_out_of_range: Option<StatusBit>,
+    /// Status flag: sensor fault.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fault: Option<StatusBit>,
+    /// The model number register, or `"none"`.
+    #[serde(default, with = "crate::regmap::optional_register")]
+    pub model: Option<RegRef>,
+    /// The firmware version register, or `"none"`.
+    #[serde(default, with = "crate::regmap::optional_register")]
+    pub firmware: Option<RegRef>,
+}
+
+impl TiltRegisters {
+    /// Every entry of the map with its key and register count, for the layout check.
+    pub fn entries(&self) -> Vec<MapEntry> {
+        let mut out = Vec::new();
+        let mut push = |key: &str, at: RegRef, registers| {
+            out.push(MapEntry {
+                key: key.to_string(),
+                at,
+                registers,
+            })
+        };
+        push("x", self.x.at(), self.x.registers());
+        push("y", self.y.at(), self.y.registers());
+        if let Some(t) = &self.temperature {
+            push("temperature", t.at(), t.registers());
+        }
+        for (key, r) in [
+            ("status", self.status),
+            ("model", self.model),
+            ("firmware", self.firmware),
+        ] {
+            if let Some(r) = r {
+                push(key, r, 1);
+            }
+        }
+        out
+    }
+
+    /// The status flags with their keys.
+    pub fn flags(&self) -> [(&'static str, Option<StatusBit>); 3] {
+        [
+            ("x_out_of_range", self.x_out_of_range),
+            ("y_out_of_range", self.y_out_of_range),
+            ("fault", self.fault),
+        ]
+    }
+
+    /// Decodes a status word into the `STATUS_*` bits of a [`TiltReading`].
+    pub fn decode_status(&self, word: u16) -> u8 {
+        let mut status = 0;
+        for (flag, bit) in [
+            (self.x_out_of_range, STATUS_X_RANGE),
+            (self.y_out_of_range, STATUS_Y_RANGE),
+            (self.fault, STATUS_FAULT),
+        ] {
+            if flag.is_some_and(|f| f.get(word)) {
+                status |= bit;
+            }
+        }
+        status
+    }
+
+    /// Encodes the `STATUS_*` bits of a reading into a status word, as the device reports it.
+    pub fn encode_status(&self, status: u8) -> u16 {
+        let mut word = 0;
+        for (flag, bit) in [
+            (self.x_out_of_range, STATUS_X_RANGE),
+            (self.y_out_of_range, STATUS_Y_RANGE),
+            (self.fault, STATUS_FAULT),
+        ] {
+            if let Some(f) = flag {
+                word = f.put(word, status & bit != 0);
+            }
+        }
+        word
+    }
 }
 
 /// The command that reads the tilt.
@@ -72,6 +179,7 @@ impl Default for InclinometerProfile {
             temperature_min_c: -40.0,
             temperature_max_c: 85.0,
             line: default_line(),
+            registers: None,
         }
     }
 }
@@ -162,6 +270,35 @@ impl TiltReading {
 mod tests {
     use super::*;
     use crate::ascii::encode_error;
+
+    #[test]
+    fn a_register_map_in_toml_with_inverted_flags() {
+        let p: InclinometerProfile = toml::from_str(
+            "[registers]\n\
+             x = { table = \"input\", address = 0, type = \"f32\", scale = 3600.0 }\n\
+             y = { table = \"input\", address = 2, type = \"f32\", scale = 3600.0 }\n\
+             status = { table = \"input\", address = 6 }\n\
+             x_out_of_range = { bit = 0 }\n\
+             fault = { bit = 7, active_low = true }\n",
+        )
+        .unwrap();
+        let r = p.registers.as_ref().unwrap();
+        assert_eq!((r.model, r.temperature), (None, None));
+        // 0.01 deg = 36 arcsec.
+        let regs = r.x.encode(36.0).unwrap();
+        assert!((r.x.decode(&regs).unwrap() - 36.0).abs() < 1e-3);
+        // Bit 7 clear means a fault.
+        assert_eq!(r.decode_status(0), STATUS_FAULT);
+        assert_eq!(r.decode_status(0x81), STATUS_X_RANGE);
+        assert_eq!(r.encode_status(0), 0x80);
+        assert_eq!(
+            r.decode_status(r.encode_status(STATUS_X_RANGE)),
+            STATUS_X_RANGE
+        );
+        let keys: Vec<String> = r.entries().into_iter().map(|e| e.key).collect();
+        assert_eq!(keys, ["x", "y", "status"]);
+        assert_eq!(InclinometerProfile::default().registers, None);
+    }
 
     #[test]
     fn exact_lines() {

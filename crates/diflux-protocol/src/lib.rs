@@ -29,6 +29,7 @@ pub mod regmap;
 pub mod scalar;
 pub mod scpi;
 pub mod serial;
+pub mod station;
 
 pub use endpoints::Endpoints;
 pub use error::{ExceptionCode, ProtocolError};

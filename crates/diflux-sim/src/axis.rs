@@ -8,15 +8,17 @@ use diflux_protocol::motor::{MotorCommand, MotorStatus, fault_code};
 
 use crate::rng::Rng;
 
+/// Speed of moves until a drive is told otherwise, degrees per second.
+pub const DEFAULT_SPEED_DEG_S: f64 = 10.0;
+
+/// Acceleration of moves until a drive is told otherwise, degrees per second².
+pub const DEFAULT_ACCEL_DEG_S2: f64 = 5.0;
+
 /// Parameters of an axis that do not change while it runs.
 #[derive(Debug, Clone)]
 pub struct AxisParams {
     /// Motor counts per revolution.
     pub counts_per_rev: u32,
-    /// Degrees per second per speed LSB.
-    pub speed_unit_deg_s: f64,
-    /// Degrees per second² per acceleration LSB.
-    pub accel_unit_deg_s2: f64,
     /// Settle time after a move (s).
     pub settle_s: f64,
     /// Half-width of the uniform stop scatter of a long move (radians).
@@ -104,20 +106,18 @@ impl Segment {
     }
 }
 
-/// The controller and circle of one axis.
+/// The motion of one axis and the state its drive reports, whatever its registers.
 #[derive(Debug, Clone)]
 pub struct AxisSim {
     /// Fixed parameters.
     pub params: AxisParams,
-    /// Target position register (counts).
+    /// The set-point the axis moves to (counts).
     pub target: i32,
-    /// Speed register.
-    pub speed_reg: u16,
-    /// Acceleration register.
-    pub accel_reg: u16,
-    /// Last command written.
-    pub last_command: u16,
-    /// Fault code register.
+    /// Speed of moves, degrees per second.
+    pub speed_deg_s: f64,
+    /// Acceleration of moves, degrees per second².
+    pub accel_deg_s2: f64,
+    /// Fault code (`diflux_protocol::motor::fault_code`).
     pub fault_code: u16,
     /// Homed flag.
     pub homed: bool,
@@ -147,9 +147,8 @@ impl AxisSim {
         Self {
             target: counts as i32,
             params,
-            speed_reg: 1000,
-            accel_reg: 500,
-            last_command: 0,
+            speed_deg_s: DEFAULT_SPEED_DEG_S,
+            accel_deg_s2: DEFAULT_ACCEL_DEG_S2,
             fault_code: fault_code::NONE,
             homed: true,
             stall_next: false,
@@ -217,12 +216,16 @@ impl AxisSim {
         }
     }
 
+    /// Whether the axis is moving or settling at time `t`.
+    pub fn moving(&self, t: f64) -> bool {
+        matches!(self.segments.last(), Some(Segment::Move(m)) if t < m.end())
+    }
+
     /// Executes a command at time `t`.
     pub fn command(
         &mut self,
         t: f64,
         cmd: MotorCommand,
-        value: u16,
         rng: &mut Rng,
     ) -> Result<(), ExceptionCode> {
         self.advance(t);
@@ -252,8 +255,8 @@ impl AxisSim {
                     0.0
                 };
                 let to_p = self.counts_to_rad(to_c) + scatter;
-                let v = (f64::from(self.speed_reg) * self.params.speed_unit_deg_s).to_radians();
-                let a = (f64::from(self.accel_reg) * self.params.accel_unit_deg_s2).to_radians();
+                let v = self.speed_deg_s.to_radians();
+                let a = self.accel_deg_s2.to_radians();
                 let dist = self.counts_to_rad((to_c - c).abs());
                 let (dur, peak_v, t_acc) = trapezoid(dist, v, a);
                 let stall_at = self.stall_next.then(|| rng.range(0.3, 0.7));
@@ -285,7 +288,6 @@ impl AxisSim {
             }
             MotorCommand::Reset => self.fault_code = fault_code::NONE,
         }
-        self.last_command = value;
         Ok(())
     }
 
@@ -313,8 +315,6 @@ mod tests {
     fn params(scatter: f64) -> AxisParams {
         AxisParams {
             counts_per_rev: 4_608_000,
-            speed_unit_deg_s: 0.01,
-            accel_unit_deg_s2: 0.01,
             settle_s: 0.5,
             scatter_rad: scatter,
             // Every move of these tests is long enough for the full band.
@@ -342,7 +342,7 @@ mod tests {
         let mut rng = Rng::new(1);
         let mut a = AxisSim::new(params(0.0), 0.0, 100.0);
         a.target = 1_152_000;
-        a.command(100.0, MotorCommand::MoveAbsolute, 1, &mut rng)
+        a.command(100.0, MotorCommand::MoveAbsolute, &mut rng)
             .unwrap();
         assert!(a.status(100.1).moving);
         let (c_mid, p_mid) = a.at(105.5);
@@ -366,8 +366,7 @@ mod tests {
         let mut t = 0.0;
         for k in 1..50 {
             a.target = (k * 90_000) % 4_608_000;
-            a.command(t, MotorCommand::MoveAbsolute, 1, &mut rng)
-                .unwrap();
+            a.command(t, MotorCommand::MoveAbsolute, &mut rng).unwrap();
             t += a.last_move_duration() + 0.01;
             a.advance(t);
             let (c, p) = a.at(t);
@@ -384,7 +383,7 @@ mod tests {
         let mut a = AxisSim::new(params(0.0), 0.0, 0.0);
         a.stall_next = true;
         a.target = 2_304_000;
-        a.command(0.0, MotorCommand::MoveAbsolute, 1, &mut rng)
+        a.command(0.0, MotorCommand::MoveAbsolute, &mut rng)
             .unwrap();
         a.advance(60.0);
         let s = a.status(60.0);
@@ -392,25 +391,25 @@ mod tests {
         let (c, _) = a.at(60.0);
         assert!(c > 0.0 && c < 2_304_000.0);
         assert_eq!(
-            a.command(60.0, MotorCommand::MoveAbsolute, 1, &mut rng),
+            a.command(60.0, MotorCommand::MoveAbsolute, &mut rng),
             Err(ExceptionCode::ServerDeviceFailure)
         );
-        a.command(60.0, MotorCommand::Reset, 4, &mut rng).unwrap();
+        a.command(60.0, MotorCommand::Reset, &mut rng).unwrap();
         assert!(!a.status(60.0).fault);
-        a.command(60.0, MotorCommand::MoveAbsolute, 1, &mut rng)
+        a.command(60.0, MotorCommand::MoveAbsolute, &mut rng)
             .unwrap();
-        a.command(61.0, MotorCommand::Stop, 2, &mut rng).unwrap();
+        a.command(61.0, MotorCommand::Stop, &mut rng).unwrap();
         let s = a.status(61.5);
         assert!(!s.moving && !s.in_position);
         a.drive_fault(62.0);
         assert_eq!(a.fault_code, fault_code::DRIVE);
         a.target = 5_000_000;
-        a.command(62.0, MotorCommand::Reset, 4, &mut rng).unwrap();
+        a.command(62.0, MotorCommand::Reset, &mut rng).unwrap();
         assert_eq!(
-            a.command(62.0, MotorCommand::MoveAbsolute, 1, &mut rng),
+            a.command(62.0, MotorCommand::MoveAbsolute, &mut rng),
             Err(ExceptionCode::IllegalDataValue)
         );
-        a.command(62.0, MotorCommand::Home, 3, &mut rng).unwrap();
+        a.command(62.0, MotorCommand::Home, &mut rng).unwrap();
         assert!(!a.status(62.1).homed);
         a.advance(200.0);
         assert!(a.status(200.0).homed);

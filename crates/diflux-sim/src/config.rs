@@ -7,6 +7,7 @@ use std::path::Path;
 
 use diflux_protocol::DeviceProfiles;
 use diflux_protocol::civil;
+use diflux_protocol::station::{ModbusUnits, StationDescription};
 use diflux_toml::{ConfigError, Document, Issue, Issues, Section, read_file};
 use serde::{Deserialize, Serialize};
 
@@ -42,6 +43,21 @@ pub struct SimConfig {
     pub profiles: DeviceProfiles,
     /// Faults injected at random while the simulator runs (none by default).
     pub faults: RandomFaultsConfig,
+    /// The station's devices as its own configuration describes them; when given, the
+    /// simulator serves these instead of `profiles`. Not read from the `[sim]` section: the
+    /// station hands over its `[devices]` section (`diflux_station::simulated`).
+    #[serde(skip)]
+    pub station: Option<StationDevices>,
+}
+
+/// A station's devices handed to the simulator: what it serves, and the section they were
+/// resolved from, which the drivers connect with once pointed at the simulator.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StationDevices {
+    /// Every device, resolved.
+    pub description: StationDescription,
+    /// The station's `[devices]` section as written, without its `devices` key.
+    pub section: toml::Table,
 }
 
 impl Default for SimConfig {
@@ -59,6 +75,7 @@ impl Default for SimConfig {
             endpoints: EndpointsConfig::default(),
             profiles: DeviceProfiles::default(),
             faults: RandomFaultsConfig::default(),
+            station: None,
         }
     }
 }
@@ -375,6 +392,9 @@ pub struct EndpointsConfig {
     pub encoder_elevation_unit: u8,
     /// Modbus reply latency (instrument ms).
     pub modbus_latency_ms: f64,
+    /// The TCP port on 127.0.0.1 of the SCPI voltmeter, when the station reads its fluxgate
+    /// through one (0, or a `tcp_port` of 0, = any free port).
+    pub scpi_port: u16,
 }
 
 impl Default for EndpointsConfig {
@@ -387,6 +407,7 @@ impl Default for EndpointsConfig {
             encoder_azimuth_unit: UNIT_ENCODER_AZIMUTH,
             encoder_elevation_unit: UNIT_ENCODER_ELEVATION,
             modbus_latency_ms: 2.0,
+            scpi_port: 5025,
         }
     }
 }
@@ -410,6 +431,25 @@ impl SimConfig {
     /// of its values is returned at once, each located in the file.
     pub fn from_section(section: &Section<'_, '_>) -> Result<Self, ConfigError> {
         section.parse_and_check(Self::check)
+    }
+
+    /// Returns every device the simulator serves: the station's when it handed them over,
+    /// else those of `profiles` at the unit ids of `endpoints`.
+    pub fn description(&self) -> StationDescription {
+        match &self.station {
+            Some(s) => s.description.clone(),
+            None => {
+                let e = &self.endpoints;
+                let units = ModbusUnits {
+                    motor_azimuth: e.motor_azimuth_unit,
+                    motor_elevation: e.motor_elevation_unit,
+                    encoder_azimuth: e.encoder_azimuth_unit,
+                    encoder_elevation: e.encoder_elevation_unit,
+                    inclinometer: None,
+                };
+                StationDescription::from_profiles(&self.profiles, units)
+            }
+        }
     }
 
     /// Returns the same station without any random part: no noise, no stop scatter, no

@@ -63,24 +63,28 @@ pub enum Port {
     Mark,
     /// The scalar magnetometer's pseudo-terminal.
     Scalar,
+    /// The SCPI voltmeter's TCP listener (served when the station reads its fluxgate
+    /// through one).
+    Scpi,
 }
 
 impl Port {
     /// All ports.
-    pub const ALL: [Port; 6] = [
+    pub const ALL: [Port; 7] = [
         Port::Rs485,
         Port::Tcp,
         Port::Inclinometer,
         Port::Fluxgate,
         Port::Mark,
         Port::Scalar,
+        Port::Scpi,
     ];
 
     /// The symlink name in the simulator's directory (none for TCP).
     pub fn link_name(self) -> Option<&'static str> {
         match self {
             Port::Rs485 => Some("rs485"),
-            Port::Tcp => None,
+            Port::Tcp | Port::Scpi => None,
             Port::Inclinometer => Some("inclinometer"),
             Port::Fluxgate => Some("fluxgate"),
             Port::Mark => Some("mark"),
@@ -248,7 +252,10 @@ impl Faults {
                 tracing::info!(?dev, ?fault, times, "fault injected");
                 self.link(dev, fault, Some(times));
             } else {
-                let port = Port::ALL[pick(&mut rng, Port::ALL.len())];
+                // The ports every simulated station serves (not the voltmeter's socket, which
+                // only some have), so that a seed loses the same ports on every station.
+                let ports: Vec<Port> = Port::ALL.into_iter().filter(|p| *p != Port::Scpi).collect();
+                let port = ports[pick(&mut rng, ports.len())];
                 let gone = Duration::from_secs_f64(rng.range(0.1, config.max_port_loss_s));
                 tracing::info!(?port, ?gone, "port loss injected");
                 self.disappear_for(port, gone);

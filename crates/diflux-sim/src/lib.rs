@@ -15,8 +15,11 @@
 pub mod axis;
 pub mod clock;
 pub mod config;
+pub mod drive;
 pub mod faults;
+pub mod line_device;
 pub mod rng;
+pub mod scpi;
 pub mod station;
 pub mod transport;
 pub mod truth;
@@ -73,6 +76,8 @@ pub(crate) struct Ctx {
     pub world: Arc<Mutex<World>>,
     pub clock: SimClock,
     pub cfg: Arc<SimConfig>,
+    /// Every device as the simulator presents it.
+    pub desc: Arc<diflux_protocol::station::StationDescription>,
 }
 
 impl Ctx {
@@ -104,6 +109,11 @@ pub struct DeviceTable {
     pub truth_file: PathBuf,
     /// Unit IDs: azimuth motor, elevation motor, azimuth encoder, elevation encoder.
     pub units: [u8; 4],
+    /// Unit ID of the inclinometer, when the station's is a Modbus device.
+    pub inclinometer_unit: Option<u8>,
+    /// Raw TCP address of the SCPI voltmeter, when the station reads its fluxgate through
+    /// one (it also answers SCPI on the fluxgate's pseudo-terminal then).
+    pub scpi: Option<SocketAddr>,
 }
 
 impl DeviceTable {
@@ -124,6 +134,18 @@ impl DeviceTable {
 impl fmt::Display for DeviceTable {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let [ma, me, ea, ee] = self.units;
+        let modbus = format!("{} / tcp {}", self.rs485.display(), self.tcp);
+        let inclinometer = match self.inclinometer_unit {
+            Some(u) => (modbus.clone(), format!("unit {u}")),
+            None => (self.inclinometer.display().to_string(), "ascii".into()),
+        };
+        let fluxgate = match self.scpi {
+            Some(a) => (
+                format!("{} / tcp {a}", self.fluxgate.display()),
+                "SCPI".to_string(),
+            ),
+            None => (self.fluxgate.display().to_string(), "ascii".into()),
+        };
         let rows = [
             (
                 "azimuth motor",
@@ -145,16 +167,8 @@ impl fmt::Display for DeviceTable {
                 format!("{} / tcp {}", self.rs485.display(), self.tcp),
                 format!("unit {ee}"),
             ),
-            (
-                "inclinometer",
-                self.inclinometer.display().to_string(),
-                "ascii".into(),
-            ),
-            (
-                "fluxgate",
-                self.fluxgate.display().to_string(),
-                "ascii".into(),
-            ),
+            ("inclinometer", inclinometer.0, inclinometer.1),
+            ("fluxgate", fluxgate.0, fluxgate.1),
             (
                 "mark detector",
                 self.mark.display().to_string(),
@@ -206,11 +220,13 @@ impl Simulator {
         let t_start = config.start_unix_s(wall)?;
         let clock = SimClock::new(t_start, config.clock.speed);
         let world = Arc::new(Mutex::new(World::new(config.clone(), t_start)));
+        let desc = Arc::new(config.description());
         let cfg = Arc::new(config);
         let ctx = Ctx {
             world: world.clone(),
             clock: clock.clone(),
             cfg: cfg.clone(),
+            desc: desc.clone(),
         };
 
         let mut senders = std::collections::HashMap::new();
@@ -258,6 +274,15 @@ impl Simulator {
             let p = pty(port.link_name().unwrap_or_default())?;
             transport::pty::relink(p.path(), &link(port))
                 .map_err(io(format!("linking {port:?}")))?;
+            if port == Port::Fluxgate && desc.voltmeter.is_some() {
+                tasks.push(tokio::spawn(transport::scpi::serve_pty(
+                    ctx.clone(),
+                    link(port),
+                    receivers[&port].clone(),
+                    p,
+                )));
+                continue;
+            }
             tasks.push(tokio::spawn(transport::ascii_port::serve(
                 ctx.clone(),
                 dev,
@@ -284,6 +309,27 @@ impl Simulator {
             listener,
             receivers[&Port::Tcp].clone(),
         )));
+        let scpi = match desc.voltmeter {
+            Some(_) => {
+                let port = match cfg.endpoints.tcp_port {
+                    0 => 0,
+                    _ => cfg.endpoints.scpi_port,
+                };
+                let addr = SocketAddr::from(([127, 0, 0, 1], port));
+                let listener = transport::tcp::bind(addr)
+                    .map_err(io(format!("binding the SCPI voltmeter on {addr}")))?;
+                let at = listener
+                    .local_addr()
+                    .map_err(io("SCPI voltmeter address"))?;
+                tasks.push(tokio::spawn(transport::scpi::serve_tcp(
+                    ctx.clone(),
+                    listener,
+                    receivers[&Port::Scpi].clone(),
+                )));
+                Some(at)
+            }
+            None => None,
+        };
 
         let variometer_dir = dir.join("variometer");
         let writer = IagaWriter::new(&variometer_dir, cfg.variometer.clone())
@@ -318,6 +364,8 @@ impl Simulator {
             variometer_dir,
             truth_file: truth.path().to_path_buf(),
             units,
+            inclinometer_unit: desc.units.inclinometer,
+            scpi,
         };
         std::fs::write(dir.join("devices.txt"), devices.to_string())
             .map_err(io("writing devices.txt"))?;

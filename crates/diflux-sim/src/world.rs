@@ -15,12 +15,16 @@ use diflux_protocol::fluxgate::{self, FluxgateReading, FluxgateRequest};
 use diflux_protocol::inclinometer::{self, TiltReading};
 use diflux_protocol::mark::{self, MarkReading};
 use diflux_protocol::modbus::{RegRef, Request, Response, Table};
+use diflux_protocol::regmap::Quantity;
+use diflux_protocol::station::StationDescription;
 use nalgebra::Vector3;
 use serde::Serialize;
 
 use crate::axis::{AxisParams, AxisSim};
 use crate::config::SimConfig;
+use crate::drive::DriveSim;
 use crate::faults::{DeviceId, LinkFault};
+use crate::line_device::DescribedLines;
 use crate::rng::Rng;
 use crate::station::field::FieldModel;
 use crate::station::variometer::Variometer;
@@ -84,6 +88,8 @@ pub enum AsciiAction {
         /// Request time (Unix s).
         t_req: f64,
     },
+    /// No answer: the line is no request the device's described protocol knows.
+    Nothing,
 }
 
 /// The whole simulated state.
@@ -112,6 +118,14 @@ pub struct World {
     pub variometer_gap_until: f64,
     /// Fluxgate readings served.
     pub readings: Vec<ReadingTruth>,
+    /// Every device as the simulator presents it.
+    pub desc: StationDescription,
+    /// The drives of the azimuth and elevation axes.
+    pub drives: [DriveSim; 2],
+    /// The SCPI voltmeter's settings and queues.
+    pub voltmeter_state: crate::scpi::VoltmeterState,
+    /// The line devices whose described protocol is not the built-in one.
+    pub lines: DescribedLines,
     pub(crate) link: HashMap<DeviceId, LinkEntry>,
 }
 
@@ -132,11 +146,9 @@ impl World {
             axis_tilt_m: i.axis_tilt_m_arcsec * ARCSEC,
             encoder_g: i.encoder_g_arcsec * ARCSEC,
         };
-        let m = &cfg.profiles.motor;
-        let params = AxisParams {
-            counts_per_rev: m.counts_per_rev,
-            speed_unit_deg_s: m.speed_unit_deg_s,
-            accel_unit_deg_s2: m.accel_unit_deg_s2,
+        let desc = cfg.description();
+        let params = |axis: usize| AxisParams {
+            counts_per_rev: desc.motors[axis].counts_per_rev,
             settle_s: i.settle_s,
             scatter_rad: i.stop_scatter_arcmin * ARCMIN,
             scatter_per_rad: i.stop_scatter_per_degree_arcsec * ARCSEC / DEG,
@@ -147,9 +159,24 @@ impl World {
             },
         };
         let axes = [
-            AxisSim::new(params.clone(), i.initial_azimuth_deg * DEG, t_start),
-            AxisSim::new(params, i.initial_elevation_deg * DEG, t_start),
+            AxisSim::new(params(0), i.initial_azimuth_deg * DEG, t_start),
+            AxisSim::new(params(1), i.initial_elevation_deg * DEG, t_start),
         ];
+        let drive = |axis: usize| {
+            let counts = axes[axis].target;
+            if cfg.station.is_none() {
+                // The built-in controller also homes.
+                DriveSim::of_profile(&cfg.profiles.motor, counts)
+            } else {
+                DriveSim::new(desc.motors[axis].clone(), counts, None)
+            }
+        };
+        let drives = [drive(0), drive(1)];
+        let lines = DescribedLines::new(
+            &desc.inclinometer.line,
+            &desc.fluxgate.line,
+            &desc.mark.line,
+        );
         Self {
             cfg,
             rng,
@@ -163,33 +190,49 @@ impl World {
             inclinometer_out_of_range: false,
             variometer_gap_until: f64::NEG_INFINITY,
             readings: Vec::new(),
+            desc,
+            drives,
+            voltmeter_state: crate::scpi::VoltmeterState::default(),
+            lines,
             link: HashMap::new(),
         }
     }
 
     /// The device behind a Modbus unit ID.
     pub fn unit_device(&self, unit: u8) -> Option<DeviceId> {
-        let e = &self.cfg.endpoints;
+        let u = &self.desc.units;
         [
-            (e.motor_azimuth_unit, DeviceId::MotorAzimuth),
-            (e.motor_elevation_unit, DeviceId::MotorElevation),
-            (e.encoder_azimuth_unit, DeviceId::EncoderAzimuth),
-            (e.encoder_elevation_unit, DeviceId::EncoderElevation),
+            (Some(u.motor_azimuth), DeviceId::MotorAzimuth),
+            (Some(u.motor_elevation), DeviceId::MotorElevation),
+            (Some(u.encoder_azimuth), DeviceId::EncoderAzimuth),
+            (Some(u.encoder_elevation), DeviceId::EncoderElevation),
+            (u.inclinometer, DeviceId::Inclinometer),
         ]
         .into_iter()
-        .find(|(u, _)| *u == unit)
+        .find(|(u, _)| *u == Some(unit))
         .map(|(_, d)| d)
     }
 
-    /// Unit IDs served on the bus.
+    /// Unit IDs of the motors and encoders on the bus: azimuth motor, elevation motor,
+    /// azimuth encoder, elevation encoder.
     pub fn units(&self) -> [u8; 4] {
-        let e = &self.cfg.endpoints;
+        let u = &self.desc.units;
         [
-            e.motor_azimuth_unit,
-            e.motor_elevation_unit,
-            e.encoder_azimuth_unit,
-            e.encoder_elevation_unit,
+            u.motor_azimuth,
+            u.motor_elevation,
+            u.encoder_azimuth,
+            u.encoder_elevation,
         ]
+    }
+
+    /// Every unit ID served on the bus and the gateway.
+    pub fn all_units(&self) -> Vec<u8> {
+        self.desc
+            .units
+            .named()
+            .into_iter()
+            .map(|(_, u)| u)
+            .collect()
     }
 
     /// Takes the pending link fault of a device (counting down a limited one).
@@ -265,7 +308,8 @@ impl World {
         ]
     }
 
-    fn advance(&mut self, t: f64) {
+    /// Brings the axes' motion up to time t.
+    pub(crate) fn advance(&mut self, t: f64) {
         for a in &mut self.axes {
             a.advance(t);
         }
@@ -275,8 +319,7 @@ impl World {
         if let Some(c) = self.encoder_stuck[axis] {
             return c;
         }
-        let p = &self.cfg.profiles.encoder;
-        p.angle_to_counts(self.axes[axis].at(t).1)
+        self.desc.encoders[axis].angle_to_counts(self.axes[axis].at(t).1)
     }
 
     /// Freezes (or releases) an encoder at its count at time t.
@@ -289,66 +332,74 @@ impl World {
     }
 
     /// Readable registers of a device at time t: (table, address, value).
-    fn registers(&self, dev: DeviceId, t: f64) -> Vec<(Table, u16, u16)> {
-        let mut regs = Vec::new();
+    fn registers(&mut self, dev: DeviceId, t: f64) -> Vec<(Table, u16, u16)> {
         match dev {
-            DeviceId::MotorAzimuth | DeviceId::MotorElevation => {
-                let p = &self.cfg.profiles.motor;
-                let a = &self.axes[if dev == DeviceId::MotorAzimuth { 0 } else { 1 }];
-                let h = Table::Holding;
-                let [t0, t1] = p.word_order.split_i32(a.target);
-                regs.extend([
-                    (h, p.target_position, t0),
-                    (h, p.target_position.wrapping_add(1), t1),
-                    (h, p.speed, a.speed_reg),
-                    (h, p.acceleration, a.accel_reg),
-                    (h, p.command, a.last_command),
-                ]);
-                let [c0, c1] = p.word_order.split_i32(a.at(t).0.round() as i32);
-                let ap = p.actual_position;
-                regs.extend([
-                    (ap.table, ap.address, c0),
-                    (ap.table, ap.address.wrapping_add(1), c1),
-                    (
-                        p.status.table,
-                        p.status.address,
-                        p.encode_status(&a.status(t)),
-                    ),
-                    (p.fault_code.table, p.fault_code.address, a.fault_code),
-                    (p.model.table, p.model.address, 0x0A01),
-                    (p.firmware.table, p.firmware.address, 0x0102),
-                ]);
+            DeviceId::MotorAzimuth => self.drives[0].registers(&self.axes[0], t),
+            DeviceId::MotorElevation => self.drives[1].registers(&self.axes[1], t),
+            DeviceId::EncoderAzimuth => self.encoder_registers(0, t),
+            DeviceId::EncoderElevation => self.encoder_registers(1, t),
+            DeviceId::Inclinometer => self.inclinometer_registers(t),
+            _ => Vec::new(),
+        }
+    }
+
+    /// The registers of the encoder of `axis` at time t, as its profile maps them.
+    fn encoder_registers(&self, axis: usize, t: f64) -> Vec<(Table, u16, u16)> {
+        let p = &self.desc.encoders[axis];
+        let mut regs = Vec::new();
+        // A count the position type cannot carry leaves the registers unmapped.
+        let position = p
+            .encode_position(self.encoder_counts(axis, t))
+            .unwrap_or_default();
+        let status = EncoderStatus {
+            valid: true,
+            error: false,
+        };
+        let reg = |r: RegRef, k: u16, w: u16| (r.table, r.address.wrapping_add(k), w);
+        regs.extend((0u16..).zip(position).map(|(k, w)| reg(p.position, k, w)));
+        regs.push(reg(p.status, 0, p.encode_status(&status)));
+        if let Some(r) = p.counts_per_rev_readback {
+            let [r0, r1] = p.word_order.split(p.counts_per_rev);
+            regs.extend([reg(r, 0, r0), reg(r, 1, r1)]);
+        }
+        if let Some(r) = p.model {
+            regs.push((r.table, r.address, 0x0E18));
+        }
+        if let Some(r) = p.firmware {
+            regs.push((r.table, r.address, 0x0200));
+        }
+        regs
+    }
+
+    /// The registers of a Modbus inclinometer at time t (none for a line inclinometer).
+    fn inclinometer_registers(&mut self, t: f64) -> Vec<(Table, u16, u16)> {
+        let Some(map) = self.desc.inclinometer.registers.clone() else {
+            return Vec::new();
+        };
+        let r = self.tilt_reading(t);
+        let mut regs = Vec::new();
+        let mut put = |q: &Quantity, value: f64| {
+            if let Ok(words) = q.encode(value) {
+                regs.extend(
+                    (0u16..)
+                        .zip(words)
+                        .map(|(k, w)| (q.table, q.address.wrapping_add(k), w)),
+                );
             }
-            DeviceId::EncoderAzimuth | DeviceId::EncoderElevation => {
-                let p = &self.cfg.profiles.encoder;
-                let i = if dev == DeviceId::EncoderAzimuth {
-                    0
-                } else {
-                    1
-                };
-                // A count the position type cannot carry leaves the registers unmapped.
-                let position = p
-                    .encode_position(self.encoder_counts(i, t))
-                    .unwrap_or_default();
-                let status = EncoderStatus {
-                    valid: true,
-                    error: false,
-                };
-                let reg = |r: RegRef, k: u16, w: u16| (r.table, r.address.wrapping_add(k), w);
-                regs.extend((0u16..).zip(position).map(|(k, w)| reg(p.position, k, w)));
-                regs.push(reg(p.status, 0, p.encode_status(&status)));
-                if let Some(r) = p.counts_per_rev_readback {
-                    let [r0, r1] = p.word_order.split(p.counts_per_rev);
-                    regs.extend([reg(r, 0, r0), reg(r, 1, r1)]);
-                }
-                if let Some(r) = p.model {
-                    regs.push((r.table, r.address, 0x0E18));
-                }
-                if let Some(r) = p.firmware {
-                    regs.push((r.table, r.address, 0x0200));
-                }
-            }
-            _ => {}
+        };
+        put(&map.x, r.x_arcsec);
+        put(&map.y, r.y_arcsec);
+        if let Some(q) = &map.temperature {
+            put(q, r.temperature_c);
+        }
+        if let Some(s) = map.status {
+            regs.push((s.table, s.address, map.encode_status(r.status)));
+        }
+        if let Some(m) = map.model {
+            regs.push((m.table, m.address, 0x0712));
+        }
+        if let Some(f) = map.firmware {
+            regs.push((f.table, f.address, 0x0103));
         }
         regs
     }
@@ -420,49 +471,7 @@ impl World {
             DeviceId::MotorElevation => 1,
             _ => return Err(ExceptionCode::IllegalDataAddress),
         };
-        let p = self.cfg.profiles.motor.clone();
-        let tp = p.target_position;
-        // Validate every register before changing anything, as a real slave answers a
-        // write with either all or nothing.
-        let mut command = None;
-        for &(a, v) in pairs {
-            if a == p.command {
-                command = Some((
-                    p.decode_command(v).ok_or(ExceptionCode::IllegalDataValue)?,
-                    v,
-                ));
-            } else if a == p.speed || a == p.acceleration {
-                if v == 0 {
-                    return Err(ExceptionCode::IllegalDataValue);
-                }
-            } else if a != tp && a != tp.wrapping_add(1) {
-                return Err(ExceptionCode::IllegalDataAddress);
-            }
-        }
-        let ax = &mut self.axes[axis];
-        let mut regs = p.word_order.split_i32(ax.target);
-        for &(a, v) in pairs {
-            if a == tp {
-                regs[0] = v;
-            } else if a == tp.wrapping_add(1) {
-                regs[1] = v;
-            } else if a == p.speed {
-                ax.speed_reg = v;
-            } else if a == p.acceleration {
-                ax.accel_reg = v;
-            }
-        }
-        let target = p.word_order.join_i32(regs);
-        let covers_both =
-            pairs.iter().any(|x| x.0 == tp) && pairs.iter().any(|x| x.0 == tp.wrapping_add(1));
-        if covers_both && (target < 0 || target as u32 >= p.counts_per_rev) {
-            return Err(ExceptionCode::IllegalDataValue);
-        }
-        ax.target = target;
-        if let Some((cmd, v)) = command {
-            ax.command(t, cmd, v, &mut self.rng)?;
-        }
-        Ok(())
+        self.drives[axis].write(&mut self.axes[axis], pairs, t, &mut self.rng)
     }
 
     /// Makes an axis's controller report a drive fault at time t.
@@ -472,6 +481,11 @@ impl World {
 
     /// Answers one line to an ASCII device at time t.
     pub fn ascii(&mut self, dev: DeviceId, line: &[u8], t: f64) -> AsciiAction {
+        if let Some(codec) = self.lines.codec(dev).cloned() {
+            return self
+                .described_line(dev, &codec, line, t)
+                .unwrap_or(AsciiAction::Nothing);
+        }
         let reply = |line: String, delay_s: f64| AsciiAction::Reply { line, delay_s };
         let (cmd, args) = match ascii::parse_request(line) {
             Ok(r) => r,
@@ -506,7 +520,7 @@ impl World {
                 reply(ascii::encode_error(ascii::ERR_BAD_ARGUMENT), 0.005)
             }
             (DeviceId::Fluxgate, "AVG") => {
-                match FluxgateRequest::parse(line, &self.cfg.profiles.fluxgate) {
+                match FluxgateRequest::parse(line, &self.desc.fluxgate) {
                     Ok(FluxgateRequest::Average(n)) => AsciiAction::Average { n, t_req: t },
                     _ => reply(ascii::encode_error(ascii::ERR_BAD_ARGUMENT), 0.005),
                 }
@@ -522,7 +536,7 @@ impl World {
         let (along, across) = inclinometer_dips(pose.phi, pose.tilt_a, pose.tilt_b);
         let mut x = along / ARCSEC + c.offset_x_arcsec + self.rng.gauss(c.noise_arcsec);
         let mut y = across / ARCSEC + c.offset_y_arcsec + self.rng.gauss(c.noise_arcsec);
-        let range = self.cfg.profiles.inclinometer.range_arcsec;
+        let range = self.desc.inclinometer.range_arcsec;
         let mut status = 0;
         if self.inclinometer_out_of_range {
             x = range;
@@ -548,7 +562,7 @@ impl World {
     pub fn mark_reading(&mut self, t: f64) -> MarkReading {
         let m = &self.cfg.mark;
         let level = self.mark_level_true(t) + self.rng.gauss(m.noise);
-        let full = f64::from(self.cfg.profiles.mark.full_scale);
+        let full = f64::from(self.desc.mark.full_scale);
         let mut status = 0;
         if level >= full {
             status |= mark::STATUS_SATURATED;
@@ -575,11 +589,34 @@ impl World {
         m.background + m.peak * (-0.5 * (daz * daz + del * del)).exp()
     }
 
-    /// Averages n fluxgate samples from t_req (at the profile's sample rate) and records the
-    /// reading's truth.
+    /// Averages n fluxgate samples from t_req (at the electronics' sample rate) and records
+    /// the reading's truth.
     pub fn fluxgate_average(&mut self, n: u16, t_req: f64) -> FluxgateReading {
-        let rate = self.cfg.profiles.fluxgate.sample_rate_hz;
-        let range = self.cfg.profiles.fluxgate.range_nt;
+        let rate = self.desc.fluxgate.sample_rate_hz;
+        let (samples, saturated) = self.fluxgate_samples(n, t_req, rate);
+        let nf = f64::from(n);
+        let mean = samples.iter().sum::<f64>() / nf;
+        let std = if n > 1 {
+            (samples.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (nf - 1.0)).sqrt()
+        } else {
+            0.0
+        };
+        FluxgateReading {
+            mean_nt: mean,
+            std_nt: std,
+            samples: n,
+            status: if saturated {
+                fluxgate::STATUS_SATURATED
+            } else {
+                0
+            },
+        }
+    }
+
+    /// Takes n fluxgate samples (nT) from t_req at `rate` samples per second, clamped to the
+    /// linear range (then flagged saturated), and records the reading's truth.
+    pub fn fluxgate_samples(&mut self, n: u16, t_req: f64, rate: f64) -> (Vec<f64>, bool) {
+        let range = self.desc.fluxgate.range_nt;
         let noise = self.cfg.fluxgate.noise_nt;
         let mut saturated = self.fluxgate_saturate;
         let mut samples = Vec::with_capacity(n as usize);
@@ -598,14 +635,9 @@ impl World {
             }
             samples.push(v);
         }
-        let nf = f64::from(n);
+        let nf = f64::from(n.max(1));
         let mean = samples.iter().sum::<f64>() / nf;
-        let std = if n > 1 {
-            (samples.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (nf - 1.0)).sqrt()
-        } else {
-            0.0
-        };
-        let t_end = t_req + nf / rate;
+        let t_end = t_req + f64::from(n) / rate;
         let mid = 0.5 * (t_req + t_end);
         let pose = self.pose_at(mid);
         let f = self.field.field(mid);
@@ -622,16 +654,7 @@ impl World {
             reported_mean_nt: mean,
             saturated,
         });
-        FluxgateReading {
-            mean_nt: mean,
-            std_nt: std,
-            samples: n,
-            status: if saturated {
-                fluxgate::STATUS_SATURATED
-            } else {
-                0
-            },
-        }
+        (samples, saturated)
     }
 
     /// The field vector at the DI pier at time t.

@@ -4,10 +4,11 @@
 
 use crate::clock::Clock;
 use diflux_config::Config;
-use diflux_devices::config::ModbusVia;
+use diflux_devices::config::{ModbusVia, ServedAt};
 use diflux_devices::{ConfigError, Devices, DevicesConfig};
 use diflux_formats::variometer::Variometer;
 use diflux_protocol::fluxgate::FluxgateProfile;
+use diflux_sim::config::StationDevices;
 use diflux_sim::{SimClock, SimConfig, SimError, SimHandle, Simulator, Truth};
 use std::future::Future;
 use std::path::{Path, PathBuf};
@@ -156,9 +157,39 @@ pub fn simulation_dir(config: &Config) -> PathBuf {
 }
 
 /// Returns the drivers' configuration for the devices `sim` serves (started with `config`),
-/// with the motors and encoders reached over `via`.
+/// with the motors and encoders reached over `via`: the station's own `[devices]` section
+/// pointed at the simulator when the station handed it over ([`serving_station_devices`]),
+/// else one made from the simulator's profiles.
 pub fn devices_config(sim: &SimHandle, config: &SimConfig, via: ModbusVia) -> DevicesConfig {
     let t = sim.devices();
     let endpoints = t.endpoints();
-    DevicesConfig::for_endpoints(&endpoints, &config.profiles, config.clock.speed, via)
+    match &config.station {
+        Some(station) => {
+            let described = DevicesConfig::from_table(station.section.clone()).expect(
+                "the [devices] section handed to the simulator was checked when it was read",
+            );
+            let served = ServedAt {
+                endpoints,
+                scpi: t.scpi,
+            };
+            described.served_at(&served, config.clock.speed, via)
+        }
+        None => DevicesConfig::for_endpoints(&endpoints, &config.profiles, config.clock.speed, via),
+    }
+}
+
+/// Hands the station's `[devices]` section to the simulator `sim`, so that it serves every
+/// device as the station describes it (one description for the drivers and the simulator):
+/// the drives, encoders, inclinometer, fluxgate (or its SCPI voltmeter), mark detector and
+/// scalar magnetometer with their profiles and unit ids.
+pub fn serving_station_devices(
+    mut sim: SimConfig,
+    devices: &DevicesConfig,
+) -> Result<SimConfig, ConfigError> {
+    let (description, section) = devices.for_simulator()?;
+    sim.station = Some(StationDevices {
+        description,
+        section,
+    });
+    Ok(sim)
 }

@@ -2,6 +2,8 @@
 
 use super::*;
 use diflux_protocol::Endpoints;
+use diflux_protocol::station::{ModbusUnits, StationDescription};
+use diflux_toml::Issues;
 
 /// Which link the Modbus devices are reached over.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -85,4 +87,159 @@ impl DevicesConfig {
 /// from a known profile (the simulator's).
 pub fn profile_table<P: Serialize>(profile: &P) -> toml::Table {
     toml::Table::try_from(profile).expect("profiles are plain data")
+}
+
+/// Where a simulator serves a station's devices, for [`DevicesConfig::served_at`].
+#[derive(Debug, Clone)]
+pub struct ServedAt {
+    /// The RS-485 bus, the Modbus TCP server, the line devices' ports.
+    pub endpoints: Endpoints,
+    /// The SCPI voltmeter's raw socket, when one is served.
+    pub scpi: Option<SocketAddr>,
+}
+
+impl DevicesConfig {
+    /// The same devices, with the same profiles, timeouts and unit ids, reached where
+    /// `served` says: every Modbus device (motors, encoders, a Modbus inclinometer) over
+    /// `via` (all on one bus, or all through the one TCP server), every line device on its
+    /// port, the SCPI voltmeter over TCP when the station reaches it so, and instrument time
+    /// running `time_scale` times real time.
+    pub fn served_at(&self, served: &ServedAt, time_scale: f64, via: ModbusVia) -> Self {
+        let e = &served.endpoints;
+        let mut c = self.clone();
+        let bus = self.buses.values().next().cloned();
+        c.buses = BTreeMap::from([(
+            ENDPOINT_BUS.to_string(),
+            BusConfig {
+                port: e.rs485.clone(),
+                ..bus.unwrap_or(BusConfig {
+                    port: e.rs485.clone(),
+                    settings: RtuBus::default(),
+                    backoff: BackoffConfig::default(),
+                    drain_ms: default_drain_ms(),
+                    late_reply_quiet_ms: None,
+                })
+            },
+        )]);
+        c.time_scale = time_scale;
+        let repoint = |rtu: &mut Option<RtuTarget>, tcp: &mut Option<TcpTarget>| {
+            let unit = rtu
+                .as_ref()
+                .map(|r| r.unit)
+                .or(tcp.as_ref().map(|t| t.unit))
+                .unwrap_or_default();
+            let at = match via {
+                ModbusVia::Rtu => ModbusAt::Rtu {
+                    bus: ENDPOINT_BUS.into(),
+                    unit,
+                },
+                ModbusVia::Tcp => ModbusAt::Tcp { addr: e.tcp, unit },
+            };
+            (*rtu, *tcp) = at.targets();
+        };
+        repoint(&mut c.motor_azimuth.rtu, &mut c.motor_azimuth.tcp);
+        repoint(&mut c.motor_elevation.rtu, &mut c.motor_elevation.tcp);
+        repoint(&mut c.encoder_azimuth.rtu, &mut c.encoder_azimuth.tcp);
+        repoint(&mut c.encoder_elevation.rtu, &mut c.encoder_elevation.tcp);
+        let i = &mut c.inclinometer;
+        match &mut i.serial {
+            Some(serial) => serial.port = e.inclinometer.clone(),
+            None => repoint(&mut i.rtu, &mut i.tcp),
+        }
+        let f = &mut c.fluxgate;
+        match (&mut f.tcp, served.scpi) {
+            (Some(tcp), Some(addr)) if f.scpi.is_some() => tcp.address = addr.to_string(),
+            _ => {
+                let backoff = f.tcp.as_ref().map(|t| t.backoff);
+                let serial = f
+                    .serial
+                    .get_or_insert_with(|| SerialTarget::new(&e.fluxgate));
+                serial.port = e.fluxgate.clone();
+                if let Some(b) = backoff {
+                    serial.backoff = b;
+                }
+                f.tcp = None;
+            }
+        }
+        if let Some(m) = &mut c.mark_detector {
+            m.serial.port = e.mark.clone();
+        }
+        if let Some(s) = &mut c.scalar {
+            s.serial.port = e.scalar.clone();
+        }
+        c
+    }
+}
+
+impl DevicesConfig {
+    /// Reads a section from the table [`DevicesConfig::for_simulator`] wrote it as.
+    pub fn from_table(table: toml::Table) -> Result<Self, ConfigError> {
+        toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| Issue::new(SECTION, e.message().trim()).into())
+    }
+
+    /// The section resolved into one description of every device, for a simulator to serve,
+    /// and the section as a table, from which [`DevicesConfig::from_table`] gives it back
+    /// for the drivers that connect to that simulator.
+    pub fn for_simulator(&self) -> Result<(StationDescription, toml::Table), ConfigError> {
+        let description = self.resolve()?.station_description()?;
+        let table = toml::Table::try_from(self)
+            .map_err(|e| Issue::new(SECTION, format!("cannot be written out: {e}")))?;
+        Ok((description, table))
+    }
+}
+
+impl Resolved {
+    /// Every device as one description, for a simulator to serve; the Modbus devices must
+    /// have unit ids that differ, since a simulator serves them all on one bus.
+    pub fn station_description(&self) -> Result<StationDescription, ConfigError> {
+        let units = ModbusUnits {
+            motor_azimuth: self.motor_azimuth.0.unit(),
+            motor_elevation: self.motor_elevation.0.unit(),
+            encoder_azimuth: self.encoder_azimuth.0.unit(),
+            encoder_elevation: self.encoder_elevation.0.unit(),
+            inclinometer: self.inclinometer_modbus.as_ref().map(ModbusAt::unit),
+        };
+        let named = units.named();
+        let mut issues = Issues::under(SECTION);
+        for (i, (device, unit)) in named.iter().enumerate() {
+            if let Some((other, _)) = named[..i].iter().find(|(_, u)| u == unit) {
+                issues.push(
+                    *device,
+                    format!(
+                        "unit {unit} is also devices.{other}'s: a simulator serves every Modbus \
+                         device on one bus, so their unit ids must differ"
+                    ),
+                );
+            }
+        }
+        issues.into_result()?;
+        let rtu_bus = [
+            &self.motor_azimuth.0,
+            &self.motor_elevation.0,
+            &self.encoder_azimuth.0,
+            &self.encoder_elevation.0,
+        ]
+        .into_iter()
+        .find_map(|at| match at {
+            ModbusAt::Rtu { bus, .. } => self.buses.get(bus).map(|b| b.settings),
+            ModbusAt::Tcp { .. } => None,
+        })
+        .unwrap_or_default();
+        Ok(StationDescription {
+            rtu_bus,
+            motors: [self.motor_azimuth.1.clone(), self.motor_elevation.1.clone()],
+            encoders: [
+                self.encoder_azimuth.1.clone(),
+                self.encoder_elevation.1.clone(),
+            ],
+            inclinometer: self.inclinometer.clone(),
+            fluxgate: self.fluxgate.clone(),
+            voltmeter: self.fluxgate_at.voltmeter.clone(),
+            mark: self.mark_detector.clone().unwrap_or_default(),
+            scalar: self.scalar.clone().unwrap_or_default(),
+            units,
+        })
+    }
 }

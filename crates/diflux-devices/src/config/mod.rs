@@ -53,7 +53,7 @@ mod resolve;
 
 pub use diflux_protocol::Endpoints;
 pub use diflux_toml::{ConfigError, Issue};
-pub use endpoints::{ENDPOINT_BUS, ModbusVia, profile_table};
+pub use endpoints::{ENDPOINT_BUS, ModbusVia, ServedAt, profile_table};
 pub use line::{FluxgateAt, LineAt, LineTcpTarget};
 pub use modbus::MOTOR_PROFILE_NAMES;
 pub use resolve::{ModbusAt, PROFILE_NAMES, Resolved};
@@ -213,12 +213,20 @@ pub struct EncoderConfig {
     pub motor_agreement_deg: f64,
 }
 
-/// How the inclinometer is reached.
+/// How the inclinometer is reached: a line device on a serial line, or a Modbus device
+/// (`rtu` or `tcp`) whose profile has a register map (`registers`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InclinometerConfig {
-    /// Serial line.
-    pub serial: SerialTarget,
+    /// Serial line (exactly one of `serial`, `rtu` and `tcp`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub serial: Option<SerialTarget>,
+    /// On an RS-485 bus, a Modbus unit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rtu: Option<RtuTarget>,
+    /// Over Modbus TCP.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tcp: Option<TcpTarget>,
     /// Profile: base `name` plus fields of `InclinometerProfile`.
     #[serde(default)]
     pub profile: toml::Table,
@@ -362,7 +370,9 @@ impl InclinometerConfig {
     /// timeout.
     pub fn new(port: impl Into<PathBuf>) -> Self {
         Self {
-            serial: SerialTarget::new(port),
+            serial: Some(SerialTarget::new(port)),
+            rtu: None,
+            tcp: None,
             profile: toml::Table::new(),
             timeout_ms: default_ascii_timeout_ms(),
         }

@@ -44,8 +44,10 @@ pub struct Resolved {
     pub encoder_azimuth: (ModbusAt, EncoderProfile),
     /// The elevation encoder.
     pub encoder_elevation: (ModbusAt, EncoderProfile),
-    /// The inclinometer.
+    /// The inclinometer (a Modbus one has its `registers`).
     pub inclinometer: InclinometerProfile,
+    /// Where a Modbus inclinometer is; `None` for one on a serial line.
+    pub inclinometer_modbus: Option<ModbusAt>,
     /// The fluxgate electronics (for a SCPI voltmeter, its sampling as the station uses it).
     pub fluxgate: FluxgateProfile,
     /// Where the fluxgate electronics are, and whether a SCPI voltmeter reads them.
@@ -195,7 +197,11 @@ impl DevicesConfig {
             ("encoder_elevation", &self.encoder_elevation),
         ]
         .map(|(device, e)| e.resolve(device, &mut claims, issues));
-        let inclinometer = self.inclinometer.resolve(&mut claims, issues);
+        let (inclinometer_modbus, inclinometer) =
+            match self.inclinometer.resolve(&mut claims, issues) {
+                Some((at, profile)) => (at, Some(profile)),
+                None => (None, None),
+            };
         let (fluxgate_at, fluxgate) = match self.fluxgate.resolve(&mut claims, issues) {
             Some((at, profile)) => (Some(at), Some(profile)),
             None => (None, None),
@@ -218,6 +224,7 @@ impl DevicesConfig {
             encoder_azimuth: encoder_azimuth?,
             encoder_elevation: encoder_elevation?,
             inclinometer: inclinometer?,
+            inclinometer_modbus,
             fluxgate: fluxgate?,
             fluxgate_at: fluxgate_at?,
             mark_detector: match mark_detector {
@@ -514,6 +521,32 @@ fn check_encoder(key: &str, pr: &EncoderProfile, issues: &mut Issues) {
         &[("bit_valid", pr.bit_valid), ("bit_error", pr.bit_error)],
         issues,
     );
+    match &pr.state {
+        Some(field) => {
+            for problem in field.problems() {
+                issues.push(format!("{key}.state"), problem);
+            }
+            if pr.valid_states.is_empty() {
+                issues.push(
+                    format!("{key}.valid_states"),
+                    "name the states in which the position is valid",
+                );
+            }
+            for name in &pr.valid_states {
+                if !field.values.contains_key(name) {
+                    issues.push(
+                        format!("{key}.valid_states"),
+                        format!("{name} is not a value of state.values"),
+                    );
+                }
+            }
+        }
+        None if !pr.valid_states.is_empty() => issues.push(
+            format!("{key}.valid_states"),
+            "needs a `state` field to name",
+        ),
+        None => {}
+    }
     let t = pr.position_type;
     if matches!(t, ValueType::I16 | ValueType::F32) {
         issues.push(
@@ -584,12 +617,52 @@ impl EncoderConfig {
 }
 
 impl InclinometerConfig {
-    fn resolve(&self, claims: &mut Claims<'_>, issues: &mut Issues) -> Option<InclinometerProfile> {
-        let line = SerialDevice::new("inclinometer", &self.serial, &self.profile, self.timeout_ms);
-        let profile =
-            claims.serial_device(issues, &line, |p: &mut InclinometerProfile| &mut p.serial)?;
-        let key = line.profile_key();
-        check_line(&key, profile.codec(), issues);
+    /// Resolves the inclinometer: on its serial line with a line description, or a Modbus
+    /// unit with a register map.
+    fn resolve(
+        &self,
+        claims: &mut Claims<'_>,
+        issues: &mut Issues,
+    ) -> Option<(Option<ModbusAt>, InclinometerProfile)> {
+        const NAME: &str = "inclinometer";
+        let key = format!("{NAME}.profile");
+        let (at, profile) = match (&self.serial, self.rtu.is_some() || self.tcp.is_some()) {
+            (Some(serial), false) => {
+                let line = SerialDevice::new(NAME, serial, &self.profile, self.timeout_ms);
+                let profile =
+                    claims.serial_device(issues, &line, |p: &mut InclinometerProfile| {
+                        &mut p.serial
+                    })?;
+                check_line(&key, profile.codec(), issues);
+                if profile.registers.is_some() {
+                    issues.push(
+                        format!("{key}.registers"),
+                        "a register map is for a Modbus inclinometer: give `rtu` or `tcp` instead of `serial`",
+                    );
+                }
+                (None, profile)
+            }
+            (None, true) => {
+                let at = claims.modbus(issues, NAME, &self.rtu, &self.tcp, self.timeout_ms);
+                let profile = resolve_profile::<InclinometerProfile>(&key, &self.profile, issues)?;
+                match &profile.registers {
+                    Some(map) => check_tilt_registers(&format!("{key}.registers"), map, issues),
+                    None => issues.push(
+                        format!("{key}.registers"),
+                        "a Modbus inclinometer needs its register map (x, y, and optionally temperature and status)",
+                    ),
+                }
+                (Some(at?), profile)
+            }
+            (None, false) => {
+                issues.push(NAME, "needs a transport: `serial`, `rtu` or `tcp`");
+                return None;
+            }
+            (Some(_), true) => {
+                issues.push(NAME, "has `serial` and a Modbus transport; choose one");
+                return None;
+            }
+        };
         positive(issues, &format!("{key}.range_arcsec"), profile.range_arcsec);
         if profile.temperature_min_c >= profile.temperature_max_c {
             issues.push(
@@ -597,8 +670,56 @@ impl InclinometerConfig {
                 "must be below temperature_max_c",
             );
         }
-        Some(profile)
+        Some((at, profile))
     }
+}
+
+/// Checks a Modbus inclinometer's map: finite non-zero scales, status flags within the word
+/// (and only with a status register), and a layout without overlaps or entries past 0xFFFF.
+fn check_tilt_registers(
+    key: &str,
+    map: &diflux_protocol::inclinometer::TiltRegisters,
+    issues: &mut Issues,
+) {
+    let quantities = [
+        ("x", Some(&map.x)),
+        ("y", Some(&map.y)),
+        ("temperature", map.temperature.as_ref()),
+    ];
+    for (name, q) in quantities {
+        if let Some(q) = q
+            && !(q.scale.is_finite() && q.scale != 0.0 && q.offset.is_finite())
+        {
+            issues.push(
+                format!("{key}.{name}.scale"),
+                "scale must be a finite non-zero number and offset finite",
+            );
+        }
+    }
+    let flags: Vec<(&str, u8)> = map
+        .flags()
+        .into_iter()
+        .filter_map(|(name, f)| f.map(|f| (name, f.bit)))
+        .collect();
+    if map.status.is_none()
+        && let Some((name, _)) = flags.first()
+    {
+        issues.push(
+            format!("{key}.{name}"),
+            "a status flag needs a `status` register",
+        );
+    }
+    check_bits(key, &flags, issues);
+    let entries: Vec<(String, RegRef, u16)> = map
+        .entries()
+        .into_iter()
+        .map(|e| (e.key, e.at, e.registers))
+        .collect();
+    let entries: Vec<(&str, RegRef, u16)> = entries
+        .iter()
+        .map(|(k, a, n)| (k.as_str(), *a, *n))
+        .collect();
+    check_layout(key, &entries, issues);
 }
 
 impl MarkConfig {

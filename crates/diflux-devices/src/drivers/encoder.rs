@@ -113,6 +113,14 @@ impl Encoder for ModbusEncoder {
             ])
             .await?;
         let status = p.decode_status(regs[1][0]);
+        if let Some(state) = p.describe_state(regs[1][0])
+            && !status.valid
+        {
+            return Err(self.error(DeviceErrorKind::Implausible(format!(
+                "encoder status reads {state}: the position is valid only in {}",
+                p.valid_states.join(", ")
+            ))));
+        }
         if status.error {
             return Err(self.error(DeviceErrorKind::Implausible(
                 "encoder reports a read-head or signal error".into(),

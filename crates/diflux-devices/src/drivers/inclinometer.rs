@@ -1,15 +1,16 @@
-//! Two-axis inclinometer, query/response over its described line protocol
-//! (`InclinometerProfile`, by default `$TLT?`).
+//! Two-axis inclinometer: query/response over its described line protocol
+//! (`InclinometerProfile`, by default `$TLT?`), or a Modbus unit read through its typed
+//! register map (`InclinometerProfile::registers`).
 
 use async_trait::async_trait;
 use diflux_protocol::ProtocolError;
 use diflux_protocol::ascii::in_range;
-use diflux_protocol::inclinometer::{InclinometerProfile, READ, TiltReading};
+use diflux_protocol::inclinometer::{InclinometerProfile, READ, TiltReading, TiltRegisters};
 #[cfg(test)]
 use diflux_protocol::line::LineCodec;
 use diflux_protocol::line::Reply;
 
-use super::{ARCSEC_PER_RAD, AsciiUnit, protocol_kind, status_byte};
+use super::{ARCSEC_PER_RAD, AsciiUnit, ModbusUnit, protocol_kind, status_byte};
 use crate::error::{DeviceErrorKind, DeviceResult};
 use crate::traits::{Device, DeviceKind, Identity, Inclinometer, Location, Tilt};
 
@@ -39,12 +40,32 @@ fn decode(
 }
 
 fn from_reply(reply: &Reply, profile: &InclinometerProfile) -> Result<Tilt, DeviceErrorKind> {
+    let values = (|| -> Result<Values, ProtocolError> {
+        Ok(Values {
+            x: reply.required("x")?,
+            y: reply.required("y")?,
+            temperature: reply.number("temperature")?,
+            status: status_byte(reply)?,
+        })
+    })();
+    tilt_of(values.map_err(protocol_kind)?, profile)
+}
+
+/// One reading's values, however the inclinometer reported them: x and y in arcsec, the
+/// temperature in °C, the status as `STATUS_*` bits.
+struct Values {
+    x: f64,
+    y: f64,
+    temperature: Option<f64>,
+    status: u8,
+}
+
+/// Judges a reading: flagged range errors are `OutOfRange`, values beyond the range without
+/// the flag and implausible temperatures are implausible.
+fn tilt_of(v: Values, profile: &InclinometerProfile) -> Result<Tilt, DeviceErrorKind> {
     let r = profile.range_arcsec;
-    let axis = |name, quantity| -> Result<f64, ProtocolError> {
-        in_range(quantity, reply.required(name)?, -r, r)
-    };
     let values = (|| -> Result<(TiltReading, Option<f64>), ProtocolError> {
-        let temperature = match reply.number("temperature")? {
+        let temperature = match v.temperature {
             Some(t) => Some(in_range(
                 "inclinometer temperature (degC)",
                 t,
@@ -54,10 +75,10 @@ fn from_reply(reply: &Reply, profile: &InclinometerProfile) -> Result<Tilt, Devi
             None => None,
         };
         let reading = TiltReading {
-            x_arcsec: axis("x", "inclinometer x (arcsec)")?,
-            y_arcsec: axis("y", "inclinometer y (arcsec)")?,
+            x_arcsec: in_range("inclinometer x (arcsec)", v.x, -r, r)?,
+            y_arcsec: in_range("inclinometer y (arcsec)", v.y, -r, r)?,
             temperature_c: temperature.unwrap_or_default(),
-            status: status_byte(reply)?,
+            status: v.status,
         };
         Ok((reading, temperature))
     })();
@@ -107,6 +128,86 @@ impl Inclinometer for AsciiInclinometer {
     async fn read(&self) -> DeviceResult<Tilt> {
         let reply = self.unit.exchange(READ, &[], self.unit.timeout).await?;
         from_reply(&reply, &self.profile).map_err(|k| self.error(k))
+    }
+}
+
+/// An inclinometer that is a Modbus unit, read through its typed register map.
+#[derive(Debug)]
+pub struct ModbusInclinometer {
+    unit: ModbusUnit,
+    profile: InclinometerProfile,
+    map: TiltRegisters,
+}
+
+impl ModbusInclinometer {
+    /// `profile` must have its register map (`resolve` checked it has).
+    pub(crate) fn new(unit: ModbusUnit, profile: InclinometerProfile) -> Option<Self> {
+        let map = profile.registers.clone()?;
+        Some(Self { unit, profile, map })
+    }
+}
+
+#[async_trait]
+impl Device for ModbusInclinometer {
+    fn name(&self) -> &str {
+        &self.unit.name
+    }
+
+    fn kind(&self) -> DeviceKind {
+        DeviceKind::Inclinometer
+    }
+
+    fn location(&self) -> Location {
+        self.unit.location()
+    }
+
+    async fn identify(&self) -> DeviceResult<Identity> {
+        self.unit.identity(self.map.model, self.map.firmware).await
+    }
+
+    async fn check(&self) -> DeviceResult<String> {
+        let t = self.read().await?;
+        Ok(format!(
+            "x {:+.2}\" y {:+.2}\"{}",
+            t.along * ARCSEC_PER_RAD,
+            t.across * ARCSEC_PER_RAD,
+            t.temperature_c
+                .map(|c| format!(" at {c:.1} C"))
+                .unwrap_or_default()
+        ))
+    }
+}
+
+#[async_trait]
+impl Inclinometer for ModbusInclinometer {
+    async fn read(&self) -> DeviceResult<Tilt> {
+        let m = &self.map;
+        let mut ranges = vec![(m.x.at(), m.x.registers()), (m.y.at(), m.y.registers())];
+        ranges.extend(m.temperature.as_ref().map(|q| (q.at(), q.registers())));
+        ranges.extend(m.status.map(|r| (r, 1)));
+        let regs = self.unit.read_many(&ranges).await?;
+        let decode = |q: &diflux_protocol::regmap::Quantity, words: &[u16]| {
+            q.decode(words).map_err(|e| self.error(protocol_kind(e)))
+        };
+        let mut words = regs.iter();
+        let mut next = || words.next().map(Vec::as_slice).unwrap_or_default();
+        let x = decode(&m.x, next())?;
+        let y = decode(&m.y, next())?;
+        let temperature = match &m.temperature {
+            Some(q) => Some(decode(q, next())?),
+            None => None,
+        };
+        let status = match m.status {
+            Some(_) => m.decode_status(next().first().copied().unwrap_or_default()),
+            None => 0,
+        };
+        let values = Values {
+            x,
+            y,
+            temperature,
+            status,
+        };
+        tilt_of(values, &self.profile).map_err(|k| self.error(k))
     }
 }
 

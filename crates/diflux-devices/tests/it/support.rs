@@ -58,7 +58,9 @@ impl Sim {
             e.max_rate_deg_s = 12.0;
         }
         c.inclinometer.timeout_ms = ASCII_TIMEOUT_MS;
-        c.inclinometer.serial.backoff = fast;
+        if let Some(serial) = c.inclinometer.serial.as_mut() {
+            serial.backoff = fast;
+        }
         c.fluxgate.timeout_ms = ASCII_TIMEOUT_MS;
         if let Some(serial) = c.fluxgate.serial.as_mut() {
             serial.backoff = fast;

@@ -72,13 +72,14 @@ async fn run(ctx: &Ctx, dev: DeviceId, pty: &mut Pty, present: &mut watch::Recei
                         }
                         let now = ctx.clock.now_s();
                         let action = ctx.world().ascii(dev, &l, now);
-                        pending = Some(match action {
-                            AsciiAction::Reply { line, delay_s } => (Instant::now() + ctx.clock.real(delay_s), Pending::Line(line)),
+                        pending = match action {
+                            AsciiAction::Reply { line, delay_s } => Some((Instant::now() + ctx.clock.real(delay_s), Pending::Line(line))),
                             AsciiAction::Average { n, t_req } => {
-                                let d = ctx.cfg.profiles.fluxgate.acquisition_s(n);
-                                (Instant::now() + ctx.clock.real(d), Pending::Average { n, t_req })
+                                let d = ctx.desc.fluxgate.acquisition_s(n);
+                                Some((Instant::now() + ctx.clock.real(d), Pending::Average { n, t_req }))
                             }
-                        });
+                            AsciiAction::Nothing => None,
+                        };
                     } else if line.len() > MAX_LINE {
                         line.clear();
                         let _ = pty.write_all(ascii::encode_error(ascii::ERR_UNKNOWN_COMMAND).as_bytes()).await;
@@ -90,11 +91,15 @@ async fn run(ctx: &Ctx, dev: DeviceId, pty: &mut Pty, present: &mut watch::Recei
                 let (text, fault) = {
                     let mut w = ctx.world();
                     let text = match p {
-                        Pending::Line(l) => l,
-                        Pending::Average { n, t_req } => w.fluxgate_average(n, t_req).encode(),
+                        Pending::Line(l) => Some(l),
+                        Pending::Average { n, t_req } => {
+                            let reading = w.fluxgate_average(n, t_req);
+                            w.fluxgate_reply(&reading)
+                        }
                     };
                     (text, w.take_link_fault(dev))
                 };
+                let Some(text) = text else { continue };
                 if let Some(bytes) = faulted(ctx, text, fault).await {
                     let _ = pty.write_all(&bytes).await;
                 }

@@ -5,6 +5,7 @@ pub mod ascii_port;
 pub mod pty;
 pub mod rtu;
 pub mod scalar;
+pub mod scpi;
 pub mod tcp;
 
 use diflux_protocol::modbus::{self, Mbap, Request, Response};

@@ -98,7 +98,7 @@ async fn handle(ctx: &Ctx, pty: &mut Pty, frame: &[u8]) -> bool {
             if let Ok(req @ (Request::WriteSingle { .. } | Request::WriteMultiple { .. })) =
                 Request::decode(pdu)
             {
-                for u in w.units() {
+                for u in w.all_units() {
                     let _ = w.modbus(u, &req, now);
                 }
             }
@@ -118,7 +118,7 @@ async fn handle(ctx: &Ctx, pty: &mut Pty, frame: &[u8]) -> bool {
         rtu_bytes(unit, outcome)
     };
     if let Some((bytes, extra)) = reply {
-        let char_s = ctx.cfg.profiles.rtu_bus.settings().char_time_s();
+        let char_s = ctx.desc.rtu_bus.settings().char_time_s();
         let latency = ctx.cfg.endpoints.modbus_latency_ms / 1000.0 + char_s * bytes.len() as f64;
         crate::SimClock::sleep_real(ctx.clock.real(latency) + extra).await;
         let _ = pty.write_all(&bytes).await;

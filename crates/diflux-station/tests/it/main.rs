@@ -1,6 +1,7 @@
 //! The station's integration tests, on the simulated instrument.
 
 mod failures;
+mod industrial;
 mod refused_writes;
 mod scalar_files;
 mod simulator;

@@ -1,0 +1,640 @@
+//! A motor drive as its description presents it on the bus: its registers laid out as the
+//! description maps them, and the writes of its command sequences understood as a drive
+//! would. A drive whose `enable` sequence writes shutdown, switch on and enable operation
+//! (0x0006, 0x0007, 0x000F) to one register follows the CiA 402 state machine on that
+//! controlword (modes of operation, profile position with the new set-point handshake,
+//! target reached, halt, fault and fault reset); any other drive is a command-register
+//! drive: the last write of `move_to` before its first wait starts the move (or, without any
+//! write, the target itself), the writes of `stop` and `reset` stop and reset.
+
+use std::collections::BTreeMap;
+
+use diflux_protocol::ExceptionCode;
+use diflux_protocol::drive::{DriveDescription, Step, controlword};
+use diflux_protocol::modbus::Table;
+use diflux_protocol::motor::{MotorCommand, MotorProfile, fault_code};
+use diflux_protocol::regmap::Quantity;
+
+use crate::axis::{AxisSim, DEFAULT_ACCEL_DEG_S2, DEFAULT_SPEED_DEG_S};
+use crate::rng::Rng;
+
+/// CiA 402 error codes (object 0x603F) the simulated drive reports.
+pub mod error_code {
+    /// Following error: the motor lost its position (a stall).
+    pub const FOLLOWING_ERROR: u16 = 0x8611;
+    /// Continuous over-current (a drive fault).
+    pub const OVER_CURRENT: u16 = 0x2310;
+}
+
+/// Model and firmware registers' contents of the simulated drives.
+const MODEL: u16 = 0x0A01;
+const FIRMWARE: u16 = 0x0102;
+
+/// The states of the CiA 402 power state machine the simulated drive goes through.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum PowerState {
+    SwitchOnDisabled,
+    ReadyToSwitchOn,
+    SwitchedOn,
+    OperationEnabled,
+}
+
+impl PowerState {
+    /// The statusword bits of the state (bits 0, 1, 2, 4, 5, 6 of the standard).
+    fn statusword(self) -> u16 {
+        match self {
+            Self::SwitchOnDisabled => 0x0040,
+            Self::ReadyToSwitchOn => 0x0031,
+            Self::SwitchedOn => 0x0033,
+            Self::OperationEnabled => 0x0037,
+        }
+    }
+}
+
+/// The CiA 402 part of a drive: its controlword, modes of operation and state.
+#[derive(Debug, Clone)]
+struct Cia402 {
+    controlword_register: u16,
+    modes_register: Option<u16>,
+    state: PowerState,
+    controlword: u16,
+    mode: u16,
+    /// Set-point acknowledge (statusword bit 12), from a new set-point until bit 4 drops.
+    acknowledged: bool,
+}
+
+/// What a write to a command register means to a command-register drive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Meaning {
+    Command(MotorCommand),
+    /// A value a sequence writes that only configures (a mode, an enable step).
+    Setting,
+}
+
+#[derive(Debug, Clone)]
+enum Behaviour {
+    Cia402(Cia402),
+    Commands {
+        /// Every (register, value) the sequences write, with what it means.
+        writes: Vec<(u16, u16, Meaning)>,
+        /// The move starts when the target is written (no command write in `move_to`).
+        moves_on_target: bool,
+    },
+}
+
+/// One simulated drive: the register map and behaviour of its description.
+#[derive(Debug, Clone)]
+pub struct DriveSim {
+    desc: DriveDescription,
+    behaviour: Behaviour,
+    /// The holding registers a master writes, by address, as last written.
+    written: BTreeMap<u16, u16>,
+}
+
+fn registers_of(q: &Quantity) -> impl Iterator<Item = u16> {
+    (0..q.registers()).map(move |k| q.address.wrapping_add(k))
+}
+
+impl DriveSim {
+    /// A drive of `desc` at rest at `counts`; `home` is the homing command of a built-in
+    /// controller (its description has no homing sequence).
+    pub fn new(desc: DriveDescription, counts: i32, home: Option<(u16, u16)>) -> Self {
+        let behaviour = match cia402_controlword(&desc) {
+            Some(controlword_register) => Behaviour::Cia402(Cia402 {
+                controlword_register,
+                modes_register: modes_register(&desc, controlword_register),
+                state: PowerState::SwitchOnDisabled,
+                controlword: 0,
+                mode: 0,
+                acknowledged: false,
+            }),
+            None => command_behaviour(&desc, home),
+        };
+        let mut written = BTreeMap::new();
+        let mut init = |q: &Quantity, value: f64| {
+            let regs = q
+                .encode(value)
+                .unwrap_or_else(|_| vec![0; q.registers().into()]);
+            for (a, v) in registers_of(q).zip(regs) {
+                written.insert(a, v);
+            }
+        };
+        init(&desc.target, f64::from(counts));
+        if let Some(q) = &desc.speed {
+            init(q, DEFAULT_SPEED_DEG_S);
+        }
+        if let Some(q) = &desc.acceleration {
+            init(q, DEFAULT_ACCEL_DEG_S2);
+        }
+        for step in desc
+            .enable
+            .iter()
+            .chain(&desc.move_to)
+            .chain(&desc.stop)
+            .chain(&desc.reset)
+        {
+            if let Step::Write { register, .. } = step {
+                written.entry(*register).or_insert(0);
+            }
+        }
+        if let Some((register, _)) = home {
+            written.entry(register).or_insert(0);
+        }
+        Self {
+            desc,
+            behaviour,
+            written,
+        }
+    }
+
+    /// A drive of the built-in controller's profile, with its homing command.
+    pub fn of_profile(p: &MotorProfile, counts: i32) -> Self {
+        Self::new(p.description(), counts, Some((p.command, p.cmd_home)))
+    }
+
+    /// The description the drive presents.
+    pub fn description(&self) -> &DriveDescription {
+        &self.desc
+    }
+
+    /// Whether this drive follows the CiA 402 state machine.
+    pub fn is_cia402(&self) -> bool {
+        matches!(self.behaviour, Behaviour::Cia402(_))
+    }
+
+    /// The status word at time `t` (after the axis advanced to `t`).
+    pub fn status_word(&self, axis: &AxisSim, t: f64) -> u16 {
+        let flags = &self.desc.flags;
+        let s = axis.status(t);
+        match &self.behaviour {
+            Behaviour::Cia402(c) => {
+                let mut w = if s.fault {
+                    0x0008
+                } else {
+                    c.state.statusword()
+                };
+                if c.acknowledged && !s.fault {
+                    w |= 1 << 12;
+                }
+                w = flags.in_position.put(w, s.in_position);
+                w = flags.fault.put(w, s.fault);
+                if let Some(b) = flags.stall {
+                    w = b.put(w, s.stall);
+                }
+                w
+            }
+            Behaviour::Commands { .. } => {
+                let mut w = flags.in_position.put(0, s.in_position);
+                w = flags.fault.put(w, s.fault);
+                for (bit, on) in [
+                    (flags.moving, s.moving),
+                    (flags.stall, s.stall),
+                    (flags.homed, s.homed),
+                ] {
+                    if let Some(b) = bit {
+                        w = b.put(w, on);
+                    }
+                }
+                w
+            }
+        }
+    }
+
+    /// The fault code register's value.
+    fn fault_code(&self, axis: &AxisSim) -> u16 {
+        match (&self.behaviour, axis.fault_code) {
+            (Behaviour::Cia402(_), fault_code::STALL) => error_code::FOLLOWING_ERROR,
+            (Behaviour::Cia402(_), fault_code::NONE) => 0,
+            (Behaviour::Cia402(_), _) => error_code::OVER_CURRENT,
+            (Behaviour::Commands { .. }, code) => code,
+        }
+    }
+
+    /// Every readable register at time `t`: (table, address, value).
+    pub fn registers(&self, axis: &AxisSim, t: f64) -> Vec<(Table, u16, u16)> {
+        let d = &self.desc;
+        let mut regs: Vec<(Table, u16, u16)> = self
+            .written
+            .iter()
+            .map(|(a, v)| (Table::Holding, *a, *v))
+            .collect();
+        let counts = axis.at(t).0.round();
+        let position = d
+            .actual_position
+            .encode(counts)
+            .unwrap_or_else(|_| vec![0; d.actual_position.registers().into()]);
+        let ap = d.actual_position;
+        regs.extend(
+            registers_of(&ap)
+                .zip(position)
+                .map(|(a, v)| (ap.table, a, v)),
+        );
+        regs.push((d.status.table, d.status.address, self.status_word(axis, t)));
+        if let Some(r) = d.fault_code {
+            regs.push((r.table, r.address, self.fault_code(axis)));
+        }
+        if let Some(r) = d.model {
+            regs.push((r.table, r.address, MODEL));
+        }
+        if let Some(r) = d.firmware {
+            regs.push((r.table, r.address, FIRMWARE));
+        }
+        regs
+    }
+
+    /// Carries out a write of holding registers at time `t`: every register is checked
+    /// before any changes, as a slave answers a write with all or nothing.
+    pub fn write(
+        &mut self,
+        axis: &mut AxisSim,
+        pairs: &[(u16, u16)],
+        t: f64,
+        rng: &mut Rng,
+    ) -> Result<(), ExceptionCode> {
+        axis.advance(t);
+        let d = &self.desc;
+        let in_target = |a: u16| registers_of(&d.target).any(|r| r == a);
+        let in_speed = |a: u16| {
+            d.speed
+                .as_ref()
+                .is_some_and(|q| registers_of(q).any(|r| r == a))
+        };
+        let in_accel = |a: u16| {
+            d.acceleration
+                .as_ref()
+                .is_some_and(|q| registers_of(q).any(|r| r == a))
+        };
+        let mut commands = Vec::new();
+        for &(a, v) in pairs {
+            if in_target(a) || in_speed(a) || in_accel(a) {
+                continue;
+            }
+            if !self.written.contains_key(&a) {
+                // Not a register a master writes: unmapped, or read-only.
+                return Err(ExceptionCode::IllegalDataAddress);
+            }
+            commands.push((a, v));
+        }
+        let mut staged = self.written.clone();
+        for &(a, v) in pairs {
+            staged.insert(a, v);
+        }
+        let value = |q: &Quantity| -> Result<f64, ExceptionCode> {
+            let regs: Vec<u16> = registers_of(q).map(|a| staged[&a]).collect();
+            q.decode(&regs).map_err(|_| ExceptionCode::IllegalDataValue)
+        };
+        let touches = |q: &Quantity| pairs.iter().any(|(a, _)| registers_of(q).any(|r| r == *a));
+        let mut motion = [None, None];
+        for (slot, q) in [&d.speed, &d.acceleration].into_iter().enumerate() {
+            if let Some(q) = q.as_ref().filter(|q| touches(q)) {
+                let v = value(q)?;
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(ExceptionCode::IllegalDataValue);
+                }
+                motion[slot] = Some(v);
+            }
+        }
+        let target_written = registers_of(&d.target).all(|r| pairs.iter().any(|(a, _)| *a == r));
+        let target = value(&d.target)?;
+        let in_travel =
+            target.fract() == 0.0 && (0.0..f64::from(d.counts_per_rev)).contains(&target);
+        if target_written && !in_travel {
+            return Err(ExceptionCode::IllegalDataValue);
+        }
+        // A command-register drive refuses an unknown command, and a move while in fault,
+        // before changing anything.
+        let mut meanings = Vec::new();
+        if let Behaviour::Commands {
+            writes,
+            moves_on_target,
+        } = &self.behaviour
+        {
+            for &(a, v) in &commands {
+                let m = writes
+                    .iter()
+                    .find(|(r, w, _)| *r == a && *w == v)
+                    .map(|x| x.2)
+                    .ok_or(ExceptionCode::IllegalDataValue)?;
+                meanings.push(m);
+            }
+            let moves = meanings.iter().any(|m| {
+                matches!(
+                    m,
+                    Meaning::Command(MotorCommand::MoveAbsolute | MotorCommand::Home)
+                )
+            }) || (*moves_on_target && target_written);
+            if moves && axis.fault_code != fault_code::NONE {
+                return Err(ExceptionCode::ServerDeviceFailure);
+            }
+        }
+        // Accepted: apply.
+        if let Some(v) = motion[0] {
+            axis.speed_deg_s = v;
+        }
+        if let Some(v) = motion[1] {
+            axis.accel_deg_s2 = v;
+        }
+        self.written = staged;
+        let set_point = target as i32;
+        match &mut self.behaviour {
+            Behaviour::Commands {
+                moves_on_target, ..
+            } => {
+                if *moves_on_target && target_written {
+                    axis.target = set_point;
+                    axis.command(t, MotorCommand::MoveAbsolute, rng)?;
+                }
+                for m in meanings {
+                    if let Meaning::Command(cmd) = m {
+                        if cmd == MotorCommand::MoveAbsolute {
+                            axis.target = set_point;
+                        }
+                        axis.command(t, cmd, rng)?;
+                    }
+                }
+            }
+            Behaviour::Cia402(c) => {
+                for (a, v) in commands {
+                    if Some(a) == c.modes_register {
+                        c.mode = v;
+                    } else if a == c.controlword_register {
+                        c.controlword_written(v, set_point, axis, t, rng);
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Cia402 {
+    /// The drive's response to a new controlword: state transitions, fault reset on the
+    /// rising edge of bit 7, and in operation enabled halt (bit 8) and the new set-point
+    /// (rising edge of bit 4, profile position mode only).
+    fn controlword_written(
+        &mut self,
+        v: u16,
+        set_point: i32,
+        axis: &mut AxisSim,
+        t: f64,
+        rng: &mut Rng,
+    ) {
+        let previous = std::mem::replace(&mut self.controlword, v);
+        let rising = |bit: u16| v & bit != 0 && previous & bit == 0;
+        if v & (1 << 4) == 0 {
+            self.acknowledged = false;
+        }
+        if axis.fault_code != fault_code::NONE {
+            if rising(controlword::FAULT_RESET) {
+                let _ = axis.command(t, MotorCommand::Reset, rng);
+                self.state = PowerState::SwitchOnDisabled;
+            }
+            return;
+        }
+        let was_enabled = self.state == PowerState::OperationEnabled;
+        self.state = match (v & 0x000F, self.state) {
+            // Disable voltage (bit 1 clear) and quick stop (bit 2 clear).
+            (c, _) if c & 0b0010 == 0 || c & 0b0100 == 0 => PowerState::SwitchOnDisabled,
+            (c, _) if c & 0b0111 == 0b0110 => PowerState::ReadyToSwitchOn,
+            (
+                0b0111,
+                PowerState::ReadyToSwitchOn | PowerState::SwitchedOn | PowerState::OperationEnabled,
+            ) => PowerState::SwitchedOn,
+            (0b1111, PowerState::SwitchedOn | PowerState::OperationEnabled) => {
+                PowerState::OperationEnabled
+            }
+            (_, s) => s,
+        };
+        let enabled = self.state == PowerState::OperationEnabled;
+        if was_enabled && (!enabled || v & controlword::HALT & 0x0100 != 0) && axis.moving(t) {
+            let _ = axis.command(t, MotorCommand::Stop, rng);
+        }
+        if enabled && self.mode == 1 && v & 0x0100 == 0 && rising(1 << 4) {
+            // Bit 6: the set-point is relative to the present one.
+            let target = if v & (1 << 6) != 0 {
+                (i64::from(axis.target) + i64::from(set_point))
+                    .rem_euclid(i64::from(axis.params.counts_per_rev)) as i32
+            } else {
+                set_point
+            };
+            axis.target = target;
+            if axis.command(t, MotorCommand::MoveAbsolute, rng).is_ok() {
+                self.acknowledged = true;
+            }
+        }
+    }
+}
+
+/// The controlword of a CiA 402 drive: the register its `enable` sequence writes shutdown,
+/// switch on and enable operation to.
+fn cia402_controlword(d: &DriveDescription) -> Option<u16> {
+    let writes: Vec<(u16, u16)> = d
+        .enable
+        .iter()
+        .filter_map(|s| match s {
+            Step::Write { register, value } => Some((*register, *value)),
+            _ => None,
+        })
+        .collect();
+    let (register, _) = *writes.first()?;
+    let values: Vec<u16> = writes
+        .iter()
+        .filter(|(r, _)| *r == register)
+        .map(|(_, v)| *v)
+        .collect();
+    let sequence = [
+        controlword::SHUTDOWN,
+        controlword::SWITCH_ON,
+        controlword::ENABLE_OPERATION,
+    ];
+    values.windows(3).any(|w| w == sequence).then_some(register)
+}
+
+/// The modes-of-operation register of a CiA 402 drive: the register other than the
+/// controlword that `move_to` writes.
+fn modes_register(d: &DriveDescription, controlword: u16) -> Option<u16> {
+    d.move_to.iter().find_map(|s| match s {
+        Step::Write { register, .. } if *register != controlword => Some(*register),
+        _ => None,
+    })
+}
+
+/// The command-register reading of a description's sequences.
+fn command_behaviour(d: &DriveDescription, home: Option<(u16, u16)>) -> Behaviour {
+    let writes_of = |steps: &[Step]| -> Vec<(u16, u16)> {
+        steps
+            .iter()
+            .filter_map(|s| match s {
+                Step::Write { register, value } => Some((*register, *value)),
+                _ => None,
+            })
+            .collect()
+    };
+    let before_wait: Vec<Step> = d
+        .move_to
+        .iter()
+        .take_while(|s| !matches!(s, Step::Wait { .. }))
+        .cloned()
+        .collect();
+    let trigger = writes_of(&before_wait).last().copied();
+    let mut writes = Vec::new();
+    let mut push = |(r, v): (u16, u16), m: Meaning| {
+        if !writes.iter().any(|(a, b, _)| *a == r && *b == v) {
+            writes.push((r, v, m));
+        }
+    };
+    if let Some(t) = trigger {
+        push(t, Meaning::Command(MotorCommand::MoveAbsolute));
+    }
+    for w in writes_of(&d.stop) {
+        push(w, Meaning::Command(MotorCommand::Stop));
+    }
+    for w in writes_of(&d.reset) {
+        push(w, Meaning::Command(MotorCommand::Reset));
+    }
+    if let Some(h) = home {
+        push(h, Meaning::Command(MotorCommand::Home));
+    }
+    for w in writes_of(&d.enable)
+        .into_iter()
+        .chain(writes_of(&d.move_to))
+    {
+        push(w, Meaning::Setting);
+    }
+    Behaviour::Commands {
+        writes,
+        moves_on_target: trigger.is_none(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::axis::AxisParams;
+    use diflux_protocol::drive::cia402_registers as r;
+    use diflux_protocol::modbus::RegRef;
+    use diflux_protocol::regmap::ValueType;
+
+    fn axis() -> AxisSim {
+        let params = AxisParams {
+            counts_per_rev: 4_608_000,
+            settle_s: 0.5,
+            scatter_rad: 0.0,
+            scatter_per_rad: 0.0,
+            scatter_floor_rad: 0.0,
+        };
+        AxisSim::new(params, 0.0, 0.0)
+    }
+
+    fn status(d: &DriveSim, a: &AxisSim, t: f64) -> u16 {
+        d.registers(a, t)
+            .into_iter()
+            .find(|(tb, ad, _)| *tb == Table::Holding && *ad == r::STATUSWORD)
+            .expect("statusword mapped")
+            .2
+    }
+
+    fn write(
+        d: &mut DriveSim,
+        a: &mut AxisSim,
+        reg: u16,
+        values: &[u16],
+        t: f64,
+    ) -> Result<(), ExceptionCode> {
+        let pairs: Vec<(u16, u16)> = (0u16..).zip(values).map(|(k, v)| (reg + k, *v)).collect();
+        d.write(a, &pairs, t, &mut Rng::new(1))
+    }
+
+    #[test]
+    fn cia402_state_machine_and_profile_position() {
+        let mut a = axis();
+        let mut d = DriveSim::new(DriveDescription::cia402(), 0, None);
+        assert!(d.is_cia402());
+        assert_eq!(status(&d, &a, 0.0) & 0x006F, 0x0040, "switch on disabled");
+        let cw = r::CONTROLWORD;
+        for (value, state) in [(0x0006, 0x0021), (0x0007, 0x0023), (0x000F, 0x0027)] {
+            write(&mut d, &mut a, cw, &[value], 0.0).unwrap();
+            assert_eq!(status(&d, &a, 0.0) & 0x006F, state, "after {value:#06x}");
+        }
+        // 90°: 1 152 000 counts, high word first.
+        write(&mut d, &mut a, r::TARGET_POSITION, &[0x0011, 0x9400], 0.0).unwrap();
+        // Not in profile position mode: the new set-point is not taken.
+        write(&mut d, &mut a, cw, &[0x001F], 0.0).unwrap();
+        assert_eq!(status(&d, &a, 0.0) & (1 << 12), 0);
+        write(&mut d, &mut a, cw, &[0x000F], 0.0).unwrap();
+        write(&mut d, &mut a, r::MODES_OF_OPERATION, &[1], 0.0).unwrap();
+        write(&mut d, &mut a, cw, &[0x001F], 0.0).unwrap();
+        let w = status(&d, &a, 0.1);
+        assert!(w & (1 << 12) != 0, "set-point acknowledged: {w:#06x}");
+        assert_eq!(w & (1 << 10), 0, "moving: target not reached");
+        write(&mut d, &mut a, cw, &[0x000F], 0.1).unwrap();
+        assert_eq!(
+            status(&d, &a, 0.1) & (1 << 12),
+            0,
+            "acknowledge drops with bit 4"
+        );
+        a.advance(30.0);
+        let w = status(&d, &a, 30.0);
+        assert!(w & (1 << 10) != 0, "target reached: {w:#06x}");
+        assert_eq!(a.at(30.0).0, 1_152_000.0);
+        // A drive fault: statusword 0x0008, the error code, no set-point taken until reset.
+        a.drive_fault(31.0);
+        assert_eq!(status(&d, &a, 31.0), 0x0008);
+        let code = d
+            .registers(&a, 31.0)
+            .into_iter()
+            .find(|(_, ad, _)| *ad == r::ERROR_CODE)
+            .unwrap()
+            .2;
+        assert_eq!(code, error_code::OVER_CURRENT);
+        write(&mut d, &mut a, cw, &[0x0000], 31.0).unwrap();
+        write(&mut d, &mut a, cw, &[0x0080], 31.0).unwrap();
+        assert_eq!(
+            status(&d, &a, 31.0) & 0x006F,
+            0x0040,
+            "reset to switch on disabled"
+        );
+        // Read-only registers refuse writes; a target beyond the circle is refused.
+        assert_eq!(
+            write(&mut d, &mut a, r::STATUSWORD, &[1], 32.0),
+            Err(ExceptionCode::IllegalDataAddress)
+        );
+        assert_eq!(
+            write(&mut d, &mut a, r::TARGET_POSITION, &[0x0100, 0], 32.0),
+            Err(ExceptionCode::IllegalDataValue)
+        );
+    }
+
+    #[test]
+    fn a_drive_that_moves_when_the_target_is_written() {
+        let base = MotorProfile::default().description();
+        let desc = DriveDescription {
+            move_to: vec![Step::Speed, Step::Target],
+            ..base
+        };
+        let mut a = axis();
+        let mut d = DriveSim::new(desc.clone(), 0, None);
+        assert!(!d.is_cia402());
+        let target = DriveDescription::write_request(&desc.target, 1_152_000.0).unwrap();
+        let diflux_protocol::modbus::Request::WriteMultiple { address, values } = target else {
+            panic!()
+        };
+        write(&mut d, &mut a, address, &values, 0.0).unwrap();
+        assert!(a.moving(0.1));
+        // The stop command stops it; an unknown command value is refused.
+        write(&mut d, &mut a, 4, &[2], 1.0).unwrap();
+        assert!(!a.moving(1.1));
+        assert_eq!(
+            write(&mut d, &mut a, 4, &[9], 1.1),
+            Err(ExceptionCode::IllegalDataValue)
+        );
+        // A speed the register cannot mean is refused.
+        let speed = desc.speed.unwrap();
+        assert_eq!(speed.at(), RegRef::holding(2));
+        assert_eq!(speed.value_type, ValueType::U16);
+        assert_eq!(
+            write(&mut d, &mut a, 2, &[0], 1.1),
+            Err(ExceptionCode::IllegalDataValue)
+        );
+    }
+}
