@@ -243,3 +243,166 @@ impl Resolved {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const INDUSTRIAL: &str = include_str!("../../../../config/simulated-industrial.toml");
+
+    fn industrial() -> DevicesConfig {
+        DevicesConfig::from_toml_section(INDUSTRIAL).unwrap()
+    }
+
+    #[test]
+    fn the_industrial_station_resolves_into_one_description() {
+        let c = industrial();
+        let (d, table) = c.for_simulator().unwrap();
+        assert_eq!(
+            d.motors[0],
+            diflux_protocol::drive::DriveDescription::cia402()
+        );
+        assert_eq!(d.units.inclinometer, Some(21));
+        assert!(d.inclinometer.registers.is_some());
+        let e = &d.encoders[1];
+        assert_eq!((e.position.address, e.status.address), (0x10, 0x18));
+        assert!(e.valid_active_low && e.counts_per_rev_readback.is_none());
+        let v = d.voltmeter.as_ref().expect("a SCPI voltmeter");
+        assert_eq!(d.fluxgate.sample_rate_hz, v.sample_rate_hz());
+        assert_eq!(DevicesConfig::from_table(table).unwrap(), c);
+    }
+
+    #[test]
+    fn served_at_points_every_device_at_the_simulator_and_keeps_the_rest() {
+        let c = industrial();
+        let served = ServedAt {
+            endpoints: Endpoints {
+                rs485: "/tmp/sim/rs485".into(),
+                tcp: "127.0.0.1:40001".parse().unwrap(),
+                inclinometer: "/tmp/sim/inclinometer".into(),
+                fluxgate: "/tmp/sim/fluxgate".into(),
+                mark: "/tmp/sim/mark".into(),
+                scalar: "/tmp/sim/scalar".into(),
+                units: [1, 2, 11, 12],
+            },
+            scpi: Some("127.0.0.1:40002".parse().unwrap()),
+        };
+        let tcp = c
+            .served_at(&served, 20.0, ModbusVia::Tcp)
+            .resolve()
+            .unwrap();
+        assert_eq!(tcp.time_scale, 20.0);
+        for (at, unit) in [
+            (&tcp.motor_azimuth.0, 1),
+            (&tcp.encoder_elevation.0, 12),
+            (tcp.inclinometer_modbus.as_ref().unwrap(), 21),
+        ] {
+            assert_eq!(
+                *at,
+                ModbusAt::Tcp {
+                    addr: served.endpoints.tcp,
+                    unit
+                }
+            );
+        }
+        assert_eq!(
+            tcp.fluxgate_at.link,
+            LineAt::Tcp {
+                addr: served.scpi.unwrap(),
+                backoff: BackoffConfig::default()
+            }
+        );
+        assert_eq!(tcp.motor_azimuth.1, c.resolve().unwrap().motor_azimuth.1);
+        let rtu = c
+            .served_at(&served, 20.0, ModbusVia::Rtu)
+            .resolve()
+            .unwrap();
+        assert_eq!(rtu.buses[ENDPOINT_BUS].port, served.endpoints.rs485);
+        assert_eq!(
+            rtu.inclinometer_modbus,
+            Some(ModbusAt::Rtu {
+                bus: ENDPOINT_BUS.into(),
+                unit: 21
+            })
+        );
+        assert_eq!(
+            rtu.mark_detector,
+            c.resolve().unwrap().mark_detector,
+            "profiles unchanged"
+        );
+    }
+
+    #[test]
+    fn a_simulator_needs_distinct_unit_ids() {
+        // Two buses may reuse a unit id; one simulated bus cannot.
+        let text = INDUSTRIAL
+            .replace(
+                "[devices.buses.rs485]",
+                "[devices.buses.second]\nport = \"/tmp/second\"\n\n[devices.buses.rs485]",
+            )
+            .replace(
+                "rtu = { bus = \"rs485\", unit = 21 }",
+                "rtu = { bus = \"second\", unit = 1 }",
+            );
+        let c = DevicesConfig::from_toml_section(&text).unwrap();
+        let e = c.for_simulator().unwrap_err();
+        assert_eq!(e.paths(), ["devices.inclinometer"]);
+        assert!(
+            e.issues[0]
+                .reason
+                .starts_with("unit 1 is also devices.motor_azimuth's"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_modbus_inclinometer_map_is_checked_by_key() {
+        let problems = |edit: (&str, &str)| -> Vec<String> {
+            let text = INDUSTRIAL.replace(edit.0, edit.1);
+            DevicesConfig::from_toml_section(&text)
+                .unwrap_err()
+                .issues
+                .iter()
+                .map(|i| format!("{}: {}", i.path, i.reason))
+                .collect()
+        };
+        let key = "devices.inclinometer.profile.registers";
+        let p = problems((
+            "y = { table = \"input\", address = 0x0002",
+            "y = { table = \"input\", address = 0x0001",
+        ));
+        assert_eq!(
+            p,
+            [format!(
+                "{key}.y: registers 0x0001..=0x0002 overlap x (0x0000..=0x0001)"
+            )]
+        );
+        let p = problems((
+            "y_out_of_range = { bit = 1 }",
+            "y_out_of_range = { bit = 0 }",
+        ));
+        assert_eq!(
+            p,
+            [format!(
+                "{key}.y_out_of_range: bit 0 is also used by x_out_of_range"
+            )]
+        );
+        let p = problems(("status = { table = \"input\", address = 0x0006 }\n", ""));
+        assert_eq!(
+            p,
+            [format!(
+                "{key}.x_out_of_range: a status flag needs a `status` register"
+            )]
+        );
+        let start = INDUSTRIAL
+            .find("[devices.inclinometer.profile.registers]")
+            .unwrap();
+        let end = INDUSTRIAL[start..].find("\n\n").unwrap() + start;
+        let p = problems((&INDUSTRIAL[start..end], ""));
+        assert_eq!(p.len(), 1, "{p:?}");
+        assert!(
+            p[0].starts_with(&format!("{key}: a Modbus inclinometer needs")),
+            "{p:?}"
+        );
+    }
+}
