@@ -74,6 +74,49 @@ fn a_usable_file_is_summarised() {
 
 #[test]
 #[cfg(feature = "simulator")]
+fn the_industrial_simulated_station_is_usable() {
+    let dir = tmp("industrial");
+    let text = std::fs::read_to_string(root().join("config/simulated-industrial.toml"))
+        .unwrap()
+        .replacen(
+            "directory = \"difluxd-sim-industrial/variometer\"",
+            &format!(
+                "directory = {:?}",
+                dir.join("variometer").display().to_string()
+            ),
+            1,
+        );
+    let file = dir.join("industrial.toml");
+    std::fs::write(&file, &text).unwrap();
+    let out = success(&difluxd(&["check-config", s(&file)], None));
+    assert!(
+        out.starts_with(&format!("{}: ok\n", file.display())),
+        "{out}"
+    );
+    // Its simulator serves every Modbus device on one bus: unit ids that collide across two
+    // buses are named.
+    let clash = text
+        .replacen(
+            "[devices.buses.rs485]",
+            "[devices.buses.second]\nport = \"/tmp/diflux-sim/second\"\n\n[devices.buses.rs485]",
+            1,
+        )
+        .replacen(
+            "rtu = { bus = \"rs485\", unit = 21 }",
+            "rtu = { bus = \"second\", unit = 2 }",
+            1,
+        );
+    std::fs::write(&file, &clash).unwrap();
+    let found = problems(&file);
+    assert_eq!(found.len(), 1, "{found:#?}");
+    assert!(
+        found[0].contains("devices.inclinometer: unit 2 is also devices.motor_elevation's"),
+        "{found:#?}"
+    );
+}
+
+#[test]
+#[cfg(feature = "simulator")]
 fn a_typo_in_each_section_is_reported_with_its_key_and_line() {
     let dir = tmp("typos");
     let (file, text) = station_file(
