@@ -252,21 +252,58 @@ impl DriveSim {
         rng: &mut Rng,
     ) -> Result<(), ExceptionCode> {
         axis.advance(t);
+        let w = self.accept(axis, pairs)?;
+        if let Some(v) = w.speed_deg_s {
+            axis.speed_deg_s = v;
+        }
+        if let Some(v) = w.accel_deg_s2 {
+            axis.accel_deg_s2 = v;
+        }
+        self.written = w.registers;
+        match &mut self.behaviour {
+            Behaviour::Commands {
+                moves_on_target, ..
+            } => {
+                if *moves_on_target && w.target_written {
+                    axis.target = w.set_point;
+                    axis.command(t, MotorCommand::MoveAbsolute, rng)?;
+                }
+                for m in w.meanings {
+                    if let Meaning::Command(cmd) = m {
+                        if cmd == MotorCommand::MoveAbsolute {
+                            axis.target = w.set_point;
+                        }
+                        axis.command(t, cmd, rng)?;
+                    }
+                }
+            }
+            Behaviour::Cia402(c) => {
+                for (a, v) in w.commands {
+                    if Some(a) == c.modes_register {
+                        c.mode = v;
+                    } else if a == c.controlword_register {
+                        c.controlword_written(v, w.set_point, axis, t, rng);
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks a write: registers a master may write, speeds the drive can run, a target
+    /// within the circle, and for a command-register drive known commands and no move while
+    /// in fault. Returns what the write changes.
+    fn accept(&self, axis: &AxisSim, pairs: &[(u16, u16)]) -> Result<AcceptedWrite, ExceptionCode> {
         let d = &self.desc;
-        let in_target = |a: u16| registers_of(&d.target).any(|r| r == a);
-        let in_speed = |a: u16| {
-            d.speed
-                .as_ref()
-                .is_some_and(|q| registers_of(q).any(|r| r == a))
-        };
-        let in_accel = |a: u16| {
-            d.acceleration
-                .as_ref()
-                .is_some_and(|q| registers_of(q).any(|r| r == a))
+        let covers = |q: &Quantity, a: u16| registers_of(q).any(|r| r == a);
+        let quantity = |a: u16| {
+            covers(&d.target, a)
+                || d.speed.as_ref().is_some_and(|q| covers(q, a))
+                || d.acceleration.as_ref().is_some_and(|q| covers(q, a))
         };
         let mut commands = Vec::new();
         for &(a, v) in pairs {
-            if in_target(a) || in_speed(a) || in_accel(a) {
+            if quantity(a) {
                 continue;
             }
             if !self.written.contains_key(&a) {
@@ -275,15 +312,13 @@ impl DriveSim {
             }
             commands.push((a, v));
         }
-        let mut staged = self.written.clone();
-        for &(a, v) in pairs {
-            staged.insert(a, v);
-        }
+        let mut registers = self.written.clone();
+        registers.extend(pairs.iter().copied());
         let value = |q: &Quantity| -> Result<f64, ExceptionCode> {
-            let regs: Vec<u16> = registers_of(q).map(|a| staged[&a]).collect();
+            let regs: Vec<u16> = registers_of(q).map(|a| registers[&a]).collect();
             q.decode(&regs).map_err(|_| ExceptionCode::IllegalDataValue)
         };
-        let touches = |q: &Quantity| pairs.iter().any(|(a, _)| registers_of(q).any(|r| r == *a));
+        let touches = |q: &Quantity| pairs.iter().any(|(a, _)| covers(q, *a));
         let mut motion = [None, None];
         for (slot, q) in [&d.speed, &d.acceleration].into_iter().enumerate() {
             if let Some(q) = q.as_ref().filter(|q| touches(q)) {
@@ -301,70 +336,60 @@ impl DriveSim {
         if target_written && !in_travel {
             return Err(ExceptionCode::IllegalDataValue);
         }
-        // A command-register drive refuses an unknown command, and a move while in fault,
-        // before changing anything.
-        let mut meanings = Vec::new();
-        if let Behaviour::Commands {
-            writes,
-            moves_on_target,
-        } = &self.behaviour
-        {
-            for &(a, v) in &commands {
-                let m = writes
-                    .iter()
-                    .find(|(r, w, _)| *r == a && *w == v)
-                    .map(|x| x.2)
-                    .ok_or(ExceptionCode::IllegalDataValue)?;
-                meanings.push(m);
-            }
-            let moves = meanings.iter().any(|m| {
-                matches!(
-                    m,
-                    Meaning::Command(MotorCommand::MoveAbsolute | MotorCommand::Home)
-                )
-            }) || (*moves_on_target && target_written);
-            if moves && axis.fault_code != fault_code::NONE {
-                return Err(ExceptionCode::ServerDeviceFailure);
-            }
-        }
-        // Accepted: apply.
-        if let Some(v) = motion[0] {
-            axis.speed_deg_s = v;
-        }
-        if let Some(v) = motion[1] {
-            axis.accel_deg_s2 = v;
-        }
-        self.written = staged;
-        let set_point = target as i32;
-        match &mut self.behaviour {
+        let meanings = match &self.behaviour {
             Behaviour::Commands {
-                moves_on_target, ..
+                writes,
+                moves_on_target,
             } => {
-                if *moves_on_target && target_written {
-                    axis.target = set_point;
-                    axis.command(t, MotorCommand::MoveAbsolute, rng)?;
+                let meanings = commands
+                    .iter()
+                    .map(|&(a, v)| {
+                        writes
+                            .iter()
+                            .find(|(r, w, _)| *r == a && *w == v)
+                            .map(|x| x.2)
+                            .ok_or(ExceptionCode::IllegalDataValue)
+                    })
+                    .collect::<Result<Vec<_>, _>>()?;
+                let moves = meanings.iter().any(|m| {
+                    matches!(
+                        m,
+                        Meaning::Command(MotorCommand::MoveAbsolute | MotorCommand::Home)
+                    )
+                }) || (*moves_on_target && target_written);
+                if moves && axis.fault_code != fault_code::NONE {
+                    return Err(ExceptionCode::ServerDeviceFailure);
                 }
-                for m in meanings {
-                    if let Meaning::Command(cmd) = m {
-                        if cmd == MotorCommand::MoveAbsolute {
-                            axis.target = set_point;
-                        }
-                        axis.command(t, cmd, rng)?;
-                    }
-                }
+                meanings
             }
-            Behaviour::Cia402(c) => {
-                for (a, v) in commands {
-                    if Some(a) == c.modes_register {
-                        c.mode = v;
-                    } else if a == c.controlword_register {
-                        c.controlword_written(v, set_point, axis, t, rng);
-                    }
-                }
-            }
-        }
-        Ok(())
+            Behaviour::Cia402(_) => Vec::new(),
+        };
+        Ok(AcceptedWrite {
+            registers,
+            commands,
+            meanings,
+            speed_deg_s: motion[0],
+            accel_deg_s2: motion[1],
+            target_written,
+            set_point: target as i32,
+        })
     }
+}
+
+/// What an accepted write changes.
+struct AcceptedWrite {
+    /// The written registers afterwards.
+    registers: BTreeMap<u16, u16>,
+    /// The writes to command registers (not the target, speed or acceleration), in order.
+    commands: Vec<(u16, u16)>,
+    /// For a command-register drive, what each of `commands` means.
+    meanings: Vec<Meaning>,
+    speed_deg_s: Option<f64>,
+    accel_deg_s2: Option<f64>,
+    /// Every register of the target was written.
+    target_written: bool,
+    /// The target registers' value afterwards (counts).
+    set_point: i32,
 }
 
 impl Cia402 {

@@ -274,22 +274,18 @@ impl Simulator {
             let p = pty(port.link_name().unwrap_or_default())?;
             transport::pty::relink(p.path(), &link(port))
                 .map_err(io(format!("linking {port:?}")))?;
-            if port == Port::Fluxgate && desc.voltmeter.is_some() {
-                tasks.push(tokio::spawn(transport::scpi::serve_pty(
-                    ctx.clone(),
+            let (ctx, present) = (ctx.clone(), receivers[&port].clone());
+            tasks.push(if port == Port::Fluxgate && desc.voltmeter.is_some() {
+                tokio::spawn(transport::scpi::serve_pty(ctx, link(port), present, p))
+            } else {
+                tokio::spawn(transport::ascii_port::serve(
+                    ctx,
+                    dev,
                     link(port),
-                    receivers[&port].clone(),
+                    present,
                     p,
-                )));
-                continue;
-            }
-            tasks.push(tokio::spawn(transport::ascii_port::serve(
-                ctx.clone(),
-                dev,
-                link(port),
-                receivers[&port].clone(),
-                p,
-            )));
+                ))
+            });
         }
         let sp = pty("the scalar magnetometer")?;
         transport::pty::relink(sp.path(), &link(Port::Scalar)).map_err(io("linking scalar"))?;
@@ -310,24 +306,11 @@ impl Simulator {
             receivers[&Port::Tcp].clone(),
         )));
         let scpi = match desc.voltmeter {
-            Some(_) => {
-                let port = match cfg.endpoints.tcp_port {
-                    0 => 0,
-                    _ => cfg.endpoints.scpi_port,
-                };
-                let addr = SocketAddr::from(([127, 0, 0, 1], port));
-                let listener = transport::tcp::bind(addr)
-                    .map_err(io(format!("binding the SCPI voltmeter on {addr}")))?;
-                let at = listener
-                    .local_addr()
-                    .map_err(io("SCPI voltmeter address"))?;
-                tasks.push(tokio::spawn(transport::scpi::serve_tcp(
-                    ctx.clone(),
-                    listener,
-                    receivers[&Port::Scpi].clone(),
-                )));
-                Some(at)
-            }
+            Some(_) => Some(serve_voltmeter(
+                &ctx,
+                receivers[&Port::Scpi].clone(),
+                &mut tasks,
+            )?),
             None => None,
         };
 
@@ -377,6 +360,29 @@ impl Simulator {
             tasks,
         })
     }
+}
+
+/// Serves the SCPI voltmeter's raw socket on 127.0.0.1 (`endpoints.scpi_port`, or any free
+/// port when it or `endpoints.tcp_port` is 0) and returns its address.
+fn serve_voltmeter(
+    ctx: &Ctx,
+    present: watch::Receiver<bool>,
+    tasks: &mut Vec<JoinHandle<()>>,
+) -> Result<SocketAddr, SimError> {
+    let e = &ctx.cfg.endpoints;
+    let port = if e.tcp_port == 0 { 0 } else { e.scpi_port };
+    let addr = SocketAddr::from(([127, 0, 0, 1], port));
+    let listener =
+        transport::tcp::bind(addr).map_err(io(format!("binding the SCPI voltmeter on {addr}")))?;
+    let at = listener
+        .local_addr()
+        .map_err(io("SCPI voltmeter address"))?;
+    tasks.push(tokio::spawn(transport::scpi::serve_tcp(
+        ctx.clone(),
+        listener,
+        present,
+    )));
+    Ok(at)
 }
 
 /// Writes the variometer seconds up to the instrument's now and refreshes `truth.json`.

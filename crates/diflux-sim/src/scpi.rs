@@ -41,6 +41,62 @@ impl Default for VoltmeterState {
     }
 }
 
+impl VoltmeterState {
+    /// Carries out a command that changes a setting; the error it queues, if refused.
+    fn set(&mut self, header: &str, arg: &str) -> Result<(), (i32, &'static str)> {
+        const OUT_OF_RANGE: (i32, &str) = (-222, "Data out of range");
+        const ILLEGAL: (i32, &str) = (-224, "Illegal parameter value");
+        let number = arg.parse::<f64>().ok().filter(|v| v.is_finite());
+        let upper = header.to_ascii_uppercase();
+        match header {
+            h if header_is(h, "*RST") => {
+                *self = VoltmeterState {
+                    errors: std::mem::take(&mut self.errors),
+                    ..VoltmeterState::default()
+                };
+            }
+            h if header_is(h, "*CLS") => self.errors.clear(),
+            h if header_is(h.split(':').next().unwrap_or(""), "CONFigure") => {
+                let r = number.ok_or(ILLEGAL)?;
+                if !(r > 0.0 && r <= 1000.0) {
+                    return Err(OUT_OF_RANGE);
+                }
+                self.range_v = r;
+                self.count = 1;
+            }
+            _ if upper.ends_with(":NPLC") || upper.ends_with(":NPLCYCLES") => {
+                let n = number.ok_or(ILLEGAL)?;
+                if !(0.001..=200.0).contains(&n) {
+                    return Err(OUT_OF_RANGE);
+                }
+                self.nplc = n;
+            }
+            h if header_is(h, "SAMPle:COUNt") => {
+                let n = arg.parse::<u16>().map_err(|_| ILLEGAL)?;
+                if !(1..=MAX_COUNT).contains(&n) {
+                    return Err(OUT_OF_RANGE);
+                }
+                self.count = n;
+            }
+            h if header_is(h, "CALCulate:AVERage:STATe") => {
+                self.statistics = matches!(arg.to_ascii_uppercase().as_str(), "ON" | "1");
+                self.statistics_values.clear();
+            }
+            h if header_is(h, "CALCulate:AVERage:CLEar") => self.statistics_values.clear(),
+            // Settings a station's `setup` commonly adds, accepted as they are.
+            h if header_is(h, "TRIGger:SOURce")
+                || header_is(h, "TRIGger:COUNt")
+                || header_is(h, "TRIGger:DELay")
+                || header_is(h, "DISPlay")
+                || upper.ends_with(":ZERO:AUTO")
+                || upper.ends_with(":IMPEDANCE:AUTO")
+                || upper.ends_with(":IMP:AUTO") => {}
+            _ => return Err((-113, "Undefined header")),
+        }
+        Ok(())
+    }
+}
+
 /// What the voltmeter does with one command line.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ScpiStep {
@@ -95,67 +151,12 @@ impl World {
             return ScpiStep::Silent;
         }
         let (header, arg) = line.split_once(' ').unwrap_or((line, ""));
-        let arg = arg.trim();
-        let number = arg.parse::<f64>().ok().filter(|v| v.is_finite());
         let meter = self.voltmeter();
         let v = &mut self.voltmeter_state;
-        let mut refused = None;
-        let mut error = |code, text| {
-            refused = Some((code, text));
-            ScpiStep::Silent
-        };
-        let step = match header {
-            h if header_is(h, "*IDN?") => ScpiStep::Reply(IDENTITY.into()),
-            h if header_is(h, "*RST") => {
-                *v = VoltmeterState {
-                    errors: std::mem::take(&mut v.errors),
-                    ..VoltmeterState::default()
-                };
-                ScpiStep::Silent
-            }
-            h if header_is(h, "*CLS") => {
-                v.errors.clear();
-                ScpiStep::Silent
-            }
-            h if header_is(h, "*OPC?") => ScpiStep::Reply("1".into()),
-            h if header_is(h.split(':').next().unwrap_or(""), "CONFigure") => match number {
-                Some(r) if r > 0.0 && r <= 1000.0 => {
-                    v.range_v = r;
-                    v.count = 1;
-                    ScpiStep::Silent
-                }
-                Some(_) => error(-222, "Data out of range"),
-                None => error(-224, "Illegal parameter value"),
-            },
-            h if h.to_ascii_uppercase().ends_with(":NPLC")
-                || h.to_ascii_uppercase().ends_with(":NPLCYCLES") =>
-            {
-                match number {
-                    Some(n) if (0.001..=200.0).contains(&n) => {
-                        v.nplc = n;
-                        ScpiStep::Silent
-                    }
-                    Some(_) => error(-222, "Data out of range"),
-                    None => error(-224, "Illegal parameter value"),
-                }
-            }
-            h if header_is(h, "SAMPle:COUNt") => match arg.parse::<u16>() {
-                Ok(n) if (1..=MAX_COUNT).contains(&n) => {
-                    v.count = n;
-                    ScpiStep::Silent
-                }
-                Ok(_) => error(-222, "Data out of range"),
-                Err(_) => error(-224, "Illegal parameter value"),
-            },
-            h if header_is(h, "CALCulate:AVERage:STATe") => {
-                v.statistics = matches!(arg.to_ascii_uppercase().as_str(), "ON" | "1");
-                v.statistics_values.clear();
-                ScpiStep::Silent
-            }
-            h if header_is(h, "CALCulate:AVERage:CLEar") => {
-                v.statistics_values.clear();
-                ScpiStep::Silent
-            }
+        let reply = |text: String| ScpiStep::Reply(text);
+        match header {
+            h if header_is(h, "*IDN?") => reply(IDENTITY.into()),
+            h if header_is(h, "*OPC?") => reply("1".into()),
             h if header_is(h, "CALCulate:AVERage:AVERage?") => {
                 let s = &v.statistics_values;
                 let mean = if s.is_empty() {
@@ -163,49 +164,38 @@ impl World {
                 } else {
                     s.iter().sum::<f64>() / s.len() as f64
                 };
-                ScpiStep::Reply(format_values(&[mean]))
+                reply(format_values(&[mean]))
             }
             h if header_is(h, "CALCulate:AVERage:SDEViation?") => {
                 let (_, sd) = diflux_protocol::scpi::mean_and_std(&v.statistics_values);
-                ScpiStep::Reply(format_values(&[sd]))
+                reply(format_values(&[sd]))
             }
             h if header_is(h, "CALCulate:AVERage:COUNt?") => {
-                ScpiStep::Reply(format_values(&[v.statistics_values.len() as f64]))
+                reply(format_values(&[v.statistics_values.len() as f64]))
             }
             h if header_is(h, "SYSTem:ERRor?") || header_is(h, "SYSTem:ERRor:NEXT?") => {
-                ScpiStep::Reply(match v.errors.pop_front() {
+                reply(match v.errors.pop_front() {
                     Some((code, text)) => format!("{code:+},\"{text}\""),
                     None => "+0,\"No error\"".into(),
                 })
             }
-            h if header_is(h, "FETCh?") => ScpiStep::Reply(format_values(&v.last)),
+            h if header_is(h, "FETCh?") => reply(format_values(&v.last)),
             h if header_is(h, "READ?") || header_is(h, "INITiate") => {
-                let count = v.count;
                 let sample_s = v.nplc / meter.line_frequency_hz + meter.overhead_s;
                 ScpiStep::Measure {
-                    count,
+                    count: v.count,
                     t_req: t,
-                    duration_s: f64::from(count) * sample_s,
+                    duration_s: f64::from(v.count) * sample_s,
                     reply: header_is(header, "READ?"),
                 }
             }
-            // Settings a station's `setup` commonly adds, accepted as they are.
-            h if header_is(h, "TRIGger:SOURce")
-                || header_is(h, "TRIGger:COUNt")
-                || header_is(h, "TRIGger:DELay")
-                || h.to_ascii_uppercase().ends_with(":ZERO:AUTO")
-                || h.to_ascii_uppercase().ends_with(":IMPEDANCE:AUTO")
-                || h.to_ascii_uppercase().ends_with(":IMP:AUTO")
-                || header_is(h, "DISPlay") =>
-            {
+            _ => {
+                if let Err(e) = v.set(header, arg.trim()) {
+                    v.errors.push_back(e);
+                }
                 ScpiStep::Silent
             }
-            _ => error(-113, "Undefined header"),
-        };
-        if let Some(e) = refused {
-            self.voltmeter_state.errors.push_back(e);
         }
-        step
     }
 
     /// Takes the samples of a measurement started at `t_req` and returns their volts, the
