@@ -112,7 +112,16 @@ fn the_industrial_simulated_station_is_usable() {
     assert!(
         found[0].contains("devices.inclinometer: unit 2 is also devices.motor_elevation's"),
         "{found:#?}"
+    ); // The simulator's own profiles would not be used beside [devices].
+    let both = text.replacen(
+        "[sim]\n",
+        "[sim]\n[sim.profiles.encoder]\ncounts_per_rev = 8192\n",
+        1,
     );
+    std::fs::write(&file, &both).unwrap();
+    let found = problems(&file);
+    assert_eq!(found.len(), 1, "{found:#?}");
+    assert!(found[0].contains("sim.profiles: not used"), "{found:#?}");
 }
 
 #[test]

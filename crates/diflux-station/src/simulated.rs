@@ -181,11 +181,20 @@ pub fn devices_config(sim: &SimHandle, config: &SimConfig, via: ModbusVia) -> De
 /// Hands the station's `[devices]` section to the simulator `sim`, so that it serves every
 /// device as the station describes it (one description for the drivers and the simulator):
 /// the drives, encoders, inclinometer, fluxgate (or its SCPI voltmeter), mark detector and
-/// scalar magnetometer with their profiles and unit ids.
+/// scalar magnetometer with their profiles and unit ids. Profiles of the simulator's own
+/// (`[sim.profiles]`) are refused then: they would not be used.
 pub fn serving_station_devices(
     mut sim: SimConfig,
     devices: &DevicesConfig,
 ) -> Result<SimConfig, ConfigError> {
+    if sim.profiles != diflux_protocol::DeviceProfiles::default() {
+        return Err(diflux_devices::Issue::new(
+            "sim.profiles",
+            "not used: the simulator serves the devices as [devices] describes them \
+             (describe them there)",
+        )
+        .into());
+    }
     let (description, section) = devices.for_simulator()?;
     sim.station = Some(StationDevices {
         description,
