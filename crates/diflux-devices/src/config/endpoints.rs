@@ -119,6 +119,7 @@ impl DevicesConfig {
                     backoff: BackoffConfig::default(),
                     drain_ms: default_drain_ms(),
                     late_reply_quiet_ms: None,
+                    repeats: default_repeats(),
                 })
             },
         )]);
