@@ -39,6 +39,8 @@ enum Command {
         #[arg(long)]
         config: PathBuf,
     },
+    /// Commissioning: read, move, stop or talk raw to one device by hand.
+    Device(commands::device::Args),
     /// Run the simulated instrument standalone and print where each device is.
     #[cfg(feature = "simulator")]
     Sim {
@@ -190,6 +192,7 @@ fn main() -> ExitCode {
             speed,
         }),
         Command::Probe { config } => commands::probe::run(&config),
+        Command::Device(args) => commands::device::run(&args),
         #[cfg(feature = "simulator")]
         Command::Sim { config, dir } => commands::sim::run(config.as_deref(), &dir),
         Command::Paper { grid, sets, seed } => commands::paper::run(grid, sets, seed),

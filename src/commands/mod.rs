@@ -9,6 +9,7 @@ use diflux_devices::config::Resolved;
 pub mod central;
 pub mod check_blv;
 pub mod check_config;
+pub mod device;
 pub mod export;
 pub mod import_magpy;
 pub mod network;

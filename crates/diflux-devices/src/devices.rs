@@ -96,7 +96,7 @@ impl Devices {
     }
 }
 
-fn line(t: &SerialTarget, settings: SerialSettings) -> AsciiLine {
+pub(crate) fn line(t: &SerialTarget, settings: SerialSettings) -> AsciiLine {
     AsciiLine::spawn(
         t.port.clone(),
         settings,
@@ -127,7 +127,7 @@ fn slowest_on_buses(config: &DevicesConfig, r: &Resolved) -> HashMap<String, u64
 
 /// The Modbus links of the devices: one per RS-485 bus and one per TCP address, started
 /// when a device first asks for it and shared by every device behind it.
-struct ModbusLinks<'r> {
+pub(crate) struct ModbusLinks<'r> {
     resolved: &'r Resolved,
     slowest: HashMap<String, u64>,
     buses: HashMap<String, ModbusLink>,
@@ -135,7 +135,7 @@ struct ModbusLinks<'r> {
 }
 
 impl<'r> ModbusLinks<'r> {
-    fn new(config: &DevicesConfig, resolved: &'r Resolved) -> Self {
+    pub(crate) fn new(config: &DevicesConfig, resolved: &'r Resolved) -> Self {
         Self {
             resolved,
             slowest: slowest_on_buses(config, resolved),
@@ -145,7 +145,7 @@ impl<'r> ModbusLinks<'r> {
     }
 
     /// Returns the link a device at `at` talks through, starting it if it is the first.
-    fn link_for(&mut self, at: &ModbusAt) -> ModbusLink {
+    pub(crate) fn link_for(&mut self, at: &ModbusAt) -> ModbusLink {
         match at {
             ModbusAt::Rtu { bus, .. } => {
                 let (buses, slowest) = (&self.resolved.buses, &self.slowest);
@@ -261,7 +261,7 @@ fn connect_axes(c: &DevicesConfig, r: &Resolved, links: &mut ModbusLinks<'_>) ->
 
 /// The compiled line description of device `name`; the profiles were checked by `resolve`,
 /// their line descriptions among them, so this only names a key should one still fail.
-fn line_codec(
+pub(crate) fn line_codec(
     name: &str,
     compiled: Result<LineCodec, TemplateError>,
 ) -> Result<LineCodec, ConfigError> {
@@ -289,15 +289,14 @@ fn ascii_unit(
     )
 }
 
-/// Starts the fluxgate electronics: a line device of their own, or a SCPI voltmeter that
-/// reads their analog output, on a serial line or over TCP.
-fn connect_fluxgate(c: &DevicesConfig, r: &Resolved) -> Result<Arc<dyn Fluxgate>, ConfigError> {
+/// Starts the link of the fluxgate electronics (or of the voltmeter reading them).
+pub(crate) fn fluxgate_link(r: &Resolved) -> LineLink {
     // A voltmeter's reading carries every sample on one line.
     let max_line = match &r.fluxgate_at.voltmeter {
         Some(v) => v.longest_reply().max(LineOptions::default().max_line),
         None => LineOptions::default().max_line,
     };
-    let fluxgate_link = match &r.fluxgate_at.link {
+    match &r.fluxgate_at.link {
         LineAt::Serial { target, settings } => LineLink::Serial(AsciiLine::spawn(
             target.port.clone(),
             *settings,
@@ -307,7 +306,13 @@ fn connect_fluxgate(c: &DevicesConfig, r: &Resolved) -> Result<Arc<dyn Fluxgate>
             },
         )),
         LineAt::Tcp { addr, backoff } => LineLink::Tcp(TcpLine::new(*addr, *backoff, max_line)),
-    };
+    }
+}
+
+/// Starts the fluxgate electronics: a line device of their own, or a SCPI voltmeter that
+/// reads their analog output, on a serial line or over TCP.
+fn connect_fluxgate(c: &DevicesConfig, r: &Resolved) -> Result<Arc<dyn Fluxgate>, ConfigError> {
+    let fluxgate_link = fluxgate_link(r);
     let timeout = Duration::from_millis(c.fluxgate.timeout_ms);
     Ok(match &r.fluxgate_at.voltmeter {
         Some(voltmeter) => Arc::new(ScpiFluxgate::new(

@@ -13,6 +13,7 @@ pub mod error;
 pub mod fake;
 pub mod health;
 pub mod probe;
+pub mod raw;
 pub mod traits;
 pub mod transport;
 
@@ -21,3 +22,4 @@ pub use config::{ConfigError, DevicesConfig, Issue};
 pub use devices::{Devices, connect};
 pub use error::{DeviceError, DeviceErrorKind, DeviceResult, LinkError};
 pub use probe::{ProbeReport, ProbeRow, probe, probe_devices};
+pub use raw::{RawDevice, RawExchange, RawRequest};

@@ -8,6 +8,7 @@ pub mod modbus;
 mod modbus_wire;
 mod serial;
 pub mod tcp_line;
+pub mod wire_trace;
 
 use std::time::Duration;
 

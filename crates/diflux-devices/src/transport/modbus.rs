@@ -31,6 +31,7 @@ use tokio::time::Instant;
 pub use super::modbus_wire::ModbusReply;
 use super::modbus_wire::{self, Failed};
 use super::serial::{self, SharedPort};
+use super::wire_trace::{Recording, WireTrace};
 use super::{Backoff, BackoffConfig, SerialSettings};
 use crate::error::LinkError;
 pub use diflux_protocol::modbus::Request as ModbusRequest;
@@ -115,6 +116,8 @@ struct Job {
     request: ModbusRequest,
     timeout: Duration,
     reply: oneshot::Sender<Result<ModbusReply, LinkError>>,
+    /// Where the bytes of the exchange go, when the caller asked for them.
+    trace: Option<oneshot::Sender<WireTrace>>,
 }
 
 /// Handle to the task owning one Modbus bus or connection; cheap to clone.
@@ -182,10 +185,36 @@ impl ModbusLink {
             request,
             timeout,
             reply,
+            trace: None,
         };
         let closed = || LinkError::Closed(self.endpoint.to_string());
         self.tx.send(job).await.map_err(|_| closed())?;
         rx.await.map_err(|_| closed())?
+    }
+
+    /// Sends one request as [`ModbusLink::call`] does, and returns with its outcome the bytes
+    /// the exchange put on the wire and took off it (empty when it never reached the wire).
+    pub async fn call_traced(
+        &self,
+        unit: u8,
+        request: ModbusRequest,
+        timeout: Duration,
+    ) -> (Result<ModbusReply, LinkError>, WireTrace) {
+        let (reply, rx) = oneshot::channel();
+        let (trace, trace_rx) = oneshot::channel();
+        let job = Job {
+            unit,
+            request,
+            timeout,
+            reply,
+            trace: Some(trace),
+        };
+        let closed = || LinkError::Closed(self.endpoint.to_string());
+        if self.tx.send(job).await.is_err() {
+            return (Err(closed()), WireTrace::default());
+        }
+        let outcome = rx.await.unwrap_or_else(|_| Err(closed()));
+        (outcome, trace_rx.await.unwrap_or_default())
     }
 
     /// Sends a read request and returns exactly the registers asked for.
@@ -252,9 +281,16 @@ impl Actor {
             if job.reply.is_closed() {
                 continue;
             }
-            let result = self.handle(job.unit, &job.request, job.timeout).await;
+            let mut wire = WireTrace::default();
+            let trace = job.trace.is_some().then_some(&mut wire);
+            let result = self
+                .handle(job.unit, &job.request, job.timeout, trace)
+                .await;
             // The caller may have given up waiting; nothing to do then.
             let _ = job.reply.send(result);
+            if let Some(to) = job.trace {
+                let _ = to.send(wire);
+            }
         }
     }
 
@@ -263,6 +299,7 @@ impl Actor {
         unit: u8,
         request: &ModbusRequest,
         timeout: Duration,
+        trace: Option<&mut WireTrace>,
     ) -> Result<ModbusReply, LinkError> {
         self.ensure_open(timeout).await?;
         self.inter_frame_gap().await;
@@ -273,14 +310,15 @@ impl Actor {
                 if let Err(e) = port.clear_input() {
                     return Err(self.lost(e));
                 }
-                modbus_wire::rtu(port, unit, request, timeout).await
+                modbus_wire::rtu(&mut Recording::new(port, trace), unit, request, timeout).await
             }
             Session::Tcp {
                 stream,
                 transaction,
             } => {
                 *transaction = transaction.wrapping_add(1);
-                modbus_wire::tcp(stream, *transaction, unit, request, timeout).await
+                let mut stream = Recording::new(stream, trace);
+                modbus_wire::tcp(&mut stream, *transaction, unit, request, timeout).await
             }
         };
         self.last_frame_end = Some(Instant::now());
@@ -573,6 +611,25 @@ mod tests {
             Err(LinkError::Mismatch { .. })
         ));
         assert_eq!(link.read(11, read1, TIMEOUT).await, Ok(vec![3]));
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_traced_call_returns_the_bytes_on_the_wire() {
+        let (path, _slave) = scripted_slave(vec![Duration::ZERO, TIMEOUT * 3], &[]);
+        let link = link_to(path, ModbusLinkOptions::default());
+        let (reply, wire) = link.call_traced(11, read2(), TIMEOUT).await;
+        assert_eq!(reply, Ok(ModbusReply::Words(vec![1, 1])));
+        assert_eq!(wire.sent, rtu_encode(11, &read2().encode()));
+        let answer = Pdu::Registers {
+            function: 0x04,
+            values: vec![1, 1],
+        };
+        assert_eq!(wire.received, rtu_encode(11, &answer.encode()));
+        // No reply in time: the request is shown, and nothing received.
+        let (reply, wire) = link.call_traced(11, read2(), TIMEOUT).await;
+        assert_eq!(reply, Err(LinkError::Timeout(TIMEOUT)));
+        assert_eq!(wire.sent, rtu_encode(11, &read2().encode()));
+        assert!(wire.received.is_empty(), "{wire:?}");
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -1,0 +1,614 @@
+//! `difluxd device read|move|stop|raw` against `difluxd sim` running as a second process, as
+//! an engineer commissions an instrument from a second terminal; and the instrument lock that
+//! keeps these commands and an observation apart.
+
+use crate::helpers::{
+    SIGINT, SIGTERM, difluxd, exit_within, failure, s, scratch, send_signal, success,
+};
+use diflux_store::{InstrumentLock, Role};
+use serde_json::Value;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A `difluxd sim` serving in its own directory, and a configuration whose `[devices]` point
+/// at it; stopped (SIGTERM) when dropped.
+struct Sim {
+    child: Child,
+    dir: PathBuf,
+    config: PathBuf,
+    /// The simulator's Modbus TCP address.
+    tcp: String,
+}
+
+impl Drop for Sim {
+    fn drop(&mut self) {
+        if self.child.try_wait().ok().flatten().is_none() {
+            send_signal(&self.child, SIGTERM);
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// The simulated station's configuration with its devices in `links`, its database in `dir`
+/// and both clocks at `speed`.
+fn configuration(dir: &Path, links: &Path, speed: f64) -> toml::Table {
+    let root = crate::helpers::root();
+    let text = std::fs::read_to_string(root.join("config/simulated.toml")).unwrap();
+    let mut t: toml::Table = text.parse().unwrap();
+    let link = |name: &str| toml::Value::from(s(&links.join(name)));
+    let table = |t: &toml::Table, key: &str| -> toml::Table {
+        t.get(key)
+            .and_then(|v| v.as_table())
+            .cloned()
+            .unwrap_or_default()
+    };
+    let mut devices = table(&t, "devices");
+    devices.insert("time_scale".into(), speed.into());
+    devices["buses"]["rs485"]
+        .as_table_mut()
+        .unwrap()
+        .insert("port".into(), link("rs485"));
+    for (device, port) in [
+        ("inclinometer", "inclinometer"),
+        ("fluxgate", "fluxgate"),
+        ("mark_detector", "mark"),
+        ("scalar", "scalar"),
+    ] {
+        devices[device]["serial"]
+            .as_table_mut()
+            .unwrap()
+            .insert("port".into(), link(port));
+    }
+    t.insert("devices".into(), devices.into());
+    let mut database = table(&t, "database");
+    database.insert("path".into(), s(&dir.join("station.sqlite")).into());
+    t.insert("database".into(), database.into());
+    let sim: toml::Table = format!(
+        "seed = 3\nclock = {{ speed = {speed:?} }}\nendpoints = {{ tcp_port = 0 }}\n\
+         variometer = {{ backfill = false }}\n"
+    )
+    .parse()
+    .unwrap();
+    t.insert("sim".into(), sim.into());
+    t
+}
+
+/// Starts `difluxd sim` in a fresh directory `name`, its clock at `speed`, and waits until it
+/// serves.
+fn start_sim(name: &str, speed: f64) -> Sim {
+    let dir = scratch("device", name);
+    let links = dir.join("sim");
+    let config = dir.join("station.toml");
+    std::fs::write(
+        &config,
+        toml::to_string(&configuration(&dir, &links, speed)).unwrap(),
+    )
+    .unwrap();
+    let log = dir.join("sim.out");
+    let child = Command::new(env!("CARGO_BIN_EXE_difluxd"))
+        .args(["sim", "--config", s(&config), "--dir", s(&links)])
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&log).unwrap())
+        .stderr(std::fs::File::create(dir.join("sim.err")).unwrap())
+        .spawn()
+        .expect("difluxd sim starts");
+    let t0 = Instant::now();
+    let table = loop {
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        if text.contains("Ctrl-C stops") {
+            break text;
+        }
+        let err = std::fs::read_to_string(dir.join("sim.err")).unwrap_or_default();
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the simulator does not start: {err}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let tcp = table
+        .lines()
+        .find(|l| l.starts_with("azimuth motor"))
+        .and_then(|l| l.split("/ tcp ").nth(1))
+        .and_then(|rest| rest.split_whitespace().next())
+        .expect("the table shows the TCP address")
+        .to_string();
+    Sim {
+        child,
+        dir,
+        config,
+        tcp,
+    }
+}
+
+impl Sim {
+    /// Runs `difluxd device ARGS…` with this simulator's configuration.
+    fn device(&self, args: &[&str]) -> std::process::Output {
+        let mut all = vec!["device", args[0], "--config", s(&self.config)];
+        all.extend_from_slice(&args[1..]);
+        difluxd(&all, None)
+    }
+}
+
+/// Parses JSON lines.
+fn json_lines(text: &str) -> Vec<Value> {
+    text.lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect()
+}
+
+/// The value of `quantity` in the JSON lines of reading `n`.
+fn quantity<'a>(lines: &'a [Value], n: u64, quantity: &str) -> &'a Value {
+    lines
+        .iter()
+        .find(|l| l["reading"] == n && l["quantity"] == quantity)
+        .unwrap_or_else(|| panic!("no {quantity} in reading {n}: {lines:?}"))
+}
+
+/// The encoder angle of `device`, degrees, as `device read --json` gives it.
+fn encoder_angle(sim: &Sim, device: &str) -> f64 {
+    let lines = json_lines(&success(&sim.device(&["read", device, "--json"])));
+    quantity(&lines, 1, "angle")["value"].as_f64().unwrap()
+}
+
+/// Difference of two angles in degrees, in (−180, 180].
+fn degrees_apart(a: f64, b: f64) -> f64 {
+    (a - b + 180.0).rem_euclid(360.0) - 180.0
+}
+
+#[test]
+fn every_kind_of_device_is_read_with_units_as_text_and_json() {
+    let sim = start_sim("read", 10.0);
+    let expected: [(&str, &[(&str, &str)]); 8] = [
+        (
+            "motor_azimuth",
+            &[("position", "deg"), ("moving", ""), ("status_word", "")],
+        ),
+        (
+            "motor_elevation",
+            &[("position", "deg"), ("in_position", "")],
+        ),
+        ("encoder_azimuth", &[("angle", "deg"), ("counts", "counts")]),
+        (
+            "encoder_elevation",
+            &[("angle", "deg"), ("counts", "counts")],
+        ),
+        (
+            "inclinometer",
+            &[
+                ("along", "arcsec"),
+                ("across", "arcsec"),
+                ("temperature", "°C"),
+            ],
+        ),
+        (
+            "fluxgate",
+            &[("mean", "nT"), ("std", "nT"), ("samples", "samples")],
+        ),
+        (
+            "mark_detector",
+            &[("level", "full scale"), ("detected", "")],
+        ),
+        ("scalar", &[("field", "nT"), ("time", "UTC")]),
+    ];
+    for (device, quantities) in expected {
+        let text = success(&sim.device(&["read", device]));
+        assert!(text.starts_with(&format!("{device} reading 1\n")), "{text}");
+        for (q, unit) in quantities {
+            let line = text
+                .lines()
+                .find(|l| l.split_whitespace().next() == Some(q))
+                .unwrap_or_else(|| panic!("{device}: no {q} in\n{text}"));
+            assert!(line.trim_end().ends_with(unit), "{device}: {line}");
+        }
+        let lines = json_lines(&success(
+            &sim.device(&["read", device, "--json", "--count", "2"]),
+        ));
+        for n in [1, 2] {
+            for (q, unit) in quantities {
+                let v = quantity(&lines, n, q);
+                assert_eq!(v["device"], device);
+                assert_eq!(v["unit"], *unit, "{v}");
+                assert!(!v["value"].is_null(), "{v}");
+            }
+        }
+    }
+    // The values are the simulated instrument's.
+    let read = |device: &str, q: &str| {
+        let lines = json_lines(&success(&sim.device(&["read", device, "--json"])));
+        quantity(&lines, 1, q)["value"].as_f64().unwrap()
+    };
+    let field = read("scalar", "field");
+    assert!((40_000.0..60_000.0).contains(&field), "{field} nT");
+    let angle = read("encoder_azimuth", "angle");
+    assert!((0.0..360.0).contains(&angle), "{angle}");
+    let tilt = read("inclinometer", "along");
+    assert!(tilt.abs() < 3600.0, "{tilt}″");
+    let samples = read("fluxgate", "samples");
+    assert_eq!(samples, 10.0, "probe_samples of the configuration");
+}
+
+#[test]
+fn an_axis_moves_to_its_target_and_stops() {
+    let sim = start_sim("move", 10.0);
+    for (axis, encoder, by) in [
+        ("azimuth", "encoder_azimuth", 30.0),
+        ("elevation", "encoder_elevation", -20.0),
+    ] {
+        let from = encoder_angle(&sim, encoder);
+        let target = (from + by).rem_euclid(360.0);
+        let out = success(&sim.device(&["move", axis, &format!("{target:.4}")]));
+        assert!(out.starts_with(&format!("{axis}: encoder at ")), "{out}");
+        let stopped = out
+            .lines()
+            .find_map(|l| l.strip_prefix("stopped: encoder "))
+            .unwrap_or_else(|| panic!("{out}"));
+        let at: f64 = stopped.split('°').next().unwrap().parse().unwrap();
+        // The simulated drives stop within 10′ of the commanded count on a long move (the
+        // near-zero method needs no more), and the axis aims by the encoder.
+        assert!(
+            degrees_apart(at, target).abs() < 0.4,
+            "{axis} stopped at {at}, target {target}"
+        );
+        // The encoder agrees, read by another process.
+        let now = encoder_angle(&sim, encoder);
+        assert!(degrees_apart(now, at).abs() < 0.001, "{now} against {at}");
+        let out = success(&sim.device(&["stop", axis]));
+        assert!(
+            out.starts_with(&format!("{axis}: stopped; encoder ")),
+            "{out}"
+        );
+        let lines = json_lines(&success(&sim.device(&[
+            "read",
+            &format!("motor_{axis}"),
+            "--json",
+        ])));
+        assert_eq!(quantity(&lines, 1, "moving")["value"], false);
+    }
+}
+
+#[test]
+fn ctrl_c_during_a_move_stops_the_motor() {
+    // Real time: a half-turn at the configured 10 °/s takes most of 20 s.
+    let sim = start_sim("ctrl-c", 1.0);
+    let from = encoder_angle(&sim, "encoder_azimuth");
+    let target = (from + 170.0).rem_euclid(360.0);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_difluxd"))
+        .args([
+            "device",
+            "move",
+            "--config",
+            s(&sim.config),
+            "azimuth",
+            &format!("{target:.4}"),
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    // Interrupted once it reports the axis moving.
+    let moving = lines
+        .by_ref()
+        .map_while(Result::ok)
+        .find(|l| l.starts_with("  moving, near "));
+    assert!(moving.is_some(), "the move reports its progress");
+    send_signal(&child, SIGINT);
+    let status = exit_within(&mut child, Duration::from_secs(60), "the interrupted move");
+    assert!(!status.success());
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    let rest = err
+        .split("Ctrl-C: the move was stopped; the axis came to rest with its encoder at ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("{err}"));
+    let at: f64 = rest.split('°').next().unwrap().parse().unwrap();
+    assert!(
+        degrees_apart(at, target).abs() > 1.0,
+        "stopped short of the target: {at} ({target})"
+    );
+    assert!(
+        degrees_apart(at, from).abs() > 0.0,
+        "it had moved: {at} ({from})"
+    );
+    let lines = json_lines(&success(&sim.device(&["read", "motor_azimuth", "--json"])));
+    assert_eq!(quantity(&lines, 1, "moving")["value"], false, "{lines:?}");
+    let now = encoder_angle(&sim, "encoder_azimuth");
+    assert!(degrees_apart(now, at).abs() < 0.001, "{now} against {at}");
+}
+
+/// CRC-16/MODBUS, as the protocol's specification defines it.
+fn crc16(data: &[u8]) -> u16 {
+    let mut crc = 0xFFFFu16;
+    for &b in data {
+        crc ^= u16::from(b);
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xA001
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    crc
+}
+
+/// An RTU frame: the bytes, then their CRC low byte first.
+fn rtu(bytes: &[u8]) -> Vec<u8> {
+    let crc = crc16(bytes);
+    let mut v = bytes.to_vec();
+    v.extend_from_slice(&crc.to_le_bytes());
+    v
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes
+        .iter()
+        .map(|b| format!("{b:02X}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn unhex(text: &str) -> Vec<u8> {
+    text.split_whitespace()
+        .take_while(|w| w.len() == 2 && w.bytes().all(|b| b.is_ascii_hexdigit()))
+        .map(|w| u8::from_str_radix(w, 16).unwrap())
+        .collect()
+}
+
+/// The text after `label` on its line of a raw exchange.
+fn field<'a>(out: &'a str, label: &str) -> &'a str {
+    out.lines()
+        .find_map(|l| l.strip_prefix(label).filter(|r| r.starts_with(' ')))
+        .map(str::trim)
+        .unwrap_or_else(|| panic!("no {label} in\n{out}"))
+}
+
+#[test]
+fn raw_modbus_reads_and_writes_show_the_bytes_and_the_profile_s_quantities() {
+    let sim = start_sim("raw-modbus", 10.0);
+    let out = success(&sim.device(&["raw", "encoder_azimuth", "read", "input", "0", "3"]));
+    assert_eq!(field(&out, "sent"), hex(&rtu(&[11, 0x04, 0, 0, 0, 3])));
+    let received = unhex(field(&out, "received"));
+    assert_eq!(received.len(), 3 + 6 + 2, "{out}");
+    assert_eq!(&received[..3], [11, 0x04, 6]);
+    assert_eq!(rtu(&received[..9]), received, "the reply's CRC");
+    let counts = u32::from_be_bytes([received[3], received[4], received[5], received[6]]);
+    let position = field(&out, "position");
+    assert!(
+        position.starts_with(&format!("{counts} counts = ")),
+        "{position}"
+    );
+    let degrees: f64 = position
+        .split(" = ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(degrees_apart(degrees, encoder_angle(&sim, "encoder_azimuth")).abs() < 0.001);
+    assert!(
+        field(&out, "status").starts_with("0x0001: valid yes, error no"),
+        "{out}"
+    );
+    assert_eq!(
+        out.lines().filter(|l| l.starts_with("register ")).count(),
+        3,
+        "{out}"
+    );
+
+    // A write of the speed register: its echo, and what it means by the profile.
+    let out = success(&sim.device(&["raw", "motor_azimuth", "write", "0x0002", "1000"]));
+    let sent = rtu(&[1, 0x06, 0, 2, 0x03, 0xE8]);
+    assert_eq!(field(&out, "sent"), hex(&sent));
+    assert_eq!(
+        field(&out, "received"),
+        hex(&sent),
+        "a single write is echoed"
+    );
+    assert_eq!(field(&out, "speed"), "10 deg/s  (holding 0x0002)");
+
+    // The same encoder over Modbus TCP: the MBAP header on the wire.
+    let mut t = configuration(&sim.dir, &sim.dir.join("sim"), 10.0);
+    t["devices"]["encoder_azimuth"] = format!("tcp = {{ address = \"{}\", unit = 11 }}", sim.tcp)
+        .parse::<toml::Table>()
+        .unwrap()
+        .into();
+    let tcp_config = sim.dir.join("tcp.toml");
+    std::fs::write(&tcp_config, toml::to_string(&t).unwrap()).unwrap();
+    let out = success(&difluxd(
+        &[
+            "device",
+            "raw",
+            "--config",
+            s(&tcp_config),
+            "encoder_azimuth",
+            "read",
+            "input",
+            "0",
+            "3",
+        ],
+        None,
+    ));
+    assert_eq!(field(&out, "sent"), "00 01 00 00 00 06 0B 04 00 00 00 03");
+    assert!(
+        field(&out, "received").starts_with("00 01 00 00 00 09 0B 04 06"),
+        "{out}"
+    );
+    assert!(
+        field(&out, "position").contains(&format!("{counts} counts")),
+        "{out}"
+    );
+
+    // An exception: the bytes still shown, the error named with the register range.
+    let out = sim.device(&["raw", "encoder_azimuth", "read", "input", "0x0200", "2"]);
+    assert!(!out.status.success());
+    let shown = String::from_utf8(out.stdout).unwrap();
+    assert!(field(&shown, "received").starts_with("0B 84"), "{shown}");
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        err.contains("Modbus exception 0x02") && err.contains("input registers 0x0200..=0x0201"),
+        "{err}"
+    );
+}
+
+/// A `$BODY*HH` line: the XOR of the body in upper-case hex.
+fn dollar_star(body: &str) -> String {
+    let x = body.bytes().fold(0u8, |a, b| a ^ b);
+    format!("${body}*{x:02X}\r\n")
+}
+
+#[test]
+fn raw_line_exchanges_show_the_text_and_the_reply_s_fields() {
+    let sim = start_sim("raw-line", 10.0);
+    let out = success(&sim.device(&["raw", "inclinometer", "TLT?"]));
+    let line = dollar_star("TLT?");
+    assert_eq!(
+        field(&out, "sent"),
+        format!(
+            "{}  \"{}\"",
+            hex(line.as_bytes()),
+            line.replace("\r\n", "\\r\\n")
+        )
+    );
+    assert!(field(&out, "received").contains("\"$TLT,"), "{out}");
+    assert_eq!(field(&out, "command"), "read");
+    for f in ["x", "y", "temperature", "status"] {
+        field(&out, &format!("field {f}"));
+    }
+    // The identity query, sent exactly as written.
+    let idn = dollar_star("IDN?").replace("\r\n", "\\r\\n");
+    let out = success(&sim.device(&["raw", "mark_detector", "--as-is", &idn]));
+    assert_eq!(field(&out, "command"), "identify");
+    field(&out, "field model");
+    // The scalar magnetometer's next line.
+    let out = success(&sim.device(&["raw", "scalar"]));
+    let nt: f64 = field(&out, "field")
+        .trim_end_matches(" nT")
+        .parse()
+        .unwrap();
+    assert!((40_000.0..60_000.0).contains(&nt), "{out}");
+    // A malformed escape is named before anything is sent.
+    let err = failure(&sim.device(&["raw", "inclinometer", "--as-is", "\\xZZ"]));
+    assert!(err.contains("\\x takes two hex digits"), "{err}");
+}
+
+/// A configuration whose devices are nowhere: the commands below must be refused before
+/// they try them.
+fn station_without_instrument(name: &str) -> (PathBuf, PathBuf) {
+    let dir = scratch("device", name);
+    let config = dir.join("station.toml");
+    std::fs::write(
+        &config,
+        toml::to_string(&configuration(&dir, &dir.join("nowhere"), 1.0)).unwrap(),
+    )
+    .unwrap();
+    (config, dir.join("station.sqlite"))
+}
+
+#[test]
+fn device_commands_and_probe_are_refused_while_an_observation_holds_the_instrument() {
+    let (config, db) = station_without_instrument("refused");
+    let _held = InstrumentLock::acquire(&db, Role::Observing).unwrap();
+    let c = s(&config);
+    for args in [
+        &["device", "read", "--config", c, "encoder_azimuth"][..],
+        &["device", "move", "--config", c, "azimuth", "10"],
+        &["device", "stop", "--config", c, "elevation"],
+        &["device", "raw", "--config", c, "inclinometer", "TLT?"],
+        &["probe", "--config", c],
+    ] {
+        let err = failure(&difluxd(args, None));
+        assert!(
+            err.contains(&format!("is in use by process {} (`", std::process::id()))
+                && err.contains("observing since"),
+            "{args:?}: {err}"
+        );
+        assert!(
+            err.contains("no device is read or moved while an observation may run"),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn observe_and_run_are_refused_while_a_commissioning_command_holds_the_instrument() {
+    let (config, db) = station_without_instrument("commissioning");
+    let _held = InstrumentLock::acquire(&db, Role::Commissioning).unwrap();
+    for args in [
+        &["observe", "--config", s(&config)][..],
+        &["run", "--config", s(&config)],
+    ] {
+        let err = failure(&difluxd(args, None));
+        assert!(
+            err.contains(&format!("is in use by process {} (`", std::process::id()))
+                && err.contains("commissioning since"),
+            "{args:?}: {err}"
+        );
+    }
+}
+
+#[test]
+fn unknown_devices_and_targets_outside_the_circle_are_named() {
+    let (config, _) = station_without_instrument("unknown");
+    let c = s(&config);
+    let err = failure(&difluxd(&["device", "read", "--config", c, "mark"], None));
+    assert!(
+        err.contains(
+            "no device \"mark\" in the configuration; its devices are motor_azimuth, \
+             motor_elevation, encoder_azimuth, encoder_elevation, inclinometer, fluxgate, \
+             mark_detector, scalar"
+        ),
+        "{err}"
+    );
+    let err = failure(&difluxd(
+        &["device", "move", "--config", c, "turret", "10"],
+        None,
+    ));
+    assert!(
+        err.contains("no axis \"turret\"; the axes are azimuth and elevation"),
+        "{err}"
+    );
+    for target in ["400", "-10", "360"] {
+        let err = failure(&difluxd(
+            &["device", "move", "--config", c, "azimuth", target],
+            None,
+        ));
+        assert!(
+            err.contains(&format!(
+                "target {target}° is outside the circle: an encoder angle is in [0, 360)"
+            )),
+            "{err}"
+        );
+    }
+    let err = failure(&difluxd(
+        &[
+            "device",
+            "raw",
+            "--config",
+            c,
+            "encoder_azimuth",
+            "read",
+            "coils",
+            "0",
+            "1",
+        ],
+        None,
+    ));
+    assert!(
+        err.contains("no register table \"coils\": input or holding"),
+        "{err}"
+    );
+    let err = failure(&difluxd(
+        &["device", "raw", "--config", c, "encoder_azimuth", "TLT?"],
+        None,
+    ));
+    assert!(
+        err.contains("a Modbus request is `read input|holding ADDRESS COUNT`"),
+        "{err}"
+    );
+}
