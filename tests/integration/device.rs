@@ -34,6 +34,11 @@ impl Drop for Sim {
 /// The simulated station's configuration with its devices in `links`, its database in `dir`
 /// and both clocks at `speed`.
 fn configuration(dir: &Path, links: &Path, speed: f64) -> toml::Table {
+    configuration_with(dir, links, speed, "")
+}
+
+/// [`configuration`] with `sim` added to the simulator's section.
+fn configuration_with(dir: &Path, links: &Path, speed: f64, sim: &str) -> toml::Table {
     let root = crate::helpers::root();
     let text = std::fs::read_to_string(root.join("config/simulated.toml")).unwrap();
     let mut t: toml::Table = text.parse().unwrap();
@@ -67,7 +72,7 @@ fn configuration(dir: &Path, links: &Path, speed: f64) -> toml::Table {
     t.insert("database".into(), database.into());
     let sim: toml::Table = format!(
         "seed = 3\nclock = {{ speed = {speed:?} }}\nendpoints = {{ tcp_port = 0 }}\n\
-         variometer = {{ backfill = false }}\n"
+         variometer = {{ backfill = false }}\n{sim}"
     )
     .parse()
     .unwrap();
@@ -78,14 +83,17 @@ fn configuration(dir: &Path, links: &Path, speed: f64) -> toml::Table {
 /// Starts `difluxd sim` in a fresh directory `name`, its clock at `speed`, and waits until it
 /// serves.
 fn start_sim(name: &str, speed: f64) -> Sim {
+    start_sim_with(name, speed, |_| {}, "")
+}
+
+/// [`start_sim`] with the configuration changed by `edit` and `sim` added to its `[sim]`.
+fn start_sim_with(name: &str, speed: f64, edit: impl Fn(&mut toml::Table), sim: &str) -> Sim {
     let dir = scratch("device", name);
     let links = dir.join("sim");
     let config = dir.join("station.toml");
-    std::fs::write(
-        &config,
-        toml::to_string(&configuration(&dir, &links, speed)).unwrap(),
-    )
-    .unwrap();
+    let mut t = configuration_with(&dir, &links, speed, sim);
+    edit(&mut t);
+    std::fs::write(&config, toml::to_string(&t).unwrap()).unwrap();
     let log = dir.join("sim.out");
     let child = Command::new(env!("CARGO_BIN_EXE_difluxd"))
         .args(["sim", "--config", s(&config), "--dir", s(&links)])
@@ -159,7 +167,20 @@ fn degrees_apart(a: f64, b: f64) -> f64 {
 
 #[test]
 fn every_kind_of_device_is_read_with_units_as_text_and_json() {
-    let sim = start_sim("read", 10.0);
+    // A fluxgate of wide linear range, so that it is not saturated wherever the axes are.
+    let wide = |t: &mut toml::Table| {
+        let range: toml::Table = "range_nt = 100000.0".parse().unwrap();
+        t["devices"]["fluxgate"]
+            .as_table_mut()
+            .unwrap()
+            .insert("profile".into(), range.into());
+    };
+    let sim = start_sim_with(
+        "read",
+        10.0,
+        wide,
+        "profiles = { fluxgate = { range_nt = 100000.0 } }\n",
+    );
     let expected: [(&str, &[(&str, &str)]); 8] = [
         (
             "motor_azimuth",
@@ -184,7 +205,12 @@ fn every_kind_of_device_is_read_with_units_as_text_and_json() {
         ),
         (
             "fluxgate",
-            &[("mean", "nT"), ("std", "nT"), ("samples", "samples")],
+            &[
+                ("saturated", ""),
+                ("mean", "nT"),
+                ("std", "nT"),
+                ("samples", "samples"),
+            ],
         ),
         (
             "mark_detector",
@@ -266,6 +292,12 @@ fn an_axis_moves_to_its_target_and_stops() {
         ])));
         assert_eq!(quantity(&lines, 1, "moving")["value"], false);
     }
+    // Away from a field null the fluxgate of ±1000 nT is saturated: a reading, not a failure.
+    let out = success(&sim.device(&["read", "fluxgate"]));
+    assert!(
+        out.contains("  saturated      yes (the sensor is not near a field null)"),
+        "{out}"
+    );
 }
 
 #[test]

@@ -7,7 +7,7 @@ use diflux_devices::config::Resolved;
 use diflux_devices::traits::{
     Encoder, Fluxgate, Inclinometer, MarkDetector, MotorAxis, ScalarMagnetometer,
 };
-use diflux_devices::{Devices, DevicesConfig};
+use diflux_devices::{DeviceErrorKind, Devices, DevicesConfig};
 use serde_json::{Value as Json, json};
 
 use crate::output::outln;
@@ -165,9 +165,21 @@ async fn inclinometer(i: &dyn Inclinometer) -> Result<Vec<Quantity>> {
     Ok(v)
 }
 
+/// The fluxgate's average; saturation is a reading here, as in the probe: away from a field
+/// null the sensor is always saturated.
 async fn fluxgate(f: &dyn Fluxgate, samples: u16) -> Result<Vec<Quantity>> {
-    let r = f.measure(samples).await?;
+    let r = match f.measure(samples).await {
+        Ok(r) => r,
+        Err(e) if e.kind == DeviceErrorKind::Saturated => {
+            return Ok(vec![Quantity {
+                text: "yes (the sensor is not near a field null)".into(),
+                ..flag("saturated", true)
+            }]);
+        }
+        Err(e) => return Err(e.into()),
+    };
     Ok(vec![
+        flag("saturated", false),
         real("mean", r.mean_nt, "nT", 3),
         real("std", r.std_nt, "nT", 3),
         whole("samples", u64::from(r.samples), "samples"),
