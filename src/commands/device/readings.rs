@@ -92,7 +92,8 @@ pub async fn print(
         } else {
             outln!("{device} reading {n}");
             for q in quantities {
-                outln!("  {:<14} {} {}", q.name, q.text, q.unit);
+                let line = format!("  {:<14} {} {}", q.name, q.text, q.unit);
+                outln!("{}", line.trim_end());
             }
         }
     }

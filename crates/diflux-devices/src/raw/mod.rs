@@ -12,6 +12,7 @@ mod map;
 use std::fmt;
 use std::time::Duration;
 
+use diflux_protocol::civil::utc_datetime;
 use diflux_protocol::line::LineCodec;
 use diflux_protocol::modbus::Table;
 use diflux_protocol::scalar::{ScalarProfile, ScalarSample};
@@ -496,7 +497,7 @@ impl RawDevice {
                 match ScalarSample::parse(&x.received, profile) {
                     Ok(s) => {
                         x.decoded
-                            .push(("time".into(), format!("{} ms since 1970 (UTC)", s.unix_ms)));
+                            .push(("time".into(), format!("{} UTC", utc_datetime(s.unix_ms))));
                         x.decoded
                             .push(("field".into(), format!("{} nT", s.field_nt)));
                         x.decoded.push(("quality".into(), s.quality.to_string()));
@@ -616,17 +617,25 @@ impl fmt::Display for RawExchange {
             "{} at {}{address}: {}",
             self.device, self.location.port, self.asked
         )?;
+        // Labels in one column, as wide as the longest (at least "received").
+        let w = self
+            .decoded
+            .iter()
+            .map(|(l, _)| l.chars().count())
+            .max()
+            .unwrap_or(0)
+            .max(9);
         for (label, bytes) in [("sent", &self.sent), ("received", &self.received)] {
             if bytes.is_empty() {
-                writeln!(f, "{label:<10} nothing")?;
+                writeln!(f, "{label:<w$} nothing")?;
             } else if self.text {
-                writeln!(f, "{label:<10} {}  \"{}\"", hex(bytes), escaped(bytes))?;
+                writeln!(f, "{label:<w$} {}  \"{}\"", hex(bytes), escaped(bytes))?;
             } else {
-                writeln!(f, "{label:<10} {}", hex(bytes))?;
+                writeln!(f, "{label:<w$} {}", hex(bytes))?;
             }
         }
         for (label, value) in &self.decoded {
-            writeln!(f, "{label:<10} {value}")?;
+            writeln!(f, "{label:<w$} {value}")?;
         }
         Ok(())
     }
@@ -683,13 +692,17 @@ mod tests {
             "{x}"
         );
         let text = x.to_string();
-        assert!(
-            text.starts_with(
-                "inclinometer at /dev/ttyS1: a line exchange\n\
-                 sent       24 54 4C 54 3F 2A 37 33 0D 0A  \"$TLT?*73\\r\\n\"\n"
-            ),
-            "{text}"
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], "inclinometer at /dev/ttyS1: a line exchange");
+        // One column for the labels, as wide as the longest ("field temperature").
+        assert_eq!(
+            lines[1],
+            format!(
+                "{:<17} 24 54 4C 54 3F 2A 37 33 0D 0A  \"$TLT?*73\\r\\n\"",
+                "sent"
+            )
         );
+        assert!(lines[4].starts_with("field status      00"), "{text}");
     }
 
     #[test]
