@@ -568,7 +568,7 @@ fn device_commands_and_probe_are_refused_while_an_observation_holds_the_instrume
 }
 
 #[test]
-fn observe_and_run_are_refused_while_a_commissioning_command_holds_the_instrument() {
+fn observe_run_and_a_second_command_are_refused_while_a_commissioning_command_holds_it() {
     let (config, db) = station_without_instrument("commissioning");
     let _held = InstrumentLock::acquire(&db, Role::Commissioning).unwrap();
     for args in [
@@ -582,6 +582,15 @@ fn observe_and_run_are_refused_while_a_commissioning_command_holds_the_instrumen
             "{args:?}: {err}"
         );
     }
+    // One commissioning command at a time.
+    let err = failure(&difluxd(
+        &["device", "read", "--config", s(&config), "inclinometer"],
+        None,
+    ));
+    assert!(
+        err.contains("commissioning since") && err.contains("one commissioning command at a time"),
+        "{err}"
+    );
 }
 
 #[test]
