@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Subcommand;
-use diflux_devices::raw::{RawDevice, RawRequest, configured_devices};
+use diflux_devices::raw::{OpenError, RawDevice, RawRequest, configured_devices};
 use diflux_devices::transport::modbus::ModbusRequest;
 use diflux_devices::{Axis, DevicesConfig, END_ZONE};
 use diflux_sequencer::Travel;
@@ -203,10 +203,11 @@ pub fn commissioning_lock(db: &Path) -> Result<InstrumentLock> {
 fn check_name(config: &DevicesConfig, name: &str) -> Result<()> {
     let known = configured_devices(config);
     if !known.contains(&name) {
-        bail!(
-            "no device \"{name}\" in the configuration; its devices are {}",
-            known.join(", ")
-        );
+        return Err(OpenError::Unknown {
+            name: name.to_string(),
+            known,
+        }
+        .into());
     }
     Ok(())
 }
