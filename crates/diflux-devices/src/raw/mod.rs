@@ -718,6 +718,21 @@ mod tests {
     }
 
     #[test]
+    fn a_voltmeter_reply_is_shown_in_volts_and_in_nt() {
+        let v = ScpiVoltmeter::default();
+        let mut x = record(b"READ?\n".to_vec(), b"+2.50000000E-01,-1.0E-02\n".to_vec());
+        decode_scpi(&v, &mut x);
+        assert_eq!(
+            x.decoded,
+            [
+                ("reply".to_string(), "+2.50000000E-01,-1.0E-02".to_string()),
+                ("value 1".to_string(), "0.25 V = 25 nT".to_string()),
+                ("value 2".to_string(), "-0.01 V = -1 nT".to_string()),
+            ]
+        );
+    }
+
+    #[test]
     fn bytes_are_shown_as_hex_and_escaped_text() {
         assert_eq!(hex(&[0x0B, 0x04, 0xFF]), "0B 04 FF");
         assert_eq!(escaped(b"A\\\r\n\x01"), "A\\\\\\r\\n\\x01");
