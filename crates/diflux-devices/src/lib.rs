@@ -1,7 +1,8 @@
 //! Device drivers of the automatic fluxgate theodolite: one trait per device kind
 //! ([`traits`]), drivers speaking the profiles of `diflux-protocol` ([`drivers`]) over
 //! Modbus RTU/TCP and ASCII serial lines ([`transport`]), in-memory fakes ([`fake`]), the
-//! `[devices]` configuration ([`config`]) and the commissioning probe ([`probe()`]).
+//! `[devices]` configuration ([`config`]), the commissioning probe ([`probe()`]) and raw
+//! exchanges with one device, shown as bytes and decoded ([`raw`]).
 
 #![warn(missing_docs)]
 

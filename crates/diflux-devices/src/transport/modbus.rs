@@ -14,7 +14,8 @@
 //! (later than the window) is still refused when its unit, function or length does not fit
 //! the request it seems to answer.
 //! A lost port or connection is reopened on the next request, with exponential backoff
-//! between failed attempts.
+//! between failed attempts. A caller may ask for the bytes its exchange put on the wire and
+//! took off it ([`ModbusLink::call_traced`]), as the commissioning commands show them.
 
 use std::fmt;
 use std::io;
