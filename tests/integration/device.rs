@@ -300,6 +300,42 @@ fn an_axis_moves_to_its_target_and_stops() {
     );
 }
 
+/// The number after `prefix` in `text`, up to the degree sign.
+fn degrees_after(text: &str, prefix: &str) -> f64 {
+    let rest = text
+        .split(prefix)
+        .nth(1)
+        .unwrap_or_else(|| panic!("no {prefix:?} in {text}"));
+    rest.split('°').next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn a_target_just_beyond_the_end_of_the_travel_stops_at_the_end() {
+    let sim = start_sim("end-zone", 10.0);
+    success(&sim.device(&["move", "azimuth", "30"]));
+    // The travel ends at the motor's count 0: at the encoder angle minus the motor's.
+    let motor = json_lines(&success(&sim.device(&["read", "motor_azimuth", "--json"])));
+    let motor = quantity(&motor, 1, "position")["value"].as_f64().unwrap();
+    let end = (encoder_angle(&sim, "encoder_azimuth") - motor).rem_euclid(360.0);
+    // 5′ beyond the end, coming down from 30°: the station stops such a move at the end
+    // instead of going the long way round.
+    let target = (end - 5.0 / 60.0).rem_euclid(360.0);
+    let out = success(&sim.device(&["move", "azimuth", &format!("{target:.4}")]));
+    assert!(
+        out.contains(
+            "the target lies within 10′ beyond the end of the travel: the axis stops at the end"
+        ),
+        "{out}"
+    );
+    let turning = degrees_after(&out, "turning ");
+    assert!(turning < 31.0, "the short way: {out}");
+    let at = degrees_after(&out, "stopped: encoder ");
+    assert!(
+        degrees_apart(at, end).abs() < 0.4,
+        "{at} against the end {end}"
+    );
+}
+
 #[test]
 fn ctrl_c_during_a_move_stops_the_motor() {
     // Real time: a half-turn at the configured 10 °/s takes most of 20 s.
