@@ -125,6 +125,52 @@ impl Problem {
         self.observed.len() + self.scalars.len()
     }
 
+    /// Returns the residual slots of reading `k`: its fluxgate observation and, when it has
+    /// one, its scalar value.
+    pub(crate) fn slots_of_reading(&self, k: usize) -> Vec<usize> {
+        let n = self.observed.len();
+        std::iter::once(k)
+            .chain(
+                self.scalars
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, (reading, _))| *reading == k)
+                    .map(|(j, _)| n + j),
+            )
+            .collect()
+    }
+
+    /// Returns every residual, fitted minus observed (nT, ordered as
+    /// [`Problem::joint_residuals`]), of the joint model fitted to all observations but those
+    /// of reading `k` (its fluxgate reading and its scalar value), from the unknowns `start`
+    /// (`[field × 3, S0, γ, ε]`) with the fluxgate scale value held at `scale`. The left-out
+    /// reading's own residuals say how far it is from what the others predict. None when that
+    /// fit does not converge.
+    pub(crate) fn residuals_without(
+        &self,
+        k: usize,
+        start: [f64; 6],
+        scale: f64,
+    ) -> Option<Vec<f64>> {
+        let left_out = self.slots_of_reading(k);
+        let m = self.residual_count();
+        let fit = solve(
+            |p: &[f64], r: &mut [f64]| {
+                self.residuals(Layout::Joint, Scale::Fixed(scale), p, r);
+                for &slot in &left_out {
+                    r[slot] = 0.0;
+                }
+            },
+            &start,
+            &steps(self.orientation, Layout::Joint),
+            m,
+        )
+        .ok()?;
+        let mut all = vec![0.0; m];
+        self.residuals(Layout::Joint, Scale::Fixed(scale), &fit.params, &mut all);
+        Some(all)
+    }
+
     fn field_vector(&self, p: &[f64], k: usize) -> Vector3<f64> {
         match self.orientation {
             None => Field {
@@ -223,7 +269,15 @@ pub fn reduce_exact(set: &ReadingSet) -> Result<Reduction, ReduceError> {
         iterations: e.iterations,
     })?;
 
-    check_residuals(&prep, &problem, &fit.residuals, set.limits.max_residual_nt)?;
+    // The joint unknowns, without the scale value.
+    let fitted: [f64; 6] = std::array::from_fn(|i| fit.params[i]);
+    check_residuals(
+        &prep,
+        &problem,
+        &fit.residuals,
+        (fitted, scale.value(&fit.params)),
+        set.limits.max_residual_nt,
+    )?;
 
     let var_ref = prep.var_ref;
     let derived = |p: &[f64], out: &mut [f64]| {

@@ -15,10 +15,84 @@ fn within(residual: f64, limit: f64) -> bool {
     residual.abs() <= limit
 }
 
+/// A method's answer as the joint model's unknowns `[field × 3, S0, γ, ε]`, with the fluxgate
+/// scale value it used.
+pub(crate) type Answer = ([f64; 6], f64);
+
 /// Refuses a reduction whose `residuals` (fitted minus observed, nT, as [`Problem`] orders
-/// them: readings, scale readings, then scalar values) exceed `limit`: the worst reading
-/// first, then each scale reading and scalar value in turn.
+/// them: readings, scale readings, then scalar values) exceed `limit`.
+///
+/// One wrong value (a fluxgate S, or a variometer value that shifts both a reading's S and its
+/// F) pulls the fit towards itself, and the largest residual may then sit on a good reading.
+/// So the reading blamed is the one whose leaving out lets every other observation fit (see
+/// [`one_reading_to_blame`]), with its residual from the others' fit; when no single reading
+/// explains the misfit, the worst reading is reported, then each scale reading and scalar
+/// value in turn.
 pub(crate) fn check_residuals(
+    prep: &Prepared<'_>,
+    problem: &Problem,
+    residuals: &[f64],
+    answer: Answer,
+    limit: f64,
+) -> Result<(), ReduceError> {
+    if residuals.iter().all(|&r| within(r, limit)) {
+        return Ok(());
+    }
+    if let Some(blamed) = one_reading_to_blame(prep, problem, answer, limit) {
+        return Err(blamed);
+    }
+    worst_first(prep, problem, residuals, limit)
+}
+
+/// Refits without each reading in turn (leave-one-out) and returns the refusal naming the one
+/// reading whose leaving out brings every other residual within `limit`, or the one of those
+/// that does so best; none when no single reading does.
+fn one_reading_to_blame(
+    prep: &Prepared<'_>,
+    problem: &Problem,
+    (start, scale): Answer,
+    limit: f64,
+) -> Option<ReduceError> {
+    let n = prep.set.readings.len();
+    let mut best: Option<(usize, f64, Vec<f64>)> = None;
+    for k in 0..n {
+        let Some(residuals) = problem.residuals_without(k, start, scale) else {
+            continue;
+        };
+        let left_out = problem.slots_of_reading(k);
+        let others = residuals
+            .iter()
+            .enumerate()
+            .filter(|(slot, _)| !left_out.contains(slot))
+            // A NaN residual is as bad as any.
+            .map(|(_, r)| if r.is_nan() { f64::INFINITY } else { r.abs() })
+            .fold(0.0, f64::max);
+        if others <= limit && best.as_ref().is_none_or(|(_, worst, _)| others < *worst) {
+            best = Some((k, others, residuals));
+        }
+    }
+    let (k, _, residuals) = best?;
+    if !within(residuals[k], limit) {
+        return Some(ReduceError::ReadingDoesNotFit {
+            index: k,
+            position: prep.positions[k],
+            residual_nt: -residuals[k],
+            limit_nt: limit,
+        });
+    }
+    problem
+        .scalar_readings()
+        .find(|&(reading, slot)| reading == k && !within(residuals[slot], limit))
+        .map(|(_, slot)| ReduceError::ScalarDoesNotFit {
+            index: k,
+            residual_nt: -residuals[slot],
+            limit_nt: limit,
+        })
+}
+
+/// Refuses the residuals beyond `limit` in a fixed order: the reading with the largest
+/// residual first, then each scale reading and scalar value in turn.
+fn worst_first(
     prep: &Prepared<'_>,
     problem: &Problem,
     residuals: &[f64],
@@ -78,19 +152,22 @@ pub(crate) fn check_result(prep: &Prepared<'_>, result: &Reduction) -> Result<()
     // Terms a method could not estimate (a degenerate geometry) are taken as zero, as the
     // exact fit starts from them.
     let finite_or_zero = |v: f64| if v.is_finite() { v } else { 0.0 };
-    let residuals = problem.joint_residuals(
-        field,
+    let unknowns = [
+        field[0],
+        field[1],
+        field[2],
         finite_or_zero(result.sensor_offset_nt),
         finite_or_zero(result.gamma),
         finite_or_zero(result.epsilon),
-        result.fluxgate_scale.value,
-    );
+    ];
+    let scale = result.fluxgate_scale.value;
+    let residuals = problem.joint_residuals(field, unknowns[3], unknowns[4], unknowns[5], scale);
     debug_assert_eq!(
         residuals.len(),
         problem.fluxgate_count() + problem.scalar_readings().count()
     );
     let limit = prep.set.limits.max_residual_nt + second_order_allowance(prep, result);
-    check_residuals(prep, &problem, &residuals, limit)
+    check_residuals(prep, &problem, &residuals, (unknowns, scale), limit)
 }
 
 /// The most the first-order method's own approximation may add to a residual (nT): it drops

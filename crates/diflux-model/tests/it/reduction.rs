@@ -300,6 +300,57 @@ fn refused_sets_name_the_reading() {
     );
 }
 
+/// One wrong variometer value shifts both its reading's S and its F; the fit then spreads the
+/// misfit over the set, and its largest residual may sit on a good reading (an E value 30 nT
+/// off at D4 was blamed on D3, an H value 100 nT off at D2 on D1). Either method must name
+/// the reading whose value is wrong.
+#[test]
+fn a_wrong_variometer_value_is_blamed_on_its_own_reading() {
+    let b = station_baseline_hez();
+    let mut refused = 0;
+    for seed in 0..3 {
+        let errors = random_errors(&mut SplitMix64::new(seed), 10.0 * ARCMIN);
+        for readings_per_position in [1, 2] {
+            let good = synthetic_set_with_variometer(
+                &b,
+                variometer,
+                &errors,
+                0.0,
+                30.0,
+                readings_per_position,
+            );
+            for bad in 0..good.readings.len() {
+                for (component, shift_nt) in [(1, 30.0), (0, 100.0), (2, -10.0)] {
+                    for method in [Method::Exact, Method::FirstOrder] {
+                        let mut set = good.clone();
+                        set.readings[bad]
+                            .variometer
+                            .as_mut()
+                            .expect("a variometer value")[component] += shift_nt;
+                        let err = match reduce(&set, method) {
+                            // Within the limits: nothing to blame.
+                            Ok(_) => continue,
+                            Err(err) => err,
+                        };
+                        let blamed = match err {
+                            ReduceError::ReadingDoesNotFit { index, .. }
+                            | ReduceError::ScalarDoesNotFit { index, .. } => index,
+                            ref other => panic!("{method:?}: not a misfit: {other}"),
+                        };
+                        assert_eq!(
+                            blamed, bad,
+                            "seed {seed}, {method:?}, component {component} of reading {bad} \
+                             off by {shift_nt} nT: {err}"
+                        );
+                        refused += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(refused > 100, "only {refused} sets refused");
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 200, .. ProptestConfig::default() })]
 
