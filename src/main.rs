@@ -45,9 +45,12 @@ enum Command {
         /// A configuration file whose `[sim]` section configures the simulator.
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Directory of the device links, variometer files and truth.
-        #[arg(long, default_value = diflux_sim::DEFAULT_DIR)]
-        dir: PathBuf,
+        /// Directory of the device links, variometer files and truth: the simulator's own
+        /// (created private if missing; an existing one must be empty or the simulator's,
+        /// owned by this user and writable by no other). Default: a new private directory
+        /// under the system's temporary directory, removed when the simulator stops.
+        #[arg(long)]
+        dir: Option<PathBuf>,
     },
     /// Run one observation now and store it: on the instrument of `--config`, or with
     /// `--simulate` on the built-in simulated station (no file needed).
@@ -191,7 +194,7 @@ fn main() -> ExitCode {
         }),
         Command::Probe { config } => commands::probe::run(&config),
         #[cfg(feature = "simulator")]
-        Command::Sim { config, dir } => commands::sim::run(config.as_deref(), &dir),
+        Command::Sim { config, dir } => commands::sim::run(config.as_deref(), dir.as_deref()),
         Command::Paper { grid, sets, seed } => commands::paper::run(grid, sets, seed),
         Command::CheckBlv(args) => commands::check_blv::run(&args),
         Command::Export(args) => commands::export::run(&args),

@@ -1,5 +1,6 @@
 //! Runs the simulator standalone, as `difluxd sim` does: `cargo run -p diflux-sim --example
-//! standalone -- [CONFIG.toml] [DIR]`.
+//! standalone -- [CONFIG.toml] [DIR]` (without DIR, in a new
+//! private directory under the system's temporary directory).
 
 fn main() {
     // The simulator logs a device that fails while serving; show it on standard error.
@@ -8,12 +9,8 @@ fn main() {
         .init();
     let mut args = std::env::args().skip(1);
     let config = args.next().map(std::path::PathBuf::from);
-    let dir = args
-        .next()
-        .unwrap_or_else(|| diflux_sim::DEFAULT_DIR.to_string());
-    if let Err(e) =
-        diflux_sim::run_standalone_blocking(config.as_deref(), std::path::Path::new(&dir))
-    {
+    let dir = args.next().map(std::path::PathBuf::from);
+    if let Err(e) = diflux_sim::run_standalone_blocking(config.as_deref(), dir.as_deref()) {
         eprintln!("error: {e}");
         std::process::exit(1);
     }

@@ -15,6 +15,7 @@
 pub mod axis;
 pub mod clock;
 pub mod config;
+pub mod dir;
 pub mod faults;
 pub mod rng;
 pub mod station;
@@ -41,8 +42,9 @@ use station::iaga_writer::IagaWriter;
 use transport::pty::Pty;
 use world::World;
 
-/// The default directory of `run_standalone`'s links and files.
-pub const DEFAULT_DIR: &str = "/tmp/diflux-sim";
+/// The prefix of the private directory `run_standalone` creates under the system's temporary
+/// directory when it is given none.
+pub const PRIVATE_DIR_PREFIX: &str = "diflux-sim-";
 
 /// Why the simulator could not start or run.
 #[derive(Debug, thiserror::Error)]
@@ -51,6 +53,14 @@ pub enum SimError {
     /// key).
     #[error("simulator configuration: {0}")]
     Config(#[from] diflux_toml::ConfigError),
+    /// The directory given cannot be the simulator's (see [`dir::claim`]).
+    #[error("simulator directory {}: {problem}", path.display())]
+    Directory {
+        /// The directory.
+        path: PathBuf,
+        /// Why it cannot be used.
+        problem: String,
+    },
     /// An I/O operation failed.
     #[error("{context}: {source}")]
     Io {
@@ -197,11 +207,14 @@ pub struct SimHandle {
 }
 
 impl Simulator {
-    /// Starts serving every device in `dir` (created if missing) and returns where they are.
-    /// Must be called within a tokio runtime.
+    /// Starts serving every device in `dir` and returns where they are. `dir` must be the
+    /// simulator's own: created here if missing, else checked ([`dir::claim`]); nothing outside
+    /// it is written. Must be called within a tokio runtime.
     pub async fn start(config: SimConfig, dir: &Path) -> Result<SimHandle, SimError> {
         config.validate()?;
-        std::fs::create_dir_all(dir).map_err(io(format!("creating {}", dir.display())))?;
+        dir::claim(dir)?;
+        let variometer_dir = dir.join("variometer");
+        dir::check_subdirectory(&variometer_dir)?;
         let wall = diflux_model::time::unix_seconds(jiff::Timestamp::now());
         let t_start = config.start_unix_s(wall)?;
         let clock = SimClock::new(t_start, config.clock.speed);
@@ -285,7 +298,6 @@ impl Simulator {
             receivers[&Port::Tcp].clone(),
         )));
 
-        let variometer_dir = dir.join("variometer");
         let writer = IagaWriter::new(&variometer_dir, cfg.variometer.clone())
             .map_err(io(format!("creating {}", variometer_dir.display())))?;
         if cfg.variometer.backfill {
@@ -421,10 +433,31 @@ impl Drop for SimHandle {
     }
 }
 
-/// Runs the simulator until Ctrl-C or SIGTERM, as `difluxd sim` does. The table of where each
-/// device is and the clock speed are printed on standard output for the user; a device that
-/// fails while serving is reported through `tracing`, like every other log record.
-pub async fn run_standalone(config: SimConfig, dir: &Path) -> Result<(), SimError> {
+/// Runs the simulator until Ctrl-C or SIGTERM, as `difluxd sim` does, in `dir` (see
+/// [`dir::claim`]), or without one in a new private directory under the system's temporary
+/// directory, removed when it stops. The table of where each device is and the clock speed
+/// are printed on standard output for the user; a device that fails while serving is reported
+/// through `tracing`, like every other log record.
+pub async fn run_standalone(config: SimConfig, dir: Option<&Path>) -> Result<(), SimError> {
+    match dir {
+        Some(dir) => serve_until_stopped(config, dir).await,
+        None => {
+            let private = dir::create_private(&std::env::temp_dir(), PRIVATE_DIR_PREFIX)?;
+            let served = serve_until_stopped(config, &private).await;
+            // Nobody else could write into it: everything in it is the simulator's.
+            if let Err(e) = std::fs::remove_dir_all(&private) {
+                tracing::warn!(
+                    "removing the simulator's directory {}: {e}",
+                    private.display()
+                );
+            }
+            served
+        }
+    }
+}
+
+/// Serves the simulator in `dir` until Ctrl-C or SIGTERM.
+async fn serve_until_stopped(config: SimConfig, dir: &Path) -> Result<(), SimError> {
     use tokio::signal::unix::{SignalKind, signal};
     let mut term = signal(SignalKind::terminate()).map_err(io("installing the SIGTERM handler"))?;
     let handle = Simulator::start(config, dir).await?;
@@ -433,17 +466,17 @@ pub async fn run_standalone(config: SimConfig, dir: &Path) -> Result<(), SimErro
         "instrument clock at {} x real time; Ctrl-C stops",
         handle.clock().speed()
     );
-    tokio::select! {
-        r = tokio::signal::ctrl_c() => r.map_err(io("waiting for Ctrl-C"))?,
-        _ = term.recv() => {}
-    }
+    let waited = tokio::select! {
+        r = tokio::signal::ctrl_c() => r.map_err(io("waiting for Ctrl-C")),
+        _ = term.recv() => Ok(()),
+    };
     handle.shutdown();
-    Ok(())
+    waited
 }
 
 /// Loads an optional TOML config (default station without one) and runs `run_standalone`
 /// on a new multi-threaded runtime.
-pub fn run_standalone_blocking(config: Option<&Path>, dir: &Path) -> Result<(), SimError> {
+pub fn run_standalone_blocking(config: Option<&Path>, dir: Option<&Path>) -> Result<(), SimError> {
     let cfg = match config {
         Some(p) => SimConfig::load(p)?,
         None => SimConfig::default(),
