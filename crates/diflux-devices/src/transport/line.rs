@@ -109,6 +109,7 @@ impl AsciiLine {
             closed_because: closed_because.clone(),
             name: endpoint.clone(),
             path: port,
+            opened: serial::LastOpened::default(),
             settings,
             options,
             backoff: Backoff::new(options.backoff),
@@ -226,6 +227,8 @@ struct Actor {
     name: Arc<str>,
     closed_because: Arc<std::sync::Mutex<Option<String>>>,
     path: PathBuf,
+    /// What the path led to when it was last opened: a reopening must find it again.
+    opened: serial::LastOpened,
     settings: SerialSettings,
     options: LineOptions,
     backoff: Backoff,
@@ -279,7 +282,7 @@ impl Actor {
     }
 
     fn open(&mut self) {
-        match serial::open(&self.path, &self.settings) {
+        match serial::open(&self.path, &self.settings, &mut self.opened) {
             Ok(port) => {
                 if self.stats.opens.fetch_add(1, Ordering::Relaxed) > 0 {
                     tracing::info!(line = %self.name, "serial line reopened");

@@ -146,6 +146,7 @@ impl ModbusLink {
             options,
             backoff: Backoff::new(options.backoff),
             session: None,
+            opened: serial::LastOpened::default(),
             last_error: None,
             stats: stats.clone(),
             last_frame_end: None,
@@ -239,6 +240,8 @@ struct Actor {
     options: ModbusLinkOptions,
     backoff: Backoff,
     session: Option<Session>,
+    /// What the serial port led to when it was last opened: a reopening must find it again.
+    opened: serial::LastOpened,
     last_error: Option<String>,
     stats: Arc<LinkStats>,
     last_frame_end: Option<Instant>,
@@ -383,7 +386,7 @@ impl Actor {
         }
         let opened = match &self.endpoint {
             ModbusEndpoint::Rtu { port, settings } => {
-                serial::open(port, settings).map(|p| Session::Rtu {
+                serial::open(port, settings, &mut self.opened).map(|p| Session::Rtu {
                     port: SharedPort::new(p),
                 })
             }
