@@ -100,6 +100,17 @@ pub enum StoreError {
         /// The version.
         version: String,
     },
+    /// A simulated run was given a database that is not a simulation's, or a run on the real
+    /// instrument a simulation's (see [`crate::Purpose`]).
+    #[error("{}", wrong_purpose_text(path, *wanted, found))]
+    WrongPurpose {
+        /// The database.
+        path: PathBuf,
+        /// What the run needs it for.
+        wanted: crate::Purpose,
+        /// What it holds.
+        found: crate::Holdings,
+    },
     /// A value in the database could not be understood.
     #[error("unexpected value in the database: {0}")]
     Corrupt(String),
@@ -335,5 +346,41 @@ pub(crate) trait Ctx<T> {
 impl<T> Ctx<T> for std::result::Result<T, sqlx::Error> {
     fn ctx(self, context: &'static str) -> Result<T> {
         self.map_err(|cause| StoreError::Sql { context, cause })
+    }
+}
+
+/// The message of [`StoreError::WrongPurpose`]: what the database holds, and what to do.
+fn wrong_purpose_text(path: &Path, wanted: crate::Purpose, found: &crate::Holdings) -> String {
+    use crate::{Holdings, Purpose};
+    let path = path.display();
+    match (wanted, found) {
+        (
+            Purpose::Simulation,
+            Holdings::Station {
+                observations,
+                attempts,
+                daemon_state,
+            },
+        ) => {
+            let mut held = vec![
+                format!("{observations} observation(s)"),
+                format!("{attempts} attempt(s)"),
+            ];
+            if *daemon_state {
+                held.push("a daemon's state".to_string());
+            }
+            format!(
+                "the database {path} is a station's (it holds {}, none of a simulation): a \
+                 simulated run never stores into it; give the simulation a database of its own \
+                 with --db FILE (a new file)",
+                held.join(", ")
+            )
+        }
+        (Purpose::Station, Holdings::Simulation { since }) => format!(
+            "the database {path} is a simulation's (since {since}): observations of the \
+             instrument are never stored with simulated ones; point database.path (or --db) at \
+             the station's database"
+        ),
+        _ => format!("the database {path} cannot be used for this run"),
     }
 }

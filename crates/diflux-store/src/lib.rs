@@ -20,6 +20,7 @@ mod journal;
 mod lock;
 mod migrations;
 mod open;
+mod purpose;
 mod rows;
 mod stable_ids;
 mod types;
@@ -43,6 +44,7 @@ pub use journal::{Applied, Backoff, Entry, Journal, Kept, Replayed, Saved};
 pub use lock::{Holder, InstrumentLock, LockError, LockState, Role};
 pub use migrations::{MIGRATIONS, migrator_of};
 pub use open::StoreOptions;
+pub use purpose::{Holdings, Purpose, check_purpose, holdings};
 pub use rows::format_ts;
 use rows::{
     col, finite, insert_reading, insert_result, opt_ts, parse_enum, parse_ts, reading_from_row,

@@ -36,6 +36,11 @@ pub const MIGRATIONS: &[(i64, &str, &str)] = &[
         "imports",
         include_str!("../../../migrations/0006_imports.sql"),
     ),
+    (
+        7,
+        "simulation",
+        include_str!("../../../migrations/0007_simulation.sql"),
+    ),
 ];
 
 pub(crate) fn migrator() -> Migrator {

@@ -115,27 +115,38 @@ impl Store {
             Ok(m) if m.len() == 0 => return Err(open_err(OpenProblem::Empty)),
             Ok(_) => {}
         }
-        let pool = match read_only_pool(path, false).await {
-            Ok(pool) => pool,
-            Err(e) if needs_shm(&e) => {
-                let wal = sidecar(path, "-wal");
-                if std::fs::metadata(&wal).is_ok_and(|m| m.len() > 0) {
-                    return Err(open_err(OpenProblem::UnmergedLog {
-                        wal,
-                        shm: sidecar(path, "-shm"),
-                    }));
-                }
-                read_only_pool(path, true)
-                    .await
-                    .map_err(|e| open_err(open_problem(path, false, e)))?
-            }
-            Err(e) => return Err(open_err(open_problem(path, false, e))),
-        };
+        let pool = read_only_unchecked(path).await?;
         if let Err(e) = check_schema(&pool, path, false).await {
             pool.close().await;
             return Err(e);
         }
         Ok(Store::from_pool(pool, path, StoreOptions::default()))
+    }
+}
+
+/// Opens an existing regular file for reading only, whatever its schema (or none), as
+/// [`Store::open_read_only`] does: read as immutable when its `-shm` file is missing and
+/// cannot be made, and no unmerged `-wal` is beside it.
+pub(crate) async fn read_only_unchecked(path: &Path) -> Result<SqlitePool> {
+    let open_err = |problem| StoreError::Open {
+        path: path.to_path_buf(),
+        problem,
+    };
+    match read_only_pool(path, false).await {
+        Ok(pool) => Ok(pool),
+        Err(e) if needs_shm(&e) => {
+            let wal = sidecar(path, "-wal");
+            if std::fs::metadata(&wal).is_ok_and(|m| m.len() > 0) {
+                return Err(open_err(OpenProblem::UnmergedLog {
+                    wal,
+                    shm: sidecar(path, "-shm"),
+                }));
+            }
+            read_only_pool(path, true)
+                .await
+                .map_err(|e| open_err(open_problem(path, false, e)))
+        }
+        Err(e) => Err(open_err(open_problem(path, false, e))),
     }
 }
 
