@@ -15,7 +15,7 @@ use diflux_model::{Baseline, Reduction};
 use diflux_sequencer::Note;
 use diflux_station::observation::{Outcome, Run, Station, variometer_source};
 use diflux_station::{Clock, FluxgateProfile, Progress, SystemClock};
-use diflux_store::{InstrumentLock, Role, Store, Trigger};
+use diflux_store::{InstrumentLock, Purpose, Role, Store, Trigger};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -161,10 +161,12 @@ fn database_path(settings: &Settings, db: Option<&Path>) -> PathBuf {
 }
 
 /// Opens the database holding its instrument lock, taken before anything touches the
-/// devices; stores what waits in its journal, and records what a process that is gone left
-/// running as aborted.
-async fn open_store(lock: InstrumentLock) -> Result<Store> {
+/// devices, and makes sure it serves `purpose` (a station's database or a simulation's,
+/// never both); stores what waits in its journal, and records what a process that is gone
+/// left running as aborted.
+async fn open_store(lock: InstrumentLock, purpose: Purpose) -> Result<Store> {
     let store = Store::open_holding(lock).await?;
+    store.dedicate(purpose, jiff::Timestamp::now()).await?;
     let replayed = store
         .replay()
         .await
@@ -185,9 +187,10 @@ async fn open_store(lock: InstrumentLock) -> Result<Store> {
 
 async fn observe_real(settings: Settings, options: Options, stop: Stop) -> Result<()> {
     let path = database_path(&settings, options.db.as_deref());
+    diflux_store::check_purpose(&path, Purpose::Station).await?;
     let lock = InstrumentLock::acquire(&path, Role::Observing)?;
     let (devices, drivers) = super::connect_devices(&settings)?;
-    let store = open_store(lock).await?;
+    let store = open_store(lock, Purpose::Station).await?;
     let variometer = Mutex::new(variometer_source(&settings.config)?);
     let instrument = Instrument {
         devices: &devices,
@@ -201,20 +204,24 @@ async fn observe_real(settings: Settings, options: Options, stop: Stop) -> Resul
 #[cfg(feature = "simulator")]
 async fn observe_simulated(mut settings: Settings, options: Options, mut stop: Stop) -> Result<()> {
     use diflux_station::simulated::{SimulatedStation, simulation_dir};
+    let path = database_path(&settings, options.db.as_deref());
+    // Before anything is written: a station's database is never a simulation's.
+    diflux_store::check_purpose(&path, Purpose::Simulation).await?;
+    let lock = InstrumentLock::acquire(&path, Role::Observing)?;
+    let store = open_store(lock, Purpose::Simulation).await?;
+    let dir = simulation_dir(&path);
     outln!(
         "simulated instrument in {} (clock ×{})",
-        simulation_dir(&settings.config).display(),
+        dir.display(),
         options.speed
     );
-    let path = database_path(&settings, options.db.as_deref());
-    let lock = InstrumentLock::acquire(&path, Role::Observing)?;
     let sim = SimulatedStation::for_station(
         &mut settings.config,
         settings.sim.clone(),
         Some(options.speed),
+        &dir,
     )
     .await?;
-    let store = open_store(lock).await?;
     let variometer = Mutex::new(variometer_source(&settings.config)?);
     tokio::select! {
         _ = sim.wait_for_variometer(&variometer, settings.config.variometer.max_staleness_s) => {}

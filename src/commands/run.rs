@@ -13,7 +13,7 @@ use diflux_station::daemon::{self, Exit, Requests, Supervisor};
 use diflux_station::observation::{Station, variometer_source};
 use diflux_station::watchdog::{self, Liveness};
 use diflux_station::{Clock, FluxgateProfile, Progress, SystemClock};
-use diflux_store::{InstrumentLock, Role, Store};
+use diflux_store::{InstrumentLock, Purpose, Role, Store};
 use diflux_web::{DeviceLink, Limits, Monitor, Server, StationInfo, SyncBacklog};
 use sd_notify::NotifyState;
 use std::path::{Path, PathBuf};
@@ -120,10 +120,21 @@ pub fn run(path: &Path, db: Option<PathBuf>, simulate: bool, speed: Option<f64>)
     };
     let settings = source.with_db(settings::load_or_fail(path)?);
     crate::logging::init(&settings.config.logging);
+    let rt = crate::runtime()?;
+    // Before anything is written: a station's database is never a simulation's, nor the
+    // other way round.
+    let purpose = if simulate {
+        Purpose::Simulation
+    } else {
+        Purpose::Station
+    };
+    rt.block_on(diflux_store::check_purpose(
+        &settings.config.database.path,
+        purpose,
+    ))?;
     // Before anything touches the devices: a second daemon or `observe` on the same database
     // is refused, naming this one, instead of sharing the instrument.
     let lock = InstrumentLock::acquire(&settings.config.database.path, Role::Observing)?;
-    let rt = crate::runtime()?;
     rt.block_on(async move {
         let mut requests = signals::listen(Hangup::Reload)?;
         let supervisor = Systemd::default();
@@ -146,6 +157,8 @@ struct Instrument<'a, C: Clock> {
     /// Applies to a configuration what the instrument's start applied to the first one (a
     /// simulator's own variometer directory).
     adjust: &'a dyn Fn(&mut Config),
+    /// What the database must be for: the station's, or the simulation's.
+    purpose: Purpose,
 }
 
 /// Runs the daemon until it is stopped, reading the configuration again whenever SIGHUP asks.
@@ -159,6 +172,9 @@ async fn serve<C: Clock>(
 ) -> Result<()> {
     let path = settings.config.database.path.clone();
     let store = Store::open_holding(lock).await?;
+    store
+        .dedicate(instrument.purpose, jiff::Timestamp::now())
+        .await?;
     tracing::info!(database = %path.display(), "difluxd running");
     // The central store's sync, when there is one, reports its backlog to the metrics.
     let sync_backlog = SyncBacklog::default();
@@ -325,6 +341,7 @@ async fn run_real(
         fluxgate: &drivers.fluxgate,
         clock: &SystemClock,
         adjust: &|_| {},
+        purpose: Purpose::Station,
     };
     serve(settings, lock, source, instrument, supervisor, requests).await
 }
@@ -338,19 +355,24 @@ async fn run_simulated(
     requests: &mut Requests,
     speed: Option<f64>,
 ) -> Result<()> {
-    let sim = diflux_station::simulated::SimulatedStation::for_station(
-        &mut settings.config,
-        settings.sim.clone(),
-        speed,
-    )
-    .await?;
+    use diflux_station::simulated::{SimulatedStation, simulation_dir};
+    let dir = simulation_dir(&settings.config.database.path);
+    tracing::info!(directory = %dir.display(), "simulated instrument");
+    let sim =
+        SimulatedStation::for_station(&mut settings.config, settings.sim.clone(), speed, &dir)
+            .await?;
     let variometer_dir = sim.variometer_dir().to_path_buf();
-    let adjust = move |config: &mut Config| config.variometer.directory = variometer_dir.clone();
+    let scalar = settings.config.scalar.clone();
+    let adjust = move |config: &mut Config| {
+        config.variometer.directory = variometer_dir.clone();
+        config.scalar = scalar.clone();
+    };
     let instrument = Instrument {
         devices: &sim.devices,
         fluxgate: &sim.fluxgate,
         clock: &sim.clock,
         adjust: &adjust,
+        purpose: Purpose::Simulation,
     };
     let result = serve(settings, lock, source, instrument, supervisor, requests).await;
     sim.shutdown();

@@ -105,9 +105,10 @@ fn baselines(dir: &Path) -> Vec<(f64, f64, f64)> {
 
 /// The simulator's default HEZ baselines (its `[sim]` defaults), from its truth file.
 fn true_baseline(dir: &Path) -> (f64, f64, f64) {
-    let truth: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("difluxd-sim/truth.json")).unwrap())
-            .unwrap();
+    let truth: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("difluxd-sim.sqlite.sim/truth.json")).unwrap(),
+    )
+    .unwrap();
     let b = &truth["baseline_now"]["Hez"];
     (
         b["n0_nt"].as_f64().expect("HEZ baseline in truth.json"),

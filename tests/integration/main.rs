@@ -11,5 +11,6 @@ mod network;
 mod paper;
 mod process;
 mod reduce;
+mod simulation;
 mod storage;
 mod web;

@@ -3,7 +3,7 @@
 //! and the simulator's clock as the station's clock.
 
 use crate::clock::Clock;
-use diflux_config::Config;
+use diflux_config::{Config, ScalarSource};
 use diflux_devices::config::ModbusVia;
 use diflux_devices::{ConfigError, Devices, DevicesConfig};
 use diflux_formats::variometer::Variometer;
@@ -38,6 +38,21 @@ pub enum SimulatedStationError {
     /// The simulator did not start.
     #[error(transparent)]
     Simulator(#[from] SimError),
+    /// The simulator's directory would share a directory with the station's data.
+    #[error(
+        "the simulator's directory {} would share {} ({key}): a simulated run never writes \
+         into station data; store the simulation in a database elsewhere (--db FILE)",
+        dir.display(),
+        data.display()
+    )]
+    StationData {
+        /// The simulator's directory.
+        dir: PathBuf,
+        /// The configuration key naming the data directory.
+        key: &'static str,
+        /// The data directory, resolved.
+        data: PathBuf,
+    },
     /// The drivers could not be set up for the devices the simulator serves.
     #[error("connecting to the simulated devices")]
     Devices(#[from] ConfigError),
@@ -84,21 +99,30 @@ impl SimulatedStation {
     }
 
     /// Starts the simulator of the station `config` (its `[sim]` section, or the default one,
-    /// at clock `speed`) in [`simulation_dir`] and points `config`'s variometer directory at
-    /// the simulator's files.
+    /// at clock `speed`) in `dir` (see [`simulation_dir`]), and points `config`'s variometer
+    /// directory at the simulator's files, and a scalar source of files at the simulated
+    /// magnetometer: a simulated run reads and writes no station data. A `dir` that is, lies
+    /// in or holds a data directory `config` names is refused before anything is written.
     pub async fn for_station(
         config: &mut Config,
         sim: Option<SimConfig>,
         speed: Option<f64>,
+        dir: &Path,
     ) -> Result<Self, SimulatedStationError> {
+        check_apart_from_station_data(dir, config)?;
         let mut sim = sim.unwrap_or_default();
         if let Some(speed) = speed {
             sim.clock.speed = speed;
         }
         // A free port: a second simulated station on the machine must not collide.
         sim.endpoints.tcp_port = 0;
-        let station = Self::start(sim, &simulation_dir(config), ModbusVia::Rtu, |_| {}).await?;
+        let station = Self::start(sim, dir, ModbusVia::Rtu, |_| {}).await?;
         config.variometer.directory = station.variometer_dir().to_path_buf();
+        // The station's own scalar files are not the simulated field's.
+        if config.scalar.source == ScalarSource::Files {
+            config.scalar.source = ScalarSource::Device;
+            config.scalar.directory = None;
+        }
         Ok(station)
     }
 
@@ -143,16 +167,63 @@ impl SimulatedStation {
     }
 }
 
-/// Returns the directory a simulated run of `config` writes its files in: the parent of its
-/// variometer directory, or `difluxd-sim` in the working directory when that has none.
-pub fn simulation_dir(config: &Config) -> PathBuf {
-    config
-        .variometer
-        .directory
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| PathBuf::from("difluxd-sim"))
+/// Returns the directory a simulated run storing into the database `database` keeps its
+/// simulator's files in (device links, variometer files, truth): `DATABASE.sim` beside it, as
+/// the journal is. It is the simulation's own: created private, and reused by the next run on
+/// the same database (see `diflux_sim::dir::claim`).
+pub fn simulation_dir(database: &Path) -> PathBuf {
+    let mut name = database.file_name().unwrap_or_default().to_os_string();
+    name.push(".sim");
+    database.with_file_name(name)
+}
+
+/// The directories of station data `config` names: its variometer's and its scalar files'.
+fn station_data_dirs(config: &Config) -> Vec<(&'static str, &Path)> {
+    let mut dirs = vec![(
+        "variometer.directory",
+        config.variometer.directory.as_path(),
+    )];
+    if let Some(scalar) = &config.scalar.directory {
+        dirs.push(("scalar.directory", scalar.as_path()));
+    }
+    dirs
+}
+
+/// The absolute form of `path`, its links resolved as far as it exists.
+fn resolved(path: &Path) -> PathBuf {
+    let absolute = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    // The longest existing ancestor resolved, the rest as written.
+    let mut existing = absolute.as_path();
+    let mut rest = Vec::new();
+    loop {
+        if let Ok(real) = std::fs::canonicalize(existing) {
+            return rest.iter().rev().fold(real, |p, part| p.join(part));
+        }
+        match (existing.parent(), existing.file_name()) {
+            (Some(parent), Some(name)) => {
+                rest.push(name.to_os_string());
+                existing = parent;
+            }
+            _ => return absolute,
+        }
+    }
+}
+
+/// Refuses a simulator directory `dir` that is a station data directory of `config`, lies in
+/// one, or holds one.
+fn check_apart_from_station_data(dir: &Path, config: &Config) -> Result<(), SimulatedStationError> {
+    let ours = resolved(dir);
+    for (key, data) in station_data_dirs(config) {
+        let data = resolved(data);
+        if ours.starts_with(&data) || data.starts_with(&ours) {
+            return Err(SimulatedStationError::StationData {
+                dir: dir.to_path_buf(),
+                key,
+                data,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Returns the drivers' configuration for the devices `sim` serves (started with `config`),

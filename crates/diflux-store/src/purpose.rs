@@ -136,42 +136,50 @@ async fn holdings_in(pool: &SqlitePool) -> Result<Holdings> {
 }
 
 impl Store {
-    /// Makes sure this database serves `purpose`, in one write transaction (so that two
-    /// runs starting together cannot both decide): a new or empty database taken by a
-    /// simulation is marked as a simulation's; a database serving the other purpose is
-    /// refused with [`StoreError::WrongPurpose`], nothing written.
+    /// Makes sure this database serves `purpose`: a database serving the other purpose is
+    /// refused with [`StoreError::WrongPurpose`], nothing written; a new or empty database
+    /// taken by a simulation is marked as a simulation's, in one write transaction that looks
+    /// again (so that two runs starting together cannot both decide). Only that marking
+    /// writes: a station's database is checked by reading, so a database another program
+    /// holds locked does not hold the daemon's start back.
     pub async fn dedicate(&self, purpose: Purpose, now: Timestamp) -> Result<()> {
-        let mut tx = self.write_tx("checking what the database is for").await?;
+        let found = holdings_in(&self.pool).await?;
+        let refuse = |found| StoreError::WrongPurpose {
+            path: self.path.clone(),
+            wanted: purpose,
+            found,
+        };
+        if !found.admits(purpose) {
+            return Err(refuse(found));
+        }
+        if found != Holdings::Nothing || purpose != Purpose::Simulation {
+            return Ok(());
+        }
+        let mut tx = self
+            .write_tx("marking the database as a simulation's")
+            .await?;
         let marked: Option<String> =
             sqlx::query_scalar("SELECT marked_at FROM simulation WHERE id = 1")
                 .fetch_optional(&mut *tx)
                 .await
                 .ctx("reading whether the database is a simulation's")?;
-        let found = match marked {
-            Some(since) => Holdings::Simulation {
-                since: parse_ts(&since)?,
-            },
-            None => unmarked(
-                sqlx::query_as(COUNTS)
-                    .fetch_one(&mut *tx)
-                    .await
-                    .ctx("counting what the database holds")?,
-            ),
-        };
-        if !found.admits(purpose) {
-            return Err(StoreError::WrongPurpose {
-                path: self.path.clone(),
-                wanted: purpose,
-                found,
-            });
+        if marked.is_some() {
+            return Ok(());
         }
-        if found == Holdings::Nothing && purpose == Purpose::Simulation {
-            sqlx::query("INSERT INTO simulation (id, marked_at) VALUES (1, ?)")
-                .bind(format_ts(now))
-                .execute(&mut *tx)
+        let found = unmarked(
+            sqlx::query_as(COUNTS)
+                .fetch_one(&mut *tx)
                 .await
-                .ctx("marking the database as a simulation's")?;
+                .ctx("counting what the database holds")?,
+        );
+        if found != Holdings::Nothing {
+            return Err(refuse(found));
         }
+        sqlx::query("INSERT INTO simulation (id, marked_at) VALUES (1, ?)")
+            .bind(format_ts(now))
+            .execute(&mut *tx)
+            .await
+            .ctx("marking the database as a simulation's")?;
         tx.commit()
             .await
             .ctx("marking the database as a simulation's")?;

@@ -1,0 +1,181 @@
+//! A simulated run on a station's configuration keeps apart from the station: it never writes
+//! into the station's data directories or its database, stores only into a simulation's own
+//! database with its simulator's files beside it, and the real instrument's runs refuse a
+//! simulation's database.
+
+use crate::helpers::{difluxd, failure, observations, root, runtime, s, success};
+use diflux_reports::synthetic::{self, YearSpec};
+use diflux_store::{Holdings, Store};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Every file under `dir` with a digest of its content: what a run must leave as it found.
+/// SQLite's `-wal` and `-shm` files are left out: a reader (as `difluxd status` is) may
+/// make them, empty; the database's content is compared through the file itself.
+fn snapshot(dir: &Path) -> BTreeMap<PathBuf, String> {
+    let mut files = BTreeMap::new();
+    let mut pending = vec![dir.to_path_buf()];
+    while let Some(d) = pending.pop() {
+        for entry in std::fs::read_dir(&d).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().into_owned();
+            let meta = std::fs::symlink_metadata(&path).unwrap();
+            if meta.is_dir() {
+                pending.push(path);
+            } else if meta.file_type().is_symlink() {
+                let target = std::fs::read_link(&path).unwrap();
+                files.insert(path, format!("link to {}", target.display()));
+            } else if !(name.ends_with("-wal") || name.ends_with("-shm")) {
+                let content = std::fs::read(&path).unwrap();
+                files.insert(path, diflux_store::content_key(&content));
+            }
+        }
+    }
+    files
+}
+
+/// A station with its data directory `data` (the variometer's files in `data/variometer`, a
+/// day file of the station in it) and its database `data/station.sqlite` holding a week of
+/// real observations; the configuration's `[sim]` names its variometer files after the
+/// station, as a station's simulation does. Returns the configuration file.
+fn station(name: &str) -> (PathBuf, PathBuf, PathBuf) {
+    let dir = std::env::temp_dir().join(format!("difluxd-apart-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let data = dir.join("data");
+    let variometer = data.join("variometer");
+    std::fs::create_dir_all(&variometer).unwrap();
+    let today = jiff::Timestamp::now().strftime("%Y%m%d").to_string();
+    for file in [format!("wic{today}psec.sec"), format!("sim{today}psec.sec")] {
+        std::fs::write(variometer.join(file), "the station's own record\n").unwrap();
+    }
+    let db = data.join("station.sqlite");
+    runtime().block_on(async {
+        let store = Store::open(&db).await.unwrap();
+        synthetic::write_year(&store, &YearSpec::default(), 0..7)
+            .await
+            .unwrap();
+        store.close().await;
+    });
+    let text = std::fs::read_to_string(root().join("config/simulated.toml")).unwrap();
+    let text = text
+        .replace(
+            "directory = \"difluxd-sim/variometer\"",
+            &format!("directory = \"{}\"", variometer.display()),
+        )
+        .replace(
+            "path = \"difluxd-sim.sqlite\"",
+            &format!("path = \"{}\"", db.display()),
+        )
+        .replace("sets_per_observation = 2", "sets_per_observation = 1")
+        .replace("iaga_code = \"SIM\"", "iaga_code = \"WIC\"")
+        .replace(
+            "[sim]\n",
+            "[sim]\nseed = 3\n[sim.variometer]\niaga_code = \"WIC\"\n",
+        );
+    let config = dir.join("station.toml");
+    std::fs::write(&config, text).unwrap();
+    (dir, data, config)
+}
+
+#[test]
+fn a_simulated_run_refuses_the_stations_database_and_writes_nothing_of_the_station() {
+    let (dir, data, config) = station("refused");
+    let db = data.join("station.sqlite");
+    let before = snapshot(&data);
+    let stored = observations(&db).len();
+    assert_eq!(stored, 7);
+    for args in [
+        vec![
+            "observe",
+            "--simulate",
+            "--speed",
+            "100",
+            "--config",
+            s(&config),
+        ],
+        vec![
+            "run",
+            "--simulate",
+            "--speed",
+            "100",
+            "--config",
+            s(&config),
+        ],
+    ] {
+        let err = failure(&difluxd(&args, None));
+        assert!(
+            err.contains("is a station's") && err.contains("--db"),
+            "{args:?}: {err}"
+        );
+        assert_eq!(
+            snapshot(&data),
+            before,
+            "{args:?} changed the station's data"
+        );
+    }
+    assert_eq!(observations(&db).len(), stored);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_simulation_stores_into_its_own_database_and_the_instrument_refuses_it() {
+    let (dir, data, config) = station("own");
+    let before = snapshot(&data);
+    let sim_db = dir.join("simulation.sqlite");
+    let out = success(&difluxd(
+        &[
+            "observe",
+            "--simulate",
+            "--speed",
+            "100",
+            "--config",
+            s(&config),
+            "--db",
+            s(&sim_db),
+        ],
+        None,
+    ));
+    assert!(out.contains("stored"), "{out}");
+    assert_eq!(snapshot(&data), before, "the station's data changed");
+    // The simulator's files are beside the simulation's database, in a private directory.
+    let sim_dir = dir.join("simulation.sqlite.sim");
+    assert!(sim_dir.join("truth.json").is_file());
+    assert!(sim_dir.join("variometer").is_dir());
+    let mode = std::os::unix::fs::PermissionsExt::mode(
+        &std::fs::metadata(&sim_dir).unwrap().permissions(),
+    );
+    assert_eq!(mode & 0o777, 0o700);
+    let holds = runtime().block_on(async {
+        let store = Store::open_read_only(&sim_db).await.unwrap();
+        store.holdings().await.unwrap()
+    });
+    assert!(matches!(holds, Holdings::Simulation { .. }), "{holds:?}");
+    assert_eq!(observations(&sim_db).len(), 1);
+
+    // A second simulated run reuses the simulation's database and directory.
+    success(&difluxd(
+        &[
+            "observe",
+            "--simulate",
+            "--speed",
+            "100",
+            "--config",
+            s(&config),
+            "--db",
+            s(&sim_db),
+        ],
+        None,
+    ));
+    assert_eq!(observations(&sim_db).len(), 2);
+
+    // The real instrument's runs never store into a simulation's database.
+    for command in ["observe", "run"] {
+        let err = failure(&difluxd(
+            &[command, "--config", s(&config), "--db", s(&sim_db)],
+            None,
+        ));
+        assert!(err.contains("is a simulation's"), "{command}: {err}");
+    }
+    assert_eq!(observations(&sim_db).len(), 2);
+    let _ = std::fs::remove_dir_all(&dir);
+}
