@@ -38,21 +38,6 @@ pub enum SimulatedStationError {
     /// The simulator did not start.
     #[error(transparent)]
     Simulator(#[from] SimError),
-    /// The simulator's directory would share a directory with the station's data.
-    #[error(
-        "the simulator's directory {} would share {} ({key}): a simulated run never writes \
-         into station data; store the simulation in a database elsewhere (--db FILE)",
-        dir.display(),
-        data.display()
-    )]
-    StationData {
-        /// The simulator's directory.
-        dir: PathBuf,
-        /// The configuration key naming the data directory.
-        key: &'static str,
-        /// The data directory, resolved.
-        data: PathBuf,
-    },
     /// The drivers could not be set up for the devices the simulator serves.
     #[error("connecting to the simulated devices")]
     Devices(#[from] ConfigError),
@@ -216,11 +201,15 @@ fn check_apart_from_station_data(dir: &Path, config: &Config) -> Result<(), Simu
     for (key, data) in station_data_dirs(config) {
         let data = resolved(data);
         if ours.starts_with(&data) || data.starts_with(&ours) {
-            return Err(SimulatedStationError::StationData {
-                dir: dir.to_path_buf(),
-                key,
-                data,
-            });
+            return Err(SimError::Directory {
+                path: dir.to_path_buf(),
+                problem: format!(
+                    "would share {} ({key}): a simulated run never writes into station data; \
+                     store the simulation in a database elsewhere (--db FILE)",
+                    data.display()
+                ),
+            }
+            .into());
         }
     }
     Ok(())
@@ -232,4 +221,31 @@ pub fn devices_config(sim: &SimHandle, config: &SimConfig, via: ModbusVia) -> De
     let t = sim.devices();
     let endpoints = t.endpoints();
     DevicesConfig::for_endpoints(&endpoints, &config.profiles, config.clock.speed, via)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_simulators_directory_keeps_apart_from_the_stations_data() {
+        let base = std::env::temp_dir().join(format!("diflux-apart-{}", std::process::id()));
+        let mut config = Config::simulated();
+        config.variometer.directory = base.join("data/variometer");
+        for dir in [
+            base.join("data/variometer"),
+            base.join("data/variometer/sim"),
+            base.join("data"),
+        ] {
+            let err = check_apart_from_station_data(&dir, &config)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("variometer.directory"), "{err}");
+        }
+        check_apart_from_station_data(&base.join("data/sim.sqlite.sim"), &config).unwrap();
+        assert_eq!(
+            simulation_dir(Path::new("/var/tmp/rehearsal.sqlite")),
+            Path::new("/var/tmp/rehearsal.sqlite.sim")
+        );
+    }
 }
