@@ -3,11 +3,16 @@
 //! database with its simulator's files beside it, and the real instrument's runs refuse a
 //! simulation's database.
 
-use crate::helpers::{difluxd, failure, observations, root, runtime, s, success};
+use crate::helpers::{
+    SIGTERM, difluxd, exit_within, failure, observations, root, runtime, s, send_signal, success,
+};
 use diflux_reports::synthetic::{self, YearSpec};
 use diflux_store::{Holdings, Store};
 use std::collections::BTreeMap;
+use std::io::BufRead;
 use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 /// Every file under `dir` with a digest of its content: what a run must leave as it found.
 /// SQLite's `-wal` and `-shm` files are left out: a reader (as `difluxd status` is) may
@@ -178,4 +183,62 @@ fn a_simulation_stores_into_its_own_database_and_the_instrument_refuses_it() {
     }
     assert_eq!(observations(&sim_db).len(), 2);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_standalone_simulator_works_in_a_private_directory_it_removes() {
+    let mut sim = Command::new(env!("CARGO_BIN_EXE_difluxd"))
+        .arg("sim")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let table = std::io::BufReader::new(sim.stdout.take().unwrap());
+    // The device table names the truth file, in the simulator's directory.
+    let dir = table
+        .lines()
+        .map(Result::unwrap)
+        .find_map(|line| {
+            let rest = line.strip_prefix("truth")?;
+            let file = PathBuf::from(rest.split_whitespace().next()?);
+            Some(file.parent()?.to_path_buf())
+        })
+        .expect("the device table names the truth file");
+    let name = dir.file_name().unwrap().to_string_lossy().into_owned();
+    assert!(
+        name.starts_with("diflux-sim-") && name.len() > "diflux-sim-".len(),
+        "{name}"
+    );
+    assert_eq!(dir.parent(), Some(std::env::temp_dir().as_path()));
+    let meta = std::fs::symlink_metadata(&dir).unwrap();
+    assert!(meta.is_dir());
+    assert_eq!(
+        std::os::unix::fs::PermissionsExt::mode(&meta.permissions()) & 0o777,
+        0o700
+    );
+    send_signal(&sim, SIGTERM);
+    assert!(exit_within(&mut sim, Duration::from_secs(30), "sim after SIGTERM").success());
+    assert!(!dir.exists(), "{} left behind", dir.display());
+}
+
+#[test]
+fn the_standalone_simulator_refuses_a_linked_or_foreign_directory() {
+    let base = std::env::temp_dir().join(format!("difluxd-sim-dir-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let station = base.join("station");
+    std::fs::create_dir_all(&station).unwrap();
+    std::fs::write(station.join("rs485"), "a station's file").unwrap();
+    let link = base.join("link");
+    std::os::unix::fs::symlink(&station, &link).unwrap();
+    let err = failure(&difluxd(&["sim", "--dir", s(&link)], None));
+    assert!(err.contains("symbolic link"), "{err}");
+    let err = failure(&difluxd(&["sim", "--dir", s(&station)], None));
+    assert!(err.contains("did not make"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(station.join("rs485")).unwrap(),
+        "a station's file"
+    );
+    assert_eq!(std::fs::read_dir(&station).unwrap().count(), 1);
+    let _ = std::fs::remove_dir_all(&base);
 }
