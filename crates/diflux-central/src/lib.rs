@@ -53,11 +53,18 @@ pub use sync::{Counts, SyncError, SyncReport, sync};
 
 /// The central store's migrations compiled into the binary, in order (files of
 /// `migrations/postgres/`).
-pub const MIGRATIONS: &[(i64, &str, &str)] = &[(
-    1,
-    "central",
-    include_str!("../../../migrations/postgres/0001_central.sql"),
-)];
+pub const MIGRATIONS: &[(i64, &str, &str)] = &[
+    (
+        1,
+        "central",
+        include_str!("../../../migrations/postgres/0001_central.sql"),
+    ),
+    (
+        2,
+        "station_once",
+        include_str!("../../../migrations/postgres/0002_station_once.sql"),
+    ),
+];
 
 /// How long connecting may take before the server counts as unreachable.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);

@@ -3,8 +3,9 @@
 use std::collections::HashMap;
 
 use diflux_store::{
-    Baselines, FluxgateStats, Outcome, Plan, PlanBasis, PlannedPosition, QualityFlag, Reading,
-    ReadingKind, SetResult, Severity, Status, Trigger, VarOrientation, VariometerSample,
+    Baselines, ColumnError, Columns, Outcome, Plan, PlannedPosition, QualityFlag, Reading,
+    baselines_from, flag_from, plan_from, planned_position_from, reading_from, result_from,
+    summary_from,
 };
 use sqlx::postgres::PgRow;
 use sqlx::{Postgres, Row};
@@ -36,25 +37,9 @@ fn uint(r: &PgRow, name: &str) -> Result<u32> {
     u32::try_from(v).map_err(|_| CentralError::Corrupt(format!("column {name}: {v}")))
 }
 
-fn opt_uint(r: &PgRow, name: &str) -> Result<Option<u32>> {
-    col::<Option<i32>>(r, name)?
-        .map(|v| u32::try_from(v).map_err(|_| CentralError::Corrupt(format!("column {name}: {v}"))))
-        .transpose()
-}
-
 pub(crate) fn text_enum<T>(r: &PgRow, name: &str, parse: fn(&str) -> Option<T>) -> Result<T> {
     let s: &str = col(r, name)?;
     parse(s).ok_or_else(|| CentralError::Corrupt(format!("column {name}: {s:?}")))
-}
-
-/// Both columns or neither.
-fn pair(r: &PgRow, a: &str, b: &str) -> Result<Option<(f64, f64)>> {
-    Ok(
-        match (col::<Option<f64>>(r, a)?, col::<Option<f64>>(r, b)?) {
-            (Some(a), Some(b)) => Some((a, b)),
-            _ => None,
-        },
-    )
 }
 
 /// How many rows of each table the central store holds of a station.
@@ -78,93 +63,56 @@ pub struct RowCounts {
     pub attempts: i64,
 }
 
-fn reading_from_row(r: &PgRow) -> Result<Reading> {
-    let fluxgate = match col::<Option<f64>>(r, "fluxgate_mean_nt")? {
-        Some(mean_nt) => Some(FluxgateStats {
-            mean_nt,
-            std_nt: col::<Option<f64>>(r, "fluxgate_std_nt")?.unwrap_or(f64::NAN),
-            n: opt_uint(r, "fluxgate_n")?.unwrap_or(0),
-        }),
-        None => None,
-    };
-    let variometer = match col::<Option<&str>>(r, "var_orientation")? {
-        Some(o) => Some(VariometerSample {
-            orientation: VarOrientation::parse(o)
-                .ok_or_else(|| CentralError::Corrupt(format!("variometer orientation {o:?}")))?,
-            h_x_nt: col(r, "var_h_x_nt")?,
-            e_y_nt: col(r, "var_e_y_nt")?,
-            z_nt: col(r, "var_z_nt")?,
-        }),
-        None => None,
-    };
-    Ok(Reading {
-        position: col(r, "position")?,
-        kind: text_enum(r, "kind", ReadingKind::parse)?,
-        started_at: ts(r, "started_at")?,
-        ended_at: ts(r, "ended_at")?,
-        phi_rad: col(r, "phi_rad")?,
-        beta_rad: col(r, "beta_rad")?,
-        fluxgate,
-        dip_along_rad: col(r, "dip_along_rad")?,
-        dip_across_rad: col(r, "dip_across_rad")?,
-        inclinometer_reads: opt_uint(r, "inclinometer_reads")?,
-        tilt_rad: pair(r, "tilt_a_rad", "tilt_b_rad")?,
-        variometer,
-        scalar_f_nt: col(r, "scalar_f_nt")?,
-        repointed: col(r, "repointed")?,
-        detail: col(r, "detail")?,
-    })
+/// The central store's rows as [`Columns`]: instants are `timestamptz`, integers 32 or 64
+/// bits wide as the column is.
+struct Pg<'r>(&'r PgRow);
+
+fn get<'r, T>(r: &'r PgRow, column: &str) -> std::result::Result<T, ColumnError>
+where
+    T: sqlx::Decode<'r, Postgres> + sqlx::Type<Postgres>,
+{
+    r.try_get(column).map_err(|e| ColumnError::new(column, e))
+}
+
+impl Columns for Pg<'_> {
+    fn real(&self, column: &str) -> std::result::Result<Option<f64>, ColumnError> {
+        get(self.0, column)
+    }
+
+    fn integer(&self, column: &str) -> std::result::Result<Option<i64>, ColumnError> {
+        match get::<Option<i32>>(self.0, column) {
+            Ok(v) => Ok(v.map(i64::from)),
+            Err(_) => get(self.0, column),
+        }
+    }
+
+    fn text(&self, column: &str) -> std::result::Result<Option<String>, ColumnError> {
+        get(self.0, column)
+    }
+
+    fn boolean(&self, column: &str) -> std::result::Result<Option<bool>, ColumnError> {
+        get(self.0, column)
+    }
+
+    fn instant(&self, column: &str) -> std::result::Result<Option<jiff::Timestamp>, ColumnError> {
+        Ok(get::<Option<Instant>>(self.0, column)?.map(|i| i.0))
+    }
+}
+
+impl From<ColumnError> for CentralError {
+    fn from(e: ColumnError) -> CentralError {
+        CentralError::Corrupt(e.to_string())
+    }
 }
 
 /// The baselines of a row of `results`, in the orientation it names.
 pub(crate) fn baselines_from_row(r: &PgRow) -> Result<Baselines> {
-    Ok(match col::<&str>(r, "orientation")? {
-        "HEZ" => Baselines::Hez {
-            h_nt: col(r, "baseline_h_nt")?,
-            d_rad: col(r, "baseline_d_rad")?,
-            z_nt: col(r, "baseline_z_nt")?,
-        },
-        "XYZ" => Baselines::Xyz {
-            x_nt: col(r, "baseline_x_nt")?,
-            y_nt: col(r, "baseline_y_nt")?,
-            z_nt: col(r, "baseline_z_nt")?,
-        },
-        o => return Err(CentralError::Corrupt(format!("result orientation {o:?}"))),
-    })
+    Ok(baselines_from(&Pg(r))?)
 }
 
-fn result_from_row(r: &PgRow, flags: Vec<QualityFlag>) -> Result<SetResult> {
-    let baselines = baselines_from_row(r)?;
-    Ok(SetResult {
-        method: col(r, "method")?,
-        algorithm_version: col(r, "algorithm_version")?,
-        computed_at: ts(r, "computed_at")?,
-        reference_time: ts(r, "reference_time")?,
-        d_rad: col(r, "d_rad")?,
-        i_rad: col(r, "i_rad")?,
-        f_nt: col(r, "f_nt")?,
-        h_nt: col(r, "h_nt")?,
-        z_nt: col(r, "z_nt")?,
-        baselines,
-        baseline_f_nt: col(r, "baseline_f_nt")?,
-        s0_nt: col(r, "s0_nt")?,
-        delta_h_nt: col(r, "delta_h_nt")?,
-        epsilon_z_nt: col(r, "epsilon_z_nt")?,
-        s0_d_nt: col(r, "s0_d_nt")?,
-        s0_i_nt: col(r, "s0_i_nt")?,
-        epsilon_z_d_nt: col(r, "epsilon_z_d_nt")?,
-        epsilon_z_i_nt: col(r, "epsilon_z_i_nt")?,
-        residual_rms_nt: col(r, "residual_rms_nt")?,
-        tilt_rad: pair(r, "tilt_a_rad", "tilt_b_rad")?,
-        sigma_d_rad: col(r, "sigma_d_rad")?,
-        sigma_i_rad: col(r, "sigma_i_rad")?,
-        sigma_s0_nt: col(r, "sigma_s0_nt")?,
-        sigma_delta_h_nt: col(r, "sigma_delta_h_nt")?,
-        sigma_epsilon_z_nt: col(r, "sigma_epsilon_z_nt")?,
-        fluxgate_scale: col(r, "fluxgate_scale")?,
-        sigma_fluxgate_scale: col(r, "sigma_fluxgate_scale")?,
-        flags,
-    })
+/// A quality flag from its row of `quality_flags`.
+pub(crate) fn flag_from_row(r: &PgRow) -> Result<QualityFlag> {
+    Ok(flag_from(&Pg(r))?)
 }
 
 impl Central {
@@ -230,22 +178,23 @@ impl Central {
         rows.iter()
             .zip(&uuids)
             .map(|(o, uuid)| {
+                let s = summary_from(&Pg(o), "station_row")?;
                 Ok(CentralObservation {
-                    station: col(o, "station")?,
+                    station: s.station,
                     uuid: *uuid,
-                    station_row: col(o, "station_row")?,
+                    station_row: s.id,
                     instrument: col(o, "instrument")?,
-                    scheduled_at: opt_ts(o, "scheduled_at")?,
-                    trigger: text_enum(o, "trigger", Trigger::parse)?,
-                    attempt: uint(o, "attempt")?,
-                    started_at: ts(o, "started_at")?,
-                    ended_at: opt_ts(o, "ended_at")?,
-                    status: text_enum(o, "status", Status::parse)?,
-                    reason: col(o, "reason")?,
+                    scheduled_at: s.scheduled_at,
+                    trigger: s.trigger,
+                    attempt: s.attempt,
+                    started_at: s.started_at,
+                    ended_at: s.ended_at,
+                    status: s.status,
+                    reason: s.reason,
                     config_text: col(o, "config_text")?,
-                    software_version: col(o, "software_version")?,
-                    instrument_time_s: col(o, "instrument_time_s")?,
-                    moves: opt_uint(o, "moves")?,
+                    software_version: s.software_version,
+                    instrument_time_s: s.instrument_time_s,
+                    moves: s.moves,
                     plan: plans.remove(uuid),
                     sets: sets.remove(uuid).unwrap_or_default(),
                 })
@@ -282,12 +231,7 @@ impl Central {
             positions
                 .entry(col(r, "observation_uuid")?)
                 .or_default()
-                .push(PlannedPosition {
-                    set_index: uint(r, "set_index")?,
-                    position: col(r, "position")?,
-                    phi_rad: col(r, "phi_rad")?,
-                    beta_rad: col(r, "beta_rad")?,
-                });
+                .push(planned_position_from(&Pg(r))?);
         }
         let mut plans = HashMap::new();
         for p in &self
@@ -295,17 +239,8 @@ impl Central {
             .await?
         {
             let uuid: Uuid = col(p, "observation_uuid")?;
-            plans.insert(
-                uuid,
-                Plan {
-                    basis: text_enum(p, "basis", PlanBasis::parse)?,
-                    predicted_d_rad: col(p, "predicted_d_rad")?,
-                    predicted_i_rad: col(p, "predicted_i_rad")?,
-                    sets: uint(p, "sets")?,
-                    readings_per_position: uint(p, "readings_per_position")?,
-                    positions: positions.remove(&uuid).unwrap_or_default(),
-                },
-            );
+            let positions = positions.remove(&uuid).unwrap_or_default();
+            plans.insert(uuid, plan_from(&Pg(p), positions)?);
         }
         Ok(plans)
     }
@@ -326,13 +261,7 @@ impl Central {
             flags_of
                 .entry(col(f, "result_uuid")?)
                 .or_default()
-                .push(QualityFlag {
-                    code: col(f, "code")?,
-                    severity: text_enum(f, "severity", Severity::parse)?,
-                    message: col(f, "message")?,
-                    value: col(f, "value")?,
-                    limit: col(f, "limit_value")?,
-                });
+                .push(flag_from_row(f)?);
         }
         // Readings and results by (observation, set), each list in its stored order.
         let mut readings: HashMap<(Uuid, u32), Vec<Reading>> = HashMap::new();
@@ -343,7 +272,7 @@ impl Central {
             readings
                 .entry((col(r, "observation_uuid")?, uint(r, "set_index")?))
                 .or_default()
-                .push(reading_from_row(r)?);
+                .push(reading_from(&Pg(r))?);
         }
         let mut results: HashMap<(Uuid, u32), Vec<CentralResult>> = HashMap::new();
         for r in &self
@@ -359,7 +288,7 @@ impl Central {
                     uuid,
                     station_row: col(r, "station_row")?,
                     seq: uint(r, "seq")?,
-                    result: result_from_row(r, flags)?,
+                    result: result_from(&Pg(r), flags)?,
                 });
         }
         let mut out: HashMap<Uuid, Vec<CentralSet>> = HashMap::new();

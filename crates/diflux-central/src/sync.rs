@@ -259,16 +259,28 @@ async fn load_batch(
     station: &str,
     backlog: &Backlog,
     items: &[Item],
-) -> Result<(Vec<CentralObservation>, Vec<LateResult>)> {
+) -> Result<Loaded> {
+    let ids: Vec<i64> = items
+        .iter()
+        .filter_map(|item| match item {
+            Item::Observation(i) => Some(backlog.observations[*i].id),
+            _ => None,
+        })
+        .collect();
+    // The batch's observations, each table of the station's database read once for all.
+    let mut records = store.observations_whole(&ids).await?.into_iter();
     let mut observations = Vec::new();
     let mut results = Vec::new();
     for item in items {
         match *item {
             Item::Observation(i) => {
                 let key = &backlog.observations[i];
-                let record = store.observation(key.id).await?.ok_or_else(|| {
-                    CentralError::Corrupt(format!("observation {} vanished", key.uuid))
-                })?;
+                let record = records
+                    .next()
+                    .filter(|r| r.summary.id == key.id)
+                    .ok_or_else(|| {
+                        CentralError::Corrupt(format!("observation {} vanished", key.uuid))
+                    })?;
                 if record.summary.station != station {
                     return Err(CentralError::ForeignObservation {
                         uuid: key.uuid.clone(),
@@ -316,6 +328,9 @@ async fn load_batch(
 /// attempts, later results) per transaction. `central` must be logged in as the role
 /// registered for `station`. Whatever happens, the central store holds whole batches: a sync
 /// that fails leaves the rest for the next one.
+///
+/// While one batch is on its way to the server, the next is read from the station's database;
+/// batches are still committed one after the other, in order.
 pub async fn sync(
     store: &Store,
     central: &Central,
@@ -334,35 +349,63 @@ pub async fn sync(
     report.already_there = backlog.already_there;
     report.running = backlog.running;
     report.backlog = backlog.count(&backlog.order);
-    for items in backlog.order.chunks(batch_size.max(1) as usize) {
-        match send_batch(store, central, station, &backlog, items).await {
-            Ok(outcome) => {
-                report.batches += 1;
-                let batch = backlog.count(items);
-                report.backlog.observations -= batch.observations;
-                report.backlog.attempts -= batch.attempts;
-                report.backlog.results -= batch.results;
-                report.sent.observations += outcome.observations_new;
-                report.sent.attempts += outcome.attempts_new;
-                report.sent.results += outcome.results_new;
-                report.already_there.observations += outcome.observations_held;
-                report.already_there.attempts += outcome.attempts_held;
-                report.already_there.results += outcome.results_held;
-            }
+    let mut chunks = backlog.order.chunks(batch_size.max(1) as usize);
+    let mut next = load_next(store, station, &backlog, chunks.next()).await;
+    while let Some((items, loaded)) = next.take() {
+        let batch = match loaded {
+            Ok(batch) => batch,
+            Err(e) => return Err(fail(report, e)),
+        };
+        let (sent, following) = tokio::join!(
+            send_batch(central, station, &backlog, items, batch),
+            load_next(store, station, &backlog, chunks.next())
+        );
+        match sent {
+            Ok(outcome) => report.add_batch(backlog.count(items), &outcome),
             Err(e) => return Err(fail(report, e)),
         }
+        next = following;
     }
     Ok(report)
 }
 
-async fn send_batch(
+impl SyncReport {
+    /// Counts a committed batch that held `batch` and brought `outcome`.
+    fn add_batch(&mut self, batch: Counts, outcome: &crate::write::BatchOutcome) {
+        self.batches += 1;
+        self.backlog.observations -= batch.observations;
+        self.backlog.attempts -= batch.attempts;
+        self.backlog.results -= batch.results;
+        self.sent.observations += outcome.observations_new;
+        self.sent.attempts += outcome.attempts_new;
+        self.sent.results += outcome.results_new;
+        self.already_there.observations += outcome.observations_held;
+        self.already_there.attempts += outcome.attempts_held;
+        self.already_there.results += outcome.results_held;
+    }
+}
+
+/// What one batch holds, read from the station's database.
+type Loaded = (Vec<CentralObservation>, Vec<LateResult>);
+
+/// Reads the batch `items` (none when the backlog is through), keeping its items beside it.
+async fn load_next<'a>(
     store: &Store,
+    station: &str,
+    backlog: &Backlog,
+    items: Option<&'a [Item]>,
+) -> Option<(&'a [Item], Result<Loaded>)> {
+    let items = items?;
+    Some((items, load_batch(store, station, backlog, items).await))
+}
+
+async fn send_batch(
     central: &Central,
     station: &str,
     backlog: &Backlog,
     items: &[Item],
+    (observations, results): Loaded,
 ) -> Result<crate::write::BatchOutcome> {
-    let (observations, results) = load_batch(store, station, backlog, items).await?;
     let attempts: Vec<&CentralAttempt> = items
         .iter()
         .filter_map(|item| match item {

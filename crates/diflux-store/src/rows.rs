@@ -1,6 +1,7 @@
 //! Values to and from the database's rows: instants as text, checked numbers, and the
 //! readings, results and observation summaries column by column.
 
+use std::collections::HashMap;
 use std::str::FromStr;
 
 use jiff::Timestamp;
@@ -9,8 +10,9 @@ use sqlx::{Row, Sqlite, Transaction};
 
 use crate::error::{Ctx, Result};
 use crate::{
-    Baselines, FluxgateStats, ObservationSummary, QualityFlag, Reading, ReadingKind, SetResult,
-    Status, StoreError, Trigger, VarOrientation, VariometerSample,
+    Baselines, ColumnError, Columns, ObservationId, ObservationRecord, ObservationSummary, Plan,
+    QualityFlag, Reading, SetResult, Store, StoreError, StoredResult, StoredSet, flag_from,
+    plan_from, planned_position_from, reading_from, result_from, summary_from,
 };
 
 /// Formats an instant as the database stores it: UTC with six fractional digits, so that the
@@ -54,34 +56,49 @@ pub(crate) fn parse_enum<T>(what: &str, s: &str, f: fn(&str) -> Option<T>) -> Re
     f(s).ok_or_else(|| StoreError::Corrupt(format!("{what} {s:?}")))
 }
 
-/// Reads the tilt columns (A, B) of a reading or a result; `None` unless both are set.
-fn tilt_from_row(r: &SqliteRow) -> Result<Option<(f64, f64)>> {
-    Ok(
-        match (
-            col::<Option<f64>>(r, "tilt_a_rad")?,
-            col::<Option<f64>>(r, "tilt_b_rad")?,
-        ) {
-            (Some(a), Some(b)) => Some((a, b)),
-            _ => None,
-        },
-    )
+/// The station database's rows as [`Columns`]: instants are text, integers 64 bits wide.
+impl Columns for SqliteRow {
+    fn real(&self, column: &str) -> std::result::Result<Option<f64>, ColumnError> {
+        get(self, column)
+    }
+
+    fn integer(&self, column: &str) -> std::result::Result<Option<i64>, ColumnError> {
+        get(self, column)
+    }
+
+    fn text(&self, column: &str) -> std::result::Result<Option<String>, ColumnError> {
+        get(self, column)
+    }
+
+    fn boolean(&self, column: &str) -> std::result::Result<Option<bool>, ColumnError> {
+        get(self, column)
+    }
+
+    fn instant(&self, column: &str) -> std::result::Result<Option<Timestamp>, ColumnError> {
+        get::<Option<String>>(self, column)?
+            .map(|s| {
+                Timestamp::from_str(&s)
+                    .map_err(|e| ColumnError::new(column, format!("instant {s:?}: {e}")))
+            })
+            .transpose()
+    }
+}
+
+fn get<'r, T>(r: &'r SqliteRow, column: &str) -> std::result::Result<T, ColumnError>
+where
+    T: sqlx::Decode<'r, Sqlite> + sqlx::Type<Sqlite>,
+{
+    r.try_get(column).map_err(|e| ColumnError::new(column, e))
+}
+
+impl From<ColumnError> for StoreError {
+    fn from(e: ColumnError) -> StoreError {
+        StoreError::Corrupt(e.to_string())
+    }
 }
 
 pub(crate) fn summary_from_row(r: &SqliteRow) -> Result<ObservationSummary> {
-    Ok(ObservationSummary {
-        id: col(r, "id")?,
-        scheduled_at: opt_ts(col(r, "scheduled_at")?)?,
-        trigger: parse_enum("trigger", col(r, "trigger")?, Trigger::parse)?,
-        attempt: col::<i64>(r, "attempt")? as u32,
-        started_at: parse_ts(col(r, "started_at")?)?,
-        ended_at: opt_ts(col(r, "ended_at")?)?,
-        status: parse_enum("status", col(r, "status")?, Status::parse)?,
-        reason: col(r, "reason")?,
-        station: col(r, "station")?,
-        software_version: col(r, "software_version")?,
-        instrument_time_s: col(r, "instrument_time_s")?,
-        moves: col::<Option<i64>>(r, "moves")?.map(|m| m as u32),
-    })
+    Ok(summary_from(r, "id")?)
 }
 
 pub(crate) async fn insert_reading(
@@ -143,43 +160,7 @@ pub(crate) async fn insert_reading(
 }
 
 pub(crate) fn reading_from_row(r: &SqliteRow) -> Result<Reading> {
-    let mean: Option<f64> = col(r, "fluxgate_mean_nt")?;
-    let fluxgate = match mean {
-        Some(mean_nt) => Some(FluxgateStats {
-            mean_nt,
-            std_nt: col::<Option<f64>>(r, "fluxgate_std_nt")?.unwrap_or(f64::NAN),
-            n: col::<Option<i64>>(r, "fluxgate_n")?.unwrap_or(0) as u32,
-        }),
-        None => None,
-    };
-    let orientation: Option<String> = col(r, "var_orientation")?;
-    let variometer = match orientation {
-        Some(o) => Some(VariometerSample {
-            orientation: parse_enum("variometer orientation", &o, VarOrientation::parse)?,
-            h_x_nt: col(r, "var_h_x_nt")?,
-            e_y_nt: col(r, "var_e_y_nt")?,
-            z_nt: col(r, "var_z_nt")?,
-        }),
-        None => None,
-    };
-    let tilt = tilt_from_row(r)?;
-    Ok(Reading {
-        position: col(r, "position")?,
-        kind: parse_enum("reading kind", col(r, "kind")?, ReadingKind::parse)?,
-        started_at: parse_ts(col(r, "started_at")?)?,
-        ended_at: parse_ts(col(r, "ended_at")?)?,
-        phi_rad: col(r, "phi_rad")?,
-        beta_rad: col(r, "beta_rad")?,
-        fluxgate,
-        dip_along_rad: col(r, "dip_along_rad")?,
-        dip_across_rad: col(r, "dip_across_rad")?,
-        inclinometer_reads: col::<Option<i64>>(r, "inclinometer_reads")?.map(|n| n as u32),
-        tilt_rad: tilt,
-        variometer,
-        scalar_f_nt: col(r, "scalar_f_nt")?,
-        repointed: col(r, "repointed")?,
-        detail: col(r, "detail")?,
-    })
+    Ok(reading_from(r)?)
 }
 
 pub(crate) async fn insert_result(
@@ -260,49 +241,168 @@ pub(crate) async fn insert_result(
 }
 
 pub(crate) fn result_from_row(r: &SqliteRow, flags: Vec<QualityFlag>) -> Result<SetResult> {
-    let orientation: &str = col(r, "orientation")?;
-    let baselines = match orientation {
-        "HEZ" => Baselines::Hez {
-            h_nt: col(r, "baseline_h_nt")?,
-            d_rad: col(r, "baseline_d_rad")?,
-            z_nt: col(r, "baseline_z_nt")?,
-        },
-        "XYZ" => Baselines::Xyz {
-            x_nt: col(r, "baseline_x_nt")?,
-            y_nt: col(r, "baseline_y_nt")?,
-            z_nt: col(r, "baseline_z_nt")?,
-        },
-        o => return Err(StoreError::Corrupt(format!("result orientation {o:?}"))),
-    };
-    let tilt = tilt_from_row(r)?;
-    Ok(SetResult {
-        method: col(r, "method")?,
-        algorithm_version: col(r, "algorithm_version")?,
-        computed_at: parse_ts(col(r, "computed_at")?)?,
-        reference_time: parse_ts(col(r, "reference_time")?)?,
-        d_rad: col(r, "d_rad")?,
-        i_rad: col(r, "i_rad")?,
-        f_nt: col(r, "f_nt")?,
-        h_nt: col(r, "h_nt")?,
-        z_nt: col(r, "z_nt")?,
-        baselines,
-        baseline_f_nt: col(r, "baseline_f_nt")?,
-        s0_nt: col(r, "s0_nt")?,
-        delta_h_nt: col(r, "delta_h_nt")?,
-        epsilon_z_nt: col(r, "epsilon_z_nt")?,
-        s0_d_nt: col(r, "s0_d_nt")?,
-        s0_i_nt: col(r, "s0_i_nt")?,
-        epsilon_z_d_nt: col(r, "epsilon_z_d_nt")?,
-        epsilon_z_i_nt: col(r, "epsilon_z_i_nt")?,
-        residual_rms_nt: col(r, "residual_rms_nt")?,
-        tilt_rad: tilt,
-        sigma_d_rad: col(r, "sigma_d_rad")?,
-        sigma_i_rad: col(r, "sigma_i_rad")?,
-        sigma_s0_nt: col(r, "sigma_s0_nt")?,
-        sigma_delta_h_nt: col(r, "sigma_delta_h_nt")?,
-        sigma_epsilon_z_nt: col(r, "sigma_epsilon_z_nt")?,
-        fluxgate_scale: col(r, "fluxgate_scale")?,
-        sigma_fluxgate_scale: col(r, "sigma_fluxgate_scale")?,
-        flags,
-    })
+    Ok(result_from(r, flags)?)
+}
+
+/// The rows of `sql` for the observations whose ids are the JSON array bound to its one
+/// parameter.
+async fn rows_of(
+    store: &Store,
+    sql: &'static str,
+    ids: &str,
+    context: &'static str,
+) -> Result<Vec<SqliteRow>> {
+    sqlx::query(sql)
+        .bind(ids)
+        .fetch_all(&store.pool)
+        .await
+        .ctx(context)
+}
+
+/// The rows of one kind of several observations, by the id their rows are grouped under.
+fn grouped<T>(
+    rows: &[SqliteRow],
+    key: &str,
+    mut make: impl FnMut(&SqliteRow) -> Result<T>,
+) -> Result<HashMap<i64, Vec<T>>> {
+    let mut out: HashMap<i64, Vec<T>> = HashMap::new();
+    for r in rows {
+        out.entry(col(r, key)?).or_default().push(make(r)?);
+    }
+    Ok(out)
+}
+
+impl Store {
+    /// Returns the observations `ids`, each whole as [`Store::observation`] returns it, in
+    /// the order of `ids`; an id with no observation is left out. Each table is read once for
+    /// all of them, which is what a batch of the central store's sync needs.
+    pub async fn observations_whole(
+        &self,
+        ids: &[ObservationId],
+    ) -> Result<Vec<ObservationRecord>> {
+        if ids.is_empty() {
+            return Ok(Vec::new());
+        }
+        let list = format!(
+            "[{}]",
+            ids.iter().map(i64::to_string).collect::<Vec<_>>().join(",")
+        );
+        let list = list.as_str();
+        let summaries = rows_of(
+            self,
+            "SELECT id, scheduled_at, trigger, attempt, started_at, ended_at, status, reason, \
+             station, software_version, instrument_time_s, moves, config_text FROM observations \
+             WHERE id IN (SELECT value FROM json_each(?))",
+            list,
+            "reading observations",
+        )
+        .await?;
+        let mut plans = self.plans_of(list).await?;
+        let mut sets = self.sets_of(list).await?;
+        let mut by_id = HashMap::new();
+        for row in &summaries {
+            let summary = summary_from_row(row)?;
+            let id = summary.id;
+            let record = ObservationRecord {
+                config_text: col(row, "config_text")?,
+                plan: plans.remove(&id),
+                sets: sets.remove(&id).unwrap_or_default(),
+                summary,
+            };
+            by_id.insert(id, record);
+        }
+        Ok(ids.iter().filter_map(|id| by_id.remove(id)).collect())
+    }
+
+    /// The plans of the observations of the JSON array `list`, by observation.
+    async fn plans_of(&self, list: &str) -> Result<HashMap<ObservationId, Plan>> {
+        let positions = rows_of(
+            self,
+            "SELECT * FROM plan_positions WHERE observation_id IN (SELECT value FROM json_each(?)) \
+             ORDER BY observation_id, set_index, seq",
+            list,
+            "reading planned positions",
+        )
+        .await?;
+        let mut positions = grouped(&positions, "observation_id", |r| {
+            Ok(planned_position_from(r)?)
+        })?;
+        let plans = rows_of(
+            self,
+            "SELECT * FROM plans WHERE observation_id IN (SELECT value FROM json_each(?))",
+            list,
+            "reading plans",
+        )
+        .await?;
+        let mut out = HashMap::new();
+        for p in &plans {
+            let id: ObservationId = col(p, "observation_id")?;
+            let positions = positions.remove(&id).unwrap_or_default();
+            out.insert(id, plan_from(p, positions)?);
+        }
+        Ok(out)
+    }
+
+    /// The sets of the observations of the JSON array `list` with their readings and
+    /// results, by observation.
+    async fn sets_of(&self, list: &str) -> Result<HashMap<ObservationId, Vec<StoredSet>>> {
+        let results = rows_of(
+            self,
+            "SELECT r.*, s.observation_id AS observation_id FROM results r \
+             JOIN sets s ON s.id = r.set_id \
+             WHERE s.observation_id IN (SELECT value FROM json_each(?)) ORDER BY r.id",
+            list,
+            "reading results",
+        )
+        .await?;
+        // A result and its flags are written in one transaction: the flags read after the
+        // results are all those of the results read.
+        let flags = rows_of(
+            self,
+            "SELECT f.* FROM quality_flags f JOIN results r ON r.id = f.result_id \
+             JOIN sets s ON s.id = r.set_id \
+             WHERE s.observation_id IN (SELECT value FROM json_each(?)) ORDER BY f.id",
+            list,
+            "reading quality flags",
+        )
+        .await?;
+        let mut flags = grouped(&flags, "result_id", |f| Ok(flag_from(f)?))?;
+        let mut results = grouped(&results, "set_id", |r| {
+            let id: i64 = col(r, "id")?;
+            Ok(StoredResult {
+                id,
+                set_id: col(r, "set_id")?,
+                observation_id: col(r, "observation_id")?,
+                result: result_from_row(r, flags.remove(&id).unwrap_or_default())?,
+            })
+        })?;
+        let readings = rows_of(
+            self,
+            "SELECT r.* FROM readings r JOIN sets s ON s.id = r.set_id \
+             WHERE s.observation_id IN (SELECT value FROM json_each(?)) ORDER BY r.set_id, r.seq",
+            list,
+            "reading raw readings",
+        )
+        .await?;
+        let mut readings = grouped(&readings, "set_id", reading_from_row)?;
+        let sets = rows_of(
+            self,
+            "SELECT * FROM sets WHERE observation_id IN (SELECT value FROM json_each(?)) \
+             ORDER BY observation_id, set_index",
+            list,
+            "reading sets",
+        )
+        .await?;
+        grouped(&sets, "observation_id", |s| {
+            let id: i64 = col(s, "id")?;
+            Ok(StoredSet {
+                id,
+                set_index: col::<i64>(s, "set_index")? as u32,
+                started_at: parse_ts(col(s, "started_at")?)?,
+                ended_at: parse_ts(col(s, "ended_at")?)?,
+                readings: readings.remove(&id).unwrap_or_default(),
+                results: results.remove(&id).unwrap_or_default(),
+            })
+        })
+    }
 }

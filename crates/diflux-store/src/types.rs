@@ -493,3 +493,239 @@ impl DaemonState {
         self.state != "stopped" && now.duration_since(self.heartbeat_at) <= max_silence
     }
 }
+
+/// A column of a row that does not hold what its record needs: missing, of another type, NULL
+/// where a value is required, or a value out of range or unknown.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("column {column}: {problem}")]
+pub struct ColumnError {
+    /// The column's name.
+    pub column: String,
+    /// What is wrong with it.
+    pub problem: String,
+}
+
+impl ColumnError {
+    /// The problem `problem` of column `column`.
+    pub fn new(column: &str, problem: impl std::fmt::Display) -> ColumnError {
+        ColumnError {
+            column: column.to_string(),
+            problem: problem.to_string(),
+        }
+    }
+}
+
+/// A row of the station's database or of the central store, read column by column.
+///
+/// The readings, results, flags and planned positions of both databases have the same columns;
+/// only how each stores an instant (text in SQLite, `timestamptz` in PostgreSQL) and how wide
+/// its integers are differ, and that is what each database's implementation says. The records
+/// are then put together once, by [`reading_from`], [`result_from`], [`flag_from`] and
+/// [`planned_position_from`].
+pub trait Columns {
+    /// A real number; `None` when NULL.
+    fn real(&self, column: &str) -> Result<Option<f64>, ColumnError>;
+    /// An integer of whatever width the column has; `None` when NULL.
+    fn integer(&self, column: &str) -> Result<Option<i64>, ColumnError>;
+    /// A text; `None` when NULL.
+    fn text(&self, column: &str) -> Result<Option<String>, ColumnError>;
+    /// A truth value; `None` when NULL.
+    fn boolean(&self, column: &str) -> Result<Option<bool>, ColumnError>;
+    /// An instant; `None` when NULL.
+    fn instant(&self, column: &str) -> Result<Option<Timestamp>, ColumnError>;
+}
+
+fn required<T>(column: &str, value: Option<T>) -> Result<T, ColumnError> {
+    value.ok_or_else(|| ColumnError::new(column, "NULL where a value is required"))
+}
+
+fn real(r: &impl Columns, column: &str) -> Result<f64, ColumnError> {
+    required(column, r.real(column)?)
+}
+
+fn text(r: &impl Columns, column: &str) -> Result<String, ColumnError> {
+    required(column, r.text(column)?)
+}
+
+fn instant(r: &impl Columns, column: &str) -> Result<Timestamp, ColumnError> {
+    required(column, r.instant(column)?)
+}
+
+fn opt_count(r: &impl Columns, column: &str) -> Result<Option<u32>, ColumnError> {
+    r.integer(column)?
+        .map(|v| {
+            u32::try_from(v).map_err(|_| ColumnError::new(column, format!("{v} is out of range")))
+        })
+        .transpose()
+}
+
+fn count(r: &impl Columns, column: &str) -> Result<u32, ColumnError> {
+    required(column, opt_count(r, column)?)
+}
+
+fn text_enum_of<T>(
+    r: &impl Columns,
+    column: &str,
+    parse: fn(&str) -> Option<T>,
+) -> Result<T, ColumnError> {
+    let s = text(r, column)?;
+    parse(&s).ok_or_else(|| ColumnError::new(column, format!("unknown value {s:?}")))
+}
+
+/// The tilt columns (A, B) of a reading or a result; `None` unless both are set.
+fn tilt_from(r: &impl Columns) -> Result<Option<(f64, f64)>, ColumnError> {
+    Ok(match (r.real("tilt_a_rad")?, r.real("tilt_b_rad")?) {
+        (Some(a), Some(b)) => Some((a, b)),
+        _ => None,
+    })
+}
+
+/// A raw reading from its row of `readings`.
+pub fn reading_from(r: &impl Columns) -> Result<Reading, ColumnError> {
+    let fluxgate = match r.real("fluxgate_mean_nt")? {
+        Some(mean_nt) => Some(FluxgateStats {
+            mean_nt,
+            std_nt: r.real("fluxgate_std_nt")?.unwrap_or(f64::NAN),
+            n: opt_count(r, "fluxgate_n")?.unwrap_or(0),
+        }),
+        None => None,
+    };
+    let variometer = match r.text("var_orientation")? {
+        Some(o) => Some(VariometerSample {
+            orientation: VarOrientation::parse(&o).ok_or_else(|| {
+                ColumnError::new("var_orientation", format!("unknown value {o:?}"))
+            })?,
+            h_x_nt: real(r, "var_h_x_nt")?,
+            e_y_nt: real(r, "var_e_y_nt")?,
+            z_nt: real(r, "var_z_nt")?,
+        }),
+        None => None,
+    };
+    Ok(Reading {
+        position: text(r, "position")?,
+        kind: text_enum_of(r, "kind", ReadingKind::parse)?,
+        started_at: instant(r, "started_at")?,
+        ended_at: instant(r, "ended_at")?,
+        phi_rad: real(r, "phi_rad")?,
+        beta_rad: real(r, "beta_rad")?,
+        fluxgate,
+        dip_along_rad: r.real("dip_along_rad")?,
+        dip_across_rad: r.real("dip_across_rad")?,
+        inclinometer_reads: opt_count(r, "inclinometer_reads")?,
+        tilt_rad: tilt_from(r)?,
+        variometer,
+        scalar_f_nt: r.real("scalar_f_nt")?,
+        repointed: required("repointed", r.boolean("repointed")?)?,
+        detail: r.text("detail")?,
+    })
+}
+
+/// The baselines of a row of `results`, in the orientation it names.
+pub fn baselines_from(r: &impl Columns) -> Result<Baselines, ColumnError> {
+    let orientation = text(r, "orientation")?;
+    Ok(match orientation.as_str() {
+        "HEZ" => Baselines::Hez {
+            h_nt: real(r, "baseline_h_nt")?,
+            d_rad: real(r, "baseline_d_rad")?,
+            z_nt: real(r, "baseline_z_nt")?,
+        },
+        "XYZ" => Baselines::Xyz {
+            x_nt: real(r, "baseline_x_nt")?,
+            y_nt: real(r, "baseline_y_nt")?,
+            z_nt: real(r, "baseline_z_nt")?,
+        },
+        o => {
+            return Err(ColumnError::new(
+                "orientation",
+                format!("unknown value {o:?}"),
+            ));
+        }
+    })
+}
+
+/// A result from its row of `results`, with the quality flags read from its rows of
+/// `quality_flags`.
+pub fn result_from(r: &impl Columns, flags: Vec<QualityFlag>) -> Result<SetResult, ColumnError> {
+    Ok(SetResult {
+        method: text(r, "method")?,
+        algorithm_version: text(r, "algorithm_version")?,
+        computed_at: instant(r, "computed_at")?,
+        reference_time: instant(r, "reference_time")?,
+        d_rad: real(r, "d_rad")?,
+        i_rad: real(r, "i_rad")?,
+        f_nt: real(r, "f_nt")?,
+        h_nt: real(r, "h_nt")?,
+        z_nt: real(r, "z_nt")?,
+        baselines: baselines_from(r)?,
+        baseline_f_nt: r.real("baseline_f_nt")?,
+        s0_nt: r.real("s0_nt")?,
+        delta_h_nt: r.real("delta_h_nt")?,
+        epsilon_z_nt: r.real("epsilon_z_nt")?,
+        s0_d_nt: r.real("s0_d_nt")?,
+        s0_i_nt: r.real("s0_i_nt")?,
+        epsilon_z_d_nt: r.real("epsilon_z_d_nt")?,
+        epsilon_z_i_nt: r.real("epsilon_z_i_nt")?,
+        residual_rms_nt: r.real("residual_rms_nt")?,
+        tilt_rad: tilt_from(r)?,
+        sigma_d_rad: r.real("sigma_d_rad")?,
+        sigma_i_rad: r.real("sigma_i_rad")?,
+        sigma_s0_nt: r.real("sigma_s0_nt")?,
+        sigma_delta_h_nt: r.real("sigma_delta_h_nt")?,
+        sigma_epsilon_z_nt: r.real("sigma_epsilon_z_nt")?,
+        fluxgate_scale: r.real("fluxgate_scale")?,
+        sigma_fluxgate_scale: r.real("sigma_fluxgate_scale")?,
+        flags,
+    })
+}
+
+/// A quality flag from its row of `quality_flags`.
+pub fn flag_from(r: &impl Columns) -> Result<QualityFlag, ColumnError> {
+    Ok(QualityFlag {
+        code: text(r, "code")?,
+        severity: text_enum_of(r, "severity", Severity::parse)?,
+        message: text(r, "message")?,
+        value: r.real("value")?,
+        limit: r.real("limit_value")?,
+    })
+}
+
+/// A planned stop from its row of `plan_positions`.
+pub fn planned_position_from(r: &impl Columns) -> Result<PlannedPosition, ColumnError> {
+    Ok(PlannedPosition {
+        set_index: count(r, "set_index")?,
+        position: text(r, "position")?,
+        phi_rad: real(r, "phi_rad")?,
+        beta_rad: real(r, "beta_rad")?,
+    })
+}
+
+/// A plan from its row of `plans` and its planned stops, in order.
+pub fn plan_from(r: &impl Columns, positions: Vec<PlannedPosition>) -> Result<Plan, ColumnError> {
+    Ok(Plan {
+        basis: text_enum_of(r, "basis", PlanBasis::parse)?,
+        predicted_d_rad: real(r, "predicted_d_rad")?,
+        predicted_i_rad: real(r, "predicted_i_rad")?,
+        sets: count(r, "sets")?,
+        readings_per_position: count(r, "readings_per_position")?,
+        positions,
+    })
+}
+
+/// An observation's summary from its row of `observations`; `id_column` holds its station's
+/// row number (`id` in the station's database, `station_row` in the central store).
+pub fn summary_from(r: &impl Columns, id_column: &str) -> Result<ObservationSummary, ColumnError> {
+    Ok(ObservationSummary {
+        id: required(id_column, r.integer(id_column)?)?,
+        scheduled_at: r.instant("scheduled_at")?,
+        trigger: text_enum_of(r, "trigger", Trigger::parse)?,
+        attempt: count(r, "attempt")?,
+        started_at: instant(r, "started_at")?,
+        ended_at: r.instant("ended_at")?,
+        status: text_enum_of(r, "status", Status::parse)?,
+        reason: r.text("reason")?,
+        station: text(r, "station")?,
+        software_version: text(r, "software_version")?,
+        instrument_time_s: r.real("instrument_time_s")?,
+        moves: opt_count(r, "moves")?,
+    })
+}

@@ -386,8 +386,8 @@ async fn an_unregistered_role_and_an_old_schema_are_refused() {
             e.error,
             CentralError::SchemaVersion {
                 found: 0,
-                expected: 1
-            }
+                expected
+            } if expected == MIGRATIONS.last().unwrap().0
         ),
         "{e}"
     );
