@@ -116,6 +116,14 @@ fn daemon_families(status: &Status, families: &mut Vec<Family>) {
 }
 
 fn observation_families(status: &Status, families: &mut Vec<Family>) {
+    let mut ended = Family::counter(
+        "diflux_observations_total",
+        "Observations stored at the station, by how they ended (complete, aborted, failed).",
+    );
+    for (s, n) in status.stored.ended {
+        ended = ended.with(vec![("status", s.as_str().to_string())], n as f64);
+    }
+    families.push(ended);
     let Some(last) = &status.last else {
         return;
     };

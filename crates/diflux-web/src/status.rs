@@ -11,7 +11,9 @@ use diflux_reports::LoadedObservation;
 use diflux_reports::data::{EXPORT_METHOD, utc_date};
 use diflux_reports::report::load_night;
 use diflux_reports::{DateRange, SetRow, load_sets};
-use diflux_store::{DaemonState, ObservationSummary, Status as ObservationStatus, Store};
+use diflux_store::{
+    DaemonState, ObservationKey, ObservationSummary, Status as ObservationStatus, Store,
+};
 use jiff::{Timestamp, ToSpan};
 
 use crate::WebError;
@@ -81,7 +83,7 @@ pub struct ShownSet {
 }
 
 /// The data read from the database, reused while nothing new was stored.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct StoredData {
     /// The range of the plotted baselines.
     pub window: Option<DateRange>,
@@ -89,6 +91,37 @@ pub struct StoredData {
     pub rows: Vec<SetRow>,
     /// Every observation of the last observation's UTC date.
     pub night: Vec<LoadedObservation>,
+    /// How many stored observations ended complete, aborted and failed, in that order.
+    pub ended: [(ObservationStatus, u64); 3],
+}
+
+/// The ended observations of `keys` counted by how they ended: complete, aborted, failed.
+fn count_ended(keys: &[ObservationKey]) -> [(ObservationStatus, u64); 3] {
+    let mut counts = ENDED.map(|s| (s, 0));
+    for key in keys {
+        if let Some(c) = counts.iter_mut().find(|(s, _)| *s == key.status) {
+            c.1 += 1;
+        }
+    }
+    counts
+}
+
+/// How an observation can end, in the order the metrics list them.
+const ENDED: [ObservationStatus; 3] = [
+    ObservationStatus::Complete,
+    ObservationStatus::Aborted,
+    ObservationStatus::Failed,
+];
+
+impl Default for StoredData {
+    fn default() -> Self {
+        StoredData {
+            window: None,
+            rows: Vec::new(),
+            night: Vec::new(),
+            ended: ENDED.map(|s| (s, 0)),
+        }
+    }
 }
 
 /// Everything shown, at one instant.
@@ -249,10 +282,12 @@ impl Monitor {
             ..window
         };
         let night = load_night(&self.store, night).await?;
+        let ended = count_ended(&self.store.observation_keys().await?);
         Ok(StoredData {
             window: Some(window),
             rows,
             night,
+            ended,
         })
     }
 }

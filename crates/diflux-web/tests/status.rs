@@ -105,6 +105,23 @@ async fn a_flagged_last_night_keeps_the_good_baselines_and_counts_its_flags() {
         ),
         1.0
     );
+    // Every night's observation ended complete.
+    let complete = store
+        .observation_keys()
+        .await
+        .unwrap()
+        .iter()
+        .filter(|k| k.status == diflux_store::Status::Complete)
+        .count();
+    assert_eq!(complete, 19);
+    for (status, n) in [("complete", 19.0), ("aborted", 0.0), ("failed", 0.0)] {
+        let name = format!("diflux_observations_total{{station=\"TST\",status=\"{status}\"}}");
+        assert_eq!(one(&text, &name), n, "{status}");
+    }
+    assert!(
+        text.contains("# TYPE diflux_observations_total counter"),
+        "{text}"
+    );
     // No daemon ever ran on this database, and no sync reported yet.
     assert!(samples(&text, "diflux_daemon_state").is_empty(), "{text}");
     assert!(
