@@ -7,11 +7,14 @@
 //! The test runs a PostgreSQL server of its own (`scripts/postgres.sh`), since it stops and
 //! restarts it; like every test of the central store it needs `scripts/test.sh`'s
 //! environment (`DIFLUX_POSTGRES_URL`), and `DIFLUX_SKIP_POSTGRES=1` skips it.
+//!
+//! A simulated year synced into a fresh database of that environment's server draws the same
+//! `plot` from the central store as from the station's database.
 
 use crate::daemon::{start_daemon, station, statuses, terminate, wait_for};
-use crate::helpers::root;
-use diflux_central::Central;
-use diflux_central::testing::{Relay, assert_same, server_url};
+use crate::helpers::{difluxd, root, s, scratch, success};
+use diflux_central::testing::{Relay, assert_same, fresh_database, server_url};
+use diflux_central::{Central, sync};
 use diflux_store::{Status, Store};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
@@ -336,5 +339,55 @@ fn two_stations_sync_through_a_server_restart_and_a_killed_sync() {
     rt.block_on(admin.close());
     for (_, dir) in &stations {
         let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
+/// The superuser's URL of database `name` on the server of `url`.
+fn database_url(url: &str, name: &str) -> String {
+    let (server, _) = url.rsplit_once('/').expect("a database in DIFLUX_POSTGRES_URL");
+    format!("{server}/{name}")
+}
+
+#[test]
+fn a_plot_from_the_central_store_is_the_one_from_the_stations_database() {
+    let Some(url) = server_url() else { return };
+    let year = crate::exports::year_db();
+    let dir = scratch("network", "plot");
+    let rt = runtime();
+    let central_url = rt.block_on(async {
+        let db = fresh_database(&url, "plot_central").await;
+        let config = db.station("TST", &dir).await;
+        let store = Store::open_read_only(year).await.unwrap();
+        let central = Central::connect_station(&config).await.unwrap();
+        let report = sync(&store, &central, "TST", 100).await.unwrap();
+        assert!(report.sent.observations >= 365, "{report:?}");
+        assert!(report.backlog.is_empty(), "{report:?}");
+        central.close().await;
+        store.close().await;
+        database_url(&url, &db.name)
+    });
+    let plot = |source: &[&str], range: &[&str], name: &str| {
+        let out = dir.join(name);
+        let args = [&["plot"], source, range, &["--out", s(&out)]].concat();
+        success(&difluxd(&args, None));
+        std::fs::read_to_string(&out).unwrap()
+    };
+    let station = ["--db", s(year)];
+    let central = ["--central", central_url.as_str(), "--station", "TST"];
+    // The whole year (its range from the stored sets), and one season.
+    for (range, title) in [
+        (&[][..], "TST baselines, 2026-01-01 to 2026-12-31"),
+        (
+            &["--from", "2026-04-01", "--to", "2026-06-30"][..],
+            "TST baselines, 2026-04-01 to 2026-06-30",
+        ),
+    ] {
+        let mine = plot(&station, range, "station.svg");
+        let theirs = plot(&central, range, "central.svg");
+        assert!(
+            mine.contains(title) && mine.contains("id=\"N0-observed\""),
+            "{title}"
+        );
+        assert_eq!(theirs, mine, "{title}");
     }
 }
