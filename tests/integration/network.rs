@@ -344,7 +344,9 @@ fn two_stations_sync_through_a_server_restart_and_a_killed_sync() {
 
 /// The superuser's URL of database `name` on the server of `url`.
 fn database_url(url: &str, name: &str) -> String {
-    let (server, _) = url.rsplit_once('/').expect("a database in DIFLUX_POSTGRES_URL");
+    let (server, _) = url
+        .rsplit_once('/')
+        .expect("a database in DIFLUX_POSTGRES_URL");
     format!("{server}/{name}")
 }
 

@@ -5,8 +5,8 @@
 use std::collections::HashMap;
 
 use diflux_store::{
-    AttemptKey, ObservationKey, ObservationRecord, Outcome, Plan, Reading, ResultKey, SetResult,
-    Status, Trigger,
+    AttemptKey, ObservationKey, ObservationRecord, ObservationSummary, Outcome, Plan, Reading,
+    ResultKey, SetResult, Status, Trigger,
 };
 use jiff::Timestamp;
 use uuid::Uuid;
@@ -161,25 +161,46 @@ impl CentralObservation {
                 })
             })
             .collect::<Result<Vec<_>>>()?;
-        Ok(CentralObservation {
-            station: s.station.clone(),
-            uuid: parse_uuid(&key.uuid)?,
+        Ok(CentralObservation::from_summary(
+            s.clone(),
+            parse_uuid(&key.uuid)?,
+            key.instrument.clone(),
+            record.config_text.clone(),
+            record.plan.clone(),
+            sets,
+        ))
+    }
+
+    /// The observation whose row is summed up by `summary` (its `id` the station's row
+    /// number), with what the summary leaves out.
+    pub(crate) fn from_summary(
+        summary: ObservationSummary,
+        uuid: Uuid,
+        instrument: String,
+        config_text: String,
+        plan: Option<Plan>,
+        sets: Vec<CentralSet>,
+    ) -> CentralObservation {
+        let s = summary;
+        CentralObservation {
+            station: s.station,
+            uuid,
             station_row: s.id,
-            instrument: key.instrument.clone(),
+            instrument,
             scheduled_at: s.scheduled_at,
             trigger: s.trigger,
             attempt: s.attempt,
             started_at: s.started_at,
             ended_at: s.ended_at,
             status: s.status,
-            reason: s.reason.clone(),
-            config_text: record.config_text.clone(),
-            software_version: s.software_version.clone(),
+            reason: s.reason,
+            config_text,
+            software_version: s.software_version,
             instrument_time_s: s.instrument_time_s,
             moves: s.moves,
-            plan: record.plan.clone(),
+            plan,
             sets,
-        })
+        }
     }
 }
 

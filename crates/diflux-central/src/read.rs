@@ -178,26 +178,14 @@ impl Central {
         rows.iter()
             .zip(&uuids)
             .map(|(o, uuid)| {
-                let s = summary_from(&Pg(o), "station_row")?;
-                Ok(CentralObservation {
-                    station: s.station,
-                    uuid: *uuid,
-                    station_row: s.id,
-                    instrument: col(o, "instrument")?,
-                    scheduled_at: s.scheduled_at,
-                    trigger: s.trigger,
-                    attempt: s.attempt,
-                    started_at: s.started_at,
-                    ended_at: s.ended_at,
-                    status: s.status,
-                    reason: s.reason,
-                    config_text: col(o, "config_text")?,
-                    software_version: s.software_version,
-                    instrument_time_s: s.instrument_time_s,
-                    moves: s.moves,
-                    plan: plans.remove(uuid),
-                    sets: sets.remove(uuid).unwrap_or_default(),
-                })
+                Ok(CentralObservation::from_summary(
+                    summary_from(&Pg(o), "station_row")?,
+                    *uuid,
+                    col(o, "instrument")?,
+                    col(o, "config_text")?,
+                    plans.remove(uuid),
+                    sets.remove(uuid).unwrap_or_default(),
+                ))
             })
             .collect()
     }
