@@ -461,3 +461,48 @@ async fn two_syncs_at_once_leave_one_copy() {
         .collect();
     assert_eq!(distinct.len(), 4);
 }
+
+/// What a batch of the sync reads from the station's database.
+#[tokio::test]
+async fn a_batch_read_of_the_station_database_holds_each_observation_as_read_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(&dir.path().join("station.sqlite"))
+        .await
+        .unwrap();
+    let a = store_complete(&store, "2026-03-01T01:00:00Z", 2).await;
+    let failed = begin(&store, "2026-03-02T01:00:00Z").await;
+    store
+        .fail_observation(failed, ts("2026-03-02T01:05:00Z"), "mark", "no peak")
+        .await
+        .unwrap();
+    let b = store_complete(&store, "2026-03-03T01:00:00Z", 1).await;
+    // A reprocess adds a result beside the first ones, flags included.
+    let set = store.sets(a).await.unwrap()[1].id;
+    let mut later = result(
+        "exact",
+        "9.9",
+        ts("2026-03-04T00:00:00Z"),
+        VarOrientation::Hez,
+    );
+    later.flags.push(diflux_store::QualityFlag {
+        code: "residual_rms".into(),
+        severity: diflux_store::Severity::Bad,
+        message: "too large".into(),
+        value: Some(3.0),
+        limit: Some(1.0),
+    });
+    store.add_result(set, &later).await.unwrap();
+    let running = begin(&store, "2026-03-05T01:00:00Z").await;
+
+    // In the order asked, an id without an observation left out.
+    let ids = [b, 999, running, a, failed];
+    let batch = store.observations_whole(&ids).await.unwrap();
+    let mut alone = Vec::new();
+    for id in [b, running, a, failed] {
+        alone.push(store.observation(id).await.unwrap().unwrap());
+    }
+    assert_eq!(batch, alone);
+    assert_eq!(batch[2].sets[1].results.len(), 3);
+    assert_eq!(batch[2].sets[1].results[2].result, later);
+    assert!(store.observations_whole(&[]).await.unwrap().is_empty());
+}
