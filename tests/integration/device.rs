@@ -95,7 +95,7 @@ fn start_sim_with(name: &str, speed: f64, edit: impl Fn(&mut toml::Table), sim: 
     edit(&mut t);
     std::fs::write(&config, toml::to_string(&t).unwrap()).unwrap();
     let log = dir.join("sim.out");
-    let child = Command::new(env!("CARGO_BIN_EXE_difluxd"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_difluxd"))
         .args(["sim", "--config", s(&config), "--dir", s(&links)])
         .stdin(Stdio::null())
         .stdout(std::fs::File::create(&log).unwrap())
@@ -109,9 +109,10 @@ fn start_sim_with(name: &str, speed: f64, edit: impl Fn(&mut toml::Table), sim: 
             break text;
         }
         let err = std::fs::read_to_string(dir.join("sim.err")).unwrap_or_default();
+        let exited = child.try_wait().unwrap();
         assert!(
-            t0.elapsed() < Duration::from_secs(120),
-            "the simulator does not start: {err}"
+            exited.is_none() && t0.elapsed() < Duration::from_secs(120),
+            "the simulator does not start ({exited:?}): {err}"
         );
         std::thread::sleep(Duration::from_millis(50));
     };
@@ -167,7 +168,8 @@ fn degrees_apart(a: f64, b: f64) -> f64 {
 
 #[test]
 fn every_kind_of_device_is_read_with_units_as_text_and_json() {
-    // A fluxgate of wide linear range, so that it is not saturated wherever the axes are.
+    // A fluxgate of wide linear range, so that it is not saturated wherever the axes are
+    // (the simulator serves the fluxgate as [devices] describes it).
     let wide = |t: &mut toml::Table| {
         let range: toml::Table = "range_nt = 100000.0".parse().unwrap();
         t["devices"]["fluxgate"]
@@ -175,12 +177,7 @@ fn every_kind_of_device_is_read_with_units_as_text_and_json() {
             .unwrap()
             .insert("profile".into(), range.into());
     };
-    let sim = start_sim_with(
-        "read",
-        10.0,
-        wide,
-        "profiles = { fluxgate = { range_nt = 100000.0 } }\n",
-    );
+    let sim = start_sim_with("read", 10.0, wide, "");
     let expected: [(&str, &[(&str, &str)]); 8] = [
         (
             "motor_azimuth",
