@@ -7,7 +7,7 @@ use diflux_protocol::ascii::{self, MAX_LINE};
 use tokio::sync::watch;
 use tokio::time::Instant;
 
-use super::pty::{Pty, relink};
+use super::pty::{Pty, linked};
 use crate::Ctx;
 use crate::faults::{DeviceId, LinkFault};
 use crate::world::AsciiAction;
@@ -27,23 +27,10 @@ pub(crate) async fn serve(
 ) {
     let mut pty = Some(first);
     loop {
-        let mut p = match pty.take().map(Ok).unwrap_or_else(Pty::open) {
-            Ok(p) => p,
-            Err(e) => {
-                tracing::error!(
-                    "the simulated device at {} stops: cannot open a pseudo-terminal: {e}",
-                    link.display()
-                );
-                return;
-            }
-        };
-        if let Err(e) = relink(p.path(), &link) {
-            tracing::error!(
-                "the simulated device at {} stops: cannot link it: {e}",
-                link.display()
-            );
+        let what = format!("the simulated device at {}", link.display());
+        let Some(mut p) = linked(pty.take(), &link, &what) else {
             return;
-        }
+        };
         run(&ctx, dev, &mut p, &mut present).await;
         let _ = std::fs::remove_file(&link);
         drop(p);

@@ -65,6 +65,24 @@ impl Pty {
     }
 }
 
+/// Returns `first`, or else a new pseudo-terminal, with the symlink `link` pointed at it; or
+/// `None`, logged with `what` (the simulated device), when neither can be had: that device
+/// then stops being served.
+pub(crate) fn linked(first: Option<Pty>, link: &Path, what: &str) -> Option<Pty> {
+    let pty = match first.map(Ok).unwrap_or_else(Pty::open) {
+        Ok(p) => p,
+        Err(e) => {
+            tracing::error!("{what} stops: cannot open a pseudo-terminal: {e}");
+            return None;
+        }
+    };
+    if let Err(e) = relink(pty.path(), link) {
+        tracing::error!("{what} stops: cannot link {}: {e}", link.display());
+        return None;
+    }
+    Some(pty)
+}
+
 /// Points the symlink `link` at `target`, replacing an existing link atomically.
 pub fn relink(target: &Path, link: &Path) -> io::Result<()> {
     let tmp = link.with_extension("new-link");

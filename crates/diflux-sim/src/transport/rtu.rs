@@ -7,7 +7,7 @@ use std::time::Duration;
 use diflux_protocol::modbus::{self, Request, Response};
 use tokio::sync::watch;
 
-use super::pty::{Pty, relink};
+use super::pty::{Pty, linked};
 use super::{Outcome, apply_fault, decode, rtu_bytes};
 use crate::Ctx;
 
@@ -21,25 +21,9 @@ const FRAME_GAP: Duration = Duration::from_millis(15);
 pub(crate) async fn serve(ctx: Ctx, link: PathBuf, mut present: watch::Receiver<bool>, first: Pty) {
     let mut pty = Some(first);
     loop {
-        let mut p = match pty.take() {
-            Some(p) => p,
-            None => match Pty::open() {
-                Ok(p) => p,
-                Err(e) => {
-                    tracing::error!(
-                        "the simulated RS-485 bus stops: cannot open a pseudo-terminal: {e}"
-                    );
-                    return;
-                }
-            },
-        };
-        if let Err(e) = relink(p.path(), &link) {
-            tracing::error!(
-                "the simulated RS-485 bus stops: cannot link {}: {e}",
-                link.display()
-            );
+        let Some(mut p) = linked(pty.take(), &link, "the simulated RS-485 bus") else {
             return;
-        }
+        };
         run(&ctx, &mut p, &mut present).await;
         let _ = std::fs::remove_file(&link);
         drop(p);

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use diflux_protocol::scalar::ScalarSample;
 use tokio::sync::watch;
 
-use super::pty::{Pty, relink};
+use super::pty::{Pty, linked};
 use crate::Ctx;
 use crate::faults::{DeviceId, LinkFault};
 
@@ -13,22 +13,9 @@ use crate::faults::{DeviceId, LinkFault};
 pub(crate) async fn serve(ctx: Ctx, link: PathBuf, mut present: watch::Receiver<bool>, first: Pty) {
     let mut pty = Some(first);
     loop {
-        let mut p = match pty.take().map(Ok).unwrap_or_else(Pty::open) {
-            Ok(p) => p,
-            Err(e) => {
-                tracing::error!(
-                    "the simulated scalar magnetometer stops: cannot open a pseudo-terminal: {e}"
-                );
-                return;
-            }
-        };
-        if let Err(e) = relink(p.path(), &link) {
-            tracing::error!(
-                "the simulated scalar magnetometer stops: cannot link {}: {e}",
-                link.display()
-            );
+        let Some(mut p) = linked(pty.take(), &link, "the simulated scalar magnetometer") else {
             return;
-        }
+        };
         run(&ctx, &mut p, &mut present).await;
         let _ = std::fs::remove_file(&link);
         drop(p);

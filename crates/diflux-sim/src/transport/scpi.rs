@@ -8,7 +8,7 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::watch;
 
-use super::pty::{Pty, relink};
+use super::pty::{Pty, linked};
 use crate::Ctx;
 use crate::faults::{DeviceId, LinkFault};
 use crate::scpi::ScpiStep;
@@ -54,22 +54,9 @@ pub(crate) async fn serve_pty(
 ) {
     let mut pty = Some(first);
     loop {
-        let mut p = match pty.take().map(Ok).unwrap_or_else(Pty::open) {
-            Ok(p) => p,
-            Err(e) => {
-                tracing::error!(
-                    "the simulated voltmeter stops: cannot open a pseudo-terminal: {e}"
-                );
-                return;
-            }
-        };
-        if let Err(e) = relink(p.path(), &link) {
-            tracing::error!(
-                "the simulated voltmeter stops: cannot link {}: {e}",
-                link.display()
-            );
+        let Some(mut p) = linked(pty.take(), &link, "the simulated voltmeter") else {
             return;
-        }
+        };
         session(&ctx, Io::Pty(&mut p), &mut present).await;
         let _ = std::fs::remove_file(&link);
         drop(p);
@@ -81,45 +68,19 @@ pub(crate) async fn serve_pty(
 
 /// Serves the voltmeter's raw socket while its port is present; rebinds the same address
 /// when it returns.
-pub(crate) async fn serve_tcp(ctx: Ctx, first: TcpListener, mut present: watch::Receiver<bool>) {
-    let Ok(addr) = first.local_addr() else {
-        return;
-    };
-    let mut listener = Some(first);
-    loop {
-        let l = match listener.take() {
-            Some(l) => l,
-            None => match super::tcp::bind(addr) {
-                Ok(l) => l,
-                Err(e) => {
-                    tracing::error!("the simulated voltmeter stops: cannot bind {addr} again: {e}");
-                    return;
-                }
-            },
-        };
-        loop {
-            tokio::select! {
-                r = l.accept() => {
-                    if let Ok((mut stream, _)) = r {
-                        let _ = stream.set_nodelay(true);
-                        let ctx = ctx.clone();
-                        let mut present = present.clone();
-                        tokio::spawn(async move {
-                            session(&ctx, Io::Tcp(&mut stream), &mut present).await;
-                        });
-                    }
-                }
-                r = present.changed() => {
-                    if r.is_err() { return; }
-                    if !*present.borrow() { break; }
-                }
-            }
-        }
-        drop(l);
-        if present.wait_for(|v| *v).await.is_err() {
-            return;
-        }
-    }
+pub(crate) async fn serve_tcp(ctx: Ctx, first: TcpListener, present: watch::Receiver<bool>) {
+    super::tcp::serve_listener(
+        "the simulated voltmeter",
+        first,
+        present,
+        |mut stream, mut present| {
+            let ctx = ctx.clone();
+            tokio::spawn(async move {
+                session(&ctx, Io::Tcp(&mut stream), &mut present).await;
+            });
+        },
+    )
+    .await;
 }
 
 /// Answers command lines until the link closes or the port goes.

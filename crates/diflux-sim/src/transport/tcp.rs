@@ -19,11 +19,32 @@ pub(crate) fn bind(addr: SocketAddr) -> std::io::Result<TcpListener> {
     s.listen(16)
 }
 
-/// Serves connections while the port is present; rebinds the same address when it returns.
-pub(crate) async fn serve(ctx: Ctx, first: TcpListener, mut present: watch::Receiver<bool>) {
-    let addr = match first.local_addr() {
-        Ok(a) => a,
-        Err(_) => return,
+/// Serves Modbus TCP connections while the port is present; rebinds the same address when it
+/// returns.
+pub(crate) async fn serve(ctx: Ctx, first: TcpListener, present: watch::Receiver<bool>) {
+    serve_listener(
+        "the simulated Modbus TCP server",
+        first,
+        present,
+        |stream, present| {
+            tokio::spawn(connection(ctx.clone(), stream, present));
+        },
+    )
+    .await;
+}
+
+/// Accepts connections on `first` while the port is present and hands each to `accepted`
+/// with its own view of the port's presence; when the port goes the listener closes, and when
+/// it returns the same address is bound again. `what` names the simulated device in the
+/// error that stops it.
+pub(crate) async fn serve_listener(
+    what: &str,
+    first: TcpListener,
+    mut present: watch::Receiver<bool>,
+    mut accepted: impl FnMut(TcpStream, watch::Receiver<bool>),
+) {
+    let Ok(addr) = first.local_addr() else {
+        return;
     };
     let mut listener = Some(first);
     loop {
@@ -32,9 +53,7 @@ pub(crate) async fn serve(ctx: Ctx, first: TcpListener, mut present: watch::Rece
             None => match bind(addr) {
                 Ok(l) => l,
                 Err(e) => {
-                    tracing::error!(
-                        "the simulated Modbus TCP server stops: cannot bind {addr} again: {e}"
-                    );
+                    tracing::error!("{what} stops: cannot bind {addr} again: {e}");
                     return;
                 }
             },
@@ -44,7 +63,7 @@ pub(crate) async fn serve(ctx: Ctx, first: TcpListener, mut present: watch::Rece
                 r = l.accept() => {
                     if let Ok((stream, _)) = r {
                         let _ = stream.set_nodelay(true);
-                        tokio::spawn(connection(ctx.clone(), stream, present.clone()));
+                        accepted(stream, present.clone());
                     }
                 }
                 r = present.changed() => {
