@@ -94,6 +94,19 @@ fn tilt_of(v: Values, profile: &InclinometerProfile) -> Result<Tilt, DeviceError
     })
 }
 
+/// A reading as the probe shows it: both dips in arcseconds, and the temperature where the
+/// inclinometer gives one.
+fn tilt_text(t: &Tilt) -> String {
+    format!(
+        "x {:+.2}\" y {:+.2}\"{}",
+        t.along * ARCSEC_PER_RAD,
+        t.across * ARCSEC_PER_RAD,
+        t.temperature_c
+            .map(|c| format!(" at {c:.1} C"))
+            .unwrap_or_default()
+    )
+}
+
 #[async_trait]
 impl Device for AsciiInclinometer {
     fn name(&self) -> &str {
@@ -113,13 +126,7 @@ impl Device for AsciiInclinometer {
     }
 
     async fn check(&self) -> DeviceResult<String> {
-        let t = self.read().await?;
-        Ok(format!(
-            "x {:+.2}\" y {:+.2}\" at {:.1} C",
-            t.along * ARCSEC_PER_RAD,
-            t.across * ARCSEC_PER_RAD,
-            t.temperature_c.unwrap_or(f64::NAN)
-        ))
+        Ok(tilt_text(&self.read().await?))
     }
 }
 
@@ -166,15 +173,7 @@ impl Device for ModbusInclinometer {
     }
 
     async fn check(&self) -> DeviceResult<String> {
-        let t = self.read().await?;
-        Ok(format!(
-            "x {:+.2}\" y {:+.2}\"{}",
-            t.along * ARCSEC_PER_RAD,
-            t.across * ARCSEC_PER_RAD,
-            t.temperature_c
-                .map(|c| format!(" at {c:.1} C"))
-                .unwrap_or_default()
-        ))
+        Ok(tilt_text(&self.read().await?))
     }
 }
 

@@ -72,6 +72,15 @@ fn word_entry(name: &'static str, at: RegRef, meaning: Meaning) -> Entry {
     }
 }
 
+/// The entries of the registers a profile has, of those it may leave out (`None`).
+fn present<const N: usize>(
+    optional: [(&'static str, Option<RegRef>, Meaning); N],
+) -> impl Iterator<Item = Entry> {
+    optional
+        .into_iter()
+        .filter_map(|(name, at, meaning)| at.map(|at| word_entry(name, at, meaning)))
+}
+
 impl RegisterMap {
     /// The map of a motor drive: positions, speed, acceleration, status flags, fault code,
     /// identity, and the constants its command sequences write.
@@ -118,11 +127,7 @@ impl RegisterMap {
             ("model", d.model, Meaning::Code),
             ("firmware", d.firmware, Meaning::Firmware),
         ];
-        entries.extend(
-            optional
-                .into_iter()
-                .filter_map(|(n, at, m)| at.map(|at| word_entry(n, at, m))),
-        );
+        entries.extend(present(optional));
         let mut steps = Vec::new();
         for (name, seq) in [
             ("enable", &d.enable),
@@ -171,11 +176,7 @@ impl RegisterMap {
             ("model", p.model, Meaning::Code),
             ("firmware", p.firmware, Meaning::Firmware),
         ];
-        entries.extend(
-            optional
-                .into_iter()
-                .filter_map(|(n, at, m)| at.map(|at| word_entry(n, at, m))),
-        );
+        entries.extend(present(optional));
         Self {
             entries,
             steps: Vec::new(),
@@ -208,11 +209,7 @@ impl RegisterMap {
             ("model", t.model, Meaning::Code),
             ("firmware", t.firmware, Meaning::Firmware),
         ];
-        entries.extend(
-            optional
-                .into_iter()
-                .filter_map(|(n, at, m)| at.map(|at| word_entry(n, at, m))),
-        );
+        entries.extend(present(optional));
         Self {
             entries,
             steps: Vec::new(),
