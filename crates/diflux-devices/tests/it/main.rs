@@ -6,4 +6,5 @@ mod line_peers;
 mod mbpoll;
 mod normal;
 mod pymodbus;
+mod rtu_peer;
 mod support;
