@@ -26,6 +26,10 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use diflux_model::random::SplitMix64;
 use diflux_store::{Attempt, ObservationSummary, Status, Store};
+
+#[path = "../tests/integration/dense_station.rs"]
+mod dense_station;
+use dense_station::{DenseSchedule, dense_station};
 use jiff::{SignedDuration, Timestamp};
 
 /// The soak run's options.
@@ -257,36 +261,25 @@ fn exponential(rng: &mut SplitMix64, mean: f64) -> f64 {
 
 /// The simulated station's configuration with the soak's schedule, clock start and faults.
 fn write_config(dir: &Path, options: &Options, start: Timestamp) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(root.join("config/simulated.toml")).unwrap();
-    let replace = |text: String, from: &str, to: &str| {
-        assert!(text.contains(from), "config/simulated.toml has no {from:?}");
-        text.replacen(from, to, 1)
+    let schedule = DenseSchedule {
+        every_min: SLOT_MIN as u32,
+        retry_interval_min: 4,
+        retry_window_min: 10,
     };
-    let mut text = replace(
-        text,
-        "times = [\"01:00\", \"03:00\"]",
-        "times = [\"*/15 * * * *\"]",
-    );
-    for (from, to) in [
-        ("retry_interval_min = 10", "retry_interval_min = 4"),
-        ("retry_window_min = 60", "retry_window_min = 10"),
-        ("missed_window_min = 120", "missed_window_min = 10"),
-        ("action = \"postpone\"", "action = \"off\""),
-        ("sets_per_observation = 2", "sets_per_observation = 1"),
-    ] {
-        text = replace(text, from, to);
-    }
     let sim = format!(
-        "[sim]\nseed = {seed}\n[sim.clock]\nstart = \"{start}\"\n[sim.faults]\n\
+        "seed = {seed}\n[sim.clock]\nstart = \"{start}\"\n[sim.faults]\n\
          link_faults_per_hour = {links}\nport_losses_per_hour = {ports}\n",
         seed = options.seed,
         start = start.strftime("%Y-%m-%dT%H:%M:%SZ"),
         links = options.link_faults_per_hour,
         ports = options.port_losses_per_hour,
     );
-    let text = replace(text, "[sim]\n", &sim);
-    std::fs::write(dir.join("station.toml"), text).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::write(
+        dir.join("station.toml"),
+        dense_station(root, &schedule, &sim),
+    )
+    .unwrap();
 }
 
 fn start_daemon(dir: &Path, speed: f64, log: &Path) -> Child {

@@ -3,6 +3,7 @@
 //! a second observer is refused the instrument, and a database locked by another program
 //! does not stop the daemon.
 
+use crate::dense_station::{DenseSchedule, dense_station};
 use crate::helpers::{
     SIGHUP, SIGINT, SIGTERM, exit_within, observations, root, runtime, send_signal,
     wait_for_observations,
@@ -23,22 +24,17 @@ pub(crate) fn station(name: &str, start: &str) -> PathBuf {
 }
 
 pub(crate) fn write_config(dir: &Path, start: &str) {
-    let text = std::fs::read_to_string(root().join("config/simulated.toml")).unwrap();
-    let text = text
-        .replace(
-            "times = [\"01:00\", \"03:00\"]",
-            "times = [\"*/20 * * * *\"]",
-        )
-        .replace("retry_interval_min = 10", "retry_interval_min = 5")
-        .replace("retry_window_min = 60", "retry_window_min = 15")
-        .replace("missed_window_min = 120", "missed_window_min = 10")
-        .replace("action = \"postpone\"", "action = \"off\"")
-        .replace("sets_per_observation = 2", "sets_per_observation = 1")
-        .replace(
-            "[sim]\n",
-            &format!("[sim]\nseed = 7\n[sim.clock]\nstart = \"{start}\"\n"),
-        );
-    std::fs::write(dir.join("station.toml"), text).unwrap();
+    let schedule = DenseSchedule {
+        every_min: 20,
+        retry_interval_min: 5,
+        retry_window_min: 15,
+    };
+    let sim = format!("seed = 7\n[sim.clock]\nstart = \"{start}\"\n");
+    std::fs::write(
+        dir.join("station.toml"),
+        dense_station(&root(), &schedule, &sim),
+    )
+    .unwrap();
 }
 
 pub(crate) fn start_daemon(dir: &Path) -> Child {

@@ -2,6 +2,7 @@
 
 mod check_config;
 mod daemon;
+mod dense_station;
 mod device;
 mod exports;
 mod helpers;
