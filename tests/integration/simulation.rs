@@ -242,3 +242,30 @@ fn the_standalone_simulator_refuses_a_linked_or_foreign_directory() {
     assert_eq!(std::fs::read_dir(&station).unwrap().count(), 1);
     let _ = std::fs::remove_dir_all(&base);
 }
+
+#[test]
+fn the_standalone_simulator_goes_on_when_nobody_reads_its_table() {
+    let base = std::env::temp_dir().join(format!("difluxd-sim-unread-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let dir = base.join("sim");
+    let mut sim = Command::new(env!("CARGO_BIN_EXE_difluxd"))
+        .args(["sim", "--dir", s(&dir)])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // The reader goes before the simulator has printed anything.
+    drop(sim.stdout.take());
+    let truth = dir.join("truth.json");
+    for _ in 0..600 {
+        if truth.exists() || sim.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(sim.try_wait().unwrap().is_none(), "the simulator stopped");
+    send_signal(&sim, SIGTERM);
+    assert!(exit_within(&mut sim, Duration::from_secs(30), "sim after SIGTERM").success());
+    let _ = std::fs::remove_dir_all(&base);
+}

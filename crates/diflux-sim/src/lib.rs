@@ -515,11 +515,19 @@ async fn serve_until_stopped(config: SimConfig, dir: &Path) -> Result<(), SimErr
     use tokio::signal::unix::{SignalKind, signal};
     let mut term = signal(SignalKind::terminate()).map_err(io("installing the SIGTERM handler"))?;
     let handle = Simulator::start(config, dir).await?;
-    println!("{}", handle.devices());
-    println!(
-        "instrument clock at {} x real time; Ctrl-C stops",
-        handle.clock().speed()
-    );
+    {
+        use std::io::Write;
+        // The table is for whoever started the simulator: one that has stopped reading (a
+        // closed pipe) must not stop it.
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(out, "{}", handle.devices());
+        let _ = writeln!(
+            out,
+            "instrument clock at {} x real time; Ctrl-C stops",
+            handle.clock().speed()
+        );
+        let _ = out.flush();
+    }
     let waited = tokio::select! {
         r = tokio::signal::ctrl_c() => r.map_err(io("waiting for Ctrl-C")),
         _ = term.recv() => Ok(()),
