@@ -103,3 +103,60 @@ fn crash_child() {
     });
     unreachable!("the fault aborts the process inside the transaction");
 }
+
+const SAVE_CHILD_ENV: &str = "DIFLUX_STORE_SAVE_CRASH_DB";
+
+#[test]
+fn a_process_killed_while_saving_leaves_its_observation_to_the_next_start() {
+    let (_dir, path) = temp_db();
+    let status = Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "crash_tests::save_crash_child",
+            "--ignored",
+            "--nocapture",
+        ])
+        .env(SAVE_CHILD_ENV, &path)
+        .status()
+        .unwrap();
+    assert!(!status.success(), "the child must die mid-write");
+    block_on(async {
+        // What the daemon does at its next start: replay the journal, then recover.
+        let store = open_holding(&path).await;
+        let replayed = store.replay().await.unwrap();
+        assert_eq!(replayed.stored.len(), 1, "{replayed:?}");
+        assert!(
+            store
+                .recover(ts("2026-12-12T18:00Z"))
+                .await
+                .unwrap()
+                .is_empty()
+        );
+        let last = store.last_observation().await.unwrap().unwrap();
+        assert_eq!(last.status, Status::Complete);
+        assert_eq!(counts(&store).await.2, 20, "every reading of both sets");
+        assert!(store.journal().pending().unwrap().is_empty());
+    });
+}
+
+/// The child process of the test above: dies inside the transaction of a saved observation.
+#[test]
+#[ignore = "run as a child process by a_process_killed_while_saving_leaves_its_observation_to_the_next_start"]
+fn save_crash_child() {
+    let Some(path) = std::env::var_os(SAVE_CHILD_ENV) else {
+        return;
+    };
+    block_on(async {
+        let mut store = Store::open(Path::new(&path)).await.unwrap();
+        let at = "2026-12-12T17:00Z";
+        let id = begin(&store, at).await;
+        store.fault = Some(Fault::AbortAfterReadings(15));
+        let entry = Entry::Finished {
+            id,
+            observation: new_observation(at, at),
+            completed: completed(2, ts(at), VarOrientation::Hez),
+        };
+        let _ = store.save(entry).await;
+    });
+    unreachable!("the fault aborts the process inside the transaction");
+}

@@ -66,6 +66,10 @@ impl Backoff {
     }
 }
 
+/// The reason recorded with a write kept in the journal before it is tried: it may be in the
+/// database already, and storing it again changes nothing.
+pub const WRITTEN_AHEAD: &str = "written ahead of the database (not known to be stored)";
+
 /// One write to the database that must not be lost.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case")]
@@ -360,10 +364,22 @@ impl Journal {
     }
 
     /// Forgets a write that is now in the database.
+    /// Removes the copy of a write kept before it was stored, now that it is; a copy that
+    /// cannot be removed is stored again, harmlessly, at the next replay.
+    fn remove_ahead(&self, file: Option<&Path>) {
+        if let Some(file) = file {
+            let _ = std::fs::remove_file(file);
+        }
+    }
+
     fn forget(&self, kept: &Kept) -> std::io::Result<()> {
         match &kept.file {
             Some(file) => {
-                std::fs::remove_file(file)?;
+                // A copy written ahead may have been removed by the write that stored it.
+                match std::fs::remove_file(file) {
+                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
+                    _ => {}
+                }
                 File::open(&self.dir)?.sync_all()
             }
             None => {
@@ -435,10 +451,21 @@ impl Store {
     /// loses it: the result says where it is.
     pub async fn save(&self, entry: Entry) -> Saved {
         let journal = &self.journal;
+        // Written ahead: a process killed while the database keeps it waiting (another
+        // program's lock, a full disk, the backoff between tries) finds the write in the
+        // journal at its next start, and storing it again is harmless (`apply` recognises
+        // what is already stored). Where the journal cannot be written the write is tried
+        // all the same.
+        let ahead = journal
+            .write_file(Timestamp::now(), WRITTEN_AHEAD, &entry)
+            .ok();
         let mut delays = self.options.retry.delays();
         let error = loop {
             match self.apply(&entry, &HashMap::new()).await {
-                Ok(applied) => return Saved::Stored(applied),
+                Ok(applied) => {
+                    journal.remove_ahead(ahead.as_deref());
+                    return Saved::Stored(applied);
+                }
                 Err(e) if e.is_transient() => match delays.next() {
                     Some(wait) => tokio::time::sleep(wait).await,
                     None => break e,
@@ -446,7 +473,12 @@ impl Store {
                 Err(e) => break e,
             }
         };
-        match journal.keep(&entry, &error.to_string()) {
+        // Kept anew with the reason it waits, before the copy written ahead goes.
+        let kept = journal.keep(&entry, &error.to_string());
+        if kept.is_ok() {
+            journal.remove_ahead(ahead.as_deref());
+        }
+        match kept {
             Ok(file) => Saved::Kept { file, error },
             Err(journal_error) => Saved::Held {
                 error,
