@@ -406,13 +406,27 @@ async fn station_task(ctx: Ctx, mut writer: IagaWriter, truth: Truth) {
         t0.ceil()
     };
     let mut readings_written = 0;
+    let mut failing = false;
     loop {
         let now = ctx.clock.now_s();
         while next <= now {
             let values = ctx.world().variometer_sample(next);
-            if let Err(e) = writer.write((next * 1000.0).round() as i64, values) {
-                tracing::error!("the simulated variometer stops: writing its file failed: {e}");
-                return;
+            match writer.write((next * 1000.0).round() as i64, values) {
+                Ok(()) if failing => {
+                    tracing::info!("the simulated variometer writes its file again");
+                    failing = false;
+                }
+                Ok(()) => {}
+                // A full disk passes: the same second is tried again at the next tick.
+                Err(e) => {
+                    if !failing {
+                        tracing::error!(
+                            "the simulated variometer cannot write its file ({e}); it tries again"
+                        );
+                    }
+                    failing = true;
+                    break;
+                }
             }
             next += 1.0;
         }

@@ -152,13 +152,26 @@ impl IagaWriter {
     /// Writes the line of second `unix_ms` (a multiple of 1000), opening the day's file (with
     /// its header) when needed. Seconds must come in increasing order; a second the file
     /// already holds (a restart on the same day) is skipped, so the file stays monotonic.
+    ///
+    /// After a failed write (a full disk) the file is opened anew at the next one: a line cut
+    /// short is cut off, and the seconds the file holds are not written twice.
     pub fn write(&mut self, unix_ms: i64, values: [f64; 4]) -> std::io::Result<()> {
+        self.try_write(unix_ms, values).inspect_err(|_| {
+            self.out = None;
+            self.day = i64::MIN;
+        })
+    }
+
+    fn try_write(&mut self, unix_ms: i64, values: [f64; 4]) -> std::io::Result<()> {
         let day = unix_ms.div_euclid(86_400_000);
         if day != self.day || self.out.is_none() {
             self.flush()?;
             let path = self.dir.join(file_name(&self.cfg.iaga_code, unix_ms));
             self.written_until = match std::fs::read_to_string(&path) {
-                Ok(text) => last_time(&text).unwrap_or(i64::MIN),
+                Ok(text) => {
+                    let whole = cut_to_last_line(&path, &text)?;
+                    last_time(whole).unwrap_or(i64::MIN)
+                }
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => i64::MIN,
                 Err(e) => return Err(e),
             };
@@ -192,11 +205,53 @@ impl IagaWriter {
     }
 }
 
+/// Cuts a line that a failed write left unfinished off the end of the file at `path`, whose
+/// text is `text`; returns the text that remains.
+fn cut_to_last_line<'a>(path: &Path, text: &'a str) -> std::io::Result<&'a str> {
+    if text.is_empty() || text.ends_with('\n') {
+        return Ok(text);
+    }
+    let keep = text.rfind('\n').map_or(0, |i| i + 1);
+    OpenOptions::new()
+        .write(true)
+        .open(path)?
+        .set_len(keep as u64)?;
+    Ok(&text[..keep])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     const DAY: i64 = 1_797_033_600_000; // 2026-12-12
+
+    #[test]
+    fn a_line_cut_short_by_a_full_disk_is_cut_off_and_written_again() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = VariometerConfig::default();
+        let mut w = IagaWriter::new(dir.path(), cfg.clone()).unwrap();
+        let v = [220.0, 297.0, -67.0, 50_000.0];
+        for s in 0..3 {
+            w.write(DAY + s * 1000, v).unwrap();
+        }
+        w.flush().unwrap();
+        drop(w);
+        // A full disk took the end of the next line.
+        let path = dir.path().join(file_name(&cfg.iaga_code, DAY));
+        let line = data_line(DAY + 3000, v);
+        let mut f = OpenOptions::new().append(true).open(&path).unwrap();
+        f.write_all(&line.as_bytes()[..20]).unwrap();
+        drop(f);
+        let mut w = IagaWriter::new(dir.path(), cfg).unwrap();
+        for s in 2..5 {
+            w.write(DAY + s * 1000, v).unwrap();
+        }
+        w.flush().unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let data: Vec<&str> = text.lines().filter(|l| l.starts_with("2026")).collect();
+        assert_eq!(data.len(), 5, "{text}");
+        assert_eq!(format!("{}\r\n", data[3]), line, "the cut line is whole again");
+    }
 
     #[test]
     fn header_lines_are_70_characters() {
