@@ -127,19 +127,22 @@ fn a_simulation_stores_into_its_own_database_and_the_instrument_refuses_it() {
     let (dir, data, config) = station("own");
     let before = snapshot(&data);
     let sim_db = dir.join("simulation.sqlite");
-    let out = success(&difluxd(
-        &[
-            "observe",
-            "--simulate",
-            "--speed",
-            "100",
-            "--config",
-            s(&config),
-            "--db",
-            s(&sim_db),
-        ],
-        None,
-    ));
+    let observe_simulated = || {
+        difluxd(
+            &[
+                "observe",
+                "--simulate",
+                "--speed",
+                "100",
+                "--config",
+                s(&config),
+                "--db",
+                s(&sim_db),
+            ],
+            None,
+        )
+    };
+    let out = success(&observe_simulated());
     assert!(out.contains("stored"), "{out}");
     assert_eq!(snapshot(&data), before, "the station's data changed");
     // The simulator's files are beside the simulation's database, in a private directory.
@@ -158,19 +161,7 @@ fn a_simulation_stores_into_its_own_database_and_the_instrument_refuses_it() {
     assert_eq!(observations(&sim_db).len(), 1);
 
     // A second simulated run reuses the simulation's database and directory.
-    success(&difluxd(
-        &[
-            "observe",
-            "--simulate",
-            "--speed",
-            "100",
-            "--config",
-            s(&config),
-            "--db",
-            s(&sim_db),
-        ],
-        None,
-    ));
+    success(&observe_simulated());
     assert_eq!(observations(&sim_db).len(), 2);
 
     // The real instrument's runs never store into a simulation's database.

@@ -250,7 +250,11 @@ mod tests {
         let text = std::fs::read_to_string(&path).unwrap();
         let data: Vec<&str> = text.lines().filter(|l| l.starts_with("2026")).collect();
         assert_eq!(data.len(), 5, "{text}");
-        assert_eq!(format!("{}\r\n", data[3]), line, "the cut line is whole again");
+        assert_eq!(
+            format!("{}\r\n", data[3]),
+            line,
+            "the cut line is whole again"
+        );
     }
 
     #[test]
