@@ -62,6 +62,10 @@ struct Options {
     /// Where the station lives (default: a new directory under the build directory).
     #[arg(long)]
     dir: Option<PathBuf>,
+    /// The difluxd binary to run (default: the one built with this benchmark), so that a copy
+    /// can be soaked while the tree is rebuilt.
+    #[arg(long)]
+    daemon: Option<PathBuf>,
     /// Passed by `cargo bench`; ignored.
     #[arg(long, hide = true)]
     bench: bool,
@@ -146,6 +150,10 @@ fn soak(
     end: Timestamp,
     tmpfs: bool,
 ) -> Counts {
+    let binary = options
+        .daemon
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_difluxd")));
     let mut rng = SplitMix64::new(options.seed);
     let mut counts = Counts::default();
     let mut at = first - SignedDuration::from_mins(4);
@@ -153,7 +161,7 @@ fn soak(
     while at < end {
         write_config(station, options, at);
         let log = dir.join(format!("daemon-{segment:04}.log"));
-        let mut daemon = start_daemon(station, options.speed, &log);
+        let mut daemon = start_daemon(&binary, station, options.speed, &log);
         let t0 = Instant::now();
         let instrument_now = |t0: Instant| {
             at + SignedDuration::try_from(t0.elapsed().mul_f64(options.speed)).unwrap()
@@ -282,8 +290,8 @@ fn write_config(dir: &Path, options: &Options, start: Timestamp) {
     .unwrap();
 }
 
-fn start_daemon(dir: &Path, speed: f64, log: &Path) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_difluxd"))
+fn start_daemon(binary: &Path, dir: &Path, speed: f64, log: &Path) -> Child {
+    Command::new(binary)
         .args(["run", "--config", "station.toml", "--simulate", "--speed"])
         .arg(speed.to_string())
         .current_dir(dir)
