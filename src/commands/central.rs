@@ -37,6 +37,11 @@ pub enum Action {
         /// The station's name.
         #[arg(long)]
         name: Option<String>,
+        /// Register a station for simulations: it takes the observations of a simulated
+        /// instrument's database only, and a real station's database is refused there (a
+        /// station registered without it takes its instrument's observations only).
+        #[arg(long)]
+        simulated: bool,
     },
 }
 
@@ -59,12 +64,18 @@ pub fn run(args: &Args) -> Result<()> {
                 role,
                 password_file,
                 name,
+                simulated,
             } => {
                 let password = read_password(password_file)?;
                 central
-                    .create_station(code, name.as_deref(), role, &password)
+                    .create_station(code, name.as_deref(), role, &password, *simulated)
                     .await?;
-                println!("{server}: station {code} registered, role {role}");
+                let kind = if *simulated {
+                    "simulations' station"
+                } else {
+                    "station"
+                };
+                println!("{server}: {kind} {code} registered, role {role}");
             }
         }
         central.close().await;

@@ -117,7 +117,8 @@ pub fn render_status(stations: &[StationStatus], options: &StatusOptions) -> Str
             .map(|n| format!(" {n}"))
             .unwrap_or_default();
         let state = if s.silent { "SILENT" } else { "ok" };
-        let _ = writeln!(out, "{}{name}: {state}", s.code);
+        let simulated = if s.simulated { " (simulations)" } else { "" };
+        let _ = writeln!(out, "{}{name}{simulated}: {state}", s.code);
         match (&s.last_observation, s.age) {
             (Some(o), Some(age)) => {
                 let reason = o

@@ -166,30 +166,40 @@ fn two_stations_sync_through_a_server_restart_and_a_killed_sync() {
     }
     let cluster = Cluster::start();
     let rt = runtime();
-    let admin = rt.block_on(async {
-        let admin = Central::connect_url(&cluster.admin_url()).await.unwrap();
-        admin.migrate().await.unwrap();
-        for code in ["AAA", "BBB"] {
-            admin
-                .create_station(
-                    code,
-                    None,
-                    &format!("station_{}", code.to_lowercase()),
-                    &format!("secret-{code}"),
-                )
-                .await
-                .unwrap();
-        }
-        admin
-    });
+    let admin_url = cluster.admin_url();
+    success(&difluxd(&["central", "--url", &admin_url, "migrate"], None));
     let stations: Vec<(&str, PathBuf)> = ["AAA", "BBB"]
         .into_iter()
         .map(|code| {
             let dir = station(&format!("network-{code}"), "2026-12-12T00:55:00Z");
             join_network(&dir, code, cluster.port, &cluster.ca, "station.toml");
+            // Simulated stations sync only into stations registered for simulations.
+            let role = format!("station_{}", code.to_lowercase());
+            let password = dir.join("central.password");
+            let added = difluxd(
+                &[
+                    "central",
+                    "--url",
+                    &admin_url,
+                    "add-station",
+                    "--code",
+                    code,
+                    "--role",
+                    &role,
+                    "--password-file",
+                    s(&password),
+                    "--simulated",
+                ],
+                None,
+            );
+            assert!(
+                success(&added).contains(&format!("simulations' station {code} registered")),
+                "{added:?}"
+            );
             (code, dir)
         })
         .collect();
+    let admin = rt.block_on(Central::connect_url(&admin_url)).unwrap();
 
     // Both observe; the daemon sends each observation after it.
     let mut daemons: Vec<_> = stations.iter().map(|(_, d)| start_daemon(d)).collect();
@@ -310,8 +320,8 @@ fn two_stations_sync_through_a_server_restart_and_a_killed_sync() {
     let status = difluxd(&[&["network", "status", "--central", &url], &at[..]].concat());
     assert!(
         status.contains("(2 stations;")
-            && status.contains("AAA: ok")
-            && status.contains("BBB: ok")
+            && status.contains("AAA (simulations): ok")
+            && status.contains("BBB (simulations): ok")
             && status.contains("silent: none"),
         "{status}"
     );

@@ -64,6 +64,33 @@ pub enum CentralError {
         /// The station of the configuration (`station.iaga_code`).
         configured: String,
     },
+    /// The database's purpose is not the one its station is registered for: a simulation's
+    /// observations would enter a real station's record, or the reverse.
+    #[error(
+        "{}",
+        if *simulation {
+            format!(
+                "this database holds a simulation's observations, and station {station} of the \
+                 central store {server} is a real station's record: a simulation is never synced \
+                 into it (the network centre registers a station for simulations with \
+                 `difluxd central add-station --simulated`)"
+            )
+        } else {
+            format!(
+                "station {station} of the central store {server} is registered for \
+                 simulations, and this database is the station's own record: its observations \
+                 are not sent there (the network centre registers the real station)"
+            )
+        }
+    )]
+    WrongPurpose {
+        /// The store, as `role@host:port/dbname`.
+        server: String,
+        /// The station synced.
+        station: String,
+        /// Whether the database is a simulation's.
+        simulation: bool,
+    },
     /// The central store has no station of that code.
     #[error("the central store {server} has no station {station}")]
     UnknownStation {

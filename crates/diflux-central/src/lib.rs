@@ -30,7 +30,7 @@ mod write;
 use std::str::FromStr;
 use std::time::Duration;
 
-use diflux_store::migrator_of;
+use diflux_store::{Purpose, migrator_of};
 use sqlx::AssertSqlSafe;
 use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
 
@@ -63,6 +63,11 @@ pub const MIGRATIONS: &[(i64, &str, &str)] = &[
         2,
         "station_once",
         include_str!("../../../migrations/postgres/0002_station_once.sql"),
+    ),
+    (
+        3,
+        "simulated_stations",
+        include_str!("../../../migrations/postgres/0003_simulated_stations.sql"),
     ),
 ];
 
@@ -161,13 +166,15 @@ impl Central {
 
     /// Registers station `code` with a new login role `role` (a member of `diflux_station`)
     /// whose password is `password`, in one transaction: the administrator's set-up of a new
-    /// station.
+    /// station. A `simulated` station takes the observations of simulations only, a real one
+    /// those of its instrument only.
     pub async fn create_station(
         &self,
         code: &str,
         name: Option<&str>,
         role: &str,
         password: &str,
+        simulated: bool,
     ) -> Result<()> {
         let mut tx = self.pool.begin().await.ctx("starting to add a station")?;
         let create: String =
@@ -181,10 +188,11 @@ impl Central {
             .execute(&mut *tx)
             .await
             .ctx("creating the station's role")?;
-        sqlx::query("INSERT INTO stations (code, role, name) VALUES ($1, $2, $3)")
+        sqlx::query("INSERT INTO stations (code, role, name, simulated) VALUES ($1, $2, $3, $4)")
             .bind(code)
             .bind(role)
             .bind(name)
+            .bind(simulated)
             .execute(&mut *tx)
             .await
             .ctx("registering the station")?;
@@ -221,15 +229,19 @@ impl Central {
         }
     }
 
-    /// Checks that the schema is this version's and that the logged-in role is registered
-    /// for `station`.
-    pub async fn check_station(&self, station: &str) -> Result<()> {
+    /// Checks that the schema is this version's, that the logged-in role is registered for
+    /// `station`, and that the station is registered for the database's `purpose`: a
+    /// simulation's observations or its instrument's (a database of no purpose yet holds
+    /// nothing to send, and is admitted by either).
+    pub async fn check_station(&self, station: &str, purpose: Option<Purpose>) -> Result<()> {
         self.check_schema().await?;
-        let (role, registered): (String, Option<String>) =
-            sqlx::query_as("SELECT current_user::text, diflux_station_code()")
-                .fetch_one(&self.pool)
-                .await
-                .ctx("finding the role's station")?;
+        let (role, registered, simulated): (String, Option<String>, Option<bool>) = sqlx::query_as(
+            "SELECT current_user::text, diflux_station_code(), \
+                 (SELECT simulated FROM stations WHERE role = current_user)",
+        )
+        .fetch_one(&self.pool)
+        .await
+        .ctx("finding the role's station")?;
         match registered {
             None => Err(CentralError::NotRegistered { role }),
             Some(r) if r != station => Err(CentralError::WrongStation {
@@ -237,6 +249,16 @@ impl Central {
                 registered: r,
                 configured: station.to_string(),
             }),
+            Some(_)
+                if purpose
+                    .is_some_and(|p| simulated.unwrap_or(false) != (p == Purpose::Simulation)) =>
+            {
+                Err(CentralError::WrongPurpose {
+                    server: self.server.clone(),
+                    station: station.to_string(),
+                    simulation: purpose == Some(Purpose::Simulation),
+                })
+            }
             Some(_) => Ok(()),
         }
     }

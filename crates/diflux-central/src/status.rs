@@ -84,6 +84,8 @@ pub struct StationStatus {
     pub code: String,
     /// The name it was registered with.
     pub name: Option<String>,
+    /// Whether it is registered for simulations.
+    pub simulated: bool,
     /// Its last observation, if any reached the store.
     pub last_observation: Option<LastObservation>,
     /// The time from the last observation's start to the status's moment.
@@ -114,7 +116,7 @@ impl Central {
     /// window's results), so the time grows with the number of stations, not their history.
     pub async fn network_status(&self, options: &StatusOptions) -> Result<Vec<StationStatus>> {
         let rows = sqlx::query(
-            "SELECT s.code, s.name, o.started_at, o.status, o.reason, r.reference_time, \
+            "SELECT s.code, s.name, s.simulated, o.started_at, o.status, o.reason, r.reference_time, \
              r.orientation, r.baseline_h_nt, r.baseline_d_rad, r.baseline_x_nt, \
              r.baseline_y_nt, r.baseline_z_nt, r.baseline_f_nt \
              FROM stations s \
@@ -179,6 +181,7 @@ impl Central {
             });
             out.push(StationStatus {
                 name: col(r, "name")?,
+                simulated: col(r, "simulated")?,
                 silent: age.is_none_or(|age| age > options.silent_after),
                 last_observation,
                 age,

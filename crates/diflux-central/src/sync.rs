@@ -11,7 +11,7 @@
 use std::collections::{HashMap, HashSet};
 use std::fmt;
 
-use diflux_store::{ObservationKey, ResultKey, Status, Store};
+use diflux_store::{Holdings, ObservationKey, Purpose, ResultKey, Status, Store};
 use jiff::Timestamp;
 use uuid::Uuid;
 
@@ -339,7 +339,13 @@ pub async fn sync(
 ) -> std::result::Result<SyncReport, SyncError> {
     let mut report = SyncReport::default();
     let fail = |report: SyncReport, error: CentralError| SyncError { report, error };
-    if let Err(e) = central.check_station(station).await {
+    let purpose = match store.holdings().await {
+        Ok(Holdings::Nothing) => None,
+        Ok(Holdings::Station { .. }) => Some(Purpose::Station),
+        Ok(Holdings::Simulation { .. }) => Some(Purpose::Simulation),
+        Err(e) => return Err(fail(report, e.into())),
+    };
+    if let Err(e) = central.check_station(station, purpose).await {
         return Err(fail(report, e));
     }
     let backlog = match backlog(store, central, station).await {

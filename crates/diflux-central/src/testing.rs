@@ -93,10 +93,16 @@ impl TestDatabase {
     /// private file in `dir`; returns the `[central]` section a station would have, without
     /// TLS, towards the server (or towards `port` when given, e.g. a relay's).
     pub async fn station(&self, code: &str, dir: &Path) -> CentralConfig {
+        self.register(code, false, dir).await
+    }
+
+    /// Registers station `code` as [`TestDatabase::station`] does, for simulations when
+    /// `simulated`.
+    pub async fn register(&self, code: &str, simulated: bool, dir: &Path) -> CentralConfig {
         let role = format!("{}_{}", self.name, code.to_lowercase());
         let password = format!("pw-{role}");
         self.admin
-            .create_station(code, Some("Test station"), &role, &password)
+            .create_station(code, Some("Test station"), &role, &password, simulated)
             .await
             .expect("the station is registered");
         self.config_for(&role, &password, dir)

@@ -7,7 +7,7 @@ use std::collections::HashSet;
 use crate::fixtures::{begin, completed, result, store_complete, ts};
 use diflux_central::testing::{Relay, assert_same, fresh_database, server_ca, server_url};
 use diflux_central::*;
-use diflux_store::{Attempt, InstrumentLock, Outcome, Role, Store, VarOrientation};
+use diflux_store::{Attempt, InstrumentLock, Outcome, Purpose, Role, Store, VarOrientation};
 use jiff::{SignedDuration, Timestamp};
 
 /// A station database in `dir` with a complete observation of two sets, a failed one, one
@@ -93,6 +93,73 @@ async fn a_sync_sends_everything_once_with_the_same_values() {
     assert_eq!((last.sent.observations, last.sent.results), (1, 2));
     assert_eq!(last.running, 0);
     assert_same(&store, &central, "SIM").await;
+}
+
+#[tokio::test]
+async fn a_simulation_and_a_real_station_never_sync_into_each_others_record() {
+    let Some(url) = server_url() else { return };
+    // Two networks that each know station SIM: as a real station, and as a simulations' one.
+    let real_network = fresh_database(&url, "purpose_real").await;
+    let test_network = fresh_database(&url, "purpose_simulated").await;
+    let dir = tempfile::tempdir().unwrap();
+    let station = station_with_history(dir.path()).await;
+    let simulation_dir = tempfile::tempdir().unwrap();
+    let lock = InstrumentLock::acquire(
+        &simulation_dir.path().join("simulation.sqlite"),
+        Role::Observing,
+    )
+    .unwrap();
+    let simulation = Store::open_holding(lock).await.unwrap();
+    simulation
+        .dedicate(Purpose::Simulation, ts("2026-03-01T00:00:00Z"))
+        .await
+        .unwrap();
+    store_complete(&simulation, "2026-03-01T01:00:00Z", 1).await;
+    let real = connect(&real_network.register("SIM", false, dir.path()).await).await;
+    let simulated = connect(&test_network.register("SIM", true, dir.path()).await).await;
+
+    let refused = sync(&simulation, &real, "SIM", 50).await.unwrap_err();
+    assert!(
+        matches!(
+            refused.error,
+            CentralError::WrongPurpose {
+                simulation: true,
+                ..
+            }
+        ),
+        "{}",
+        refused.error
+    );
+    assert!(
+        refused.error.to_string().contains(
+            "this database holds a simulation's observations, and station SIM of the central store"
+        ),
+        "{}",
+        refused.error
+    );
+    let refused = sync(&station, &simulated, "SIM", 50).await.unwrap_err();
+    assert!(
+        refused
+            .error
+            .to_string()
+            .contains("is registered for simulations, and this database is the station's own"),
+        "{}",
+        refused.error
+    );
+    for network in [&real_network, &test_network] {
+        let held: i64 = sqlx::query_scalar("SELECT count(*) FROM observations")
+            .fetch_one(network.admin.pool())
+            .await
+            .unwrap();
+        assert_eq!(held, 0, "nothing was sent by a refused sync");
+    }
+
+    // Each syncs into its own kind of station.
+    let sent = sync(&station, &real, "SIM", 50).await.unwrap().sent;
+    assert_eq!(sent.observations, 4);
+    let sent = sync(&simulation, &simulated, "SIM", 50).await.unwrap().sent;
+    assert_eq!(sent.observations, 1);
+    assert_same(&simulation, &simulated, "SIM").await;
 }
 
 #[tokio::test]
