@@ -89,22 +89,11 @@ fn blv_of_a_simulated_year_passes_the_strict_check_and_matches_the_database() {
          at = \"2026-07-14T10:00:00Z\"\nreason = \"fluxgate replaced\"\n",
     )
     .unwrap();
-    let args = [
-        "export",
-        "--db",
-        s(db),
-        "--format",
-        "blv",
-        "--from",
-        "2026-01-01",
-        "--to",
-        "2026-12-31",
-        "--out",
-        s(&out),
-        "--adopt-config",
-        s(&config),
-    ];
-    assert_eq!(success(&difluxd(&args, None)), "");
+    let adopt = ["--adopt-config", s(&config)];
+    assert_eq!(
+        export_blv(db, &[&["--out", s(&out)][..], &adopt[..]].concat()),
+        ""
+    );
     let text = std::fs::read_to_string(&out).unwrap();
     let file = blv::check(&text, CheckOptions { full_year: true }).unwrap();
     assert_eq!(file.components, blv::Components::Hdzf);
@@ -146,40 +135,58 @@ fn blv_of_a_simulated_year_passes_the_strict_check_and_matches_the_database() {
         "{checked}"
     );
     // Standard output when no --out is given: the same file.
-    let args = [
-        "export",
-        "--db",
-        s(db),
-        "--format",
-        "blv",
-        "--from",
-        "2026-01-01",
-        "--to",
-        "2026-12-31",
-        "--adopt-config",
-        s(&config),
-    ];
-    assert_eq!(success(&difluxd(&args, None)), text);
+    assert_eq!(export_blv(db, &adopt), text);
 }
 
-/// `difluxd export --format blv` of `db` for 2026 with extra arguments; the text.
-fn export_blv(db: &Path, extra: &[&str]) -> String {
+/// Runs `difluxd import-magpy FILE --db DB --variometer-dir DIR --iaga CODE` with `extra`
+/// arguments.
+fn import_magpy(
+    file: &Path,
+    db: &Path,
+    variometer_dir: &str,
+    iaga: &str,
+    extra: &[&str],
+) -> std::process::Output {
+    let args = [
+        &[
+            "import-magpy",
+            s(file),
+            "--db",
+            s(db),
+            "--variometer-dir",
+            variometer_dir,
+            "--iaga",
+            iaga,
+        ][..],
+        extra,
+    ]
+    .concat();
+    difluxd(&args, None)
+}
+
+/// Runs `difluxd export --db DB --format FORMAT --from FROM --to TO` with `extra` arguments.
+fn export(db: &Path, format: &str, from: &str, to: &str, extra: &[&str]) -> std::process::Output {
     let args = [
         &[
             "export",
             "--db",
             s(db),
             "--format",
-            "blv",
+            format,
             "--from",
-            "2026-01-01",
+            from,
             "--to",
-            "2026-12-31",
+            to,
         ][..],
         extra,
     ]
     .concat();
-    success(&difluxd(&args, None))
+    difluxd(&args, None)
+}
+
+/// `difluxd export --format blv` of `db` for 2026 with extra arguments; the text.
+fn export_blv(db: &Path, extra: &[&str]) -> String {
+    success(&export(db, "blv", "2026-01-01", "2026-12-31", extra))
 }
 
 #[test]
@@ -227,21 +234,12 @@ fn blv_with_one_observed_value_per_day() {
                 .len()
         );
     }
-    let e = failure(&difluxd(
-        &[
-            "export",
-            "--db",
-            s(db),
-            "--format",
-            "blv",
-            "--from",
-            "2026-01-01",
-            "--to",
-            "2026-12-31",
-            "--blv-observed",
-            "nearest=25:00",
-        ],
-        None,
+    let e = failure(&export(
+        db,
+        "blv",
+        "2026-01-01",
+        "2026-12-31",
+        &["--blv-observed", "nearest=25:00"],
     ));
     assert!(
         e.contains("not every-set, daily-mean or nearest=HH:MM"),
@@ -317,15 +315,7 @@ fn check_blv_reports_every_fault_of_magpys_example7() {
 #[test]
 fn csv_and_json_hold_every_set() {
     let db = year_db();
-    let range = ["--from", "2026-02-01", "--to", "2026-02-28"];
-    let csv = success(&difluxd(
-        &[
-            &["export", "--db", s(db), "--format", "csv"][..],
-            &range[..],
-        ]
-        .concat(),
-        None,
-    ));
+    let csv = success(&export(db, "csv", "2026-02-01", "2026-02-28", &[]));
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), 1 + 28 * 2);
     assert!(lines[0].starts_with("observation_id,instrument,station,set_id"));
@@ -339,14 +329,7 @@ fn csv_and_json_hold_every_set() {
     ] {
         assert!(lines[0].split(',').any(|c| c == col), "{col}");
     }
-    let json = success(&difluxd(
-        &[
-            &["export", "--db", s(db), "--format", "json"][..],
-            &range[..],
-        ]
-        .concat(),
-        None,
-    ));
+    let json = success(&export(db, "json", "2026-02-01", "2026-02-28", &[]));
     let doc: serde_json::Value = serde_json::from_str(&json).unwrap();
     let sets = doc["sets"].as_array().unwrap();
     assert_eq!(sets.len(), 56);
@@ -476,18 +459,14 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
     let file = wic_file();
     let wic_dir = wic_variometer_dir();
     let import = |db: &Path, extra: &[&str]| -> serde_json::Value {
-        let mut args = vec![
-            "import-magpy",
-            s(&file),
-            "--db",
-            s(db),
-            "--variometer-dir",
+        serde_json::from_str(&success(&import_magpy(
+            &file,
+            db,
             s(&wic_dir),
-            "--iaga",
             "WIC",
-        ];
-        args.extend_from_slice(extra);
-        serde_json::from_str(&success(&difluxd(&args, None))).unwrap()
+            extra,
+        )))
+        .unwrap()
     };
     // A copy without the import, for the strict limits below.
     let db2 = dir.join("wic-strict.sqlite");
@@ -510,20 +489,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
     let k = imported["fluxgate_scale"]["value"].as_f64().unwrap();
     assert!((k - 1.0).abs() < 0.01 && k != 1.0, "{k}");
 
-    let json = success(&difluxd(
-        &[
-            "export",
-            "--db",
-            s(&db),
-            "--format",
-            "json",
-            "--from",
-            "2018-07-01",
-            "--to",
-            "2018-09-30",
-        ],
-        None,
-    ));
+    let json = success(&export(&db, "json", "2018-07-01", "2018-09-30", &[]));
     let doc: serde_json::Value = serde_json::from_str(&json).unwrap();
     let sets = doc["sets"].as_array().unwrap();
     assert_eq!(sets.len(), 60 * 2 + 1);
@@ -536,20 +502,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
     assert!((manual[0]["N0_nT"].as_f64().unwrap() - manual_baseline[0]).abs() < 1e-6);
 
     // The BLV lists the automatic sets only; the manual one is compared, not fitted.
-    let blv_text = success(&difluxd(
-        &[
-            "export",
-            "--db",
-            s(&db),
-            "--format",
-            "blv",
-            "--from",
-            "2018-07-01",
-            "--to",
-            "2018-09-30",
-        ],
-        None,
-    ));
+    let blv_text = success(&export(&db, "blv", "2018-07-01", "2018-09-30", &[]));
     let file = blv::check(&blv_text, CheckOptions::default()).unwrap();
     assert_eq!(
         file.observed.len(),
@@ -634,20 +587,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
         flags.iter().any(|f| f["code"] == "baseline_jump"),
         "{flags:?}"
     );
-    let json = success(&difluxd(
-        &[
-            "export",
-            "--db",
-            s(&db2),
-            "--format",
-            "json",
-            "--from",
-            "2018-08-29",
-            "--to",
-            "2018-08-29",
-        ],
-        None,
-    ));
+    let json = success(&export(&db2, "json", "2018-08-29", "2018-08-29", &[]));
     let doc: serde_json::Value = serde_json::from_str(&json).unwrap();
     let manual: Vec<_> = doc["sets"]
         .as_array()
@@ -669,19 +609,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
     // The same content again, under another name: said, and not stored twice.
     let copy = dir.join("copy-of-wic.txt");
     std::fs::copy(wic_file(), &copy).unwrap();
-    let out = difluxd(
-        &[
-            "import-magpy",
-            s(&copy),
-            "--db",
-            s(&db2),
-            "--variometer-dir",
-            s(&wic_dir),
-            "--iaga",
-            "WIC",
-        ],
-        None,
-    );
+    let out = import_magpy(&copy, &db2, s(&wic_dir), "WIC", &[]);
     let stderr = String::from_utf8_lossy(&out.stderr).to_string();
     let doc: serde_json::Value = serde_json::from_str(&success(&out)).unwrap();
     assert_eq!(doc["imported"], serde_json::json!([]), "{doc}");
@@ -694,20 +622,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
             && stderr.contains("not stored again"),
         "{stderr}"
     );
-    let json = success(&difluxd(
-        &[
-            "export",
-            "--db",
-            s(&db2),
-            "--format",
-            "json",
-            "--from",
-            "2018-08-29",
-            "--to",
-            "2018-08-29",
-        ],
-        None,
-    ));
+    let json = success(&export(&db2, "json", "2018-08-29", "2018-08-29", &[]));
     let doc: serde_json::Value = serde_json::from_str(&json).unwrap();
     assert_eq!(
         doc["sets"]
@@ -724,20 +639,7 @@ fn a_manual_di_file_imports_and_shows_beside_the_automatic_series() {
 fn errors_are_clear() {
     let db = year_db();
     let missing = tmp("errors").join("none.sqlite");
-    let e = failure(&difluxd(
-        &[
-            "export",
-            "--db",
-            s(&missing),
-            "--format",
-            "csv",
-            "--from",
-            "2026-01-01",
-            "--to",
-            "2026-01-31",
-        ],
-        None,
-    ));
+    let e = failure(&export(&missing, "csv", "2026-01-01", "2026-01-31", &[]));
     assert!(
         e.contains("does not exist") && e.contains("none.sqlite"),
         "{e}"
@@ -745,73 +647,26 @@ fn errors_are_clear() {
     assert!(!missing.exists(), "a missing database is not created");
     // The variometer files' names use the configuration's one pattern syntax.
     let manual_db = tmp("errors").join("manual.sqlite");
-    let e = failure(&difluxd(
-        &[
-            "import-magpy",
-            s(&nxy_file()),
-            "--db",
-            s(&manual_db),
-            "--variometer-dir",
-            s(variometer_dir()),
-            "--iaga",
-            "NXY",
-            "--pattern",
-            "{IAGA}{yyyymmdd}vsec.sec",
-        ],
-        None,
+    let e = failure(&import_magpy(
+        &nxy_file(),
+        &manual_db,
+        s(variometer_dir()),
+        "NXY",
+        &["--pattern", "{IAGA}{yyyymmdd}vsec.sec"],
     ));
     assert!(
         e.contains("--pattern") && e.contains("braces are only allowed in {iaga} and {IAGA}"),
         "{e}"
     );
     assert!(!manual_db.exists(), "nothing is stored");
-    let e = failure(&difluxd(
-        &[
-            "export",
-            "--db",
-            s(db),
-            "--format",
-            "csv",
-            "--from",
-            "2026-02-30",
-            "--to",
-            "2026-03-31",
-        ],
-        None,
-    ));
+    let e = failure(&export(db, "csv", "2026-02-30", "2026-03-31", &[]));
     assert!(e.contains("bad date \"2026-02-30\""), "{e}");
-    let e = failure(&difluxd(
-        &[
-            "export",
-            "--db",
-            s(db),
-            "--format",
-            "blv",
-            "--from",
-            "2030-01-01",
-            "--to",
-            "2030-12-31",
-        ],
-        None,
-    ));
+    let e = failure(&export(db, "blv", "2030-01-01", "2030-12-31", &[]));
     assert!(
         e.contains("no complete observation with an exact result from 2030-01-01 to 2030-12-31"),
         "{e}"
     );
-    let e = failure(&difluxd(
-        &[
-            "export",
-            "--db",
-            s(db),
-            "--format",
-            "blv",
-            "--from",
-            "2026-01-01",
-            "--to",
-            "2025-12-31",
-        ],
-        None,
-    ));
+    let e = failure(&export(db, "blv", "2026-01-01", "2025-12-31", &[]));
     assert!(e.contains("reversed"), "{e}");
     let e = failure(&difluxd(
         &["report", "--db", s(db), "--night", "2027-01-01"],
@@ -827,52 +682,31 @@ fn errors_are_clear() {
     assert!(e.contains("SVG"), "{e}");
     let bad_config = tmp("errors-config").join("adopt.toml");
     std::fs::write(&bad_config, "[adopt]\ndegre = 2\n").unwrap();
-    let e = failure(&difluxd(
-        &[
-            "export",
-            "--db",
-            s(db),
-            "--format",
-            "blv",
-            "--from",
-            "2026-01-01",
-            "--to",
-            "2026-12-31",
-            "--adopt-config",
-            s(&bad_config),
-        ],
-        None,
+    let e = failure(&export(
+        db,
+        "blv",
+        "2026-01-01",
+        "2026-12-31",
+        &["--adopt-config", s(&bad_config)],
     ));
     assert!(e.contains("adopt.toml") && e.contains("degre"), "{e}");
-    let e = failure(&difluxd(
-        &[
-            "import-magpy",
-            s(&nxy_file()),
-            "--db",
-            s(&missing),
-            "--variometer-dir",
-            "/nonexistent",
-            "--iaga",
-            "NXY",
-        ],
-        None,
+    let e = failure(&import_magpy(
+        &nxy_file(),
+        &missing,
+        "/nonexistent",
+        "NXY",
+        &[],
     ));
     assert!(
         e.contains("variometer directory /nonexistent does not exist"),
         "{e}"
     );
-    let e = failure(&difluxd(
-        &[
-            "import-magpy",
-            s(&nxy_file()),
-            "--db",
-            s(&missing),
-            "--variometer-dir",
-            s(variometer_dir()),
-            "--iaga",
-            "NXY",
-        ],
-        None,
+    let e = failure(&import_magpy(
+        &nxy_file(),
+        &missing,
+        s(variometer_dir()),
+        "NXY",
+        &[],
     ));
     // The default pattern names lower-case files; the message names the file it looked for.
     assert!(e.contains("nxy20150204vsec.sec"), "{e}");
@@ -884,20 +718,7 @@ fn boundary_dates_and_the_database_as_output_are_answered_rightly() {
     let db = year_db();
     // The last days there are: the range still holds the year, not nothing from 1970.
     for to in ["9999-12-30", "9999-12-31"] {
-        let csv = success(&difluxd(
-            &[
-                "export",
-                "--db",
-                s(db),
-                "--format",
-                "csv",
-                "--from",
-                "2026-01-01",
-                "--to",
-                to,
-            ],
-            None,
-        ));
+        let csv = success(&export(db, "csv", "2026-01-01", to, &[]));
         assert!(csv.lines().count() > 365, "to {to}: {csv}");
     }
     // A reversed range is refused by reprocess as by export.
@@ -925,24 +746,8 @@ fn boundary_dates_and_the_database_as_output_are_answered_rightly() {
     let _ = std::fs::remove_file(&link);
     std::os::unix::fs::symlink(&copy, &link).unwrap();
     let before = std::fs::read(&copy).unwrap();
-    let january_to = |out: &Path| {
-        difluxd(
-            &[
-                "export",
-                "--db",
-                s(&copy),
-                "--format",
-                "csv",
-                "--from",
-                "2026-01-01",
-                "--to",
-                "2026-01-31",
-                "--out",
-                s(out),
-            ],
-            None,
-        )
-    };
+    let january_to =
+        |out: &Path| export(&copy, "csv", "2026-01-01", "2026-01-31", &["--out", s(out)]);
     for out in [&copy, &link, &dir.join("copy.sqlite-wal")] {
         let e = failure(&january_to(out));
         assert!(e.contains("is the database"), "{}: {e}", out.display());
