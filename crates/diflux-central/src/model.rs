@@ -6,7 +6,7 @@ use std::collections::HashMap;
 
 use diflux_store::{
     AttemptKey, ObservationKey, ObservationRecord, ObservationSummary, Outcome, Plan, Reading,
-    ResultKey, SetResult, Status, Trigger,
+    ResultKey, SetResult,
 };
 use jiff::Timestamp;
 use uuid::Uuid;
@@ -17,37 +17,16 @@ use crate::error::Result;
 /// One observation of a station, with its plan, sets, readings and every result.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CentralObservation {
-    /// The station's IAGA code.
-    pub station: String,
     /// The observation's stable id.
     pub uuid: Uuid,
-    /// Its row number in the station's database: shown in exports, so that the station's
-    /// files and the centre's name the same rows; never a key here.
-    pub station_row: i64,
     /// The instrument that made it (`automatic`, `manual`).
     pub instrument: String,
-    /// The scheduled run it served (`None` when manual).
-    pub scheduled_at: Option<Timestamp>,
-    /// Why it ran.
-    pub trigger: Trigger,
-    /// Attempt number at its scheduled run.
-    pub attempt: u32,
-    /// When it started.
-    pub started_at: Timestamp,
-    /// When it ended (`None` when a crash aborted it).
-    pub ended_at: Option<Timestamp>,
-    /// Complete, aborted or failed (a running observation is not sent).
-    pub status: Status,
-    /// Why it failed or was aborted.
-    pub reason: Option<String>,
+    /// Its row as the station stored it (complete, aborted or failed: a running observation
+    /// is not sent). Its `id` is the row number in the station's database: shown in exports,
+    /// so that the station's files and the centre's name the same rows; never a key here.
+    pub summary: ObservationSummary,
     /// The whole configuration text it ran with.
     pub config_text: String,
-    /// The daemon's version.
-    pub software_version: String,
-    /// Instrument time, seconds.
-    pub instrument_time_s: Option<f64>,
-    /// Motor moves.
-    pub moves: Option<u32>,
     /// Its plan (complete observations only).
     pub plan: Option<Plan>,
     /// Its sets, in order.
@@ -133,7 +112,6 @@ impl CentralObservation {
         record: &ObservationRecord,
         result_uuids: &HashMap<i64, Uuid>,
     ) -> Result<CentralObservation> {
-        let s = &record.summary;
         let sets = record
             .sets
             .iter()
@@ -161,46 +139,14 @@ impl CentralObservation {
                 })
             })
             .collect::<Result<Vec<_>>>()?;
-        Ok(CentralObservation::from_summary(
-            s.clone(),
-            parse_uuid(&key.uuid)?,
-            key.instrument.clone(),
-            record.config_text.clone(),
-            record.plan.clone(),
+        Ok(CentralObservation {
+            uuid: parse_uuid(&key.uuid)?,
+            instrument: key.instrument.clone(),
+            summary: record.summary.clone(),
+            config_text: record.config_text.clone(),
+            plan: record.plan.clone(),
             sets,
-        ))
-    }
-
-    /// The observation whose row is summed up by `summary` (its `id` the station's row
-    /// number), with what the summary leaves out.
-    pub(crate) fn from_summary(
-        summary: ObservationSummary,
-        uuid: Uuid,
-        instrument: String,
-        config_text: String,
-        plan: Option<Plan>,
-        sets: Vec<CentralSet>,
-    ) -> CentralObservation {
-        let s = summary;
-        CentralObservation {
-            station: s.station,
-            uuid,
-            station_row: s.id,
-            instrument,
-            scheduled_at: s.scheduled_at,
-            trigger: s.trigger,
-            attempt: s.attempt,
-            started_at: s.started_at,
-            ended_at: s.ended_at,
-            status: s.status,
-            reason: s.reason,
-            config_text,
-            software_version: s.software_version,
-            instrument_time_s: s.instrument_time_s,
-            moves: s.moves,
-            plan,
-            sets,
-        }
+        })
     }
 }
 

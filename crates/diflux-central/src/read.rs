@@ -178,14 +178,14 @@ impl Central {
         rows.iter()
             .zip(&uuids)
             .map(|(o, uuid)| {
-                Ok(CentralObservation::from_summary(
-                    summary_from(&Pg(o), "station_row")?,
-                    *uuid,
-                    col(o, "instrument")?,
-                    col(o, "config_text")?,
-                    plans.remove(uuid),
-                    sets.remove(uuid).unwrap_or_default(),
-                ))
+                Ok(CentralObservation {
+                    uuid: *uuid,
+                    instrument: col(o, "instrument")?,
+                    summary: summary_from(&Pg(o), "station_row")?,
+                    config_text: col(o, "config_text")?,
+                    plan: plans.remove(uuid),
+                    sets: sets.remove(uuid).unwrap_or_default(),
+                })
             })
             .collect()
     }

@@ -2,7 +2,7 @@
 //! read a station's own database.
 
 use diflux_reports::{LoadedObservation, ObservationSource, ReportError};
-use diflux_store::{ObservationRecord, ObservationSummary, StoredResult, StoredSet};
+use diflux_store::{ObservationRecord, StoredResult, StoredSet};
 use jiff::Timestamp;
 
 use crate::{Central, CentralObservation};
@@ -28,7 +28,7 @@ impl CentralObservation {
     /// Returns the observation as the station's database holds it, its rows numbered as
     /// the station numbered them.
     pub fn into_loaded(self) -> LoadedObservation {
-        let observation_id = self.station_row;
+        let observation_id = self.summary.id;
         let sets = self
             .sets
             .into_iter()
@@ -53,20 +53,7 @@ impl CentralObservation {
         LoadedObservation {
             instrument: self.instrument,
             record: ObservationRecord {
-                summary: ObservationSummary {
-                    id: observation_id,
-                    scheduled_at: self.scheduled_at,
-                    trigger: self.trigger,
-                    attempt: self.attempt,
-                    started_at: self.started_at,
-                    ended_at: self.ended_at,
-                    status: self.status,
-                    reason: self.reason,
-                    station: self.station,
-                    software_version: self.software_version,
-                    instrument_time_s: self.instrument_time_s,
-                    moves: self.moves,
-                },
+                summary: self.summary,
                 config_text: self.config_text,
                 plan: self.plan,
                 sets,

@@ -43,43 +43,43 @@ async fn insert_observation_rows(
     .bind(
         observations
             .iter()
-            .map(|o| o.scheduled_at.map(ts))
+            .map(|o| o.summary.scheduled_at.map(ts))
             .collect::<Vec<_>>(),
     )
     .bind(
         observations
             .iter()
-            .map(|o| o.trigger.as_str())
+            .map(|o| o.summary.trigger.as_str())
             .collect::<Vec<_>>(),
     )
     .bind(
         observations
             .iter()
-            .map(|o| int(o.attempt))
+            .map(|o| int(o.summary.attempt))
             .collect::<Vec<_>>(),
     )
     .bind(
         observations
             .iter()
-            .map(|o| ts(o.started_at))
+            .map(|o| ts(o.summary.started_at))
             .collect::<Vec<_>>(),
     )
     .bind(
         observations
             .iter()
-            .map(|o| o.ended_at.map(ts))
+            .map(|o| o.summary.ended_at.map(ts))
             .collect::<Vec<_>>(),
     )
     .bind(
         observations
             .iter()
-            .map(|o| o.status.as_str())
+            .map(|o| o.summary.status.as_str())
             .collect::<Vec<_>>(),
     )
     .bind(
         observations
             .iter()
-            .map(|o| o.reason.as_deref())
+            .map(|o| o.summary.reason.as_deref())
             .collect::<Vec<_>>(),
     )
     .bind(
@@ -97,25 +97,25 @@ async fn insert_observation_rows(
     .bind(
         observations
             .iter()
-            .map(|o| o.software_version.as_str())
+            .map(|o| o.summary.software_version.as_str())
             .collect::<Vec<_>>(),
     )
     .bind(
         observations
             .iter()
-            .map(|o| o.instrument_time_s)
+            .map(|o| o.summary.instrument_time_s)
             .collect::<Vec<_>>(),
     )
     .bind(
         observations
             .iter()
-            .map(|o| o.moves.map(int))
+            .map(|o| o.summary.moves.map(int))
             .collect::<Vec<_>>(),
     )
     .bind(
         observations
             .iter()
-            .map(|o| o.station_row)
+            .map(|o| o.summary.id)
             .collect::<Vec<_>>(),
     )
     .fetch_all(&mut *tx)
