@@ -5,7 +5,6 @@
 //! `observe` holds it: the RS-485 bus and the serial lines are the observation's, and a second
 //! program on them would take its replies. Reads are refused as moves are.
 
-use std::f64::consts::TAU;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -13,8 +12,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use clap::Subcommand;
 use diflux_devices::raw::{OpenError, RawDevice, RawRequest, configured_devices};
 use diflux_devices::transport::modbus::ModbusRequest;
-use diflux_devices::{Axis, DevicesConfig, END_ZONE};
-use diflux_sequencer::Travel;
+use diflux_devices::{Axis, DevicesConfig};
 use diflux_store::{InstrumentLock, LockError, Role};
 
 use crate::output::outln;
@@ -67,6 +65,9 @@ enum DeviceCommand {
         /// The encoder angle to reach, degrees.
         #[arg(allow_negative_numbers = true)]
         degrees: f64,
+        /// One JSON object per line: the start, the progress, and the end of the move.
+        #[arg(long)]
+        json: bool,
     },
     /// Stop an axis and show where its encoder is.
     Stop {
@@ -93,6 +94,9 @@ enum DeviceCommand {
         /// Timeout of the exchange, ms (default: the device's configured one).
         #[arg(long)]
         timeout_ms: Option<u64>,
+        /// The exchange as one JSON object (bytes in hex, registers, quantities, fields).
+        #[arg(long)]
+        json: bool,
         /// The request, as described above.
         #[arg(trailing_var_arg = true)]
         request: Vec<String>,
@@ -122,6 +126,7 @@ pub fn run(args: &Args) -> Result<()> {
             target,
             axis,
             degrees,
+            json,
         } => {
             if !(degrees.is_finite() && (0.0..360.0).contains(degrees)) {
                 bail!(
@@ -133,7 +138,7 @@ pub fn run(args: &Args) -> Result<()> {
             let (s, _) = load(target)?;
             let _lock = lock(target, &s)?;
             let rt = crate::runtime()?;
-            rt.block_on(motion::move_axis(&s, which, degrees.to_radians()))
+            rt.block_on(motion::move_axis(&s, which, degrees.to_radians(), *json))
         }
         DeviceCommand::Stop { target, axis } => {
             let which = axis_name(axis)?;
@@ -149,13 +154,14 @@ pub fn run(args: &Args) -> Result<()> {
             multiple,
             timeout_ms,
             request,
+            json,
         } => {
             let (s, devices) = load(target)?;
             check_name(&devices, device)?;
             let request = raw_request(device, request, *as_is, *multiple)?;
             let _lock = lock(target, &s)?;
             let rt = crate::runtime()?;
-            rt.block_on(raw(&devices, device, request, *timeout_ms))
+            rt.block_on(raw(&devices, device, request, *timeout_ms, *json))
         }
     }
 }
@@ -250,160 +256,8 @@ fn connect_axis(s: &Settings, which: Which) -> Result<Axis> {
 
 mod readings;
 
-mod motion {
-    //! `device move` and `device stop`.
-
-    use super::*;
-    use diflux_devices::traits::{MotorAxis, MotorState};
-    use tokio::signal::unix::{SignalKind, signal};
-
-    /// How often a move shows its progress (wall clock).
-    const PROGRESS_EVERY: Duration = Duration::from_millis(250);
-
-    fn wrap_pi(a: f64) -> f64 {
-        (a + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI
-    }
-
-    /// Turns the axis until its encoder reads `target` radians, as the station does (the
-    /// axis never turns through the end of its travel; a target just beyond the end stops at
-    /// the end), showing progress; Ctrl-C or SIGTERM stops the motor.
-    pub async fn move_axis(s: &Settings, which: Which, target: f64) -> Result<()> {
-        let axis = connect_axis(s, which)?;
-        let e0 = axis.encoder.read().await?;
-        let m0 = axis.motor.state().await?;
-        let end = axis.travel_end().await?;
-        let travel = Travel {
-            phi_end: Some(end),
-            beta_end: Some(end),
-            end_zone: END_ZONE,
-        };
-        let turn = travel.phi_turn(e0.angle, target);
-        outln!(
-            "{}: encoder at {:.6}°, to {:.6}°: turning {:.4}° (the travel ends at {:.4}°, \
-             which the axis never turns through)",
-            which.name(),
-            e0.angle.to_degrees(),
-            target.to_degrees(),
-            turn.angle.to_degrees(),
-            end.to_degrees()
-        );
-        if wrap_pi(turn.rest - target).abs() > 1e-9 {
-            outln!(
-                "the target lies within {:.0}′ beyond the end of the travel: the axis stops at \
-                 the end, {:.6}°, as the station's moves do",
-                END_ZONE.to_degrees() * 60.0,
-                end.to_degrees()
-            );
-        }
-        // The motor's zero is not the encoder's: progress shows the motor's position in the
-        // encoder's frame (the encoder itself is read once the axis has stopped).
-        let offset = wrap_pi(e0.angle - m0.position);
-        let mut term = signal(SignalKind::terminate()).context("cannot handle SIGTERM")?;
-        let mut int = signal(SignalKind::interrupt()).context("cannot handle SIGINT")?;
-        let mut progress = tokio::time::interval(PROGRESS_EVERY);
-        let mv = axis.move_to(target);
-        tokio::pin!(mv);
-        loop {
-            tokio::select! {
-                stop = &mut mv => {
-                    let stop = stop?;
-                    outln!(
-                        "stopped: encoder {:.6}° ({} counts), {:+.2}″ from the target",
-                        stop.encoder.angle.to_degrees(),
-                        stop.encoder.counts,
-                        wrap_pi(stop.encoder.angle - target).to_degrees() * 3600.0
-                    );
-                    return Ok(());
-                }
-                _ = progress.tick() => show_progress(axis.motor.as_ref(), offset).await,
-                _ = int.recv() => return interrupted(&axis, "Ctrl-C").await,
-                _ = term.recv() => return interrupted(&axis, "SIGTERM").await,
-            }
-        }
-    }
-
-    async fn show_progress(motor: &dyn MotorAxis, offset: f64) {
-        // A failed progress read is not the move's failure; the move reports its own.
-        if let Ok(m) = motor.state().await
-            && m.moving
-        {
-            outln!(
-                "  moving, near {:.4}°",
-                (m.position + offset).rem_euclid(TAU).to_degrees()
-            );
-        }
-    }
-
-    /// Stops the motor after the move was cut short by `what`, and fails naming where the
-    /// axis came to rest.
-    async fn interrupted(axis: &Axis, what: &str) -> Result<()> {
-        axis.motor.stop().await?;
-        let rest = wait_stopped(axis).await?;
-        let e = axis.encoder.read().await?;
-        bail!(
-            "{what}: the move was stopped; the axis came to rest with its encoder at {:.6}° \
-             ({})",
-            e.angle.to_degrees(),
-            describe_state(&rest)
-        )
-    }
-
-    /// Polls the motor until it no longer moves, within the axis's move timeout.
-    async fn wait_stopped(axis: &Axis) -> Result<MotorState> {
-        let deadline = tokio::time::Instant::now() + axis.move_timeout;
-        loop {
-            let m = axis.motor.state().await?;
-            if !m.moving {
-                return Ok(m);
-            }
-            if tokio::time::Instant::now() >= deadline {
-                bail!(
-                    "{} still moving {} s after the stop command (status word {:#06x})",
-                    axis.motor.name(),
-                    axis.move_timeout.as_secs(),
-                    m.status_word
-                );
-            }
-            tokio::time::sleep(axis.motor.poll_interval()).await;
-        }
-    }
-
-    fn describe_state(m: &MotorState) -> String {
-        let mut what = vec![if m.in_position {
-            "in position"
-        } else {
-            "stopped"
-        }];
-        if m.fault {
-            what.push("fault");
-        }
-        if m.stall {
-            what.push("stall");
-        }
-        format!(
-            "motor {}, status word {:#06x}, fault code {:#06x}",
-            what.join(", "),
-            m.status_word,
-            m.fault_code
-        )
-    }
-
-    /// Stops the axis, waits until it is still, and shows where its encoder is.
-    pub async fn stop_axis(s: &Settings, which: Which) -> Result<()> {
-        let axis = connect_axis(s, which)?;
-        axis.motor.stop().await?;
-        let rest = wait_stopped(&axis).await?;
-        let e = axis.encoder.read().await?;
-        outln!(
-            "{}: stopped; encoder {:.6}° ({} counts); {}",
-            which.name(),
-            e.angle.to_degrees(),
-            e.counts,
-            describe_state(&rest)
-        );
-        Ok(())
-    }
-}
+mod motion;
+mod raw_json;
 
 /// Parses a number written in decimal or as `0x` hex.
 fn number(what: &str, text: &str) -> Result<i64> {
@@ -543,13 +397,18 @@ async fn raw(
     device: &str,
     request: RawRequest,
     timeout_ms: Option<u64>,
+    json: bool,
 ) -> Result<()> {
     let dev = RawDevice::open(config, device)?;
     let timeout = timeout_ms.map(Duration::from_millis);
     let Some(exchange) = dev.exchange(request, timeout).await else {
         bail!("{device} is {}", dev.takes());
     };
-    crate::output::stdout_text(&exchange.to_string());
+    if json {
+        outln!("{}", raw_json::exchange(&exchange));
+    } else {
+        crate::output::stdout_text(&exchange.to_string());
+    }
     match &exchange.error {
         None => Ok(()),
         Some(e) => bail!("{device}: {e}"),

@@ -686,3 +686,318 @@ fn unknown_devices_and_targets_outside_the_circle_are_named() {
         "{err}"
     );
 }
+
+/// The JSON lines of a `device move --json`, each with its `event`.
+fn events<'a>(lines: &'a [Value], event: &str) -> Vec<&'a Value> {
+    lines.iter().filter(|l| l["event"] == event).collect()
+}
+
+/// Checks the fields every line of a JSON move has: the axis, and a time in RFC 3339.
+fn check_move_lines(lines: &[Value], axis: &str) {
+    for l in lines {
+        assert_eq!(l["axis"], axis, "{l}");
+        let time = l["time"].as_str().unwrap_or_else(|| panic!("{l}"));
+        time.parse::<jiff::Timestamp>()
+            .unwrap_or_else(|e| panic!("{e}: {l}"));
+    }
+}
+
+/// Checks that a motor object's degrees and counts agree (4 608 000 counts per turn).
+fn check_motor(m: &Value) {
+    let counts = m["motor_counts"].as_f64().unwrap_or_else(|| panic!("{m}"));
+    let deg = m["motor_deg"].as_f64().unwrap();
+    assert!(
+        (counts * 360.0 / 4_608_000.0 - deg).abs() < 1e-3,
+        "counts and degrees: {m}"
+    );
+    assert!(m["status_word"].is_u64(), "{m}");
+}
+
+#[test]
+fn a_json_move_reports_its_start_progress_and_end() {
+    let sim = start_sim("move-json", 10.0);
+    let from = encoder_angle(&sim, "encoder_azimuth");
+    let target = (from + 90.0).rem_euclid(360.0);
+    let out = success(&sim.device(&["move", "azimuth", &format!("{target:.4}"), "--json"]));
+    let lines = json_lines(&out);
+    check_move_lines(&lines, "azimuth");
+    assert_eq!(lines[0]["event"], "start", "{out}");
+    assert_eq!(lines.last().unwrap()["event"], "end", "{out}");
+    let start = &lines[0];
+    assert!(degrees_apart(start["encoder_deg"].as_f64().unwrap(), from).abs() < 0.001);
+    assert!((start["target_deg"].as_f64().unwrap() - target).abs() < 1e-3);
+    assert!(
+        (start["turn_deg"].as_f64().unwrap().abs() - 90.0).abs() < 1e-3,
+        "{start}"
+    );
+    assert_eq!(start["stops_at_end"], false);
+    check_motor(&start["motor"]);
+    // Progress: the motor's position in the encoder's frame, on the way from the start to
+    // the target while it moves.
+    let progress = events(&lines, "progress");
+    assert!(!progress.is_empty(), "{out}");
+    let mut moving = 0;
+    for p in &progress {
+        check_motor(p);
+        let at = p["position_deg"].as_f64().unwrap();
+        if p["state"] == "moving" {
+            moving += 1;
+            let gone = degrees_apart(at, from);
+            assert!(
+                (-0.5..90.5).contains(&gone),
+                "between start and target: {p}"
+            );
+        } else {
+            assert!(
+                ["in_position", "stopped"].contains(&p["state"].as_str().unwrap()),
+                "{p}"
+            );
+        }
+    }
+    assert!(moving > 0, "a progress line while moving: {out}");
+    let end = lines.last().unwrap();
+    assert_eq!(end["outcome"], "reached", "{end}");
+    assert!(end["signal"].is_null() && end["error"].is_null(), "{end}");
+    let at = end["encoder_deg"].as_f64().unwrap();
+    assert!(degrees_apart(at, target).abs() < 0.4, "{end}");
+    let off = end["from_target_arcsec"].as_f64().unwrap();
+    assert!(
+        (off - degrees_apart(at, target) * 3600.0).abs() < 0.5,
+        "{end}"
+    );
+    let counts = end["encoder_counts"].as_f64().unwrap();
+    assert!(
+        (counts / f64::from(1 << 24) * 360.0 - at).abs() < 1e-4,
+        "encoder counts and degrees: {end}"
+    );
+    assert_eq!(end["motor"]["state"], "in_position", "{end}");
+    check_motor(&end["motor"]);
+    // Another process reads the encoder where the end line says it stopped.
+    let now = encoder_angle(&sim, "encoder_azimuth");
+    assert!(degrees_apart(now, at).abs() < 0.001, "{now} against {at}");
+}
+
+#[test]
+fn a_json_move_that_fails_ends_with_its_error_and_exits_non_zero() {
+    // A move may take 2 s of instrument time: a 90° turn at 10 °/s takes longer.
+    let short = |t: &mut toml::Table| {
+        t["devices"]["motor_elevation"]
+            .as_table_mut()
+            .unwrap()
+            .insert("move_timeout_ms".into(), 2000.into());
+    };
+    let sim = start_sim_with("move-json-fails", 10.0, short, "");
+    let from = encoder_angle(&sim, "encoder_elevation");
+    let target = (from + 90.0).rem_euclid(360.0);
+    let out = sim.device(&["move", "elevation", &format!("{target:.4}"), "--json"]);
+    assert!(!out.status.success());
+    let lines = json_lines(&String::from_utf8(out.stdout).unwrap());
+    check_move_lines(&lines, "elevation");
+    let end = lines.last().unwrap();
+    assert_eq!(end["event"], "end", "{lines:?}");
+    assert_eq!(end["outcome"], "failed", "{end}");
+    assert!(end["signal"].is_null(), "{end}");
+    let error = end["error"].as_str().unwrap();
+    // 2 s of instrument time at 10×.
+    assert!(error.contains("move not finished within 200 ms"), "{end}");
+    // Where it rests is read after the failure.
+    assert!(end["encoder_deg"].is_f64(), "{end}");
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(err.contains("move not finished within 200 ms"), "{err}");
+}
+
+#[test]
+fn ctrl_c_during_a_json_move_ends_with_a_stopped_line() {
+    // Real time: a half-turn at the configured 10 °/s takes most of 20 s.
+    let sim = start_sim("ctrl-c-json", 1.0);
+    let from = encoder_angle(&sim, "encoder_azimuth");
+    let target = (from + 170.0).rem_euclid(360.0);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_difluxd"))
+        .args([
+            "device",
+            "move",
+            "--config",
+            s(&sim.config),
+            "azimuth",
+            &format!("{target:.4}"),
+            "--json",
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let mut seen = Vec::new();
+    for l in lines.by_ref().map_while(Result::ok) {
+        let v: Value = serde_json::from_str(&l).unwrap_or_else(|e| panic!("{e}: {l}"));
+        let moving = v["event"] == "progress" && v["state"] == "moving";
+        seen.push(v);
+        if moving {
+            break;
+        }
+    }
+    assert!(
+        seen.last().is_some_and(|v| v["state"] == "moving"),
+        "the move reports its progress: {seen:?}"
+    );
+    send_signal(&child, SIGINT);
+    let rest: Vec<Value> = lines
+        .map_while(Result::ok)
+        .map(|l| serde_json::from_str(&l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    let status = exit_within(&mut child, Duration::from_secs(60), "the interrupted move");
+    assert!(!status.success());
+    let end = rest.last().unwrap_or_else(|| panic!("no end line"));
+    assert_eq!(end["event"], "end", "{rest:?}");
+    assert_eq!(end["outcome"], "stopped", "{end}");
+    assert_eq!(end["signal"], "SIGINT", "{end}");
+    assert!(end["error"].is_null(), "{end}");
+    let at = end["encoder_deg"].as_f64().unwrap();
+    assert!(
+        degrees_apart(at, target).abs() > 1.0,
+        "short of the target: {end}"
+    );
+    assert!(degrees_apart(at, from).abs() > 0.0, "it had moved: {end}");
+    assert_ne!(end["motor"]["state"], "moving", "{end}");
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    assert!(
+        err.contains("Ctrl-C: the move was stopped; the axis came to rest with its encoder at "),
+        "{err}"
+    );
+    let now = encoder_angle(&sim, "encoder_azimuth");
+    assert!(degrees_apart(now, at).abs() < 0.001, "{now} against {at}");
+}
+
+/// The one JSON object of a `device raw --json` (standard output), and the command's error
+/// output.
+fn raw_json(out: &std::process::Output) -> (Value, String) {
+    let text = String::from_utf8(out.stdout.clone()).unwrap();
+    let lines = json_lines(&text);
+    assert_eq!(lines.len(), 1, "one object: {text}");
+    (
+        lines[0].clone(),
+        String::from_utf8(out.stderr.clone()).unwrap(),
+    )
+}
+
+/// The entry of `list` (an array of objects) whose `name` is `name`.
+fn named<'a>(list: &'a Value, name: &str) -> &'a Value {
+    list.as_array()
+        .unwrap_or_else(|| panic!("not an array: {list}"))
+        .iter()
+        .find(|v| v["name"] == name)
+        .unwrap_or_else(|| panic!("no {name} in {list}"))
+}
+
+#[test]
+fn raw_exchanges_as_json_give_the_bytes_registers_quantities_and_fields() {
+    let sim = start_sim("raw-json", 10.0);
+    // A read of the encoder: the bytes both ways, each register, and the quantities.
+    let out = sim.device(&[
+        "raw",
+        "--json",
+        "encoder_azimuth",
+        "read",
+        "input",
+        "0",
+        "3",
+    ]);
+    let (x, _) = raw_json(&out);
+    assert!(out.status.success(), "{x}");
+    assert_eq!(x["device"], "encoder_azimuth");
+    assert_eq!(x["address"], "unit 11");
+    assert_eq!(x["request_hex"], hex(&rtu(&[11, 0x04, 0, 0, 0, 3])));
+    assert!(x["request_text"].is_null(), "binary: no text");
+    let reply = unhex(x["reply_hex"].as_str().unwrap());
+    assert_eq!(reply.len(), 3 + 6 + 2, "{x}");
+    assert_eq!(rtu(&reply[..9]), reply, "the reply's CRC");
+    let registers = x["registers"].as_array().unwrap();
+    assert_eq!(registers.len(), 3, "{x}");
+    for (k, r) in registers.iter().enumerate() {
+        assert_eq!(r["table"], "input");
+        assert_eq!(r["address"], k as u64);
+        let word = u16::from_be_bytes([reply[3 + 2 * k], reply[4 + 2 * k]]);
+        assert_eq!(r["value"], u64::from(word), "{r}");
+    }
+    let counts = u32::from_be_bytes([reply[3], reply[4], reply[5], reply[6]]);
+    let position = named(&x["quantities"], "position");
+    assert_eq!(position["value"], u64::from(counts), "{position}");
+    assert_eq!(position["unit"], "counts");
+    assert_eq!(position["place"], "input 0x0000..=0x0001");
+    assert_eq!(position["in_circle"], true);
+    let degrees = position["degrees"].as_f64().unwrap();
+    assert!((degrees - f64::from(counts) / f64::from(1 << 24) * 360.0).abs() < 1e-9);
+    assert!(degrees_apart(degrees, encoder_angle(&sim, "encoder_azimuth")).abs() < 0.001);
+    let status = named(&x["quantities"], "status");
+    assert_eq!(status["value"], 1);
+    assert_eq!(status["flags"]["valid"], true);
+    assert_eq!(status["flags"]["error"], false);
+    assert_eq!(x["ok"], true);
+    assert!(x["error"].is_null());
+
+    // A write of the speed and one of the stop command: the echo, the quantity with its
+    // unit, the sequence step it is.
+    let (x, _) = raw_json(&sim.device(&["raw", "--json", "motor_azimuth", "write", "2", "1000"]));
+    assert_eq!(x["request_hex"], x["reply_hex"], "a single write is echoed");
+    let speed = named(&x["quantities"], "speed");
+    assert_eq!(speed["value"], 10.0);
+    assert_eq!(speed["unit"], "deg/s");
+    assert_eq!(x["notes"]["written"], "the device echoed the write");
+    let (x, _) = raw_json(&sim.device(&["raw", "--json", "motor_azimuth", "write", "4", "2"]));
+    assert_eq!(
+        x["steps"],
+        serde_json::json!([{"register": 4, "value": 2, "sequences": ["stop"]}])
+    );
+
+    // An exception: the object still printed, the exit status and standard error say it.
+    let out = sim.device(&[
+        "raw",
+        "--json",
+        "encoder_azimuth",
+        "read",
+        "input",
+        "0x0200",
+        "2",
+    ]);
+    assert!(!out.status.success());
+    let (x, err) = raw_json(&out);
+    assert_eq!(x["ok"], false);
+    assert!(
+        x["reply_hex"].as_str().unwrap().starts_with("0B 84 02"),
+        "{x}"
+    );
+    let error = x["error"].as_str().unwrap();
+    assert!(error.contains("Modbus exception 0x02"), "{x}");
+    assert!(err.contains(error), "{err}");
+
+    // A line exchange: the text both ways, the command, the reply's fields.
+    let (x, _) = raw_json(&sim.device(&["raw", "--json", "inclinometer", "TLT?"]));
+    assert_eq!(x["request_text"], "$TLT?*73\\r\\n");
+    assert_eq!(x["request_hex"], hex(dollar_star("TLT?").as_bytes()));
+    assert!(
+        x["reply_text"].as_str().unwrap().starts_with("$TLT,"),
+        "{x}"
+    );
+    assert_eq!(x["notes"]["command"], "read");
+    let along = named(&x["fields"], "x");
+    let text: f64 = along["text"].as_str().unwrap().parse().unwrap();
+    assert!(text.abs() < 1800.0, "{along}");
+    let status = named(&x["fields"], "status");
+    assert_eq!(status["text"], "00");
+    assert_eq!(status["value"], 0.0, "hex field converted: {status}");
+    // The scalar magnetometer's next line: its field in nT.
+    let (x, _) = raw_json(&sim.device(&["raw", "--json", "scalar"]));
+    assert_eq!(x["request_hex"], "");
+    let field = named(&x["values"], "field");
+    assert_eq!(field["unit"], "nT");
+    assert!(
+        (40_000.0..60_000.0).contains(&field["value"].as_f64().unwrap()),
+        "{x}"
+    );
+    assert!(
+        x["notes"]["time"].as_str().unwrap().ends_with(" UTC"),
+        "{x}"
+    );
+}

@@ -2,6 +2,8 @@
 //! names, and how the words of a read (or the values of a write) that cover it decode into
 //! the device's quantities.
 
+use std::fmt;
+
 use diflux_protocol::drive::{DriveDescription, Step};
 use diflux_protocol::encoder::EncoderProfile;
 use diflux_protocol::inclinometer::TiltRegisters;
@@ -217,13 +219,8 @@ impl RegisterMap {
     }
 
     /// Decodes the words of `table` from `address` (a read's reply, or a write's values):
-    /// one line per map entry they cover wholly, and one per entry they cut.
-    pub(crate) fn decode(
-        &self,
-        table: Table,
-        address: u16,
-        words: &[u16],
-    ) -> Vec<(String, String)> {
+    /// one quantity per map entry they cover wholly, and one per entry they cut.
+    pub(crate) fn decode(&self, table: Table, address: u16, words: &[u16]) -> Vec<MapQuantity> {
         let first = u32::from(address);
         let end = first + words.len() as u32;
         let mut out = Vec::new();
@@ -235,90 +232,228 @@ impl RegisterMap {
             if b <= first || a >= end {
                 continue;
             }
-            let place = format!("{} {}", table_name(table), range(e.at.address, e.registers));
-            let text = if a >= first && b <= end {
+            let reading = if a >= first && b <= end {
                 let regs = &words[(a - first) as usize..(b - first) as usize];
-                e.meaning.describe(regs)
+                e.meaning.read(regs)
             } else {
-                format!("only partly covered: ask for {place}")
+                Reading::Partial
             };
-            out.push((e.name.to_string(), format!("{text}  ({place})")));
+            out.push(MapQuantity {
+                name: e.name,
+                table,
+                address: e.at.address,
+                registers: e.registers,
+                reading,
+            });
         }
         out
     }
 
-    /// Names the command-sequence steps a write of `values` from `address` matches.
-    pub(crate) fn steps(&self, address: u16, values: &[u16]) -> Vec<(String, String)> {
+    /// The command-sequence steps a write of `values` from `address` matches.
+    pub(crate) fn steps(&self, address: u16, values: &[u16]) -> Vec<StepMatch> {
         let mut out = Vec::new();
         for (i, v) in values.iter().enumerate() {
             let register = address.wrapping_add(i as u16);
-            let seqs: Vec<&str> = self
+            let sequences: Vec<&'static str> = self
                 .steps
                 .iter()
                 .filter(|(r, value, _)| *r == register && value == v)
                 .map(|(_, _, s)| *s)
                 .collect();
-            if !seqs.is_empty() {
-                out.push((
-                    "step".to_string(),
-                    format!(
-                        "{v:#06x} to holding {register:#06x} is a step of {}",
-                        seqs.join(", ")
-                    ),
-                ));
+            if !sequences.is_empty() {
+                out.push(StepMatch {
+                    register,
+                    value: *v,
+                    sequences,
+                });
             }
         }
         out
     }
 }
 
+/// A value written to a holding register that is a step of a drive's command sequences.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StepMatch {
+    /// The holding register.
+    pub register: u16,
+    /// The value written.
+    pub value: u16,
+    /// The sequences (`enable`, `move_to`, `stop`, `reset`) that write it there.
+    pub sequences: Vec<&'static str>,
+}
+
+impl fmt::Display for StepMatch {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{:#06x} to holding {:#06x} is a step of {}",
+            self.value,
+            self.register,
+            self.sequences.join(", ")
+        )
+    }
+}
+
+/// One quantity of a device's register map, as the registers of an exchange give it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapQuantity {
+    /// The map entry's name (`position`, `status`, `speed`, ...).
+    pub name: &'static str,
+    /// The table its registers are in.
+    pub table: Table,
+    /// Its first register.
+    pub address: u16,
+    /// How many registers it takes.
+    pub registers: u16,
+    /// What the registers say.
+    pub reading: Reading,
+}
+
+impl MapQuantity {
+    /// Where the quantity is, as the raw command's requests name registers
+    /// (`input 0x0000..=0x0001`).
+    pub fn place(&self) -> String {
+        format!(
+            "{} {}",
+            table_name(self.table),
+            range(self.address, self.registers)
+        )
+    }
+}
+
+impl fmt::Display for MapQuantity {
+    /// The value in words and units, then where it is.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.reading {
+            Reading::Partial => write!(f, "only partly covered: ask for {}", self.place())?,
+            r => write!(f, "{r}")?,
+        }
+        write!(f, "  ({})", self.place())
+    }
+}
+
+/// The value of a map entry's registers.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Reading {
+    /// A position: raw counts, and degrees along the axis (`within` whether the counts lie
+    /// in one revolution, `[0, counts_per_rev)`).
+    Counts {
+        /// The counts as the registers hold them.
+        counts: f64,
+        /// Degrees along the axis's direction.
+        degrees: f64,
+        /// The counts per revolution.
+        counts_per_rev: u32,
+    },
+    /// A physical value in `unit`.
+    Physical {
+        /// The value, scaled.
+        value: f64,
+        /// Its unit.
+        unit: &'static str,
+    },
+    /// A status word and each named flag of it.
+    Flags {
+        /// The word.
+        word: u16,
+        /// Each flag's name and whether it is set (after its polarity).
+        flags: Vec<(&'static str, bool)>,
+    },
+    /// A 16-bit code (fault code, model number).
+    Code(u16),
+    /// A firmware version.
+    Firmware {
+        /// The high byte.
+        major: u8,
+        /// The low byte.
+        minor: u8,
+    },
+    /// A 32-bit count.
+    Count(u32),
+    /// The registers do not decode as the entry's type.
+    Invalid(String),
+    /// The exchange covers only some of the entry's registers.
+    Partial,
+}
+
+impl fmt::Display for Reading {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Counts {
+                counts,
+                degrees,
+                counts_per_rev,
+            } => {
+                write!(f, "{counts} counts = {degrees:.6} deg")?;
+                if !(0.0..f64::from(*counts_per_rev)).contains(counts) {
+                    write!(f, ", outside [0, {counts_per_rev}) counts")?;
+                }
+                Ok(())
+            }
+            Self::Physical { value, unit } => write!(f, "{value} {unit}"),
+            Self::Flags { word, flags } => {
+                let set: Vec<String> = flags
+                    .iter()
+                    .map(|(name, on)| format!("{name} {}", if *on { "yes" } else { "no" }))
+                    .collect();
+                write!(f, "{word:#06x}: {}", set.join(", "))
+            }
+            Self::Code(c) => write!(f, "{c:#06x} ({c})"),
+            Self::Firmware { major, minor } => write!(f, "{major}.{minor:02}"),
+            Self::Count(n) => write!(f, "{n}"),
+            Self::Invalid(e) => f.write_str(e),
+            Self::Partial => f.write_str("only partly covered"),
+        }
+    }
+}
+
 impl Meaning {
-    /// The value of `regs` (exactly the entry's registers) in words and units.
-    fn describe(&self, regs: &[u16]) -> String {
+    /// The value of `regs` (exactly the entry's registers).
+    fn read(&self, regs: &[u16]) -> Reading {
         match self {
             Self::Counts {
                 quantity,
                 counts_per_rev,
                 direction,
             } => match quantity.decode_raw(regs) {
-                Err(e) => e.to_string(),
+                Err(e) => Reading::Invalid(e.to_string()),
                 Ok(raw) => {
                     let cpr = f64::from(*counts_per_rev);
                     let along = match direction {
                         Direction::Forward => raw,
                         Direction::Reverse => (cpr - raw).rem_euclid(cpr),
                     };
-                    let within = if (0.0..cpr).contains(&raw) {
-                        String::new()
-                    } else {
-                        format!(", outside [0, {}) counts", counts_per_rev)
-                    };
-                    format!("{raw} counts = {:.6} deg{within}", along / cpr * 360.0)
+                    Reading::Counts {
+                        counts: raw,
+                        degrees: along / cpr * 360.0,
+                        counts_per_rev: *counts_per_rev,
+                    }
                 }
             },
             Self::Physical { quantity, unit } => match quantity.decode(regs) {
-                Ok(v) => format!("{v} {unit}"),
-                Err(e) => e.to_string(),
+                Ok(value) => Reading::Physical { value, unit },
+                Err(e) => Reading::Invalid(e.to_string()),
             },
-            Self::Flags(flags) => {
-                let word = regs[0];
-                let set: Vec<String> = flags
+            Self::Flags(flags) => Reading::Flags {
+                word: regs[0],
+                flags: flags
                     .iter()
-                    .map(|(name, bit)| {
-                        format!("{name} {}", if bit.get(word) { "yes" } else { "no" })
-                    })
-                    .collect();
-                format!("{word:#06x}: {}", set.join(", "))
-            }
-            Self::Code => format!("{:#06x} ({})", regs[0], regs[0]),
-            Self::Firmware => format!("{}.{:02}", regs[0] >> 8, regs[0] & 0xFF),
-            Self::Count32(order) => format!("{}", order.join([regs[0], regs[1]])),
+                    .map(|(n, bit)| (*n, bit.get(regs[0])))
+                    .collect(),
+            },
+            Self::Code => Reading::Code(regs[0]),
+            Self::Firmware => Reading::Firmware {
+                major: (regs[0] >> 8) as u8,
+                minor: (regs[0] & 0xFF) as u8,
+            },
+            Self::Count32(order) => Reading::Count(order.join([regs[0], regs[1]])),
         }
     }
 }
 
-/// The table's name as the raw command takes it.
-pub(crate) fn table_name(table: Table) -> &'static str {
+/// The table's name as the raw command takes it (`input`, `holding`).
+pub fn table_name(table: Table) -> &'static str {
     match table {
         Table::Input => "input",
         Table::Holding => "holding",
@@ -350,22 +485,37 @@ mod tests {
         let find = |n: &str| {
             lines
                 .iter()
-                .find(|(k, _)| k == n)
-                .map(|(_, v)| v.clone())
+                .find(|q| q.name == n)
                 .unwrap_or_else(|| panic!("{n} in {lines:?}"))
         };
         assert_eq!(
-            find("position"),
+            find("position").to_string(),
             "4194304 counts = 90.000000 deg  (input 0x0000..=0x0001)"
         );
         assert_eq!(
-            find("status"),
+            find("position").reading,
+            Reading::Counts {
+                counts: 4_194_304.0,
+                degrees: 90.0,
+                counts_per_rev: 1 << 24
+            }
+        );
+        assert_eq!(
+            find("status").to_string(),
             "0x0001: valid yes, error no  (input 0x0002)"
         );
         assert_eq!(
-            find("counts_per_rev"),
+            find("status").reading,
+            Reading::Flags {
+                word: 1,
+                flags: vec![("valid", true), ("error", false)]
+            }
+        );
+        assert_eq!(
+            find("counts_per_rev").to_string(),
             "only partly covered: ask for input 0x0003..=0x0004  (input 0x0003..=0x0004)"
         );
+        assert_eq!(find("counts_per_rev").reading, Reading::Partial);
         // Holding registers are another table: nothing of the encoder there.
         assert!(map.decode(Table::Holding, 0, &[1, 2, 3]).is_empty());
     }
@@ -377,20 +527,35 @@ mod tests {
         // 1 152 000 counts = 90° of 4 608 000.
         let lines = map.decode(Table::Holding, 0, &[0x0011, 0x9400]);
         assert_eq!(lines.len(), 1, "{lines:?}");
-        assert_eq!(lines[0].0, "target");
+        assert_eq!(lines[0].name, "target");
         assert!(
-            lines[0].1.starts_with("1152000 counts = 90.000000 deg"),
+            lines[0]
+                .to_string()
+                .starts_with("1152000 counts = 90.000000 deg"),
             "{lines:?}"
         );
+        let step = map.steps(4, &[2]);
         assert_eq!(
-            map.steps(4, &[2]),
-            [(
-                "step".to_string(),
-                "0x0002 to holding 0x0004 is a step of stop".to_string()
-            )]
+            step,
+            [StepMatch {
+                register: 4,
+                value: 2,
+                sequences: vec!["stop"]
+            }]
+        );
+        assert_eq!(
+            step[0].to_string(),
+            "0x0002 to holding 0x0004 is a step of stop"
         );
         assert!(map.steps(4, &[9]).is_empty());
         let speed = map.decode(Table::Holding, 2, &[1000]);
-        assert_eq!(speed[0].1, "10 deg/s  (holding 0x0002)");
+        assert_eq!(speed[0].to_string(), "10 deg/s  (holding 0x0002)");
+        assert_eq!(
+            speed[0].reading,
+            Reading::Physical {
+                value: 10.0,
+                unit: "deg/s"
+            }
+        );
     }
 }

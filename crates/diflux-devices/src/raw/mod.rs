@@ -25,7 +25,8 @@ use crate::traits::Location;
 use crate::transport::LineLink;
 use crate::transport::line::AsciiLine;
 use crate::transport::modbus::{ModbusLink, ModbusReply, ModbusRequest};
-use map::{RegisterMap, table_name};
+use map::RegisterMap;
+pub use map::{MapQuantity, Reading, StepMatch, table_name};
 
 /// The configuration's names of the devices (their keys in `[devices]`), in its order.
 pub const DEVICE_NAMES: [&str; 8] = [
@@ -134,10 +135,111 @@ pub struct RawExchange {
     pub received: Vec<u8>,
     /// Whether the bytes are text, to be shown as such beside the hex.
     pub text: bool,
-    /// The decoded reply: a label and its value in words, in order.
-    pub decoded: Vec<(String, String)>,
+    /// The decoded reply, in order.
+    pub decoded: Vec<Decoded>,
     /// Why the exchange failed, if it did.
     pub error: Option<String>,
+}
+
+/// One decoded part of a raw exchange.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Decoded {
+    /// One register of a read's reply.
+    Register {
+        /// Its table.
+        table: Table,
+        /// Its address.
+        address: u16,
+        /// The word the device answered.
+        value: u16,
+    },
+    /// A quantity of the device's register map that the read (or the write's values) covers.
+    Quantity(MapQuantity),
+    /// A written value that is a step of the drive's command sequences.
+    Step(StepMatch),
+    /// A named field of a line reply: its text, and its number after the description's
+    /// conversion when the field has one.
+    Field {
+        /// The field's name in the description.
+        name: String,
+        /// The text as received.
+        text: String,
+        /// The converted number.
+        value: Option<f64>,
+    },
+    /// A number with its unit, and the same value in another unit (a voltmeter's volts in
+    /// nT).
+    Number {
+        /// The label (`field`, `value 1`).
+        label: String,
+        /// The value.
+        value: f64,
+        /// Its unit (empty for a pure number).
+        unit: &'static str,
+        /// The value in another unit.
+        converted: Option<(f64, &'static str)>,
+    },
+    /// Anything else, in words: the command a request was, a reply body, a note.
+    Note {
+        /// The label (`command`, `reply`, `time`, ...).
+        label: String,
+        /// The text.
+        text: String,
+    },
+}
+
+impl Decoded {
+    fn note(label: &str, text: impl Into<String>) -> Self {
+        Self::Note {
+            label: label.to_string(),
+            text: text.into(),
+        }
+    }
+
+    /// The label of the part's line in the text output.
+    pub fn label(&self) -> String {
+        match self {
+            Self::Register { .. } => "register".into(),
+            Self::Quantity(q) => q.name.into(),
+            Self::Step(_) => "step".into(),
+            Self::Field { name, .. } => format!("field {name}"),
+            Self::Number { label, .. } | Self::Note { label, .. } => label.clone(),
+        }
+    }
+
+    /// The part in words, as the text output shows it after its label.
+    pub fn text(&self) -> String {
+        match self {
+            Self::Register {
+                table,
+                address,
+                value,
+            } => format!(
+                "{} {address:#06x} = {value:#06x} ({value})",
+                table_name(*table)
+            ),
+            Self::Quantity(q) => q.to_string(),
+            Self::Step(s) => s.to_string(),
+            Self::Field {
+                text,
+                value: Some(v),
+                ..
+            } => format!("{text} → {v}"),
+            Self::Field { text, .. } | Self::Note { text, .. } => text.clone(),
+            Self::Number {
+                value,
+                unit,
+                converted,
+                ..
+            } => {
+                let mut t = format!("{value} {unit}").trim_end().to_string();
+                if let Some((v, u)) = converted {
+                    t.push_str(&format!(" = {v} {u}"));
+                }
+                t
+            }
+        }
+    }
 }
 
 impl RawExchange {
@@ -426,16 +528,15 @@ impl RawDevice {
                 };
                 let address = request_address(&request);
                 for (i, w) in words.iter().enumerate() {
-                    x.decoded.push((
-                        "register".into(),
-                        format!(
-                            "{} {:#06x} = {w:#06x} ({w})",
-                            table_name(table),
-                            u32::from(address) + i as u32
-                        ),
-                    ));
+                    x.decoded.push(Decoded::Register {
+                        table,
+                        address: address.wrapping_add(i as u16),
+                        value: *w,
+                    });
                 }
-                x.decoded.extend(map.decode(table, address, &words));
+                let quantities = map.decode(table, address, &words);
+                x.decoded
+                    .extend(quantities.into_iter().map(Decoded::Quantity));
             }
             Ok(ModbusReply::Written) => {
                 let (address, values) = match &request {
@@ -444,10 +545,12 @@ impl RawDevice {
                     _ => (0, Vec::new()),
                 };
                 x.decoded
-                    .push(("written".into(), "the device echoed the write".into()));
+                    .push(Decoded::note("written", "the device echoed the write"));
+                let quantities = map.decode(Table::Holding, address, &values);
                 x.decoded
-                    .extend(map.decode(Table::Holding, address, &values));
-                x.decoded.extend(map.steps(address, &values));
+                    .extend(quantities.into_iter().map(Decoded::Quantity));
+                x.decoded
+                    .extend(map.steps(address, &values).into_iter().map(Decoded::Step));
             }
         }
         x
@@ -469,9 +572,9 @@ impl RawDevice {
             if let Err(e) = link.send(&bytes, timeout).await {
                 x.error = Some(e.to_string());
             }
-            x.decoded.push((
-                "reply".into(),
-                "none expected (not a query); ask `SYST:ERR?` whether it was accepted".into(),
+            x.decoded.push(Decoded::note(
+                "reply",
+                "none expected (not a query); ask `SYST:ERR?` whether it was accepted",
             ));
             return x;
         }
@@ -515,13 +618,24 @@ impl RawDevice {
                 x.received = got.bytes;
                 match ScalarSample::parse(&x.received, profile) {
                     Ok(s) => {
-                        x.decoded
-                            .push(("time".into(), format!("{} UTC", utc_datetime(s.unix_ms))));
-                        x.decoded
-                            .push(("field".into(), format!("{} nT", s.field_nt)));
-                        x.decoded.push(("quality".into(), s.quality.to_string()));
+                        x.decoded.push(Decoded::note(
+                            "time",
+                            format!("{} UTC", utc_datetime(s.unix_ms)),
+                        ));
+                        x.decoded.push(Decoded::Number {
+                            label: "field".into(),
+                            value: s.field_nt,
+                            unit: "nT",
+                            converted: None,
+                        });
+                        x.decoded.push(Decoded::Number {
+                            label: "quality".into(),
+                            value: f64::from(s.quality),
+                            unit: "",
+                            converted: None,
+                        });
                         if let Err(e) = s.checked(profile) {
-                            x.decoded.push(("refused".into(), e.to_string()));
+                            x.decoded.push(Decoded::note("refused", e.to_string()));
                         }
                     }
                     Err(e) => x.error = Some(format!("bad line: {e}")),
@@ -547,18 +661,18 @@ fn decode_described(codec: &LineCodec, x: &mut RawExchange) {
     let command = match codec.parse_request(&x.sent) {
         Ok((command, _)) => command,
         Err(_) => {
-            x.decoded.push((
-                "request".into(),
-                "no command of the description; the reply is shown unparsed".into(),
+            x.decoded.push(Decoded::note(
+                "request",
+                "no command of the description; the reply is shown unparsed",
             ));
             match codec.unframe(&x.received) {
-                Ok(body) => x.decoded.push(("body".into(), body.to_string())),
+                Ok(body) => x.decoded.push(Decoded::note("body", body)),
                 Err(e) => x.error = Some(format!("bad reply: {e}")),
             }
             return;
         }
     };
-    x.decoded.push(("command".into(), command.clone()));
+    x.decoded.push(Decoded::note("command", command.clone()));
     let reply = if command == "identify" {
         codec.identify_reply(&x.received)
     } else {
@@ -570,10 +684,14 @@ fn decode_described(codec: &LineCodec, x: &mut RawExchange) {
             for (name, text) in reply.fields() {
                 let converted = codec.protocol().fields.contains_key(name);
                 let value = match reply.number(name) {
-                    Ok(Some(v)) if converted => format!("{text} → {v}"),
-                    _ => text.clone(),
+                    Ok(Some(v)) if converted => Some(v),
+                    _ => None,
                 };
-                x.decoded.push((format!("field {name}"), value));
+                x.decoded.push(Decoded::Field {
+                    name: name.to_string(),
+                    text: text.clone(),
+                    value,
+                });
             }
         }
     }
@@ -583,17 +701,19 @@ fn decode_described(codec: &LineCodec, x: &mut RawExchange) {
 fn decode_scpi(v: &ScpiVoltmeter, x: &mut RawExchange) {
     let text = String::from_utf8_lossy(&x.received);
     let text = text.trim_end_matches(['\r', '\n']);
-    x.decoded.push(("reply".into(), text.to_string()));
+    x.decoded.push(Decoded::note("reply", text));
     let numbers: Option<Vec<f64>> = text
         .split(',')
         .map(|s| s.trim().parse::<f64>().ok())
         .collect();
     if let Some(values) = numbers {
         for (i, volts) in values.iter().enumerate() {
-            x.decoded.push((
-                format!("value {}", i + 1),
-                format!("{volts} V = {} nT", volts * v.scale_nt_per_v + v.offset_nt),
-            ));
+            x.decoded.push(Decoded::Number {
+                label: format!("value {}", i + 1),
+                value: *volts,
+                unit: "V",
+                converted: Some((volts * v.scale_nt_per_v + v.offset_nt, "nT")),
+            });
         }
     }
 }
@@ -640,7 +760,7 @@ impl fmt::Display for RawExchange {
         let w = self
             .decoded
             .iter()
-            .map(|(l, _)| l.chars().count())
+            .map(|d| d.label().chars().count())
             .max()
             .unwrap_or(0)
             .max(9);
@@ -653,8 +773,8 @@ impl fmt::Display for RawExchange {
                 writeln!(f, "{label:<w$} {}", hex(bytes))?;
             }
         }
-        for (label, value) in &self.decoded {
-            writeln!(f, "{label:<w$} {value}")?;
+        for d in &self.decoded {
+            writeln!(f, "{:<w$} {}", d.label(), d.text())?;
         }
         Ok(())
     }
@@ -699,16 +819,23 @@ mod tests {
         let mut x = record(sent, reply);
         decode_described(&codec, &mut x);
         assert!(x.ok(), "{x}");
-        assert_eq!(x.decoded[0], ("command".into(), "read".into()));
-        assert!(
-            x.decoded.contains(&("field x".into(), "+12.5".into())),
-            "{x}"
-        );
-        // The status field has a conversion (hex): its value is shown after the text.
-        assert!(
+        assert_eq!(x.decoded[0], Decoded::note("command", "read"));
+        let field = |name: &str| {
             x.decoded
-                .contains(&("field status".into(), "00 → 0".into())),
-            "{x}"
+                .iter()
+                .find(|d| d.label() == format!("field {name}"))
+                .unwrap_or_else(|| panic!("no {name} in {x}"))
+        };
+        assert_eq!(field("x").text(), "+12.5");
+        // The status field has a conversion (hex): its value is shown after the text.
+        assert_eq!(field("status").text(), "00 → 0");
+        assert_eq!(
+            field("status"),
+            &Decoded::Field {
+                name: "status".into(),
+                text: "00".into(),
+                value: Some(0.0)
+            }
         );
         let text = x.to_string();
         let lines: Vec<&str> = text.lines().collect();
@@ -733,7 +860,7 @@ mod tests {
         let mut x = record(codec.frame("ZERO"), codec.frame("OK"));
         decode_described(&codec, &mut x);
         assert!(x.ok(), "{x}");
-        assert_eq!(x.decoded[1], ("body".into(), "OK".into()));
+        assert_eq!(x.decoded[1], Decoded::note("body", "OK"));
     }
 
     #[test]
@@ -741,13 +868,24 @@ mod tests {
         let v = ScpiVoltmeter::default();
         let mut x = record(b"READ?\n".to_vec(), b"+2.50000000E-01,-1.0E-02\n".to_vec());
         decode_scpi(&v, &mut x);
+        let lines: Vec<(String, String)> =
+            x.decoded.iter().map(|d| (d.label(), d.text())).collect();
         assert_eq!(
-            x.decoded,
+            lines,
             [
                 ("reply".to_string(), "+2.50000000E-01,-1.0E-02".to_string()),
                 ("value 1".to_string(), "0.25 V = 25 nT".to_string()),
                 ("value 2".to_string(), "-0.01 V = -1 nT".to_string()),
             ]
+        );
+        assert_eq!(
+            x.decoded[1],
+            Decoded::Number {
+                label: "value 1".into(),
+                value: 0.25,
+                unit: "V",
+                converted: Some((25.0, "nT"))
+            }
         );
     }
 
