@@ -152,6 +152,37 @@ pub mod controlword {
     pub const HALT: u16 = 0x010F;
     /// Bit 7 set: fault reset (acts on its rising edge).
     pub const FAULT_RESET: u16 = 0x0080;
+    /// Quick stop: bit 1 (enable voltage) set, bit 2 (quick stop) clear. From "operation
+    /// enabled" the drive decelerates in "quick stop active"; from "ready to switch on" and
+    /// "switched on" it goes to "switch on disabled".
+    pub const QUICK_STOP: u16 = 0x0002;
+}
+
+/// CiA 402 statusword states (object 0x6041): each state is its value under its mask.
+pub mod statusword {
+    /// The bits that tell the states apart, except "not ready to switch on" and
+    /// "switch on disabled" (bits 0, 1, 2, 3, 5, 6).
+    pub const MASK: u16 = 0x006F;
+    /// The bits of "not ready to switch on" and "switch on disabled" (bits 0, 1, 2, 3, 6).
+    pub const DISABLED_MASK: u16 = 0x004F;
+    /// Switch on disabled (`x1xx 0000` under [`DISABLED_MASK`]).
+    pub const SWITCH_ON_DISABLED: u16 = 0x0040;
+    /// Ready to switch on (`x01x 0001`).
+    pub const READY_TO_SWITCH_ON: u16 = 0x0021;
+    /// Switched on (`x01x 0011`).
+    pub const SWITCHED_ON: u16 = 0x0023;
+    /// Operation enabled (`x01x 0111`).
+    pub const OPERATION_ENABLED: u16 = 0x0027;
+    /// Quick stop active (`x00x 0111`: bit 5, "quick stop", is low while it is active).
+    pub const QUICK_STOP_ACTIVE: u16 = 0x0007;
+    /// Fault (`x0xx 1000` under [`DISABLED_MASK`]).
+    pub const FAULT: u16 = 0x0008;
+    /// Bit 10, target reached: in profile position mode the target is reached, or with
+    /// halt (controlword bit 8) the axis is still; also set once a quick stop that stays in
+    /// "quick stop active" has stopped the axis.
+    pub const TARGET_REACHED: u16 = 1 << 10;
+    /// Bit 12 in profile position mode: set-point acknowledge.
+    pub const SET_POINT_ACKNOWLEDGE: u16 = 1 << 12;
 }
 
 /// The Modbus holding registers of the CiA 402 base profile: a common mapping that puts the
@@ -163,6 +194,9 @@ pub mod cia402_registers {
     pub const STATUSWORD: u16 = 0x6041;
     /// 0x603F error code.
     pub const ERROR_CODE: u16 = 0x603F;
+    /// 0x605A quick stop option code (i16: 1 or 2 stop on the slow-down or quick-stop ramp
+    /// and go to "switch on disabled", 5 or 6 stop and stay in "quick stop active").
+    pub const QUICK_STOP_OPTION_CODE: u16 = 0x605A;
     /// 0x6060 modes of operation (1 = profile position).
     pub const MODES_OF_OPERATION: u16 = 0x6060;
     /// 0x6064 position actual value (i32, two registers).

@@ -82,6 +82,22 @@ impl Move {
         (pos / self.dist).clamp(0.0, 1.0)
     }
 
+    /// Fraction of the distance covered per second at time t (0 outside the motion).
+    fn rate(&self, t: f64) -> f64 {
+        if self.dist <= 0.0 || self.dur <= 0.0 || t < self.t0 || t >= self.end_motion() {
+            return 0.0;
+        }
+        let tau = t - self.t0;
+        let v = if tau < self.t_acc {
+            self.accel * tau
+        } else if tau < self.dur - self.t_acc {
+            self.peak_v
+        } else {
+            self.accel * (self.dur - tau)
+        };
+        v / self.dist
+    }
+
     fn at(&self, t: f64) -> (f64, f64) {
         let s = self.fraction(t);
         (
@@ -91,10 +107,41 @@ impl Move {
     }
 }
 
+/// A deceleration at a constant rate from the speed a move had, to a stop.
+#[derive(Debug, Clone, Copy)]
+struct Brake {
+    t0: f64,
+    counts: f64,
+    phys: f64,
+    /// Velocity at `t0`: counts per second and radians per second.
+    v_counts: f64,
+    v_phys: f64,
+    /// Time to the stop.
+    dur: f64,
+}
+
+impl Brake {
+    fn end(&self) -> f64 {
+        self.t0 + self.dur
+    }
+
+    fn at(&self, t: f64) -> (f64, f64) {
+        let tau = (t - self.t0).clamp(0.0, self.dur);
+        // Distance under a velocity falling linearly to zero, per unit starting velocity.
+        let f = if self.dur > 0.0 {
+            tau - tau * tau / (2.0 * self.dur)
+        } else {
+            0.0
+        };
+        (self.counts + self.v_counts * f, self.phys + self.v_phys * f)
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 enum Segment {
     Rest { t: f64, counts: f64, phys: f64 },
     Move(Move),
+    Brake(Brake),
 }
 
 impl Segment {
@@ -102,6 +149,16 @@ impl Segment {
         match self {
             Self::Rest { t, .. } => *t,
             Self::Move(m) => m.t0,
+            Self::Brake(b) => b.t0,
+        }
+    }
+
+    /// Whether the axis is moving (or settling) in this segment at time `t`.
+    fn moving(&self, t: f64) -> bool {
+        match self {
+            Self::Rest { .. } => false,
+            Self::Move(m) => t < m.end(),
+            Self::Brake(b) => t < b.end(),
         }
     }
 }
@@ -175,11 +232,22 @@ impl AxisSim {
         match seg {
             Segment::Rest { counts, phys, .. } => (*counts, *phys),
             Segment::Move(m) => m.at(t),
+            Segment::Brake(b) => b.at(t),
         }
     }
 
     /// Finishes a move that has ended by time `t` and forgets history older than an hour.
     pub fn advance(&mut self, t: f64) {
+        if let Some(Segment::Brake(b)) = self.segments.last().copied()
+            && t >= b.end()
+        {
+            let (counts, phys) = b.at(b.end());
+            self.segments.push(Segment::Rest {
+                t: b.end(),
+                counts,
+                phys,
+            });
+        }
         if let Some(Segment::Move(m)) = self.segments.last().copied()
             && t >= m.end()
         {
@@ -203,7 +271,7 @@ impl AxisSim {
 
     /// The status at time `t` (after `advance(t)`).
     pub fn status(&self, t: f64) -> MotorStatus {
-        let moving = matches!(self.segments.last(), Some(Segment::Move(m)) if t < m.end());
+        let moving = self.moving(t);
         let (c, _) = self.at(t);
         MotorStatus {
             moving,
@@ -218,7 +286,32 @@ impl AxisSim {
 
     /// Whether the axis is moving or settling at time `t`.
     pub fn moving(&self, t: f64) -> bool {
-        matches!(self.segments.last(), Some(Segment::Move(m)) if t < m.end())
+        self.segments.last().is_some_and(|s| s.moving(t))
+    }
+
+    /// Decelerates a move under way at time `t` to a stop at `decel_deg_s2`, as a drive's
+    /// quick stop does; the axis then rests where the ramp ends, short of the target. At
+    /// rest, or settling at the end of a move, nothing changes.
+    pub fn brake(&mut self, t: f64, decel_deg_s2: f64) {
+        self.advance(t);
+        let Some(Segment::Move(m)) = self.segments.last().copied() else {
+            return;
+        };
+        let rate = m.rate(t);
+        if rate <= 0.0 {
+            return;
+        }
+        let (counts, phys) = m.at(t);
+        let speed = rate * m.dist;
+        let dur = speed / decel_deg_s2.to_radians();
+        self.segments.push(Segment::Brake(Brake {
+            t0: t,
+            counts,
+            phys,
+            v_counts: rate * (m.to_c - m.from_c),
+            v_phys: rate * (m.to_p - m.from_p),
+            dur,
+        }));
     }
 
     /// Executes a command at time `t`.
@@ -278,7 +371,10 @@ impl AxisSim {
                 }));
             }
             MotorCommand::Stop => {
-                if matches!(self.segments.last(), Some(Segment::Move(_))) {
+                if matches!(
+                    self.segments.last(),
+                    Some(Segment::Move(_) | Segment::Brake(_))
+                ) {
                     self.segments.push(Segment::Rest {
                         t,
                         counts: c,
@@ -414,5 +510,36 @@ mod tests {
         a.advance(200.0);
         assert!(a.status(200.0).homed);
         assert_eq!(a.at(200.0).0, 0.0);
+    }
+
+    #[test]
+    fn a_brake_decelerates_a_move_to_a_stop_short_of_its_target() {
+        let mut rng = Rng::new(3);
+        let mut a = AxisSim::new(params(0.0), 0.0, 0.0);
+        a.target = 2_304_000; // 180°
+        a.command(0.0, MotorCommand::MoveAbsolute, &mut rng)
+            .unwrap();
+        // At 5 s the axis cruises at 10 °/s, 40° on (10° accelerating over 2 s, then 30°);
+        // braking at 5 °/s² takes 2 s and 10° more.
+        a.brake(5.0, 5.0);
+        let deg = |c: f64| c / 4_608_000.0 * 360.0;
+        assert!((deg(a.at(5.0).0) - 40.0).abs() < 1e-9);
+        // Half-way down the ramp: 7.5° of the 10°.
+        assert!(
+            (deg(a.at(6.0).0) - 47.5).abs() < 1e-9,
+            "{}",
+            deg(a.at(6.0).0)
+        );
+        assert!(a.moving(6.99));
+        a.advance(7.0);
+        assert!(!a.moving(7.0));
+        assert!((deg(a.at(7.0).0) - 50.0).abs() < 1e-9);
+        assert!((deg(a.at(100.0).0) - 50.0).abs() < 1e-9, "it rests");
+        let s = a.status(7.0);
+        assert!(!s.moving && !s.in_position && !s.fault, "{s:?}");
+        // Braking at rest changes nothing.
+        a.brake(8.0, 5.0);
+        assert!(!a.moving(8.0));
+        assert!((deg(a.at(9.0).0) - 50.0).abs() < 1e-9);
     }
 }

@@ -3,14 +3,15 @@
 //! would. A drive whose `enable` sequence writes shutdown, switch on and enable operation
 //! (0x0006, 0x0007, 0x000F) to one register follows the CiA 402 state machine on that
 //! controlword (modes of operation, profile position with the new set-point handshake,
-//! target reached, halt, fault and fault reset); any other drive is a command-register
-//! drive: the last write of `move_to` before its first wait starts the move (or, without any
-//! write, the target itself), the writes of `stop` and `reset` stop and reset.
+//! target reached, halt, quick stop with its option code, fault and fault reset); any other
+//! drive is a command-register drive: the last write of `move_to` before its first wait
+//! starts the move (or, without any write, the target itself), the writes of `stop` and
+//! `reset` stop and reset.
 
 use std::collections::BTreeMap;
 
 use diflux_protocol::ExceptionCode;
-use diflux_protocol::drive::{DriveDescription, Step, controlword};
+use diflux_protocol::drive::{DriveDescription, Step, cia402_registers, controlword, statusword};
 use diflux_protocol::modbus::Table;
 use diflux_protocol::motor::{MotorCommand, MotorProfile, fault_code};
 use diflux_protocol::regmap::Quantity;
@@ -37,30 +38,102 @@ enum PowerState {
     ReadyToSwitchOn,
     SwitchedOn,
     OperationEnabled,
+    QuickStopActive,
 }
 
 impl PowerState {
-    /// The statusword bits of the state (bits 0, 1, 2, 4, 5, 6 of the standard).
+    /// The statusword bits of the state (bits 0, 1, 2, 4, 5, 6 of the standard; bit 4,
+    /// voltage enabled, is set while the power stage has its supply).
     fn statusword(self) -> u16 {
+        const VOLTAGE_ENABLED: u16 = 1 << 4;
         match self {
-            Self::SwitchOnDisabled => 0x0040,
-            Self::ReadyToSwitchOn => 0x0031,
-            Self::SwitchedOn => 0x0033,
-            Self::OperationEnabled => 0x0037,
+            Self::SwitchOnDisabled => statusword::SWITCH_ON_DISABLED,
+            Self::ReadyToSwitchOn => statusword::READY_TO_SWITCH_ON | VOLTAGE_ENABLED,
+            Self::SwitchedOn => statusword::SWITCHED_ON | VOLTAGE_ENABLED,
+            Self::OperationEnabled => statusword::OPERATION_ENABLED | VOLTAGE_ENABLED,
+            Self::QuickStopActive => statusword::QUICK_STOP_ACTIVE | VOLTAGE_ENABLED,
+        }
+    }
+
+    /// The state a controlword command leads to from this one (the fault reset aside),
+    /// after the standard's transitions: disable voltage (bit 1 low) 7, 9, 10, 12; quick
+    /// stop (bit 1 high, bit 2 low) 7, 10, 11; shutdown 2, 6, 8; switch on 3 and disable
+    /// operation 5; enable operation 4 (with 3 from "ready to switch on"), and 16 out of
+    /// "quick stop active" when the option code keeps the drive there. A command that has no
+    /// transition from the state leaves it.
+    fn after(self, command: u16, stays_in_quick_stop: bool) -> Self {
+        use PowerState::*;
+        let c = command & 0x000F;
+        match (self, c) {
+            (_, c) if c & 0b0010 == 0 => SwitchOnDisabled,
+            (OperationEnabled, c) if c & 0b0110 == 0b0010 => QuickStopActive,
+            (ReadyToSwitchOn | SwitchedOn, c) if c & 0b0110 == 0b0010 => SwitchOnDisabled,
+            (SwitchOnDisabled | SwitchedOn | OperationEnabled, c) if c & 0b0111 == 0b0110 => {
+                ReadyToSwitchOn
+            }
+            (ReadyToSwitchOn | OperationEnabled, 0b0111) => SwitchedOn,
+            (ReadyToSwitchOn | SwitchedOn, 0b1111) => OperationEnabled,
+            (QuickStopActive, 0b1111) if stays_in_quick_stop => OperationEnabled,
+            (s, _) => s,
         }
     }
 }
+
+/// The quick stop option codes (object 0x605A) the simulated drive carries out: stop on
+/// the slow-down ramp (1) or the quick-stop ramp (2, the standard's default) and go to
+/// "switch on disabled", or stop on either and stay in "quick stop active" (5, 6). Both
+/// ramps are the profile acceleration: the drive has no separate deceleration objects.
+const QUICK_STOP_OPTIONS: [u16; 4] = [1, 2, 5, 6];
+
+/// The modes of operation the simulated drive takes: none (0) and profile position (1).
+const MODES: [u16; 2] = [0, 1];
 
 /// The CiA 402 part of a drive: its controlword, modes of operation and state.
 #[derive(Debug, Clone)]
 struct Cia402 {
     controlword_register: u16,
     modes_register: Option<u16>,
+    /// The quick stop option code's register: 0x605A placed as the controlword is placed
+    /// (0x6040 in the base profile), unless the description uses that register otherwise.
+    quick_stop_register: Option<u16>,
     state: PowerState,
     controlword: u16,
     mode: u16,
+    quick_stop_option: u16,
     /// Set-point acknowledge (statusword bit 12), from a new set-point until bit 4 drops.
     acknowledged: bool,
+}
+
+impl Cia402 {
+    fn stays_in_quick_stop(&self) -> bool {
+        matches!(self.quick_stop_option, 5 | 6)
+    }
+
+    /// The state at time `t`: a quick stop whose option code leaves "quick stop active"
+    /// does so once the axis is still (transition 12).
+    fn state_at(&self, axis: &AxisSim, t: f64) -> PowerState {
+        if self.state == PowerState::QuickStopActive
+            && !self.stays_in_quick_stop()
+            && !axis.moving(t)
+        {
+            PowerState::SwitchOnDisabled
+        } else {
+            self.state
+        }
+    }
+
+    /// Whether statusword bit 10 (target reached) is set at time `t` besides the axis
+    /// standing at its target: halted and still, or still after a quick stop that stays in
+    /// "quick stop active".
+    fn stopped_as_told(&self, axis: &AxisSim, t: f64) -> bool {
+        let halted = self.controlword & (controlword::HALT & 0x0100) != 0;
+        !axis.moving(t)
+            && match self.state_at(axis, t) {
+                PowerState::OperationEnabled => halted,
+                PowerState::QuickStopActive => true,
+                _ => false,
+            }
+    }
 }
 
 /// What a write to a command register means to a command-register drive.
@@ -103,9 +176,11 @@ impl DriveSim {
             Some(controlword_register) => Behaviour::Cia402(Cia402 {
                 controlword_register,
                 modes_register: modes_register(&desc, controlword_register),
+                quick_stop_register: quick_stop_register(&desc, controlword_register),
                 state: PowerState::SwitchOnDisabled,
                 controlword: 0,
                 mode: 0,
+                quick_stop_option: 2,
                 acknowledged: false,
             }),
             None => command_behaviour(&desc, home),
@@ -140,6 +215,14 @@ impl DriveSim {
         if let Some((register, _)) = home {
             written.entry(register).or_insert(0);
         }
+        if let Behaviour::Cia402(Cia402 {
+            quick_stop_register: Some(r),
+            quick_stop_option,
+            ..
+        }) = &behaviour
+        {
+            written.insert(*r, *quick_stop_option);
+        }
         Self {
             desc,
             behaviour,
@@ -169,14 +252,15 @@ impl DriveSim {
         match &self.behaviour {
             Behaviour::Cia402(c) => {
                 let mut w = if s.fault {
-                    0x0008
+                    statusword::FAULT
                 } else {
-                    c.state.statusword()
+                    c.state_at(axis, t).statusword()
                 };
                 if c.acknowledged && !s.fault {
-                    w |= 1 << 12;
+                    w |= statusword::SET_POINT_ACKNOWLEDGE;
                 }
-                w = flags.in_position.put(w, s.in_position);
+                let reached = s.in_position || (!s.fault && c.stopped_as_told(axis, t));
+                w = flags.in_position.put(w, reached);
                 w = flags.fault.put(w, s.fault);
                 if let Some(b) = flags.stall {
                     w = b.put(w, s.stall);
@@ -281,6 +365,8 @@ impl DriveSim {
                 for (a, v) in w.commands {
                     if Some(a) == c.modes_register {
                         c.mode = v;
+                    } else if Some(a) == c.quick_stop_register {
+                        c.quick_stop_option = v;
                     } else if a == c.controlword_register {
                         c.controlword_written(v, w.set_point, axis, t, rng);
                     }
@@ -362,7 +448,19 @@ impl DriveSim {
                 }
                 meanings
             }
-            Behaviour::Cia402(_) => Vec::new(),
+            Behaviour::Cia402(c) => {
+                // A mode the drive does not have, or a quick stop it does not carry out, is
+                // refused as an object's value out of range is: the state and the
+                // statusword stay as they were.
+                for &(a, v) in &commands {
+                    let refused = (Some(a) == c.modes_register && !MODES.contains(&v))
+                        || (Some(a) == c.quick_stop_register && !QUICK_STOP_OPTIONS.contains(&v));
+                    if refused {
+                        return Err(ExceptionCode::IllegalDataValue);
+                    }
+                }
+                Vec::new()
+            }
         };
         Ok(AcceptedWrite {
             registers,
@@ -394,8 +492,8 @@ struct AcceptedWrite {
 
 impl Cia402 {
     /// The drive's response to a new controlword: state transitions, fault reset on the
-    /// rising edge of bit 7, and in operation enabled halt (bit 8) and the new set-point
-    /// (rising edge of bit 4, profile position mode only).
+    /// rising edge of bit 7, the quick stop's deceleration, and in operation enabled halt
+    /// (bit 8) and the new set-point (rising edge of bit 4, profile position mode only).
     fn controlword_written(
         &mut self,
         v: u16,
@@ -416,25 +514,27 @@ impl Cia402 {
             }
             return;
         }
-        let was_enabled = self.state == PowerState::OperationEnabled;
-        self.state = match (v & 0x000F, self.state) {
-            // Disable voltage (bit 1 clear) and quick stop (bit 2 clear).
-            (c, _) if c & 0b0010 == 0 || c & 0b0100 == 0 => PowerState::SwitchOnDisabled,
-            (c, _) if c & 0b0111 == 0b0110 => PowerState::ReadyToSwitchOn,
-            (
-                0b0111,
-                PowerState::ReadyToSwitchOn | PowerState::SwitchedOn | PowerState::OperationEnabled,
-            ) => PowerState::SwitchedOn,
-            (0b1111, PowerState::SwitchedOn | PowerState::OperationEnabled) => {
-                PowerState::OperationEnabled
+        let before = self.state_at(axis, t);
+        self.state = before.after(v, self.stays_in_quick_stop());
+        let halt = v & (controlword::HALT & 0x0100) != 0;
+        match (before, self.state) {
+            // Transition 11: the axis decelerates to a stop, the drive still powered.
+            (PowerState::OperationEnabled, PowerState::QuickStopActive) => {
+                axis.brake(t, axis.accel_deg_s2);
             }
-            (_, s) => s,
-        };
-        let enabled = self.state == PowerState::OperationEnabled;
-        if was_enabled && (!enabled || v & controlword::HALT & 0x0100 != 0) && axis.moving(t) {
-            let _ = axis.command(t, MotorCommand::Stop, rng);
+            (PowerState::OperationEnabled, PowerState::OperationEnabled) if halt => {
+                let _ = axis.command(t, MotorCommand::Stop, rng);
+            }
+            (PowerState::OperationEnabled | PowerState::QuickStopActive, s)
+                if s != PowerState::OperationEnabled && s != PowerState::QuickStopActive =>
+            {
+                // The power stage is off: the simulated axis stops where it is.
+                let _ = axis.command(t, MotorCommand::Stop, rng);
+            }
+            _ => {}
         }
-        if enabled && self.mode == 1 && v & 0x0100 == 0 && rising(1 << 4) {
+        let enabled = self.state == PowerState::OperationEnabled;
+        if enabled && self.mode == 1 && !halt && rising(1 << 4) {
             // Bit 6: the set-point is relative to the present one.
             let target = if v & (1 << 6) != 0 {
                 (i64::from(axis.target) + i64::from(set_point))
@@ -482,6 +582,29 @@ fn modes_register(d: &DriveDescription, controlword: u16) -> Option<u16> {
         Step::Write { register, .. } if *register != controlword => Some(*register),
         _ => None,
     })
+}
+
+/// The quick stop option code's register of a CiA 402 drive: object 0x605A at the offset
+/// from the controlword that the standard's indices have (0x605A with the base profile),
+/// unless the description maps a quantity or a status there. A sequence may write it (an
+/// `enable` that sets the option code the station expects).
+fn quick_stop_register(d: &DriveDescription, controlword: u16) -> Option<u16> {
+    use cia402_registers as r;
+    let at = controlword.checked_add(r::QUICK_STOP_OPTION_CODE - r::CONTROLWORD)?;
+    let mut quantities = [
+        Some(d.target),
+        Some(d.actual_position),
+        d.speed,
+        d.acceleration,
+    ]
+    .into_iter()
+    .flatten();
+    let taken = quantities.any(|q| q.table == Table::Holding && registers_of(&q).any(|a| a == at))
+        || [Some(d.status), d.fault_code, d.model, d.firmware]
+            .into_iter()
+            .flatten()
+            .any(|r| r.table == Table::Holding && r.address == at);
+    (!taken).then_some(at)
 }
 
 /// The command-register reading of a description's sequences.
@@ -537,6 +660,7 @@ mod tests {
     use super::*;
     use crate::axis::AxisParams;
     use diflux_protocol::drive::cia402_registers as r;
+    use diflux_protocol::drive::statusword;
     use diflux_protocol::modbus::RegRef;
     use diflux_protocol::regmap::ValueType;
 
@@ -628,6 +752,207 @@ mod tests {
             write(&mut d, &mut a, r::TARGET_POSITION, &[0x0100, 0], 32.0),
             Err(ExceptionCode::IllegalDataValue)
         );
+    }
+
+    /// A CiA 402 drive enabled in profile position mode, and its axis, moving from 0 at
+    /// t = 0 to 180° (2 304 000 counts) at 10 °/s, 5 °/s²: at 5 s it cruises 40° on.
+    fn cia402_moving(option: Option<u16>) -> (DriveSim, AxisSim) {
+        let mut a = axis();
+        let mut d = DriveSim::new(DriveDescription::cia402(), 0, None);
+        let cw = r::CONTROLWORD;
+        if let Some(o) = option {
+            write(&mut d, &mut a, r::QUICK_STOP_OPTION_CODE, &[o], 0.0).unwrap();
+        }
+        for v in [0x0006, 0x0007, 0x000F] {
+            write(&mut d, &mut a, cw, &[v], 0.0).unwrap();
+        }
+        write(&mut d, &mut a, r::MODES_OF_OPERATION, &[1], 0.0).unwrap();
+        write(&mut d, &mut a, r::TARGET_POSITION, &[0x0023, 0x2800], 0.0).unwrap();
+        write(&mut d, &mut a, cw, &[0x001F], 0.0).unwrap();
+        write(&mut d, &mut a, cw, &[0x000F], 0.0).unwrap();
+        assert_eq!(status(&d, &a, 1.0), 0x0037, "operation enabled, moving");
+        (d, a)
+    }
+
+    fn degrees(a: &AxisSim, t: f64) -> f64 {
+        a.at(t).0 / 4_608_000.0 * 360.0
+    }
+
+    fn register(d: &DriveSim, a: &AxisSim, address: u16) -> u16 {
+        d.registers(a, 0.0)
+            .into_iter()
+            .find(|(tb, ad, _)| *tb == Table::Holding && *ad == address)
+            .unwrap_or_else(|| panic!("{address:#06x} mapped"))
+            .2
+    }
+
+    #[test]
+    fn a_quick_stop_decelerates_then_the_drive_is_switch_on_disabled() {
+        use statusword as sw;
+        let (mut d, mut a) = cia402_moving(None);
+        // The standard's default option code, 2: the quick-stop ramp, then switch on
+        // disabled.
+        assert_eq!(register(&d, &a, r::QUICK_STOP_OPTION_CODE), 2);
+        write(
+            &mut d,
+            &mut a,
+            r::CONTROLWORD,
+            &[controlword::QUICK_STOP],
+            5.0,
+        )
+        .unwrap();
+        let w = status(&d, &a, 5.5);
+        assert_eq!(w & sw::MASK, sw::QUICK_STOP_ACTIVE, "{w:#06x}");
+        assert_eq!(
+            w, 0x0017,
+            "quick stop active, voltage enabled, decelerating"
+        );
+        // Decelerating at the profile acceleration, 5 °/s²: 10° in 2 s, from 40° to 50°.
+        assert!(
+            (degrees(&a, 6.0) - 47.5).abs() < 1e-6,
+            "{}",
+            degrees(&a, 6.0)
+        );
+        assert!(a.moving(6.9));
+        a.advance(7.5);
+        let w = status(&d, &a, 7.5);
+        assert_eq!(w & sw::DISABLED_MASK, sw::SWITCH_ON_DISABLED, "{w:#06x}");
+        assert_eq!(w, 0x0040, "stopped short of the target: bit 10 clear");
+        assert!((degrees(&a, 7.5) - 50.0).abs() < 1e-6);
+        // No set-point is taken in switch on disabled; the drive is enabled again as from
+        // power-on and then moves.
+        write(&mut d, &mut a, r::CONTROLWORD, &[0x001F], 8.0).unwrap();
+        assert_eq!(status(&d, &a, 8.1), 0x0040);
+        assert!(!a.moving(8.1));
+        for (v, state) in [
+            (0x0006, sw::READY_TO_SWITCH_ON),
+            (0x0007, sw::SWITCHED_ON),
+            (0x000F, sw::OPERATION_ENABLED),
+        ] {
+            write(&mut d, &mut a, r::CONTROLWORD, &[v], 8.1).unwrap();
+            assert_eq!(status(&d, &a, 8.1) & sw::MASK, state, "after {v:#06x}");
+        }
+        write(&mut d, &mut a, r::CONTROLWORD, &[0x001F], 8.2).unwrap();
+        assert!(status(&d, &a, 8.3) & sw::SET_POINT_ACKNOWLEDGE != 0);
+        a.advance(60.0);
+        assert_eq!(status(&d, &a, 60.0), 0x1437, "target reached, acknowledged");
+        assert_eq!(a.at(60.0).0, 2_304_000.0);
+    }
+
+    #[test]
+    fn a_quick_stop_that_stays_reaches_standstill_and_enable_operation_resumes() {
+        use statusword as sw;
+        let (mut d, mut a) = cia402_moving(Some(6));
+        assert_eq!(register(&d, &a, r::QUICK_STOP_OPTION_CODE), 6);
+        write(
+            &mut d,
+            &mut a,
+            r::CONTROLWORD,
+            &[controlword::QUICK_STOP],
+            5.0,
+        )
+        .unwrap();
+        assert_eq!(status(&d, &a, 6.0), 0x0017, "decelerating");
+        a.advance(8.0);
+        // Still in quick stop active, and bit 10 set now the axis stands.
+        assert_eq!(status(&d, &a, 8.0), 0x0417);
+        assert_eq!(status(&d, &a, 8.0) & sw::MASK, sw::QUICK_STOP_ACTIVE);
+        // Shutdown and switch on have no transition out of quick stop active.
+        write(&mut d, &mut a, r::CONTROLWORD, &[0x0006], 8.0).unwrap();
+        write(&mut d, &mut a, r::CONTROLWORD, &[0x0007], 8.0).unwrap();
+        assert_eq!(status(&d, &a, 8.0) & sw::MASK, sw::QUICK_STOP_ACTIVE);
+        // Transition 16: enable operation with a new set-point resumes the move at once.
+        write(&mut d, &mut a, r::CONTROLWORD, &[0x001F], 8.0).unwrap();
+        let w = status(&d, &a, 8.5);
+        assert_eq!(w & sw::MASK, sw::OPERATION_ENABLED, "{w:#06x}");
+        assert!(
+            w & sw::SET_POINT_ACKNOWLEDGE != 0 && a.moving(8.5),
+            "{w:#06x}"
+        );
+        // Disable voltage out of quick stop active: switch on disabled at once.
+        write(&mut d, &mut a, r::CONTROLWORD, &[0x000F], 9.0).unwrap();
+        write(
+            &mut d,
+            &mut a,
+            r::CONTROLWORD,
+            &[controlword::QUICK_STOP],
+            10.0,
+        )
+        .unwrap();
+        assert_eq!(status(&d, &a, 10.1) & sw::MASK, sw::QUICK_STOP_ACTIVE);
+        write(&mut d, &mut a, r::CONTROLWORD, &[0x0000], 10.2).unwrap();
+        assert_eq!(status(&d, &a, 10.2), 0x0040);
+        assert!(!a.moving(10.2), "the power stage is off");
+    }
+
+    #[test]
+    fn a_quick_stop_before_operation_enabled_disables_and_halt_reports_standstill() {
+        use statusword as sw;
+        let mut a = axis();
+        let mut d = DriveSim::new(DriveDescription::cia402(), 0, None);
+        let cw = r::CONTROLWORD;
+        for ready in [&[0x0006][..], &[0x0006, 0x0007]] {
+            for v in ready {
+                write(&mut d, &mut a, cw, &[*v], 0.0).unwrap();
+            }
+            write(&mut d, &mut a, cw, &[controlword::QUICK_STOP], 0.0).unwrap();
+            assert_eq!(
+                status(&d, &a, 0.0) & sw::DISABLED_MASK,
+                sw::SWITCH_ON_DISABLED
+            );
+        }
+        // Halt during a move: still in operation enabled, bit 10 once the axis stands.
+        let (mut d, mut a) = cia402_moving(None);
+        write(&mut d, &mut a, cw, &[controlword::HALT], 5.0).unwrap();
+        let w = status(&d, &a, 5.1);
+        assert_eq!(w & sw::MASK, sw::OPERATION_ENABLED, "{w:#06x}");
+        assert!(w & sw::TARGET_REACHED != 0, "halted and still: {w:#06x}");
+        assert!(
+            (degrees(&a, 5.1) - 40.0).abs() < 1e-6,
+            "short of the target"
+        );
+        // The next set-point clears halt and moves on.
+        write(&mut d, &mut a, cw, &[0x001F], 6.0).unwrap();
+        assert_eq!(status(&d, &a, 6.5) & sw::TARGET_REACHED, 0);
+        assert!(a.moving(6.5));
+    }
+
+    #[test]
+    fn modes_and_quick_stop_options_the_drive_lacks_are_refused() {
+        use statusword as sw;
+        let mut a = axis();
+        let mut d = DriveSim::new(DriveDescription::cia402(), 0, None);
+        for v in [0x0006, 0x0007, 0x000F] {
+            write(&mut d, &mut a, r::CONTROLWORD, &[v], 0.0).unwrap();
+        }
+        write(&mut d, &mut a, r::MODES_OF_OPERATION, &[1], 0.0).unwrap();
+        // Profile velocity (3), homing (6), cyclic synchronous position (8), -1.
+        for mode in [3u16, 6, 8, 0xFFFF] {
+            assert_eq!(
+                write(&mut d, &mut a, r::MODES_OF_OPERATION, &[mode], 0.0),
+                Err(ExceptionCode::IllegalDataValue),
+                "mode {mode}"
+            );
+        }
+        assert_eq!(register(&d, &a, r::MODES_OF_OPERATION), 1, "the mode stays");
+        assert_eq!(status(&d, &a, 0.0) & sw::MASK, sw::OPERATION_ENABLED);
+        // The drive's quick stop option codes are 1, 2, 5 and 6.
+        for code in [0u16, 3, 4, 7, 8, 0xFFFF] {
+            assert_eq!(
+                write(&mut d, &mut a, r::QUICK_STOP_OPTION_CODE, &[code], 0.0),
+                Err(ExceptionCode::IllegalDataValue),
+                "option code {code}"
+            );
+        }
+        assert_eq!(register(&d, &a, r::QUICK_STOP_OPTION_CODE), 2);
+        write(&mut d, &mut a, r::QUICK_STOP_OPTION_CODE, &[5], 0.0).unwrap();
+        assert_eq!(register(&d, &a, r::QUICK_STOP_OPTION_CODE), 5);
+        // No mode: a new set-point is not taken.
+        write(&mut d, &mut a, r::MODES_OF_OPERATION, &[0], 0.0).unwrap();
+        write(&mut d, &mut a, r::TARGET_POSITION, &[0x0011, 0x9400], 0.0).unwrap();
+        write(&mut d, &mut a, r::CONTROLWORD, &[0x001F], 0.0).unwrap();
+        assert_eq!(status(&d, &a, 0.1) & sw::SET_POINT_ACKNOWLEDGE, 0);
+        assert!(!a.moving(0.1));
     }
 
     #[test]

@@ -138,11 +138,29 @@ impl ModbusMotor {
     }
 
     async fn enable(&self) -> DeviceResult<()> {
-        if !self.enabled.load(Ordering::Relaxed) {
-            self.run(&self.drive.enable, None).await?;
-            self.enabled.store(true, Ordering::Relaxed);
+        if self.enabled.load(Ordering::Relaxed) && self.still_enabled().await? {
+            return Ok(());
         }
+        self.run(&self.drive.enable, None).await?;
+        self.enabled.store(true, Ordering::Relaxed);
         Ok(())
+    }
+
+    /// Whether the drive still shows the status its `enable` sequence ends by waiting for
+    /// (CiA 402: statusword bit 2, operation enabled). A drive that has left that state
+    /// since — a quick stop that ends in "switch on disabled", its own stop input, a power
+    /// cycle — is enabled again before the next move instead of ignoring the move's
+    /// set-point. Without such a wait there is nothing to check.
+    async fn still_enabled(&self) -> DeviceResult<bool> {
+        let last_wait = self.drive.enable.iter().rev().find_map(|s| match s {
+            Step::Wait { bit, set, .. } => Some((*bit, *set)),
+            _ => None,
+        });
+        let Some((bit, set)) = last_wait else {
+            return Ok(true);
+        };
+        let word = self.unit.read(self.drive.status, 1).await?[0];
+        Ok((bit < 16 && word & (1 << bit) != 0) == set)
     }
 }
 

@@ -18,7 +18,7 @@ use diflux_devices::config::DevicesConfig;
 use diflux_devices::transport::modbus::{
     ModbusEndpoint, ModbusLink, ModbusLinkOptions, ModbusRequest,
 };
-use diflux_devices::{DeviceErrorKind, LinkError, connect};
+use diflux_devices::{DeviceErrorKind, LinkError, RawDevice, RawRequest, connect};
 use diflux_protocol::ExceptionCode;
 
 /// The Python that has pymodbus; `None` (after saying so) when the run skips these tests.
@@ -240,6 +240,33 @@ async fn a_cia402_drive_moves_faults_and_is_reset() {
     let want = f64::from(diflux_protocol::motor::angle_to_counts(1.0, 4_608_000)) / 4_608_000.0
         * std::f64::consts::TAU;
     assert!((s.position - want).abs() < 1e-12);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cia402_drive_quick_stopped_by_another_master_is_enabled_again() {
+    let Some(python) = pymodbus_python() else {
+        return;
+    };
+    let server = Server::start(&python, "cia402_drive.py", &[]);
+    let config = config_with_cia402_motor(server.addr);
+    let d = connect(&config).expect("devices start");
+    let motor = &d.azimuth.motor;
+    let timeout = Duration::from_secs(5);
+    motor.move_to(1.0, timeout).await.unwrap();
+    // A quick stop from elsewhere (the drive's panel, a second master): the drive ends in
+    // switch on disabled, where it ignores a set-point.
+    let panel = RawDevice::open(&config, "motor_azimuth").unwrap();
+    let quick_stop = RawRequest::Modbus(ModbusRequest::WriteSingle {
+        address: 0x6040,
+        value: 0x0002,
+    });
+    let x = panel.exchange(quick_stop, None).await.unwrap();
+    assert!(x.ok(), "{x}");
+    assert_eq!(motor.state().await.unwrap().status_word & 0x004F, 0x0040);
+    // The next move sees the drive is no longer enabled and runs `enable` again.
+    let s = motor.move_to(2.0, timeout).await.unwrap();
+    assert!(s.in_position && !s.fault, "{s:?}");
+    assert_eq!(s.status_word, 0x0427);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
