@@ -1001,3 +1001,167 @@ fn raw_exchanges_as_json_give_the_bytes_registers_quantities_and_fields() {
         "{x}"
     );
 }
+
+/// A simulator whose azimuth drive is a CiA 402 drive of the base profile.
+fn start_cia402_sim(name: &str, speed: f64) -> Sim {
+    let cia402 = |t: &mut toml::Table| {
+        let profile: toml::Table = "name = \"cia402\"".parse().unwrap();
+        t["devices"]["motor_azimuth"]
+            .as_table_mut()
+            .unwrap()
+            .insert("profile".into(), profile.into());
+    };
+    start_sim_with(name, speed, cia402, "")
+}
+
+impl Sim {
+    /// `device raw --json motor_azimuth WORDS…`, which must succeed.
+    fn drive(&self, words: &[&str]) -> Value {
+        let mut args = vec!["raw", "--json", "motor_azimuth"];
+        args.extend_from_slice(words);
+        let out = self.device(&args);
+        let (x, err) = raw_json(&out);
+        assert!(out.status.success(), "{words:?}: {x} {err}");
+        x
+    }
+
+    /// The CiA 402 statusword, read raw, with the flags the profile reads from it.
+    fn statusword(&self) -> (u16, Value) {
+        let x = self.drive(&["read", "holding", "0x6041", "1"]);
+        let status = named(&x["quantities"], "status").clone();
+        (
+            status["value"].as_u64().unwrap() as u16,
+            status["flags"].clone(),
+        )
+    }
+
+    /// Starts a move of the CiA 402 azimuth drive by `degrees` with raw writes, as another
+    /// master would: a target, then a new set-point.
+    fn start_raw_move(&self, degrees: f64) {
+        let motor = json_lines(&success(&self.device(&["read", "motor_azimuth", "--json"])));
+        let at = quantity(&motor, 1, "position")["value"].as_f64().unwrap();
+        let counts = ((at + degrees).rem_euclid(360.0) / 360.0 * 4_608_000.0).round() as u32;
+        let (hi, lo) = ((counts >> 16).to_string(), (counts & 0xFFFF).to_string());
+        self.drive(&["write", "0x607A", &hi, &lo]);
+        let x = self.drive(&["write", "0x6040", "0x001F"]);
+        assert_eq!(
+            x["steps"][0]["sequences"],
+            serde_json::json!(["move_to"]),
+            "{x}"
+        );
+    }
+
+    /// Reads the azimuth encoder until the axis has turned `degrees` from `from`.
+    fn turned(&self, from: f64, degrees: f64) {
+        for _ in 0..200 {
+            if degrees_apart(encoder_angle(self, "encoder_azimuth"), from) >= degrees {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        panic!("the axis never turned {degrees}° from {from}°");
+    }
+
+    /// Reads the statusword until `done` holds for it (the simulator's clock runs on).
+    fn statusword_until(&self, what: &str, done: impl Fn(u16) -> bool) -> u16 {
+        for _ in 0..200 {
+            let (w, _) = self.statusword();
+            if done(w) {
+                return w;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        panic!("the statusword never showed {what}");
+    }
+}
+
+#[test]
+fn a_cia402_drive_quick_stopped_by_hand_is_moved_again_by_the_driver() {
+    let sim = start_cia402_sim("cia402-quick-stop", 4.0);
+    let from = encoder_angle(&sim, "encoder_azimuth");
+    // The driver enables the drive through its state machine and moves it.
+    success(&sim.device(&["move", "azimuth", &format!("{:.4}", (from + 20.0) % 360.0)]));
+    let (w, flags) = sim.statusword();
+    assert_eq!(w & 0x006F, 0x0027, "operation enabled: {w:#06x}");
+    assert_eq!(flags["in_position"], true, "{flags}");
+
+    // Option code 6: a quick stop stops the axis and stays in quick stop active.
+    let x = sim.drive(&["write", "0x605A", "6"]);
+    assert_eq!(x["ok"], true, "{x}");
+    let start = encoder_angle(&sim, "encoder_azimuth");
+    sim.start_raw_move(90.0);
+    // Quick stop once the axis runs at its speed (10 °/s; 10° to stop at 5 °/s²).
+    sim.turned(start, 15.0);
+    sim.drive(&["write", "0x6040", "0x0002"]);
+    let w = sim.statusword_until("the axis still", |w| w & 0x0400 != 0);
+    assert_eq!(
+        w, 0x0417,
+        "quick stop active, target reached once still: {w:#06x}"
+    );
+    let rest = degrees_apart(encoder_angle(&sim, "encoder_azimuth"), start);
+    assert!(
+        (20.0..85.0).contains(&rest),
+        "decelerated on the way: {rest}° of 90°"
+    );
+    // The driver's enable sequence leaves quick stop active (enable operation) and moves.
+    let target = (from + 40.0) % 360.0;
+    let lines = json_lines(&success(&sim.device(&[
+        "move",
+        "azimuth",
+        &format!("{target:.4}"),
+        "--json",
+    ])));
+    let end = lines.last().unwrap();
+    assert_eq!(end["outcome"], "reached", "{end}");
+    assert_eq!(end["motor"]["status_word"], 0x0437, "{end}");
+
+    // Option code 2, the standard's default: after the stop, switch on disabled.
+    sim.drive(&["write", "0x605A", "2"]);
+    let start = encoder_angle(&sim, "encoder_azimuth");
+    sim.start_raw_move(90.0);
+    sim.turned(start, 15.0);
+    sim.drive(&["write", "0x6040", "0x0002"]);
+    let w = sim.statusword_until("switch on disabled", |w| w & 0x004F == 0x0040);
+    assert_eq!(w & 0x0007, 0, "{w:#06x}");
+    let target = (from + 10.0) % 360.0;
+    let out = success(&sim.device(&["move", "azimuth", &format!("{target:.4}")]));
+    let at = degrees_after(&out, "stopped: encoder ");
+    assert!(degrees_apart(at, target).abs() < 0.4, "{out}");
+
+    // A mode the drive lacks is refused, and the statusword stays.
+    let out = sim.device(&["raw", "--json", "motor_azimuth", "write", "0x6060", "3"]);
+    assert!(!out.status.success());
+    let (x, err) = raw_json(&out);
+    assert!(
+        x["error"]
+            .as_str()
+            .unwrap()
+            .contains("Modbus exception 0x03"),
+        "{x}"
+    );
+    assert!(err.contains("illegal data value"), "{err}");
+    let (w, _) = sim.statusword();
+    assert_eq!(w & 0x006F, 0x0027, "{w:#06x}");
+}
+
+#[test]
+fn device_stop_halts_a_cia402_drive_and_sees_it_still() {
+    let sim = start_cia402_sim("cia402-halt", 4.0);
+    let from = encoder_angle(&sim, "encoder_azimuth");
+    success(&sim.device(&["move", "azimuth", &format!("{:.4}", (from + 5.0) % 360.0)]));
+    let start = encoder_angle(&sim, "encoder_azimuth");
+    sim.start_raw_move(170.0);
+    sim.turned(start, 15.0);
+    // Halt (controlword 0x010F): the drive stays in operation enabled and sets target
+    // reached once the axis stands, which the base profile reads as no longer moving.
+    let out = success(&sim.device(&["stop", "azimuth"]));
+    assert!(
+        out.contains("motor in position, status word 0x0437"),
+        "{out}"
+    );
+    let at = degrees_after(&out, "stopped; encoder ");
+    assert!(
+        degrees_apart(at, from + 175.0).abs() > 1.0,
+        "halted short of the target: {out}"
+    );
+}
