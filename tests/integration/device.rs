@@ -1165,3 +1165,55 @@ fn device_stop_halts_a_cia402_drive_and_sees_it_still() {
         "halted short of the target: {out}"
     );
 }
+
+#[test]
+fn a_cia402_profile_that_stops_by_quick_stop_moves_again() {
+    // The docs' profile: quick stop option code 6 in `enable`, quick stop as `stop`.
+    let quick = |t: &mut toml::Table| {
+        let profile: toml::Table = "name = \"cia402\"\n\
+             enable = [\n\
+               { step = \"write\", register = 0x605A, value = 6 },\n\
+               { step = \"write\", register = 0x6040, value = 0x0006 },\n\
+               { step = \"write\", register = 0x6040, value = 0x0007 },\n\
+               { step = \"write\", register = 0x6040, value = 0x000F },\n\
+               { step = \"wait\", bit = 2 },\n\
+             ]\n\
+             stop = [{ step = \"write\", register = 0x6040, value = 0x0002 }]\n"
+            .parse()
+            .unwrap();
+        t["devices"]["motor_azimuth"]
+            .as_table_mut()
+            .unwrap()
+            .insert("profile".into(), profile.into());
+    };
+    let sim = start_sim_with("cia402-quick-stop-profile", 4.0, quick, "");
+    let from = encoder_angle(&sim, "encoder_azimuth");
+    success(&sim.device(&["move", "azimuth", &format!("{:.4}", (from + 5.0) % 360.0)]));
+    let (_, flags) = sim.statusword();
+    assert_eq!(flags["in_position"], true, "{flags}");
+    let x = sim.drive(&["read", "holding", "0x605A", "1"]);
+    assert_eq!(
+        x["registers"][0]["value"], 6,
+        "enable wrote the option code: {x}"
+    );
+    let start = encoder_angle(&sim, "encoder_azimuth");
+    sim.start_raw_move(170.0);
+    sim.turned(start, 15.0);
+    // `device stop` runs the quick stop and waits for the standstill (bit 10).
+    let out = success(&sim.device(&["stop", "azimuth"]));
+    assert!(
+        out.contains("status word 0x0417"),
+        "quick stop active: {out}"
+    );
+    let at = degrees_after(&out, "stopped; encoder ");
+    assert!(
+        (20.0..170.0).contains(&degrees_apart(at, start)),
+        "decelerated on the way: {out}"
+    );
+    let target = (from + 30.0) % 360.0;
+    let out = success(&sim.device(&["move", "azimuth", &format!("{target:.4}")]));
+    let at = degrees_after(&out, "stopped: encoder ");
+    assert!(degrees_apart(at, target).abs() < 0.4, "{out}");
+    let (w, _) = sim.statusword();
+    assert_eq!(w & 0x006F, 0x0027, "operation enabled again: {w:#06x}");
+}

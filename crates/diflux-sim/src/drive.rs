@@ -551,7 +551,8 @@ impl Cia402 {
 }
 
 /// The controlword of a CiA 402 drive: the register its `enable` sequence writes shutdown,
-/// switch on and enable operation to.
+/// switch on and enable operation to, one after the other (other writes, such as a quick stop
+/// option code, may come before or between).
 fn cia402_controlword(d: &DriveDescription) -> Option<u16> {
     let writes: Vec<(u16, u16)> = d
         .enable
@@ -561,18 +562,19 @@ fn cia402_controlword(d: &DriveDescription) -> Option<u16> {
             _ => None,
         })
         .collect();
-    let (register, _) = *writes.first()?;
-    let values: Vec<u16> = writes
-        .iter()
-        .filter(|(r, _)| *r == register)
-        .map(|(_, v)| *v)
-        .collect();
     let sequence = [
         controlword::SHUTDOWN,
         controlword::SWITCH_ON,
         controlword::ENABLE_OPERATION,
     ];
-    values.windows(3).any(|w| w == sequence).then_some(register)
+    writes.iter().map(|(r, _)| *r).find(|&register| {
+        let values: Vec<u16> = writes
+            .iter()
+            .filter(|(r, _)| *r == register)
+            .map(|(_, v)| *v)
+            .collect();
+        values.windows(3).any(|w| w == sequence)
+    })
 }
 
 /// The modes-of-operation register of a CiA 402 drive: the register other than the
@@ -953,6 +955,32 @@ mod tests {
         write(&mut d, &mut a, r::CONTROLWORD, &[0x001F], 0.0).unwrap();
         assert_eq!(status(&d, &a, 0.1) & sw::SET_POINT_ACKNOWLEDGE, 0);
         assert!(!a.moving(0.1));
+    }
+
+    #[test]
+    fn an_enable_that_writes_the_option_code_first_is_still_cia402() {
+        let mut desc = DriveDescription::cia402();
+        desc.enable.insert(
+            0,
+            Step::Write {
+                register: r::QUICK_STOP_OPTION_CODE,
+                value: 6,
+            },
+        );
+        let mut a = axis();
+        let mut d = DriveSim::new(desc.clone(), 0, None);
+        assert!(d.is_cia402());
+        for step in &desc.enable {
+            if let Step::Write { register, value } = step {
+                write(&mut d, &mut a, *register, &[*value], 0.0).unwrap();
+            }
+        }
+        assert_eq!(register(&d, &a, r::QUICK_STOP_OPTION_CODE), 6);
+        assert_eq!(
+            status(&d, &a, 0.0),
+            0x0437,
+            "operation enabled, at its target"
+        );
     }
 
     #[test]
