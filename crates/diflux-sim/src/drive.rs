@@ -522,8 +522,9 @@ impl Cia402 {
             (PowerState::OperationEnabled, PowerState::QuickStopActive) => {
                 axis.brake(t, axis.accel_deg_s2);
             }
+            // Halt: the axis decelerates on the profile's ramp and stands, still enabled.
             (PowerState::OperationEnabled, PowerState::OperationEnabled) if halt => {
-                let _ = axis.command(t, MotorCommand::Stop, rng);
+                axis.brake(t, axis.accel_deg_s2);
             }
             (PowerState::OperationEnabled | PowerState::QuickStopActive, s)
                 if s != PowerState::OperationEnabled && s != PowerState::QuickStopActive =>
@@ -903,20 +904,23 @@ mod tests {
                 sw::SWITCH_ON_DISABLED
             );
         }
-        // Halt during a move: still in operation enabled, bit 10 once the axis stands.
+        // Halt during a move: still in operation enabled, decelerating on the profile's
+        // ramp (10° in 2 s), bit 10 once the axis stands.
         let (mut d, mut a) = cia402_moving(None);
         write(&mut d, &mut a, cw, &[controlword::HALT], 5.0).unwrap();
-        let w = status(&d, &a, 5.1);
-        assert_eq!(w & sw::MASK, sw::OPERATION_ENABLED, "{w:#06x}");
-        assert!(w & sw::TARGET_REACHED != 0, "halted and still: {w:#06x}");
+        let w = status(&d, &a, 6.0);
+        assert_eq!(w, 0x0037, "operation enabled, decelerating: {w:#06x}");
+        a.advance(7.5);
+        let w = status(&d, &a, 7.5);
+        assert_eq!(w, 0x0437, "halted and still: {w:#06x}");
         assert!(
-            (degrees(&a, 5.1) - 40.0).abs() < 1e-6,
+            (degrees(&a, 7.5) - 50.0).abs() < 1e-6,
             "short of the target"
         );
         // The next set-point clears halt and moves on.
-        write(&mut d, &mut a, cw, &[0x001F], 6.0).unwrap();
-        assert_eq!(status(&d, &a, 6.5) & sw::TARGET_REACHED, 0);
-        assert!(a.moving(6.5));
+        write(&mut d, &mut a, cw, &[0x001F], 8.0).unwrap();
+        assert_eq!(status(&d, &a, 8.5) & sw::TARGET_REACHED, 0);
+        assert!(a.moving(8.5));
     }
 
     #[test]
