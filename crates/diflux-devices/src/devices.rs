@@ -269,10 +269,10 @@ fn connect_axes(c: &DevicesConfig, r: &Resolved, links: &mut ModbusLinks<'_>) ->
 
 /// The compiled line description of device `name`; the profiles were checked by `resolve`,
 /// their line descriptions among them, so this only names a key should one still fail.
-pub(crate) fn line_codec(
+pub(crate) fn line_codec<T>(
     name: &str,
-    compiled: Result<LineCodec, TemplateError>,
-) -> Result<LineCodec, ConfigError> {
+    compiled: Result<T, TemplateError>,
+) -> Result<T, ConfigError> {
     compiled.map_err(|e| {
         ConfigError::from(Issue::new(
             format!("devices.{name}.profile.line.{}", e.key),
@@ -408,7 +408,7 @@ pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
         (Some(sc), Some(p)) => Some(Arc::new(StreamScalar::new(
             "scalar".into(),
             line(&sc.serial, p.serial),
-            p.clone(),
+            line_codec("scalar", p.stream())?,
             r.time_scale,
             Duration::from_millis(sc.timeout_ms),
         )) as Arc<dyn ScalarMagnetometer>),

@@ -7,14 +7,23 @@
 //! [`LineCodec`] is the description checked and compiled, which encodes requests and decodes
 //! replies on the client side and decodes requests and encodes replies on the device side.
 //! The project's own `$BODY*HH` devices are instances of it (`dollar_star`), byte for byte.
+//!
+//! A device that sends lines on its own (a streaming scalar magnetometer) has a `stream`
+//! pattern instead of, or beside, its commands; its fields may be a date, a time of day or
+//! both (`NumberFormat::Date`, `TimeOfDay`, `DateTime`), read by a layout into Unix
+//! milliseconds through `civil`.
+
+mod time;
 
 use std::collections::BTreeMap;
 use std::fmt;
+use std::sync::Arc;
 
 use regex::Regex;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ProtocolError, garbled};
+use time::{TimeKind, TimeLayout};
 
 /// Longest line (bytes, terminator included) a described device may send.
 pub const MAX_LINE: usize = 512;
@@ -119,7 +128,22 @@ pub struct Exchange {
     /// The reply body's pattern, a regular expression matched against the whole body; its
     /// named groups `(?P<name>…)` are the reply's fields.
     pub reply: String,
-    /// The reply body as a device writes it, `{name}` standing for a field; only a device
+    /// The reply body as a device writes it, `{name}` standing for a field (`{name:8.2}`
+    /// with a width and precision, see [`LineCodec::write_reply`]); only a device (the
+    /// simulator) needs it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reply_format: Option<String>,
+}
+
+/// The line a streaming device sends on its own, with no request (a scalar magnetometer's
+/// sample); how often is the device kind's setting.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stream {
+    /// The line body's pattern, a regular expression matched against the whole body; its
+    /// named groups are the line's fields.
+    pub reply: String,
+    /// The line body as the device writes it, `{name}` standing for a field; only a device
     /// (the simulator) needs it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reply_format: Option<String>,
@@ -146,10 +170,37 @@ pub enum NumberFormat {
     Integer,
     /// Hexadecimal digits of either case, without a `0x` prefix.
     Hex,
+    /// A calendar date (UTC) in the field's `format` (`"%Y%m%d"`); its value is the Unix time
+    /// in milliseconds of the day's 00:00 UTC.
+    Date,
+    /// A time of day (UTC) in the field's `format` (`"%H%M%S.%1f"`); its value is the
+    /// milliseconds since midnight.
+    TimeOfDay,
+    /// A date and time (UTC) in the field's `format` (`"%Y-%m-%dT%H:%M:%S.%fZ"`); its value
+    /// is the Unix time in milliseconds.
+    #[serde(rename = "datetime")]
+    DateTime,
 }
 
-/// The conversion of one reply field: physical = number × scale + offset.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+impl NumberFormat {
+    fn time_kind(self) -> Option<TimeKind> {
+        match self {
+            Self::Date => Some(TimeKind::Date),
+            Self::TimeOfDay => Some(TimeKind::TimeOfDay),
+            Self::DateTime => Some(TimeKind::DateTime),
+            Self::Decimal | Self::Integer | Self::Hex => None,
+        }
+    }
+
+    /// Returns whether the field is a date, a time of day or both, rather than a number.
+    pub fn is_time(self) -> bool {
+        self.time_kind().is_some()
+    }
+}
+
+/// The conversion of one reply field: physical = number × scale + offset, or a time read by
+/// its layout.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Conversion {
     /// How the text is read.
@@ -158,6 +209,11 @@ pub struct Conversion {
     pub scale: f64,
     /// Added after scaling.
     pub offset: f64,
+    /// The layout of a date or time field: `%Y` (4 digits), `%m`, `%d`, `%H`, `%M`, `%S`
+    /// (2 digits each), `%f` (fraction of a second; `%1f`..`%9f` exactly that many digits),
+    /// `%%`, and literal text.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub format: Option<String>,
 }
 
 impl Default for Conversion {
@@ -166,6 +222,7 @@ impl Default for Conversion {
             number: NumberFormat::Decimal,
             scale: 1.0,
             offset: 0.0,
+            format: None,
         }
     }
 }
@@ -175,6 +232,16 @@ impl Conversion {
     pub fn plain(number: NumberFormat) -> Self {
         Self {
             number,
+            ..Self::default()
+        }
+    }
+
+    /// Returns the conversion of a date or time field (`kind` one of `Date`, `TimeOfDay`,
+    /// `DateTime`) written in `layout`.
+    pub fn time(kind: NumberFormat, layout: &str) -> Self {
+        Self {
+            number: kind,
+            format: Some(layout.into()),
             ..Self::default()
         }
     }
@@ -192,6 +259,9 @@ pub struct LineProtocol {
     pub identify: Option<Exchange>,
     /// The commands by name (which names a device kind needs is said by its profile).
     pub commands: BTreeMap<String, Exchange>,
+    /// The line the device sends on its own, if it streams.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stream: Option<Stream>,
     /// The pattern of the device's error reply, with a `code` field (an integer); a reply
     /// matching it is the device reporting an error, whatever was asked.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -230,6 +300,7 @@ impl LineProtocol {
                 reply_format: Some("IDN,{model},{firmware},{serial}".into()),
             }),
             commands: BTreeMap::from([(command.to_string(), exchange)]),
+            stream: None,
             error_reply: Some("^ERR,(?P<code>[0-9]+)$".into()),
             fields: numbers
                 .iter()
@@ -248,32 +319,30 @@ impl LineProtocol {
                 "must not be empty",
             ));
         }
-        if self.framing.checksum != Checksum::None
-            && self.framing.checksum_separator.is_empty()
-            && self.framing.terminator.is_empty()
-        {
-            return Err(TemplateError::new(
-                "framing.checksum_separator",
-                "a checksum needs a separator or a terminator to be found",
-            ));
-        }
-        let compile = |key: String, pattern: &str| {
-            Regex::new(pattern).map_err(|e| TemplateError::new(key, regex_message(&e)))
-        };
+        let fields = Arc::new(self.compile_fields()?);
         let mut commands = BTreeMap::new();
         for (name, ex) in &self.commands {
             commands.insert(
                 name.clone(),
-                CompiledExchange::new(&format!("commands.{name}"), ex, &compile)?,
+                CompiledExchange::new(&format!("commands.{name}"), ex, &fields)?,
             );
         }
         let identify = match &self.identify {
-            Some(ex) => Some(CompiledExchange::new("identify", ex, &compile)?),
+            Some(ex) => Some(CompiledExchange::new("identify", ex, &fields)?),
+            None => None,
+        };
+        let stream = match &self.stream {
+            Some(st) => Some(CompiledReply::new(
+                "stream",
+                &st.reply,
+                st.reply_format.as_deref(),
+                &fields,
+            )?),
             None => None,
         };
         let error_reply = match &self.error_reply {
             Some(p) => {
-                let re = compile("error_reply".into(), p)?;
+                let re = compile_pattern("error_reply", p)?;
                 if !re.capture_names().flatten().any(|n| n == "code") {
                     return Err(TemplateError::new(
                         "error_reply",
@@ -284,26 +353,98 @@ impl LineProtocol {
             }
             None => None,
         };
-        for (name, c) in &self.fields {
-            if !(c.scale.is_finite() && c.scale != 0.0) {
-                return Err(TemplateError::new(
-                    format!("fields.{name}.scale"),
-                    "must be a finite non-zero number",
-                ));
-            }
-            if !c.offset.is_finite() {
-                return Err(TemplateError::new(
-                    format!("fields.{name}.offset"),
-                    "must be finite",
-                ));
-            }
-        }
         Ok(LineCodec {
             protocol: self.clone(),
             commands,
             identify,
+            stream,
             error_reply,
+            fields,
         })
+    }
+
+    /// Checks each field's conversion and reads the layouts of the time fields.
+    fn compile_fields(&self) -> Result<BTreeMap<String, Field>, TemplateError> {
+        let mut out = BTreeMap::new();
+        for (name, c) in &self.fields {
+            let key = |k: &str| format!("fields.{name}.{k}");
+            let layout = match (c.number.time_kind(), &c.format) {
+                (Some(kind), Some(layout)) => Some(
+                    TimeLayout::new(kind, layout)
+                        .map_err(|reason| TemplateError::new(key("format"), reason))?,
+                ),
+                (Some(_), None) => {
+                    return Err(TemplateError::new(
+                        key("format"),
+                        format!(
+                            "a {} field needs its layout, e.g. format = \"{}\"",
+                            c.number,
+                            match c.number {
+                                NumberFormat::Date => "%Y%m%d",
+                                NumberFormat::TimeOfDay => "%H%M%S.%1f",
+                                _ => "%Y-%m-%dT%H:%M:%S.%fZ",
+                            }
+                        ),
+                    ));
+                }
+                (None, Some(_)) => {
+                    return Err(TemplateError::new(
+                        key("format"),
+                        format!(
+                            "only a date, time_of_day or datetime field has a layout; this is a {}",
+                            c.number
+                        ),
+                    ));
+                }
+                (None, None) => None,
+            };
+            if layout.is_some() && (c.scale != 1.0 || c.offset != 0.0) {
+                return Err(TemplateError::new(
+                    key(if c.scale != 1.0 { "scale" } else { "offset" }),
+                    "a time field is read by its layout alone: no scale or offset",
+                ));
+            }
+            if !(c.scale.is_finite() && c.scale != 0.0) {
+                return Err(TemplateError::new(
+                    key("scale"),
+                    "must be a finite non-zero number",
+                ));
+            }
+            if !c.offset.is_finite() {
+                return Err(TemplateError::new(key("offset"), "must be finite"));
+            }
+            out.insert(
+                name.clone(),
+                Field {
+                    conversion: c.clone(),
+                    layout,
+                },
+            );
+        }
+        Ok(out)
+    }
+}
+
+fn compile_pattern(key: impl Into<String>, pattern: &str) -> Result<Regex, TemplateError> {
+    Regex::new(pattern).map_err(|e| TemplateError::new(key, regex_message(&e)))
+}
+
+/// Checks that a reply pattern has every field of `required`.
+fn check_fields(reply: &CompiledReply, required: &[&str]) -> Result<(), TemplateError> {
+    let names: Vec<&str> = reply.pattern.capture_names().flatten().collect();
+    match required.iter().find(|r| !names.contains(r)) {
+        None => Ok(()),
+        Some(missing) => Err(TemplateError::new(
+            format!("{}.reply", reply.key),
+            format!(
+                "the pattern has no named field `{missing}` (write (?P<{missing}>…); it has: {})",
+                if names.is_empty() {
+                    "none".to_string()
+                } else {
+                    names.join(", ")
+                }
+            ),
+        )),
     }
 }
 
@@ -324,7 +465,8 @@ pub struct TemplateError {
 }
 
 impl TemplateError {
-    fn new(key: impl Into<String>, reason: impl Into<String>) -> Self {
+    /// Returns the problem `reason` of the description's key `key`.
+    pub fn new(key: impl Into<String>, reason: impl Into<String>) -> Self {
         Self {
             key: key.into(),
             reason: reason.into(),
@@ -340,14 +482,60 @@ impl fmt::Display for TemplateError {
 
 impl std::error::Error for TemplateError {}
 
+/// How a device writes a number into a reply: `{name:+08.3}` is an explicit sign, zeros
+/// padding to 8 characters, 3 decimals (the decimals only for a decimal field).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Spec {
+    plus: bool,
+    zero: bool,
+    width: usize,
+    precision: Option<usize>,
+}
+
 /// A piece of a request or reply template.
 #[derive(Debug, Clone, PartialEq, Eq)]
 enum Piece {
     Text(String),
-    Value(String),
+    Value(String, Option<Spec>),
 }
 
-/// Splits a template into literal text and `{name}` placeholders.
+/// Reads a placeholder's spec, the text after its `:`.
+fn parse_spec(spec: &str) -> Option<Spec> {
+    let (plus, rest) = match spec.strip_prefix('+') {
+        Some(r) => (true, r),
+        None => (false, spec),
+    };
+    let (zero, rest) = match rest.strip_prefix('0') {
+        Some(r) => (true, r),
+        None => (false, rest),
+    };
+    let (width, precision) = match rest.split_once('.') {
+        Some((w, p)) => (w, Some(p)),
+        None => (rest, None),
+    };
+    let number = |t: &str, max: usize| {
+        (t.bytes().all(|b| b.is_ascii_digit()) && t.len() <= 2)
+            .then(|| t.parse::<usize>().unwrap_or(0))
+            .filter(|n| *n <= max)
+    };
+    Some(Spec {
+        plus,
+        zero,
+        width: if width.is_empty() {
+            0
+        } else {
+            number(width, 64)?
+        },
+        precision: match precision {
+            Some(p) if !p.is_empty() => Some(number(p, 17)?),
+            Some(_) => return None,
+            None => None,
+        },
+    })
+}
+
+/// Splits a template into literal text and `{name}` placeholders (`{name:spec}` with how a
+/// device writes the number).
 fn parse_template(key: &str, template: &str) -> Result<Vec<Piece>, TemplateError> {
     let mut pieces = Vec::new();
     let mut text = String::new();
@@ -363,37 +551,54 @@ fn parse_template(key: &str, template: &str) -> Result<Vec<Piece>, TemplateError
                 text.push('}');
             }
             '{' => {
-                let mut name = String::new();
+                let mut inner = String::new();
                 loop {
                     match chars.next() {
                         Some('}') => break,
-                        Some(c) if c.is_ascii_alphanumeric() || c == '_' => name.push(c),
-                        Some(c) => {
-                            return Err(TemplateError::new(
-                                key,
-                                format!(
-                                    "character '{c}' in placeholder {{{name}…}} of \"{template}\" (names are letters, digits, _)"
-                                ),
-                            ));
-                        }
+                        Some(c) => inner.push(c),
                         None => {
                             return Err(TemplateError::new(
                                 key,
-                                format!("unclosed placeholder {{{name} in \"{template}\""),
+                                format!("unclosed placeholder {{{inner} in \"{template}\""),
                             ));
                         }
                     }
                 }
+                let (name, spec) = match inner.split_once(':') {
+                    Some((name, spec)) => {
+                        let parsed = parse_spec(spec).ok_or_else(|| {
+                            TemplateError::new(
+                                key,
+                                format!(
+                                    "placeholder {{{inner}}} of \"{template}\": \"{spec}\" is no number format (write [+][0][width][.precision], e.g. {{{name}:8.2}})"
+                                ),
+                            )
+                        })?;
+                        (name, Some(parsed))
+                    }
+                    None => (inner.as_str(), None),
+                };
+                if let Some(c) = name
+                    .chars()
+                    .find(|c| !(c.is_ascii_alphanumeric() || *c == '_'))
+                {
+                    return Err(TemplateError::new(
+                        key,
+                        format!(
+                            "character '{c}' in placeholder {{{inner}}} of \"{template}\" (names are letters, digits, _)"
+                        ),
+                    ));
+                }
                 if name.is_empty() {
                     return Err(TemplateError::new(
                         key,
-                        format!("empty placeholder {{}} in \"{template}\""),
+                        format!("empty placeholder {{{inner}}} in \"{template}\""),
                     ));
                 }
                 if !text.is_empty() {
                     pieces.push(Piece::Text(std::mem::take(&mut text)));
                 }
-                pieces.push(Piece::Value(name));
+                pieces.push(Piece::Value(name.to_string(), spec));
             }
             '}' => {
                 return Err(TemplateError::new(
@@ -412,7 +617,7 @@ fn parse_template(key: &str, template: &str) -> Result<Vec<Piece>, TemplateError
 
 fn placeholders(pieces: &[Piece]) -> impl Iterator<Item = &str> {
     pieces.iter().filter_map(|p| match p {
-        Piece::Value(n) => Some(n.as_str()),
+        Piece::Value(n, _) => Some(n.as_str()),
         Piece::Text(_) => None,
     })
 }
@@ -422,7 +627,7 @@ fn fill(pieces: &[Piece], values: &[(&str, String)]) -> Result<String, ProtocolE
     for p in pieces {
         match p {
             Piece::Text(t) => out.push_str(t),
-            Piece::Value(name) => {
+            Piece::Value(name, _) => {
                 let (_, v) = values
                     .iter()
                     .find(|(n, _)| n == name)
@@ -434,47 +639,74 @@ fn fill(pieces: &[Piece], values: &[(&str, String)]) -> Result<String, ProtocolE
     Ok(out)
 }
 
-#[derive(Debug, Clone)]
-struct CompiledExchange {
-    key: String,
-    request: Vec<Piece>,
-    /// The request template as a pattern, for the device side.
-    request_pattern: Regex,
-    reply: Regex,
-    reply_format: Option<Vec<Piece>>,
+/// A field's conversion with the layout of a time field.
+#[derive(Debug, Clone, PartialEq)]
+struct Field {
+    conversion: Conversion,
+    layout: Option<TimeLayout>,
 }
 
-impl CompiledExchange {
+/// A reply pattern with the reply as a device writes it, compiled.
+#[derive(Debug, Clone)]
+struct CompiledReply {
+    /// The key of the description this reply belongs to (`commands.read`, `stream`).
+    key: String,
+    pattern: Regex,
+    format: Option<Vec<Piece>>,
+    /// The fewest bytes a body matching the pattern has.
+    shortest: usize,
+}
+
+impl CompiledReply {
     fn new(
         key: &str,
-        ex: &Exchange,
-        compile: &dyn Fn(String, &str) -> Result<Regex, TemplateError>,
+        pattern: &str,
+        format: Option<&str>,
+        fields: &BTreeMap<String, Field>,
     ) -> Result<Self, TemplateError> {
-        let request = parse_template(&format!("{key}.request"), &ex.request)?;
-        let mut pattern = String::from("^");
-        for p in &request {
-            match p {
-                Piece::Text(t) => pattern.push_str(&regex::escape(t)),
-                Piece::Value(n) => pattern.push_str(&format!("(?P<{n}>.*?)")),
-            }
-        }
-        pattern.push('$');
-        let request_pattern = Regex::new(&pattern).map_err(|_| {
-            TemplateError::new(
-                format!("{key}.request"),
-                "a placeholder is used twice".to_string(),
-            )
-        })?;
-        let reply = compile(format!("{key}.reply"), &ex.reply)?;
-        let reply_format = match &ex.reply_format {
+        let reply_key = format!("{key}.reply");
+        let compiled = compile_pattern(&reply_key, pattern)?;
+        // The pattern compiled, so the parser (the regex crate's own) reads it too.
+        let shortest = regex_syntax::Parser::new()
+            .parse(pattern)
+            .ok()
+            .and_then(|hir| hir.properties().minimum_len())
+            .unwrap_or(0);
+        let format = match format {
             Some(f) => {
-                let pieces = parse_template(&format!("{key}.reply_format"), f)?;
-                let names: Vec<&str> = reply.capture_names().flatten().collect();
-                if let Some(n) = placeholders(&pieces).find(|n| !names.contains(n)) {
-                    return Err(TemplateError::new(
-                        format!("{key}.reply_format"),
-                        format!("{{{n}}} is not a field of the reply pattern"),
-                    ));
+                let format_key = format!("{key}.reply_format");
+                let pieces = parse_template(&format_key, f)?;
+                let names: Vec<&str> = compiled.capture_names().flatten().collect();
+                for piece in &pieces {
+                    let Piece::Value(n, spec) = piece else {
+                        continue;
+                    };
+                    if !names.contains(&n.as_str()) {
+                        return Err(TemplateError::new(
+                            format_key,
+                            format!("{{{n}}} is not a field of the reply pattern"),
+                        ));
+                    }
+                    let number = fields
+                        .get(n)
+                        .map_or(NumberFormat::Decimal, |f| f.conversion.number);
+                    let problem = match spec {
+                        Some(_) if number.is_time() => {
+                            Some("a time field is written by its layout and takes no number format")
+                        }
+                        Some(Spec {
+                            precision: Some(_), ..
+                        }) if number != NumberFormat::Decimal => {
+                            Some("a precision is for a decimal field only")
+                        }
+                        _ => None,
+                    };
+                    if let Some(problem) = problem {
+                        return Err(TemplateError::new(
+                            format_key,
+                            format!("{{{n}}}: {problem}"),
+                        ));
+                    }
                 }
                 Some(pieces)
             }
@@ -482,10 +714,67 @@ impl CompiledExchange {
         };
         Ok(Self {
             key: key.to_string(),
+            pattern: compiled,
+            format,
+            shortest,
+        })
+    }
+
+    fn fields(&self, body: &str) -> Option<BTreeMap<String, String>> {
+        let caps = self.pattern.captures(body)?;
+        Some(
+            self.pattern
+                .capture_names()
+                .flatten()
+                .filter_map(|n| {
+                    caps.name(n)
+                        .map(|m| (n.to_string(), m.as_str().to_string()))
+                })
+                .collect(),
+        )
+    }
+}
+
+#[derive(Debug, Clone)]
+struct CompiledExchange {
+    request: Vec<Piece>,
+    /// The request template as a pattern, for the device side.
+    request_pattern: Regex,
+    reply: CompiledReply,
+}
+
+impl CompiledExchange {
+    fn new(
+        key: &str,
+        ex: &Exchange,
+        fields: &BTreeMap<String, Field>,
+    ) -> Result<Self, TemplateError> {
+        let request_key = format!("{key}.request");
+        let request = parse_template(&request_key, &ex.request)?;
+        let mut pattern = String::from("^");
+        for p in &request {
+            match p {
+                Piece::Text(t) => pattern.push_str(&regex::escape(t)),
+                Piece::Value(n, None) => pattern.push_str(&format!("(?P<{n}>.*?)")),
+                Piece::Value(n, Some(_)) => {
+                    return Err(TemplateError::new(
+                        request_key,
+                        format!(
+                            "{{{n}}}: a request's value is written by the driver and takes no number format"
+                        ),
+                    ));
+                }
+            }
+        }
+        pattern.push('$');
+        let request_pattern = Regex::new(&pattern).map_err(|_| {
+            TemplateError::new(&request_key, "a placeholder is used twice".to_string())
+        })?;
+        let reply = CompiledReply::new(key, &ex.reply, ex.reply_format.as_deref(), fields)?;
+        Ok(Self {
             request,
             request_pattern,
             reply,
-            reply_format,
         })
     }
 }
@@ -496,14 +785,16 @@ pub struct LineCodec {
     protocol: LineProtocol,
     commands: BTreeMap<String, CompiledExchange>,
     identify: Option<CompiledExchange>,
+    stream: Option<CompiledReply>,
     error_reply: Option<Regex>,
+    fields: Arc<BTreeMap<String, Field>>,
 }
 
 /// The fields of one decoded reply, by name, as text.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reply {
     fields: BTreeMap<String, String>,
-    conversions: BTreeMap<String, Conversion>,
+    conversions: Arc<BTreeMap<String, Field>>,
 }
 
 impl Reply {
@@ -513,12 +804,17 @@ impl Reply {
         self.fields.get(name).map(String::as_str)
     }
 
-    /// Returns the physical value of a numeric field, or `None` if the reply has no such field.
+    /// Returns the physical value of a numeric field (of a time field, its milliseconds), or
+    /// `None` if the reply has no such field.
     pub fn number(&self, name: &str) -> Result<Option<f64>, ProtocolError> {
         let Some(text) = self.text(name) else {
             return Ok(None);
         };
-        let c = self.conversions.get(name).copied().unwrap_or_default();
+        let field = self.conversions.get(name);
+        if field.is_some_and(|f| f.layout.is_some()) {
+            return Ok(self.time_ms(name)?.map(|ms| ms as f64));
+        }
+        let c = field.map(|f| f.conversion.clone()).unwrap_or_default();
         let raw = parse_number(c.number, text.trim()).ok_or_else(|| {
             garbled(
                 "reply field",
@@ -526,6 +822,34 @@ impl Reply {
             )
         })?;
         Ok(Some(raw * c.scale + c.offset))
+    }
+
+    /// Returns the value of a date or time field, exactly: the Unix ms of a date's 00:00 UTC,
+    /// the ms since midnight of a time of day, the Unix ms of a date and time; `None` if the
+    /// reply has no such field. A text not in the field's layout, or naming no time, is
+    /// `Garbled`.
+    pub fn time_ms(&self, name: &str) -> Result<Option<i64>, ProtocolError> {
+        let Some(text) = self.text(name) else {
+            return Ok(None);
+        };
+        let field = self.conversions.get(name);
+        let Some((layout, c)) = field.and_then(|f| Some((f.layout.as_ref()?, &f.conversion)))
+        else {
+            return Err(garbled(
+                "reply field",
+                format!("{name} is not a date or time field"),
+            ));
+        };
+        layout.read(text).map(Some).ok_or_else(|| {
+            garbled(
+                "reply field",
+                format!(
+                    "{name} = '{text}' is no {} in the layout \"{}\"",
+                    c.number,
+                    c.format.as_deref().unwrap_or_default()
+                ),
+            )
+        })
     }
 
     /// Returns the physical value of a field the reply must have.
@@ -546,6 +870,9 @@ impl fmt::Display for NumberFormat {
             Self::Decimal => "decimal number",
             Self::Integer => "integer",
             Self::Hex => "hex number",
+            Self::Date => "date",
+            Self::TimeOfDay => "time of day",
+            Self::DateTime => "date and time",
         })
     }
 }
@@ -566,6 +893,7 @@ pub fn parse_number(format: NumberFormat, text: &str) -> Option<f64> {
             }
             text.parse::<i64>().ok().map(|v| v as f64)
         }
+        NumberFormat::Date | NumberFormat::TimeOfDay | NumberFormat::DateTime => None,
         NumberFormat::Decimal => {
             let (mantissa, exponent) = match unsigned.find(['e', 'E']) {
                 Some(i) => (&unsigned[..i], Some(&unsigned[i + 1..])),
@@ -625,23 +953,10 @@ impl LineCodec {
                 ),
             )
         })?;
-        let names: Vec<&str> = ex.reply.capture_names().flatten().collect();
-        if let Some(missing) = required.iter().find(|r| !names.contains(r)) {
-            return Err(TemplateError::new(
-                format!("{}.reply", ex.key),
-                format!(
-                    "the pattern has no named field `{missing}` (write (?P<{missing}>…); it has: {})",
-                    if names.is_empty() {
-                        "none".to_string()
-                    } else {
-                        names.join(", ")
-                    }
-                ),
-            ));
-        }
+        check_fields(&ex.reply, required)?;
         if let Some(p) = placeholders(&ex.request).find(|p| !allowed.contains(p)) {
             return Err(TemplateError::new(
-                format!("{}.request", ex.key),
+                format!("{}.request", ex.reply.key),
                 format!(
                     "unknown placeholder {{{p}}} (this command knows: {})",
                     if allowed.is_empty() {
@@ -710,6 +1025,26 @@ impl LineCodec {
 
     fn decode(&self, ex: &CompiledExchange, line: &[u8]) -> Result<Reply, ProtocolError> {
         let body = self.unframe(line)?;
+        self.device_error(body)?;
+        let fields = ex.reply.fields(body).ok_or_else(|| {
+            ProtocolError::Mismatch(format!(
+                "reply '{body}' does not match {}.reply `{}`",
+                ex.reply.key,
+                ex.reply.pattern.as_str()
+            ))
+        })?;
+        Ok(self.reply_of(fields))
+    }
+
+    fn reply_of(&self, fields: BTreeMap<String, String>) -> Reply {
+        Reply {
+            fields,
+            conversions: self.fields.clone(),
+        }
+    }
+
+    /// A body matching the error pattern is the device reporting an error.
+    fn device_error(&self, body: &str) -> Result<(), ProtocolError> {
         if let Some(err) = &self.error_reply
             && let Some(caps) = err.captures(body)
         {
@@ -719,26 +1054,163 @@ impl LineCodec {
                 .ok_or_else(|| garbled("error reply", body.to_string()))?;
             return Err(ProtocolError::DeviceError { code });
         }
-        let caps = ex.reply.captures(body).ok_or_else(|| {
-            ProtocolError::Mismatch(format!(
-                "reply '{body}' does not match {}.reply `{}`",
-                ex.key,
-                ex.reply.as_str()
-            ))
+        Ok(())
+    }
+
+    /// Returns whether the description has a stream.
+    pub fn has_stream(&self) -> bool {
+        self.stream.is_some()
+    }
+
+    /// Checks that the description has a stream whose pattern has every field of
+    /// `required`; a streaming device kind calls this.
+    pub fn require_stream(&self, required: &[&str]) -> Result<(), TemplateError> {
+        let stream = self.stream.as_ref().ok_or_else(|| {
+            TemplateError::new(
+                "stream",
+                "missing (this device sends its lines unasked: describe them with stream.reply)",
+            )
         })?;
-        let fields = ex
-            .reply
-            .capture_names()
-            .flatten()
-            .filter_map(|n| {
-                caps.name(n)
-                    .map(|m| (n.to_string(), m.as_str().to_string()))
-            })
-            .collect();
-        Ok(Reply {
-            fields,
-            conversions: self.protocol.fields.clone(),
-        })
+        check_fields(stream, required)
+    }
+
+    /// Returns the conversion of a field as described (a field not listed is a plain
+    /// decimal).
+    pub fn conversion(&self, name: &str) -> Conversion {
+        self.fields
+            .get(name)
+            .map(|f| f.conversion.clone())
+            .unwrap_or_default()
+    }
+
+    /// Decodes a line the device sent on its own. A line without its terminator, or shorter
+    /// than any line the stream pattern accepts (part of it lost, as the first line read
+    /// after opening a port often is) and no error reply, is `Truncated`; a body that does not match the pattern
+    /// is `Garbled` (a stream has no other reply it could be); framing, checksum and the
+    /// error pattern are checked as for replies.
+    pub fn stream_line(&self, line: &[u8]) -> Result<Reply, ProtocolError> {
+        const WHAT: &str = "stream line";
+        let stream = self
+            .stream
+            .as_ref()
+            .ok_or_else(|| garbled("line template", "no stream described"))?;
+        let f = &self.protocol.framing;
+        let checksum = match f.checksum {
+            Checksum::None => 0,
+            c => f.checksum_separator.len() + c.digits(),
+        };
+        let shortest = f.prefix.len() + stream.shortest + checksum + f.terminator.len();
+        let terminated = line.ends_with(f.terminator.as_bytes());
+        if !terminated || line.len() < shortest {
+            // An error reply may be shorter than any sample.
+            if terminated && let Ok(body) = self.unframe(line) {
+                self.device_error(body)?;
+            }
+            let needed = if terminated {
+                shortest
+            } else {
+                shortest.max(line.len() + f.terminator.len())
+            };
+            return Err(ProtocolError::Truncated {
+                what: WHAT,
+                needed,
+                got: line.len(),
+            });
+        }
+        let body = self.unframe(line)?;
+        self.device_error(body)?;
+        let fields = stream.fields(body).ok_or_else(|| {
+            garbled(
+                WHAT,
+                format!(
+                    "'{body}' does not match stream.reply `{}`",
+                    stream.pattern.as_str()
+                ),
+            )
+        })?;
+        Ok(self.reply_of(fields))
+    }
+
+    /// Device side: the framed reply to `command` with its fields' physical values (see
+    /// [`LineCodec::write_field`]), written so that the description's own reply pattern reads
+    /// it back: a field without a number format is tried with an explicit sign, then
+    /// without. `None` when the command has no `reply_format`, a field has no value, or no
+    /// writing matches the pattern.
+    pub fn write_reply(&self, command: &str, fields: &[(&str, f64)]) -> Option<Vec<u8>> {
+        let ex = self.commands.get(command)?;
+        self.write_matching(&ex.reply, fields, |line| self.decode(ex, line).is_ok())
+    }
+
+    /// Device side: the framed stream line with its fields' physical values, as
+    /// [`LineCodec::write_reply`] writes a reply.
+    pub fn write_stream(&self, fields: &[(&str, f64)]) -> Option<Vec<u8>> {
+        let stream = self.stream.as_ref()?;
+        self.write_matching(stream, fields, |line| self.stream_line(line).is_ok())
+    }
+
+    fn write_matching(
+        &self,
+        reply: &CompiledReply,
+        fields: &[(&str, f64)],
+        reads_back: impl Fn(&[u8]) -> bool,
+    ) -> Option<Vec<u8>> {
+        let pieces = reply.format.as_ref()?;
+        for signed in [true, false] {
+            let mut body = String::new();
+            for piece in pieces {
+                match piece {
+                    Piece::Text(t) => body.push_str(t),
+                    Piece::Value(name, spec) => {
+                        let (_, value) = fields.iter().find(|(n, _)| n == name)?;
+                        body.push_str(&self.write_field(name, *spec, *value, signed));
+                    }
+                }
+            }
+            let line = self.frame(&body);
+            if reads_back(&line) {
+                return Some(line);
+            }
+        }
+        None
+    }
+
+    /// Device side: writes a field's physical value as the text its conversion reads back:
+    /// a time field (the value an instant in Unix ms) in its layout; a number converted back
+    /// (raw = (physical − offset) / scale) and written by the placeholder's number format
+    /// (`{name:+08.3}`: sign, zero padding, width, decimals), or without one as four decimals,
+    /// a whole number (with a sign if `signed`) or two hex digits.
+    fn write_field(&self, name: &str, spec: Option<Spec>, physical: f64, signed: bool) -> String {
+        let field = self.fields.get(name);
+        if let Some(layout) = field.and_then(|f| f.layout.as_ref()) {
+            return layout.write(physical.round() as i64);
+        }
+        let c = field.map(|f| f.conversion.clone()).unwrap_or_default();
+        let raw = (physical - c.offset) / c.scale;
+        let Some(spec) = spec else {
+            return match (c.number, signed) {
+                (NumberFormat::Decimal, true) => format!("{raw:+.4}"),
+                (NumberFormat::Decimal, false) => format!("{raw:.4}"),
+                (NumberFormat::Integer, true) => format!("{:+}", raw.round() as i64),
+                (NumberFormat::Integer, false) => format!("{}", raw.round() as i64),
+                _ => format!("{:02X}", raw.round().max(0.0) as u64),
+            };
+        };
+        let mut text = match c.number {
+            NumberFormat::Decimal => format!("{raw:.*}", spec.precision.unwrap_or(4)),
+            NumberFormat::Integer => format!("{}", raw.round() as i64),
+            _ => format!("{:X}", raw.round().max(0.0) as u64),
+        };
+        if spec.plus && !text.starts_with('-') {
+            text.insert(0, '+');
+        }
+        let pad = spec.width.saturating_sub(text.len());
+        if spec.zero {
+            let at = usize::from(text.starts_with(['+', '-']));
+            text.insert_str(at, &"0".repeat(pad));
+        } else {
+            text.insert_str(0, &" ".repeat(pad));
+        }
+        text
     }
 
     /// Checks a line's terminator, prefix and checksum and returns its body.
@@ -854,10 +1326,10 @@ impl LineCodec {
         } else {
             self.exchange(command)?
         };
-        let format = ex.reply_format.as_ref().ok_or_else(|| {
+        let format = ex.reply.format.as_ref().ok_or_else(|| {
             garbled(
                 "line template",
-                format!("{}.reply_format is not described", ex.key),
+                format!("{}.reply_format is not described", ex.reply.key),
             )
         })?;
         Ok(self.frame(&fill(format, values)?))
@@ -1007,6 +1479,7 @@ mod tests {
                     number: NumberFormat::Decimal,
                     scale: 3600.0,
                     offset: 1.0,
+                    format: None,
                 },
             )]),
             ..LineProtocol::default()
@@ -1103,6 +1576,142 @@ mod tests {
         assert_eq!(parse_number(Integer, "4.2"), None);
         assert_eq!(parse_number(Hex, "0a"), Some(10.0));
         assert_eq!(parse_number(Hex, "+0A"), None);
+    }
+
+    #[test]
+    fn number_formats_write_as_rust_formats_them() {
+        let p = LineProtocol {
+            commands: BTreeMap::from([(
+                "read".to_string(),
+                Exchange {
+                    request: "R".into(),
+                    reply: r"^(?P<a>.*);(?P<b>.*);(?P<c>.*);(?P<d>.*)$".into(),
+                    reply_format: Some("{a:8.2};{b:+09.3};{c:03};{d:04}".into()),
+                },
+            )]),
+            fields: BTreeMap::from([
+                ("c".to_string(), Conversion::plain(NumberFormat::Integer)),
+                ("d".to_string(), Conversion::plain(NumberFormat::Hex)),
+            ]),
+            ..LineProtocol::default()
+        };
+        let c = p.compile().unwrap();
+        let line = c
+            .write_reply(
+                "read",
+                &[("a", 9876.5), ("b", -1.5), ("c", 7.0), ("d", 10.0)],
+            )
+            .unwrap();
+        assert_eq!(
+            String::from_utf8(line).unwrap(),
+            format!("{:8.2};{:+09.3};{:03};{:04X}\r\n", 9876.5, -1.5, 7, 10)
+        );
+        assert_eq!(
+            c.write_reply("read", &[("a", 1.0)]),
+            None,
+            "a field without value"
+        );
+        for (bad, why) in [
+            ("{a:8.2.1}", "no number format"),
+            ("{a:x}", "no number format"),
+            ("{a:8.}", "no number format"),
+            ("{c:5.1}", "precision is for a decimal"),
+        ] {
+            let mut q = p.clone();
+            q.commands.get_mut("read").unwrap().reply_format = Some(bad.into());
+            let e = q.compile().unwrap_err();
+            assert_eq!(e.key, "commands.read.reply_format", "{bad}");
+            assert!(e.reason.contains(why), "{bad}: {e}");
+        }
+        let mut q = p.clone();
+        q.commands.get_mut("read").unwrap().request = "R{n:3}".into();
+        assert_eq!(q.compile().unwrap_err().key, "commands.read.request");
+    }
+
+    #[test]
+    fn a_stream_is_read_and_written_without_a_request() {
+        let p: LineProtocol = toml::from_str(
+            r#"
+            framing = { terminator = "\n", checksum = "crc16_xmodem_hex", checksum_separator = "," }
+            error_reply = '^ERR (?P<code>[0-9]+)$'
+            [stream]
+            reply = '^(?P<at>\S{19}) (?P<v>[-+][0-9]+\.[0-9])$'
+            reply_format = "{at} {v:+.1}"
+            [fields.at]
+            number = "datetime"
+            format = "%Y-%m-%dT%H:%M:%S"
+            "#,
+        )
+        .unwrap();
+        let c = p.compile().unwrap();
+        assert!(c.has_stream() && c.require_stream(&["at", "v"]).is_ok());
+        assert_eq!(c.require_stream(&["w"]).unwrap_err().key, "stream.reply");
+        let line = c
+            .write_stream(&[("at", 1_797_063_330_000.0), ("v", 2.25)])
+            .unwrap();
+        let body = "2026-12-12T08:15:30 +2.2";
+        assert_eq!(line, c.frame(body));
+        let r = c.stream_line(&line).unwrap();
+        assert_eq!(r.time_ms("at").unwrap(), Some(1_797_063_330_000));
+        assert_eq!(r.number("at").unwrap(), Some(1_797_063_330_000.0));
+        assert_eq!(r.required("v").unwrap(), 2.2);
+        assert!(matches!(r.time_ms("v"), Err(ProtocolError::Garbled { .. })));
+        // Shorter than any line the pattern accepts: part of it was lost.
+        assert!(matches!(
+            c.stream_line(&c.frame("12:15:30 +2.2")),
+            Err(ProtocolError::Truncated { needed: 30, .. })
+        ));
+        assert!(matches!(
+            c.stream_line(&c.frame("2026-12-12T08:15:30 2.25")),
+            Err(ProtocolError::Garbled { .. })
+        ));
+        let r = c.stream_line(&c.frame("2026-13-12T08:15:30 +2.2")).unwrap();
+        assert!(matches!(
+            r.time_ms("at"),
+            Err(ProtocolError::Garbled { .. })
+        ));
+        assert_eq!(
+            c.stream_line(&c.frame("ERR 7")),
+            Err(ProtocolError::DeviceError { code: 7 })
+        );
+        let no_stream = tilt_protocol().compile().unwrap();
+        assert_eq!(no_stream.require_stream(&[]).unwrap_err().key, "stream");
+        assert!(no_stream.stream_line(b"x\r\n").is_err());
+    }
+
+    #[test]
+    fn time_fields_are_checked_by_key() {
+        let with = |c: Conversion| {
+            let mut p = tilt_protocol();
+            p.fields.insert("x".into(), c);
+            p.compile().unwrap_err()
+        };
+        let e = with(Conversion::plain(NumberFormat::Date));
+        assert_eq!(e.key, "fields.x.format");
+        assert!(e.reason.contains("%Y%m%d"), "{e}");
+        let e = with(Conversion::time(NumberFormat::TimeOfDay, "%H:%M:%Q"));
+        assert_eq!(e.key, "fields.x.format");
+        assert!(e.reason.contains("unknown directive %Q"), "{e}");
+        let e = with(Conversion {
+            format: Some("%Y".into()),
+            ..Conversion::default()
+        });
+        assert_eq!(e.key, "fields.x.format");
+        assert!(e.reason.contains("only a date"), "{e}");
+        let e = with(Conversion {
+            scale: 1000.0,
+            ..Conversion::time(NumberFormat::Date, "%Y%m%d")
+        });
+        assert_eq!(e.key, "fields.x.scale");
+        let e = with(Conversion {
+            offset: 1.0,
+            ..Conversion::time(NumberFormat::Date, "%Y%m%d")
+        });
+        assert_eq!(e.key, "fields.x.offset");
+        assert!(
+            toml::from_str::<LineProtocol>("[stream]\nreply = \"x\"\nrequest = \"y\"").is_err(),
+            "a stream has no request"
+        );
     }
 
     #[test]

@@ -5,7 +5,7 @@ use diflux_protocol::fluxgate::{FluxgateProfile, FluxgateReading, FluxgateReques
 use diflux_protocol::inclinometer::{InclinometerProfile, TiltReading};
 use diflux_protocol::mark::{MarkProfile, MarkReading};
 use diflux_protocol::modbus::{self, Mbap, Request, Response};
-use diflux_protocol::scalar::{ScalarProfile, ScalarSample};
+use diflux_protocol::scalar::ScalarProfile;
 use proptest::prelude::*;
 
 fn request() -> impl Strategy<Value = Request> {
@@ -48,7 +48,27 @@ proptest! {
         let _ = FluxgateReading::parse(&bytes, 10, &FluxgateProfile::default());
         let _ = FluxgateRequest::parse(&bytes, &FluxgateProfile::default());
         let _ = MarkReading::parse(&bytes, &MarkProfile::default());
-        let _ = ScalarSample::parse(&bytes, &ScalarProfile::default());
+    }
+
+    #[test]
+    fn the_scalar_stream_survives_any_bytes(
+        mut bytes in prop::collection::vec(any::<u8>(), 0..64),
+        crlf in any::<bool>(),
+    ) {
+        if crlf {
+            bytes.extend_from_slice(b"\r\n");
+        }
+        let _ = ScalarProfile::default().stream().unwrap().decode(&bytes);
+    }
+
+    #[test]
+    fn every_scalar_line_accepted_re_encodes_to_itself(
+        line in "[0-9]{8} [0-9]{6}\\.[0-9] [ 0-9]{4}[0-9]\\.[0-9]{2} [0-9]{2}\r\n",
+    ) {
+        let stream = ScalarProfile::default().stream().unwrap();
+        if let Ok(s) = stream.decode(line.as_bytes()) {
+            prop_assert_eq!(String::from_utf8(stream.encode(&s).unwrap()).unwrap(), line);
+        }
     }
 
     #[test]

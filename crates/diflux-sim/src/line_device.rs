@@ -2,11 +2,13 @@
 //! them: a request is recognised by the description's request templates, and the reply is
 //! written with the command's `reply_format`, each field's physical value turned back into
 //! the number its conversion reads (raw = (physical − offset) / scale) and written in its
-//! format. The project's own `$BODY*HH` devices keep their exact built-in lines.
+//! format (`LineCodec::write_reply`). The project's own `$BODY*HH` devices keep their exact
+//! built-in lines. The scalar magnetometer's stream is written by its description in
+//! `transport::scalar`.
 
 use diflux_protocol::fluxgate::{self, FluxgateReading};
 use diflux_protocol::inclinometer;
-use diflux_protocol::line::{Conversion, LineCodec, LineProtocol, NumberFormat};
+use diflux_protocol::line::{LineCodec, LineProtocol};
 use diflux_protocol::mark;
 
 use crate::faults::DeviceId;
@@ -46,46 +48,11 @@ impl DescribedLines {
     }
 }
 
-/// How a number is written: with an explicit sign or without.
-#[derive(Debug, Clone, Copy)]
-enum Sign {
-    Explicit,
-    Plain,
-}
-
-/// Writes a field's physical value as the text its conversion reads back.
-fn write_field(conversion: Conversion, physical: f64, sign: Sign) -> String {
-    let raw = (physical - conversion.offset) / conversion.scale;
-    match (conversion.number, sign) {
-        (NumberFormat::Decimal, Sign::Explicit) => format!("{raw:+.4}"),
-        (NumberFormat::Decimal, Sign::Plain) => format!("{raw:.4}"),
-        (NumberFormat::Integer, Sign::Explicit) => format!("{:+}", raw.round() as i64),
-        (NumberFormat::Integer, Sign::Plain) => format!("{}", raw.round() as i64),
-        (NumberFormat::Hex, _) => format!("{:02X}", raw.round().max(0.0) as u64),
-    }
-}
-
-/// The framed reply to `command` with `fields` (physical values), written so that the
-/// description's own reply pattern reads it back; `None` when no way of writing the numbers
-/// matches the pattern.
+/// The framed reply to `command` with `fields` (physical values), written by the
+/// description (`LineCodec::write_reply`) so that its own reply pattern reads it back; `None`
+/// when no way of writing the numbers matches the pattern.
 fn reply_of(codec: &LineCodec, command: &str, fields: &[(&str, f64)]) -> Option<String> {
-    let conversions = &codec.protocol().fields;
-    for sign in [Sign::Explicit, Sign::Plain] {
-        let values: Vec<(&str, String)> = fields
-            .iter()
-            .map(|(name, v)| {
-                let c = conversions.get(*name).copied().unwrap_or_default();
-                (*name, write_field(c, *v, sign))
-            })
-            .collect();
-        let Ok(line) = codec.encode_reply(command, &values) else {
-            return None;
-        };
-        if codec.reply(command, &line).is_ok() {
-            return String::from_utf8(line).ok();
-        }
-    }
-    None
+    String::from_utf8(codec.write_reply(command, fields)?).ok()
 }
 
 impl World {
@@ -169,7 +136,7 @@ impl World {
 mod tests {
     use super::*;
     use crate::config::SimConfig;
-    use diflux_protocol::line::{Checksum, Exchange, Framing};
+    use diflux_protocol::line::{Checksum, Conversion, Exchange, Framing, NumberFormat};
     use std::collections::BTreeMap;
 
     /// The TILT-9 of docs/devices.md: `GA;CRC\n` → `A X=+001234 Y=-000056 T=+19.25;CRC\n`.
@@ -195,6 +162,7 @@ mod tests {
                     reply_format: Some("A X={x} Y={y} T={temperature}".into()),
                 },
             )]),
+            stream: None,
             error_reply: Some("^E (?P<code>[0-9]+)$".into()),
             fields: BTreeMap::from([
                 (
@@ -203,6 +171,7 @@ mod tests {
                         number: NumberFormat::Integer,
                         scale: 0.206264806,
                         offset: 0.0,
+                        format: None,
                     },
                 ),
                 (
@@ -211,6 +180,7 @@ mod tests {
                         number: NumberFormat::Integer,
                         scale: 0.206264806,
                         offset: 0.0,
+                        format: None,
                     },
                 ),
             ]),

@@ -760,6 +760,7 @@ impl ScalarConfig {
         let line = SerialDevice::new("scalar", &self.serial, &self.profile, self.timeout_ms);
         let profile = claims.serial_device(issues, &line, |p: &mut ScalarProfile| &mut p.serial)?;
         let key = line.profile_key();
+        check_line(&key, profile.stream().map(|s| s.codec().clone()), issues);
         positive(issues, &format!("{key}.interval_s"), profile.interval_s);
         if profile.min_nt >= profile.max_nt {
             issues.push(format!("{key}.min_nt"), "must be below max_nt");

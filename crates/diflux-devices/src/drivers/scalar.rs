@@ -1,10 +1,11 @@
-//! Scalar magnetometer streaming GSM-90-style lines (`ScalarProfile`).
+//! Scalar magnetometer streaming one line per sample, in the line description of its
+//! profile (`ScalarProfile::line`, by default GSM-90-style lines).
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use async_trait::async_trait;
-use diflux_protocol::scalar::{ScalarProfile, ScalarSample};
+use diflux_protocol::scalar::{ScalarStream, default_line};
 use tokio::sync::broadcast;
 use tokio::task::JoinHandle;
 use tokio::time::Instant;
@@ -22,6 +23,8 @@ pub struct StreamScalar {
     line: AsciiLine,
     interval: Duration,
     timeout: Duration,
+    /// Whether the stream is the built-in GSM-90-style one.
+    built_in: bool,
     latest: Arc<Mutex<Option<ScalarReading>>>,
     readings: broadcast::Sender<Result<ScalarReading, DeviceError>>,
     task: JoinHandle<()>,
@@ -36,12 +39,12 @@ impl Drop for StreamScalar {
 /// Decodes one stream line.
 pub(crate) fn decode(
     line: &[u8],
-    profile: &ScalarProfile,
+    stream: &ScalarStream,
     at: Instant,
 ) -> Result<ScalarReading, DeviceErrorKind> {
-    let s = ScalarSample::parse(line, profile).map_err(protocol_kind)?;
+    let s = stream.decode(line).map_err(protocol_kind)?;
     let s = s
-        .checked(profile)
+        .checked(stream.profile())
         .map_err(|e| DeviceErrorKind::InvalidReading(e.to_string()))?;
     Ok(ScalarReading {
         field_nt: s.field_nt,
@@ -55,24 +58,27 @@ impl StreamScalar {
     pub(crate) fn new(
         name: String,
         line: AsciiLine,
-        profile: ScalarProfile,
+        stream: ScalarStream,
         time_scale: f64,
         timeout: Duration,
     ) -> Self {
+        let interval = Duration::from_secs_f64(stream.profile().interval_s / time_scale);
+        let built_in = stream.profile().line == default_line();
         let latest = Arc::new(Mutex::new(None));
         let (readings, _) = broadcast::channel(64);
         let task = tokio::spawn(Self::decode_task(
             name.clone(),
             line.subscribe(),
-            profile.clone(),
+            stream,
             latest.clone(),
             readings.clone(),
         ));
         Self {
             name,
             line,
-            interval: Duration::from_secs_f64(profile.interval_s / time_scale),
+            interval,
             timeout,
+            built_in,
             latest,
             readings,
             task,
@@ -82,7 +88,7 @@ impl StreamScalar {
     async fn decode_task(
         name: String,
         mut lines: broadcast::Receiver<Result<crate::transport::line::ReceivedLine, LinkError>>,
-        profile: ScalarProfile,
+        stream: ScalarStream,
         latest: Arc<Mutex<Option<ScalarReading>>>,
         out: broadcast::Sender<Result<ScalarReading, DeviceError>>,
     ) {
@@ -96,7 +102,7 @@ impl StreamScalar {
                 Err(broadcast::error::RecvError::Closed) => return,
             };
             let result = item.map_err(|e| health::failure(&name, e)).and_then(|l| {
-                decode(&l.bytes, &profile, l.at).map_err(|k| health::failure(&name, k))
+                decode(&l.bytes, &stream, l.at).map_err(|k| health::failure(&name, k))
             });
             if let Ok(r) = &result {
                 *latest.lock().unwrap_or_else(|e| e.into_inner()) = Some(*r);
@@ -130,7 +136,12 @@ impl Device for StreamScalar {
             return Err(health::failure(&self.name, e));
         }
         Ok(Identity {
-            model: "GSM-90-style stream".into(),
+            model: if self.built_in {
+                "GSM-90-style stream"
+            } else {
+                "described stream"
+            }
+            .into(),
             firmware: "n/a".into(),
             serial: None,
         })
@@ -180,7 +191,9 @@ mod tests {
 
     #[test]
     fn decodes_and_rejects_low_quality() {
-        let p = ScalarProfile::default();
+        let p = diflux_protocol::scalar::ScalarProfile::default()
+            .stream()
+            .unwrap();
         let now = Instant::now();
         let r = decode(b"20261212 081530.5 50012.35 99\r\n", &p, now).unwrap();
         assert_eq!(r.field_nt, 50012.35);

@@ -15,7 +15,7 @@ use std::time::Duration;
 use diflux_protocol::civil::utc_datetime;
 use diflux_protocol::line::LineCodec;
 use diflux_protocol::modbus::Table;
-use diflux_protocol::scalar::{ScalarProfile, ScalarSample};
+use diflux_protocol::scalar::ScalarStream;
 use diflux_protocol::scpi::ScpiVoltmeter;
 
 use crate::config::{ConfigError, DevicesConfig, ModbusAt, Resolved};
@@ -107,7 +107,7 @@ enum RawLink {
     Stream {
         line: AsciiLine,
         wait: Duration,
-        profile: ScalarProfile,
+        stream: Box<ScalarStream>,
     },
 }
 
@@ -193,7 +193,7 @@ impl RawDevice {
             }
             "inclinometer" if r.inclinometer_modbus.is_some() => Self::modbus(config, &r, name),
             "inclinometer" | "fluxgate" | "mark_detector" => Self::line(config, &r, name)?,
-            _ => Self::stream(config, &r).ok_or_else(unknown)?,
+            _ => Self::stream(config, &r)?.ok_or_else(unknown)?,
         };
         Ok(Self {
             name: name.to_string(),
@@ -290,22 +290,25 @@ impl RawDevice {
         ))
     }
 
-    fn stream(c: &DevicesConfig, r: &Resolved) -> Option<(Location, RawLink)> {
-        let (sc, p) = c.scalar.as_ref().zip(r.scalar.as_ref())?;
+    fn stream(c: &DevicesConfig, r: &Resolved) -> Result<Option<(Location, RawLink)>, OpenError> {
+        let Some((sc, p)) = c.scalar.as_ref().zip(r.scalar.as_ref()) else {
+            return Ok(None);
+        };
+        let stream = Box::new(codec("scalar", p.stream())?);
         let l = line(&sc.serial, p.serial);
         let location = Location {
             port: l.endpoint().to_string(),
             address: "-".into(),
         };
         let interval = Duration::from_secs_f64(p.interval_s / r.time_scale);
-        Some((
+        Ok(Some((
             location,
             RawLink::Stream {
                 line: l,
                 wait: interval * 2 + Duration::from_millis(sc.timeout_ms),
-                profile: p.clone(),
+                stream,
             },
-        ))
+        )))
     }
 
     /// Returns the device's configured name.
@@ -380,14 +383,9 @@ impl RawDevice {
                 self.line_exchange(link, timeout.unwrap_or(*t), reading, bytes)
                     .await,
             ),
-            (
-                RawLink::Stream {
-                    line,
-                    wait,
-                    profile,
-                },
-                RawRequest::Listen,
-            ) => Some(self.listen(line, timeout.unwrap_or(*wait), profile).await),
+            (RawLink::Stream { line, wait, stream }, RawRequest::Listen) => {
+                Some(self.listen(line, timeout.unwrap_or(*wait), stream).await)
+            }
             _ => None,
         }
     }
@@ -488,12 +486,7 @@ impl RawDevice {
         x
     }
 
-    async fn listen(
-        &self,
-        line: &AsciiLine,
-        wait: Duration,
-        profile: &ScalarProfile,
-    ) -> RawExchange {
+    async fn listen(&self, line: &AsciiLine, wait: Duration, stream: &ScalarStream) -> RawExchange {
         let mut x = self.exchange_record("the next line of the stream".into(), true);
         let mut lines = line.subscribe();
         let next = tokio::time::timeout(wait, async {
@@ -513,14 +506,16 @@ impl RawDevice {
             Ok(Err(e)) => x.error = Some(e.to_string()),
             Ok(Ok(got)) => {
                 x.received = got.bytes;
-                match ScalarSample::parse(&x.received, profile) {
+                match stream.decode(&x.received) {
                     Ok(s) => {
                         x.decoded
                             .push(("time".into(), format!("{} UTC", utc_datetime(s.unix_ms))));
                         x.decoded
                             .push(("field".into(), format!("{} nT", s.field_nt)));
-                        x.decoded.push(("quality".into(), s.quality.to_string()));
-                        if let Err(e) = s.checked(profile) {
+                        if let Some(q) = s.quality {
+                            x.decoded.push(("quality".into(), q.to_string()));
+                        }
+                        if let Err(e) = s.checked(stream.profile()) {
                             x.decoded.push(("refused".into(), e.to_string()));
                         }
                     }

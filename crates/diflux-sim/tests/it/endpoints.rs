@@ -13,7 +13,6 @@ use diflux_protocol::inclinometer::{self, TiltReading};
 use diflux_protocol::mark::{self, MarkReading};
 use diflux_protocol::modbus::Request;
 use diflux_protocol::motor::MotorCommand;
-use diflux_protocol::scalar::ScalarSample;
 
 const S: Duration = Duration::from_secs(3);
 
@@ -262,12 +261,13 @@ async fn scalar_stream_lines_parse_and_carry_the_pier_difference() {
     let (_dir, h) = start("scalar", fast_config()).await;
     let mut s = Serial::open(&h.devices().scalar).unwrap();
     let p = DeviceProfiles::default().scalar;
+    let stream = p.stream().unwrap();
     // The first line may be partial (opened mid-line); take the next complete ones.
     let _ = s.read_line(S).await;
     let mut last = None;
     for _ in 0..5 {
         let l = s.read_line(S).await.unwrap();
-        let smp = ScalarSample::parse(&l, &p).unwrap().checked(&p).unwrap();
+        let smp = stream.decode(&l).unwrap().checked(&p).unwrap();
         let truth = h.truth().scalar_at(smp.unix_ms as f64 / 1000.0);
         assert!(
             (smp.field_nt - truth).abs() < 0.006,

@@ -7,7 +7,6 @@ use diflux_protocol::fluxgate::{FluxgateReading, FluxgateRequest};
 use diflux_protocol::inclinometer::{self, TiltReading};
 use diflux_protocol::modbus::{self, Request, Response};
 use diflux_protocol::motor::MotorCommand;
-use diflux_protocol::scalar::ScalarSample;
 use diflux_protocol::{DeviceProfiles, ExceptionCode, ProtocolError};
 use diflux_sim::{AxisId, DeviceId, LinkFault, Port};
 
@@ -415,6 +414,7 @@ async fn variometer_gap_and_scalar_faults() {
 
     let mut s = Serial::open(&h.devices().scalar).unwrap();
     let p = DeviceProfiles::default().scalar;
+    let stream = p.stream().unwrap();
     let _ = s.read_line(S).await;
     h.faults()
         .link(DeviceId::Scalar, LinkFault::BadChecksum, Some(1));
@@ -423,7 +423,7 @@ async fn variometer_gap_and_scalar_faults() {
     let mut seen_bad = false;
     for _ in 0..200 {
         let l = s.read_line(S).await.unwrap();
-        if ScalarSample::parse(&l, &p).is_err() {
+        if stream.decode(&l).is_err() {
             seen_bad = true;
             break;
         }
@@ -436,7 +436,7 @@ async fn variometer_gap_and_scalar_faults() {
         "stream stopped"
     );
     h.faults().clear_all();
-    assert!(ScalarSample::parse(&s.read_line(S).await.unwrap(), &p).is_ok());
+    assert!(stream.decode(&s.read_line(S).await.unwrap()).is_ok());
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -450,11 +450,12 @@ async fn random_faults_arrive_at_their_rate_and_spare_the_rest() {
     let (_dir, h) = start("random-faults", cfg).await;
     let mut s = Serial::open(&h.devices().scalar).unwrap();
     let p = DeviceProfiles::default().scalar;
+    let stream = p.stream().unwrap();
     let (mut good, mut bad) = (0, 0);
     let t0 = Instant::now();
     while t0.elapsed() < Duration::from_secs(10) && (good < 20 || bad < 2) {
         match s.read_line(SHORT).await {
-            Some(l) if ScalarSample::parse(&l, &p).is_ok() => good += 1,
+            Some(l) if stream.decode(&l).is_ok() => good += 1,
             Some(_) => bad += 1,
             None => {}
         }
