@@ -676,6 +676,89 @@ mod tests {
         assert_eq!(back.resolve().unwrap().encoder_azimuth.1, prof);
     }
 
+    /// A magnetometer streaming `F=<nT> <ISO date and time> Q=<quality>` with an XOR
+    /// checksum: another field order, a `T` between date and time, and a checksum.
+    const OTHER_SCALAR: &str = r#"[scalar.profile]
+interval_s = 5.0
+[scalar.profile.line]
+framing = { checksum = "xor_hex", checksum_separator = "*", terminator = "\r\n" }
+stream = { reply = '^F=(?P<field>[0-9]+\.[0-9]{3}) (?P<time>\S+) Q=(?P<quality>[0-9]+)$', reply_format = "F={field:.3} {time} Q={quality}" }
+[scalar.profile.line.fields]
+time = { number = "datetime", format = "%Y-%m-%dT%H:%M:%S.%2f" }
+quality = { number = "integer" }
+"#;
+
+    #[test]
+    fn a_described_scalar_stream_is_checked_with_key_and_line() {
+        let with_profile = |profile: &str| {
+            let doc = format!("{EXAMPLE}\n{profile}");
+            let doc: String = doc
+                .lines()
+                .map(|l| match l.trim().strip_prefix('[') {
+                    Some(rest) => format!("[devices.{rest}\n"),
+                    None => format!("{l}\n"),
+                })
+                .collect();
+            (DevicesConfig::from_toml_section(&doc), doc)
+        };
+        let (ok, _) = with_profile(OTHER_SCALAR);
+        let r = ok.unwrap().resolve().unwrap();
+        let p = r.scalar.unwrap();
+        assert_eq!(p.interval_s, 5.0);
+        let stream = p.stream().unwrap();
+        let line = b"F=50012.345 2026-12-12T08:15:30.50 Q=97*";
+        let body = &line[..line.len() - 1];
+        let xor = body.iter().fold(0u8, |a, b| a ^ b);
+        let framed = [line.as_slice(), format!("{xor:02X}\r\n").as_bytes()].concat();
+        let s = stream.decode(&framed).unwrap();
+        assert_eq!(
+            (s.unix_ms, s.field_nt, s.quality),
+            (1_797_063_330_500, 50012.345, Some(97))
+        );
+
+        let line_of =
+            |text: &str, key: &str| text[..text.find(key).unwrap()].matches('\n').count() + 1;
+        for (edit, path, at, why) in [
+            (
+                ("%Y-%m-%dT%H:%M:%S.%2f", "%Y-%m-%dT%H:%M:%S.%2f%Z"),
+                "devices.scalar.profile.line.fields.time.format",
+                "time = {",
+                "unknown directive %Z",
+            ),
+            (
+                ("(?P<field>", "(?P<value>"),
+                "devices.scalar.profile.line.stream",
+                "stream = {",
+                "{field} is not a field",
+            ),
+            (
+                (
+                    "number = \"datetime\", format = \"%Y-%m-%dT%H:%M:%S.%2f\"",
+                    "number = \"decimal\"",
+                ),
+                "devices.scalar.profile.line.fields.time.number",
+                "time = {",
+                "datetime",
+            ),
+            (
+                ("stream = {", "streams = {"),
+                "devices.scalar.profile",
+                "[devices.scalar.profile]",
+                "unknown field `streams`",
+            ),
+        ] {
+            let (e, doc) = with_profile(&OTHER_SCALAR.replace(edit.0, edit.1));
+            let e = e.unwrap_err();
+            assert!(e.issues[0].to_string().starts_with(path), "{edit:?}: {e}");
+            assert!(e.to_string().contains(why), "{edit:?}: {e}");
+            assert_eq!(
+                e.issues[0].location.map(|l| l.line),
+                Some(line_of(&doc, at)),
+                "{edit:?}: {e}"
+            );
+        }
+    }
+
     #[test]
     fn typed_encoder_maps_and_their_layout_are_checked_with_key_and_line() {
         let with_profile = |profile: &str| {

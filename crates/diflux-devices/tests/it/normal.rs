@@ -308,3 +308,67 @@ async fn overridden_register_maps_work_end_to_end() {
         "{report}"
     );
 }
+
+/// A scalar magnetometer of another make, described in its profile: the field first, an ISO
+/// date and time with a `T`, the quality tagged, an XOR checksum, one sample every 2 s.
+const DESCRIBED_SCALAR: &str = r#"
+interval_s = 2.0
+[line]
+framing = { checksum = "xor_hex", checksum_separator = "*", terminator = "\r\n" }
+stream = { reply = '^F=(?P<field>[0-9]+\.[0-9]{3}) (?P<time>\S+) Q=(?P<quality>[0-9]+)$', reply_format = "F={field:.3} {time} Q={quality}" }
+[line.fields]
+time = { number = "datetime", format = "%Y-%m-%dT%H:%M:%S.%2f" }
+quality = { number = "integer" }
+"#;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_described_scalar_stream_is_served_and_read_in_its_own_layout() {
+    let profile: diflux_protocol::scalar::ScalarProfile = toml::from_str(DESCRIBED_SCALAR).unwrap();
+    let sim = support::start_with(|c| c.profiles.scalar = profile.clone()).await;
+    let stream = profile.stream().unwrap();
+    let d = sim.devices(ModbusVia::Rtu);
+    let s = d.scalar.as_ref().unwrap();
+    assert_eq!(s.identify().await.unwrap().model, "described stream");
+    let first = s.next_reading(Duration::from_secs(2)).await.unwrap();
+    let second = s.next_reading(Duration::from_secs(2)).await.unwrap();
+    let (t1, t2) = (
+        first.device_time_ms.unwrap(),
+        second.device_time_ms.unwrap(),
+    );
+    assert_eq!(t2 - t1, 2_000, "one sample every interval_s");
+    let truth = sim.handle().truth().scalar_at(t2 as f64 / 1000.0);
+    // 0.01 nT noise, written to 1 pT.
+    assert!(
+        (second.field_nt - truth).abs() < 0.06,
+        "{second:?} vs {truth}"
+    );
+    drop(d);
+    // The bytes on the line are the described layout, and the raw listen decodes them.
+    let raw = diflux_devices::RawDevice::open(&sim.config(ModbusVia::Rtu), "scalar").unwrap();
+    let x = raw
+        .exchange(
+            diflux_devices::RawRequest::Listen,
+            Some(Duration::from_secs(2)),
+        )
+        .await
+        .unwrap();
+    assert_eq!(x.error, None, "{x:?}");
+    let text = String::from_utf8_lossy(&x.received).to_string();
+    assert!(
+        text.starts_with("F=") && text.contains('T') && text.contains(" Q=99*"),
+        "{text}"
+    );
+    let sample = stream.decode(&x.received).unwrap();
+    assert_eq!(
+        stream.encode(&sample).unwrap(),
+        x.received,
+        "written as described"
+    );
+    let decoded: Vec<&str> = x.decoded.iter().map(|(k, _)| k.as_str()).collect();
+    assert_eq!(decoded, ["time", "field", "quality"]);
+    // The built-in GSM-90 layout is not what this magnetometer sends.
+    let builtin = diflux_protocol::scalar::ScalarProfile::default()
+        .stream()
+        .unwrap();
+    assert!(builtin.decode(&x.received).is_err());
+}
