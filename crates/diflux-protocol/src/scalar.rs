@@ -575,4 +575,34 @@ mod tests {
         assert_eq!(e.key, "stream.reply_format");
         assert!(e.reason.contains("layout"), "{e}");
     }
+
+    /// The TOML blocks of `docs/devices.md` that follow `after`, each as the profile table
+    /// `[devices.scalar.profile]`.
+    fn documented_profile(after: &str) -> toml::Table {
+        let doc = include_str!("../../../docs/devices.md");
+        let from = doc.find(after).expect("the passage is in docs/devices.md");
+        let block = doc[from..].split("```toml\n").nth(1).unwrap();
+        let block = &block[..block.find("```").unwrap()];
+        let table: toml::Table = toml::from_str(block).unwrap();
+        table["devices"]["scalar"]["profile"]
+            .as_table()
+            .unwrap()
+            .clone()
+    }
+
+    #[test]
+    fn the_documented_descriptions_are_the_built_in_one_and_a_working_one() {
+        let built_in = documented_profile("The stream is the built-in line description");
+        let line: LineProtocol = built_in["line"].clone().try_into().unwrap();
+        assert_eq!(line, default_line());
+        let other: ScalarProfile = documented_profile("Datasheet of an example: every 2 s")
+            .try_into()
+            .unwrap();
+        let body = "F=50012.345 2026-12-12T08:15:30.50 Q=97";
+        let cs = crate::line::Checksum::XorHex.compute(body.as_bytes());
+        let line = format!("{body}*{cs:02X}\r\n");
+        let s = other.stream().unwrap().decode(line.as_bytes()).unwrap();
+        assert_eq!((s.unix_ms, s.field_nt, s.quality), (T, 50012.345, Some(97)));
+        assert_eq!(other.interval_s, 2.0);
+    }
 }
