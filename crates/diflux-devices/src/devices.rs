@@ -40,6 +40,7 @@ pub struct Devices {
     /// Scalar magnetometer.
     pub scalar: Option<Arc<dyn ScalarMagnetometer>>,
     links: Vec<ModbusLink>,
+    line_links: Vec<(&'static str, LineLink)>,
 }
 
 impl std::fmt::Debug for Devices {
@@ -68,6 +69,7 @@ impl Devices {
             mark_detector,
             scalar,
             links: Vec::new(),
+            line_links: Vec::new(),
         }
     }
 
@@ -93,6 +95,15 @@ impl Devices {
     /// The Modbus links (buses and TCP connections) the drivers use, for diagnostics.
     pub fn modbus_links(&self) -> &[ModbusLink] {
         &self.links
+    }
+
+    /// The link of the query/response line device `name` (`inclinometer` on a serial line,
+    /// `fluxgate`, `mark_detector`), for diagnostics.
+    pub fn line_link(&self, name: &str) -> Option<&LineLink> {
+        self.line_links
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, l)| l)
     }
 }
 
@@ -288,12 +299,14 @@ fn ascii_unit(
     settings: SerialSettings,
     timeout_ms: u64,
     codec: LineCodec,
+    repeats: u32,
 ) -> AsciiUnit {
     AsciiUnit::new(
         name,
         LineLink::Serial(line(t, settings)),
         Duration::from_millis(timeout_ms),
         codec,
+        repeats,
     )
 }
 
@@ -319,8 +332,13 @@ pub(crate) fn fluxgate_link(r: &Resolved) -> LineLink {
 
 /// Starts the fluxgate electronics: a line device of their own, or a SCPI voltmeter that
 /// reads their analog output, on a serial line or over TCP.
-fn connect_fluxgate(c: &DevicesConfig, r: &Resolved) -> Result<Arc<dyn Fluxgate>, ConfigError> {
+fn connect_fluxgate(
+    c: &DevicesConfig,
+    r: &Resolved,
+    line_links: &mut Vec<(&'static str, LineLink)>,
+) -> Result<Arc<dyn Fluxgate>, ConfigError> {
     let fluxgate_link = fluxgate_link(r);
+    line_links.push(("fluxgate", fluxgate_link.clone()));
     let timeout = Duration::from_millis(c.fluxgate.timeout_ms);
     Ok(match &r.fluxgate_at.voltmeter {
         Some(voltmeter) => Arc::new(ScpiFluxgate::new(
@@ -330,6 +348,7 @@ fn connect_fluxgate(c: &DevicesConfig, r: &Resolved) -> Result<Arc<dyn Fluxgate>
             voltmeter.clone(),
             r.time_scale,
             c.fluxgate.probe_samples,
+            c.fluxgate.repeats,
         )),
         None => Arc::new(AsciiFluxgate::new(
             AsciiUnit::new(
@@ -337,6 +356,7 @@ fn connect_fluxgate(c: &DevicesConfig, r: &Resolved) -> Result<Arc<dyn Fluxgate>
                 fluxgate_link,
                 timeout,
                 line_codec("fluxgate", r.fluxgate.codec())?,
+                c.fluxgate.repeats,
             ),
             r.fluxgate.clone(),
             r.time_scale,
@@ -350,6 +370,7 @@ fn connect_inclinometer(
     c: &DevicesConfig,
     r: &Resolved,
     links: &mut ModbusLinks<'_>,
+    line_links: &mut Vec<(&'static str, LineLink)>,
 ) -> Result<Arc<dyn Inclinometer>, ConfigError> {
     const NAME: &str = "inclinometer";
     let missing = |key: &str, reason: &str| {
@@ -367,16 +388,21 @@ fn connect_inclinometer(
                 .ok_or_else(|| missing("profile.registers", "no register map"))?;
             Ok(Arc::new(driver))
         }
-        (None, Some(serial)) => Ok(Arc::new(AsciiInclinometer::new(
-            ascii_unit(
+        (None, Some(serial)) => {
+            let unit = ascii_unit(
                 NAME,
                 serial,
                 r.inclinometer.serial,
                 c.inclinometer.timeout_ms,
                 line_codec(NAME, r.inclinometer.codec())?,
-            ),
-            r.inclinometer.clone(),
-        ))),
+                c.inclinometer.repeats,
+            );
+            line_links.push((NAME, unit.line.clone()));
+            Ok(Arc::new(AsciiInclinometer::new(
+                unit,
+                r.inclinometer.clone(),
+            )))
+        }
         (None, None) => Err(missing("serial", "no transport")),
     }
 }
@@ -388,20 +414,25 @@ pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
     let c = config;
     let mut links = ModbusLinks::new(c, &r);
     let (azimuth, elevation) = connect_axes(c, &r, &mut links);
-    let inclinometer = connect_inclinometer(c, &r, &mut links)?;
-    let fluxgate = connect_fluxgate(c, &r)?;
+    let mut line_links = Vec::new();
+    let inclinometer = connect_inclinometer(c, &r, &mut links, &mut line_links)?;
+    let fluxgate = connect_fluxgate(c, &r, &mut line_links)?;
     let mark_detector = match (&c.mark_detector, &r.mark_detector) {
-        (Some(mc), Some(p)) => Some(Arc::new(AsciiMarkDetector::new(
-            ascii_unit(
+        (Some(mc), Some(p)) => {
+            let unit = ascii_unit(
                 "mark_detector",
                 &mc.serial,
                 p.serial,
                 mc.timeout_ms,
                 line_codec("mark_detector", p.codec())?,
-            ),
-            p.clone(),
-            mc.threshold,
-        )) as Arc<dyn MarkDetector>),
+                mc.repeats,
+            );
+            line_links.push(("mark_detector", unit.line.clone()));
+            Some(
+                Arc::new(AsciiMarkDetector::new(unit, p.clone(), mc.threshold))
+                    as Arc<dyn MarkDetector>,
+            )
+        }
         _ => None,
     };
     let scalar = match (&c.scalar, &r.scalar) {
@@ -422,5 +453,6 @@ pub fn connect(config: &DevicesConfig) -> Result<Devices, ConfigError> {
         mark_detector,
         scalar,
         links: links.into_links(),
+        line_links,
     })
 }

@@ -71,6 +71,7 @@ impl FluxgateConfig {
         issues: &mut Issues,
     ) -> Option<(FluxgateAt, FluxgateProfile)> {
         let key = format!("{FLUXGATE}.profile");
+        super::resolve::check_repeats(issues, &format!("{FLUXGATE}.repeats"), self.repeats);
         let (link, mut profile) = self.link(claims, issues)?;
         match &self.scpi {
             Some(v) => match v.validate() {

@@ -241,6 +241,11 @@ pub struct InclinometerConfig {
     /// Timeout of one query, ms.
     #[serde(default = "default_ascii_timeout_ms")]
     pub timeout_ms: u64,
+    /// How many times a query of a serial inclinometer is sent again after a lost, late or
+    /// garbled reply, before its error counts (default 2; a Modbus inclinometer repeats as
+    /// its bus or TCP link does).
+    #[serde(default = "default_line_repeats")]
+    pub repeats: u32,
 }
 
 /// How the fluxgate electronics are reached.
@@ -266,6 +271,10 @@ pub struct FluxgateConfig {
     /// Samples the probe averages.
     #[serde(default = "default_probe_samples")]
     pub probe_samples: u16,
+    /// How many times a query is sent again after a lost, late or garbled reply, before its
+    /// error counts (default 2).
+    #[serde(default = "default_line_repeats")]
+    pub repeats: u32,
 }
 
 /// How the laser mark detector is reached, and when its return counts as the mark.
@@ -283,6 +292,10 @@ pub struct MarkConfig {
     /// Level (fraction of full scale) above which the return counts as detected.
     #[serde(default = "default_threshold")]
     pub threshold: f64,
+    /// How many times a query is sent again after a lost, late or garbled reply, before its
+    /// error counts (default 2).
+    #[serde(default = "default_line_repeats")]
+    pub repeats: u32,
 }
 
 /// How the scalar magnetometer's stream is reached.
@@ -299,6 +312,9 @@ pub struct ScalarConfig {
     pub timeout_ms: u64,
 }
 
+fn default_line_repeats() -> u32 {
+    crate::transport::modbus::DEFAULT_REPEATS
+}
 fn default_modbus_timeout_ms() -> u64 {
     200
 }
@@ -383,6 +399,7 @@ impl InclinometerConfig {
             tcp: None,
             profile: toml::Table::new(),
             timeout_ms: default_ascii_timeout_ms(),
+            repeats: default_line_repeats(),
         }
     }
 }
@@ -398,6 +415,7 @@ impl FluxgateConfig {
             profile: toml::Table::new(),
             timeout_ms: default_ascii_timeout_ms(),
             probe_samples: default_probe_samples(),
+            repeats: default_line_repeats(),
         }
     }
 }
@@ -411,6 +429,7 @@ impl MarkConfig {
             profile: toml::Table::new(),
             timeout_ms: default_ascii_timeout_ms(),
             threshold: default_threshold(),
+            repeats: default_line_repeats(),
         }
     }
 }
@@ -674,6 +693,28 @@ mod tests {
         let text = toml::to_string(&c).unwrap();
         let back: DevicesConfig = toml::from_str(&text).unwrap();
         assert_eq!(back.resolve().unwrap().encoder_azimuth.1, prof);
+    }
+
+    #[test]
+    fn line_devices_repeat_within_bounds_and_a_stream_never() {
+        let r = parse(EXAMPLE);
+        assert_eq!((r.inclinometer.repeats, r.fluxgate.repeats), (2, 2));
+        let bad = EXAMPLE
+            .replace("timeout_ms = 800", "timeout_ms = 800\nrepeats = 11")
+            .replace(
+                "[inclinometer]\n        serial = { port = \"/dev/ttyS1\" }",
+                "[inclinometer]\nserial = { port = \"/dev/ttyS1\" }\nrepeats = 0",
+            );
+        let e = parse(&bad).resolve().unwrap_err();
+        assert_eq!(paths(e), ["devices.fluxgate.repeats: 11 must be in 0..=10"]);
+        assert_eq!(parse(&bad).inclinometer.repeats, 0);
+        // A streaming device sends no request that could be repeated.
+        let stream = EXAMPLE.replace(
+            "[scalar]\n        serial = { port = \"/dev/ttyS3\" }",
+            "[scalar]\nserial = { port = \"/dev/ttyS3\" }\nrepeats = 1",
+        );
+        let e = toml::from_str::<DevicesConfig>(&stream).unwrap_err();
+        assert!(e.to_string().contains("unknown field `repeats`"), "{e}");
     }
 
     /// A magnetometer streaming `F=<nT> <ISO date and time> Q=<quality>` with an XOR

@@ -156,6 +156,13 @@ pub(super) fn positive(issues: &mut Issues, key: &str, v: f64) {
     }
 }
 
+/// Checks a device's or bus's `repeats` against [`MAX_REPEATS`].
+pub(super) fn check_repeats(issues: &mut Issues, key: &str, repeats: u32) {
+    if repeats > MAX_REPEATS {
+        issues.push(key, format!("{repeats} must be in 0..={MAX_REPEATS}"));
+    }
+}
+
 pub(super) fn nonzero(issues: &mut Issues, key: &str, v: u64) {
     if v == 0 {
         issues.push(key, "must be > 0");
@@ -250,12 +257,7 @@ impl DevicesConfig {
             }
             check_serial(&format!("{key}.settings"), &bus.settings.settings(), issues);
             check_backoff(&format!("{key}.backoff"), &bus.backoff, issues);
-            if bus.repeats > MAX_REPEATS {
-                issues.push(
-                    format!("{key}.repeats"),
-                    format!("{} must be in 0..={MAX_REPEATS}", bus.repeats),
-                );
-            }
+            check_repeats(issues, &format!("{key}.repeats"), bus.repeats);
             if bus.late_reply_quiet_ms == Some(0) {
                 issues.push(format!("{key}.late_reply_quiet_ms"), "must be > 0");
             }
@@ -635,6 +637,7 @@ impl InclinometerConfig {
         issues: &mut Issues,
     ) -> Option<(Option<ModbusAt>, InclinometerProfile)> {
         const NAME: &str = "inclinometer";
+        check_repeats(issues, &format!("{NAME}.repeats"), self.repeats);
         let key = format!("{NAME}.profile");
         let (at, profile) = match (&self.serial, self.rtu.is_some() || self.tcp.is_some()) {
             (Some(serial), false) => {
@@ -740,6 +743,7 @@ impl MarkConfig {
             &self.profile,
             self.timeout_ms,
         );
+        check_repeats(issues, "mark_detector.repeats", self.repeats);
         if !(self.threshold > 0.0 && self.threshold < 1.0) {
             issues.push(
                 format!("{}.threshold", line.name),

@@ -131,6 +131,62 @@ impl ModbusUnit {
     }
 }
 
+/// How long a line is left quiet after a garbled reply before the request is sent again:
+/// the rest of a garbled burst arrives within it and is discarded as the next request goes
+/// out. (After a lost or late reply the link itself holds the line, or drops its connection,
+/// until a late reply can no longer arrive.)
+const GARBLED_QUIET: Duration = Duration::from_millis(20);
+
+/// Whether a failed exchange with a line device is worth sending again: a reply lost, late,
+/// cut short or garbled (framing, checksum, a body matching no pattern). The device's error
+/// reply, an implausible value and a port that is gone would come again.
+fn worth_repeating(kind: &DeviceErrorKind) -> bool {
+    match kind {
+        DeviceErrorKind::Link(e) => e.is_worth_repeating(),
+        DeviceErrorKind::BadReply(_) => true,
+        _ => false,
+    }
+}
+
+/// Sends `request` on `line` with `send` and decodes the reply with `decode`, and sends it
+/// again after a failure worth repeating, up to `repeats` times, each repeat counted in the
+/// link's statistics; the error returned is the last try's.
+pub(crate) async fn repeating<T, F, Fut>(
+    name: &str,
+    line: &LineLink,
+    repeats: u32,
+    mut send: F,
+    decode: impl Fn(&[u8]) -> Result<T, DeviceErrorKind>,
+) -> Result<T, DeviceErrorKind>
+where
+    F: FnMut() -> Fut,
+    Fut: Future<Output = Result<Vec<u8>, LinkError>>,
+{
+    let mut repeated = 0;
+    loop {
+        let result = match send().await {
+            Ok(reply) => decode(&reply),
+            Err(e) => Err(DeviceErrorKind::from(e)),
+        };
+        match result {
+            Err(e) if repeated < repeats && worth_repeating(&e) => {
+                repeated += 1;
+                line.stats()
+                    .repeats
+                    .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                tracing::debug!(
+                    device = %name, error = %e,
+                    "repeating the request ({repeated} of {repeats})"
+                );
+                if matches!(e, DeviceErrorKind::BadReply(_)) {
+                    tokio::time::sleep(GARBLED_QUIET).await;
+                }
+            }
+            other => return other,
+        }
+    }
+}
+
 /// A query/response device on a line of its own (serial or TCP), described by its line
 /// protocol.
 #[derive(Debug, Clone)]
@@ -139,17 +195,26 @@ pub(crate) struct AsciiUnit {
     pub(crate) line: LineLink,
     pub(crate) timeout: Duration,
     pub(crate) codec: LineCodec,
+    /// How many times a request is sent again after a lost, late or garbled reply.
+    repeats: u32,
     /// When the last reply arrived, for the silence the protocol asks between exchanges.
     last_reply: Arc<Mutex<Option<Instant>>>,
 }
 
 impl AsciiUnit {
-    pub(crate) fn new(name: &str, line: LineLink, timeout: Duration, codec: LineCodec) -> Self {
+    pub(crate) fn new(
+        name: &str,
+        line: LineLink,
+        timeout: Duration,
+        codec: LineCodec,
+        repeats: u32,
+    ) -> Self {
         Self {
             name: name.to_string(),
             line,
             timeout,
             codec,
+            repeats,
             last_reply: Arc::new(Mutex::new(None)),
         }
     }
@@ -167,23 +232,34 @@ impl AsciiUnit {
 
     /// Sends a request line and returns the reply line, within `timeout`, after the silence
     /// the protocol asks since the previous reply.
-    pub(crate) async fn query(
-        &self,
-        request: &[u8],
-        timeout: Duration,
-    ) -> Result<Vec<u8>, DeviceError> {
+    async fn query_once(&self, request: &[u8], timeout: Duration) -> Result<Vec<u8>, LinkError> {
         let gap = Duration::from_millis(self.codec.protocol().gap_ms);
         let last = *self.last_reply.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(last) = last.filter(|_| !gap.is_zero()) {
             tokio::time::sleep_until(last + gap).await;
         }
-        let reply = self
-            .line
-            .query_line(request, timeout)
-            .await
-            .map_err(|e| self.err(e));
+        let reply = self.line.query_line(request, timeout).await;
         *self.last_reply.lock().unwrap_or_else(|e| e.into_inner()) = Some(Instant::now());
         reply
+    }
+
+    /// Sends a request and decodes its reply, again after a lost, late or garbled reply up
+    /// to the device's `repeats`; only the last try's error is the device's failure.
+    async fn ask<T>(
+        &self,
+        request: &[u8],
+        timeout: Duration,
+        decode: impl Fn(&[u8]) -> Result<T, ProtocolError>,
+    ) -> Result<T, DeviceError> {
+        repeating(
+            &self.name,
+            &self.line,
+            self.repeats,
+            || self.query_once(request, timeout),
+            |line| decode(line).map_err(protocol_kind),
+        )
+        .await
+        .map_err(|e| self.err(e))
     }
 
     /// Sends `command` with its placeholders filled from `values` and decodes the reply.
@@ -197,10 +273,8 @@ impl AsciiUnit {
             .codec
             .request(command, values)
             .map_err(|e| self.err(protocol_kind(e)))?;
-        let line = self.query(&request, timeout).await?;
-        self.codec
-            .reply(command, &line)
-            .map_err(|e| self.err(protocol_kind(e)))
+        self.ask(&request, timeout, |line| self.codec.reply(command, line))
+            .await
     }
 
     /// Queries the described identity (the common `$IDN?` by default); a device described
@@ -213,11 +287,11 @@ impl AsciiUnit {
                 serial: None,
             });
         };
-        let line = self.query(&request, self.timeout).await?;
         let reply = self
-            .codec
-            .identify_reply(&line)
-            .map_err(|e| self.err(protocol_kind(e)))?;
+            .ask(&request, self.timeout, |line| {
+                self.codec.identify_reply(line)
+            })
+            .await?;
         let text = |name: &str| reply.text(name).map(str::to_string);
         Ok(Identity {
             model: text("model").unwrap_or_else(|| "-".into()),

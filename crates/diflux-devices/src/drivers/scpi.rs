@@ -30,6 +30,8 @@ pub struct ScpiFluxgate {
     profile: ScpiVoltmeter,
     time_scale: f64,
     probe_samples: u16,
+    /// How many times a query is sent again after a lost, late or cut reply.
+    repeats: u32,
     /// The sample count the voltmeter is configured for; `None` until it is configured.
     configured: Mutex<Option<u16>>,
 }
@@ -42,6 +44,7 @@ impl ScpiFluxgate {
         profile: ScpiVoltmeter,
         time_scale: f64,
         probe_samples: u16,
+        repeats: u32,
     ) -> Self {
         Self {
             name: name.to_string(),
@@ -50,6 +53,7 @@ impl ScpiFluxgate {
             profile,
             time_scale,
             probe_samples,
+            repeats,
             configured: Mutex::new(None),
         }
     }
@@ -65,11 +69,19 @@ impl ScpiFluxgate {
         DeviceError::new(&self.name, kind)
     }
 
+    /// Sends a query and returns its reply line, again after a lost, late or cut reply up
+    /// to `repeats` (a reply's numbers are judged by the caller).
     async fn query(&self, command: &str, timeout: Duration) -> DeviceResult<Vec<u8>> {
-        self.line
-            .query_line(&self.profile.command(command), timeout)
-            .await
-            .map_err(|e| self.err(e))
+        let request = self.profile.command(command);
+        super::repeating(
+            &self.name,
+            &self.line,
+            self.repeats,
+            || self.line.query_line(&request, timeout),
+            |line| Ok(line.to_vec()),
+        )
+        .await
+        .map_err(|e| self.err(e))
     }
 
     async fn send(&self, command: &str) -> DeviceResult<()> {

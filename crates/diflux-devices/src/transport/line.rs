@@ -62,6 +62,8 @@ pub struct LineStats {
     pub opens: AtomicU64,
     /// Lines received without a pending query.
     pub unsolicited: AtomicU64,
+    /// Queries sent again by their driver after a lost, late or garbled reply.
+    pub repeats: AtomicU64,
 }
 
 enum Job {

@@ -51,6 +51,14 @@ impl LineLink {
         }
     }
 
+    /// Returns the link's counters.
+    pub fn stats(&self) -> &line::LineStats {
+        match self {
+            Self::Serial(l) => l.stats(),
+            Self::Tcp(l) => l.stats(),
+        }
+    }
+
     /// Returns the port path or address, for messages.
     pub fn endpoint(&self) -> &str {
         match self {

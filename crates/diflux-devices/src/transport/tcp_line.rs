@@ -10,6 +10,7 @@ use std::fmt;
 use std::io;
 use std::net::SocketAddr;
 use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
@@ -17,6 +18,7 @@ use tokio::net::TcpStream;
 use tokio::sync::Mutex;
 use tokio::time::Instant;
 
+use super::line::LineStats;
 use super::{Backoff, BackoffConfig};
 use crate::error::LinkError;
 
@@ -27,6 +29,7 @@ pub struct TcpLine {
     addr: SocketAddr,
     max_line: usize,
     state: Arc<Mutex<State>>,
+    stats: Arc<LineStats>,
 }
 
 struct State {
@@ -55,7 +58,14 @@ impl TcpLine {
                 backoff: Backoff::new(backoff),
                 last_error: None,
             })),
+            stats: Arc::new(LineStats::default()),
         }
+    }
+
+    /// The line's counters (`opens` counts connections, `unsolicited` stays 0: bytes that
+    /// arrive unasked are discarded).
+    pub fn stats(&self) -> &LineStats {
+        &self.stats
     }
 
     /// Returns the address, for messages.
@@ -71,6 +81,7 @@ impl TcpLine {
         timeout: Duration,
     ) -> Result<Vec<u8>, LinkError> {
         let mut state = self.state.lock().await;
+        self.stats.queries.fetch_add(1, Ordering::Relaxed);
         let deadline = Instant::now() + timeout;
         let result = tokio::time::timeout_at(deadline, self.exchange(&mut state, command)).await;
         match result {
@@ -90,6 +101,7 @@ impl TcpLine {
             Err(_) => {
                 // The reply may still come; it must find the connection closed.
                 state.stream = None;
+                self.stats.timeouts.fetch_add(1, Ordering::Relaxed);
                 Err(LinkError::Timeout(timeout))
             }
         }
@@ -163,6 +175,7 @@ impl TcpLine {
             }
             match TcpStream::connect(self.addr).await {
                 Ok(s) => {
+                    self.stats.opens.fetch_add(1, Ordering::Relaxed);
                     let _ = s.set_nodelay(true);
                     state.stream = Some(BufReader::new(s));
                     state.last_error = None;
@@ -243,7 +256,7 @@ mod tests {
                             return;
                         }
                         for _ in chunk[..n].iter().filter(|&&b| b == b'\n') {
-                            let k = seq.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+                            let k = seq.fetch_add(1, Ordering::SeqCst) + 1;
                             if k == 1 {
                                 tokio::time::sleep(late).await;
                             }

@@ -17,6 +17,15 @@ const RECOVERY: Duration = Duration::from_secs(3);
 /// many replies in a row reaches the caller.
 const PAST_REPEATS: Option<u32> = Some(1 + DEFAULT_REPEATS);
 
+/// The repeats counter of a line device's link.
+fn line_repeats(d: &diflux_devices::Devices, name: &str) -> u64 {
+    d.line_link(name)
+        .unwrap_or_else(|| panic!("{name} is a line device"))
+        .stats()
+        .repeats
+        .load(std::sync::atomic::Ordering::Relaxed)
+}
+
 #[track_caller]
 fn named(err: &DeviceError, device: &str) {
     assert_eq!(err.device, device, "{err}");
@@ -64,11 +73,20 @@ sim_tests! {
 async fn no_reply_ascii() {
     let sim = support::start().await;
     let d = sim.devices(ModbusVia::Rtu);
+    // One lost reply is repeated after the line's quiet window, unseen by the caller.
     sim.faults()
         .link(DeviceId::Inclinometer, LinkFault::NoReply, Some(1));
+    d.inclinometer.read().await.unwrap();
+    assert_eq!(line_repeats(&d, "inclinometer"), 1);
+    sim.faults()
+        .link(DeviceId::Inclinometer, LinkFault::NoReply, PAST_REPEATS);
     let err = d.inclinometer.read().await.unwrap_err();
     named(&err, "inclinometer");
     is_timeout(&err);
+    assert_eq!(
+        line_repeats(&d, "inclinometer"),
+        1 + u64::from(DEFAULT_REPEATS)
+    );
     d.inclinometer.read().await.unwrap();
 }
 
@@ -109,13 +127,27 @@ async fn late_ascii_reply_is_not_taken_for_the_next_answer() {
     sim.faults().link(
         DeviceId::Inclinometer,
         LinkFault::LateReply(Duration::from_millis(support::ASCII_TIMEOUT_MS + 200)),
-        Some(1),
+        PAST_REPEATS,
     );
     let err = d.inclinometer.identify().await.unwrap_err();
     named(&err, "inclinometer");
     is_timeout(&err);
-    // The late `$IDN` line must not answer the `$TLT?` query (that would be a mismatch).
+    // The late `$IDN` lines must not answer the `$TLT?` query (that would be a mismatch).
     d.inclinometer.read().await.unwrap();
+    // One late reply: the repeat, sent after the late one is discarded, is answered.
+    sim.faults().link(
+        DeviceId::Inclinometer,
+        LinkFault::LateReply(Duration::from_millis(support::ASCII_TIMEOUT_MS + 200)),
+        Some(1),
+    );
+    assert!(
+        d.inclinometer
+            .identify()
+            .await
+            .unwrap()
+            .model
+            .starts_with("DFX-TLT")
+    );
 }
 
 /// Garbage may be silence, a malformed frame, a broken connection or happen to look like a
@@ -160,6 +192,9 @@ async fn garbage_ascii() {
     let mark = d.mark_detector.as_ref().unwrap();
     sim.faults()
         .link(DeviceId::Mark, LinkFault::Garbage, Some(1));
+    mark.read().await.unwrap();
+    sim.faults()
+        .link(DeviceId::Mark, LinkFault::Garbage, PAST_REPEATS);
     let err = mark.read().await.unwrap_err();
     named(&err, "mark_detector");
     assert!(
@@ -177,8 +212,14 @@ async fn garbage_ascii() {
 async fn bad_checksum_ascii() {
     let sim = support::start().await;
     let d = sim.devices(ModbusVia::Rtu);
+    // One garbled reply: sent again after the line is quiet, invisible to the caller.
     sim.faults()
         .link(DeviceId::Inclinometer, LinkFault::BadChecksum, Some(1));
+    d.inclinometer.read().await.unwrap();
+    assert_eq!(line_repeats(&d, "inclinometer"), 1);
+    // Garbled past the repeats: reported as the last try's error, counted once.
+    sim.faults()
+        .link(DeviceId::Inclinometer, LinkFault::BadChecksum, PAST_REPEATS);
     let err = d.inclinometer.read().await.unwrap_err();
     named(&err, "inclinometer");
     assert!(

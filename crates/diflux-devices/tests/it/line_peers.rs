@@ -4,6 +4,7 @@
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use diflux_devices::{DeviceErrorKind, DevicesConfig, LinkError};
@@ -163,10 +164,25 @@ async fn overload_is_saturation() {
 }
 
 #[tokio::test]
-async fn a_late_reading_does_not_answer_the_next_request() {
-    // The first READ? is answered 1.5 s late, the timeout is 1 s beyond the acquisition.
+async fn a_late_reading_is_repeated_and_never_answers_the_next_request() {
+    // The first READ? is answered 1.5 s late, the timeout is 1 s beyond the acquisition: the
+    // request is sent again on a new connection, and the caller gets that answer.
     let dvm = voltmeter(&["--volts", "0.1", "--delay-first", "1.5"]);
     let d = connect(&config(&scpi_fluxgate(&dvm.at, ""), NO_INCLINOMETER));
+    let r = d.fluxgate.measure(2).await.unwrap();
+    assert_eq!(r.samples, 2);
+    assert!((r.mean_nt - 12.0).abs() < 1e-6, "{r:?}");
+    let stats = d.line_link("fluxgate").unwrap().stats();
+    assert_eq!(stats.repeats.load(Ordering::Relaxed), 1);
+    assert_eq!(stats.timeouts.load(Ordering::Relaxed), 1);
+    let r = d.fluxgate.measure(3).await.unwrap();
+    assert_eq!(r.samples, 3);
+
+    // Without repeats the lost reading is the caller's error, as is one late past them.
+    let dvm = voltmeter(&["--volts", "0.1", "--delay-first", "1.5"]);
+    let fluxgate = scpi_fluxgate(&dvm.at, "")
+        .replace("timeout_ms = 1000\n", "timeout_ms = 1000\nrepeats = 0\n");
+    let d = connect(&config(&fluxgate, NO_INCLINOMETER));
     let e = d.fluxgate.measure(2).await.unwrap_err();
     assert!(
         matches!(e.kind, DeviceErrorKind::Link(LinkError::Timeout(_))),
