@@ -13,6 +13,7 @@ mod network;
 mod paper;
 mod process;
 mod reduce;
+mod scalar_stream;
 mod simulation;
 mod storage;
 mod web;
