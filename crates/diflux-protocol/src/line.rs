@@ -534,6 +534,43 @@ fn parse_spec(spec: &str) -> Option<Spec> {
     })
 }
 
+/// Reads one placeholder, the text between its braces: a name, then optionally `:` and a
+/// number format.
+fn parse_placeholder(key: &str, template: &str, inner: &str) -> Result<Piece, TemplateError> {
+    let (name, spec) = match inner.split_once(':') {
+        Some((name, spec)) => {
+            let parsed = parse_spec(spec).ok_or_else(|| {
+                TemplateError::new(
+                    key,
+                    format!(
+                        "placeholder {{{inner}}} of \"{template}\": \"{spec}\" is no number format (write [+][0][width][.precision], e.g. {{{name}:8.2}})"
+                    ),
+                )
+            })?;
+            (name, Some(parsed))
+        }
+        None => (inner, None),
+    };
+    if let Some(c) = name
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || *c == '_'))
+    {
+        return Err(TemplateError::new(
+            key,
+            format!(
+                "character '{c}' in placeholder {{{inner}}} of \"{template}\" (names are letters, digits, _)"
+            ),
+        ));
+    }
+    if name.is_empty() {
+        return Err(TemplateError::new(
+            key,
+            format!("empty placeholder {{{inner}}} in \"{template}\""),
+        ));
+    }
+    Ok(Piece::Value(name.to_string(), spec))
+}
+
 /// Splits a template into literal text and `{name}` placeholders (`{name:spec}` with how a
 /// device writes the number).
 fn parse_template(key: &str, template: &str) -> Result<Vec<Piece>, TemplateError> {
@@ -564,41 +601,11 @@ fn parse_template(key: &str, template: &str) -> Result<Vec<Piece>, TemplateError
                         }
                     }
                 }
-                let (name, spec) = match inner.split_once(':') {
-                    Some((name, spec)) => {
-                        let parsed = parse_spec(spec).ok_or_else(|| {
-                            TemplateError::new(
-                                key,
-                                format!(
-                                    "placeholder {{{inner}}} of \"{template}\": \"{spec}\" is no number format (write [+][0][width][.precision], e.g. {{{name}:8.2}})"
-                                ),
-                            )
-                        })?;
-                        (name, Some(parsed))
-                    }
-                    None => (inner.as_str(), None),
-                };
-                if let Some(c) = name
-                    .chars()
-                    .find(|c| !(c.is_ascii_alphanumeric() || *c == '_'))
-                {
-                    return Err(TemplateError::new(
-                        key,
-                        format!(
-                            "character '{c}' in placeholder {{{inner}}} of \"{template}\" (names are letters, digits, _)"
-                        ),
-                    ));
-                }
-                if name.is_empty() {
-                    return Err(TemplateError::new(
-                        key,
-                        format!("empty placeholder {{{inner}}} in \"{template}\""),
-                    ));
-                }
+                let placeholder = parse_placeholder(key, template, &inner)?;
                 if !text.is_empty() {
                     pieces.push(Piece::Text(std::mem::take(&mut text)));
                 }
-                pieces.push(Piece::Value(name.to_string(), spec));
+                pieces.push(placeholder);
             }
             '}' => {
                 return Err(TemplateError::new(
