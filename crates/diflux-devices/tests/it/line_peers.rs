@@ -1,6 +1,8 @@
 //! The line drivers against independent peers written from `docs/devices.md` only: a SCPI
-//! voltmeter on a raw TCP socket (`tests/peers/scpi_voltmeter.py`) and an inclinometer with
-//! its own framing and CRC-16 (`tests/peers/tilt9_inclinometer.py`) on a pseudo-terminal.
+//! voltmeter on a raw TCP socket (`tests/peers/scpi_voltmeter.py`), an inclinometer with
+//! its own framing and CRC-16 (`tests/peers/tilt9_inclinometer.py`) and a scalar
+//! magnetometer streaming its own layout (`tests/peers/scalar_stream.py`) on
+//! pseudo-terminals.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
@@ -289,5 +291,101 @@ fn check_config_names_key_and_line_of_a_bad_description() {
     assert_eq!(
         e.issues[0].location.map(|l| l.line),
         Some(line_of(&text, "nplc"))
+    );
+}
+
+/// The magnetometer of another make of docs/devices.md ("Scalar magnetometer") on the peer's
+/// pseudo-terminal.
+fn described_scalar(port: &str) -> String {
+    format!(
+        r#"[devices.scalar]
+serial = {{ port = "{port}" }}
+[devices.scalar.profile]
+interval_s = 0.05
+[devices.scalar.profile.line]
+framing = {{ checksum = "xor_hex", checksum_separator = "*", terminator = "\r\n" }}
+stream = {{ reply = '^F=(?P<field>[0-9]+\.[0-9]{{3}}) (?P<time>\S+) Q=(?P<quality>[0-9]+)$', reply_format = "F={{field:.3}} {{time}} Q={{quality}}" }}
+[devices.scalar.profile.line.fields]
+time = {{ number = "datetime", format = "%Y-%m-%dT%H:%M:%S.%2f" }}
+quality = {{ number = "integer" }}
+"#
+    )
+}
+
+/// The next good reading and the errors before it (the first line read may be a fragment).
+async fn next_good(
+    s: &dyn diflux_devices::traits::ScalarMagnetometer,
+) -> (diflux_devices::traits::ScalarReading, Vec<DeviceErrorKind>) {
+    let mut errors = Vec::new();
+    for _ in 0..50 {
+        match s.next_reading(Duration::from_secs(5)).await {
+            Ok(r) => return (r, errors),
+            Err(e) => errors.push(e.kind),
+        }
+    }
+    panic!("no good line among 50: {errors:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_scalar_magnetometer_of_another_make_streams_its_own_layout() {
+    // 2026-12-12T08:15:30.50Z, then one sample every 2 s.
+    const START_MS: i64 = 1_797_063_330_500;
+    let mag = peer("scalar_stream.py", "PTY", &["--field", "48123.456"]);
+    let text = format!(
+        "{}\n{}",
+        config(SERIAL_FLUXGATE, NO_INCLINOMETER),
+        described_scalar(&mag.at)
+    );
+    let d = connect(&text);
+    let s = d.scalar.as_deref().unwrap();
+    let (first, _) = next_good(s).await;
+    let (second, errors) = next_good(s).await;
+    assert!(errors.is_empty(), "{errors:?}");
+    let (t1, t2) = (
+        first.device_time_ms.unwrap(),
+        second.device_time_ms.unwrap(),
+    );
+    assert_eq!((t1 - START_MS) % 2_000, 0, "{t1}");
+    assert_eq!(t2 - t1, 2_000);
+    assert_eq!(second.field_nt, 48123.456);
+
+    // A garbled line of a stream is reported as it is: nothing was asked, nothing is repeated.
+    let mag = peer(
+        "scalar_stream.py",
+        "PTY",
+        &["--field", "48123.456", "--garble-every", "3"],
+    );
+    let text = format!(
+        "{}\n{}",
+        config(SERIAL_FLUXGATE, NO_INCLINOMETER),
+        described_scalar(&mag.at)
+    );
+    let d = connect(&text);
+    let s = d.scalar.as_deref().unwrap();
+    next_good(s).await;
+    let mut kinds = Vec::new();
+    for _ in 0..9 {
+        kinds.push(
+            s.next_reading(Duration::from_secs(5))
+                .await
+                .map(|r| r.field_nt),
+        );
+    }
+    let bad = kinds
+        .iter()
+        .filter(|k| {
+            matches!(
+                k,
+                Err(e) if matches!(e.kind, DeviceErrorKind::BadReply(diflux_protocol::ProtocolError::BadChecksum { .. }))
+            )
+        })
+        .count();
+    assert_eq!(bad, 3, "{kinds:?}");
+    assert!(
+        kinds
+            .iter()
+            .filter_map(|k| k.as_ref().ok())
+            .all(|f| *f == 48123.456),
+        "{kinds:?}"
     );
 }
