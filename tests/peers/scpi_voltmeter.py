@@ -10,6 +10,7 @@ Options:
   --volts V        the voltage it measures (default 0.5)
   --noise V        standard deviation of the samples' noise (default 0)
   --delay-first S  answer the first READ?/FETC? S seconds late (a slow reply)
+  --garble N       the first N readings (READ?/FETC?) come with a letter in a number
   --overload       every reading is the overload value 9.9E+37
 """
 
@@ -73,6 +74,12 @@ class Voltmeter:
         if self.stats:
             self.stats_values.extend(values)
         return values
+
+    def maybe_garble(self, reply):
+        # A digit changed into a letter on the way: the reply no longer reads as numbers.
+        if self.reads <= self.args.garble:
+            return reply[:3] + "x" + reply[4:]
+        return reply
 
     def maybe_delay(self):
         self.reads += 1
@@ -142,10 +149,10 @@ class Voltmeter:
             return None
         if header_matches(header, "READ?"):
             self.maybe_delay()
-            return ",".join("%+.8E" % v for v in self.measure())
+            return self.maybe_garble(",".join("%+.8E" % v for v in self.measure()))
         if header_matches(header, "FETCh?"):
             self.maybe_delay()
-            return ",".join("%+.8E" % v for v in self.last)
+            return self.maybe_garble(",".join("%+.8E" % v for v in self.last))
         if header_matches(header, "CALCulate:AVERage:AVERage?"):
             v = self.stats_values
             return "%+.8E" % (sum(v) / len(v) if v else 0.0)
@@ -190,6 +197,7 @@ def main():
     ap.add_argument("--noise", type=float, default=0.0)
     ap.add_argument("--delay-first", type=float, default=0.0)
     ap.add_argument("--overload", action="store_true")
+    ap.add_argument("--garble", type=int, default=0)
     args = ap.parse_args()
     random.seed(17)
     srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)

@@ -70,15 +70,27 @@ impl ScpiFluxgate {
     }
 
     /// Sends a query and returns its reply line, again after a lost, late or cut reply up
-    /// to `repeats` (a reply's numbers are judged by the caller).
+    /// to `repeats`.
     async fn query(&self, command: &str, timeout: Duration) -> DeviceResult<Vec<u8>> {
+        self.query_with(command, timeout, |line| Ok(line.to_vec()))
+            .await
+    }
+
+    /// Sends a query and decodes its reply with `decode`, again after a lost, late or cut
+    /// reply or one `decode` finds garbled, up to `repeats`.
+    async fn query_with<T>(
+        &self,
+        command: &str,
+        timeout: Duration,
+        decode: impl Fn(&[u8]) -> Result<T, diflux_protocol::ProtocolError>,
+    ) -> DeviceResult<T> {
         let request = self.profile.command(command);
         super::repeating(
             &self.name,
             &self.line,
             self.repeats,
             || self.line.query_line(&request, timeout),
-            |line| Ok(line.to_vec()),
+            |line| decode(line).map_err(protocol_kind),
         )
         .await
         .map_err(|e| self.err(e))
@@ -101,8 +113,10 @@ impl ScpiFluxgate {
     async fn check_errors(&self, after: &str) -> DeviceResult<()> {
         let mut first = None;
         for _ in 0..MAX_QUEUED_ERRORS {
-            let line = self.query("SYST:ERR?", self.timeout).await?;
-            match scpi::parse_error(&line).map_err(|e| self.err(protocol_kind(e)))? {
+            match self
+                .query_with("SYST:ERR?", self.timeout, scpi::parse_error)
+                .await?
+            {
                 None => break,
                 Some((code, message)) => {
                     first.get_or_insert((code, message));
@@ -140,14 +154,17 @@ impl ScpiFluxgate {
         let acquisition = self.timeout_for(samples);
         match self.profile.averaging {
             Averaging::Driver => {
-                let line = match self.profile.read_command {
-                    ReadCommand::Read => self.query("READ?", acquisition).await?,
+                let values = match self.profile.read_command {
+                    ReadCommand::Read => {
+                        self.query_with("READ?", acquisition, scpi::parse_values)
+                            .await?
+                    }
                     ReadCommand::Fetch => {
                         self.send("INIT").await?;
-                        self.query("FETC?", acquisition).await?
+                        self.query_with("FETC?", acquisition, scpi::parse_values)
+                            .await?
                     }
                 };
-                let values = scpi::parse_values(&line).map_err(|e| self.err(protocol_kind(e)))?;
                 if values.len() != usize::from(samples) {
                     return Err(self.err(DeviceErrorKind::BadReply(
                         diflux_protocol::ProtocolError::Mismatch(format!(
@@ -163,8 +180,7 @@ impl ScpiFluxgate {
                 self.send("CALC:AVER:CLE").await?;
                 self.send("INIT").await?;
                 self.query("*OPC?", acquisition).await?;
-                let number = |line: Vec<u8>| -> DeviceResult<f64> {
-                    let v = scpi::parse_values(&line).map_err(|e| self.err(protocol_kind(e)))?;
+                let number = |v: Vec<f64>| -> DeviceResult<f64> {
                     match v.as_slice() {
                         [x] => Ok(*x),
                         _ => Err(self.err(DeviceErrorKind::BadReply(
@@ -175,9 +191,10 @@ impl ScpiFluxgate {
                         ))),
                     }
                 };
-                let mean = number(self.query("CALC:AVER:AVER?", self.timeout).await?)?;
-                let std = number(self.query("CALC:AVER:SDEV?", self.timeout).await?)?;
-                let count = number(self.query("CALC:AVER:COUN?", self.timeout).await?)?;
+                let values = |command| self.query_with(command, self.timeout, scpi::parse_values);
+                let mean = number(values("CALC:AVER:AVER?").await?)?;
+                let std = number(values("CALC:AVER:SDEV?").await?)?;
+                let count = number(values("CALC:AVER:COUN?").await?)?;
                 if count != f64::from(samples) {
                     return Err(self.err(DeviceErrorKind::BadReply(
                         diflux_protocol::ProtocolError::Mismatch(format!(
@@ -209,8 +226,9 @@ impl Device for ScpiFluxgate {
     }
 
     async fn identify(&self) -> DeviceResult<Identity> {
-        let line = self.query("*IDN?", self.timeout).await?;
-        let id = scpi::parse_identity(&line).map_err(|e| self.err(protocol_kind(e)))?;
+        let id = self
+            .query_with("*IDN?", self.timeout, scpi::parse_identity)
+            .await?;
         Ok(Identity {
             model: format!("{} {}", id.manufacturer, id.model),
             firmware: id.firmware,

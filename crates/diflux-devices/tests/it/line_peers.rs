@@ -197,6 +197,37 @@ async fn a_late_reading_is_repeated_and_never_answers_the_next_request() {
     assert!((r.mean_nt - 12.0).abs() < 1e-6, "{r:?}");
 }
 
+#[tokio::test]
+async fn a_garbled_reading_is_repeated_until_the_repeats_are_spent() {
+    // One reading with a letter in a number: read again, unseen by the caller.
+    let dvm = voltmeter(&["--volts", "0.1", "--garble", "1"]);
+    let d = connect(&config(&scpi_fluxgate(&dvm.at, ""), NO_INCLINOMETER));
+    let r = d.fluxgate.measure(2).await.unwrap();
+    assert!((r.mean_nt - 12.0).abs() < 1e-6, "{r:?}");
+    let repeats = |d: &diflux_devices::Devices| {
+        d.line_link("fluxgate")
+            .unwrap()
+            .stats()
+            .repeats
+            .load(Ordering::Relaxed)
+    };
+    assert_eq!(repeats(&d), 1);
+    // Garbled three times in a row: the default two repeats are spent, the last error
+    // reported.
+    let dvm = voltmeter(&["--volts", "0.1", "--garble", "3"]);
+    let d = connect(&config(&scpi_fluxgate(&dvm.at, ""), NO_INCLINOMETER));
+    let e = d.fluxgate.measure(2).await.unwrap_err();
+    assert!(
+        matches!(
+            e.kind,
+            DeviceErrorKind::BadReply(diflux_protocol::ProtocolError::Garbled { .. })
+        ),
+        "{e}"
+    );
+    assert_eq!(repeats(&d), 2);
+    d.fluxgate.measure(2).await.unwrap();
+}
+
 const TILT9: &str = r#"
 [devices.inclinometer]
 serial = { port = "PTY" }
