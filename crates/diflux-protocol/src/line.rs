@@ -1092,9 +1092,9 @@ impl LineCodec {
 
     /// Decodes a line the device sent on its own. A line without its terminator, or shorter
     /// than any line the stream pattern accepts (part of it lost, as the first line read
-    /// after opening a port often is) and no error reply, is `Truncated`; a body that does not match the pattern
-    /// is `Garbled` (a stream has no other reply it could be); framing, checksum and the
-    /// error pattern are checked as for replies.
+    /// after opening a port often is) and no error reply, is `Truncated`; a body that does
+    /// not match the pattern is `Garbled` (a stream has no other reply it could be);
+    /// framing, checksum and the error pattern are checked as for replies.
     pub fn stream_line(&self, line: &[u8]) -> Result<Reply, ProtocolError> {
         const WHAT: &str = "stream line";
         let stream = self
@@ -1138,9 +1138,10 @@ impl LineCodec {
         Ok(self.reply_of(fields))
     }
 
-    /// Device side: the framed reply to `command` with its fields' physical values (see
-    /// [`LineCodec::write_field`]), written so that the description's own reply pattern reads
-    /// it back: a field without a number format is tried with an explicit sign, then
+    /// Device side: the framed reply to `command` with its fields' physical values (each
+    /// written as its conversion reads it back: a time field, the value an instant in Unix
+    /// ms, in its layout; a number by the placeholder's number format, `{name:+08.3}`), so
+    /// that the description's own reply pattern reads it back: a field without a number format is tried with an explicit sign, then
     /// without. `None` when the command has no `reply_format`, a field has no value, or no
     /// writing matches the pattern.
     pub fn write_reply(&self, command: &str, fields: &[(&str, f64)]) -> Option<Vec<u8>> {
