@@ -11,6 +11,7 @@ Options:
   --noise V        standard deviation of the samples' noise (default 0)
   --delay-first S  answer the first READ?/FETC? S seconds late (a slow reply)
   --garble N       the first N readings (READ?/FETC?) come with a letter in a number
+  --garble-idn N   the first N identities (*IDN?) come without their commas
   --overload       every reading is the overload value 9.9E+37
 """
 
@@ -46,6 +47,7 @@ class Voltmeter:
         self.errors = []
         self.reset()
         self.reads = 0
+        self.identities = 0
         self.last = []
 
     def reset(self):
@@ -94,6 +96,9 @@ class Voltmeter:
         header, _, arg = line.partition(" ")
         arg = arg.strip()
         if header_matches(header, "*IDN?"):
+            self.identities += 1
+            if self.identities <= self.args.garble_idn:
+                return "Example Instruments DVM-5025 SN000123 1.0.4"
             return "Example Instruments,DVM-5025,SN000123,1.0.4"
         if header_matches(header, "*RST"):
             self.reset()
@@ -198,6 +203,7 @@ def main():
     ap.add_argument("--delay-first", type=float, default=0.0)
     ap.add_argument("--overload", action="store_true")
     ap.add_argument("--garble", type=int, default=0)
+    ap.add_argument("--garble-idn", type=int, default=0)
     args = ap.parse_args()
     random.seed(17)
     srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)

@@ -272,7 +272,8 @@ pub struct FluxgateConfig {
     #[serde(default = "default_probe_samples")]
     pub probe_samples: u16,
     /// How many times a query is sent again after a lost, late or garbled reply, before its
-    /// error counts (default 2).
+    /// error counts (default 2); an average is never repeated (the station times a reading
+    /// by its call).
     #[serde(default = "default_line_repeats")]
     pub repeats: u32,
 }

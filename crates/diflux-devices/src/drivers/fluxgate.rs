@@ -147,9 +147,11 @@ impl Device for AsciiFluxgate {
 impl Fluxgate for AsciiFluxgate {
     async fn measure(&self, samples: u16) -> DeviceResult<FluxgateReading> {
         check_sample_count(samples, self.profile.max_samples).map_err(|k| self.error(k))?;
+        // Not repeated: the station times the reading by this call, and a repeated average
+        // would be the samples of a later window than that.
         let reply = self
             .unit
-            .exchange(
+            .exchange_once(
                 AVERAGE,
                 &[("samples", samples.to_string())],
                 self.timeout_for(samples),

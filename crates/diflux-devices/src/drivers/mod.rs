@@ -244,17 +244,18 @@ impl AsciiUnit {
     }
 
     /// Sends a request and decodes its reply, again after a lost, late or garbled reply up
-    /// to the device's `repeats`; only the last try's error is the device's failure.
+    /// to `repeats`; only the last try's error is the device's failure.
     async fn ask<T>(
         &self,
         request: &[u8],
         timeout: Duration,
+        repeats: u32,
         decode: impl Fn(&[u8]) -> Result<T, ProtocolError>,
     ) -> Result<T, DeviceError> {
         repeating(
             &self.name,
             &self.line,
-            self.repeats,
+            repeats,
             || self.query_once(request, timeout),
             |line| decode(line).map_err(protocol_kind),
         )
@@ -262,19 +263,44 @@ impl AsciiUnit {
         .map_err(|e| self.err(e))
     }
 
-    /// Sends `command` with its placeholders filled from `values` and decodes the reply.
+    /// Sends `command` with its placeholders filled from `values` and decodes the reply,
+    /// again after a lost, late or garbled reply up to the device's `repeats`.
     pub(crate) async fn exchange(
         &self,
         command: &str,
         values: &[(&str, String)],
         timeout: Duration,
     ) -> Result<Reply, DeviceError> {
+        self.exchange_repeating(command, values, timeout, self.repeats)
+            .await
+    }
+
+    /// Sends `command` once and decodes the reply: for an acquisition (an average) the
+    /// station times by the call, which a repeat would make start later than the call.
+    pub(crate) async fn exchange_once(
+        &self,
+        command: &str,
+        values: &[(&str, String)],
+        timeout: Duration,
+    ) -> Result<Reply, DeviceError> {
+        self.exchange_repeating(command, values, timeout, 0).await
+    }
+
+    async fn exchange_repeating(
+        &self,
+        command: &str,
+        values: &[(&str, String)],
+        timeout: Duration,
+        repeats: u32,
+    ) -> Result<Reply, DeviceError> {
         let request = self
             .codec
             .request(command, values)
             .map_err(|e| self.err(protocol_kind(e)))?;
-        self.ask(&request, timeout, |line| self.codec.reply(command, line))
-            .await
+        self.ask(&request, timeout, repeats, |line| {
+            self.codec.reply(command, line)
+        })
+        .await
     }
 
     /// Queries the described identity (the common `$IDN?` by default); a device described
@@ -288,7 +314,7 @@ impl AsciiUnit {
             });
         };
         let reply = self
-            .ask(&request, self.timeout, |line| {
+            .ask(&request, self.timeout, self.repeats, |line| {
                 self.codec.identify_reply(line)
             })
             .await?;

@@ -69,13 +69,6 @@ impl ScpiFluxgate {
         DeviceError::new(&self.name, kind)
     }
 
-    /// Sends a query and returns its reply line, again after a lost, late or cut reply up
-    /// to `repeats`.
-    async fn query(&self, command: &str, timeout: Duration) -> DeviceResult<Vec<u8>> {
-        self.query_with(command, timeout, |line| Ok(line.to_vec()))
-            .await
-    }
-
     /// Sends a query and decodes its reply with `decode`, again after a lost, late or cut
     /// reply or one `decode` finds garbled, up to `repeats`.
     async fn query_with<T>(
@@ -84,11 +77,33 @@ impl ScpiFluxgate {
         timeout: Duration,
         decode: impl Fn(&[u8]) -> Result<T, diflux_protocol::ProtocolError>,
     ) -> DeviceResult<T> {
+        self.query_repeating(command, timeout, self.repeats, decode)
+            .await
+    }
+
+    /// Sends the query of an acquisition once: the station times the reading by the call,
+    /// and a repeated acquisition would be the samples of a later window than that.
+    async fn acquisition<T>(
+        &self,
+        command: &str,
+        timeout: Duration,
+        decode: impl Fn(&[u8]) -> Result<T, diflux_protocol::ProtocolError>,
+    ) -> DeviceResult<T> {
+        self.query_repeating(command, timeout, 0, decode).await
+    }
+
+    async fn query_repeating<T>(
+        &self,
+        command: &str,
+        timeout: Duration,
+        repeats: u32,
+        decode: impl Fn(&[u8]) -> Result<T, diflux_protocol::ProtocolError>,
+    ) -> DeviceResult<T> {
         let request = self.profile.command(command);
         super::repeating(
             &self.name,
             &self.line,
-            self.repeats,
+            repeats,
             || self.line.query_line(&request, timeout),
             |line| decode(line).map_err(protocol_kind),
         )
@@ -156,12 +171,12 @@ impl ScpiFluxgate {
             Averaging::Driver => {
                 let values = match self.profile.read_command {
                     ReadCommand::Read => {
-                        self.query_with("READ?", acquisition, scpi::parse_values)
+                        self.acquisition("READ?", acquisition, scpi::parse_values)
                             .await?
                     }
                     ReadCommand::Fetch => {
                         self.send("INIT").await?;
-                        self.query_with("FETC?", acquisition, scpi::parse_values)
+                        self.acquisition("FETC?", acquisition, scpi::parse_values)
                             .await?
                     }
                 };
@@ -179,7 +194,8 @@ impl ScpiFluxgate {
             Averaging::Instrument => {
                 self.send("CALC:AVER:CLE").await?;
                 self.send("INIT").await?;
-                self.query("*OPC?", acquisition).await?;
+                self.acquisition("*OPC?", acquisition, |line| Ok(line.to_vec()))
+                    .await?;
                 let number = |v: Vec<f64>| -> DeviceResult<f64> {
                     match v.as_slice() {
                         [x] => Ok(*x),

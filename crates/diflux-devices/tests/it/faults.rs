@@ -489,3 +489,21 @@ async fn scalar_stream_that_stops_is_a_timeout() {
     sim.faults().clear_link(DeviceId::Scalar);
     s.next_reading(Duration::from_secs(1)).await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_fluxgate_average_is_never_repeated_its_identity_is() {
+    let sim = support::start().await;
+    let d = sim.devices(ModbusVia::Rtu);
+    // The station times a reading by the call: a repeated average would be the samples of a
+    // later window, so a lost one fails that reading.
+    sim.faults()
+        .link(DeviceId::Fluxgate, LinkFault::BadChecksum, Some(1));
+    let err = d.fluxgate.measure(5).await.unwrap_err();
+    named(&err, "fluxgate");
+    assert!(matches!(err.kind, DeviceErrorKind::BadReply(_)), "{err}");
+    assert_eq!(line_repeats(&d, "fluxgate"), 0);
+    sim.faults()
+        .link(DeviceId::Fluxgate, LinkFault::BadChecksum, Some(1));
+    d.fluxgate.identify().await.unwrap();
+    assert_eq!(line_repeats(&d, "fluxgate"), 1);
+}

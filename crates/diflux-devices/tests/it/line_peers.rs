@@ -166,30 +166,17 @@ async fn overload_is_saturation() {
 }
 
 #[tokio::test]
-async fn a_late_reading_is_repeated_and_never_answers_the_next_request() {
-    // The first READ? is answered 1.5 s late, the timeout is 1 s beyond the acquisition: the
-    // request is sent again on a new connection, and the caller gets that answer.
+async fn a_late_reading_does_not_answer_the_next_request() {
+    // The first READ? is answered 1.5 s late, the timeout is 1 s beyond the acquisition.
     let dvm = voltmeter(&["--volts", "0.1", "--delay-first", "1.5"]);
     let d = connect(&config(&scpi_fluxgate(&dvm.at, ""), NO_INCLINOMETER));
-    let r = d.fluxgate.measure(2).await.unwrap();
-    assert_eq!(r.samples, 2);
-    assert!((r.mean_nt - 12.0).abs() < 1e-6, "{r:?}");
-    let stats = d.line_link("fluxgate").unwrap().stats();
-    assert_eq!(stats.repeats.load(Ordering::Relaxed), 1);
-    assert_eq!(stats.timeouts.load(Ordering::Relaxed), 1);
-    let r = d.fluxgate.measure(3).await.unwrap();
-    assert_eq!(r.samples, 3);
-
-    // Without repeats the lost reading is the caller's error, as is one late past them.
-    let dvm = voltmeter(&["--volts", "0.1", "--delay-first", "1.5"]);
-    let fluxgate = scpi_fluxgate(&dvm.at, "")
-        .replace("timeout_ms = 1000\n", "timeout_ms = 1000\nrepeats = 0\n");
-    let d = connect(&config(&fluxgate, NO_INCLINOMETER));
     let e = d.fluxgate.measure(2).await.unwrap_err();
     assert!(
         matches!(e.kind, DeviceErrorKind::Link(LinkError::Timeout(_))),
         "{e}"
     );
+    // An acquisition is never repeated: the station times a reading by its call.
+    assert_eq!(repeats(&d), 0);
     tokio::time::sleep(Duration::from_millis(800)).await;
     // Reconnected and reconfigured: the answer is this request's, two readings.
     let r = d.fluxgate.measure(3).await.unwrap();
@@ -197,24 +184,32 @@ async fn a_late_reading_is_repeated_and_never_answers_the_next_request() {
     assert!((r.mean_nt - 12.0).abs() < 1e-6, "{r:?}");
 }
 
+/// The repeats counter of the fluxgate's link.
+fn repeats(d: &diflux_devices::Devices) -> u64 {
+    d.line_link("fluxgate")
+        .unwrap()
+        .stats()
+        .repeats
+        .load(Ordering::Relaxed)
+}
+
 #[tokio::test]
-async fn a_garbled_reading_is_repeated_until_the_repeats_are_spent() {
-    // One reading with a letter in a number: read again, unseen by the caller.
-    let dvm = voltmeter(&["--volts", "0.1", "--garble", "1"]);
+async fn a_garbled_identity_is_asked_again_and_a_garbled_reading_is_not() {
+    // One identity without its commas: asked again, unseen by the caller.
+    let dvm = voltmeter(&["--garble-idn", "1"]);
     let d = connect(&config(&scpi_fluxgate(&dvm.at, ""), NO_INCLINOMETER));
-    let r = d.fluxgate.measure(2).await.unwrap();
-    assert!((r.mean_nt - 12.0).abs() < 1e-6, "{r:?}");
-    let repeats = |d: &diflux_devices::Devices| {
-        d.line_link("fluxgate")
-            .unwrap()
-            .stats()
-            .repeats
-            .load(Ordering::Relaxed)
-    };
+    let id = d.fluxgate.identify().await.unwrap();
+    assert_eq!(id.serial.as_deref(), Some("SN000123"));
     assert_eq!(repeats(&d), 1);
-    // Garbled three times in a row: the default two repeats are spent, the last error
-    // reported.
-    let dvm = voltmeter(&["--volts", "0.1", "--garble", "3"]);
+    // Three in a row: the default two repeats are spent, the last error reported.
+    let dvm = voltmeter(&["--garble-idn", "3"]);
+    let d = connect(&config(&scpi_fluxgate(&dvm.at, ""), NO_INCLINOMETER));
+    let e = d.fluxgate.identify().await.unwrap_err();
+    assert!(matches!(e.kind, DeviceErrorKind::BadReply(_)), "{e}");
+    assert_eq!(repeats(&d), 2);
+    // A reading with a letter in a number fails that reading: a repeated acquisition would
+    // be of a later window than the station's call.
+    let dvm = voltmeter(&["--volts", "0.1", "--garble", "1"]);
     let d = connect(&config(&scpi_fluxgate(&dvm.at, ""), NO_INCLINOMETER));
     let e = d.fluxgate.measure(2).await.unwrap_err();
     assert!(
@@ -224,8 +219,9 @@ async fn a_garbled_reading_is_repeated_until_the_repeats_are_spent() {
         ),
         "{e}"
     );
-    assert_eq!(repeats(&d), 2);
-    d.fluxgate.measure(2).await.unwrap();
+    assert_eq!(repeats(&d), 0);
+    let r = d.fluxgate.measure(2).await.unwrap();
+    assert!((r.mean_nt - 12.0).abs() < 1e-6, "{r:?}");
 }
 
 const TILT9: &str = r#"
