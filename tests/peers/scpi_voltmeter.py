@@ -10,6 +10,8 @@ Options:
   --volts V        the voltage it measures (default 0.5)
   --noise V        standard deviation of the samples' noise (default 0)
   --delay-first S  answer the first READ?/FETC? S seconds late (a slow reply)
+  --garble N       the first N readings (READ?/FETC?) come with a letter in a number
+  --garble-idn N   the first N identities (*IDN?) come without their commas
   --overload       every reading is the overload value 9.9E+37
 """
 
@@ -45,6 +47,7 @@ class Voltmeter:
         self.errors = []
         self.reset()
         self.reads = 0
+        self.identities = 0
         self.last = []
 
     def reset(self):
@@ -74,6 +77,12 @@ class Voltmeter:
             self.stats_values.extend(values)
         return values
 
+    def maybe_garble(self, reply):
+        # A digit changed into a letter on the way: the reply no longer reads as numbers.
+        if self.reads <= self.args.garble:
+            return reply[:3] + "x" + reply[4:]
+        return reply
+
     def maybe_delay(self):
         self.reads += 1
         if self.reads == 1 and self.args.delay_first > 0:
@@ -87,6 +96,9 @@ class Voltmeter:
         header, _, arg = line.partition(" ")
         arg = arg.strip()
         if header_matches(header, "*IDN?"):
+            self.identities += 1
+            if self.identities <= self.args.garble_idn:
+                return "Example Instruments DVM-5025 SN000123 1.0.4"
             return "Example Instruments,DVM-5025,SN000123,1.0.4"
         if header_matches(header, "*RST"):
             self.reset()
@@ -142,10 +154,10 @@ class Voltmeter:
             return None
         if header_matches(header, "READ?"):
             self.maybe_delay()
-            return ",".join("%+.8E" % v for v in self.measure())
+            return self.maybe_garble(",".join("%+.8E" % v for v in self.measure()))
         if header_matches(header, "FETCh?"):
             self.maybe_delay()
-            return ",".join("%+.8E" % v for v in self.last)
+            return self.maybe_garble(",".join("%+.8E" % v for v in self.last))
         if header_matches(header, "CALCulate:AVERage:AVERage?"):
             v = self.stats_values
             return "%+.8E" % (sum(v) / len(v) if v else 0.0)
@@ -190,6 +202,8 @@ def main():
     ap.add_argument("--noise", type=float, default=0.0)
     ap.add_argument("--delay-first", type=float, default=0.0)
     ap.add_argument("--overload", action="store_true")
+    ap.add_argument("--garble", type=int, default=0)
+    ap.add_argument("--garble-idn", type=int, default=0)
     args = ap.parse_args()
     random.seed(17)
     srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)

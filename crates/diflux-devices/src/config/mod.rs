@@ -241,6 +241,11 @@ pub struct InclinometerConfig {
     /// Timeout of one query, ms.
     #[serde(default = "default_ascii_timeout_ms")]
     pub timeout_ms: u64,
+    /// How many times a query of a serial inclinometer is sent again after a lost, late or
+    /// garbled reply, before its error counts (default 2; a Modbus inclinometer repeats as
+    /// its bus or TCP link does).
+    #[serde(default = "default_line_repeats")]
+    pub repeats: u32,
 }
 
 /// How the fluxgate electronics are reached.
@@ -266,6 +271,11 @@ pub struct FluxgateConfig {
     /// Samples the probe averages.
     #[serde(default = "default_probe_samples")]
     pub probe_samples: u16,
+    /// How many times a query is sent again after a lost, late or garbled reply, before its
+    /// error counts (default 2); an average is never repeated (the station times a reading
+    /// by its call).
+    #[serde(default = "default_line_repeats")]
+    pub repeats: u32,
 }
 
 /// How the laser mark detector is reached, and when its return counts as the mark.
@@ -283,6 +293,10 @@ pub struct MarkConfig {
     /// Level (fraction of full scale) above which the return counts as detected.
     #[serde(default = "default_threshold")]
     pub threshold: f64,
+    /// How many times a query is sent again after a lost, late or garbled reply, before its
+    /// error counts (default 2).
+    #[serde(default = "default_line_repeats")]
+    pub repeats: u32,
 }
 
 /// How the scalar magnetometer's stream is reached.
@@ -299,6 +313,9 @@ pub struct ScalarConfig {
     pub timeout_ms: u64,
 }
 
+fn default_line_repeats() -> u32 {
+    crate::transport::modbus::DEFAULT_REPEATS
+}
 fn default_modbus_timeout_ms() -> u64 {
     200
 }
@@ -383,6 +400,7 @@ impl InclinometerConfig {
             tcp: None,
             profile: toml::Table::new(),
             timeout_ms: default_ascii_timeout_ms(),
+            repeats: default_line_repeats(),
         }
     }
 }
@@ -398,6 +416,7 @@ impl FluxgateConfig {
             profile: toml::Table::new(),
             timeout_ms: default_ascii_timeout_ms(),
             probe_samples: default_probe_samples(),
+            repeats: default_line_repeats(),
         }
     }
 }
@@ -411,6 +430,7 @@ impl MarkConfig {
             profile: toml::Table::new(),
             timeout_ms: default_ascii_timeout_ms(),
             threshold: default_threshold(),
+            repeats: default_line_repeats(),
         }
     }
 }
@@ -674,6 +694,111 @@ mod tests {
         let text = toml::to_string(&c).unwrap();
         let back: DevicesConfig = toml::from_str(&text).unwrap();
         assert_eq!(back.resolve().unwrap().encoder_azimuth.1, prof);
+    }
+
+    #[test]
+    fn line_devices_repeat_within_bounds_and_a_stream_never() {
+        let r = parse(EXAMPLE);
+        assert_eq!((r.inclinometer.repeats, r.fluxgate.repeats), (2, 2));
+        let bad = EXAMPLE
+            .replace("timeout_ms = 800", "timeout_ms = 800\nrepeats = 11")
+            .replace(
+                "[inclinometer]\n        serial = { port = \"/dev/ttyS1\" }",
+                "[inclinometer]\nserial = { port = \"/dev/ttyS1\" }\nrepeats = 0",
+            );
+        let e = parse(&bad).resolve().unwrap_err();
+        assert_eq!(paths(e), ["devices.fluxgate.repeats: 11 must be in 0..=10"]);
+        assert_eq!(parse(&bad).inclinometer.repeats, 0);
+        // A streaming device sends no request that could be repeated.
+        let stream = EXAMPLE.replace(
+            "[scalar]\n        serial = { port = \"/dev/ttyS3\" }",
+            "[scalar]\nserial = { port = \"/dev/ttyS3\" }\nrepeats = 1",
+        );
+        let e = toml::from_str::<DevicesConfig>(&stream).unwrap_err();
+        assert!(e.to_string().contains("unknown field `repeats`"), "{e}");
+    }
+
+    /// A magnetometer streaming `F=<nT> <ISO date and time> Q=<quality>` with an XOR
+    /// checksum: another field order, a `T` between date and time, and a checksum.
+    const OTHER_SCALAR: &str = r#"[scalar.profile]
+interval_s = 5.0
+[scalar.profile.line]
+framing = { checksum = "xor_hex", checksum_separator = "*", terminator = "\r\n" }
+stream = { reply = '^F=(?P<field>[0-9]+\.[0-9]{3}) (?P<time>\S+) Q=(?P<quality>[0-9]+)$', reply_format = "F={field:.3} {time} Q={quality}" }
+[scalar.profile.line.fields]
+time = { number = "datetime", format = "%Y-%m-%dT%H:%M:%S.%2f" }
+quality = { number = "integer" }
+"#;
+
+    #[test]
+    fn a_described_scalar_stream_is_checked_with_key_and_line() {
+        let with_profile = |profile: &str| {
+            let doc = format!("{EXAMPLE}\n{profile}");
+            let doc: String = doc
+                .lines()
+                .map(|l| match l.trim().strip_prefix('[') {
+                    Some(rest) => format!("[devices.{rest}\n"),
+                    None => format!("{l}\n"),
+                })
+                .collect();
+            (DevicesConfig::from_toml_section(&doc), doc)
+        };
+        let (ok, _) = with_profile(OTHER_SCALAR);
+        let r = ok.unwrap().resolve().unwrap();
+        let p = r.scalar.unwrap();
+        assert_eq!(p.interval_s, 5.0);
+        let stream = p.stream().unwrap();
+        let line = b"F=50012.345 2026-12-12T08:15:30.50 Q=97*";
+        let body = &line[..line.len() - 1];
+        let xor = body.iter().fold(0u8, |a, b| a ^ b);
+        let framed = [line.as_slice(), format!("{xor:02X}\r\n").as_bytes()].concat();
+        let s = stream.decode(&framed).unwrap();
+        assert_eq!(
+            (s.unix_ms, s.field_nt, s.quality),
+            (1_797_063_330_500, 50012.345, Some(97))
+        );
+
+        let line_of =
+            |text: &str, key: &str| text[..text.find(key).unwrap()].matches('\n').count() + 1;
+        for (edit, path, at, why) in [
+            (
+                ("%Y-%m-%dT%H:%M:%S.%2f", "%Y-%m-%dT%H:%M:%S.%2f%Z"),
+                "devices.scalar.profile.line.fields.time.format",
+                "time = {",
+                "unknown directive %Z",
+            ),
+            (
+                ("(?P<field>", "(?P<value>"),
+                "devices.scalar.profile.line.stream",
+                "stream = {",
+                "{field} is not a field",
+            ),
+            (
+                (
+                    "number = \"datetime\", format = \"%Y-%m-%dT%H:%M:%S.%2f\"",
+                    "number = \"decimal\"",
+                ),
+                "devices.scalar.profile.line.fields.time.number",
+                "time = {",
+                "datetime",
+            ),
+            (
+                ("stream = {", "streams = {"),
+                "devices.scalar.profile",
+                "[devices.scalar.profile]",
+                "unknown field `streams`",
+            ),
+        ] {
+            let (e, doc) = with_profile(&OTHER_SCALAR.replace(edit.0, edit.1));
+            let e = e.unwrap_err();
+            assert!(e.issues[0].to_string().starts_with(path), "{edit:?}: {e}");
+            assert!(e.to_string().contains(why), "{edit:?}: {e}");
+            assert_eq!(
+                e.issues[0].location.map(|l| l.line),
+                Some(line_of(&doc, at)),
+                "{edit:?}: {e}"
+            );
+        }
     }
 
     #[test]

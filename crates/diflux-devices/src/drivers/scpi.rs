@@ -30,6 +30,8 @@ pub struct ScpiFluxgate {
     profile: ScpiVoltmeter,
     time_scale: f64,
     probe_samples: u16,
+    /// How many times a query is sent again after a lost, late or cut reply.
+    repeats: u32,
     /// The sample count the voltmeter is configured for; `None` until it is configured.
     configured: Mutex<Option<u16>>,
 }
@@ -42,6 +44,7 @@ impl ScpiFluxgate {
         profile: ScpiVoltmeter,
         time_scale: f64,
         probe_samples: u16,
+        repeats: u32,
     ) -> Self {
         Self {
             name: name.to_string(),
@@ -50,6 +53,7 @@ impl ScpiFluxgate {
             profile,
             time_scale,
             probe_samples,
+            repeats,
             configured: Mutex::new(None),
         }
     }
@@ -65,11 +69,46 @@ impl ScpiFluxgate {
         DeviceError::new(&self.name, kind)
     }
 
-    async fn query(&self, command: &str, timeout: Duration) -> DeviceResult<Vec<u8>> {
-        self.line
-            .query_line(&self.profile.command(command), timeout)
+    /// Sends a query and decodes its reply with `decode`, again after a lost, late or cut
+    /// reply or one `decode` finds garbled, up to `repeats`.
+    async fn query_with<T>(
+        &self,
+        command: &str,
+        timeout: Duration,
+        decode: impl Fn(&[u8]) -> Result<T, diflux_protocol::ProtocolError>,
+    ) -> DeviceResult<T> {
+        self.query_repeating(command, timeout, self.repeats, decode)
             .await
-            .map_err(|e| self.err(e))
+    }
+
+    /// Sends the query of an acquisition once: the station times the reading by the call,
+    /// and a repeated acquisition would be the samples of a later window than that.
+    async fn acquisition<T>(
+        &self,
+        command: &str,
+        timeout: Duration,
+        decode: impl Fn(&[u8]) -> Result<T, diflux_protocol::ProtocolError>,
+    ) -> DeviceResult<T> {
+        self.query_repeating(command, timeout, 0, decode).await
+    }
+
+    async fn query_repeating<T>(
+        &self,
+        command: &str,
+        timeout: Duration,
+        repeats: u32,
+        decode: impl Fn(&[u8]) -> Result<T, diflux_protocol::ProtocolError>,
+    ) -> DeviceResult<T> {
+        let request = self.profile.command(command);
+        super::repeating(
+            &self.name,
+            &self.line,
+            repeats,
+            || self.line.query_line(&request, timeout),
+            |line| decode(line).map_err(protocol_kind),
+        )
+        .await
+        .map_err(|e| self.err(e))
     }
 
     async fn send(&self, command: &str) -> DeviceResult<()> {
@@ -89,8 +128,10 @@ impl ScpiFluxgate {
     async fn check_errors(&self, after: &str) -> DeviceResult<()> {
         let mut first = None;
         for _ in 0..MAX_QUEUED_ERRORS {
-            let line = self.query("SYST:ERR?", self.timeout).await?;
-            match scpi::parse_error(&line).map_err(|e| self.err(protocol_kind(e)))? {
+            match self
+                .query_with("SYST:ERR?", self.timeout, scpi::parse_error)
+                .await?
+            {
                 None => break,
                 Some((code, message)) => {
                     first.get_or_insert((code, message));
@@ -128,14 +169,17 @@ impl ScpiFluxgate {
         let acquisition = self.timeout_for(samples);
         match self.profile.averaging {
             Averaging::Driver => {
-                let line = match self.profile.read_command {
-                    ReadCommand::Read => self.query("READ?", acquisition).await?,
+                let values = match self.profile.read_command {
+                    ReadCommand::Read => {
+                        self.acquisition("READ?", acquisition, scpi::parse_values)
+                            .await?
+                    }
                     ReadCommand::Fetch => {
                         self.send("INIT").await?;
-                        self.query("FETC?", acquisition).await?
+                        self.acquisition("FETC?", acquisition, scpi::parse_values)
+                            .await?
                     }
                 };
-                let values = scpi::parse_values(&line).map_err(|e| self.err(protocol_kind(e)))?;
                 if values.len() != usize::from(samples) {
                     return Err(self.err(DeviceErrorKind::BadReply(
                         diflux_protocol::ProtocolError::Mismatch(format!(
@@ -150,9 +194,9 @@ impl ScpiFluxgate {
             Averaging::Instrument => {
                 self.send("CALC:AVER:CLE").await?;
                 self.send("INIT").await?;
-                self.query("*OPC?", acquisition).await?;
-                let number = |line: Vec<u8>| -> DeviceResult<f64> {
-                    let v = scpi::parse_values(&line).map_err(|e| self.err(protocol_kind(e)))?;
+                self.acquisition("*OPC?", acquisition, |line| Ok(line.to_vec()))
+                    .await?;
+                let number = |v: Vec<f64>| -> DeviceResult<f64> {
                     match v.as_slice() {
                         [x] => Ok(*x),
                         _ => Err(self.err(DeviceErrorKind::BadReply(
@@ -163,9 +207,10 @@ impl ScpiFluxgate {
                         ))),
                     }
                 };
-                let mean = number(self.query("CALC:AVER:AVER?", self.timeout).await?)?;
-                let std = number(self.query("CALC:AVER:SDEV?", self.timeout).await?)?;
-                let count = number(self.query("CALC:AVER:COUN?", self.timeout).await?)?;
+                let values = |command| self.query_with(command, self.timeout, scpi::parse_values);
+                let mean = number(values("CALC:AVER:AVER?").await?)?;
+                let std = number(values("CALC:AVER:SDEV?").await?)?;
+                let count = number(values("CALC:AVER:COUN?").await?)?;
                 if count != f64::from(samples) {
                     return Err(self.err(DeviceErrorKind::BadReply(
                         diflux_protocol::ProtocolError::Mismatch(format!(
@@ -197,8 +242,9 @@ impl Device for ScpiFluxgate {
     }
 
     async fn identify(&self) -> DeviceResult<Identity> {
-        let line = self.query("*IDN?", self.timeout).await?;
-        let id = scpi::parse_identity(&line).map_err(|e| self.err(protocol_kind(e)))?;
+        let id = self
+            .query_with("*IDN?", self.timeout, scpi::parse_identity)
+            .await?;
         Ok(Identity {
             model: format!("{} {}", id.manufacturer, id.model),
             firmware: id.firmware,
