@@ -373,7 +373,7 @@ async fn a_described_scalar_stream_is_served_and_read_in_its_own_layout() {
         x.received,
         "written as described"
     );
-    let decoded: Vec<&str> = x.decoded.iter().map(|(k, _)| k.as_str()).collect();
+    let decoded: Vec<String> = x.decoded.iter().map(|d| d.label()).collect();
     assert_eq!(decoded, ["time", "field", "quality"]);
     // The built-in GSM-90 layout is not what this magnetometer sends.
     let builtin = diflux_protocol::scalar::ScalarProfile::default()
