@@ -329,15 +329,11 @@ impl Simulator {
 
         let writer = IagaWriter::new(&variometer_dir, cfg.variometer.clone())
             .map_err(io(format!("creating {}", variometer_dir.display())))?;
-        if cfg.variometer.backfill {
-            // The day is regenerated from midnight with this run's truth: an older file of the
-            // same day (another run, another seed) must not be mixed into it.
-            let today = writer.path_for((t_start * 1000.0) as i64);
-            if today.exists() {
-                std::fs::remove_file(&today)
-                    .map_err(io(format!("replacing {}", today.display())))?;
-            }
-        }
+        let first_second = if cfg.variometer.backfill {
+            backfill(&ctx, &variometer_dir).await?
+        } else {
+            t_start.ceil()
+        };
         truth
             .write(t_start)
             .map_err(io(format!("writing {}", truth.path().display())))?;
@@ -345,6 +341,7 @@ impl Simulator {
             ctx.clone(),
             writer,
             truth.clone(),
+            first_second,
         )));
 
         let units = world.lock().unwrap_or_else(|p| p.into_inner()).units();
@@ -397,14 +394,65 @@ fn serve_voltmeter(
     Ok(at)
 }
 
-/// Writes the variometer seconds up to the instrument's now and refreshes `truth.json`.
-async fn station_task(ctx: Ctx, mut writer: IagaWriter, truth: Truth) {
-    let t0 = ctx.clock.start_s();
-    let mut next = if ctx.cfg.variometer.backfill {
-        (t0 / 86_400.0).floor() * 86_400.0
-    } else {
-        t0.ceil()
-    };
+/// Writes the day's variometer record from midnight up to the instrument's now before the
+/// simulator serves anything, as a station's data logger that kept recording while difluxd
+/// was down (stopped, killed, or the computer off) would have it: the first observation after
+/// a start finds the record fresh. The day is regenerated with this run's truth: an older
+/// file of the same day (another run, another seed) is replaced, not mixed into it. Returns
+/// the first second (Unix s) the station task is to write.
+///
+/// A record that cannot be written (a full disk) is no reason not to start: the old file is
+/// removed and the station task writes the day from midnight as it can, trying again.
+async fn backfill(ctx: &Ctx, dir: &Path) -> Result<f64, SimError> {
+    let midnight_s = (ctx.clock.start_s() / 86_400.0).floor() * 86_400.0;
+    let (world, clock, cfg, dir) = (
+        ctx.world.clone(),
+        ctx.clock.clone(),
+        ctx.cfg.variometer.clone(),
+        dir.to_path_buf(),
+    );
+    let midnight_ms = (midnight_s * 1000.0) as i64;
+    let written = tokio::task::spawn_blocking(move || {
+        let until_ms = || clock.now_ms().div_euclid(1000) * 1000;
+        let sample = |ms: i64| {
+            world
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .variometer_sample(ms as f64 / 1000.0)
+        };
+        let written = station::iaga_writer::backfill_day(&dir, &cfg, midnight_ms, until_ms, sample);
+        (
+            written,
+            dir.join(station::iaga_writer::file_name(&cfg.iaga_code, midnight_ms)),
+        )
+    })
+    .await
+    .map_err(|e| SimError::Io {
+        context: "writing the day's variometer record".into(),
+        source: std::io::Error::other(e),
+    })?;
+    match written {
+        (Ok(next_ms), _) => Ok(next_ms as f64 / 1000.0),
+        (Err(e), today) => {
+            tracing::error!(
+                "the simulated variometer cannot write the day's record into {} ({e}); \
+                 it writes it from midnight as it can",
+                today.display()
+            );
+            match std::fs::remove_file(&today) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(io(format!("replacing {}", today.display()))(e)),
+            }
+            Ok(midnight_s)
+        }
+    }
+}
+
+/// Writes the variometer seconds from `first_second` (Unix s) up to the instrument's now,
+/// and refreshes `truth.json`.
+async fn station_task(ctx: Ctx, mut writer: IagaWriter, truth: Truth, first_second: f64) {
+    let mut next = first_second;
     let mut readings_written = 0;
     let mut failing = false;
     loop {

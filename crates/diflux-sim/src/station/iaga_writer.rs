@@ -205,6 +205,47 @@ impl IagaWriter {
     }
 }
 
+/// Writes the day's record from its midnight `midnight_ms` on, as the station's data logger
+/// kept it while nobody was looking: every second up to the one `until_ms` returns, asked
+/// again after each pass so that a clock running on while the lines are written is caught up
+/// with too, and never past the day's last second. The lines go to a file of their own that
+/// then replaces the day's file at once, so that whoever reads the directory meanwhile sees
+/// the older file or the whole new one, never half a day. Returns the first second (Unix
+/// ms) not written.
+pub fn backfill_day(
+    dir: &Path,
+    cfg: &VariometerConfig,
+    midnight_ms: i64,
+    mut until_ms: impl FnMut() -> i64,
+    mut sample: impl FnMut(i64) -> [f64; 4],
+) -> std::io::Result<i64> {
+    let path = dir.join(file_name(&cfg.iaga_code, midnight_ms));
+    let part = path.with_extension("sec.part");
+    let written = (|| {
+        let mut w = BufWriter::new(File::create(&part)?);
+        w.write_all(header(cfg).as_bytes())?;
+        let last_second = midnight_ms + 86_399_000;
+        let mut next = midnight_ms;
+        loop {
+            let until = until_ms().min(last_second);
+            if next > until {
+                break;
+            }
+            while next <= until {
+                w.write_all(data_line(next, sample(next)).as_bytes())?;
+                next += 1000;
+            }
+        }
+        w.into_inner().map_err(|e| e.into_error())?.sync_data()?;
+        std::fs::rename(&part, &path)?;
+        Ok(next)
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&part);
+    }
+    written
+}
+
 /// Cuts a line that a failed write left unfinished off the end of the file at `path`, whose
 /// text is `text`; returns the text that remains.
 fn cut_to_last_line<'a>(path: &Path, text: &'a str) -> std::io::Result<&'a str> {

@@ -370,6 +370,46 @@ async fn shutdown_closes_connections_and_removes_links() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_simulator_started_late_in_the_day_has_the_days_record_up_to_its_clock() {
+    // A station's variometer records while difluxd is down: a simulator started (again) late
+    // in the day must have the record up to its clock when it serves its devices, or the
+    // first observation after the start finds it stale (the daemon's limit is 120 s).
+    let mut cfg = fast_config();
+    cfg.clock.speed = 10.0;
+    cfg.clock.start = Some("2026-12-12T22:00:00Z".into());
+    let (_dir, h) = start("late", cfg).await;
+    let now = h.clock().now_s();
+    let path = h.devices().variometer_dir.join("sim20261212vsec.sec");
+    let text = std::fs::read_to_string(&path).expect("the day's file is there at the start");
+    let data: Vec<&str> = text.lines().filter(|l| l.starts_with("2026-")).collect();
+    assert!(data.len() >= 22 * 3600, "{} seconds", data.len());
+    assert!(
+        data[0].starts_with("2026-12-12 00:00:00.000"),
+        "{}",
+        data[0]
+    );
+    let last = data.last().unwrap();
+    let (h_, m, s) = (&last[11..13], &last[14..16], &last[17..19]);
+    let last_s = 1_797_033_600.0
+        + h_.parse::<f64>().unwrap() * 3600.0
+        + m.parse::<f64>().unwrap() * 60.0
+        + s.parse::<f64>().unwrap();
+    assert!(
+        now - last_s < 60.0,
+        "the newest second {last} is {:.0} s behind the clock",
+        now - last_s
+    );
+    // The station task goes on from there, one line a second.
+    let lines = variometer_lines(&path, 15 + data.len() + 20).await;
+    let times: Vec<&str> = lines[15..].iter().map(|l| &l[..23]).collect();
+    assert!(
+        times.windows(2).all(|w| w[0] < w[1]),
+        "seconds strictly increasing"
+    );
+    assert!(!path.with_extension("sec.part").exists());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_restart_on_the_same_day_keeps_the_file_monotonic() {
     let mut cfg = fast_config();
     cfg.clock.speed = 200.0;

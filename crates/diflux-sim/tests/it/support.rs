@@ -39,9 +39,9 @@ pub async fn start(name: &str, cfg: SimConfig) -> (TempDir, SimHandle) {
 }
 
 /// The lines of the variometer file at `path` (header included), once it holds at least
-/// `lines` of them. A simulator writes its file from the instrument's midnight on (eight
-/// hours of seconds before a start at 08:00), as fast as the machine allows; the wait ends
-/// with a panic after a minute, which no working simulator needs.
+/// `lines` of them. A simulator that is up has its file from the instrument's midnight up to
+/// its clock (eight hours of seconds for a start at 08:00) and writes a line a second after;
+/// the wait ends with a panic after a minute, which no working simulator needs.
 pub async fn variometer_lines(path: &Path, lines: usize) -> Vec<String> {
     let end = Instant::now() + Duration::from_secs(60);
     loop {
