@@ -444,23 +444,58 @@ pub fn parse(text: &str, file: &str) -> Result<IagaFile, ParseError> {
     })
 }
 
-/// Reads and parses a file.
-pub fn read(path: &std::path::Path) -> Result<IagaFile, ParseError> {
+/// Parses data lines that were appended to a file already read: `text` holds whole lines
+/// only (each ending in a line end), the first of them line `first_line` (1-based) of the
+/// file, and every sample must come after `after`, the time of the file's last sample read
+/// before. `file` names the file in errors, as [`parse`] would.
+pub fn parse_appended(
+    text: &str,
+    first_line: usize,
+    after: Option<Timestamp>,
+    file: &str,
+) -> Result<Vec<Sample>, ParseError> {
+    let err = |(line, reason): (usize, String)| ParseError {
+        file: file.to_string(),
+        line: line + first_line - 1,
+        reason,
+    };
+    let lines: Vec<&str> = text.lines().collect();
+    let (samples, _) = read_data(&lines, 0, true).map_err(err)?;
+    if let (Some(after), Some(first)) = (after, samples.first())
+        && first.time <= after
+    {
+        return Err(err((
+            1,
+            format!(
+                "time {} is not after the previous line's {after}",
+                first.time
+            ),
+        )));
+    }
+    Ok(samples)
+}
+
+/// Reads the text of a file, which must be ASCII or UTF-8.
+pub fn read_text(path: &std::path::Path) -> Result<String, ParseError> {
     let name = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| ParseError {
         file: name.clone(),
         line: 0,
         reason: format!("cannot read: {e}"),
     })?;
-    let text = String::from_utf8(bytes).map_err(|e| ParseError {
-        file: name.clone(),
+    String::from_utf8(bytes).map_err(|e| ParseError {
+        file: name,
         line: 1 + e.as_bytes()[..e.utf8_error().valid_up_to()]
             .iter()
             .filter(|&&b| b == b'\n')
             .count(),
         reason: "not ASCII/UTF-8 text".into(),
-    })?;
-    parse(&text, &name)
+    })
+}
+
+/// Reads and parses a file.
+pub fn read(path: &std::path::Path) -> Result<IagaFile, ParseError> {
+    parse(&read_text(path)?, &path.display().to_string())
 }
 
 /// Why a file cannot be written.

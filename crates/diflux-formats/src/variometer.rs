@@ -347,11 +347,117 @@ pub struct VariometerConfig {
     pub gaps: GapLimits,
 }
 
+/// How many daily files a [`Variometer`] keeps in memory at most: an observation needs the
+/// day it falls on and, across midnight, the day before; the freshness check looks back one
+/// day more. A one-second file holds 86 400 samples, about 6 MB in memory, so a daemon that
+/// kept every day it read would grow by that much a day.
+pub const CACHED_DAYS: usize = 3;
+
 #[derive(Debug)]
 struct Cached {
     modified: Option<SystemTime>,
     len: u64,
     series: Arc<Series>,
+    /// When the file was last asked for, in [`Variometer::uses`] counts: the least recently
+    /// used day goes first.
+    used: u64,
+    /// Where the lines read end, for reading only what is appended; `None` when the file
+    /// must be read whole when it changes.
+    end: Option<ReadEnd>,
+}
+
+/// The end of the whole lines read from a file.
+#[derive(Debug)]
+struct ReadEnd {
+    /// The byte offset just after the last whole line read.
+    offset: u64,
+    /// How many lines end there.
+    lines: usize,
+    /// The last whole line, line end included: the file is only appended to if it is still
+    /// there at the same place.
+    last_line: Vec<u8>,
+}
+
+impl ReadEnd {
+    /// Where the lines of `text`, parsed as `file`, end. A last line without its line end
+    /// that was read as a sample has no such end (a later line end would bring it twice):
+    /// the file is read whole again when it changes.
+    fn of(text: &str, file: &IagaFile) -> Option<ReadEnd> {
+        let offset = text.rfind('\n').map_or(0, |k| k + 1);
+        if !text[offset..].trim().is_empty() && file.truncated.is_none() {
+            return None;
+        }
+        let start = text[..offset.saturating_sub(1)]
+            .rfind('\n')
+            .map_or(0, |k| k + 1);
+        Some(ReadEnd {
+            offset: offset as u64,
+            lines: text[..offset].matches('\n').count(),
+            last_line: text.as_bytes()[start..offset].to_vec(),
+        })
+    }
+}
+
+/// Reads the whole lines appended to the file at `path` since `cached` was read and adds
+/// their samples to it. Returns false, having changed nothing, when the file was not simply
+/// appended to (it is shorter, or its last line read is no longer where it was) or its new
+/// end cannot be told apart from a whole line: the file is then read whole.
+fn append(path: &Path, cached: &mut Cached) -> Result<bool, VariometerError> {
+    use std::io::{Read, Seek, SeekFrom};
+    let Some(end) = cached.end.as_mut() else {
+        return Ok(false);
+    };
+    let name = || path.display().to_string();
+    let io_error = |e: std::io::Error| ParseError {
+        file: name(),
+        line: 0,
+        reason: format!("cannot read: {e}"),
+    };
+    let mut f = std::fs::File::open(path).map_err(io_error)?;
+    let from = end.offset - end.last_line.len() as u64;
+    f.seek(SeekFrom::Start(from)).map_err(io_error)?;
+    let mut bytes = Vec::new();
+    f.read_to_end(&mut bytes).map_err(io_error)?;
+    let Some(appended) = bytes.strip_prefix(end.last_line.as_slice()) else {
+        return Ok(false);
+    };
+    let whole = appended
+        .iter()
+        .rposition(|&b| b == b'\n')
+        .map_or(0, |k| k + 1);
+    // A line not yet ended is being written; one that is already full width may be a last
+    // line that never gets its line end, which a whole read takes as a sample.
+    let rest = String::from_utf8_lossy(&appended[whole..]);
+    if rest.trim_end_matches('\r').chars().count() >= iaga2002::LINE_WIDTH {
+        return Ok(false);
+    }
+    let text = std::str::from_utf8(&appended[..whole]).map_err(|e| ParseError {
+        file: name(),
+        line: end.lines
+            + 1
+            + appended[..e.valid_up_to()]
+                .iter()
+                .filter(|&&b| b == b'\n')
+                .count(),
+        reason: "not ASCII/UTF-8 text".into(),
+    })?;
+    let after = cached.series.times.last().map(|&t| timestamp(t));
+    let samples = iaga2002::parse_appended(text, end.lines + 1, after, &name())?;
+    let series = Arc::make_mut(&mut cached.series);
+    for s in &samples {
+        series.times.push(unix_seconds(s.time));
+        series.values.push(s.values.map(|v| v.number()));
+    }
+    if whole > 0 {
+        let start = appended[..whole - 1]
+            .iter()
+            .rposition(|&b| b == b'\n')
+            .map_or(0, |k| k + 1);
+        end.last_line = appended[start..whole].to_vec();
+        end.offset += whole as u64;
+        end.lines += text.matches('\n').count();
+    }
+    Ok(true)
 }
 
 /// A source of variometer values over a directory of daily IAGA-2002 files (plain text).
@@ -360,6 +466,8 @@ pub struct Variometer {
     config: VariometerConfig,
     orientation: Option<Orientation>,
     cache: HashMap<Date, Cached>,
+    /// Counts the requests for a day, to order the cached days by use.
+    uses: u64,
 }
 
 fn day_of(t: f64) -> Date {
@@ -374,7 +482,13 @@ impl Variometer {
             config,
             orientation: None,
             cache: HashMap::new(),
+            uses: 0,
         }
+    }
+
+    /// How many daily files are held in memory (at most [`CACHED_DAYS`]).
+    pub fn cached_days(&self) -> usize {
+        self.cache.len()
     }
 
     /// The same source with a configured orientation: files whose letters name another are
@@ -417,13 +531,22 @@ impl Variometer {
             }
         };
         let modified = meta.modified().ok();
-        if let Some(c) = self.cache.get(&day)
-            && c.modified == modified
-            && c.len == meta.len()
-        {
-            return Ok(Some(c.series.clone()));
+        self.uses += 1;
+        let uses = self.uses;
+        if let Some(c) = self.cache.get_mut(&day) {
+            if c.modified == modified && c.len == meta.len() {
+                c.used = uses;
+                return Ok(Some(c.series.clone()));
+            }
+            // The day's file of a running logger grows by a line a second: only what was
+            // appended is read, not the whole day again.
+            if append(&path, c)? {
+                (c.modified, c.len, c.used) = (modified, meta.len(), uses);
+                return Ok(Some(c.series.clone()));
+            }
         }
-        let file = iaga2002::read(&path)?;
+        let text = iaga2002::read_text(&path)?;
+        let file = iaga2002::parse(&text, &path.display().to_string())?;
         let series = Arc::new(Series::from_file(&file));
         if let Some(other) = self.cache.values().next()
             && other.series.elements != series.elements
@@ -440,9 +563,28 @@ impl Variometer {
                 modified,
                 len: meta.len(),
                 series: series.clone(),
+                used: uses,
+                end: ReadEnd::of(&text, &file),
             },
         );
+        self.forget_least_used();
         Ok(Some(series))
+    }
+
+    /// Drops the least recently used days beyond [`CACHED_DAYS`]; a day dropped is read again
+    /// from its file when it is asked for.
+    fn forget_least_used(&mut self) {
+        while self.cache.len() > CACHED_DAYS {
+            let Some(oldest) = self
+                .cache
+                .iter()
+                .min_by_key(|(_, c)| c.used)
+                .map(|(day, _)| *day)
+            else {
+                break;
+            };
+            self.cache.remove(&oldest);
+        }
     }
 
     /// The series covering `from − limit` to `to + limit`, in time order.

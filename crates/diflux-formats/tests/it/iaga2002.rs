@@ -544,6 +544,123 @@ fn one_minute_hdzf_file() {
     );
 }
 
+/// A day of `n` one-second samples from midnight of 2026-01-02, the values `k + offset`.
+fn growing_day(n: usize, offset: f64) -> String {
+    let samples = (0..n)
+        .map(|k| {
+            let at = format!("2026-01-02T00:{:02}:{:02}Z", k / 60, k % 60);
+            sample(&at, [k as f64 + offset, 1.0, 2.0, 48_000.0])
+        })
+        .collect();
+    iaga2002::write(&file(samples)).unwrap()
+}
+
+#[test]
+fn a_days_file_that_grows_is_read_as_a_whole_read_would_read_it() {
+    // A logger appends a line a second and flushes its buffer anywhere in a line: each look
+    // at the file must give what reading the whole file then gives.
+    let dir = scratch("vario-growing");
+    let path = dir.join("tst20260102vsec.sec");
+    let day = jiff::civil::date(2026, 1, 2);
+    let whole = growing_day(200, 0.0);
+    let mut v = source(dir, GapLimits::default());
+    let mut written = whole.find("2026-01-02 00:00:00").unwrap();
+    // The header alone, then pieces of a line, a line, lines, across line ends.
+    for step in [
+        0,
+        1,
+        71,
+        72,
+        73,
+        144,
+        5,
+        300,
+        2,
+        70,
+        1,
+        1,
+        4000,
+        72 * 50,
+        10_000,
+    ] {
+        written = (written + step).min(whole.len());
+        std::fs::write(&path, &whole[..written]).unwrap();
+        let read = v.day(day).unwrap().unwrap();
+        let expected = Series::from_file(&iaga2002::parse(&whole[..written], "x").unwrap());
+        assert_eq!(*read, expected, "after {written} bytes");
+    }
+    assert_eq!(v.day(day).unwrap().unwrap().times.len(), 200);
+    // A line appended that does not come after the last one is the error a whole read gives,
+    // with its line number.
+    let mut bad = whole.clone();
+    bad.push_str(&whole[whole.find("2026-01-02 00:00:05").unwrap()..][..72]);
+    std::fs::write(&path, &bad).unwrap();
+    let e = v.day(day).unwrap_err();
+    let full = iaga2002::parse(&bad, "x").unwrap_err();
+    assert!(
+        matches!(&e, VariometerError::Parse(p) if p.line == full.line && p.line > 200),
+        "{e} / {full}"
+    );
+}
+
+#[test]
+fn a_days_file_written_anew_is_read_whole() {
+    // The file replaced by one with other values (a logger that rewrote its day) is not
+    // taken for the old one with lines appended, even when it is longer.
+    let dir = scratch("vario-rewritten");
+    let path = dir.join("tst20260102vsec.sec");
+    let day = jiff::civil::date(2026, 1, 2);
+    let mut v = source(dir, GapLimits::default());
+    std::fs::write(&path, growing_day(20, 0.0)).unwrap();
+    assert_eq!(v.day(day).unwrap().unwrap().values[19][0], Some(19.0));
+    // Lengths differ: a file of the same length and time stamp is taken as unchanged.
+    for (n, offset) in [(30, 1000.0), (40, 2000.0), (10, 3000.0)] {
+        let text = growing_day(n, offset);
+        std::fs::write(&path, &text).unwrap();
+        let read = v.day(day).unwrap().unwrap();
+        assert_eq!(
+            *read,
+            Series::from_file(&iaga2002::parse(&text, "x").unwrap())
+        );
+    }
+}
+
+#[test]
+fn a_source_read_day_after_day_keeps_only_the_last_few_days_in_memory() {
+    // A daemon reads today's file every night for years: what it holds must not grow with
+    // the days it has read.
+    let dir = scratch("vario-days");
+    let days: Vec<String> = (1..=10).map(|d| format!("2026-01-{d:02}")).collect();
+    for (k, day) in days.iter().enumerate() {
+        write_day(
+            &dir,
+            &format!("tst{}vsec.sec", day.replace('-', "")),
+            vec![sample(
+                &format!("{day}T12:00:00Z"),
+                [k as f64, 0.0, 0.0, 48_000.0],
+            )],
+        );
+    }
+    let mut v = source(dir, GapLimits::default());
+    for (k, day) in days.iter().enumerate() {
+        let at = v.vector_at(t(&format!("{day}T12:00:00Z"))).unwrap();
+        assert_eq!(at.vector[0], k as f64);
+        assert!(
+            v.cached_days() <= variometer::CACHED_DAYS,
+            "{} days in memory after reading {}",
+            v.cached_days(),
+            k + 1
+        );
+    }
+    assert_eq!(v.cached_days(), variometer::CACHED_DAYS);
+    // A day no longer held is read again from its file.
+    let at = v.vector_at(t("2026-01-01T12:00:00Z")).unwrap();
+    assert_eq!(at.vector[0], 0.0);
+    let latest = v.latest_sample(t("2026-01-10T13:00:00Z"), 1).unwrap();
+    assert_eq!(latest, Some(t("2026-01-10T12:00:00Z")));
+    assert_eq!(v.cached_days(), variometer::CACHED_DAYS);
+}
+
 #[test]
 fn a_malformed_or_different_daily_file_is_an_error_of_the_source() {
     let dir = scratch("vario-bad");
