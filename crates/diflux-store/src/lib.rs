@@ -43,7 +43,7 @@ pub use instrument::AUTOMATIC;
 pub use journal::{Applied, Backoff, Entry, Journal, Kept, Replayed, Saved};
 pub use lock::{Holder, InstrumentLock, LockError, LockState, Role};
 pub use migrations::{MIGRATIONS, migrator_of};
-pub use open::StoreOptions;
+pub use open::{MAX_CONNECTIONS, PAGE_CACHE_KIB, StoreOptions};
 pub use purpose::{Holdings, Purpose, check_purpose, holdings};
 pub use rows::format_ts;
 use rows::{

@@ -36,6 +36,15 @@ impl Default for StoreOptions {
     }
 }
 
+/// The most connections a store opened for writing holds: the daemon's loop, its status
+/// page and metrics, and the sync into the central store each use one at times.
+pub const MAX_CONNECTIONS: u32 = 4;
+
+/// SQLite's page cache of each connection, in KiB. It is SQLite's own default, written out so
+/// that the memory a store may keep is a bound stated here: at most [`MAX_CONNECTIONS`] times
+/// this, reached once the database is larger than it and the connections have read that much.
+pub const PAGE_CACHE_KIB: u32 = 2000;
+
 /// SQLite's extended codes for a read-only connection that cannot set up the WAL index,
 /// because the `-shm` file is missing and cannot be created.
 const SQLITE_READONLY_CANTINIT: i64 = 1288;
@@ -71,9 +80,11 @@ impl Store {
             // FULL: a committed observation survives a power cut, not just a process crash.
             .synchronous(SqliteSynchronous::Full)
             .foreign_keys(true)
-            .busy_timeout(options.busy_timeout);
+            .busy_timeout(options.busy_timeout)
+            // A negative size is in KiB, whatever the page size.
+            .pragma("cache_size", format!("-{PAGE_CACHE_KIB}"));
         let pool = SqlitePoolOptions::new()
-            .max_connections(4)
+            .max_connections(MAX_CONNECTIONS)
             .connect_with(connect)
             .await
             .map_err(|e| open_err(open_problem(path, true, e)))?;
@@ -233,4 +244,36 @@ async fn check_schema(pool: &SqlitePool, path: &Path, writing: bool) -> Result<(
         }));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn every_connection_of_a_writing_store_has_the_stated_page_cache() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(&dir.path().join("cache.sqlite")).await.unwrap();
+        let pool = &store.pool;
+        assert_eq!(pool.options().get_max_connections(), MAX_CONNECTIONS);
+        // Every connection at once, so that each is asked, not the same one again.
+        let mut held = Vec::new();
+        for _ in 0..MAX_CONNECTIONS {
+            held.push(pool.acquire().await.unwrap());
+        }
+        for conn in &mut held {
+            let size: i64 = sqlx::query_scalar("PRAGMA cache_size")
+                .fetch_one(&mut **conn)
+                .await
+                .unwrap();
+            assert_eq!(size, -i64::from(PAGE_CACHE_KIB));
+            let mmap: i64 = sqlx::query_scalar("PRAGMA mmap_size")
+                .fetch_one(&mut **conn)
+                .await
+                .unwrap();
+            assert_eq!(mmap, 0, "the database is read, not mapped");
+        }
+        drop(held);
+        store.close().await;
+    }
 }
