@@ -158,6 +158,7 @@ fn soak(
     let mut counts = Counts::default();
     let mut at = first - SignedDuration::from_mins(4);
     let mut segment = 0u32;
+    let mut trace = MemoryTrace::create(&dir.join("rss.csv"), &station.join("difluxd-sim.sqlite"));
     while at < end {
         write_config(station, options, at);
         let log = dir.join(format!("daemon-{segment:04}.log"));
@@ -169,7 +170,9 @@ fn soak(
         let mut next = next_injections(&mut rng, options, tmpfs);
         let ended = loop {
             std::thread::sleep(Duration::from_millis(250));
-            sample(&daemon, &mut counts);
+            if let Some(resources) = sample(&daemon, &mut counts) {
+                trace.record(instrument_now(t0), segment, daemon.id(), resources);
+            }
             if let Some(status) = daemon.try_wait().expect("waiting for the daemon") {
                 counts
                     .unexpected_exits
@@ -333,10 +336,18 @@ fn stop(daemon: &mut Child, counts: &mut Counts) {
     let _ = daemon.wait();
 }
 
-/// Records the daemon's resident memory and open descriptors.
-fn sample(daemon: &Child, counts: &mut Counts) {
+/// The daemon's resident memory (kB) and open descriptors at one moment.
+#[derive(Debug, Clone, Copy)]
+struct Resources {
+    rss_kb: u64,
+    fds: usize,
+}
+
+/// Records the daemon's resident memory and open descriptors, and returns them while the
+/// process is there to be read.
+fn sample(daemon: &Child, counts: &mut Counts) -> Option<Resources> {
     let proc = PathBuf::from(format!("/proc/{}", daemon.id()));
-    let rss = std::fs::read_to_string(proc.join("status"))
+    let rss_kb = std::fs::read_to_string(proc.join("status"))
         .ok()
         .and_then(|s| {
             s.lines()
@@ -345,12 +356,79 @@ fn sample(daemon: &Child, counts: &mut Counts) {
         })
         .unwrap_or(0);
     let fds = std::fs::read_dir(proc.join("fd")).map_or(0, |d| d.count());
-    if rss > 0 {
-        counts.max_rss_kb = counts.max_rss_kb.max(rss);
-        counts.max_fds = counts.max_fds.max(fds);
-        counts.end_rss_kb = rss;
-        counts.end_fds = fds;
+    if rss_kb == 0 {
+        return None;
     }
+    counts.max_rss_kb = counts.max_rss_kb.max(rss_kb);
+    counts.max_fds = counts.max_fds.max(fds);
+    counts.end_rss_kb = rss_kb;
+    counts.end_fds = fds;
+    Some(Resources { rss_kb, fds })
+}
+
+/// The daemon's resources over the run, one row every [`MemoryTrace::EVERY`] of real time
+/// in `rss.csv` beside the table, with the database's size (file and write-ahead log), so
+/// that growth can be told from the size a process reaches in its life.
+struct MemoryTrace {
+    out: Option<std::io::BufWriter<std::fs::File>>,
+    database: PathBuf,
+    started: Instant,
+    last: Option<Instant>,
+}
+
+impl MemoryTrace {
+    const EVERY: Duration = Duration::from_secs(2);
+
+    /// Starts the trace in `path` (a trace that cannot be written is left out, with a
+    /// warning: the run's table does not need it).
+    fn create(path: &Path, database: &Path) -> Self {
+        let out = match std::fs::File::create(path) {
+            Ok(f) => {
+                let mut w = std::io::BufWriter::new(f);
+                let _ = writeln!(w, "real_s,instrument,segment,pid,rss_kb,fds,database_kb");
+                Some(w)
+            }
+            Err(e) => {
+                eprintln!("no memory trace: {}: {e}", path.display());
+                None
+            }
+        };
+        Self {
+            out,
+            database: database.to_path_buf(),
+            started: Instant::now(),
+            last: None,
+        }
+    }
+
+    /// Adds a row for the daemon `pid` of `segment` at instrument time `at`, unless the last
+    /// row is more recent than [`MemoryTrace::EVERY`].
+    fn record(&mut self, at: Timestamp, segment: u32, pid: u32, resources: Resources) {
+        let now = Instant::now();
+        if self.last.is_some_and(|l| now - l < Self::EVERY) {
+            return;
+        }
+        self.last = Some(now);
+        let size = |p: &Path| std::fs::metadata(p).map_or(0, |m| m.len());
+        let database_kb = (size(&self.database) + size(&wal_of(&self.database))) / 1024;
+        if let Some(out) = self.out.as_mut() {
+            let _ = writeln!(
+                out,
+                "{:.1},{at},{segment},{pid},{},{},{database_kb}",
+                (now - self.started).as_secs_f64(),
+                resources.rss_kb,
+                resources.fds,
+            );
+            let _ = out.flush();
+        }
+    }
+}
+
+/// The write-ahead log beside a database.
+fn wal_of(database: &Path) -> PathBuf {
+    let mut name = database.as_os_str().to_os_string();
+    name.push("-wal");
+    PathBuf::from(name)
 }
 
 /// Holds an exclusive lock on the database from another program (Python's sqlite3) for
