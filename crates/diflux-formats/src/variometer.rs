@@ -347,11 +347,12 @@ pub struct VariometerConfig {
     pub gaps: GapLimits,
 }
 
-/// How many daily files a [`Variometer`] keeps in memory at most: an observation needs the
-/// day it falls on and, across midnight, the day before; the freshness check looks back one
-/// day more. A one-second file holds 86 400 samples, about 6 MB in memory, so a daemon that
-/// kept every day it read would grow by that much a day.
-pub const CACHED_DAYS: usize = 3;
+/// How many daily files a [`Variometer`] keeps in memory at most: the daemon reads today's
+/// file, and yesterday's across midnight (an interpolation or activity window that begins
+/// before it, the freshness check when today's file has no sample yet), never three days at
+/// once. A one-second file holds 86 400 samples, about 6 MB in memory, so a daemon that kept
+/// every day it read would grow by that much a day. A day dropped is read again when asked.
+pub const CACHED_DAYS: usize = 2;
 
 #[derive(Debug)]
 struct Cached {
