@@ -457,28 +457,32 @@ async fn station_task(ctx: Ctx, mut writer: IagaWriter, truth: Truth, first_seco
     let mut failing = false;
     loop {
         let now = ctx.clock.now_s();
+        let mut written = Ok(());
         while next <= now {
             let values = ctx.world().variometer_sample(next);
-            match writer.write((next * 1000.0).round() as i64, values) {
-                Ok(()) if failing => {
-                    tracing::info!("the simulated variometer writes its file again");
-                    failing = false;
-                }
-                Ok(()) => {}
-                // A full disk passes: the same second is tried again at the next tick.
-                Err(e) => {
-                    if !failing {
-                        tracing::error!(
-                            "the simulated variometer cannot write its file ({e}); it tries again"
-                        );
-                    }
-                    failing = true;
-                    break;
-                }
+            written = writer.write((next * 1000.0).round() as i64, values);
+            // A full disk passes: the same second is tried again at the next tick.
+            if written.is_err() {
+                break;
             }
             next += 1.0;
         }
-        let _ = writer.flush();
+        // Lines are written once they are in the file, not when they are in the buffer.
+        match written.and_then(|()| writer.flush()) {
+            Ok(()) if failing => {
+                tracing::info!("the simulated variometer writes its file again");
+                failing = false;
+            }
+            Ok(()) => {}
+            Err(e) => {
+                if !failing {
+                    tracing::error!(
+                        "the simulated variometer cannot write its file ({e}); it tries again"
+                    );
+                }
+                failing = true;
+            }
+        }
         let n = ctx.world().readings.len();
         if n != readings_written {
             readings_written = n;

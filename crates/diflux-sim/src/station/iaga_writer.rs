@@ -191,12 +191,17 @@ impl IagaWriter {
         w.write_all(data_line(unix_ms, values).as_bytes())
     }
 
-    /// Flushes buffered lines to the file.
+    /// Flushes buffered lines to the file. After a failed flush (a full disk) the file is
+    /// opened anew at the next write, as after a failed write: the lines that did not reach
+    /// it are lost, as a logger's are on a full disk, and a line cut short is cut off.
     pub fn flush(&mut self) -> std::io::Result<()> {
-        if let Some(w) = self.out.as_mut() {
-            w.flush()?;
-        }
-        Ok(())
+        let Some(w) = self.out.as_mut() else {
+            return Ok(());
+        };
+        w.flush().inspect_err(|_| {
+            self.out = None;
+            self.day = i64::MIN;
+        })
     }
 
     /// Returns the path of the file that holds `unix_ms`.
