@@ -399,11 +399,44 @@ impl ReadEnd {
     }
 }
 
+/// The most samples [`reserve_rest_of_day`] makes room for at once: a day of one-second data.
+const MOST_RESERVED: usize = 86_400;
+
+/// Makes room in `series` for `more` samples, and when it must grow, for the rest of the day
+/// (up to `day_end_s`) at the spacing of its last two samples. A day's file grows by a line
+/// at a time: a vector doubled again and again would leave the allocator every block it grew
+/// out of, about as much again as the day's samples.
+fn reserve_rest_of_day(series: &mut Series, more: usize, day_end_s: f64) {
+    if series.times.len() + more <= series.times.capacity() {
+        return;
+    }
+    let rest = match series.times[..] {
+        [.., a, b] if b > a && day_end_s > b => ((day_end_s - b) / (b - a)).ceil() as usize,
+        _ => 0,
+    };
+    let room = more.max(rest.min(MOST_RESERVED));
+    series.times.reserve_exact(room);
+    series.values.reserve_exact(room);
+}
+
+/// The end of `day` (the next UTC midnight), Unix seconds; infinite for the last day jiff
+/// knows.
+fn day_end_s(day: Date) -> f64 {
+    day.tomorrow()
+        .ok()
+        .and_then(|next| {
+            jiff::tz::TimeZone::UTC
+                .to_timestamp(next.to_datetime(jiff::civil::Time::midnight()))
+                .ok()
+        })
+        .map_or(f64::INFINITY, unix_seconds)
+}
+
 /// Reads the whole lines appended to the file at `path` since `cached` was read and adds
 /// their samples to it. Returns false, having changed nothing, when the file was not simply
 /// appended to (it is shorter, or its last line read is no longer where it was) or its new
 /// end cannot be told apart from a whole line: the file is then read whole.
-fn append(path: &Path, cached: &mut Cached) -> Result<bool, VariometerError> {
+fn append(path: &Path, cached: &mut Cached, day_end_s: f64) -> Result<bool, VariometerError> {
     use std::io::{Read, Seek, SeekFrom};
     let Some(end) = cached.end.as_mut() else {
         return Ok(false);
@@ -445,6 +478,7 @@ fn append(path: &Path, cached: &mut Cached) -> Result<bool, VariometerError> {
     let after = cached.series.times.last().map(|&t| timestamp(t));
     let samples = iaga2002::parse_appended(text, end.lines + 1, after, &name())?;
     let series = Arc::make_mut(&mut cached.series);
+    reserve_rest_of_day(series, samples.len(), day_end_s);
     for s in &samples {
         series.times.push(unix_seconds(s.time));
         series.values.push(s.values.map(|v| v.number()));
@@ -541,7 +575,7 @@ impl Variometer {
             }
             // The day's file of a running logger grows by a line a second: only what was
             // appended is read, not the whole day again.
-            if append(&path, c)? {
+            if append(&path, c, day_end_s(day))? {
                 (c.modified, c.len, c.used) = (modified, meta.len(), uses);
                 return Ok(Some(c.series.clone()));
             }

@@ -604,6 +604,41 @@ fn a_days_file_that_grows_is_read_as_a_whole_read_would_read_it() {
 }
 
 #[test]
+fn a_days_file_that_grows_line_by_line_is_held_in_one_block_for_the_day() {
+    // Every look at a one-second file finds a line or two more: the samples must not be
+    // moved to a larger block again and again, which leaves the old blocks to the allocator.
+    let dir = scratch("vario-one-block");
+    let path = dir.join("tst20260102vsec.sec");
+    let day = jiff::civil::date(2026, 1, 2);
+    let whole = growing_day(400, 0.0);
+    let mut v = source(dir, GapLimits::default());
+    let start = whole.find("2026-01-02 00:00:00").unwrap();
+    std::fs::write(&path, &whole[..start + 10 * 72]).unwrap();
+    v.day(day).unwrap().unwrap();
+    let mut block = None;
+    for n in 11..=400 {
+        std::fs::write(&path, &whole[..start + n * 72]).unwrap();
+        let read = v.day(day).unwrap().unwrap();
+        assert_eq!(read.times.len(), n);
+        let (at, capacity) = (read.times.as_ptr() as usize, read.times.capacity());
+        // Room for the rest of the day at one sample a second, in one block.
+        assert!(
+            capacity >= 86_400 - 10,
+            "capacity {capacity} after {n} samples"
+        );
+        assert!(
+            capacity <= 86_400 + 10,
+            "capacity {capacity} after {n} samples"
+        );
+        assert_eq!(
+            *block.get_or_insert(at),
+            at,
+            "the samples moved after {n} of them"
+        );
+    }
+}
+
+#[test]
 fn a_days_file_written_anew_is_read_whole() {
     // The file replaced by one with other values (a logger that rewrote its day) is not
     // taken for the old one with lines appended, even when it is longer.
