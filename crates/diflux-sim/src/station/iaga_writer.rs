@@ -191,18 +191,64 @@ impl IagaWriter {
         w.write_all(data_line(unix_ms, values).as_bytes())
     }
 
-    /// Flushes buffered lines to the file.
+    /// Flushes buffered lines to the file. After a failed flush (a full disk) the file is
+    /// opened anew at the next write, as after a failed write: the lines that did not reach
+    /// it are lost, as a logger's are on a full disk, and a line cut short is cut off.
     pub fn flush(&mut self) -> std::io::Result<()> {
-        if let Some(w) = self.out.as_mut() {
-            w.flush()?;
-        }
-        Ok(())
+        let Some(w) = self.out.as_mut() else {
+            return Ok(());
+        };
+        w.flush().inspect_err(|_| {
+            self.out = None;
+            self.day = i64::MIN;
+        })
     }
 
     /// Returns the path of the file that holds `unix_ms`.
     pub fn path_for(&self, unix_ms: i64) -> PathBuf {
         self.dir.join(file_name(&self.cfg.iaga_code, unix_ms))
     }
+}
+
+/// Writes the day's record from its midnight `midnight_ms` on, as the station's data logger
+/// kept it while nobody was looking: every second up to the one `until_ms` returns, asked
+/// again after each pass so that a clock running on while the lines are written is caught up
+/// with too, and never past the day's last second. The lines go to a file of their own that
+/// then replaces the day's file at once, so that whoever reads the directory meanwhile sees
+/// the older file or the whole new one, never half a day. Returns the first second (Unix
+/// ms) not written.
+pub fn backfill_day(
+    dir: &Path,
+    cfg: &VariometerConfig,
+    midnight_ms: i64,
+    mut until_ms: impl FnMut() -> i64,
+    mut sample: impl FnMut(i64) -> [f64; 4],
+) -> std::io::Result<i64> {
+    let path = dir.join(file_name(&cfg.iaga_code, midnight_ms));
+    let part = path.with_extension("sec.part");
+    let written = (|| {
+        let mut w = BufWriter::new(File::create(&part)?);
+        w.write_all(header(cfg).as_bytes())?;
+        let last_second = midnight_ms + 86_399_000;
+        let mut next = midnight_ms;
+        loop {
+            let until = until_ms().min(last_second);
+            if next > until {
+                break;
+            }
+            while next <= until {
+                w.write_all(data_line(next, sample(next)).as_bytes())?;
+                next += 1000;
+            }
+        }
+        w.into_inner().map_err(|e| e.into_error())?.sync_data()?;
+        std::fs::rename(&part, &path)?;
+        Ok(next)
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&part);
+    }
+    written
 }
 
 /// Cuts a line that a failed write left unfinished off the end of the file at `path`, whose
