@@ -176,10 +176,30 @@ fn a_simulation_stores_into_its_own_database_and_the_instrument_refuses_it() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `config/simulated.toml` with the simulator's Modbus TCP on any free port, written in
+/// `dir`: standalone simulators of tests that run at once must not share the default port.
+fn simulated_on_any_port(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("config/simulated.toml")).unwrap();
+    assert!(
+        !text.contains("endpoints"),
+        "the [sim] endpoints are set here"
+    );
+    let file = dir.join("simulated-any-port.toml");
+    std::fs::create_dir_all(dir).unwrap();
+    std::fs::write(
+        &file,
+        text.replacen("\n[sim]\n", "\n[sim]\nendpoints = { tcp_port = 0 }\n", 1),
+    )
+    .unwrap();
+    file
+}
+
 #[test]
 fn the_standalone_simulator_works_in_a_private_directory_it_removes() {
+    let base = std::env::temp_dir().join(format!("difluxd-sim-private-{}", std::process::id()));
+    let config = simulated_on_any_port(&base);
     let mut sim = Command::new(env!("CARGO_BIN_EXE_difluxd"))
-        .arg("sim")
+        .args(["sim", "--config", s(&config)])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -211,6 +231,7 @@ fn the_standalone_simulator_works_in_a_private_directory_it_removes() {
     send_signal(&sim, SIGTERM);
     assert!(exit_within(&mut sim, Duration::from_secs(30), "sim after SIGTERM").success());
     assert!(!dir.exists(), "{} left behind", dir.display());
+    let _ = std::fs::remove_dir_all(&base);
 }
 
 #[test]
@@ -239,8 +260,9 @@ fn the_standalone_simulator_goes_on_when_nobody_reads_its_table() {
     let base = std::env::temp_dir().join(format!("difluxd-sim-unread-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&base);
     let dir = base.join("sim");
+    let config = simulated_on_any_port(&base);
     let mut sim = Command::new(env!("CARGO_BIN_EXE_difluxd"))
-        .args(["sim", "--dir", s(&dir)])
+        .args(["sim", "--config", s(&config), "--dir", s(&dir)])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
