@@ -134,9 +134,25 @@ fn start_sim_with(name: &str, speed: f64, edit: impl Fn(&mut toml::Table), sim: 
 impl Sim {
     /// Runs `difluxd device ARGS…` with this simulator's configuration.
     fn device(&self, args: &[&str]) -> std::process::Output {
+        difluxd(&self.device_args(args), None)
+    }
+
+    /// Starts `difluxd device ARGS[0] --config … ARGS[1..]` with its output piped, for a test
+    /// that reads it as it comes and signals the command.
+    fn spawn_device(&self, args: &[&str]) -> Child {
+        Command::new(env!("CARGO_BIN_EXE_difluxd"))
+            .args(self.device_args(args))
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    }
+
+    fn device_args<'a>(&'a self, args: &[&'a str]) -> Vec<&'a str> {
         let mut all = vec!["device", args[0], "--config", s(&self.config)];
         all.extend_from_slice(&args[1..]);
-        difluxd(&all, None)
+        all
     }
 }
 
@@ -339,20 +355,7 @@ fn ctrl_c_during_a_move_stops_the_motor() {
     let sim = start_sim("ctrl-c", 1.0);
     let from = encoder_angle(&sim, "encoder_azimuth");
     let target = (from + 170.0).rem_euclid(360.0);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_difluxd"))
-        .args([
-            "device",
-            "move",
-            "--config",
-            s(&sim.config),
-            "azimuth",
-            &format!("{target:.4}"),
-        ])
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = sim.spawn_device(&["move", "azimuth", &format!("{target:.4}")]);
     let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
     // Interrupted once it reports the axis moving.
     let moving = lines
@@ -812,21 +815,7 @@ fn ctrl_c_during_a_json_move_ends_with_a_stopped_line() {
     let sim = start_sim("ctrl-c-json", 1.0);
     let from = encoder_angle(&sim, "encoder_azimuth");
     let target = (from + 170.0).rem_euclid(360.0);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_difluxd"))
-        .args([
-            "device",
-            "move",
-            "--config",
-            s(&sim.config),
-            "azimuth",
-            &format!("{target:.4}"),
-            "--json",
-        ])
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = sim.spawn_device(&["move", "azimuth", &format!("{target:.4}"), "--json"]);
     let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
     let mut seen = Vec::new();
     for l in lines.by_ref().map_while(Result::ok) {
