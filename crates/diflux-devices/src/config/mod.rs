@@ -613,18 +613,22 @@ mod tests {
         );
     }
 
+    /// `doc`, a `[devices]` section's content, as it stands in a whole file: every table
+    /// header under `devices.`, each line ended.
+    fn under_devices(doc: &str) -> String {
+        doc.lines()
+            .map(|l| match l.trim().strip_prefix('[') {
+                Some(rest) => format!("[devices.{rest}\n"),
+                None => format!("{l}\n"),
+            })
+            .collect()
+    }
+
     #[test]
     fn section_of_a_daemon_file() {
         let doc = format!(
             "[daemon]\nschedule = \"0 2 * * *\"\n\n{}",
-            EXAMPLE
-                .lines()
-                .map(|l| match l.trim().strip_prefix('[') {
-                    Some(rest) => format!("[devices.{rest}"),
-                    None => l.to_string(),
-                })
-                .collect::<Vec<_>>()
-                .join("\n")
+            under_devices(EXAMPLE)
         );
         let c = DevicesConfig::from_toml_section(&doc).unwrap();
         assert_eq!(c, parse(EXAMPLE));
@@ -734,13 +738,7 @@ quality = { number = "integer" }
     fn a_described_scalar_stream_is_checked_with_key_and_line() {
         let with_profile = |profile: &str| {
             let doc = format!("{EXAMPLE}\n{profile}");
-            let doc: String = doc
-                .lines()
-                .map(|l| match l.trim().strip_prefix('[') {
-                    Some(rest) => format!("[devices.{rest}\n"),
-                    None => format!("{l}\n"),
-                })
-                .collect();
+            let doc = under_devices(&doc);
             (DevicesConfig::from_toml_section(&doc), doc)
         };
         let (ok, _) = with_profile(OTHER_SCALAR);
@@ -811,13 +809,7 @@ quality = { number = "integer" }
                      [encoder_azimuth.profile]\n{profile}"
                 ),
             );
-            let doc: String = doc
-                .lines()
-                .map(|l| match l.trim().strip_prefix('[') {
-                    Some(rest) => format!("[devices.{rest}\n"),
-                    None => format!("{l}\n"),
-                })
-                .collect();
+            let doc = under_devices(&doc);
             (DevicesConfig::from_toml_section(&doc), doc)
         };
         // A map with a hole, no identity and no counts-per-revolution register is fine.
